@@ -1,0 +1,1 @@
+"""Waypoint-based MPC guidance with polytopic obstacle avoidance for multirotor vehicles."""

@@ -1,0 +1,214 @@
+"""Judging a run: collisions along the path, clearance, speed per leg, command saturation,
+softened and fallback steps, controller timing. Pure functions of a result and its scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.mission import Mission
+from waypoint_mpc.simulation import SimulationResult
+
+FloatArray = NDArray[np.float64]
+
+SATURATION_TOLERANCE = 1e-6
+"""[m/s^2] a command this close to a bound counts as saturated."""
+
+VIOLATION_TOLERANCE = 1e-9
+"""[m/s^2] a command beyond a bound by more than this is a violation."""
+
+
+@dataclass(frozen=True, slots=True)
+class LegReport:
+    """One leg ``w_j -> w_{j+1}`` (1-based waypoint numbers, as in the study)."""
+
+    leg: int
+    start_waypoint: int
+    end_waypoint: int
+    duration_s: float | None
+    path_length_m: float | None
+    mean_speed_mps: float | None
+    speed_ratio: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class AxisReport:
+    """Commanded acceleration on one axis against its limits [m/s^2]."""
+
+    axis: str
+    command_min: float
+    command_max: float
+    limit_min: float
+    limit_max: float
+    violated: bool
+    saturated_time_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleReport:
+    name: str
+    collided: bool
+    time_inside_s: float
+    max_penetration_m: float
+    min_clearance_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class RunSummary:
+    """The figures of one run; :meth:`to_dict` gives the ``summary.json`` content."""
+
+    scenario: str
+    plant: str
+    exit_status: str
+    exit_message: str
+    duration_s: float
+    waypoints_reached: int
+    waypoints_total: int
+    waypoint_times_s: list[float | None]
+    mission_time_s: float | None
+    collided: bool
+    time_inside_s: float
+    max_penetration_m: float
+    min_clearance_m: float | None
+    obstacles: list[ObstacleReport]
+    reference_speed_mps: float
+    legs: list[LegReport]
+    max_speed_mps: float
+    axes: list[AxisReport]
+    command_violation: bool
+    max_environment_excursion_m: float
+    softened_steps: int
+    max_slack_m: float
+    fallback_steps: int
+    steps: int
+    step_us_median: float
+    step_us_p99: float
+    solve_us_median: float
+    qp_iterations_max: int
+    plant_extremes: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _path_collisions(result: SimulationResult, obstacle: Polytope) -> ObstacleReport:
+    pts = result.path_positions
+    dt = np.diff(result.path_times)
+    overlap = obstacle.segment_overlap(pts[:-1], pts[1:])
+    time_inside = float(np.sum(overlap * dt))
+    depth = float(obstacle.penetrations(pts).max()) if len(pts) else 0.0
+    collided = bool(time_inside > 0.0 or depth > 0.0)
+    clearance = 0.0 if collided else obstacle.min_distance(pts)[0]
+    return ObstacleReport(obstacle.name, collided, time_inside, depth, clearance)
+
+
+def _legs(result: SimulationResult, mission: Mission) -> list[LegReport]:
+    out = []
+    t_path, p_path = result.path_times, result.path_positions
+    seg_len = np.linalg.norm(np.diff(p_path, axis=0), axis=1)
+    cumulative = np.concatenate([[0.0], np.cumsum(seg_len)])
+    for j in range(mission.n_waypoints - 1):
+        t0 = result.waypoint_times.get(j)
+        t1 = result.waypoint_times.get(j + 1)
+        if t0 is None or t1 is None or t1 <= t0:
+            out.append(LegReport(j + 1, j + 1, j + 2, None, None, None, None))
+            continue
+        s0, s1 = np.interp([t0, t1], t_path, cumulative)
+        length = float(s1 - s0)
+        speed = length / (t1 - t0)
+        out.append(LegReport(j + 1, j + 1, j + 2, t1 - t0, length, speed, speed / mission.speed))
+    return out
+
+
+def _axes(result: SimulationResult, box: AccelerationBox, period: float) -> list[AxisReport]:
+    out = []
+    u = result.accelerations
+    for i, axis in enumerate("xyz"):
+        lo, hi = float(box.lower[i]), float(box.upper[i])
+        col = u[:, i] if len(u) else np.zeros(1)
+        saturated = (col <= lo + SATURATION_TOLERANCE) | (col >= hi - SATURATION_TOLERANCE)
+        out.append(
+            AxisReport(
+                axis=axis,
+                command_min=float(col.min()),
+                command_max=float(col.max()),
+                limit_min=lo,
+                limit_max=hi,
+                violated=bool(col.min() < lo - VIOLATION_TOLERANCE or col.max() > hi + VIOLATION_TOLERANCE),
+                saturated_time_s=float(np.count_nonzero(saturated[: len(u)]) * period),
+            )
+        )
+    return out
+
+
+def _plant_extremes(result: SimulationResult) -> dict[str, float]:
+    out: dict[str, float] = {}
+    ch = result.channels
+    if "tilt" in ch:
+        out["tilt_max_deg"] = float(np.degrees(ch["tilt"].max()))
+    if "rotor_speeds" in ch:
+        out["rotor_speed_min_radps"] = float(ch["rotor_speeds"].min())
+        out["rotor_speed_max_radps"] = float(ch["rotor_speeds"].max())
+    if "rotor_saturated" in ch:
+        dt = np.diff(result.path_times)
+        out["rotor_saturation_time_s"] = float(np.sum(np.asarray(ch["rotor_saturated"], dtype=float) * dt))
+    return out
+
+
+def summarize(
+    result: SimulationResult,
+    mission: Mission,
+    obstacles: Sequence[Polytope],
+    environment: EnvironmentBox,
+    acceleration_box: AccelerationBox,
+    period: float,
+    scenario: str = "scenario",
+) -> RunSummary:
+    """All the figures of a run (see :class:`RunSummary`). Collisions are checked along the
+    plant's dense path, segment by segment (exact for the straight pieces between its samples)."""
+    reports = [_path_collisions(result, o) for o in obstacles]
+    times: list[float | None] = [result.waypoint_times.get(j) for j in range(mission.n_waypoints)]
+    reached = sum(t is not None for t in times)
+    last = times[-1]
+    pts = result.path_positions
+    excursion = np.maximum(np.maximum(environment.lower - pts, pts - environment.upper), 0.0)
+    axes = _axes(result, acceleration_box, period)
+    step_us = result.step_times * 1e6 if result.n_steps else np.zeros(1)
+    return RunSummary(
+        scenario=scenario,
+        plant=result.plant,
+        exit_status=result.exit_status.value,
+        exit_message=result.exit_status.message,
+        duration_s=result.duration,
+        waypoints_reached=reached,
+        waypoints_total=mission.n_waypoints,
+        waypoint_times_s=times,
+        mission_time_s=last,
+        collided=any(r.collided for r in reports),
+        time_inside_s=float(sum(r.time_inside_s for r in reports)),
+        max_penetration_m=max((r.max_penetration_m for r in reports), default=0.0),
+        min_clearance_m=min((r.min_clearance_m for r in reports), default=None),
+        obstacles=reports,
+        reference_speed_mps=mission.speed,
+        legs=_legs(result, mission),
+        max_speed_mps=float(np.linalg.norm(result.path_velocities, axis=1).max()),
+        axes=axes,
+        command_violation=any(a.violated for a in axes),
+        max_environment_excursion_m=float(np.linalg.norm(excursion, axis=1).max()),
+        softened_steps=int(result.softened.sum()),
+        max_slack_m=float(result.max_slack.max()) if result.n_steps else 0.0,
+        fallback_steps=int(result.fallback.sum()),
+        steps=result.n_steps,
+        step_us_median=float(np.median(step_us)),
+        step_us_p99=float(np.percentile(step_us, 99)),
+        solve_us_median=float(np.median(result.solve_times * 1e6)) if result.n_steps else 0.0,
+        qp_iterations_max=int(result.iterations.max()) if result.n_steps else 0,
+        plant_extremes=_plant_extremes(result),
+    )

@@ -1,0 +1,70 @@
+"""Benchmarks (figures, never assertions): controller step against the unconstrained solve.
+
+The unconstrained solve ``dU = H^-1 b`` with the Cholesky factor of ``H`` computed once
+(``scipy.linalg.cho_solve``, no finiteness check) is the floor any MPC step of this size
+pays; the step is measured against it in the same process, so machine drift cancels.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from waypoint_mpc.scenario import load_scenario
+from waypoint_mpc.simulation import simulate
+
+
+def _unconstrained_solve_us(H: np.ndarray, repeats: int = 5000) -> float:
+    from scipy.linalg import cho_factor, cho_solve
+
+    factor = cho_factor(H)
+    rng = np.random.default_rng(0)
+    rhs = rng.standard_normal((64, H.shape[0]))
+    samples = np.empty(repeats)
+    for i in range(repeats):
+        b = rhs[i % 64]
+        t0 = time.perf_counter()
+        cho_solve(factor, b, check_finite=False)
+        samples[i] = time.perf_counter() - t0
+    return float(np.median(samples) * 1e6)
+
+
+def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
+    """Fly roof-inspection (avoidance on, beta = 1.5 m) on the point mass ``repeats`` times."""
+    scenario = load_scenario("roof-inspection", ["plant=point-mass", "controller.perception_radius=1.5"])
+    walls, medians, p99s = [], [], []
+    steps = 0
+    H = None
+    for _ in range(repeats):
+        controller = scenario.build_controller()
+        plant = scenario.build_plant()
+        t0 = time.perf_counter()
+        result = simulate(controller, plant, scenario.build_simulation_config())
+        walls.append(time.perf_counter() - t0)
+        us = result.step_times * 1e6
+        medians.append(float(np.median(us)))
+        p99s.append(float(np.percentile(us, 99)))
+        steps = result.n_steps
+        H = controller.H
+    assert H is not None
+    floor = _unconstrained_solve_us(np.asarray(H))
+    best = int(np.argmin(walls))
+    return {
+        "scenario": "roof-inspection",
+        "plant": "point-mass",
+        "steps": steps,
+        "step_us_median": medians[best],
+        "step_us_p99": p99s[best],
+        "unconstrained_us_median": floor,
+        "step_ratio_median": medians[best] / floor,
+        "step_ratio_p99": p99s[best] / floor,
+        "run_wall_s": walls[best],
+        "run_wall_s_all": walls,
+    }
+
+
+def run_benchmarks() -> dict[str, Any]:
+    """Every benchmark figure as one flat JSON-ready dict."""
+    return point_mass_benchmark()

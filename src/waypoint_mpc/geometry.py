@@ -1,0 +1,306 @@
+"""Convex polytopes in H-form, ``P = { r : Theta r <= theta }`` (METHOD §1, eq. 3.4).
+
+Rows of ``Theta`` are normalised to unit length at construction, so every face quantity
+below is a true Euclidean distance [m]: the signed distance of a point to face ``s`` is
+``Theta_s r - theta_s`` (positive on the exterior side of that face).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from waypoint_mpc.errors import GeometryError
+
+FloatArray = NDArray[np.float64]
+
+_PLANE_MERGE_DECIMALS = 9
+"""Facets of a convex hull closer than this (in normal and offset) are one face."""
+
+
+def _read_only(array: ArrayLike) -> FloatArray:
+    out = np.array(array, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Polytope:
+    """A bounded convex polytope with an interior, in H-form.
+
+    Build it with :meth:`from_halfspaces`, :meth:`from_box` or :meth:`from_vertices`;
+    construction refuses non-finite data, mismatched shapes, empty sets, sets without an
+    interior (flat) and unbounded sets, each with a message saying which.
+
+    Attributes:
+        normals: unit outward face normals ``Theta`` (n_faces, 3).
+        offsets: face offsets ``theta`` [m] (n_faces,), so that ``normals @ r <= offsets``.
+        vertices: the polytope's vertices [m] (n_vertices, 3), for plots and checks.
+        box_bounds: ``(lower, upper)`` corners when the polytope is an axis-aligned box
+            (distance then has a closed form), else ``None``.
+        name: a label for reports.
+    """
+
+    normals: FloatArray
+    offsets: FloatArray
+    vertices: FloatArray
+    box_bounds: tuple[FloatArray, FloatArray] | None
+    name: str
+
+    # --- constructors -------------------------------------------------------------------
+
+    @classmethod
+    def from_halfspaces(
+        cls, normals: ArrayLike, offsets: ArrayLike, name: str = "obstacle"
+    ) -> Polytope:
+        """Polytope ``{ r : normals @ r <= offsets }``; rows need not be unit length."""
+        Theta = np.asarray(normals, dtype=float)
+        theta = np.asarray(offsets, dtype=float)
+        if Theta.ndim != 2 or Theta.shape[1] != 3:
+            raise GeometryError(f"{name}.Theta", Theta.shape, "must have shape (n_faces, 3)")
+        if theta.shape != (Theta.shape[0],):
+            raise GeometryError(
+                f"{name}.theta",
+                theta.shape,
+                f"must have one offset per face row of Theta, shape ({Theta.shape[0]},)",
+            )
+        if not (np.all(np.isfinite(Theta)) and np.all(np.isfinite(theta))):
+            raise GeometryError(f"{name}", "non-finite", "Theta and theta must be finite numbers")
+        row_norms = np.linalg.norm(Theta, axis=1)
+        if np.any(row_norms <= 1e-12):
+            bad = int(np.argmin(row_norms))
+            raise GeometryError(f"{name}.Theta[{bad}]", Theta[bad].tolist(), "face normal is zero")
+        Theta = Theta / row_norms[:, None]
+        theta = theta / row_norms
+        vertices = _vertices_of(Theta, theta, name)
+        return cls(
+            normals=_read_only(Theta),
+            offsets=_read_only(theta),
+            vertices=_read_only(vertices),
+            box_bounds=_as_box(Theta, theta),
+            name=name,
+        )
+
+    @classmethod
+    def from_box(cls, lower: ArrayLike, upper: ArrayLike, name: str = "box") -> Polytope:
+        """Axis-aligned box ``lower <= r <= upper`` [m], each shape (3,)."""
+        lo = np.asarray(lower, dtype=float)
+        hi = np.asarray(upper, dtype=float)
+        if lo.shape != (3,) or hi.shape != (3,):
+            raise GeometryError(f"{name}.min/max", (lo.shape, hi.shape), "corners must be 3-vectors")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise GeometryError(f"{name}.min/max", (lo.tolist(), hi.tolist()), "must be finite")
+        if np.any(hi <= lo):
+            axis = "xyz"[int(np.argmax(hi <= lo))]
+            raise GeometryError(
+                f"{name}.max",
+                hi.tolist(),
+                f"must exceed min {lo.tolist()} on every axis (not on {axis}): a box needs an interior",
+            )
+        eye = np.eye(3)
+        Theta = np.vstack([eye[0], -eye[0], eye[1], -eye[1], eye[2], -eye[2]])
+        theta = np.array([hi[0], -lo[0], hi[1], -lo[1], hi[2], -lo[2]])
+        return cls.from_halfspaces(Theta, theta, name=name)
+
+    @classmethod
+    def from_vertices(cls, points: ArrayLike, name: str = "hull") -> Polytope:
+        """Convex hull of ``points`` [m] (n >= 4, 3); the points need not all be vertices."""
+        from scipy.spatial import ConvexHull, QhullError
+
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 4:
+            raise GeometryError(
+                f"{name}.vertices", pts.shape, "need at least 4 points, shape (n, 3)"
+            )
+        if not np.all(np.isfinite(pts)):
+            raise GeometryError(f"{name}.vertices", "non-finite", "points must be finite")
+        try:
+            hull = ConvexHull(pts)
+        except QhullError as exc:
+            raise GeometryError(
+                f"{name}.vertices",
+                pts.tolist(),
+                "points are coplanar or degenerate: the hull has no interior",
+            ) from exc
+        # Qhull returns triangulated facets: merge those lying on one plane into one face.
+        planes = np.unique(np.round(hull.equations, _PLANE_MERGE_DECIMALS), axis=0)
+        return cls.from_halfspaces(planes[:, :3], -planes[:, 3], name=name)
+
+    # --- queries ------------------------------------------------------------------------
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.offsets.shape[0])
+
+    def face_signed_distances(self, point: ArrayLike) -> FloatArray:
+        """Signed distance [m] of ``point`` (3,) to each face plane (n_faces,), > 0 outside it."""
+        return self.normals @ np.asarray(point, dtype=float) - self.offsets
+
+    def contains(self, point: ArrayLike, tolerance: float = 0.0) -> bool:
+        """True if ``point`` lies in the polytope (boundary included, within ``tolerance`` [m])."""
+        return bool(np.max(self.face_signed_distances(point)) <= tolerance)
+
+    def penetration(self, point: ArrayLike) -> float:
+        """Depth [m] of ``point`` inside: distance to the boundary if inside, else 0.
+
+        For a convex polytope with unit normals, that is ``max(0, -max_s sd_s)``.
+        """
+        return max(0.0, -float(np.max(self.face_signed_distances(point))))
+
+    def distance(self, point: ArrayLike) -> float:
+        """Exact Euclidean distance [m] from ``point`` (3,) to the polytope; 0 inside.
+
+        METHOD §4 eq. 4.20: ``min ||r - y||`` over ``Theta r <= theta``. Closed form for
+        boxes; otherwise the small QP is solved exactly with DAQP.
+        """
+        p = np.asarray(point, dtype=float)
+        lower_bound = float(np.max(self.normals @ p - self.offsets))
+        if lower_bound <= 0.0:
+            return 0.0
+        if self.box_bounds is not None:
+            lo, hi = self.box_bounds
+            return float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))
+        return float(np.linalg.norm(self.closest_point(p) - p))
+
+    def closest_point(self, point: ArrayLike) -> FloatArray:
+        """The point of the polytope nearest to ``point`` [m], (3,) (a projection QP)."""
+        import daqp
+
+        p = np.asarray(point, dtype=float)
+        if self.contains(p):
+            return p.copy()
+        if self.box_bounds is not None:
+            return np.clip(p, *self.box_bounds)
+        x, _, exitflag, _ = daqp.solve(
+            np.eye(3), -p, np.ascontiguousarray(self.normals), np.array(self.offsets)
+        )
+        if exitflag < 1:  # cannot happen for a non-empty polytope; guard anyway
+            raise GeometryError(self.name, exitflag, "projection QP failed")
+        return np.asarray(x, dtype=float)
+
+    def distances(self, points: ArrayLike) -> FloatArray:
+        """Exact distances [m] of many points (n, 3) to the polytope, (n,)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        if self.box_bounds is not None:
+            lo, hi = self.box_bounds
+            return np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1)
+        out = np.maximum((pts @ self.normals.T - self.offsets).max(axis=1), 0.0)
+        # The largest face distance is a lower bound, exact when one face is closest.
+        outside = np.nonzero(out > 0.0)[0]
+        for i in outside:
+            out[i] = self.distance(pts[i])
+        return out
+
+    def penetrations(self, points: ArrayLike) -> FloatArray:
+        """:meth:`penetration` of many points (n, 3) [m], (n,)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        return np.maximum(-(pts @ self.normals.T - self.offsets).max(axis=1), 0.0)
+
+    def min_distance(self, points: ArrayLike) -> tuple[float, int]:
+        """Smallest exact distance [m] from any of ``points`` (n, 3) and the index of that point.
+
+        The largest face distance is a lower bound of the distance, so points are visited
+        in order of that bound and the search stops once the bound exceeds the best so far.
+        """
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        if self.box_bounds is not None:
+            d = self.distances(pts)
+            i = int(np.argmin(d))
+            return float(d[i]), i
+        bound = np.maximum((pts @ self.normals.T - self.offsets).max(axis=1), 0.0)
+        best, best_index = np.inf, 0
+        for i in np.argsort(bound, kind="stable"):
+            if bound[i] >= best:
+                break
+            d = self.distance(pts[i])
+            if d < best:
+                best, best_index = d, int(i)
+        return float(best), best_index
+
+    def segment_overlap(self, starts: ArrayLike, ends: ArrayLike) -> FloatArray:
+        """Fraction of each straight segment inside the polytope (Cyrus–Beck clipping), (n,).
+
+        ``starts`` and ``ends`` are (n, 3) [m]. Exact for straight segments, so a path
+        sampled densely is checked between its samples, not only at them.
+        """
+        p0 = np.atleast_2d(np.asarray(starts, dtype=float))
+        d = np.atleast_2d(np.asarray(ends, dtype=float)) - p0
+        num = self.offsets[None, :] - p0 @ self.normals.T  # slack of each face at t = 0
+        den = d @ self.normals.T  # rate of change of Theta r along the segment
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = num / den
+        t_enter = np.where(den < 0.0, ratio, -np.inf).max(axis=1)
+        t_exit = np.where(den > 0.0, ratio, np.inf).min(axis=1)
+        parallel_outside = np.any((den == 0.0) & (num < 0.0), axis=1)
+        lo = np.maximum(t_enter, 0.0)
+        hi = np.minimum(t_exit, 1.0)
+        return np.where(parallel_outside, 0.0, np.clip(hi - lo, 0.0, 1.0))
+
+    def faces(self) -> list[FloatArray]:
+        """Each face as its vertices in order around the face [m], for drawing."""
+        out: list[FloatArray] = []
+        for n, c in zip(self.normals, self.offsets, strict=True):
+            on_face = self.vertices[np.abs(self.vertices @ n - c) < 1e-7]
+            if on_face.shape[0] < 3:
+                continue
+            centre = on_face.mean(axis=0)
+            u = on_face[0] - centre
+            u /= np.linalg.norm(u)
+            w = np.cross(n, u)
+            angles = np.arctan2((on_face - centre) @ w, (on_face - centre) @ u)
+            out.append(on_face[np.argsort(angles)])
+        return out
+
+
+def _as_box(Theta: FloatArray, theta: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    """Corners if the (unit-row) H-form is exactly an axis-aligned box, else None."""
+    if Theta.shape[0] != 6:
+        return None
+    lo = np.full(3, np.nan)
+    hi = np.full(3, np.nan)
+    for row, c in zip(Theta, theta, strict=True):
+        axis = int(np.argmax(np.abs(row)))
+        if abs(abs(row[axis]) - 1.0) > 1e-12:
+            return None
+        if row[axis] > 0:
+            hi[axis] = c
+        else:
+            lo[axis] = -c
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+        return None
+    return _read_only(lo), _read_only(hi)
+
+
+def _vertices_of(Theta: FloatArray, theta: FloatArray, name: str) -> FloatArray:
+    """Vertices of a bounded H-polytope with an interior; refuse empty, flat or unbounded."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    # Chebyshev centre: the largest ball inside; radius <= 0 means empty or flat.
+    n_faces = Theta.shape[0]
+    c = np.zeros(4)
+    c[3] = -1.0
+    A_ub = np.hstack([Theta, np.ones((n_faces, 1))])
+    cheb = linprog(c, A_ub=A_ub, b_ub=theta, bounds=[(None, None)] * 3 + [(0, None)])
+    if cheb.status == 2:
+        raise GeometryError(name, theta.tolist(), "the half-spaces have no common point: empty polytope")
+    if cheb.status == 0 and cheb.x[3] <= 1e-9:
+        raise GeometryError(name, theta.tolist(), "the polytope is flat or a single point: no interior")
+    # Bounded iff every coordinate is bounded both ways.
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            obj = np.zeros(3)
+            obj[axis] = -sign
+            res = linprog(obj, A_ub=Theta, b_ub=theta, bounds=[(None, None)] * 3)
+            if res.status == 3:
+                direction = ("+" if sign > 0 else "-") + "xyz"[axis]
+                raise GeometryError(
+                    name, theta.tolist(), f"the polytope is unbounded (towards {direction}): add faces"
+                )
+    if cheb.status != 0:  # unbounded Chebyshev LP only if the set is unbounded: caught above
+        raise GeometryError(name, theta.tolist(), "could not find an interior point")
+    halfspaces = np.hstack([Theta, -theta[:, None]])
+    hs = HalfspaceIntersection(halfspaces, cheb.x[:3])
+    return np.unique(np.round(hs.intersections, 12), axis=0)

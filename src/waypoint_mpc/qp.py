@@ -1,0 +1,128 @@
+"""The guidance QP of one step, built separately from solving it (METHOD §3 and §6).
+
+``min_dU  J = dU' H dU - 2 b' dU + c   s.t.  Xi dU <= xi`` with
+
+    H  = G'G + rho I                     b  = G'(Yref - f)
+    Xi = [G; -G; -O G; T_M; -T_M]
+    xi = [[r_max]_N - f; -[r_min]_N + f; O f - [theta]_N; [u_max - u_prev]_M; [-u_min + u_prev]_M]
+
+A :class:`GuidanceQP` keeps the blocks (cheap to make every step: no large stacking) and
+assembles ``Xi`` and ``xi`` exactly as above only when asked, for tests and second solvers.
+The obstacle rows use the orientation of [4.22]: for a chosen face ``(n, c)`` the exterior
+half-space is ``n . y >= c``, i.e. the row ``-n . y <= -c`` on every predicted position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.prediction import PredictionModel
+
+FloatArray = NDArray[np.float64]
+
+
+def cost_hessian(model: PredictionModel, rho: float) -> FloatArray:
+    """``H = G'G + rho I(3M)`` (METHOD §6, eq. 4.43), (3M, 3M), symmetric positive definite."""
+    H = model.G.T @ model.G + rho * np.eye(3 * model.control_horizon)
+    H = 0.5 * (H + H.T)
+    H.setflags(write=False)
+    return H
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GuidanceQP:
+    """All data of one step's QP, in the blocks of METHOD §3.
+
+    Attributes:
+        model: the prediction model (gives ``G``, ``T_M``, ``N``, ``M``).
+        H: cost Hessian (3M, 3M).
+        free_response: ``f_k = F z_k`` [m] (3N,).
+        reference: ``Yref_k`` [m] (3N,).
+        env_lower, env_upper: ``r_min``, ``r_max`` [m] (3,).
+        accel_lower, accel_upper: ``u_min``, ``u_max`` [m/s^2] (3,).
+        previous_input: ``u_{k-1}`` [m/s^2] (3,).
+        face_normals: ``Theta_k`` (n_o, 3), one unit face normal per perceived obstacle.
+        face_offsets: ``theta_k`` [m] (n_o,).
+        face_ids: ``(obstacle, face)`` of each row of ``face_normals``; solvers use it to
+            tell when the obstacle rows changed.
+    """
+
+    model: PredictionModel
+    H: FloatArray
+    free_response: FloatArray
+    reference: FloatArray
+    env_lower: FloatArray
+    env_upper: FloatArray
+    accel_lower: FloatArray
+    accel_upper: FloatArray
+    previous_input: FloatArray
+    face_normals: FloatArray
+    face_offsets: FloatArray
+    face_ids: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def b(self) -> FloatArray:
+        """``b_k = G'(Yref_k - f_k)`` (3M,)."""
+        return self.model.G.T @ (self.reference - self.free_response)
+
+    @property
+    def constant(self) -> float:
+        """``c_k = ||Yref_k - f_k||^2``, so that ``J(0) = c_k``."""
+        e = self.reference - self.free_response
+        return float(e @ e)
+
+    def cost(self, dU: FloatArray) -> float:
+        """``J(dU) = ||Y - Yref||^2 + rho ||dU||^2`` evaluated through ``H``, ``b``, ``c``."""
+        return float(dU @ self.H @ dU - 2.0 * self.b @ dU + self.constant)
+
+    @property
+    def n_obstacle_rows(self) -> int:
+        return int(self.face_offsets.shape[0]) * self.model.horizon
+
+    def obstacle_matrix(self) -> FloatArray:
+        """``O = blockdiag(Theta_k, ..., Theta_k)`` (N n_o, 3N)."""
+        return np.kron(np.eye(self.model.horizon), self.face_normals)
+
+    @property
+    def Xi(self) -> FloatArray:
+        """``Xi = [G; -G; -O G; T_M; -T_M]`` (METHOD §3, eq. 4.39)."""
+        G, T_M = self.model.G, self.model.T_M
+        return np.vstack([G, -G, -self.obstacle_matrix() @ G, T_M, -T_M])
+
+    @property
+    def xi(self) -> FloatArray:
+        """``xi`` of eq. 4.39, stacked in the row order of :attr:`Xi`."""
+        N, M = self.model.horizon, self.model.control_horizon
+        f = self.free_response
+        return np.concatenate(
+            [
+                np.tile(self.env_upper, N) - f,
+                -np.tile(self.env_lower, N) + f,
+                self.obstacle_matrix() @ f - np.tile(self.face_offsets, N),
+                np.tile(self.accel_upper - self.previous_input, M),
+                np.tile(-self.accel_lower + self.previous_input, M),
+            ]
+        )
+
+    def row_blocks(self) -> dict[str, slice]:
+        """Row ranges of :attr:`Xi` by constraint kind."""
+        N, M = self.model.horizon, self.model.control_horizon
+        n_obs = self.n_obstacle_rows
+        edges = np.cumsum([0, 3 * N, 3 * N, n_obs, 3 * M, 3 * M])
+        names = ["env_upper", "env_lower", "obstacles", "accel_upper", "accel_lower"]
+        return {name: slice(int(a), int(b)) for name, a, b in zip(names, edges[:-1], edges[1:], strict=True)}
+
+    def inputs(self, dU: FloatArray) -> FloatArray:
+        """``U_k = [u_{k-1}]_M + T_M dU_k`` [m/s^2], shape (M, 3)."""
+        return (np.tile(self.previous_input, self.model.control_horizon) + self.model.T_M @ dU).reshape(-1, 3)
+
+    def predicted_positions(self, dU: FloatArray) -> FloatArray:
+        """``Y_k = f_k + G dU_k`` [m], shape (N, 3)."""
+        return (self.free_response + self.model.G @ dU).reshape(-1, 3)
+
+    def unconstrained_solution(self) -> FloatArray:
+        """``dU* = H^-1 b`` (METHOD §6, eq. 2.11), the minimiser without constraints."""
+        return np.linalg.solve(self.H, self.b)

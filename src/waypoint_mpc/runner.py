@@ -1,0 +1,141 @@
+"""Running a scenario and writing its results to disk."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+from waypoint_mpc.analysis import RunSummary, summarize
+from waypoint_mpc.constraints import AccelerationBox
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.mission import Mission
+from waypoint_mpc.scenario import Scenario
+from waypoint_mpc.simulation import SimulationResult, simulate
+
+
+def package_version() -> str:
+    try:
+        return version("waypoint-mpc")
+    except PackageNotFoundError:  # running from a source tree
+        return "0+unknown"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RunOutcome:
+    """A finished run: what was flown, what happened, and its figures."""
+
+    scenario: Scenario
+    mission: Mission
+    obstacles: list[Polytope]
+    acceleration_box: AccelerationBox
+    result: SimulationResult
+    summary: RunSummary
+    wall_time_s: float
+
+
+def run_scenario(scenario: Scenario) -> RunOutcome:
+    """Fly ``scenario`` to completion and analyse it."""
+    controller = scenario.build_controller()
+    plant = scenario.build_plant()
+    started = time.perf_counter()
+    result = simulate(controller, plant, scenario.build_simulation_config())
+    wall = time.perf_counter() - started
+    cfg = controller.config
+    summary = summarize(
+        result,
+        controller.mission,
+        controller.obstacles.obstacles,
+        cfg.environment,
+        controller.acceleration_box,
+        cfg.period,
+        scenario=scenario.name,
+    )
+    return RunOutcome(
+        scenario=scenario,
+        mission=controller.mission,
+        obstacles=list(controller.obstacles.obstacles),
+        acceleration_box=controller.acceleration_box,
+        result=result,
+        summary=summary,
+        wall_time_s=wall,
+    )
+
+
+def _write_csv(path: Path, columns: dict[str, Any]) -> None:
+    names = list(columns)
+    rows = zip(*(columns[n] for n in names), strict=True)
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        for row in rows:
+            writer.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in (x.item() if hasattr(x, "item") else x for x in row)])
+
+
+def _path_columns(result: SimulationResult) -> dict[str, Any]:
+    cols: dict[str, Any] = {"t_s": result.path_times}
+    for i, axis in enumerate("xyz"):
+        cols[f"{axis}_m"] = result.path_positions[:, i]
+    for i, axis in enumerate("xyz"):
+        cols[f"v{axis}_mps"] = result.path_velocities[:, i]
+    return cols
+
+
+def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
+    """``runs/NAME``, or ``runs/NAME-2``, ``-3``... so that no earlier run is touched."""
+    candidate = root / name
+    n = 2
+    while candidate.exists():
+        candidate = root / f"{name}-{n}"
+        n += 1
+    return candidate
+
+
+def write_outputs(outcome: RunOutcome, out_dir: Path, overwrite: bool = False, figure: bool = True) -> list[Path]:
+    """Write ``summary.json``, ``timeseries.csv``, ``path.csv``, ``scenario.yaml``, ``run.png``.
+
+    Files are written to a temporary folder and moved into place at the end, so a failed
+    write leaves no partial result behind. An existing non-empty ``out_dir`` is refused
+    unless ``overwrite`` (results of a different run are never replaced silently).
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())) and not overwrite:
+        raise ConfigError(
+            "--out", str(out_dir), "already holds results; choose a new directory or pass --overwrite"
+        )
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
+    try:
+        summary = outcome.summary.to_dict()
+        summary["version"] = package_version()
+        summary["wall_time_s"] = outcome.wall_time_s
+        (staging / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        _write_csv(staging / "timeseries.csv", outcome.result.table())
+        _write_csv(staging / "path.csv", _path_columns(outcome.result))
+        (staging / "scenario.yaml").write_text(outcome.scenario.to_yaml())
+        if figure:
+            from waypoint_mpc.plots import run_figure
+
+            run_figure(
+                outcome.result,
+                outcome.mission,
+                outcome.obstacles,
+                outcome.acceleration_box,
+                f"{outcome.scenario.name} ({outcome.result.plant})",
+                staging / "run.png",
+            )
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        os.replace(staging, out_dir)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return sorted(out_dir.iterdir())

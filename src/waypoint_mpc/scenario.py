@@ -1,0 +1,363 @@
+"""Scenario files: one validated description of a whole run (vehicle, plant, controller,
+mission, obstacles, environment, disturbance, simulation limits).
+
+The YAML structure is the pydantic model below; ``--set key.path=value`` overrides follow
+the same structure (list items by index, e.g. ``obstacles.0.box.max=[4, 11, 12]``). Every
+error names the field path and the offending value. Numbers must be finite everywhere.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
+from waypoint_mpc.controller import ControllerConfig, GuidanceController
+from waypoint_mpc.disturbances import ConstantForce
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.mission import Mission
+from waypoint_mpc.simulation import SimulationConfig
+from waypoint_mpc.solver import SofteningSettings
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = tuple[Finite, Finite, Finite]
+
+
+class ScenarioError(ConfigError):
+    """A scenario file or override is invalid; ``problems`` lists (field path, value, reason)."""
+
+    def __init__(self, problems: list[tuple[str, object, str]], source: str = "scenario") -> None:
+        self.problems = problems
+        self.source = source
+        lines = [f"  {path} = {value!r}: {reason}" for path, value, reason in problems]
+        Exception.__init__(self, f"{source} is invalid:\n" + "\n".join(lines))
+        self.field = problems[0][0] if problems else ""
+        self.value = problems[0][1] if problems else None
+        self.reason = problems[0][2] if problems else ""
+
+
+class PlantKind(enum.Enum):
+    POINT_MASS = "point-mass"
+    QUADROTOR = "quadrotor"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class VehicleSpec(_Strict):
+    """Vehicle: the mass the controller and the point mass use [kg]."""
+
+    mass: Finite = 1.0
+
+
+class ThrustSpec(_Strict):
+    """Thrust limits as a ground-frame box ``min``/``max`` [N], or as tilt + magnitude (METHOD §8)."""
+
+    min: Vec3 | None = None
+    max: Vec3 | None = None
+    max_tilt_deg: Finite | None = None
+    min_thrust: Finite | None = None
+    max_thrust: Finite | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> ThrustSpec:
+        box = self.min is not None or self.max is not None
+        envelope = any(v is not None for v in (self.max_tilt_deg, self.min_thrust, self.max_thrust))
+        if box == envelope:
+            raise ValueError("give either min and max (a box, N) or max_tilt_deg, min_thrust and max_thrust")
+        if box and (self.min is None or self.max is None):
+            raise ValueError("a thrust box needs both min and max")
+        if envelope and None in (self.max_tilt_deg, self.min_thrust, self.max_thrust):
+            raise ValueError("the tilt form needs max_tilt_deg, min_thrust and max_thrust")
+        return self
+
+    def build(self) -> ThrustBox:
+        if self.min is not None and self.max is not None:
+            return ThrustBox(np.array(self.min), np.array(self.max))
+        assert self.max_tilt_deg is not None and self.min_thrust is not None and self.max_thrust is not None
+        return ThrustBox.from_envelope(math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust)
+
+
+class ControllerSpec(_Strict):
+    """MPC parameters (METHOD §2-§6); names as in ``ControllerConfig``."""
+
+    horizon: int = 20
+    control_horizon: int = 20
+    period: Finite = 0.1
+    control_weight: Finite = 20.0
+    perception_radius: Finite = 1.0
+    obstacle_margin: Finite | None = None
+    slack_penalty: Finite = 1e5
+    thrust: ThrustSpec = ThrustSpec(min=(-1.0, -1.0, 2.0), max=(1.0, 1.0, 19.81))
+
+
+class MissionSpec(_Strict):
+    """Waypoints [m], reference speed [m/s], detection radius [m], heading [deg]."""
+
+    waypoints: list[Vec3]
+    speed: Finite
+    detection_radius: Finite = 1.0
+    heading_deg: Finite = 0.0
+
+
+class BoxSpec(_Strict):
+    min: Vec3
+    max: Vec3
+
+
+class HalfspaceSpec(_Strict):
+    Theta: list[Vec3]
+    theta: list[Finite]
+
+
+class ObstacleSpec(_Strict):
+    """One convex obstacle: exactly one of ``box``, ``vertices`` or ``halfspaces``."""
+
+    name: str | None = None
+    box: BoxSpec | None = None
+    vertices: list[Vec3] | None = None
+    halfspaces: HalfspaceSpec | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> ObstacleSpec:
+        given = [k for k in ("box", "vertices", "halfspaces") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of box, vertices, halfspaces (got {given or 'none'})")
+        return self
+
+    def build(self, index: int) -> Polytope:
+        name = self.name or f"obstacles.{index}"
+        if self.box is not None:
+            return Polytope.from_box(self.box.min, self.box.max, name=name)
+        if self.vertices is not None:
+            return Polytope.from_vertices(self.vertices, name=name)
+        assert self.halfspaces is not None
+        return Polytope.from_halfspaces(self.halfspaces.Theta, self.halfspaces.theta, name=name)
+
+
+class EnvironmentSpec(_Strict):
+    min: Vec3
+    max: Vec3
+
+
+class DisturbanceSpec(_Strict):
+    """Constant disturbance force ``F_d`` [N], ground frame."""
+
+    force: Vec3 = (0.0, 0.0, 0.0)
+
+
+class SimulationSpec(_Strict):
+    """Run limits; see ``SimulationConfig``. ``log_rate`` [Hz] of the plant's dense path."""
+
+    max_time: Finite | None = None
+    settle_time: Finite = 1.0
+    settle_speed: Finite = 0.1
+    environment_margin: Finite = 5.0
+    log_rate: Finite = 100.0
+
+
+class Scenario(_Strict):
+    """A whole run. See the README for the file format."""
+
+    name: str = "scenario"
+    description: str = ""
+    plant: PlantKind = PlantKind.POINT_MASS
+    vehicle: VehicleSpec = VehicleSpec()
+    controller: ControllerSpec = ControllerSpec()
+    mission: MissionSpec
+    environment: EnvironmentSpec
+    obstacles: list[ObstacleSpec] = []
+    disturbance: DisturbanceSpec = DisturbanceSpec()
+    simulation: SimulationSpec = SimulationSpec()
+
+    # --- building the run's objects ------------------------------------------------------
+
+    def build_mission(self) -> Mission:
+        return Mission(np.array(self.mission.waypoints), self.mission.speed, self.mission.detection_radius)
+
+    def build_obstacles(self) -> list[Polytope]:
+        return [spec.build(i) for i, spec in enumerate(self.obstacles)]
+
+    def build_controller_config(self) -> ControllerConfig:
+        c = self.controller
+        return ControllerConfig(
+            environment=EnvironmentBox(np.array(self.environment.min), np.array(self.environment.max)),
+            thrust=c.thrust.build(),
+            horizon=c.horizon,
+            control_horizon=c.control_horizon,
+            period=c.period,
+            control_weight=c.control_weight,
+            perception_radius=c.perception_radius,
+            mass=self.vehicle.mass,
+            heading=math.radians(self.mission.heading_deg),
+            softening=SofteningSettings(penalty=c.slack_penalty),
+            obstacle_margin=c.obstacle_margin,
+        )
+
+    def build_controller(self) -> GuidanceController:
+        return GuidanceController(self.build_controller_config(), self.build_mission(), self.build_obstacles())
+
+    def build_simulation_config(self) -> SimulationConfig:
+        s = self.simulation
+        return SimulationConfig(
+            max_time=s.max_time,
+            settle_time=s.settle_time,
+            settle_speed=s.settle_speed,
+            environment_margin=s.environment_margin,
+        )
+
+    def build_disturbance(self) -> ConstantForce:
+        return ConstantForce(np.array(self.disturbance.force))
+
+    def build_plant(self) -> Any:
+        """The plant this scenario flies."""
+        from waypoint_mpc.vehicles.point_mass import PointMassPlant
+
+        if self.plant is PlantKind.POINT_MASS:
+            return PointMassPlant(self.vehicle.mass, self.build_disturbance(), log_rate=self.simulation.log_rate)
+        raise ConfigError("plant", self.plant.value, "this plant is not available in this version")
+
+    def validate_run(self) -> None:
+        """Build every object once so that domain errors surface before anything runs."""
+        self.build_controller()
+        self.build_simulation_config()
+        self.build_plant()
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
+
+
+# --- loading ---------------------------------------------------------------------------
+
+
+def _problems(error: ValidationError) -> list[tuple[str, object, str]]:
+    out = []
+    for item in error.errors():
+        path = ".".join(str(p) for p in item["loc"]) or "(top level)"
+        out.append((path, item.get("input"), item["msg"]))
+    return out
+
+
+def scenario_from_dict(data: object, source: str = "scenario") -> Scenario:
+    """Validate raw data (from YAML) into a :class:`Scenario`, then build it once."""
+    if not isinstance(data, dict):
+        raise ScenarioError([("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source)
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_problems(exc), source) from None
+    try:
+        scenario.validate_run()
+    except ConfigError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError([(exc.field, exc.value, exc.reason)], source) from None
+    return scenario
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("waypoint_mpc.scenarios") / "data"
+    return sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def builtin_text(name: str) -> str:
+    if name not in builtin_names():
+        raise ScenarioError([("scenario", name, f"no such built-in; choose one of {builtin_names()}")])
+    return (resources.files("waypoint_mpc.scenarios") / "data" / f"{name}.yaml").read_text()
+
+
+def load_raw(name_or_path: str) -> tuple[dict[str, Any], str]:
+    """Raw scenario data and its source label, from a built-in name or a YAML path."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise ScenarioError([("scenario", name_or_path, "file not found")], name_or_path)
+        text, source = path.read_text(), str(path)
+    else:
+        text, source = builtin_text(name_or_path), name_or_path
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError([("(file)", source, f"not valid YAML: {exc}")], source) from None
+    if not isinstance(data, dict):
+        raise ScenarioError([("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source)
+    return data, source
+
+
+def apply_override(data: dict[str, Any], assignment: str) -> dict[str, Any]:
+    """Apply one ``key.path=value`` (value in YAML syntax) to raw data; returns a new dict."""
+    import copy
+
+    if "=" not in assignment:
+        raise ScenarioError([("--set", assignment, "expected key.path=value")], "--set")
+    key, _, raw_value = assignment.partition("=")
+    key = key.strip()
+    try:
+        value = yaml.safe_load(raw_value)
+    except yaml.YAMLError as exc:
+        raise ScenarioError([(key, raw_value, f"value is not valid YAML: {exc}")], "--set") from None
+    out = copy.deepcopy(data)
+    parts = key.split(".")
+    if not key or any(not p for p in parts):
+        raise ScenarioError([("--set", assignment, "empty key path")], "--set")
+    node: Any = out
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[: depth + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError([(where, part, f"list index out of range (length {len(node)})")], "--set")
+            if last:
+                node[int(part)] = value
+            else:
+                node = node[int(part)]
+            continue
+        if not isinstance(node, dict):
+            raise ScenarioError([(where, node, "is not a section: cannot set a field inside it")], "--set")
+        model_fields = _fields_at(parts[:depth])
+        if part not in node and model_fields is not None and part not in model_fields:
+            raise ScenarioError([(where, raw_value, f"unknown field; known here: {sorted(model_fields)}")], "--set")
+        if last:
+            node[part] = value
+        else:
+            if node.get(part) is None:
+                node[part] = {}
+            node = node[part]
+    return out
+
+
+def _fields_at(parts: list[str]) -> set[str] | None:
+    """Field names of the model at a (list-index-free part of a) path, None if unknown."""
+    model: Any = Scenario
+    for part in parts:
+        if part.isdigit():
+            continue
+        field = model.model_fields.get(part)
+        if field is None:
+            return None
+        annotation = field.annotation
+        candidates = [annotation, *getattr(annotation, "__args__", ())]
+        nested = [c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)]
+        for c in candidates:
+            nested += [a for a in getattr(c, "__args__", ()) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if not nested:
+            return None
+        model = nested[0]
+    return set(model.model_fields)
+
+
+def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Load a built-in (by name) or a YAML file, apply ``--set`` overrides, validate."""
+    data, source = load_raw(name_or_path)
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    return scenario_from_dict(data, source)

@@ -1,0 +1,1 @@
+"""Built-in scenarios (SCENARIOS.md), shipped as YAML in the scenario-file format."""

@@ -1,0 +1,36 @@
+name: thesis-a1
+description: >-
+  Scenario family A, sequence A1 ("side face"): one 10 m box, the last leg runs along its
+  side face. Table A controller; v = 3 m/s and perception radius 1.0 m by default (the study
+  also flew v = 4, 5 and radii 0, 0.1, 0.5). Wind 0.1 N along x.
+plant: point-mass
+vehicle:
+  mass: 1.0
+controller:
+  horizon: 20
+  control_horizon: 20
+  period: 0.1
+  control_weight: 20.0
+  perception_radius: 1.0
+  thrust:
+    min: [-1.0, -1.0, 2.0]
+    max: [1.0, 1.0, 19.81]
+mission:
+  speed: 3.0
+  detection_radius: 1.0
+  heading_deg: 0.0
+  waypoints:
+    - [0, 0, 0]
+    - [8, 1, 5]
+    - [8, 5, 5]
+    - [25, 5, 5]
+environment:
+  min: [-5, -5, -5]
+  max: [50, 50, 50]
+obstacles:
+  - name: box
+    box: {min: [6, 6, 0], max: [16, 16, 10]}
+disturbance:
+  force: [0.1, 0.0, 0.0]
+simulation:
+  max_time: 60

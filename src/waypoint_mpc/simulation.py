@@ -1,0 +1,289 @@
+"""Closed-loop simulation: the only place that owns the clock and the logs.
+
+Each controller period the simulator hands the measured position and velocity to the
+controller, holds its command for one period on the plant (zero-order hold) and logs both
+the controller samples and the plant's dense path. It stops when the mission is complete
+(last waypoint reached and the vehicle settled there), at the time limit, or when the
+plant diverges or leaves the environment by far.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from waypoint_mpc.controller import GuidanceController, StepDiagnostics
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.vehicles.base import Plant, PlantStatus
+
+FloatArray = NDArray[np.float64]
+
+
+class ExitStatus(enum.Enum):
+    """Why a simulation stopped."""
+
+    COMPLETED = "completed"
+    TIME_LIMIT = "time-limit"
+    PLANT_DIVERGED = "plant-diverged"
+    LEFT_ENVIRONMENT = "left-environment"
+
+    @property
+    def message(self) -> str:
+        return {
+            ExitStatus.COMPLETED: "mission complete: last waypoint reached and settled",
+            ExitStatus.TIME_LIMIT: "time limit reached before the mission was complete",
+            ExitStatus.PLANT_DIVERGED: "the plant diverged (see the events)",
+            ExitStatus.LEFT_ENVIRONMENT: "the vehicle left the environment box by more than the guard margin",
+        }[self]
+
+
+class EventKind(enum.Enum):
+    WAYPOINT_REACHED = "waypoint-reached"
+    SOFTENED = "softened"
+    FALLBACK = "fallback"
+    PLANT = "plant"
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Something worth a line in a report, at ``time`` [s]."""
+
+    time: float
+    kind: EventKind
+    message: str
+    value: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationConfig:
+    """Limits of a run.
+
+    Attributes:
+        max_time: simulated time limit [s]; ``None`` = 3x the mission's length at the
+            reference speed plus 20 s.
+        settle_time: the vehicle must stay within the last waypoint's detection ball, slower
+            than ``settle_speed``, this long [s] for the mission to count as complete.
+        settle_speed: [m/s].
+        environment_margin: a run stops once the vehicle is this far outside the
+            environment box [m] (the box is a soft constraint, so small excursions are
+            possible and are reported, not stopped).
+    """
+
+    max_time: float | None = None
+    settle_time: float = 1.0
+    settle_speed: float = 0.1
+    environment_margin: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.max_time is not None and not (np.isfinite(self.max_time) and self.max_time > 0.0):
+            raise ConfigError("simulation.max_time", self.max_time, "must be a finite number > 0 [s] or null")
+        for name in ("settle_time", "settle_speed", "environment_margin"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"simulation.{name}", value, "must be a finite number >= 0")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SimulationResult:
+    """Everything needed to judge a run (arrays are read-only).
+
+    Controller samples (K steps, K + 1 instants):
+        times (K+1,) [s]; positions, velocities (K+1, 3) [m], [m/s];
+        accelerations (K, 3) commanded ``u`` [m/s^2]; thrust_vectors (K, 3) [N];
+        tilt_commands (K,) [rad]; targets (K,) target waypoint index;
+        softened (K,) bool; max_slack (K,) [m]; fallback (K,) bool; exitflags (K,);
+        iterations (K,); solve_times, step_times (K,) [s]; n_perceived (K,);
+        predictions (K, N, 3) predicted positions [m].
+    Dense plant path (L samples, from the plant's log):
+        path_times (L,) [s]; path_positions, path_velocities (L, 3); channels: plant-specific
+        series aligned with ``path_times[1:]`` (the plant logs from the first segment on).
+    """
+
+    plant: str
+    times: FloatArray
+    positions: FloatArray
+    velocities: FloatArray
+    accelerations: FloatArray
+    thrust_vectors: FloatArray
+    tilt_commands: FloatArray
+    targets: NDArray[np.int64]
+    softened: NDArray[np.bool_]
+    max_slack: FloatArray
+    fallback: NDArray[np.bool_]
+    exitflags: NDArray[np.int64]
+    iterations: NDArray[np.int64]
+    solve_times: FloatArray
+    step_times: FloatArray
+    n_perceived: NDArray[np.int64]
+    predictions: FloatArray
+    path_times: FloatArray
+    path_positions: FloatArray
+    path_velocities: FloatArray
+    channels: dict[str, FloatArray]
+    events: tuple[Event, ...]
+    exit_status: ExitStatus
+    waypoint_times: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.accelerations.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def table(self) -> dict[str, Any]:
+        """Controller-sample time series as named columns (K rows), for CSV or pandas."""
+        cols: dict[str, Any] = {"t_s": self.times[:-1]}
+        for i, axis in enumerate("xyz"):
+            cols[f"{axis}_m"] = self.positions[:-1, i]
+        for i, axis in enumerate("xyz"):
+            cols[f"v{axis}_mps"] = self.velocities[:-1, i]
+        for i, axis in enumerate("xyz"):
+            cols[f"u{axis}_mps2"] = self.accelerations[:, i]
+        for i, axis in enumerate("xyz"):
+            cols[f"F{axis}_N"] = self.thrust_vectors[:, i]
+        cols["tilt_cmd_rad"] = self.tilt_commands
+        cols["target"] = self.targets
+        cols["perceived"] = self.n_perceived
+        cols["softened"] = self.softened.astype(int)
+        cols["max_slack_m"] = self.max_slack
+        cols["fallback"] = self.fallback.astype(int)
+        cols["qp_exitflag"] = self.exitflags
+        cols["qp_iterations"] = self.iterations
+        cols["solve_us"] = self.solve_times * 1e6
+        cols["step_us"] = self.step_times * 1e6
+        return cols
+
+
+def default_time_limit(controller: GuidanceController) -> float:
+    mission = controller.mission
+    return 3.0 * float(mission.leg_lengths.sum()) / mission.speed + 20.0
+
+
+def simulate(
+    controller: GuidanceController,
+    plant: Plant[Any],
+    config: SimulationConfig | None = None,
+    initial_position: ArrayLike | None = None,
+    initial_velocity: ArrayLike | None = None,
+) -> SimulationResult:
+    """Fly ``controller.mission`` on ``plant`` in closed loop.
+
+    Args:
+        controller: the guidance law (reset here to the initial state).
+        plant: the simulated vehicle.
+        config: limits; defaults to :class:`SimulationConfig`.
+        initial_position: [m] (3,); defaults to the first waypoint.
+        initial_velocity: [m/s] (3,); defaults to rest.
+    """
+    cfg = config or SimulationConfig()
+    mission = controller.mission
+    period = controller.config.period
+    p0 = mission.waypoints[0] if initial_position is None else np.asarray(initial_position, dtype=float)
+    v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
+    controller.reset(p0, v0)
+    state = plant.initial_state(p0, v0)
+    max_time = cfg.max_time if cfg.max_time is not None else default_time_limit(controller)
+    max_steps = int(np.ceil(max_time / period - 1e-9))
+    env = controller.config.environment
+
+    times, positions, velocities = [0.0], [state.position.copy()], [state.velocity.copy()]
+    diagnostics: list[StepDiagnostics] = []
+    accelerations, thrusts, tilts = [], [], []
+    path_t: list[FloatArray] = [np.zeros(1)]
+    path_p: list[FloatArray] = [state.position[None, :].copy()]
+    path_v: list[FloatArray] = [state.velocity[None, :].copy()]
+    channels: dict[str, list[FloatArray]] = {}
+    events: list[Event] = []
+    waypoint_times: dict[int, float] = {0: 0.0}
+    exit_status = ExitStatus.TIME_LIMIT
+    settled_since: float | None = None
+    last = mission.n_waypoints - 1
+    previous_target = 1
+
+    for k in range(max_steps):
+        t = k * period
+        out = controller.step(state.position, state.velocity)
+        d = out.diagnostics
+        for reached in range(previous_target, d.target + (1 if d.finished else 0)):
+            waypoint_times[reached] = t
+            events.append(Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {reached + 1} reached", reached))
+        previous_target = d.target + (1 if d.finished else 0)
+        if d.softened:
+            events.append(
+                Event(t, EventKind.SOFTENED, f"position constraints softened, max slack {d.solution.max_slack:.3g} m", d.solution.max_slack)
+            )
+        if d.fallback:
+            events.append(Event(t, EventKind.FALLBACK, f"QP failed ({d.solution.message}): braking fallback applied"))
+        diagnostics.append(d)
+        accelerations.append(out.command.acceleration)
+        thrusts.append(out.command.thrust_vector)
+        tilts.append(out.command.tilt)
+
+        segment = plant.fly(state, out.command, t, period)
+        state = segment.state
+        path_t.append(t + segment.times)
+        path_p.append(segment.positions)
+        path_v.append(segment.velocities)
+        for name, series in segment.channels.items():
+            channels.setdefault(name, []).append(series)
+        times.append(t + period)
+        positions.append(state.position.copy())
+        velocities.append(state.velocity.copy())
+
+        if segment.status is not PlantStatus.OK:
+            events.append(Event(t + period, EventKind.PLANT, segment.status.message))
+            exit_status = ExitStatus.PLANT_DIVERGED
+            break
+        outside = np.maximum(np.maximum(env.lower - state.position, state.position - env.upper), 0.0)
+        if float(np.linalg.norm(outside)) > cfg.environment_margin:
+            exit_status = ExitStatus.LEFT_ENVIRONMENT
+            break
+        near_last = np.linalg.norm(state.position - mission.waypoints[last]) <= mission.detection_radius
+        slow = np.linalg.norm(state.velocity) <= cfg.settle_speed
+        if d.finished and near_last and slow:
+            settled_since = t + period if settled_since is None else settled_since
+            if t + period - settled_since >= cfg.settle_time - 1e-9:
+                exit_status = ExitStatus.COMPLETED
+                break
+        else:
+            settled_since = None
+
+    def frozen(a: ArrayLike, dtype: Any = float) -> Any:
+        arr = np.array(a, dtype=dtype)
+        arr.setflags(write=False)
+        return arr
+
+    K = len(diagnostics)
+    N = controller.model.horizon
+    return SimulationResult(
+        plant=plant.name,
+        times=frozen(times),
+        positions=frozen(positions),
+        velocities=frozen(velocities),
+        accelerations=frozen(accelerations).reshape(K, 3),
+        thrust_vectors=frozen(thrusts).reshape(K, 3),
+        tilt_commands=frozen(tilts),
+        targets=frozen([d.target for d in diagnostics], np.int64),
+        softened=frozen([d.softened for d in diagnostics], bool),
+        max_slack=frozen([d.solution.max_slack for d in diagnostics]),
+        fallback=frozen([d.fallback for d in diagnostics], bool),
+        exitflags=frozen([d.solution.exitflag for d in diagnostics], np.int64),
+        iterations=frozen([d.solution.iterations for d in diagnostics], np.int64),
+        solve_times=frozen([d.solution.solve_time_s for d in diagnostics]),
+        step_times=frozen([d.step_time_s for d in diagnostics]),
+        n_perceived=frozen([len(d.faces) for d in diagnostics], np.int64),
+        predictions=frozen([d.predicted for d in diagnostics]).reshape(K, N, 3),
+        path_times=frozen(np.concatenate(path_t)),
+        path_positions=frozen(np.concatenate(path_p)),
+        path_velocities=frozen(np.concatenate(path_v)),
+        channels={name: frozen(np.concatenate(parts)) for name, parts in channels.items()},
+        events=tuple(events),
+        exit_status=exit_status,
+        waypoint_times=waypoint_times,
+    )

@@ -1,0 +1,1 @@
+"""Plants: what the simulator flies. None of them imports the controller."""
