@@ -160,13 +160,20 @@ def test_quaternion_rate_is_half_q_times_omega() -> None:
     np.testing.assert_allclose(dx[QUATERNION], (R_next.as_quat() - q) / h, atol=1e-6)
 
 
-def test_rotor_speeds_follow_a_first_order_lag() -> None:
+def test_rotor_speeds_follow_a_first_order_lag_with_fourth_order_error() -> None:
     w0 = P.hover_rotor_speed
     target = 600.0
-    path = _hold(_state(), np.full(4, target), 0.05)
-    t = 0.002 * np.arange(path.shape[0])
+    n = 25  # 0.05 s = 5 time constants, in 2 ms commands
+    commands = np.full((n, 4), target)
+    t = 0.002 * np.arange(n + 1)
     expected = target + (w0 - target) * np.exp(-t / 0.01)
-    np.testing.assert_allclose(path[:, 13], expected, rtol=2e-7)
+    coarse = integrate(_state(), commands, MODEL, NO_FORCE, 1e-3, 2)[:, 13]
+    fine = integrate(_state(), commands, MODEL, NO_FORCE, 5e-4, 4)[:, 13]
+    err_coarse = np.max(np.abs(coarse - expected))
+    err_fine = np.max(np.abs(fine - expected))
+    # RK4 local error on exp(-h/tau) is (h/tau)^5/120 ~ 8e-8 of the gap per 1 ms step.
+    assert err_coarse < 2e-4
+    assert err_coarse / err_fine == pytest.approx(16.0, rel=0.1)
 
 
 def test_rotor_command_is_clipped_to_zero_and_max_speed() -> None:

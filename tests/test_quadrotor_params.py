@@ -125,3 +125,10 @@ def test_spins_that_are_not_signs_are_refused() -> None:
 def test_layout_must_be_the_enum() -> None:
     with pytest.raises(ConfigError, match=r"quadrotor\.layout"):
         _params(layout="x")
+
+
+def test_equal_parameters_compare_and_hash_equal() -> None:
+    a, b = QuadrotorParams.table_v(), QuadrotorParams.table_v()
+    assert a == b
+    assert hash(a) == hash(b)
+    assert a != _params(mass=1.1)

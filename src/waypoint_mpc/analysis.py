@@ -141,7 +141,9 @@ def _axes(result: SimulationResult, box: AccelerationBox, period: float) -> list
                 command_max=float(col.max()),
                 limit_min=lo,
                 limit_max=hi,
-                violated=bool(col.min() < lo - VIOLATION_TOLERANCE or col.max() > hi + VIOLATION_TOLERANCE),
+                violated=bool(
+                    col.min() < lo - VIOLATION_TOLERANCE or col.max() > hi + VIOLATION_TOLERANCE
+                ),
                 saturated_time_s=float(np.count_nonzero(saturated[: len(u)]) * period),
             )
         )
@@ -158,7 +160,9 @@ def _plant_extremes(result: SimulationResult) -> dict[str, float]:
         out["rotor_speed_max_radps"] = float(ch["rotor_speeds"].max())
     if "rotor_saturated" in ch:
         dt = np.diff(result.path_times)
-        out["rotor_saturation_time_s"] = float(np.sum(np.asarray(ch["rotor_saturated"], dtype=float) * dt))
+        out["rotor_saturation_time_s"] = float(
+            np.sum(np.asarray(ch["rotor_saturated"], dtype=float) * dt)
+        )
     return out
 
 

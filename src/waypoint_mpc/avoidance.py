@@ -128,7 +128,7 @@ class ObstacleField:
 def choose_face(
     obstacle: Polytope, position: FloatArray, target: FloatArray, previous: int | None = None
 ) -> tuple[int, FaceRule]:
-    """Index of the face to impose for ``obstacle`` and the rule that chose it (module docstring)."""
+    """Index of the face to impose for ``obstacle`` and the rule that chose it (see module)."""
     sd_position = obstacle.face_signed_distances(position)
     sd_target = obstacle.face_signed_distances(target)
     outside_position = sd_position >= -_ON_FACE_TOLERANCE
@@ -139,12 +139,16 @@ def choose_face(
         margin = np.where(both, np.minimum(sd_position, sd_target), -np.inf)
         return int(np.argmax(margin)), FaceRule.POSITION_AND_TARGET
     if np.any(outside_position):
-        return int(np.argmax(np.where(outside_position, sd_target, -np.inf))), FaceRule.POSITION_ONLY
+        return int(
+            np.argmax(np.where(outside_position, sd_target, -np.inf))
+        ), FaceRule.POSITION_ONLY
     return int(np.argmax(sd_position)), FaceRule.INSIDE
 
 
 def validate_perception_radius(radius: float) -> float:
     """``beta`` [m] must be finite and >= 0 (0 turns avoidance off)."""
     if not (np.isfinite(radius) and radius >= 0.0):
-        raise ConfigError("controller.perception_radius", radius, "must be a finite number >= 0 [m]")
+        raise ConfigError(
+            "controller.perception_radius", radius, "must be a finite number >= 0 [m]"
+        )
     return float(radius)

@@ -31,7 +31,9 @@ def _fail(exc: ConfigError) -> typer.Exit:
 
 @app.command()
 def scenarios(
-    show: Annotated[str | None, typer.Option("--show", help="Print one built-in scenario as YAML.")] = None,
+    show: Annotated[
+        str | None, typer.Option("--show", help="Print one built-in scenario as YAML.")
+    ] = None,
 ) -> None:
     """List the built-in scenarios (or print one with --show NAME)."""
     from waypoint_mpc.scenario import builtin_names, builtin_text, load_scenario
@@ -45,19 +47,30 @@ def scenarios(
     table = Table("name", "plant", "waypoints", "obstacles", "description")
     for name in builtin_names():
         s = load_scenario(name)
-        table.add_row(name, s.plant.value, str(len(s.mission.waypoints)), str(len(s.obstacles)), s.description)
+        table.add_row(
+            name, s.plant.value, str(len(s.mission.waypoints)), str(len(s.obstacles)), s.description
+        )
     console.print(table)
 
 
 @app.command()
 def run(
-    scenario: Annotated[str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")],
-    out: Annotated[Path | None, typer.Option("--out", help="Results directory (default: a new runs/NAME[-n]).")] = None,
-    set_: Annotated[
-        list[str] | None, typer.Option("--set", help="Override a field: key.path=value (YAML value). Repeatable.")
+    scenario: Annotated[
+        str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")
+    ],
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Results directory (default: a new runs/NAME[-n]).")
     ] = None,
-    plant: Annotated[str | None, typer.Option("--plant", help="point-mass or quadrotor (overrides the file).")] = None,
-    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace the results already in --out.")] = False,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a field: key.path=value (YAML value). Repeatable."),
+    ] = None,
+    plant: Annotated[
+        str | None, typer.Option("--plant", help="point-mass or quadrotor (overrides the file).")
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace the results already in --out.")
+    ] = False,
     figure: Annotated[bool, typer.Option("--figure/--no-figure", help="Write run.png.")] = True,
 ) -> None:
     """Fly a scenario, print a summary and write its results."""
@@ -70,8 +83,17 @@ def run(
     try:
         loaded = load_scenario(scenario, overrides)
         target = out if out is not None else default_run_directory(loaded.name)
-        if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-            raise ConfigError("--out", str(out), "already holds results; choose a new directory or pass --overwrite")
+        if (
+            out is not None
+            and out.exists()
+            and (not out.is_dir() or any(out.iterdir()))
+            and not overwrite
+        ):
+            raise ConfigError(
+                "--out",
+                str(out),
+                "already holds results; choose a new directory or pass --overwrite",
+            )
         outcome = run_scenario(loaded)
         files = write_outputs(outcome, target, overwrite=overwrite, figure=figure)
     except ConfigError as exc:
@@ -86,20 +108,28 @@ def _print_summary(s: dict[str, object], wall: float) -> None:
     console.print(f"[bold]{s['scenario']}[/] on {s['plant']}: [{colour}]{s['exit_message']}[/]")
     clearance = s["min_clearance_m"]
     lines = [
-        f"waypoints reached   {s['waypoints_reached']}/{s['waypoints_total']}, mission time {s['mission_time_s']} s",
-        f"collided            {s['collided']} (time inside {s['time_inside_s']:.2f} s, deepest {s['max_penetration_m']:.3f} m)",
+        f"waypoints reached   {s['waypoints_reached']}/{s['waypoints_total']}, "
+        f"mission time {s['mission_time_s']} s",
+        f"collided            {s['collided']} (time inside {s['time_inside_s']:.2f} s, "
+        f"deepest {s['max_penetration_m']:.3f} m)",
         f"min clearance       {clearance if clearance is None else f'{clearance:.3f} m'}",
-        f"max speed           {s['max_speed_mps']:.2f} m/s (reference {s['reference_speed_mps']} m/s)",
+        f"max speed           {s['max_speed_mps']:.2f} m/s "
+        f"(reference {s['reference_speed_mps']} m/s)",
         f"softened / fallback {s['softened_steps']} / {s['fallback_steps']} of {s['steps']} steps",
         f"command violation   {s['command_violation']}",
-        f"controller step     median {s['step_us_median']:.0f} us, p99 {s['step_us_p99']:.0f} us; run {wall:.2f} s wall",
+        f"controller step     median {s['step_us_median']:.0f} us, "
+        f"p99 {s['step_us_p99']:.0f} us; run {wall:.2f} s wall",
     ]
     for line in lines:
         console.print("  " + line, highlight=False)
 
 
 @app.command()
-def bench(as_json: Annotated[bool, typer.Option("--json", help="Print the figures as one JSON object.")] = False) -> None:
+def bench(
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the figures as one JSON object.")
+    ] = False,
+) -> None:
     """Benchmark the controller step and the closed loop (figures, not pass/fail)."""
     from waypoint_mpc.bench import run_benchmarks
 

@@ -1,4 +1,4 @@
-"""Box constraints of the method: environment, thrust and the acceleration box (METHOD §1, §3, §8)."""
+"""Box constraints: environment, thrust and the acceleration box (METHOD §1, §3, §8)."""
 
 from __future__ import annotations
 
@@ -15,10 +15,17 @@ FloatArray = NDArray[np.float64]
 
 
 def _box_corners(field: str, lower: ArrayLike, upper: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    lo = np.array(lower, dtype=float)
-    hi = np.array(upper, dtype=float)
+    try:
+        lo = np.array(lower, dtype=float)
+        hi = np.array(upper, dtype=float)
+    except (TypeError, ValueError):  # ragged or non-numeric
+        raise ConfigError(
+            field, (lower, upper), "min and max must be 3-vectors of numbers"
+        ) from None
     if lo.shape != (3,) or hi.shape != (3,):
-        raise ConfigError(field, (np.shape(lower), np.shape(upper)), "min and max must be 3-vectors")
+        raise ConfigError(
+            field, (np.shape(lower), np.shape(upper)), "min and max must be 3-vectors"
+        )
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         raise ConfigError(field, (lo.tolist(), hi.tolist()), "min and max must be finite numbers")
     if np.any(hi <= lo):
@@ -68,7 +75,9 @@ class ThrustBox:
             max_thrust: ``F_hi`` [N], highest thrust magnitude.
         """
         if not (np.isfinite(max_tilt) and 0.0 < max_tilt < math.pi / 2):
-            raise ConfigError("controller.thrust.max_tilt", max_tilt, "tilt limit must be in (0, 90) degrees")
+            raise ConfigError(
+                "controller.thrust.max_tilt", max_tilt, "tilt limit must be in (0, 90) degrees"
+            )
         if not (np.isfinite(min_thrust) and min_thrust > 0.0):
             raise ConfigError(
                 "controller.thrust.min_thrust",
@@ -104,7 +113,8 @@ class ThrustBox:
             raise ConfigError(
                 "controller.thrust",
                 {"min": self.lower.tolist(), "max": self.upper.tolist()},
-                f"cannot hold hover: the thrust box must contain m g = [0, 0, {mass * gravity:.4g}] N",
+                "cannot hold hover: the thrust box must contain "
+                f"m g = [0, 0, {mass * gravity:.4g}] N",
             )
         return AccelerationBox(lower=lower, upper=upper)
 

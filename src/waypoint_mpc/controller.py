@@ -28,7 +28,7 @@ from waypoint_mpc.geometry import Polytope
 from waypoint_mpc.mission import Mission, TargetState, advance_target, reference_horizon
 from waypoint_mpc.prediction import PredictionModel
 from waypoint_mpc.qp import GuidanceQP, cost_hessian
-from waypoint_mpc.solver import QPSolution, SofteningSettings, SoftenedQPSolver, SolveStatus
+from waypoint_mpc.solver import QPSolution, SoftenedQPSolver, SofteningSettings, SolveStatus
 
 FloatArray = NDArray[np.float64]
 
@@ -71,15 +71,27 @@ class ControllerConfig:
     obstacle_margin: float | None = None
 
     def __post_init__(self) -> None:
-        if self.obstacle_margin is not None and not (np.isfinite(self.obstacle_margin) and self.obstacle_margin >= 0.0):
-            raise ConfigError("controller.obstacle_margin", self.obstacle_margin, "must be a finite number >= 0 [m] or null")
+        if self.obstacle_margin is not None and not (
+            np.isfinite(self.obstacle_margin) and self.obstacle_margin >= 0.0
+        ):
+            raise ConfigError(
+                "controller.obstacle_margin",
+                self.obstacle_margin,
+                "must be a finite number >= 0 [m] or null",
+            )
         if not (np.isfinite(self.control_weight) and self.control_weight > 0.0):
-            raise ConfigError("controller.control_weight", self.control_weight, "rho must be a finite number > 0")
+            raise ConfigError(
+                "controller.control_weight", self.control_weight, "rho must be a finite number > 0"
+            )
         validate_perception_radius(self.perception_radius)
         if not (np.isfinite(self.gravity) and self.gravity > 0.0):
-            raise ConfigError("controller.gravity", self.gravity, "must be a finite number > 0 [m/s^2]")
+            raise ConfigError(
+                "controller.gravity", self.gravity, "must be a finite number > 0 [m/s^2]"
+            )
         if not np.isfinite(self.heading):
-            raise ConfigError("mission.heading", self.heading, "heading must be a finite angle [rad]")
+            raise ConfigError(
+                "mission.heading", self.heading, "heading must be a finite angle [rad]"
+            )
         PredictionModel.build(self.period, self.horizon, self.control_horizon)  # validates N, M, T
         _ = self.acceleration_box  # validates the mass and that the thrust box holds hover
 
@@ -143,7 +155,9 @@ class GuidanceController:
         obstacles: convex obstacles (may be empty).
     """
 
-    def __init__(self, config: ControllerConfig, mission: Mission, obstacles: Sequence[Polytope] = ()) -> None:
+    def __init__(
+        self, config: ControllerConfig, mission: Mission, obstacles: Sequence[Polytope] = ()
+    ) -> None:
         self.config = config
         self.mission = mission
         self.obstacles = ObstacleField(obstacles)
@@ -155,19 +169,31 @@ class GuidanceController:
         self._no_faces = (np.zeros((0, 3)), np.zeros(0))
         self._face_margin = config.face_margin
         self.reset(mission.waypoints[0], np.zeros(3))
-        self._solver = SoftenedQPSolver(self._qp(np.zeros(9), np.zeros(3 * self.model.horizon), ()), config.softening)
+        self._solver = SoftenedQPSolver(
+            self._qp(np.zeros(9), np.zeros(3 * self.model.horizon), ()), config.softening
+        )
 
     # --- state --------------------------------------------------------------------------
 
-    def reset(self, position: ArrayLike, velocity: ArrayLike, previous_input: ArrayLike | None = None) -> None:
+    def reset(
+        self, position: ArrayLike, velocity: ArrayLike, previous_input: ArrayLike | None = None
+    ) -> None:
         """Start a mission from ``position`` [m] and ``velocity`` [m/s] (dx_0 = 0).
 
         ``previous_input`` is ``u_{-1}`` [m/s^2]; hover (zero) by default.
         """
         p = np.asarray(position, dtype=float)
         v = np.asarray(velocity, dtype=float)
-        if p.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-            raise ConfigError("initial state", (p.tolist(), v.tolist()), "position and velocity must be finite 3-vectors")
+        if (
+            p.shape != (3,)
+            or v.shape != (3,)
+            or not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)))
+        ):
+            raise ConfigError(
+                "initial state",
+                (p.tolist(), v.tolist()),
+                "position and velocity must be finite 3-vectors",
+            )
         u = np.zeros(3) if previous_input is None else np.asarray(previous_input, dtype=float)
         box = self.acceleration_box
         if u.shape != (3,) or np.any(u < box.lower) or np.any(u > box.upper):
@@ -187,7 +213,9 @@ class GuidanceController:
 
     # --- the law ------------------------------------------------------------------------
 
-    def _qp(self, z: FloatArray, reference: FloatArray, faces: tuple[FaceChoice, ...]) -> GuidanceQP:
+    def _qp(
+        self, z: FloatArray, reference: FloatArray, faces: tuple[FaceChoice, ...]
+    ) -> GuidanceQP:
         if faces:
             normals = np.array([self.obstacles.face_normal(c) for c in faces])
             offsets = np.array([self.obstacles.face_offset(c) + self._face_margin for c in faces])
@@ -215,7 +243,9 @@ class GuidanceController:
         progress = advance_target(self._progress, p, self.mission)
         target = self.mission.waypoints[progress.target]
         cfg = self.config
-        reference = reference_horizon(p, target, self.mission.speed, cfg.period, cfg.horizon, progress.finished)
+        reference = reference_horizon(
+            p, target, self.mission.speed, cfg.period, cfg.horizon, progress.finished
+        )
         faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
         return self._qp(np.concatenate([x - self._previous_state, p]), reference.reshape(-1), faces)
 
@@ -228,9 +258,13 @@ class GuidanceController:
         x = np.concatenate([p, v])
         self._progress = advance_target(self._progress, p, self.mission)
         target = self.mission.waypoints[self._progress.target]
-        reference = reference_horizon(p, target, self.mission.speed, cfg.period, cfg.horizon, self._progress.finished)
+        reference = reference_horizon(
+            p, target, self.mission.speed, cfg.period, cfg.horizon, self._progress.finished
+        )
         self._faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
-        qp = self._qp(np.concatenate([x - self._previous_state, p]), reference.reshape(-1), self._faces)
+        qp = self._qp(
+            np.concatenate([x - self._previous_state, p]), reference.reshape(-1), self._faces
+        )
         solution = self._solver.solve(qp)
         fallback = solution.status is SolveStatus.FAILED
         box = self.acceleration_box

@@ -89,7 +89,9 @@ class Polytope:
         lo = np.asarray(lower, dtype=float)
         hi = np.asarray(upper, dtype=float)
         if lo.shape != (3,) or hi.shape != (3,):
-            raise GeometryError(f"{name}.min/max", (lo.shape, hi.shape), "corners must be 3-vectors")
+            raise GeometryError(
+                f"{name}.min/max", (lo.shape, hi.shape), "corners must be 3-vectors"
+            )
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise GeometryError(f"{name}.min/max", (lo.tolist(), hi.tolist()), "must be finite")
         if np.any(hi <= lo):
@@ -97,7 +99,8 @@ class Polytope:
             raise GeometryError(
                 f"{name}.max",
                 hi.tolist(),
-                f"must exceed min {lo.tolist()} on every axis (not on {axis}): a box needs an interior",
+                f"must exceed min {lo.tolist()} on every axis (not on {axis}): "
+                "a box needs an interior",
             )
         eye = np.eye(3)
         Theta = np.vstack([eye[0], -eye[0], eye[1], -eye[1], eye[2], -eye[2]])
@@ -125,7 +128,12 @@ class Polytope:
                 "points are coplanar or degenerate: the hull has no interior",
             ) from exc
         # Qhull returns triangulated facets: merge those lying on one plane into one face.
-        planes = np.unique(np.round(hull.equations, _PLANE_MERGE_DECIMALS), axis=0)
+        # Rounding only groups them; each face keeps an unrounded plane, so the hull still
+        # passes through its points to machine precision.
+        _, first = np.unique(
+            np.round(hull.equations, _PLANE_MERGE_DECIMALS), axis=0, return_index=True
+        )
+        planes = hull.equations[first]
         return cls.from_halfspaces(planes[:, :3], -planes[:, 3], name=name)
 
     # --- queries ------------------------------------------------------------------------
@@ -174,7 +182,7 @@ class Polytope:
         if self.box_bounds is not None:
             return np.clip(p, *self.box_bounds)
         x, _, exitflag, _ = daqp.solve(
-            np.eye(3), -p, np.ascontiguousarray(self.normals), np.array(self.offsets)
+            np.eye(3), -p, np.array(self.normals, order="C"), np.array(self.offsets)
         )
         if exitflag < 1:  # cannot happen for a non-empty polytope; guard anyway
             raise GeometryError(self.name, exitflag, "projection QP failed")
@@ -210,13 +218,13 @@ class Polytope:
             i = int(np.argmin(d))
             return float(d[i]), i
         bound = np.maximum((pts @ self.normals.T - self.offsets).max(axis=1), 0.0)
-        best, best_index = np.inf, 0
+        best, best_index = float("inf"), 0
         for i in np.argsort(bound, kind="stable"):
             if bound[i] >= best:
                 break
-            d = self.distance(pts[i])
-            if d < best:
-                best, best_index = d, int(i)
+            distance = self.distance(pts[i])
+            if distance < best:
+                best, best_index = distance, int(i)
         return float(best), best_index
 
     def segment_overlap(self, starts: ArrayLike, ends: ArrayLike) -> FloatArray:
@@ -285,9 +293,13 @@ def _vertices_of(Theta: FloatArray, theta: FloatArray, name: str) -> FloatArray:
     A_ub = np.hstack([Theta, np.ones((n_faces, 1))])
     cheb = linprog(c, A_ub=A_ub, b_ub=theta, bounds=[(None, None)] * 3 + [(0, None)])
     if cheb.status == 2:
-        raise GeometryError(name, theta.tolist(), "the half-spaces have no common point: empty polytope")
+        raise GeometryError(
+            name, theta.tolist(), "the half-spaces have no common point: empty polytope"
+        )
     if cheb.status == 0 and cheb.x[3] <= 1e-9:
-        raise GeometryError(name, theta.tolist(), "the polytope is flat or a single point: no interior")
+        raise GeometryError(
+            name, theta.tolist(), "the polytope is flat or a single point: no interior"
+        )
     # Bounded iff every coordinate is bounded both ways.
     for axis in range(3):
         for sign in (1.0, -1.0):
@@ -297,7 +309,9 @@ def _vertices_of(Theta: FloatArray, theta: FloatArray, name: str) -> FloatArray:
             if res.status == 3:
                 direction = ("+" if sign > 0 else "-") + "xyz"[axis]
                 raise GeometryError(
-                    name, theta.tolist(), f"the polytope is unbounded (towards {direction}): add faces"
+                    name,
+                    theta.tolist(),
+                    f"the polytope is unbounded (towards {direction}): add faces",
                 )
     if cheb.status != 0:  # unbounded Chebyshev LP only if the set is unbounded: caught above
         raise GeometryError(name, theta.tolist(), "could not find an interior point")

@@ -32,14 +32,23 @@ class Mission:
     detection_radius: float
 
     def __post_init__(self) -> None:
-        w = np.array(self.waypoints, dtype=float)
+        try:
+            w = np.array(self.waypoints, dtype=float)
+        except (TypeError, ValueError):  # ragged or non-numeric rows
+            raise ConfigError(
+                "mission.waypoints", self.waypoints, "need at least two 3-D waypoints, shape (q, 3)"
+            ) from None
         if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2:
             raise ConfigError(
-                "mission.waypoints", np.shape(self.waypoints), "need at least two 3-D waypoints, shape (q, 3)"
+                "mission.waypoints",
+                np.shape(self.waypoints),
+                "need at least two 3-D waypoints, shape (q, 3)",
             )
         if not np.all(np.isfinite(w)):
             bad = int(np.argmax(~np.all(np.isfinite(w), axis=1)))
-            raise ConfigError(f"mission.waypoints[{bad}]", w[bad].tolist(), "must be finite numbers [m]")
+            raise ConfigError(
+                f"mission.waypoints[{bad}]", w[bad].tolist(), "must be finite numbers [m]"
+            )
         steps = np.linalg.norm(np.diff(w, axis=0), axis=1)
         if np.any(steps == 0.0):
             i = int(np.argmax(steps == 0.0))
@@ -49,7 +58,9 @@ class Mission:
                 f"repeats waypoint {i}: consecutive waypoints must differ (remove the duplicate)",
             )
         if not (np.isfinite(self.speed) and self.speed > 0.0):
-            raise ConfigError("mission.speed", self.speed, "reference speed must be a finite number > 0 [m/s]")
+            raise ConfigError(
+                "mission.speed", self.speed, "reference speed must be a finite number > 0 [m/s]"
+            )
         if not (np.isfinite(self.detection_radius) and self.detection_radius > 0.0):
             raise ConfigError(
                 "mission.detection_radius", self.detection_radius, "must be a finite number > 0 [m]"

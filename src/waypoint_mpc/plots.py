@@ -42,16 +42,32 @@ def run_figure(
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     for o in obstacles:
         ax3d.add_collection3d(
-            Poly3DCollection(o.faces(), facecolor="tab:gray", edgecolor="k", alpha=0.25, linewidths=0.5)
+            Poly3DCollection(
+                o.faces(), facecolor="tab:gray", edgecolor="k", alpha=0.25, linewidths=0.5
+            )
         )
     pts = result.path_positions
     inside = _inside_mask(result, obstacles)
     ax3d.plot(*pts.T, color="tab:blue", lw=1.4, label="path")
     if inside.any():
-        ax3d.plot(*np.where(inside[:, None], pts, np.nan).T, color="tab:red", lw=2.5, label="inside an obstacle")
+        ax3d.plot(
+            *np.where(inside[:, None], pts, np.nan).T,
+            color="tab:red",
+            lw=2.5,
+            label="inside an obstacle",
+        )
     w = mission.waypoints
     ax3d.plot(*w.T, "k--", lw=0.8, label="reference polyline")
-    ax3d.scatter(*w.T, marker="*", s=90, color="gold", edgecolor="k", depthshade=False, label="waypoints", zorder=5)
+    ax3d.scatter(
+        *w.T,
+        marker="*",
+        s=90,
+        color="gold",
+        edgecolor="k",
+        depthshade=False,
+        label="waypoints",
+        zorder=5,
+    )
     everything = np.vstack([pts, w, *[o.vertices for o in obstacles]])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     centre, half = (lo + hi) / 2.0, max(float((hi - lo).max()) / 2.0, 1.0)
@@ -67,7 +83,9 @@ def run_figure(
     t = result.times[:-1]
     for i, axis in enumerate("xyz"):
         ax = fig.add_subplot(grid[i, 1])
-        ax.step(t, result.accelerations[:, i], where="post", color="tab:blue", lw=1.0, label=f"u_{axis}")
+        ax.step(
+            t, result.accelerations[:, i], where="post", color="tab:blue", lw=1.0, label=f"u_{axis}"
+        )
         ax.axhline(acceleration_box.lower[i], color="tab:red", ls="--", lw=0.8, label="limits")
         ax.axhline(acceleration_box.upper[i], color="tab:red", ls="--", lw=0.8)
         ax.set_ylabel(f"u_{axis} [m/s²]")

@@ -17,6 +17,14 @@ from waypoint_mpc.errors import ConfigError
 FloatArray = NDArray[np.float64]
 
 
+def _is_integer(value: float) -> bool:
+    """True for an integral number; False (not an exception) for NaN, inf or non-numbers."""
+    try:
+        return int(value) == value
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
 def _frozen(a: FloatArray) -> FloatArray:
     a.setflags(write=False)
     return a
@@ -54,9 +62,11 @@ class PredictionModel:
         """Build every matrix for period ``T`` [s], horizon ``N`` and control horizon ``M``."""
         if not (np.isfinite(period) and period > 0.0):
             raise ConfigError("controller.period", period, "sampling period must be > 0 [s]")
-        if int(horizon) != horizon or horizon < 1:
-            raise ConfigError("controller.horizon", horizon, "prediction horizon N must be an integer >= 1")
-        if int(control_horizon) != control_horizon or not 1 <= control_horizon <= horizon:
+        if not _is_integer(horizon) or horizon < 1:
+            raise ConfigError(
+                "controller.horizon", horizon, "prediction horizon N must be an integer >= 1"
+            )
+        if not _is_integer(control_horizon) or not 1 <= control_horizon <= horizon:
             raise ConfigError(
                 "controller.control_horizon",
                 control_horizon,
@@ -83,7 +93,7 @@ class PredictionModel:
         for i in range(N):
             for j in range(min(i + 1, M)):
                 G[3 * i : 3 * i + 3, 3 * j : 3 * j + 3] = markov[i - j]
-        T_M = np.kron(np.tril(np.ones((M, M))), I3)
+        T_M = np.asarray(np.kron(np.tril(np.ones((M, M))), I3), dtype=np.float64)
         return cls(
             period=T,
             horizon=N,
@@ -101,7 +111,7 @@ class PredictionModel:
 
     @staticmethod
     def augmented_state(state: FloatArray, previous_state: FloatArray) -> FloatArray:
-        """``z_k = [x_k - x_{k-1}; y_k]`` (9,) from ``x_k`` and ``x_{k-1}`` (each (6,) = [r; r'])."""
+        """``z_k = [x_k - x_{k-1}; y_k]`` (9,) from ``x_k``, ``x_{k-1}`` (each (6,) [r; r'])."""
         return np.concatenate([state - previous_state, state[:3]])
 
     def free_response(self, z: FloatArray) -> FloatArray:

@@ -84,7 +84,7 @@ class GuidanceQP:
 
     def obstacle_matrix(self) -> FloatArray:
         """``O = blockdiag(Theta_k, ..., Theta_k)`` (N n_o, 3N)."""
-        return np.kron(np.eye(self.model.horizon), self.face_normals)
+        return np.asarray(np.kron(np.eye(self.model.horizon), self.face_normals), dtype=np.float64)
 
     @property
     def Xi(self) -> FloatArray:
@@ -113,11 +113,16 @@ class GuidanceQP:
         n_obs = self.n_obstacle_rows
         edges = np.cumsum([0, 3 * N, 3 * N, n_obs, 3 * M, 3 * M])
         names = ["env_upper", "env_lower", "obstacles", "accel_upper", "accel_lower"]
-        return {name: slice(int(a), int(b)) for name, a, b in zip(names, edges[:-1], edges[1:], strict=True)}
+        return {
+            name: slice(int(a), int(b))
+            for name, a, b in zip(names, edges[:-1], edges[1:], strict=True)
+        }
 
     def inputs(self, dU: FloatArray) -> FloatArray:
         """``U_k = [u_{k-1}]_M + T_M dU_k`` [m/s^2], shape (M, 3)."""
-        return (np.tile(self.previous_input, self.model.control_horizon) + self.model.T_M @ dU).reshape(-1, 3)
+        return (
+            np.tile(self.previous_input, self.model.control_horizon) + self.model.T_M @ dU
+        ).reshape(-1, 3)
 
     def predicted_positions(self, dU: FloatArray) -> FloatArray:
         """``Y_k = f_k + G dU_k`` [m], shape (N, 3)."""
@@ -125,4 +130,4 @@ class GuidanceQP:
 
     def unconstrained_solution(self) -> FloatArray:
         """``dU* = H^-1 b`` (METHOD §6, eq. 2.11), the minimiser without constraints."""
-        return np.linalg.solve(self.H, self.b)
+        return np.asarray(np.linalg.solve(self.H, self.b), dtype=np.float64)

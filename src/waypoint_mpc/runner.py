@@ -77,7 +77,12 @@ def _write_csv(path: Path, columns: dict[str, Any]) -> None:
         writer = csv.writer(fh)
         writer.writerow(names)
         for row in rows:
-            writer.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in (x.item() if hasattr(x, "item") else x for x in row)])
+            writer.writerow(
+                [
+                    f"{v:.9g}" if isinstance(v, float) else v
+                    for v in (x.item() if hasattr(x, "item") else x for x in row)
+                ]
+            )
 
 
 def _path_columns(result: SimulationResult) -> dict[str, Any]:
@@ -99,7 +104,9 @@ def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
     return candidate
 
 
-def write_outputs(outcome: RunOutcome, out_dir: Path, overwrite: bool = False, figure: bool = True) -> list[Path]:
+def write_outputs(
+    outcome: RunOutcome, out_dir: Path, overwrite: bool = False, figure: bool = True
+) -> list[Path]:
     """Write ``summary.json``, ``timeseries.csv``, ``path.csv``, ``scenario.yaml``, ``run.png``.
 
     Files are written to a temporary folder and moved into place at the end, so a failed
@@ -109,7 +116,9 @@ def write_outputs(outcome: RunOutcome, out_dir: Path, overwrite: bool = False, f
     out_dir = Path(out_dir)
     if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())) and not overwrite:
         raise ConfigError(
-            "--out", str(out_dir), "already holds results; choose a new directory or pass --overwrite"
+            "--out",
+            str(out_dir),
+            "already holds results; choose a new directory or pass --overwrite",
         )
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))

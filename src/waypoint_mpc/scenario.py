@@ -53,14 +53,70 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class VehicleSpec(_Strict):
-    """Vehicle: the mass the controller and the point mass use [kg]."""
+class VehiclePreset(enum.Enum):
+    TABLE_V = "table-v"
 
-    mass: Finite = 1.0
+
+class Layout(enum.Enum):
+    X = "x"
+    PLUS = "plus"
+
+
+class VehicleSpec(_Strict):
+    """The vehicle: a preset with optional overrides (SCENARIOS.md Table V by default).
+
+    ``mass`` [kg] is used by the controller (thrust to acceleration) and by both plants;
+    the other fields only by the quadrotor. ``inertia`` is a diagonal (3 numbers) or a full
+    3x3 matrix [kg m^2]; ``max_rotor_speed_rpm`` [rpm]; ``k_f`` [N/(rad/s)^2]; ``k_t``
+    [N m/(rad/s)^2]; ``layout`` ``x`` or ``plus``.
+    """
+
+    preset: VehiclePreset = VehiclePreset.TABLE_V
+    mass: Finite | None = None
+    inertia: list[Finite] | list[Vec3] | None = None
+    arm_length: Finite | None = None
+    motor_time_constant: Finite | None = None
+    max_rotor_speed_rpm: Finite | None = None
+    k_f: Finite | None = None
+    k_t: Finite | None = None
+    layout: Layout | None = None
+
+    @property
+    def resolved_mass(self) -> float:
+        return self.mass if self.mass is not None else 1.0
+
+    def build_quadrotor(self) -> Any:
+        import dataclasses
+
+        from waypoint_mpc.vehicles.quadrotor import QuadrotorParams, RotorLayout
+        from waypoint_mpc.vehicles.quadrotor.params import RPM_TO_RAD_PER_S
+
+        base = QuadrotorParams.table_v()
+        changes: dict[str, Any] = {}
+        for name in ("mass", "arm_length", "motor_time_constant", "k_f", "k_t"):
+            if getattr(self, name) is not None:
+                changes[name] = getattr(self, name)
+        if self.inertia is not None:
+            inertia = np.array(self.inertia, dtype=float)
+            changes["inertia"] = (
+                np.diag(inertia) if inertia.ndim == 1 and inertia.size == 3 else inertia
+            )
+        if self.max_rotor_speed_rpm is not None:
+            changes["max_rotor_speed"] = self.max_rotor_speed_rpm * RPM_TO_RAD_PER_S
+        if self.layout is not None:
+            changes["layout"] = RotorLayout.X if self.layout is Layout.X else RotorLayout.PLUS
+        try:
+            return dataclasses.replace(base, **changes)
+        except ConfigError as exc:
+            name = exc.field.removeprefix("quadrotor.")
+            field = (
+                "vehicle.max_rotor_speed_rpm" if name == "max_rotor_speed" else f"vehicle.{name}"
+            )
+            raise ConfigError(field, exc.value, exc.reason) from None
 
 
 class ThrustSpec(_Strict):
-    """Thrust limits as a ground-frame box ``min``/``max`` [N], or as tilt + magnitude (METHOD §8)."""
+    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt + magnitude (METHOD §8)."""
 
     min: Vec3 | None = None
     max: Vec3 | None = None
@@ -73,7 +129,9 @@ class ThrustSpec(_Strict):
         box = self.min is not None or self.max is not None
         envelope = any(v is not None for v in (self.max_tilt_deg, self.min_thrust, self.max_thrust))
         if box == envelope:
-            raise ValueError("give either min and max (a box, N) or max_tilt_deg, min_thrust and max_thrust")
+            raise ValueError(
+                "give either min and max (a box, N) or max_tilt_deg, min_thrust and max_thrust"
+            )
         if box and (self.min is None or self.max is None):
             raise ValueError("a thrust box needs both min and max")
         if envelope and None in (self.max_tilt_deg, self.min_thrust, self.max_thrust):
@@ -83,8 +141,14 @@ class ThrustSpec(_Strict):
     def build(self) -> ThrustBox:
         if self.min is not None and self.max is not None:
             return ThrustBox(np.array(self.min), np.array(self.max))
-        assert self.max_tilt_deg is not None and self.min_thrust is not None and self.max_thrust is not None
-        return ThrustBox.from_envelope(math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust)
+        assert (
+            self.max_tilt_deg is not None
+            and self.min_thrust is not None
+            and self.max_thrust is not None
+        )
+        return ThrustBox.from_envelope(
+            math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust
+        )
 
 
 class ControllerSpec(_Strict):
@@ -131,7 +195,9 @@ class ObstacleSpec(_Strict):
     def _one_form(self) -> ObstacleSpec:
         given = [k for k in ("box", "vertices", "halfspaces") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError(f"give exactly one of box, vertices, halfspaces (got {given or 'none'})")
+            raise ValueError(
+                f"give exactly one of box, vertices, halfspaces (got {given or 'none'})"
+            )
         return self
 
     def build(self, index: int) -> Polytope:
@@ -156,13 +222,17 @@ class DisturbanceSpec(_Strict):
 
 
 class SimulationSpec(_Strict):
-    """Run limits; see ``SimulationConfig``. ``log_rate`` [Hz] of the plant's dense path."""
+    """Run limits; see ``SimulationConfig``. ``log_rate`` [Hz] of the plant's dense path
+    (for the quadrotor it must divide ``inner_rate``); ``inner_rate`` [Hz] of the quadrotor's
+    attitude loop and ``integration_step`` [s] of its RK4 integrator."""
 
     max_time: Finite | None = None
     settle_time: Finite = 1.0
     settle_speed: Finite = 0.1
     environment_margin: Finite = 5.0
     log_rate: Finite = 100.0
+    inner_rate: Finite = 500.0
+    integration_step: Finite = 1e-3
 
 
 class Scenario(_Strict):
@@ -170,7 +240,7 @@ class Scenario(_Strict):
 
     name: str = "scenario"
     description: str = ""
-    plant: PlantKind = PlantKind.POINT_MASS
+    plant: PlantKind = PlantKind.QUADROTOR
     vehicle: VehicleSpec = VehicleSpec()
     controller: ControllerSpec = ControllerSpec()
     mission: MissionSpec
@@ -182,7 +252,9 @@ class Scenario(_Strict):
     # --- building the run's objects ------------------------------------------------------
 
     def build_mission(self) -> Mission:
-        return Mission(np.array(self.mission.waypoints), self.mission.speed, self.mission.detection_radius)
+        return Mission(
+            np.array(self.mission.waypoints), self.mission.speed, self.mission.detection_radius
+        )
 
     def build_obstacles(self) -> list[Polytope]:
         return [spec.build(i) for i, spec in enumerate(self.obstacles)]
@@ -190,21 +262,25 @@ class Scenario(_Strict):
     def build_controller_config(self) -> ControllerConfig:
         c = self.controller
         return ControllerConfig(
-            environment=EnvironmentBox(np.array(self.environment.min), np.array(self.environment.max)),
+            environment=EnvironmentBox(
+                np.array(self.environment.min), np.array(self.environment.max)
+            ),
             thrust=c.thrust.build(),
             horizon=c.horizon,
             control_horizon=c.control_horizon,
             period=c.period,
             control_weight=c.control_weight,
             perception_radius=c.perception_radius,
-            mass=self.vehicle.mass,
+            mass=self.vehicle.resolved_mass,
             heading=math.radians(self.mission.heading_deg),
             softening=SofteningSettings(penalty=c.slack_penalty),
             obstacle_margin=c.obstacle_margin,
         )
 
     def build_controller(self) -> GuidanceController:
-        return GuidanceController(self.build_controller_config(), self.build_mission(), self.build_obstacles())
+        return GuidanceController(
+            self.build_controller_config(), self.build_mission(), self.build_obstacles()
+        )
 
     def build_simulation_config(self) -> SimulationConfig:
         s = self.simulation
@@ -223,8 +299,27 @@ class Scenario(_Strict):
         from waypoint_mpc.vehicles.point_mass import PointMassPlant
 
         if self.plant is PlantKind.POINT_MASS:
-            return PointMassPlant(self.vehicle.mass, self.build_disturbance(), log_rate=self.simulation.log_rate)
-        raise ConfigError("plant", self.plant.value, "this plant is not available in this version")
+            return PointMassPlant(
+                self.vehicle.resolved_mass,
+                self.build_disturbance(),
+                log_rate=self.simulation.log_rate,
+            )
+        from waypoint_mpc.vehicles.quadrotor import QuadrotorPlant
+
+        try:
+            return QuadrotorPlant(
+                params=self.vehicle.build_quadrotor(),
+                disturbance=self.build_disturbance(),
+                inner_rate=self.simulation.inner_rate,
+                integration_step=self.simulation.integration_step,
+                log_rate=self.simulation.log_rate,
+            )
+        except ConfigError as exc:
+            if exc.field.startswith("quadrotor."):
+                raise ConfigError(
+                    f"simulation.{exc.field.removeprefix('quadrotor.')}", exc.value, exc.reason
+                ) from None
+            raise
 
     def validate_run(self) -> None:
         """Build every object once so that domain errors surface before anything runs."""
@@ -233,7 +328,9 @@ class Scenario(_Strict):
         self.build_plant()
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
+        return yaml.safe_dump(
+            self.model_dump(mode="json"), sort_keys=False, default_flow_style=None
+        )
 
 
 # --- loading ---------------------------------------------------------------------------
@@ -250,7 +347,9 @@ def _problems(error: ValidationError) -> list[tuple[str, object, str]]:
 def scenario_from_dict(data: object, source: str = "scenario") -> Scenario:
     """Validate raw data (from YAML) into a :class:`Scenario`, then build it once."""
     if not isinstance(data, dict):
-        raise ScenarioError([("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source)
+        raise ScenarioError(
+            [("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source
+        )
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
@@ -266,12 +365,16 @@ def scenario_from_dict(data: object, source: str = "scenario") -> Scenario:
 
 def builtin_names() -> list[str]:
     folder = resources.files("waypoint_mpc.scenarios") / "data"
-    return sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return sorted(
+        p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")
+    )
 
 
 def builtin_text(name: str) -> str:
     if name not in builtin_names():
-        raise ScenarioError([("scenario", name, f"no such built-in; choose one of {builtin_names()}")])
+        raise ScenarioError(
+            [("scenario", name, f"no such built-in; choose one of {builtin_names()}")]
+        )
     return (resources.files("waypoint_mpc.scenarios") / "data" / f"{name}.yaml").read_text()
 
 
@@ -289,7 +392,9 @@ def load_raw(name_or_path: str) -> tuple[dict[str, Any], str]:
     except yaml.YAMLError as exc:
         raise ScenarioError([("(file)", source, f"not valid YAML: {exc}")], source) from None
     if not isinstance(data, dict):
-        raise ScenarioError([("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source)
+        raise ScenarioError(
+            [("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source
+        )
     return data, source
 
 
@@ -304,7 +409,9 @@ def apply_override(data: dict[str, Any], assignment: str) -> dict[str, Any]:
     try:
         value = yaml.safe_load(raw_value)
     except yaml.YAMLError as exc:
-        raise ScenarioError([(key, raw_value, f"value is not valid YAML: {exc}")], "--set") from None
+        raise ScenarioError(
+            [(key, raw_value, f"value is not valid YAML: {exc}")], "--set"
+        ) from None
     out = copy.deepcopy(data)
     parts = key.split(".")
     if not key or any(not p for p in parts):
@@ -315,17 +422,23 @@ def apply_override(data: dict[str, Any], assignment: str) -> dict[str, Any]:
         where = ".".join(parts[: depth + 1])
         if isinstance(node, list):
             if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError([(where, part, f"list index out of range (length {len(node)})")], "--set")
+                raise ScenarioError(
+                    [(where, part, f"list index out of range (length {len(node)})")], "--set"
+                )
             if last:
                 node[int(part)] = value
             else:
                 node = node[int(part)]
             continue
         if not isinstance(node, dict):
-            raise ScenarioError([(where, node, "is not a section: cannot set a field inside it")], "--set")
+            raise ScenarioError(
+                [(where, node, "is not a section: cannot set a field inside it")], "--set"
+            )
         model_fields = _fields_at(parts[:depth])
         if part not in node and model_fields is not None and part not in model_fields:
-            raise ScenarioError([(where, raw_value, f"unknown field; known here: {sorted(model_fields)}")], "--set")
+            raise ScenarioError(
+                [(where, raw_value, f"unknown field; known here: {sorted(model_fields)}")], "--set"
+            )
         if last:
             node[part] = value
         else:
@@ -348,7 +461,11 @@ def _fields_at(parts: list[str]) -> set[str] | None:
         candidates = [annotation, *getattr(annotation, "__args__", ())]
         nested = [c for c in candidates if isinstance(c, type) and issubclass(c, BaseModel)]
         for c in candidates:
-            nested += [a for a in getattr(c, "__args__", ()) if isinstance(a, type) and issubclass(a, BaseModel)]
+            nested += [
+                a
+                for a in getattr(c, "__args__", ())
+                if isinstance(a, type) and issubclass(a, BaseModel)
+            ]
         if not nested:
             return None
         model = nested[0]

@@ -37,7 +37,7 @@ class ExitStatus(enum.Enum):
             ExitStatus.COMPLETED: "mission complete: last waypoint reached and settled",
             ExitStatus.TIME_LIMIT: "time limit reached before the mission was complete",
             ExitStatus.PLANT_DIVERGED: "the plant diverged (see the events)",
-            ExitStatus.LEFT_ENVIRONMENT: "the vehicle left the environment box by more than the guard margin",
+            ExitStatus.LEFT_ENVIRONMENT: "the vehicle left the environment box beyond the margin",
         }[self]
 
 
@@ -80,7 +80,9 @@ class SimulationConfig:
 
     def __post_init__(self) -> None:
         if self.max_time is not None and not (np.isfinite(self.max_time) and self.max_time > 0.0):
-            raise ConfigError("simulation.max_time", self.max_time, "must be a finite number > 0 [s] or null")
+            raise ConfigError(
+                "simulation.max_time", self.max_time, "must be a finite number > 0 [s] or null"
+            )
         for name in ("settle_time", "settle_speed", "environment_margin"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
@@ -184,7 +186,11 @@ def simulate(
     cfg = config or SimulationConfig()
     mission = controller.mission
     period = controller.config.period
-    p0 = mission.waypoints[0] if initial_position is None else np.asarray(initial_position, dtype=float)
+    p0 = (
+        mission.waypoints[0]
+        if initial_position is None
+        else np.asarray(initial_position, dtype=float)
+    )
     v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
     controller.reset(p0, v0)
     state = plant.initial_state(p0, v0)
@@ -212,14 +218,27 @@ def simulate(
         d = out.diagnostics
         for reached in range(previous_target, d.target + (1 if d.finished else 0)):
             waypoint_times[reached] = t
-            events.append(Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {reached + 1} reached", reached))
+            events.append(
+                Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {reached + 1} reached", reached)
+            )
         previous_target = d.target + (1 if d.finished else 0)
         if d.softened:
             events.append(
-                Event(t, EventKind.SOFTENED, f"position constraints softened, max slack {d.solution.max_slack:.3g} m", d.solution.max_slack)
+                Event(
+                    t,
+                    EventKind.SOFTENED,
+                    f"position constraints softened, max slack {d.solution.max_slack:.3g} m",
+                    d.solution.max_slack,
+                )
             )
         if d.fallback:
-            events.append(Event(t, EventKind.FALLBACK, f"QP failed ({d.solution.message}): braking fallback applied"))
+            events.append(
+                Event(
+                    t,
+                    EventKind.FALLBACK,
+                    f"QP failed ({d.solution.message}): braking fallback applied",
+                )
+            )
         diagnostics.append(d)
         accelerations.append(out.command.acceleration)
         thrusts.append(out.command.thrust_vector)
@@ -240,11 +259,15 @@ def simulate(
             events.append(Event(t + period, EventKind.PLANT, segment.status.message))
             exit_status = ExitStatus.PLANT_DIVERGED
             break
-        outside = np.maximum(np.maximum(env.lower - state.position, state.position - env.upper), 0.0)
+        outside = np.maximum(
+            np.maximum(env.lower - state.position, state.position - env.upper), 0.0
+        )
         if float(np.linalg.norm(outside)) > cfg.environment_margin:
             exit_status = ExitStatus.LEFT_ENVIRONMENT
             break
-        near_last = np.linalg.norm(state.position - mission.waypoints[last]) <= mission.detection_radius
+        near_last = (
+            np.linalg.norm(state.position - mission.waypoints[last]) <= mission.detection_radius
+        )
         slow = np.linalg.norm(state.velocity) <= cfg.settle_speed
         if d.finished and near_last and slow:
             settled_since = t + period if settled_since is None else settled_since

@@ -37,8 +37,11 @@ from waypoint_mpc.qp import GuidanceQP
 
 FloatArray = NDArray[np.float64]
 
+PRIMAL_TOLERANCE = 1e-9
+"""DAQP's primal feasibility tolerance (its default, 1e-6, moves the optimum by ~1e-5)."""
+
 SLACK_TOLERANCE = 1e-6
-"""[m] slack above this marks a step as softened (DAQP's primal tolerance is 1e-6)."""
+"""[m] slack above this marks a step as softened."""
 
 _DAQP_EXIT_MESSAGES = {
     1: "optimal",
@@ -105,10 +108,14 @@ class SofteningSettings:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.penalty) and self.penalty > 0.0):
-            raise ConfigError("controller.slack_penalty", self.penalty, "must be a finite number > 0")
+            raise ConfigError(
+                "controller.slack_penalty", self.penalty, "must be a finite number > 0"
+            )
         if not (np.isfinite(self.quadratic_weight) and self.quadratic_weight > 0.0):
             raise ConfigError(
-                "controller.slack_quadratic_weight", self.quadratic_weight, "must be a finite number > 0"
+                "controller.slack_quadratic_weight",
+                self.quadratic_weight,
+                "must be a finite number > 0",
             )
 
 
@@ -155,7 +162,9 @@ class SoftenedQPSolver:
             return np.vstack([self._fixed_top, self._fixed_bottom])
         obstacle_dU = -np.einsum("ok,tkj->toj", qp.face_normals, self._G3).reshape(N * n_o, 3 * M)
         obstacle_slack = np.repeat(self._slack_columns, n_o, axis=0)
-        return np.vstack([self._fixed_top, np.hstack([obstacle_slack, obstacle_dU]), self._fixed_bottom])
+        return np.vstack(
+            [self._fixed_top, np.hstack([obstacle_slack, obstacle_dU]), self._fixed_bottom]
+        )
 
     def _allocate_bounds(self, n_obstacle_rows: int) -> None:
         """Bound vectors for the current row count; the fixed parts are written once."""
@@ -196,7 +205,10 @@ class SoftenedQPSolver:
         np.matmul(self._minus_2Gt, qp.reference - qp.free_response, out=self._linear[N:])
         if new_rows:
             self._daqp_model = self._daqp.Model()
-            self._daqp_model.setup(self._hessian, self._linear, self._constraint_matrix(qp), self._upper, self._lower)
+            self._daqp_model.setup(
+                self._hessian, self._linear, self._constraint_matrix(qp), self._upper, self._lower
+            )
+            self._daqp_model.settings = {"primal_tol": PRIMAL_TOLERANCE}
             self._face_key = key
         else:
             self._daqp_model.update(f=self._linear, bupper=self._upper, blower=self._lower)

@@ -75,7 +75,10 @@ class FlightSegment(Generic[StateT]):
 class Plant(Protocol[StateT]):
     """A simulated vehicle. Pure: ``fly`` never mutates ``state``."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """Short label of the plant kind (``point-mass``, ``quadrotor``)."""
+        ...
 
     @property
     def mass(self) -> float:
@@ -89,5 +92,5 @@ class Plant(Protocol[StateT]):
     def fly(
         self, state: StateT, command: ThrustCommand, time: float, duration: float
     ) -> FlightSegment[StateT]:
-        """Advance from ``state`` at absolute ``time`` [s] for ``duration`` [s] holding ``command``."""
+        """Fly from ``state`` at absolute ``time`` [s] for ``duration`` [s] holding ``command``."""
         ...

@@ -67,13 +67,17 @@ class PointMassPlant:
     def initial_state(self, position: ArrayLike, velocity: ArrayLike) -> PointMassState:
         return PointMassState(np.array(position, dtype=float), np.array(velocity, dtype=float))
 
-    def fly(self, state: PointMassState, command: ThrustCommand, time: float, duration: float) -> FlightSegment[PointMassState]:
+    def fly(
+        self, state: PointMassState, command: ThrustCommand, time: float, duration: float
+    ) -> FlightSegment[PointMassState]:
         n = max(1, int(np.ceil(duration * self.log_rate - 1e-9)))
         times = np.linspace(duration / n, duration, n)
         base = command.thrust_vector / self._mass + np.array([0.0, 0.0, -self.gravity])
         if self.disturbance.is_constant:
             a = base + self.disturbance.force(time, state.position) / self._mass
-            positions = state.position + np.outer(times, state.velocity) + 0.5 * np.outer(times**2, a)
+            positions = (
+                state.position + np.outer(times, state.velocity) + 0.5 * np.outer(times**2, a)
+            )
             velocities = state.velocity + np.outer(times, a)
         else:
             positions = np.empty((n, 3))
@@ -91,4 +95,6 @@ class PointMassPlant:
             status = PlantStatus.NON_FINITE
         elif float(np.max(np.linalg.norm(velocities, axis=1))) > self.speed_guard:
             status = PlantStatus.OVER_SPEED
-        return FlightSegment(state=final, times=times, positions=positions, velocities=velocities, status=status)
+        return FlightSegment(
+            state=final, times=times, positions=positions, velocities=velocities, status=status
+        )

@@ -2,8 +2,9 @@ name: roof-inspection
 description: >-
   Scenario B of the study: take off, climb 2 m above three 10 m buildings, fly each roof
   0.1 m above it, land. Table B controller, perception radius 1.5 m, wind 0.3 N along y.
-plant: point-mass
+plant: quadrotor
 vehicle:
+  preset: table-v
   mass: 1.0
 controller:
   horizon: 20

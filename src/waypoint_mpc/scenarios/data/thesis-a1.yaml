@@ -3,8 +3,9 @@ description: >-
   Scenario family A, sequence A1 ("side face"): one 10 m box, the last leg runs along its
   side face. Table A controller; v = 3 m/s and perception radius 1.0 m by default (the study
   also flew v = 4, 5 and radii 0, 0.1, 0.5). Wind 0.1 N along x.
-plant: point-mass
+plant: quadrotor
 vehicle:
+  preset: table-v
   mass: 1.0
 controller:
   horizon: 20

@@ -3,8 +3,9 @@ description: >-
   Scenario family A, sequence A2 ("top face"): one 10 m box, the vehicle descends onto its
   top face and flies over it. Table A controller; v = 3 m/s and perception radius 1.0 m by default (the study
   also flew v = 4, 5 and radii 0, 0.1, 0.5). Wind 0.1 N along x.
-plant: point-mass
+plant: quadrotor
 vehicle:
+  preset: table-v
   mass: 1.0
 controller:
   horizon: 20

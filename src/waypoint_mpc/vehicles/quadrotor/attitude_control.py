@@ -20,9 +20,10 @@ closed loop
 ``k_w = tau_m (2 zeta w_n p + w_n^2)``, ``k_R = tau_m p w_n^2``. The default
 ``w_n = 25 rad/s``, ``zeta = 0.8`` on Table V (``tau_m = 0.01 s``) gives ``p = 60 rad/s``,
 ``k_R = 375 1/s^2``, ``k_w = 30.25 1/s`` (torque gains ``J k_R = 7.5 / 7.5 / 11.25 N m/rad``);
-the linear step response overshoots 1.3 % and settles to 2 % in 0.17 s, well inside the
-0.1 s MPC period's reach of a few periods, while a 10 deg tilt error asks for 1.3 N m,
-just inside the 1.39 N m roll torque the rotors have at hover thrust.
+the linear step response overshoots 1.3 % and settles to 2 % in 0.17 s (under two MPC
+periods of 0.1 s), while a 10 deg tilt error asks for 1.3 N m, just inside the 1.39 N m
+roll torque the rotors have at hover thrust. The nonlinear plant matches this closely
+(tests/test_quadrotor_attitude_control.py: 10 deg step, 1.2 % and 0.170 s).
 
 Thrust: the commanded magnitude is applied as is, not projected on the current body z
 axis, so that the vehicle delivers what the MPC assumes it does (METHOD §2, A2); the
@@ -64,7 +65,7 @@ def _gain_vector(name: str, value: object) -> FloatArray:
     return g
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class AttitudeGains:
     """Gains of the geometric attitude law, per body axis, as angular accelerations.
 
@@ -79,6 +80,17 @@ class AttitudeGains:
     def __post_init__(self) -> None:
         object.__setattr__(self, "attitude", _gain_vector("attitude_gains.attitude", self.attitude))
         object.__setattr__(self, "rate", _gain_vector("attitude_gains.rate", self.rate))
+
+    def __eq__(self, other: object) -> bool:
+        """Value equality (the generated one would compare arrays element-wise)."""
+        if not isinstance(other, AttitudeGains):
+            return NotImplemented
+        return bool(
+            np.array_equal(self.attitude, other.attitude) and np.array_equal(self.rate, other.rate)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.attitude.tobytes(), self.rate.tobytes()))
 
     @classmethod
     def from_response(
@@ -183,7 +195,7 @@ def attitude_torque(
     return torque
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class AttitudeController:
     """The geometric attitude law for one vehicle (Python entry point; the plant inlines it).
 

@@ -141,7 +141,7 @@ def mix(
     return speeds, saturated
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class Mixer:
     """Allocation for one vehicle: the matrix, its inverse, and the saturating mix.
 

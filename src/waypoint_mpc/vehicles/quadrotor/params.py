@@ -53,7 +53,7 @@ def _positive_finite(name: str, value: float, unit: str) -> float:
     return v
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class QuadrotorParams:
     """Rigid body, rotor and motor constants of a quadrotor; SI units, body frame S_B.
 
@@ -113,6 +113,29 @@ class QuadrotorParams:
                 f"the weight m g = {self.mass * self.gravity:.4g} N; raise max_rotor_speed or "
                 "k_f, or lower the mass",
             )
+
+    def _key(self) -> tuple[object, ...]:
+        return (
+            self.mass,
+            self.inertia.tobytes(),
+            self.arm_length,
+            self.motor_time_constant,
+            self.max_rotor_speed,
+            self.k_f,
+            self.k_t,
+            self.layout,
+            self.spin_directions.tobytes(),
+            self.gravity,
+        )
+
+    def __eq__(self, other: object) -> bool:
+        """Value equality (the generated one would compare arrays element-wise)."""
+        if not isinstance(other, QuadrotorParams):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @classmethod
     def table_v(cls) -> QuadrotorParams:

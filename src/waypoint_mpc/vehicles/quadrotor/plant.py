@@ -11,7 +11,8 @@ is the motor lag (``1/tau_m = 100 1/s`` on Table V); the closed attitude loop's 
 pole sits at 60 rad/s. ``|lambda h| <= 0.1`` keeps RK4's per-step relative error near
 ``(lambda h)^5 / 120 ~ 1e-7``, far below anything the position loop can see, and the
 rotation per step stays below 0.05 rad up to the 50 rad/s spin guard. Halving the step
-changes a 2 s manoeuvre by < 1e-7 m (tests/test_quadrotor_plant.py).
+changes a 2 s, 2 m manoeuvre by < 4e-7 m, and the error falls 16-fold per halving
+(fourth order, tests/test_quadrotor_plant.py).
 
 Log: one sample per ``1/log_rate`` (default 100 Hz) plus the final instant, 20 float64 per
 sample in one buffer that every array of the segment views (no copies): 160 bytes per
@@ -68,7 +69,7 @@ _STATUS = (
 _QUATERNION_TOLERANCE = 1e-6
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class QuadrotorState:
     """Quadrotor state, one read-only vector (17,) in the ``dynamics.py`` layout.
 
@@ -93,6 +94,15 @@ class QuadrotorState:
             )
         v.setflags(write=False)
         object.__setattr__(self, "vector", v)
+
+    def __eq__(self, other: object) -> bool:
+        """Value equality of the vectors, NaN equal to NaN."""
+        if not isinstance(other, QuadrotorState):
+            return NotImplemented
+        return bool(np.array_equal(self.vector, other.vector, equal_nan=True))
+
+    def __hash__(self) -> int:
+        return hash(self.vector.tobytes())
 
     @classmethod
     def from_parts(
@@ -189,9 +199,11 @@ def _ratio(name: str, value: float, numerator: float, denominator: float, what: 
     return int(k)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class QuadrotorPlant:
     """Full-dynamics quadrotor behind a geometric attitude loop (METHOD §9).
+
+    Compared by identity (a plant is a simulator object, not a value).
 
     Attributes:
         params: the vehicle (default Table V).
@@ -200,7 +212,8 @@ class QuadrotorPlant:
             constant one (``is_constant``) is evaluated once; any other is sampled at the
             start of each inner period and held (slower: one compiled call per period).
         inner_rate: attitude loop rate [Hz].
-        integration_step: RK4 step [s]; must divide the inner period.
+        integration_step: RK4 step [s]; must divide the inner period and be at most half
+            the motor time constant.
         log_rate: log sample rate [Hz]; must divide the inner rate.
         speed_guard: speed [m/s] beyond which the flight stops with ``OVER_SPEED``.
         body_rate_guard: body-rate magnitude [rad/s] beyond which it stops with
@@ -236,11 +249,13 @@ class QuadrotorPlant:
         inner = _positive("quadrotor.inner_rate", self.inner_rate, "Hz")
         step = _positive("quadrotor.integration_step", self.integration_step, "s")
         log_rate = _positive("quadrotor.log_rate", self.log_rate, "Hz")
-        if step > 5e-3:
+        half_tau = 0.5 * self.params.motor_time_constant
+        if step > half_tau:
             raise ConfigError(
                 "quadrotor.integration_step",
                 self.integration_step,
-                "must be <= 5 ms to resolve the motor lag and attitude loop with RK4",
+                f"must be <= half the motor time constant ({half_tau:g} s) for RK4 to resolve "
+                "the motor lag",
             )
         set_(
             self,
@@ -283,6 +298,11 @@ class QuadrotorPlant:
     def mass(self) -> float:
         """Vehicle mass [kg]."""
         return self.params.mass
+
+    @property
+    def resolved_gains(self) -> AttitudeGains:
+        """The attitude gains in use (the default design when none were given)."""
+        return AttitudeGains(attitude=self._gains[:3], rate=self._gains[3:])
 
     @property
     def inner_period(self) -> float:

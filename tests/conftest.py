@@ -1,0 +1,134 @@
+"""Shared fixtures: recorded QPs from real closed-loop runs, and a second QP solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.controller import StepDiagnostics
+from waypoint_mpc.qp import GuidanceQP
+from waypoint_mpc.scenario import load_scenario
+
+
+@dataclass
+class RecordedStep:
+    qp: GuidanceQP
+    diagnostics: StepDiagnostics
+
+
+def record_run(name: str, overrides: list[str], max_steps: int = 10_000) -> list[RecordedStep]:
+    """Fly a built-in scenario on the point mass, keeping each step's QP and answer."""
+    scenario = load_scenario(name, ["plant=point-mass", *overrides])
+    controller = scenario.build_controller()
+    plant = scenario.build_plant()
+    start = controller.mission.waypoints[0]
+    controller.reset(start, np.zeros(3))
+    state = plant.initial_state(start, np.zeros(3))
+    steps = []
+    for k in range(max_steps):
+        qp = controller.build_qp(state.position, state.velocity)
+        out = controller.step(state.position, state.velocity)
+        steps.append(RecordedStep(qp, out.diagnostics))
+        state = plant.fly(
+            state, out.command, k * controller.config.period, controller.config.period
+        ).state
+        if out.diagnostics.finished and np.linalg.norm(state.velocity) < 0.05:
+            break
+    return steps
+
+
+@pytest.fixture(scope="session")
+def roof_run() -> list[RecordedStep]:
+    return record_run("roof-inspection", ["controller.perception_radius=1.5"])
+
+
+@pytest.fixture(scope="session")
+def softened_run() -> list[RecordedStep]:
+    """Sequence A2 at 5 m/s with perception 0.1 m: the vehicle cannot stop before the roof."""
+    return record_run("thesis-a2", ["mission.speed=5", "controller.perception_radius=0.1"])
+
+
+def clarabel_solve(
+    qp: GuidanceQP, softened_penalty: tuple[float, float] | None = None
+) -> tuple[str, np.ndarray]:
+    """Solve ``qp`` with Clarabel (interior point): the hard QP of METHOD §3, or, with
+    ``softened_penalty = (mu, w)``, the softened one of ``solver``'s docstring built here
+    independently from ``Xi`` and ``xi``. Returns (status, x)."""
+    import clarabel
+    from scipy import sparse
+
+    H, b, Xi, xi = qp.H, qp.b, qp.Xi, qp.xi
+    n = H.shape[0]
+    if softened_penalty is None:
+        P, q, A, rhs = 2.0 * H, -2.0 * b, Xi, xi
+    else:
+        mu, w = softened_penalty
+        N = qp.model.horizon
+        blocks = qp.row_blocks()
+        # One slack per predicted step on every position row of that step.
+        S = np.zeros((Xi.shape[0], N))
+        for name in ("env_upper", "env_lower"):
+            rows = blocks[name]
+            for r in range(rows.start, rows.stop):
+                S[r, (r - rows.start) // 3] = -1.0
+        rows = blocks["obstacles"]
+        n_o = qp.face_offsets.shape[0]
+        for r in range(rows.start, rows.stop):
+            S[r, (r - rows.start) // max(n_o, 1)] = -1.0
+        A = np.vstack([np.hstack([Xi, S]), np.hstack([np.zeros((N, n)), -np.eye(N)])])
+        rhs = np.concatenate([xi, np.zeros(N)])
+        P = np.zeros((n + N, n + N))
+        P[:n, :n] = 2.0 * H
+        P[n:, n:] = w * np.eye(N)
+        q = np.concatenate([-2.0 * b, np.full(N, mu)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = 1e-10
+    settings.tol_gap_rel = 1e-10
+    settings.tol_feas = 1e-10
+    solver = clarabel.DefaultSolver(
+        sparse.triu(sparse.csc_matrix(P)).tocsc(),
+        q,
+        sparse.csc_matrix(A),
+        rhs,
+        [clarabel.NonnegativeConeT(A.shape[0])],
+        settings,
+    )
+    sol = solver.solve()
+    x = np.asarray(sol.x)
+    if str(sol.status) == "Solved":
+        x = _polish(P, q, A, rhs, x)
+    return str(sol.status), x
+
+
+def _polish(
+    P: np.ndarray, q: np.ndarray, A: np.ndarray, rhs: np.ndarray, x: np.ndarray
+) -> np.ndarray:
+    """Refine an interior-point answer by a primal active-set loop started from the rows it
+    found nearly tight: solve the KKT system of ``min 0.5 x'Px + q'x`` with the working
+    rows as equalities, add violated rows, drop rows with negative multipliers. Interior
+    point stops ~1e-6 from the optimum on ill-conditioned Hessians; this recovers the vertex
+    exactly, independently of DAQP. Falls back to Clarabel's answer if it does not settle."""
+    scale = 1.0 + np.abs(rhs)
+    working = set(np.nonzero(rhs - A @ x < 1e-7 * scale)[0].tolist())
+    n = P.shape[0]
+    for _ in range(50):
+        rows = np.array(sorted(working), dtype=int)
+        Aa = A[rows]
+        m = rows.size
+        kkt = np.block([[P, Aa.T], [Aa, np.zeros((m, m))]])
+        try:
+            sol = np.linalg.solve(kkt, np.concatenate([-q, rhs[rows]]))
+        except np.linalg.LinAlgError:  # dependent working rows: least squares
+            sol = np.linalg.lstsq(kkt, np.concatenate([-q, rhs[rows]]), rcond=None)[0]
+        refined, multipliers = sol[:n], sol[n:]
+        violation = (A @ refined - rhs) / scale
+        if violation.max() > 1e-10:
+            working.add(int(np.argmax(violation)))
+        elif m and multipliers.min() < -1e-9:
+            working.discard(int(rows[np.argmin(multipliers)]))
+        else:
+            return refined
+    return x

@@ -1,0 +1,143 @@
+"""The softened DAQP solver against a second solver (Clarabel) on QPs recorded in real runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import RecordedStep, clarabel_solve
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.prediction import PredictionModel
+from waypoint_mpc.qp import GuidanceQP, cost_hessian
+from waypoint_mpc.solver import SoftenedQPSolver, SofteningSettings, SolveStatus
+
+SOFT = SofteningSettings()
+
+
+def _check_against_clarabel(steps: list[RecordedStep]) -> dict[str, int]:
+    counts = {"feasible": 0, "infeasible": 0}
+    for step in steps:
+        qp, solution = step.qp, step.diagnostics.solution
+        assert solution.status is not SolveStatus.FAILED
+        status, x = clarabel_solve(qp)
+        if status == "Solved":
+            counts["feasible"] += 1
+            # The hard problem is feasible: the exact penalty must not soften it.
+            assert solution.status is SolveStatus.OPTIMAL, (
+                f"softened a feasible QP (slack {solution.max_slack})"
+            )
+            assert np.max(np.abs(solution.dU - x)) <= 1e-6
+            assert np.max(qp.Xi @ solution.dU - qp.xi) <= 1e-6
+        elif status == "PrimalInfeasible":
+            counts["infeasible"] += 1
+            assert solution.status is SolveStatus.SOFTENED
+        # Either way the softened problem (rebuilt here from Xi, xi) has the same optimum.
+        soft_status, xs = clarabel_solve(qp, (SOFT.penalty, SOFT.quadratic_weight))
+        assert soft_status == "Solved"
+        n = solution.dU.shape[0]
+        assert np.max(np.abs(solution.dU - xs[:n])) <= 1e-5
+        assert np.max(np.abs(solution.slack - np.maximum(xs[n:], 0.0))) <= 1e-6
+        # Hard thrust rows always hold.
+        blocks = qp.row_blocks()
+        for name in ("accel_upper", "accel_lower"):
+            assert np.max((qp.Xi @ solution.dU - qp.xi)[blocks[name]]) <= 1e-8
+    return counts
+
+
+def test_daqp_matches_clarabel_on_every_qp_of_roof_inspection(roof_run: list[RecordedStep]) -> None:
+    counts = _check_against_clarabel(roof_run)
+    assert counts["feasible"] >= len(roof_run) - 2  # Clarabel may stall on a rare QP
+    assert any(len(s.qp.face_offsets) > 0 for s in roof_run), (
+        "obstacle rows must have been exercised"
+    )
+
+
+def test_softening_happens_exactly_when_the_hard_qp_is_infeasible(
+    softened_run: list[RecordedStep],
+) -> None:
+    counts = _check_against_clarabel(softened_run)
+    assert counts["infeasible"] >= 1, "this run is chosen because the vehicle cannot stop in time"
+    softened = [s for s in softened_run if s.diagnostics.softened]
+    assert len(softened) == counts["infeasible"]
+
+
+def _simple_qp(
+    model: PredictionModel, reference: np.ndarray, normals: np.ndarray, offsets: np.ndarray
+) -> GuidanceQP:
+    return GuidanceQP(
+        model=model,
+        H=cost_hessian(model, 1.0),
+        free_response=np.zeros(3 * model.horizon),
+        reference=reference,
+        env_lower=np.full(3, -100.0),
+        env_upper=np.full(3, 100.0),
+        accel_lower=np.array([-1.0, -1.0, -7.81]),
+        accel_upper=np.array([1.0, 1.0, 10.0]),
+        previous_input=np.zeros(3),
+        face_normals=normals,
+        face_offsets=offsets,
+    )
+
+
+def test_without_active_constraints_the_solution_is_H_inverse_b() -> None:
+    model = PredictionModel.build(0.1, 10, 10)
+    reference = np.tile([0.01, -0.02, 0.015], 10)
+    qp = _simple_qp(model, reference, np.zeros((0, 3)), np.zeros(0))
+    solution = SoftenedQPSolver(qp).solve(qp)
+    assert solution.status is SolveStatus.OPTIMAL
+    assert np.allclose(solution.dU, qp.unconstrained_solution(), atol=1e-9)
+
+
+def test_a_face_behind_the_vehicle_is_met_by_slack_and_recorded() -> None:
+    """Vehicle at the origin, face demands x >= 0.5 at every predicted step: impossible at
+    step 1 with |u_x| <= 1, so the QP is softened and leaves as fast as the box allows."""
+    model = PredictionModel.build(0.1, 10, 10)
+    qp = _simple_qp(model, np.zeros(30), np.array([[1.0, 0.0, 0.0]]), np.array([0.5]))
+    solution = SoftenedQPSolver(qp).solve(qp)
+    assert solution.status is SolveStatus.SOFTENED
+    assert solution.slack[0] == pytest.approx(0.5 - 0.5 * 1.0 * 0.1**2, abs=1e-6)
+    U = qp.inputs(solution.dU)
+    assert U[0, 0] == pytest.approx(1.0, abs=1e-6)  # hardest push along the face normal
+    assert np.all(np.diff(solution.slack) <= 1e-9)  # the violation only decreases
+
+
+def test_warm_start_reuses_the_active_set() -> None:
+    model = PredictionModel.build(0.1, 10, 10)
+    qp = _simple_qp(model, np.tile([5.0, 0.0, 0.0], 10), np.zeros((0, 3)), np.zeros(0))
+    solver = SoftenedQPSolver(qp)
+    first = solver.solve(qp)
+    second = solver.solve(qp)
+    assert first.iterations > 1
+    assert second.iterations <= 1
+    assert np.allclose(first.dU, second.dU)
+
+
+def test_a_failed_solve_returns_zero_increments_and_says_why(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    model = PredictionModel.build(0.1, 5, 5)
+    qp = _simple_qp(model, np.tile([1.0, 0.0, 0.0], 5), np.zeros((0, 3)), np.zeros(0))
+    solver = SoftenedQPSolver(qp)
+    solver.solve(qp)
+
+    class Broken:
+        def update(self, **_: object) -> None:
+            pass
+
+        def solve(self) -> tuple[np.ndarray, float, int, dict[str, float]]:
+            return np.full(5 + 15, np.nan), 0.0, -4, {"iterations": 10000}
+
+    monkeypatch.setattr(solver, "_daqp_model", Broken())
+    solution = solver.solve(qp)
+    assert solution.status is SolveStatus.FAILED
+    assert "iteration limit" in solution.message
+    assert np.all(solution.dU == 0.0)
+
+
+@pytest.mark.parametrize(
+    "field, kwargs",
+    [("slack_penalty", {"penalty": 0.0}), ("slack_quadratic_weight", {"quadratic_weight": -1.0})],
+)
+def test_bad_softening_settings_are_refused(field: str, kwargs: dict[str, float]) -> None:
+    with pytest.raises(ConfigError, match=field):
+        SofteningSettings(**kwargs)
