@@ -115,23 +115,42 @@ def test_warm_start_reuses_the_active_set() -> None:
 def test_a_failed_solve_returns_zero_increments_and_says_why(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    """Both stages fail (DAQP's iteration limit, then NaN): nothing non-finite comes out."""
     model = PredictionModel.build(0.1, 5, 5)
     qp = _simple_qp(model, np.tile([1.0, 0.0, 0.0], 5), np.zeros((0, 3)), np.zeros(0))
     solver = SoftenedQPSolver(qp)
     solver.solve(qp)
 
-    class Broken:
-        def update(self, **_: object) -> None:
-            pass
+    def hard(*_: object) -> tuple[np.ndarray, int, int]:
+        return np.full(15, np.nan), -4, 10000
 
-        def solve(self) -> tuple[np.ndarray, float, int, dict[str, float]]:
-            return np.full(5 + 15, np.nan), 0.0, -4, {"iterations": 10000}
+    def soft(*_: object) -> tuple[np.ndarray, int, int]:
+        return np.full(20, np.nan), 1, 3
 
-    monkeypatch.setattr(solver, "_daqp_model", Broken())
+    monkeypatch.setattr(solver._hard, "solve", hard)
+    monkeypatch.setattr(solver._soft, "solve", soft)
     solution = solver.solve(qp)
     assert solution.status is SolveStatus.FAILED
-    assert "iteration limit" in solution.message
+    assert "iteration limit" in solution.message and "non-finite" in solution.message
     assert np.all(solution.dU == 0.0)
+
+
+def test_a_failed_hard_stage_is_rescued_by_the_softened_stage(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    model = PredictionModel.build(0.1, 5, 5)
+    qp = _simple_qp(model, np.tile([1.0, 0.0, 0.0], 5), np.zeros((0, 3)), np.zeros(0))
+    solver = SoftenedQPSolver(qp)
+    expected = solver.solve(qp).dU
+
+    def hard(*_: object) -> tuple[np.ndarray, int, int]:
+        return np.zeros(15), -2, 50  # cycling
+
+    monkeypatch.setattr(solver._hard, "solve", hard)
+    solution = solver.solve(qp)
+    assert solution.status is SolveStatus.OPTIMAL  # feasible: the exact penalty leaves s = 0
+    assert "cycling" in solution.message
+    assert np.allclose(solution.dU, expected, atol=1e-7)
 
 
 @pytest.mark.parametrize(

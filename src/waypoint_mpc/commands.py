@@ -100,8 +100,20 @@ def command_from_acceleration(
     horizontal = math.hypot(nx, ny)  # |e3 x n| = sin(tilt)
     # Any horizontal axis serves when the thrust is vertical (METHOD §7); x is the convention.
     ax, ay = (-ny / horizontal, nx / horizontal) if horizontal > 1e-12 else (1.0, 0.0)
+    # D_a(phi) of axis_angle_attitude with a = [ax, ay, 0], cos(phi) = nz, sin(phi) = horizontal,
+    # then D = D3(psi) D_a: written out because this runs every controller step.
+    c, s, k = nz, horizontal, 1.0 - nz
+    r0 = (c + k * ax * ax, k * ax * ay, -s * ay)
+    r1 = (k * ax * ay, c + k * ay * ay, s * ax)
+    cp, sp = math.cos(heading), math.sin(heading)
+    attitude = np.array(
+        [
+            [cp * r0[0] + sp * r1[0], cp * r0[1] + sp * r1[1], cp * r0[2] + sp * r1[2]],
+            [cp * r1[0] - sp * r0[0], cp * r1[1] - sp * r0[1], cp * r1[2] - sp * r0[2]],
+            [s * ay, -s * ax, c],
+        ]
+    )
     axis = np.array([ax, ay, 0.0])
-    attitude = heading_rotation(heading) @ axis_angle_attitude(axis, tilt)
     return ThrustCommand(
         acceleration=u,
         thrust_vector=np.array([fx, fy, fz]),

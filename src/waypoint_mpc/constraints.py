@@ -135,4 +135,5 @@ class AccelerationBox:
         object.__setattr__(self, "upper", hi)
 
     def clip(self, u: FloatArray) -> FloatArray:
-        return np.clip(u, self.lower, self.upper)
+        """``u`` [m/s^2] (3,) clipped into the box (np.clip is slower for 3-vectors)."""
+        return np.minimum(np.maximum(u, self.lower), self.upper)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -127,5 +128,14 @@ def reference_horizon(
     distance = math.sqrt(float(offset @ offset))
     if distance == 0.0:
         return np.tile(w, (horizon, 1))
-    travelled = np.minimum(np.arange(1.0, horizon + 1.0) * (speed * period), distance)
-    return p + (travelled / distance)[:, None] * offset
+    travelled = np.minimum(_steps(horizon) * (speed * period), distance)
+    travelled /= distance
+    return p + travelled[:, None] * offset
+
+
+@functools.lru_cache(maxsize=8)
+def _steps(horizon: int) -> FloatArray:
+    """``[1, 2, ..., N]`` (read-only, cached: the reference is built every step)."""
+    steps = np.arange(1.0, horizon + 1.0)
+    steps.setflags(write=False)
+    return steps

@@ -1,31 +1,35 @@
-"""Solving the guidance QP fast and never failing silently: softened DAQP with warm start.
+"""Solving the guidance QP fast and never failing silently: DAQP, warm-started, softened
+only when the hard problem is infeasible.
 
-Infeasibility is normal in this method (a vehicle too fast to stop before a face, or one
-that has already entered an obstacle). The position rows (environment box and obstacle
-faces) are therefore softened with one slack ``s_t >= 0`` [m] per predicted step ``t``,
-shared by all position rows of that step, under an exact penalty:
+Each step first solves the hard QP of METHOD §3 (``qp``). Infeasibility is normal in this
+method (a vehicle too fast to stop before a face, or one that has already entered an
+obstacle); when DAQP reports it (or fails otherwise), the step is solved again with the
+position rows (environment box and obstacle faces) softened by one slack ``s_t >= 0`` [m]
+per predicted step ``t``, shared by all position rows of that step, under an exact penalty:
 
     min  dU' H dU - 2 b' dU  +  mu * sum_t s_t  +  (w/2) * sum_t s_t^2
     s.t. G_t dU - s_t <= r_max - f_t,   -G_t dU - s_t <= f_t - r_min,
          -n . (f_t + G_t dU) - s_t <= -c              (each chosen face (n, c)),
          u_min - u_{k-1} <= T_M dU <= u_max - u_{k-1}  (hard),   s >= 0.
 
-The linear term makes the penalty exact: when the hard QP is feasible and ``mu`` exceeds
-the multipliers of the softened rows, the optimum has ``s = 0`` and equals the hard
-optimum, so softening only ever acts when the hard problem is really infeasible. When it
-is, the slacks are minimised in L1 over the horizon: the vehicle brakes or leaves as hard as
-the (always hard) thrust box allows. ``w`` is a small quadratic weight that keeps the
-Hessian positive definite for DAQP. The hard thrust rows keep ``dU = 0, s`` large feasible,
-so this QP always has a solution.
+The linear term makes the penalty exact: were the hard QP feasible, the softened optimum
+would have ``s = 0`` and equal the hard one (``mu`` exceeds the multipliers), so the two
+stages agree wherever both apply. When the hard QP is infeasible, the slacks are minimised
+in L1 over the horizon: the vehicle brakes or leaves as hard as the (always hard) thrust
+box allows. ``w`` is a small quadratic weight that keeps DAQP's Hessian positive definite.
+The thrust rows admit ``dU = 0`` with large ``s``, so the softened QP always has a solution.
 
-DAQP (dual active set, MIT) keeps its factorisation of the constant Hessian and the last
+DAQP (dual active set, MIT) keeps the factorisation of the constant Hessian and the last
 active set in a ``daqp.Model``: each step only updates the vectors (and the obstacle rows
 when the chosen faces change), which warm-starts the active set from the previous step.
+The hard stage is the common path and the smaller problem (no slack variables, two-sided
+rows), so it sets the step time.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 import time
 from dataclasses import dataclass
 
@@ -119,127 +123,179 @@ class SofteningSettings:
             )
 
 
+class _Stage:
+    """One warm-started DAQP model whose obstacle rows follow the chosen faces."""
+
+    def __init__(self, daqp: object, hessian: FloatArray) -> None:
+        self._daqp = daqp
+        self.hessian = hessian
+        self.model: object | None = None
+        self.key: object = None
+
+    def solve(
+        self, key: object, linear: FloatArray, matrix: object, upper: FloatArray, lower: FloatArray
+    ) -> tuple[FloatArray, int, int]:
+        """``matrix`` is a callable building the constraint matrix, called on a new face set."""
+        if key != self.key or self.model is None:
+            self.model = self._daqp.Model()  # type: ignore[attr-defined]
+            self.model.setup(self.hessian, linear, matrix(), upper, lower)  # type: ignore[attr-defined]
+            self.model.settings = {"primal_tol": PRIMAL_TOLERANCE}  # type: ignore[attr-defined]
+            self.key = key
+        else:
+            self.model.update(f=linear, bupper=upper, blower=lower)  # type: ignore[attr-defined]
+        x, _, exitflag, info = self.model.solve()  # type: ignore[attr-defined]
+        exitflag = int(exitflag)
+        if exitflag != 1:
+            self.key = None  # forget the working set: start afresh next time
+        return np.asarray(x, dtype=float), exitflag, int(info["iterations"])
+
+
 class SoftenedQPSolver:
-    """Warm-started DAQP solver of the softened guidance QP for one prediction model.
+    """Two-stage warm-started DAQP solver of the guidance QP for one prediction model.
 
     Args:
         template: a QP of the controller (fixes ``H``, ``G``, ``T_M`` and the sizes).
-        settings: the slack penalty.
+        settings: the slack penalty of the softened stage.
     """
 
     def __init__(self, template: GuidanceQP, settings: SofteningSettings | None = None) -> None:
         import daqp
 
-        self._daqp = daqp
         self.settings = settings or SofteningSettings()
         model = template.model
         N, M = model.horizon, model.control_horizon
         self._N, self._M = N, M
+        self._G = model.G
+        self._T_M = model.T_M
         self._G3 = model.G.reshape(N, 3, 3 * M)
+        self._minus_2Gt = np.ascontiguousarray(-2.0 * model.G.T)
+        # Hard stage: variables dU; rows [G (two-sided env); obstacles; T_M (two-sided)].
+        self._hard = _Stage(daqp, 2.0 * template.H)  # J = dU'H dU - 2b'dU -> 0.5 x'Px + q'x
+        self._hard_fixed = (model.G, model.T_M)
+        # Soft stage: variables [s (N); dU]; s first so that DAQP's simple bounds give s >= 0.
         selector = np.kron(np.eye(N), np.ones((3, 1)))  # maps s_t to its three rows
-        zeros = np.zeros((3 * M, N))
-        self._fixed_top = np.vstack(
+        self._soft_top = np.vstack(
             [np.hstack([-selector, model.G]), np.hstack([-selector, -model.G])]
         )
-        self._fixed_bottom = np.hstack([zeros, model.T_M])
-        self._slack_columns = -np.eye(N)
-        n_var = N + 3 * M
-        hessian = np.zeros((n_var, n_var))
-        hessian[:N, :N] = self.settings.quadratic_weight * np.eye(N)
-        hessian[N:, N:] = 2.0 * template.H  # J = dU'H dU - 2b'dU  ->  DAQP's 0.5 x'Px + q'x
-        self._hessian = hessian
-        self._linear = np.concatenate([np.full(N, self.settings.penalty), np.zeros(3 * M)])
-        self._daqp_model = daqp.Model()
-        self._face_key: tuple[tuple[float, ...], ...] | None = None
-        self._minus_2Gt = np.ascontiguousarray(-2.0 * model.G.T)
-        self._allocate_bounds(0)
+        self._soft_bottom = np.hstack([np.zeros((3 * M, N)), model.T_M])
+        soft_hessian = np.zeros((N + 3 * M, N + 3 * M))
+        soft_hessian[:N, :N] = self.settings.quadratic_weight * np.eye(N)
+        soft_hessian[N:, N:] = 2.0 * template.H
+        self._soft = _Stage(daqp, soft_hessian)
+        self._soft_linear = np.concatenate([np.full(N, self.settings.penalty), np.zeros(3 * M)])
+        self._linear = np.zeros(3 * M)
+        self._allocate(0)
 
-    def _constraint_matrix(self, qp: GuidanceQP) -> FloatArray:
-        """Rows ``[slack | dU]`` for env upper, env lower, obstacles (t, o), thrust."""
-        N, M = self._N, self._M
+    # --- constraint data ----------------------------------------------------------------
+
+    def _obstacle_rows(self, qp: GuidanceQP) -> FloatArray:
+        """``-O G`` with rows ordered (step, face), as in ``GuidanceQP.Xi``."""
         n_o = qp.face_offsets.shape[0]
-        if n_o == 0:
-            return np.vstack([self._fixed_top, self._fixed_bottom])
-        obstacle_dU = -np.einsum("ok,tkj->toj", qp.face_normals, self._G3).reshape(N * n_o, 3 * M)
-        obstacle_slack = np.repeat(self._slack_columns, n_o, axis=0)
-        return np.vstack(
-            [self._fixed_top, np.hstack([obstacle_slack, obstacle_dU]), self._fixed_bottom]
+        return -np.einsum("ok,tkj->toj", qp.face_normals, self._G3).reshape(
+            self._N * n_o, 3 * self._M
         )
 
-    def _allocate_bounds(self, n_obstacle_rows: int) -> None:
-        """Bound vectors for the current row count; the fixed parts are written once."""
-        N, M = self._N, self._M
-        n_soft = 6 * N + n_obstacle_rows
-        self._upper = np.empty(N + n_soft + 3 * M)
-        self._lower = np.empty_like(self._upper)
-        self._upper[:N] = np.inf
-        self._lower[:N] = 0.0
-        self._lower[N : N + n_soft] = -np.inf
-        # Views by block: (N, 3) for the environment rows, (N, n_o) obstacles, (M, 3) thrust.
-        self._env_up = self._upper[N : 4 * N].reshape(N, 3)
-        self._env_lo = self._upper[4 * N : 7 * N].reshape(N, 3)
-        self._obs = self._upper[7 * N : 7 * N + n_obstacle_rows].reshape(N, -1)
-        self._thrust_up = self._upper[N + n_soft :].reshape(M, 3)
-        self._thrust_lo = self._lower[N + n_soft :].reshape(M, 3)
+    def _hard_matrix(self, qp: GuidanceQP) -> FloatArray:
+        return np.vstack([self._G, self._obstacle_rows(qp), self._T_M])
 
-    def _fill_bounds(self, qp: GuidanceQP) -> None:
+    def _soft_matrix(self, qp: GuidanceQP) -> FloatArray:
+        n_o = qp.face_offsets.shape[0]
+        obstacle_slack = np.repeat(-np.eye(self._N), n_o, axis=0)
+        obstacle = np.hstack([obstacle_slack, self._obstacle_rows(qp)])
+        return np.vstack([self._soft_top, obstacle, self._soft_bottom])
+
+    def _allocate(self, n_obstacle_rows: int) -> None:
+        """Bound vectors of the hard stage for the current row count (fixed parts once)."""
+        N, M = self._N, self._M
+        self._upper = np.empty(3 * N + n_obstacle_rows + 3 * M)
+        self._lower = np.empty_like(self._upper)
+        self._lower[3 * N : 3 * N + n_obstacle_rows] = -np.inf
+        # Views by block: (N, 3) environment, (N, n_o) obstacles, (M, 3) thrust.
+        self._env_up = self._upper[: 3 * N].reshape(N, 3)
+        self._env_lo = self._lower[: 3 * N].reshape(N, 3)
+        self._obs = self._upper[3 * N : 3 * N + n_obstacle_rows].reshape(N, -1)
+        self._thrust_up = self._upper[3 * N + n_obstacle_rows :].reshape(M, 3)
+        self._thrust_lo = self._lower[3 * N + n_obstacle_rows :].reshape(M, 3)
+        self._n_obstacle_rows = n_obstacle_rows
+
+    def _fill(self, qp: GuidanceQP) -> None:
         f3 = qp.free_response.reshape(self._N, 3)
         np.subtract(qp.env_upper, f3, out=self._env_up)
-        np.subtract(f3, qp.env_lower, out=self._env_lo)
-        if qp.face_offsets.shape[0]:
+        np.subtract(qp.env_lower, f3, out=self._env_lo)
+        if self._n_obstacle_rows:
             np.subtract(f3 @ qp.face_normals.T, qp.face_offsets, out=self._obs)
-        self._thrust_up[:] = qp.accel_upper - qp.previous_input
-        self._thrust_lo[:] = qp.accel_lower - qp.previous_input
+        np.subtract(qp.accel_upper, qp.previous_input, out=self._thrust_up)
+        np.subtract(qp.accel_lower, qp.previous_input, out=self._thrust_lo)
+
+    def _soft_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """The softened stage's vectors, derived from the hard stage's (rare path)."""
+        N = self._N
+        env_up = self._upper[: 3 * N]
+        env_lo = self._lower[: 3 * N]
+        n_obs = self._n_obstacle_rows
+        obstacle = self._upper[3 * N : 3 * N + n_obs]
+        thrust = slice(3 * N + n_obs, None)
+        n_soft = 6 * N + n_obs
+        upper = np.concatenate([np.full(N, np.inf), env_up, -env_lo, obstacle, self._upper[thrust]])
+        lower = np.concatenate([np.zeros(N), np.full(n_soft, -np.inf), self._lower[thrust]])
+        return upper, lower
+
+    # --- solving --------------------------------------------------------------------------
 
     def solve(self, qp: GuidanceQP) -> QPSolution:
-        """Solve ``qp`` softened; warm-started from the previous call."""
+        """Solve ``qp``: the hard QP, and the softened one if that is infeasible or fails."""
         N = self._N
         key: tuple[tuple[float, ...], ...] = qp.face_ids
         if len(key) != qp.face_offsets.shape[0]:  # hand-made QP without ids: key on the data
             key = tuple(map(tuple, np.column_stack([qp.face_normals, qp.face_offsets]).tolist()))
         started = time.perf_counter()
-        new_rows = key != self._face_key
-        if new_rows:
-            self._allocate_bounds(qp.face_offsets.shape[0] * N)
-        self._fill_bounds(qp)
-        np.matmul(self._minus_2Gt, qp.reference - qp.free_response, out=self._linear[N:])
-        if new_rows:
-            self._daqp_model = self._daqp.Model()
-            self._daqp_model.setup(
-                self._hessian, self._linear, self._constraint_matrix(qp), self._upper, self._lower
+        n_obstacle_rows = qp.face_offsets.shape[0] * N
+        if n_obstacle_rows != self._n_obstacle_rows:
+            self._allocate(n_obstacle_rows)
+        self._fill(qp)
+        np.matmul(self._minus_2Gt, qp.reference - qp.free_response, out=self._linear)
+        x, exitflag, iterations = self._hard.solve(
+            key, self._linear, lambda: self._hard_matrix(qp), self._upper, self._lower
+        )
+        if exitflag == 1 and math.isfinite(float(x.sum())):  # NaN and inf propagate to the sum
+            return QPSolution(
+                dU=x,
+                slack=np.zeros(N),
+                status=SolveStatus.OPTIMAL,
+                exitflag=exitflag,
+                message=_DAQP_EXIT_MESSAGES[1],
+                iterations=iterations,
+                solve_time_s=time.perf_counter() - started,
             )
-            self._daqp_model.settings = {"primal_tol": PRIMAL_TOLERANCE}
-            self._face_key = key
-        else:
-            self._daqp_model.update(f=self._linear, bupper=self._upper, blower=self._lower)
-        x, _, exitflag, info = self._daqp_model.solve()
+        hard_message = _DAQP_EXIT_MESSAGES.get(exitflag, f"exit flag {exitflag}")
+        self._soft_linear[N:] = self._linear
+        upper, lower = self._soft_bounds()
+        xs, soft_flag, soft_iterations = self._soft.solve(
+            key, self._soft_linear, lambda: self._soft_matrix(qp), upper, lower
+        )
         elapsed = time.perf_counter() - started
-        x = np.asarray(x, dtype=float)
-        exitflag = int(exitflag)
-        message = _DAQP_EXIT_MESSAGES.get(exitflag, f"exit flag {exitflag}")
-        iterations = int(info["iterations"])
-        if exitflag != 1 or not np.all(np.isfinite(x)):
-            # Forget the working set: the next step starts the active set afresh.
-            self._face_key = None
-            if exitflag == 1:
-                message = "non-finite solution"
+        iterations += soft_iterations
+        if soft_flag != 1 or not np.all(np.isfinite(xs)):
+            soft_message = _DAQP_EXIT_MESSAGES.get(soft_flag, f"exit flag {soft_flag}")
+            if soft_flag == 1:
+                soft_message = "non-finite solution"
             return QPSolution(
                 dU=np.zeros(3 * self._M),
                 slack=np.zeros(N),
                 status=SolveStatus.FAILED,
-                exitflag=exitflag,
-                message=message,
+                exitflag=soft_flag,
+                message=f"hard QP: {hard_message}; softened QP: {soft_message}",
                 iterations=iterations,
                 solve_time_s=elapsed,
             )
-        slack = np.maximum(x[:N], 0.0)
+        slack = np.maximum(xs[:N], 0.0)
         softened = bool(slack.max() > SLACK_TOLERANCE)
         return QPSolution(
-            dU=x[N:],
+            dU=xs[N:],
             slack=slack,
             status=SolveStatus.SOFTENED if softened else SolveStatus.OPTIMAL,
-            exitflag=exitflag,
-            message=message,
+            exitflag=soft_flag,
+            message=f"hard QP: {hard_message}; softened QP: optimal",
             iterations=iterations,
             solve_time_s=elapsed,
         )
