@@ -74,7 +74,12 @@ def run(
     figure: Annotated[bool, typer.Option("--figure/--no-figure", help="Write run.png.")] = True,
 ) -> None:
     """Fly a scenario, print a summary and write its results."""
-    from waypoint_mpc.runner import default_run_directory, run_scenario, write_outputs
+    from waypoint_mpc.runner import (
+        check_out_dir,
+        default_run_directory,
+        run_scenario,
+        write_outputs,
+    )
     from waypoint_mpc.scenario import load_scenario
 
     overrides = list(set_ or [])
@@ -83,17 +88,7 @@ def run(
     try:
         loaded = load_scenario(scenario, overrides)
         target = out if out is not None else default_run_directory(loaded.name)
-        if (
-            out is not None
-            and out.exists()
-            and (not out.is_dir() or any(out.iterdir()))
-            and not overwrite
-        ):
-            raise ConfigError(
-                "--out",
-                str(out),
-                "already holds results; choose a new directory or pass --overwrite",
-            )
+        check_out_dir(target, overwrite)  # refuse before flying, not after
         outcome = run_scenario(loaded)
         files = write_outputs(outcome, target, overwrite=overwrite, figure=figure)
     except ConfigError as exc:

@@ -94,6 +94,38 @@ def _path_columns(result: SimulationResult) -> dict[str, Any]:
     return cols
 
 
+RESULT_FILES = frozenset({"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png"})
+"""The files :func:`write_outputs` writes; ``overwrite`` replaces only a folder of these."""
+
+
+def check_out_dir(out_dir: Path, overwrite: bool = False) -> None:
+    """Refuse an ``out_dir`` that would lose data: one that already holds results (unless
+    ``overwrite``), and, even with ``overwrite``, a file or a folder holding anything other
+    than a run's results (``--overwrite`` must never delete unrelated files)."""
+    out_dir = Path(out_dir)
+    if not out_dir.exists() and not out_dir.is_symlink():
+        return
+    if not out_dir.is_dir():
+        raise ConfigError("--out", str(out_dir), "is a file, not a results directory")
+    entries = sorted(p.name for p in out_dir.iterdir())
+    if not entries:
+        return
+    if not overwrite:
+        raise ConfigError(
+            "--out",
+            str(out_dir),
+            "already holds results; choose a new directory or pass --overwrite",
+        )
+    foreign = [name for name in entries if name not in RESULT_FILES]
+    if foreign or out_dir.is_symlink():
+        raise ConfigError(
+            "--out",
+            str(out_dir),
+            f"holds files that are not a run's results ({', '.join(foreign) or 'a link'}); "
+            "--overwrite only replaces an earlier run's results: choose a new directory",
+        )
+
+
 def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
     """``runs/NAME``, or ``runs/NAME-2``, ``-3``... so that no earlier run is touched."""
     candidate = root / name
@@ -114,14 +146,15 @@ def write_outputs(
     unless ``overwrite`` (results of a different run are never replaced silently).
     """
     out_dir = Path(out_dir)
-    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())) and not overwrite:
-        raise ConfigError(
-            "--out",
-            str(out_dir),
-            "already holds results; choose a new directory or pass --overwrite",
-        )
+    check_out_dir(out_dir, overwrite)
+    # Parents created here are removed again if the write fails (no partial output).
+    created = [p for p in reversed(out_dir.parents) if not p.exists()]
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
+    except BaseException:
+        _remove_empty(created)
+        raise
     try:
         summary = outcome.summary.to_dict()
         summary["version"] = package_version()
@@ -146,5 +179,14 @@ def write_outputs(
         os.replace(staging, out_dir)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
+        _remove_empty(created)
         raise
     return sorted(out_dir.iterdir())
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (someone else wrote there) or already gone
+            break

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
@@ -109,10 +110,12 @@ class VehicleSpec(_Strict):
             return dataclasses.replace(base, **changes)
         except ConfigError as exc:
             name = exc.field.removeprefix("quadrotor.")
-            field = (
-                "vehicle.max_rotor_speed_rpm" if name == "max_rotor_speed" else f"vehicle.{name}"
-            )
-            raise ConfigError(field, exc.value, exc.reason) from None
+            if name == "max_rotor_speed":
+                # Report the value the user wrote [rpm], not its conversion [rad/s].
+                raise ConfigError(
+                    "vehicle.max_rotor_speed_rpm", self.max_rotor_speed_rpm, exc.reason
+                ) from None
+            raise ConfigError(f"vehicle.{name}", exc.value, exc.reason) from None
 
 
 class ThrustSpec(_Strict):
@@ -146,9 +149,17 @@ class ThrustSpec(_Strict):
             and self.min_thrust is not None
             and self.max_thrust is not None
         )
-        return ThrustBox.from_envelope(
-            math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust
-        )
+        try:
+            return ThrustBox.from_envelope(
+                math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust
+            )
+        except ConfigError as exc:
+            if exc.field == "controller.thrust.max_tilt":
+                # Name the scenario's field and its value in degrees, not radians.
+                raise ConfigError(
+                    "controller.thrust.max_tilt_deg", self.max_tilt_deg, exc.reason
+                ) from None
+            raise
 
 
 class ControllerSpec(_Strict):
@@ -202,12 +213,31 @@ class ObstacleSpec(_Strict):
 
     def build(self, index: int) -> Polytope:
         name = self.name or f"obstacles.{index}"
+        try:
+            if self.box is not None:
+                return Polytope.from_box(self.box.min, self.box.max, name=name)
+            if self.vertices is not None:
+                return Polytope.from_vertices(self.vertices, name=name)
+            assert self.halfspaces is not None
+            return Polytope.from_halfspaces(self.halfspaces.Theta, self.halfspaces.theta, name=name)
+        except ConfigError as exc:
+            raise type(exc)(
+                self._scenario_path(index, name, exc.field), exc.value, exc.reason
+            ) from None
+
+    def _scenario_path(self, index: int, name: str, field: str) -> str:
+        """The scenario path of a geometry error, which the geometry names after the
+        obstacle (``building-1.max``) rather than after its place in the file."""
+        suffix = field.removeprefix(name)
         if self.box is not None:
-            return Polytope.from_box(self.box.min, self.box.max, name=name)
-        if self.vertices is not None:
-            return Polytope.from_vertices(self.vertices, name=name)
-        assert self.halfspaces is not None
-        return Polytope.from_halfspaces(self.halfspaces.Theta, self.halfspaces.theta, name=name)
+            form = "box" + (suffix if suffix in (".min", ".max") else "")
+        elif self.vertices is not None:
+            form = "vertices"
+        else:
+            form = "halfspaces" + (
+                _dotted(suffix) if suffix.startswith((".Theta", ".theta")) else ""
+            )
+        return f"obstacles.{index}.{form}"
 
 
 class EnvironmentSpec(_Strict):
@@ -252,9 +282,15 @@ class Scenario(_Strict):
     # --- building the run's objects ------------------------------------------------------
 
     def build_mission(self) -> Mission:
-        return Mission(
-            np.array(self.mission.waypoints), self.mission.speed, self.mission.detection_radius
-        )
+        try:
+            return Mission(
+                np.array(self.mission.waypoints),
+                self.mission.speed,
+                self.mission.detection_radius,
+            )
+        except ConfigError as exc:
+            # mission.waypoints[2] -> mission.waypoints.2, the form --set accepts.
+            raise type(exc)(_dotted(exc.field), exc.value, exc.reason) from None
 
     def build_obstacles(self) -> list[Polytope]:
         return [spec.build(i) for i, spec in enumerate(self.obstacles)]
@@ -334,6 +370,11 @@ class Scenario(_Strict):
 
 
 # --- loading ---------------------------------------------------------------------------
+
+
+def _dotted(path: str) -> str:
+    """``a.b[2]`` -> ``a.b.2``: field paths in the form ``--set`` accepts."""
+    return re.sub(r"\[(\d+)\]", r".\1", path)
 
 
 def _problems(error: ValidationError) -> list[tuple[str, object, str]]:

@@ -31,7 +31,9 @@ from __future__ import annotations
 import enum
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,24 +128,29 @@ class SofteningSettings:
 class _Stage:
     """One warm-started DAQP model whose obstacle rows follow the chosen faces."""
 
-    def __init__(self, daqp: object, hessian: FloatArray) -> None:
+    def __init__(self, daqp: Any, hessian: FloatArray) -> None:
         self._daqp = daqp
         self.hessian = hessian
-        self.model: object | None = None
+        self.model: Any = None
         self.key: object = None
 
     def solve(
-        self, key: object, linear: FloatArray, matrix: object, upper: FloatArray, lower: FloatArray
+        self,
+        key: object,
+        linear: FloatArray,
+        matrix: Callable[[], FloatArray],
+        upper: FloatArray,
+        lower: FloatArray,
     ) -> tuple[FloatArray, int, int]:
         """``matrix`` is a callable building the constraint matrix, called on a new face set."""
         if key != self.key or self.model is None:
-            self.model = self._daqp.Model()  # type: ignore[attr-defined]
-            self.model.setup(self.hessian, linear, matrix(), upper, lower)  # type: ignore[attr-defined]
-            self.model.settings = {"primal_tol": PRIMAL_TOLERANCE}  # type: ignore[attr-defined]
+            self.model = self._daqp.Model()
+            self.model.setup(self.hessian, linear, matrix(), upper, lower)
+            self.model.settings = {"primal_tol": PRIMAL_TOLERANCE}
             self.key = key
         else:
-            self.model.update(f=linear, bupper=upper, blower=lower)  # type: ignore[attr-defined]
-        x, _, exitflag, info = self.model.solve()  # type: ignore[attr-defined]
+            self.model.update(f=linear, bupper=upper, blower=lower)
+        x, _, exitflag, info = self.model.solve()
         exitflag = int(exitflag)
         if exitflag != 1:
             self.key = None  # forget the working set: start afresh next time

@@ -1,0 +1,131 @@
+"""Run analysis on hand-made results whose answers are known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.analysis import summarize
+from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.mission import Mission
+from waypoint_mpc.simulation import ExitStatus, SimulationResult
+
+PERIOD = 0.1
+BOX = AccelerationBox(np.array([-1.0, -1.0, -7.81]), np.array([1.0, 1.0, 10.0]))
+ENV = EnvironmentBox(np.array([-5.0, -5.0, -5.0]), np.array([50.0, 50.0, 50.0]))
+
+
+def _straight_run(
+    start: np.ndarray,
+    velocity: np.ndarray,
+    duration: float,
+    accelerations: np.ndarray | None = None,
+    waypoint_times: dict[int, float] | None = None,
+) -> SimulationResult:
+    """Constant-velocity flight, controller samples every PERIOD, path logged at 100 Hz."""
+    K = int(round(duration / PERIOD))
+    t = np.arange(K + 1) * PERIOD
+    path_t = np.linspace(0.0, duration, int(round(duration * 100)) + 1)
+    u = np.zeros((K, 3)) if accelerations is None else accelerations
+    zeros = np.zeros(K)
+    return SimulationResult(
+        plant="test",
+        times=t,
+        positions=start + np.outer(t, velocity),
+        velocities=np.tile(velocity, (K + 1, 1)),
+        accelerations=u,
+        thrust_vectors=u + np.array([0, 0, 9.81]),
+        tilt_commands=zeros,
+        targets=np.ones(K, dtype=np.int64),
+        softened=np.zeros(K, dtype=bool),
+        max_slack=zeros,
+        fallback=np.zeros(K, dtype=bool),
+        exitflags=np.ones(K, dtype=np.int64),
+        iterations=np.ones(K, dtype=np.int64),
+        solve_times=np.full(K, 1e-5),
+        step_times=np.linspace(1e-5, 2e-5, K),
+        n_perceived=np.zeros(K, dtype=np.int64),
+        predictions=np.zeros((K, 20, 3)),
+        path_times=path_t,
+        path_positions=start + np.outer(path_t, velocity),
+        path_velocities=np.tile(velocity, (len(path_t), 1)),
+        channels={},
+        events=(),
+        exit_status=ExitStatus.COMPLETED,
+        waypoint_times=waypoint_times or {0: 0.0},
+    )
+
+
+def _mission(points: list[list[float]], speed: float = 2.0) -> Mission:
+    return Mission(np.array(points, float), speed, 0.5)
+
+
+def test_a_straight_pass_through_a_box_gives_the_time_inside_and_the_depth() -> None:
+    """Along x at 2 m/s through a 2 m wide box, 0.3 m below its top face: 1 s inside, 0.3 m deep."""
+    box = Polytope.from_box([4, -1, 0], [6, 1, 1])
+    result = _straight_run(np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.0, 0.0]), 5.0)
+    s = summarize(result, _mission([[0, 0, 0.7], [10, 0, 0.7]]), [box], ENV, BOX, PERIOD)
+    assert s.collided
+    assert s.time_inside_s == pytest.approx(1.0, abs=1e-9)
+    assert s.max_penetration_m == pytest.approx(0.3, abs=1e-9)
+    assert s.min_clearance_m == 0.0
+
+
+def test_a_pass_between_samples_is_caught_on_the_segments() -> None:
+    """A thin wall crossed between two logged samples is still a collision."""
+    wall = Polytope.from_box([1.005, -1, -1], [1.008, 1, 1])
+    result = _straight_run(np.zeros(3), np.array([1.0, 0.0, 0.0]), 2.0)
+    s = summarize(result, _mission([[0, 0, 0], [2, 0, 0]]), [wall], ENV, BOX, PERIOD)
+    assert s.collided
+    assert s.time_inside_s == pytest.approx(0.003, rel=1e-6)
+
+
+def test_clearance_of_a_pass_beside_a_tetrahedron_is_its_closed_form_distance() -> None:
+    tetra = Polytope.from_vertices([[0, 2, 0], [1, 2, 0], [0, 3, 0], [0, 2, 1]])
+    result = _straight_run(np.array([-3.0, 0.5, 0.0]), np.array([1.0, 0.0, 0.0]), 6.0)
+    s = summarize(result, _mission([[-3, 0.5, 0], [3, 0.5, 0]]), [tetra], ENV, BOX, PERIOD)
+    assert not s.collided
+    assert s.min_clearance_m == pytest.approx(1.5, abs=1e-9)  # the edge y = 2, z = 0
+
+
+def test_leg_speeds_come_from_the_waypoint_times() -> None:
+    result = _straight_run(
+        np.zeros(3), np.array([1.5, 0.0, 0.0]), 4.0, waypoint_times={0: 0.0, 1: 2.0, 2: 4.0}
+    )
+    s = summarize(
+        result, _mission([[0, 0, 0], [3, 0, 0], [6, 0, 0]], speed=2.0), [], ENV, BOX, PERIOD
+    )
+    assert s.waypoints_reached == 3 and s.mission_time_s == 4.0
+    assert [leg.mean_speed_mps for leg in s.legs] == pytest.approx([1.5, 1.5])
+    assert [leg.speed_ratio for leg in s.legs] == pytest.approx([0.75, 0.75])
+    assert s.min_clearance_m is None  # no obstacles
+
+
+def test_saturation_time_and_violations_per_axis() -> None:
+    K = 20
+    u = np.zeros((K, 3))
+    u[:5, 0] = 1.0  # 0.5 s at the x upper bound
+    u[5:8, 1] = -1.0  # 0.3 s at the y lower bound
+    u[10, 2] = 10.5  # beyond the z upper bound
+    result = _straight_run(np.zeros(3), np.array([1.0, 0.0, 0.0]), K * PERIOD, accelerations=u)
+    s = summarize(result, _mission([[0, 0, 0], [2, 0, 0]]), [], ENV, BOX, PERIOD)
+    x, y, z = s.axes
+    assert x.saturated_time_s == pytest.approx(0.5) and not x.violated
+    assert y.saturated_time_s == pytest.approx(0.3) and y.command_min == -1.0
+    assert z.violated and z.command_max == 10.5
+    assert s.command_violation
+
+
+def test_unreached_waypoints_leave_legs_and_mission_time_empty() -> None:
+    result = _straight_run(np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, waypoint_times={0: 0.0})
+    s = summarize(result, _mission([[0, 0, 0], [5, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.waypoints_reached == 1 and s.mission_time_s is None
+    assert s.legs[0].mean_speed_mps is None
+
+
+def test_step_time_percentiles_are_in_microseconds() -> None:
+    result = _straight_run(np.zeros(3), np.array([1.0, 0.0, 0.0]), 2.0)
+    s = summarize(result, _mission([[0, 0, 0], [2, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.step_us_median == pytest.approx(15.0)
+    assert s.step_us_p99 == pytest.approx(np.percentile(np.linspace(10, 20, 20), 99))

@@ -1,0 +1,159 @@
+"""Closed loop: the reference scenarios on both plants, exit statuses, events."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.analysis import summarize
+from waypoint_mpc.runner import run_scenario
+from waypoint_mpc.scenario import load_scenario
+from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationConfig, simulate
+from waypoint_mpc.vehicles.point_mass import PointMassPlant
+
+BUILDINGS = [((2, 1, 0), (4, 11, 10)), ((7, 1, 0), (9, 11, 10)), ((12, 1, 0), (14, 11, 10))]
+
+
+def _inside_any_building(points: np.ndarray) -> np.ndarray:
+    inside = np.zeros(len(points), dtype=bool)
+    for lo, hi in BUILDINGS:
+        inside |= np.all((points > np.array(lo)) & (points < np.array(hi)), axis=1)
+    return inside
+
+
+def _resampled_parabolas(
+    result, disturbance: np.ndarray, period: float, per_step: int = 100
+) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The point mass's path rebuilt from the controller samples and the commands alone."""
+    tau = np.linspace(0.0, period, per_step, endpoint=False)
+    pieces = []
+    for k in range(result.n_steps):
+        a = result.accelerations[k] + disturbance  # u already includes gravity; F_d / m with m = 1
+        pieces.append(
+            result.positions[k] + np.outer(tau, result.velocities[k]) + 0.5 * np.outer(tau**2, a)
+        )
+    return np.vstack(pieces)
+
+
+def test_roof_inspection_on_the_point_mass_visits_all_15_waypoints_without_entering_a_building() -> (
+    None
+):
+    outcome = run_scenario(load_scenario("roof-inspection", ["plant=point-mass"]))
+    s, result = outcome.summary, outcome.result
+    assert result.exit_status is ExitStatus.COMPLETED
+    assert s.waypoints_reached == s.waypoints_total == 15
+    times = [t for t in s.waypoint_times_s if t is not None]
+    assert times == sorted(times)
+    # Independent collision check: the parabolas between samples at 1 kHz.
+    path = _resampled_parabolas(result, np.array([0.0, 0.3, 0.0]), 0.1)
+    assert not _inside_any_building(path).any()
+    assert not s.collided and s.max_penetration_m == 0.0 and s.min_clearance_m > 0.0
+    assert not s.command_violation
+    assert s.softened_steps == 0 and s.fallback_steps == 0
+
+
+def test_roof_inspection_without_avoidance_completes_and_reports_what_happened() -> None:
+    outcome = run_scenario(
+        load_scenario("roof-inspection", ["plant=point-mass", "controller.perception_radius=0"])
+    )
+    s, result = outcome.summary, outcome.result
+    assert result.exit_status in (ExitStatus.COMPLETED, ExitStatus.TIME_LIMIT)
+    path = _resampled_parabolas(result, np.array([0.0, 0.3, 0.0]), 0.1)
+    entered = _inside_any_building(path)
+    assert s.collided == bool(entered.any())
+    assert s.time_inside_s == pytest.approx(entered.sum() * 1e-3, abs=0.02)
+    assert int(result.n_perceived.max()) == 0  # perception is off: no face was ever imposed
+
+
+@pytest.mark.slow
+def test_roof_inspection_on_the_quadrotor_visits_all_15_waypoints_without_entering_a_building() -> (
+    None
+):
+    outcome = run_scenario(load_scenario("roof-inspection", ["plant=quadrotor"]))
+    s, result = outcome.summary, outcome.result
+    assert result.plant == "quadrotor"
+    assert result.exit_status is ExitStatus.COMPLETED
+    assert s.waypoints_reached == 15
+    assert not _inside_any_building(result.path_positions).any()
+    assert not s.collided
+    assert not s.command_violation
+    assert {"tilt_max_deg", "rotor_speed_max_radps", "rotor_saturation_time_s"} <= set(
+        s.plant_extremes
+    )
+    # The MPC's thrust box keeps the tilt within the prism of METHOD §8 (35 deg) with margin.
+    assert s.plant_extremes["tilt_max_deg"] < 35.0
+
+
+def test_a_vehicle_too_fast_to_stop_softens_the_qp_and_the_events_say_so() -> None:
+    outcome = run_scenario(
+        load_scenario(
+            "thesis-a2", ["plant=point-mass", "mission.speed=5", "controller.perception_radius=0.1"]
+        )
+    )
+    result = outcome.result
+    softened = [e for e in result.events if e.kind is EventKind.SOFTENED]
+    assert len(softened) == int(result.softened.sum()) >= 1
+    assert all(e.value > 0 for e in softened)
+    assert outcome.summary.max_slack_m == pytest.approx(max(e.value for e in softened))
+    assert outcome.summary.fallback_steps == 0
+
+
+def test_time_limit_stops_the_run_with_its_status() -> None:
+    scenario = load_scenario("thesis-a1", ["plant=point-mass", "simulation.max_time=2.0"])
+    outcome = run_scenario(scenario)
+    assert outcome.result.exit_status is ExitStatus.TIME_LIMIT
+    assert outcome.result.duration == pytest.approx(2.0)
+    assert outcome.summary.waypoints_reached < 4
+
+
+def test_a_gale_pushes_the_vehicle_out_of_the_environment_and_stops_the_run() -> None:
+    scenario = load_scenario("thesis-a1", ["plant=point-mass", "disturbance.force=[-40, 0, 0]"])
+    outcome = run_scenario(scenario)
+    assert outcome.result.exit_status is ExitStatus.LEFT_ENVIRONMENT
+    assert outcome.summary.max_environment_excursion_m > 5.0
+
+
+def test_a_diverging_plant_stops_the_run_with_plant_diverged() -> None:
+    scenario = load_scenario("thesis-a1", ["plant=point-mass"])
+    controller = scenario.build_controller()
+    plant = PointMassPlant(1.0, scenario.build_disturbance(), speed_guard=1.0)
+    result = simulate(controller, plant, SimulationConfig())
+    assert result.exit_status is ExitStatus.PLANT_DIVERGED
+    assert any(e.kind is EventKind.PLANT and "speed" in e.message for e in result.events)
+
+
+def test_summary_reached_waypoints_match_the_switching_rule_on_the_path() -> None:
+    outcome = run_scenario(load_scenario("thesis-a1", ["plant=point-mass"]))
+    mission = outcome.mission
+    for j, t in enumerate(outcome.summary.waypoint_times_s[1:], start=1):
+        assert t is not None
+        k = int(round(t / 0.1))
+        # At the switching sample the vehicle is inside the detection ball.
+        assert (
+            np.linalg.norm(outcome.result.positions[k] - mission.waypoints[j])
+            <= mission.detection_radius + 1e-12
+        )
+
+
+def test_summary_from_the_result_is_reproducible() -> None:
+    scenario = load_scenario("thesis-a2", ["plant=point-mass"])
+    a = run_scenario(scenario)
+    controller = scenario.build_controller()
+    b = summarize(
+        a.result,
+        a.mission,
+        a.obstacles,
+        controller.config.environment,
+        a.acceleration_box,
+        0.1,
+        scenario.name,
+    )
+    assert a.summary.to_dict() | {
+        "step_us_median": 0,
+        "step_us_p99": 0,
+        "solve_us_median": 0,
+    } == b.to_dict() | {
+        "step_us_median": 0,
+        "step_us_p99": 0,
+        "solve_us_median": 0,
+    }
