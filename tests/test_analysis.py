@@ -24,9 +24,9 @@ def _straight_run(
     waypoint_times: dict[int, float] | None = None,
 ) -> SimulationResult:
     """Constant-velocity flight, controller samples every PERIOD, path logged at 100 Hz."""
-    K = int(round(duration / PERIOD))
+    K = round(duration / PERIOD)
     t = np.arange(K + 1) * PERIOD
-    path_t = np.linspace(0.0, duration, int(round(duration * 100)) + 1)
+    path_t = np.linspace(0.0, duration, round(duration * 100) + 1)
     u = np.zeros((K, 3)) if accelerations is None else accelerations
     zeros = np.zeros(K)
     return SimulationResult(

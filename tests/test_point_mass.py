@@ -92,5 +92,5 @@ def test_bad_point_mass_parameters_are_refused(kwargs: dict[str, float], field: 
 
 
 def test_a_non_finite_disturbance_is_refused() -> None:
-    with pytest.raises(ConfigError, match="disturbance.force"):
+    with pytest.raises(ConfigError, match=r"disturbance\.force"):
         ConstantForce(np.array([np.inf, 0.0, 0.0]))

@@ -35,9 +35,7 @@ def _resampled_parabolas(
     return np.vstack(pieces)
 
 
-def test_roof_inspection_on_the_point_mass_visits_all_15_waypoints_without_entering_a_building() -> (
-    None
-):
+def test_roof_inspection_on_the_point_mass_visits_all_15_waypoints_and_no_building() -> None:
     outcome = run_scenario(load_scenario("roof-inspection", ["plant=point-mass"]))
     s, result = outcome.summary, outcome.result
     assert result.exit_status is ExitStatus.COMPLETED
@@ -66,9 +64,7 @@ def test_roof_inspection_without_avoidance_completes_and_reports_what_happened()
 
 
 @pytest.mark.slow
-def test_roof_inspection_on_the_quadrotor_visits_all_15_waypoints_without_entering_a_building() -> (
-    None
-):
+def test_roof_inspection_on_the_quadrotor_visits_all_15_waypoints_and_no_building() -> None:
     outcome = run_scenario(load_scenario("roof-inspection", ["plant=quadrotor"]))
     s, result = outcome.summary, outcome.result
     assert result.plant == "quadrotor"
@@ -127,7 +123,7 @@ def test_summary_reached_waypoints_match_the_switching_rule_on_the_path() -> Non
     mission = outcome.mission
     for j, t in enumerate(outcome.summary.waypoint_times_s[1:], start=1):
         assert t is not None
-        k = int(round(t / 0.1))
+        k = round(t / 0.1)
         # At the switching sample the vehicle is inside the detection ball.
         assert (
             np.linalg.norm(outcome.result.positions[k] - mission.waypoints[j])

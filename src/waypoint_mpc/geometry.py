@@ -7,6 +7,7 @@ below is a true Euclidean distance [m]: the signed distance of a point to face `
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,12 +165,17 @@ class Polytope:
         boxes; otherwise the small QP is solved exactly with DAQP.
         """
         p = np.asarray(point, dtype=float)
+        if self.box_bounds is not None:
+            # Scalar arithmetic: perception calls this every controller step.
+            lo, hi = self.box_bounds
+            total = 0.0
+            for i in range(3):
+                excess = max(float(lo[i]) - float(p[i]), float(p[i]) - float(hi[i]), 0.0)
+                total += excess * excess
+            return math.sqrt(total)
         lower_bound = float(np.max(self.normals @ p - self.offsets))
         if lower_bound <= 0.0:
             return 0.0
-        if self.box_bounds is not None:
-            lo, hi = self.box_bounds
-            return float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))
         return float(np.linalg.norm(self.closest_point(p) - p))
 
     def closest_point(self, point: ArrayLike) -> FloatArray:

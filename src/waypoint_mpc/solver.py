@@ -31,6 +31,7 @@ from __future__ import annotations
 import enum
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -126,13 +127,19 @@ class SofteningSettings:
 
 
 class _Stage:
-    """One warm-started DAQP model whose obstacle rows follow the chosen faces."""
+    """Warm-started DAQP workspaces of one stage, one per set of chosen faces.
 
-    def __init__(self, daqp: Any, hessian: FloatArray) -> None:
+    A workspace holds the factorisation for its constraint rows and its last active set.
+    DAQP cannot change a workspace's rows cheaply (a new set-up costs ~10 solves), and a
+    mission keeps returning to the same few face sets (none, the top of this building, ...),
+    so the most recently used ones are kept: coming back to a set is a warm update.
+    """
+
+    def __init__(self, daqp: Any, hessian: FloatArray, capacity: int = 8) -> None:
         self._daqp = daqp
         self.hessian = hessian
-        self.model: Any = None
-        self.key: object = None
+        self.capacity = capacity
+        self._workspaces: OrderedDict[object, Any] = OrderedDict()
 
     def solve(
         self,
@@ -142,18 +149,22 @@ class _Stage:
         upper: FloatArray,
         lower: FloatArray,
     ) -> tuple[FloatArray, int, int]:
-        """``matrix`` is a callable building the constraint matrix, called on a new face set."""
-        if key != self.key or self.model is None:
-            self.model = self._daqp.Model()
-            self.model.setup(self.hessian, linear, matrix(), upper, lower)
-            self.model.settings = {"primal_tol": PRIMAL_TOLERANCE}
-            self.key = key
+        """``matrix`` builds the constraint rows; it is only called for a new face set."""
+        model = self._workspaces.get(key)
+        if model is None:
+            model = self._daqp.Model()
+            model.setup(self.hessian, linear, matrix(), upper, lower)
+            model.settings = {"primal_tol": PRIMAL_TOLERANCE}
+            self._workspaces[key] = model
+            if len(self._workspaces) > self.capacity:
+                self._workspaces.popitem(last=False)
         else:
-            self.model.update(f=linear, bupper=upper, blower=lower)
-        x, _, exitflag, info = self.model.solve()
+            self._workspaces.move_to_end(key)
+            model.update(f=linear, bupper=upper, blower=lower)
+        x, _, exitflag, info = model.solve()
         exitflag = int(exitflag)
         if exitflag != 1:
-            self.key = None  # forget the working set: start afresh next time
+            del self._workspaces[key]  # forget its working set: start afresh next time
         return np.asarray(x, dtype=float), exitflag, int(info["iterations"])
 
 
