@@ -153,3 +153,13 @@ def test_summary_from_the_result_is_reproducible() -> None:
         "step_us_p99": 0,
         "solve_us_median": 0,
     }
+
+
+def test_a_quadrotor_blown_past_its_speed_guard_stops_with_plant_diverged() -> None:
+    scenario = load_scenario("thesis-a1", ["plant=quadrotor", "disturbance.force=[2000, 0, 0]"])
+    outcome = run_scenario(scenario)
+    result = outcome.result
+    assert result.exit_status is ExitStatus.PLANT_DIVERGED
+    assert result.n_steps == 1  # stopped within the first period, not after garbage
+    assert any(e.kind is EventKind.PLANT and "speed" in e.message for e in result.events)
+    assert np.all(np.isfinite(result.path_positions))

@@ -48,7 +48,11 @@ def scenarios(
     for name in builtin_names():
         s = load_scenario(name)
         table.add_row(
-            name, s.plant.value, str(len(s.mission.waypoints)), str(len(s.obstacles)), s.description
+            name,
+            s.plant.value,
+            str(len(s.mission.waypoints)),
+            str(len(s.obstacles)),
+            s.description.split(": ")[0],  # the headline; --show prints the whole scenario
         )
     console.print(table)
 
@@ -104,7 +108,11 @@ def _print_summary(s: dict[str, object], wall: float) -> None:
     clearance = s["min_clearance_m"]
     lines = [
         f"waypoints reached   {s['waypoints_reached']}/{s['waypoints_total']}, "
-        f"mission time {s['mission_time_s']} s",
+        + (
+            f"mission time {s['mission_time_s']:.1f} s"
+            if s["mission_time_s"] is not None
+            else "mission not finished"
+        ),
         f"collided            {s['collided']} (time inside {s['time_inside_s']:.2f} s, "
         f"deepest {s['max_penetration_m']:.3f} m)",
         f"min clearance       {clearance if clearance is None else f'{clearance:.3f} m'}",

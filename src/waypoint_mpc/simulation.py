@@ -213,7 +213,9 @@ def simulate(
     previous_target = 1
 
     for k in range(max_steps):
-        t = k * period
+        t = round(
+            k * period, 12
+        )  # k T without float noise in reports (50.9, not 50.900000000000006)
         out = controller.step(state.position, state.velocity)
         d = out.diagnostics
         for reached in range(previous_target, d.target + (1 if d.finished else 0)):
@@ -251,7 +253,7 @@ def simulate(
         path_v.append(segment.velocities)
         for name, series in segment.channels.items():
             channels.setdefault(name, []).append(series)
-        times.append(t + period)
+        times.append(round(t + period, 12))
         positions.append(state.position.copy())
         velocities.append(state.velocity.copy())
 
