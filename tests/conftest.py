@@ -11,6 +11,36 @@ from waypoint_mpc.controller import StepDiagnostics
 from waypoint_mpc.qp import GuidanceQP
 from waypoint_mpc.scenario import load_scenario
 
+REQUIRED_KEYS = {
+    "collided",
+    "waypoints_reached",
+    "waypoints_total",
+    "mission_time_s",
+    "min_clearance_m",
+    "max_penetration_m",
+    "softened_steps",
+    "fallback_steps",
+    "step_us_median",
+    "step_us_p99",
+}
+"""Keys every ``summary.json`` must hold (the core issue's list)."""
+
+SHORT_SCENARIO_YAML = """\
+name: short
+plant: point-mass
+mission:
+  speed: 3.0
+  detection_radius: 0.5
+  waypoints: [[0, 0, 1], [4, 0, 1], [4, 4, 1]]
+environment: {min: [-5, -5, -5], max: [10, 10, 10]}
+obstacles:
+  - name: post
+    box: {min: [1.5, 1.0, 0], max: [2.5, 2.0, 3]}
+disturbance: {force: [0.05, 0, 0]}
+simulation: {max_time: 20}
+"""
+"""A short point-mass mission past one post: flies in a fraction of a second."""
+
 
 @dataclass
 class RecordedStep:

@@ -15,35 +15,10 @@ import pytest
 import yaml
 from typer.testing import CliRunner, Result
 
+from conftest import REQUIRED_KEYS
+from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
 from waypoint_mpc.scenario import builtin_names, load_scenario, scenario_from_dict
-
-SHORT = """\
-name: short
-plant: point-mass
-mission:
-  speed: 3.0
-  detection_radius: 0.5
-  waypoints: [[0, 0, 1], [4, 0, 1], [4, 4, 1]]
-environment: {min: [-5, -5, -5], max: [10, 10, 10]}
-obstacles:
-  - name: post
-    box: {min: [1.5, 1.0, 0], max: [2.5, 2.0, 3]}
-simulation: {max_time: 20}
-"""
-
-REQUIRED_KEYS = {
-    "collided",
-    "waypoints_reached",
-    "waypoints_total",
-    "mission_time_s",
-    "min_clearance_m",
-    "max_penetration_m",
-    "softened_steps",
-    "fallback_steps",
-    "step_us_median",
-    "step_us_p99",
-}
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
