@@ -236,18 +236,25 @@ class GuidanceController:
             face_ids=tuple((c.obstacle, c.face) for c in faces),
         )
 
-    def build_qp(self, position: ArrayLike, velocity: ArrayLike) -> GuidanceQP:
-        """The QP the next :meth:`step` would solve, without changing any state."""
-        p = np.asarray(position, dtype=float)
-        x = np.concatenate([p, np.asarray(velocity, dtype=float)])
+    def _prepare(
+        self, p: FloatArray, x: FloatArray
+    ) -> tuple[TargetState, tuple[FaceChoice, ...], FloatArray, GuidanceQP]:
+        """Switching, reference, perception and face rule, QP: everything before the solve,
+        from the position ``p`` (3,) and state ``x = [p; v]`` (6,), without changing state."""
+        cfg = self.config
         progress = advance_target(self._progress, p, self.mission)
         target = self.mission.waypoints[progress.target]
-        cfg = self.config
         reference = reference_horizon(
             p, target, self.mission.speed, cfg.period, cfg.horizon, progress.finished
         )
         faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
-        return self._qp(np.concatenate([x - self._previous_state, p]), reference.reshape(-1), faces)
+        qp = self._qp(np.concatenate([x - self._previous_state, p]), reference.reshape(-1), faces)
+        return progress, faces, reference, qp
+
+    def build_qp(self, position: ArrayLike, velocity: ArrayLike) -> GuidanceQP:
+        """The QP the next :meth:`step` would solve, without changing any state."""
+        p = np.asarray(position, dtype=float)
+        return self._prepare(p, np.concatenate([p, np.asarray(velocity, dtype=float)]))[3]
 
     def step(self, position: ArrayLike, velocity: ArrayLike) -> ControlOutput:
         """One sample of the law from the measured position [m] and velocity [m/s] (3,)."""
@@ -256,15 +263,7 @@ class GuidanceController:
         p = np.asarray(position, dtype=float)
         v = np.asarray(velocity, dtype=float)
         x = np.concatenate([p, v])
-        self._progress = advance_target(self._progress, p, self.mission)
-        target = self.mission.waypoints[self._progress.target]
-        reference = reference_horizon(
-            p, target, self.mission.speed, cfg.period, cfg.horizon, self._progress.finished
-        )
-        self._faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
-        qp = self._qp(
-            np.concatenate([x - self._previous_state, p]), reference.reshape(-1), self._faces
-        )
+        self._progress, self._faces, reference, qp = self._prepare(p, x)
         solution = self._solver.solve(qp)
         fallback = solution.status is SolveStatus.FAILED
         box = self.acceleration_box
