@@ -74,6 +74,16 @@ def test_scenarios_show_unknown_name_exits_2_with_the_choices() -> None:
 # --- run -------------------------------------------------------------------------------
 
 
+def test_schema_prints_the_json_schema_of_scenario_files() -> None:
+    from waypoint_mpc.scenario import scenario_json_schema
+
+    result = invoke("schema")
+    assert result.exit_code == 0, result.output
+    printed = json.loads(result.stdout)
+    assert printed == scenario_json_schema()
+    assert {"mission", "environment"} <= set(printed["required"])
+
+
 def test_run_writes_summary_csv_and_png(short: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     result = invoke("run", str(short), "--out", str(out))

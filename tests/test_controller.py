@@ -119,12 +119,12 @@ def test_a_failed_solve_falls_back_to_braking_and_is_recorded(
     mission = Mission(np.array([[0, 0, 0], [10, 0, 0]], float), 3.0, 0.5)
     ctl = GuidanceController(_config(), mission)
 
-    def failing(_: object) -> QPSolution:
+    def failing(*_: object) -> QPSolution:
         return QPSolution(
             np.zeros(60), np.zeros(20), SolveStatus.FAILED, -4, "iteration limit", 10000, 0.0
         )
 
-    monkeypatch.setattr(ctl._solver, "solve", failing)
+    monkeypatch.setattr(ctl._solver, "solve_rows", failing)
     v = np.array([0.05, -2.0, 0.5])
     out = ctl.step(np.zeros(3), v)
     assert out.diagnostics.fallback

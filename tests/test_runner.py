@@ -241,3 +241,21 @@ def test_overwrite_failing_midway_keeps_the_earlier_results(
         write_outputs(outcome, out, overwrite=True)
     assert snapshot(out) == before
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_results_folder_gets_the_umask_permissions_of_any_new_folder(
+    outcome: RunOutcome, tmp_path: Path
+) -> None:
+    import os
+
+    reference = tmp_path / "plain"
+    reference.mkdir()  # what the umask gives a folder made the ordinary way
+    out = tmp_path / "run"
+    write_outputs(outcome, out, figure=False)
+    assert (out.stat().st_mode & 0o777) == (reference.stat().st_mode & 0o777)
+    previous = os.umask(0o022)
+    try:
+        write_outputs(outcome, tmp_path / "run-022", figure=False)
+    finally:
+        os.umask(previous)
+    assert ((tmp_path / "run-022").stat().st_mode & 0o777) == 0o755

@@ -548,3 +548,76 @@ def test_file_round_trips_through_to_yaml(tmp_path: Path) -> None:
     scenario = load_scenario(str(write(tmp_path, yaml.safe_dump(data))))
     assert isinstance(scenario, Scenario)
     assert scenario_from_dict(yaml.safe_load(scenario.to_yaml())) == scenario
+
+
+# --- JSON Schema for editors ---------------------------------------------------------
+
+
+def _validator() -> Any:
+    import jsonschema
+
+    from waypoint_mpc.scenario import scenario_json_schema
+
+    schema = scenario_json_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return jsonschema.Draft202012Validator(schema)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_schema_accepts_every_builtin_file(name: str) -> None:
+    errors = list(_validator().iter_errors(yaml.safe_load(builtin_text(name))))
+    assert errors == []
+
+
+@pytest.mark.parametrize(
+    ("change", "where"),
+    [
+        ({"mission": {"speed": "fast", "waypoints": A1}}, ["mission", "speed"]),
+        ({"controller": {"horizon": 2.5}}, ["controller", "horizon"]),
+        ({"mission": {"speed": 3, "waypoints": [[0, 0]]}}, ["mission", "waypoints", 0]),
+        ({"plant": "helicopter"}, ["plant"]),
+        ({"obstacles": [{"box": {"min": [0, 0, 0]}}]}, ["obstacles", 0, "box"]),
+        ({"windd": 3}, []),
+    ],
+)
+def test_schema_refuses_what_loading_refuses(change: dict[str, Any], where: list[Any]) -> None:
+    data = {**yaml.safe_load(builtin_text("thesis-a1")), **change}
+    errors = list(_validator().iter_errors(data))
+    assert errors, "the schema accepted a bad file"
+    assert any(list(e.absolute_path) == where for e in errors), [e.message for e in errors]
+    with pytest.raises(ScenarioError):
+        scenario_from_dict(data)
+
+
+def test_schema_describes_every_field_for_editors() -> None:
+    from waypoint_mpc.scenario import scenario_json_schema
+
+    schema = scenario_json_schema()
+    models = [schema, *schema["$defs"].values()]
+    undocumented = [
+        f"{model.get('title')}.{name}"
+        for model in models
+        for name, field in model.get("properties", {}).items()
+        if not field.get("description")
+    ]
+    assert undocumented == []
+
+
+# --- the written scenario repeats the run ----------------------------------------------
+
+
+def test_dumped_scenario_flies_the_same_run_bit_for_bit(tmp_path: Path) -> None:
+    from conftest import SHORT_SCENARIO_YAML
+    from waypoint_mpc.runner import run_scenario
+
+    first = load_scenario(str(write(tmp_path, SHORT_SCENARIO_YAML)))
+    again_path = tmp_path / "again.yaml"
+    again_path.write_text(first.to_yaml())
+    again = load_scenario(str(again_path))
+    a, b = run_scenario(first).result, run_scenario(again).result
+    assert a.n_steps == b.n_steps > 10
+    for column, values in a.table().items():
+        if column.endswith("_us"):  # wall-clock timings, not part of the run
+            continue
+        assert np.array_equal(np.asarray(values), np.asarray(b.table()[column])), column
+    assert np.array_equal(a.path_positions, b.path_positions)

@@ -160,3 +160,83 @@ def test_a_failed_hard_stage_is_rescued_by_the_softened_stage(
 def test_bad_softening_settings_are_refused(field: str, kwargs: dict[str, float]) -> None:
     with pytest.raises(ConfigError, match=field):
         SofteningSettings(**kwargs)
+
+
+def test_faces_leaving_no_room_on_an_axis_go_straight_to_the_softened_stage() -> None:
+    """x >= 0.5 and x <= 0.2 (two box faces folded onto the x rows): the merged bounds
+    cross, which DAQP would not notice on one two-sided row. The softened answer is the one
+    Clarabel gives for the rows of METHOD §3 as written."""
+    model = PredictionModel.build(0.1, 10, 10)
+    normals = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    qp = _simple_qp(model, np.zeros(30), normals, np.array([0.5, -0.2]))
+    solution = SoftenedQPSolver(qp).solve(qp)
+    assert solution.status is SolveStatus.SOFTENED
+    assert "hard QP: infeasible" in solution.message
+    assert clarabel_solve(qp)[0] == "PrimalInfeasible"
+    status, xs = clarabel_solve(qp, (SOFT.penalty, SOFT.quadratic_weight))
+    assert status == "Solved"
+    np.testing.assert_allclose(solution.dU, xs[:30], atol=1e-5)
+    np.testing.assert_allclose(solution.slack, np.maximum(xs[30:], 0.0), atol=1e-6)
+
+
+def test_after_a_failure_the_next_solve_starts_cold_without_a_new_set_up() -> None:
+    model = PredictionModel.build(0.1, 10, 10)
+    infeasible = _simple_qp(model, np.zeros(30), np.array([[1.0, 0.0, 0.0]]), np.array([0.5]))
+    feasible = _simple_qp(model, np.tile([5.0, 0.0, 0.0], 10), np.zeros((0, 3)), np.zeros(0))
+    solver = SoftenedQPSolver(feasible)
+    workspaces = dict(solver._hard._workspaces)
+    assert solver.solve(infeasible).status is SolveStatus.SOFTENED  # hard stage: exit -1
+    after = solver.solve(feasible)
+    reference = SoftenedQPSolver(feasible).solve(feasible)
+    assert dict(solver._hard._workspaces) == workspaces  # same DAQP workspace
+    assert after.iterations == reference.iterations > 1  # a cold start, as a fresh solver's
+    np.testing.assert_allclose(after.dU, reference.dU, atol=1e-12)
+
+
+def _slanted_run() -> list[RecordedStep]:
+    """A mission past a box turned 30 deg and a wedge (axis and slanted faces at once)."""
+    from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
+    from waypoint_mpc.controller import ControllerConfig, GuidanceController
+    from waypoint_mpc.geometry import Polytope
+    from waypoint_mpc.mission import Mission
+
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (0, 3)], float)
+    turned = Polytope.from_vertices(
+        corners @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + [3, 0, 0]
+    )
+    wedge = Polytope.from_vertices(
+        [[6, -1, 0], [8, -1, 0], [6, 1, 0], [8, 1, 0], [6, -1, 2], [6, 1, 2]], name="wedge"
+    )
+    config = ControllerConfig(
+        environment=EnvironmentBox(np.full(3, -5.0), np.array([12.0, 6.0, 8.0])),
+        thrust=ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])),
+        control_weight=5.0,
+        perception_radius=1.0,
+    )
+    mission = Mission(
+        np.array([[0, 0, 1], [3, 2.2, 1.5], [5, 0, 3.8], [7.5, 0, 2.5], [10, 0, 1]], float),
+        3.0,
+        0.5,
+    )
+    ctl = GuidanceController(config, mission, [turned, wedge])
+    x = np.concatenate([mission.waypoints[0], np.zeros(3)])
+    ctl.reset(x[:3], x[3:])
+    steps = []
+    for _ in range(150):
+        qp = ctl.build_qp(x[:3], x[3:])
+        out = ctl.step(x[:3], x[3:])
+        steps.append(RecordedStep(qp, out.diagnostics))
+        if out.diagnostics.finished:  # hover QPs at the end are degenerate for Clarabel
+            break
+        a = out.command.acceleration
+        x = np.concatenate([x[:3] + 0.1 * x[3:] + 0.005 * a, x[3:] + 0.1 * a])
+    return steps
+
+
+def test_daqp_matches_clarabel_with_slanted_faces() -> None:
+    steps = _slanted_run()
+    counts = _check_against_clarabel(steps)
+    assert counts["feasible"] >= len(steps) - 2
+    general = [s for s in steps if np.any(np.abs(s.qp.face_normals).max(axis=1) < 1.0 - 1e-12)]
+    assert len(general) > 10, "rows of slanted faces must have been exercised"

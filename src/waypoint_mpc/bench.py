@@ -32,10 +32,17 @@ def _unconstrained_solve_us(H: np.ndarray, repeats: int = 5000) -> float:
 
 
 def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
-    """Fly roof-inspection (avoidance on, beta = 1.5 m) on the point mass ``repeats`` times."""
+    """Fly roof-inspection (avoidance on, beta = 1.5 m) on the point mass ``repeats`` times,
+    after one warm-up run (loading the controller's compiled code, reported separately as
+    ``point_mass_startup_s``), so that every timed run is alike."""
     scenario = load_scenario(
         "roof-inspection", ["plant=point-mass", "controller.perception_radius=1.5"]
     )
+    t0 = time.perf_counter()
+    simulate(
+        scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
+    )
+    startup = time.perf_counter() - t0
     walls, medians, p99s = [], [], []
     steps = 0
     H = None
@@ -64,6 +71,7 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         "step_ratio_p99": p99s[best] / floor,
         "run_wall_s": walls[best],
         "run_wall_s_all": walls,
+        "point_mass_startup_s": startup,
     }
 
 

@@ -1,14 +1,15 @@
-"""Command line: ``waypoint-mpc scenarios | run | bench``."""
+"""Command line: ``waypoint-mpc scenarios | check | run | reproduce | bench``."""
 
 from __future__ import annotations
 
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from waypoint_mpc.errors import ConfigError
@@ -25,7 +26,8 @@ EXIT_BAD_INPUT = 2
 
 
 def _fail(exc: ConfigError) -> typer.Exit:
-    errors.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True)
+    # escape: a message may hold brackets (`[html]`, `[0, 1]`) that are not rich markup.
+    errors.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, markup=True)
     return typer.Exit(EXIT_BAD_INPUT)
 
 
@@ -58,6 +60,14 @@ def scenarios(
 
 
 @app.command()
+def schema() -> None:
+    """Print the JSON Schema of scenario files (for editors: yaml-language-server etc.)."""
+    from waypoint_mpc.scenario import scenario_json_schema
+
+    sys.stdout.write(json.dumps(scenario_json_schema(), indent=2) + "\n")
+
+
+@app.command()
 def run(
     scenario: Annotated[
         str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")
@@ -76,8 +86,22 @@ def run(
         bool, typer.Option("--overwrite", help="Replace the results already in --out.")
     ] = False,
     figure: Annotated[bool, typer.Option("--figure/--no-figure", help="Write run.png.")] = True,
+    html: Annotated[
+        bool,
+        typer.Option(
+            "--html", help="Also write run.html, an interactive offline page (extra: html)."
+        ),
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Fly even if the pre-flight check finds errors.")
+    ] = False,
 ) -> None:
-    """Fly a scenario, print a summary and write its results."""
+    """Fly a scenario, print a summary and write its results.
+
+    The scenario is checked first (see `check`): one with errors is refused with exit code 1
+    before anything flies or is written, unless --force.
+    """
+    from waypoint_mpc.checks import check_scenario
     from waypoint_mpc.runner import (
         check_out_dir,
         default_run_directory,
@@ -93,8 +117,14 @@ def run(
         loaded = load_scenario(scenario, overrides)
         target = out if out is not None else default_run_directory(loaded.name)
         check_out_dir(target, overwrite)  # refuse before flying, not after
+        # Likewise: a scenario whose pre-flight check has errors never flies.
+        _preflight(loaded.name, check_scenario(loaded).to_dict(), force)
+        if html:
+            from waypoint_mpc.interactive import require_plotly
+
+            require_plotly()  # a missing extra is also refused before flying
         outcome = run_scenario(loaded)
-        files = write_outputs(outcome, target, overwrite=overwrite, figure=figure)
+        files = write_outputs(outcome, target, overwrite=overwrite, figure=figure, html=html)
     except ConfigError as exc:
         raise _fail(exc) from None
     _print_summary(outcome.summary.to_dict(), outcome.wall_time_s)
@@ -128,6 +158,67 @@ def _print_summary(s: dict[str, object], wall: float) -> None:
 
 
 @app.command()
+def reproduce(
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Results directory (default: a new runs/reproduce[-n])."),
+    ] = None,
+    plant: Annotated[
+        str | None,
+        typer.Option("--plant", help="point-mass or quadrotor (default: the scenarios' own)."),
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace an earlier reproduction in --out.")
+    ] = False,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Worker processes (default: one per core).")
+    ] = None,
+    only: Annotated[
+        list[str] | None,
+        typer.Option("--only", help="Fly only this run (e.g. a2-v5-beta0.1). Repeatable."),
+    ] = None,
+    html: Annotated[
+        bool,
+        typer.Option("--html", help="Also write each run's run.html page (extra: html)."),
+    ] = False,
+) -> None:
+    """Fly every run of the study (SCENARIOS.md) and write figures, table and REPORT.md."""
+    from waypoint_mpc.runner import default_run_directory
+    from waypoint_mpc.scenario import PlantKind
+    from waypoint_mpc.study import RichProgress, select_runs
+    from waypoint_mpc.study import reproduce as reproduce_study
+
+    try:
+        kind = None
+        if plant is not None:
+            choices = [k.value for k in PlantKind]
+            if plant not in choices:
+                raise ConfigError("--plant", plant, f"choose one of {choices}")
+            kind = PlantKind(plant)
+        runs = select_runs(only) if only else None
+        target = out if out is not None else default_run_directory("reproduce")
+        with RichProgress(console) as progress:
+            report = reproduce_study(
+                target,
+                plant=kind,
+                runs=runs,
+                overwrite=overwrite,
+                workers=workers,
+                html=html,
+                progress=progress,
+            )
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    collided = [row.run for row in report.rows if row.collided]
+    console.print(
+        f"{len(report.rows)} runs in {report.wall_time_s:.1f} s on {report.workers} workers; "
+        f"collided: {', '.join(collided) or 'none'}",
+        highlight=False,
+    )
+    console.print(f"report in [bold]{target / 'REPORT.md'}[/]")
+
+
+@app.command()
 def bench(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the figures as one JSON object.")
@@ -144,6 +235,96 @@ def bench(
     for key, value in figures.items():
         table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
+
+
+EXIT_CHECK_FAILED = 1
+
+
+@app.command()
+def check(
+    scenario: Annotated[
+        str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")
+    ],
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a field: key.path=value (YAML value). Repeatable."),
+    ] = None,
+    plant: Annotated[
+        str | None, typer.Option("--plant", help="point-mass or quadrotor (overrides the file).")
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the report as one JSON object.")
+    ] = False,
+) -> None:
+    """Pre-flight check: report every feasibility problem of a scenario, without flying.
+
+    Exit code 0 without errors (warnings allowed), 1 with errors, 2 if the scenario cannot
+    be read (file, YAML, schema or --set). Values the model refuses are findings, so that
+    all of them are reported at once.
+    """
+    from waypoint_mpc.checks import check_scenario, load_scenario_unbuilt
+
+    overrides = list(set_ or [])
+    if plant is not None:
+        overrides.append(f"plant={plant}")
+    try:
+        loaded = load_scenario_unbuilt(scenario, overrides)
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    report = check_scenario(loaded).to_dict()
+    if as_json:
+        sys.stdout.write(json.dumps({"scenario": loaded.name, **report}) + "\n")
+    else:
+        _print_findings(console, loaded.name, report)
+    if not report["ok"]:
+        raise typer.Exit(EXIT_CHECK_FAILED)
+
+
+def _preflight(name: str, report: dict[str, Any], force: bool) -> None:
+    """Refuse (exit 1) a scenario whose check (``CheckReport.to_dict()``) has errors unless
+    ``force``; mention its warnings."""
+    if not report["ok"]:
+        _print_findings(errors, name, report)
+        if not force:
+            errors.print("refusing to fly: fix the errors above, or pass --force to fly anyway")
+            raise typer.Exit(EXIT_CHECK_FAILED)
+        errors.print("flying anyway (--force)")
+    elif report["warnings"]:
+        errors.print(
+            f"pre-flight check: {report['warnings']} warning(s); "
+            "see `waypoint-mpc check SCENARIO` for them",
+            highlight=False,
+            markup=False,
+        )
+
+
+def _print_findings(out: Console, name: str, report: dict[str, Any]) -> None:
+    """The findings of ``CheckReport.to_dict()`` as a table, then a one-line verdict."""
+    from rich.text import Text
+
+    colours = {"error": "bold red", "warning": "yellow"}
+    if report["findings"]:
+        table = Table()
+        table.add_column("code", no_wrap=True)
+        table.add_column("severity", no_wrap=True)
+        table.add_column("item", overflow="fold")  # wrap long paths, never cut them
+        table.add_column("message", overflow="fold")
+        for f in report["findings"]:
+            table.add_row(
+                f["code"],
+                Text(f["severity"], style=colours[f["severity"]]),
+                Text(f["item"]),  # Text: items and messages hold brackets, not markup
+                Text(f["message"]),
+            )
+        out.print(table)
+    n_err, n_warn = report["errors"], report["warnings"]
+    if n_err:
+        verdict = "[bold red]not ready to fly[/]: fix the errors (or run --force)"
+    elif n_warn:
+        verdict = "[yellow]ready to fly[/], but review the warnings"
+    else:
+        verdict = "[green]ready to fly[/]"
+    out.print(f"{escape(name)}: {n_err} error(s), {n_warn} warning(s): {verdict}", highlight=False)
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -4,7 +4,12 @@
 target waypoint, build the reference horizon, perceive obstacles and choose their faces,
 assemble and solve the softened QP, apply the first increment ``u_k = u_{k-1} + du_k``
 and turn it into thrust and attitude commands. It keeps only what the incremental model
-needs between steps (previous state and input) and the mission progress.
+needs between steps (previous state and input), the mission progress and the faces chosen.
+
+The step runs the arithmetic before and after the solve as two compiled calls
+(``step_kernel``) on buffers allocated once; :meth:`GuidanceController.build_qp` builds the
+same QP from the readable Python functions of ``mission``, ``avoidance`` and ``qp``, in the
+exact form of METHOD §3 and §6, for tests and second solvers.
 
 Fallback (never apply a failed or non-finite solution): if the solver fails, the command
 is the hardest braking towards hover the acceleration box allows,
@@ -13,15 +18,22 @@ is the hardest braking towards hover the acceleration box allows,
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from waypoint_mpc.avoidance import FaceChoice, ObstacleField, validate_perception_radius
-from waypoint_mpc.commands import GRAVITY, ThrustCommand, command_from_acceleration
+from waypoint_mpc.avoidance import (
+    FaceChoice,
+    FaceRule,
+    ObstacleField,
+    validate_perception_radius,
+)
+from waypoint_mpc.commands import GRAVITY, ThrustCommand
 from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox, ThrustBox
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.geometry import Polytope
@@ -29,8 +41,12 @@ from waypoint_mpc.mission import Mission, TargetState, advance_target, reference
 from waypoint_mpc.prediction import PredictionModel
 from waypoint_mpc.qp import GuidanceQP, cost_hessian
 from waypoint_mpc.solver import QPSolution, SoftenedQPSolver, SofteningSettings, SolveStatus
+from waypoint_mpc.step_kernel import face_axis_codes, finish_step, prepare_step
 
 FloatArray = NDArray[np.float64]
+
+_RULES = tuple(FaceRule)
+"""``FaceRule`` by the kernel's rule code."""
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -168,10 +184,72 @@ class GuidanceController:
         self._env_upper = config.environment.upper
         self._no_faces = (np.zeros((0, 3)), np.zeros(0))
         self._face_margin = config.face_margin
+        self._allocate()
         self.reset(mission.waypoints[0], np.zeros(3))
         self._solver = SoftenedQPSolver(
             self._qp(np.zeros(9), np.zeros(3 * self.model.horizon), ()), config.softening
         )
+
+    def _allocate(self) -> None:
+        """The compiled step's constant data and buffers (private, writable, contiguous
+        copies, so that every controller calls the kernels with the same types)."""
+        cfg, model = self.config, self.model
+        N, M = model.horizon, model.control_horizon
+        obstacles = self.obstacles.obstacles
+
+        def own(a: ArrayLike, dtype: type = np.float64) -> NDArray[Any]:
+            return np.array(a, dtype=dtype, order="C")
+
+        self._N = N
+        self._waypoints = own(self.mission.waypoints)
+        self._scalars = own(
+            [
+                self.mission.speed,
+                self.mission.detection_radius,
+                cfg.period,
+                cfg.perception_radius,
+                self._face_margin,
+            ]
+        )
+        self._command_scalars = own([cfg.period, cfg.mass, cfg.heading, cfg.gravity])
+        box = self.acceleration_box
+        self._limits = own([self._env_lower, self._env_upper, box.lower, box.upper])
+        self._F = own(model.F)
+        self._G = own(model.G)
+        if obstacles:
+            self._normals = own(np.vstack([o.normals for o in obstacles]))
+            self._offsets = own(np.concatenate([o.offsets for o in obstacles]))
+        else:
+            self._normals, self._offsets = own(np.zeros((0, 3))), own(np.zeros(0))
+        self._starts = own(np.cumsum([0] + [o.n_faces for o in obstacles]), np.int64)
+        self._boxes = np.zeros((len(obstacles), 2, 3))
+        for i, o in enumerate(obstacles):
+            if o.box_bounds is not None:
+                self._boxes[i] = o.box_bounds
+        self._is_box = own([o.box_bounds is not None for o in obstacles], np.bool_)
+        self._face_axis = face_axis_codes(self._normals)
+        self._general_obstacles = [i for i, o in enumerate(obstacles) if o.box_bounds is None]
+        self._exact_distance = np.full(len(obstacles), math.inf)
+        # Obstacles that may impose a face off the coordinate axes (one row per step each).
+        n_general = sum(
+            bool(np.any(self._face_axis[self._starts[i] : self._starts[i + 1]] < 0))
+            for i in range(len(obstacles))
+        )
+        fixed = 3 * N + 3 * M
+        self._upper = np.zeros(fixed + N * n_general)
+        self._lower = np.zeros_like(self._upper)
+        self._bound_views = [
+            (self._upper[: fixed + N * g], self._lower[: fixed + N * g])
+            for g in range(n_general + 1)
+        ]
+        self._free_response = np.zeros(3 * N)
+        self._linear = np.zeros(3 * M)
+        self._perceived = np.zeros((max(len(obstacles), 1), 4), dtype=np.int64)
+        self._distances = np.zeros(max(len(obstacles), 1))
+        self._memory = np.zeros(9)  # [x_{k-1}; u_{k-1}]
+        self._progress_codes = np.zeros(2, dtype=np.int64)  # [target, finished]
+        self._kept = np.full(len(obstacles), -1, dtype=np.int64)
+        self._heading = float(cfg.heading)
 
     # --- state --------------------------------------------------------------------------
 
@@ -198,10 +276,13 @@ class GuidanceController:
         box = self.acceleration_box
         if u.shape != (3,) or np.any(u < box.lower) or np.any(u > box.upper):
             raise ConfigError("previous_input", u.tolist(), "must lie inside the acceleration box")
-        self._previous_state = np.concatenate([p, v])
-        self._previous_input = u.copy()
+        self._memory[:3] = p
+        self._memory[3:6] = v
+        self._memory[6:] = u
         self._progress = advance_target(TargetState(), p, self.mission)
+        self._progress_codes[:] = (self._progress.target, int(self._progress.finished))
         self._faces: tuple[FaceChoice, ...] = ()
+        self._kept[:] = -1
 
     @property
     def progress(self) -> TargetState:
@@ -209,7 +290,8 @@ class GuidanceController:
 
     @property
     def previous_input(self) -> FloatArray:
-        return self._previous_input.copy()
+        """``u_{k-1}`` [m/s^2] (3,), a copy."""
+        return self._memory[6:].copy()
 
     # --- the law ------------------------------------------------------------------------
 
@@ -230,7 +312,7 @@ class GuidanceController:
             env_upper=self._env_upper,
             accel_lower=self.acceleration_box.lower,
             accel_upper=self.acceleration_box.upper,
-            previous_input=self._previous_input,
+            previous_input=self._memory[6:].copy(),
             face_normals=normals,
             face_offsets=offsets,
             face_ids=tuple((c.obstacle, c.face) for c in faces),
@@ -240,7 +322,8 @@ class GuidanceController:
         self, p: FloatArray, x: FloatArray
     ) -> tuple[TargetState, tuple[FaceChoice, ...], FloatArray, GuidanceQP]:
         """Switching, reference, perception and face rule, QP: everything before the solve,
-        from the position ``p`` (3,) and state ``x = [p; v]`` (6,), without changing state."""
+        from the position ``p`` (3,) and state ``x = [p; v]`` (6,), without changing state.
+        The readable twin of the compiled :func:`step_kernel.prepare_step`."""
         cfg = self.config
         progress = advance_target(self._progress, p, self.mission)
         target = self.mission.waypoints[progress.target]
@@ -248,41 +331,119 @@ class GuidanceController:
             p, target, self.mission.speed, cfg.period, cfg.horizon, progress.finished
         )
         faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
-        qp = self._qp(np.concatenate([x - self._previous_state, p]), reference.reshape(-1), faces)
-        return progress, faces, reference, qp
+        z = np.concatenate([x - self._memory[:6], p])
+        return progress, faces, reference, self._qp(z, reference.reshape(-1), faces)
 
     def build_qp(self, position: ArrayLike, velocity: ArrayLike) -> GuidanceQP:
         """The QP the next :meth:`step` would solve, without changing any state."""
         p = np.asarray(position, dtype=float)
         return self._prepare(p, np.concatenate([p, np.asarray(velocity, dtype=float)]))[3]
 
+    def _distances_to_general(self, p: FloatArray) -> None:
+        """Exact distances [m] of the non-box obstacles that may be perceived (eq. 4.20)."""
+        radius = self.config.perception_radius
+        for i in self._general_obstacles:
+            o = self.obstacles.obstacles[i]
+            bound = float(np.max(o.normals @ p - o.offsets))
+            self._exact_distance[i] = (
+                o.distance(p) if radius > 0.0 and bound <= radius else math.inf
+            )
+
+    def _choices(self, n_perceived: int) -> tuple[FaceChoice, ...]:
+        rows = self._perceived[:n_perceived].tolist()
+        distances = self._distances[:n_perceived].tolist()
+        return tuple(
+            FaceChoice(row[0], row[1], _RULES[row[2]], d)  # obstacle, face, rule, distance
+            for row, d in zip(rows, distances, strict=True)
+        )
+
+    def _general_faces(self, n_perceived: int) -> tuple[object, FloatArray]:
+        """Key and unit normals (n_g, 3) of the chosen faces that have rows of their own."""
+        rows = self._perceived[:n_perceived]
+        general = rows[rows[:, 3] == 1]
+        key = tuple((o, f) for o, f in general[:, :2].tolist())
+        return key, self._normals[self._starts[general[:, 0]] + general[:, 1]]
+
     def step(self, position: ArrayLike, velocity: ArrayLike) -> ControlOutput:
         """One sample of the law from the measured position [m] and velocity [m/s] (3,)."""
         started = time.perf_counter()
-        cfg = self.config
-        p = np.asarray(position, dtype=float)
-        v = np.asarray(velocity, dtype=float)
-        x = np.concatenate([p, v])
-        self._progress, self._faces, reference, qp = self._prepare(p, x)
-        solution = self._solver.solve(qp)
-        fallback = solution.status is SolveStatus.FAILED
-        box = self.acceleration_box
-        if fallback:
-            u = box.clip(-v / cfg.period)
-        else:
-            # Clipping only removes the solver's feasibility tolerance (<= 1e-6).
-            u = box.clip(self._previous_input + solution.dU[:3])
-        self._previous_state = x
-        self._previous_input = u
-        command = command_from_acceleration(u, cfg.mass, cfg.heading, cfg.gravity)
-        diagnostics = StepDiagnostics(
-            target=self._progress.target,
-            finished=self._progress.finished,
-            faces=self._faces,
-            solution=solution,
-            fallback=fallback,
-            reference=reference,
-            predicted=qp.predicted_positions(solution.dU),
-            step_time_s=time.perf_counter() - started,
+        p = np.ascontiguousarray(position, dtype=np.float64)
+        v = np.ascontiguousarray(velocity, dtype=np.float64)
+        if p.shape != (3,) or v.shape != (3,):
+            raise ConfigError(
+                "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
+            )
+        if self._general_obstacles:
+            self._distances_to_general(p)
+        reference = np.empty((self._N, 3))
+        n_perceived, n_general, crossing = prepare_step(
+            p,
+            v,
+            self._memory,
+            self._progress_codes,
+            self._kept,
+            self._waypoints,
+            self._scalars,
+            self._F,
+            self._G,
+            self._limits,
+            self._normals,
+            self._offsets,
+            self._starts,
+            self._boxes,
+            self._is_box,
+            self._face_axis,
+            self._exact_distance,
+            reference,
+            self._free_response,
+            self._linear,
+            self._upper,
+            self._lower,
+            self._perceived,
+            self._distances,
         )
-        return ControlOutput(command=command, diagnostics=diagnostics)
+        target, finished = self._progress_codes.tolist()
+        progress = self._progress
+        if target != progress.target or bool(finished) != progress.finished:
+            self._progress = progress = TargetState(target=target, finished=bool(finished))
+        self._faces = faces = self._choices(n_perceived) if n_perceived else ()
+        key, normals = self._general_faces(n_perceived) if n_general else ((), self._no_faces[0])
+        upper, lower = self._bound_views[n_general]
+        solution = self._solver.solve_rows(self._linear, upper, lower, key, normals, crossing)
+        fallback = solution.status is SolveStatus.FAILED
+        predicted = np.empty((self._N, 3))
+        acceleration = np.empty(3)
+        thrust_vector = np.empty(3)
+        tilt_axis = np.empty(3)
+        attitude = np.empty((3, 3))
+        thrust, tilt = finish_step(
+            p,
+            v,
+            solution.dU,
+            fallback,
+            self._memory,
+            self._limits,
+            self._command_scalars,
+            self._free_response,
+            self._G,
+            predicted,
+            acceleration,
+            thrust_vector,
+            tilt_axis,
+            attitude,
+        )
+        # Positional arguments, in field order: keywords cost ~0.3 us per object here.
+        command = ThrustCommand(
+            acceleration, thrust_vector, thrust, tilt, tilt_axis, self._heading, attitude
+        )
+        diagnostics = StepDiagnostics(
+            progress.target,
+            progress.finished,
+            faces,
+            solution,
+            fallback,
+            reference,
+            predicted,
+            time.perf_counter() - started,  # step_time_s
+        )
+        return ControlOutput(command, diagnostics)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
+import secrets
 import shutil
-import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -94,7 +96,9 @@ def _path_columns(result: SimulationResult) -> dict[str, Any]:
     return cols
 
 
-RESULT_FILES = frozenset({"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png"})
+RESULT_FILES = frozenset(
+    {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png", "run.html"}
+)
 """The files :func:`write_outputs` writes; ``overwrite`` replaces only a folder of these."""
 
 
@@ -136,10 +140,56 @@ def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
     return candidate
 
 
+def _new_staging_folder(out_dir: Path) -> Path:
+    """A new empty folder beside ``out_dir``. Unlike ``tempfile.mkdtemp`` (always 0700) it
+    gets the permissions the user's umask gives any new folder, so the results folder it
+    becomes is as readable as any other."""
+    for _ in range(100):
+        candidate = out_dir.parent / f".{out_dir.name}-{secrets.token_hex(4)}"
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            continue
+        return candidate
+    raise FileExistsError(f"no free staging folder name beside {out_dir}")
+
+
+@contextlib.contextmanager
+def staged_results(out_dir: Path) -> Iterator[Path]:
+    """Write results into the folder this yields; on success it replaces ``out_dir``.
+
+    If the body raises, the staging folder and any parents of ``out_dir`` created here are
+    removed again, and an existing ``out_dir`` is left as it was: a failed write leaves no
+    partial result behind. The caller has already refused an ``out_dir`` it must not
+    replace (:func:`check_out_dir`).
+    """
+    created = [p for p in reversed(out_dir.parents) if not p.exists()]
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        staging = _new_staging_folder(out_dir)
+    except BaseException:
+        _remove_empty(created)
+        raise
+    try:
+        yield staging
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        os.replace(staging, out_dir)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        _remove_empty(created)
+        raise
+
+
 def write_outputs(
-    outcome: RunOutcome, out_dir: Path, overwrite: bool = False, figure: bool = True
+    outcome: RunOutcome,
+    out_dir: Path,
+    overwrite: bool = False,
+    figure: bool = True,
+    html: bool = False,
 ) -> list[Path]:
-    """Write ``summary.json``, ``timeseries.csv``, ``path.csv``, ``scenario.yaml``, ``run.png``.
+    """Write ``summary.json``, ``timeseries.csv``, ``path.csv``, ``scenario.yaml``, ``run.png``
+    and, with ``html``, the interactive page ``run.html`` (needs the ``html`` extra).
 
     Files are written to a temporary folder and moved into place at the end, so a failed
     write leaves no partial result behind. An existing non-empty ``out_dir`` is refused
@@ -147,15 +197,7 @@ def write_outputs(
     """
     out_dir = Path(out_dir)
     check_out_dir(out_dir, overwrite)
-    # Parents created here are removed again if the write fails (no partial output).
-    created = [p for p in reversed(out_dir.parents) if not p.exists()]
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}-", dir=out_dir.parent))
-    except BaseException:
-        _remove_empty(created)
-        raise
-    try:
+    with staged_results(out_dir) as staging:
         summary = outcome.summary.to_dict()
         summary["version"] = package_version()
         summary["wall_time_s"] = outcome.wall_time_s
@@ -174,13 +216,10 @@ def write_outputs(
                 f"{outcome.scenario.name} ({outcome.result.plant})",
                 staging / "run.png",
             )
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        os.replace(staging, out_dir)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        _remove_empty(created)
-        raise
+        if html:
+            from waypoint_mpc.interactive import write_run_html
+
+            write_run_html(outcome, staging / "run.html")
     return sorted(out_dir.iterdir())
 
 

@@ -51,7 +51,8 @@ class PlantKind(enum.Enum):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Attribute docstrings become the field descriptions of `waypoint-mpc schema`.
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
 
 class VehiclePreset(enum.Enum):
@@ -73,14 +74,23 @@ class VehicleSpec(_Strict):
     """
 
     preset: VehiclePreset = VehiclePreset.TABLE_V
+    """Base parameter set; the fields below override it (table-v: SCENARIOS.md Table V)."""
     mass: Finite | None = None
+    """Vehicle mass [kg] (controller and both plants); the preset's 1 kg if omitted."""
     inertia: list[Finite] | list[Vec3] | None = None
+    """Inertia [kg m^2]: a diagonal (3 numbers) or a full 3x3 matrix (quadrotor only)."""
     arm_length: Finite | None = None
+    """Centre-to-rotor distance l [m] (quadrotor only)."""
     motor_time_constant: Finite | None = None
+    """Motor-drive time constant tau [s] (quadrotor only)."""
     max_rotor_speed_rpm: Finite | None = None
+    """Maximum rotor speed [rpm] (quadrotor only)."""
     k_f: Finite | None = None
+    """Rotor force constant [N/(rad/s)^2] (quadrotor only)."""
     k_t: Finite | None = None
+    """Rotor moment constant [N m/(rad/s)^2] (quadrotor only)."""
     layout: Layout | None = None
+    """Rotor layout, x or plus (quadrotor only)."""
 
     @property
     def resolved_mass(self) -> float:
@@ -122,10 +132,15 @@ class ThrustSpec(_Strict):
     """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt + magnitude (METHOD §8)."""
 
     min: Vec3 | None = None
+    """Box form: lower thrust bound F_min [N], ground frame (METHOD §3)."""
     max: Vec3 | None = None
+    """Box form: upper thrust bound F_max [N], ground frame."""
     max_tilt_deg: Finite | None = None
+    """Envelope form: tilt limit phi_max [deg] (METHOD §8)."""
     min_thrust: Finite | None = None
+    """Envelope form: least thrust magnitude [N]."""
     max_thrust: Finite | None = None
+    """Envelope form: greatest thrust magnitude [N]."""
 
     @model_validator(mode="after")
     def _one_form(self) -> ThrustSpec:
@@ -166,41 +181,63 @@ class ControllerSpec(_Strict):
     """MPC parameters (METHOD §2-§6); names as in ``ControllerConfig``."""
 
     horizon: int = 20
+    """Prediction horizon N [steps]."""
     control_horizon: int = 20
+    """Control horizon M <= N [steps]."""
     period: Finite = 0.1
+    """Sampling period T [s]."""
     control_weight: Finite = 20.0
+    """Weight rho on the input increments (METHOD §3)."""
     perception_radius: Finite = 1.0
+    """Obstacle perception radius beta [m]; 0 turns avoidance off (METHOD §4)."""
     obstacle_margin: Finite | None = None
+    """Faces pushed out by this much [m]; null: T^2/8 max|u| (the inter-sample bound);
+    0: METHOD §4 exactly."""
     slack_penalty: Finite = 1e5
+    """Exact L1 penalty on the slack of softened position rows (used only when the hard QP
+    is infeasible)."""
     thrust: ThrustSpec = ThrustSpec(min=(-1.0, -1.0, 2.0), max=(1.0, 1.0, 19.81))
+    """Thrust limits, as a box or as tilt + magnitude."""
 
 
 class MissionSpec(_Strict):
     """Waypoints [m], reference speed [m/s], detection radius [m], heading [deg]."""
 
     waypoints: list[Vec3]
+    """Waypoints w_1..w_n [m]; the run starts at rest at w_1."""
     speed: Finite
+    """Reference speed v [m/s]."""
     detection_radius: Finite = 1.0
+    """Waypoint detection radius lambda [m]: the target switches inside this ball."""
     heading_deg: Finite = 0.0
+    """Heading (yaw) command [deg] of the attitude command (METHOD §7)."""
 
 
 class BoxSpec(_Strict):
     min: Vec3
+    """Lower corner [m]."""
     max: Vec3
+    """Upper corner [m]."""
 
 
 class HalfspaceSpec(_Strict):
     Theta: list[Vec3]
+    """Face normals, one row per face: the obstacle is Theta r <= theta."""
     theta: list[Finite]
+    """Face offsets [m], one per row of Theta."""
 
 
 class ObstacleSpec(_Strict):
     """One convex obstacle: exactly one of ``box``, ``vertices`` or ``halfspaces``."""
 
     name: str | None = None
+    """Label used in reports; obstacles.<index> if omitted."""
     box: BoxSpec | None = None
+    """An axis-aligned box."""
     vertices: list[Vec3] | None = None
+    """Vertices [m]; the obstacle is their convex hull."""
     halfspaces: HalfspaceSpec | None = None
+    """H-form Theta r <= theta."""
 
     @model_validator(mode="after")
     def _one_form(self) -> ObstacleSpec:
@@ -242,13 +279,16 @@ class ObstacleSpec(_Strict):
 
 class EnvironmentSpec(_Strict):
     min: Vec3
+    """Lower corner r_min of the flight volume [m]."""
     max: Vec3
+    """Upper corner r_max of the flight volume [m]."""
 
 
 class DisturbanceSpec(_Strict):
     """Constant disturbance force ``F_d`` [N], ground frame."""
 
     force: Vec3 = (0.0, 0.0, 0.0)
+    """Constant force F_d [N], ground frame."""
 
 
 class SimulationSpec(_Strict):
@@ -257,27 +297,44 @@ class SimulationSpec(_Strict):
     attitude loop and ``integration_step`` [s] of its RK4 integrator."""
 
     max_time: Finite | None = None
+    """Time limit [s]; null: from the mission length and speed."""
     settle_time: Finite = 1.0
+    """Time [s] the vehicle must stay at the last waypoint, slow, to complete."""
     settle_speed: Finite = 0.1
+    """Speed [m/s] below which the vehicle counts as settled."""
     environment_margin: Finite = 5.0
+    """The run aborts this far [m] outside the environment box."""
     log_rate: Finite = 100.0
+    """Rate [Hz] of the dense path log."""
     inner_rate: Finite = 500.0
+    """Quadrotor attitude-loop rate [Hz]."""
     integration_step: Finite = 1e-3
+    """Quadrotor RK4 step [s]."""
 
 
 class Scenario(_Strict):
     """A whole run. See the README for the file format."""
 
     name: str = "scenario"
+    """Run name (results go to runs/<name> by default)."""
     description: str = ""
+    """Free text."""
     plant: PlantKind = PlantKind.QUADROTOR
+    """What flies: the full quadrotor or the point mass."""
     vehicle: VehicleSpec = VehicleSpec()
+    """The vehicle: a preset with optional parameter overrides."""
     controller: ControllerSpec = ControllerSpec()
+    """MPC parameters and thrust limits."""
     mission: MissionSpec
+    """Waypoints, reference speed, detection radius, heading."""
     environment: EnvironmentSpec
+    """The flight volume r_min <= r <= r_max [m]."""
     obstacles: list[ObstacleSpec] = []
+    """Convex obstacles: boxes, vertex sets or H-form."""
     disturbance: DisturbanceSpec = DisturbanceSpec()
+    """Constant disturbance (wind) force."""
     simulation: SimulationSpec = SimulationSpec()
+    """Run limits and plant integration settings."""
 
     # --- building the run's objects ------------------------------------------------------
 
@@ -367,6 +424,20 @@ class Scenario(_Strict):
         return yaml.safe_dump(
             self.model_dump(mode="json"), sort_keys=False, default_flow_style=None
         )
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a scenario file, for editors and other tools.
+
+    It states the structure, types and units; the checks that need the whole scenario (a
+    thrust box that holds hover, obstacles with an interior, ...) happen on loading.
+    """
+    schema = Scenario.model_json_schema()
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "waypoint-mpc scenario",
+        **{k: v for k, v in schema.items() if k != "title"},
+    }
 
 
 # --- loading ---------------------------------------------------------------------------

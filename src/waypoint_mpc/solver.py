@@ -3,7 +3,8 @@ only when the hard problem is infeasible.
 
 Each step first solves the hard QP of METHOD §3 (``qp``). Infeasibility is normal in this
 method (a vehicle too fast to stop before a face, or one that has already entered an
-obstacle); when DAQP reports it (or fails otherwise), the step is solved again with the
+obstacle); when DAQP reports it (or fails otherwise, or the merged bounds of one axis
+cross, see ``SoftenedQPSolver``), the step is solved again with the
 position rows (environment box and obstacle faces) softened by one slack ``s_t >= 0`` [m]
 per predicted step ``t``, shared by all position rows of that step, under an exact penalty:
 
@@ -20,16 +21,17 @@ box allows. ``w`` is a small quadratic weight that keeps DAQP's Hessian positive
 The thrust rows admit ``dU = 0`` with large ``s``, so the softened QP always has a solution.
 
 DAQP (dual active set, MIT) keeps the factorisation of the constant Hessian and the last
-active set in a ``daqp.Model``: each step only updates the vectors (and the obstacle rows
-when the chosen faces change), which warm-starts the active set from the previous step.
-The hard stage is the common path and the smaller problem (no slack variables, two-sided
-rows), so it sets the step time.
+active set in a ``daqp.Model``: each step only updates the vectors, which warm-starts the
+active set from the previous step. Obstacle faces on coordinate axes (every face of a box)
+tighten the environment rows instead of adding rows, so their rows never change; only
+other faces add rows, and a new set of them needs a new workspace. The hard stage is the
+common path and the smaller problem (no slack variables, two-sided rows), so it sets the
+step time.
 """
 
 from __future__ import annotations
 
 import enum
-import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -41,6 +43,7 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.qp import GuidanceQP
+from waypoint_mpc.step_kernel import GENERAL_FACE, all_finite, face_axis_codes
 
 FloatArray = NDArray[np.float64]
 
@@ -61,6 +64,8 @@ _DAQP_EXIT_MESSAGES = {
     -6: "initial working set overdetermined",
 }
 
+_OPTIMAL = _DAQP_EXIT_MESSAGES[1]
+
 
 class SolveStatus(enum.Enum):
     """Outcome of one QP solve."""
@@ -76,7 +81,8 @@ class QPSolution:
 
     Attributes:
         dU: input increments ``dU_k`` [m/s^2] (3M,); zeros when the solve failed.
-        slack: slack per predicted step [m] (N,).
+        slack: slack per predicted step [m] (N,) (a shared read-only zero array when the
+            hard stage solved).
         status: see :class:`SolveStatus`.
         exitflag: DAQP's exit flag (1 is optimal).
         message: DAQP's exit flag in words.
@@ -127,12 +133,15 @@ class SofteningSettings:
 
 
 class _Stage:
-    """Warm-started DAQP workspaces of one stage, one per set of chosen faces.
+    """Warm-started DAQP workspaces of one stage, one per set of general faces.
 
     A workspace holds the factorisation for its constraint rows and its last active set.
-    DAQP cannot change a workspace's rows cheaply (a new set-up costs ~10 solves), and a
-    mission keeps returning to the same few face sets (none, the top of this building, ...),
-    so the most recently used ones are kept: coming back to a set is a warm update.
+    Faces on coordinate axes (every face of a box) share the environment rows (see
+    ``step_kernel``), so a mission among boxes uses one workspace per stage for its whole
+    flight, and its active set carries over when the chosen faces change. Other faces add
+    rows of their own; DAQP cannot change a workspace's rows cheaply (a new set-up costs ~10
+    solves), and a mission keeps returning to the same few face sets, so the most recently
+    used ones are kept: coming back to a set is a warm update.
     """
 
     def __init__(self, daqp: Any, hessian: FloatArray, capacity: int = 8) -> None:
@@ -140,6 +149,22 @@ class _Stage:
         self.hessian = hessian
         self.capacity = capacity
         self._workspaces: OrderedDict[object, Any] = OrderedDict()
+
+    def set_up(
+        self,
+        key: object,
+        linear: FloatArray,
+        matrix: FloatArray,
+        upper: FloatArray,
+        lower: FloatArray,
+    ) -> None:
+        """Factor a (cold) workspace for the rows ``matrix`` (a solve then only updates it)."""
+        model = self._daqp.Model()
+        model.setup(self.hessian, linear, matrix, upper, lower)
+        model.settings = {"primal_tol": PRIMAL_TOLERANCE}
+        self._workspaces[key] = model
+        if len(self._workspaces) > self.capacity:
+            self._workspaces.popitem(last=False)
 
     def solve(
         self,
@@ -152,24 +177,28 @@ class _Stage:
         """``matrix`` builds the constraint rows; it is only called for a new face set."""
         model = self._workspaces.get(key)
         if model is None:
-            model = self._daqp.Model()
-            model.setup(self.hessian, linear, matrix(), upper, lower)
-            model.settings = {"primal_tol": PRIMAL_TOLERANCE}
-            self._workspaces[key] = model
-            if len(self._workspaces) > self.capacity:
-                self._workspaces.popitem(last=False)
+            self.set_up(key, linear, matrix(), upper, lower)
+            model = self._workspaces[key]
         else:
             self._workspaces.move_to_end(key)
             model.update(f=linear, bupper=upper, blower=lower)
         x, _, exitflag, info = model.solve()
         exitflag = int(exitflag)
         if exitflag != 1:
-            del self._workspaces[key]  # forget its working set: start afresh next time
-        return np.asarray(x, dtype=float), exitflag, int(info["iterations"])
+            # Forget its working set: the next solve starts cold, as after a fresh set-up,
+            # without paying for one.
+            model.update(sense=np.zeros(upper.shape[0], dtype=np.intc))
+        return x, exitflag, int(info["iterations"])
 
 
 class SoftenedQPSolver:
     """Two-stage warm-started DAQP solver of the guidance QP for one prediction model.
+
+    The rows given to DAQP are those of METHOD §3 with each obstacle row whose face normal is
+    a coordinate axis merged into the environment row of that axis (the same row of ``G``
+    with the tighter bound, see ``step_kernel``): ``[G (two-sided); T_M (two-sided); -O_g G]``
+    where ``O_g`` keeps only the other ("general") faces, rows ordered (step, face). The
+    optimum is the one of ``GuidanceQP.Xi``, ``xi``; only duplicate rows are gone.
 
     Args:
         template: a QP of the controller (fixes ``H``, ``G``, ``T_M`` and the sizes).
@@ -183,123 +212,183 @@ class SoftenedQPSolver:
         model = template.model
         N, M = model.horizon, model.control_horizon
         self._N, self._M = N, M
-        self._G = model.G
-        self._T_M = model.T_M
         self._G3 = model.G.reshape(N, 3, 3 * M)
         self._minus_2Gt = np.ascontiguousarray(-2.0 * model.G.T)
-        # Hard stage: variables dU; rows [G (two-sided env); obstacles; T_M (two-sided)].
+        # Hard stage: variables dU.
         self._hard = _Stage(daqp, 2.0 * template.H)  # J = dU'H dU - 2b'dU -> 0.5 x'Px + q'x
-        self._hard_fixed = (model.G, model.T_M)
+        self._hard_fixed = np.vstack([model.G, model.T_M])
         # Soft stage: variables [s (N); dU]; s first so that DAQP's simple bounds give s >= 0.
         selector = np.kron(np.eye(N), np.ones((3, 1)))  # maps s_t to its three rows
-        self._soft_top = np.vstack(
-            [np.hstack([-selector, model.G]), np.hstack([-selector, -model.G])]
+        self._soft_fixed = np.vstack(
+            [
+                np.hstack([-selector, model.G]),
+                np.hstack([-selector, -model.G]),
+                np.hstack([np.zeros((3 * M, N)), model.T_M]),
+            ]
         )
-        self._soft_bottom = np.hstack([np.zeros((3 * M, N)), model.T_M])
         soft_hessian = np.zeros((N + 3 * M, N + 3 * M))
         soft_hessian[:N, :N] = self.settings.quadratic_weight * np.eye(N)
         soft_hessian[N:, N:] = 2.0 * template.H
         self._soft = _Stage(daqp, soft_hessian)
         self._soft_linear = np.concatenate([np.full(N, self.settings.penalty), np.zeros(3 * M)])
-        self._linear = np.zeros(3 * M)
-        self._allocate(0)
+        self._zero_slack = np.zeros(N)
+        self._zero_slack.setflags(write=False)
+        # Factor both stages for the template's rows now, not in the first step.
+        upper, lower, normals, _ = self.rows_of(template)
+        key = self._key(template)
+        linear = self._minus_2Gt @ (template.reference - template.free_response)
+        self._hard.set_up(key, linear, self._hard_matrix(normals), upper, lower)
+        self._soft_linear[N:] = linear
+        self._soft.set_up(
+            key, self._soft_linear, self._soft_matrix(normals), *self._soft_bounds(upper, lower)
+        )
 
     # --- constraint data ----------------------------------------------------------------
 
-    def _obstacle_rows(self, qp: GuidanceQP) -> FloatArray:
-        """``-O G`` with rows ordered (step, face), as in ``GuidanceQP.Xi``."""
-        n_o = qp.face_offsets.shape[0]
-        return -np.einsum("ok,tkj->toj", qp.face_normals, self._G3).reshape(
-            self._N * n_o, 3 * self._M
+    def _obstacle_rows(self, normals: FloatArray) -> FloatArray:
+        """``-O_g G`` with rows ordered (step, face), as in ``GuidanceQP.Xi``."""
+        return -np.einsum("ok,tkj->toj", normals, self._G3).reshape(
+            self._N * normals.shape[0], 3 * self._M
         )
 
-    def _hard_matrix(self, qp: GuidanceQP) -> FloatArray:
-        return np.vstack([self._G, self._obstacle_rows(qp), self._T_M])
+    def _hard_matrix(self, normals: FloatArray) -> FloatArray:
+        return np.vstack([self._hard_fixed, self._obstacle_rows(normals)])
 
-    def _soft_matrix(self, qp: GuidanceQP) -> FloatArray:
-        n_o = qp.face_offsets.shape[0]
-        obstacle_slack = np.repeat(-np.eye(self._N), n_o, axis=0)
-        obstacle = np.hstack([obstacle_slack, self._obstacle_rows(qp)])
-        return np.vstack([self._soft_top, obstacle, self._soft_bottom])
+    def _soft_matrix(self, normals: FloatArray) -> FloatArray:
+        obstacle_slack = np.repeat(-np.eye(self._N), normals.shape[0], axis=0)
+        obstacle = np.hstack([obstacle_slack, self._obstacle_rows(normals)])
+        return np.vstack([self._soft_fixed, obstacle])
 
-    def _allocate(self, n_obstacle_rows: int) -> None:
-        """Bound vectors of the hard stage for the current row count (fixed parts once)."""
-        N, M = self._N, self._M
-        self._upper = np.empty(3 * N + n_obstacle_rows + 3 * M)
-        self._lower = np.empty_like(self._upper)
-        self._lower[3 * N : 3 * N + n_obstacle_rows] = -np.inf
-        # Views by block: (N, 3) environment, (N, n_o) obstacles, (M, 3) thrust.
-        self._env_up = self._upper[: 3 * N].reshape(N, 3)
-        self._env_lo = self._lower[: 3 * N].reshape(N, 3)
-        self._obs = self._upper[3 * N : 3 * N + n_obstacle_rows].reshape(N, -1)
-        self._thrust_up = self._upper[3 * N + n_obstacle_rows :].reshape(M, 3)
-        self._thrust_lo = self._lower[3 * N + n_obstacle_rows :].reshape(M, 3)
-        self._n_obstacle_rows = n_obstacle_rows
-
-    def _fill(self, qp: GuidanceQP) -> None:
-        f3 = qp.free_response.reshape(self._N, 3)
-        np.subtract(qp.env_upper, f3, out=self._env_up)
-        np.subtract(qp.env_lower, f3, out=self._env_lo)
-        if self._n_obstacle_rows:
-            np.subtract(f3 @ qp.face_normals.T, qp.face_offsets, out=self._obs)
-        np.subtract(qp.accel_upper, qp.previous_input, out=self._thrust_up)
-        np.subtract(qp.accel_lower, qp.previous_input, out=self._thrust_lo)
-
-    def _soft_bounds(self) -> tuple[FloatArray, FloatArray]:
+    def _soft_bounds(self, upper: FloatArray, lower: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The softened stage's vectors, derived from the hard stage's (rare path)."""
-        N = self._N
-        env_up = self._upper[: 3 * N]
-        env_lo = self._lower[: 3 * N]
-        n_obs = self._n_obstacle_rows
-        obstacle = self._upper[3 * N : 3 * N + n_obs]
-        thrust = slice(3 * N + n_obs, None)
-        n_soft = 6 * N + n_obs
-        upper = np.concatenate([np.full(N, np.inf), env_up, -env_lo, obstacle, self._upper[thrust]])
-        lower = np.concatenate([np.zeros(N), np.full(n_soft, -np.inf), self._lower[thrust]])
-        return upper, lower
+        N, M = self._N, self._M
+        env = slice(0, 3 * N)
+        thrust = slice(3 * N, 3 * N + 3 * M)
+        obstacle = upper[3 * N + 3 * M :]
+        soft_upper = np.concatenate(
+            [np.full(N, np.inf), upper[env], -lower[env], upper[thrust], obstacle]
+        )
+        soft_lower = np.concatenate(
+            [np.zeros(N), np.full(6 * N, -np.inf), lower[thrust], np.full(obstacle.size, -np.inf)]
+        )
+        return soft_upper, soft_lower
+
+    def rows_of(self, qp: GuidanceQP) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
+        """``qp`` in this solver's rows: (upper, lower, general face normals, crossing).
+
+        ``crossing``: the merged bounds of some axis cross (a face beyond the environment
+        box, or two opposite faces with no room between), so the hard QP is infeasible.
+        """
+        N, M = self._N, self._M
+        codes = face_axis_codes(qp.face_normals)
+        lo = np.array(qp.env_lower, dtype=float)
+        up = np.array(qp.env_upper, dtype=float)
+        for code, c in zip(codes.tolist(), qp.face_offsets.tolist(), strict=True):
+            if code == GENERAL_FACE:
+                continue
+            axis = code // 2
+            if code % 2 == 0:
+                lo[axis] = max(lo[axis], c)
+            else:
+                up[axis] = min(up[axis], -c)
+        general = codes == GENERAL_FACE
+        normals = np.ascontiguousarray(qp.face_normals[general])
+        f3 = qp.free_response.reshape(N, 3)
+        upper = np.concatenate(
+            [
+                (up - f3).ravel(),
+                np.tile(qp.accel_upper - qp.previous_input, M),
+                (f3 @ normals.T - qp.face_offsets[general]).ravel(),
+            ]
+        )
+        lower = np.concatenate(
+            [
+                (lo - f3).ravel(),
+                np.tile(qp.accel_lower - qp.previous_input, M),
+                np.full(N * normals.shape[0], -np.inf),
+            ]
+        )
+        return upper, lower, normals, bool(np.any(lo > up))
 
     # --- solving --------------------------------------------------------------------------
 
+    @staticmethod
+    def _key(qp: GuidanceQP) -> tuple[tuple[float, ...], ...]:
+        """Name of the general faces of ``qp``: their ids, or their data if it has none."""
+        general = face_axis_codes(qp.face_normals) == GENERAL_FACE
+        if len(qp.face_ids) == qp.face_offsets.shape[0]:
+            return tuple(ids for ids, g in zip(qp.face_ids, general.tolist(), strict=True) if g)
+        data = np.column_stack([qp.face_normals[general], qp.face_offsets[general]])
+        return tuple(map(tuple, data.tolist()))
+
     def solve(self, qp: GuidanceQP) -> QPSolution:
         """Solve ``qp``: the hard QP, and the softened one if that is infeasible or fails."""
-        N = self._N
-        key: tuple[tuple[float, ...], ...] = qp.face_ids
-        if len(key) != qp.face_offsets.shape[0]:  # hand-made QP without ids: key on the data
-            key = tuple(map(tuple, np.column_stack([qp.face_normals, qp.face_offsets]).tolist()))
         started = time.perf_counter()
-        n_obstacle_rows = qp.face_offsets.shape[0] * N
-        if n_obstacle_rows != self._n_obstacle_rows:
-            self._allocate(n_obstacle_rows)
-        self._fill(qp)
-        np.matmul(self._minus_2Gt, qp.reference - qp.free_response, out=self._linear)
-        x, exitflag, iterations = self._hard.solve(
-            key, self._linear, lambda: self._hard_matrix(qp), self._upper, self._lower
-        )
-        if exitflag == 1 and math.isfinite(float(x.sum())):  # NaN and inf propagate to the sum
-            return QPSolution(
-                dU=x,
-                slack=np.zeros(N),
-                status=SolveStatus.OPTIMAL,
-                exitflag=exitflag,
-                message=_DAQP_EXIT_MESSAGES[1],
-                iterations=iterations,
-                solve_time_s=time.perf_counter() - started,
+        upper, lower, normals, crossing = self.rows_of(qp)
+        linear = self._minus_2Gt @ (qp.reference - qp.free_response)
+        return self.solve_rows(linear, upper, lower, self._key(qp), normals, crossing, started)
+
+    def solve_rows(
+        self,
+        linear: FloatArray,
+        upper: FloatArray,
+        lower: FloatArray,
+        key: object,
+        general_normals: FloatArray,
+        crossing: bool = False,
+        started: float | None = None,
+    ) -> QPSolution:
+        """Solve the QP given in this solver's rows (see the class docstring and ``rows_of``).
+
+        Args:
+            linear: ``-2 b_k`` (3M,).
+            upper, lower: bounds of the rows, (3N + 3M + N n_g,); the general faces' rows
+                have lower bound -inf. DAQP keeps references to them until the next call.
+            key: hashable name of the general faces (which rows follow the fixed ones).
+            general_normals: their unit normals (n_g, 3), read only for a new ``key``.
+            crossing: the hard QP is known to be infeasible (crossed bounds, which DAQP does
+                not detect on a two-sided row): go to the softened stage at once.
+            started: ``time.perf_counter()`` at which ``solve_time_s`` starts (default now).
+        """
+        if started is None:
+            started = time.perf_counter()
+        N = self._N
+        if crossing:
+            exitflag, iterations = -1, 0
+        else:
+            x, exitflag, iterations = self._hard.solve(
+                key, linear, lambda: self._hard_matrix(general_normals), upper, lower
             )
+            if exitflag == 1 and all_finite(x):
+                # Positional: this runs every step, and keywords cost ~0.3 us here.
+                return QPSolution(
+                    x,  # dU
+                    self._zero_slack,  # slack
+                    SolveStatus.OPTIMAL,
+                    1,  # exitflag
+                    _OPTIMAL,  # message
+                    iterations,
+                    time.perf_counter() - started,  # solve_time_s
+                )
         hard_message = _DAQP_EXIT_MESSAGES.get(exitflag, f"exit flag {exitflag}")
-        self._soft_linear[N:] = self._linear
-        upper, lower = self._soft_bounds()
+        self._soft_linear[N:] = linear
+        soft_upper, soft_lower = self._soft_bounds(upper, lower)
         xs, soft_flag, soft_iterations = self._soft.solve(
-            key, self._soft_linear, lambda: self._soft_matrix(qp), upper, lower
+            key,
+            self._soft_linear,
+            lambda: self._soft_matrix(general_normals),
+            soft_upper,
+            soft_lower,
         )
         elapsed = time.perf_counter() - started
         iterations += soft_iterations
-        if soft_flag != 1 or not np.all(np.isfinite(xs)):
+        if soft_flag != 1 or not all_finite(xs):
             soft_message = _DAQP_EXIT_MESSAGES.get(soft_flag, f"exit flag {soft_flag}")
             if soft_flag == 1:
                 soft_message = "non-finite solution"
             return QPSolution(
                 dU=np.zeros(3 * self._M),
-                slack=np.zeros(N),
+                slack=self._zero_slack,
                 status=SolveStatus.FAILED,
                 exitflag=soft_flag,
                 message=f"hard QP: {hard_message}; softened QP: {soft_message}",

@@ -1,0 +1,615 @@
+"""Pre-flight feasibility checks of a scenario, in the spirit of PX4's mission checker.
+
+:func:`check_scenario` looks at a scenario before it flies and returns a
+:class:`CheckReport` holding every problem it finds, never only the first. It works from
+the scenario's fields, so a scenario whose mission or controller cannot even be built (a
+repeated waypoint, a thrust box that cannot hold hover) is reported, not raised.
+
+Items name what is wrong: a field path as ``--set`` writes it (``mission.waypoints.3``,
+``controller.thrust``), a leg ``leg 2->3`` (the straight segment from ``mission.waypoints.2``
+to ``mission.waypoints.3``; indices are 0-based like ``--set``'s), an obstacle
+``obstacles.0 (name)``, or a leg against an obstacle ``leg 2->3, obstacles.0 (name)``.
+
+Codes (their string values are stable; errors make ``waypoint-mpc check`` exit with 1 and
+``waypoint-mpc run`` refuse to fly without ``--force``):
+
+==================================  ========  ================================================
+code                                severity  meaning
+==================================  ========  ================================================
+``invalid-value``                   error     a field the model refuses (speed <= 0, a flat
+                                              obstacle, fewer than two waypoints, N < M, ...)
+``waypoint-duplicate``              error     a waypoint equals the one before it: that leg
+                                              has no direction (``Mission`` refuses it)
+``waypoint-outside-environment``    error     a waypoint (the start included) lies outside
+                                              the environment box ``r_min <= r <= r_max``
+``waypoint-in-obstacle``            error     a waypoint lies in an obstacle or on its boundary
+``leg-crosses-obstacle``            error     a leg meets an obstacle (exact clipping of the
+                                              segment, boundary included)
+``hover-infeasible``                error     ``u = 0`` is outside the acceleration box on an
+                                              axis: ``m g`` is not inside the thrust box
+``disturbance-uncompensable``       error     the thrust box cannot cancel the constant
+                                              disturbance force: no position can be held
+``waypoint-repeated``               warning   a waypoint equals an earlier, non-adjacent one
+                                              (fine for out-and-back missions; else a slip)
+``leg-shorter-than-detection``      warning   a leg is shorter than ``lambda``: reaching one
+                                              end may count as reaching the other
+``no-exterior-face``                warning   an obstacle near a leg has no face whose
+                                              exterior holds both of its waypoints (the
+                                              assumption of METHOD §4 eq. 4.22)
+``braking-distance``                warning   at the reference speed the velocity into the
+                                              face the controller will impose cannot be
+                                              cancelled within the perception radius
+``avoidance-off``                   warning   ``beta = 0`` with obstacles: none is avoided
+``obstacle-outside-environment``    warning   an obstacle lies wholly outside the environment
+==================================  ========  ================================================
+
+Decisions:
+
+- **Boundary counts as contact.** A waypoint on an obstacle's surface, or a leg running
+  along a face, is reported like one inside: the collision analysis counts time on the
+  boundary as time inside, and a real vehicle has a size.
+- **A disturbance the thrust cannot cancel is an error**, not a warning: with a constant
+  force the vehicle then drifts away from every waypoint and can never settle at the last.
+- **"Near a leg"** means within ``beta + lambda`` of the segment: the target passes to
+  ``w_{j+1}`` anywhere in the ball ``lambda`` around ``w_j``, the path cuts corners and
+  overshoots waypoints by about as much, and an obstacle is perceived within ``beta`` of the
+  position. Obstacles farther from a leg are never perceived while it is flown. A leg that
+  crosses an obstacle is reported only as ``leg-crosses-obstacle`` for that obstacle.
+- **Braking** (``braking-distance``, for obstacles near a leg that has an exterior face):
+  the constraint of METHOD §4 is one half-space, so only the velocity component into its
+  face must be cancelled, not the whole speed. The face is the one the controller picks
+  (``avoidance.choose_face``) where the leg first comes near the obstacle; the closing
+  speed is ``v_c = v max(0, -d . n)`` (``d`` the leg's unit direction, ``n`` the face's
+  outward normal); ``a`` is the largest acceleration the thrust box gives along ``n``, the
+  disturbance included (:func:`braking_deceleration`). The warning fires when
+  ``v_c^2 / (2 a) > beta - margin - v_c T``: the face is first imposed at most ``beta``
+  away, perception is sampled every ``T`` so it may come ``v_c T`` later, and the face is
+  pushed out by the controller's face margin (``obstacle_margin``, by default
+  ``T^2/8 max|u|``). It is a worst case: it assumes the vehicle is still at ``v`` when it
+  perceives the obstacle (one slowing for a waypoint just before the face needs less, one
+  overshooting a waypoint towards it needs this).
+- ``beta = 0``: only ``avoidance-off`` is reported for the obstacles; the face and braking
+  checks concern avoidance and are skipped.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import ValidationError
+
+from waypoint_mpc.avoidance import FaceRule, choose_face
+from waypoint_mpc.commands import GRAVITY
+from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.scenario import (
+    Scenario,
+    ScenarioError,
+    ThrustSpec,
+    _problems,  # the loader's own error conversion: paths read as in `run`
+    apply_override,
+    load_raw,
+)
+
+FloatArray = NDArray[np.float64]
+T = TypeVar("T")
+
+_ON_FACE_TOLERANCE = 1e-9
+"""[m] a point this close to a face plane counts as on its exterior side (as in avoidance)."""
+
+_CONTACT_TOLERANCE = 1e-9
+"""[m] a leg this close to an obstacle touches it."""
+
+
+class Severity(enum.Enum):
+    ERROR = "error"
+    WARNING = "warning"
+
+
+class CheckCode(enum.Enum):
+    """What a finding is about; the values are stable (see the module docstring)."""
+
+    INVALID_VALUE = "invalid-value"
+    WAYPOINT_DUPLICATE = "waypoint-duplicate"
+    WAYPOINT_OUTSIDE_ENVIRONMENT = "waypoint-outside-environment"
+    WAYPOINT_IN_OBSTACLE = "waypoint-in-obstacle"
+    LEG_CROSSES_OBSTACLE = "leg-crosses-obstacle"
+    HOVER_INFEASIBLE = "hover-infeasible"
+    DISTURBANCE_UNCOMPENSABLE = "disturbance-uncompensable"
+    WAYPOINT_REPEATED = "waypoint-repeated"
+    LEG_SHORTER_THAN_DETECTION = "leg-shorter-than-detection"
+    NO_EXTERIOR_FACE = "no-exterior-face"
+    BRAKING_DISTANCE = "braking-distance"
+    AVOIDANCE_OFF = "avoidance-off"
+    OBSTACLE_OUTSIDE_ENVIRONMENT = "obstacle-outside-environment"
+
+
+@dataclass(frozen=True, slots=True)
+class Finding:
+    """One problem of a scenario.
+
+    Attributes:
+        code: what kind of problem.
+        severity: an error stops ``run``; a warning is worth a look.
+        item: the offending item (a field path, ``leg j->k``, ``obstacles.i (name)``).
+        message: what is wrong, with the numbers, and how to fix it.
+    """
+
+    code: CheckCode
+    severity: Severity
+    item: str
+    message: str
+
+    def to_dict(self) -> dict[str, str]:
+        return {
+            "code": self.code.value,
+            "severity": self.severity.value,
+            "item": self.item,
+            "message": self.message,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class CheckReport:
+    """Every finding of :func:`check_scenario`, errors first."""
+
+    findings: tuple[Finding, ...]
+
+    @property
+    def errors(self) -> tuple[Finding, ...]:
+        return tuple(f for f in self.findings if f.severity is Severity.ERROR)
+
+    @property
+    def warnings(self) -> tuple[Finding, ...]:
+        return tuple(f for f in self.findings if f.severity is Severity.WARNING)
+
+    @property
+    def ok(self) -> bool:
+        """No errors (warnings allowed)."""
+        return not self.errors
+
+    def codes(self) -> set[CheckCode]:
+        return {f.code for f in self.findings}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "ok": self.ok,
+            "errors": len(self.errors),
+            "warnings": len(self.warnings),
+            "findings": [f.to_dict() for f in self.findings],
+        }
+
+
+# --- loading without building ----------------------------------------------------------
+
+
+def load_scenario_unbuilt(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
+    """Like :func:`~waypoint_mpc.scenario.load_scenario` but without building the run's
+    objects, so that domain problems reach :func:`check_scenario` as findings.
+
+    Raises :class:`~waypoint_mpc.scenario.ScenarioError` only when the file cannot be read,
+    is not valid YAML, does not match the schema, or an override is malformed.
+    """
+    data, source = load_raw(name_or_path)
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_problems(exc), source) from None
+
+
+# --- physics helpers -------------------------------------------------------------------
+
+
+def braking_deceleration(
+    accel_lower: FloatArray,
+    accel_upper: FloatArray,
+    direction: FloatArray,
+    disturbance_accel: FloatArray,
+) -> float:
+    """Largest acceleration ``s`` [m/s^2] the plant can sustain along ``direction``.
+
+    The plant accelerates at ``u + a_d`` (``u`` the commanded acceleration inside the box
+    ``accel_lower <= u <= accel_upper`` [m/s^2], gravity included, ``a_d = F_d / m`` the
+    disturbance's); this is the largest ``s`` with ``s * direction - a_d`` inside the box,
+    axis by axis. ``direction`` is a unit 3-vector. Assumes ``-a_d`` lies in the box (the
+    disturbance can be cancelled), so the answer is >= 0.
+    """
+    best = math.inf
+    for i in range(3):
+        n = float(direction[i])
+        if abs(n) < 1e-12:
+            continue
+        limit = accel_upper[i] if n > 0.0 else accel_lower[i]
+        best = min(best, (float(limit) + float(disturbance_accel[i])) / n)
+    return max(best, 0.0)
+
+
+def _segment_distance(obstacle: Polytope, a: FloatArray, b: FloatArray) -> tuple[float, float]:
+    """Smallest distance [m] from the segment ``a -> b`` to ``obstacle`` and its parameter t.
+
+    The distance from a point moving on a line to a convex set is convex in t, so a bounded
+    scalar search converges to it; every evaluation is exact (``Polytope.distance``).
+    """
+    from scipy.optimize import minimize_scalar
+
+    def at(t: float) -> float:
+        return obstacle.distance(a + t * (b - a))
+
+    candidates = [(at(0.0), 0.0), (at(1.0), 1.0)]
+    res = minimize_scalar(at, bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-10})
+    candidates.append((float(res.fun), float(res.x)))
+    distance, t = min(candidates)
+    return distance, t
+
+
+def _first_within(
+    obstacle: Polytope, a: FloatArray, b: FloatArray, radius: float, t_min: float
+) -> float:
+    """Smallest t in [0, t_min] with the point of ``a -> b`` within ``radius`` of ``obstacle``
+    (the distance is convex in t and within ``radius`` at ``t_min``): bisection."""
+    if obstacle.distance(a) <= radius:
+        return 0.0
+    lo, hi = 0.0, t_min
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if obstacle.distance(a + mid * (b - a)) <= radius:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+# --- the checker -----------------------------------------------------------------------
+
+
+class _Collector:
+    def __init__(self) -> None:
+        self.findings: list[Finding] = []
+
+    def add(self, code: CheckCode, severity: Severity, item: str, message: str) -> None:
+        self.findings.append(Finding(code, severity, item, message))
+
+    def error(self, code: CheckCode, item: str, message: str) -> None:
+        self.add(code, Severity.ERROR, item, message)
+
+    def warning(self, code: CheckCode, item: str, message: str) -> None:
+        self.add(code, Severity.WARNING, item, message)
+
+    def build(self, make: Callable[[], T], skip_fields: Sequence[str] = ()) -> T | None:
+        """``make()``, or None with an ``invalid-value`` finding if it raises ConfigError."""
+        try:
+            return make()
+        except ConfigError as exc:
+            if exc.field not in skip_fields and not any(
+                f.code is CheckCode.INVALID_VALUE and f.item == exc.field for f in self.findings
+            ):
+                self.error(CheckCode.INVALID_VALUE, exc.field, f"{exc.value!r}: {exc.reason}")
+            return None
+
+    def report(self) -> CheckReport:
+        ordered = sorted(self.findings, key=lambda f: f.severity is not Severity.ERROR)
+        return CheckReport(tuple(ordered))
+
+
+def _fmt(vector: Sequence[float] | FloatArray) -> str:
+    return "[" + ", ".join(f"{float(x) + 0.0:.4g}" for x in vector) + "]"  # no "-0"
+
+
+def _positive(value: float) -> bool:
+    return math.isfinite(value) and value > 0.0
+
+
+def check_scenario(scenario: Scenario) -> CheckReport:
+    """Every feasibility problem of ``scenario`` (see the module docstring for the codes).
+
+    Pure: builds nothing it keeps and flies nothing. Never raises for a scenario that passed
+    schema validation (``Scenario.model_validate``); what cannot be built is a finding.
+    """
+    out = _Collector()
+    mission = scenario.mission
+    waypoints = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
+    labels = [
+        f"obstacles.{i}" + (f" ({spec.name})" if spec.name else "")
+        for i, spec in enumerate(scenario.obstacles)
+    ]
+
+    # Values the model refuses, each reported once (the checks below skip what is missing).
+    environment = out.build(
+        lambda: EnvironmentBox(
+            np.array(scenario.environment.min), np.array(scenario.environment.max)
+        )
+    )
+    thrust = out.build(scenario.controller.thrust.build)
+    obstacles: list[tuple[str, Polytope]] = []
+    for i, spec in enumerate(scenario.obstacles):
+        built = out.build(functools.partial(spec.build, i))
+        if built is not None:
+            obstacles.append((labels[i], built))
+    if waypoints.shape[0] < 2:
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "mission.waypoints",
+            f"{waypoints.shape[0]} waypoint(s): a mission needs at least two",
+        )
+    speed_ok = _positive(mission.speed)
+    if not speed_ok:
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "mission.speed",
+            f"{mission.speed!r}: the reference speed must be > 0 [m/s]",
+        )
+    lam_ok = _positive(mission.detection_radius)
+    if not lam_ok:
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "mission.detection_radius",
+            f"{mission.detection_radius!r}: lambda must be > 0 [m]",
+        )
+    mass = scenario.vehicle.resolved_mass
+    # The remaining controller fields, validated with a stand-in thrust box (and
+    # environment) that holds hover, so that the thrust checks below report the thrust.
+    standin = scenario.model_copy(
+        update={
+            "controller": scenario.controller.model_copy(
+                update={
+                    "thrust": ThrustSpec(
+                        min=(-1.0, -1.0, 0.5 * abs(mass) * GRAVITY),
+                        max=(1.0, 1.0, 2.0 * abs(mass) * GRAVITY + 1.0),
+                    )
+                }
+            ),
+            "environment": scenario.environment
+            if environment is not None
+            else scenario.environment.model_copy(update={"min": (-1, -1, -1), "max": (1, 1, 1)}),
+        }
+    )
+    out.build(standin.build_controller_config)
+    out.build(scenario.build_simulation_config)
+    out.build(scenario.build_plant)
+    # The real configuration, for the face margin; None if the thrust cannot hold hover.
+    config = out.build(scenario.build_controller_config, skip_fields=("controller.thrust",))
+
+    beta = scenario.controller.perception_radius
+    beta_ok = math.isfinite(beta) and beta >= 0.0
+
+    _check_waypoints(out, waypoints, environment, obstacles, mission.detection_radius, lam_ok)
+    accel = _check_thrust(out, thrust, mass, np.array(scenario.disturbance.force, dtype=float))
+    if beta_ok and beta == 0.0 and scenario.obstacles:
+        out.warning(
+            CheckCode.AVOIDANCE_OFF,
+            "controller.perception_radius",
+            f"beta = 0 switches obstacle avoidance off: none of the {len(scenario.obstacles)} "
+            "obstacle(s) will be avoided; set controller.perception_radius > 0 [m] to avoid them",
+        )
+    _check_legs(
+        out,
+        waypoints,
+        obstacles,
+        beta=beta if beta_ok else 0.0,
+        lam=mission.detection_radius if lam_ok else 0.0,
+        speed=mission.speed if speed_ok else None,
+        period=scenario.controller.period,
+        margin=config.face_margin if config is not None else None,
+        accel=accel,
+    )
+    if environment is not None:
+        for label, obstacle in obstacles:
+            lo, hi = obstacle.vertices.min(axis=0), obstacle.vertices.max(axis=0)
+            if np.any(lo > environment.upper) or np.any(hi < environment.lower):
+                out.warning(
+                    CheckCode.OBSTACLE_OUTSIDE_ENVIRONMENT,
+                    label,
+                    f"spans {_fmt(lo)} to {_fmt(hi)} m, wholly outside the environment "
+                    f"{_fmt(environment.lower)} to {_fmt(environment.upper)} m: it can never "
+                    "be met; check its coordinates (or remove it)",
+                )
+    return out.report()
+
+
+def _check_waypoints(
+    out: _Collector,
+    waypoints: FloatArray,
+    environment: EnvironmentBox | None,
+    obstacles: list[tuple[str, Polytope]],
+    lam: float,
+    lam_ok: bool,
+) -> None:
+    first_seen: dict[tuple[float, ...], int] = {}
+    for j, w in enumerate(waypoints):
+        item = f"mission.waypoints.{j}"
+        where = "the start (the vehicle starts there)" if j == 0 else "it"
+        key = tuple(w.tolist())
+        if j > 0 and np.array_equal(w, waypoints[j - 1]):
+            out.error(
+                CheckCode.WAYPOINT_DUPLICATE,
+                item,
+                f"{_fmt(w)} repeats waypoint {j - 1}: consecutive waypoints must differ "
+                "(remove the duplicate)",
+            )
+        elif key in first_seen:
+            out.warning(
+                CheckCode.WAYPOINT_REPEATED,
+                item,
+                f"{_fmt(w)} repeats waypoint {first_seen[key]}: fine for an out-and-back or "
+                "a loop, otherwise a copy-paste slip",
+            )
+        length = float(np.linalg.norm(w - waypoints[j - 1])) if j > 0 else math.inf
+        if lam_ok and 0.0 < length < lam:
+            out.warning(
+                CheckCode.LEG_SHORTER_THAN_DETECTION,
+                f"leg {j - 1}->{j}",
+                f"is {length:.3g} m long, shorter than the detection radius lambda = "
+                f"{lam:.3g} m: the vehicle may count waypoint {j} as reached while still near "
+                f"waypoint {j - 1} and skip the leg; space the waypoints or lower "
+                "mission.detection_radius",
+            )
+        first_seen.setdefault(key, j)
+        if environment is not None and not environment.contains(w):
+            out.error(
+                CheckCode.WAYPOINT_OUTSIDE_ENVIRONMENT,
+                item,
+                f"{_fmt(w)} m: {where} lies outside the environment {_fmt(environment.lower)} "
+                f"to {_fmt(environment.upper)} m; move it inside or widen environment.min/max",
+            )
+        for label, obstacle in obstacles:
+            if obstacle.contains(w):
+                depth = obstacle.penetration(w)
+                how = f"{depth:.3g} m deep inside" if depth > 0.0 else "on the boundary of"
+                out.error(
+                    CheckCode.WAYPOINT_IN_OBSTACLE,
+                    item,
+                    f"{_fmt(w)} m: {where} lies {how} {label}; move it outside the obstacle",
+                )
+
+
+def _check_thrust(
+    out: _Collector, thrust: ThrustBox | None, mass: float, force: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """Hover and disturbance checks; the acceleration box and disturbance acceleration
+    ``(u_min, u_max, a_d)`` [m/s^2] if both hold on every axis, else None."""
+    if thrust is None or not _positive(mass):
+        return None
+    # u = F/m + g (METHOD §3, eq. 4.19): hover is u = 0, tested exactly as the controller
+    # does (ThrustBox.acceleration_box), so that check and run agree.
+    gravity = np.array([0.0, 0.0, -GRAVITY])
+    lower = thrust.lower / mass + gravity
+    upper = thrust.upper / mass + gravity
+    disturbance = force / mass
+    ok = True
+    hover_thrust = np.array([0.0, 0.0, mass * GRAVITY])
+    for i, axis in enumerate("xyz"):
+        if lower[i] > 0.0 or upper[i] < 0.0:
+            ok = False
+            out.error(
+                CheckCode.HOVER_INFEASIBLE,
+                "controller.thrust",
+                f"{axis}: thrust range [{thrust.lower[i]:.4g}, {thrust.upper[i]:.4g}] N excludes "
+                f"the hover thrust m g = {hover_thrust[i]:.4g} N (mass {mass:.4g} kg): the "
+                "vehicle cannot hold hover; widen controller.thrust",
+            )
+            continue
+        # In thrust [N], not acceleration: F_c = m g e3 - F_d exactly, no rounding at a bound.
+        needed = hover_thrust[i] - force[i]
+        if not (thrust.lower[i] <= needed <= thrust.upper[i]):
+            ok = False
+            out.error(
+                CheckCode.DISTURBANCE_UNCOMPENSABLE,
+                "disturbance.force",
+                f"{axis}: holding position against F_d = {force[i]:.4g} N needs thrust "
+                f"{needed:.4g} N, outside the thrust range [{thrust.lower[i]:.4g}, "
+                f"{thrust.upper[i]:.4g}] N: the vehicle drifts with the disturbance and can "
+                "hold no waypoint; widen controller.thrust or lower the disturbance",
+            )
+    return (lower, upper, disturbance) if ok else None
+
+
+def _check_legs(
+    out: _Collector,
+    waypoints: FloatArray,
+    obstacles: list[tuple[str, Polytope]],
+    beta: float,
+    lam: float,
+    speed: float | None,
+    period: float,
+    margin: float | None,
+    accel: tuple[FloatArray, FloatArray, FloatArray] | None,
+) -> None:
+    for j in range(waypoints.shape[0] - 1):
+        a, b = waypoints[j], waypoints[j + 1]
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:  # reported as waypoint-duplicate
+            continue
+        leg = f"leg {j}->{j + 1}"
+        for label, obstacle in obstacles:
+            item = f"{leg}, {label}"
+            inside = float(obstacle.segment_overlap(a, b)[0]) * length
+            distance, t_min = _segment_distance(obstacle, a, b)
+            if inside > 0.0 or distance <= _CONTACT_TOLERANCE:
+                how = f"crosses it for {inside:.3g} m" if inside > 0.0 else "touches it"
+                out.error(
+                    CheckCode.LEG_CROSSES_OBSTACLE,
+                    item,
+                    f"the straight path from waypoint {j} to {j + 1} {how}; move or add "
+                    "waypoints so that every leg passes outside the obstacle",
+                )
+                continue
+            if beta <= 0.0 or distance > beta + lam:
+                continue  # never perceived on this leg: avoidance does not concern it
+            sd_a = obstacle.face_signed_distances(a)
+            sd_b = obstacle.face_signed_distances(b)
+            shared = (sd_a >= -_ON_FACE_TOLERANCE) & (sd_b >= -_ON_FACE_TOLERANCE)
+            if not np.any(shared):
+                out.warning(
+                    CheckCode.NO_EXTERIOR_FACE,
+                    item,
+                    f"the leg passes {distance:.3g} m from the obstacle (within beta + lambda "
+                    f"= {beta + lam:.3g} m) but no face has both waypoints {j} and {j + 1} on "
+                    "its outer side (METHOD §4 assumes one): the controller slides along the "
+                    "face the target violates least and may leave the leg; add a waypoint "
+                    "past the obstacle's corner",
+                )
+                continue
+            if speed is None or margin is None or accel is None:
+                continue
+            _check_braking(
+                out, item, obstacle, a, b, beta, lam, speed, period, margin, accel, t_min
+            )
+
+
+def _check_braking(
+    out: _Collector,
+    item: str,
+    obstacle: Polytope,
+    a: FloatArray,
+    b: FloatArray,
+    beta: float,
+    lam: float,
+    speed: float,
+    period: float,
+    margin: float,
+    accel: tuple[FloatArray, FloatArray, FloatArray],
+    t_min: float,
+) -> None:
+    """``braking-distance`` for one leg and one obstacle near it (within ``beta + lambda``)."""
+    t_seen = _first_within(obstacle, a, b, beta + lam, t_min)
+    seen_at = a + t_seen * (b - a)
+    face, rule = choose_face(obstacle, seen_at, b)
+    if rule is not FaceRule.POSITION_AND_TARGET:
+        return
+    normal = obstacle.normals[face]
+    direction = (b - a) / float(np.linalg.norm(b - a))
+    closing = speed * max(0.0, -float(direction @ normal))
+    if closing == 0.0:
+        return
+    decel = braking_deceleration(accel[0], accel[1], normal, accel[2])
+    available = beta - margin - closing * period
+    needed = math.inf if decel == 0.0 else closing**2 / (2.0 * decel)
+    if needed <= available:
+        return
+    # Largest closing speed x with x^2/(2a) + x T <= beta - margin, as a reference speed.
+    room = beta - margin
+    if decel > 0.0 and room > 0.0:
+        x = decel * (-period + math.sqrt(period**2 + 2.0 * room / decel))
+        slower = f"lower mission.speed to <= {x * speed / closing:.3g} m/s or "
+    else:
+        slower = ""
+    beta_needed = needed + closing * period + margin
+    out.warning(
+        CheckCode.BRAKING_DISTANCE,
+        item,
+        f"flying at {speed:.3g} m/s the vehicle closes on face {face} (normal "
+        f"{_fmt(normal)}) at {closing:.3g} m/s; cancelling that at {decel:.3g} m/s^2 (thrust "
+        f"box and disturbance) takes {needed:.3g} m, but only beta - margin - v_c T = "
+        f"{available:.3g} m remain once it is perceived: the path may enter the obstacle; "
+        f"{slower}raise controller.perception_radius to >= {beta_needed:.3g} m",
+    )

@@ -1,0 +1,585 @@
+"""The interactive report of a run: one self-contained HTML page (plotly, inlined).
+
+The page shows the 3-D scene (obstacles, the dense path coloured by speed, waypoints with
+their detection balls, the reference polyline), a time slider that moves the vehicle and
+its predicted horizon step by step, and the commands and speed over time against their
+limits. All JavaScript is inlined, so the file opens offline. Like :mod:`plots`, it takes
+results in and never runs inside the simulator.
+
+plotly is an optional dependency (``pip install 'waypoint-mpc[html]'``), imported here
+only when a page is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.mission import Mission
+
+if TYPE_CHECKING:
+    from waypoint_mpc.runner import RunOutcome
+
+FloatArray = NDArray[np.float64]
+
+MAX_FRAMES = 180
+"""Slider frames at most: the controller steps are subsampled to this (file size)."""
+
+PLOT_DIV_ID = "waypoint-mpc-run"
+"""The id of the plotly graph div (the browser test finds the figure by it)."""
+
+CAMERA_EYE = (-1.05, -1.5, 0.85)
+"""The preferred initial view: from the south-west (-x, -y), above, in units of the scene
+box; :func:`camera_eye` turns it about the vertical when obstacles would hide the path."""
+
+_OBSTACLE_COLOUR = "#9aa5b1"
+_EDGE_COLOUR = "#37474f"
+_BALL_COLOUR = "#f9a825"
+_VEHICLE_COLOUR = "#d32f2f"
+_PREDICTION_COLOUR = "#ff6f00"
+_COMMAND_COLOUR = "#1565c0"
+_LIMIT_COLOUR = "#c62828"
+
+
+def require_plotly() -> Any:
+    """``plotly.graph_objects``, or a :class:`ConfigError` saying how to install it."""
+    try:
+        import plotly.graph_objects as go
+    except ImportError:
+        raise ConfigError(
+            "--html",
+            True,
+            "the interactive page needs plotly: pip install 'waypoint-mpc[html]'",
+        ) from None
+    return go
+
+
+def frame_steps(n_steps: int, max_frames: int = MAX_FRAMES) -> NDArray[np.int64]:
+    """Controller steps shown on the slider: evenly spaced, first and last included, at most
+    ``max_frames`` of them (all of them when there are fewer steps)."""
+    if n_steps <= 0:
+        return np.zeros(0, dtype=np.int64)
+    if n_steps <= max_frames:
+        return np.arange(n_steps, dtype=np.int64)
+    return np.unique(np.linspace(0, n_steps - 1, max_frames).round().astype(np.int64))
+
+
+def _triangulated(polytope: Polytope) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Vertices (n, 3) [m] and triangles (m, 3) of a polytope's surface: each convex face
+    fanned from its first vertex. Vertices repeat per face so flat shading stays per face."""
+    points: list[FloatArray] = []
+    triangles: list[tuple[int, int, int]] = []
+    for face in polytope.faces():
+        base = sum(len(p) for p in points)
+        points.append(face)
+        triangles.extend((base, base + i, base + i + 1) for i in range(1, len(face) - 1))
+    return np.vstack(points), np.array(triangles, dtype=np.int64).reshape(-1, 3)
+
+
+def _edges(obstacles: Sequence[Polytope]) -> FloatArray:
+    """Every face outline as a closed polyline, separated by NaN rows (one line trace)."""
+    rows: list[FloatArray] = []
+    for o in obstacles:
+        for face in o.faces():
+            rows.extend([face, face[:1], np.full((1, 3), np.nan)])
+    return np.vstack(rows) if rows else np.zeros((0, 3))
+
+
+def _balls(centres: FloatArray, radius: float) -> tuple[FloatArray, NDArray[np.int64]]:
+    """One triangulated sphere of ``radius`` [m] around each centre (q, 3), as one mesh."""
+    n_lat, n_lon = 9, 16
+    lat = np.linspace(0.0, np.pi, n_lat)
+    lon = np.linspace(0.0, 2.0 * np.pi, n_lon, endpoint=False)
+    unit = np.stack(
+        [
+            np.outer(np.sin(lat), np.cos(lon)).ravel(),
+            np.outer(np.sin(lat), np.sin(lon)).ravel(),
+            np.outer(np.cos(lat), np.ones(n_lon)).ravel(),
+        ],
+        axis=1,
+    )
+    quads: list[tuple[int, int, int]] = []
+    for i in range(n_lat - 1):
+        for j in range(n_lon):
+            a, b = i * n_lon + j, i * n_lon + (j + 1) % n_lon
+            c, d = a + n_lon, b + n_lon
+            quads.extend([(a, b, d), (a, d, c)])
+    one = np.array(quads, dtype=np.int64)
+    vertices = np.vstack([c + radius * unit for c in centres])
+    triangles = np.vstack([one + k * len(unit) for k in range(len(centres))])
+    return vertices, triangles
+
+
+def _verdict(outcome: RunOutcome) -> tuple[str, bool]:
+    s = outcome.summary
+    ok = s.exit_status == "completed" and not s.collided
+    parts = [
+        "COLLIDED" if s.collided else "no collision",
+        f"waypoints {s.waypoints_reached}/{s.waypoints_total}",
+        f"mission time {s.mission_time_s:.1f} s"
+        if s.mission_time_s is not None
+        else f"mission not finished ({s.exit_status})",
+    ]
+    return " · ".join(parts), ok
+
+
+def _scene_range(
+    path: FloatArray, mission: Mission, obstacles: Sequence[Polytope]
+) -> tuple[FloatArray, FloatArray]:
+    everything = np.vstack([path, mission.waypoints, *[o.vertices for o in obstacles]])
+    pad = mission.detection_radius + 0.5
+    return everything.min(axis=0) - pad, everything.max(axis=0) + pad
+
+
+def camera_eye(
+    path: FloatArray, mission: Mission, obstacles: Sequence[Polytope]
+) -> tuple[float, float, float]:
+    """The initial camera eye (scene units): :data:`CAMERA_EYE` turned about the vertical,
+    in steps of 45 degrees, to the view where the obstacles hide the fewest path samples
+    and waypoints (the first such view from the preferred one wins ties)."""
+    lower, upper = _scene_range(path, mission, obstacles)
+    centre, size = (lower + upper) / 2.0, float((upper - lower).max())
+    stride = max(1, len(path) // 400)
+    # Waypoints count as much as the whole path: each one must be seen.
+    targets = np.vstack([path[::stride], mission.waypoints])
+    weights = np.concatenate(
+        [np.full(len(path[::stride]), 1.0 / len(path[::stride])), np.ones(len(mission.waypoints))]
+    )
+    base = np.array(CAMERA_EYE)
+    views: list[tuple[float, tuple[float, float, float]]] = []
+    for turn in np.deg2rad(np.arange(0, 360, 45)):
+        c, s = np.cos(turn), np.sin(turn)
+        eye = (c * base[0] - s * base[1], s * base[0] + c * base[1], base[2])
+        # The eye in metres (aspectmode "data": scene units scale with the longest side).
+        origin = np.broadcast_to(centre + np.array(eye) * size, targets.shape)
+        hidden = np.zeros(len(targets), dtype=bool)
+        for o in obstacles:
+            hidden |= o.segment_overlap(origin, targets) > 0.0
+        views.append((float(weights[hidden].sum()), (float(eye[0]), float(eye[1]), float(eye[2]))))
+    # min() keeps the first of equal scores: the preferred view unless another hides less.
+    return min(views, key=lambda view: view[0])[1]
+
+
+def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
+    """The plotly figure of a run: the 3-D scene with a time slider, and the commands.
+
+    Returns a ``plotly.graph_objects.Figure``. Raises :class:`ConfigError` when plotly is
+    not installed.
+    """
+    go = require_plotly()
+    from plotly.subplots import make_subplots
+
+    result, mission = outcome.result, outcome.mission
+    box = outcome.acceleration_box
+    speed_path = np.linalg.norm(result.path_velocities, axis=1)
+    fig = make_subplots(
+        rows=4,
+        cols=2,
+        column_widths=[0.6, 0.4],
+        specs=[[{"type": "scene", "rowspan": 4}, {"type": "xy"}]]
+        + [[None, {"type": "xy"}] for _ in range(3)],
+        shared_xaxes=True,
+        horizontal_spacing=0.1,
+        vertical_spacing=0.05,
+        subplot_titles=(
+            "",
+            "commanded acceleration u (gravity included)",
+            "",
+            "",
+            "speed",
+        ),
+    )
+
+    # --- 3-D scene: static traces ----------------------------------------------------
+    for o in outcome.obstacles:
+        v, tri = _triangulated(o)
+        fig.add_trace(
+            go.Mesh3d(
+                x=v[:, 0],
+                y=v[:, 1],
+                z=v[:, 2],
+                i=tri[:, 0],
+                j=tri[:, 1],
+                k=tri[:, 2],
+                color=_OBSTACLE_COLOUR,
+                opacity=0.85,
+                flatshading=True,
+                lighting={"ambient": 0.55, "diffuse": 0.7, "specular": 0.05, "fresnel": 0.0},
+                lightposition={"x": -1e4, "y": -2e4, "z": 3e4},
+                name=f"obstacle: {o.name}",
+                legendgroup="obstacles",
+                showlegend=False,
+                hovertemplate=f"{o.name}<extra></extra>",
+            ),
+            row=1,
+            col=1,
+        )
+    edges = _edges(outcome.obstacles)
+    fig.add_trace(
+        go.Scatter3d(
+            x=edges[:, 0],
+            y=edges[:, 1],
+            z=edges[:, 2],
+            mode="lines",
+            line={"color": _EDGE_COLOUR, "width": 2},
+            name="obstacles",
+            legendgroup="obstacles",
+            hoverinfo="skip",
+        ),
+        row=1,
+        col=1,
+    )
+    ball_v, ball_t = _balls(mission.waypoints, mission.detection_radius)
+    fig.add_trace(
+        go.Mesh3d(
+            x=ball_v[:, 0],
+            y=ball_v[:, 1],
+            z=ball_v[:, 2],
+            i=ball_t[:, 0],
+            j=ball_t[:, 1],
+            k=ball_t[:, 2],
+            color=_BALL_COLOUR,
+            opacity=0.18,
+            name=f"detection balls (λ = {mission.detection_radius:g} m)",
+            showlegend=True,
+            hoverinfo="skip",
+        ),
+        row=1,
+        col=1,
+    )
+    w = mission.waypoints
+    fig.add_trace(
+        go.Scatter3d(
+            x=w[:, 0],
+            y=w[:, 1],
+            z=w[:, 2],
+            mode="lines",
+            line={"color": "black", "width": 3, "dash": "dash"},
+            name="reference polyline",
+            hoverinfo="skip",
+        ),
+        row=1,
+        col=1,
+    )
+    fig.add_trace(
+        go.Scatter3d(
+            x=w[:, 0],
+            y=w[:, 1],
+            z=w[:, 2],
+            mode="markers+text",
+            marker={
+                "size": 5,
+                "color": _BALL_COLOUR,
+                "symbol": "diamond",
+                "line": {"color": "black", "width": 1},
+            },
+            text=[str(i + 1) for i in range(len(w))],
+            textposition="top center",
+            textfont={"size": 13, "color": "black"},
+            name="waypoints",
+            hovertemplate="waypoint %{text}<br>(%{x:.2f}, %{y:.2f}, %{z:.2f}) m<extra></extra>",
+        ),
+        row=1,
+        col=1,
+    )
+    p = result.path_positions
+    fig.add_trace(
+        go.Scatter3d(
+            x=p[:, 0],
+            y=p[:, 1],
+            z=p[:, 2],
+            mode="lines",
+            line={
+                "color": speed_path,
+                "colorscale": "Viridis",
+                "cmin": 0.0,
+                "cmax": max(float(speed_path.max()), mission.speed),
+                "width": 6,
+                "showscale": True,
+                "colorbar": {
+                    "title": {"text": "speed [m/s]", "side": "right"},
+                    "x": 0.56,
+                    "len": 0.55,
+                    "y": 0.45,
+                    "thickness": 14,
+                },
+            },
+            name="path (colour = speed)",
+            legendgroup="path",
+            # A colour-array line has no single legend colour (plotly.js warns): the legend
+            # entry is the proxy trace below.
+            showlegend=False,
+            customdata=np.stack([result.path_times, speed_path], axis=1),
+            hovertemplate=(
+                "t = %{customdata[0]:.2f} s<br>|v| = %{customdata[1]:.2f} m/s"
+                "<br>(%{x:.2f}, %{y:.2f}, %{z:.2f}) m<extra></extra>"
+            ),
+        ),
+        row=1,
+        col=1,
+    )
+
+    fig.add_trace(
+        go.Scatter3d(
+            x=[None],
+            y=[None],
+            z=[None],
+            mode="lines",
+            line={"color": "#21918c", "width": 6},
+            name="path (colour = speed)",
+            legendgroup="path",
+            hoverinfo="skip",
+        ),
+        row=1,
+        col=1,
+    )
+
+    # --- 2-D panels: commands against limits, speed against the reference -------------
+    t = result.times[:-1]
+    u = result.accelerations
+    for i, axis in enumerate("xyz"):
+        row = i + 1
+        fig.add_trace(
+            go.Scatter(
+                x=t,
+                y=u[:, i],
+                mode="lines",
+                line={"color": _COMMAND_COLOUR, "width": 1.5, "shape": "hv"},
+                name="commanded u",
+                legendgroup="u",
+                showlegend=i == 0,
+                hovertemplate=f"u_{axis} = %{{y:.3f}} m/s²<extra></extra>",
+            ),
+            row=row,
+            col=2,
+        )
+        for bound, label in ((box.lower[i], "lower"), (box.upper[i], "upper")):
+            fig.add_trace(
+                go.Scatter(
+                    x=[float(result.times[0]), float(result.times[-1])],
+                    y=[float(bound), float(bound)],
+                    mode="lines",
+                    line={"color": _LIMIT_COLOUR, "width": 1, "dash": "dash"},
+                    name="limits",
+                    legendgroup="limits",
+                    showlegend=i == 0 and label == "lower",
+                    hovertemplate=f"{label} limit u_{axis} = {bound:g} m/s²<extra></extra>",
+                ),
+                row=row,
+                col=2,
+            )
+        fig.update_yaxes(title_text=f"u_{axis} [m/s²]", row=row, col=2)
+    fig.add_trace(
+        go.Scatter(
+            x=result.path_times,
+            y=speed_path,
+            mode="lines",
+            line={"color": "#2e7d32", "width": 1.5},
+            name="speed |v|",
+            hovertemplate="|v| = %{y:.2f} m/s<extra></extra>",
+        ),
+        row=4,
+        col=2,
+    )
+    fig.add_trace(
+        go.Scatter(
+            x=[float(result.times[0]), float(result.times[-1])],
+            y=[mission.speed, mission.speed],
+            mode="lines",
+            line={"color": "black", "width": 1, "dash": "dash"},
+            name=f"reference speed {mission.speed:g} m/s",
+            hoverinfo="skip",
+        ),
+        row=4,
+        col=2,
+    )
+    fig.update_yaxes(title_text="|v| [m/s]", rangemode="tozero", row=4, col=2)
+    fig.update_xaxes(title_text="time [s]", row=4, col=2)
+
+    # --- animated traces: the vehicle, its predicted horizon, a time cursor -----------
+    steps = frame_steps(result.n_steps, max_frames)
+    y_ranges = []
+    for i in range(3):
+        lo = min(float(box.lower[i]), float(u[:, i].min(initial=0.0)))
+        hi = max(float(box.upper[i]), float(u[:, i].max(initial=0.0)))
+        pad = 0.08 * (hi - lo or 1.0)
+        y_ranges.append((lo - pad, hi + pad))
+        fig.update_yaxes(range=[lo - pad, hi + pad], row=i + 1, col=2)
+    v_hi = 1.1 * max(float(speed_path.max()), mission.speed)
+    y_ranges.append((0.0, v_hi))
+    fig.update_yaxes(range=[0.0, v_hi], row=4, col=2)
+
+    def moving(k: int) -> list[Any]:
+        here = result.positions[k]
+        horizon = np.vstack([here, result.predictions[k]])
+        tk = float(result.times[k])
+        return [
+            go.Scatter3d(
+                x=horizon[:, 0],
+                y=horizon[:, 1],
+                z=horizon[:, 2],
+                mode="lines+markers",
+                line={"color": _PREDICTION_COLOUR, "width": 7},
+                marker={"size": 3, "color": _PREDICTION_COLOUR},
+            ),
+            go.Scatter3d(
+                x=[here[0]],
+                y=[here[1]],
+                z=[here[2]],
+                mode="markers",
+                marker={
+                    "size": 7,
+                    "color": _VEHICLE_COLOUR,
+                    "line": {"color": "black", "width": 1},
+                },
+                text=[f"t = {tk:.1f} s"],
+            ),
+            *[go.Scatter(x=[tk, tk], y=list(y_ranges[i]), mode="lines") for i in range(4)],
+        ]
+
+    first = int(steps[0]) if len(steps) else 0
+    n_static = len(fig.data)
+    initial = moving(first) if result.n_steps else []
+    styles: list[dict[str, Any]] = [
+        {"name": "predicted horizon", "hoverinfo": "skip"},
+        {"name": "vehicle", "hovertemplate": "%{text}<extra>vehicle</extra>"},
+    ] + [
+        {
+            "name": "time",
+            "line": {"color": "#757575", "width": 1},
+            "legendgroup": "cursor",
+            "showlegend": False,
+            "hoverinfo": "skip",
+        }
+    ] * 4
+    cells = [(1, 1), (1, 1), (1, 2), (2, 2), (3, 2), (4, 2)]
+    for trace, style, (row, col) in zip(initial, styles, cells, strict=True):
+        trace.update(**style)
+        fig.add_trace(trace, row=row, col=col)
+    animated = list(range(n_static, n_static + len(initial)))
+    # Frames carry data only for the moving traces; every other trace stays as drawn.
+    fig.frames = [go.Frame(name=f"{int(k)}", data=moving(int(k)), traces=animated) for k in steps]
+
+    redraw = {"frame": {"duration": 0, "redraw": True}, "mode": "immediate"}
+    slider_steps = [
+        {
+            "args": [[f"{int(k)}"], {**redraw, "transition": {"duration": 0}}],
+            "label": f"{result.times[int(k)]:.1f}",
+            "method": "animate",
+        }
+        for k in steps
+    ]
+    verdict, ok = _verdict(outcome)
+    colour = "#2e7d32" if ok else "#c62828"
+    lower, upper = _scene_range(p, mission, outcome.obstacles)
+    fig.update_layout(
+        title={
+            "text": (
+                f"<b>{outcome.scenario.name}</b> on {result.plant}: "
+                f"<span style='color:{colour}'><b>{verdict}</b></span>"
+                f"<br><sup>{outcome.summary.exit_message}; "
+                f"reference speed {mission.speed:g} m/s, "
+                f"{result.n_steps} controller steps of "
+                f"{result.times[1] - result.times[0] if result.n_steps else 0:g} s</sup>"
+            ),
+            "x": 0.01,
+            "xanchor": "left",
+            "font": {"size": 20},
+        },
+        height=900,
+        margin={"l": 10, "r": 20, "t": 90, "b": 80},
+        template="plotly_white",
+        hovermode="closest",
+        legend={
+            "orientation": "h",
+            "x": 0.0,
+            "y": -0.07,
+            "xanchor": "left",
+            "yanchor": "top",
+            "font": {"size": 12},
+        },
+        scene={
+            "aspectmode": "data",
+            "xaxis": {"title": {"text": "x [m]"}, "range": [lower[0], upper[0]]},
+            "yaxis": {"title": {"text": "y [m]"}, "range": [lower[1], upper[1]]},
+            "zaxis": {"title": {"text": "z [m]"}, "range": [lower[2], upper[2]]},
+            "camera": {
+                "eye": dict(zip("xyz", camera_eye(p, mission, outcome.obstacles), strict=True)),
+                "center": {"x": 0.0, "y": 0.0, "z": -0.08},
+                "up": {"x": 0, "y": 0, "z": 1},
+            },
+        },
+        updatemenus=[
+            {
+                "type": "buttons",
+                "direction": "left",
+                "x": 0.0,
+                "y": 0.02,
+                "xanchor": "left",
+                "yanchor": "bottom",
+                "pad": {"r": 10, "t": 10},
+                "showactive": False,
+                "buttons": [
+                    {
+                        "label": "▶ play",
+                        "method": "animate",
+                        "args": [
+                            None,
+                            {
+                                "frame": {"duration": 60, "redraw": True},
+                                "fromcurrent": True,
+                                "transition": {"duration": 0},
+                            },
+                        ],
+                    },
+                    {
+                        "label": "❚❚ pause",
+                        "method": "animate",
+                        "args": [[None], {**redraw, "transition": {"duration": 0}}],
+                    },
+                ],
+            }
+        ],
+        sliders=[
+            {
+                "active": 0,
+                "x": 0.12,
+                "y": 0.02,
+                "len": 0.45,
+                "xanchor": "left",
+                "yanchor": "bottom",
+                "pad": {"t": 10, "b": 0},
+                "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"size": 14}},
+                "steps": slider_steps,
+            }
+        ],
+    )
+    # The 3-D scene keeps the left 55 % (the colour bar follows), above the slider.
+    fig.update_scenes(domain={"x": [0.0, 0.55], "y": [0.12, 1.0]})
+    return fig
+
+
+def write_run_html(outcome: RunOutcome, path: Path) -> Path:
+    """Write the interactive page of ``outcome`` to ``path`` (one HTML file, plotly.js
+    inlined: it opens offline) and return ``path``.
+
+    Raises :class:`ConfigError` when plotly is not installed (the ``html`` extra).
+    """
+    fig = build_run_figure(outcome)
+    path = Path(path)
+    fig.write_html(
+        path,
+        include_plotlyjs=True,
+        include_mathjax=False,
+        full_html=True,
+        div_id=PLOT_DIV_ID,
+        auto_play=False,
+        config={"responsive": True, "displaylogo": False, "scrollZoom": True},
+    )
+    return path

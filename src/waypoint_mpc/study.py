@@ -1,0 +1,746 @@
+"""The study of ``SCENARIOS.md`` reproduced: its run list, the runs flown in parallel, the
+results table, and ``REPORT.md`` that puts the figures and the table together.
+
+``reproduce(out_dir)`` flies every run (family A: sequences A1 and A2 x speeds x perception
+radii, 24 runs; scenario B with avoidance off and on, 2 runs), each with
+:func:`runner.run_scenario` and :func:`runner.write_outputs` into ``out_dir/runs/NAME/``, in
+worker processes. A worker hands back only a :class:`RunRecord` (``summary.json`` as written,
+the dense path and the commands, a few hundred kB), never the whole ``RunOutcome``. Then
+the parent writes::
+
+    out_dir/REPORT.md          parameters, figures, table, definitions
+    out_dir/results.md|csv     one row per run (see ResultRow)
+    out_dir/figures/*.png|svg  the study's figures (see study_figures)
+    out_dir/runs/NAME/         each run's results, as ``waypoint-mpc run`` writes them
+
+Everything is written to a staging folder beside ``out_dir`` and moved into place at the
+end, so a failed reproduction leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import enum
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.runner import (
+    RESULT_FILES,
+    package_version,
+    run_scenario,
+    staged_results,
+    write_outputs,
+)
+from waypoint_mpc.scenario import PlantKind, Scenario, load_scenario
+
+FloatArray = NDArray[np.float64]
+
+STUDY_SPEEDS = (3.0, 4.0, 5.0)
+"""Reference speeds ``v`` [m/s] of family A (SCENARIOS.md, Table A)."""
+
+STUDY_RADII_A = (0.0, 0.1, 0.5, 1.0)
+"""Perception radii ``beta`` [m] of family A; 0 = avoidance off."""
+
+STUDY_RADII_B = (0.0, 1.5)
+"""Perception radii ``beta`` [m] of scenario B."""
+
+SPEED_B = 4.0
+"""Reference speed ``v`` [m/s] of scenario B (Table B)."""
+
+
+class Family(enum.Enum):
+    """The study's scenario families, each a built-in scenario varied by overrides."""
+
+    A1 = "A1"
+    A2 = "A2"
+    B = "B"
+
+    @property
+    def scenario(self) -> str:
+        """The built-in scenario the family varies."""
+        return {Family.A1: "thesis-a1", Family.A2: "thesis-a2", Family.B: "roof-inspection"}[self]
+
+    @property
+    def title(self) -> str:
+        return {
+            Family.A1: 'sequence A1 ("side face")',
+            Family.A2: 'sequence A2 ("top face")',
+            Family.B: "scenario B (roof inspection)",
+        }[self]
+
+
+@dataclass(frozen=True, slots=True)
+class StudyRun:
+    """One run of the study: a family at reference speed ``speed`` [m/s] and perception
+    radius ``perception_radius`` [m], plus optional further ``overrides`` (``key.path=value``,
+    e.g. a shorter ``simulation.max_time`` in tests)."""
+
+    family: Family
+    speed: float
+    perception_radius: float
+    overrides: tuple[str, ...] = ()
+
+    @property
+    def name(self) -> str:
+        """``a1-v3-beta0.5``, ``b-beta1.5``: the run's folder under ``runs/``."""
+        beta = f"beta{self.perception_radius:g}"
+        if self.family is Family.B:
+            return f"b-{beta}"
+        return f"{self.family.value.lower()}-v{self.speed:g}-{beta}"
+
+    def scenario_overrides(self, plant: PlantKind | None = None) -> list[str]:
+        """The ``load_scenario`` overrides of this run (the name first, so that every
+        written ``scenario.yaml`` and ``summary.json`` carries the run's own name)."""
+        out = [
+            f"name={self.name}",
+            f"mission.speed={self.speed!r}",
+            f"controller.perception_radius={self.perception_radius!r}",
+        ]
+        if plant is not None:
+            out.append(f"plant={plant.value}")
+        return [*out, *self.overrides]
+
+    def load(self, plant: PlantKind | None = None) -> Scenario:
+        return load_scenario(self.family.scenario, self.scenario_overrides(plant))
+
+
+def study_runs() -> tuple[StudyRun, ...]:
+    """All 26 runs of SCENARIOS.md: A1 and A2 over every (v, beta), then B over beta."""
+    family_a = tuple(
+        StudyRun(family, v, beta)
+        for family in (Family.A1, Family.A2)
+        for v in STUDY_SPEEDS
+        for beta in STUDY_RADII_A
+    )
+    return (*family_a, *(StudyRun(Family.B, SPEED_B, beta) for beta in STUDY_RADII_B))
+
+
+def select_runs(names: Sequence[str]) -> tuple[StudyRun, ...]:
+    """The study's runs of the given names (as in the table, e.g. ``a2-v5-beta0.1``), in
+    study order; an unknown name is refused with the list of known ones."""
+    runs = study_runs()
+    known = {r.name for r in runs}
+    for name in names:
+        if name not in known:
+            raise ConfigError(
+                "--only", name, f"no such run; the study's runs are {', '.join(sorted(known))}"
+            )
+    wanted = set(names)
+    return tuple(r for r in runs if r.name in wanted)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class RunRecord:
+    """What a worker hands back for the figures and the table (not the whole outcome).
+
+    Attributes:
+        run: the run flown.
+        summary: ``summary.json`` exactly as written (re-read from the file).
+        path_positions: the plant's dense path [m] (L, 3).
+        command_times: controller instants ``k T`` [s] (K,).
+        accelerations: commanded accelerations ``u`` [m/s^2] (K, 3), gravity included.
+        acceleration_lower, acceleration_upper: the acceleration box [m/s^2] (3,).
+        waypoints: ``w_1..w_q`` [m] (q, 3).
+        obstacles: the obstacles flown past.
+    """
+
+    run: StudyRun
+    summary: dict[str, Any]
+    path_positions: FloatArray
+    command_times: FloatArray
+    accelerations: FloatArray
+    acceleration_lower: FloatArray
+    acceleration_upper: FloatArray
+    waypoints: FloatArray
+    obstacles: tuple[Polytope, ...]
+
+
+# --- the results table -------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ResultRow:
+    """One row of the results table, from a run's ``summary.json`` only.
+
+    ``mean_speed_mps`` is the run-level mean speed: the path length flown over the legs
+    completed divided by their total duration (sum of the per-leg ``path_length_m`` over
+    the sum of ``duration_s``); for a run that reached every waypoint it is the path length
+    from ``w_1`` to ``w_q`` over the mission time. Take-off from rest and the slow-down at
+    each waypoint count, so it sits below ``v`` even for a perfect tracker.
+    ``speed_ratio`` is ``mean_speed_mps / v``. Saturation times [s] count controller
+    periods with the command within 1e-6 m/s^2 of a bound of the acceleration box.
+    """
+
+    run: str
+    family: str
+    speed_mps: float
+    perception_radius_m: float
+    exit_status: str
+    collided: bool
+    time_inside_s: float
+    max_penetration_m: float
+    min_clearance_m: float | None
+    waypoints_reached: int
+    waypoints_total: int
+    mission_time_s: float | None
+    mean_speed_mps: float | None
+    speed_ratio: float | None
+    saturated_x_s: float
+    saturated_y_s: float
+    saturated_z_s: float
+    softened_steps: int
+    fallback_steps: int
+
+    @classmethod
+    def from_summary(cls, run: StudyRun, summary: dict[str, Any]) -> ResultRow:
+        legs = [
+            leg
+            for leg in summary["legs"]
+            if leg["duration_s"] is not None and leg["path_length_m"] is not None
+        ]
+        duration = sum(leg["duration_s"] for leg in legs)
+        mean = sum(leg["path_length_m"] for leg in legs) / duration if duration > 0 else None
+        speed = float(summary["reference_speed_mps"])
+        saturated = {axis["axis"]: float(axis["saturated_time_s"]) for axis in summary["axes"]}
+        return cls(
+            run=run.name,
+            family=run.family.value,
+            speed_mps=speed,
+            perception_radius_m=run.perception_radius,
+            exit_status=summary["exit_status"],
+            collided=bool(summary["collided"]),
+            time_inside_s=float(summary["time_inside_s"]),
+            max_penetration_m=float(summary["max_penetration_m"]),
+            min_clearance_m=summary["min_clearance_m"],
+            waypoints_reached=int(summary["waypoints_reached"]),
+            waypoints_total=int(summary["waypoints_total"]),
+            mission_time_s=summary["mission_time_s"],
+            mean_speed_mps=mean,
+            speed_ratio=None if mean is None else mean / speed,
+            saturated_x_s=saturated["x"],
+            saturated_y_s=saturated["y"],
+            saturated_z_s=saturated["z"],
+            softened_steps=int(summary["softened_steps"]),
+            fallback_steps=int(summary["fallback_steps"]),
+        )
+
+
+CSV_COLUMNS = tuple(f.name for f in fields(ResultRow))
+"""Header of ``results.csv``: the :class:`ResultRow` field names, units in the suffixes."""
+
+
+def _csv_value(value: object) -> str:
+    """Booleans ``true``/``false``, missing values empty, floats to full precision."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def write_results_csv(rows: Sequence[ResultRow], path: Path) -> Path:
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(CSV_COLUMNS)
+        for row in rows:
+            writer.writerow([_csv_value(getattr(row, name)) for name in CSV_COLUMNS])
+    return path
+
+
+def _fixed(value: float | None, digits: int) -> str:
+    return "\N{EN DASH}" if value is None else f"{value:.{digits}f}"
+
+
+def results_markdown(rows: Sequence[ResultRow]) -> str:
+    """The results table as Markdown (rounded; ``results.csv`` has full precision)."""
+    header = (
+        "| run | v [m/s] | β [m] | exit | collided | time inside [s] | deepest [m] "
+        "| min clearance [m] | waypoints | mission time [s] | mean speed [m/s] (÷ v) "
+        "| saturated x / y / z [s] | softened steps |"
+    )
+    lines = [header, "|" + "---|" * header.count(" | ") + "---|"]
+    for r in rows:
+        mean = (
+            "\N{EN DASH}"
+            if r.mean_speed_mps is None
+            else f"{r.mean_speed_mps:.2f} ({r.speed_ratio:.2f})"
+        )
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    f"`{r.run}`",
+                    f"{r.speed_mps:g}",
+                    f"{r.perception_radius_m:g}" + (" (off)" if r.perception_radius_m == 0 else ""),
+                    r.exit_status,
+                    "**yes**" if r.collided else "no",
+                    _fixed(r.time_inside_s, 2),
+                    _fixed(r.max_penetration_m, 3),
+                    _fixed(r.min_clearance_m, 3),
+                    f"{r.waypoints_reached}/{r.waypoints_total}",
+                    _fixed(r.mission_time_s, 1),
+                    mean,
+                    f"{r.saturated_x_s:.1f} / {r.saturated_y_s:.1f} / {r.saturated_z_s:.1f}",
+                    str(r.softened_steps),
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# --- the results directory ---------------------------------------------------------------
+
+STUDY_ENTRIES = frozenset({"REPORT.md", "results.md", "results.csv", "figures", "runs"})
+"""What :func:`reproduce` writes at the top of its directory."""
+
+
+def _foreign_entries(out_dir: Path) -> list[str]:
+    """Entries of ``out_dir`` that an earlier reproduction did not write (relative paths)."""
+    foreign = []
+    for entry in sorted(out_dir.iterdir()):
+        if (
+            entry.name not in STUDY_ENTRIES
+            or entry.is_symlink()
+            or (entry.name in ("figures", "runs") and not entry.is_dir())
+        ):
+            foreign.append(entry.name)
+        elif entry.name == "figures":
+            foreign += [
+                f"figures/{p.name}"
+                for p in sorted(entry.iterdir())
+                if p.suffix not in (".png", ".svg") or not p.is_file()
+            ]
+        elif entry.name == "runs":
+            for run_dir in sorted(entry.iterdir()):
+                if not run_dir.is_dir() or run_dir.is_symlink():
+                    foreign.append(f"runs/{run_dir.name}")
+                    continue
+                foreign += [
+                    f"runs/{run_dir.name}/{p.name}"
+                    for p in sorted(run_dir.iterdir())
+                    if p.name not in RESULT_FILES
+                ]
+        elif not entry.is_file():
+            foreign.append(entry.name)
+    return foreign
+
+
+def check_study_dir(out_dir: Path, overwrite: bool = False) -> None:
+    """Refuse an ``out_dir`` that would lose data, as :func:`runner.check_out_dir` does for a
+    run: one that already holds anything (unless ``overwrite``), and, even with
+    ``overwrite``, a file or a folder holding anything an earlier reproduction did not write."""
+    out_dir = Path(out_dir)
+    if not out_dir.exists() and not out_dir.is_symlink():
+        return
+    if not out_dir.is_dir():
+        raise ConfigError("--out", str(out_dir), "is a file, not a results directory")
+    if not any(out_dir.iterdir()):
+        return
+    if not overwrite:
+        raise ConfigError(
+            "--out",
+            str(out_dir),
+            "already holds results; choose a new directory or pass --overwrite",
+        )
+    foreign = _foreign_entries(out_dir)
+    if foreign or out_dir.is_symlink():
+        shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+        raise ConfigError(
+            "--out",
+            str(out_dir),
+            f"holds files that are not an earlier reproduction's results ({shown or 'a link'}); "
+            "--overwrite only replaces an earlier reproduction: choose a new directory",
+        )
+
+
+# --- progress ------------------------------------------------------------------------------
+
+
+class StudyProgress(Protocol):
+    """Receives progress: ``begin`` once per phase, ``advance`` once per item done."""
+
+    def begin(self, phase: str, total: int) -> None: ...
+
+    def advance(self, phase: str, item: str) -> None: ...
+
+
+class RichProgress:
+    """A rich progress bar per phase (flying the runs, drawing the figures)."""
+
+    def __init__(self, console: Any | None = None) -> None:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        self._bar = Progress(
+            TextColumn("{task.description:<8}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.fields[item]}"),
+            console=console,
+        )
+        self._tasks: dict[str, Any] = {}
+
+    def __enter__(self) -> RichProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._tasks:
+            self._bar.stop()
+
+    def begin(self, phase: str, total: int) -> None:
+        # The bar (and its refresh thread) starts with the first phase, after the workers
+        # have been forked.
+        if not self._tasks:
+            self._bar.start()
+        self._tasks[phase] = self._bar.add_task(phase, total=total, item="")
+
+    def advance(self, phase: str, item: str) -> None:
+        self._bar.update(self._tasks[phase], advance=1, item=item)
+
+
+# --- flying the runs -----------------------------------------------------------------------
+
+
+def _fly(run: StudyRun, scenario: Scenario, run_dir: Path, html: bool) -> RunRecord:
+    """Worker: fly one run, write its results, hand back only what the study needs."""
+    outcome = run_scenario(scenario)
+    write_outputs(outcome, run_dir, html=html)
+    result = outcome.result
+    return RunRecord(
+        run=run,
+        summary=json.loads((run_dir / "summary.json").read_text()),
+        path_positions=np.array(result.path_positions),
+        command_times=np.array(result.times[:-1]),
+        accelerations=np.array(result.accelerations),
+        acceleration_lower=np.array(outcome.acceleration_box.lower),
+        acceleration_upper=np.array(outcome.acceleration_box.upper),
+        waypoints=np.array(outcome.mission.waypoints),
+        obstacles=tuple(outcome.obstacles),
+    )
+
+
+class _Workers:
+    """One pool of worker processes for the whole reproduction (runs, then figures), or
+    this process alone for ``count == 1``.
+
+    With fork (where there is one) a worker starts in milliseconds with the modules already
+    imported. The pool forks all its workers at the first submit, which :func:`reproduce`
+    makes before any progress bar starts its refresh thread (fork copies no threads).
+    """
+
+    def __init__(self, count: int) -> None:
+        self.count = count
+        self._pool: ProcessPoolExecutor | None = None
+        if count > 1:
+            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+            self._pool = ProcessPoolExecutor(count, mp_context=multiprocessing.get_context(method))
+
+    def submit(
+        self, tasks: Sequence[tuple[str, Callable[..., Any], tuple[Any, ...]]]
+    ) -> Iterator[tuple[str, Any]]:
+        """Start ``(label, function, args)`` tasks now; the iterator yields ``(label,
+        result)`` as each finishes (in this process, serially, for one worker)."""
+        if self._pool is None:
+            return ((label, function(*args)) for label, function, args in tasks)
+        futures: dict[Future[Any], str] = {
+            self._pool.submit(function, *args): label for label, function, args in tasks
+        }
+        return ((futures[f], f.result()) for f in as_completed(futures))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+# --- the study -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class StudyReport:
+    """A finished reproduction: where it is, its runs (in study order), its table rows and
+    figure files (relative to ``out_dir``), and how long it took [s]."""
+
+    out_dir: Path
+    records: tuple[RunRecord, ...]
+    rows: tuple[ResultRow, ...]
+    figures: tuple[Path, ...]
+    wall_time_s: float
+    workers: int
+    html: bool = False
+
+
+def reproduce(
+    out_dir: Path,
+    plant: PlantKind | None = None,
+    runs: Sequence[StudyRun] | None = None,
+    overwrite: bool = False,
+    workers: int | None = None,
+    html: bool = False,
+    progress: StudyProgress | None = None,
+) -> StudyReport:
+    """Fly the study's runs and write their results, figures, table and ``REPORT.md``.
+
+    Args:
+        out_dir: results directory; refused if it already holds anything, unless
+            ``overwrite`` and it holds an earlier reproduction only (:func:`check_study_dir`).
+        plant: fly every run on this plant; ``None`` keeps each scenario's own (quadrotor).
+        runs: the runs to fly (default :func:`study_runs`, all 26); names must be unique.
+        workers: worker processes; default ``os.cpu_count()``, at most one per run; 1 flies
+            the runs in this process.
+        html: also write each run's interactive ``run.html`` (``write_outputs(html=True)``;
+            needs the ``html`` extra, checked before anything flies).
+        progress: receives progress (e.g. :class:`RichProgress`).
+    """
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    selected = tuple(study_runs() if runs is None else runs)
+    if not selected:
+        raise ConfigError("runs", [], "give at least one run (see study_runs())")
+    names = [r.name for r in selected]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ConfigError("runs", duplicates, "run names must be unique")
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", workers, "must be at least 1")
+    n_workers = max(1, min(workers if workers is not None else os.cpu_count() or 1, len(selected)))
+    if html:
+        from waypoint_mpc.interactive import require_plotly
+
+        require_plotly()  # a missing extra is refused before anything flies
+    check_study_dir(out_dir, overwrite)
+    # Load every scenario before anything flies, so a bad one fails fast and writes nothing.
+    scenarios = [run.load(plant) for run in selected]
+
+    with staged_results(out_dir) as staging:
+        pool = _Workers(n_workers)
+        try:
+            (staging / "runs").mkdir()
+            tasks = [
+                (run.name, _fly, (run, scenario, staging / "runs" / run.name, html))
+                for run, scenario in zip(selected, scenarios, strict=True)
+            ]
+            finished = pool.submit(tasks)  # forks the workers, before any progress thread
+            if progress is not None:
+                progress.begin("runs", len(tasks))
+            by_name: dict[str, RunRecord] = {}
+            for name, record in finished:
+                by_name[name] = record
+                if progress is not None:
+                    progress.advance("runs", name)
+            records = tuple(by_name[name] for name in names)
+            rows = tuple(ResultRow.from_summary(r.run, r.summary) for r in records)
+            write_results_csv(rows, staging / "results.csv")
+            (staging / "results.md").write_text(results_markdown(rows))
+            figures = _write_figures(records, staging / "figures", pool, progress)
+            pool.close()
+            report = StudyReport(
+                out_dir=out_dir,
+                records=records,
+                rows=rows,
+                figures=tuple(f.relative_to(staging) for f in figures),
+                wall_time_s=time.perf_counter() - started,
+                workers=n_workers,
+                html=html,
+            )
+            (staging / "REPORT.md").write_text(
+                report_markdown(
+                    report, {run.family: s for run, s in zip(selected, scenarios, strict=True)}
+                )
+            )
+        finally:
+            pool.close()  # before a failure removes the folder the workers write in
+    return report
+
+
+def _write_figures(
+    records: Sequence[RunRecord],
+    folder: Path,
+    pool: _Workers,
+    progress: StudyProgress | None,
+) -> list[Path]:
+    """The study's figures, drawn in parallel (one figure per task)."""
+    from waypoint_mpc import study_figures
+
+    folder.mkdir()
+    tasks = study_figures.figure_tasks(records, folder)
+    if progress is not None:
+        progress.begin("figures", len(tasks))
+    written: list[Path] = []
+    for name, paths in pool.submit(tasks):
+        written += paths
+        if progress is not None:
+            progress.advance("figures", name)
+    order = {label: i for i, (label, _, _) in enumerate(tasks)}
+    return sorted(written, key=lambda p: (order.get(p.stem, len(order)), p.suffix))
+
+
+# --- REPORT.md -----------------------------------------------------------------------------
+
+
+def _vec(values: Sequence[float] | NDArray[np.float64]) -> str:
+    return "[" + ", ".join(f"{float(v):g}" for v in values) + "]"
+
+
+def _parameter_table(scenario: Scenario, family_runs: Sequence[StudyRun]) -> list[str]:
+    c, m, s = scenario.controller, scenario.mission, scenario.simulation
+    config = scenario.build_controller_config()
+    box = config.acceleration_box
+    thrust = config.thrust
+    speeds = sorted({r.speed for r in family_runs})
+    radii = sorted({r.perception_radius for r in family_runs})
+    rows = [
+        ("plant", scenario.plant.value),
+        ("vehicle mass m [kg]", f"{scenario.vehicle.resolved_mass:g}"),
+        ("prediction / control horizon N / M", f"{c.horizon} / {c.control_horizon}"),
+        ("sampling period T [s]", f"{c.period:g}"),
+        ("control weight \N{GREEK SMALL LETTER RHO}", f"{c.control_weight:g}"),
+        ("reference speed v [m/s]", ", ".join(f"{v:g}" for v in speeds)),
+        ("perception radius β [m] (0 = avoidance off)", ", ".join(f"{b:g}" for b in radii)),
+        ("waypoint detection radius λ [m]", f"{m.detection_radius:g}"),
+        (
+            "r_min / r_max [m]",
+            f"{_vec(scenario.environment.min)} / {_vec(scenario.environment.max)}",
+        ),
+        ("F_min / F_max [N]", f"{_vec(thrust.lower)} / {_vec(thrust.upper)}"),
+        ("u_min / u_max [m/s²] (gravity included)", f"{_vec(box.lower)} / {_vec(box.upper)}"),
+        ("obstacle face margin [m]", f"{config.face_margin:.4g}"),
+        ("slack penalty (softened steps)", f"{c.slack_penalty:g}"),
+        ("disturbance force F_d [N]", _vec(scenario.disturbance.force)),
+        ("heading ψ [deg]", f"{m.heading_deg:g}"),
+        ("time limit [s]", "3x path length / v + 20" if s.max_time is None else f"{s.max_time:g}"),
+        ("settle (time [s], speed [m/s])", f"{s.settle_time:g}, {s.settle_speed:g}"),
+        ("dense path log rate [Hz]", f"{s.log_rate:g}"),
+    ]
+    if scenario.plant is PlantKind.QUADROTOR:
+        rows += [
+            (
+                "quadrotor inner loop [Hz] / RK4 step [s]",
+                f"{s.inner_rate:g} / {s.integration_step:g}",
+            )
+        ]
+    for o in scenario.build_obstacles():
+        if o.box_bounds is not None:
+            rows.append(
+                (
+                    f"obstacle `{o.name}` [m]",
+                    f"box {_vec(o.box_bounds[0])} to {_vec(o.box_bounds[1])}",
+                )
+            )
+        else:
+            rows.append((f"obstacle `{o.name}`", f"{o.n_faces} faces, {len(o.vertices)} vertices"))
+    extra = sorted({o for r in family_runs for o in r.overrides})
+    if extra:
+        rows.append(("further overrides", ", ".join(f"`{o}`" for o in extra)))
+    lines = ["| parameter | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in rows]
+    return lines
+
+
+def _waypoint_line(family: Family, scenario: Scenario) -> str:
+    points = ", ".join(f"w{i + 1} {_vec(w)}" for i, w in enumerate(scenario.mission.waypoints))
+    return f"Waypoints of {family.title} [m]: {points}."
+
+
+def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> str:
+    """``REPORT.md``: provenance, parameters per family, figures, table and definitions."""
+    from waypoint_mpc.study_figures import FIGURE_CAPTIONS
+
+    records = report.records
+    families = [f for f in Family if any(r.run.family is f for r in records)]
+    plants = sorted({r.summary["plant"] for r in records})
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        "# The study of SCENARIOS.md, reproduced",
+        "",
+        f"- generated {now} by `waypoint-mpc reproduce`, waypoint-mpc {package_version()}",
+        f"- plant: {', '.join(plants)}",
+        f"- {len(records)} runs on {report.workers} worker process"
+        + ("es" if report.workers > 1 else ""),
+        f"- wall time {report.wall_time_s:.1f} s (flying, writing, figures; up to this report)",
+        "- each run's full results (summary.json, timeseries.csv, path.csv, scenario.yaml, "
+        f"run.png{', run.html' if report.html else ''}) are in `runs/NAME/`; the table is "
+        "also in `results.csv` (full precision) and `results.md`",
+        "",
+        "## Parameters",
+        "",
+    ]
+    a_families = [f for f in families if f is not Family.B]
+    if a_families:
+        first = a_families[0]
+        a_runs = [r.run for r in records if r.run.family in a_families]
+        lines += [
+            "### Family A (single obstacle; " + ", ".join(f.title for f in a_families) + ")",
+            "",
+            *_parameter_table(scenarios[first], a_runs),
+            "",
+        ]
+        lines += [_waypoint_line(f, scenarios[f]) for f in a_families]
+        lines.append("")
+    if Family.B in families:
+        b_runs = [r.run for r in records if r.run.family is Family.B]
+        lines += [
+            "### Scenario B (roof inspection, three buildings)",
+            "",
+            *_parameter_table(scenarios[Family.B], b_runs),
+            "",
+            _waypoint_line(Family.B, scenarios[Family.B]),
+            "",
+        ]
+    lines += ["## Figures", ""]
+    for path in report.figures:
+        if path.suffix != ".png":
+            continue
+        title, caption = FIGURE_CAPTIONS[path.stem]
+        svg = path.with_suffix(".svg")
+        lines += [
+            f"### {title}",
+            "",
+            f"![{title}]({path.as_posix()})",
+            "",
+            f"{caption} ([SVG]({svg.as_posix()}))",
+            "",
+        ]
+    lines += [
+        "## Results",
+        "",
+        results_markdown(report.rows),
+        "Definitions:",
+        "",
+        "- **collided**, **time inside**, **deepest**: judged on the plant's dense path, "
+        "segment by segment with exact clipping against each obstacle (time inside summed "
+        "over obstacles; deepest = largest distance to the obstacle's boundary from inside).",
+        "- **min clearance**: smallest distance from the dense path to any obstacle "
+        "(0 once the path touches one).",
+        "- **waypoints**: reached / total (the start w1 counts as reached).",
+        "- **mission time**: time at which the last waypoint was reached.",
+        "- **mean speed**: path length flown over the completed legs divided by their total "
+        "duration (= path length w1 to wq over the mission time when all waypoints are "
+        "reached); (÷ v) is its ratio to the reference speed. Take-off from rest and the "
+        "slow-down at each waypoint are included, so it sits below v.",
+        "- **saturated x / y / z**: controller time with the commanded acceleration on a bound "
+        "of the acceleration box on that axis.",
+        "- **softened steps**: controller steps whose hard QP was infeasible and was re-solved "
+        "with slack on the position rows (the vehicle could not meet a face in time).",
+        "",
+    ]
+    return "\n".join(lines)

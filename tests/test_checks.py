@@ -1,0 +1,513 @@
+"""Pre-flight checks: for every code one scenario that triggers it and a close one that does
+not, with the offending item named; the braking check against its closed form (numbers
+worked out by hand below); the built-ins; and that every problem is reported at once,
+also where the mission or the controller cannot be built."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.checks import (
+    CheckCode,
+    CheckReport,
+    Finding,
+    Severity,
+    braking_deceleration,
+    check_scenario,
+    load_scenario_unbuilt,
+)
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_override,
+    builtin_names,
+    load_scenario,
+)
+
+# A point-mass mission flown at 1 m/s: leg 0->1 heads along +x straight at the wall's face
+# x = 10 and stops 1 m before it; leg 1->2 runs along +y, parallel to that face. The
+# thrust box is the study's, so the acceleration box is x, y in [-1, 1], z in [-7.81, 10]
+# m/s^2 (mass 1 kg, g = 9.81). Face margin 0.05 m, perception radius 1 m, lambda 0.5 m.
+BASE: dict[str, Any] = {
+    "name": "base",
+    "plant": "point-mass",
+    "controller": {
+        "perception_radius": 1.0,
+        "obstacle_margin": 0.05,
+        "thrust": {"min": [-1.0, -1.0, 2.0], "max": [1.0, 1.0, 19.81]},
+    },
+    "mission": {
+        "speed": 1.0,
+        "detection_radius": 0.5,
+        "waypoints": [[0, 0, 1], [9, 0, 1], [9, 6, 1]],
+    },
+    "environment": {"min": [-5, -5, -5], "max": [20, 20, 20]},
+    "obstacles": [{"name": "wall", "box": {"min": [10, -1, 0], "max": [12, 1, 2]}}],
+}
+WALL = "obstacles.0 (wall)"
+
+
+def scenario(*overrides: str) -> Scenario:
+    data = BASE
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    return Scenario.model_validate(data)  # schema only: what check_scenario is given
+
+
+def check(*overrides: str) -> CheckReport:
+    return check_scenario(scenario(*overrides))
+
+
+def found(report: CheckReport, code: CheckCode) -> list[Finding]:
+    return [f for f in report.findings if f.code is code]
+
+
+def test_the_base_scenario_is_clean() -> None:
+    report = check()
+    assert report.findings == ()
+    assert report.ok
+
+
+# --- one trigger and one close non-trigger per code ----------------------------------------
+
+
+@dataclass(frozen=True)
+class Case:
+    code: CheckCode
+    severity: Severity
+    item: str
+    trigger: tuple[str, ...]
+    similar: tuple[str, ...]  # close to the trigger, without the problem
+
+
+CASES = [
+    Case(
+        CheckCode.INVALID_VALUE,
+        Severity.ERROR,
+        "mission.speed",
+        ("mission.speed=-1",),
+        ("mission.speed=0.5",),
+    ),
+    Case(
+        CheckCode.INVALID_VALUE,
+        Severity.ERROR,
+        "obstacles.0.box.max",
+        ("obstacles.0.box.max=[12, 1, 0]",),  # flat: no interior
+        ("obstacles.0.box.max=[12, 1, 0.5]",),
+    ),
+    Case(
+        CheckCode.WAYPOINT_DUPLICATE,
+        Severity.ERROR,
+        "mission.waypoints.2",
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 0, 1], [9, 6, 1]]",),
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 0, 2], [9, 6, 1]]",),
+    ),
+    Case(
+        CheckCode.WAYPOINT_OUTSIDE_ENVIRONMENT,
+        Severity.ERROR,
+        "mission.waypoints.2",
+        ("mission.waypoints.2=[9, 20.5, 1]",),
+        ("mission.waypoints.2=[9, 20, 1]",),  # on the environment's boundary: inside
+    ),
+    Case(
+        CheckCode.WAYPOINT_OUTSIDE_ENVIRONMENT,
+        Severity.ERROR,
+        "mission.waypoints.0",
+        ("mission.waypoints.0=[-6, 0, 1]",),  # the start
+        ("mission.waypoints.0=[-4, 0, 1]",),
+    ),
+    Case(
+        CheckCode.WAYPOINT_IN_OBSTACLE,
+        Severity.ERROR,
+        "mission.waypoints.1",
+        ("mission.waypoints.1=[10.5, 0, 1]",),
+        ("mission.waypoints.1=[9.5, 0, 1]",),
+    ),
+    Case(
+        CheckCode.WAYPOINT_IN_OBSTACLE,
+        Severity.ERROR,
+        "mission.waypoints.1",
+        ("mission.waypoints.1=[10, 0, 1]",),  # on the face: contact
+        ("mission.waypoints.1=[9.99, 0, 1]",),
+    ),
+    Case(
+        CheckCode.LEG_CROSSES_OBSTACLE,
+        Severity.ERROR,
+        f"leg 0->1, {WALL}",
+        ("mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]",),
+        ("mission.waypoints=[[0, 0, 3], [14, 0, 3], [14, 6, 3]]",),  # 1 m over the top
+    ),
+    Case(
+        CheckCode.HOVER_INFEASIBLE,
+        Severity.ERROR,
+        "controller.thrust",
+        ("controller.thrust.min=[-1, -1, 10]",),  # F_min,z > m g = 9.81 N
+        ("controller.thrust.min=[-1, -1, 9.81]",),  # exactly m g: hover is at the bound
+    ),
+    Case(
+        CheckCode.HOVER_INFEASIBLE,
+        Severity.ERROR,
+        "controller.thrust",
+        ("vehicle.mass=2.1",),  # m g = 20.6 N > F_max,z = 19.81 N
+        ("vehicle.mass=2.0",),  # 19.62 N
+    ),
+    Case(
+        CheckCode.HOVER_INFEASIBLE,
+        Severity.ERROR,
+        "controller.thrust",
+        ("controller.thrust.min=[0.2, -1, 2]",),  # the x range excludes 0
+        ("controller.thrust.min=[0, -1, 2]",),
+    ),
+    Case(
+        CheckCode.DISTURBANCE_UNCOMPENSABLE,
+        Severity.ERROR,
+        "disturbance.force",
+        ("disturbance.force=[0, 1.2, 0]",),  # cancelling needs -1.2 N, F_min,y = -1 N
+        ("disturbance.force=[0, 1.0, 0]",),
+    ),
+    Case(
+        CheckCode.DISTURBANCE_UNCOMPENSABLE,
+        Severity.ERROR,
+        "disturbance.force",
+        ("disturbance.force=[0, 0, -10]",),  # needs 19.81 + 0.01 N upwards
+        ("disturbance.force=[0, 0, -9.99]",),  # exactly F_max,z = 19.81 N
+    ),
+    Case(
+        CheckCode.WAYPOINT_REPEATED,
+        Severity.WARNING,
+        "mission.waypoints.3",
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 6, 1], [0, 0, 1]]",),
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 6, 1], [0, 0, 1.5]]",),
+    ),
+    Case(
+        CheckCode.LEG_SHORTER_THAN_DETECTION,
+        Severity.WARNING,
+        "leg 1->2",
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 0.4, 1], [9, 6, 1]]",),
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 0.6, 1], [9, 6, 1]]",),
+    ),
+    Case(
+        # Leg 1->2 rounds the wall's corner (10, 1): waypoint 1 is outside the -x face only,
+        # waypoint 2 outside the +y face only; the leg passes at y = 1.1 over x = 10.
+        CheckCode.NO_EXTERIOR_FACE,
+        Severity.WARNING,
+        f"leg 1->2, {WALL}",
+        ("mission.waypoints.2=[11, 2.2, 1]",),
+        ("mission.waypoints.2=[9.9, 2.2, 1]",),  # both outside the -x face
+    ),
+    Case(
+        CheckCode.BRAKING_DISTANCE,
+        Severity.WARNING,
+        f"leg 0->1, {WALL}",
+        ("mission.speed=3",),
+        ("mission.speed=1",),
+    ),
+    Case(
+        CheckCode.AVOIDANCE_OFF,
+        Severity.WARNING,
+        "controller.perception_radius",
+        ("controller.perception_radius=0",),
+        ("controller.perception_radius=0.1",),
+    ),
+    Case(
+        CheckCode.OBSTACLE_OUTSIDE_ENVIRONMENT,
+        Severity.WARNING,
+        "obstacles.1 (far)",
+        (
+            "obstacles=[{box: {min: [10, -1, 0], max: [12, 1, 2]}}, "
+            "{name: far, box: {min: [21, 0, 0], max: [22, 1, 1]}}]",
+        ),
+        (
+            "obstacles=[{box: {min: [10, -1, 0], max: [12, 1, 2]}}, "
+            "{name: far, box: {min: [19, 0, 0], max: [22, 1, 1]}}]",
+        ),  # straddles the edge
+    ),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c.code.value}:{c.trigger[0]}")
+def test_code_is_reported_for_its_item_and_not_for_a_close_scenario(case: Case) -> None:
+    triggered = found(check(*case.trigger), case.code)
+    assert [(f.item, f.severity) for f in triggered] == [(case.item, case.severity)]
+    assert triggered[0].message  # says what is wrong
+    assert found(check(*case.similar), case.code) == []
+
+
+def test_every_code_has_a_case() -> None:
+    assert {c.code for c in CASES} == set(CheckCode)
+
+
+def test_codes_have_stable_string_values() -> None:
+    assert CheckCode("braking-distance") is CheckCode.BRAKING_DISTANCE
+    assert {c.value for c in CheckCode} == {
+        "invalid-value",
+        "waypoint-duplicate",
+        "waypoint-outside-environment",
+        "waypoint-in-obstacle",
+        "leg-crosses-obstacle",
+        "hover-infeasible",
+        "disturbance-uncompensable",
+        "waypoint-repeated",
+        "leg-shorter-than-detection",
+        "no-exterior-face",
+        "braking-distance",
+        "avoidance-off",
+        "obstacle-outside-environment",
+    }
+
+
+# --- details of single checks -----------------------------------------------------------
+
+
+def test_crossing_length_is_exact() -> None:
+    # y = 0, z = 1 runs through the wall from x = 10 to x = 12: 2 m of the 14 m leg.
+    (finding,) = found(
+        check("mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]"),
+        CheckCode.LEG_CROSSES_OBSTACLE,
+    )
+    assert "for 2 m" in finding.message
+
+
+def test_a_leg_past_a_corner_by_a_hair_does_not_cross() -> None:
+    # Over x = 10 the leg is at y = 1.1 (0.1 m beside the corner): near, not crossing.
+    report = check("mission.waypoints.2=[11, 2.2, 1]")
+    assert found(report, CheckCode.LEG_CROSSES_OBSTACLE) == []
+    # Through the corner's other side (y = 0.9 over x = 10) it crosses.
+    report = check("mission.waypoints.2=[11, 1.8, 1]")
+    assert [f.item for f in found(report, CheckCode.LEG_CROSSES_OBSTACLE)] == [f"leg 1->2, {WALL}"]
+
+
+def test_a_crossing_leg_is_not_also_reported_for_its_faces() -> None:
+    report = check("mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]", "mission.speed=3")
+    on_leg = [f for f in report.findings if f.item == f"leg 0->1, {WALL}"]
+    assert [f.code for f in on_leg] == [CheckCode.LEG_CROSSES_OBSTACLE]
+
+
+def test_leg_along_a_face_counts_as_contact() -> None:
+    # z = 2 is the wall's top face: the leg lies on it over x in [10, 12].
+    report = check("mission.waypoints=[[0, 0, 2], [14, 0, 2], [14, 6, 2]]")
+    assert [f.item for f in found(report, CheckCode.LEG_CROSSES_OBSTACLE)] == [f"leg 0->1, {WALL}"]
+
+
+def test_near_means_within_beta_plus_lambda_of_the_leg() -> None:
+    # Leg (7, 0) -> (11, 4.5) passes the corner (10, 1) at |3 * 4.5 - 1 * 4| / |(4, 4.5)|
+    # = 9.5 / sqrt(36.25) = 1.578 m, beyond beta + lambda = 1.5 m and within 1.6 m.
+    leg = "mission.waypoints=[[0, 0, 1], [7, 0, 1], [11, 4.5, 1]]"
+    assert math.isclose(9.5 / math.sqrt(36.25), 1.5778641, rel_tol=1e-7)
+    assert found(check(leg), CheckCode.NO_EXTERIOR_FACE) == []
+    report = check(leg, "mission.detection_radius=0.6")
+    assert [f.item for f in found(report, CheckCode.NO_EXTERIOR_FACE)] == [f"leg 1->2, {WALL}"]
+
+
+def test_avoidance_off_skips_the_face_and_braking_checks() -> None:
+    corner = "mission.waypoints.2=[11, 2.2, 1]"
+    report = check(corner, "mission.speed=3", "controller.perception_radius=0")
+    assert report.codes() == {CheckCode.AVOIDANCE_OFF}
+    # ... and is not reported without obstacles.
+    assert check("controller.perception_radius=0", "obstacles=[]").findings == ()
+
+
+def test_repeated_waypoint_is_only_a_warning() -> None:
+    report = check("mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 6, 1], [0, 0, 1]]")
+    assert report.ok
+    assert report.codes() == {CheckCode.WAYPOINT_REPEATED}
+
+
+# --- braking distance: closed form --------------------------------------------------------
+#
+# Leg 0->1 heads along +x at v straight at the face x = 10 (outward normal -x). Braking
+# along -x: u_x >= -1 m/s^2, so a = 1 m/s^2; with a tail wind F_d = 0.2 N along +x the
+# plant's acceleration is u_x + 0.2, so a = 0.8 m/s^2. The warning fires when
+#     v_c^2 / (2 a) > beta - margin - v_c T = 1 - 0.05 - 0.1 v_c,
+# i.e. above the root of x^2 / (2a) + 0.1 x - 0.95 = 0:
+#     a = 1:   v* = -0.1 + sqrt(0.01 + 1.9)            = 1.282027 m/s
+#     a = 0.8: v* = 0.8 (-0.1 + sqrt(0.01 + 1.9 / 0.8)) = 1.155476 m/s
+# With the default face margin T^2/8 max|u| = 0.01/8 sqrt(1 + 1 + 100) = 0.012624 m:
+#     v* = -0.1 + sqrt(0.01 + 2 (1 - 0.012624)) = 1.308812 m/s.
+# Leg at 60 deg from the normal: v_c = v cos 60 = v / 2, so v* doubles: 2.564055 m/s.
+
+
+def braking(*overrides: str) -> list[Finding]:
+    return found(check(*overrides), CheckCode.BRAKING_DISTANCE)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "threshold"),
+    [
+        ((), 1.282027),
+        (("disturbance.force=[0.2, 0, 0]",), 1.155476),
+        (("controller.obstacle_margin=null",), 1.308812),
+        (
+            (
+                f"mission.waypoints=[[{9 - 6 * 0.5}, {-6 * math.sqrt(3) / 2}, 1], "
+                "[9, 0, 1], [9, 6, 1]]",
+            ),
+            2.564055,
+        ),
+    ],
+    ids=["no-wind", "tail-wind", "default-margin", "oblique-60deg"],
+)
+def test_braking_warning_switches_at_the_closed_form_speed(
+    overrides: tuple[str, ...], threshold: float
+) -> None:
+    below = braking(*overrides, f"mission.speed={threshold - 1e-3}")
+    above = braking(*overrides, f"mission.speed={threshold + 1e-3}")
+    assert below == []
+    assert [f.item for f in above] == [f"leg 0->1, {WALL}"]
+    # The fix it suggests is that speed.
+    assert f"<= {threshold:.3g} m/s" in above[0].message
+
+
+def test_braking_message_gives_distances() -> None:
+    # v = 3: 3^2 / (2 * 1) = 4.5 m needed; 1 - 0.05 - 0.3 = 0.65 m available; beta needed
+    # 4.5 + 0.3 + 0.05 = 4.85 m.
+    (finding,) = braking("mission.speed=3")
+    assert "takes 4.5 m" in finding.message
+    assert "= 0.65 m remain" in finding.message
+    assert ">= 4.85 m" in finding.message
+
+
+def test_no_braking_warning_for_a_leg_parallel_to_the_face() -> None:
+    # Leg 1->2 runs along the face x = 10 at 1 m: nothing to cancel, at any speed.
+    report = check("mission.speed=20", "mission.waypoints.0=[9, -4, 1]")
+    assert report.findings == ()
+
+
+@pytest.mark.parametrize(
+    ("normal", "wind", "expected"),
+    [
+        ([-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0),
+        ([-1.0, 0.0, 0.0], [0.2, 0.0, 0.0], 0.8),  # wind pushes towards the face
+        ([1.0, 0.0, 0.0], [0.2, 0.0, 0.0], 1.2),  # wind helps
+        ([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], 10.0),  # braking a descent: 19.81 - 9.81
+        ([0.0, 0.0, -1.0], [0.0, 0.0, 0.0], 7.81),  # braking a climb: 9.81 - 2
+        # Diagonal: u = s (x + y)/sqrt 2 with |u_x|, |u_y| <= 1 gives s = sqrt 2.
+        ([1 / math.sqrt(2), 1 / math.sqrt(2), 0.0], [0.0, 0.0, 0.0], math.sqrt(2)),
+    ],
+)
+def test_braking_deceleration_closed_form(
+    normal: list[float], wind: list[float], expected: float
+) -> None:
+    lower = np.array([-1.0, -1.0, 2.0 - 9.81])
+    upper = np.array([1.0, 1.0, 19.81 - 9.81])
+    got = braking_deceleration(lower, upper, np.array(normal), np.array(wind))
+    assert got == pytest.approx(expected, rel=1e-12)
+
+
+# --- everything at once, and never a crash ------------------------------------------------
+
+
+def test_every_problem_is_reported_at_once() -> None:
+    report = check(
+        "mission.waypoints=[[0, 0, 1], [0, 0, 1], [11, 0, 1], [30, 0, 1], [9, 6, 1]]",
+        "mission.detection_radius=-1",
+        "controller.thrust.min=[-1, -1, 10]",
+        "controller.horizon=5",  # < M = 20
+        "obstacles.0.box.max=[12, 1, 2]",
+        "controller.perception_radius=0.5",
+    )
+    assert {(f.code, f.item) for f in report.errors} >= {
+        (CheckCode.INVALID_VALUE, "mission.detection_radius"),
+        (CheckCode.INVALID_VALUE, "controller.control_horizon"),
+        (CheckCode.WAYPOINT_DUPLICATE, "mission.waypoints.1"),
+        (CheckCode.WAYPOINT_IN_OBSTACLE, "mission.waypoints.2"),
+        (CheckCode.WAYPOINT_OUTSIDE_ENVIRONMENT, "mission.waypoints.3"),
+        (CheckCode.LEG_CROSSES_OBSTACLE, f"leg 1->2, {WALL}"),
+        (CheckCode.LEG_CROSSES_OBSTACLE, f"leg 2->3, {WALL}"),
+        (CheckCode.HOVER_INFEASIBLE, "controller.thrust"),
+    }
+    # Each problem once: no field reported twice as invalid.
+    invalid = [f.item for f in found(report, CheckCode.INVALID_VALUE)]
+    assert len(invalid) == len(set(invalid))
+
+
+def test_the_checker_reports_what_the_loader_refuses() -> None:
+    # load_scenario builds the mission and the controller, and refuses both of these ...
+    for overrides in (
+        ["mission.waypoints=[[0, 0, 1], [9, 0, 1], [9, 0, 1]]"],
+        ["controller.thrust.min=[-1, -1, 10]"],
+    ):
+        data = BASE
+        for assignment in overrides:
+            data = apply_override(data, assignment)
+        with pytest.raises(ConfigError):
+            Scenario.model_validate(data).validate_run()
+        # ... which the checker reports as findings instead.
+        assert not check(*overrides).ok
+
+
+def test_fewer_than_two_waypoints_is_a_finding() -> None:
+    report = check("mission.waypoints=[[0, 0, 1]]")
+    assert [f.item for f in found(report, CheckCode.INVALID_VALUE)] == ["mission.waypoints"]
+
+
+def test_report_lists_errors_first_and_converts_to_json() -> None:
+    report = check("mission.speed=3", "mission.waypoints.2=[9, 25, 1]")
+    assert [f.severity for f in report.findings] == [Severity.ERROR, Severity.WARNING]
+    assert report.errors == report.findings[:1]
+    assert report.warnings == report.findings[1:]
+    assert not report.ok
+    data = json.loads(json.dumps(report.to_dict()))
+    assert data["ok"] is False
+    assert (data["errors"], data["warnings"]) == (1, 1)
+    assert data["findings"][0] == {
+        "code": "waypoint-outside-environment",
+        "severity": "error",
+        "item": "mission.waypoints.2",
+        "message": report.findings[0].message,
+    }
+
+
+def test_load_scenario_unbuilt_keeps_domain_problems_and_refuses_schema_errors() -> None:
+    loaded = load_scenario_unbuilt("thesis-a1", ["mission.waypoints.2=[8, 1, 5]"])
+    assert loaded.mission.waypoints[2] == (8.0, 1.0, 5.0)
+    assert CheckCode.WAYPOINT_DUPLICATE in check_scenario(loaded).codes()
+    with pytest.raises(ScenarioError, match=r"mission\.sped"):
+        load_scenario_unbuilt("thesis-a1", ["mission.sped=1"])
+    with pytest.raises(ScenarioError, match=r"mission\.speed"):
+        load_scenario_unbuilt("thesis-a1", ["mission.speed=fast"])
+
+
+# --- the built-ins ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_builtins_have_no_errors(name: str) -> None:
+    assert check_scenario(load_scenario(name)).errors == ()
+
+
+def test_builtin_findings_are_the_expected_ones() -> None:
+    # A1's leg 1->2 heads along +y straight at the box's face y = 6 and ends 1 m before
+    # it: at 3 m/s with 1 m/s^2 it needs 4.5 m, and 1 - 0.0126 - 0.3 = 0.687 m remain.
+    a1 = check_scenario(load_scenario("thesis-a1"))
+    assert [(f.code, f.item) for f in a1.findings] == [
+        (CheckCode.BRAKING_DISTANCE, "leg 1->2, obstacles.0 (box)")
+    ]
+    assert "takes 4.5 m" in a1.findings[0].message
+    assert "0.687 m" in a1.findings[0].message
+    # A2 descends onto the roof at 3 m/s with 10 m/s^2 upwards: 0.45 m <= 0.687 m.
+    assert check_scenario(load_scenario("thesis-a2")).findings == ()
+    assert check_scenario(load_scenario("roof-inspection")).findings == ()
+    off = check_scenario(load_scenario("roof-inspection", ["controller.perception_radius=0"]))
+    assert [(f.code, f.item) for f in off.findings] == [
+        (CheckCode.AVOIDANCE_OFF, "controller.perception_radius")
+    ]
+
+
+def test_a2_fast_with_short_perception_warns_about_braking() -> None:
+    # 5 m/s down onto the roof needs 25 / 20 = 1.25 m; beta = 0.1 m leaves less than 0
+    # (the closed-loop test suite records this run softening against the roof).
+    report = check_scenario(
+        load_scenario("thesis-a2", ["mission.speed=5", "controller.perception_radius=0.1"])
+    )
+    assert [(f.code, f.item) for f in report.findings] == [
+        (CheckCode.BRAKING_DISTANCE, "leg 1->2, obstacles.0 (box)")
+    ]
+    assert "takes 1.25 m" in report.findings[0].message
