@@ -100,6 +100,23 @@ def test_leg_speeds_come_from_the_waypoint_times() -> None:
     assert [leg.mean_speed_mps for leg in s.legs] == pytest.approx([1.5, 1.5])
     assert [leg.speed_ratio for leg in s.legs] == pytest.approx([0.75, 0.75])
     assert s.min_clearance_m is None  # no obstacles
+    # 1.5 m/s for 4 s along x: 6 m in all, all of it on completed legs.
+    assert s.path_length_m == pytest.approx(6.0)
+    assert s.mean_speed_mps == pytest.approx(1.5)
+    assert s.mean_speed_ratio == pytest.approx(0.75)
+
+
+def test_run_mean_speed_counts_only_the_legs_flown_to_completion() -> None:
+    # Waypoint 3 is never reached: the 2 s spent past waypoint 2 are not a leg.
+    result = _straight_run(
+        np.zeros(3), np.array([1.5, 0.0, 0.0]), 4.0, waypoint_times={0: 0.0, 1: 2.0}
+    )
+    s = summarize(
+        result, _mission([[0, 0, 0], [3, 0, 0], [9, 0, 0]], speed=2.0), [], ENV, BOX, PERIOD
+    )
+    assert s.path_length_m == pytest.approx(6.0)  # the whole path
+    assert s.mean_speed_mps == pytest.approx(1.5)  # 3 m over the 2 s of leg 1
+    assert s.mean_speed_ratio == pytest.approx(0.75)
 
 
 def test_saturation_time_and_violations_per_axis() -> None:
@@ -122,6 +139,7 @@ def test_unreached_waypoints_leave_legs_and_mission_time_empty() -> None:
     s = summarize(result, _mission([[0, 0, 0], [5, 0, 0]]), [], ENV, BOX, PERIOD)
     assert s.waypoints_reached == 1 and s.mission_time_s is None
     assert s.legs[0].mean_speed_mps is None
+    assert s.mean_speed_mps is None and s.mean_speed_ratio is None
 
 
 def test_step_time_percentiles_are_in_microseconds() -> None:

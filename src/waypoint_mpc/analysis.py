@@ -81,6 +81,9 @@ class RunSummary:
     reference_speed_mps: float
     legs: list[LegReport]
     max_speed_mps: float
+    path_length_m: float
+    mean_speed_mps: float | None
+    mean_speed_ratio: float | None
     axes: list[AxisReport]
     command_violation: bool
     max_environment_excursion_m: float
@@ -185,6 +188,17 @@ def summarize(
     excursion = np.maximum(np.maximum(environment.lower - pts, pts - environment.upper), 0.0)
     axes = _axes(result, acceleration_box, period)
     step_us = result.step_times * 1e6 if result.n_steps else np.zeros(1)
+    legs = _legs(result, mission)
+    # Run-level mean speed: over the legs flown to completion (the path length over their
+    # duration; path length / mission time once every waypoint is reached), so a run that
+    # stops short is not credited with its hover time.
+    done = [leg for leg in legs if leg.duration_s is not None and leg.path_length_m is not None]
+    flown_time = sum(leg.duration_s for leg in done if leg.duration_s is not None)
+    mean_speed = (
+        sum(leg.path_length_m for leg in done if leg.path_length_m is not None) / flown_time
+        if flown_time > 0
+        else None
+    )
     return RunSummary(
         scenario=scenario,
         plant=result.plant,
@@ -201,8 +215,11 @@ def summarize(
         min_clearance_m=min((r.min_clearance_m for r in reports), default=None),
         obstacles=reports,
         reference_speed_mps=mission.speed,
-        legs=_legs(result, mission),
+        legs=legs,
         max_speed_mps=float(np.linalg.norm(result.path_velocities, axis=1).max()),
+        path_length_m=float(np.linalg.norm(np.diff(result.path_positions, axis=0), axis=1).sum()),
+        mean_speed_mps=mean_speed,
+        mean_speed_ratio=None if mean_speed is None else mean_speed / mission.speed,
         axes=axes,
         command_violation=any(a.violated for a in axes),
         max_environment_excursion_m=float(np.linalg.norm(excursion, axis=1).max()),

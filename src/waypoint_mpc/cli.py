@@ -146,8 +146,9 @@ def _print_summary(s: dict[str, object], wall: float) -> None:
         f"collided            {s['collided']} (time inside {s['time_inside_s']:.2f} s, "
         f"deepest {s['max_penetration_m']:.3f} m)",
         f"min clearance       {clearance if clearance is None else f'{clearance:.3f} m'}",
-        f"max speed           {s['max_speed_mps']:.2f} m/s "
-        f"(reference {s['reference_speed_mps']} m/s)",
+        f"speed               max {s['max_speed_mps']:.2f} m/s, mean "
+        + ("-" if s["mean_speed_mps"] is None else f"{s['mean_speed_mps']:.2f}")
+        + f" m/s (reference {s['reference_speed_mps']} m/s)",
         f"softened / fallback {s['softened_steps']} / {s['fallback_steps']} of {s['steps']} steps",
         f"command violation   {s['command_violation']}",
         f"controller step     median {s['step_us_median']:.0f} us, "

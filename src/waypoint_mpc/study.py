@@ -175,11 +175,11 @@ class RunRecord:
 class ResultRow:
     """One row of the results table, from a run's ``summary.json`` only.
 
-    ``mean_speed_mps`` is the run-level mean speed: the path length flown over the legs
-    completed divided by their total duration (sum of the per-leg ``path_length_m`` over
-    the sum of ``duration_s``); for a run that reached every waypoint it is the path length
-    from ``w_1`` to ``w_q`` over the mission time. Take-off from rest and the slow-down at
-    each waypoint count, so it sits below ``v`` even for a perfect tracker.
+    ``mean_speed_mps`` is the summary's run-level mean speed: the path length flown over the
+    legs completed divided by their total duration (``analysis.summarize``); for a run that
+    reached every waypoint it is the path length from ``w_1`` to ``w_q`` over the mission
+    time. Take-off from rest and the slow-down at each waypoint count, so it sits below
+    ``v`` even for a perfect tracker.
     ``speed_ratio`` is ``mean_speed_mps / v``. Saturation times [s] count controller
     periods with the command within 1e-6 m/s^2 of a bound of the acceleration box.
     """
@@ -206,13 +206,7 @@ class ResultRow:
 
     @classmethod
     def from_summary(cls, run: StudyRun, summary: dict[str, Any]) -> ResultRow:
-        legs = [
-            leg
-            for leg in summary["legs"]
-            if leg["duration_s"] is not None and leg["path_length_m"] is not None
-        ]
-        duration = sum(leg["duration_s"] for leg in legs)
-        mean = sum(leg["path_length_m"] for leg in legs) / duration if duration > 0 else None
+        mean = summary["mean_speed_mps"]
         speed = float(summary["reference_speed_mps"])
         saturated = {axis["axis"]: float(axis["saturated_time_s"]) for axis in summary["axes"]}
         return cls(
@@ -229,7 +223,7 @@ class ResultRow:
             waypoints_total=int(summary["waypoints_total"]),
             mission_time_s=summary["mission_time_s"],
             mean_speed_mps=mean,
-            speed_ratio=None if mean is None else mean / speed,
+            speed_ratio=summary["mean_speed_ratio"],
             saturated_x_s=saturated["x"],
             saturated_y_s=saturated["y"],
             saturated_z_s=saturated["z"],
