@@ -284,6 +284,16 @@ def test_a_leg_past_a_corner_by_a_hair_does_not_cross() -> None:
     assert [f.item for f in found(report, CheckCode.LEG_CROSSES_OBSTACLE)] == [f"leg 1->2, {WALL}"]
 
 
+def test_a_leg_through_a_corner_edge_touches_and_prints_no_length() -> None:
+    # (9, 0) -> (11, 2) at z = 1 meets the wall's vertical edge x = 10, y = 1 in one point.
+    (finding,) = found(
+        check("mission.waypoints=[[0, 0, 1], [9, 0, 1], [11, 2, 1], [11, 6, 1]]"),
+        CheckCode.LEG_CROSSES_OBSTACLE,
+    )
+    assert finding.item == f"leg 1->2, {WALL}"
+    assert "touches it" in finding.message and "crosses it for" not in finding.message
+
+
 def test_a_crossing_leg_is_not_also_reported_for_its_faces() -> None:
     report = check("mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]", "mission.speed=3")
     on_leg = [f for f in report.findings if f.item == f"leg 0->1, {WALL}"]

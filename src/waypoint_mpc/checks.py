@@ -535,7 +535,13 @@ def _check_legs(
             inside = float(obstacle.segment_overlap(a, b)[0]) * length
             distance, t_min = _segment_distance(obstacle, a, b)
             if inside > 0.0 or distance <= _CONTACT_TOLERANCE:
-                how = f"crosses it for {inside:.3g} m" if inside > 0.0 else "touches it"
+                # A crossing shorter than the contact tolerance is a touch (a corner or an
+                # edge met exactly), not a length worth printing.
+                how = (
+                    f"crosses it for {inside:.3g} m"
+                    if inside > _CONTACT_TOLERANCE
+                    else "touches it"
+                )
                 out.error(
                     CheckCode.LEG_CROSSES_OBSTACLE,
                     item,
