@@ -9,6 +9,7 @@ import pytest
 
 from waypoint_mpc.controller import StepDiagnostics
 from waypoint_mpc.qp import GuidanceQP
+from waypoint_mpc.runner import RunOutcome, run_scenario
 from waypoint_mpc.scenario import load_scenario
 
 REQUIRED_KEYS = {
@@ -40,6 +41,14 @@ disturbance: {force: [0.05, 0, 0]}
 simulation: {max_time: 20}
 """
 """A short point-mass mission past one post: flies in a fraction of a second."""
+
+
+@pytest.fixture(scope="session")
+def outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
+    """The short scenario flown once on the point mass (a frozen result tests only read)."""
+    path = tmp_path_factory.mktemp("scenario") / "short.yaml"
+    path.write_text(SHORT_SCENARIO_YAML)
+    return run_scenario(load_scenario(str(path)))
 
 
 @dataclass

@@ -30,8 +30,7 @@ from waypoint_mpc.interactive import (
     frame_steps,
     write_run_html,
 )
-from waypoint_mpc.runner import RESULT_FILES, RunOutcome, run_scenario, write_outputs
-from waypoint_mpc.scenario import load_scenario
+from waypoint_mpc.runner import RESULT_FILES, RunOutcome, write_outputs
 
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 CHROMIUM = "/usr/bin/chromium"
@@ -51,13 +50,6 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 VIEWPORT = {"width": 1600, "height": 950}
-
-
-@pytest.fixture(scope="module")
-def outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
-    path = tmp_path_factory.mktemp("scenario") / "short.yaml"
-    path.write_text(SHORT)
-    return run_scenario(load_scenario(str(path)))
 
 
 @pytest.fixture(scope="module")

@@ -13,25 +13,16 @@ import yaml
 
 import waypoint_mpc.plots
 from conftest import REQUIRED_KEYS
-from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.runner import (
     RunOutcome,
     check_out_dir,
     default_run_directory,
-    run_scenario,
     write_outputs,
 )
 from waypoint_mpc.scenario import load_scenario, scenario_from_dict
 
 RESULT_FILES = {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png"}
-
-
-@pytest.fixture(scope="module")
-def outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
-    path = tmp_path_factory.mktemp("scenario") / "short.yaml"
-    path.write_text(SHORT)
-    return run_scenario(load_scenario(str(path)))
 
 
 @pytest.fixture(scope="module")
