@@ -20,7 +20,6 @@ from waypoint_mpc.checks import (
     Severity,
     braking_deceleration,
     check_scenario,
-    load_scenario_unbuilt,
 )
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenario import (
@@ -475,14 +474,14 @@ def test_report_lists_errors_first_and_converts_to_json() -> None:
     }
 
 
-def test_load_scenario_unbuilt_keeps_domain_problems_and_refuses_schema_errors() -> None:
-    loaded = load_scenario_unbuilt("thesis-a1", ["mission.waypoints.2=[8, 1, 5]"])
+def test_loading_without_building_keeps_domain_problems_and_refuses_schema_errors() -> None:
+    loaded = load_scenario("thesis-a1", ["mission.waypoints.2=[8, 1, 5]"], build=False)
     assert loaded.mission.waypoints[2] == (8.0, 1.0, 5.0)
     assert CheckCode.WAYPOINT_DUPLICATE in check_scenario(loaded).codes()
     with pytest.raises(ScenarioError, match=r"mission\.sped"):
-        load_scenario_unbuilt("thesis-a1", ["mission.sped=1"])
+        load_scenario("thesis-a1", ["mission.sped=1"], build=False)
     with pytest.raises(ScenarioError, match=r"mission\.speed"):
-        load_scenario_unbuilt("thesis-a1", ["mission.speed=fast"])
+        load_scenario("thesis-a1", ["mission.speed=fast"], build=False)
 
 
 # --- the built-ins ----------------------------------------------------------------------------

@@ -83,7 +83,6 @@ from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import ValidationError
 
 from waypoint_mpc.avoidance import FaceRule, choose_face
 from waypoint_mpc.commands import GRAVITY
@@ -92,11 +91,7 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.geometry import Polytope
 from waypoint_mpc.scenario import (
     Scenario,
-    ScenarioError,
     ThrustSpec,
-    _problems,  # the loader's own error conversion: paths read as in `run`
-    apply_override,
-    load_raw,
 )
 
 FloatArray = NDArray[np.float64]
@@ -189,22 +184,6 @@ class CheckReport:
 
 
 # --- loading without building ----------------------------------------------------------
-
-
-def load_scenario_unbuilt(name_or_path: str, overrides: Sequence[str] = ()) -> Scenario:
-    """Like :func:`~waypoint_mpc.scenario.load_scenario` but without building the run's
-    objects, so that domain problems reach :func:`check_scenario` as findings.
-
-    Raises :class:`~waypoint_mpc.scenario.ScenarioError` only when the file cannot be read,
-    is not valid YAML, does not match the schema, or an override is malformed.
-    """
-    data, source = load_raw(name_or_path)
-    for assignment in overrides:
-        data = apply_override(data, assignment)
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise ScenarioError(_problems(exc), source) from None
 
 
 # --- physics helpers -------------------------------------------------------------------

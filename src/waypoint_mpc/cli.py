@@ -23,6 +23,24 @@ console = Console()
 errors = Console(stderr=True)
 
 EXIT_BAD_INPUT = 2
+EXIT_CHECK_FAILED = 1
+
+# The scenario and its overrides, as `run` and `check` both take them.
+ScenarioArgument = Annotated[
+    str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")
+]
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a field: key.path=value (YAML value). Repeatable."),
+]
+PlantOption = Annotated[
+    str | None, typer.Option("--plant", help="point-mass or quadrotor (overrides the file).")
+]
+
+
+def _overrides(set_: list[str] | None, plant: str | None) -> list[str]:
+    """The ``--set`` assignments, with ``--plant`` as one more (it overrides the file)."""
+    return [*(set_ or []), *([f"plant={plant}"] if plant is not None else [])]
 
 
 def _fail(exc: ConfigError) -> typer.Exit:
@@ -69,19 +87,12 @@ def schema() -> None:
 
 @app.command()
 def run(
-    scenario: Annotated[
-        str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")
-    ],
+    scenario: ScenarioArgument,
     out: Annotated[
         Path | None, typer.Option("--out", help="Results directory (default: a new runs/NAME[-n]).")
     ] = None,
-    set_: Annotated[
-        list[str] | None,
-        typer.Option("--set", help="Override a field: key.path=value (YAML value). Repeatable."),
-    ] = None,
-    plant: Annotated[
-        str | None, typer.Option("--plant", help="point-mass or quadrotor (overrides the file).")
-    ] = None,
+    set_: SetOption = None,
+    plant: PlantOption = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace the results already in --out.")
     ] = False,
@@ -110,9 +121,7 @@ def run(
     )
     from waypoint_mpc.scenario import load_scenario
 
-    overrides = list(set_ or [])
-    if plant is not None:
-        overrides.append(f"plant={plant}")
+    overrides = _overrides(set_, plant)
     try:
         loaded = load_scenario(scenario, overrides)
         target = out if out is not None else default_run_directory(loaded.name)
@@ -238,21 +247,11 @@ def bench(
     console.print(table)
 
 
-EXIT_CHECK_FAILED = 1
-
-
 @app.command()
 def check(
-    scenario: Annotated[
-        str, typer.Argument(help="A built-in name (see `scenarios`) or a YAML file.")
-    ],
-    set_: Annotated[
-        list[str] | None,
-        typer.Option("--set", help="Override a field: key.path=value (YAML value). Repeatable."),
-    ] = None,
-    plant: Annotated[
-        str | None, typer.Option("--plant", help="point-mass or quadrotor (overrides the file).")
-    ] = None,
+    scenario: ScenarioArgument,
+    set_: SetOption = None,
+    plant: PlantOption = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the report as one JSON object.")
     ] = False,
@@ -263,13 +262,12 @@ def check(
     be read (file, YAML, schema or --set). Values the model refuses are findings, so that
     all of them are reported at once.
     """
-    from waypoint_mpc.checks import check_scenario, load_scenario_unbuilt
+    from waypoint_mpc.checks import check_scenario
+    from waypoint_mpc.scenario import load_scenario
 
-    overrides = list(set_ or [])
-    if plant is not None:
-        overrides.append(f"plant={plant}")
+    overrides = _overrides(set_, plant)
     try:
-        loaded = load_scenario_unbuilt(scenario, overrides)
+        loaded = load_scenario(scenario, overrides, build=False)
     except ConfigError as exc:
         raise _fail(exc) from None
     report = check_scenario(loaded).to_dict()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import enum
 import math
 import re
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any
@@ -456,8 +457,13 @@ def _problems(error: ValidationError) -> list[tuple[str, object, str]]:
     return out
 
 
-def scenario_from_dict(data: object, source: str = "scenario") -> Scenario:
-    """Validate raw data (from YAML) into a :class:`Scenario`, then build it once."""
+def scenario_from_dict(data: object, source: str = "scenario", build: bool = True) -> Scenario:
+    """Validate raw data (from YAML) into a :class:`Scenario`, then build it once.
+
+    ``build=False`` stops after the schema (types, structure, finite numbers): domain
+    problems (a repeated waypoint, a thrust box that cannot hold hover) then stay in the
+    scenario for ``checks.check_scenario`` to report, all at once, instead of raising.
+    """
     if not isinstance(data, dict):
         raise ScenarioError(
             [("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source
@@ -466,6 +472,8 @@ def scenario_from_dict(data: object, source: str = "scenario") -> Scenario:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_problems(exc), source) from None
+    if not build:
+        return scenario
     try:
         scenario.validate_run()
     except ConfigError as exc:
@@ -584,9 +592,10 @@ def _fields_at(parts: list[str]) -> set[str] | None:
     return set(model.model_fields)
 
 
-def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Load a built-in (by name) or a YAML file, apply ``--set`` overrides, validate."""
+def load_scenario(name_or_path: str, overrides: Sequence[str] = (), build: bool = True) -> Scenario:
+    """Load a built-in (by name) or a YAML file, apply ``--set`` overrides, validate
+    (``build``: see :func:`scenario_from_dict`)."""
     data, source = load_raw(name_or_path)
     for assignment in overrides:
         data = apply_override(data, assignment)
-    return scenario_from_dict(data, source)
+    return scenario_from_dict(data, source, build)
