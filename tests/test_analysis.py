@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from waypoint_mpc.analysis import summarize
-from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
+from waypoint_mpc.evaluation.analysis import summarize
+from waypoint_mpc.guidance.constraints import AccelerationBox
+from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import ExitStatus, SimulationResult
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 PERIOD = 0.1
 BOX = AccelerationBox(np.array([-1.0, -1.0, -7.81]), np.array([1.0, 1.0, 10.0]))

@@ -10,15 +10,15 @@ import math
 import numpy as np
 import pytest
 
-from waypoint_mpc.avoidance import (
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.avoidance import (
     FaceChoice,
     FaceRule,
     ObstacleField,
     choose_face,
     validate_perception_radius,
 )
-from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.world.polytope import Polytope
 
 BOX_A = Polytope.from_box([6.0, 6.0, 0.0], [16.0, 16.0, 10.0], name="A")
 """Family A obstacle; faces in SCENARIOS.md order: +x, -x, +y, -y, +z, -z."""

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from waypoint_mpc.checks import (
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.evaluation.preflight import (
     CheckCode,
     CheckReport,
     Finding,
@@ -21,8 +22,7 @@ from waypoint_mpc.checks import (
     braking_deceleration,
     check_scenario,
 )
-from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenario import (
+from waypoint_mpc.scenarios.files import (
     Scenario,
     ScenarioError,
     apply_override,

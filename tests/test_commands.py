@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from waypoint_mpc.commands import (
+from waypoint_mpc.guidance.commands import (
     GRAVITY,
     axis_angle_attitude,
     command_from_acceleration,

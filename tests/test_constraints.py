@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox, ThrustBox
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustBox
+from waypoint_mpc.world.environment import EnvironmentBox
 
 PHI_MAX = math.radians(35.0)
 F_LO, F_HI = 2.0, 20.0

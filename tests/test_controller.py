@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from waypoint_mpc.avoidance import FaceRule
-from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
-from waypoint_mpc.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
-from waypoint_mpc.solver import SolveStatus
+from waypoint_mpc.guidance.avoidance import FaceRule
+from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.guidance.solver import SolveStatus
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 THRUST = ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81]))
 ENV = EnvironmentBox(np.array([-5.0, -5.0, -5.0]), np.array([50.0, 50.0, 50.0]))
@@ -114,7 +115,7 @@ def test_auto_margin_bounds_the_bend_between_samples() -> None:
 def test_a_failed_solve_falls_back_to_braking_and_is_recorded(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from waypoint_mpc.solver import QPSolution
+    from waypoint_mpc.guidance.solver import QPSolution
 
     mission = Mission(np.array([[0, 0, 0], [10, 0, 0]], float), 3.0, 0.5)
     ctl = GuidanceController(_config(), mission)

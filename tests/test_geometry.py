@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from waypoint_mpc.errors import ConfigError, GeometryError
-from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.world.polytope import Polytope
 
 CUBE = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
 """Corners of the cube [-1, 1]^3, (8, 3)."""

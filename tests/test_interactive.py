@@ -22,7 +22,8 @@ from typer.testing import CliRunner
 from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.cli import app
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.interactive import (
+from waypoint_mpc.evaluation.runs import RunOutcome
+from waypoint_mpc.reports.interactive import (
     CAMERA_EYE,
     MAX_FRAMES,
     PLOT_DIV_ID,
@@ -30,7 +31,7 @@ from waypoint_mpc.interactive import (
     frame_steps,
     write_run_html,
 )
-from waypoint_mpc.runner import RESULT_FILES, RunOutcome, write_outputs
+from waypoint_mpc.reports.run_folder import RESULT_FILES, write_outputs
 
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 CHROMIUM = "/usr/bin/chromium"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.mission import Mission, TargetState, advance_target, reference_horizon
+from waypoint_mpc.guidance.mission import Mission, TargetState, advance_target, reference_horizon
 
 A1 = [[0.0, 0.0, 0.0], [8.0, 1.0, 5.0], [8.0, 5.0, 5.0], [25.0, 5.0, 5.0]]
 """Sequence A1 of SCENARIOS.md."""

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from waypoint_mpc.commands import command_from_acceleration
-from waypoint_mpc.disturbances import ConstantForce
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import command_from_acceleration
 from waypoint_mpc.vehicles.base import PlantStatus
+from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.vehicles.point_mass import PointMassPlant
 
 

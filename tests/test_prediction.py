@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.prediction import PredictionModel
+from waypoint_mpc.guidance.prediction import PredictionModel
 
 HORIZONS = [(0.1, 20, 20), (0.1, 20, 5), (0.05, 7, 1), (0.3, 4, 4), (1.0, 1, 1), (0.02, 12, 7)]
 """(T, N, M) cases, M = N and M < N."""

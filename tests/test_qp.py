@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from waypoint_mpc.prediction import PredictionModel
-from waypoint_mpc.qp import GuidanceQP, cost_hessian
+from waypoint_mpc.guidance.prediction import PredictionModel
+from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
 
 
 def _qp(

@@ -9,8 +9,8 @@ import pytest
 from scipy import signal
 from scipy.spatial.transform import Rotation
 
-from waypoint_mpc.commands import ThrustCommand, axis_angle_attitude, heading_rotation
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import ThrustCommand, axis_angle_attitude, heading_rotation
 from waypoint_mpc.vehicles.quadrotor import (
     AttitudeController,
     AttitudeGains,

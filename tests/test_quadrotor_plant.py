@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from waypoint_mpc.commands import ThrustCommand, command_from_acceleration
-from waypoint_mpc.disturbances import ConstantForce
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
 from waypoint_mpc.vehicles.base import PlantStatus
+from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.vehicles.quadrotor import Mixer, QuadrotorPlant, QuadrotorState
 from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque
 from waypoint_mpc.vehicles.quadrotor.dynamics import pack_model, rk4_step

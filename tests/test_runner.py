@@ -11,16 +11,12 @@ import numpy as np
 import pytest
 import yaml
 
-import waypoint_mpc.plots
+import waypoint_mpc.reports.run_figure
 from conftest import REQUIRED_KEYS
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.runner import (
-    RunOutcome,
-    check_out_dir,
-    default_run_directory,
-    write_outputs,
-)
-from waypoint_mpc.scenario import load_scenario, scenario_from_dict
+from waypoint_mpc.evaluation.runs import RunOutcome
+from waypoint_mpc.reports.run_folder import check_out_dir, default_run_directory, write_outputs
+from waypoint_mpc.scenarios.files import load_scenario, scenario_from_dict
 
 RESULT_FILES = {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png"}
 
@@ -206,7 +202,7 @@ def boom(*args: object, **kwargs: object) -> None:
 def test_write_failing_midway_leaves_no_directory_and_no_staging(
     outcome: RunOutcome, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(waypoint_mpc.plots, "run_figure", boom)
+    monkeypatch.setattr(waypoint_mpc.reports.run_figure, "run_figure", boom)
     with pytest.raises(RuntimeError, match="figure failed"):
         write_outputs(outcome, tmp_path / "run")
     assert list(tmp_path.iterdir()) == []
@@ -215,7 +211,7 @@ def test_write_failing_midway_leaves_no_directory_and_no_staging(
 def test_write_failing_midway_removes_the_parents_it_created(
     outcome: RunOutcome, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(waypoint_mpc.plots, "run_figure", boom)
+    monkeypatch.setattr(waypoint_mpc.reports.run_figure, "run_figure", boom)
     with pytest.raises(RuntimeError):
         write_outputs(outcome, tmp_path / "a" / "b" / "run")
     assert list(tmp_path.iterdir()) == []
@@ -227,7 +223,7 @@ def test_overwrite_failing_midway_keeps_the_earlier_results(
     out = tmp_path / "run"
     write_outputs(outcome, out, figure=False)
     before = snapshot(out)
-    monkeypatch.setattr(waypoint_mpc.plots, "run_figure", boom)
+    monkeypatch.setattr(waypoint_mpc.reports.run_figure, "run_figure", boom)
     with pytest.raises(RuntimeError):
         write_outputs(outcome, out, overwrite=True)
     assert snapshot(out) == before

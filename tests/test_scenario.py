@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 import yaml
 
-from waypoint_mpc.constraints import ThrustBox
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.scenario import (
+from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.scenarios.files import (
     PlantKind,
     Scenario,
     ScenarioError,
@@ -28,6 +27,7 @@ from waypoint_mpc.scenario import (
     load_scenario,
     scenario_from_dict,
 )
+from waypoint_mpc.world.polytope import Polytope
 
 # --- SCENARIOS.md, typed independently ---------------------------------------------------
 
@@ -556,7 +556,7 @@ def test_file_round_trips_through_to_yaml(tmp_path: Path) -> None:
 def _validator() -> Any:
     import jsonschema
 
-    from waypoint_mpc.scenario import scenario_json_schema
+    from waypoint_mpc.scenarios.files import scenario_json_schema
 
     schema = scenario_json_schema()
     jsonschema.Draft202012Validator.check_schema(schema)
@@ -590,7 +590,7 @@ def test_schema_refuses_what_loading_refuses(change: dict[str, Any], where: list
 
 
 def test_schema_describes_every_field_for_editors() -> None:
-    from waypoint_mpc.scenario import scenario_json_schema
+    from waypoint_mpc.scenarios.files import scenario_json_schema
 
     schema = scenario_json_schema()
     models = [schema, *schema["$defs"].values()]
@@ -608,7 +608,7 @@ def test_schema_describes_every_field_for_editors() -> None:
 
 def test_dumped_scenario_flies_the_same_run_bit_for_bit(tmp_path: Path) -> None:
     from conftest import SHORT_SCENARIO_YAML
-    from waypoint_mpc.runner import run_scenario
+    from waypoint_mpc.evaluation.runs import run_scenario
 
     first = load_scenario(str(write(tmp_path, SHORT_SCENARIO_YAML)))
     again_path = tmp_path / "again.yaml"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from waypoint_mpc.analysis import summarize
-from waypoint_mpc.runner import run_scenario
-from waypoint_mpc.scenario import load_scenario
+from waypoint_mpc.evaluation.analysis import summarize
+from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.scenarios.files import load_scenario
 from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationConfig, simulate
 from waypoint_mpc.vehicles.point_mass import PointMassPlant
 

@@ -7,9 +7,9 @@ import pytest
 
 from conftest import RecordedStep, clarabel_solve
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.prediction import PredictionModel
-from waypoint_mpc.qp import GuidanceQP, cost_hessian
-from waypoint_mpc.solver import SoftenedQPSolver, SofteningSettings, SolveStatus
+from waypoint_mpc.guidance.prediction import PredictionModel
+from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
+from waypoint_mpc.guidance.solver import SoftenedQPSolver, SofteningSettings, SolveStatus
 
 SOFT = SofteningSettings()
 
@@ -195,10 +195,11 @@ def test_after_a_failure_the_next_solve_starts_cold_without_a_new_set_up() -> No
 
 def _slanted_run() -> list[RecordedStep]:
     """A mission past a box turned 30 deg and a wedge (axis and slanted faces at once)."""
-    from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
-    from waypoint_mpc.controller import ControllerConfig, GuidanceController
-    from waypoint_mpc.geometry import Polytope
-    from waypoint_mpc.mission import Mission
+    from waypoint_mpc.guidance.constraints import ThrustBox
+    from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
+    from waypoint_mpc.guidance.mission import Mission
+    from waypoint_mpc.world.environment import EnvironmentBox
+    from waypoint_mpc.world.polytope import Polytope
 
     c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (0, 3)], float)

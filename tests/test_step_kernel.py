@@ -9,14 +9,15 @@ import math
 import numpy as np
 import pytest
 
-from waypoint_mpc import avoidance, step_kernel
-from waypoint_mpc.avoidance import FaceRule, choose_face
-from waypoint_mpc.commands import command_from_acceleration
-from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
-from waypoint_mpc.controller import ControllerConfig, GuidanceController
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
-from waypoint_mpc.solver import SoftenedQPSolver
+from waypoint_mpc.guidance import avoidance, step_kernel
+from waypoint_mpc.guidance.avoidance import FaceRule, choose_face
+from waypoint_mpc.guidance.commands import command_from_acceleration
+from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.guidance.solver import SoftenedQPSolver
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 S = 1.0 / math.sqrt(2.0)
 DIAMOND = Polytope.from_vertices(

@@ -1,1 +1,124 @@
-"""Waypoint-based MPC guidance with polytopic obstacle avoidance for multirotor vehicles."""
+"""Waypoint-based MPC guidance with polytopic obstacle avoidance for multirotor vehicles.
+
+The package is layered; each layer imports only the ones before it::
+
+    world        obstacles (convex polytopes) and the flight volume
+    guidance     the embeddable controller: reference, prediction, constraints, QP, commands
+    vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
+    simulation   the closed loop: the clock, the logs, the exit status
+    scenarios    scenario files, their schema and the built-ins
+    evaluation   the pre-flight check, the analysis of a flight, run_scenario
+    reports      the results folder, run.png and run.html
+    experiments  the study's reproduction and the benchmarks
+    cli          the ``waypoint-mpc`` command
+
+The names below are the public API, re-exported here and imported on first use, so that
+``import waypoint_mpc`` stays cheap (numba, matplotlib and pydantic load only when needed).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from waypoint_mpc.errors import ConfigError, GeometryError, SolverError, WaypointMPCError
+    from waypoint_mpc.evaluation.analysis import RunSummary, summarize
+    from waypoint_mpc.evaluation.preflight import CheckReport, check_scenario
+    from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
+    from waypoint_mpc.guidance.commands import ThrustCommand
+    from waypoint_mpc.guidance.constraints import ThrustBox
+    from waypoint_mpc.guidance.controller import (
+        ControllerConfig,
+        ControlOutput,
+        GuidanceController,
+        StepDiagnostics,
+    )
+    from waypoint_mpc.guidance.mission import Mission
+    from waypoint_mpc.reports.run_folder import write_outputs
+    from waypoint_mpc.scenarios.files import Scenario, builtin_names, load_scenario
+    from waypoint_mpc.simulation import SimulationConfig, SimulationResult, simulate
+    from waypoint_mpc.vehicles.disturbances import ConstantForce
+    from waypoint_mpc.vehicles.point_mass import PointMassPlant
+    from waypoint_mpc.vehicles.quadrotor import QuadrotorParams, QuadrotorPlant
+    from waypoint_mpc.world.environment import EnvironmentBox
+    from waypoint_mpc.world.polytope import Polytope
+
+_EXPORTS = {
+    "WaypointMPCError": "errors",
+    "ConfigError": "errors",
+    "GeometryError": "errors",
+    "SolverError": "errors",
+    "Polytope": "world.polytope",
+    "EnvironmentBox": "world.environment",
+    "Mission": "guidance.mission",
+    "ThrustBox": "guidance.constraints",
+    "ThrustCommand": "guidance.commands",
+    "ControllerConfig": "guidance.controller",
+    "GuidanceController": "guidance.controller",
+    "ControlOutput": "guidance.controller",
+    "StepDiagnostics": "guidance.controller",
+    "ConstantForce": "vehicles.disturbances",
+    "PointMassPlant": "vehicles.point_mass",
+    "QuadrotorParams": "vehicles.quadrotor",
+    "QuadrotorPlant": "vehicles.quadrotor",
+    "SimulationConfig": "simulation",
+    "SimulationResult": "simulation",
+    "simulate": "simulation",
+    "Scenario": "scenarios.files",
+    "load_scenario": "scenarios.files",
+    "builtin_names": "scenarios.files",
+    "CheckReport": "evaluation.preflight",
+    "check_scenario": "evaluation.preflight",
+    "RunSummary": "evaluation.analysis",
+    "summarize": "evaluation.analysis",
+    "RunOutcome": "evaluation.runs",
+    "run_scenario": "evaluation.runs",
+    "write_outputs": "reports.run_folder",
+}
+
+__all__ = [
+    "CheckReport",
+    "ConfigError",
+    "ConstantForce",
+    "ControlOutput",
+    "ControllerConfig",
+    "EnvironmentBox",
+    "GeometryError",
+    "GuidanceController",
+    "Mission",
+    "PointMassPlant",
+    "Polytope",
+    "QuadrotorParams",
+    "QuadrotorPlant",
+    "RunOutcome",
+    "RunSummary",
+    "Scenario",
+    "SimulationConfig",
+    "SimulationResult",
+    "SolverError",
+    "StepDiagnostics",
+    "ThrustBox",
+    "ThrustCommand",
+    "WaypointMPCError",
+    "builtin_names",
+    "check_scenario",
+    "load_scenario",
+    "run_scenario",
+    "simulate",
+    "summarize",
+    "write_outputs",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'waypoint_mpc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"waypoint_mpc.{module}"), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

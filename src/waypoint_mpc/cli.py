@@ -56,7 +56,7 @@ def scenarios(
     ] = None,
 ) -> None:
     """List the built-in scenarios (or print one with --show NAME)."""
-    from waypoint_mpc.scenario import builtin_names, builtin_text, load_scenario
+    from waypoint_mpc.scenarios.files import builtin_names, builtin_text, load_scenario
 
     if show is not None:
         try:
@@ -80,7 +80,7 @@ def scenarios(
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editors: yaml-language-server etc.)."""
-    from waypoint_mpc.scenario import scenario_json_schema
+    from waypoint_mpc.scenarios.files import scenario_json_schema
 
     sys.stdout.write(json.dumps(scenario_json_schema(), indent=2) + "\n")
 
@@ -112,14 +112,10 @@ def run(
     The scenario is checked first (see `check`): one with errors is refused with exit code 1
     before anything flies or is written, unless --force.
     """
-    from waypoint_mpc.checks import check_scenario
-    from waypoint_mpc.runner import (
-        check_out_dir,
-        default_run_directory,
-        run_scenario,
-        write_outputs,
-    )
-    from waypoint_mpc.scenario import load_scenario
+    from waypoint_mpc.evaluation.preflight import check_scenario
+    from waypoint_mpc.evaluation.runs import run_scenario
+    from waypoint_mpc.reports.run_folder import check_out_dir, default_run_directory, write_outputs
+    from waypoint_mpc.scenarios.files import load_scenario
 
     overrides = _overrides(set_, plant)
     try:
@@ -129,7 +125,7 @@ def run(
         # Likewise: a scenario whose pre-flight check has errors never flies.
         _preflight(loaded.name, check_scenario(loaded).to_dict(), force)
         if html:
-            from waypoint_mpc.interactive import require_plotly
+            from waypoint_mpc.reports.interactive import require_plotly
 
             require_plotly()  # a missing extra is also refused before flying
         outcome = run_scenario(loaded)
@@ -193,10 +189,11 @@ def reproduce(
     ] = False,
 ) -> None:
     """Fly every run of the study (SCENARIOS.md) and write figures, table and REPORT.md."""
-    from waypoint_mpc.runner import default_run_directory
-    from waypoint_mpc.scenario import PlantKind
-    from waypoint_mpc.study import RichProgress, select_runs
-    from waypoint_mpc.study import reproduce as reproduce_study
+    from waypoint_mpc.experiments.study import RichProgress
+    from waypoint_mpc.experiments.study import reproduce as reproduce_study
+    from waypoint_mpc.experiments.study_runs import select_runs
+    from waypoint_mpc.reports.run_folder import default_run_directory
+    from waypoint_mpc.scenarios.files import PlantKind
 
     try:
         kind = None
@@ -235,7 +232,7 @@ def bench(
     ] = False,
 ) -> None:
     """Benchmark the controller step and the closed loop (figures, not pass/fail)."""
-    from waypoint_mpc.bench import run_benchmarks
+    from waypoint_mpc.experiments.bench import run_benchmarks
 
     figures = run_benchmarks()
     if as_json:
@@ -262,8 +259,8 @@ def check(
     be read (file, YAML, schema or --set). Values the model refuses are findings, so that
     all of them are reported at once.
     """
-    from waypoint_mpc.checks import check_scenario
-    from waypoint_mpc.scenario import load_scenario
+    from waypoint_mpc.evaluation.preflight import check_scenario
+    from waypoint_mpc.scenarios.files import load_scenario
 
     overrides = _overrides(set_, plant)
     try:

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from waypoint_mpc.controller import GuidanceController, StepDiagnostics
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.controller import GuidanceController, StepDiagnostics
 from waypoint_mpc.vehicles.base import Plant, PlantStatus
 
 FloatArray = NDArray[np.float64]

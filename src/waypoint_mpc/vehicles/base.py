@@ -1,6 +1,6 @@
 """What every plant offers the simulator.
 
-A plant advances its own state under a held :class:`~waypoint_mpc.commands.ThrustCommand`
+A plant advances its own state under a held :class:`~waypoint_mpc.guidance.commands.ThrustCommand`
 for one controller period and returns a :class:`FlightSegment`: the final state and the
 path flown in between, densely enough for collision checks along the path.
 """
@@ -14,7 +14,7 @@ from typing import Generic, Protocol, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.commands import ThrustCommand
+from waypoint_mpc.guidance.commands import ThrustCommand
 
 FloatArray = NDArray[np.float64]
 

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from waypoint_mpc.commands import GRAVITY, ThrustCommand
-from waypoint_mpc.disturbances import ConstantForce, Disturbance
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
 from waypoint_mpc.vehicles.base import FlightSegment, PlantStatus
+from waypoint_mpc.vehicles.disturbances import ConstantForce, Disturbance
 
 FloatArray = NDArray[np.float64]
 

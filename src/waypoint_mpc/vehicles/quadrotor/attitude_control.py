@@ -1,6 +1,6 @@
 """Inner attitude loop: geometric SO(3) controller (Lee, Leok & McClamroch, CDC 2010).
 
-From a :class:`~waypoint_mpc.commands.ThrustCommand` (thrust magnitude, attitude matrix
+From a :class:`~waypoint_mpc.guidance.commands.ThrustCommand` (thrust magnitude, attitude matrix
 ``D`` including the heading, METHOD §7) to body torques [N m]. With ``R`` the body-to-ground
 rotation of the vehicle and ``R_d = D^T`` the desired one (``dynamics.py`` conventions):
 
@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.commands import ThrustCommand
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import ThrustCommand
 from waypoint_mpc.vehicles.quadrotor.dynamics import pack_model
 from waypoint_mpc.vehicles.quadrotor.jit import compiled
 from waypoint_mpc.vehicles.quadrotor.params import QuadrotorParams

@@ -12,8 +12,8 @@ import time
 
 import numpy as np
 
-from waypoint_mpc.commands import command_from_acceleration
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import command_from_acceleration
 from waypoint_mpc.vehicles.quadrotor.plant import QuadrotorPlant
 
 

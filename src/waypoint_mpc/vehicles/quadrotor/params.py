@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.commands import GRAVITY
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import GRAVITY
 
 FloatArray = NDArray[np.float64]
 

@@ -1,7 +1,7 @@
 """The full-dynamics quadrotor plant: rigid body, motors, mixer and attitude loop.
 
 :class:`QuadrotorPlant` implements :class:`~waypoint_mpc.vehicles.base.Plant`. Each
-``fly`` holds the position controller's :class:`~waypoint_mpc.commands.ThrustCommand` for
+``fly`` holds the position controller's :class:`~waypoint_mpc.guidance.commands.ThrustCommand` for
 one controller period and runs, in one compiled call (``flight_loop.fly_segment``), the
 geometric attitude loop at ``inner_rate`` (default 500 Hz, zero-order hold in between),
 the saturating mixer, and RK4 on the dynamics of ``dynamics.py``.
@@ -28,10 +28,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.commands import ThrustCommand
-from waypoint_mpc.disturbances import ConstantForce, Disturbance
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.commands import ThrustCommand
 from waypoint_mpc.vehicles.base import FlightSegment, PlantStatus
+from waypoint_mpc.vehicles.disturbances import ConstantForce, Disturbance
 from waypoint_mpc.vehicles.quadrotor.attitude_control import AttitudeGains
 from waypoint_mpc.vehicles.quadrotor.dynamics import (
     BODY_RATES,

@@ -17,15 +17,13 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.geometry import Polytope
-
-if TYPE_CHECKING:
-    from waypoint_mpc.study import RunRecord
+from waypoint_mpc.experiments.study_runs import Family, RunRecord
+from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 
@@ -464,7 +462,6 @@ def figure_tasks(
 ) -> list[tuple[str, Callable[..., list[Path]], tuple[Any, ...]]]:
     """The figures the given runs allow, as ``(stem, function, args)`` tasks (each writes
     ``folder/stem.png`` and ``.svg`` and returns their paths)."""
-    from waypoint_mpc.study import Family
 
     def of(family: Family) -> list[RunRecord]:
         return [r for r in records if r.run.family is family]

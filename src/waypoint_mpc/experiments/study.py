@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import datetime
-import enum
 import json
 import multiprocessing
 import os
@@ -36,137 +35,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.runner import (
+from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.experiments import study_figures
+from waypoint_mpc.experiments.study_runs import Family, RunRecord, StudyRun, study_runs
+from waypoint_mpc.reports.run_folder import (
     RESULT_FILES,
     package_version,
-    run_scenario,
     staged_results,
     write_outputs,
 )
-from waypoint_mpc.scenario import PlantKind, Scenario, load_scenario
+from waypoint_mpc.scenarios.files import PlantKind, Scenario
 
 FloatArray = NDArray[np.float64]
-
-STUDY_SPEEDS = (3.0, 4.0, 5.0)
-"""Reference speeds ``v`` [m/s] of family A (SCENARIOS.md, Table A)."""
-
-STUDY_RADII_A = (0.0, 0.1, 0.5, 1.0)
-"""Perception radii ``beta`` [m] of family A; 0 = avoidance off."""
-
-STUDY_RADII_B = (0.0, 1.5)
-"""Perception radii ``beta`` [m] of scenario B."""
-
-SPEED_B = 4.0
-"""Reference speed ``v`` [m/s] of scenario B (Table B)."""
-
-
-class Family(enum.Enum):
-    """The study's scenario families, each a built-in scenario varied by overrides."""
-
-    A1 = "A1"
-    A2 = "A2"
-    B = "B"
-
-    @property
-    def scenario(self) -> str:
-        """The built-in scenario the family varies."""
-        return {Family.A1: "thesis-a1", Family.A2: "thesis-a2", Family.B: "roof-inspection"}[self]
-
-    @property
-    def title(self) -> str:
-        return {
-            Family.A1: 'sequence A1 ("side face")',
-            Family.A2: 'sequence A2 ("top face")',
-            Family.B: "scenario B (roof inspection)",
-        }[self]
-
-
-@dataclass(frozen=True, slots=True)
-class StudyRun:
-    """One run of the study: a family at reference speed ``speed`` [m/s] and perception
-    radius ``perception_radius`` [m], plus optional further ``overrides`` (``key.path=value``,
-    e.g. a shorter ``simulation.max_time`` in tests)."""
-
-    family: Family
-    speed: float
-    perception_radius: float
-    overrides: tuple[str, ...] = ()
-
-    @property
-    def name(self) -> str:
-        """``a1-v3-beta0.5``, ``b-beta1.5``: the run's folder under ``runs/``."""
-        beta = f"beta{self.perception_radius:g}"
-        if self.family is Family.B:
-            return f"b-{beta}"
-        return f"{self.family.value.lower()}-v{self.speed:g}-{beta}"
-
-    def scenario_overrides(self, plant: PlantKind | None = None) -> list[str]:
-        """The ``load_scenario`` overrides of this run (the name first, so that every
-        written ``scenario.yaml`` and ``summary.json`` carries the run's own name)."""
-        out = [
-            f"name={self.name}",
-            f"mission.speed={self.speed!r}",
-            f"controller.perception_radius={self.perception_radius!r}",
-        ]
-        if plant is not None:
-            out.append(f"plant={plant.value}")
-        return [*out, *self.overrides]
-
-    def load(self, plant: PlantKind | None = None) -> Scenario:
-        return load_scenario(self.family.scenario, self.scenario_overrides(plant))
-
-
-def study_runs() -> tuple[StudyRun, ...]:
-    """All 26 runs of SCENARIOS.md: A1 and A2 over every (v, beta), then B over beta."""
-    family_a = tuple(
-        StudyRun(family, v, beta)
-        for family in (Family.A1, Family.A2)
-        for v in STUDY_SPEEDS
-        for beta in STUDY_RADII_A
-    )
-    return (*family_a, *(StudyRun(Family.B, SPEED_B, beta) for beta in STUDY_RADII_B))
-
-
-def select_runs(names: Sequence[str]) -> tuple[StudyRun, ...]:
-    """The study's runs of the given names (as in the table, e.g. ``a2-v5-beta0.1``), in
-    study order; an unknown name is refused with the list of known ones."""
-    runs = study_runs()
-    known = {r.name for r in runs}
-    for name in names:
-        if name not in known:
-            raise ConfigError(
-                "--only", name, f"no such run; the study's runs are {', '.join(sorted(known))}"
-            )
-    wanted = set(names)
-    return tuple(r for r in runs if r.name in wanted)
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class RunRecord:
-    """What a worker hands back for the figures and the table (not the whole outcome).
-
-    Attributes:
-        run: the run flown.
-        summary: ``summary.json`` exactly as written (re-read from the file).
-        path_positions: the plant's dense path [m] (L, 3).
-        command_times: controller instants ``k T`` [s] (K,).
-        accelerations: commanded accelerations ``u`` [m/s^2] (K, 3), gravity included.
-        acceleration_lower, acceleration_upper: the acceleration box [m/s^2] (3,).
-        waypoints: ``w_1..w_q`` [m] (q, 3).
-        obstacles: the obstacles flown past.
-    """
-
-    run: StudyRun
-    summary: dict[str, Any]
-    path_positions: FloatArray
-    command_times: FloatArray
-    accelerations: FloatArray
-    acceleration_lower: FloatArray
-    acceleration_upper: FloatArray
-    waypoints: FloatArray
-    obstacles: tuple[Polytope, ...]
-
 
 # --- the results table -------------------------------------------------------------------
 
@@ -518,7 +398,7 @@ def reproduce(
         raise ConfigError("--workers", workers, "must be at least 1")
     n_workers = max(1, min(workers if workers is not None else os.cpu_count() or 1, len(selected)))
     if html:
-        from waypoint_mpc.interactive import require_plotly
+        from waypoint_mpc.reports.interactive import require_plotly
 
         require_plotly()  # a missing extra is refused before anything flies
     check_study_dir(out_dir, overwrite)
@@ -573,8 +453,6 @@ def _write_figures(
     progress: StudyProgress | None,
 ) -> list[Path]:
     """The study's figures, drawn in parallel (one figure per task)."""
-    from waypoint_mpc import study_figures
-
     folder.mkdir()
     tasks = study_figures.figure_tasks(records, folder)
     if progress is not None:
@@ -657,8 +535,6 @@ def _waypoint_line(family: Family, scenario: Scenario) -> str:
 
 def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> str:
     """``REPORT.md``: provenance, parameters per family, figures, table and definitions."""
-    from waypoint_mpc.study_figures import FIGURE_CAPTIONS
-
     records = report.records
     families = [f for f in Family if any(r.run.family is f for r in records)]
     plants = sorted({r.summary["plant"] for r in records})
@@ -704,7 +580,7 @@ def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> s
     for path in report.figures:
         if path.suffix != ".png":
             continue
-        title, caption = FIGURE_CAPTIONS[path.stem]
+        title, caption = study_figures.FIGURE_CAPTIONS[path.stem]
         svg = path.with_suffix(".svg")
         lines += [
             f"### {title}",

@@ -84,15 +84,16 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.avoidance import FaceRule, choose_face
-from waypoint_mpc.commands import GRAVITY
-from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.scenario import (
+from waypoint_mpc.guidance.avoidance import FaceRule, choose_face
+from waypoint_mpc.guidance.commands import GRAVITY
+from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.scenarios.files import (
     Scenario,
     ThrustSpec,
 )
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")

@@ -27,21 +27,27 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from waypoint_mpc.avoidance import (
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.avoidance import (
     FaceChoice,
     FaceRule,
     ObstacleField,
     validate_perception_radius,
 )
-from waypoint_mpc.commands import GRAVITY, ThrustCommand
-from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox, ThrustBox
-from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission, TargetState, advance_target, reference_horizon
-from waypoint_mpc.prediction import PredictionModel
-from waypoint_mpc.qp import GuidanceQP, cost_hessian
-from waypoint_mpc.solver import QPSolution, SoftenedQPSolver, SofteningSettings, SolveStatus
-from waypoint_mpc.step_kernel import face_axis_codes, finish_step, prepare_step
+from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
+from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustBox
+from waypoint_mpc.guidance.mission import Mission, TargetState, advance_target, reference_horizon
+from waypoint_mpc.guidance.prediction import PredictionModel
+from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
+from waypoint_mpc.guidance.solver import (
+    QPSolution,
+    SoftenedQPSolver,
+    SofteningSettings,
+    SolveStatus,
+)
+from waypoint_mpc.guidance.step_kernel import face_axis_codes, finish_step, prepare_step
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 

@@ -14,17 +14,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
-
-if TYPE_CHECKING:
-    from waypoint_mpc.runner import RunOutcome
+from waypoint_mpc.evaluation.runs import RunOutcome
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 

@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.constraints import AccelerationBox, EnvironmentBox
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
+from waypoint_mpc.guidance.constraints import AccelerationBox
+from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import SimulationResult
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 

@@ -20,14 +20,15 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from waypoint_mpc.constraints import EnvironmentBox, ThrustBox
-from waypoint_mpc.controller import ControllerConfig, GuidanceController
-from waypoint_mpc.disturbances import ConstantForce
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
+from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.guidance.solver import SofteningSettings
 from waypoint_mpc.simulation import SimulationConfig
-from waypoint_mpc.solver import SofteningSettings
+from waypoint_mpc.vehicles.disturbances import ConstantForce
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.polytope import Polytope
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = tuple[Finite, Finite, Finite]

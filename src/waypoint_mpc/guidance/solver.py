@@ -42,8 +42,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.qp import GuidanceQP
-from waypoint_mpc.step_kernel import GENERAL_FACE, all_finite, face_axis_codes
+from waypoint_mpc.guidance.qp import GuidanceQP
+from waypoint_mpc.guidance.step_kernel import GENERAL_FACE, all_finite, face_axis_codes
 
 FloatArray = NDArray[np.float64]
 

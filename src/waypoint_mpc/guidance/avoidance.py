@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
+from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 

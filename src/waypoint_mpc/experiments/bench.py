@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from waypoint_mpc.scenario import load_scenario
+from waypoint_mpc.scenarios.files import load_scenario
 from waypoint_mpc.simulation import simulate
 
 

@@ -1,4 +1,5 @@
-"""Running a scenario and writing its results to disk."""
+"""A run's results folder: ``summary.json``, the CSV logs, the scenario as run, ``run.png``
+and, on request, ``run.html``, written through a staging folder so nothing is half-written."""
 
 from __future__ import annotations
 
@@ -8,20 +9,14 @@ import json
 import os
 import secrets
 import shutil
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from waypoint_mpc.analysis import RunSummary, summarize
-from waypoint_mpc.constraints import AccelerationBox
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
-from waypoint_mpc.scenario import Scenario
-from waypoint_mpc.simulation import SimulationResult, simulate
+from waypoint_mpc.evaluation.runs import RunOutcome
+from waypoint_mpc.simulation import SimulationResult
 
 
 def package_version() -> str:
@@ -29,47 +24,6 @@ def package_version() -> str:
         return version("waypoint-mpc")
     except PackageNotFoundError:  # running from a source tree
         return "0+unknown"
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class RunOutcome:
-    """A finished run: what was flown, what happened, and its figures."""
-
-    scenario: Scenario
-    mission: Mission
-    obstacles: list[Polytope]
-    acceleration_box: AccelerationBox
-    result: SimulationResult
-    summary: RunSummary
-    wall_time_s: float
-
-
-def run_scenario(scenario: Scenario) -> RunOutcome:
-    """Fly ``scenario`` to completion and analyse it."""
-    controller = scenario.build_controller()
-    plant = scenario.build_plant()
-    started = time.perf_counter()
-    result = simulate(controller, plant, scenario.build_simulation_config())
-    wall = time.perf_counter() - started
-    cfg = controller.config
-    summary = summarize(
-        result,
-        controller.mission,
-        controller.obstacles.obstacles,
-        cfg.environment,
-        controller.acceleration_box,
-        cfg.period,
-        scenario=scenario.name,
-    )
-    return RunOutcome(
-        scenario=scenario,
-        mission=controller.mission,
-        obstacles=list(controller.obstacles.obstacles),
-        acceleration_box=controller.acceleration_box,
-        result=result,
-        summary=summary,
-        wall_time_s=wall,
-    )
 
 
 def _write_csv(path: Path, columns: dict[str, Any]) -> None:
@@ -206,7 +160,7 @@ def write_outputs(
         _write_csv(staging / "path.csv", _path_columns(outcome.result))
         (staging / "scenario.yaml").write_text(outcome.scenario.to_yaml())
         if figure:
-            from waypoint_mpc.plots import run_figure
+            from waypoint_mpc.reports.run_figure import run_figure
 
             run_figure(
                 outcome.result,
@@ -217,7 +171,7 @@ def write_outputs(
                 staging / "run.png",
             )
         if html:
-            from waypoint_mpc.interactive import write_run_html
+            from waypoint_mpc.reports.interactive import write_run_html
 
             write_run_html(outcome, staging / "run.html")
     return sorted(out_dir.iterdir())

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from waypoint_mpc.constraints import AccelerationBox
-from waypoint_mpc.geometry import Polytope
-from waypoint_mpc.mission import Mission
+from waypoint_mpc.guidance.constraints import AccelerationBox
+from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import SimulationResult
+from waypoint_mpc.world.polytope import Polytope
 
 
 def _inside_mask(result: SimulationResult, obstacles: Sequence[Polytope]) -> np.ndarray:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.prediction import PredictionModel
+from waypoint_mpc.guidance.prediction import PredictionModel
 
 FloatArray = NDArray[np.float64]
 

@@ -1,0 +1,1 @@
+"""Campaigns of many runs: the study's reproduction, its figures, and the benchmarks."""
