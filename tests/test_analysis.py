@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from waypoint_mpc.evaluation.analysis import summarize
+from waypoint_mpc.evaluation.analysis import STALL_MIN_TIME, Verdict, summarize
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import ExitStatus, SimulationResult
@@ -148,3 +150,85 @@ def test_step_time_percentiles_are_in_microseconds() -> None:
     s = summarize(result, _mission([[0, 0, 0], [2, 0, 0]]), [], ENV, BOX, PERIOD)
     assert s.step_us_median == pytest.approx(15.0)
     assert s.step_us_p99 == pytest.approx(np.percentile(np.linspace(10, 20, 20), 99))
+
+
+# --- the verdict ---------------------------------------------------------------------------
+
+
+def _stalling_run(rest: np.ndarray, fly_time: float, rest_time: float) -> SimulationResult:
+    """Fly along x at 1 m/s for ``fly_time``, then sit at ``rest`` for ``rest_time``."""
+    flying = _straight_run(np.zeros(3), np.array([1.0, 0.0, 0.0]), fly_time + rest_time)
+    path = np.array(flying.path_positions)
+    path[flying.path_times >= fly_time] = rest
+    return dataclasses.replace(flying, path_positions=path, exit_status=ExitStatus.TIME_LIMIT)
+
+
+def test_a_clean_complete_run_is_complete_and_passes() -> None:
+    result = _straight_run(
+        np.zeros(3), np.array([1.0, 0.0, 0.0]), 3.0, waypoint_times={0: 0.0, 1: 3.0}
+    )
+    s = summarize(result, _mission([[0, 0, 0], [3, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.verdict is Verdict.COMPLETE and s.passed and s.failures == []
+    assert s.verdict_message == "complete: 2 of 2 waypoints, no collision"
+    assert s.stall is None
+    assert s.to_dict()["verdict"] == "complete" and s.to_dict()["passed"] is True
+
+
+def test_a_collision_is_the_verdict_with_its_time_inside_and_depth() -> None:
+    box = Polytope.from_box([4, -1, 0], [6, 1, 1], name="shed")
+    result = _straight_run(
+        np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.0, 0.0]), 5.0, waypoint_times={0: 0.0, 1: 5.0}
+    )
+    s = summarize(result, _mission([[0, 0, 0.7], [10, 0, 0.7]]), [box], ENV, BOX, PERIOD)
+    assert s.verdict is Verdict.COLLIDED and not s.passed
+    assert s.verdict_message == "collided with shed: 1.00 s inside, 0.30 m deep"
+
+
+def test_leaving_the_environment_is_reported_with_the_largest_excursion() -> None:
+    """Along x from 45 m at 1 m/s for 7 s: 2 m beyond the 50 m wall at the end."""
+    result = _straight_run(np.array([45.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), 7.0)
+    s = summarize(result, _mission([[45, 0, 0], [49, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.failures == [Verdict.LEFT_ENVIRONMENT, Verdict.WAYPOINTS_MISSED]
+    assert s.verdict is Verdict.LEFT_ENVIRONMENT
+    assert s.verdict_message.startswith("left the environment (by up to 2.00 m); 1 of 2")
+
+
+def test_a_vehicle_resting_short_of_its_target_has_stalled_there() -> None:
+    """4 s of flight to x = 4, then 30 s at rest 6 m short of waypoint 2 at x = 10."""
+    rest = np.array([4.0, 0.0, 0.0])
+    s = summarize(
+        _stalling_run(rest, 4.0, 30.0), _mission([[0, 0, 0], [10, 0, 0]]), [], ENV, BOX, PERIOD
+    )
+    assert s.verdict is Verdict.WAYPOINTS_MISSED
+    assert s.stall is not None
+    assert s.stall.position == (4.0, 0.0, 0.0)
+    assert s.stall.target_waypoint == 2
+    assert s.stall.distance_to_target_m == pytest.approx(6.0)
+    # Within STALL_RADIUS (1 m) of the rest point from x = 3 on, i.e. from t = 3 s.
+    assert s.stall.since_s == pytest.approx(3.0 + 0.01, abs=0.011)
+    assert s.stall.duration_s == pytest.approx(34.0 - s.stall.since_s)
+    assert s.verdict_message == "1 of 2 waypoints, stalled 6.0 m from waypoint 2 for 31 s"
+
+
+def test_a_short_rest_is_no_stall() -> None:
+    rest = np.array([4.0, 0.0, 0.0])
+    s = summarize(
+        _stalling_run(rest, 4.0, STALL_MIN_TIME - 2.0),
+        _mission([[0, 0, 0], [10, 0, 0]]),
+        [],
+        ENV,
+        BOX,
+        PERIOD,
+    )
+    assert s.stall is None and s.verdict is Verdict.WAYPOINTS_MISSED
+
+
+def test_divergence_comes_first_among_several_failures() -> None:
+    box = Polytope.from_box([4, -1, 0], [6, 1, 1], name="shed")
+    result = dataclasses.replace(
+        _straight_run(np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.0, 0.0]), 5.0),
+        exit_status=ExitStatus.PLANT_DIVERGED,
+    )
+    s = summarize(result, _mission([[0, 0, 0.7], [20, 0, 0.7]]), [box], ENV, BOX, PERIOD)
+    assert s.failures == [Verdict.DIVERGED, Verdict.COLLIDED, Verdict.WAYPOINTS_MISSED]
+    assert s.verdict_message.split("; ")[0] == "diverged"

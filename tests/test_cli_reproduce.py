@@ -30,8 +30,9 @@ def test_reproduce_writes_report_table_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "study"
     result = invoke("--out", str(out), *QUICK)
     assert result.exit_code == 0, result.output
-    assert "2 runs" in result.stdout
-    assert "collided: a2-v5-beta0" in flat(result.stdout)
+    assert "2 runs flown" in result.stdout
+    # A failed mission is a verdict in the table, not a failed command.
+    assert "missions failed: a2-v5-beta0 (collided)" in flat(result.stdout)
     assert {"REPORT.md", "results.md", "results.csv", "figures", "runs"} == {
         p.name for p in out.iterdir()
     }

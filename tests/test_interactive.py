@@ -164,8 +164,8 @@ def test_initial_view_turns_away_from_an_obstacle_hiding_a_waypoint(outcome: Run
 def test_title_states_scenario_plant_and_verdict(outcome: RunOutcome) -> None:
     title = build_run_figure(outcome).layout.title.text
     assert "short" in title and "point-mass" in title
-    assert "no collision" in title
-    assert "waypoints 3/3" in title
+    assert outcome.summary.verdict_message in title
+    assert "complete: 3 of 3 waypoints, no collision" in title
     assert f"mission time {outcome.summary.mission_time_s:.1f} s" in title
 
 

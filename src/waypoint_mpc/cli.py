@@ -1,10 +1,26 @@
-"""Command line: ``waypoint-mpc scenarios | check | run | reproduce | bench``."""
+"""Command line: ``waypoint-mpc scenarios | check | run | reproduce | schema | bench``.
+
+Exit codes (the same for every command; docs/cli.md):
+
+    0    done; for ``run``: flown, and the mission completed without collision
+    1    refused by the pre-flight check (``run``), or ``check`` found errors
+    2    unreadable input or bad options (file, YAML, schema, ``--set``): nothing written
+    3    ``run`` flew, but the mission failed: collided, waypoints missed, left the
+         environment or diverged (the results are written all the same)
+    130  interrupted by SIGINT (Ctrl-C); 143: by SIGTERM. Nothing half-written is left.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import sys
+import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 from typing import Annotated, Any
 
 import typer
@@ -22,8 +38,80 @@ app = typer.Typer(
 console = Console()
 errors = Console(stderr=True)
 
-EXIT_BAD_INPUT = 2
 EXIT_CHECK_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_MISSION_FAILED = 3
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+COMPILE_NOTICE_AFTER_S = 0.5
+"""Loading the compiled kernels from numba's cache takes well under this; compiling them
+(first use after an install) takes several seconds, so a slower warm-up gets a notice."""
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread like KeyboardInterrupt is for SIGINT, so that
+    every ``finally`` and staging-folder clean-up runs before the process exits."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
+
+
+def _signal_behind(exc: BaseException) -> type[BaseException] | None:
+    """KeyboardInterrupt or Terminated, raised directly or wrapped in the SystemError a
+    compiled (numba) call turns an exception raised by a signal handler into."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt | Terminated):
+            return type(seen)
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+@contextlib.contextmanager
+def _interruptible() -> Iterator[None]:
+    """SIGINT exits 130 and SIGTERM 143 with one line, no traceback; the staged writes
+    have removed their partial results by the time the exception arrives here."""
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    except (KeyboardInterrupt, Terminated, SystemError) as exc:
+        behind = _signal_behind(exc)
+        if behind is None:
+            raise
+        if behind is Terminated:
+            errors.print("terminated (SIGTERM): stopped; no partial results were left")
+            raise typer.Exit(EXIT_SIGTERM) from None
+        errors.print("interrupted (Ctrl-C): stopped; no partial results were left")
+        raise typer.Exit(EXIT_SIGINT) from None
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _compile_notice(what: str) -> Iterator[None]:
+    """Say so, once, when ``what`` takes long enough to be numba compiling on first use."""
+    started = time.perf_counter()
+    timer = threading.Timer(
+        COMPILE_NOTICE_AFTER_S,
+        lambda: errors.print(
+            f"compiling the {what} kernels (first use only; numba caches them on disk)...",
+            highlight=False,
+        ),
+    )
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+    if time.perf_counter() - started > COMPILE_NOTICE_AFTER_S:
+        errors.print(f"compiled in {time.perf_counter() - started:.1f} s", highlight=False)
+
 
 # The scenario and its overrides, as `run` and `check` both take them.
 ScenarioArgument = Annotated[
@@ -110,10 +198,11 @@ def run(
     """Fly a scenario, print a summary and write its results.
 
     The scenario is checked first (see `check`): one with errors is refused with exit code 1
-    before anything flies or is written, unless --force.
+    before anything flies or is written, unless --force. Exit code 0 when the mission was
+    completed without collision, 3 when it failed (results are written either way).
     """
     from waypoint_mpc.evaluation.preflight import check_scenario
-    from waypoint_mpc.evaluation.runs import run_scenario
+    from waypoint_mpc.evaluation.runs import run_scenario, warm_up
     from waypoint_mpc.reports.run_folder import check_out_dir, default_run_directory, write_outputs
     from waypoint_mpc.scenarios.files import load_scenario
 
@@ -128,20 +217,28 @@ def run(
             from waypoint_mpc.reports.interactive import require_plotly
 
             require_plotly()  # a missing extra is also refused before flying
-        outcome = run_scenario(loaded)
-        files = write_outputs(outcome, target, overwrite=overwrite, figure=figure, html=html)
+        with _interruptible():
+            with _compile_notice(f"controller and {loaded.plant.value}"):
+                warm_up(loaded)
+            outcome = run_scenario(loaded)
+            files = write_outputs(outcome, target, overwrite=overwrite, figure=figure, html=html)
     except ConfigError as exc:
         raise _fail(exc) from None
     _print_summary(outcome.summary.to_dict(), outcome.wall_time_s)
-    console.print(f"results in [bold]{target}[/]: " + ", ".join(f.name for f in files))
+    console.print(f"results in [bold]{escape(str(target))}[/]: " + ", ".join(f.name for f in files))
+    if not outcome.summary.passed:
+        raise typer.Exit(EXIT_MISSION_FAILED)
 
 
-def _print_summary(s: dict[str, object], wall: float) -> None:
-    ok = s["exit_status"] == "completed" and not s["collided"]
-    colour = "green" if ok else "red"
-    console.print(f"[bold]{s['scenario']}[/] on {s['plant']}: [{colour}]{s['exit_message']}[/]")
+def _print_summary(s: dict[str, Any], wall: float) -> None:
+    colour = "green" if s["passed"] else "red"
+    console.print(
+        f"[bold]{escape(s['scenario'])}[/] on {s['plant']}: "
+        f"[{colour}]{'' if s['passed'] else 'FAILED: '}{escape(s['verdict_message'])}[/]"
+    )
     clearance = s["min_clearance_m"]
     lines = [
+        f"simulation          {s['exit_message']} after {s['duration_s']:.1f} s",
         f"waypoints reached   {s['waypoints_reached']}/{s['waypoints_total']}, "
         + (
             f"mission time {s['mission_time_s']:.1f} s"
@@ -204,7 +301,7 @@ def reproduce(
             kind = PlantKind(plant)
         runs = select_runs(only) if only else None
         target = out if out is not None else default_run_directory("reproduce")
-        with RichProgress(console) as progress:
+        with _interruptible(), RichProgress(console) as progress:
             report = reproduce_study(
                 target,
                 plant=kind,
@@ -216,10 +313,10 @@ def reproduce(
             )
     except ConfigError as exc:
         raise _fail(exc) from None
-    collided = [row.run for row in report.rows if row.collided]
+    failed = [f"{row.run} ({row.verdict})" for row in report.rows if row.verdict != "complete"]
     console.print(
-        f"{len(report.rows)} runs in {report.wall_time_s:.1f} s on {report.workers} workers; "
-        f"collided: {', '.join(collided) or 'none'}",
+        f"{len(report.rows)} runs flown in {report.wall_time_s:.1f} s on {report.workers} "
+        f"workers; missions failed: {', '.join(failed) or 'none'}",
         highlight=False,
     )
     console.print(f"report in [bold]{target / 'REPORT.md'}[/]")
@@ -234,7 +331,11 @@ def bench(
     """Benchmark the controller step and the closed loop (figures, not pass/fail)."""
     from waypoint_mpc.experiments.bench import run_benchmarks
 
-    figures = run_benchmarks()
+    def progress(step: int, total: int, what: str) -> None:
+        errors.print(f"bench [{step}/{total}] {what}...", highlight=False)
+
+    with _interruptible():
+        figures = run_benchmarks(progress)
     if as_json:
         sys.stdout.write(json.dumps(figures) + "\n")
         return

@@ -1,9 +1,11 @@
 """Judging a run: collisions along the path, clearance, speed per leg, command saturation,
-softened and fallback steps, controller timing. Pure functions of a result and its scenario.
+softened and fallback steps, controller timing, and the verdict that sums them up. Pure
+functions of a result and its scenario.
 """
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -13,7 +15,7 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.simulation import SimulationResult
+from waypoint_mpc.simulation import ExitStatus, SimulationResult
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -24,6 +26,39 @@ SATURATION_TOLERANCE = 1e-6
 
 VIOLATION_TOLERANCE = 1e-9
 """[m/s^2] a command beyond a bound by more than this is a violation."""
+
+
+ENVIRONMENT_TOLERANCE = 1e-3
+"""[m] a dense-path sample farther than this outside the environment box counts as having
+left it (integration round-off aside, any excursion is reported)."""
+
+STALL_RADIUS = 1.0
+"""[m] a vehicle that stays within this distance of where it ended, ..."""
+
+STALL_MIN_TIME = 5.0
+"""... for at least this long [s] without completing the mission, has stalled there."""
+
+
+class Verdict(enum.Enum):
+    """How the mission went, worst first when several apply (the headline names them all)."""
+
+    DIVERGED = "diverged"
+    LEFT_ENVIRONMENT = "left-environment"
+    COLLIDED = "collided"
+    WAYPOINTS_MISSED = "waypoints-missed"
+    COMPLETE = "complete"
+
+
+@dataclass(frozen=True, slots=True)
+class Stall:
+    """Where an unfinished run came to rest: within ``STALL_RADIUS`` of ``position`` [m]
+    (3,) from ``since_s`` [s] to the end, ``distance_to_target_m`` from its target."""
+
+    position: tuple[float, float, float]
+    since_s: float
+    duration_s: float
+    target_waypoint: int
+    distance_to_target_m: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,9 +132,22 @@ class RunSummary:
     solve_us_median: float
     qp_iterations_max: int
     plant_extremes: dict[str, float]
+    stall: Stall | None
+    verdict: Verdict
+    failures: list[Verdict]
+    verdict_message: str
+
+    @property
+    def passed(self) -> bool:
+        """Flown to the end: every waypoint, no collision, inside the box, no divergence."""
+        return self.verdict is Verdict.COMPLETE
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        out["verdict"] = self.verdict.value
+        out["failures"] = [f.value for f in self.failures]
+        out["passed"] = self.passed
+        return out
 
 
 def _path_collisions(result: SimulationResult, obstacle: Polytope) -> ObstacleReport:
@@ -170,6 +218,65 @@ def _plant_extremes(result: SimulationResult) -> dict[str, float]:
     return out
 
 
+def _stall(result: SimulationResult, mission: Mission) -> Stall | None:
+    """Where the vehicle came to rest, if it did so for ``STALL_MIN_TIME`` short of the end."""
+    pts, times = result.path_positions, result.path_times
+    if len(pts) < 2 or len(result.waypoint_times) >= mission.n_waypoints:
+        return None
+    away = np.linalg.norm(pts - pts[-1], axis=1) > STALL_RADIUS
+    moving = np.flatnonzero(away)
+    since = float(times[moving[-1] + 1]) if len(moving) else float(times[0])
+    duration = float(times[-1]) - since
+    if duration < STALL_MIN_TIME:
+        return None
+    target = len(result.waypoint_times)  # waypoints are reached in order
+    end = pts[-1]
+    return Stall(
+        position=(float(end[0]), float(end[1]), float(end[2])),
+        since_s=since,
+        duration_s=duration,
+        target_waypoint=target + 1,
+        distance_to_target_m=float(np.linalg.norm(mission.waypoints[target] - end)),
+    )
+
+
+def _verdict(
+    result: SimulationResult,
+    reached: int,
+    total: int,
+    reports: Sequence[ObstacleReport],
+    excursion: float,
+    stall: Stall | None,
+) -> tuple[list[Verdict], str]:
+    """The failures of a run, worst first, and a one-line headline naming each of them."""
+    failures: list[tuple[Verdict, str]] = []
+    if result.exit_status is ExitStatus.PLANT_DIVERGED:
+        failures.append((Verdict.DIVERGED, "diverged"))
+    if excursion > ENVIRONMENT_TOLERANCE:
+        failures.append(
+            (Verdict.LEFT_ENVIRONMENT, f"left the environment (by up to {excursion:.2f} m)")
+        )
+    hit = [r for r in reports if r.collided]
+    if hit:
+        inside = sum(r.time_inside_s for r in hit)
+        depth = max(r.max_penetration_m for r in hit)
+        names = ", ".join(r.name for r in hit[:3]) + (", ..." if len(hit) > 3 else "")
+        failures.append(
+            (Verdict.COLLIDED, f"collided with {names}: {inside:.2f} s inside, {depth:.2f} m deep")
+        )
+    if reached < total:
+        text = f"{reached} of {total} waypoints"
+        if stall is not None:
+            text += (
+                f", stalled {stall.distance_to_target_m:.1f} m from waypoint "
+                f"{stall.target_waypoint} for {stall.duration_s:.0f} s"
+            )
+        failures.append((Verdict.WAYPOINTS_MISSED, text))
+    if not failures:
+        return [], f"complete: {total} of {total} waypoints, no collision"
+    return [v for v, _ in failures], "; ".join(text for _, text in failures)
+
+
 def summarize(
     result: SimulationResult,
     mission: Mission,
@@ -187,6 +294,11 @@ def summarize(
     last = times[-1]
     pts = result.path_positions
     excursion = np.maximum(np.maximum(environment.lower - pts, pts - environment.upper), 0.0)
+    max_excursion = float(np.linalg.norm(excursion, axis=1).max())
+    stall = _stall(result, mission)
+    failures, headline = _verdict(
+        result, reached, mission.n_waypoints, reports, max_excursion, stall
+    )
     axes = _axes(result, acceleration_box, period)
     step_us = result.step_times * 1e6 if result.n_steps else np.zeros(1)
     legs = _legs(result, mission)
@@ -223,7 +335,7 @@ def summarize(
         mean_speed_ratio=None if mean_speed is None else mean_speed / mission.speed,
         axes=axes,
         command_violation=any(a.violated for a in axes),
-        max_environment_excursion_m=float(np.linalg.norm(excursion, axis=1).max()),
+        max_environment_excursion_m=max_excursion,
         softened_steps=int(result.softened.sum()),
         max_slack_m=float(result.max_slack.max()) if result.n_steps else 0.0,
         fallback_steps=int(result.fallback.sum()),
@@ -233,4 +345,8 @@ def summarize(
         solve_us_median=float(np.median(result.solve_times * 1e6)) if result.n_steps else 0.0,
         qp_iterations_max=int(result.iterations.max()) if result.n_steps else 0,
         plant_extremes=_plant_extremes(result),
+        stall=stall,
+        verdict=failures[0] if failures else Verdict.COMPLETE,
+        failures=failures,
+        verdict_message=headline,
     )

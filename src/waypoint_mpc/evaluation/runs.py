@@ -5,6 +5,7 @@ Writing the outcome to a results folder is :mod:`waypoint_mpc.reports.run_folder
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -55,3 +56,14 @@ def run_scenario(scenario: Scenario) -> RunOutcome:
         summary=summary,
         wall_time_s=wall,
     )
+
+
+def warm_up(scenario: Scenario) -> None:
+    """Fly ``scenario`` for one controller period and throw the result away, so that the
+    compiled kernels (controller step, plant loop) are loaded, or compiled on first use,
+    before anything is timed or interrupted mid-flight."""
+    controller = scenario.build_controller()
+    config = dataclasses.replace(
+        scenario.build_simulation_config(), max_time=controller.config.period
+    )
+    simulate(controller, scenario.build_plant(), config)

@@ -8,6 +8,7 @@ pays; the step is measured against it in the same process, so machine drift canc
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -108,6 +109,19 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     return out
 
 
-def run_benchmarks() -> dict[str, Any]:
+BenchProgress = Callable[[int, int, str], None]
+"""``progress(step, total, what)``, called before each benchmark starts."""
+
+
+def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     """Every benchmark figure as one flat JSON-ready dict."""
-    return {**point_mass_benchmark(), **quadrotor_benchmark()}
+    stages: list[tuple[str, Callable[[], dict[str, Any]]]] = [
+        ("controller step and point-mass run (roof-inspection)", point_mass_benchmark),
+        ("full quadrotor closed loop and RotorPy", quadrotor_benchmark),
+    ]
+    figures: dict[str, Any] = {}
+    for i, (what, bench) in enumerate(stages, start=1):
+        if progress is not None:
+            progress(i, len(stages), what)
+        figures.update(bench())
+    return figures

@@ -83,6 +83,7 @@ class ResultRow:
     saturated_z_s: float
     softened_steps: int
     fallback_steps: int
+    verdict: str
 
     @classmethod
     def from_summary(cls, run: StudyRun, summary: dict[str, Any]) -> ResultRow:
@@ -109,6 +110,7 @@ class ResultRow:
             saturated_z_s=saturated["z"],
             softened_steps=int(summary["softened_steps"]),
             fallback_steps=int(summary["fallback_steps"]),
+            verdict=summary["verdict"],
         )
 
 
@@ -143,7 +145,7 @@ def results_markdown(rows: Sequence[ResultRow]) -> str:
     header = (
         "| run | v [m/s] | β [m] | exit | collided | time inside [s] | deepest [m] "
         "| min clearance [m] | waypoints | mission time [s] | mean speed [m/s] (÷ v) "
-        "| saturated x / y / z [s] | softened steps |"
+        "| saturated x / y / z [s] | softened steps | verdict |"
     )
     lines = [header, "|" + "---|" * header.count(" | ") + "---|"]
     for r in rows:
@@ -169,6 +171,7 @@ def results_markdown(rows: Sequence[ResultRow]) -> str:
                     mean,
                     f"{r.saturated_x_s:.1f} / {r.saturated_y_s:.1f} / {r.saturated_z_s:.1f}",
                     str(r.softened_steps),
+                    r.verdict if r.verdict == "complete" else f"**{r.verdict}**",
                 ]
             )
             + " |"
@@ -611,6 +614,9 @@ def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> s
         "of the acceleration box on that axis.",
         "- **softened steps**: controller steps whose hard QP was infeasible and was re-solved "
         "with slack on the position rows (the vehicle could not meet a face in time).",
+        "- **verdict**: `complete` (every waypoint, no collision, inside the environment, no "
+        "divergence), else the worst failure: `diverged`, `left-environment`, `collided` or "
+        "`waypoints-missed`, as `waypoint-mpc run` judges a mission (exit code 3).",
         "",
     ]
     return "\n".join(lines)

@@ -115,16 +115,15 @@ def _balls(centres: FloatArray, radius: float) -> tuple[FloatArray, NDArray[np.i
 
 
 def _verdict(outcome: RunOutcome) -> tuple[str, bool]:
+    """The run's verdict (as ``run.png`` and the CLI state it) and the mission time."""
     s = outcome.summary
-    ok = s.exit_status == "completed" and not s.collided
-    parts = [
-        "COLLIDED" if s.collided else "no collision",
-        f"waypoints {s.waypoints_reached}/{s.waypoints_total}",
+    timing = (
         f"mission time {s.mission_time_s:.1f} s"
         if s.mission_time_s is not None
-        else f"mission not finished ({s.exit_status})",
-    ]
-    return " · ".join(parts), ok
+        else f"mission not finished ({s.exit_status})"
+    )
+    headline = s.verdict_message if s.passed else f"FAILED: {s.verdict_message}"
+    return f"{headline} · {timing}", s.passed
 
 
 def _scene_range(

@@ -1,12 +1,16 @@
-"""Figures of a run, from results only (plotting never runs inside the simulator)."""
+"""The figure of a run, ``run.png``, from results only (plotting never runs inside the
+simulator): the verdict in the title, the 3-D path with obstacles, numbered waypoints,
+collisions and the place where the vehicle stalled, and the commands against their limits."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from waypoint_mpc.evaluation.analysis import RunSummary
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import SimulationResult
@@ -21,6 +25,17 @@ def _inside_mask(result: SimulationResult, obstacles: Sequence[Polytope]) -> np.
     return mask
 
 
+def _entries(inside: np.ndarray) -> np.ndarray:
+    """Indices where the path goes from outside to inside (the first sample included)."""
+    return np.flatnonzero(inside & ~np.concatenate([[False], inside[:-1]]))
+
+
+def _waypoint_label(index: int, total: int) -> str:
+    if index == 0:
+        return "1 start"
+    return f"{total} end" if index == total - 1 else str(index + 1)
+
+
 def run_figure(
     result: SimulationResult,
     mission: Mission,
@@ -28,16 +43,31 @@ def run_figure(
     acceleration_box: AccelerationBox,
     title: str,
     path: Path,
+    summary: RunSummary | None = None,
 ) -> Path:
-    """Write one PNG: the 3-D path with obstacles and waypoints, and the commands per axis
-    against their limits. The path is drawn red where it is inside an obstacle."""
-    import matplotlib
+    """Write :func:`build_run_figure` as a PNG to ``path``."""
+    fig = build_run_figure(result, mission, obstacles, acceleration_box, title, summary)
+    fig.savefig(path, dpi=110)
+    return path
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def build_run_figure(
+    result: SimulationResult,
+    mission: Mission,
+    obstacles: Sequence[Polytope],
+    acceleration_box: AccelerationBox,
+    title: str,
+    summary: RunSummary | None = None,
+) -> Any:
+    """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
+    (start and end marked), and the commands per axis against their limits. The path is
+    drawn red where it is inside an obstacle, with a cross where it enters one; with
+    ``summary``, the title states the verdict and a stalled vehicle's resting place is
+    marked. Built without pyplot, so nothing global is left open."""
+    from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    fig = plt.figure(figsize=(14, 7.5), constrained_layout=True)
+    fig = Figure(figsize=(14, 7.5), constrained_layout=True)
     grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.0])
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     for o in obstacles:
@@ -56,8 +86,54 @@ def run_figure(
             lw=2.5,
             label="inside an obstacle",
         )
+        entries = pts[_entries(inside)]
+        ax3d.scatter(
+            *entries.T,
+            marker="X",
+            s=70,
+            color="tab:red",
+            edgecolor="k",
+            depthshade=False,
+            label="collision",
+            zorder=6,
+        )
     w = mission.waypoints
     ax3d.plot(*w.T, "k--", lw=0.8, label="reference polyline")
+    for i, point in enumerate(w):
+        ax3d.text(*point, f" {_waypoint_label(i, len(w))}", fontsize=8, zorder=7)
+    ax3d.scatter(
+        *w[0],
+        marker="o",
+        s=60,
+        color="tab:green",
+        edgecolor="k",
+        depthshade=False,
+        label="start",
+        zorder=6,
+    )
+    ax3d.scatter(
+        *w[-1],
+        marker="s",
+        s=60,
+        color="tab:purple",
+        edgecolor="k",
+        depthshade=False,
+        label="end",
+        zorder=6,
+    )
+    if summary is not None and summary.stall is not None:
+        stall = summary.stall
+        ax3d.scatter(
+            *stall.position,
+            marker="o",
+            s=160,
+            facecolor="none",
+            edgecolor="tab:red",
+            linewidths=2.0,
+            depthshade=False,
+            zorder=7,
+            label=f"stalled {stall.duration_s:.0f} s",
+        )
     ax3d.scatter(
         *w.T,
         marker="*",
@@ -79,6 +155,13 @@ def run_figure(
     ax3d.set_zlabel("z [m]")
     ax3d.legend(loc="upper left", fontsize=8)
     ax3d.set_title(title)
+    if summary is not None:
+        fig.suptitle(
+            ("" if summary.passed else "FAILED: ") + summary.verdict_message,
+            color="tab:green" if summary.passed else "tab:red",
+            fontsize=13,
+            fontweight="bold",
+        )
 
     t = result.times[:-1]
     for i, axis in enumerate("xyz"):
@@ -94,6 +177,4 @@ def run_figure(
             ax.legend(loc="upper right", fontsize=8)
             ax.set_title("commanded acceleration (gravity included)")
     ax.set_xlabel("time [s]")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig

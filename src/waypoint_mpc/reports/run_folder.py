@@ -169,6 +169,7 @@ def write_outputs(
                 outcome.acceleration_box,
                 f"{outcome.scenario.name} ({outcome.result.plant})",
                 staging / "run.png",
+                outcome.summary,
             )
         if html:
             from waypoint_mpc.reports.interactive import write_run_html

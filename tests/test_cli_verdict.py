@@ -1,0 +1,108 @@
+"""Exit codes carry the verdict: 0 complete, 3 flown but failed, 1 refused, 2 bad input;
+the summary line says the same; long work says what it is doing."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from conftest import SHORT_SCENARIO_YAML as SHORT
+from waypoint_mpc import cli
+from waypoint_mpc.cli import (
+    EXIT_BAD_INPUT,
+    EXIT_CHECK_FAILED,
+    EXIT_MISSION_FAILED,
+    app,
+)
+from waypoint_mpc.experiments import bench
+
+runner = CliRunner()
+
+
+def flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+@pytest.fixture
+def short(tmp_path: Path) -> Path:
+    path = tmp_path / "short.yaml"
+    path.write_text(SHORT)
+    return path
+
+
+def test_a_completed_mission_exits_0_and_says_complete(short: Path, tmp_path: Path) -> None:
+    result = runner.invoke(app, ["run", str(short), "--out", str(tmp_path / "o"), "--no-figure"])
+    assert result.exit_code == 0, result.output
+    assert "short on point-mass: complete: 3 of 3 waypoints, no collision" in flat(result.stdout)
+
+
+def test_a_mission_blown_out_of_the_box_exits_3_with_its_results_written(
+    short: Path, tmp_path: Path
+) -> None:
+    """A 1 N wind along x against the 1 N the thrust box allows: it cannot be resisted."""
+    out = tmp_path / "o"
+    result = runner.invoke(
+        app,
+        [
+            "run",
+            str(short),
+            "--out",
+            str(out),
+            "--no-figure",
+            "--set",
+            "disturbance.force=[1.0,0,0]",
+        ],
+    )
+    assert result.exit_code == EXIT_MISSION_FAILED, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["passed"] is False
+    assert summary["verdict"] == "left-environment"
+    assert "left-environment" in summary["failures"]
+    assert f"FAILED: {summary['verdict_message']}" in flat(result.stdout)
+
+
+def test_a_waypoint_inside_the_post_exits_1_and_a_misspelt_field_2(
+    short: Path, tmp_path: Path
+) -> None:
+    refused = runner.invoke(
+        app,
+        ["run", str(short), "--out", str(tmp_path / "a"), "--set", "mission.waypoints.1=[2,1.5,1]"],
+    )
+    assert refused.exit_code == EXIT_CHECK_FAILED, refused.output
+    bad = runner.invoke(
+        app, ["run", str(short), "--out", str(tmp_path / "b"), "--set", "mission.sped=1"]
+    )
+    assert bad.exit_code == EXIT_BAD_INPUT, bad.output
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_slow_warm_up_prints_a_compile_notice(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(cli, "COMPILE_NOTICE_AFTER_S", 0.05)
+    with cli._compile_notice("controller"):
+        time.sleep(0.3)
+    err = capsys.readouterr().err
+    assert "compiling the controller kernels (first use only" in err
+    assert "compiled in" in err
+
+
+def test_fast_warm_up_prints_nothing(capsys: pytest.CaptureFixture[str]) -> None:
+    with cli._compile_notice("controller"):
+        pass
+    assert capsys.readouterr().err == ""
+
+
+def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[str] = []
+    monkeypatch.setattr(bench, "point_mass_benchmark", lambda: calls.append("pm") or {"a": 1})
+    monkeypatch.setattr(bench, "quadrotor_benchmark", lambda: calls.append("q") or {"b": 2})
+    seen: list[tuple[int, int, str]] = []
+    figures = bench.run_benchmarks(lambda i, n, what: seen.append((i, n, what)))
+    assert figures == {"a": 1, "b": 2}
+    assert [(i, n) for i, n, _ in seen] == [(1, 2), (2, 2)]
+    assert calls == ["pm", "q"]
