@@ -159,10 +159,12 @@ def test_run_force_flies_despite_errors(short: Path, tmp_path: Path) -> None:
     result = invoke(
         "run", str(short), "--out", str(out), "--no-figure", "--force", "--set", INSIDE_POST
     )
-    assert result.exit_code == 0, result.output
+    # It flies, and the waypoint inside the post makes the mission fail: exit 3, not 1.
+    assert result.exit_code == 3, result.output
     assert "flying anyway (--force)" in flat(result.stderr)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["waypoints_total"] == 3
+    assert summary["passed"] is False
 
 
 def test_run_with_warnings_only_flies_and_mentions_them(short: Path, tmp_path: Path) -> None:

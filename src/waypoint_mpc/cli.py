@@ -285,7 +285,7 @@ def reproduce(
         typer.Option("--html", help="Also write each run's run.html page (extra: html)."),
     ] = False,
 ) -> None:
-    """Fly every run of the study (SCENARIOS.md) and write figures, table and REPORT.md."""
+    """Fly every run of the study (docs/scenarios.md) and write figures, table and REPORT.md."""
     from waypoint_mpc.experiments.study import RichProgress
     from waypoint_mpc.experiments.study import reproduce as reproduce_study
     from waypoint_mpc.experiments.study_runs import select_runs

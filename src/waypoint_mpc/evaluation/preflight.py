@@ -35,7 +35,7 @@ code                                severity  meaning
                                               end may count as reaching the other
 ``no-exterior-face``                warning   an obstacle near a leg has no face whose
                                               exterior holds both of its waypoints (the
-                                              assumption of METHOD §4 eq. 4.22)
+                                              assumption of docs/method.md §4 eq. 4.22)
 ``braking-distance``                warning   at the reference speed the velocity into the
                                               face the controller will impose cannot be
                                               cancelled within the perception radius
@@ -56,7 +56,7 @@ Decisions:
   position. Obstacles farther from a leg are never perceived while it is flown. A leg that
   crosses an obstacle is reported only as ``leg-crosses-obstacle`` for that obstacle.
 - **Braking** (``braking-distance``, for obstacles near a leg that has an exterior face):
-  the constraint of METHOD §4 is one half-space, so only the velocity component into its
+  the constraint of docs/method.md §4 is one half-space, so only the velocity component into its
   face must be cancelled, not the whole speed. The face is the one the controller picks
   (``avoidance.choose_face``) where the leg first comes near the obstacle; the closing
   speed is ``v_c = v max(0, -d . n)`` (``d`` the leg's unit direction, ``n`` the face's
@@ -459,7 +459,7 @@ def _check_thrust(
     ``(u_min, u_max, a_d)`` [m/s^2] if both hold on every axis, else None."""
     if thrust is None or not _positive(mass):
         return None
-    # u = F/m + g (METHOD §3, eq. 4.19): hover is u = 0, tested exactly as the controller
+    # u = F/m + g (docs/method.md §3, eq. 4.19): hover is u = 0, tested exactly as the controller
     # does (ThrustBox.acceleration_box), so that check and run agree.
     gravity = np.array([0.0, 0.0, -GRAVITY])
     lower = thrust.lower / mass + gravity
@@ -540,7 +540,7 @@ def _check_legs(
                     item,
                     f"the leg passes {distance:.3g} m from the obstacle (within beta + lambda "
                     f"= {beta + lam:.3g} m) but no face has both waypoints {j} and {j + 1} on "
-                    "its outer side (METHOD §4 assumes one): the controller slides along the "
+                    "its outer side (docs/method.md §4 assumes one): the controller slides along the "
                     "face the target violates least and may leave the leg; add a waypoint "
                     "past the obstacle's corner",
                 )

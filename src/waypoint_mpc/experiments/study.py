@@ -1,4 +1,4 @@
-"""The study of ``SCENARIOS.md`` reproduced: its run list, the runs flown in parallel, the
+"""The study reproduced: its run list, the runs flown in parallel, the
 results table, and ``REPORT.md`` that puts the figures and the table together.
 
 ``reproduce(out_dir)`` flies every run (family A: sequences A1 and A2 x speeds x perception
@@ -543,7 +543,7 @@ def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> s
     plants = sorted({r.summary["plant"] for r in records})
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
-        "# The study of SCENARIOS.md, reproduced",
+        "# The study reproduced",
         "",
         f"- generated {now} by `waypoint-mpc reproduce`, waypoint-mpc {package_version()}",
         f"- plant: {', '.join(plants)}",

@@ -1,4 +1,4 @@
-"""Figures of the study (``SCENARIOS.md``), from the runs' records only, each as PNG and SVG.
+"""Figures of the study (docs/scenarios.md), from the runs' records only, each as PNG and SVG.
 
 - ``a1-xy``: sequence A1 in x-y, one panel per run, rows = speeds, columns = radii;
 - ``a2-xz``: sequence A2 likewise in x-z;

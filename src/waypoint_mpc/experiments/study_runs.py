@@ -1,4 +1,4 @@
-"""The study's run list (SCENARIOS.md): its families, the grid of speeds and perception
+"""The study's run list (docs/scenarios.md): its families, the grid of speeds and perception
 radii, and the compact record a flown run hands back for the table and the figures."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from waypoint_mpc.world.polytope import Polytope
 FloatArray = NDArray[np.float64]
 
 STUDY_SPEEDS = (3.0, 4.0, 5.0)
-"""Reference speeds ``v`` [m/s] of family A (SCENARIOS.md, Table A)."""
+"""Reference speeds ``v`` [m/s] of family A (docs/scenarios.md, Table A)."""
 
 STUDY_RADII_A = (0.0, 0.1, 0.5, 1.0)
 """Perception radii ``beta`` [m] of family A; 0 = avoidance off."""
@@ -87,7 +87,7 @@ class StudyRun:
 
 
 def study_runs() -> tuple[StudyRun, ...]:
-    """All 26 runs of SCENARIOS.md: A1 and A2 over every (v, beta), then B over beta."""
+    """All 26 runs of docs/scenarios.md: A1 and A2 over every (v, beta), then B over beta."""
     family_a = tuple(
         StudyRun(family, v, beta)
         for family in (Family.A1, Family.A2)

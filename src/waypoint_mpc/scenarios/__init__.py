@@ -1,1 +1,1 @@
-"""Built-in scenarios (SCENARIOS.md), shipped as YAML in the scenario-file format."""
+"""Built-in scenarios (docs/scenarios.md), shipped as YAML in the scenario-file format."""

@@ -1,6 +1,6 @@
 """Disturbance forces acting on the vehicle (wind), ground frame, [N].
 
-The controller never sees these (METHOD §2, assumption A1); only plants apply them.
+The controller never sees these (docs/method.md §2, assumption A1); only plants apply them.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Point-mass plant: the double integrator the MPC assumes, plus the disturbance it does not.
 
-``m r'' = m g + F_c + F_d`` (METHOD §1, eq. 3.1) with the thrust ``F_c`` applied exactly as
+``m r'' = m g + F_c + F_d`` (docs/method.md §1, eq. 3.1) with the thrust ``F_c`` applied exactly as
 commanded (assumption A2). With a constant disturbance the motion between controller
 samples is a parabola, evaluated in closed form (no integration error). A time-varying
 disturbance is held constant over each log interval (zero-order hold).

@@ -1,4 +1,4 @@
-"""The flight volume: the box ``r_min <= r <= r_max`` the vehicle must stay in (METHOD §1)."""
+"""The flight volume: the box ``r_min <= r <= r_max`` the vehicle must stay in (docs/method.md §1)."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def box_corners(field: str, lower: ArrayLike, upper: ArrayLike) -> tuple[FloatAr
 
 @dataclass(frozen=True, slots=True, eq=False)
 class EnvironmentBox:
-    """Flight volume ``r_min <= r <= r_max`` [m], each (3,) (METHOD §1, eq. 3.3)."""
+    """Flight volume ``r_min <= r <= r_max`` [m], each (3,) (docs/method.md §1, eq. 3.3)."""
 
     lower: FloatArray
     upper: FloatArray

@@ -1,4 +1,4 @@
-"""Convex polytopes in H-form, ``P = { r : Theta r <= theta }`` (METHOD §1, eq. 3.4).
+"""Convex polytopes in H-form, ``P = { r : Theta r <= theta }`` (docs/method.md §1, eq. 3.4).
 
 Rows of ``Theta`` are normalised to unit length at construction, so every face quantity
 below is a true Euclidean distance [m]: the signed distance of a point to face ``s`` is
@@ -161,7 +161,7 @@ class Polytope:
     def distance(self, point: ArrayLike) -> float:
         """Exact Euclidean distance [m] from ``point`` (3,) to the polytope; 0 inside.
 
-        METHOD §4 eq. 4.20: ``min ||r - y||`` over ``Theta r <= theta``. Closed form for
+        docs/method.md §4 eq. 4.20: ``min ||r - y||`` over ``Theta r <= theta``. Closed form for
         boxes; otherwise the small QP is solved exactly with DAQP.
         """
         p = np.asarray(point, dtype=float)

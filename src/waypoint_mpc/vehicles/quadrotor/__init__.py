@@ -1,4 +1,4 @@
-"""Full-dynamics quadrotor plant (METHOD §9, SCENARIOS.md Table V).
+"""Full-dynamics quadrotor plant (docs/method.md §9, Table V, docs/quadrotor.md).
 
 Modules, one role each:
 

@@ -1,7 +1,7 @@
 """Inner attitude loop: geometric SO(3) controller (Lee, Leok & McClamroch, CDC 2010).
 
 From a :class:`~waypoint_mpc.guidance.commands.ThrustCommand` (thrust magnitude, attitude matrix
-``D`` including the heading, METHOD §7) to body torques [N m]. With ``R`` the body-to-ground
+``D`` including the heading, docs/method.md §7) to body torques [N m]. With ``R`` the body-to-ground
 rotation of the vehicle and ``R_d = D^T`` the desired one (``dynamics.py`` conventions):
 
     e_R   = vee(R_d^T R - R^T R_d) / 2          attitude error, body axes
@@ -26,7 +26,7 @@ roll torque the rotors have at hover thrust. The nonlinear plant matches this cl
 (tests/test_quadrotor_attitude_control.py: 10 deg step, 1.2 % and 0.170 s).
 
 Thrust: the commanded magnitude is applied as is, not projected on the current body z
-axis, so that the vehicle delivers what the MPC assumes it does (METHOD §2, A2); the
+axis, so that the vehicle delivers what the MPC assumes it does (docs/method.md §2, A2); the
 attitude loop is fast enough that ``cos`` of the tilt error stays near 1.
 """
 

@@ -12,10 +12,10 @@ State vector ``x`` (17,), all SI, in this order:
 
 Attitude convention, stated once: ``q`` rotates body to ground, ``v_G = R(q) v_B``
 (Hamilton product, active rotation). The attitude matrix of ``commands.py`` (Shuster's
-passive ``v_B = D v_G``, METHOD §1) is therefore ``D = R(q)^T``; the third row of ``D``
+passive ``v_B = D v_G``, docs/method.md §1) is therefore ``D = R(q)^T``; the third row of ``D``
 (third column of ``R``) is the body z axis in ground components.
 
-Equations (METHOD §1 and §9; no aerodynamic drag, no ground contact, so the model can be
+Equations (docs/method.md §1 and §9; no aerodynamic drag, no ground contact, so the model can be
 cross-checked against RotorPy with ``aero=False``):
 
 - ``r' = v``;  ``m v' = R [0, 0, sum k_f w_i^2] - m g e3 + F_d``  (F_d: disturbance, ground);

@@ -1,4 +1,4 @@
-"""Physical parameters of the quadrotor (SCENARIOS.md Table V), validated once.
+"""Physical parameters of the quadrotor (Table V, docs/quadrotor.md), validated once.
 
 Body frame S_B: origin at the centre of mass, x forward, y left, z up along the rotor
 axes. Rotor numbering and spin (both layouts), seen from above (looking down -z_B):
@@ -139,7 +139,7 @@ class QuadrotorParams:
 
     @classmethod
     def table_v(cls) -> QuadrotorParams:
-        """The study's vehicle (SCENARIOS.md Table V), X layout, 10000 rpm speed limit."""
+        """The study's vehicle (Table V, docs/quadrotor.md), X layout, 10000 rpm speed limit."""
         return cls(
             mass=1.0,
             inertia=np.diag([0.02, 0.02, 0.03]),

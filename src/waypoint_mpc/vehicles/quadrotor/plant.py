@@ -201,7 +201,7 @@ def _ratio(name: str, value: float, numerator: float, denominator: float, what: 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class QuadrotorPlant:
-    """Full-dynamics quadrotor behind a geometric attitude loop (METHOD §9).
+    """Full-dynamics quadrotor behind a geometric attitude loop (docs/method.md §9).
 
     Compared by identity (a plant is a simulator object, not a value).
 
