@@ -1,0 +1,132 @@
+"""Lazy A* on a complete visibility graph: edges are tested only when they matter.
+
+Every pair of nodes is a candidate edge of length ``|x_i - x_j|``; whether the segment is
+free is asked of an :class:`EdgeOracle` only when the edge would close a node (lazy
+evaluation, as in LazySP / lazy weighted A*). The heuristic is the Euclidean distance to the
+target, which is consistent, so every closed node has its shortest distance over the graph
+and the path returned is a shortest path of the graph (ties broken by node index, so the
+result is deterministic).
+
+Bookkeeping per node ``v``: its best offer ``cand[v]`` (from the node closed most
+favourably for it, edge not yet tested), and, once an offer fails, the best *tested* parent
+among the closed nodes scanned so far. Closed nodes are scanned for ``v`` in closing order
+and never twice, so each pair (closed node, node) is tested at most once; the scan tests the
+candidates cheapest first and stops at the first free one. The open set is an array and
+``argmin`` picks the next node: with a few thousand nodes that is faster in numpy than a
+heap of Python tuples.
+
+Cost: ``O(n)`` array work per closed node (the relaxation) plus one edge test per pop;
+worst case ``O(n^2)`` edge tests, typically a small multiple of the nodes closed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class EdgeOracle(Protocol):
+    """Answers whether straight edges between graph nodes are free."""
+
+    def free(self, i: int, j: int) -> bool:
+        """Is the segment from node ``i`` to node ``j`` free?"""
+        ...
+
+    def first_free(self, i: int, candidates: IntArray) -> int:
+        """Position in ``candidates`` of the first node ``i`` sees, or -1."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class SearchResult:
+    """Outcome of :func:`lazy_astar`.
+
+    Attributes:
+        path: node indices from source to target, or None if the target is unreachable.
+        cost: the path's length [m] (``inf`` without a path).
+        closed: how many nodes were closed (the search effort).
+        reached: the nodes closed, in order (the source's component when no path exists).
+    """
+
+    path: IntArray | None
+    cost: float
+    closed: int
+    reached: IntArray
+
+
+def lazy_astar(points: FloatArray, source: int, target: int, oracle: EdgeOracle) -> SearchResult:
+    """Shortest path from ``source`` to ``target`` over the complete graph on ``points``
+    (n, 3) [m] whose edges ``oracle`` declares free; see the module docstring."""
+    n = points.shape[0]
+    h = np.linalg.norm(points - points[target], axis=1)
+    g = np.full(n, np.inf)
+    cand = np.full(n, np.inf)
+    key = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    verified = np.zeros(n, dtype=bool)
+    closed = np.zeros(n, dtype=bool)
+    closed_order = np.empty(n, dtype=np.int64)
+    n_closed = 0
+    scanned = np.zeros(n, dtype=np.int64)
+    best_cost = np.full(n, np.inf)
+    best_parent = np.full(n, -1, dtype=np.int64)
+    cand[source] = 0.0
+    key[source] = h[source]
+    verified[source] = True
+    parent[source] = source
+    while True:
+        v = int(np.argmin(key))
+        if not np.isfinite(key[v]):
+            return SearchResult(None, float("inf"), n_closed, closed_order[:n_closed].copy())
+        if not verified[v]:
+            u = int(parent[v])
+            if oracle.free(u, v):
+                verified[v] = True
+            else:
+                pool = closed_order[scanned[v] : n_closed]
+                scanned[v] = n_closed
+                pool = pool[pool != u]
+                costs = g[pool] + np.linalg.norm(points[pool] - points[v], axis=1)
+                cheaper = costs < best_cost[v]
+                pool, costs = pool[cheaper], costs[cheaper]
+                order = np.argsort(costs, kind="stable")
+                j = oracle.first_free(v, pool[order]) if pool.size else -1
+                if j >= 0:
+                    best_cost[v] = costs[order[j]]
+                    best_parent[v] = pool[order[j]]
+                if best_parent[v] >= 0:
+                    cand[v] = best_cost[v]
+                    parent[v] = best_parent[v]
+                    verified[v] = True
+                    key[v] = cand[v] + h[v]
+                else:
+                    cand[v] = np.inf
+                    parent[v] = -1
+                    key[v] = np.inf
+                continue
+        closed[v] = True
+        g[v] = cand[v]
+        key[v] = np.inf
+        closed_order[n_closed] = v
+        n_closed += 1
+        if v == target:
+            break
+        offer = g[v] + np.linalg.norm(points - points[v], axis=1)
+        better = (offer < cand) & ~closed
+        cand[better] = offer[better]
+        parent[better] = v
+        verified[better] = False
+        key[better] = offer[better] + h[better]
+    path = [target]
+    while path[-1] != source:
+        path.append(int(parent[path[-1]]))
+    path.reverse()
+    return SearchResult(
+        np.array(path, dtype=np.int64), float(g[target]), n_closed, closed_order[:n_closed].copy()
+    )
