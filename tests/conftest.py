@@ -29,6 +29,8 @@ REQUIRED_KEYS = {
 SHORT_SCENARIO_YAML = """\
 name: short
 plant: point-mass
+controller: {avoidance: face}
+planning: {enabled: false}
 mission:
   speed: 3.0
   detection_radius: 0.5
@@ -40,7 +42,13 @@ obstacles:
 disturbance: {force: [0.05, 0, 0]}
 simulation: {max_time: 20}
 """
-"""A short point-mass mission past one post: flies in a fraction of a second."""
+"""A short point-mass mission past one post, flown with the study's method (the face rule,
+waypoints as given): flies in a fraction of a second. ``PLANNED_SCENARIO_YAML`` is the
+same mission with the defaults of a new file: a planned route and separating constraints."""
+
+PLANNED_SCENARIO_YAML = SHORT_SCENARIO_YAML.replace("name: short", "name: planned").replace(
+    "controller: {avoidance: face}\nplanning: {enabled: false}\n", ""
+)
 
 
 @pytest.fixture(scope="session")
@@ -48,6 +56,14 @@ def outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
     """The short scenario flown once on the point mass (a frozen result tests only read)."""
     path = tmp_path_factory.mktemp("scenario") / "short.yaml"
     path.write_text(SHORT_SCENARIO_YAML)
+    return run_scenario(load_scenario(str(path)))
+
+
+@pytest.fixture(scope="session")
+def planned_outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
+    """The short mission with planning and separating constraints (the defaults)."""
+    path = tmp_path_factory.mktemp("scenario") / "planned.yaml"
+    path.write_text(PLANNED_SCENARIO_YAML)
     return run_scenario(load_scenario(str(path)))
 
 

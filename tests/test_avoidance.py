@@ -1,6 +1,7 @@
 """Perception (METHOD §4, eq. 4.20) and the face rule of ``avoidance``'s docstring, on the
 SCENARIOS.md boxes at the positions the missions fly through and on non-axis-aligned
-polytopes, each expectation derived by hand from the face signed distances."""
+polytopes, each expectation derived by hand from the face signed distances; then the
+separating half-spaces, the corridors and the braking limits of the other two modes."""
 
 from __future__ import annotations
 
@@ -12,12 +13,29 @@ import pytest
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.avoidance import (
+    MAX_CORRIDOR_FACES,
+    AvoidanceMode,
     FaceChoice,
     FaceRule,
     ObstacleField,
+    active_corridor,
+    avoidance_mode,
+    braking_limits,
     choose_face,
+    corridor_halfspaces,
+    nearest_obstacles,
+    perceive_along,
+    perception_reach,
+    ray_entry,
+    ray_exit,
+    separating_halfspace,
+    separating_halfspaces,
+    shifted_plan,
+    validate_corridors,
     validate_perception_radius,
 )
+from waypoint_mpc.guidance.constraints import AccelerationBox
+from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.world.polytope import Polytope
 
 BOX_A = Polytope.from_box([6.0, 6.0, 0.0], [16.0, 16.0, 10.0], name="A")
@@ -309,3 +327,218 @@ def test_perception_radius_must_be_finite_and_non_negative(radius: float) -> Non
     with pytest.raises(ConfigError, match=r">= 0 \[m\]") as info:
         validate_perception_radius(radius)
     assert info.value.field == "controller.perception_radius"
+
+
+# --- avoidance modes -------------------------------------------------------------------
+
+
+def test_avoidance_mode_takes_its_names_and_refuses_others() -> None:
+    assert avoidance_mode("face") is AvoidanceMode.FACE
+    assert avoidance_mode(AvoidanceMode.CORRIDOR) is AvoidanceMode.CORRIDOR
+    assert [m.value for m in AvoidanceMode] == ["face", "separating", "corridor"]
+    for bad in ("faces", "", None, 1):
+        with pytest.raises(ConfigError, match="choose one of face, separating, corridor") as info:
+            avoidance_mode(bad)
+        assert info.value.field == "controller.avoidance"
+
+
+# --- separating half-spaces ---------------------------------------------------------------
+
+UNIT = Polytope.from_box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], name="unit")
+
+
+def test_separating_halfspace_of_a_box_passes_through_the_clamp_point() -> None:
+    # Off the edge x = 1, z = 1: the clamp point is (1, 0.5, 1), the gap (1, 0, 2).
+    n, c, inside = separating_halfspace(UNIT, np.array([2.0, 0.5, 3.0]), margin=0.1)
+    np.testing.assert_allclose(n, np.array([1.0, 0.0, 2.0]) / math.sqrt(5.0), atol=1e-15)
+    assert c == pytest.approx(3.0 / math.sqrt(5.0) + 0.1, abs=1e-15)  # n . (1, 0.5, 1) + margin
+    assert not inside
+    # Above the top face: the plane z >= 1.
+    n, c, inside = separating_halfspace(UNIT, np.array([0.3, 0.6, 4.0]))
+    np.testing.assert_array_equal(n, [0.0, 0.0, 1.0])
+    assert (c, inside) == (1.0, False)
+    # Off a vertex: the gap to (1, 1, 1) is (1, 2, 2), length 3.
+    n, c, _ = separating_halfspace(UNIT, np.array([2.0, 3.0, 3.0]))
+    np.testing.assert_allclose(n, [1 / 3, 2 / 3, 2 / 3], atol=1e-15)
+    assert c == pytest.approx(5.0 / 3.0, abs=1e-15)
+
+
+def test_a_point_inside_or_on_the_obstacle_is_flagged_with_the_nearest_face() -> None:
+    n, c, inside = separating_halfspace(UNIT, np.array([0.5, 0.5, 0.9]))  # 0.1 below the top
+    np.testing.assert_array_equal(n, [0.0, 0.0, 1.0])
+    assert (c, inside) == (1.0, True)
+    n, c, inside = separating_halfspace(UNIT, np.array([0.0, 0.5, 0.5]))  # on the -x face
+    np.testing.assert_array_equal(n, [-1.0, 0.0, 0.0])
+    assert (c, inside) == (0.0, True)
+
+
+@pytest.mark.parametrize("polytope", [UNIT, DIAMOND, TETRA], ids=lambda p: p.name)
+def test_every_separating_halfspace_keeps_the_whole_obstacle_behind_it(polytope: Polytope) -> None:
+    """The plane through the closest point supports the obstacle: every vertex is behind it,
+    the point in front at its distance, and nothing of the obstacle is nearer."""
+    rng = np.random.default_rng(3)
+    centre = polytope.vertices.mean(axis=0)
+    for q in centre + rng.normal(scale=2.0, size=(300, 3)):
+        n, c, inside = separating_halfspace(polytope, q)
+        assert np.max(polytope.vertices @ n) <= c + 1e-9
+        if not inside:
+            assert n @ q - c == pytest.approx(polytope.distance(q), abs=1e-7)
+            assert abs(np.linalg.norm(n) - 1.0) < 1e-12
+
+
+def test_shifted_plan_drops_the_first_stage_and_repeats_the_last_or_is_the_free_response() -> None:
+    plan = np.arange(12.0).reshape(4, 3)
+    np.testing.assert_array_equal(shifted_plan(plan, np.zeros(12)), plan[[1, 2, 3, 3]])
+    free = np.arange(6.0)  # no plan yet: the free response, one stage a row
+    np.testing.assert_array_equal(shifted_plan(None, free), [[0, 1, 2], [3, 4, 5]])
+
+
+def test_separating_rows_carry_the_plane_before_an_inside_point_and_bind_each_chord() -> None:
+    """Position above the unit box; stage points: above, inside, inside, off the +x side.
+    Slot 0: each stage's own plane (the inside stages keep the one before); slot 1: the
+    previous stage's (the position's for stage 0)."""
+    field = ObstacleField([UNIT])
+    position = np.array([0.5, 0.5, 2.0])
+    points = np.array([[0.5, 0.5, 1.5], [0.5, 0.5, 0.5], [0.6, 0.5, 0.2], [1.5, 0.5, 0.5]])
+    normals, offsets = separating_halfspaces(field, (0,), points, 0.05, position)
+    top, side = [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]
+    np.testing.assert_array_equal(normals[:, 0], [top, top, top, side])
+    np.testing.assert_allclose(offsets[:, 0], [1.05, 1.05, 1.05, 1.05])
+    np.testing.assert_array_equal(normals[:, 1], [top, top, top, top])  # the stage before's
+    np.testing.assert_allclose(offsets[:, 1], [1.05] * 4)
+
+
+def test_perception_is_a_tube_about_the_previous_plan() -> None:
+    box = Polytope.from_box([5.0, 2.0, 0.0], [6.0, 3.0, 1.0])
+    field = ObstacleField([BOX_A, box])
+    position = np.array([0.0, 0.0, 0.5])
+    points = np.array([[1.0, 0.0, 0.5], [2.0, 0.0, 0.5], [3.0, 0.0, 0.5], [5.5, 0.0, 0.5]])
+    reach = perception_reach(1.0, position, points)
+    assert reach == pytest.approx(1.0 + 0.5 * 2.5)  # beta + half the longest chord
+    assert perception_reach(0.0, position, points) == 0.0  # beta = 0: avoidance off
+    # The box is 2 m from the last stage point (and > 5 m from the position); BOX_A is
+    # sqrt(0.5^2 + 6^2) > 6 m from every point.
+    perceived = perceive_along(field, position, points, reach)
+    assert [i for i, _ in perceived] == [1]
+    assert perceived[0][1] == pytest.approx(2.0)
+    assert perceive_along(field, position, points, 1.9) == []
+
+
+def test_the_nearest_obstacles_are_kept_in_index_order() -> None:
+    perceived = [(0, 3.0), (1, 0.5), (2, 2.0), (3, 0.5), (4, 9.0)]
+    assert nearest_obstacles(perceived, 3) == (1, 2, 3)
+    assert nearest_obstacles(perceived, 1) == (1,)  # ties: the lower index
+    assert nearest_obstacles(perceived, 10) == (0, 1, 2, 3, 4)
+
+
+# --- corridors -------------------------------------------------------------------------
+
+LEGS = Mission(np.array([[0.0, 0, 1], [4, 0, 1], [4, 4, 1]]), 2.0, 0.5)
+SLAB_X = (np.array([[0.0, 2.0, 0.0], [0.0, -1.0, 0.0]]), np.array([2.0, 1.0]))  # -1 <= y <= 1
+SLAB_Y = (np.array([[3.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([15.0, -3.0]))  # 3 <= x <= 5
+
+
+def test_corridors_are_scaled_to_unit_rows_and_must_hold_their_legs() -> None:
+    first, second = validate_corridors([SLAB_X, SLAB_Y], LEGS)
+    np.testing.assert_allclose(first.normals, [[0, 1, 0], [0, -1, 0]])
+    np.testing.assert_allclose(first.offsets, [1.0, 1.0])
+    np.testing.assert_allclose(second.offsets, [5.0, -3.0])
+    assert first.contains(np.array([3.0, 1.0, 7.0])) and not first.contains(np.array([0, 1.1, 0]))
+    with pytest.raises(ConfigError, match="one corridor per mission leg: 2"):
+        validate_corridors([SLAB_X], LEGS)
+    with pytest.raises(ConfigError, match=r"waypoints 1 and 2") as info:
+        validate_corridors([SLAB_X, SLAB_X], LEGS)  # (4, 4, 1) is outside |y| <= 1
+    assert info.value.field == "corridors[1]"
+    with pytest.raises(ConfigError, match=r"a row of A is zero"):
+        validate_corridors([SLAB_X, (np.zeros((1, 3)), np.ones(1))], LEGS)
+    with pytest.raises(ConfigError, match=r"\(A \(m, 3\), b \(m,\)\)"):
+        validate_corridors([SLAB_X, (np.ones((2, 2)), np.ones(2))], LEGS)
+    with pytest.raises(ConfigError, match=f"at most {MAX_CORRIDOR_FACES} faces"):
+        many = np.tile([[0.0, 1.0, 0.0]], (MAX_CORRIDOR_FACES + 1, 1))
+        validate_corridors([SLAB_X, (many, np.full(MAX_CORRIDOR_FACES + 1, 9.0))], LEGS)
+    with pytest.raises(ConfigError, match="finite"):
+        validate_corridors([SLAB_X, (SLAB_Y[0], np.array([np.nan, 1.0]))], LEGS)
+
+
+def test_the_next_corridor_takes_over_only_once_the_position_is_inside_it() -> None:
+    corridors = validate_corridors([SLAB_X, SLAB_Y], LEGS)
+    # Target switched to waypoint 2 (leg 1), position not yet in 3 <= x <= 5: keep leg 0.
+    assert active_corridor(0, 2, np.array([2.9, 0.0, 1.0]), corridors) == 0
+    assert active_corridor(0, 2, np.array([3.0, 0.0, 1.0]), corridors) == 1  # on its face
+    assert active_corridor(0, 1, np.array([3.5, 0.0, 1.0]), corridors) == 0  # still leg 0
+    assert active_corridor(1, 2, np.array([0.0, 0.0, 1.0]), corridors) == 1  # never back
+
+
+def test_corridor_rows_keep_every_stage_inside_less_the_margin() -> None:
+    (first,) = validate_corridors([SLAB_X], Mission(np.array([[0.0, 0, 1], [4, 0, 1]]), 2, 0.5))
+    normals, offsets = corridor_halfspaces(first, 3, 0.1)
+    assert normals.shape == (3, 2, 3) and offsets.shape == (3, 2)
+    # n . y >= c with n = -A, c = -(b - margin): y <= 0.9 and -y <= 0.9.
+    np.testing.assert_allclose(normals[2], [[0, -1, 0], [0, 1, 0]])
+    np.testing.assert_allclose(offsets[2], [-0.9, -0.9])
+
+
+# --- braking ---------------------------------------------------------------------------
+
+
+def test_rays_enter_and_leave_convex_sets_where_hand_geometry_says() -> None:
+    x = np.array([1.0, 0.0, 0.0])
+    assert ray_entry(UNIT, np.array([-2.0, 0.5, 0.5]), x) == pytest.approx(2.0)
+    assert ray_entry(UNIT, np.array([-2.0, 0.5, 0.5]), -x) == math.inf  # away from it
+    assert ray_entry(UNIT, np.array([-2.0, 1.5, 0.5]), x) == math.inf  # passes beside it
+    assert ray_entry(UNIT, np.array([0.5, 0.5, 0.5]), x) == 0.0  # inside
+    d = np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)  # towards the edge x = y = 0
+    assert ray_entry(UNIT, np.array([-1.0, -1.0, 0.5]), d) == pytest.approx(math.sqrt(2.0))
+    (slab,) = validate_corridors([SLAB_X], Mission(np.array([[0.0, 0, 1], [4, 0, 1]]), 2, 0.5))
+    up = np.array([0.0, 1.0, 0.0])
+    assert ray_exit(slab, np.array([0.0, 0.25, 0.0]), up) == pytest.approx(0.75)
+    assert ray_exit(slab, np.array([0.0, 0.25, 0.0]), x) == math.inf
+    assert ray_exit(slab, np.array([0.0, 2.0, 0.0]), up) == 0.0  # outside
+
+
+BOX_ACCEL = AccelerationBox(np.array([-1.0, -1.0, -7.81]), np.array([1.0, 1.0, 10.0]))
+
+
+def test_braking_limits_stop_before_what_lies_ahead() -> None:
+    """Flying along +x at 2 m/s towards a wall 5 m ahead; the target beyond it is the last."""
+    wall = Polytope.from_box([5.0, -3.0, 0.0], [6.0, 3.0, 4.0])
+    mission = Mission(np.array([[0.0, 0, 1], [10.0, 0, 1]]), 3.0, 0.5)
+    p, v = np.array([0.0, 0.0, 1.0]), np.array([2.0, 0.0, 0.0])
+    limits = braking_limits(
+        AvoidanceMode.SEPARATING, p, v, 1, mission, BOX_ACCEL, 0.5, 0.3, obstacles=[wall]
+    )
+    assert limits.deceleration == pytest.approx(0.5 * 1.0)  # half the -x authority
+    assert (limits.waypoint_at, limits.waypoint_speed) == (10.0, 0.0)  # the last: stop there
+    assert limits.stop_at == pytest.approx(5.0 - 0.3)
+    assert limits.cap == pytest.approx(math.sqrt(2 * 0.5 * (5.0 - 0.3)))
+    # Nothing perceived: only the waypoint limit; at rest: no cap.
+    free = braking_limits(AvoidanceMode.SEPARATING, p, np.zeros(3), 1, mission, BOX_ACCEL, 0.5, 0.3)
+    assert (free.stop_at, free.cap) == (math.inf, math.inf)
+
+
+def test_braking_limits_reach_an_inner_waypoint_at_its_corner_speed() -> None:
+    mission = Mission(np.array([[0.0, 0, 1], [10.0, 0, 1], [10.0, 10.0, 1]]), 3.0, 0.5)
+    limits = braking_limits(
+        AvoidanceMode.SEPARATING,
+        np.array([2.0, 0, 1]),
+        np.zeros(3),
+        1,
+        mission,
+        BOX_ACCEL,
+        0.6,
+        0.3,
+    )
+    assert limits.waypoint_at == pytest.approx(8.0 - 0.5)  # at the ball's edge
+    # A 90 deg turn: all of the speed along +x is lost, at 0.6 of 1 m/s^2, within 0.5 m.
+    assert limits.waypoint_speed == pytest.approx(math.sqrt(2 * 0.6 * 1.0 * 0.5))
+
+
+def test_corridor_braking_caps_the_speed_by_the_distance_to_the_boundary() -> None:
+    (slab,) = validate_corridors([SLAB_X], Mission(np.array([[0.0, 0, 1], [4, 0, 1]]), 2, 0.5))
+    mission = Mission(np.array([[0.0, 0, 1], [4.0, 0, 1]]), 2.0, 0.5)
+    v = np.array([0.0, 1.0, 0.0])  # drifting towards y = 1, 1 m away
+    limits = braking_limits(
+        AvoidanceMode.CORRIDOR, np.zeros(3), v, 1, mission, BOX_ACCEL, 0.5, 0.2, corridor=slab
+    )
+    assert limits.cap == pytest.approx(math.sqrt(2 * 0.5 * (1.0 - 0.2)))
+    assert limits.stop_at == math.inf  # corridors do not stop the reference line

@@ -48,10 +48,10 @@ def snapshot(folder: Path) -> dict[str, bytes]:
 # --- scenarios -------------------------------------------------------------------------
 
 
-def test_scenarios_lists_the_three_builtins() -> None:
+def test_scenarios_lists_the_builtins() -> None:
     result = invoke("scenarios")
     assert result.exit_code == 0, result.output
-    for name in ("thesis-a1", "thesis-a2", "roof-inspection"):
+    for name in ("thesis-a1", "thesis-a2", "roof-inspection", "city-inspection"):
         assert name in result.stdout
 
 

@@ -18,7 +18,7 @@ from waypoint_mpc.cli import (
     EXIT_MISSION_FAILED,
     app,
 )
-from waypoint_mpc.experiments import bench
+from waypoint_mpc.experiments import bench, bench_avoidance, bench_planning
 
 runner = CliRunner()
 
@@ -101,8 +101,14 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
     calls: list[str] = []
     monkeypatch.setattr(bench, "point_mass_benchmark", lambda: calls.append("pm") or {"a": 1})
     monkeypatch.setattr(bench, "quadrotor_benchmark", lambda: calls.append("q") or {"b": 2})
+    monkeypatch.setattr(
+        bench_avoidance, "avoidance_benchmarks", lambda: calls.append("a") or {"c": 3}
+    )
+    monkeypatch.setattr(
+        bench_planning, "planning_benchmarks", lambda: calls.append("p") or {"d": 4}
+    )
     seen: list[tuple[int, int, str]] = []
     figures = bench.run_benchmarks(lambda i, n, what: seen.append((i, n, what)))
-    assert figures == {"a": 1, "b": 2}
-    assert [(i, n) for i, n, _ in seen] == [(1, 2), (2, 2)]
-    assert calls == ["pm", "q"]
+    assert figures == {"a": 1, "b": 2, "c": 3, "d": 4}
+    assert [(i, n) for i, n, _ in seen] == [(1, 4), (2, 4), (3, 4), (4, 4)]
+    assert calls == ["pm", "q", "a", "p"]

@@ -196,3 +196,14 @@ def test_boxes_refuse_bad_corners_and_name_the_field(
     with pytest.raises(ConfigError, match=match) as info:
         cls(lower, upper)
     assert info.value.field == field + suffix
+
+
+def test_authority_is_the_longest_step_along_a_direction_inside_the_box() -> None:
+    box = AccelerationBox(np.array([-1.0, -2.0, -7.81]), np.array([1.0, 1.0, 10.0]))
+    assert box.authority(np.array([1.0, 0.0, 0.0])) == 1.0
+    assert box.authority(np.array([0.0, -1.0, 0.0])) == 2.0
+    assert box.authority(np.array([0.0, 0.0, -1.0])) == 7.81
+    diagonal = np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)  # the corner (1, 1, 0)
+    assert box.authority(diagonal) == pytest.approx(math.sqrt(2.0))
+    steep = np.array([1.0, 0.0, 20.0]) / math.hypot(1.0, 20.0)  # the top face z = 10 first
+    assert box.authority(steep) == pytest.approx(10.0 * math.hypot(1.0, 20.0) / 20.0)

@@ -1,12 +1,17 @@
-"""The guidance controller: its steps against the model, the closed forms and its own QP."""
+"""The guidance controller: its steps against the model, the closed forms and its own QP;
+the avoidance modes (face, separating, corridor) and what they decide."""
 
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from waypoint_mpc import load_scenario, simulate
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.guidance.avoidance import FaceRule
+from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, separating_halfspace
 from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
@@ -19,7 +24,8 @@ ENV = EnvironmentBox(np.array([-5.0, -5.0, -5.0]), np.array([50.0, 50.0, 50.0]))
 
 
 def _config(**overrides: object) -> ControllerConfig:
-    kwargs: dict[str, object] = {"environment": ENV, "thrust": THRUST}
+    """The study's law (face mode) unless ``avoidance`` says otherwise."""
+    kwargs: dict[str, object] = {"environment": ENV, "thrust": THRUST, "avoidance": "face"}
     kwargs.update(overrides)
     return ControllerConfig(**kwargs)  # type: ignore[arg-type]
 
@@ -148,6 +154,11 @@ def test_a_failed_solve_falls_back_to_braking_and_is_recorded(
         ({"mass": -1.0}, "vehicle.mass"),
         ({"obstacle_margin": -0.01}, "controller.obstacle_margin"),
         ({"heading": float("inf")}, "mission.heading"),
+        ({"avoidance": "faces"}, "controller.avoidance"),
+        ({"max_obstacles": 0}, "controller.max_obstacles"),
+        ({"max_obstacles": 2.5}, "controller.max_obstacles"),
+        ({"braking_fraction": 0.0}, "controller.braking_fraction"),
+        ({"braking_fraction": 1.5}, "controller.braking_fraction"),
         (
             {"thrust": ThrustBox(np.array([-1.0, -1.0, 12.0]), np.array([1.0, 1.0, 19.0]))},
             "controller.thrust",
@@ -167,3 +178,193 @@ def test_reset_refuses_a_non_finite_state_or_an_input_outside_the_box() -> None:
         ctl.reset(np.array([0.0, np.nan, 0.0]), np.zeros(3))
     with pytest.raises(ConfigError, match="previous_input"):
         ctl.reset(np.zeros(3), np.zeros(3), previous_input=np.array([5.0, 0.0, 0.0]))
+
+
+# --- avoidance modes ---------------------------------------------------------------------
+
+
+def test_separating_is_the_default_mode_and_names_are_accepted() -> None:
+    assert ControllerConfig(environment=ENV, thrust=THRUST).avoidance is AvoidanceMode.SEPARATING
+    assert _config(avoidance="corridor").avoidance is AvoidanceMode.CORRIDOR
+
+
+def test_corridor_mode_without_corridors_is_refused_naming_the_setting() -> None:
+    mission = Mission(np.array([[0, 0, 0], [4, 0, 0]], float), 2.0, 0.5)
+    with pytest.raises(ConfigError, match="needs corridors") as info:
+        GuidanceController(_config(avoidance="corridor"), mission)
+    assert info.value.field == "controller.avoidance"
+    with pytest.raises(ConfigError, match="one corridor per mission leg"):
+        GuidanceController(_config(avoidance="corridor"), mission, corridors=[])
+
+
+def test_the_first_separating_step_linearises_at_the_position_then_at_the_plan() -> None:
+    """1.2 m beside a box's +y face, heading along it: every stage gets the plane y >= 1 +
+    margin (the free response runs along that face); the next step's rows follow the first
+    step's predicted positions, shifted one stage."""
+    box = Polytope.from_box([0.0, -1.0, 0.0], [10.0, 1.0, 5.0])
+    mission = Mission(np.array([[-2.0, 2.2, 2.0], [12.0, 2.2, 2.0]]), 2.0, 0.5)
+    ctl = GuidanceController(_config(avoidance="separating", perception_radius=1.5), mission, [box])
+    p, v = np.array([1.0, 2.2, 2.0]), np.array([2.0, 0.0, 0.0])
+    ctl.reset(p, v)
+    qp = ctl.build_qp(p, v)
+    margin = ctl.config.face_margin
+    assert qp.stage_normals is not None and qp.stage_offsets is not None
+    np.testing.assert_array_equal(qp.stage_normals, np.tile([0.0, 1.0, 0.0], (20, 2, 1)))
+    np.testing.assert_allclose(qp.stage_offsets, 1.0 + margin)
+    out = ctl.step(p, v)
+    assert out.diagnostics.obstacles == (0,) and out.diagnostics.faces == ()
+    assert np.all(out.diagnostics.predicted[:, 1] >= 1.0 + margin - 1e-9)
+    p2 = out.diagnostics.predicted[0]
+    qp2 = ctl.build_qp(p2, v)
+    points = np.vstack([out.diagnostics.predicted[1:], out.diagnostics.predicted[-1:]])
+    for t, q in enumerate(points):
+        n, c, _ = separating_halfspace(box, q, margin)
+        np.testing.assert_allclose(qp2.stage_normals[t, 0], n, atol=1e-12)
+        assert qp2.stage_offsets[t, 0] == pytest.approx(c)
+
+
+def test_corridor_rows_are_the_active_corridor_on_every_stage() -> None:
+    mission = Mission(np.array([[0, 0, 1], [4, 0, 1], [4, 4, 1]], float), 2.0, 0.5)
+    corridors = [
+        (np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]), np.array([1.0, 1.0])),  # |y| <= 1
+        (np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([5.0, -3.8])),  # 3.8 <= x <= 5
+    ]
+    ctl = GuidanceController(_config(avoidance="corridor"), mission, corridors=corridors)
+    margin = ctl.config.face_margin
+    qp = ctl.build_qp(np.array([1.0, 0.0, 1.0]), np.zeros(3))
+    assert qp.stage_normals is not None and qp.stage_offsets is not None
+    np.testing.assert_array_equal(qp.stage_normals, np.tile([[0, -1, 0], [0, 1, 0]], (20, 1, 1)))
+    np.testing.assert_allclose(qp.stage_offsets, -(1.0 - margin))
+    # In the first waypoint's ball but not yet in the second corridor: still |y| <= 1.
+    ctl.reset(np.array([3.6, 0.0, 1.0]), np.zeros(3))
+    out = ctl.step(np.array([3.6, 0.0, 1.0]), np.zeros(3))
+    assert out.diagnostics.target == 2 and out.diagnostics.corridor == 0
+    out = ctl.step(np.array([3.9, 0.3, 1.0]), np.zeros(3))  # inside 3.8 <= x <= 5 now
+    assert out.diagnostics.corridor == 1
+    assert np.all(out.diagnostics.predicted[:, 0] >= 3.8 + margin - 1e-9)
+
+
+def test_the_braking_reference_slows_for_an_obstacle_ahead_only() -> None:
+    """Flying the model along +x towards a box: once it is perceived, the first stage's
+    speed is sqrt(2 f a (d - margin - 0.2 m)), d the distance to the box ahead, f = 0.6 and
+    a = 1 m/s^2 the box's authority along -x; before, the mission's 3 m/s."""
+    box = Polytope.from_box([6.0, -3.0, 0.0], [7.0, 3.0, 5.0])
+    mission = Mission(np.array([[-6.0, 0.0, 2.0], [12.0, 0.0, 2.0]]), 3.0, 0.5)
+    ctl = GuidanceController(_config(avoidance="separating", perception_radius=1.5), mission, [box])
+    clearance = ctl.config.face_margin + 0.2
+    x = np.array([-6.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    ctl.reset(x[:3], x[3:])
+    seen = {"far": 0, "near": 0}
+    for _ in range(150):
+        out = ctl.step(x[:3], x[3:])
+        d = out.diagnostics
+        if not d.obstacles:
+            assert d.speed_limit == 3.0
+            seen["far"] += 1
+        elif x[3] > 0.01:
+            ahead = 6.0 - x[0]
+            expected = min(3.0, math.sqrt(2 * 0.6 * 1.0 * max(ahead - clearance, 0.0)))
+            assert d.speed_limit == pytest.approx(expected, abs=1e-9)
+            seen["near"] += 1
+        x = _exact_step(x, out.command.acceleration, 0.1)
+    assert seen["far"] > 5 and seen["near"] > 20
+    assert 6.0 - clearance - 0.1 < x[0] < 6.0 and abs(x[3]) < 0.05  # stopped in front
+    face = GuidanceController(_config(), mission, [box])
+    assert face.step(np.array([3.0, 0.0, 2.0]), np.zeros(3)).diagnostics.speed_limit == math.inf
+
+
+HEAD_ON = """\
+name: head-on
+plant: point-mass
+controller: {{perception_radius: 1.5, avoidance: {mode}}}
+mission: {{speed: 3.0, detection_radius: 0.5, waypoints: [[0, 0, 2], [20, 0, 2]]}}
+environment: {{min: [-5, -10, 0], max: [25, 10, 10]}}
+obstacles: [{{name: wall, box: {{min: [8, -3, 0], max: [10, 3, 6]}}}}]
+disturbance: {{force: [0.0, 0.3, 0.0]}}
+simulation: {{max_time: 12}}
+"""
+"""Head-on at 3 m/s into a wall, beta 1.5 m (the issue's overrun): the study's face rule
+perceives the wall 1.5 m ahead, too late to stop at ~1 m/s^2."""
+
+
+@pytest.mark.parametrize("mode", ["face", "separating"])
+def test_a_head_on_approach_penetrates_with_the_face_rule_only(mode: str, tmp_path: Path) -> None:
+    path = tmp_path / "head-on.yaml"
+    path.write_text(HEAD_ON.format(mode=mode))
+    scenario = load_scenario(str(path))
+    (wall,) = scenario.build_obstacles()
+    result = simulate(
+        scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
+    )
+    depth = float(wall.penetrations(result.path_positions).max())
+    clearance = float(wall.distances(result.path_positions).min())
+    softened = result.softened
+    if mode == "face":
+        assert depth > 0.5 and softened.any()
+        assert np.all(result.slack_of("obstacles")[softened] > 0.0)
+        assert np.all(result.slack_of("ground")[softened] == 0.0)
+    else:  # it stops in front of the wall (the leg goes through it: the planner's part)
+        assert depth == 0.0 and clearance > 0.05 and not softened.any()
+        assert result.positions[-1, 0] < 8.0 and np.linalg.norm(result.velocities[-1]) < 0.1
+        assert np.linalg.norm(result.velocities, axis=1).max() < 3.0
+
+
+@pytest.mark.parametrize("mode", ["separating", "corridor"])
+def test_a_failed_solve_in_the_new_modes_falls_back_to_braking(
+    mode: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from waypoint_mpc.guidance.solver import QPSolution
+
+    mission = Mission(np.array([[0, 0, 0], [10, 0, 0]], float), 3.0, 0.5)
+    corridors = [(np.array([[0.0, 1.0, 0.0]]), np.array([5.0]))]
+    ctl = GuidanceController(_config(avoidance=mode), mission, corridors=corridors)
+
+    def failing(*_: object) -> QPSolution:
+        return QPSolution(
+            np.zeros(60), np.zeros(20), SolveStatus.FAILED, -4, "iteration limit", 10000, 0.0
+        )
+
+    monkeypatch.setattr(ctl._solver, "solve_rows", failing)
+    v = np.array([0.05, -2.0, 0.5])
+    out = ctl.step(np.zeros(3), v)
+    assert out.diagnostics.fallback
+    np.testing.assert_allclose(
+        out.command.acceleration,
+        np.clip(-v / 0.1, ctl.acceleration_box.lower, ctl.acceleration_box.upper),
+    )
+
+
+THROWN = """\
+name: thrown
+plant: point-mass
+controller: {{perception_radius: 1.5, avoidance: {mode}}}
+mission: {{speed: 2.0, detection_radius: 0.5, waypoints: [[0, 0, 0.6], [6, 0, 0.6], [6, 6, 0.6]]}}
+environment: {{min: [-5, -10, 0], max: [25, 10, 10]}}
+obstacles: [{{name: wall, box: {{min: [4, -3, 0], max: [5, 3, 6]}}}}]
+simulation: {{max_time: 6}}
+"""
+"""Thrown at 4 m/s towards a wall 1.5 m ahead, sinking at 1 m/s, 0.6 m above the ground:
+no plan can stop in time, so every mode softens."""
+
+
+@pytest.mark.parametrize("mode", ["face", "separating"])
+def test_a_vehicle_that_cannot_stop_spends_obstacle_slack_not_ground(
+    mode: str, tmp_path: Path
+) -> None:
+    path = tmp_path / "thrown.yaml"
+    path.write_text(THROWN.format(mode=mode))
+    scenario = load_scenario(str(path))
+    result = simulate(
+        scenario.build_controller(),
+        scenario.build_plant(),
+        scenario.build_simulation_config(),
+        initial_position=np.array([2.5, 0.0, 0.6]),
+        initial_velocity=np.array([4.0, 0.0, -1.0]),
+    )
+    softened = result.softened
+    assert softened.any() and np.all(result.slack_of("obstacles")[softened] > 0.0)
+    if mode == "face":  # the shared slack lets the plans dip below the ground as well
+        assert result.slack_of("ground").max() > 0.05
+    else:
+        assert result.slack_of("ground").max() == 0.0 and result.slack_of("walls").max() == 0.0
+        assert result.path_positions[:, 2].min() >= 0.0  # the ground keeps its margin

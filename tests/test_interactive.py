@@ -394,3 +394,22 @@ def test_page_renders_in_headless_chromium_and_the_slider_moves_the_vehicle(
     # plotly.js warnings (bad attribute values) would show as console warnings/traces.
     assert not [p for p in problems if "WARN:" in p], problems
     assert not requests, f"the page tried to reach the network: {requests}"
+
+
+def test_a_planned_route_shows_its_via_points_user_legs_and_corridors(
+    planned_outcome: RunOutcome,
+) -> None:
+    plan = planned_outcome.plan
+    assert plan.planned and plan.via_points >= 1
+    fig = build_run_figure(planned_outcome)
+    by_name = {t.name: t for t in fig.data if t.name}
+    route = by_name["planned route"]
+    np.testing.assert_array_equal(route.x, planned_outcome.mission.waypoints[:, 0])
+    assert "reference polyline" not in by_name
+    assert len(by_name["via-points"].x) == plan.via_points
+    user = planned_outcome.mission.waypoints[plan.user_index]
+    np.testing.assert_array_equal(by_name["user's legs"].x, user[:, 0])
+    assert list(by_name["waypoints"].text) == ["1", "2", "3"]  # the user's, not the route's
+    corridors = [t for t in fig.data if t.name == "corridors"]
+    assert len(corridors) == len(plan.corridors)
+    assert sum(bool(t.showlegend) for t in corridors) == 1  # one legend entry for all

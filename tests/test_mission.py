@@ -1,5 +1,6 @@
 """Mission: validation, the reference horizon of METHOD §5 [4.24-4.25] and the switching
-rule [4.27], against hand-computed references and a rollout that flies the reference."""
+rule [4.27], against hand-computed references and a rollout that flies the reference; and
+the braking reference of the separating and corridor modes."""
 
 from __future__ import annotations
 
@@ -9,7 +10,16 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.guidance.mission import Mission, TargetState, advance_target, reference_horizon
+from waypoint_mpc.guidance.constraints import AccelerationBox
+from waypoint_mpc.guidance.mission import (
+    Mission,
+    SpeedLimits,
+    TargetState,
+    advance_target,
+    braking_reference,
+    corner_speed,
+    reference_horizon,
+)
 
 A1 = [[0.0, 0.0, 0.0], [8.0, 1.0, 5.0], [8.0, 5.0, 5.0], [25.0, 5.0, 5.0]]
 """Sequence A1 of SCENARIOS.md."""
@@ -212,3 +222,68 @@ def test_flying_the_reference_visits_every_waypoint_in_order_and_finishes() -> N
     # The switch fires on the first sample inside the ball: at most v T past its edge.
     for _, gap in switches:
         assert 1.0 - 0.3 - 1e-12 <= gap <= 1.0
+
+
+# --- braking reference (separating and corridor modes) -----------------------------------
+
+BOX = AccelerationBox(np.array([-1.0, -1.0, -7.81]), np.array([1.0, 1.0, 10.0]))
+
+
+def test_without_limits_the_braking_reference_is_the_study_reference() -> None:
+    p, w = np.array([1.0, 2.0, 3.0]), np.array([6.0, -1.0, 4.0])
+    reference, speed = braking_reference(p, w, 3.0, 0.1, 20, False, SpeedLimits())
+    np.testing.assert_allclose(reference, reference_horizon(p, w, 3.0, 0.1, 20, False), atol=1e-12)
+    assert speed == 3.0
+    hover, speed = braking_reference(p, w, 3.0, 0.1, 5, True, SpeedLimits())
+    np.testing.assert_array_equal(hover, np.tile(w, (5, 1)))
+    assert speed == 0.0
+
+
+def test_the_reference_decelerates_to_a_stop_short_of_the_stop_point() -> None:
+    """Stop point 2 m ahead, 1 m/s^2: each stage's speed is min(v, sqrt(2 a (L - s)))."""
+    limits = SpeedLimits(deceleration=1.0, stop_at=2.0)
+    p, w = np.zeros(3), np.array([10.0, 0.0, 0.0])
+    reference, first = braking_reference(p, w, 3.0, 0.1, 40, False, limits)
+    s = reference[:, 0]
+    assert first == pytest.approx(2.0)  # sqrt(2 * 1 * 2) < 3
+    assert np.all(np.diff(s) >= 0.0) and s.max() <= 2.0  # never past the stop point
+    assert s[0] == pytest.approx(0.2)
+    steps = np.diff(np.concatenate([[0.0], s])) / 0.1
+    expected = np.minimum(3.0, np.sqrt(2.0 * np.maximum(2.0 - np.concatenate([[0.0], s[:-1]]), 0)))
+    np.testing.assert_allclose(steps[s < 2.0 - 1e-9], expected[s < 2.0 - 1e-9], atol=1e-12)
+    np.testing.assert_allclose(reference[:, 1:], 0.0)
+
+
+def test_the_reference_meets_the_ball_of_an_inner_waypoint_at_the_corner_speed() -> None:
+    limits = SpeedLimits(deceleration=0.5, waypoint_at=1.0, waypoint_speed=0.8, cap=2.5)
+    reference, first = braking_reference(
+        np.zeros(3), np.array([1.5, 0, 0]), 4.0, 0.1, 30, False, limits
+    )
+    assert first == pytest.approx(min(2.5, math.sqrt(0.8**2 + 2 * 0.5 * 1.0)))
+    speeds = np.diff(np.concatenate([[0.0], reference[:, 0]])) / 0.1
+    assert np.all(speeds <= 2.5 + 1e-12)  # the cap holds on every stage
+    crossing = int(np.argmax(reference[:, 0] >= 1.0))  # first stage past the ball's edge
+    assert speeds[crossing] == pytest.approx(0.8, abs=0.15)
+    assert reference[-1, 0] == pytest.approx(1.5)  # and it still reaches the waypoint
+
+
+@pytest.mark.parametrize(
+    ("points", "expected"),
+    [
+        # 90 deg turn in the horizontal plane: lose all of v, at 0.6 x 1 m/s^2 within 0.5 m.
+        ([[0, 0, 0], [5, 0, 0], [5, 5, 0]], math.sqrt(2 * 0.6 * 1.0 * 0.5)),
+        # 45 deg: the next leg keeps (e_in . e_out) e_out = (0.5, 0.5, 0); u = (0.5, -0.5, 0)
+        # is lost, |u| = 1/sqrt 2, and the box allows sqrt 2 along -u/|u| = (-1, 1, 0)/sqrt 2.
+        ([[0, 0, 0], [5, 0, 0], [10, 5, 0]], math.sqrt(2 * 0.6 * math.sqrt(2.0) * 0.5) / 0.5**0.5),
+        # Straight on: no limit.
+        ([[0, 0, 0], [5, 0, 0], [9, 0, 0]], math.inf),
+        # Reversal: all of v along -x is lost, as for 90 deg.
+        ([[0, 0, 0], [5, 0, 0], [1, 0, 0]], math.sqrt(2 * 0.6 * 1.0 * 0.5)),
+        # Down onto a roof, then along it: cancelling the descent uses the +z authority, 10.
+        ([[0, 0, 5], [0, 0, 1], [4, 0, 1]], math.sqrt(2 * 0.6 * 10.0 * 0.5)),
+    ],
+)
+def test_corner_speed_cancels_the_lost_velocity_within_the_detection_radius(
+    points: list[list[float]], expected: float
+) -> None:
+    assert corner_speed(np.array(points, float), 1, BOX, 0.6, 0.5) == pytest.approx(expected)

@@ -34,10 +34,13 @@ from waypoint_mpc.scenarios.files import (
 # x = 10 and stops 1 m before it; leg 1->2 runs along +y, parallel to that face. The
 # thrust box is the study's, so the acceleration box is x, y in [-1, 1], z in [-7.81, 10]
 # m/s^2 (mass 1 kg, g = 9.81). Face margin 0.05 m, perception radius 1 m, lambda 0.5 m.
+# The study's face rule without planning: the checks of legs and faces are about it.
 BASE: dict[str, Any] = {
     "name": "base",
     "plant": "point-mass",
+    "planning": {"enabled": False},
     "controller": {
+        "avoidance": "face",
         "perception_radius": 1.0,
         "obstacle_margin": 0.05,
         "thrust": {"min": [-1.0, -1.0, 2.0], "max": [1.0, 1.0, 19.81]},
@@ -228,6 +231,28 @@ CASES = [
             "{name: far, box: {min: [19, 0, 0], max: [22, 1, 1]}}]",
         ),  # straddles the edge
     ),
+    Case(
+        # The environment is 25 m across: no route keeps 13 m from its walls.
+        CheckCode.NO_ROUTE,
+        Severity.ERROR,
+        "environment",
+        ("planning.enabled=true", "planning.clearance=13"),
+        ("planning.enabled=true", "planning.clearance=1"),
+    ),
+    Case(
+        # A corridor written for leg 0->1 that stops at x = 5, short of waypoint 1 (x = 9).
+        CheckCode.NO_ROUTE,
+        Severity.ERROR,
+        "planning.route.corridors.0",
+        (
+            "planning.route={user_waypoints: [0, 1, 2], corridors: ["
+            "{Theta: [[1, 0, 0]], theta: [5]}, {Theta: [[1, 0, 0]], theta: [9.5]}]}",
+        ),
+        (
+            "planning.route={user_waypoints: [0, 1, 2], corridors: ["
+            "{Theta: [[1, 0, 0]], theta: [9.5]}, {Theta: [[1, 0, 0]], theta: [9.5]}]}",
+        ),
+    ),
 ]
 
 
@@ -241,6 +266,44 @@ def test_code_is_reported_for_its_item_and_not_for_a_close_scenario(case: Case) 
 
 def test_every_code_has_a_case() -> None:
     assert {c.code for c in CASES} == set(CheckCode)
+
+
+def test_with_planning_a_crossing_leg_is_routed_around_not_an_error() -> None:
+    crossing = "mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]"
+    assert found(check(crossing), CheckCode.LEG_CROSSES_OBSTACLE)
+    planned = check(crossing, "planning.enabled=true")
+    assert not found(planned, CheckCode.LEG_CROSSES_OBSTACLE)
+    assert not found(planned, CheckCode.NO_ROUTE)
+    assert planned.ok
+
+
+def test_no_route_names_the_enclosed_waypoint_and_why() -> None:
+    """Waypoint 1 sits in a closed room of four walls, a floor and a roof."""
+    room = (
+        "obstacles=["
+        "{box: {min: [7, -2, 0], max: [8, 2, 4]}}, {box: {min: [10, -2, 0], max: [11, 2, 4]}},"
+        "{box: {min: [7, -3, 0], max: [11, -2, 4]}}, {box: {min: [7, 2, 0], max: [11, 3, 4]}},"
+        "{box: {min: [7, -3, -1], max: [11, 3, 0]}}, {box: {min: [7, -3, 4], max: [11, 3, 5]}}]"
+    )
+    report = check(room, "planning.enabled=true", "planning.clearance=0.3")
+    [finding] = found(report, CheckCode.NO_ROUTE)
+    assert finding.item == "mission.waypoints.1"
+    assert "enclosed" in finding.message
+    assert not report.ok
+
+
+def test_corridor_mode_without_corridors_is_an_error_naming_the_field() -> None:
+    report = check("controller.avoidance=corridor")
+    [finding] = found(report, CheckCode.INVALID_VALUE)
+    assert finding.item == "controller.avoidance"
+    assert check("controller.avoidance=corridor", "planning.enabled=true").ok
+
+
+def test_a_planned_route_must_list_its_user_waypoints_in_order() -> None:
+    report = check("planning.route={user_waypoints: [0, 2, 1]}")
+    assert [f.item for f in found(report, CheckCode.INVALID_VALUE)] == [
+        "planning.route.user_waypoints"
+    ]
 
 
 def test_codes_have_stable_string_values() -> None:
@@ -259,6 +322,7 @@ def test_codes_have_stable_string_values() -> None:
         "braking-distance",
         "avoidance-off",
         "obstacle-outside-environment",
+        "no-route",
     }
 
 
@@ -504,6 +568,8 @@ def test_builtin_findings_are_the_expected_ones() -> None:
     # A2 descends onto the roof at 3 m/s with 10 m/s^2 upwards: 0.45 m <= 0.687 m.
     assert check_scenario(load_scenario("thesis-a2")).findings == ()
     assert check_scenario(load_scenario("roof-inspection")).findings == ()
+    # The city's legs all cross buildings; with planning they are routed, not errors.
+    assert check_scenario(load_scenario("city-inspection")).findings == ()
     off = check_scenario(load_scenario("roof-inspection", ["controller.perception_radius=0"]))
     assert [(f.code, f.item) for f in off.findings] == [
         (CheckCode.AVOIDANCE_OFF, "controller.perception_radius")

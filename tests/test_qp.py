@@ -1,4 +1,5 @@
-"""The QP of one step (METHOD §3, §6) against direct evaluation of the model and costs."""
+"""The QP of one step (METHOD §3, §6) against direct evaluation of the model and costs,
+with the face rows of the study and the per-stage rows of the separating and corridor modes."""
 
 from __future__ import annotations
 
@@ -77,3 +78,27 @@ def test_inputs_are_previous_input_plus_cumulative_increments() -> None:
     dU = np.random.default_rng(6).standard_normal(qp.H.shape[0])
     expected = qp.previous_input + np.cumsum(dU.reshape(-1, 3), axis=0)
     assert np.allclose(qp.inputs(dU), expected)
+
+
+def test_stage_rows_hold_exactly_when_each_stage_is_in_its_own_half_spaces() -> None:
+    """Separating and corridor rows differ per stage: row (t, j) is n_tj . y_t >= c_tj, in
+    the order stage, then face rows, then the stage's own rows."""
+    import dataclasses
+
+    rng = np.random.default_rng(7)
+    base = _qp(rng, n_faces=1)
+    N = base.model.horizon
+    normals = rng.standard_normal((N, 2, 3))
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    offsets = rng.standard_normal((N, 2))
+    qp = dataclasses.replace(base, stage_normals=normals, stage_offsets=offsets)
+    assert qp.n_stage_rows == 2 and qp.n_obstacle_rows == 3 * N
+    rows = qp.row_blocks()["obstacles"]
+    for _ in range(10):
+        dU = 2.0 * rng.standard_normal(qp.H.shape[0])
+        slack = (qp.xi - qp.Xi @ dU)[rows].reshape(N, 3)
+        Y = qp.predicted_positions(dU)
+        np.testing.assert_allclose(slack[:, 0], Y @ base.face_normals[0] - base.face_offsets[0])
+        np.testing.assert_allclose(slack[:, 1:], np.einsum("tjk,tk->tj", normals, Y) - offsets)
+    # Without stage rows the matrix is METHOD's blockdiag(Theta_k, ..., Theta_k).
+    np.testing.assert_array_equal(base.obstacle_matrix(), np.kron(np.eye(N), base.face_normals))

@@ -112,3 +112,17 @@ def test_run_figure_writes_a_png(outcome: RunOutcome, tmp_path: Path) -> None:
         outcome.summary,
     )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_planned_route_is_drawn_with_its_via_points(planned_outcome: RunOutcome) -> None:
+    fig = build_run_figure(
+        planned_outcome.result,
+        planned_outcome.mission,
+        planned_outcome.obstacles,
+        planned_outcome.acceleration_box,
+        "planned",
+        planned_outcome.summary,
+        planned_outcome.plan.corridors,
+    )
+    assert {"planned route", "via-points", "user's legs"} <= set(_legend(fig))
+    assert _texts(fig) == ["1 start", "2", "3 end"]  # the user's waypoints only

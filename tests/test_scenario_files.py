@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.scenarios.files import (
     PlantKind,
@@ -117,8 +118,8 @@ def raises_at(field: str, value_text: str | None = None) -> Iterator[Any]:
 # --- built-ins -------------------------------------------------------------------------
 
 
-def test_builtin_names_are_the_three_study_scenarios() -> None:
-    assert builtin_names() == ["roof-inspection", "thesis-a1", "thesis-a2"]
+def test_builtin_names_are_the_study_scenarios_and_the_city() -> None:
+    assert builtin_names() == ["city-inspection", "roof-inspection", "thesis-a1", "thesis-a2"]
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
@@ -621,3 +622,46 @@ def test_dumped_scenario_flies_the_same_run_bit_for_bit(tmp_path: Path) -> None:
             continue
         assert np.array_equal(np.asarray(values), np.asarray(b.table()[column])), column
     assert np.array_equal(a.path_positions, b.path_positions)
+
+
+# --- controller.avoidance ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_builtins_fly_the_study_face_rule(name: str) -> None:
+    assert yaml.safe_load(builtin_text(name))["controller"]["avoidance"] == "face"
+    config = load_scenario(name).build_controller_config()
+    assert config.avoidance is AvoidanceMode.FACE
+
+
+def test_a_file_that_does_not_say_flies_separating(tmp_path: Path) -> None:
+    scenario = load_scenario(str(write(tmp_path, yaml.safe_dump(minimal()))))
+    assert scenario.controller.avoidance is AvoidanceMode.SEPARATING
+    assert scenario.build_controller_config().avoidance is AvoidanceMode.SEPARATING
+    flown = load_scenario(
+        str(write(tmp_path, yaml.safe_dump(minimal()))), ["controller.avoidance=face"]
+    )
+    assert flown.build_controller().mode is AvoidanceMode.FACE
+
+
+def test_an_unknown_avoidance_mode_is_refused_with_its_path() -> None:
+    with raises_at("controller.avoidance", "faces"):
+        load_scenario("thesis-a1", ["controller.avoidance=faces"])
+
+
+def test_corridor_mode_without_corridors_is_refused_naming_the_setting() -> None:
+    scenario = load_scenario("thesis-a1", ["controller.avoidance=corridor"])
+    with pytest.raises(ConfigError, match="needs corridors") as info:
+        scenario.build_controller()  # the corridors come with a planned route
+    assert info.value.field == "controller.avoidance"
+
+
+def test_the_schema_lists_and_describes_the_avoidance_modes() -> None:
+    from waypoint_mpc.scenarios.files import scenario_json_schema
+
+    schema = scenario_json_schema()
+    field = schema["$defs"]["ControllerSpec"]["properties"]["avoidance"]
+    modes = schema["$defs"][field["$ref"].rsplit("/", 1)[-1]]
+    assert modes["enum"] == ["face", "separating", "corridor"]
+    assert field["default"] == "separating"
+    assert "separating" in field["description"] and "corridor" in field["description"]

@@ -1,4 +1,5 @@
-"""Closed loop: the reference scenarios on both plants, exit statuses, events."""
+"""Closed loop: the reference scenarios on both plants, exit statuses, events; the avoidance
+modes, the slack of each kind in the log, the overspeed event."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ import pytest
 
 from waypoint_mpc.evaluation.analysis import summarize
 from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.scenarios.files import load_scenario
-from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationConfig, simulate
+from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationConfig, simulate, speed_bound
 from waypoint_mpc.vehicles.point_mass import PointMassPlant
 
 BUILDINGS = [((2, 1, 0), (4, 11, 10)), ((7, 1, 0), (9, 11, 10)), ((12, 1, 0), (14, 11, 10))]
@@ -163,3 +165,81 @@ def test_a_quadrotor_blown_past_its_speed_guard_stops_with_plant_diverged() -> N
     assert result.n_steps == 1  # stopped within the first period, not after garbage
     assert any(e.kind is EventKind.PLANT and "speed" in e.message for e in result.events)
     assert np.all(np.isfinite(result.path_positions))
+
+
+# --- the avoidance modes in closed loop, slack per kind, overspeed ---------------------------
+
+
+@pytest.mark.parametrize("mode", ["separating", "corridor"])
+def test_roof_inspection_in_the_new_modes_visits_every_waypoint_and_no_building(mode: str) -> None:
+    from waypoint_mpc.experiments.bench_avoidance import leg_corridors
+
+    scenario = load_scenario(
+        "roof-inspection", ["plant=point-mass", f"controller.avoidance={mode}"]
+    )
+    mission, obstacles = scenario.build_mission(), scenario.build_obstacles()
+    controller = GuidanceController(
+        scenario.build_controller_config(),
+        mission,
+        obstacles,
+        corridors=leg_corridors(mission, obstacles),
+    )
+    result = simulate(controller, scenario.build_plant(), scenario.build_simulation_config())
+    assert result.exit_status is ExitStatus.COMPLETED
+    assert max(result.targets) == 14
+    path = _resampled_parabolas(result, np.array([0.0, 0.3, 0.0]), 0.1)
+    assert not _inside_any_building(path).any()
+    assert not result.softened.any() and not result.fallback.any()
+    assert (result.n_perceived > 0).any() == (mode == "separating")
+
+
+def test_softened_steps_log_the_slack_of_each_kind() -> None:
+    """Sequence A2 at 5 m/s, perception 0.1 m (the study's face rule): the roof face is met
+    too late; the obstacle slack is what the softened steps spend, the ground and the walls
+    none, and the log and the events say so."""
+    scenario = load_scenario(
+        "thesis-a2", ["plant=point-mass", "mission.speed=5", "controller.perception_radius=0.1"]
+    )
+    result = simulate(
+        scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
+    )
+    softened = result.softened
+    assert softened.any()
+    table = result.table()
+    for kind in ("obstacles", "ground", "walls"):
+        np.testing.assert_array_equal(table[f"slack_{kind}_m"], result.slack_of(kind))
+    assert np.all(result.slack_of("obstacles")[softened] > 0.0)
+    assert not result.slack_of("obstacles")[~softened].any()
+    assert not result.slack_of("ground").any() and not result.slack_of("walls").any()
+    event = next(e for e in result.events if e.kind is EventKind.SOFTENED)
+    assert "obstacles" in event.message and "ground 0 m" in event.message
+
+
+def test_a_speed_beyond_the_bound_is_one_event_per_episode_with_its_peak() -> None:
+    """Thrown at 6 m/s on a 2 m/s mission (bound 1.5 v + 0.5 = 3.5 m/s): one overspeed event
+    at t = 0, its value the episode's peak speed (the run's), and none once the speed is back
+    under the bound."""
+    scenario = load_scenario("thesis-a1", ["plant=point-mass", "mission.speed=2"])
+    controller = scenario.build_controller()
+    result = simulate(
+        controller,
+        scenario.build_plant(),
+        SimulationConfig(max_time=10.0),
+        initial_velocity=np.array([0.0, 6.0, 0.0]),
+    )
+    assert speed_bound(2.0) == 3.5
+    (event,) = [e for e in result.events if e.kind is EventKind.OVERSPEED]
+    speeds = np.linalg.norm(result.path_velocities, axis=1)
+    assert event.time == 0.0 and event.value == pytest.approx(speeds.max()) and event.value >= 6.0
+    assert "3.5 m/s" in event.message
+    times = [e.time for e in result.events]
+    assert times == sorted(times)
+    assert speeds[-1] < 3.5
+
+
+def test_a_run_without_overspeed_records_none() -> None:
+    scenario = load_scenario("thesis-a1", ["plant=point-mass"])
+    result = simulate(
+        scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
+    )
+    assert not [e for e in result.events if e.kind is EventKind.OVERSPEED]

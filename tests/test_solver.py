@@ -1,15 +1,24 @@
-"""The softened DAQP solver against a second solver (Clarabel) on QPs recorded in real runs."""
+"""The softened DAQP solvers against a second solver (Clarabel) on QPs recorded in real runs:
+the face mode's shared slack, and the per-kind slacks of the separating and corridor modes,
+with cases built so that a shared slack trades one kind of row for another."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
-from conftest import RecordedStep, clarabel_solve
+from conftest import RecordedStep, _polish, clarabel_solve, record_run
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.prediction import PredictionModel
 from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
-from waypoint_mpc.guidance.solver import SoftenedQPSolver, SofteningSettings, SolveStatus
+from waypoint_mpc.guidance.solver import (
+    PrioritySoftenedSolver,
+    SoftenedQPSolver,
+    SofteningSettings,
+    SolveStatus,
+)
 
 SOFT = SofteningSettings()
 
@@ -214,6 +223,7 @@ def _slanted_run() -> list[RecordedStep]:
         thrust=ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])),
         control_weight=5.0,
         perception_radius=1.0,
+        avoidance="face",  # type: ignore[arg-type]
     )
     mission = Mission(
         np.array([[0, 0, 1], [3, 2.2, 1.5], [5, 0, 3.8], [7.5, 0, 2.5], [10, 0, 1]], float),
@@ -241,3 +251,194 @@ def test_daqp_matches_clarabel_with_slanted_faces() -> None:
     assert counts["feasible"] >= len(steps) - 2
     general = [s for s in steps if np.any(np.abs(s.qp.face_normals).max(axis=1) < 1.0 - 1e-12)]
     assert len(general) > 10, "rows of slanted faces must have been exercised"
+
+
+# --- the separating and corridor modes' solver: per-kind slacks ----------------------------
+
+KINDS = ("ground", "obstacles", "walls")
+
+
+def clarabel_priority_solve(qp: GuidanceQP, settings: SofteningSettings) -> tuple[str, np.ndarray]:
+    """The softened QP of ``PrioritySoftenedSolver``'s docstring built here independently
+    from ``Xi``, ``xi``: per stage one slack per kind (ground: the rows z >= r_min,z; walls:
+    the other environment rows; obstacles: every stage row), penalties mu_g, mu_o, mu_w, the
+    thrust rows hard. Solved by Clarabel; returns (status, [dU; s_g; s_o; s_w])."""
+    import clarabel
+    from scipy import sparse
+
+    N = qp.model.horizon
+    H, b, Xi, xi = qp.H, qp.b, qp.Xi, qp.xi
+    n = H.shape[0]
+    blocks = qp.row_blocks()
+    S = np.zeros((Xi.shape[0], 3 * N))  # columns: s_g (N), s_o (N), s_w (N)
+    for r in range(blocks["env_upper"].start, blocks["env_upper"].stop):
+        S[r, 2 * N + (r - blocks["env_upper"].start) // 3] = -1.0
+    for r in range(blocks["env_lower"].start, blocks["env_lower"].stop):
+        t, axis = divmod(r - blocks["env_lower"].start, 3)
+        S[r, t if axis == 2 else 2 * N + t] = -1.0
+    rows = blocks["obstacles"]
+    per_stage = max((rows.stop - rows.start) // N, 1)
+    for r in range(rows.start, rows.stop):
+        S[r, N + (r - rows.start) // per_stage] = -1.0
+    A = np.vstack([np.hstack([Xi, S]), np.hstack([np.zeros((3 * N, n)), -np.eye(3 * N)])])
+    rhs = np.concatenate([xi, np.zeros(3 * N)])
+    P = np.zeros((n + 3 * N, n + 3 * N))
+    P[:n, :n] = 2.0 * H
+    P[n:, n:] = settings.quadratic_weight * np.eye(3 * N)
+    mu = np.repeat([settings.ground, settings.penalty, settings.walls], N)
+    q = np.concatenate([-2.0 * b, mu])
+    opts = clarabel.DefaultSettings()
+    opts.verbose = False
+    opts.tol_gap_abs = opts.tol_gap_rel = opts.tol_feas = 1e-10
+    solver = clarabel.DefaultSolver(
+        sparse.triu(sparse.csc_matrix(P)).tocsc(),
+        q,
+        sparse.csc_matrix(A),
+        rhs,
+        [clarabel.NonnegativeConeT(A.shape[0])],
+        opts,
+    )
+    sol = solver.solve()
+    x = np.asarray(sol.x)
+    if str(sol.status) == "Solved":  # the penalties' scale limits Clarabel's accuracy
+        x = _polish(P, q, A, rhs, x)
+    return str(sol.status), x
+
+
+def _falling_qp(
+    stage_normal: list[float],
+    stage_offset: float,
+    reference: list[float],
+    start: tuple[float, float] = (1.0, -6.0),
+    forward: float = 0.0,
+    horizon: int = 12,
+) -> tuple[GuidanceQP, GuidanceQP]:
+    """At (0, 0, z0) moving at (vx, 0, vz) = (``forward``, 0, ``start[1]``) [m/s], with the
+    ground at z = 0 and 10 m/s^2 of upward authority (1 m/s^2 sideways). One half-space
+    ``n . y >= c`` on every stage, as a stage row (separating form) and as a face (the
+    study's form): (separating QP, face QP)."""
+    model = PredictionModel.build(0.1, horizon, horizon)
+    steps = np.arange(1, horizon + 1)[:, None] * 0.1
+    z0, vz = start
+    free = (np.array([0.0, 0.0, z0]) + steps * np.array([forward, 0.0, vz])).ravel()
+    base = GuidanceQP(
+        model=model,
+        H=cost_hessian(model, 5.0),
+        free_response=free,
+        reference=np.tile(reference, horizon),
+        env_lower=np.array([-50.0, -50.0, 0.0]),
+        env_upper=np.array([50.0, 50.0, 50.0]),
+        accel_lower=np.array([-1.0, -1.0, -7.81]),
+        accel_upper=np.array([1.0, 1.0, 10.0]),
+        previous_input=np.zeros(3),
+        face_normals=np.zeros((0, 3)),
+        face_offsets=np.zeros(0),
+    )
+    separating = dataclasses.replace(
+        base,
+        stage_normals=np.tile(stage_normal, (horizon, 1, 1)).astype(float),
+        stage_offsets=np.full((horizon, 1), stage_offset),
+    )
+    face = dataclasses.replace(
+        base, face_normals=np.array([stage_normal], float), face_offsets=np.array([stage_offset])
+    )
+    return separating, face
+
+
+def _violation(qp: GuidanceQP, dU: np.ndarray, normal: list[float], offset: float) -> float:
+    Y = qp.predicted_positions(dU)
+    return float(np.max(offset - Y @ np.array(normal), initial=0.0))
+
+
+def test_a_softened_step_does_not_trade_an_obstacle_for_the_ground() -> None:
+    """Falling at 12 m/s from 3 m: below the ground whatever it does, to the horizon's end.
+    The target pulls into an obstacle whose face x <= 0.05 could be kept. The face mode's
+    shared slack lets the plan into the obstacle by as much as it is below the ground, for
+    free; the per-kind slacks keep it out."""
+    normal, offset = [-1.0, 0.0, 0.0], -0.05  # -x >= -0.05: stay at x <= 0.05
+    separating, face = _falling_qp(normal, offset, [3.0, 0.0, 3.0], (3.0, -12.0), horizon=20)
+    old = SoftenedQPSolver(face).solve(face)
+    assert old.status is SolveStatus.SOFTENED
+    assert _violation(face, old.dU, normal, offset) > 0.5  # the old answer goes in
+    new = PrioritySoftenedSolver(separating).solve(separating)
+    assert new.status is SolveStatus.SOFTENED
+    assert _violation(separating, new.dU, normal, offset) < 1e-6
+    assert new.slack_obstacles_m < 1e-6 and new.slack_walls_m < 1e-6
+    assert new.slack_ground_m == pytest.approx(new.max_slack) and new.slack_ground_m > 1.0
+    # The hardest braking upwards the box allows: u_z = 10 on the first step.
+    assert separating.inputs(new.dU)[0, 2] == pytest.approx(10.0, abs=1e-6)
+
+
+def test_a_softened_step_does_not_trade_the_ground_for_an_obstacle() -> None:
+    """Flying at 3 m/s at 1 m height into an obstacle face x <= 0.5 it cannot stop for (4.5 m
+    needed), the target ahead and below the ground: the face mode's shared slack lets the
+    plan dive below the ground by as much as it is inside; the per-kind slacks keep it up."""
+    normal, offset = [-1.0, 0.0, 0.0], -0.5
+    separating, face = _falling_qp(normal, offset, [5.0, 0.0, -2.0], (1.0, 0.0), forward=3.0)
+    old = SoftenedQPSolver(face).solve(face)
+    new = PrioritySoftenedSolver(separating).solve(separating)
+    assert old.status is new.status is SolveStatus.SOFTENED
+    assert face.predicted_positions(old.dU)[:, 2].min() < -0.1  # below the ground
+    assert separating.predicted_positions(new.dU)[:, 2].min() > -1e-6  # kept above
+    assert new.slack_ground_m < 1e-6 and new.slack_walls_m < 1e-6
+    assert new.slack_obstacles_m == pytest.approx(_violation(separating, new.dU, normal, offset))
+
+
+@pytest.mark.parametrize(
+    ("reference", "start", "forward"),
+    [
+        ([3.0, 0.0, 3.0], (3.0, -12.0), 0.0),
+        ([5.0, 0.0, -2.0], (1.0, 0.0), 3.0),
+        ([-60.0, 0.0, 1.0], (1.0, -6.0), 0.0),
+        ([55.0, 0.0, 1.0], (1.0, -6.0), 3.0),
+    ],
+)
+def test_the_prioritised_softened_stage_matches_clarabel(
+    reference: list[float], start: tuple[float, float], forward: float
+) -> None:
+    """Against the per-kind softened QP built independently from Xi and xi (the last cases
+    pull the plan out through a wall, the last also into the obstacle)."""
+    separating, _ = _falling_qp([-1.0, 0.0, 0.0], -0.5, reference, start, forward)
+    settings = SofteningSettings()
+    solution = PrioritySoftenedSolver(separating, settings).solve(separating)
+    status, x = clarabel_priority_solve(separating, settings)
+    assert status == "Solved"
+    n, N = solution.dU.shape[0], separating.model.horizon
+    # The penalties (1e4-1e6 per metre) dominate the cost, so the last increments, which
+    # move little, are only determined to ~1e-3 by either solver; the plan agrees to 0.1 mm.
+    np.testing.assert_allclose(
+        separating.predicted_positions(solution.dU),
+        separating.predicted_positions(x[:n]),
+        atol=1e-4,
+    )
+    np.testing.assert_allclose(solution.dU, x[:n], atol=5e-3)
+    slacks = np.maximum(x[n:], 0.0).reshape(3, N)
+    for kind, values in zip(KINDS, slacks, strict=True):
+        assert getattr(solution, f"slack_{kind}_m") == pytest.approx(values.max(), abs=1e-6)
+    np.testing.assert_allclose(solution.slack, slacks.max(axis=0), atol=1e-6)
+
+
+def test_priority_solver_matches_clarabel_on_every_qp_of_a_separating_run() -> None:
+    """Roof-inspection in separating mode (point mass): every hard QP as Clarabel solves it."""
+    steps = record_run("roof-inspection", ["controller.avoidance=separating"], max_steps=250)
+    with_rows = solved = 0
+    for step in steps:
+        qp, solution = step.qp, step.diagnostics.solution
+        assert solution.status is SolveStatus.OPTIMAL
+        assert np.max(qp.Xi @ solution.dU - qp.xi) <= 1e-6
+        status, x = clarabel_solve(qp)
+        if status == "Solved":  # Clarabel may stall on a rare QP
+            solved += 1
+            assert np.max(np.abs(solution.dU - x)) <= 1e-6
+        with_rows += qp.n_stage_rows > 0
+    assert solved >= 0.95 * len(steps) and with_rows > 100  # (duplicate rows: some stalls)
+
+
+def test_softening_penalties_default_to_the_documented_order() -> None:
+    s = SofteningSettings()
+    assert (s.ground, s.penalty, s.walls) == (1e6, 1e5, 1e4)
+    assert SofteningSettings(penalty=10.0, ground_penalty=7.0, wall_penalty=3.0).ground == 7.0
+    with pytest.raises(ConfigError, match=r"controller\.ground_penalty"):
+        SofteningSettings(ground_penalty=0.0)
+    with pytest.raises(ConfigError, match=r"controller\.wall_penalty"):
+        SofteningSettings(wall_penalty=float("nan"))

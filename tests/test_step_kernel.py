@@ -1,5 +1,7 @@
 """The compiled step against the readable functions it mirrors (``mission``, ``avoidance``,
-``qp``, ``commands``) and against a fresh solve of the QP that ``build_qp`` gives."""
+``qp``, ``commands``) and against a fresh solve of the QP that ``build_qp`` gives: the face
+mode's ``prepare_step``, and the separating and corridor modes' ``prepare_avoiding_step``
+with its exact polytope projection (against a QP projection)."""
 
 from __future__ import annotations
 
@@ -10,12 +12,12 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.guidance import avoidance, step_kernel
-from waypoint_mpc.guidance.avoidance import FaceRule, choose_face
+from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, choose_face
 from waypoint_mpc.guidance.commands import command_from_acceleration
 from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
-from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.guidance.solver import SoftenedQPSolver
+from waypoint_mpc.guidance.mission import Mission, corner_speed
+from waypoint_mpc.guidance.solver import PrioritySoftenedSolver, SoftenedQPSolver
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -75,8 +77,9 @@ def test_compiled_face_rule_matches_avoidance_choose_face(polytope: Polytope) ->
         assert (face, list(FaceRule)[rule]) == expected
 
 
-def _config(beta: float) -> ControllerConfig:
+def _config(beta: float, avoidance: str = "face") -> ControllerConfig:
     return ControllerConfig(
+        avoidance=avoidance,  # type: ignore[arg-type]
         environment=EnvironmentBox(np.array([-5.0, -5.0, -1.0]), np.array([15.0, 10.0, 8.0])),
         thrust=ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])),
         control_weight=5.0,
@@ -178,6 +181,7 @@ def test_a_mission_among_boxes_keeps_one_workspace_per_stage() -> None:
         thrust=ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])),
         control_weight=5.0,
         perception_radius=1.5,
+        avoidance="face",  # type: ignore[arg-type]
     )
     ctl = GuidanceController(cfg, mission, boxes)
     hard, soft = ctl._solver._hard._workspaces, ctl._solver._soft._workspaces
@@ -192,3 +196,186 @@ def test_a_mission_among_boxes_keeps_one_workspace_per_stage() -> None:
     assert len(face_sets) >= 3
     assert (next(iter(hard.values())), next(iter(soft.values()))) == models
     assert len(hard) == len(soft) == 1
+
+
+# --- the separating and corridor modes ---------------------------------------------------
+
+OCTAHEDRON = Polytope.from_vertices(
+    np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float) * 1.5,
+    name="octahedron",
+)
+"""Four faces meet at each vertex: the degenerate case of an active-set projection."""
+PYRAMID = Polytope.from_vertices(
+    [[1, 1, 0], [1, -1, 0], [-1, 1, 0], [-1, -1, 0], [0, 0, 2]], name="pyramid"
+)
+
+
+def _qp_projection(polytope: Polytope, q: np.ndarray) -> np.ndarray:
+    """min ||y - q||^2 s.t. Theta y <= theta, by Clarabel (interior point, tight)."""
+    import clarabel
+    from scipy import sparse
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
+    solver = clarabel.DefaultSolver(
+        sparse.csc_matrix(2.0 * np.eye(3)),
+        -2.0 * q,
+        sparse.csc_matrix(polytope.normals),
+        np.array(polytope.offsets),
+        [clarabel.NonnegativeConeT(polytope.n_faces)],
+        settings,
+    )
+    return np.asarray(solver.solve().x)
+
+
+@pytest.mark.parametrize(
+    "polytope",
+    [
+        DIAMOND,
+        TETRA,
+        WEDGE,
+        OCTAHEDRON,
+        PYRAMID,
+        *[
+            Polytope.from_vertices(np.random.default_rng(n).normal(size=(n, 3)), name=f"hull{n}")
+            for n in (6, 12, 40)
+        ],
+    ],
+    ids=lambda p: p.name,
+)
+def test_compiled_projection_matches_a_qp_projection(polytope: Polytope) -> None:
+    rng = np.random.default_rng(11)
+    centre = polytope.vertices.mean(axis=0)
+    x, active = np.empty(3), np.zeros(3, dtype=np.int64)
+    warm, warm_active, n_warm = centre.copy(), np.zeros(3, dtype=np.int64), 0
+    for k in range(400):
+        q = centre + rng.normal(scale=3.0, size=3)
+        if k % 4 == 0:  # near a vertex, where several faces meet
+            q = polytope.vertices[rng.integers(len(polytope.vertices))] + 0.3 * rng.normal(size=3)
+        expected = _qp_projection(polytope, q) if polytope.contains(q) is False else q
+        x[:] = centre
+        n = step_kernel.project_polytope(
+            polytope.normals, polytope.offsets, 0, polytope.n_faces, q, x, active, 0
+        )
+        assert n >= 0
+        np.testing.assert_allclose(x, expected, atol=1e-7)
+        assert np.linalg.norm(x - q) == pytest.approx(polytope.distance(q), abs=1e-6)
+        assert np.max(polytope.face_signed_distances(x)) <= 1e-9  # feasible
+        # Warm-started from the previous answer and its active faces: the same point.
+        n_warm = step_kernel.project_polytope(
+            polytope.normals, polytope.offsets, 0, polytope.n_faces, q, warm, warm_active, n_warm
+        )
+        assert n_warm >= 0
+        np.testing.assert_allclose(warm, x, atol=1e-9)
+
+
+def test_compiled_rays_and_corner_speeds_match_the_readable_ones() -> None:
+    rng = np.random.default_rng(5)
+    corridor = avoidance.Corridor(DIAMOND.normals, DIAMOND.offsets)
+    for _ in range(2000):
+        origin = DIAMOND.vertices.mean(axis=0) + rng.normal(scale=3.0, size=3)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        n, c = DIAMOND.normals, DIAMOND.offsets
+        assert step_kernel.ray_entry(n, c, 0, DIAMOND.n_faces, origin, d) == pytest.approx(
+            avoidance.ray_entry(DIAMOND, origin, d), abs=1e-12
+        )
+        assert step_kernel.ray_exit(n, c, 0, DIAMOND.n_faces, origin, d) == pytest.approx(
+            avoidance.ray_exit(corridor, origin, d), abs=1e-12
+        )
+    box = ThrustBox(np.array([-1.0, -1.5, 2.0]), np.array([1.0, 1.0, 19.81])).acceleration_box(1.0)
+    for _ in range(500):
+        w = rng.normal(scale=5.0, size=(3, 3))
+        expected = corner_speed(w, 1, box, 0.6, 0.5)
+        got = step_kernel.corner_speed(w, 1, box.lower, box.upper, 0.6, 0.5)
+        assert got == pytest.approx(expected, rel=1e-12)
+        d = w[0] / np.linalg.norm(w[0])
+        assert step_kernel.authority(box.lower, box.upper, *d) == pytest.approx(box.authority(d))
+
+
+def _fly_and_compare(ctl: GuidanceController, steps: int) -> dict[str, float]:
+    """Fly the model in closed loop; at every step the compiled step must equal its Python
+    twin (``_prepare_avoiding``) and the QP solved afresh. Returns counts of what happened."""
+    T = ctl.config.period
+    x = np.concatenate([ctl.mission.waypoints[0], np.zeros(3)])
+    ctl.reset(x[:3], x[3:])
+    seen = {"rows": 0, "softened": 0, "corridors": 0, "penetration": 0.0}
+    legs = set()
+    for _ in range(steps):
+        p, v = x[:3].copy(), x[3:].copy()
+        twin = ctl._prepare_avoiding(p, x.copy())
+        out = ctl.step(p, v)
+        d = out.diagnostics
+        assert (d.target, d.finished) == (twin.progress.target, twin.progress.finished)
+        assert d.obstacles == twin.obstacles
+        np.testing.assert_allclose(d.reference, twin.reference, rtol=0, atol=1e-12)
+        assert d.speed_limit == pytest.approx(twin.speed_limit, abs=1e-12)
+        qp = twin.qp
+        if d.obstacles:
+            width = 2 * len(d.obstacles)
+            np.testing.assert_allclose(ctl._stage_normals[:, :width], qp.stage_normals, atol=1e-9)
+            np.testing.assert_allclose(ctl._stage_offsets[:, :width], qp.stage_offsets, atol=1e-9)
+            distances = ctl._obstacle_distances
+            for i, dist in twin.distances.items():
+                assert distances[i] == pytest.approx(dist, abs=1e-8)
+            seen["rows"] += 1
+        if ctl.mode is AvoidanceMode.CORRIDOR:
+            assert d.corridor == twin.corridor
+            legs.add(d.corridor)
+        fresh = PrioritySoftenedSolver(qp).solve(qp)
+        assert d.solution.status is fresh.status
+        np.testing.assert_allclose(d.solution.dU, fresh.dU, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(
+            d.predicted, qp.predicted_positions(d.solution.dU), rtol=0, atol=1e-12
+        )
+        seen["softened"] += d.softened
+        a = out.command.acceleration
+        for tau in np.linspace(0.0, T, 11)[1:]:  # the exact parabola between the samples
+            y = p + v * tau + 0.5 * a * tau**2
+            for o in ctl.obstacles.obstacles:
+                seen["penetration"] = max(seen["penetration"], o.penetration(y))
+        x = np.concatenate([p + v * T + 0.5 * a * T**2, v + a * T])
+        if d.finished and np.linalg.norm(v) < 0.05:
+            break
+    seen["corridors"] = len(legs)
+    return seen
+
+
+@pytest.mark.parametrize("beta", [0.0, 0.4, 1.5])
+def test_every_separating_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
+    """MISSION past and over boxes, hulls and a wedge, ending head-on into the box: the
+    separating rows keep the vehicle out (in front of the box, it stops)."""
+    ctl = GuidanceController(_config(beta, "separating"), MISSION, [BOX, DIAMOND, TETRA, WEDGE])
+    seen = _fly_and_compare(ctl, 450)
+    if beta == 0.0:
+        assert seen["rows"] == 0
+    else:
+        assert seen["rows"] > 100 and seen["softened"] == 0 and seen["penetration"] == 0.0
+
+
+def test_every_corridor_step_matches_the_python_twin_and_a_fresh_solve() -> None:
+    """A dog-leg round a wall through two corridors, the second taking over at the corner."""
+    wall = Polytope.from_box([4.0, -3.0, 0.0], [5.0, 3.0, 6.0], name="wall")
+    mission = Mission(np.array([[0.0, 0, 2], [4.5, -4.0, 2], [9.0, 0, 2]]), 3.0, 0.5)
+    s = 1.0 / math.sqrt(2.0)
+    corridors = [
+        (np.array([[s, s, 0.0]]), np.array([s * (4.0 - 3.0) - 0.1])),  # x + y <= 1 - ..
+        (np.array([[-s, s, 0.0]]), np.array([s * (-5.0 - 3.0) - 0.1])),  # y - x <= -8 - ..
+    ]
+    config = ControllerConfig(
+        environment=EnvironmentBox(np.array([-5.0, -8.0, 0.0]), np.array([15.0, 8.0, 8.0])),
+        thrust=ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])),
+        control_weight=5.0,
+        perception_radius=1.0,
+        avoidance=AvoidanceMode.CORRIDOR,
+    )
+    ctl = GuidanceController(config, mission, [wall], corridors=corridors)
+    seen = _fly_and_compare(ctl, 300)
+    assert seen["corridors"] == 2 and seen["penetration"] == 0.0 and seen["softened"] == 0
+    assert ctl.progress.finished
+
+
+def test_constants_of_the_new_modes_agree_with_the_reference() -> None:
+    assert step_kernel.INSIDE_TOLERANCE == avoidance.INSIDE_TOLERANCE
+    assert (step_kernel.MODE_SEPARATING, step_kernel.MODE_CORRIDOR) == (0, 1)

@@ -174,6 +174,223 @@ def schema() -> None:
 
 
 @app.command()
+def plan(
+    scenario: ScenarioArgument,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write the planned scenario here (default: print it)."),
+    ] = None,
+    set_: SetOption = None,
+    plant: PlantOption = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace an existing --out file.")
+    ] = False,
+) -> None:
+    """Plan a scenario's route and write it as a scenario file (route and corridors).
+
+    The file flies exactly that route: its mission.waypoints are the route, planning is
+    off, and planning.route keeps the user's waypoints among them and the corridors. Exit
+    code 1 when no route exists (the reason is printed), 2 for unreadable input.
+    """
+    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.routes import planned_scenario
+
+    try:
+        loaded = load_scenario(scenario, _overrides(set_, plant))
+        if not loaded.planning.enabled:
+            raise ConfigError(
+                "planning.enabled",
+                False,
+                "this scenario flies its waypoints as given; pass --set planning.enabled=true",
+            )
+        if out is not None and out.exists() and not overwrite:
+            raise ConfigError("--out", str(out), "already exists; pass --overwrite to replace it")
+        if out is not None and not out.parent.is_dir():
+            raise ConfigError("--out", str(out), "its folder does not exist")
+        with _interruptible():
+            flight = _plan_or_refuse(loaded)
+        text = planned_scenario(loaded, flight).to_yaml()
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    if out is None:
+        sys.stdout.write(text)
+        return
+    staging = out.with_name(f".{out.name}.partial")
+    staging.write_text(text)
+    staging.replace(out)  # never a half-written scenario file
+    console.print(f"planned scenario in [bold]{escape(str(out))}[/]")
+
+
+def _refuse_existing(out: Path | None, overwrite: bool) -> None:
+    """An existing ``--out`` is refused unless ``overwrite``; so is a missing folder."""
+    if out is not None and out.exists() and not overwrite:
+        raise ConfigError("--out", str(out), "already exists; pass --overwrite to replace it")
+    if out is not None and not out.parent.is_dir():
+        raise ConfigError("--out", str(out), "its folder does not exist")
+
+
+def _write_out(out: Path | None, text: str, what: str) -> None:
+    """``text`` to standard output, or whole (or not at all) to ``out``."""
+    if out is None:
+        sys.stdout.write(text)
+        return
+    staging = out.with_name(f".{out.name}.partial")
+    staging.write_text(text)
+    staging.replace(out)
+    console.print(f"{what} in [bold]{escape(str(out))}[/]")
+
+
+def _warn(lines: tuple[str, ...]) -> None:
+    for line in lines:
+        errors.print(f"warning: {line}", highlight=False, markup=False)
+
+
+OverwriteOption = Annotated[
+    bool, typer.Option("--overwrite", help="Replace an existing --out file.")
+]
+
+
+@app.command("import")
+def import_(
+    file: Annotated[
+        str,
+        typer.Argument(
+            help="A QGroundControl .plan or QGC WPL 110 file, or example:NAME (shipped)."
+        ),
+    ],
+    buildings: Annotated[
+        str | None,
+        typer.Option("--buildings", help="GeoJSON building footprints to avoid (obstacles)."),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write the scenario here (default: print it)."),
+    ] = None,
+    overwrite: OverwriteOption = False,
+    speed: Annotated[
+        float | None,
+        typer.Option("--speed", help="Mission speed [m/s] (default: the plan's hoverSpeed, 5)."),
+    ] = None,
+    buffer: Annotated[
+        float, typer.Option("--buffer", help="Grow every building footprint by this much [m].")
+    ] = 0.0,
+) -> None:
+    """Turn a ground-station mission into a scenario (docs/missions.md).
+
+    The home position becomes the origin of the local ENU frame (recorded as
+    geodetic_origin). Items that cannot be flown faithfully are refused with exit code 2,
+    naming the item; items that do not change the path are skipped with a warning.
+    """
+    from waypoint_mpc.scenarios.mission_import import import_mission
+
+    try:
+        _refuse_existing(out, overwrite)
+        with _interruptible():
+            result = import_mission(file, buildings, speed, buffer)
+        text = result.scenario.to_yaml()
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    _warn(result.warnings)
+    s = result.scenario
+    errors.print(
+        f"imported {result.kind}: {len(s.mission.waypoints)} waypoints, "
+        f"{len(s.obstacles)} obstacle(s)",
+        highlight=False,
+        markup=False,
+    )
+    _write_out(out, text, "scenario")
+
+
+@app.command()
+def export(
+    target: Annotated[
+        str, typer.Argument(help="A run folder (runs/NAME), a built-in name or a YAML file.")
+    ],
+    format_: Annotated[
+        str, typer.Option("--format", help="plan (QGroundControl JSON) or wpl (QGC WPL 110).")
+    ],
+    origin: Annotated[
+        str | None,
+        typer.Option(
+            "--origin", help="lat,lon,alt of the ENU origin (default: the scenario's own)."
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Write the file here (default: print it).")
+    ] = None,
+    overwrite: OverwriteOption = False,
+) -> None:
+    """Write the route a run flew, or a scenario flies (planned now), for QGroundControl.
+
+    Exit code 1 when no route exists (the reason is printed), 2 for unreadable input or a
+    scenario without a geodetic origin and no --origin.
+    """
+    from waypoint_mpc.planning import NoRouteError
+    from waypoint_mpc.scenarios.geodetic import parse_origin
+    from waypoint_mpc.scenarios.mission_export import export_route
+
+    try:
+        _refuse_existing(out, overwrite)
+        geodetic = parse_origin(origin) if origin is not None else None
+        with _interruptible():
+            result = export_route(target, format_, geodetic)
+    except NoRouteError as exc:
+        errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(EXIT_CHECK_FAILED) from None
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    _warn(result.warnings)
+    _write_out(out, result.text, f"{result.rows} waypoints of {escape(result.scenario.name)}")
+
+
+@app.command("inspect")
+def inspect_(
+    buildings: Annotated[
+        str, typer.Argument(help="GeoJSON building footprints, or example:NAME (shipped).")
+    ],
+    standoff: Annotated[
+        float, typer.Option("--standoff", help="Height [m] of the inspection points over roofs.")
+    ],
+    out: Annotated[Path, typer.Option("--out", help="Write the scenario here.")],
+    speed: Annotated[float, typer.Option("--speed", help="Mission speed [m/s].")] = 3.0,
+    origin: Annotated[
+        str | None,
+        typer.Option(
+            "--origin", help="lat,lon,alt of home (default: just south-west of the buildings)."
+        ),
+    ] = None,
+    buffer: Annotated[
+        float, typer.Option("--buffer", help="Grow every building footprint by this much [m].")
+    ] = 0.0,
+    hold: Annotated[
+        float, typer.Option("--hold", help="Hold this long [s] over each roof point.")
+    ] = 0.0,
+    overwrite: OverwriteOption = False,
+) -> None:
+    """Plan a roof-inspection tour over buildings and write it as a scenario (planning on,
+    so the planner routes between the roofs; docs/missions.md)."""
+    from waypoint_mpc.scenarios.geodetic import parse_origin
+    from waypoint_mpc.scenarios.inspection import inspection_scenario
+
+    try:
+        _refuse_existing(out, overwrite)
+        geodetic = parse_origin(origin) if origin is not None else None
+        with _interruptible():
+            result = inspection_scenario(buildings, standoff, speed, geodetic, buffer, hold)
+        text = result.scenario.to_yaml()
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    _warn(result.warnings)
+    errors.print(
+        f"{len(result.roof_points)} roof point(s), tour {result.tour_length_m:.0f} m "
+        f"(straight legs)",
+        highlight=False,
+        markup=False,
+    )
+    _write_out(out, text, "scenario")
+
+
+@app.command()
 def run(
     scenario: ScenarioArgument,
     out: Annotated[
@@ -218,9 +435,10 @@ def run(
 
             require_plotly()  # a missing extra is also refused before flying
         with _interruptible():
+            plan = _plan_or_refuse(loaded)
             with _compile_notice(f"controller and {loaded.plant.value}"):
-                warm_up(loaded)
-            outcome = run_scenario(loaded)
+                warm_up(loaded, plan)
+            outcome = run_scenario(loaded, plan)
             files = write_outputs(outcome, target, overwrite=overwrite, figure=figure, html=html)
     except ConfigError as exc:
         raise _fail(exc) from None
@@ -228,6 +446,26 @@ def run(
     console.print(f"results in [bold]{escape(str(target))}[/]: " + ", ".join(f.name for f in files))
     if not outcome.summary.passed:
         raise typer.Exit(EXIT_MISSION_FAILED)
+
+
+def _plan_or_refuse(loaded: Any) -> Any:
+    """The scenario's flight plan; a planner failure exits 1 with its reason (even with
+    --force: no half route is ever flown)."""
+    from waypoint_mpc.planning import NoRouteError
+    from waypoint_mpc.scenarios.routes import flight_plan
+
+    try:
+        plan = flight_plan(loaded)
+    except NoRouteError as exc:
+        errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(EXIT_CHECK_FAILED) from None
+    if plan.route is not None:
+        errors.print(
+            f"planned route: {plan.via_points} via-point(s), clearance {plan.clearance_m:.2f} m, "
+            f"{plan.route.length_m:.1f} m, in {plan.planning_time_s:.2f} s",
+            highlight=False,
+        )
+    return plan
 
 
 def _print_summary(s: dict[str, Any], wall: float) -> None:
@@ -320,6 +558,193 @@ def reproduce(
         highlight=False,
     )
     console.print(f"report in [bold]{target / 'REPORT.md'}[/]")
+
+
+@app.command()
+def sweep(
+    spec: Annotated[str, typer.Argument(help="A sweep spec (YAML, docs/sweeps.md), or `study`.")],
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Sweep folder (default: a new runs/NAME[-n])."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler", help="A running Dask scheduler (tcp://host:port); default: local."
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", help="Local worker processes (default: one per core)."),
+    ] = None,
+    resume: Annotated[
+        bool,
+        typer.Option("--resume", help="Continue or extend the sweep in --out (skip its runs)."),
+    ] = False,
+    keep_runs: Annotated[
+        bool, typer.Option("--keep-runs", help="Also write each run's folder to DIR/runs/RUN/.")
+    ] = False,
+    batch: Annotated[
+        int | None,
+        typer.Option("--batch", help="Runs per Dask task (default: ~16 tasks per worker)."),
+    ] = None,
+) -> None:
+    """Fly a parameter sweep / Monte Carlo study on Dask: results.parquet and REPORT.md
+    (an experiment: exit 0 whatever the success rate; docs/sweeps.md)."""
+    from waypoint_mpc.experiments.sweeps.plan import load_plan
+    from waypoint_mpc.experiments.sweeps.progress import RichSweepProgress
+    from waypoint_mpc.experiments.sweeps.runner import run_sweep
+    from waypoint_mpc.experiments.sweeps.store import kept_runs
+    from waypoint_mpc.reports.run_folder import default_run_directory
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    target = out
+    try:
+        for option, value in (("--workers", workers), ("--batch", batch)):
+            if value is not None and value < 1:
+                raise ConfigError(option, value, "must be at least 1")
+        if resume and out is None:
+            raise ConfigError("--resume", True, "name the sweep's folder to continue with --out")
+        plan = load_plan(spec)
+        target = out if out is not None else default_run_directory(plan.name)
+        with RichSweepProgress(errors) as progress:
+            summary = run_sweep(
+                plan,
+                target,
+                scheduler=scheduler,
+                workers=workers,
+                resume=resume,
+                keep_runs=keep_runs,
+                batch=batch,
+                progress=progress,
+            )
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    except (KeyboardInterrupt, Terminated, SystemError) as exc:
+        behind = _signal_behind(exc)
+        if behind is None:
+            raise
+        what = "terminated (SIGTERM)" if behind is Terminated else "interrupted (Ctrl-C)"
+        kept = kept_runs(target) if target is not None else 0
+        errors.print(
+            f"{what}: stopped, no worker left; "
+            + (
+                f"{kept} finished runs are kept in {escape(str(target))}: run again with "
+                f"--out {escape(str(target))} --resume to fly the rest"
+                if kept
+                else "no partial results were left"
+            ),
+            highlight=False,
+        )
+        raise typer.Exit(EXIT_SIGTERM if behind is Terminated else EXIT_SIGINT) from None
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    reused = f", {summary.reused} from earlier results" if summary.reused else ""
+    console.print(
+        f"{summary.runs} runs ({summary.flown} flown{reused}) in {summary.wall_time_s:.1f} s "
+        f"on {summary.where}: {summary.passed} passed, {summary.failed} missions failed, "
+        f"{summary.errors} raised",
+        highlight=False,
+    )
+    console.print(
+        f"results in [bold]{escape(str(target / 'results.parquet'))}[/], "
+        f"report in [bold]{escape(str(target / 'REPORT.md'))}[/]"
+    )
+
+
+@app.command()
+def campaign(
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write campaign.csv and CAMPAIGN.md here (a new folder)."),
+    ] = None,
+    missions: Annotated[
+        int, typer.Option("--missions", help="Random missions per leg class and plant.")
+    ] = 100,
+    plant: Annotated[
+        list[str] | None,
+        typer.Option("--plant", help="point-mass and/or quadrotor (default: both). Repeatable."),
+    ] = None,
+    legs: Annotated[
+        list[str] | None,
+        typer.Option("--legs", help="clear and/or crossing (default: both). Repeatable."),
+    ] = None,
+    avoidance: Annotated[
+        str, typer.Option("--avoidance", help="face, separating or corridor.")
+    ] = "separating",
+    planning: Annotated[
+        bool, typer.Option("--planning/--no-planning", help="Plan routes before flying.")
+    ] = True,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the first mission.")] = 0,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Worker processes (default: one per core).")
+    ] = None,
+) -> None:
+    """Fly random missions through random worlds and tabulate how they went (an experiment:
+    exit 0 whatever the rates; docs/planning.md describes the worlds)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from waypoint_mpc.experiments.campaign import (
+        CampaignSettings,
+        campaign_table,
+        fly_campaign,
+        write_campaign_csv,
+    )
+    from waypoint_mpc.guidance.avoidance import AvoidanceMode
+
+    try:
+        modes = [m.value for m in AvoidanceMode]
+        if avoidance not in modes:
+            raise ConfigError("--avoidance", avoidance, f"choose one of {modes}")
+        plants = tuple(plant or ("point-mass", "quadrotor"))
+        for name in plants:
+            if name not in ("point-mass", "quadrotor"):
+                raise ConfigError("--plant", name, "choose point-mass or quadrotor")
+        classes = tuple(legs or ("clear", "crossing"))
+        for name in classes:
+            if name not in ("clear", "crossing"):
+                raise ConfigError("--legs", name, "choose clear or crossing")
+        if out is not None and out.exists():
+            raise ConfigError("--out", str(out), "already exists: choose a new folder")
+        settings = CampaignSettings(
+            missions=missions,
+            leg_classes=classes,  # type: ignore[arg-type]
+            plants=plants,
+            base_seed=seed,
+            avoidance=avoidance,
+            planning=planning,
+        )
+        with _interruptible():
+            total = missions * len(plants) * len(classes)
+            with Progress(
+                "[progress.description]{task.description}",
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                console=errors,
+            ) as bar:
+                task = bar.add_task("missions", total=total)
+                rows = fly_campaign(
+                    settings, workers, lambda done, _: bar.update(task, completed=done)
+                )
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    table = campaign_table(rows)
+    sys.stdout.write(table)
+    if out is not None:
+        staging = out.with_name(f".{out.name}.partial")
+        staging.mkdir(parents=True)
+        write_campaign_csv(rows, staging / "campaign.csv")
+        (staging / "CAMPAIGN.md").write_text(
+            f"# Random-mission campaign\n\n{missions} missions per leg class and plant, "
+            f"seeds {seed}..{seed + missions - 1}, avoidance `{avoidance}`, planning "
+            f"{'on' if planning else 'off'}.\n\n{table}"
+        )
+        staging.replace(out)
+        console.print(f"campaign in [bold]{escape(str(out))}[/]")
 
 
 @app.command()

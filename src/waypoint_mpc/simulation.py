@@ -5,6 +5,13 @@ controller, holds its command for one period on the plant (zero-order hold) and 
 the controller samples and the plant's dense path. It stops when the mission is complete
 (last waypoint reached and the vehicle settled there), at the time limit, or when the
 plant diverges or leaves the environment by far.
+
+Events: waypoints reached, softened steps (with the slack of each kind: obstacles, ground,
+walls), fallbacks, plant problems, and **overspeed**: the plant's speed above
+:func:`speed_bound`, ``1.5 v + 0.5 m/s`` (``v`` the mission's reference speed), is one event
+per episode, at the time it began, with the episode's peak speed as its value. The guidance
+never plans above ``v``, so such a speed means the vehicle is not under control (pushed by
+a disturbance, or thrown by a softened step).
 """
 
 from __future__ import annotations
@@ -46,6 +53,19 @@ class EventKind(enum.Enum):
     SOFTENED = "softened"
     FALLBACK = "fallback"
     PLANT = "plant"
+    OVERSPEED = "overspeed"
+
+
+OVERSPEED_FACTOR = 1.5
+"""The overspeed bound is ``OVERSPEED_FACTOR v + OVERSPEED_MARGIN`` (:func:`speed_bound`)."""
+
+OVERSPEED_MARGIN = 0.5
+"""[m/s], see :data:`OVERSPEED_FACTOR`."""
+
+
+def speed_bound(reference_speed: float) -> float:
+    """The speed [m/s] above which a run records an overspeed event: ``1.5 v + 0.5 m/s``."""
+    return OVERSPEED_FACTOR * reference_speed + OVERSPEED_MARGIN
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,7 +119,9 @@ class SimulationResult:
         tilt_commands (K,) [rad]; targets (K,) target waypoint index;
         softened (K,) bool; max_slack (K,) [m]; fallback (K,) bool; exitflags (K,);
         iterations (K,); solve_times, step_times (K,) [s]; n_perceived (K,);
-        predictions (K, N, 3) predicted positions [m].
+        predictions (K, N, 3) predicted positions [m]; slack_obstacles, slack_ground,
+        slack_walls (K,) [m]: each kind's slack of a softened step (``QPSolution``; zeros
+        when not given).
     Dense plant path (L samples, from the plant's log):
         path_times (L,) [s]; path_positions, path_velocities (L, 3); channels: plant-specific
         series aligned with ``path_times[1:]`` (the plant logs from the first segment on).
@@ -129,10 +151,18 @@ class SimulationResult:
     events: tuple[Event, ...]
     exit_status: ExitStatus
     waypoint_times: dict[int, float] = field(default_factory=dict)
+    slack_obstacles: FloatArray | None = None
+    slack_ground: FloatArray | None = None
+    slack_walls: FloatArray | None = None
 
     @property
     def n_steps(self) -> int:
         return int(self.accelerations.shape[0])
+
+    def slack_of(self, kind: str) -> FloatArray:
+        """``slack_obstacles``, ``slack_ground`` or ``slack_walls`` (zeros if not given)."""
+        values: FloatArray | None = getattr(self, f"slack_{kind}")
+        return np.zeros(self.n_steps) if values is None else values
 
     @property
     def duration(self) -> float:
@@ -154,6 +184,8 @@ class SimulationResult:
         cols["perceived"] = self.n_perceived
         cols["softened"] = self.softened.astype(int)
         cols["max_slack_m"] = self.max_slack
+        for kind in ("obstacles", "ground", "walls"):
+            cols[f"slack_{kind}_m"] = self.slack_of(kind)
         cols["fallback"] = self.fallback.astype(int)
         cols["qp_exitflag"] = self.exitflags
         cols["qp_iterations"] = self.iterations
@@ -211,6 +243,8 @@ def simulate(
     settled_since: float | None = None
     last = mission.n_waypoints - 1
     previous_target = 1
+    bound = speed_bound(mission.speed)
+    overspeed: list[float] | None = None  # [start time, peak speed] of an ongoing episode
 
     for k in range(max_steps):
         t = round(
@@ -225,12 +259,15 @@ def simulate(
             )
         previous_target = d.target + (1 if d.finished else 0)
         if d.softened:
+            q = d.solution
             events.append(
                 Event(
                     t,
                     EventKind.SOFTENED,
-                    f"position constraints softened, max slack {d.solution.max_slack:.3g} m",
-                    d.solution.max_slack,
+                    f"position constraints softened, max slack {q.max_slack:.3g} m "
+                    f"(obstacles {q.slack_obstacles_m:.3g} m, ground {q.slack_ground_m:.3g} m, "
+                    f"walls {q.slack_walls_m:.3g} m)",
+                    q.max_slack,
                 )
             )
         if d.fallback:
@@ -246,6 +283,7 @@ def simulate(
         thrusts.append(out.command.thrust_vector)
         tilts.append(out.command.tilt)
 
+        start_speed = float(np.linalg.norm(state.velocity))
         segment = plant.fly(state, out.command, t, period)
         state = segment.state
         path_t.append(t + segment.times)
@@ -256,6 +294,16 @@ def simulate(
         times.append(round(t + period, 12))
         positions.append(state.position.copy())
         velocities.append(state.velocity.copy())
+        speeds = np.linalg.norm(segment.velocities, axis=1)
+        fastest = max(start_speed, float(speeds.max()) if speeds.size else 0.0)
+        if fastest > bound:
+            if overspeed is None:
+                first = 0.0 if start_speed > bound else float(segment.times[speeds > bound][0])
+                overspeed = [round(t + first, 12), fastest]
+            overspeed[1] = max(overspeed[1], fastest)
+        elif overspeed is not None:
+            events.append(_overspeed_event(overspeed, bound))
+            overspeed = None
 
         if segment.status is not PlantStatus.OK:
             events.append(Event(t + period, EventKind.PLANT, segment.status.message))
@@ -278,6 +326,10 @@ def simulate(
                 break
         else:
             settled_since = None
+
+    if overspeed is not None:
+        events.append(_overspeed_event(overspeed, bound))
+    events.sort(key=lambda e: e.time)  # stable: overspeed events are added when they end
 
     def frozen(a: ArrayLike, dtype: Any = float) -> Any:
         arr = np.array(a, dtype=dtype)
@@ -302,7 +354,7 @@ def simulate(
         iterations=frozen([d.solution.iterations for d in diagnostics], np.int64),
         solve_times=frozen([d.solution.solve_time_s for d in diagnostics]),
         step_times=frozen([d.step_time_s for d in diagnostics]),
-        n_perceived=frozen([len(d.faces) for d in diagnostics], np.int64),
+        n_perceived=frozen([d.n_perceived for d in diagnostics], np.int64),
         predictions=frozen([d.predicted for d in diagnostics]).reshape(K, N, 3),
         path_times=frozen(np.concatenate(path_t)),
         path_positions=frozen(np.concatenate(path_p)),
@@ -311,4 +363,17 @@ def simulate(
         events=tuple(events),
         exit_status=exit_status,
         waypoint_times=waypoint_times,
+        slack_obstacles=frozen([d.solution.slack_obstacles_m for d in diagnostics]),
+        slack_ground=frozen([d.solution.slack_ground_m for d in diagnostics]),
+        slack_walls=frozen([d.solution.slack_walls_m for d in diagnostics]),
+    )
+
+
+def _overspeed_event(episode: list[float], bound: float) -> Event:
+    start, peak = episode
+    return Event(
+        start,
+        EventKind.OVERSPEED,
+        f"speed {peak:.3g} m/s above the bound {bound:.3g} m/s (1.5 v + 0.5 m/s)",
+        peak,
     )

@@ -62,6 +62,19 @@ class Stall:
 
 
 @dataclass(frozen=True, slots=True)
+class PlanningReport:
+    """The route flown, when one was planned: ``planned_waypoints`` [m] (K lists of 3), the
+    user's waypoints among them (``user_waypoints``, rows), the clearance [m] it keeps, the
+    via-points inserted and the planner's wall time [s]."""
+
+    planned_waypoints: list[list[float]]
+    user_waypoints: list[int]
+    clearance_m: float | None
+    via_points: int
+    planning_time_s: float
+
+
+@dataclass(frozen=True, slots=True)
 class LegReport:
     """One leg ``w_j -> w_{j+1}`` (1-based waypoint numbers, as in the study)."""
 
@@ -133,6 +146,7 @@ class RunSummary:
     qp_iterations_max: int
     plant_extremes: dict[str, float]
     stall: Stall | None
+    planning: PlanningReport | None
     verdict: Verdict
     failures: list[Verdict]
     verdict_message: str
@@ -161,21 +175,21 @@ def _path_collisions(result: SimulationResult, obstacle: Polytope) -> ObstacleRe
     return ObstacleReport(obstacle.name, collided, time_inside, depth, clearance)
 
 
-def _legs(result: SimulationResult, mission: Mission) -> list[LegReport]:
+def _legs(result: SimulationResult, times: Sequence[float | None], speed: float) -> list[LegReport]:
+    """One report per leg between consecutive waypoints reached at ``times`` [s]."""
     out = []
     t_path, p_path = result.path_times, result.path_positions
     seg_len = np.linalg.norm(np.diff(p_path, axis=0), axis=1)
     cumulative = np.concatenate([[0.0], np.cumsum(seg_len)])
-    for j in range(mission.n_waypoints - 1):
-        t0 = result.waypoint_times.get(j)
-        t1 = result.waypoint_times.get(j + 1)
+    for j in range(len(times) - 1):
+        t0, t1 = times[j], times[j + 1]
         if t0 is None or t1 is None or t1 <= t0:
             out.append(LegReport(j + 1, j + 1, j + 2, None, None, None, None))
             continue
         s0, s1 = np.interp([t0, t1], t_path, cumulative)
         length = float(s1 - s0)
-        speed = length / (t1 - t0)
-        out.append(LegReport(j + 1, j + 1, j + 2, t1 - t0, length, speed, speed / mission.speed))
+        leg_speed = length / (t1 - t0)
+        out.append(LegReport(j + 1, j + 1, j + 2, t1 - t0, length, leg_speed, leg_speed / speed))
     return out
 
 
@@ -218,25 +232,29 @@ def _plant_extremes(result: SimulationResult) -> dict[str, float]:
     return out
 
 
-def _stall(result: SimulationResult, mission: Mission) -> Stall | None:
-    """Where the vehicle came to rest, if it did so for ``STALL_MIN_TIME`` short of the end."""
-    pts, times = result.path_positions, result.path_times
-    if len(pts) < 2 or len(result.waypoint_times) >= mission.n_waypoints:
+def _stall(
+    result: SimulationResult, waypoints: FloatArray, times: Sequence[float | None]
+) -> Stall | None:
+    """Where the vehicle came to rest, if it did so for ``STALL_MIN_TIME`` short of the
+    end; ``waypoints`` (q, 3) and the times [s] they were reached (``None``: not reached)."""
+    pts, path_times = result.path_positions, result.path_times
+    reached = sum(t is not None for t in times)
+    if len(pts) < 2 or reached >= len(waypoints):
         return None
     away = np.linalg.norm(pts - pts[-1], axis=1) > STALL_RADIUS
     moving = np.flatnonzero(away)
-    since = float(times[moving[-1] + 1]) if len(moving) else float(times[0])
-    duration = float(times[-1]) - since
+    since = float(path_times[moving[-1] + 1]) if len(moving) else float(path_times[0])
+    duration = float(path_times[-1]) - since
     if duration < STALL_MIN_TIME:
         return None
-    target = len(result.waypoint_times)  # waypoints are reached in order
+    target = reached  # waypoints are reached in order
     end = pts[-1]
     return Stall(
         position=(float(end[0]), float(end[1]), float(end[2])),
         since_s=since,
         duration_s=duration,
         target_waypoint=target + 1,
-        distance_to_target_m=float(np.linalg.norm(mission.waypoints[target] - end)),
+        distance_to_target_m=float(np.linalg.norm(waypoints[target] - end)),
     )
 
 
@@ -285,23 +303,30 @@ def summarize(
     acceleration_box: AccelerationBox,
     period: float,
     scenario: str = "scenario",
+    user_index: Sequence[int] | NDArray[np.int64] | None = None,
+    planning: PlanningReport | None = None,
 ) -> RunSummary:
     """All the figures of a run (see :class:`RunSummary`). Collisions are checked along the
-    plant's dense path, segment by segment (exact for the straight pieces between its samples)."""
+    plant's dense path, segment by segment (exact for the straight pieces between its samples).
+
+    ``mission`` is what was flown; when it is a planned route, ``user_index`` gives the row
+    of each of the user's waypoints in it, and waypoints, legs and the verdict count the
+    user's waypoints only (via-points are the planner's business). ``planning`` describes
+    the route."""
     reports = [_path_collisions(result, o) for o in obstacles]
-    times: list[float | None] = [result.waypoint_times.get(j) for j in range(mission.n_waypoints)]
+    rows = list(range(mission.n_waypoints)) if user_index is None else [int(i) for i in user_index]
+    user_waypoints = mission.waypoints[rows]
+    times: list[float | None] = [result.waypoint_times.get(j) for j in rows]
     reached = sum(t is not None for t in times)
     last = times[-1]
     pts = result.path_positions
     excursion = np.maximum(np.maximum(environment.lower - pts, pts - environment.upper), 0.0)
     max_excursion = float(np.linalg.norm(excursion, axis=1).max())
-    stall = _stall(result, mission)
-    failures, headline = _verdict(
-        result, reached, mission.n_waypoints, reports, max_excursion, stall
-    )
+    stall = _stall(result, user_waypoints, times)
+    failures, headline = _verdict(result, reached, len(rows), reports, max_excursion, stall)
     axes = _axes(result, acceleration_box, period)
     step_us = result.step_times * 1e6 if result.n_steps else np.zeros(1)
-    legs = _legs(result, mission)
+    legs = _legs(result, times, mission.speed)
     # Run-level mean speed: over the legs flown to completion (the path length over their
     # duration; path length / mission time once every waypoint is reached), so a run that
     # stops short is not credited with its hover time.
@@ -319,7 +344,7 @@ def summarize(
         exit_message=result.exit_status.message,
         duration_s=result.duration,
         waypoints_reached=reached,
-        waypoints_total=mission.n_waypoints,
+        waypoints_total=len(rows),
         waypoint_times_s=times,
         mission_time_s=last,
         collided=any(r.collided for r in reports),
@@ -346,6 +371,7 @@ def summarize(
         qp_iterations_max=int(result.iterations.max()) if result.n_steps else 0,
         plant_extremes=_plant_extremes(result),
         stall=stall,
+        planning=planning,
         verdict=failures[0] if failures else Verdict.COMPLETE,
         failures=failures,
         verdict_message=headline,

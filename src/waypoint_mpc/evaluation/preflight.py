@@ -24,7 +24,12 @@ code                                severity  meaning
                                               the environment box ``r_min <= r <= r_max``
 ``waypoint-in-obstacle``            error     a waypoint lies in an obstacle or on its boundary
 ``leg-crosses-obstacle``            error     a leg meets an obstacle (exact clipping of the
-                                              segment, boundary included)
+                                              segment, boundary included); only when
+                                              planning is off: the planner routes around
+``no-route``                        error     planning is on and no route keeps the
+                                              clearance (a waypoint enclosed, a clearance
+                                              too large), or a planned route's corridor
+                                              does not hold its leg
 ``hover-infeasible``                error     ``u = 0`` is outside the acceleration box on an
                                               axis: ``m g`` is not inside the thrust box
 ``disturbance-uncompensable``       error     the thrust box cannot cancel the constant
@@ -70,12 +75,18 @@ Decisions:
   overshooting a waypoint towards it needs this).
 - ``beta = 0``: only ``avoidance-off`` is reported for the obstacles; the face and braking
   checks concern avoidance and are skipped.
+- **Planning.** With ``planning.enabled`` the legs the user wrote are not what flies: the
+  planner is run here (exactly as ``run`` will) and its failure is the ``no-route`` error,
+  with the planner's item (``mission.waypoints.3``, ``leg 2->3``, ``environment``) and
+  reason. The face and braking checks concern the study's face rule and are made only
+  with ``controller.avoidance: face``.
 """
 
 from __future__ import annotations
 
 import enum
 import functools
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -85,13 +96,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.guidance.avoidance import FaceRule, choose_face
+from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, choose_face
 from waypoint_mpc.guidance.commands import GRAVITY
 from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.planning import NoRouteError
 from waypoint_mpc.scenarios.files import (
     Scenario,
     ThrustSpec,
 )
+from waypoint_mpc.scenarios.routes import flight_plan
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -126,6 +139,7 @@ class CheckCode(enum.Enum):
     BRAKING_DISTANCE = "braking-distance"
     AVOIDANCE_OFF = "avoidance-off"
     OBSTACLE_OUTSIDE_ENVIRONMENT = "obstacle-outside-environment"
+    NO_ROUTE = "no-route"
 
 
 @dataclass(frozen=True, slots=True)
@@ -265,6 +279,9 @@ class _Collector:
     def warning(self, code: CheckCode, item: str, message: str) -> None:
         self.add(code, Severity.WARNING, item, message)
 
+    def has_errors(self) -> bool:
+        return any(f.severity is Severity.ERROR for f in self.findings)
+
     def build(self, make: Callable[[], T], skip_fields: Sequence[str] = ()) -> T | None:
         """``make()``, or None with an ``invalid-value`` finding if it raises ConfigError."""
         try:
@@ -371,10 +388,13 @@ def check_scenario(scenario: Scenario) -> CheckReport:
             f"beta = 0 switches obstacle avoidance off: none of the {len(scenario.obstacles)} "
             "obstacle(s) will be avoided; set controller.perception_radius > 0 [m] to avoid them",
         )
+    planning = scenario.planning.enabled
     _check_legs(
         out,
         waypoints,
         obstacles,
+        crossing_is_error=not planning,
+        face_rule=scenario.controller.avoidance is AvoidanceMode.FACE,
         beta=beta if beta_ok else 0.0,
         lam=mission.detection_radius if lam_ok else 0.0,
         speed=mission.speed if speed_ok else None,
@@ -382,6 +402,9 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         margin=config.face_margin if config is not None else None,
         accel=accel,
     )
+    if planning and environment is not None and not out.has_errors():
+        _check_route(out, scenario)
+    _check_planned_route(out, scenario, waypoints)
     if environment is not None:
         for label, obstacle in obstacles:
             lo, hi = obstacle.vertices.min(axis=0), obstacle.vertices.max(axis=0)
@@ -493,10 +516,76 @@ def _check_thrust(
     return (lower, upper, disturbance) if ok else None
 
 
+def _check_route(out: _Collector, scenario: Scenario) -> None:
+    """Run the planner as ``run`` will; its failure is a ``no-route`` error."""
+    try:
+        flight_plan(scenario)
+    except NoRouteError as exc:
+        out.error(CheckCode.NO_ROUTE, exc.item, str(exc))
+    except ConfigError as exc:
+        out.error(CheckCode.INVALID_VALUE, exc.field, f"{exc.value!r}: {exc.reason}")
+
+
+def _check_planned_route(out: _Collector, scenario: Scenario, waypoints: FloatArray) -> None:
+    """A route written by ``waypoint-mpc plan``: its user waypoints and corridors must fit
+    ``mission.waypoints``; corridor mode needs corridors from somewhere."""
+    route = scenario.planning.route
+    corridor_mode = scenario.controller.avoidance is AvoidanceMode.CORRIDOR
+    if corridor_mode and not scenario.planning.enabled and (route is None or not route.corridors):
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "controller.avoidance",
+            "corridor: the stages fly inside the planner's corridors, and there are none: "
+            "set planning.enabled: true, or fly a file written by `waypoint-mpc plan`",
+        )
+    if route is None:
+        return
+    k = waypoints.shape[0]
+    rows = route.user_waypoints
+    if (
+        len(rows) < 2
+        or rows[0] != 0
+        or rows[-1] != k - 1
+        or any(b <= a for a, b in itertools.pairwise(rows))
+    ):
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "planning.route.user_waypoints",
+            f"{rows}: must increase from 0 to {k - 1}, the rows of mission.waypoints",
+        )
+    if route.corridors and len(route.corridors) != k - 1:
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "planning.route.corridors",
+            f"{len(route.corridors)} corridors for {k - 1} legs: give one per leg",
+        )
+        return
+    for i, corridor in enumerate(route.corridors):
+        A = np.array(corridor.Theta, dtype=float).reshape(-1, 3)
+        b = np.array(corridor.theta, dtype=float)
+        if A.shape[0] != b.shape[0]:
+            out.error(
+                CheckCode.INVALID_VALUE,
+                f"planning.route.corridors.{i}",
+                f"{A.shape[0]} rows of Theta but {b.shape[0]} of theta",
+            )
+            continue
+        worst = float(np.max(A @ waypoints[i : i + 2].T - b[:, None]))
+        if worst > _CONTACT_TOLERANCE:
+            out.error(
+                CheckCode.NO_ROUTE,
+                f"planning.route.corridors.{i}",
+                f"the corridor of leg {i}->{i + 1} does not hold the leg (an end lies "
+                f"{worst:.3g} m outside it): plan the route again with `waypoint-mpc plan`",
+            )
+
+
 def _check_legs(
     out: _Collector,
     waypoints: FloatArray,
     obstacles: list[tuple[str, Polytope]],
+    crossing_is_error: bool,
+    face_rule: bool,
     beta: float,
     lam: float,
     speed: float | None,
@@ -514,6 +603,8 @@ def _check_legs(
             item = f"{leg}, {label}"
             inside = float(obstacle.segment_overlap(a, b)[0]) * length
             distance, t_min = _segment_distance(obstacle, a, b)
+            if not crossing_is_error:
+                continue  # the planner routes around obstacles; its failure is no-route
             if inside > 0.0 or distance <= _CONTACT_TOLERANCE:
                 # A crossing shorter than the contact tolerance is a touch (a corner or an
                 # edge met exactly), not a length worth printing.
@@ -529,8 +620,8 @@ def _check_legs(
                     "waypoints so that every leg passes outside the obstacle",
                 )
                 continue
-            if beta <= 0.0 or distance > beta + lam:
-                continue  # never perceived on this leg: avoidance does not concern it
+            if not face_rule or beta <= 0.0 or distance > beta + lam:
+                continue  # never perceived on this leg, or not the face rule's concern
             sd_a = obstacle.face_signed_distances(a)
             sd_b = obstacle.face_signed_distances(b)
             shared = (sd_a >= -_ON_FACE_TOLERANCE) & (sd_b >= -_ON_FACE_TOLERANCE)
@@ -540,7 +631,7 @@ def _check_legs(
                     item,
                     f"the leg passes {distance:.3g} m from the obstacle (within beta + lambda "
                     f"= {beta + lam:.3g} m) but no face has both waypoints {j} and {j + 1} on "
-                    "its outer side (docs/method.md §4 assumes one): the controller slides along the "
+                    "its outer side (the face rule assumes one): the controller slides along the "
                     "face the target violates least and may leave the leg; add a waypoint "
                     "past the obstacle's corner",
                 )

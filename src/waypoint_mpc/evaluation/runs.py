@@ -1,5 +1,8 @@
 """Flying a scenario and analysing the flight: :func:`run_scenario` -> :class:`RunOutcome`.
 
+The route is planned first when the scenario asks for it (:mod:`waypoint_mpc.scenarios.
+routes`); a planner failure raises before anything flies, so no half route is ever flown.
+
 Writing the outcome to a results folder is :mod:`waypoint_mpc.reports.run_folder`.
 """
 
@@ -9,19 +12,22 @@ import dataclasses
 import time
 from dataclasses import dataclass
 
-from waypoint_mpc.evaluation.analysis import RunSummary, summarize
+from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summarize
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.scenarios.files import Scenario
+from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
 from waypoint_mpc.simulation import SimulationResult, simulate
 from waypoint_mpc.world.polytope import Polytope
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class RunOutcome:
-    """A finished run: what was flown, what happened, and its figures."""
+    """A finished run: what was flown (``mission`` is the route, ``plan`` how it came
+    about), what happened, and its figures."""
 
     scenario: Scenario
+    plan: FlightPlan
     mission: Mission
     obstacles: list[Polytope]
     acceleration_box: AccelerationBox
@@ -30,9 +36,28 @@ class RunOutcome:
     wall_time_s: float
 
 
-def run_scenario(scenario: Scenario) -> RunOutcome:
-    """Fly ``scenario`` to completion and analyse it."""
-    controller = scenario.build_controller()
+def planning_report(plan: FlightPlan) -> PlanningReport | None:
+    """The summary's account of a planned route, or ``None`` when none was planned."""
+    if not plan.planned:
+        return None
+    return PlanningReport(
+        planned_waypoints=[[float(x) for x in w] for w in plan.waypoints],
+        user_waypoints=[int(i) for i in plan.user_index],
+        clearance_m=plan.clearance_m,
+        via_points=plan.via_points,
+        planning_time_s=plan.planning_time_s,
+    )
+
+
+def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutcome:
+    """Plan ``scenario``'s route (unless ``plan`` is given), fly it to completion and
+    analyse it.
+
+    Raises:
+        NoRouteError: planning is enabled and no route exists (nothing has flown).
+    """
+    plan = flight_plan(scenario) if plan is None else plan
+    controller = plan.build_controller(scenario)
     plant = scenario.build_plant()
     started = time.perf_counter()
     result = simulate(controller, plant, scenario.build_simulation_config())
@@ -46,9 +71,12 @@ def run_scenario(scenario: Scenario) -> RunOutcome:
         controller.acceleration_box,
         cfg.period,
         scenario=scenario.name,
+        user_index=plan.user_index,
+        planning=planning_report(plan),
     )
     return RunOutcome(
         scenario=scenario,
+        plan=plan,
         mission=controller.mission,
         obstacles=list(controller.obstacles.obstacles),
         acceleration_box=controller.acceleration_box,
@@ -58,11 +86,11 @@ def run_scenario(scenario: Scenario) -> RunOutcome:
     )
 
 
-def warm_up(scenario: Scenario) -> None:
-    """Fly ``scenario`` for one controller period and throw the result away, so that the
+def warm_up(scenario: Scenario, plan: FlightPlan) -> None:
+    """Fly ``plan`` for one controller period and throw the result away, so that the
     compiled kernels (controller step, plant loop) are loaded, or compiled on first use,
     before anything is timed or interrupted mid-flight."""
-    controller = scenario.build_controller()
+    controller = plan.build_controller(scenario)
     config = dataclasses.replace(
         scenario.build_simulation_config(), max_time=controller.config.period
     )

@@ -115,9 +115,17 @@ BenchProgress = Callable[[int, int, str], None]
 
 def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     """Every benchmark figure as one flat JSON-ready dict."""
+    from waypoint_mpc.experiments.bench_avoidance import avoidance_benchmarks
+    from waypoint_mpc.experiments.bench_planning import planning_benchmarks
+
     stages: list[tuple[str, Callable[[], dict[str, Any]]]] = [
         ("controller step and point-mass run (roof-inspection)", point_mass_benchmark),
         ("full quadrotor closed loop and RotorPy", quadrotor_benchmark),
+        ("controller step per avoidance mode (roof-inspection)", avoidance_benchmarks),
+        (
+            "route planning: 15 obstacles, 1,000 buildings, against a grid search",
+            planning_benchmarks,
+        ),
     ]
     figures: dict[str, Any] = {}
     for i, (what, bench) in enumerate(stages, start=1):

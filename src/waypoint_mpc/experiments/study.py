@@ -1,12 +1,14 @@
 """The study reproduced: its run list, the runs flown in parallel, the
 results table, and ``REPORT.md`` that puts the figures and the table together.
 
-``reproduce(out_dir)`` flies every run (family A: sequences A1 and A2 x speeds x perception
-radii, 24 runs; scenario B with avoidance off and on, 2 runs), each with
-:func:`runner.run_scenario` and :func:`runner.write_outputs` into ``out_dir/runs/NAME/``, in
-worker processes. A worker hands back only a :class:`RunRecord` (``summary.json`` as written,
-the dense path and the commands, a few hundred kB), never the whole ``RunOutcome``. Then
-the parent writes::
+``reproduce(out_dir)`` flies every run of the study's sweep spec (``specs/study.yaml``;
+family A: sequences A1 and A2 x speeds x perception radii, 24 runs; scenario B with avoidance
+off and on, 2 runs) with the sweep engine (``experiments.sweeps``): one run per task on a
+local Dask cluster (or in this process for one worker), each run flown with
+:func:`run_scenario` and written with :func:`write_outputs` into ``out_dir/runs/NAME/`` by its
+worker. A worker hands back only what a :class:`RunRecord` holds (``summary.json`` as
+written, the dense path and the commands, a few hundred kB), never the whole
+``RunOutcome``. The figures are drawn on the same workers. Then the parent writes::
 
     out_dir/REPORT.md          parameters, figures, table, definitions
     out_dir/results.md|csv     one row per run (see ResultRow)
@@ -22,11 +24,8 @@ from __future__ import annotations
 import csv
 import datetime
 import json
-import multiprocessing
-import os
 import time
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Protocol
@@ -35,15 +34,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.experiments import study_figures
-from waypoint_mpc.experiments.study_runs import Family, RunRecord, StudyRun, study_runs
-from waypoint_mpc.reports.run_folder import (
-    RESULT_FILES,
-    package_version,
-    staged_results,
-    write_outputs,
+from waypoint_mpc.experiments.study_runs import (
+    Family,
+    RunRecord,
+    StudyRun,
+    planned_run,
+    study_plan,
+    study_runs,
 )
+from waypoint_mpc.experiments.sweeps.engine import fly_runs
+from waypoint_mpc.experiments.sweeps.executors import Executor, default_workers, open_executor
+from waypoint_mpc.reports.run_folder import RESULT_FILES, package_version, staged_results
 from waypoint_mpc.scenarios.files import PlantKind, Scenario
 
 FloatArray = NDArray[np.float64]
@@ -298,55 +301,20 @@ class RichProgress:
 # --- flying the runs -----------------------------------------------------------------------
 
 
-def _fly(run: StudyRun, scenario: Scenario, run_dir: Path, html: bool) -> RunRecord:
-    """Worker: fly one run, write its results, hand back only what the study needs."""
-    outcome = run_scenario(scenario)
-    write_outputs(outcome, run_dir, html=html)
+def _collect(outcome: RunOutcome, run_dir: Path | None) -> dict[str, Any]:
+    """Worker: after the run's results are written, what its :class:`RunRecord` holds."""
+    assert run_dir is not None
     result = outcome.result
-    return RunRecord(
-        run=run,
-        summary=json.loads((run_dir / "summary.json").read_text()),
-        path_positions=np.array(result.path_positions),
-        command_times=np.array(result.times[:-1]),
-        accelerations=np.array(result.accelerations),
-        acceleration_lower=np.array(outcome.acceleration_box.lower),
-        acceleration_upper=np.array(outcome.acceleration_box.upper),
-        waypoints=np.array(outcome.mission.waypoints),
-        obstacles=tuple(outcome.obstacles),
-    )
-
-
-class _Workers:
-    """One pool of worker processes for the whole reproduction (runs, then figures), or
-    this process alone for ``count == 1``.
-
-    With fork (where there is one) a worker starts in milliseconds with the modules already
-    imported. The pool forks all its workers at the first submit, which :func:`reproduce`
-    makes before any progress bar starts its refresh thread (fork copies no threads).
-    """
-
-    def __init__(self, count: int) -> None:
-        self.count = count
-        self._pool: ProcessPoolExecutor | None = None
-        if count > 1:
-            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-            self._pool = ProcessPoolExecutor(count, mp_context=multiprocessing.get_context(method))
-
-    def submit(
-        self, tasks: Sequence[tuple[str, Callable[..., Any], tuple[Any, ...]]]
-    ) -> Iterator[tuple[str, Any]]:
-        """Start ``(label, function, args)`` tasks now; the iterator yields ``(label,
-        result)`` as each finishes (in this process, serially, for one worker)."""
-        if self._pool is None:
-            return ((label, function(*args)) for label, function, args in tasks)
-        futures: dict[Future[Any], str] = {
-            self._pool.submit(function, *args): label for label, function, args in tasks
-        }
-        return ((futures[f], f.result()) for f in as_completed(futures))
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+    return {
+        "summary": json.loads((run_dir / "summary.json").read_text()),
+        "path_positions": np.array(result.path_positions),
+        "command_times": np.array(result.times[:-1]),
+        "accelerations": np.array(result.accelerations),
+        "acceleration_lower": np.array(outcome.acceleration_box.lower),
+        "acceleration_upper": np.array(outcome.acceleration_box.upper),
+        "waypoints": np.array(outcome.mission.waypoints),
+        "obstacles": tuple(outcome.obstacles),
+    }
 
 
 # --- the study -----------------------------------------------------------------------------
@@ -382,8 +350,8 @@ def reproduce(
             ``overwrite`` and it holds an earlier reproduction only (:func:`check_study_dir`).
         plant: fly every run on this plant; ``None`` keeps each scenario's own (quadrotor).
         runs: the runs to fly (default :func:`study_runs`, all 26); names must be unique.
-        workers: worker processes; default ``os.cpu_count()``, at most one per run; 1 flies
-            the runs in this process.
+        workers: worker processes of the local Dask cluster; default one per core, at most
+            one per run; 1 flies the runs in this process.
         html: also write each run's interactive ``run.html`` (``write_outputs(html=True)``;
             needs the ``html`` extra, checked before anything flies).
         progress: receives progress (e.g. :class:`RichProgress`).
@@ -399,7 +367,7 @@ def reproduce(
         raise ConfigError("runs", duplicates, "run names must be unique")
     if workers is not None and workers < 1:
         raise ConfigError("--workers", workers, "must be at least 1")
-    n_workers = max(1, min(workers if workers is not None else os.cpu_count() or 1, len(selected)))
+    n_workers = max(1, min(workers if workers is not None else default_workers(), len(selected)))
     if html:
         from waypoint_mpc.reports.interactive import require_plotly
 
@@ -408,51 +376,54 @@ def reproduce(
     # Load every scenario before anything flies, so a bad one fails fast and writes nothing.
     scenarios = [run.load(plant) for run in selected]
 
+    planned = [planned_run(run, i, plant) for i, run in enumerate(selected)]
     with staged_results(out_dir) as staging:
-        pool = _Workers(n_workers)
-        try:
-            (staging / "runs").mkdir()
-            tasks = [
-                (run.name, _fly, (run, scenario, staging / "runs" / run.name, html))
-                for run, scenario in zip(selected, scenarios, strict=True)
-            ]
-            finished = pool.submit(tasks)  # forks the workers, before any progress thread
+        (staging / "runs").mkdir()
+        # Closed before a failure removes the folder the workers write in.
+        with open_executor(workers=n_workers, serial_if_one=True) as executor:
             if progress is not None:
-                progress.begin("runs", len(tasks))
-            by_name: dict[str, RunRecord] = {}
-            for name, record in finished:
-                by_name[name] = record
-                if progress is not None:
-                    progress.advance("runs", name)
-            records = tuple(by_name[name] for name in names)
+                progress.begin("runs", len(planned))
+            by_index: dict[int, RunRecord] = {}
+            for results in fly_runs(
+                executor,
+                planned,
+                study_plan().starts,
+                size=1,
+                runs_dir=staging / "runs",
+                html=html,
+                collect=_collect,
+                catch=False,  # a run that raises stops the reproduction
+            ):
+                for result in results:
+                    by_index[result.index] = RunRecord(run=selected[result.index], **result.payload)
+                    if progress is not None:
+                        progress.advance("runs", selected[result.index].name)
+            records = tuple(by_index[i] for i in range(len(selected)))
             rows = tuple(ResultRow.from_summary(r.run, r.summary) for r in records)
             write_results_csv(rows, staging / "results.csv")
             (staging / "results.md").write_text(results_markdown(rows))
-            figures = _write_figures(records, staging / "figures", pool, progress)
-            pool.close()
-            report = StudyReport(
-                out_dir=out_dir,
-                records=records,
-                rows=rows,
-                figures=tuple(f.relative_to(staging) for f in figures),
-                wall_time_s=time.perf_counter() - started,
-                workers=n_workers,
-                html=html,
+            figures = _write_figures(records, staging / "figures", executor, progress)
+        report = StudyReport(
+            out_dir=out_dir,
+            records=records,
+            rows=rows,
+            figures=tuple(f.relative_to(staging) for f in figures),
+            wall_time_s=time.perf_counter() - started,
+            workers=n_workers,
+            html=html,
+        )
+        (staging / "REPORT.md").write_text(
+            report_markdown(
+                report, {run.family: s for run, s in zip(selected, scenarios, strict=True)}
             )
-            (staging / "REPORT.md").write_text(
-                report_markdown(
-                    report, {run.family: s for run, s in zip(selected, scenarios, strict=True)}
-                )
-            )
-        finally:
-            pool.close()  # before a failure removes the folder the workers write in
+        )
     return report
 
 
 def _write_figures(
     records: Sequence[RunRecord],
     folder: Path,
-    pool: _Workers,
+    executor: Executor,
     progress: StudyProgress | None,
 ) -> list[Path]:
     """The study's figures, drawn in parallel (one figure per task)."""
@@ -461,7 +432,7 @@ def _write_figures(
     if progress is not None:
         progress.begin("figures", len(tasks))
     written: list[Path] = []
-    for name, paths in pool.submit(tasks):
+    for name, paths in executor.submit(tasks):
         written += paths
         if progress is not None:
             progress.advance("figures", name)

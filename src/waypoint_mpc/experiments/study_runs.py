@@ -1,9 +1,15 @@
 """The study's run list (docs/scenarios.md): its families, the grid of speeds and perception
-radii, and the compact record a flown run hands back for the table and the figures."""
+radii, and the compact record a flown run hands back for the table and the figures.
+
+The run list is the sweep spec shipped as ``experiments/specs/study.yaml`` (one part per
+family: its base scenario, its grid of ``mission.speed`` and
+``controller.perception_radius``, its run names); :func:`study_runs` expands it, and
+``reproduce`` flies the runs with the sweep engine (``experiments.sweeps``)."""
 
 from __future__ import annotations
 
 import enum
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -12,22 +18,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.experiments.sweeps.plan import PlannedRun, SweepPlan, plan_sweep
+from waypoint_mpc.experiments.sweeps.spec import builtin_spec
 from waypoint_mpc.scenarios.files import PlantKind, Scenario, load_scenario
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 
-STUDY_SPEEDS = (3.0, 4.0, 5.0)
-"""Reference speeds ``v`` [m/s] of family A (docs/scenarios.md, Table A)."""
+STUDY_SPEC = "study"
+"""The shipped sweep spec that lists the study's runs (``experiments/specs/study.yaml``)."""
 
-STUDY_RADII_A = (0.0, 0.1, 0.5, 1.0)
-"""Perception radii ``beta`` [m] of family A; 0 = avoidance off."""
 
-STUDY_RADII_B = (0.0, 1.5)
-"""Perception radii ``beta`` [m] of scenario B."""
-
-SPEED_B = 4.0
-"""Reference speed ``v`` [m/s] of scenario B (Table B)."""
+@functools.cache
+def study_plan() -> SweepPlan:
+    """The study's spec expanded: one part per family (A1, A2, B), one run per grid point."""
+    return plan_sweep(builtin_spec(STUDY_SPEC), source=STUDY_SPEC, check=False)
 
 
 class Family(enum.Enum):
@@ -39,8 +44,10 @@ class Family(enum.Enum):
 
     @property
     def scenario(self) -> str:
-        """The built-in scenario the family varies."""
-        return {Family.A1: "thesis-a1", Family.A2: "thesis-a2", Family.B: "roof-inspection"}[self]
+        """The built-in scenario the family varies (its part's base in the study's spec)."""
+        base = next(p.base for p in study_plan().parts if p.name == self.value)
+        assert base is not None
+        return base
 
     @property
     def title(self) -> str:
@@ -87,14 +94,32 @@ class StudyRun:
 
 
 def study_runs() -> tuple[StudyRun, ...]:
-    """All 26 runs of docs/scenarios.md: A1 and A2 over every (v, beta), then B over beta."""
-    family_a = tuple(
-        StudyRun(family, v, beta)
-        for family in (Family.A1, Family.A2)
-        for v in STUDY_SPEEDS
-        for beta in STUDY_RADII_A
+    """All 26 runs of docs/scenarios.md, as the study's spec lists them: A1 and A2 over
+    every (v, beta), then B over beta."""
+    return tuple(
+        StudyRun(
+            Family(run.part),
+            float(run.params["mission.speed"]),
+            float(run.params["controller.perception_radius"]),
+        )
+        for run in study_plan().runs
     )
-    return (*family_a, *(StudyRun(Family.B, SPEED_B, beta) for beta in STUDY_RADII_B))
+
+
+def planned_run(run: StudyRun, index: int, plant: PlantKind | None = None) -> PlannedRun:
+    """``run`` as the sweep engine flies it: the part of its family (whose base is the
+    family's scenario) with :meth:`StudyRun.scenario_overrides`, the name first."""
+    return PlannedRun(
+        index=index,
+        run=run.name,
+        part=run.family.value,
+        repeat=0,
+        seed=0,
+        fingerprint=run.name,
+        params={"mission.speed": run.speed, "controller.perception_radius": run.perception_radius},
+        overrides=tuple(run.scenario_overrides(plant)),
+        worlds=None,
+    )
 
 
 def select_runs(names: Sequence[str]) -> tuple[StudyRun, ...]:

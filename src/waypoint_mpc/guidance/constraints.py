@@ -102,3 +102,15 @@ class AccelerationBox:
     def clip(self, u: FloatArray) -> FloatArray:
         """``u`` [m/s^2] (3,) clipped into the box (np.clip is slower for 3-vectors)."""
         return np.minimum(np.maximum(u, self.lower), self.upper)
+
+    def authority(self, direction: FloatArray) -> float:
+        """The largest acceleration [m/s^2] the box allows along the unit ``direction``:
+        the largest ``t >= 0`` with ``t direction`` inside the box (which holds hover, 0)."""
+        t = math.inf
+        for a in range(3):
+            d = float(direction[a])
+            if d > 1e-12:
+                t = min(t, float(self.upper[a]) / d)
+            elif d < -1e-12:
+                t = min(t, float(self.lower[a]) / d)
+        return max(t, 0.0)

@@ -14,10 +14,21 @@ exact form of METHOD §3 and §6, for tests and second solvers.
 Fallback (never apply a failed or non-finite solution): if the solver fails, the command
 is the hardest braking towards hover the acceleration box allows,
 ``u = clip(-v / T, u_min, u_max)`` per axis, and the step is recorded as a fallback.
+
+Avoidance modes (``ControllerConfig.avoidance``, see ``avoidance``): ``face`` is the study's
+law exactly as above (face rule, ``prepare_step``, ``SoftenedQPSolver``). ``separating``
+(the default) and ``corridor`` run ``step_kernel.prepare_avoiding_step`` instead: the
+braking reference (``mission``), the per-stage half-spaces (separating rows or the active
+corridor), the environment box pulled in by the face margin (the path bends between samples
+for walls and ground as for obstacles), and ``PrioritySoftenedSolver`` (per-kind slacks, QP
+in ``w = L' dU``). The controller then also keeps the last predicted positions, which the
+next step's separating rows linearise at. In ``face`` mode the softened steps' per-kind
+slacks are the violations of each kind's rows by the softened plan.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -29,23 +40,51 @@ from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.avoidance import (
+    BRAKING_BUFFER,
+    DEFAULT_MAX_OBSTACLES,
+    AvoidanceMode,
+    Corridor,
     FaceChoice,
     FaceRule,
     ObstacleField,
+    active_corridor,
+    avoidance_mode,
+    braking_limits,
+    corridor_halfspaces,
+    nearest_obstacles,
+    perceive_along,
+    perception_reach,
+    separating_halfspaces,
+    shifted_plan,
+    validate_corridors,
     validate_perception_radius,
 )
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
 from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustBox
-from waypoint_mpc.guidance.mission import Mission, TargetState, advance_target, reference_horizon
+from waypoint_mpc.guidance.mission import (
+    Mission,
+    TargetState,
+    advance_target,
+    braking_reference,
+    reference_horizon,
+)
 from waypoint_mpc.guidance.prediction import PredictionModel
 from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
 from waypoint_mpc.guidance.solver import (
+    PrioritySoftenedSolver,
     QPSolution,
     SoftenedQPSolver,
     SofteningSettings,
     SolveStatus,
 )
-from waypoint_mpc.guidance.step_kernel import face_axis_codes, finish_step, prepare_step
+from waypoint_mpc.guidance.step_kernel import (
+    MODE_CORRIDOR,
+    MODE_SEPARATING,
+    face_axis_codes,
+    finish_step,
+    prepare_avoiding_step,
+    prepare_step,
+)
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -77,6 +116,12 @@ class ControllerConfig:
             constant acceleration ``a`` bends the path by at most ``|a| T^2 / 8`` from
             the chord, so with this margin the path between samples stays outside too
             (the unmodelled disturbance excepted). 0 reproduces METHOD §4 exactly.
+        avoidance: how obstacles enter the QP: ``face`` (the study's rule, METHOD §4),
+            ``separating`` (default) or ``corridor`` (see ``avoidance``); a mode or its name.
+        max_obstacles: ``K`` >= 1, the nearest perceived obstacles that get separating rows
+            (``2 K N`` rows at most; separating mode).
+        braking_fraction: ``f`` in (0, 1], the share of the acceleration box's authority the
+            braking reference plans with (separating and corridor modes; ``mission``).
     """
 
     environment: EnvironmentBox
@@ -91,8 +136,24 @@ class ControllerConfig:
     heading: float = 0.0
     softening: SofteningSettings = field(default_factory=SofteningSettings)
     obstacle_margin: float | None = None
+    avoidance: AvoidanceMode = AvoidanceMode.SEPARATING
+    max_obstacles: int = DEFAULT_MAX_OBSTACLES
+    braking_fraction: float = 0.6
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "avoidance", avoidance_mode(self.avoidance))
+        if not (
+            isinstance(self.max_obstacles, int | np.integer)
+            and not isinstance(self.max_obstacles, bool)
+            and 1 <= self.max_obstacles <= 64
+        ):
+            raise ConfigError(
+                "controller.max_obstacles", self.max_obstacles, "must be an integer in 1..64"
+            )
+        if not (np.isfinite(self.braking_fraction) and 0.0 < self.braking_fraction <= 1.0):
+            raise ConfigError(
+                "controller.braking_fraction", self.braking_fraction, "must be in (0, 1]"
+            )
         if self.obstacle_margin is not None and not (
             np.isfinite(self.obstacle_margin) and self.obstacle_margin >= 0.0
         ):
@@ -144,6 +205,10 @@ class StepDiagnostics:
         reference: the reference horizon [m] (N, 3).
         predicted: predicted positions ``Y_k`` [m] (N, 3) under the applied plan.
         step_time_s: wall time of the whole step [s].
+        obstacles: separating mode: the obstacles given rows (index order); else empty.
+        corridor: corridor mode: the leg whose corridor the stages use; else -1.
+        speed_limit: separating and corridor modes: the braking reference's speed on its
+            first stage [m/s] (0 when hovering); face mode: inf (no braking rule).
     """
 
     target: int
@@ -154,10 +219,18 @@ class StepDiagnostics:
     reference: FloatArray
     predicted: FloatArray
     step_time_s: float
+    obstacles: tuple[int, ...] = ()
+    corridor: int = -1
+    speed_limit: float = math.inf
 
     @property
     def softened(self) -> bool:
         return self.solution.status is SolveStatus.SOFTENED
+
+    @property
+    def n_perceived(self) -> int:
+        """Obstacles with rows in the QP: faces chosen (face mode) or separated."""
+        return len(self.faces) + len(self.obstacles)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -175,13 +248,32 @@ class GuidanceController:
         config: controller parameters.
         mission: waypoints, reference speed and detection radius.
         obstacles: convex obstacles (may be empty).
+        corridors: corridor mode: one convex free region ``(A (m, 3), b (m,))``, ``A y <= b``,
+            per mission leg (leg ``j``: waypoints ``j -> j+1``), each containing its leg's
+            waypoints (``avoidance.validate_corridors``); required in that mode, ignored
+            in the others.
     """
 
     def __init__(
-        self, config: ControllerConfig, mission: Mission, obstacles: Sequence[Polytope] = ()
+        self,
+        config: ControllerConfig,
+        mission: Mission,
+        obstacles: Sequence[Polytope] = (),
+        corridors: Sequence[tuple[ArrayLike, ArrayLike]] | None = None,
     ) -> None:
         self.config = config
         self.mission = mission
+        self.mode = config.avoidance
+        self.corridors: tuple[Corridor, ...] = ()
+        if self.mode is AvoidanceMode.CORRIDOR:
+            if corridors is None:
+                raise ConfigError(
+                    "controller.avoidance",
+                    self.mode.value,
+                    "corridor mode needs corridors: one convex free region (A, b) per mission "
+                    "leg (e.g. from a route planner); use separating or face without them",
+                )
+            self.corridors = validate_corridors(corridors, mission)
         self.obstacles = ObstacleField(obstacles)
         self.model = PredictionModel.build(config.period, config.horizon, config.control_horizon)
         self.H = cost_hessian(self.model, config.control_weight)
@@ -191,10 +283,14 @@ class GuidanceController:
         self._no_faces = (np.zeros((0, 3)), np.zeros(0))
         self._face_margin = config.face_margin
         self._allocate()
+        template = self._qp(np.zeros(9), np.zeros(3 * self.model.horizon), ())
+        self._solver: SoftenedQPSolver | PrioritySoftenedSolver
+        if self.mode is AvoidanceMode.FACE:
+            self._solver = SoftenedQPSolver(template, config.softening)
+        else:
+            self._solver = PrioritySoftenedSolver(template, config.softening)
+            self._allocate_avoiding(self._solver)
         self.reset(mission.waypoints[0], np.zeros(3))
-        self._solver = SoftenedQPSolver(
-            self._qp(np.zeros(9), np.zeros(3 * self.model.horizon), ()), config.softening
-        )
 
     def _allocate(self) -> None:
         """The compiled step's constant data and buffers (private, writable, contiguous
@@ -257,6 +353,82 @@ class GuidanceController:
         self._kept = np.full(len(obstacles), -1, dtype=np.int64)
         self._heading = float(cfg.heading)
 
+    def _allocate_avoiding(self, solver: PrioritySoftenedSolver) -> None:
+        """Constant data and buffers of ``prepare_avoiding_step`` (separating, corridor)."""
+        cfg, model = self.config, self.model
+        N, M = model.horizon, model.control_horizon
+        obstacles = self.obstacles.obstacles
+        own = np.ascontiguousarray
+        K = cfg.max_obstacles
+        mode = MODE_SEPARATING if self.mode is AvoidanceMode.SEPARATING else MODE_CORRIDOR
+        self._avoid_scalars = own(
+            [
+                self.mission.speed,
+                self.mission.detection_radius,
+                cfg.period,
+                cfg.perception_radius,
+                self._face_margin,
+                cfg.braking_fraction,
+                BRAKING_BUFFER,
+                float(mode),
+                float(K),
+            ],
+            dtype=np.float64,
+        )
+        self._Linv = own(solver.Linv)
+        self._GL = own(solver.GL)
+        spheres = np.zeros((len(obstacles), 4))
+        for i, o in enumerate(obstacles):
+            centre = o.vertices.mean(axis=0)
+            spheres[i, :3] = centre
+            spheres[i, 3] = np.linalg.norm(o.vertices - centre, axis=1).max() * (1 + 1e-9) + 1e-9
+        self._spheres = own(spheres)
+        self._plan = np.zeros((N, 3))
+        self._avoid_progress = np.zeros(5, dtype=np.int64)
+        corridors = self.corridors
+        if corridors:
+            self._corridor_normals = own(np.vstack([c.normals for c in corridors]))
+            self._corridor_offsets = own(np.concatenate([c.offsets for c in corridors]))
+        else:
+            self._corridor_normals, self._corridor_offsets = np.zeros((0, 3)), np.zeros(0)
+        self._corridor_starts = own(
+            np.cumsum([0] + [c.offsets.shape[0] for c in corridors]), dtype=np.int64
+        )
+        # Corridor rows A G_t L^-T of every leg: constant, one workspace each.
+        self._corridor_rows = [
+            own(
+                np.einsum("mk,tkj->tmj", c.normals, solver.GL.reshape(N, 3, 3 * M)).reshape(
+                    -1, 3 * M
+                )
+            )
+            for c in corridors
+        ]
+        most = max([2 * N * K] + [r.shape[0] for r in self._corridor_rows])
+        fixed = 3 * N + 3 * M
+        self._avoid_upper = np.zeros(fixed + most)
+        self._avoid_lower = np.zeros(fixed + most)
+        self._avoid_views: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._rows = np.zeros((2 * N * K, 3 * M))
+        self._row_views: dict[int, FloatArray] = {}
+        self._rows_id = 0
+        self._no_rows = np.zeros((0, 3 * M))
+        self._stage_normals = np.zeros((N, 2 * K, 3))
+        self._stage_offsets = np.zeros((N, 2 * K))
+        self._selected = np.zeros(K, dtype=np.int64)
+        self._obstacle_distances = np.zeros(len(obstacles))
+        self._speeds = np.zeros(2)
+        self._linear_w = np.zeros(3 * M)
+
+    def _views(self, n_rows: int) -> tuple[FloatArray, FloatArray]:
+        views = self._avoid_views.get(n_rows)
+        if views is None:
+            size = 3 * self._N + 3 * self.model.control_horizon + n_rows
+            views = self._avoid_views[n_rows] = (
+                self._avoid_upper[:size],
+                self._avoid_lower[:size],
+            )
+        return views
+
     # --- state --------------------------------------------------------------------------
 
     def reset(
@@ -289,6 +461,16 @@ class GuidanceController:
         self._progress_codes[:] = (self._progress.target, int(self._progress.finished))
         self._faces: tuple[FaceChoice, ...] = ()
         self._kept[:] = -1
+        self._leg = 0
+        self._has_plan = False
+        if self.mode is not AvoidanceMode.FACE:
+            self._avoid_progress[:] = (
+                self._progress.target,
+                int(self._progress.finished),
+                0,
+                0,
+                -1,
+            )
 
     @property
     def progress(self) -> TargetState:
@@ -340,10 +522,64 @@ class GuidanceController:
         z = np.concatenate([x - self._memory[:6], p])
         return progress, faces, reference, self._qp(z, reference.reshape(-1), faces)
 
+    def _prepare_avoiding(self, p: FloatArray, x: FloatArray) -> AvoidingStep:
+        """The readable twin of the compiled :func:`step_kernel.prepare_avoiding_step`
+        (separating and corridor modes), from the position ``p`` and state ``x = [p; v]``,
+        without changing state."""
+        cfg, mission, N = self.config, self.mission, self._N
+        progress = advance_target(self._progress, p, mission)
+        corridor = self.mode is AvoidanceMode.CORRIDOR
+        leg = active_corridor(self._leg, progress.target, p, self.corridors) if corridor else 0
+        z = np.concatenate([x - self._memory[:6], p])
+        points = shifted_plan(self._plan if self._has_plan else None, self.model.F @ z)
+        reach = 0.0 if corridor else perception_reach(cfg.perception_radius, p, points)
+        perceived = perceive_along(self.obstacles, p, points, reach)
+        selected = nearest_obstacles(perceived, cfg.max_obstacles)
+        normals: FloatArray | None = None
+        offsets: FloatArray | None = None
+        if selected:
+            normals, offsets = separating_halfspaces(
+                self.obstacles, selected, points, self._face_margin, p
+            )
+        elif corridor and cfg.perception_radius > 0.0:
+            normals, offsets = corridor_halfspaces(self.corridors[leg], N, self._face_margin)
+        limits = braking_limits(
+            self.mode,
+            p,
+            x[3:],
+            progress.target,
+            mission,
+            self.acceleration_box,
+            cfg.braking_fraction,
+            self._face_margin + BRAKING_BUFFER,
+            obstacles=[self.obstacles.obstacles[i] for i, _ in perceived],
+            corridor=self.corridors[leg] if corridor and cfg.perception_radius > 0.0 else None,
+        )
+        reference, speed = braking_reference(
+            p,
+            mission.waypoints[progress.target],
+            mission.speed,
+            cfg.period,
+            N,
+            progress.finished,
+            limits,
+        )
+        qp = dataclasses.replace(
+            self._qp(z, reference.reshape(-1), ()),
+            env_lower=self._env_lower + self._face_margin,
+            env_upper=self._env_upper - self._face_margin,
+            stage_normals=normals,
+            stage_offsets=offsets,
+        )
+        return AvoidingStep(progress, leg, selected, dict(perceived), reference, speed, limits, qp)
+
     def build_qp(self, position: ArrayLike, velocity: ArrayLike) -> GuidanceQP:
         """The QP the next :meth:`step` would solve, without changing any state."""
         p = np.asarray(position, dtype=float)
-        return self._prepare(p, np.concatenate([p, np.asarray(velocity, dtype=float)]))[3]
+        x = np.concatenate([p, np.asarray(velocity, dtype=float)])
+        if self.mode is AvoidanceMode.FACE:
+            return self._prepare(p, x)[3]
+        return self._prepare_avoiding(p, x).qp
 
     def _distances_to_general(self, p: FloatArray) -> None:
         """Exact distances [m] of the non-box obstacles that may be perceived (eq. 4.20)."""
@@ -379,6 +615,8 @@ class GuidanceController:
             raise ConfigError(
                 "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
             )
+        if self.mode is not AvoidanceMode.FACE:
+            return self._step_avoiding(p, v, started)
         if self._general_obstacles:
             self._distances_to_general(p)
         reference = np.empty((self._N, 3))
@@ -442,6 +680,8 @@ class GuidanceController:
         command = ThrustCommand(
             acceleration, thrust_vector, thrust, tilt, tilt_axis, self._heading, attitude
         )
+        if solution.status is SolveStatus.SOFTENED:
+            solution = self._face_slacks(solution, predicted, faces)
         diagnostics = StepDiagnostics(
             progress.target,
             progress.finished,
@@ -453,3 +693,149 @@ class GuidanceController:
             time.perf_counter() - started,  # step_time_s
         )
         return ControlOutput(command, diagnostics)
+
+    def _face_slacks(
+        self, solution: QPSolution, predicted: FloatArray, faces: tuple[FaceChoice, ...]
+    ) -> QPSolution:
+        """Face mode: each kind's largest violation [m] by the softened plan ``predicted``."""
+        lower, upper = self._env_lower, self._env_upper
+        ground = float(np.max(lower[2] - predicted[:, 2], initial=0.0))
+        below = np.max(lower[:2] - predicted[:, :2], initial=0.0)
+        walls = float(max(below, np.max(predicted - upper, initial=0.0)))
+        obstacles = 0.0
+        for c in faces:
+            n = self.obstacles.face_normal(c)
+            offset = self.obstacles.face_offset(c) + self._face_margin
+            obstacles = max(obstacles, float(np.max(offset - predicted @ n, initial=0.0)))
+        return dataclasses.replace(
+            solution, slack_obstacles_m=obstacles, slack_ground_m=ground, slack_walls_m=walls
+        )
+
+    def _step_avoiding(self, p: FloatArray, v: FloatArray, started: float) -> ControlOutput:
+        """One step of the separating or corridor mode (``prepare_avoiding_step``)."""
+        reference = np.empty((self._N, 3))
+        n_selected, n_rows, changed = prepare_avoiding_step(
+            p,
+            v,
+            self._memory,
+            self._avoid_progress,
+            self._waypoints,
+            self._avoid_scalars,
+            self._F,
+            self._G,
+            self._Linv,
+            self._GL,
+            self._limits,
+            self._normals,
+            self._offsets,
+            self._starts,
+            self._boxes,
+            self._is_box,
+            self._spheres,
+            self._plan,
+            self._corridor_normals,
+            self._corridor_offsets,
+            self._corridor_starts,
+            reference,
+            self._free_response,
+            self._linear_w,
+            self._avoid_upper,
+            self._avoid_lower,
+            self._rows,
+            self._stage_normals,
+            self._stage_offsets,
+            self._selected,
+            self._obstacle_distances,
+            self._speeds,
+        )
+        target, finished, leg = self._avoid_progress[:3].tolist()
+        progress = self._progress
+        if target != progress.target or bool(finished) != progress.finished:
+            self._progress = progress = TargetState(target=target, finished=bool(finished))
+        self._leg = leg
+        rows: FloatArray
+        if self.mode is AvoidanceMode.SEPARATING:
+            if changed:
+                self._rows_id += 1
+            key: int = n_rows
+            view = self._row_views.get(n_rows)
+            if view is None:
+                view = self._row_views[n_rows] = self._rows[:n_rows]
+            rows = view
+            rows_id: object = self._rows_id
+        elif n_rows:
+            key, rows, rows_id = -1 - leg, self._corridor_rows[leg], leg
+        else:
+            key, rows, rows_id = 0, self._no_rows, None
+        upper, lower = self._views(n_rows)
+        solver = self._solver
+        assert isinstance(solver, PrioritySoftenedSolver)
+        solution = solver.solve_rows(self._linear_w, upper, lower, key, rows, rows_id)
+        fallback = solution.status is SolveStatus.FAILED
+        predicted = np.empty((self._N, 3))
+        acceleration = np.empty(3)
+        thrust_vector = np.empty(3)
+        tilt_axis = np.empty(3)
+        attitude = np.empty((3, 3))
+        thrust, tilt = finish_step(
+            p,
+            v,
+            solution.dU,
+            fallback,
+            self._memory,
+            self._limits,
+            self._command_scalars,
+            self._free_response,
+            self._G,
+            predicted,
+            acceleration,
+            thrust_vector,
+            tilt_axis,
+            attitude,
+        )
+        self._plan[:] = predicted
+        self._has_plan = True
+        self._avoid_progress[3] = 1
+        command = ThrustCommand(
+            acceleration, thrust_vector, thrust, tilt, tilt_axis, self._heading, attitude
+        )
+        obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
+        diagnostics = StepDiagnostics(
+            progress.target,
+            progress.finished,
+            (),  # faces
+            solution,
+            fallback,
+            reference,
+            predicted,
+            time.perf_counter() - started,  # step_time_s
+            obstacles,
+            leg if self.mode is AvoidanceMode.CORRIDOR else -1,
+            float(self._speeds[0]),
+        )
+        return ControlOutput(command, diagnostics)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class AvoidingStep:
+    """What the readable twin of a separating or corridor step decided (for tests).
+
+    Attributes:
+        progress: target and finished after switching.
+        corridor: the active corridor's leg (corridor mode; 0 otherwise).
+        obstacles: the obstacles given separating rows (index order).
+        distances: every perceived obstacle's exact distance [m] by index.
+        reference: the braking reference (N, 3) [m].
+        speed_limit: its first stage's speed [m/s].
+        limits: the braking rule's limits.
+        qp: the QP (stage rows in ``stage_normals``, ``stage_offsets``).
+    """
+
+    progress: TargetState
+    corridor: int
+    obstacles: tuple[int, ...]
+    distances: dict[int, float]
+    reference: FloatArray
+    speed_limit: float
+    limits: Any
+    qp: GuidanceQP

@@ -1,4 +1,34 @@
-"""Waypoint missions: the reference horizon and the switching rule (METHOD §5)."""
+"""Waypoint missions: the reference horizon and the switching rule (METHOD §5), and the
+braking reference of the ``separating`` and ``corridor`` modes.
+
+**Braking speeds** (:func:`braking_reference`; not in ``face`` mode, which keeps the
+study's reference). The study's reference runs at ``v`` until it is clipped at the target,
+whatever lies ahead; at the ~1 m/s^2 lateral authority of the usual thrust box a vehicle at
+3 m/s then needs ~4.5 m to stop, and the hard QP becomes infeasible when an obstacle, or a
+sharp turn, is nearer. So the reference only runs at speeds the vehicle can brake from.
+With ``a(d)`` the acceleration the box allows along a unit direction ``d``
+(``AccelerationBox.authority``) and ``f`` the braking fraction (``ControllerConfig``, 0.6:
+the rest is left for the wind and the tracking), the deceleration along a motion ``d`` is
+``a_b(d) = f a(-d)``. The reference still moves along the straight line to the target
+``w_j``, by ``s_i = s_(i-1) + T v_i`` with
+
+    v_i = min(v, v_cap, sqrt(v_w^2 + 2 a_b(e) max(0, L_w - s_(i-1))),
+                        sqrt(2 a_b(e) max(0, L_o - s_(i-1))))
+
+and never past ``L_o`` nor the target, ``e`` the direction to the target:
+
+- *the target* (``L_w``, ``v_w``): the last waypoint is stopped at (``L_w = |w_q - y_k|``,
+  ``v_w = 0``); any other is to be reached, at the edge of its detection ball (``L_w =
+  |w_j - y_k| - lambda``), at the corner speed :func:`corner_speed`, at which the part of
+  the velocity the next leg does not keep can be cancelled within ``lambda``;
+- *obstacles ahead* (``L_o``, separating mode): the reference stops ``margin + 0.2 m``
+  before the first perceived obstacle the line to the target meets;
+- *the velocity* (``v_cap``): ``sqrt(2 a_b(ev) max(0, d_v - margin - 0.2 m))``, ``d_v`` the
+  distance along the velocity ``ev`` to the nearest perceived obstacle (separating) or to
+  the active corridor's boundary (corridor): what the vehicle is actually flying into.
+
+The limits come from ``avoidance.braking_limits``; without any the reference is the study's.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.constraints import AccelerationBox
 
 FloatArray = NDArray[np.float64]
 
@@ -131,6 +162,87 @@ def reference_horizon(
     travelled = np.minimum(_steps(horizon) * (speed * period), distance)
     travelled /= distance
     return p + travelled[:, None] * offset
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedLimits:
+    """The braking rule's limits of one step (see the module docstring); all [m], [m/s],
+    [m/s^2]; inf where there is no such limit.
+
+    Attributes:
+        deceleration: ``a_b(e)`` along the line to the target.
+        waypoint_at: ``L_w``, where along the line the target speed applies.
+        waypoint_speed: ``v_w``, the speed there.
+        stop_at: ``L_o``, where along the line the reference must stop.
+        cap: ``v_cap``, a cap on every stage's speed.
+    """
+
+    deceleration: float = 0.0
+    waypoint_at: float = math.inf
+    waypoint_speed: float = 0.0
+    stop_at: float = math.inf
+    cap: float = math.inf
+
+
+def corner_speed(
+    waypoints: FloatArray, target: int, box: AccelerationBox, fraction: float, tolerance: float
+) -> float:
+    """Speed [m/s] at which the turn at waypoint ``target`` (not the first or last) can be
+    taken: arriving along ``e_in`` at speed ``v_c``, the next leg ``e_out`` keeps
+    ``max(0, e_in . e_out) e_out`` of the direction, and the rest, ``u = e_in - max(0, e_in .
+    e_out) e_out``, must be cancelled within ``tolerance`` [m] (the detection radius) at
+    ``fraction`` of the box's authority against it: ``v_c = sqrt(2 f a(-u/|u|) tolerance) /
+    |u|``. inf for a straight continuation."""
+    e_in = waypoints[target] - waypoints[target - 1]
+    e_out = waypoints[target + 1] - waypoints[target]
+    e_in = e_in / np.linalg.norm(e_in)
+    e_out = e_out / np.linalg.norm(e_out)
+    u = e_in - max(float(e_in @ e_out), 0.0) * e_out
+    lost = float(np.linalg.norm(u))
+    if lost < 1e-9:
+        return math.inf
+    a = fraction * box.authority(-u / lost)
+    return math.sqrt(2.0 * a * tolerance) / lost
+
+
+def braking_reference(
+    position: ArrayLike,
+    target: ArrayLike,
+    speed: float,
+    period: float,
+    horizon: int,
+    hover: bool,
+    limits: SpeedLimits,
+) -> tuple[FloatArray, float]:
+    """The reference horizon (N, 3) [m] at braking speeds (module docstring) and the speed
+    [m/s] of its first stage; all at ``target`` (speed 0) when ``hover`` or there."""
+    p = np.asarray(position, dtype=float)
+    w = np.asarray(target, dtype=float)
+    offset = w - p
+    distance = math.sqrt(float(offset @ offset))
+    if hover or distance == 0.0:
+        return np.tile(w, (horizon, 1)), 0.0
+    e = offset / distance
+    a = limits.deceleration
+    out = np.empty((horizon, 3))
+    s, first = 0.0, 0.0
+    for i in range(horizon):
+        v_i = min(speed, limits.cap)
+        if limits.waypoint_at < math.inf:
+            v_i = min(
+                v_i,
+                math.sqrt(limits.waypoint_speed**2 + 2.0 * a * max(limits.waypoint_at - s, 0.0)),
+            )
+        if limits.stop_at < math.inf:
+            v_i = min(v_i, math.sqrt(2.0 * a * max(limits.stop_at - s, 0.0)))
+        if i == 0:
+            first = v_i
+        advanced = s + period * v_i
+        if advanced > limits.stop_at:
+            advanced = max(s, limits.stop_at)
+        s = min(advanced, distance)
+        out[i] = p + s * e
+    return out, first
 
 
 @functools.lru_cache(maxsize=8)

@@ -10,6 +10,12 @@ A :class:`GuidanceQP` keeps the blocks (cheap to make every step: no large stack
 assembles ``Xi`` and ``xi`` exactly as above only when asked, for tests and second solvers.
 The obstacle rows use the orientation of [4.22]: for a chosen face ``(n, c)`` the exterior
 half-space is ``n . y >= c``, i.e. the row ``-n . y <= -c`` on every predicted position.
+
+The ``separating`` and ``corridor`` modes (``avoidance``) impose half-spaces that differ
+from stage to stage: ``stage_normals`` ``(N, r, 3)`` and ``stage_offsets`` ``(N, r)``, the
+rows ``-n_(t,j) . y_t <= -c_(t,j)``. ``O`` is then ``blockdiag(Theta_1, ..., Theta_N)`` with
+``Theta_t`` the face rows stacked on stage ``t``'s rows; with no stage rows it is METHOD's
+``blockdiag(Theta_k, ..., Theta_k)``.
 """
 
 from __future__ import annotations
@@ -48,6 +54,9 @@ class GuidanceQP:
         face_offsets: ``theta_k`` [m] (n_o,).
         face_ids: ``(obstacle, face)`` of each row of ``face_normals``; solvers use it to
             tell when the obstacle rows changed.
+        stage_normals: per-stage half-spaces ``n . y_t >= c`` (N, r, 3) (separating and
+            corridor modes); ``None``: none.
+        stage_offsets: their offsets [m] (N, r).
     """
 
     model: PredictionModel
@@ -62,6 +71,8 @@ class GuidanceQP:
     face_normals: FloatArray
     face_offsets: FloatArray
     face_ids: tuple[tuple[int, int], ...] = ()
+    stage_normals: FloatArray | None = None
+    stage_offsets: FloatArray | None = None
 
     @property
     def b(self) -> FloatArray:
@@ -79,12 +90,44 @@ class GuidanceQP:
         return float(dU @ self.H @ dU - 2.0 * self.b @ dU + self.constant)
 
     @property
+    def n_stage_rows(self) -> int:
+        """``r``, the per-stage half-spaces of each stage."""
+        return 0 if self.stage_offsets is None else int(self.stage_offsets.shape[1])
+
+    @property
     def n_obstacle_rows(self) -> int:
-        return int(self.face_offsets.shape[0]) * self.model.horizon
+        return (int(self.face_offsets.shape[0]) + self.n_stage_rows) * self.model.horizon
+
+    def _stage_blocks(self) -> tuple[list[FloatArray], list[FloatArray]]:
+        """``Theta_t`` and ``theta_t`` of each stage: the faces, then the stage's own rows."""
+        N = self.model.horizon
+        if self.stage_normals is None or self.stage_offsets is None:
+            return [self.face_normals] * N, [self.face_offsets] * N
+        normals = [np.vstack([self.face_normals, self.stage_normals[t]]) for t in range(N)]
+        offsets = [np.concatenate([self.face_offsets, self.stage_offsets[t]]) for t in range(N)]
+        return normals, offsets
 
     def obstacle_matrix(self) -> FloatArray:
-        """``O = blockdiag(Theta_k, ..., Theta_k)`` (N n_o, 3N)."""
-        return np.asarray(np.kron(np.eye(self.model.horizon), self.face_normals), dtype=np.float64)
+        """``O = blockdiag(Theta_1, ..., Theta_N)`` (N n_o, 3N); ``Theta_t = Theta_k`` on every
+        stage without stage rows."""
+        if self.stage_normals is None:
+            return np.asarray(
+                np.kron(np.eye(self.model.horizon), self.face_normals), dtype=np.float64
+            )
+        normals, _ = self._stage_blocks()
+        rows = sum(n.shape[0] for n in normals)
+        matrix = np.zeros((rows, 3 * self.model.horizon))
+        r = 0
+        for t, block in enumerate(normals):
+            matrix[r : r + block.shape[0], 3 * t : 3 * t + 3] = block
+            r += block.shape[0]
+        return matrix
+
+    def obstacle_offsets(self) -> FloatArray:
+        """``[theta_1; ...; theta_N]`` in the row order of :meth:`obstacle_matrix`."""
+        if self.stage_offsets is None:
+            return np.tile(self.face_offsets, self.model.horizon)
+        return np.concatenate(self._stage_blocks()[1])
 
     @property
     def Xi(self) -> FloatArray:
@@ -101,7 +144,7 @@ class GuidanceQP:
             [
                 np.tile(self.env_upper, N) - f,
                 -np.tile(self.env_lower, N) + f,
-                self.obstacle_matrix() @ f - np.tile(self.face_offsets, N),
+                self.obstacle_matrix() @ f - self.obstacle_offsets(),
                 np.tile(self.accel_upper - self.previous_input, M),
                 np.tile(-self.accel_lower + self.previous_input, M),
             ]

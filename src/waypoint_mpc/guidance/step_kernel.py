@@ -14,6 +14,11 @@ environment rows: ``e_a . y >= c`` is the row ``r_min,a <= y_a`` with a tighter 
 QP keeps the same rows whichever of those faces is chosen, and DAQP never re-factors for
 them (see ``solver``). Other faces ("general") get rows of their own, after the thrust rows.
 
+The ``separating`` and ``corridor`` modes have their own :func:`prepare_avoiding_step` (and
+share :func:`finish_step`): perception in a tube about the previous plan, the exact
+projection onto a polytope (:func:`project_polytope`), the separating or corridor rows (no
+folding), the braking reference, and the QP's vectors in ``w = L' dU`` (``solver``).
+
 Numba caching: ``cache=True`` stores the machine code beside this file and invalidates it
 when this file changes. Everything compiled here lives in this file, so no stale code can be
 loaded from a change elsewhere.
@@ -43,6 +48,11 @@ GENERAL_FACE = -1
 def _compiled(function: _F) -> _F:
     """nopython, ``cache=True``, ``nogil=True``; no fastmath (results stay IEEE exact)."""
     return cast(_F, numba.njit(cache=True, nogil=True)(function))
+
+
+def _inlined(function: _F) -> _F:
+    """As :func:`_compiled`, inlined into its (compiled) callers."""
+    return cast(_F, numba.njit(cache=True, nogil=True, inline="always")(function))
 
 
 def face_axis_codes(normals: np.ndarray) -> np.ndarray:
@@ -399,3 +409,724 @@ def all_finite(x: np.ndarray) -> bool:
         if not math.isfinite(value):
             return False
     return True
+
+
+# --- the separating and corridor modes (``avoidance``, ``mission.braking_reference``) ---
+
+INSIDE_TOLERANCE = 1e-9
+"""[m] a point whose largest face signed distance is at most this counts as inside (or on)
+an obstacle; its separating half-space is then the nearest face's (``avoidance``)."""
+
+PROJECTION_ITERATIONS = 64
+"""Iteration limit of :func:`project_polytope` (a few suffice in 3-D; the limit only guards
+against cycling at degenerate vertices, after which the nearest face is used instead)."""
+
+MODE_SEPARATING, MODE_CORRIDOR = 0, 1
+"""Mode codes of :func:`prepare_avoiding_step` (``avoidance.AvoidanceMode``)."""
+
+_DROP_BLAND_AFTER = 24
+"""Iterations after which :func:`project_polytope` drops the lowest-index negative
+multiplier instead of the most negative one (Bland's rule: no cycling)."""
+
+
+@_compiled
+def project_polytope(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    start: int,
+    stop: int,
+    point: np.ndarray,
+    x: np.ndarray,
+    active: np.ndarray,
+    n_active: int,
+) -> int:
+    """Exact Euclidean projection of ``point`` onto ``{y : normals[k] . y <= offsets[k]}``,
+    ``start <= k < stop`` (unit normals), by a primal active-set method.
+
+    In 3-D at most three faces are active at the answer (a face, an edge, a vertex). From a
+    feasible ``x`` the method minimises ``||y - point||`` on the intersection of the active
+    face planes (a 1-3 unknown Gram system, which also gives the multipliers), steps towards
+    that minimiser until a face blocks (it joins the active set: it cannot depend on the
+    active ones, since the step is parallel to their planes), and drops a face whose
+    multiplier is negative once the minimiser is reached. Every iterate stays feasible.
+
+    Args:
+        x: (3,) in: a feasible start, either strictly inside (``n_active = 0``) or a
+            previous answer whose active faces are ``active[:n_active]``; out: the answer.
+        active: (3,) int, in/out: the active faces (stacked indices).
+
+    Returns:
+        The number of active faces at the answer (0 if ``point`` is inside), or -1 if the
+        iteration limit was reached (``x`` is then feasible but maybe not the closest).
+    """
+    q0, q1, q2 = point[0], point[1], point[2]
+    n_w = n_active
+    lam0 = lam1 = lam2 = 0.0
+    for iteration in range(PROJECTION_ITERATIONS):
+        # The minimiser xs of ||y - q|| on the active planes, and the multipliers lam.
+        if n_w == 0:
+            s0, s1, s2 = q0, q1, q2
+        elif n_w == 1:
+            i = active[0]
+            lam0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
+            s0 = q0 - lam0 * normals[i, 0]
+            s1 = q1 - lam0 * normals[i, 1]
+            s2 = q2 - lam0 * normals[i, 2]
+        elif n_w == 2:
+            i, j = active[0], active[1]
+            g = normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1]
+            g += normals[i, 2] * normals[j, 2]
+            r0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
+            r1 = normals[j, 0] * q0 + normals[j, 1] * q1 + normals[j, 2] * q2 - offsets[j]
+            det = 1.0 - g * g
+            lam0 = (r0 - g * r1) / det
+            lam1 = (r1 - g * r0) / det
+            s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0]
+            s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1]
+            s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2]
+        else:
+            i, j, k = active[0], active[1], active[2]
+            gij = normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1]
+            gij += normals[i, 2] * normals[j, 2]
+            gik = normals[i, 0] * normals[k, 0] + normals[i, 1] * normals[k, 1]
+            gik += normals[i, 2] * normals[k, 2]
+            gjk = normals[j, 0] * normals[k, 0] + normals[j, 1] * normals[k, 1]
+            gjk += normals[j, 2] * normals[k, 2]
+            r0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
+            r1 = normals[j, 0] * q0 + normals[j, 1] * q1 + normals[j, 2] * q2 - offsets[j]
+            r2 = normals[k, 0] * q0 + normals[k, 1] * q1 + normals[k, 2] * q2 - offsets[k]
+            # Cramer's rule on the symmetric Gram matrix [[1, gij, gik], [gij, 1, gjk], ...].
+            c00 = 1.0 - gjk * gjk
+            c01 = gik * gjk - gij
+            c02 = gij * gjk - gik
+            c11 = 1.0 - gik * gik
+            c12 = gij * gik - gjk
+            c22 = 1.0 - gij * gij
+            det = c00 + gij * c01 + gik * c02
+            lam0 = (c00 * r0 + c01 * r1 + c02 * r2) / det
+            lam1 = (c01 * r0 + c11 * r1 + c12 * r2) / det
+            lam2 = (c02 * r0 + c12 * r1 + c22 * r2) / det
+            s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0] - lam2 * normals[k, 0]
+            s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1] - lam2 * normals[k, 1]
+            s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2] - lam2 * normals[k, 2]
+        p0, p1, p2 = s0 - x[0], s1 - x[1], s2 - x[2]
+        if n_w == 3 or max(abs(p0), abs(p1), abs(p2)) <= 1e-12:
+            # x is (or, at a vertex, moves to) the minimiser on the active planes.
+            x[0], x[1], x[2] = s0, s1, s2
+            drop = -1
+            worst = -1e-12
+            for m in range(n_w):
+                lam = lam0 if m == 0 else (lam1 if m == 1 else lam2)
+                if lam < worst:
+                    drop = m
+                    if iteration >= _DROP_BLAND_AFTER:
+                        break  # Bland: the first negative one
+                    worst = lam
+            if drop < 0:
+                return n_w
+            for m in range(drop, n_w - 1):
+                active[m] = active[m + 1]
+            n_w -= 1
+            continue
+        alpha = 1.0
+        block = -1
+        for k in range(start, stop):
+            skip = False
+            for m in range(n_w):
+                if active[m] == k:
+                    skip = True
+            if skip:
+                continue
+            ap = normals[k, 0] * p0 + normals[k, 1] * p1 + normals[k, 2] * p2
+            if ap > 1e-15:
+                room = offsets[k] - (
+                    normals[k, 0] * x[0] + normals[k, 1] * x[1] + normals[k, 2] * x[2]
+                )
+                ratio = max(room, 0.0) / ap
+                if ratio < alpha:
+                    alpha, block = ratio, k
+        x[0] += alpha * p0
+        x[1] += alpha * p1
+        x[2] += alpha * p2
+        if block >= 0:
+            active[n_w] = block
+            n_w += 1
+    return -1
+
+
+@_compiled
+def ray_entry(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    start: int,
+    stop: int,
+    origin: np.ndarray,
+    direction: np.ndarray,
+) -> float:
+    """Distance [m] along the unit ``direction`` from ``origin`` to the polytope of faces
+    ``start:stop`` (Cyrus-Beck): 0 if ``origin`` is inside, inf if the ray misses it."""
+    lo, hi = 0.0, math.inf
+    for k in range(start, stop):
+        room = offsets[k] - (
+            normals[k, 0] * origin[0] + normals[k, 1] * origin[1] + normals[k, 2] * origin[2]
+        )
+        rate = normals[k, 0] * direction[0] + normals[k, 1] * direction[1]
+        rate += normals[k, 2] * direction[2]
+        if rate > 0.0:
+            hi = min(hi, room / rate)
+        elif rate < 0.0:
+            lo = max(lo, room / rate)
+        elif room < 0.0:
+            return math.inf  # parallel to a face, outside it
+    return lo if lo <= hi else math.inf
+
+
+@_compiled
+def ray_exit(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    start: int,
+    stop: int,
+    origin: np.ndarray,
+    direction: np.ndarray,
+) -> float:
+    """Distance [m] along the unit ``direction`` from ``origin`` to the boundary of the
+    convex region of faces ``start:stop`` it lies in: 0 if ``origin`` is outside, inf if the
+    ray never leaves."""
+    t = math.inf
+    for k in range(start, stop):
+        room = offsets[k] - (
+            normals[k, 0] * origin[0] + normals[k, 1] * origin[1] + normals[k, 2] * origin[2]
+        )
+        if room < 0.0:
+            return 0.0
+        rate = normals[k, 0] * direction[0] + normals[k, 1] * direction[1]
+        rate += normals[k, 2] * direction[2]
+        if rate > 0.0:
+            t = min(t, room / rate)
+    return t
+
+
+@_compiled
+def authority(lower: np.ndarray, upper: np.ndarray, d0: float, d1: float, d2: float) -> float:
+    """Largest ``t >= 0`` with ``t d`` inside the box ``[lower, upper]`` (which holds 0):
+    the acceleration [m/s^2] the box allows along the unit direction ``d``."""
+    t = math.inf
+    for a in range(3):
+        da = d0 if a == 0 else (d1 if a == 1 else d2)
+        if da > 1e-12:
+            t = min(t, upper[a] / da)
+        elif da < -1e-12:
+            t = min(t, lower[a] / da)
+    return max(t, 0.0)
+
+
+@_compiled
+def corner_speed(
+    waypoints: np.ndarray,
+    target: int,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    fraction: float,
+    tolerance: float,
+) -> float:
+    """Speed [m/s] at which the turn at waypoint ``target`` can be taken: the velocity part
+    that the outgoing leg does not keep, ``v (e_in - max(0, e_in . e_out) e_out)``, must be
+    cancelled within ``tolerance`` [m] at ``fraction`` of the box's authority against it
+    (``mission.braking_reference``). inf for a straight continuation."""
+    i0 = waypoints[target, 0] - waypoints[target - 1, 0]
+    i1 = waypoints[target, 1] - waypoints[target - 1, 1]
+    i2 = waypoints[target, 2] - waypoints[target - 1, 2]
+    o0 = waypoints[target + 1, 0] - waypoints[target, 0]
+    o1 = waypoints[target + 1, 1] - waypoints[target, 1]
+    o2 = waypoints[target + 1, 2] - waypoints[target, 2]
+    ni = math.sqrt(i0 * i0 + i1 * i1 + i2 * i2)
+    no = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    i0, i1, i2 = i0 / ni, i1 / ni, i2 / ni
+    o0, o1, o2 = o0 / no, o1 / no, o2 / no
+    kept = max(i0 * o0 + i1 * o1 + i2 * o2, 0.0)
+    u0, u1, u2 = i0 - kept * o0, i1 - kept * o1, i2 - kept * o2
+    lost = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if lost < 1e-9:
+        return math.inf
+    a = fraction * authority(lower, upper, -u0 / lost, -u1 / lost, -u2 / lost)
+    return math.sqrt(2.0 * a * tolerance) / lost
+
+
+@_inlined
+def _separating_halfspace(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    start: int,
+    stop: int,
+    box: np.ndarray,
+    is_box: bool,
+    point: np.ndarray,
+    x: np.ndarray,
+    active: np.ndarray,
+    n_active: int,
+    out: np.ndarray,
+) -> tuple[float, int]:
+    """The half-space ``out[:3] . y >= c`` through the obstacle's point closest to ``point``,
+    normal from the obstacle towards it; the nearest face's if the projection hit its
+    iteration limit (that face's exterior holds ``point`` too). Returns (c without margin,
+    n_active for a warm start of the next call), n_active -1 when ``x`` is no longer a valid
+    start, -2 when ``point`` is inside or on the obstacle (``out`` and c are then the nearest
+    face's: the caller decides, see ``avoidance``)."""
+    if is_box:  # the clamp, unless inside or within the tolerance of the boundary
+        g0 = point[0] - min(max(point[0], box[0, 0]), box[1, 0])
+        g1 = point[1] - min(max(point[1], box[0, 1]), box[1, 1])
+        g2 = point[2] - min(max(point[2], box[0, 2]), box[1, 2])
+        if max(abs(g0), abs(g1), abs(g2)) > INSIDE_TOLERANCE:
+            gap = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            out[0], out[1], out[2] = g0 / gap, g1 / gap, g2 / gap
+            x0, x1, x2 = point[0] - g0, point[1] - g1, point[2] - g2
+            return out[0] * x0 + out[1] * x1 + out[2] * x2, 0
+    best, best_face = -math.inf, start
+    for k in range(start, stop):
+        sd = (
+            normals[k, 0] * point[0] + normals[k, 1] * point[1] + normals[k, 2] * point[2]
+        ) - offsets[k]
+        if sd > best:
+            best, best_face = sd, k
+    if best > INSIDE_TOLERANCE and not is_box:
+        n_w = project_polytope(normals, offsets, start, stop, point, x, active, n_active)
+        if n_w >= 0:
+            g0, g1, g2 = point[0] - x[0], point[1] - x[1], point[2] - x[2]
+            gap = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            if gap > 0.0:
+                out[0], out[1], out[2] = g0 / gap, g1 / gap, g2 / gap
+                return out[0] * x[0] + out[1] * x[1] + out[2] * x[2], n_w
+    out[0] = normals[best_face, 0]
+    out[1] = normals[best_face, 1]
+    out[2] = normals[best_face, 2]
+    return offsets[best_face], (-1 if best > INSIDE_TOLERANCE else -2)
+
+
+@_compiled
+def prepare_avoiding_step(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    memory: np.ndarray,
+    progress: np.ndarray,
+    waypoints: np.ndarray,
+    scalars: np.ndarray,
+    F: np.ndarray,
+    G: np.ndarray,
+    Linv: np.ndarray,
+    GL: np.ndarray,
+    limits: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    starts: np.ndarray,
+    boxes: np.ndarray,
+    is_box: np.ndarray,
+    spheres: np.ndarray,
+    plan: np.ndarray,
+    corridor_normals: np.ndarray,
+    corridor_offsets: np.ndarray,
+    corridor_starts: np.ndarray,
+    reference: np.ndarray,
+    free_response: np.ndarray,
+    linear: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    rows: np.ndarray,
+    stage_normals: np.ndarray,
+    stage_offsets: np.ndarray,
+    selected: np.ndarray,
+    distances: np.ndarray,
+    speeds: np.ndarray,
+) -> tuple[int, int, bool]:
+    """Everything of a ``separating`` or ``corridor`` step before the solve (the readable
+    twin is ``GuidanceController._prepare_avoiding``: ``mission.advance_target``,
+    ``avoidance.active_corridor``, ``avoidance.shifted_plan``, ``perception_reach``,
+    ``perceive_along``, ``nearest_obstacles``, ``separating_halfspaces``,
+    ``corridor_halfspaces``, ``braking_limits``, ``mission.braking_reference``, and
+    ``solver.PrioritySoftenedSolver.rows_of``).
+
+    Args:
+        progress: ``[target, finished, active corridor leg, has a plan, rows of the last
+            step]`` (5,) int, updated.
+        scalars: ``[v, lambda, T, beta, face margin, braking fraction, braking buffer, mode
+            code, K]``.
+        Linv: ``L^-1`` (3M, 3M) with ``L L' = 2 H``; GL: ``G L^-T`` (3N, 3M): the QP is
+            solved in ``w = L' dU``, where its Hessian is the identity (see ``solver``).
+        spheres: per obstacle (p, 4) a strictly interior centre (the projections' start)
+            and the radius of a ball about it holding the obstacle (a quick distance bound).
+        plan: the previous step's predicted positions (N, 3) (read if ``progress[3]``;
+            without a plan the stage points are the free response ``f``).
+        corridor_normals, corridor_offsets, corridor_starts: every leg's corridor
+            ``A y <= b`` (unit rows) stacked; leg ``j`` owns rows ``starts[j]:starts[j+1]``.
+
+    Outputs (written): ``reference`` (N, 3); ``free_response`` (3N,); ``linear`` the QP's
+    linear term in ``w``, ``L^-1 (-2 b)`` (3M,); ``upper``, ``lower`` the bounds of the rows
+    ``[G; T_M; avoidance rows]`` (env and thrust two-sided, no folding; the environment
+    box pulled in by the face margin, as the obstacles are pushed out); ``rows`` the
+    separating rows in ``w``, ``-n' GL_t`` (stage-major: row ``2 K' t + j``, ``K'`` the
+    obstacles with rows); ``stage_normals`` ``(N, 2K, 3)`` and ``stage_offsets`` (N, 2K) [m]
+    (margin included) of those rows: slot ``j < K'`` obstacle ``j``'s half-space at stage
+    point ``t``, slot ``K' + j`` the one of stage ``t - 1`` (at the position for ``t = 0``);
+    ``selected`` the obstacles with rows (index order); ``distances`` (p,) [m] per obstacle,
+    inf where not perceived; ``speeds`` ``[reference speed of the first stage, speed cap]``.
+
+    Returns:
+        (number of obstacles with rows, number of avoidance rows, whether the separating
+        rows' normals changed since the last step).
+    """
+    N = reference.shape[0]
+    n_inputs = linear.shape[0]
+    speed, detection, period, radius = scalars[0], scalars[1], scalars[2], scalars[3]
+    margin, fraction, buffer = scalars[4], scalars[5], scalars[6]
+    mode = int(scalars[7])
+    capacity = int(scalars[8])
+    u_lower = limits[2]
+    u_upper = limits[3]
+
+    # --- switching [4.27] ------------------------------------------------------------
+    target = progress[0]
+    finished = progress[1] != 0
+    last = waypoints.shape[0] - 1
+    if not finished:
+        while True:
+            dx = waypoints[target, 0] - position[0]
+            dy = waypoints[target, 1] - position[1]
+            dz = waypoints[target, 2] - position[2]
+            if math.sqrt(dx * dx + dy * dy + dz * dz) > detection:
+                break
+            if target == last:
+                finished = True
+                break
+            target += 1
+        progress[0] = target
+        progress[1] = 1 if finished else 0
+    w = waypoints[target]
+
+    # --- corridor of the leg flown: the next one only once the position is inside it ---
+    leg = progress[2]
+    if mode == MODE_CORRIDOR:
+        flown = target - 1
+        candidate = flown
+        while candidate > leg:
+            inside = True
+            for k in range(corridor_starts[candidate], corridor_starts[candidate + 1]):
+                sd = (
+                    corridor_normals[k, 0] * position[0]
+                    + corridor_normals[k, 1] * position[1]
+                    + corridor_normals[k, 2] * position[2]
+                ) - corridor_offsets[k]
+                if sd > INSIDE_TOLERANCE:
+                    inside = False
+                    break
+            if inside:
+                leg = candidate
+                break
+            candidate -= 1
+        progress[2] = leg
+
+    # --- free response f = F z, z = [x - x_prev; y] (METHOD §2) --------------------------
+    z = np.empty(9)
+    for a in range(3):
+        z[a] = position[a] - memory[a]
+        z[3 + a] = velocity[a] - memory[3 + a]
+        z[6 + a] = position[a]
+    for r in range(3 * N):
+        acc = 0.0
+        for c in range(9):
+            acc += F[r, c] * z[c]
+        free_response[r] = acc
+
+    # --- the previous plan shifted one step (or f without one): the tube of perception ----
+    has_plan = progress[3] != 0
+    points = np.empty((N + 1, 3))  # the position, then the stage points
+    for a in range(3):
+        points[0, a] = position[a]
+    for t in range(N):
+        source = min(t + 1, N - 1)
+        for a in range(3):
+            points[t + 1, a] = plan[source, a] if has_plan else free_response[3 * t + a]
+    longest = 0.0
+    for t in range(N):
+        dx = points[t + 1, 0] - points[t, 0]
+        dy = points[t + 1, 1] - points[t, 1]
+        dz = points[t + 1, 2] - points[t, 2]
+        longest = max(longest, math.sqrt(dx * dx + dy * dy + dz * dz))
+    reach = 0.0
+    if radius > 0.0 and mode == MODE_SEPARATING:
+        reach = radius + 0.5 * longest
+
+    # --- perception: exact distance from the position and the stage points ----------------
+    n_obstacles = is_box.shape[0]
+    x = np.empty(3)
+    active = np.zeros(3, dtype=np.int64)
+    halfspace = np.empty(3)
+    n_perceived = 0
+    for i in range(n_obstacles):
+        distances[i] = math.inf
+        if reach <= 0.0:
+            continue
+        near = math.inf  # the bounding sphere first: most obstacles are far
+        for t in range(N + 1):
+            dx = points[t, 0] - spheres[i, 0]
+            dy = points[t, 1] - spheres[i, 1]
+            dz = points[t, 2] - spheres[i, 2]
+            near = min(near, dx * dx + dy * dy + dz * dz)
+        if math.sqrt(near) - spheres[i, 3] > reach:
+            continue
+        best = math.inf
+        for a in range(3):
+            x[a] = spheres[i, a]
+        n_w = 0
+        for t in range(N + 1):
+            bound = -math.inf  # the largest face distance bounds the distance from below
+            for k in range(starts[i], starts[i + 1]):
+                sd = (
+                    normals[k, 0] * points[t, 0]
+                    + normals[k, 1] * points[t, 1]
+                    + normals[k, 2] * points[t, 2]
+                ) - offsets[k]
+                bound = max(bound, sd)
+            if bound > min(best, reach):
+                continue
+            if bound <= 0.0:
+                best = 0.0
+                break
+            if is_box[i]:
+                total = 0.0
+                for a in range(3):
+                    excess = max(boxes[i, 0, a] - points[t, a], points[t, a] - boxes[i, 1, a], 0.0)
+                    total += excess * excess
+                d = math.sqrt(total)
+            else:
+                n_w = project_polytope(
+                    normals, offsets, starts[i], starts[i + 1], points[t], x, active, n_w
+                )
+                if n_w > 0:
+                    dx, dy, dz = points[t, 0] - x[0], points[t, 1] - x[1], points[t, 2] - x[2]
+                    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                else:  # the iteration limit: the lower bound, and restart from inside
+                    d = bound
+                    for a in range(3):
+                        x[a] = spheres[i, a]
+                    n_w = 0
+            best = min(best, d)
+        if best <= reach:
+            distances[i] = best
+            n_perceived += 1
+
+    # --- the K nearest perceived obstacles, in index order ---------------------------
+    n_selected = min(n_perceived, capacity)
+    chosen = np.zeros(n_obstacles, dtype=np.bool_)
+    for _ in range(n_selected):
+        nearest, nearest_i = math.inf, -1
+        for i in range(n_obstacles):
+            if not chosen[i] and distances[i] < nearest:
+                nearest, nearest_i = distances[i], i
+        chosen[nearest_i] = True
+    slot = 0
+    for i in range(n_obstacles):
+        if chosen[i]:
+            selected[slot] = i
+            slot += 1
+
+    # --- separating half-spaces per selected obstacle and stage --------------------------
+    # Slot j: obstacle j's half-space at stage point t; slot K' + j: the one of stage t - 1
+    # (at the position for t = 0), so that each chord y_(t-1) -> y_t lies in one half-space.
+    width = 2 * n_selected
+    n_rows = N * width
+    changed = n_rows != progress[4]
+    progress[4] = n_rows
+    for j in range(n_selected):
+        i = selected[j]
+        for a in range(3):
+            x[a] = spheres[i, a]
+        through, n_w = _separating_halfspace(
+            normals,
+            offsets,
+            starts[i],
+            starts[i + 1],
+            boxes[i],
+            is_box[i],
+            position,
+            x,
+            active,
+            0,
+            halfspace,
+        )
+        n_w = max(n_w, 0)
+        if n_w == 0:
+            for a in range(3):
+                x[a] = spheres[i, a]
+        slot = n_selected + j
+        for a in range(3):
+            if stage_normals[0, slot, a] != halfspace[a]:
+                changed = True
+            stage_normals[0, slot, a] = halfspace[a]
+        stage_offsets[0, slot] = through + margin
+        # The half-space in force: an inside stage point keeps the one before it.
+        c_prev = through
+        n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
+        for t in range(N):
+            through, n_w = _separating_halfspace(
+                normals,
+                offsets,
+                starts[i],
+                starts[i + 1],
+                boxes[i],
+                is_box[i],
+                points[t + 1],
+                x,
+                active,
+                n_w,
+                halfspace,
+            )
+            if n_w == -2:  # inside or on the obstacle: keep the previous stage's
+                through = c_prev
+                halfspace[0], halfspace[1], halfspace[2] = n_prev0, n_prev1, n_prev2
+            if n_w <= 0:  # restart the next projection from inside
+                for a in range(3):
+                    x[a] = spheres[i, a]
+                n_w = 0
+            c_prev = through
+            n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
+            for a in range(3):
+                if stage_normals[t, j, a] != halfspace[a]:
+                    changed = True
+                stage_normals[t, j, a] = halfspace[a]
+            stage_offsets[t, j] = through + margin
+            if t + 1 < N:
+                for a in range(3):
+                    if stage_normals[t + 1, slot, a] != halfspace[a]:
+                        changed = True
+                    stage_normals[t + 1, slot, a] = halfspace[a]
+                stage_offsets[t + 1, slot] = through + margin
+
+    # --- braking: the reference's speed limits (mission.braking_reference) -----------------
+    ox, oy, oz = w[0] - position[0], w[1] - position[1], w[2] - position[2]
+    distance = math.sqrt(ox * ox + oy * oy + oz * oz)
+    cap = math.inf
+    stop = math.inf  # where along the reference line it must stop (an obstacle) [m]
+    waypoint_at, waypoint_speed = math.inf, 0.0
+    a_line = 0.0
+    e = np.zeros(3)
+    if distance > 0.0:
+        e[0], e[1], e[2] = ox / distance, oy / distance, oz / distance
+        a_line = fraction * authority(u_lower, u_upper, -e[0], -e[1], -e[2])
+        if target == last:
+            waypoint_at, waypoint_speed = distance, 0.0
+        else:
+            waypoint_at = distance - detection
+            waypoint_speed = corner_speed(waypoints, target, u_lower, u_upper, fraction, detection)
+    v_norm = math.sqrt(velocity[0] ** 2 + velocity[1] ** 2 + velocity[2] ** 2)
+    ev = np.zeros(3)
+    if v_norm > 1e-6:
+        ev[0], ev[1], ev[2] = velocity[0] / v_norm, velocity[1] / v_norm, velocity[2] / v_norm
+    along_velocity = math.inf
+    if mode == MODE_SEPARATING and reach > 0.0:
+        for i in range(n_obstacles):
+            if distances[i] == math.inf:
+                continue
+            if distance > 0.0:
+                stop = min(stop, ray_entry(normals, offsets, starts[i], starts[i + 1], position, e))
+            if v_norm > 1e-6:
+                along_velocity = min(
+                    along_velocity,
+                    ray_entry(normals, offsets, starts[i], starts[i + 1], position, ev),
+                )
+    elif mode == MODE_CORRIDOR and radius > 0.0 and v_norm > 1e-6:
+        along_velocity = ray_exit(
+            corridor_normals,
+            corridor_offsets,
+            corridor_starts[leg],
+            corridor_starts[leg + 1],
+            position,
+            ev,
+        )
+    clearance = margin + buffer
+    stop -= clearance
+    if along_velocity < math.inf:
+        a_v = fraction * authority(u_lower, u_upper, -ev[0], -ev[1], -ev[2])
+        cap = math.sqrt(2.0 * a_v * max(along_velocity - clearance, 0.0))
+    speeds[1] = cap
+
+    # --- reference horizon along the line to the target, at the braking speeds ----------
+    if finished or distance == 0.0:
+        for t in range(N):
+            reference[t, 0], reference[t, 1], reference[t, 2] = w[0], w[1], w[2]
+        speeds[0] = 0.0
+    else:
+        along = 0.0
+        for t in range(N):
+            v_t = min(speed, cap)
+            if waypoint_at < math.inf:
+                v_t = min(
+                    v_t,
+                    math.sqrt(waypoint_speed**2 + 2.0 * a_line * max(waypoint_at - along, 0.0)),
+                )
+            if stop < math.inf:
+                v_t = min(v_t, math.sqrt(2.0 * a_line * max(stop - along, 0.0)))
+            if t == 0:
+                speeds[0] = v_t
+            advanced = along + period * v_t
+            if advanced > stop:
+                advanced = max(along, stop)
+            along = min(advanced, distance)
+            reference[t, 0] = position[0] + along * e[0]
+            reference[t, 1] = position[1] + along * e[1]
+            reference[t, 2] = position[2] + along * e[2]
+
+    # --- the linear term, in w = L' dU -------------------------------------------
+    b = np.zeros(n_inputs)  # b = G'(Yref - f) (METHOD §6)
+    for r in range(3 * N):
+        err = reference[r // 3, r % 3] - free_response[r]
+        for j in range(min(3 * (r // 3 + 1), n_inputs)):
+            b[j] += G[r, j] * err
+    for i in range(n_inputs):
+        acc = 0.0
+        for j in range(i + 1):
+            acc += Linv[i, j] * b[j]
+        linear[i] = -2.0 * acc
+
+    # --- bounds of [G; T_M; avoidance rows], and the separating rows in w ------------------
+    # The environment box is pulled in by the margin too (the path bends between samples).
+    for r in range(3 * N):
+        upper[r] = (limits[1, r % 3] - margin) - free_response[r]
+        lower[r] = (limits[0, r % 3] + margin) - free_response[r]
+    base = 3 * N
+    for j in range(n_inputs):
+        a = j % 3
+        upper[base + j] = limits[3, a] - memory[6 + a]
+        lower[base + j] = limits[2, a] - memory[6 + a]
+    base += n_inputs
+    if mode == MODE_SEPARATING:
+        for t in range(N):
+            for j in range(width):
+                row = t * width + j
+                n0, n1, n2 = stage_normals[t, j, 0], stage_normals[t, j, 1], stage_normals[t, j, 2]
+                upper[base + row] = (
+                    n0 * free_response[3 * t]
+                    + n1 * free_response[3 * t + 1]
+                    + n2 * free_response[3 * t + 2]
+                ) - stage_offsets[t, j]
+                lower[base + row] = -math.inf
+                if changed:
+                    for c in range(n_inputs):
+                        rows[row, c] = -(
+                            n0 * GL[3 * t, c] + n1 * GL[3 * t + 1, c] + n2 * GL[3 * t + 2, c]
+                        )
+    elif radius > 0.0:
+        first, after = corridor_starts[leg], corridor_starts[leg + 1]
+        m = after - first
+        n_rows = N * m
+        for t in range(N):
+            for k in range(first, after):
+                row = base + t * m + (k - first)
+                upper[row] = (corridor_offsets[k] - margin) - (
+                    corridor_normals[k, 0] * free_response[3 * t]
+                    + corridor_normals[k, 1] * free_response[3 * t + 1]
+                    + corridor_normals[k, 2] * free_response[3 * t + 2]
+                )
+                lower[row] = -math.inf
+    else:
+        n_rows = 0
+    return n_selected, n_rows, changed

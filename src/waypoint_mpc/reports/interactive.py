@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.planning.geometry import halfspace_vertices
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -43,6 +44,7 @@ _VEHICLE_COLOUR = "#d32f2f"
 _PREDICTION_COLOUR = "#ff6f00"
 _COMMAND_COLOUR = "#1565c0"
 _LIMIT_COLOUR = "#c62828"
+_CORRIDOR_COLOUR = "#2e7d32"
 
 
 def require_plotly() -> Any:
@@ -163,6 +165,59 @@ def camera_eye(
     return min(views, key=lambda view: view[0])[1]
 
 
+def _add_route_extras(fig: Any, go: Any, outcome: RunOutcome, user: FloatArray) -> None:
+    """The user's own legs (dotted), the via-points and the corridors of a planned route."""
+    route = outcome.mission.waypoints
+    via = np.delete(route, outcome.plan.user_index, axis=0)
+    fig.add_trace(
+        go.Scatter3d(
+            x=user[:, 0],
+            y=user[:, 1],
+            z=user[:, 2],
+            mode="lines",
+            line={"color": "grey", "width": 2, "dash": "dot"},
+            name="user's legs",
+            hoverinfo="skip",
+        ),
+        row=1,
+        col=1,
+    )
+    if len(via):
+        fig.add_trace(
+            go.Scatter3d(
+                x=via[:, 0],
+                y=via[:, 1],
+                z=via[:, 2],
+                mode="markers",
+                marker={"size": 3, "color": "#455a64", "symbol": "diamond"},
+                name="via-points",
+                hovertemplate="via-point<br>(%{x:.2f}, %{y:.2f}, %{z:.2f}) m<extra></extra>",
+            ),
+            row=1,
+            col=1,
+        )
+    for n, (A, b) in enumerate(outcome.plan.corridors):
+        vertices = halfspace_vertices(np.asarray(A), np.asarray(b))
+        if vertices is None or len(vertices) < 4:
+            continue
+        fig.add_trace(
+            go.Mesh3d(
+                x=vertices[:, 0],
+                y=vertices[:, 1],
+                z=vertices[:, 2],
+                alphahull=0,  # the convex hull of the corridor's vertices
+                color=_CORRIDOR_COLOUR,
+                opacity=0.08,
+                name="corridors",
+                legendgroup="corridors",
+                showlegend=n == 0,
+                hoverinfo="skip",
+            ),
+            row=1,
+            col=1,
+        )
+
+
 def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     """The plotly figure of a run: the 3-D scene with a time slider, and the commands.
 
@@ -250,20 +305,24 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
         row=1,
         col=1,
     )
-    w = mission.waypoints
+    route = mission.waypoints
+    planned = outcome.plan.planned
+    w = route[outcome.plan.user_index]
     fig.add_trace(
         go.Scatter3d(
-            x=w[:, 0],
-            y=w[:, 1],
-            z=w[:, 2],
+            x=route[:, 0],
+            y=route[:, 1],
+            z=route[:, 2],
             mode="lines",
             line={"color": "black", "width": 3, "dash": "dash"},
-            name="reference polyline",
+            name="planned route" if planned else "reference polyline",
             hoverinfo="skip",
         ),
         row=1,
         col=1,
     )
+    if planned:
+        _add_route_extras(fig, go, outcome, w)
     fig.add_trace(
         go.Scatter3d(
             x=w[:, 0],

@@ -9,12 +9,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from waypoint_mpc.evaluation.analysis import RunSummary
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.planning.geometry import halfspace_vertices
 from waypoint_mpc.simulation import SimulationResult
 from waypoint_mpc.world.polytope import Polytope
+
+FloatArray = NDArray[np.float64]
 
 
 def _inside_mask(result: SimulationResult, obstacles: Sequence[Polytope]) -> np.ndarray:
@@ -23,6 +27,22 @@ def _inside_mask(result: SimulationResult, obstacles: Sequence[Polytope]) -> np.
     for o in obstacles:
         mask |= (pts @ o.normals.T - o.offsets).max(axis=1) <= 0.0
     return mask
+
+
+def _draw_corridor(ax3d: Any, A: FloatArray, b: FloatArray) -> None:
+    """One corridor ``A x <= b`` as a faint convex solid (skipped if it has no interior)."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from scipy.spatial import ConvexHull
+
+    vertices = halfspace_vertices(np.asarray(A), np.asarray(b))
+    if vertices is None or len(vertices) < 4:
+        return
+    hull = ConvexHull(vertices)
+    ax3d.add_collection3d(
+        Poly3DCollection(
+            vertices[hull.simplices], facecolor="tab:green", edgecolor="none", alpha=0.04
+        )
+    )
 
 
 def _entries(inside: np.ndarray) -> np.ndarray:
@@ -44,9 +64,10 @@ def run_figure(
     title: str,
     path: Path,
     summary: RunSummary | None = None,
+    corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
 ) -> Path:
     """Write :func:`build_run_figure` as a PNG to ``path``."""
-    fig = build_run_figure(result, mission, obstacles, acceleration_box, title, summary)
+    fig = build_run_figure(result, mission, obstacles, acceleration_box, title, summary, corridors)
     fig.savefig(path, dpi=110)
     return path
 
@@ -58,12 +79,15 @@ def build_run_figure(
     acceleration_box: AccelerationBox,
     title: str,
     summary: RunSummary | None = None,
+    corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
 ) -> Any:
     """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
     (start and end marked), and the commands per axis against their limits. The path is
     drawn red where it is inside an obstacle, with a cross where it enters one; with
     ``summary``, the title states the verdict and a stalled vehicle's resting place is
-    marked. Built without pyplot, so nothing global is left open."""
+    marked. A planned route (``summary.planning``) is drawn dashed with its via-points,
+    the user's own legs dotted, and ``corridors`` (``A x <= b`` per route leg) as faint
+    solids. Built without pyplot, so nothing global is left open."""
     from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -97,8 +121,22 @@ def build_run_figure(
             label="collision",
             zorder=6,
         )
-    w = mission.waypoints
-    ax3d.plot(*w.T, "k--", lw=0.8, label="reference polyline")
+    route = mission.waypoints
+    planned = summary is not None and summary.planning is not None
+    rows = summary.planning.user_waypoints if planned else list(range(len(route)))  # type: ignore[union-attr]
+    w = route[rows]
+    if planned:
+        ax3d.plot(*w.T, color="0.5", ls=":", lw=0.8, label="user's legs")
+        ax3d.plot(*route.T, "k--", lw=0.9, label="planned route")
+        via = np.delete(route, rows, axis=0)
+        if len(via):
+            ax3d.scatter(
+                *via.T, marker="D", s=18, color="0.3", depthshade=False, label="via-points"
+            )
+        for A, b in corridors:
+            _draw_corridor(ax3d, A, b)
+    else:
+        ax3d.plot(*w.T, "k--", lw=0.8, label="reference polyline")
     for i, point in enumerate(w):
         ax3d.text(*point, f" {_waypoint_label(i, len(w))}", fontsize=8, zorder=7)
     ax3d.scatter(
@@ -144,7 +182,7 @@ def build_run_figure(
         label="waypoints",
         zorder=5,
     )
-    everything = np.vstack([pts, w, *[o.vertices for o in obstacles]])
+    everything = np.vstack([pts, route, *[o.vertices for o in obstacles]])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     centre, half = (lo + hi) / 2.0, max(float((hi - lo).max()) / 2.0, 1.0)
     ax3d.set_xlim(centre[0] - half, centre[0] + half)

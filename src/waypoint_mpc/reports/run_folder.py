@@ -170,6 +170,7 @@ def write_outputs(
                 f"{outcome.scenario.name} ({outcome.result.plant})",
                 staging / "run.png",
                 outcome.summary,
+                outcome.plan.corridors,
             )
         if html:
             from waypoint_mpc.reports.interactive import write_run_html

@@ -21,10 +21,12 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
+from waypoint_mpc.scenarios.timing import check_timing
 from waypoint_mpc.simulation import SimulationConfig
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -198,6 +200,11 @@ class ControllerSpec(_Strict):
     slack_penalty: Finite = 1e5
     """Exact L1 penalty on the slack of softened position rows (used only when the hard QP
     is infeasible)."""
+    avoidance: AvoidanceMode = AvoidanceMode.SEPARATING
+    """How obstacles enter the QP: face (the study's rule: one face per perceived obstacle,
+    METHOD §4), separating (per predicted stage, the half-space through the obstacle's point
+    closest to the previous plan; brakes for corners and obstacles; the default) or corridor
+    (per stage, a convex free region given per mission leg, e.g. by a route planner)."""
     thrust: ThrustSpec = ThrustSpec(min=(-1.0, -1.0, 2.0), max=(1.0, 1.0, 19.81))
     """Thrust limits, as a box or as tilt + magnitude."""
 
@@ -213,6 +220,13 @@ class MissionSpec(_Strict):
     """Waypoint detection radius lambda [m]: the target switches inside this ball."""
     heading_deg: Finite = 0.0
     """Heading (yaw) command [deg] of the attitude command (METHOD §7)."""
+    leg_speeds: list[Annotated[float, Field(gt=0, allow_inf_nan=False)] | None] | None = None
+    """Reference speed [m/s] of each leg between the user's waypoints (one per leg, > 0);
+    null entries, or null, fly at speed. On a planned route a leg's speed applies to all
+    the route legs it became."""
+    holds_s: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
+    """Hold time [s] at each user waypoint (one per waypoint, >= 0): the target stays at
+    the waypoint this long after it is first reached; null: no holds."""
 
 
 class BoxSpec(_Strict):
@@ -314,6 +328,51 @@ class SimulationSpec(_Strict):
     """Quadrotor RK4 step [s]."""
 
 
+class PlannedRouteSpec(_Strict):
+    """A route already planned (what ``waypoint-mpc plan`` writes): ``mission.waypoints``
+    then hold the route, the user's waypoints with via-points between them."""
+
+    user_waypoints: list[int]
+    """Index in mission.waypoints of each of the user's waypoints, increasing, first 0 and
+    last the final waypoint (the others are via-points)."""
+    corridors: list[HalfspaceSpec] = []
+    """One safe flight corridor per leg of mission.waypoints, A x <= b as Theta, theta
+    (used by controller.avoidance: corridor); empty when none were built."""
+    clearance: Finite | None = None
+    """The clearance [m] the route was planned with (for reports)."""
+
+
+class PlanningSpec(_Strict):
+    """Route planning before the flight: via-points that keep a clearance from every
+    obstacle and the environment's walls and ground (docs/planning.md)."""
+
+    enabled: bool = True
+    """Plan a route through the waypoints before flying (true by default; the study's
+    built-ins say false, so they fly their waypoints as given)."""
+    clearance: Finite | None = None
+    """Clearance [m] every planned leg keeps; null: sized from the vehicle's braking at the
+    reference speed (docs/planning.md)."""
+    route: PlannedRouteSpec | None = None
+    """A route planned earlier (written by waypoint-mpc plan); requires enabled: false."""
+
+    @model_validator(mode="after")
+    def _route_is_final(self) -> PlanningSpec:
+        if self.route is not None and self.enabled:
+            raise ValueError("a planned route is flown as it is: set planning.enabled: false")
+        return self
+
+
+class GeodeticOriginSpec(_Strict):
+    """The geodetic point at the origin of the local ENU frame (docs/missions.md)."""
+
+    lat: Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)]
+    """Latitude [deg], WGS-84."""
+    lon: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
+    """Longitude [deg], WGS-84."""
+    alt: Finite = 0.0
+    """Altitude [m] AMSL of the origin (the ground, z = 0)."""
+
+
 class Scenario(_Strict):
     """A whole run. See the README for the file format."""
 
@@ -337,10 +396,21 @@ class Scenario(_Strict):
     """Constant disturbance (wind) force."""
     simulation: SimulationSpec = SimulationSpec()
     """Run limits and plant integration settings."""
+    planning: PlanningSpec = PlanningSpec()
+    """Route planning around the obstacles before the flight."""
+    geodetic_origin: GeodeticOriginSpec | None = None
+    """Latitude, longitude and altitude of the ENU origin (x east, y north, z up), for
+    missions imported from or exported to ground-station files; null: none."""
 
     # --- building the run's objects ------------------------------------------------------
 
     def build_mission(self) -> Mission:
+        route = self.planning.route
+        check_timing(
+            self.mission.leg_speeds,
+            self.mission.holds_s,
+            len(route.user_waypoints) if route is not None else len(self.mission.waypoints),
+        )
         try:
             return Mission(
                 np.array(self.mission.waypoints),
@@ -370,6 +440,7 @@ class Scenario(_Strict):
             heading=math.radians(self.mission.heading_deg),
             softening=SofteningSettings(penalty=c.slack_penalty),
             obstacle_margin=c.obstacle_margin,
+            avoidance=c.avoidance,
         )
 
     def build_controller(self) -> GuidanceController:
@@ -417,8 +488,15 @@ class Scenario(_Strict):
             raise
 
     def validate_run(self) -> None:
-        """Build every object once so that domain errors surface before anything runs."""
-        self.build_controller()
+        """Build every object once so that domain errors surface before anything runs.
+        (In corridor mode the controller needs the planner's corridors, which exist only
+        once the route is planned; its parts are built here, the whole at flight time.)"""
+        if self.controller.avoidance is AvoidanceMode.CORRIDOR:
+            self.build_controller_config()
+            self.build_mission()
+            self.build_obstacles()
+        else:
+            self.build_controller()
         self.build_simulation_config()
         self.build_plant()
 

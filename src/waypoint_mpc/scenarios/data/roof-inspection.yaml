@@ -7,6 +7,7 @@ vehicle:
   preset: table-v
   mass: 1.0
 controller:
+  avoidance: face
   horizon: 20
   control_horizon: 20
   period: 0.1
@@ -49,3 +50,5 @@ disturbance:
   force: [0.0, 0.3, 0.0]
 simulation:
   max_time: 120
+planning:
+  enabled: false                 # the study flies its waypoints as given

@@ -8,6 +8,7 @@ vehicle:
   preset: table-v
   mass: 1.0
 controller:
+  avoidance: face
   horizon: 20
   control_horizon: 20
   period: 0.1
@@ -35,3 +36,5 @@ disturbance:
   force: [0.1, 0.0, 0.0]
 simulation:
   max_time: 60
+planning:
+  enabled: false                 # the study flies its waypoints as given

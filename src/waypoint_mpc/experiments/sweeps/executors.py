@@ -1,0 +1,291 @@
+"""Where tasks run: on a Dask cluster (:class:`DaskExecutor`), or in this process
+(:class:`SerialExecutor`, for one worker).
+
+:func:`open_executor` starts a ``LocalCluster`` of worker processes (one thread each, on
+localhost; Dask's default start method, spawn: a script that starts one needs the
+``if __name__ == "__main__":`` guard) or connects to a running scheduler, and closes what it opened on the way out,
+whatever happened (an error, Ctrl-C, SIGTERM), so that no worker outlives it:
+
+- every task is submitted with ``pure=False`` and a unique key (``LABEL-<uuid4>``): two
+  tasks with equal arguments are two tasks, never one result shared;
+- leaving the iteration of :meth:`DaskExecutor.submit` early cancels the tasks not done;
+- the local cluster's workers ignore SIGINT (worker_setup.py, and SIGINT is blocked while
+  they start, a mask they inherit), so a Ctrl-C at the terminal, which reaches the whole
+  process group, reaches only the parent, which then closes the cluster;
+- an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
+  address, as is one without workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import logging
+import os
+import signal
+import socket
+import threading
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Protocol
+
+from waypoint_mpc.errors import ConfigError
+
+Task = tuple[str, Callable[..., Any], tuple[Any, ...]]
+"""``(label, function, args)``: one task."""
+
+WORKER_PRELOAD = "waypoint_mpc.experiments.sweeps.worker_setup"
+CONNECT_TIMEOUT_S = 5.0
+"""How long a scheduler (and then its first worker) may take to answer [s]."""
+
+
+class Executor(Protocol):
+    """Runs tasks and yields ``(label, result)`` as each finishes."""
+
+    @property
+    def workers(self) -> int: ...
+
+    @property
+    def where(self) -> str: ...
+
+    def submit(
+        self, tasks: Sequence[Task], return_exceptions: bool = False
+    ) -> Iterator[tuple[str, Any]]: ...
+
+
+def _distributed() -> Any:
+    """The ``distributed`` package, untyped (its annotations are partial)."""
+    return importlib.import_module("distributed")
+
+
+def default_workers() -> int:
+    """One worker per core this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
+class SerialExecutor:
+    """This process, one task after the other, in order."""
+
+    workers = 1
+    where = "this process"
+
+    def submit(
+        self, tasks: Sequence[Task], return_exceptions: bool = False
+    ) -> Iterator[tuple[str, Any]]:
+        for label, function, args in tasks:
+            try:
+                result = function(*args)
+            except Exception as exc:
+                if not return_exceptions:
+                    raise
+                result = exc
+            yield label, result
+
+
+class DaskExecutor:
+    """A Dask ``Client``'s cluster."""
+
+    def __init__(self, client: Any, where: str) -> None:
+        self.client = client
+        self._where = where
+
+    @property
+    def where(self) -> str:
+        return self._where
+
+    @property
+    def workers(self) -> int:
+        """Worker threads in the cluster now (tasks it runs at once)."""
+        info = self.client.scheduler_info()
+        return max(1, sum(int(w.get("nthreads", 1)) for w in info["workers"].values()))
+
+    def submit(
+        self, tasks: Sequence[Task], return_exceptions: bool = False
+    ) -> Iterator[tuple[str, Any]]:
+        """Submit every task at once; yield ``(label, result)`` in the order they finish.
+
+        A task that raised yields its exception with ``return_exceptions`` (else raises it).
+        """
+        as_completed = _distributed().as_completed
+        futures: dict[Any, str] = {}
+        for label, function, args in tasks:
+            key = f"{label}-{uuid.uuid4().hex}"
+            futures[self.client.submit(function, *args, key=key, pure=False)] = label
+        pending = set(futures)
+        try:
+            for future in as_completed(futures, loop=self.client.loop):
+                pending.discard(future)
+                try:
+                    result = future.result()
+                except Exception as exc:
+                    if not return_exceptions:
+                        raise
+                    result = exc
+                future.release()
+                yield futures[future], result
+        finally:
+            if pending:
+                with contextlib.suppress(Exception):
+                    self.client.cancel(list(pending), force=True)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread (the main one) while the cluster starts: the threads and
+    worker processes started meanwhile inherit the mask, and a Ctrl-C in the meantime is
+    delivered here when the block ends."""
+    if (
+        not hasattr(signal, "pthread_sigmask")
+        or threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """Only errors from Dask's loggers while a sweep runs (not its progress chatter)."""
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+def _probe(address: str, timeout: float) -> None:
+    """Refuse a malformed address, or a host:port nothing listens on, within ``timeout``."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address, strict=True)
+        if scheme not in ("tcp", "tls"):
+            return  # inproc://, ucx://...: let Dask try
+        host, port = parse_host_port(location)
+    except ValueError as exc:
+        raise ConfigError("--scheduler", address, f"not a scheduler address: {exc}") from None
+    outcome: dict[str, BaseException | None] = {}
+
+    def attempt() -> None:
+        try:
+            socket.create_connection((host, port), timeout=timeout).close()
+            outcome["error"] = None
+        except OSError as exc:
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=attempt, daemon=True)  # getaddrinfo has no timeout
+    thread.start()
+    thread.join(timeout + 0.5)
+    if "error" not in outcome:
+        raise ConfigError(
+            "--scheduler", address, f"no answer from {host}:{port} within {timeout:g} s"
+        )
+    if outcome["error"] is not None:
+        raise ConfigError("--scheduler", address, f"cannot reach {host}:{port}: {outcome['error']}")
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
+    """A ``Client`` of the scheduler at ``address`` with at least one worker."""
+    _probe(address, timeout)
+    try:
+        client = _distributed().Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except Exception as exc:
+        raise ConfigError(
+            "--scheduler", address, f"no Dask scheduler answered: {type(exc).__name__}: {exc}"
+        ) from None
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except Exception:
+        client.close()
+        raise ConfigError(
+            "--scheduler",
+            address,
+            f"the scheduler has no workers (none joined within {timeout:g} s); "
+            f"start some with `dask worker {address}`",
+        ) from None
+    return client
+
+
+STOP_TIMEOUT_S = 0.5
+"""On an error or interrupt, each local worker may finish its task this long before its
+process is killed [s] (Dask's own close waits 4 s)."""
+
+
+def _stop_workers(cluster: Any) -> None:
+    """Close the local cluster's workers now, killing those still busy after a moment."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        with contextlib.suppress(Exception):
+            cluster.sync(nanny.close, timeout=STOP_TIMEOUT_S)
+
+
+@contextlib.contextmanager
+def open_executor(
+    scheduler: str | None = None,
+    workers: int | None = None,
+    *,
+    serial_if_one: bool = False,
+    connect_timeout: float = CONNECT_TIMEOUT_S,
+) -> Iterator[Executor]:
+    """An executor for the duration of the ``with`` block.
+
+    Args:
+        scheduler: address of a running Dask scheduler (``tcp://host:port``); None: start
+            a ``LocalCluster`` of ``workers`` processes.
+        workers: local worker processes (default one per core); not with ``scheduler``.
+        serial_if_one: with one local worker, run in this process instead of a cluster.
+        connect_timeout: see :data:`CONNECT_TIMEOUT_S`.
+    """
+    if workers is not None and workers < 1:
+        raise ConfigError("--workers", workers, "must be at least 1")
+    if scheduler is not None and workers is not None:
+        raise ConfigError(
+            "--workers", workers, "sizes the local cluster only: --scheduler brings its own"
+        )
+    count = workers if workers is not None else default_workers()
+    if scheduler is None and count == 1 and serial_if_one:
+        yield SerialExecutor()
+        return
+    dd = _distributed()
+    cluster: Any = None
+    client: Any = None
+    with _quiet_distributed():
+        try:
+            if scheduler is None:
+                with _sigint_blocked():
+                    cluster = dd.LocalCluster(
+                        n_workers=count,
+                        threads_per_worker=1,
+                        processes=True,
+                        # No dashboard page (bokeh is not needed); the scheduler's HTTP
+                        # server still starts: a free port, so a busy 8787 is no warning.
+                        dashboard_address="127.0.0.1:0",
+                        silence_logs=logging.ERROR,
+                        preload=[WORKER_PRELOAD],
+                    )
+                    client = dd.Client(cluster, set_as_default=False)
+                where = f"a local Dask cluster of {count} worker process" + (
+                    "es" if count > 1 else ""
+                )
+            else:
+                client = connect(scheduler, connect_timeout)
+                where = f"the Dask scheduler at {scheduler}"
+            yield DaskExecutor(client, where)
+        except BaseException:
+            if cluster is not None:  # stopping early: don't wait for tasks still running
+                _stop_workers(cluster)
+            raise
+        finally:
+            if client is not None:
+                with contextlib.suppress(Exception):
+                    client.close()
+            if cluster is not None:
+                with contextlib.suppress(Exception):
+                    cluster.close()

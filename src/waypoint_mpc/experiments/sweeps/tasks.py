@@ -1,0 +1,92 @@
+"""What a worker does: fly a batch of planned runs and hand back one row per run.
+
+A worker gets a :class:`Batch` (its runs, where each part's runs start, what to write) and
+returns one :class:`RunResult` per run: the run's row (rows.py) and, when the caller asked
+for one, a payload computed from the flight in the worker (the study's figures need the
+dense path, which never goes into a row). A run that raises becomes an error row and the
+batch goes on, unless ``catch`` is false (the study's reproduction: any error stops it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
+from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start, with_world
+from waypoint_mpc.experiments.sweeps.rows import error_row, identity, result_row
+from waypoint_mpc.reports.run_folder import write_outputs
+from waypoint_mpc.scenarios.files import apply_override, scenario_from_dict
+from waypoint_mpc.world.random_worlds import random_world
+
+Collect = Callable[[RunOutcome, Path | None], Any]
+"""``collect(outcome, run_dir)``: a payload computed in the worker from a flown run
+(``run_dir`` is its results folder, or None); a module-level function, so it pickles."""
+
+
+@dataclass(frozen=True, slots=True)
+class Batch:
+    """Runs a worker flies in one task.
+
+    Attributes:
+        label: the batch's name (``batch-<index of its first run>``).
+        runs: its runs, in plan order.
+        starts: where each of their parts starts, by part name.
+        runs_dir: write each run's results folder to ``runs_dir/RUN`` (write_outputs), or not.
+        html: with ``runs_dir``, also write ``run.html``.
+        collect: see :data:`Collect`; None: no payload.
+        catch: record a run that raises as an error row (True) or let it raise (False).
+    """
+
+    label: str
+    runs: tuple[PlannedRun, ...]
+    starts: Mapping[str, Start]
+    runs_dir: str | None = None
+    html: bool = False
+    collect: Collect | None = None
+    catch: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """A run's row, its plan ``index`` and the payload of ``Batch.collect`` (or None)."""
+
+    index: int
+    row: dict[str, Any]
+    payload: Any = None
+
+
+def fly(run: PlannedRun, start: Start, batch: Batch) -> RunResult:
+    """Build ``run``'s scenario (world, overrides), fly it, write and collect what was asked."""
+    head = identity(run.run, run.part, run.repeat, run.seed, run.fingerprint, run.params)
+    try:
+        data = start.data
+        if start.worlds and run.worlds is not None:
+            mission = random_world(run.seed, **run.worlds)
+            head["world.obstacles"] = len(mission.obstacles)
+            head["world.waypoints"] = len(mission.waypoints)
+            head["world.crossing_legs"] = len(mission.crossing_legs)
+            data = with_world(data, mission)
+        for assignment in run.overrides:
+            data = apply_override(data, assignment)
+        # Schema only: run_scenario builds (and so checks) every object it flies.
+        scenario = scenario_from_dict(data, start.source, build=False)
+        outcome = run_scenario(scenario)
+    except Exception as exc:
+        if not batch.catch:
+            raise
+        return RunResult(run.index, error_row(head, exc))
+    row = result_row(head, outcome.summary.to_dict(), outcome.wall_time_s)
+    run_dir = None
+    if batch.runs_dir is not None:
+        run_dir = Path(batch.runs_dir) / run.run
+        write_outputs(outcome, run_dir, overwrite=True, html=batch.html)
+    payload = batch.collect(outcome, run_dir) if batch.collect is not None else None
+    return RunResult(run.index, row, payload)
+
+
+def run_batch(batch: Batch) -> list[RunResult]:
+    """Fly every run of ``batch`` in order (the function each task runs on a worker)."""
+    return [fly(run, batch.starts[run.part], batch) for run in batch.runs]

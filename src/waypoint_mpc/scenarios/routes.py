@@ -1,0 +1,158 @@
+"""From a scenario to what the controller flies: the route, planned or as given.
+
+:func:`flight_plan` plans a route through the scenario's waypoints when ``planning.enabled``
+(the default for files that do not say), takes a route planned earlier from
+``planning.route`` (what ``waypoint-mpc plan`` writes), or flies the waypoints as given (the
+study's built-ins). :func:`planned_scenario` turns a plan back into a scenario file.
+
+The clearance, when the file leaves it null, is :func:`waypoint_mpc.planning.default_clearance`
+at the reference speed with the lateral acceleration the thrust box leaves once the
+wind is held: ``a_lat = min(|u_min,x|, u_max,x, |u_min,y|, u_max,y) - |F_d,xy| / m``, at
+least a quarter of the box's own (docs/planning.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.avoidance import AvoidanceMode
+from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.planning import Route, default_clearance, plan_route
+from waypoint_mpc.scenarios.files import (
+    HalfspaceSpec,
+    PlannedRouteSpec,
+    PlanningSpec,
+    Scenario,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Halfspaces = tuple[FloatArray, FloatArray]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FlightPlan:
+    """What the controller flies, and how it came about.
+
+    Attributes:
+        waypoints: the waypoints flown [m] (K, 3): the user's, with any via-points.
+        user_index: the row of each of the user's waypoints in ``waypoints`` (q,).
+        corridors: one convex free region ``(A (m, 3), b (m,))`` per leg of ``waypoints``,
+            or none (planning off, or a plan written without them).
+        planned: a route was planned here or earlier (``False``: waypoints as given).
+        clearance_m: the clearance the route keeps [m], or ``None`` when not planned.
+        planning_time_s: the planner's wall time [s] (0 when not planned here).
+        route: the planner's :class:`~waypoint_mpc.planning.Route`, when planned here.
+    """
+
+    waypoints: FloatArray
+    user_index: IntArray
+    corridors: tuple[Halfspaces, ...]
+    planned: bool
+    clearance_m: float | None
+    planning_time_s: float
+    route: Route | None = None
+
+    @property
+    def via_points(self) -> int:
+        return int(self.waypoints.shape[0] - self.user_index.shape[0])
+
+    def build_controller(self, scenario: Scenario) -> GuidanceController:
+        """The scenario's controller, flying these waypoints with these corridors."""
+        mission = scenario.build_mission()
+        flown = Mission(self.waypoints, mission.speed, mission.detection_radius)
+        config = scenario.build_controller_config()
+        corridors = self.corridors if config.avoidance is AvoidanceMode.CORRIDOR else None
+        if config.avoidance is AvoidanceMode.CORRIDOR and not self.corridors:
+            raise ConfigError(
+                "controller.avoidance",
+                config.avoidance.value,
+                "corridor mode flies inside the planner's corridors: enable planning "
+                "(planning.enabled: true) or fly a scenario written by `waypoint-mpc plan`",
+            )
+        return GuidanceController(config, flown, scenario.build_obstacles(), corridors=corridors)
+
+
+def scenario_clearance(scenario: Scenario) -> float:
+    """``planning.clearance``, or the default sized from the vehicle (module docstring)."""
+    if scenario.planning.clearance is not None:
+        if not scenario.planning.clearance > 0.0:
+            raise ConfigError(
+                "planning.clearance", scenario.planning.clearance, "must be a distance > 0 [m]"
+            )
+        return float(scenario.planning.clearance)
+    config = scenario.build_controller_config()
+    box = config.acceleration_box
+    authority = float(np.min(np.abs([box.lower[:2], box.upper[:2]])))
+    wind = float(np.hypot(*scenario.disturbance.force[:2])) / config.mass
+    lateral = max(authority - wind, 0.25 * authority)
+    return default_clearance(scenario.mission.speed, lateral, config.period)
+
+
+def flight_plan(scenario: Scenario) -> FlightPlan:
+    """Plan the scenario's route, or take it as given (see the module docstring).
+
+    Raises:
+        NoRouteError: planning is enabled and no route keeps the clearance; its ``item``
+            names the waypoint, leg or field and its ``reason`` says why.
+    """
+    user = np.array(scenario.mission.waypoints, dtype=float)
+    given = scenario.planning.route
+    if given is not None:
+        return FlightPlan(
+            waypoints=user,
+            user_index=np.array(given.user_waypoints, dtype=np.int64),
+            corridors=tuple(
+                (np.array(c.Theta, dtype=float), np.array(c.theta, dtype=float))
+                for c in given.corridors
+            ),
+            planned=True,
+            clearance_m=given.clearance,
+            planning_time_s=0.0,
+        )
+    if not scenario.planning.enabled:
+        return FlightPlan(
+            waypoints=user,
+            user_index=np.arange(len(user), dtype=np.int64),
+            corridors=(),
+            planned=False,
+            clearance_m=None,
+            planning_time_s=0.0,
+        )
+    config = scenario.build_controller_config()
+    route = plan_route(
+        user,
+        scenario.build_obstacles(),
+        config.environment,
+        scenario_clearance(scenario),
+    )
+    return FlightPlan(
+        waypoints=np.array(route.waypoints),
+        user_index=np.array(route.user_index, dtype=np.int64),
+        corridors=tuple((np.array(c.A), np.array(c.b)) for c in route.corridors),
+        planned=True,
+        clearance_m=route.clearance,
+        planning_time_s=route.planning_time_s,
+        route=route,
+    )
+
+
+def planned_scenario(scenario: Scenario, plan: FlightPlan) -> Scenario:
+    """The scenario with its route written in: ``mission.waypoints`` hold the route,
+    ``planning.route`` the user's waypoints among them and the corridors, and planning is
+    off, so flying it flies exactly this route (``waypoint-mpc plan`` writes this)."""
+    route = PlannedRouteSpec(
+        user_waypoints=[int(i) for i in plan.user_index],
+        corridors=[HalfspaceSpec(Theta=A.tolist(), theta=b.tolist()) for A, b in plan.corridors],
+        clearance=plan.clearance_m,
+    )
+    mission = scenario.mission.model_copy(
+        update={"waypoints": [tuple(float(x) for x in w) for w in plan.waypoints]}
+    )
+    planning = PlanningSpec(enabled=False, clearance=plan.clearance_m, route=route)
+    return scenario.model_copy(update={"mission": mission, "planning": planning})

@@ -1,0 +1,61 @@
+"""Per-leg speeds and per-waypoint holds of a mission, and how they map onto a route.
+
+``mission.leg_speeds`` gives one speed [m/s] per leg between the user's waypoints (null
+entries: the mission speed) and ``mission.holds_s`` one hold time [s] per user waypoint
+(the target stays there this long after the waypoint is first reached). A planned route
+inserts via-points: a user leg's speed applies to every route leg it became, and a hold to
+the route row of its user waypoint (via-points hold nothing).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from waypoint_mpc.errors import ConfigError
+
+
+def check_timing(
+    leg_speeds: Sequence[float | None] | None, holds_s: Sequence[float] | None, n_user: int
+) -> None:
+    """``ConfigError`` naming ``mission.leg_speeds`` or ``mission.holds_s`` when its length
+    is not one per user leg (``n_user - 1``) or one per user waypoint (``n_user``)."""
+    if leg_speeds is not None and len(leg_speeds) != n_user - 1:
+        raise ConfigError(
+            "mission.leg_speeds",
+            list(leg_speeds),
+            f"{len(leg_speeds)} entries: give one per leg between the user's waypoints "
+            f"({n_user - 1}), null for the mission speed",
+        )
+    if holds_s is not None and len(holds_s) != n_user:
+        raise ConfigError(
+            "mission.holds_s",
+            list(holds_s),
+            f"{len(holds_s)} entries: give one per user waypoint ({n_user}), 0 for no hold",
+        )
+
+
+def route_timing(
+    leg_speeds: Sequence[float | None] | None,
+    holds_s: Sequence[float] | None,
+    user_index: Sequence[int] | np.ndarray,
+    n_rows: int,
+) -> tuple[list[float | None] | None, list[float] | None]:
+    """The user's speeds and holds on a route of ``n_rows`` rows whose user waypoint ``i``
+    is row ``user_index[i]``: (one speed or None per route leg, one hold per row), each None
+    when the user gave none."""
+    index = [int(i) for i in user_index]
+    check_timing(leg_speeds, holds_s, len(index))
+    speeds: list[float | None] | None = None
+    if leg_speeds is not None:
+        speeds = [None] * (n_rows - 1)
+        for leg, speed in enumerate(leg_speeds):
+            for row in range(index[leg], index[leg + 1]):
+                speeds[row] = speed
+    holds: list[float] | None = None
+    if holds_s is not None:
+        holds = [0.0] * n_rows
+        for i, hold in enumerate(holds_s):
+            holds[index[i]] = float(hold)
+    return speeds, holds
