@@ -232,3 +232,30 @@ def test_divergence_comes_first_among_several_failures() -> None:
     s = summarize(result, _mission([[0, 0, 0.7], [20, 0, 0.7]]), [box], ENV, BOX, PERIOD)
     assert s.failures == [Verdict.DIVERGED, Verdict.COLLIDED, Verdict.WAYPOINTS_MISSED]
     assert s.verdict_message.split("; ")[0] == "diverged"
+
+
+def test_slack_is_reported_per_kind_and_overspeed_events_are_counted() -> None:
+    from waypoint_mpc.simulation import Event, EventKind
+
+    run = _straight_run(
+        np.zeros(3), np.array([1.0, 0.0, 0.0]), 1.0, waypoint_times={0: 0.0, 1: 1.0}
+    )
+    k = run.n_steps
+    slacks = {
+        "slack_obstacles": np.linspace(0.0, 0.3, k),
+        "slack_ground": np.zeros(k),
+        "slack_walls": np.full(k, 0.05),
+    }
+    events = (Event(0.5, EventKind.OVERSPEED, "too fast", 4.2),)
+    s = summarize(
+        dataclasses.replace(run, events=events, **slacks),
+        _mission([[0, 0, 0], [1, 0, 0]]),
+        [],
+        ENV,
+        BOX,
+        PERIOD,
+    )
+    assert s.max_slack_obstacles_m == pytest.approx(0.3)
+    assert s.max_slack_ground_m == 0.0
+    assert s.max_slack_walls_m == pytest.approx(0.05)
+    assert s.overspeed_events == 1

@@ -368,3 +368,121 @@ def test_a_vehicle_that_cannot_stop_spends_obstacle_slack_not_ground(
     else:
         assert result.slack_of("ground").max() == 0.0 and result.slack_of("walls").max() == 0.0
         assert result.path_positions[:, 2].min() >= 0.0  # the ground keeps its margin
+
+
+# --- leg speeds and holds -------------------------------------------------------------------
+
+_SQUARE = np.array([[0, 0, 1], [8, 0, 1], [8, 8, 1], [0, 8, 1]], float)
+
+
+@pytest.mark.parametrize("mode", ["face", "separating"])
+def test_untimed_leg_speeds_and_holds_fly_bit_for_bit_as_without(mode: str) -> None:
+    plain = GuidanceController(_config(avoidance=mode), Mission(_SQUARE, 2.0, 0.5))
+    same = Mission(_SQUARE, 2.0, 0.5, np.array([2.0, 2.0, 2.0]), np.zeros(4))
+    timed = GuidanceController(_config(avoidance=mode), same)
+    x, y = np.zeros(6), np.zeros(6)
+    x[:3] = y[:3] = _SQUARE[0]
+    plain.reset(x[:3], x[3:])
+    timed.reset(y[:3], y[3:])
+    for _ in range(60):
+        a, b = plain.step(x[:3], x[3:]), timed.step(y[:3], y[3:])
+        assert np.array_equal(a.command.acceleration, b.command.acceleration)
+        assert a.diagnostics.target == b.diagnostics.target
+        x = _exact_step(x, a.command.acceleration, 0.1)
+        y = _exact_step(y, b.command.acceleration, 0.1)
+
+
+@pytest.mark.parametrize("mode", ["face", "separating"])
+def test_the_reference_runs_at_the_speed_of_the_leg_flown(mode: str) -> None:
+    mission = Mission(_SQUARE, 2.0, 0.5, np.array([1.0, 3.0, 2.0]))
+    ctl = GuidanceController(_config(avoidance=mode), mission)
+    out = ctl.step(_SQUARE[0], np.zeros(3))
+    step = np.linalg.norm(np.diff(out.diagnostics.reference[:3], axis=0), axis=1)
+    assert np.allclose(step, 1.0 * 0.1)  # leg 1 at 1 m/s, far from the corner
+    # On the second leg (target 2), 3 m/s; the readable twin builds the same QP.
+    p = np.array([8.0, 0.3, 1.0])
+    ctl.reset(p, np.zeros(3))
+    ctl._progress = type(ctl.progress)(2)  # the target on leg 2
+    qp = ctl.build_qp(p, np.zeros(3))
+    out = ctl.step(p, np.zeros(3))
+    assert out.diagnostics.target == 2
+    assert np.allclose(qp.reference.reshape(-1, 3), out.diagnostics.reference)
+    first = np.linalg.norm(out.diagnostics.reference[0] - p)
+    assert first == pytest.approx(0.3 if mode == "face" else out.diagnostics.speed_limit * 0.1)
+    if mode == "separating":
+        assert 2.0 < out.diagnostics.speed_limit <= 3.0  # above the mission's 2 m/s
+
+
+@pytest.mark.parametrize("mode", ["face", "separating"])
+def test_a_hold_hovers_at_the_waypoint_for_its_time_then_switches(mode: str) -> None:
+    mission = Mission(_SQUARE, 2.0, 0.5, holds=np.array([0, 0.5, 0, 0]))
+    ctl = GuidanceController(_config(avoidance=mode), mission)
+    x = np.concatenate([_SQUARE[0], np.zeros(3)])
+    ctl.reset(x[:3], x[3:])
+    log = []
+    for k in range(200):
+        out = ctl.step(x[:3], x[3:])
+        d = out.diagnostics
+        log.append((k, d.target, d.holding, bool(np.allclose(d.reference, _SQUARE[1]))))
+        x = _exact_step(x, out.command.acceleration, 0.1)
+        if d.target == 2:
+            break
+    held = [entry for entry in log if entry[2]]
+    assert len(held) == 5  # 0.5 s at T = 0.1 s
+    assert all(target == 1 and hover for _, target, _, hover in held)
+    assert [k for k, *_ in held] == list(range(held[0][0], held[0][0] + 5))
+    assert log[-1][0] == held[-1][0] + 1 and log[-1][1] == 2  # then on to the next waypoint
+    assert not any(d for _, _, d, _ in log[held[-1][0] + 1 :])
+    # Reached: the step the hold began, inside the detection ball.
+    assert not log[held[0][0] - 1][2]
+
+
+def test_a_scenario_flies_its_leg_speeds_and_holds() -> None:
+    """thesis-a1 on the point mass: leg 1 at 1.5 m/s, leg 3 at 4 m/s, 2 s at waypoint 2."""
+    runs = {}
+    for name, extra in (
+        ("base", []),
+        ("timed", ["mission.leg_speeds=[1.5, null, 4]", "mission.holds_s=[0, 2, 0, 0]"]),
+    ):
+        scenario = load_scenario("thesis-a1", ["plant=point-mass", *extra])
+        runs[name] = simulate(
+            scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
+        )
+    base, timed = runs["base"], runs["timed"]
+    assert len(timed.waypoint_times) == 4
+    # Leg 1 is flown slower; waypoint 2 (index 1) counts as reached when its hold ends.
+    assert timed.waypoint_times[1] > base.waypoint_times[1] + 2.0
+    speeds = np.linalg.norm(timed.velocities, axis=1)
+    first_leg = timed.times <= timed.waypoint_times[1] - 2.0
+    assert speeds[first_leg].max() < 1.5 * 1.1 < speeds.max()
+    held = timed.targets == 1
+    still = speeds[:-1][held & (timed.times[:-1] > timed.waypoint_times[1] - 1.0)]
+    assert still.size >= 9 and still[-2:].max() < 0.05  # come to a hover at waypoint 2
+
+
+def test_leg_speeds_and_holds_map_onto_a_planned_route() -> None:
+    """Via-points split a user leg: its speed goes to all its route legs, a hold to the row of
+    its user waypoint; a file written by `plan` keeps them per user waypoint."""
+    from waypoint_mpc.scenarios.routes import flight_plan, planned_scenario
+
+    scenario = load_scenario(
+        "thesis-a2",
+        [
+            "planning.enabled=true",
+            "mission.leg_speeds=[2, null, 1]",
+            "mission.holds_s=[0, 1.5, 0, 0]",
+        ],
+    )
+    plan = flight_plan(scenario)
+    assert plan.via_points > 0
+    mission = plan.build_controller(scenario).mission
+    rows = plan.user_index
+    speeds = np.asarray(mission.leg_speeds)
+    for leg, expected in enumerate([2.0, 3.0, 1.0]):
+        assert np.all(speeds[rows[leg] : rows[leg + 1]] == expected)
+    holds = np.asarray(mission.holds)
+    assert holds[rows[1]] == 1.5 and holds.sum() == 1.5
+    written = planned_scenario(scenario, plan)
+    again = flight_plan(written).build_controller(written).mission
+    assert np.array_equal(again.leg_speeds, mission.leg_speeds)
+    assert np.array_equal(again.holds, mission.holds)

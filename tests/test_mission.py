@@ -12,13 +12,16 @@ import pytest
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import (
+    HoldState,
     Mission,
     SpeedLimits,
     TargetState,
     advance_target,
     braking_reference,
     corner_speed,
+    first_hold,
     reference_horizon,
+    timed_switch,
 )
 
 A1 = [[0.0, 0.0, 0.0], [8.0, 1.0, 5.0], [8.0, 5.0, 5.0], [25.0, 5.0, 5.0]]
@@ -287,3 +290,82 @@ def test_corner_speed_cancels_the_lost_velocity_within_the_detection_radius(
     points: list[list[float]], expected: float
 ) -> None:
     assert corner_speed(np.array(points, float), 1, BOX, 0.6, 0.5) == pytest.approx(expected)
+
+
+# --- leg speeds and holds (mission.timed_switch) ----------------------------------------------
+
+
+def _timed(**kwargs: object) -> Mission:
+    w = np.array([[0, 0, 0], [4, 0, 0], [4, 4, 0], [0, 4, 0]], float)
+    return Mission(w, 2.0, 0.5, **kwargs)  # type: ignore[arg-type]
+
+
+def test_leg_speeds_and_holds_are_validated_naming_the_entry() -> None:
+    assert _timed(leg_speeds=[1.0, None, 3.0]).leg_speeds.tolist() == [1.0, 2.0, 3.0]
+    for bad, field in (
+        ({"leg_speeds": [1.0, 2.0]}, "mission.leg_speeds"),
+        ({"leg_speeds": [1.0, -2.0, 1.0]}, "mission.leg_speeds[1]"),
+        ({"leg_speeds": [1.0, math.inf, 1.0]}, "mission.leg_speeds[1]"),
+        ({"holds": [0.0, 1.0]}, "mission.holds"),
+        ({"holds": [0.0, -1.0, 0.0, 0.0]}, "mission.holds[1]"),
+    ):
+        with pytest.raises(ConfigError) as info:
+            _timed(**bad)
+        assert info.value.field == field
+
+
+def test_a_mission_is_timed_only_with_a_different_speed_or_a_hold() -> None:
+    assert not _timed().timed
+    assert not _timed(leg_speeds=[2.0, None, 2.0], holds=[0, 0, 0, 0]).timed
+    assert _timed(leg_speeds=[2.0, 1.0, 2.0]).timed and _timed(holds=[0, 0, 1, 0]).timed
+    m = _timed(leg_speeds=[1.0, 1.5, 3.0])
+    assert [m.leg_speed(t) for t in range(4)] == [2.0, 1.0, 1.5, 3.0]
+    assert _timed(holds=[0, 0.25, 0, 0]).hold_steps(1, 0.1) == 3  # rounded up to periods
+    assert _timed(holds=[0, 0.3, 0, 0]).hold_steps(1, 0.1) == 3  # 0.3 / 0.1 is not 3.0000001
+
+
+def test_timed_switch_without_holds_is_the_switching_rule() -> None:
+    m = _timed(leg_speeds=[1.0, 1.5, 3.0])
+    for p in ([0, 0, 0], [3.8, 0, 0], [4, 3.7, 0], [0.1, 4, 0], [2, 2, 0]):
+        state = advance_target(TargetState(), p, m)
+        timed = timed_switch(TargetState(), HoldState(), p, m, 0, 0.1)
+        assert timed.state == state and not timed.holding
+        assert timed.speed == m.leg_speed(state.target)
+
+
+def test_a_hold_keeps_the_target_for_its_time_then_switches() -> None:
+    m = _timed(holds=[0, 0, 0.3, 0])
+    state, hold = TargetState(), HoldState()
+    at_w2 = [4.0, 3.8, 0.0]  # inside w_3's ball (index 2), which holds 0.3 s
+    t = timed_switch(state, hold, [3.9, 0, 0], m, 0, 0.1)  # passes w_2 (index 1)
+    assert t.state == TargetState(2) and t.stop == 2 and not t.holding
+    steps = []
+    for k in range(1, 6):
+        t = timed_switch(t.state, t.hold, at_w2, m, k, 0.1)
+        steps.append((t.state.target, t.holding))
+    # Reached at step 1, held at steps 1, 2, 3 (0.3 s), switched on at step 4, never again.
+    assert steps == [(2, True), (2, True), (2, True), (3, False), (3, False)]
+    assert t.hold == HoldState(-1, 0, 2)
+
+
+def test_switching_never_runs_past_a_hold_waypoint() -> None:
+    w = np.array([[0, 0, 0], [1, 0, 0], [1.1, 0, 0], [1.2, 0, 0], [5, 0, 0]], float)
+    m = Mission(w, 1.0, 0.5, holds=np.array([0, 0, 2.0, 0, 0]))
+    # Inside three balls at once: the plain rule passes all three; with the hold, it stops.
+    assert advance_target(TargetState(), [1.1, 0, 0], m) == TargetState(4)
+    t = timed_switch(TargetState(), HoldState(), [1.1, 0, 0], m, 0, 0.1)
+    assert t.state == TargetState(2) and t.holding and t.hold.release == 20
+
+
+def test_a_hold_at_the_start_waits_before_the_first_leg() -> None:
+    m = _timed(holds=[0.2, 0, 0, 0])
+    state, hold = first_hold(m, 0.1)
+    assert state == TargetState(0) and hold == HoldState(0, 2, 0)
+    held = [timed_switch(state, hold, [0, 0, 0], m, k, 0.1) for k in range(3)]
+    assert [(h.state.target, h.holding) for h in held] == [(0, True), (0, True), (1, False)]
+
+
+def test_a_hold_at_the_last_waypoint_just_finishes() -> None:
+    m = _timed(holds=[0, 0, 0, 5.0])
+    t = timed_switch(TargetState(3), HoldState(), [0, 4, 0], m, 7, 0.1)
+    assert t.state == TargetState(3, finished=True) and not t.holding

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.simulation import ExitStatus, SimulationResult
+from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationResult
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -138,6 +138,10 @@ class RunSummary:
     max_environment_excursion_m: float
     softened_steps: int
     max_slack_m: float
+    max_slack_obstacles_m: float
+    max_slack_ground_m: float
+    max_slack_walls_m: float
+    overspeed_events: int
     fallback_steps: int
     steps: int
     step_us_median: float
@@ -230,6 +234,10 @@ def _plant_extremes(result: SimulationResult) -> dict[str, float]:
             np.sum(np.asarray(ch["rotor_saturated"], dtype=float) * dt)
         )
     return out
+
+
+def _largest(values: FloatArray) -> float:
+    return float(values.max()) if len(values) else 0.0
 
 
 def _stall(
@@ -363,6 +371,10 @@ def summarize(
         max_environment_excursion_m=max_excursion,
         softened_steps=int(result.softened.sum()),
         max_slack_m=float(result.max_slack.max()) if result.n_steps else 0.0,
+        max_slack_obstacles_m=_largest(result.slack_of("obstacles")),
+        max_slack_ground_m=_largest(result.slack_of("ground")),
+        max_slack_walls_m=_largest(result.slack_of("walls")),
+        overspeed_events=sum(e.kind is EventKind.OVERSPEED for e in result.events),
         fallback_steps=int(result.fallback.sum()),
         steps=result.n_steps,
         step_us_median=float(np.median(step_us)),

@@ -24,6 +24,12 @@ for walls and ground as for obstacles), and ``PrioritySoftenedSolver`` (per-kind
 in ``w = L' dU``). The controller then also keeps the last predicted positions, which the
 next step's separating rows linearise at. In ``face`` mode the softened steps' per-kind
 slacks are the violations of each kind's rows by the softened plan.
+
+Leg speeds and holds (``Mission.leg_speeds``, ``Mission.holds``; ``mission`` has the rule):
+the switching then runs here, in Python (``mission.timed_switch``), before the compiled
+call, which gets the leg's speed, the waypoints up to the next hold waypoint (so that the
+braking reference stops there) and, while holding, the finished flag (the hover reference).
+A mission without them takes exactly the path above.
 """
 
 from __future__ import annotations
@@ -62,11 +68,15 @@ from waypoint_mpc.guidance.avoidance import (
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
 from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustBox
 from waypoint_mpc.guidance.mission import (
+    HoldState,
     Mission,
     TargetState,
+    TimedProgress,
     advance_target,
     braking_reference,
+    first_hold,
     reference_horizon,
+    timed_switch,
 )
 from waypoint_mpc.guidance.prediction import PredictionModel
 from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
@@ -209,6 +219,7 @@ class StepDiagnostics:
         corridor: corridor mode: the leg whose corridor the stages use; else -1.
         speed_limit: separating and corridor modes: the braking reference's speed on its
             first stage [m/s] (0 when hovering); face mode: inf (no braking rule).
+        holding: the reference hovers at the target for its hold (``Mission.holds``).
     """
 
     target: int
@@ -222,6 +233,7 @@ class StepDiagnostics:
     obstacles: tuple[int, ...] = ()
     corridor: int = -1
     speed_limit: float = math.inf
+    holding: bool = False
 
     @property
     def softened(self) -> bool:
@@ -457,7 +469,14 @@ class GuidanceController:
         self._memory[:3] = p
         self._memory[3:6] = v
         self._memory[6:] = u
-        self._progress = advance_target(TargetState(), p, self.mission)
+        self._steps = 0
+        self._hold = HoldState()
+        self._timed = self.mission.timed
+        if self._timed:
+            start, self._hold = first_hold(self.mission, self.config.period)
+            self._progress = self._timed_progress(p, start, self._hold).state
+        else:
+            self._progress = advance_target(TargetState(), p, self.mission)
         self._progress_codes[:] = (self._progress.target, int(self._progress.finished))
         self._faces: tuple[FaceChoice, ...] = ()
         self._kept[:] = -1
@@ -480,6 +499,42 @@ class GuidanceController:
     def previous_input(self) -> FloatArray:
         """``u_{k-1}`` [m/s^2] (3,), a copy."""
         return self._memory[6:].copy()
+
+    def _timed_progress(
+        self, p: FloatArray, state: TargetState | None = None, hold: HoldState | None = None
+    ) -> TimedProgress:
+        """This step's switching with holds (``mission.timed_switch``), changing nothing."""
+        return timed_switch(
+            self._progress if state is None else state,
+            self._hold if hold is None else hold,
+            p,
+            self.mission,
+            self._steps,
+            self.config.period,
+        )
+
+    def _timed_mission(self, timed: TimedProgress) -> Mission:
+        """The mission as this step's readable twin sees it: its leg's speed, cut at the
+        waypoint the reference stops at."""
+        cut = self.mission.until(timed.stop)
+        return Mission(cut.waypoints, timed.speed, cut.detection_radius)
+
+    def _before_kernel(
+        self, p: FloatArray, codes: NDArray[np.int64], scalars: FloatArray
+    ) -> TimedProgress:
+        """Timed missions: switch here, and hand the compiled step the leg's speed, the
+        waypoints up to the stop and the codes (finished while holding, for the hover)."""
+        timed = self._timed_progress(p)
+        codes[0] = timed.state.target
+        codes[1] = 1 if (timed.state.finished or timed.holding) else 0
+        scalars[0] = timed.speed
+        return timed
+
+    def _after_kernel(self, timed: TimedProgress, codes: NDArray[np.int64]) -> None:
+        self._hold = timed.hold
+        self._progress = timed.state
+        codes[0] = timed.state.target
+        codes[1] = int(timed.state.finished)
 
     # --- the law ------------------------------------------------------------------------
 
@@ -513,10 +568,15 @@ class GuidanceController:
         from the position ``p`` (3,) and state ``x = [p; v]`` (6,), without changing state.
         The readable twin of the compiled :func:`step_kernel.prepare_step`."""
         cfg = self.config
-        progress = advance_target(self._progress, p, self.mission)
+        if self._timed:
+            timed = self._timed_progress(p)
+            progress, speed, hover = timed.state, timed.speed, timed.holding
+        else:
+            progress = advance_target(self._progress, p, self.mission)
+            speed, hover = self.mission.speed, False
         target = self.mission.waypoints[progress.target]
         reference = reference_horizon(
-            p, target, self.mission.speed, cfg.period, cfg.horizon, progress.finished
+            p, target, speed, cfg.period, cfg.horizon, progress.finished or hover
         )
         faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
         z = np.concatenate([x - self._memory[:6], p])
@@ -527,7 +587,12 @@ class GuidanceController:
         (separating and corridor modes), from the position ``p`` and state ``x = [p; v]``,
         without changing state."""
         cfg, mission, N = self.config, self.mission, self._N
-        progress = advance_target(self._progress, p, mission)
+        hover = False
+        if self._timed:
+            timed = self._timed_progress(p)
+            progress, hover, mission = timed.state, timed.holding, self._timed_mission(timed)
+        else:
+            progress = advance_target(self._progress, p, mission)
         corridor = self.mode is AvoidanceMode.CORRIDOR
         leg = active_corridor(self._leg, progress.target, p, self.corridors) if corridor else 0
         z = np.concatenate([x - self._memory[:6], p])
@@ -561,7 +626,7 @@ class GuidanceController:
             mission.speed,
             cfg.period,
             N,
-            progress.finished,
+            progress.finished or hover,
             limits,
         )
         qp = dataclasses.replace(
@@ -620,13 +685,17 @@ class GuidanceController:
         if self._general_obstacles:
             self._distances_to_general(p)
         reference = np.empty((self._N, 3))
+        waypoints = self._waypoints
+        if self._timed:
+            timed = self._before_kernel(p, self._progress_codes, self._scalars)
+            waypoints = self._waypoints[: timed.stop + 1]
         n_perceived, n_general, crossing = prepare_step(
             p,
             v,
             self._memory,
             self._progress_codes,
             self._kept,
-            self._waypoints,
+            waypoints,
             self._scalars,
             self._F,
             self._G,
@@ -646,10 +715,15 @@ class GuidanceController:
             self._perceived,
             self._distances,
         )
-        target, finished = self._progress_codes.tolist()
-        progress = self._progress
-        if target != progress.target or bool(finished) != progress.finished:
-            self._progress = progress = TargetState(target=target, finished=bool(finished))
+        holding = False
+        if self._timed:
+            self._after_kernel(timed, self._progress_codes)
+            progress, holding = self._progress, timed.holding
+        else:
+            target, finished = self._progress_codes.tolist()
+            progress = self._progress
+            if target != progress.target or bool(finished) != progress.finished:
+                self._progress = progress = TargetState(target=target, finished=bool(finished))
         self._faces = faces = self._choices(n_perceived) if n_perceived else ()
         key, normals = self._general_faces(n_perceived) if n_general else ((), self._no_faces[0])
         upper, lower = self._bound_views[n_general]
@@ -682,6 +756,7 @@ class GuidanceController:
         )
         if solution.status is SolveStatus.SOFTENED:
             solution = self._face_slacks(solution, predicted, faces)
+        self._steps += 1
         diagnostics = StepDiagnostics(
             progress.target,
             progress.finished,
@@ -692,6 +767,8 @@ class GuidanceController:
             predicted,
             time.perf_counter() - started,  # step_time_s
         )
+        if holding:
+            diagnostics = dataclasses.replace(diagnostics, holding=True)
         return ControlOutput(command, diagnostics)
 
     def _face_slacks(
@@ -714,12 +791,16 @@ class GuidanceController:
     def _step_avoiding(self, p: FloatArray, v: FloatArray, started: float) -> ControlOutput:
         """One step of the separating or corridor mode (``prepare_avoiding_step``)."""
         reference = np.empty((self._N, 3))
+        waypoints = self._waypoints
+        if self._timed:
+            timed = self._before_kernel(p, self._avoid_progress, self._avoid_scalars)
+            waypoints = self._waypoints[: timed.stop + 1]
         n_selected, n_rows, changed = prepare_avoiding_step(
             p,
             v,
             self._memory,
             self._avoid_progress,
-            self._waypoints,
+            waypoints,
             self._avoid_scalars,
             self._F,
             self._G,
@@ -748,10 +829,16 @@ class GuidanceController:
             self._obstacle_distances,
             self._speeds,
         )
-        target, finished, leg = self._avoid_progress[:3].tolist()
-        progress = self._progress
-        if target != progress.target or bool(finished) != progress.finished:
-            self._progress = progress = TargetState(target=target, finished=bool(finished))
+        holding = False
+        if self._timed:
+            self._after_kernel(timed, self._avoid_progress)
+            progress, holding = self._progress, timed.holding
+            leg = int(self._avoid_progress[2])
+        else:
+            target, finished, leg = self._avoid_progress[:3].tolist()
+            progress = self._progress
+            if target != progress.target or bool(finished) != progress.finished:
+                self._progress = progress = TargetState(target=target, finished=bool(finished))
         self._leg = leg
         rows: FloatArray
         if self.mode is AvoidanceMode.SEPARATING:
@@ -812,7 +899,9 @@ class GuidanceController:
             obstacles,
             leg if self.mode is AvoidanceMode.CORRIDOR else -1,
             float(self._speeds[0]),
+            holding,
         )
+        self._steps += 1
         return ControlOutput(command, diagnostics)
 
 

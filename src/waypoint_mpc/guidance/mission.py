@@ -28,6 +28,13 @@ and never past ``L_o`` nor the target, ``e`` the direction to the target:
   the active corridor's boundary (corridor): what the vehicle is actually flying into.
 
 The limits come from ``avoidance.braking_limits``; without any the reference is the study's.
+
+**Leg speeds and holds** (optional; without them everything above is unchanged, bit for
+bit). ``Mission.leg_speeds`` gives each leg ``w_j -> w_{j+1}`` its own reference speed,
+used while ``w_{j+1}`` is the target. ``Mission.holds`` gives a waypoint a hold time: the
+reference stops at it (a hold waypoint is braked to like the last one) and, once it is first
+reached, stays there (the hover reference) for the hold time, rounded up to whole periods;
+then the target switches on (:func:`timed_switch`). Holds are met in order, each once.
 """
 
 from __future__ import annotations
@@ -62,6 +69,8 @@ class Mission:
     waypoints: FloatArray
     speed: float
     detection_radius: float
+    leg_speeds: FloatArray | None = None
+    holds: FloatArray | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -101,6 +110,63 @@ class Mission:
         object.__setattr__(self, "waypoints", w)
         object.__setattr__(self, "speed", float(self.speed))
         object.__setattr__(self, "detection_radius", float(self.detection_radius))
+        if self.leg_speeds is not None:
+            given = list(self.leg_speeds)
+            if len(given) != w.shape[0] - 1:
+                raise ConfigError(
+                    "mission.leg_speeds",
+                    given,
+                    f"{len(given)} entries: give one per leg ({w.shape[0] - 1})",
+                )
+            speeds = np.array([self.speed if s is None else s for s in given], dtype=float)
+            for j, s in enumerate(speeds):
+                if not (np.isfinite(s) and s > 0.0):
+                    raise ConfigError(
+                        f"mission.leg_speeds[{j}]", float(s), "must be a finite speed > 0 [m/s]"
+                    )
+            speeds.setflags(write=False)
+            object.__setattr__(self, "leg_speeds", speeds)
+        if self.holds is not None:
+            holds = np.array(list(self.holds), dtype=float)
+            if holds.shape != (w.shape[0],):
+                raise ConfigError(
+                    "mission.holds",
+                    holds.tolist(),
+                    f"{holds.size} entries: give one per waypoint ({w.shape[0]})",
+                )
+            for j, h in enumerate(holds):
+                if not (np.isfinite(h) and h >= 0.0):
+                    raise ConfigError(f"mission.holds[{j}]", float(h), "must be a time >= 0 [s]")
+            holds.setflags(write=False)
+            object.__setattr__(self, "holds", holds)
+
+    @property
+    def timed(self) -> bool:
+        """Some leg flies at its own speed or some waypoint has a hold."""
+        speeds, holds = self.leg_speeds, self.holds
+        return bool(
+            (speeds is not None and np.any(speeds != self.speed))
+            or (holds is not None and np.any(holds > 0.0))
+        )
+
+    def leg_speed(self, target: int) -> float:
+        """The reference speed [m/s] while ``target`` is the target: the speed of the leg
+        into it (``mission.speed`` without leg speeds, or for ``target`` 0)."""
+        if self.leg_speeds is None or target < 1:
+            return self.speed
+        return float(self.leg_speeds[target - 1])
+
+    def hold_steps(self, waypoint: int, period: float) -> int:
+        """Controller periods of ``waypoint``'s hold: its time over ``period``, rounded up."""
+        if self.holds is None:
+            return 0
+        return math.ceil(float(self.holds[waypoint]) / period - 1e-9)
+
+    def until(self, last: int) -> Mission:
+        """The mission cut after waypoint ``last`` (the braking rule then stops there)."""
+        if last >= self.n_waypoints - 1:
+            return self
+        return Mission(self.waypoints[: last + 1], self.speed, self.detection_radius)
 
     @property
     def n_waypoints(self) -> int:
@@ -141,6 +207,101 @@ def advance_target(state: TargetState, position: ArrayLike, mission: Mission) ->
             return TargetState(target=last, finished=True)
         target += 1
     return state if target == state.target else TargetState(target=target, finished=False)
+
+
+@dataclass(frozen=True, slots=True)
+class HoldState:
+    """The holds of a timed mission (see the module docstring).
+
+    Attributes:
+        waypoint: the waypoint held now, or -1.
+        release: the controller step at which that hold ends.
+        done: the last waypoint whose hold has started (holds are met in order), or -1.
+    """
+
+    waypoint: int = -1
+    release: int = 0
+    done: int = -1
+
+
+@dataclass(frozen=True, slots=True)
+class TimedProgress:
+    """:func:`timed_switch`'s answer for one step.
+
+    Attributes:
+        state: target and finished after switching (not finished while holding).
+        hold: the hold state after this step's switching.
+        stop: the waypoint the reference must stop at: the next hold waypoint, else the
+            last.
+        holding: the reference hovers at ``state.target`` this step.
+        speed: the reference speed [m/s] of the leg flown.
+    """
+
+    state: TargetState
+    hold: HoldState
+    stop: int
+    holding: bool
+    speed: float
+
+
+def first_hold(mission: Mission, period: float) -> tuple[TargetState, HoldState]:
+    """The start of a timed mission: a hold at ``w_1`` holds there first (target 0)."""
+    steps = mission.hold_steps(0, period)
+    if steps > 0:
+        return TargetState(target=0), HoldState(0, steps, 0)
+    return TargetState(), HoldState()
+
+
+def timed_switch(
+    state: TargetState,
+    hold: HoldState,
+    position: ArrayLike,
+    mission: Mission,
+    step: int,
+    period: float,
+) -> TimedProgress:
+    """The switching rule with holds (module docstring) at controller step ``step``.
+
+    Like :func:`advance_target` (the same arithmetic), except that the first time the
+    position is inside a hold waypoint's ball the target stays there for
+    ``mission.hold_steps`` steps (``holding``), then passes on, and that the switching never
+    runs past the next hold waypoint (``stop``).
+    """
+    last = mission.n_waypoints - 1
+    if state.finished:
+        return TimedProgress(state, hold, last, False, mission.leg_speed(state.target))
+    target = state.target
+    if hold.waypoint >= 0:
+        if step < hold.release:
+            held = hold.waypoint
+            return TimedProgress(TargetState(held), hold, held, True, mission.leg_speed(held))
+        target = hold.waypoint + 1
+        hold = HoldState(-1, 0, hold.waypoint)
+    stop = last
+    if mission.holds is not None:
+        for k in range(max(target, hold.done + 1), last):
+            if mission.hold_steps(k, period) > 0:
+                stop = k
+                break
+    p = [float(c) for c in np.asarray(position, dtype=float)]
+    w = mission.waypoints
+    while True:
+        dx, dy, dz = (
+            float(w[target, 0]) - p[0],
+            float(w[target, 1]) - p[1],
+            float(w[target, 2]) - p[2],
+        )
+        if math.sqrt(dx * dx + dy * dy + dz * dz) > mission.detection_radius:
+            break
+        if target == last:
+            return TimedProgress(
+                TargetState(last, True), hold, stop, False, mission.leg_speed(last)
+            )
+        if target == stop:
+            hold = HoldState(stop, step + mission.hold_steps(stop, period), stop)
+            return TimedProgress(TargetState(stop), hold, stop, True, mission.leg_speed(stop))
+        target += 1
+    return TimedProgress(TargetState(target), hold, stop, False, mission.leg_speed(target))
 
 
 def reference_horizon(

@@ -26,7 +26,7 @@ from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
-from waypoint_mpc.scenarios.timing import check_timing
+from waypoint_mpc.scenarios.timing import route_timing
 from waypoint_mpc.simulation import SimulationConfig
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -406,16 +406,22 @@ class Scenario(_Strict):
 
     def build_mission(self) -> Mission:
         route = self.planning.route
-        check_timing(
+        n_rows = len(self.mission.waypoints)
+        speeds, holds = route_timing(
             self.mission.leg_speeds,
             self.mission.holds_s,
-            len(route.user_waypoints) if route is not None else len(self.mission.waypoints),
+            route.user_waypoints if route is not None else range(n_rows),
+            n_rows,
         )
         try:
             return Mission(
                 np.array(self.mission.waypoints),
                 self.mission.speed,
                 self.mission.detection_radius,
+                None
+                if speeds is None
+                else np.array([self.mission.speed if v is None else v for v in speeds]),
+                None if holds is None else np.array(holds),
             )
         except ConfigError as exc:
             # mission.waypoints[2] -> mission.waypoints.2, the form --set accepts.

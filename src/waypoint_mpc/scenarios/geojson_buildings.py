@@ -29,12 +29,10 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import shapely
 from numpy.typing import NDArray
 from shapely.geometry import Polygon
 
@@ -338,9 +336,3 @@ def _metres(value: Any, where: str) -> float | None:
 def _short(value: Any) -> Any:
     text = repr(value)
     return value if len(text) <= 80 else text[:77] + "..."
-
-
-def footprint_area_check(polygon: Polygon, pieces: Sequence[FloatArray]) -> float:
-    """Symmetric-difference area [m^2] between a footprint and the union of its pieces."""
-    union = shapely.unary_union([Polygon(p) for p in pieces])
-    return float(polygon.symmetric_difference(union).area)

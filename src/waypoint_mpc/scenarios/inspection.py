@@ -4,8 +4,9 @@
   ``standoff`` metres above its roof, at its pole of inaccessibility (the interior point
   farthest from the outline, ``shapely.ops.polylabel``; unlike the centroid it is on the
   roof of an L-shaped or ring-shaped building). A roof whose bounding box does not fit in a
-  ``ROOF_CELL_M`` square (25 m) is cut into a grid of such squares from its south-west
-  corner, and each part of at least ``MIN_CELL_FRACTION`` of a square gets its own point.
+  ``ROOF_CELL_M`` square (25 m) is cut into the fewest equal grid cells no larger than
+  that, and each cell's part of the roof that covers at least ``MIN_CELL_FRACTION`` of the
+  cell gets its own point (at that part's pole of inaccessibility).
 - **Start and end**: ``START_HEIGHT_M`` (1 m) over the home position, the ENU origin: the
   ``--origin`` given (the launch point), else the point ``ENVIRONMENT_MARGIN_M / 2`` south
   and west of the buildings' south-west corner (a street corner outside every building).
@@ -27,7 +28,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from shapely.geometry import MultiPolygon, Point, Polygon, box
+from shapely.geometry import Point, Polygon, box
 from shapely.ops import polylabel
 
 from waypoint_mpc.errors import ConfigError
@@ -41,14 +42,15 @@ from waypoint_mpc.scenarios.geojson_buildings import (
 )
 from waypoint_mpc.scenarios.input_files import input_stem
 from waypoint_mpc.scenarios.mavlink_mission import START_HEIGHT_M
+from waypoint_mpc.scenarios.timing import time_limit
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
 
 ROOF_CELL_M = 25.0
 """Roofs larger than this square [m] get one point per square of a grid."""
-MIN_CELL_FRACTION = 0.1
-"""A grid square's part of a roof gets a point when at least this fraction of the square."""
+MIN_CELL_FRACTION = 0.2
+"""A grid cell's part of a roof gets a point when it covers this fraction of the cell."""
 ENVIRONMENT_MARGIN_M = 10.0
 """Room [m] around the buildings and above the highest roof point."""
 POLYLABEL_TOLERANCE_M = 0.05
@@ -87,19 +89,20 @@ def _roof_spots(polygon: Polygon) -> list[tuple[float, float]]:
     lo_x, lo_y, hi_x, hi_y = polygon.bounds
     if hi_x - lo_x <= ROOF_CELL_M and hi_y - lo_y <= ROOF_CELL_M:
         return [_pole(polygon)]
-    spots = []
     nx = math.ceil((hi_x - lo_x) / ROOF_CELL_M)
     ny = math.ceil((hi_y - lo_y) / ROOF_CELL_M)
+    width, height = (hi_x - lo_x) / nx, (hi_y - lo_y) / ny
+    spots = []
     for j in range(ny):
         for i in range(nx):
-            x0, y0 = lo_x + i * ROOF_CELL_M, lo_y + j * ROOF_CELL_M
-            part = polygon.intersection(box(x0, y0, x0 + ROOF_CELL_M, y0 + ROOF_CELL_M))
-            parts = list(part.geoms) if isinstance(part, MultiPolygon) else [part]
+            x0, y0 = lo_x + i * width, lo_y + j * height
+            part = polygon.intersection(box(x0, y0, x0 + width, y0 + height))
+            parts = list(part.geoms) if hasattr(part, "geoms") else [part]
             polygons = [p for p in parts if isinstance(p, Polygon) and not p.is_empty]
             if not polygons:
                 continue
             largest = max(polygons, key=lambda p: p.area)
-            if largest.area >= MIN_CELL_FRACTION * ROOF_CELL_M**2:
+            if largest.area >= MIN_CELL_FRACTION * width * height:
                 spots.append(_pole(largest))
     return spots or [_pole(polygon)]
 
@@ -202,6 +205,11 @@ def inspection_scenario(
                 "max": [float(hi[0]), float(hi[1]), ceiling],
             },
             "obstacles": found.obstacle_dicts(),
+            "simulation": {
+                "max_time": time_limit(
+                    waypoints, speed, None, [hold_s] * len(waypoints) if hold_s > 0 else None
+                )
+            },
             "planning": {"enabled": True},
         }
     except ConfigError as exc:

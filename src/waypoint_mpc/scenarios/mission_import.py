@@ -44,6 +44,7 @@ from waypoint_mpc.scenarios.mavlink_mission import (
     interpret_items,
 )
 from waypoint_mpc.scenarios.qgc_plan import FenceZone, parse_plan
+from waypoint_mpc.scenarios.timing import time_limit
 from waypoint_mpc.scenarios.wpl import is_wpl, parse_wpl
 
 ENVIRONMENT_MARGIN_M = 10.0
@@ -195,8 +196,13 @@ def _scenario_data(
             "max": [float(hi_x), float(hi_y), float(ceiling)],
         },
         "obstacles": obstacles,
+        "simulation": {"max_time": _time_limit(mission)},
         "planning": {"enabled": True},
     }
+
+
+def _time_limit(mission: ImportedMission) -> float | None:
+    return time_limit(mission.waypoints, mission.speed, mission.leg_speeds, mission.holds_s)
 
 
 def _zone_shape(zone: FenceZone, origin: GeodeticOrigin) -> Polygon:

@@ -64,8 +64,26 @@ class FlightPlan:
 
     def build_controller(self, scenario: Scenario) -> GuidanceController:
         """The scenario's controller, flying these waypoints with these corridors."""
+        from waypoint_mpc.scenarios.timing import route_timing
+
         mission = scenario.build_mission()
-        flown = Mission(self.waypoints, mission.speed, mission.detection_radius)
+        # The user's leg speeds and holds on the waypoints flown: a user leg's speed on every
+        # route leg it became, a hold at its user waypoint's row (docs/missions.md).
+        speeds, holds = route_timing(
+            scenario.mission.leg_speeds,
+            scenario.mission.holds_s,
+            self.user_index,
+            self.waypoints.shape[0],
+        )
+        flown = Mission(
+            self.waypoints,
+            mission.speed,
+            mission.detection_radius,
+            None
+            if speeds is None
+            else np.array([mission.speed if v is None else v for v in speeds], dtype=float),
+            None if holds is None else np.array(holds, dtype=float),
+        )
         config = scenario.build_controller_config()
         corridors = self.corridors if config.avoidance is AvoidanceMode.CORRIDOR else None
         if config.avoidance is AvoidanceMode.CORRIDOR and not self.corridors:

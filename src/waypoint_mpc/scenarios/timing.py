@@ -9,6 +9,7 @@ the route row of its user waypoint (via-points hold nothing).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -47,6 +48,15 @@ def route_timing(
     when the user gave none."""
     index = [int(i) for i in user_index]
     check_timing(leg_speeds, holds_s, len(index))
+    if (leg_speeds is not None or holds_s is not None) and (
+        any(b <= a for a, b in itertools.pairwise(index))
+        or (index and (index[0] < 0 or index[-1] >= n_rows))
+    ):
+        raise ConfigError(
+            "planning.route.user_waypoints",
+            index,
+            f"must increase within the {n_rows} rows of mission.waypoints",
+        )
     speeds: list[float | None] | None = None
     if leg_speeds is not None:
         speeds = [None] * (n_rows - 1)
@@ -59,3 +69,21 @@ def route_timing(
         for i, hold in enumerate(holds_s):
             holds[index[i]] = float(hold)
     return speeds, holds
+
+
+def time_limit(
+    waypoints: Sequence[Sequence[float]],
+    speed: float,
+    leg_speeds: Sequence[float | None] | None,
+    holds_s: Sequence[float] | None,
+) -> float | None:
+    """A ``simulation.max_time`` [s] that allows for slower legs and holds, as the default
+    (3 x length / speed + 20 s) does for the mission speed: 3 x the sum of each leg's
+    length over its speed, plus the holds, plus 20 s. None when the default already does
+    (no leg slower than ``speed``, no hold)."""
+    lengths = np.linalg.norm(np.diff(np.asarray(waypoints, dtype=float), axis=0), axis=1)
+    speeds = [speed if s is None else s for s in (leg_speeds or [None] * len(lengths))]
+    total_hold = float(sum(holds_s)) if holds_s is not None else 0.0
+    if min(speeds, default=speed) >= speed and total_hold == 0.0:
+        return None
+    return float(3.0 * sum(d / s for d, s in zip(lengths, speeds, strict=True)) + total_hold + 20.0)

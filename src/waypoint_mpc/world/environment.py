@@ -1,4 +1,4 @@
-"""The flight volume: the box ``r_min <= r <= r_max`` the vehicle must stay in (docs/method.md §1)."""
+"""The flight volume: the box ``r_min <= r <= r_max`` the vehicle stays in (docs/method.md §1)."""
 
 from __future__ import annotations
 
