@@ -265,6 +265,17 @@ def test_a_clearance_larger_than_the_only_gap_says_which_clearance_works() -> No
     assert float(route.leg_distance_m.min()) >= 0.5 - 1e-9
 
 
+def test_a_wall_across_the_whole_environment_is_no_route_not_a_recursion() -> None:
+    """No clearance, however small, gets past a wall from floor to ceiling and side to side:
+    the failure's own probes with smaller clearances must end too."""
+    env = EnvironmentBox(np.array([0.0, 0, 0]), np.array([20.0, 10, 10]))
+    wall = Polytope.from_box([8, -1, -1], [9, 11, 11], name="wall")
+    with pytest.raises(NoRouteError) as caught:
+        plan_route(np.array([[2.0, 5, 5], [15, 5, 5]]), [wall], env, 1.0)
+    assert caught.value.reason == "waypoint-enclosed"
+    assert caught.value.item in ("mission.waypoints.0", "mission.waypoints.1")
+
+
 def test_an_environment_thinner_than_twice_the_clearance_is_refused() -> None:
     error = _no_route([[2.0, 10.0, 5.0], [18.0, 10.0, 5.0]], [], 5.0)
     assert error.item == "environment"

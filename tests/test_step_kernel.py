@@ -294,11 +294,15 @@ def test_compiled_rays_and_corner_speeds_match_the_readable_ones() -> None:
         assert step_kernel.authority(box.lower, box.upper, *d) == pytest.approx(box.authority(d))
 
 
-def _fly_and_compare(ctl: GuidanceController, steps: int) -> dict[str, float]:
-    """Fly the model in closed loop; at every step the compiled step must equal its Python
-    twin (``_prepare_avoiding``) and the QP solved afresh. Returns counts of what happened."""
+def _fly_and_compare(
+    ctl: GuidanceController, steps: int, start: np.ndarray | None = None
+) -> dict[str, float]:
+    """Fly the model in closed loop (from ``start``, default the first waypoint); at every
+    step the compiled step must equal its Python twin (``_prepare_avoiding``) and the QP
+    solved afresh. Returns counts of what happened."""
     T = ctl.config.period
-    x = np.concatenate([ctl.mission.waypoints[0], np.zeros(3)])
+    origin = ctl.mission.waypoints[0] if start is None else start
+    x = np.concatenate([origin, np.zeros(3)])
     ctl.reset(x[:3], x[3:])
     seen = {"rows": 0, "softened": 0, "corridors": 0, "penetration": 0.0}
     legs = set()
@@ -374,6 +378,33 @@ def test_every_corridor_step_matches_the_python_twin_and_a_fresh_solve() -> None
     seen = _fly_and_compare(ctl, 300)
     assert seen["corridors"] == 2 and seen["penetration"] == 0.0 and seen["softened"] == 0
     assert ctl.progress.finished
+
+
+def test_a_target_hidden_behind_an_obstacle_is_reached_by_way_of_the_legs_start() -> None:
+    """Off the clear leg A -> B, close to a box that hides B (the line p -> B crosses it)
+    while p -> A and the leg itself are clear: the reference heads back towards A instead
+    of stopping in front of the box for good, then flies on to B; compiled and readable
+    steps agree throughout."""
+    box = Polytope.from_box([4.0, 0.5, 0.0], [6.0, 3.0, 5.0], name="box")
+    mission = Mission(np.array([[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]]), 2.0, 0.5)
+    ctl = GuidanceController(_config(1.5, "separating"), mission, [box])
+    p = np.array([3.3, 2.5, 2.0])
+    assert avoidance.reference_aim(p, 1, mission, [box]) == 0
+    seen = _fly_and_compare(ctl, 400, start=p)
+    assert ctl.progress.finished
+    assert seen["penetration"] == 0.0 and seen["softened"] == 0
+
+
+def test_a_leg_through_an_obstacle_is_not_flown_back_to_its_start() -> None:
+    """With the leg A -> B itself crossing the box (planning off), going back to A cannot
+    help: the reference keeps heading for B and stops in front of the box."""
+    box = Polytope.from_box([4.0, -1.0, 0.0], [6.0, 3.0, 5.0], name="box")
+    mission = Mission(np.array([[0.0, 0.0, 2.0], [10.0, 0.0, 2.0]]), 2.0, 0.5)
+    p = np.array([2.0, 0.0, 2.0])
+    assert avoidance.reference_aim(p, 1, mission, [box]) == 1
+    hidden = Polytope.from_box([4.0, 0.5, 0.0], [6.0, 3.0, 5.0], name="box")
+    assert avoidance.reference_aim(np.array([2.0, 2.0, 2.0]), 1, mission, [hidden]) == 0
+    assert avoidance.reference_aim(np.array([2.0, 2.0, 2.0]), 1, mission, []) == 1
 
 
 def test_constants_of_the_new_modes_agree_with_the_reference() -> None:

@@ -488,6 +488,48 @@ def ray_exit(corridor: Corridor, origin: FloatArray, direction: FloatArray) -> f
         return float(np.min(room[rate > 0.0] / rate[rate > 0.0], initial=math.inf))
 
 
+AIM_TOLERANCE = 0.05
+"""[m] the previous waypoint is not aimed at from closer than this (it is there already)."""
+
+
+def reference_aim(
+    position: FloatArray,
+    target: int,
+    mission: Mission,
+    obstacles: Sequence[Polytope],
+) -> int:
+    """The waypoint the reference heads for (separating mode): the target, unless a
+    perceived obstacle (``obstacles``) stands on the straight line to it while both the line
+    back to the waypoint before it (the start of the leg being flown) and the leg itself are
+    clear; then that one.
+
+    A vehicle pushed off a clear leg (a planned one) near an obstacle can find its target
+    behind the obstacle; a reference that stops in front of it would keep it there for
+    good (a local minimum). Heading back to the leg's start restores the view of the
+    target, after which the reference heads for the target again. A leg that itself
+    crosses an obstacle (planning off) gains nothing from going back: there the reference
+    stops in front of the obstacle as before.
+    """
+    if target == 0 or not obstacles:
+        return target
+    p = np.asarray(position, dtype=float)
+
+    def blocked(origin: FloatArray, point: FloatArray) -> tuple[bool, float]:
+        offset = point - origin
+        distance = float(np.linalg.norm(offset))
+        if distance == 0.0:
+            return False, 0.0
+        e = offset / distance
+        return min(ray_entry(o, origin, e) for o in obstacles) < distance, distance
+
+    ahead, start = mission.waypoints[target], mission.waypoints[target - 1]
+    if not blocked(p, ahead)[0]:
+        return target
+    back_blocked, back = blocked(p, start)
+    leg_clear = not blocked(start, ahead)[0]
+    return target - 1 if not back_blocked and back > AIM_TOLERANCE and leg_clear else target
+
+
 def braking_limits(
     mode: AvoidanceMode,
     position: FloatArray,
@@ -499,8 +541,12 @@ def braking_limits(
     clearance: float,
     obstacles: Sequence[Polytope] = (),
     corridor: Corridor | None = None,
+    aim: int | None = None,
 ) -> SpeedLimits:
     """The braking rule's limits for this step (``mission.braking_reference``).
+
+    ``aim`` (default: the target) is the waypoint the reference heads for
+    (:func:`reference_aim`); one other than the target is stopped at.
 
     With ``e`` the direction to the target, ``ev`` the velocity's and ``a_b(d) = fraction *
     box.authority(-d)`` the deceleration along a motion ``d``:
@@ -515,10 +561,11 @@ def braking_limits(
     """
     p = np.asarray(position, dtype=float)
     v = np.asarray(velocity, dtype=float)
-    w = mission.waypoints[target]
+    aim = target if aim is None else aim
+    w = mission.waypoints[aim]
     offset = w - p
     distance = float(np.linalg.norm(offset))
-    last = target == mission.n_waypoints - 1
+    last = target == mission.n_waypoints - 1 or aim != target
     limits = SpeedLimits()
     if distance > 0.0:
         e = offset / distance

@@ -60,6 +60,7 @@ from waypoint_mpc.guidance.avoidance import (
     nearest_obstacles,
     perceive_along,
     perception_reach,
+    reference_aim,
     separating_halfspaces,
     shifted_plan,
     validate_corridors,
@@ -608,6 +609,10 @@ class GuidanceController:
             )
         elif corridor and cfg.perception_radius > 0.0:
             normals, offsets = corridor_halfspaces(self.corridors[leg], N, self._face_margin)
+        seen = [self.obstacles.obstacles[i] for i, _ in perceived]
+        aim = progress.target
+        if not corridor and not (progress.finished or hover):
+            aim = reference_aim(p, progress.target, mission, seen)
         limits = braking_limits(
             self.mode,
             p,
@@ -617,12 +622,13 @@ class GuidanceController:
             self.acceleration_box,
             cfg.braking_fraction,
             self._face_margin + BRAKING_BUFFER,
-            obstacles=[self.obstacles.obstacles[i] for i, _ in perceived],
+            obstacles=seen,
             corridor=self.corridors[leg] if corridor and cfg.perception_radius > 0.0 else None,
+            aim=aim,
         )
         reference, speed = braking_reference(
             p,
-            mission.waypoints[progress.target],
+            mission.waypoints[aim],
             mission.speed,
             cfg.period,
             N,

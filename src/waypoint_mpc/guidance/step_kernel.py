@@ -421,6 +421,9 @@ PROJECTION_ITERATIONS = 64
 """Iteration limit of :func:`project_polytope` (a few suffice in 3-D; the limit only guards
 against cycling at degenerate vertices, after which the nearest face is used instead)."""
 
+AIM_TOLERANCE = 0.05
+"""[m] as ``avoidance.AIM_TOLERANCE``."""
+
 MODE_SEPARATING, MODE_CORRIDOR = 0, 1
 """Mode codes of :func:`prepare_avoiding_step` (``avoidance.AvoidanceMode``)."""
 
@@ -701,6 +704,31 @@ def _separating_halfspace(
     out[1] = normals[best_face, 1]
     out[2] = normals[best_face, 2]
     return offsets[best_face], (-1 if best > INSIDE_TOLERANCE else -2)
+
+
+@_compiled
+def _line_blocked(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    starts: np.ndarray,
+    distances: np.ndarray,
+    origin: np.ndarray,
+    point: np.ndarray,
+) -> bool:
+    """A perceived obstacle (finite ``distances``) stands on the segment ``origin -> point``."""
+    dx, dy, dz = point[0] - origin[0], point[1] - origin[1], point[2] - origin[2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if length == 0.0:
+        return False
+    e = np.empty(3)
+    e[0], e[1], e[2] = dx / length, dy / length, dz / length
+    for i in range(distances.shape[0]):
+        if (
+            distances[i] < math.inf
+            and ray_entry(normals, offsets, starts[i], starts[i + 1], origin, e) < length
+        ):
+            return True
+    return False
 
 
 @_compiled
@@ -1001,6 +1029,26 @@ def prepare_avoiding_step(
                     stage_normals[t + 1, slot, a] = halfspace[a]
                 stage_offsets[t + 1, slot] = through + margin
 
+    # --- the waypoint the reference heads for (avoidance.reference_aim) -------------------
+    aim = target
+    blocked = (
+        mode == MODE_SEPARATING
+        and reach > 0.0
+        and target > 0
+        and not finished
+        and _line_blocked(normals, offsets, starts, distances, position, waypoints[target])
+    )
+    if blocked:
+        back = waypoints[target - 1]
+        bx, by, bz = back[0] - position[0], back[1] - position[1], back[2] - position[2]
+        if (
+            math.sqrt(bx * bx + by * by + bz * bz) > AIM_TOLERANCE
+            and not _line_blocked(normals, offsets, starts, distances, position, back)
+            and not _line_blocked(normals, offsets, starts, distances, back, waypoints[target])
+        ):
+            aim = target - 1
+    w = waypoints[aim]
+
     # --- braking: the reference's speed limits (mission.braking_reference) -----------------
     ox, oy, oz = w[0] - position[0], w[1] - position[1], w[2] - position[2]
     distance = math.sqrt(ox * ox + oy * oy + oz * oz)
@@ -1012,7 +1060,7 @@ def prepare_avoiding_step(
     if distance > 0.0:
         e[0], e[1], e[2] = ox / distance, oy / distance, oz / distance
         a_line = fraction * authority(u_lower, u_upper, -e[0], -e[1], -e[2])
-        if target == last:
+        if target == last or aim != target:
             waypoint_at, waypoint_speed = distance, 0.0
         else:
             waypoint_at = distance - detection

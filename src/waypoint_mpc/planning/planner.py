@@ -192,9 +192,12 @@ class _Planner:
         waypoints: FloatArray,
         scene: Scene,
         item_prefix: str,
+        probe: bool = False,
     ) -> None:
         self.W = waypoints
         self.scene = scene
+        # A probe only answers "is there a route?" for _fail: it never probes further.
+        self.probe = probe
         self.c = scene.clearance
         self.prefix = item_prefix
         self.relax: list[_Relax | None] = []
@@ -530,10 +533,10 @@ class _Planner:
                     f"waypoint {index} at {_fmt(self.W[index])} {where}; move it into open "
                     "space or lower the clearance",
                 )
-        for factor in (0.5, 0.25, 0.125):
+        for factor in () if self.probe else (0.5, 0.25, 0.125):
             smaller = c * factor
             try:
-                trial = plan_route(
+                trial = _plan_route(
                     self.W[i : i + 2],
                     self.scene.obstacles,
                     EnvironmentBox(self.scene.env_lower, self.scene.env_upper),
@@ -541,7 +544,10 @@ class _Planner:
                     edge_spacing=self.scene.edge_spacing,
                     max_edge_samples=self.scene.max_edge_samples,
                     corridors=False,
+                    corridor_radius=None,
+                    corridor_margin=DEFAULT_MARGIN,
                     item_prefix=self.prefix,
+                    probe=True,
                 )
             except NoRouteError:
                 continue
@@ -756,6 +762,37 @@ def plan_route(
         ConfigError: malformed waypoints or clearance.
         NoRouteError: no route exists; ``item`` and ``reason`` say where and why.
     """
+    return _plan_route(
+        waypoints,
+        obstacles,
+        environment,
+        clearance,
+        edge_spacing=edge_spacing,
+        max_edge_samples=max_edge_samples,
+        corridors=corridors,
+        corridor_radius=corridor_radius,
+        corridor_margin=corridor_margin,
+        item_prefix=item_prefix,
+        probe=False,
+    )
+
+
+def _plan_route(
+    waypoints: ArrayLike,
+    obstacles: Sequence[Polytope],
+    environment: EnvironmentBox,
+    clearance: float,
+    *,
+    edge_spacing: float | None,
+    max_edge_samples: int,
+    corridors: bool,
+    corridor_radius: float | None,
+    corridor_margin: float,
+    item_prefix: str,
+    probe: bool,
+) -> Route:
+    """:func:`plan_route`; a ``probe`` (a smaller clearance tried by a failing plan to
+    explain its failure) fails without probing further, so the search terminates."""
     t_start = time.perf_counter()
     W = np.array(waypoints, dtype=float)
     if W.ndim != 2 or W.shape[1] != 3 or W.shape[0] < 2:
@@ -783,7 +820,7 @@ def plan_route(
             suggested_clearance=0.25 * thinnest,
         )
     scene = Scene(obstacles, environment, c, spacing, max_edge_samples)
-    planner = _Planner(W, scene, item_prefix)
+    planner = _Planner(W, scene, item_prefix, probe)
     pieces: list[FloatArray] = [W[:1]]
     legs: list[LegInfo] = []
     user_index = [0]
