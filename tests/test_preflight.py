@@ -586,3 +586,10 @@ def test_a2_fast_with_short_perception_warns_about_braking() -> None:
         (CheckCode.BRAKING_DISTANCE, "leg 1->2, obstacles.0 (box)")
     ]
     assert "takes 1.25 m" in report.findings[0].message
+
+
+def test_leg_speeds_and_holds_of_the_wrong_length_are_findings() -> None:
+    report = check("mission.leg_speeds=[1.0]", "mission.holds_s=[0, 1]")
+    items = [f.item for f in found(report, CheckCode.INVALID_VALUE)]
+    assert items == ["mission.leg_speeds"]  # the first problem of the timing fields
+    assert check("mission.leg_speeds=[1.0, null]", "mission.holds_s=[0, 1, 0]").ok

@@ -134,3 +134,10 @@ def test_no_route_raises_before_anything_flies() -> None:
     with pytest.raises(NoRouteError) as caught:
         run_scenario(scenario("planning.clearance=12"))
     assert caught.value.item == "environment"
+
+
+def test_the_default_clearance_is_sized_for_the_fastest_leg() -> None:
+    fast = scenario("mission.leg_speeds=[4.0]")
+    assert scenario_clearance(fast) == pytest.approx(default_clearance(4.0, 1.0, 0.1))
+    slow = scenario("mission.leg_speeds=[1.0]")
+    assert scenario_clearance(slow) == pytest.approx(default_clearance(2.0, 1.0, 0.1))

@@ -243,3 +243,23 @@ def test_a_run_without_overspeed_records_none() -> None:
         scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
     )
     assert not [e for e in result.events if e.kind is EventKind.OVERSPEED]
+
+
+def test_the_default_time_limit_allows_for_slow_legs_and_holds() -> None:
+    """Two legs of 10 m at v = 2: 3 x 20 / 2 + 20 = 50 s; with the first leg at 1 m/s and a
+    5 s hold: 3 x (10/1 + 10/2) + 5 + 20 = 70 s."""
+    from waypoint_mpc.guidance.constraints import ThrustBox
+    from waypoint_mpc.guidance.controller import ControllerConfig
+    from waypoint_mpc.guidance.mission import Mission
+    from waypoint_mpc.simulation import default_time_limit
+    from waypoint_mpc.world.environment import EnvironmentBox
+
+    config = ControllerConfig(
+        environment=EnvironmentBox(np.array([-5.0, -5, -5]), np.array([30.0, 30, 30])),
+        thrust=ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])),
+    )
+    w = np.array([[0.0, 0, 1], [10.0, 0, 1], [10.0, 10, 1]])
+    plain = GuidanceController(config, Mission(w, 2.0, 0.5))
+    assert default_time_limit(plain) == pytest.approx(50.0)
+    timed = Mission(w, 2.0, 0.5, leg_speeds=np.array([1.0, 2.0]), holds=np.array([0, 5.0, 0]))
+    assert default_time_limit(GuidanceController(config, timed)) == pytest.approx(70.0)

@@ -195,8 +195,13 @@ class SimulationResult:
 
 
 def default_time_limit(controller: GuidanceController) -> float:
+    """3 x the time to fly the mission at its reference speeds, plus its holds, plus 20 s."""
     mission = controller.mission
-    return 3.0 * float(mission.leg_lengths.sum()) / mission.speed + 20.0
+    if mission.leg_speeds is None and mission.holds is None:
+        return 3.0 * float(mission.leg_lengths.sum()) / mission.speed + 20.0
+    speeds = mission.speed if mission.leg_speeds is None else mission.leg_speeds
+    holds = 0.0 if mission.holds is None else float(mission.holds.sum())
+    return 3.0 * float(np.sum(mission.leg_lengths / speeds)) + holds + 20.0
 
 
 def simulate(

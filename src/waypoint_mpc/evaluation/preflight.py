@@ -105,6 +105,7 @@ from waypoint_mpc.scenarios.files import (
     ThrustSpec,
 )
 from waypoint_mpc.scenarios.routes import flight_plan
+from waypoint_mpc.scenarios.timing import check_timing
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -371,6 +372,14 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         }
     )
     out.build(standin.build_controller_config)
+    route = scenario.planning.route
+    out.build(
+        lambda: check_timing(
+            mission.leg_speeds,
+            mission.holds_s,
+            len(route.user_waypoints) if route is not None else waypoints.shape[0],
+        )
+    )
     out.build(scenario.build_simulation_config)
     out.build(scenario.build_plant)
     # The real configuration, for the face margin; None if the thrust cannot hold hover.

@@ -8,7 +8,8 @@ study's built-ins). :func:`planned_scenario` turns a plan back into a scenario f
 The clearance, when the file leaves it null, is :func:`waypoint_mpc.planning.default_clearance`
 at the reference speed with the lateral acceleration the thrust box leaves once the
 wind is held: ``a_lat = min(|u_min,x|, u_max,x, |u_min,y|, u_max,y) - |F_d,xy| / m``, at
-least a quarter of the box's own (docs/planning.md).
+least a quarter of the box's own, and at the fastest of the reference speed and the
+legs' own speeds (docs/planning.md).
 """
 
 from __future__ import annotations
@@ -109,7 +110,9 @@ def scenario_clearance(scenario: Scenario) -> float:
     authority = float(np.min(np.abs([box.lower[:2], box.upper[:2]])))
     wind = float(np.hypot(*scenario.disturbance.force[:2])) / config.mass
     lateral = max(authority - wind, 0.25 * authority)
-    return default_clearance(scenario.mission.speed, lateral, config.period)
+    # Sized for the fastest leg: a leg flown faster than the mission speed needs more room.
+    fastest = max([scenario.mission.speed, *(v for v in scenario.mission.leg_speeds or () if v)])
+    return default_clearance(fastest, lateral, config.period)
 
 
 def flight_plan(scenario: Scenario) -> FlightPlan:
