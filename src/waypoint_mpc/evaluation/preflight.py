@@ -95,7 +95,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.errors import ConfigError, short_repr
 from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, choose_face
 from waypoint_mpc.guidance.commands import GRAVITY
 from waypoint_mpc.guidance.constraints import ThrustBox
@@ -103,6 +103,7 @@ from waypoint_mpc.planning import NoRouteError
 from waypoint_mpc.scenarios.files import (
     Scenario,
     ThrustSpec,
+    budget_problems,
 )
 from waypoint_mpc.scenarios.routes import flight_plan
 from waypoint_mpc.scenarios.timing import check_timing
@@ -291,7 +292,9 @@ class _Collector:
             if exc.field not in skip_fields and not any(
                 f.code is CheckCode.INVALID_VALUE and f.item == exc.field for f in self.findings
             ):
-                self.error(CheckCode.INVALID_VALUE, exc.field, f"{exc.value!r}: {exc.reason}")
+                self.error(
+                    CheckCode.INVALID_VALUE, exc.field, f"{short_repr(exc.value)}: {exc.reason}"
+                )
             return None
 
     def report(self) -> CheckReport:
@@ -314,6 +317,13 @@ def check_scenario(scenario: Scenario) -> CheckReport:
     schema validation (``Scenario.model_validate``); what cannot be built is a finding.
     """
     out = _Collector()
+    # The run's size (time limit, steps, samples, acceleration per kg): the loader refuses
+    # these, but a Scenario validated directly may still carry them.
+    budget = budget_problems(scenario)
+    for path, value, reason in budget:
+        out.error(CheckCode.INVALID_VALUE, path, f"{short_repr(value)}: {reason}")
+    if budget:
+        return out.report()
     mission = scenario.mission
     waypoints = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
     labels = [

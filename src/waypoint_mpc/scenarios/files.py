@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import enum
 import math
+import os
 import re
+import stat
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
@@ -18,9 +20,16 @@ from typing import Annotated, Any
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
-from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.errors import ConfigError, short_repr, short_text
 from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
@@ -32,18 +41,126 @@ from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
+# --- ranges ----------------------------------------------------------------------------
+#
+# Every number has a range (docs/scenarios.md §3 has the table and the reasons): wide
+# enough for any multirotor from a 30 g micro drone to a 1 t cargo lifter and for a
+# mission across a 1000 km region, narrow enough that no product of two of them leaves
+# float64's comfortable range or sizes an array beyond memory. Bounds marked "domain"
+# below are stated in the JSON Schema but checked when the scenario is built, so that
+# ``waypoint-mpc check`` reports them as ``invalid-value`` findings with the others.
+
+COORDINATE_LIMIT = 1e6
+"""[m] |x|, |y|, |z| of every point (waypoints, environment, obstacles, corridors)."""
+FORCE_LIMIT = 1e5
+"""[N] |component| of every thrust bound and of the disturbance force."""
+ACCELERATION_LIMIT = 1000.0
+"""[m/s^2] (about 100 g) the largest thrust bound or disturbance per kilogram."""
+MIN_SPEED = 0.01
+"""[m/s] the slowest reference speed (1 cm/s): slower never arrives within MAX_TIME."""
+MAX_HORIZON = 200
+"""[steps] N and M: at most 3M = 600 QP variables (docs/scenarios.md, "QP size")."""
+MAX_FACE_ROWS = 50_000
+"""QP position rows with ``avoidance: face``: N x (6 + obstacles), one face of every
+perceived obstacle per stage (the dense row block stays under 240 MB at 3M = 600)."""
+MAX_TIME = 1e6
+"""[s] the time limit, given or computed from the mission (about 11.6 days)."""
+MAX_CONTROL_STEPS = 10_000_000
+"""Controller periods per run: time limit / T."""
+MAX_LOG_SAMPLES = 20_000_000
+"""Dense path samples per run: time limit x log_rate (at most 3.2 GB of quadrotor log)."""
+MAX_RK4_STEPS = 1_000_000_000
+"""Quadrotor integration steps per run: time limit / integration_step."""
+MAX_NAME_LENGTH = 100
+"""[characters] of ``name`` (it becomes a folder name)."""
+
+
+def _range(
+    ge: float | None = None,
+    le: float | None = None,
+    gt: float | None = None,
+    lt: float | None = None,
+    domain_gt: float | None = None,
+) -> Any:
+    """The range of a finite float (``Annotated[float, _range(...)]``); ``domain_gt`` is an
+    exclusive lower bound stated in the schema but enforced when the scenario is built."""
+    extra: dict[str, Any] | None = None if domain_gt is None else {"exclusiveMinimum": domain_gt}
+    return Field(ge=ge, le=le, gt=gt, lt=lt, allow_inf_nan=False, json_schema_extra=extra)
+
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-Vec3 = tuple[Finite, Finite, Finite]
+Coordinate = Annotated[float, _range(ge=-COORDINATE_LIMIT, le=COORDINATE_LIMIT)]
+Vec3 = tuple[Coordinate, Coordinate, Coordinate]
+ForceComponent = Annotated[float, _range(ge=-FORCE_LIMIT, le=FORCE_LIMIT)]
+Force3 = tuple[ForceComponent, ForceComponent, ForceComponent]
+Speed = Annotated[float, _range(le=100.0, domain_gt=0.0)]
+"""[m/s] (0, 100]; below MIN_SPEED is refused by :func:`budget_problems`."""
+NormalComponent = Annotated[float, _range(ge=-1e6, le=1e6)]
+Offset = Annotated[float, _range(ge=-1e13, le=1e13)]
+Seconds = Annotated[float, _range(ge=0.0, le=MAX_TIME)]
+InertiaEntry = Annotated[float, _range(ge=-1e4, le=1e4)]
+
+_NAME_FORBIDDEN = re.compile(r'[/\\:*?"<>|\x00-\x1f\x7f-\x9f]')
+
+
+def _safe_name(value: str) -> str:
+    """``name`` becomes a folder (``runs/NAME``): refuse what is not one plain name."""
+    if not value.strip():
+        raise ValueError("must not be empty (it names the results folder)")
+    if value != value.strip():
+        raise ValueError("must not start or end with spaces")
+    if value.startswith("."):
+        raise ValueError("must not start with '.' (hidden folders, '..')")
+    bad = _NAME_FORBIDDEN.search(value)
+    if bad is not None:
+        raise ValueError(
+            f"must not contain {bad.group()!r}: no path separators, control characters or "
+            'any of : * ? " < > | (it names the results folder runs/NAME)'
+        )
+    return value
+
+
+RunName = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=MAX_NAME_LENGTH,
+        json_schema_extra={"pattern": r'^[^/\\.\s:*?"<>|\x00-\x1f]([^/\\:*?"<>|\x00-\x1f]*\S)?$'},
+    ),
+    AfterValidator(_safe_name),
+]
+
+
+class _Missing:
+    """The value of a required field that is not given (instead of echoing its section)."""
+
+    def __repr__(self) -> str:
+        return "(not given)"
+
+
+MISSING = _Missing()
+
+MAX_PROBLEMS_SHOWN = 100
+"""A ScenarioError's message lists this many problems, then counts the rest."""
 
 
 class ScenarioError(ConfigError):
-    """A scenario file or override is invalid; ``problems`` lists (field path, value, reason)."""
+    """A scenario file or override is invalid; ``problems`` lists (field path, value, reason).
+
+    The message lists every problem (up to :data:`MAX_PROBLEMS_SHOWN`), each value cut by
+    :func:`short_repr`.
+    """
 
     def __init__(self, problems: list[tuple[str, object, str]], source: str = "scenario") -> None:
         self.problems = problems
         self.source = source
-        lines = [f"  {path} = {value!r}: {reason}" for path, value, reason in problems]
-        Exception.__init__(self, f"{source} is invalid:\n" + "\n".join(lines))
+        lines = [
+            f"  {short_text(path)} = {short_repr(value)}: {short_text(reason, 2000)}"
+            for path, value, reason in problems[:MAX_PROBLEMS_SHOWN]
+        ]
+        if len(problems) > MAX_PROBLEMS_SHOWN:
+            lines.append(f"  ... and {len(problems) - MAX_PROBLEMS_SHOWN} more problems")
+        Exception.__init__(self, f"{short_text(source)} is invalid:\n" + "\n".join(lines))
         self.field = problems[0][0] if problems else ""
         self.value = problems[0][1] if problems else None
         self.reason = problems[0][2] if problems else ""
@@ -79,19 +196,26 @@ class VehicleSpec(_Strict):
 
     preset: VehiclePreset = VehiclePreset.TABLE_V
     """Base parameter set; the fields below override it (table-v: SCENARIOS.md Table V)."""
-    mass: Finite | None = None
+    mass: Annotated[float, _range(ge=0.001, le=1000.0)] | None = None
     """Vehicle mass [kg] (controller and both plants); the preset's 1 kg if omitted."""
-    inertia: list[Finite] | list[Vec3] | None = None
+    inertia: (
+        Annotated[list[InertiaEntry], Field(min_length=3, max_length=3)]
+        | Annotated[
+            list[tuple[InertiaEntry, InertiaEntry, InertiaEntry]],
+            Field(min_length=3, max_length=3),
+        ]
+        | None
+    ) = None
     """Inertia [kg m^2]: a diagonal (3 numbers) or a full 3x3 matrix (quadrotor only)."""
-    arm_length: Finite | None = None
+    arm_length: Annotated[float, _range(gt=0.0, le=10.0)] | None = None
     """Centre-to-rotor distance l [m] (quadrotor only)."""
-    motor_time_constant: Finite | None = None
+    motor_time_constant: Annotated[float, _range(gt=0.0, le=1.0)] | None = None
     """Motor-drive time constant tau [s] (quadrotor only)."""
-    max_rotor_speed_rpm: Finite | None = None
+    max_rotor_speed_rpm: Annotated[float, _range(gt=0.0, le=1e6)] | None = None
     """Maximum rotor speed [rpm] (quadrotor only)."""
-    k_f: Finite | None = None
+    k_f: Annotated[float, _range(gt=0.0, le=1.0)] | None = None
     """Rotor force constant [N/(rad/s)^2] (quadrotor only)."""
-    k_t: Finite | None = None
+    k_t: Annotated[float, _range(gt=0.0, le=1.0)] | None = None
     """Rotor moment constant [N m/(rad/s)^2] (quadrotor only)."""
     layout: Layout | None = None
     """Rotor layout, x or plus (quadrotor only)."""
@@ -135,15 +259,15 @@ class VehicleSpec(_Strict):
 class ThrustSpec(_Strict):
     """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt + magnitude (METHOD §8)."""
 
-    min: Vec3 | None = None
+    min: Force3 | None = None
     """Box form: lower thrust bound F_min [N], ground frame (METHOD §3)."""
-    max: Vec3 | None = None
+    max: Force3 | None = None
     """Box form: upper thrust bound F_max [N], ground frame."""
-    max_tilt_deg: Finite | None = None
+    max_tilt_deg: Annotated[float, _range(gt=0.0, lt=90.0)] | None = None
     """Envelope form: tilt limit phi_max [deg] (METHOD §8)."""
-    min_thrust: Finite | None = None
+    min_thrust: Annotated[float, _range(gt=0.0, le=FORCE_LIMIT)] | None = None
     """Envelope form: least thrust magnitude [N]."""
-    max_thrust: Finite | None = None
+    max_thrust: Annotated[float, _range(gt=0.0, le=FORCE_LIMIT)] | None = None
     """Envelope form: greatest thrust magnitude [N]."""
 
     @model_validator(mode="after")
@@ -184,20 +308,20 @@ class ThrustSpec(_Strict):
 class ControllerSpec(_Strict):
     """MPC parameters (METHOD §2-§6); names as in ``ControllerConfig``."""
 
-    horizon: int = 20
+    horizon: Annotated[int, Field(ge=1, le=MAX_HORIZON)] = 20
     """Prediction horizon N [steps]."""
-    control_horizon: int = 20
+    control_horizon: Annotated[int, Field(ge=1, le=MAX_HORIZON)] = 20
     """Control horizon M <= N [steps]."""
-    period: Finite = 0.1
+    period: Annotated[float, _range(ge=0.001, le=5.0)] = 0.1
     """Sampling period T [s]."""
-    control_weight: Finite = 20.0
+    control_weight: Annotated[float, _range(ge=1e-6, le=1e6)] = 20.0
     """Weight rho on the input increments (METHOD §3)."""
-    perception_radius: Finite = 1.0
+    perception_radius: Annotated[float, _range(ge=0.0, le=1000.0)] = 1.0
     """Obstacle perception radius beta [m]; 0 turns avoidance off (METHOD §4)."""
-    obstacle_margin: Finite | None = None
+    obstacle_margin: Annotated[float, _range(ge=0.0, le=100.0)] | None = None
     """Faces pushed out by this much [m]; null: T^2/8 max|u| (the inter-sample bound);
     0: METHOD §4 exactly."""
-    slack_penalty: Finite = 1e5
+    slack_penalty: Annotated[float, _range(ge=1e-3, le=1e9)] = 1e5
     """Exact L1 penalty on the slack of softened position rows (used only when the hard QP
     is infeasible)."""
     avoidance: AvoidanceMode = AvoidanceMode.SEPARATING
@@ -214,17 +338,17 @@ class MissionSpec(_Strict):
 
     waypoints: list[Vec3]
     """Waypoints w_1..w_n [m]; the run starts at rest at w_1."""
-    speed: Finite
+    speed: Speed
     """Reference speed v [m/s]."""
-    detection_radius: Finite = 1.0
+    detection_radius: Annotated[float, _range(le=1000.0, domain_gt=0.0)] = 1.0
     """Waypoint detection radius lambda [m]: the target switches inside this ball."""
-    heading_deg: Finite = 0.0
+    heading_deg: Annotated[float, _range(ge=-360.0, le=360.0)] = 0.0
     """Heading (yaw) command [deg] of the attitude command (METHOD §7)."""
-    leg_speeds: list[Annotated[float, Field(gt=0, allow_inf_nan=False)] | None] | None = None
+    leg_speeds: list[Annotated[float, _range(ge=MIN_SPEED, le=100.0)] | None] | None = None
     """Reference speed [m/s] of each leg between the user's waypoints (one per leg, > 0);
     null entries, or null, fly at speed. On a planned route a leg's speed applies to all
     the route legs it became."""
-    holds_s: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
+    holds_s: list[Annotated[float, _range(ge=0.0, le=86400.0)]] | None = None
     """Hold time [s] at each user waypoint (one per waypoint, >= 0): the target stays at
     the waypoint this long after it is first reached; null: no holds."""
 
@@ -237,16 +361,16 @@ class BoxSpec(_Strict):
 
 
 class HalfspaceSpec(_Strict):
-    Theta: list[Vec3]
+    Theta: list[tuple[NormalComponent, NormalComponent, NormalComponent]]
     """Face normals, one row per face: the obstacle is Theta r <= theta."""
-    theta: list[Finite]
+    theta: list[Offset]
     """Face offsets [m], one per row of Theta."""
 
 
 class ObstacleSpec(_Strict):
     """One convex obstacle: exactly one of ``box``, ``vertices`` or ``halfspaces``."""
 
-    name: str | None = None
+    name: Annotated[str, Field(max_length=MAX_NAME_LENGTH)] | None = None
     """Label used in reports; obstacles.<index> if omitted."""
     box: BoxSpec | None = None
     """An axis-aligned box."""
@@ -303,7 +427,7 @@ class EnvironmentSpec(_Strict):
 class DisturbanceSpec(_Strict):
     """Constant disturbance force ``F_d`` [N], ground frame."""
 
-    force: Vec3 = (0.0, 0.0, 0.0)
+    force: Force3 = (0.0, 0.0, 0.0)
     """Constant force F_d [N], ground frame."""
 
 
@@ -312,19 +436,19 @@ class SimulationSpec(_Strict):
     (for the quadrotor it must divide ``inner_rate``); ``inner_rate`` [Hz] of the quadrotor's
     attitude loop and ``integration_step`` [s] of its RK4 integrator."""
 
-    max_time: Finite | None = None
+    max_time: Annotated[float, _range(gt=0.0, le=MAX_TIME)] | None = None
     """Time limit [s]; null: from the mission length and speed."""
-    settle_time: Finite = 1.0
+    settle_time: Seconds = 1.0
     """Time [s] the vehicle must stay at the last waypoint, slow, to complete."""
-    settle_speed: Finite = 0.1
+    settle_speed: Annotated[float, _range(ge=0.0, le=100.0)] = 0.1
     """Speed [m/s] below which the vehicle counts as settled."""
-    environment_margin: Finite = 5.0
+    environment_margin: Annotated[float, _range(ge=0.0, le=COORDINATE_LIMIT)] = 5.0
     """The run aborts this far [m] outside the environment box."""
-    log_rate: Finite = 100.0
+    log_rate: Annotated[float, _range(ge=0.1, le=10_000.0)] = 100.0
     """Rate [Hz] of the dense path log."""
-    inner_rate: Finite = 500.0
+    inner_rate: Annotated[float, _range(ge=10.0, le=100_000.0)] = 500.0
     """Quadrotor attitude-loop rate [Hz]."""
-    integration_step: Finite = 1e-3
+    integration_step: Annotated[float, _range(ge=1e-6, le=0.1)] = 1e-3
     """Quadrotor RK4 step [s]."""
 
 
@@ -332,13 +456,13 @@ class PlannedRouteSpec(_Strict):
     """A route already planned (what ``waypoint-mpc plan`` writes): ``mission.waypoints``
     then hold the route, the user's waypoints with via-points between them."""
 
-    user_waypoints: list[int]
+    user_waypoints: list[Annotated[int, Field(ge=0, le=10_000_000)]]
     """Index in mission.waypoints of each of the user's waypoints, increasing, first 0 and
     last the final waypoint (the others are via-points)."""
     corridors: list[HalfspaceSpec] = []
     """One safe flight corridor per leg of mission.waypoints, A x <= b as Theta, theta
     (used by controller.avoidance: corridor); empty when none were built."""
-    clearance: Finite | None = None
+    clearance: Annotated[float, _range(ge=0.0, le=1000.0)] | None = None
     """The clearance [m] the route was planned with (for reports)."""
 
 
@@ -349,7 +473,7 @@ class PlanningSpec(_Strict):
     enabled: bool = True
     """Plan a route through the waypoints before flying (true by default; the study's
     built-ins say false, so they fly their waypoints as given)."""
-    clearance: Finite | None = None
+    clearance: Annotated[float, _range(ge=0.0, le=1000.0)] | None = None
     """Clearance [m] every planned leg keeps; null: sized from the vehicle's braking at the
     reference speed (docs/planning.md)."""
     route: PlannedRouteSpec | None = None
@@ -369,16 +493,16 @@ class GeodeticOriginSpec(_Strict):
     """Latitude [deg], WGS-84."""
     lon: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
     """Longitude [deg], WGS-84."""
-    alt: Finite = 0.0
+    alt: Annotated[float, _range(ge=-11_000.0, le=100_000.0)] = 0.0
     """Altitude [m] AMSL of the origin (the ground, z = 0)."""
 
 
 class Scenario(_Strict):
     """A whole run. See the README for the file format."""
 
-    name: str = "scenario"
+    name: RunName = "scenario"
     """Run name (results go to runs/<name> by default)."""
-    description: str = ""
+    description: Annotated[str, Field(max_length=100_000)] = ""
     """Free text."""
     plant: PlantKind = PlantKind.QUADROTOR
     """What flies: the full quadrotor or the point mass."""
@@ -535,19 +659,139 @@ def _dotted(path: str) -> str:
 
 
 def _problems(error: ValidationError) -> list[tuple[str, object, str]]:
-    out = []
+    out: list[tuple[str, object, str]] = []
     for item in error.errors():
         path = ".".join(str(p) for p in item["loc"]) or "(top level)"
-        out.append((path, item.get("input"), item["msg"]))
+        # A missing field's "input" is its whole section: say it is missing instead.
+        value = item.get("input")
+        if item["type"] == "missing" and isinstance(value, dict):
+            value = MISSING
+        out.append((path, value, item["msg"]))
+    return out
+
+
+def _time_limit(scenario: Scenario) -> float:
+    """The run's time limit [s]: ``simulation.max_time``, else as ``default_time_limit``
+    computes it from the mission (3 x the flying time + holds + 20 s)."""
+    if scenario.simulation.max_time is not None:
+        return scenario.simulation.max_time
+    mission = scenario.mission
+    points = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
+    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    speed = mission.speed if mission.speed > 0.0 else math.inf
+    speeds = np.full(lengths.shape, speed)
+    if mission.leg_speeds is not None and len(mission.leg_speeds) == lengths.size:
+        speeds = np.array([speed if v is None else v for v in mission.leg_speeds])
+    holds = sum(mission.holds_s) if mission.holds_s is not None else 0.0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return 3.0 * float(np.sum(lengths / speeds)) + holds + 20.0
+
+
+def budget_problems(scenario: Scenario) -> list[tuple[str, object, str]]:
+    """The limits that bound a run's size, over several fields (docs/scenarios.md §3,
+    "Run size"): the time limit, the controller steps, log samples and integration steps
+    it implies, and the acceleration each thrust bound and the disturbance give per kg.
+    Every field is in range already (the schema); this finds what no single field shows."""
+    out: list[tuple[str, object, str]] = []
+    speed = scenario.mission.speed
+    if 0.0 < speed < MIN_SPEED:
+        out.append(("mission.speed", speed, f"must be >= {MIN_SPEED} m/s (1 cm/s)"))
+        return out
+    controller = scenario.controller
+    rows = controller.horizon * (6 + len(scenario.obstacles))
+    if controller.avoidance is AvoidanceMode.FACE and rows > MAX_FACE_ROWS:
+        out.append(
+            (
+                "controller.horizon",
+                controller.horizon,
+                f"with avoidance: face and {len(scenario.obstacles)} obstacles the QP could "
+                f"have N x (6 + obstacles) = {rows} rows, more than {MAX_FACE_ROWS}; "
+                "shorten the horizon, use fewer obstacles or separating avoidance",
+            )
+        )
+    sim = scenario.simulation
+    field = "simulation.max_time"
+    limit = _time_limit(scenario)
+    given = sim.max_time is not None
+    what = "" if given else " (null: computed from the mission's length and speeds)"
+    if not math.isfinite(limit) or limit > MAX_TIME:
+        out.append(
+            (
+                field,
+                sim.max_time if given else short_repr(limit),
+                f"the time limit{what} exceeds {MAX_TIME:g} s; give a shorter simulation.max_time",
+            )
+        )
+        return out
+    counts = [
+        (
+            "controller.period",
+            scenario.controller.period,
+            limit / scenario.controller.period,
+            MAX_CONTROL_STEPS,
+            "controller steps (time limit / period)",
+        ),
+        (
+            "simulation.log_rate",
+            sim.log_rate,
+            limit * sim.log_rate,
+            MAX_LOG_SAMPLES,
+            "log samples (time limit x log_rate)",
+        ),
+    ]
+    if scenario.plant is PlantKind.QUADROTOR:
+        counts.append(
+            (
+                "simulation.integration_step",
+                sim.integration_step,
+                limit / sim.integration_step,
+                MAX_RK4_STEPS,
+                "RK4 steps (time limit / integration_step)",
+            )
+        )
+    for path, value, count, most, label in counts:
+        if count > most:
+            out.append(
+                (
+                    path,
+                    value,
+                    f"with a time limit of {limit:g} s{what} the run would take "
+                    f"{count:.3g} {label}, more than {most:.3g}; shorten simulation.max_time "
+                    f"or change {path}",
+                )
+            )
+    mass = scenario.vehicle.resolved_mass
+    thrust = scenario.controller.thrust
+    bounds: list[tuple[str, float]] = []
+    for name in ("min", "max"):
+        vector = getattr(thrust, name)
+        if vector is not None:
+            bounds += [(f"controller.thrust.{name}.{i}", v) for i, v in enumerate(vector)]
+    for name in ("min_thrust", "max_thrust"):
+        if getattr(thrust, name) is not None:
+            bounds.append((f"controller.thrust.{name}", getattr(thrust, name)))
+    bounds += [(f"disturbance.force.{i}", v) for i, v in enumerate(scenario.disturbance.force)]
+    for path, force in bounds:
+        if abs(force) / mass > ACCELERATION_LIMIT:
+            out.append(
+                (
+                    path,
+                    force,
+                    f"{abs(force) / mass:.4g} m/s^2 on the {mass:g} kg vehicle "
+                    f"(vehicle.mass), more than {ACCELERATION_LIMIT:g} m/s^2 (about 100 g)",
+                )
+            )
     return out
 
 
 def scenario_from_dict(data: object, source: str = "scenario", build: bool = True) -> Scenario:
     """Validate raw data (from YAML) into a :class:`Scenario`, then build it once.
 
-    ``build=False`` stops after the schema (types, structure, finite numbers): domain
-    problems (a repeated waypoint, a thrust box that cannot hold hover) then stay in the
-    scenario for ``checks.check_scenario`` to report, all at once, instead of raising.
+    Every field is checked against its range and the run's size against its budget
+    (:func:`budget_problems`), each error with its field path, all in one
+    :class:`ScenarioError`. ``build=False`` stops there: domain problems (a repeated
+    waypoint, a thrust box that cannot hold hover) then stay in the scenario for
+    ``check_scenario`` to report, all at once, instead of raising.
     """
     if not isinstance(data, dict):
         raise ScenarioError(
@@ -557,6 +801,13 @@ def scenario_from_dict(data: object, source: str = "scenario", build: bool = Tru
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_problems(exc), source) from None
+    except RecursionError:
+        raise ScenarioError(
+            [("(top level)", MISSING, "nested too deeply to be a scenario")], source
+        ) from None
+    budget = budget_problems(scenario)
+    if budget:
+        raise ScenarioError(budget, source)
     if not build:
         return scenario
     try:
@@ -583,19 +834,151 @@ def builtin_text(name: str) -> str:
     return (resources.files("waypoint_mpc.scenarios") / "data" / f"{name}.yaml").read_text()
 
 
+# --- reading files and YAML, within limits -----------------------------------------------
+
+MAX_FILE_BYTES = 16 * 1024 * 1024
+"""A scenario file is read only if it holds at most this many bytes (16 MiB)."""
+MAX_ALIASES = 100
+"""YAML aliases (``*name``) a document may use."""
+MAX_ALIAS_NODES = 100_000
+"""YAML nodes the aliases of a document may expand to, together (their targets' sizes)."""
+MAX_DEPTH = 64
+"""Nesting depth of YAML collections (a scenario needs 5)."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with a budget: at most :data:`MAX_ALIASES` aliases, expanding to
+    at most :data:`MAX_ALIAS_NODES` nodes together, no recursive alias, at most
+    :data:`MAX_DEPTH` levels. Aliases share their target in the composed graph; it is the
+    consumers (validation, copies, messages) that would expand a "billion laughs" document,
+    so the budget is counted here, on the graph, before anything expands it."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._aliases = 0
+        self._alias_nodes = 0
+        self._depth = 0
+        self._sizes: dict[int, int] = {}
+
+    def _size(self, node: yaml.Node) -> int:
+        key = id(node)
+        if key not in self._sizes:
+            if isinstance(node, yaml.SequenceNode):
+                self._sizes[key] = 1 + sum(self._size(child) for child in node.value)
+            elif isinstance(node, yaml.MappingNode):
+                self._sizes[key] = 1 + sum(self._size(k) + self._size(v) for k, v in node.value)
+            else:
+                self._sizes[key] = 1
+        return self._sizes[key]
+
+    def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()  # type: ignore[no-untyped-call]
+            target = self.anchors.get(event.anchor) if event.anchor is not None else None
+            if target is not None:
+                mark = event.start_mark
+                # A collection gets its end mark once composed: without one, the alias
+                # is inside its own target.
+                if target.end_mark is None:
+                    raise yaml.composer.ComposerError(
+                        None, None, f"alias *{event.anchor} refers to itself", mark
+                    )
+                self._aliases += 1
+                self._alias_nodes += self._size(target)
+                if self._aliases > MAX_ALIASES or self._alias_nodes > MAX_ALIAS_NODES:
+                    raise yaml.composer.ComposerError(
+                        None,
+                        None,
+                        f"too many YAML aliases: a scenario may use {MAX_ALIASES} aliases "
+                        f"expanding to {MAX_ALIAS_NODES} nodes in all",
+                        mark,
+                    )
+            return super().compose_node(parent, index)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                event = self.peek_event()  # type: ignore[no-untyped-call]
+                raise yaml.composer.ComposerError(
+                    None, None, f"nested more than {MAX_DEPTH} levels deep", event.start_mark
+                )
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        return node
+
+
+def safe_load(text: str, source: str, field: str = "(file)") -> Any:
+    """``yaml.safe_load`` within the budget of :class:`_BoundedLoader`; every failure is a
+    :class:`ScenarioError` naming ``field`` (never a traceback)."""
+    loader: _BoundedLoader | None = None
+    try:
+        loader = _BoundedLoader(text)  # reads (and checks) the first characters already
+        loader.name = source  # marks read "in <source>, line 3, column 5"
+        return loader.get_single_data()
+    except yaml.YAMLError as exc:
+        reason = "not valid YAML: " + str(exc).replace('"<unicode string>"', repr(source))
+    except (ValueError, OverflowError) as exc:  # e.g. a date 2024-13-45, a 5000-digit int
+        reason = f"not valid YAML: a value cannot be read ({short_text(str(exc))})"
+    except RecursionError:
+        reason = "not valid YAML: nested too deeply"
+    finally:
+        if loader is not None:
+            loader.dispose()
+    raise ScenarioError([(field, source if field == "(file)" else text, reason)], source)
+
+
+def read_text_file(path: Path, what: str = "scenario") -> str:
+    """The text of a regular file of at most :data:`MAX_FILE_BYTES`, decoded as UTF-8 (a
+    leading byte-order mark is dropped); anything else is a :class:`ScenarioError` naming
+    the file: not found, a directory, not a regular file (a FIFO or a device would block or
+    never end), too large, unreadable, or not UTF-8 (with the byte offset)."""
+    label = str(path)
+
+    def refuse(reason: str) -> ScenarioError:
+        return ScenarioError([(what, label, reason)], label)
+
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise refuse("file not found") from None
+    except OSError as exc:
+        raise refuse(f"cannot be read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise refuse("is a directory, not a scenario file")
+    if not stat.S_ISREG(info.st_mode):
+        raise refuse("is not a regular file (a pipe, socket or device)")
+    if info.st_size > MAX_FILE_BYTES:
+        raise refuse(
+            f"is {info.st_size} bytes; a scenario file may hold at most {MAX_FILE_BYTES} "
+            "bytes (16 MiB)"
+        )
+    try:
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise refuse(f"cannot be read: {exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise refuse(f"holds more than {MAX_FILE_BYTES} bytes (16 MiB)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise refuse(
+            f"is not UTF-8 text: byte 0x{raw[exc.start]:02x} at offset {exc.start} (line "
+            f"{line}) cannot be decoded; save the file as UTF-8"
+        ) from None
+    return text.removeprefix("\ufeff")
+
+
 def load_raw(name_or_path: str) -> tuple[dict[str, Any], str]:
-    """Raw scenario data and its source label, from a built-in name or a YAML path."""
+    """Raw scenario data and its source label, from a built-in name or a YAML path (read
+    by :func:`read_text_file` and :func:`safe_load`, within their limits)."""
     path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
-            raise ScenarioError([("scenario", name_or_path, "file not found")], name_or_path)
-        text, source = path.read_text(), str(path)
+    if path.suffix in (".yaml", ".yml") or os.path.lexists(path):
+        text, source = read_text_file(path), str(path)
     else:
         text, source = builtin_text(name_or_path), name_or_path
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError([("(file)", source, f"not valid YAML: {exc}")], source) from None
+    data = safe_load(text, source)
     if not isinstance(data, dict):
         raise ScenarioError(
             [("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source
@@ -611,12 +994,7 @@ def apply_override(data: dict[str, Any], assignment: str) -> dict[str, Any]:
         raise ScenarioError([("--set", assignment, "expected key.path=value")], "--set")
     key, _, raw_value = assignment.partition("=")
     key = key.strip()
-    try:
-        value = yaml.safe_load(raw_value)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(
-            [(key, raw_value, f"value is not valid YAML: {exc}")], "--set"
-        ) from None
+    value = safe_load(raw_value, "--set", key or "--set")
     out = copy.deepcopy(data)
     parts = key.split(".")
     if not key or any(not p for p in parts):

@@ -106,7 +106,16 @@ class Polytope:
         eye = np.eye(3)
         Theta = np.vstack([eye[0], -eye[0], eye[1], -eye[1], eye[2], -eye[2]])
         theta = np.array([hi[0], -lo[0], hi[1], -lo[1], hi[2], -lo[2]])
-        return cls.from_halfspaces(Theta, theta, name=name)
+        try:
+            return cls.from_halfspaces(Theta, theta, name=name)
+        except GeometryError as exc:
+            # In the box's terms (its corners), not in those of its internal H-form.
+            raise GeometryError(
+                f"{name}.max",
+                hi.tolist(),
+                f"the box from min {lo.tolist()} to max {hi.tolist()} cannot be built: "
+                f"{_plain_reason(exc.reason)}",
+            ) from None
 
     @classmethod
     def from_vertices(cls, points: ArrayLike, name: str = "hull") -> Polytope:
@@ -135,7 +144,15 @@ class Polytope:
             np.round(hull.equations, _PLANE_MERGE_DECIMALS), axis=0, return_index=True
         )
         planes = hull.equations[first]
-        return cls.from_halfspaces(planes[:, :3], -planes[:, 3], name=name)
+        try:
+            return cls.from_halfspaces(planes[:, :3], -planes[:, 3], name=name)
+        except GeometryError as exc:
+            # In the points' terms, not in those of the hull's internal H-form.
+            raise GeometryError(
+                f"{name}.vertices",
+                pts.tolist(),
+                f"the convex hull of these points cannot be built: {_plain_reason(exc.reason)}",
+            ) from None
 
     # --- queries ------------------------------------------------------------------------
 
@@ -285,6 +302,17 @@ def _as_box(Theta: FloatArray, theta: FloatArray) -> tuple[FloatArray, FloatArra
     if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
         return None
     return _read_only(lo), _read_only(hi)
+
+
+def _plain_reason(reason: str) -> str:
+    """A reason of :func:`_vertices_of` for a shape given by points (a box, a hull): no
+    advice about faces, which the user did not write."""
+    if "unbounded" in reason or "interior point" in reason:
+        return (
+            "its coordinates are too large or too far apart for the geometry to be computed "
+            "in floating point; keep them moderate (scenario files allow |x| <= 1e6 m)"
+        )
+    return reason
 
 
 def _vertices_of(Theta: FloatArray, theta: FloatArray, name: str) -> FloatArray:
