@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 from conftest import SHORT_SCENARIO_YAML as SHORT
@@ -56,3 +57,128 @@ def test_a_signal_mid_flight_exits_cleanly_and_leaves_nothing(
     assert not out.exists()
     # The parent created for --out is gone again, staging folder and all.
     assert not (tmp_path / "results").exists()
+
+
+def _children(pid: int) -> set[int]:
+    try:
+        return {c.pid for c in psutil.Process(pid).children(recursive=True)}
+    except psutil.NoSuchProcess:
+        return set()
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
+def test_sigterm_while_writing_leaves_no_hidden_folder(tmp_path: Path) -> None:
+    """run.html (about 5 MB) makes the write long enough to be caught in the middle."""
+    pytest.importorskip("plotly")
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "results" / "run"
+    process = subprocess.Popen(
+        [_console_script(), "run", str(scenario), "--out", str(out), "--html"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+    )
+    deadline = time.monotonic() + 60
+    while not (
+        out.is_dir() and any(p.name.startswith(".waypoint-mpc-staging") for p in out.iterdir())
+    ):
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.005)
+    time.sleep(0.3)  # into the writing of run.png / run.html
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert "Traceback" not in stderr
+    assert stderr.count("\n") == 1 and "terminated" in stderr
+    assert not (tmp_path / "results").exists()  # no results, no staging, no claim
+    assert [p.name for p in tmp_path.iterdir()] == ["short.yaml"]
+
+
+def test_ctrl_c_on_campaign_leaves_no_worker_process(tmp_path: Path) -> None:
+    """Ctrl-C signals the whole process group: workers ignore it, the parent ends them."""
+    out = tmp_path / "campaign"
+    process = subprocess.Popen(
+        [
+            _console_script(),
+            "campaign",
+            "--missions",
+            "40",
+            "--plant",
+            "point-mass",
+            "--legs",
+            "clear",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 30
+    workers: set[int] = set()
+    while len(workers) < 2:
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        workers |= _children(process.pid)
+        time.sleep(0.02)
+    time.sleep(0.5)  # flying
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted" in stderr
+    assert all(_gone(pid) for pid in workers), [p for p in workers if not _gone(p)]
+    assert not out.exists()
+
+
+@pytest.mark.xfail(
+    run=False,
+    reason="reproduce's Dask executor (experiments/sweeps/executors.py) hangs at exit after "
+    "SIGINT, in distributed Client.__del__ during the final garbage collection",
+)
+def test_ctrl_c_on_reproduce_leaves_no_worker_process(tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    only = [a for run in ("a1-v3-beta0", "a1-v4-beta0", "a1-v5-beta0") for a in ("--only", run)]
+    process = subprocess.Popen(
+        [
+            _console_script(),
+            "reproduce",
+            "--plant",
+            "point-mass",
+            *only,
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 30
+    workers: set[int] = set()
+    while not (out.is_dir() and len(workers) >= 2):
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        workers |= _children(process.pid)
+        time.sleep(0.02)
+    time.sleep(1.0)
+    os.killpg(process.pid, signal.SIGINT)
+    try:
+        _, stderr = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert all(_gone(pid) for pid in workers)
+    assert not out.exists()

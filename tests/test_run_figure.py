@@ -126,3 +126,28 @@ def test_a_planned_route_is_drawn_with_its_via_points(planned_outcome: RunOutcom
     )
     assert {"planned route", "via-points", "user's legs"} <= set(_legend(fig))
     assert _texts(fig) == ["1 start", "2", "3 end"]  # the user's waypoints only
+
+
+def test_a_unicode_name_draws_without_glyph_warnings_or_boxes(
+    outcome: RunOutcome, tmp_path: Path
+) -> None:
+    import warnings
+
+    from waypoint_mpc.reports.run_figure import drawable
+
+    title = "屋根の点検 🚁 café $x$ (point-mass)"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run_figure(
+            outcome.result,
+            outcome.mission,
+            outcome.obstacles,
+            outcome.acceleration_box,
+            title,
+            tmp_path / "run.png",
+            outcome.summary,
+        )
+    assert [str(w.message) for w in caught] == []
+    assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"
+    # What the font lacks becomes '?'; what it has (é) stays; '$' is never mathtext.
+    assert drawable(title) == r"????? ? café \$x\$ (point-mass)"

@@ -246,3 +246,60 @@ def test_results_folder_gets_the_umask_permissions_of_any_new_folder(
     finally:
         os.umask(previous)
     assert ((tmp_path / "run-022").stat().st_mode & 0o777) == 0o755
+
+
+# --- the claim -------------------------------------------------------------------------
+
+
+def test_claim_new_folder_takes_the_next_free_name_and_gives_it_back(tmp_path: Path) -> None:
+    from waypoint_mpc.reports.run_folder import LOCK_FILE, claim_new_folder
+
+    (tmp_path / "short").mkdir()
+    with claim_new_folder("short", root=tmp_path) as claim:
+        assert claim.path == tmp_path / "short-2"
+        assert (claim.path / LOCK_FILE).is_file()  # the lock, while held
+        with claim_new_folder("short", root=tmp_path) as other:
+            assert other.path == tmp_path / "short-3"
+    # Nothing committed: the folders made are gone again, the one that was there stays.
+    assert [p.name for p in tmp_path.iterdir()] == ["short"]
+
+
+def test_a_lock_with_a_dead_pid_is_stale_and_taken_over(
+    outcome: RunOutcome, tmp_path: Path
+) -> None:
+    import subprocess
+    import sys
+
+    from waypoint_mpc.reports.run_folder import LOCK_FILE
+
+    dead = int(
+        subprocess.run(
+            [sys.executable, "-c", "import os; print(os.getpid())"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    )
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / LOCK_FILE).write_text(json.dumps({"pid": dead, "started": "earlier"}))
+    write_outputs(outcome, out, figure=False)
+    assert {p.name for p in out.iterdir()} == RESULT_FILES - {"run.png"}
+
+
+def test_an_out_under_a_file_is_refused_and_nothing_is_made(
+    outcome: RunOutcome, tmp_path: Path
+) -> None:
+    (tmp_path / "file").write_text("keep me")
+    with pytest.raises(ConfigError, match="--out"):
+        write_outputs(outcome, tmp_path / "file" / "a" / "run", figure=False)
+    assert [p.name for p in tmp_path.iterdir()] == ["file"]
+    assert (tmp_path / "file").read_text() == "keep me"
+
+
+def test_check_out_dir_ignores_a_claims_own_entries(tmp_path: Path) -> None:
+    from waypoint_mpc.reports.run_folder import LOCK_FILE
+
+    (tmp_path / LOCK_FILE).write_text("{}")
+    (tmp_path / ".waypoint-mpc-staging-0000").mkdir()
+    check_out_dir(tmp_path)  # empty as far as results go

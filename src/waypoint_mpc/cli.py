@@ -203,40 +203,49 @@ def plan(
                 False,
                 "this scenario flies its waypoints as given; pass --set planning.enabled=true",
             )
-        if out is not None and out.exists() and not overwrite:
-            raise ConfigError("--out", str(out), "already exists; pass --overwrite to replace it")
-        if out is not None and not out.parent.is_dir():
-            raise ConfigError("--out", str(out), "its folder does not exist")
+        _refuse_existing(out, overwrite)
         with _interruptible():
             flight = _plan_or_refuse(loaded)
         text = planned_scenario(loaded, flight).to_yaml()
     except ConfigError as exc:
         raise _fail(exc) from None
-    if out is None:
-        sys.stdout.write(text)
-        return
-    staging = out.with_name(f".{out.name}.partial")
-    staging.write_text(text)
-    staging.replace(out)  # never a half-written scenario file
-    console.print(f"planned scenario in [bold]{escape(str(out))}[/]")
+    _write_out(out, text, "planned scenario")
 
 
 def _refuse_existing(out: Path | None, overwrite: bool) -> None:
-    """An existing ``--out`` is refused unless ``overwrite``; so is a missing folder."""
-    if out is not None and out.exists() and not overwrite:
+    """Before any work: an existing ``--out`` is refused unless ``overwrite``; so are a
+    directory, a missing folder and one this process cannot write in."""
+    import os
+
+    if out is None:
+        return
+    if out.is_dir():
+        raise ConfigError("--out", str(out), "is a directory; name a file")
+    if (out.exists() or out.is_symlink()) and not overwrite:
         raise ConfigError("--out", str(out), "already exists; pass --overwrite to replace it")
-    if out is not None and not out.parent.is_dir():
+    if not out.parent.is_dir():
         raise ConfigError("--out", str(out), "its folder does not exist")
+    if not os.access(out.parent, os.W_OK | os.X_OK):
+        raise ConfigError("--out", str(out), "its folder is not writable")
 
 
 def _write_out(out: Path | None, text: str, what: str) -> None:
-    """``text`` to standard output, or whole (or not at all) to ``out``."""
+    """``text`` to standard output, or whole (or not at all) to ``out``: written beside it
+    and renamed into place; a failed or interrupted write leaves no partial file."""
     if out is None:
         sys.stdout.write(text)
         return
     staging = out.with_name(f".{out.name}.partial")
-    staging.write_text(text)
-    staging.replace(out)
+    try:
+        with _interruptible():
+            try:
+                staging.write_text(text)
+                staging.replace(out)
+            except BaseException:
+                staging.unlink(missing_ok=True)
+                raise
+    except OSError as exc:
+        raise _fail(ConfigError("--out", str(out), f"cannot be written: {exc.strerror}")) from None
     console.print(f"{what} in [bold]{escape(str(out))}[/]")
 
 
@@ -420,21 +429,34 @@ def run(
     """
     from waypoint_mpc.evaluation.preflight import check_scenario
     from waypoint_mpc.evaluation.runs import run_scenario, warm_up
-    from waypoint_mpc.reports.run_folder import check_out_dir, default_run_directory, write_outputs
+    from waypoint_mpc.reports.run_folder import (
+        claim_new_folder,
+        claim_results_folder,
+        write_outputs,
+    )
     from waypoint_mpc.scenarios.files import load_scenario
 
     overrides = _overrides(set_, plant)
     try:
         loaded = load_scenario(scenario, overrides)
-        target = out if out is not None else default_run_directory(loaded.name)
-        check_out_dir(target, overwrite)  # refuse before flying, not after
-        # Likewise: a scenario whose pre-flight check has errors never flies.
-        _preflight(loaded.name, check_scenario(loaded).to_dict(), force)
         if html:
             from waypoint_mpc.reports.interactive import require_plotly
 
-            require_plotly()  # a missing extra is also refused before flying
-        with _interruptible():
+            require_plotly()  # a missing extra is refused before flying
+        # The results folder is claimed before anything flies (exit 2 if it cannot be, or
+        # is held by a live run) and given up again, with whatever this run made, if the
+        # run is refused, fails or is interrupted: docs/results.md, "The claim".
+        with (
+            _interruptible(),
+            (
+                claim_results_folder(out, overwrite)
+                if out is not None
+                else claim_new_folder(loaded.name)
+            ) as claim,
+        ):
+            target = claim.path
+            # A scenario whose pre-flight check has errors never flies.
+            _preflight(loaded.name, check_scenario(loaded).to_dict(), force)
             plan = _plan_or_refuse(loaded)
             with _compile_notice(f"controller and {loaded.plant.value}"):
                 warm_up(loaded, plan)
@@ -527,7 +549,7 @@ def reproduce(
     from waypoint_mpc.experiments.study import RichProgress
     from waypoint_mpc.experiments.study import reproduce as reproduce_study
     from waypoint_mpc.experiments.study_runs import select_runs
-    from waypoint_mpc.reports.run_folder import default_run_directory
+    from waypoint_mpc.reports.run_folder import reserve_new_folder
     from waypoint_mpc.scenarios.files import PlantKind
 
     try:
@@ -538,8 +560,14 @@ def reproduce(
                 raise ConfigError("--plant", plant, f"choose one of {choices}")
             kind = PlantKind(plant)
         runs = select_runs(only) if only else None
-        target = out if out is not None else default_run_directory("reproduce")
-        with _interruptible(), RichProgress(console) as progress:
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(_interruptible())
+            # The default name is taken by exclusive mkdir (runs/reproduce, -2, ...); the
+            # folder is claimed, locked, before anything flies (docs/results.md).
+            target = (
+                out if out is not None else stack.enter_context(reserve_new_folder("reproduce"))
+            )
+            progress = stack.enter_context(RichProgress(console))
             report = reproduce_study(
                 target,
                 plant=kind,
@@ -694,6 +722,7 @@ def campaign(
         write_campaign_csv,
     )
     from waypoint_mpc.guidance.avoidance import AvoidanceMode
+    from waypoint_mpc.reports.run_folder import claim_results_folder
 
     try:
         modes = [m.value for m in AvoidanceMode]
@@ -707,8 +736,6 @@ def campaign(
         for name in classes:
             if name not in ("clear", "crossing"):
                 raise ConfigError("--legs", name, "choose clear or crossing")
-        if out is not None and out.exists():
-            raise ConfigError("--out", str(out), "already exists: choose a new folder")
         settings = CampaignSettings(
             missions=missions,
             leg_classes=classes,  # type: ignore[arg-type]
@@ -717,7 +744,13 @@ def campaign(
             avoidance=avoidance,
             planning=planning,
         )
-        with _interruptible():
+        with _interruptible(), contextlib.ExitStack() as stack:
+            # --out is claimed before anything flies (a new or empty folder only).
+            claim = (
+                stack.enter_context(claim_results_folder(out, check=_refuse_nonempty))
+                if out is not None
+                else None
+            )
             total = missions * len(plants) * len(classes)
             with Progress(
                 "[progress.description]{task.description}",
@@ -730,21 +763,28 @@ def campaign(
                 rows = fly_campaign(
                     settings, workers, lambda done, _: bar.update(task, completed=done)
                 )
+            table = campaign_table(rows)
+            sys.stdout.write(table)
+            if claim is not None:
+                with claim.staging() as staging:
+                    write_campaign_csv(rows, staging / "campaign.csv")
+                    (staging / "CAMPAIGN.md").write_text(
+                        f"# Random-mission campaign\n\n{missions} missions per leg class and "
+                        f"plant, seeds {seed}..{seed + missions - 1}, avoidance `{avoidance}`, "
+                        f"planning {'on' if planning else 'off'}.\n\n{table}"
+                    )
     except ConfigError as exc:
         raise _fail(exc) from None
-    table = campaign_table(rows)
-    sys.stdout.write(table)
     if out is not None:
-        staging = out.with_name(f".{out.name}.partial")
-        staging.mkdir(parents=True)
-        write_campaign_csv(rows, staging / "campaign.csv")
-        (staging / "CAMPAIGN.md").write_text(
-            f"# Random-mission campaign\n\n{missions} missions per leg class and plant, "
-            f"seeds {seed}..{seed + missions - 1}, avoidance `{avoidance}`, planning "
-            f"{'on' if planning else 'off'}.\n\n{table}"
-        )
-        staging.replace(out)
         console.print(f"campaign in [bold]{escape(str(out))}[/]")
+
+
+def _refuse_nonempty(out_dir: Path, overwrite: bool) -> None:
+    """A campaign's ``--out`` must be new or empty (its claim's own entries aside)."""
+    from waypoint_mpc.reports.run_folder import visible_entries
+
+    if visible_entries(out_dir):
+        raise ConfigError("--out", str(out_dir), "already exists: choose a new folder")
 
 
 @app.command()

@@ -238,8 +238,10 @@ def fly_campaign(
             rows[label] = row
             if progress is not None:
                 progress(len(rows), len(keys))
-    finally:
-        pool.close()
+    except BaseException:  # an interrupt or a failed mission: no worker stays behind
+        pool.terminate()
+        raise
+    pool.close()
     return [rows[f"{c}/{p}/{s}"] for c, p, s in keys]
 
 

@@ -254,6 +254,13 @@ class ControlOutput:
     diagnostics: StepDiagnostics
 
 
+MAX_MEASURED_POSITION_M = 1e6
+"""[m] :meth:`GuidanceController.step` refuses a measured position beyond this on any axis."""
+
+MAX_MEASURED_SPEED_MPS = 1e3
+"""[m/s] :meth:`GuidanceController.step` refuses a measured velocity beyond this on any axis."""
+
+
 class GuidanceController:
     """The waypoint MPC with polytopic obstacle avoidance.
 
@@ -678,13 +685,46 @@ class GuidanceController:
         return key, self._normals[self._starts[general[:, 0]] + general[:, 1]]
 
     def step(self, position: ArrayLike, velocity: ArrayLike) -> ControlOutput:
-        """One sample of the law from the measured position [m] and velocity [m/s] (3,)."""
+        """One sample of the law from the measured position [m] and velocity [m/s] (3,).
+
+        The measured state is checked first: a position or velocity that is not a finite
+        3-vector, or beyond any flight (``|position| > MAX_MEASURED_POSITION_M`` = 1e6 m or
+        ``|velocity| > MAX_MEASURED_SPEED_MPS`` = 1e3 m/s on some axis), raises ConfigError
+        naming the measured state, and leaves the controller as it was (a caller may skip
+        the sample, or command its own failsafe). There is no silent fallback for it: the
+        braking fallback itself needs a finite velocity, and a sensor fault is the caller's
+        to see. Any state within those bounds, inside the environment or not, gets a finite
+        command (method.md §10.3).
+        """
         started = time.perf_counter()
-        p = np.ascontiguousarray(position, dtype=np.float64)
-        v = np.ascontiguousarray(velocity, dtype=np.float64)
+        try:
+            p = np.ascontiguousarray(position, dtype=np.float64)
+            v = np.ascontiguousarray(velocity, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                "measured state", (position, velocity), f"must be numbers: {exc}"
+            ) from None
         if p.shape != (3,) or v.shape != (3,):
             raise ConfigError(
                 "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
+            )
+        px, py, pz = p.tolist()
+        vx, vy, vz = v.tolist()
+        lp, lv = MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS
+        # `not (... <= ...)` is also true for NaN, unlike `... > ...`.
+        if not (
+            abs(px) <= lp
+            and abs(py) <= lp
+            and abs(pz) <= lp
+            and abs(vx) <= lv
+            and abs(vy) <= lv
+            and abs(vz) <= lv
+        ):
+            raise ConfigError(
+                "measured state",
+                {"position": [px, py, pz], "velocity": [vx, vy, vz]},
+                f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
+                "on every axis (a sensor fault?); the controller was left unchanged",
             )
         if self.mode is not AvoidanceMode.FACE:
             return self._step_avoiding(p, v, started)

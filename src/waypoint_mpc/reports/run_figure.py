@@ -4,6 +4,7 @@ collisions and the place where the vehicle stalled, and the commands against the
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,26 @@ def _draw_corridor(ax3d: Any, A: FloatArray, b: FloatArray) -> None:
 def _entries(inside: np.ndarray) -> np.ndarray:
     """Indices where the path goes from outside to inside (the first sample included)."""
     return np.flatnonzero(inside & ~np.concatenate([[False], inside[:-1]]))
+
+
+@functools.cache
+def _font_charmap() -> frozenset[int]:
+    """The code points the figure's font (matplotlib's default sans-serif, DejaVu Sans
+    unless configured otherwise) has glyphs for."""
+    from matplotlib import font_manager
+    from matplotlib.ft2font import FT2Font
+
+    path = font_manager.findfont(font_manager.FontProperties(), fallback_to_default=True)
+    return frozenset(FT2Font(path).get_charmap())
+
+
+def drawable(text: str) -> str:
+    """``text`` as the figure can draw it: a character its font lacks (CJK, emoji, ...)
+    becomes ``?``, rather than a blank box and a "Glyph missing" warning, and ``$`` is
+    escaped so that a name is never read as mathtext."""
+    charmap = _font_charmap()
+    out = [c if ord(c) in charmap or c in "\n\t" else "?" for c in text]
+    return "".join(out).replace("$", r"\$")
 
 
 def _waypoint_label(index: int, total: int) -> str:
@@ -192,10 +213,10 @@ def build_run_figure(
     ax3d.set_ylabel("y [m]")
     ax3d.set_zlabel("z [m]")
     ax3d.legend(loc="upper left", fontsize=8)
-    ax3d.set_title(title)
+    ax3d.set_title(drawable(title))
     if summary is not None:
         fig.suptitle(
-            ("" if summary.passed else "FAILED: ") + summary.verdict_message,
+            drawable(("" if summary.passed else "FAILED: ") + summary.verdict_message),
             color="tab:green" if summary.passed else "tab:red",
             fontsize=13,
             fontweight="bold",
