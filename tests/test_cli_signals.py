@@ -140,11 +140,6 @@ def test_ctrl_c_on_campaign_leaves_no_worker_process(tmp_path: Path) -> None:
     assert not out.exists()
 
 
-@pytest.mark.xfail(
-    run=False,
-    reason="reproduce's Dask executor (experiments/sweeps/executors.py) hangs at exit after "
-    "SIGINT, in distributed Client.__del__ during the final garbage collection",
-)
 def test_ctrl_c_on_reproduce_leaves_no_worker_process(tmp_path: Path) -> None:
     out = tmp_path / "study"
     only = [a for run in ("a1-v3-beta0", "a1-v4-beta0", "a1-v5-beta0") for a in ("--only", run)]

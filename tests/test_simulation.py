@@ -158,7 +158,8 @@ def test_summary_from_the_result_is_reproducible() -> None:
 
 
 def test_a_quadrotor_blown_past_its_speed_guard_stops_with_plant_diverged() -> None:
-    scenario = load_scenario("thesis-a1", ["plant=quadrotor", "disturbance.force=[2000, 0, 0]"])
+    # 900 N on 1 kg (inside the loader's 1000 m/s^2 budget): 50 m/s within 0.06 s.
+    scenario = load_scenario("thesis-a1", ["plant=quadrotor", "disturbance.force=[900, 0, 0]"])
     outcome = run_scenario(scenario)
     result = outcome.result
     assert result.exit_status is ExitStatus.PLANT_DIVERGED

@@ -373,14 +373,14 @@ def reproduce(
 
         require_plotly()  # a missing extra is refused before anything flies
     check_study_dir(out_dir, overwrite)
-    # Load every scenario before anything flies, so a bad one fails fast and writes nothing.
-    scenarios = [run.load(plant) for run in selected]
-
     planned = [planned_run(run, i, plant) for i, run in enumerate(selected)]
     with staged_results(out_dir) as staging:
         (staging / "runs").mkdir()
         # Closed before a failure removes the folder the workers write in.
         with open_executor(workers=n_workers, serial_if_one=True) as executor:
+            # While the workers start: load every scenario before anything flies, so a
+            # bad one fails fast (and the staging folder goes: nothing is written).
+            scenarios = [run.load(plant) for run in selected]
             if progress is not None:
                 progress.begin("runs", len(planned))
             by_index: dict[int, RunRecord] = {}

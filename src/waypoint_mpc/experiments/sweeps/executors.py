@@ -2,16 +2,17 @@
 (:class:`SerialExecutor`, for one worker).
 
 :func:`open_executor` starts a ``LocalCluster`` of worker processes (one thread each, on
-localhost; Dask's default start method, spawn: a script that starts one needs the
-``if __name__ == "__main__":`` guard) or connects to a running scheduler, and closes what it opened on the way out,
-whatever happened (an error, Ctrl-C, SIGTERM), so that no worker outlives it:
+localhost, started with Dask's default method, spawn: a script that starts one needs the
+``if __name__ == "__main__":`` guard) or connects to a running scheduler, and closes what
+it opened on the way out, whatever happened (an error, Ctrl-C, SIGTERM), so that no worker
+outlives it:
 
 - every task is submitted with ``pure=False`` and a unique key (``LABEL-<uuid4>``): two
   tasks with equal arguments are two tasks, never one result shared;
 - leaving the iteration of :meth:`DaskExecutor.submit` early cancels the tasks not done;
-- the local cluster's workers ignore SIGINT (worker_setup.py, and SIGINT is blocked while
-  they start, a mask they inherit), so a Ctrl-C at the terminal, which reaches the whole
-  process group, reaches only the parent, which then closes the cluster;
+- the local cluster's workers ignore SIGINT (inherited: SIGINT is ignored while they
+  start; and worker_setup.py), so a Ctrl-C at the terminal, which reaches the whole
+  process group, is handled by the parent alone, which then closes the cluster;
 - an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
   address, as is one without workers.
 """
@@ -35,6 +36,8 @@ Task = tuple[str, Callable[..., Any], tuple[Any, ...]]
 """``(label, function, args)``: one task."""
 
 WORKER_PRELOAD = "waypoint_mpc.experiments.sweeps.worker_setup"
+WORKER_START_TIMEOUT_S = 120.0
+"""How long the local workers may take to start and join [s]."""
 CONNECT_TIMEOUT_S = 5.0
 """How long a scheduler (and then its first worker) may take to answer [s]."""
 
@@ -87,17 +90,31 @@ class SerialExecutor:
 class DaskExecutor:
     """A Dask ``Client``'s cluster."""
 
-    def __init__(self, client: Any, where: str) -> None:
+    def __init__(self, client: Any, where: str, expected: int = 0) -> None:
         self.client = client
         self._where = where
+        self._expected = expected
 
     @property
     def where(self) -> str:
         return self._where
 
+    def _ready(self) -> None:
+        """Wait (once) for the ``expected`` workers of a cluster still starting."""
+        if self._expected:
+            try:
+                self.client.wait_for_workers(self._expected, timeout=WORKER_START_TIMEOUT_S)
+            except TimeoutError:
+                raise RuntimeError(
+                    f"the {self._expected} local Dask workers did not start within "
+                    f"{WORKER_START_TIMEOUT_S:g} s"
+                ) from None
+            self._expected = 0
+
     @property
     def workers(self) -> int:
-        """Worker threads in the cluster now (tasks it runs at once)."""
+        """Worker threads in the cluster (tasks it runs at once)."""
+        self._ready()
         info = self.client.scheduler_info()
         return max(1, sum(int(w.get("nthreads", 1)) for w in info["workers"].values()))
 
@@ -108,6 +125,7 @@ class DaskExecutor:
 
         A task that raised yields its exception with ``return_exceptions`` (else raises it).
         """
+        self._ready()
         as_completed = _distributed().as_completed
         futures: dict[Any, str] = {}
         for label, function, args in tasks:
@@ -132,21 +150,18 @@ class DaskExecutor:
 
 
 @contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread (the main one) while the cluster starts: the threads and
-    worker processes started meanwhile inherit the mask, and a Ctrl-C in the meantime is
-    delivered here when the block ends."""
-    if (
-        not hasattr(signal, "pthread_sigmask")
-        or threading.current_thread() is not threading.main_thread()
-    ):
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT while the local worker processes are started: they inherit the ignored
+    disposition (a Ctrl-C at the terminal reaches them too, and would kill them mid-import
+    with a traceback each). A Ctrl-C in that instant is lost."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -214,6 +229,41 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     return client
 
 
+def _local_cluster(dd: Any, count: int) -> Any:
+    """A LocalCluster whose ``count`` worker processes are being started (not yet joined).
+
+    SIGINT is ignored only until the worker processes exist (they inherit the ignored
+    disposition, see :func:`_sigint_ignored`): a fraction of a second.
+    """
+    import multiprocessing
+    import time
+
+    before = {p.pid for p in multiprocessing.active_children()}
+    with _sigint_ignored():
+        cluster = dd.LocalCluster(
+            n_workers=0,
+            threads_per_worker=1,
+            processes=True,
+            # No dashboard page (bokeh is not needed); the scheduler's HTTP server still
+            # starts: on a free port, so a busy 8787 gives no warning.
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.ERROR,
+            preload=[WORKER_PRELOAD],
+        )
+        try:
+            cluster.scale(count)
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                started = {p.pid for p in multiprocessing.active_children()} - before
+                if len(started) >= count:
+                    break
+                time.sleep(0.01)
+        except BaseException:
+            cluster.close()
+            raise
+    return cluster
+
+
 STOP_TIMEOUT_S = 0.5
 """On an error or interrupt, each local worker may finish its task this long before its
 process is killed [s] (Dask's own close waits 4 s)."""
@@ -227,6 +277,31 @@ def _stop_workers(cluster: Any) -> None:
 
 
 @contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM arriving inside the block are delivered when it ends (main thread
+    only; elsewhere the block runs as it is)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous: dict[int, Any] = {
+        int(sig): signal.signal(sig, lambda signum, frame: caught.append(signum))
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for signum in caught[:1]:
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL and signum == signal.SIGINT:
+                raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def open_executor(
     scheduler: str | None = None,
     workers: int | None = None,
@@ -234,7 +309,8 @@ def open_executor(
     serial_if_one: bool = False,
     connect_timeout: float = CONNECT_TIMEOUT_S,
 ) -> Iterator[Executor]:
-    """An executor for the duration of the ``with`` block.
+    """An executor for the duration of the ``with`` block. A local cluster's workers are
+    still starting when it is entered (its first use waits for them).
 
     Args:
         scheduler: address of a running Dask scheduler (``tcp://host:port``); None: start
@@ -259,25 +335,22 @@ def open_executor(
     with _quiet_distributed():
         try:
             if scheduler is None:
-                with _sigint_blocked():
-                    cluster = dd.LocalCluster(
-                        n_workers=count,
-                        threads_per_worker=1,
-                        processes=True,
-                        # No dashboard page (bokeh is not needed); the scheduler's HTTP
-                        # server still starts: a free port, so a busy 8787 is no warning.
-                        dashboard_address="127.0.0.1:0",
-                        silence_logs=logging.ERROR,
-                        preload=[WORKER_PRELOAD],
-                    )
+                # A Ctrl-C while the cluster or its client is being built would leave an
+                # object this function never holds, so never closes (distributed's __del__
+                # then blocks the interpreter's exit): it is held back until both exist.
+                with _signals_held():
+                    cluster = _local_cluster(dd, count)
                     client = dd.Client(cluster, set_as_default=False)
                 where = f"a local Dask cluster of {count} worker process" + (
                     "es" if count > 1 else ""
                 )
+                # The workers start (and warm up) while the caller goes on; the first
+                # use of the executor waits for them.
+                executor = DaskExecutor(client, where, expected=count)
             else:
                 client = connect(scheduler, connect_timeout)
-                where = f"the Dask scheduler at {scheduler}"
-            yield DaskExecutor(client, where)
+                executor = DaskExecutor(client, f"the Dask scheduler at {scheduler}")
+            yield executor
         except BaseException:
             if cluster is not None:  # stopping early: don't wait for tasks still running
                 _stop_workers(cluster)

@@ -247,29 +247,24 @@ class SweepPlan:
     def starts(self) -> dict[str, Start]:
         return {p.name: p.start for p in self.parts}
 
-    def grid_keys(self, part: str) -> tuple[str, ...]:
-        return tuple(next(p for p in self.parts if p.name == part).grid)
-
     def resolved_yaml(self) -> str:
         return self.spec.to_yaml()
 
 
+def _kind_of(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "float"
+    return "str" if isinstance(value, str) else "json"
+
+
 def _value_kind(values: Iterable[Any]) -> str:
-    kinds = set()
-    for v in values:
-        if v is None:
-            continue
-        kinds.add(
-            "bool"
-            if isinstance(v, bool)
-            else "int"
-            if isinstance(v, int)
-            else "float"
-            if isinstance(v, float)
-            else "str"
-            if isinstance(v, str)
-            else "json"
-        )
+    """The column type of a parameter taking ``values``: int and float mix into float, any
+    other mix into JSON text."""
+    kinds = {_kind_of(v) for v in values if v is not None}
     if not kinds:
         return "float"
     if len(kinds) == 1:
@@ -393,17 +388,24 @@ def _check_part(part: Part, seed: int) -> list[Problem]:
             problems += _check_worlds_key(part, kind, key, values, grid)
             continue
         try:
-            candidate = _assign(first, key, values[0])
+            first = _assign(first, key, values[0])
         except ScenarioError as exc:  # the path, not the value
             problems.append((where, key, f"{exc.field}: {exc.reason}"))
-            continue
-        error = _build_problems(candidate, source, build=True)
-        if error is not None:
-            problems.append((where + (".0" if grid else ""), values[0], _scenario_problems(error)))
-            continue
-        first = candidate
     if problems:
         return problems
+    error = _build_problems(first, source, build=True)
+    if error is not None:  # name the keys whose first value alone is refused, if any
+        for kind, key, values, grid in checks:
+            if not key.startswith(WORLD_KEY_PREFIX):
+                alone = _build_problems(_assign(template, key, values[0]), source, build=True)
+                if alone is not None:
+                    where = f"{part.prefix}{kind}.{key}" + (".0" if grid else "")
+                    problems.append((where, values[0], _scenario_problems(alone)))
+        if problems:
+            return problems
+        where = f"{part.prefix}{'grid' if part.grid else 'random'}"
+        firsts = {k: v[0] for _, k, v, _ in checks if not k.startswith(WORLD_KEY_PREFIX)}
+        return [(where, firsts, f"every key at its first value: {_scenario_problems(error)}")]
     for kind, key, values, grid in checks:
         if key.startswith(WORLD_KEY_PREFIX):
             continue
@@ -532,6 +534,8 @@ def _expand(
     base_hash = content_hash(part.start.data) if part.base is not None else "worlds"
     uses_seed = bool(part.random) or part.worlds is not None
     worlds_default = part.worlds.model_dump() if part.worlds is not None else None
+    worlds_plain = part.worlds.arguments() if part.worlds is not None else None
+    world_keys = [k for k in (*part.grid, *part.random) if k.startswith(WORLD_KEY_PREFIX)]
     runs: list[PlannedRun] = []
     problems: list[Problem] = []
     formatter = _Template()
@@ -552,18 +556,10 @@ def _expand(
                     text = choice_texts[k][_canonical(v)] if k in choice_texts else None
                     overrides.append(f"{k}={text if text is not None else yaml_value(v)}")
             values = {**point, **drawn}
-            worlds: dict[str, Any] | None = None
-            if worlds_default is not None:
-                fields = {
-                    k.removeprefix(WORLD_KEY_PREFIX): v
-                    for k, v in values.items()
-                    if k.startswith(WORLD_KEY_PREFIX)
-                }
-                worlds = (
-                    WorldsSpec.model_validate({**worlds_default, **fields}).arguments()
-                    if fields
-                    else WorldsSpec.model_validate(worlds_default).arguments()
-                )
+            worlds: dict[str, Any] | None = worlds_plain
+            if worlds_default is not None and world_keys:
+                fields = {k.removeprefix(WORLD_KEY_PREFIX): values[k] for k in world_keys}
+                worlds = WorldsSpec.model_validate({**worlds_default, **fields}).arguments()
             fingerprint = content_hash(
                 {
                     "part": part.name,

@@ -24,8 +24,9 @@ import math
 import re
 import secrets
 import shutil
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -224,8 +225,8 @@ def success_figure(
     for i, (part, gs) in enumerate(series.items()):
         shown = [g for g in gs if g.rate.runs]
         rates = [g.rate.rate for g in shown]
-        lows = [g.rate.rate - g.rate.interval[0] for g in shown]
-        highs = [g.rate.interval[1] - g.rate.rate for g in shown]
+        lows = [max(0.0, g.rate.rate - g.rate.interval[0]) for g in shown]
+        highs = [max(0.0, g.rate.interval[1] - g.rate.rate) for g in shown]
         name = part if len(series) > 1 else None
         if numeric:
             xs = [g.x for g in shown]
@@ -290,8 +291,10 @@ def report_markdown(
     rows: Sequence[Mapping[str, Any]],
     info: ReportInfo,
     figures: Mapping[str, Path],
+    not_drawn: Mapping[str, str] | None = None,
 ) -> str:
-    """``REPORT.md`` (``figures``: figure id -> path relative to the sweep's folder)."""
+    """``REPORT.md`` (``figures``: figure id -> path relative to the sweep's folder;
+    ``not_drawn``: figure id -> why it could not be drawn)."""
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     reused = f", {info.reused} taken from earlier results" if info.reused else ""
     dropped = (
@@ -357,6 +360,10 @@ def report_markdown(
             message = str(row["error"]).replace("|", "\\|").replace("\n", " ")
             lines.append(f"| `{row['run']}` | {message[:300]} |")
         lines.append("")
+    if not_drawn:
+        lines += ["## Figures not drawn", ""]
+        lines += [f"- `{k}`: {why}" for k, why in not_drawn.items()]
+        lines.append("")
     lines += [
         "## Definitions",
         "",
@@ -373,8 +380,18 @@ def report_markdown(
 
 def _draw_figures(
     plan: SweepPlan, rows: Sequence[Mapping[str, Any]], folder: Path
-) -> dict[str, Path]:
+) -> tuple[dict[str, Path], dict[str, str]]:
+    """The figures drawn (id -> path) and those that could not be (id -> why): a figure
+    that fails is reported, never the end of a sweep whose results are written."""
     figures: dict[str, Path] = {}
+    failed: dict[str, str] = {}
+
+    def draw(key: str, figure: Callable[[], Path]) -> None:
+        try:
+            figures[key] = figure()
+        except Exception as exc:
+            failed[key] = f"{type(exc).__name__}: {exc}"
+
     own = _part_keys(plan)
     for key, _, continuous in _parameters(plan, rows):
         series = {
@@ -384,21 +401,23 @@ def _draw_figures(
         }
         if series:
             path = folder / f"success-{_safe(key)}.png"
-            success_figure(key, series, path, continuous)
-            figures[f"success:{key}"] = path
+            draw(f"success:{key}", partial(success_figure, key, series, path, continuous))
     for part in plan.parts:
         keys = [k for k, v in part.grid.items() if len(v) >= 2]
         members = [r for r in rows if r.get("part") == part.name]
         for first, second in itertools.combinations(keys, 2):
             if sum(1 for k in figures if k.startswith("heatmap:")) >= MAX_HEATMAPS:
                 break
-            axes = tuple(
-                [column_value(plan.kinds[k], v) for v in part.grid[k]] for k in (first, second)
+            axes = (
+                [column_value(plan.kinds[first], v) for v in part.grid[first]],
+                [column_value(plan.kinds[second], v) for v in part.grid[second]],
             )
             path = folder / f"heatmap-{_safe(part.name)}-{_safe(first)}-{_safe(second)}.png"
-            heatmap_figure(part.name, (first, second), (axes[0], axes[1]), members, path)
-            figures[f"heatmap:{part.name}:{first}:{second}"] = path
-    return figures
+            draw(
+                f"heatmap:{part.name}:{first}:{second}",
+                partial(heatmap_figure, part.name, (first, second), axes, members, path),
+            )
+    return figures, failed
 
 
 def write_report(
@@ -408,7 +427,7 @@ def write_report(
     staging = out_dir / f".figures-{secrets.token_hex(4)}"
     staging.mkdir()
     try:
-        drawn = _draw_figures(plan, rows, staging)
+        drawn, not_drawn = _draw_figures(plan, rows, staging)
         target = out_dir / "figures"
         if target.exists():
             shutil.rmtree(target)
@@ -418,5 +437,5 @@ def write_report(
         raise
     figures = {k: Path("figures") / p.name for k, p in drawn.items()}
     path = out_dir / "REPORT.md"
-    write_text(path, report_markdown(plan, rows, info, figures))
+    write_text(path, report_markdown(plan, rows, info, figures, not_drawn))
     return path

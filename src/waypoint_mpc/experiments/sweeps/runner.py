@@ -41,6 +41,7 @@ from waypoint_mpc.experiments.sweeps.store import (
     finish,
     finished_runs,
     merge,
+    remove_scratch,
     stored_tables,
     write_parquet,
     write_text,
@@ -122,6 +123,8 @@ def run_sweep(
     check_sweep_dir(out_dir, resume)
     existed = out_dir.exists()
     parents = _created_parents(out_dir)
+    if resume and existed:
+        remove_scratch(out_dir)
     done = finished_runs(out_dir) if resume and existed else {}
     todo = [r for r in plan.runs if done.get(r.run) != r.fingerprint]
     wrote = False
@@ -133,7 +136,7 @@ def run_sweep(
         else:  # every run is done: no cluster to start
             opened = _given(SerialExecutor())
         with opened as ex:
-            where = ex.where
+            where = ex.where if todo else "no cluster (nothing left to fly)"
             if progress is not None:
                 progress.start(len(plan.runs), len(plan.runs) - len(todo), where)
             if todo:

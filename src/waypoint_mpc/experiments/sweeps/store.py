@@ -38,6 +38,24 @@ SWEEP_ENTRIES = frozenset({"spec.yaml", RESULTS, "REPORT.md", "figures", PARTS, 
 """What a sweep writes at the top of its folder."""
 
 _PART = re.compile(r"^s(\d{4,})-b(\d+)\.parquet$")
+SCRATCH_PREFIXES = (".tmp-", ".figures-")
+"""Hidden files a write in progress uses (left behind only if the process was killed)."""
+
+
+def _scratch(path: Path) -> bool:
+    return path.name.startswith(SCRATCH_PREFIXES)
+
+
+def remove_scratch(out_dir: Path) -> None:
+    """Remove what writes killed half-way left (hidden temporary files and folders)."""
+    for folder in (out_dir, out_dir / PARTS):
+        if folder.is_dir():
+            for path in folder.iterdir():
+                if _scratch(path):
+                    if path.is_dir() and not path.is_symlink():
+                        shutil.rmtree(path, ignore_errors=True)
+                    else:
+                        path.unlink(missing_ok=True)
 
 
 def check_sweep_dir(out_dir: Path, resume: bool) -> None:
@@ -57,7 +75,11 @@ def check_sweep_dir(out_dir: Path, resume: bool) -> None:
             "already holds results; choose a new folder, or pass --resume to continue "
             "(or extend) the sweep in it",
         )
-    foreign = [e.name for e in entries if e.name not in SWEEP_ENTRIES or e.is_symlink()]
+    foreign = [
+        e.name
+        for e in entries
+        if (e.name not in SWEEP_ENTRIES or e.is_symlink()) and not _scratch(e)
+    ]
     if foreign or not any(e.name in ("spec.yaml", RESULTS, PARTS) for e in entries):
         shown = ", ".join(foreign[:5]) or "no results.parquet, spec.yaml or parts/"
         raise ConfigError(
