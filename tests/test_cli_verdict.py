@@ -18,7 +18,7 @@ from waypoint_mpc.cli import (
     EXIT_MISSION_FAILED,
     app,
 )
-from waypoint_mpc.experiments import bench, bench_avoidance, bench_planning
+from waypoint_mpc.experiments import bench, bench_avoidance, bench_planning, bench_sweep
 
 runner = CliRunner()
 
@@ -107,8 +107,9 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(
         bench_planning, "planning_benchmarks", lambda: calls.append("p") or {"d": 4}
     )
+    monkeypatch.setattr(bench_sweep, "sweep_benchmarks", lambda: calls.append("s") or {"e": 5})
     seen: list[tuple[int, int, str]] = []
     figures = bench.run_benchmarks(lambda i, n, what: seen.append((i, n, what)))
-    assert figures == {"a": 1, "b": 2, "c": 3, "d": 4}
-    assert [(i, n) for i, n, _ in seen] == [(1, 4), (2, 4), (3, 4), (4, 4)]
-    assert calls == ["pm", "q", "a", "p"]
+    assert figures == {"a": 1, "b": 2, "c": 3, "d": 4, "e": 5}
+    assert [(i, n) for i, n, _ in seen] == [(k, 5) for k in range(1, 6)]
+    assert calls == ["pm", "q", "a", "p", "s"]

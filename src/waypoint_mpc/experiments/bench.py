@@ -117,6 +117,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     """Every benchmark figure as one flat JSON-ready dict."""
     from waypoint_mpc.experiments.bench_avoidance import avoidance_benchmarks
     from waypoint_mpc.experiments.bench_planning import planning_benchmarks
+    from waypoint_mpc.experiments.bench_sweep import sweep_benchmarks
 
     stages: list[tuple[str, Callable[[], dict[str, Any]]]] = [
         ("controller step and point-mass run (roof-inspection)", point_mass_benchmark),
@@ -126,6 +127,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             "route planning: 15 obstacles, 1,000 buildings, against a grid search",
             planning_benchmarks,
         ),
+        ("sweep engine: 200 point-mass missions, serial and on 2 Dask workers", sweep_benchmarks),
     ]
     figures: dict[str, Any] = {}
     for i, (what, bench) in enumerate(stages, start=1):
