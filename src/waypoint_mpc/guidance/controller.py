@@ -775,31 +775,7 @@ class GuidanceController:
         upper, lower = self._bound_views[n_general]
         solution = self._solver.solve_rows(self._linear, upper, lower, key, normals, crossing)
         fallback = solution.status is SolveStatus.FAILED
-        predicted = np.empty((self._N, 3))
-        acceleration = np.empty(3)
-        thrust_vector = np.empty(3)
-        tilt_axis = np.empty(3)
-        attitude = np.empty((3, 3))
-        thrust, tilt = finish_step(
-            p,
-            v,
-            solution.dU,
-            fallback,
-            self._memory,
-            self._limits,
-            self._command_scalars,
-            self._free_response,
-            self._G,
-            predicted,
-            acceleration,
-            thrust_vector,
-            tilt_axis,
-            attitude,
-        )
-        # Positional arguments, in field order: keywords cost ~0.3 us per object here.
-        command = ThrustCommand(
-            acceleration, thrust_vector, thrust, tilt, tilt_axis, self._heading, attitude
-        )
+        command, predicted = self._command(p, v, solution.dU, fallback)
         if solution.status is SolveStatus.SOFTENED:
             solution = self._face_slacks(solution, predicted, faces)
         self._steps += 1
@@ -816,6 +792,39 @@ class GuidanceController:
         if holding:
             diagnostics = dataclasses.replace(diagnostics, holding=True)
         return ControlOutput(command, diagnostics)
+
+    def _command(
+        self, p: FloatArray, v: FloatArray, dU: FloatArray, fallback: bool
+    ) -> tuple[ThrustCommand, FloatArray]:
+        """Apply the first increment (or the braking fallback) and turn it into the thrust
+        and attitude command (docs/method.md §6, §7), with the predicted positions (N, 3) [m]; the
+        compiled ``finish_step`` fills buffers allocated here."""
+        predicted = np.empty((self._N, 3))
+        acceleration = np.empty(3)
+        thrust_vector = np.empty(3)
+        tilt_axis = np.empty(3)
+        attitude = np.empty((3, 3))
+        thrust, tilt = finish_step(
+            p,
+            v,
+            dU,
+            fallback,
+            self._memory,
+            self._limits,
+            self._command_scalars,
+            self._free_response,
+            self._G,
+            predicted,
+            acceleration,
+            thrust_vector,
+            tilt_axis,
+            attitude,
+        )
+        # Positional arguments, in field order: keywords cost ~0.3 us per object here.
+        command = ThrustCommand(
+            acceleration, thrust_vector, thrust, tilt, tilt_axis, self._heading, attitude
+        )
+        return command, predicted
 
     def _face_slacks(
         self, solution: QPSolution, predicted: FloatArray, faces: tuple[FaceChoice, ...]
@@ -905,33 +914,10 @@ class GuidanceController:
         assert isinstance(solver, PrioritySoftenedSolver)
         solution = solver.solve_rows(self._linear_w, upper, lower, key, rows, rows_id)
         fallback = solution.status is SolveStatus.FAILED
-        predicted = np.empty((self._N, 3))
-        acceleration = np.empty(3)
-        thrust_vector = np.empty(3)
-        tilt_axis = np.empty(3)
-        attitude = np.empty((3, 3))
-        thrust, tilt = finish_step(
-            p,
-            v,
-            solution.dU,
-            fallback,
-            self._memory,
-            self._limits,
-            self._command_scalars,
-            self._free_response,
-            self._G,
-            predicted,
-            acceleration,
-            thrust_vector,
-            tilt_axis,
-            attitude,
-        )
+        command, predicted = self._command(p, v, solution.dU, fallback)
         self._plan[:] = predicted
         self._has_plan = True
         self._avoid_progress[3] = 1
-        command = ThrustCommand(
-            acceleration, thrust_vector, thrust, tilt, tilt_axis, self._heading, attitude
-        )
         obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
         diagnostics = StepDiagnostics(
             progress.target,
