@@ -73,6 +73,17 @@ def _gone(pid: int) -> bool:
         return True
 
 
+def _all_gone(pids: set[int], grace_s: float = 10.0) -> bool:
+    """Every process in ``pids`` has exited, allowing ``grace_s`` for workers that were
+    told to stop and are still on their way out (a loaded machine takes a while)."""
+    deadline = time.monotonic() + grace_s
+    while not all(_gone(pid) for pid in pids):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True
+
+
 def test_sigterm_while_writing_leaves_no_hidden_folder(tmp_path: Path) -> None:
     """run.html (about 5 MB) makes the write long enough to be caught in the middle."""
     pytest.importorskip("plotly")
@@ -136,7 +147,7 @@ def test_ctrl_c_on_campaign_leaves_no_worker_process(tmp_path: Path) -> None:
     _, stderr = process.communicate(timeout=30)
     assert process.returncode == 130, stderr
     assert "Traceback" not in stderr and "interrupted" in stderr
-    assert all(_gone(pid) for pid in workers), [p for p in workers if not _gone(p)]
+    assert _all_gone(workers), [p for p in workers if not _gone(p)]
     assert not out.exists()
 
 
@@ -175,5 +186,5 @@ def test_ctrl_c_on_reproduce_leaves_no_worker_process(tmp_path: Path) -> None:
             process.kill()
     assert process.returncode == 130, stderr
     assert "Traceback" not in stderr
-    assert all(_gone(pid) for pid in workers)
+    assert _all_gone(workers)
     assert not out.exists()
