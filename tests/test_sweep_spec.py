@@ -206,6 +206,24 @@ def test_a_foreign_or_finished_folder_is_refused(tmp_path: Path) -> None:
     assert [p.name for p in out.iterdir()] == ["notes.txt"]
 
 
+def test_a_folder_held_by_a_live_command_is_refused_and_left_alone(tmp_path: Path) -> None:
+    """Another sweep holds the folder (its flock'd lock file): a second one, new or
+    --resume, exits 2 naming the folder and its holder, and touches nothing."""
+    from waypoint_mpc.reports.run_folder import LOCK_FILE, folder_lock
+
+    spec = write(tmp_path, TINY)
+    out = tmp_path / "out"
+    out.mkdir()
+    runner = CliRunner()
+    with folder_lock(out):
+        for extra in ([], ["--resume"]):
+            result = runner.invoke(app, ["sweep", str(spec), "--out", str(out), *extra])
+            assert result.exit_code == EXIT_BAD_INPUT, result.output
+            assert "in use by another waypoint-mpc run" in flat(result.stderr)
+        assert [p.name for p in out.iterdir()] == [LOCK_FILE]
+    assert list(out.iterdir()) == []  # the lock goes with its holder
+
+
 # --- the expansion -------------------------------------------------------------------------------
 
 

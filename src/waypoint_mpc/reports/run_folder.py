@@ -282,6 +282,19 @@ class ResultsClaim:
         shutil.rmtree(trash, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold ``folder``'s lock file, as a results claim does, for a command that writes the
+    folder itself as it goes (``sweep``): while this one lives, another command on the same
+    folder is refused (ConfigError naming the holder); a killed holder's lock is stale."""
+    claim = ResultsClaim(Path(folder), created=False, created_parents=[])
+    claim._lock()
+    try:
+        yield
+    finally:
+        claim.release()
+
+
 _CLAIMS: dict[str, ResultsClaim] = {}
 """This process's claims, by absolute path: a claim inside one (``write_outputs`` called
 by a command that already holds the folder) reuses it."""

@@ -46,7 +46,7 @@ from waypoint_mpc.experiments.sweeps.store import (
     write_parquet,
     write_text,
 )
-from waypoint_mpc.reports.run_folder import package_version
+from waypoint_mpc.reports.run_folder import LOCK_FILE, folder_lock, package_version
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +123,38 @@ def run_sweep(
     check_sweep_dir(out_dir, resume)
     existed = out_dir.exists()
     parents = _created_parents(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        # Held for the whole sweep: a second sweep (or --resume) on this folder is refused.
+        with folder_lock(out_dir):
+            return _sweep(plan, out_dir, started, existed, resume, scheduler, workers,
+                          executor, keep_runs, batch, progress)  # fmt: skip
+    except BaseException:
+        # A new folder that received nothing goes again (with the parents made for it).
+        if not existed and (not out_dir.exists() or not any(out_dir.iterdir())):
+            shutil.rmtree(out_dir, ignore_errors=True)
+            _remove_empty(parents)
+        raise
+
+
+def _lock_file_of(path: Path) -> bool:
+    return path.name == LOCK_FILE
+
+
+def _sweep(
+    plan: SweepPlan,
+    out_dir: Path,
+    started: float,
+    existed: bool,
+    resume: bool,
+    scheduler: str | None,
+    workers: int | None,
+    executor: Executor | None,
+    keep_runs: bool,
+    batch: int | None,
+    progress: SweepProgress | None,
+) -> SweepSummary:
+    """:func:`run_sweep` once the folder is held."""
     if resume and existed:
         remove_scratch(out_dir)
     done = finished_runs(out_dir) if resume and existed else {}
@@ -168,9 +200,14 @@ def run_sweep(
         write_text(out_dir / "spec.yaml", plan.resolved_yaml())
         finish(out_dir)
     except BaseException:
-        if not existed and not wrote:
-            shutil.rmtree(out_dir, ignore_errors=True)
-            _remove_empty(parents)
+        if not existed and not wrote:  # (the lock is still held: run_sweep tidies up)
+            for entry in out_dir.iterdir():
+                if _lock_file_of(entry):
+                    continue
+                if entry.is_dir() and not entry.is_symlink():
+                    shutil.rmtree(entry, ignore_errors=True)
+                else:
+                    entry.unlink(missing_ok=True)
         raise
     return SweepSummary(
         out_dir=out_dir,

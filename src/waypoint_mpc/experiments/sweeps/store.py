@@ -31,6 +31,7 @@ from typing import Any
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.experiments.sweeps.plan import SweepPlan
 from waypoint_mpc.experiments.sweeps.rows import ERROR_COLUMN, IDENTITY_COLUMNS, WORLD_COLUMNS
+from waypoint_mpc.reports.run_folder import LOCK_FILE
 
 RESULTS = "results.parquet"
 PARTS = "parts"
@@ -44,6 +45,11 @@ SCRATCH_PREFIXES = (".tmp-", ".figures-")
 
 def _scratch(path: Path) -> bool:
     return path.name.startswith(SCRATCH_PREFIXES)
+
+
+def _lock_file(path: Path) -> bool:
+    """The folder's lock (reports.run_folder.folder_lock): never foreign, never scratch."""
+    return path.name == LOCK_FILE
 
 
 def remove_scratch(out_dir: Path) -> None:
@@ -65,7 +71,7 @@ def check_sweep_dir(out_dir: Path, resume: bool) -> None:
         return
     if out_dir.is_symlink() or not out_dir.is_dir():
         raise ConfigError("--out", str(out_dir), "is a file or a link, not a results folder")
-    entries = sorted(out_dir.iterdir())
+    entries = sorted(e for e in out_dir.iterdir() if not _lock_file(e))
     if not entries:
         return
     if not resume:
