@@ -103,7 +103,9 @@ def test_sigterm_while_writing_leaves_no_hidden_folder(tmp_path: Path) -> None:
     ):
         assert process.poll() is None and time.monotonic() < deadline, process.communicate()
         time.sleep(0.005)
-    time.sleep(0.3)  # into the writing of run.png / run.html
+    # At once: the staging folder is there, so run.png and run.html (about a second on a
+    # quiet machine, less than a wait of any fixed length would be safe against) are
+    # being written.
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 143, stderr
