@@ -55,6 +55,32 @@ def _inlined(function: _F) -> _F:
     return cast(_F, numba.njit(cache=True, nogil=True, inline="always")(function))
 
 
+@_inlined
+def _switch(
+    waypoints: np.ndarray, position: np.ndarray, detection: float, progress: np.ndarray
+) -> tuple[int, bool]:
+    """Waypoint switching (docs/method.md §5, [4.27]): pass every waypoint whose ball of
+    radius ``detection`` holds the position; ``progress[:2]`` = [target, finished] updated
+    and returned."""
+    target = progress[0]
+    finished = progress[1] != 0
+    if not finished:
+        last = waypoints.shape[0] - 1
+        while True:
+            dx = waypoints[target, 0] - position[0]
+            dy = waypoints[target, 1] - position[1]
+            dz = waypoints[target, 2] - position[2]
+            if math.sqrt(dx * dx + dy * dy + dz * dz) > detection:
+                break
+            if target == last:
+                finished = True
+                break
+            target += 1
+        progress[0] = target
+        progress[1] = 1 if finished else 0
+    return target, finished
+
+
 def face_axis_codes(normals: np.ndarray) -> np.ndarray:
     """Per face (n_faces, 3) unit normal: ``2a`` for ``+e_a``, ``2a + 1`` for ``-e_a``, else
     :data:`GENERAL_FACE`. Only exact axes fold: then the folded row is the same row."""
@@ -182,22 +208,7 @@ def prepare_step(
     )
 
     # --- switching [4.27]: pass every waypoint whose ball holds the position ------------
-    target = progress[0]
-    finished = progress[1] != 0
-    if not finished:
-        last = waypoints.shape[0] - 1
-        while True:
-            dx = waypoints[target, 0] - position[0]
-            dy = waypoints[target, 1] - position[1]
-            dz = waypoints[target, 2] - position[2]
-            if math.sqrt(dx * dx + dy * dy + dz * dz) > detection:
-                break
-            if target == last:
-                finished = True
-                break
-            target += 1
-        progress[0] = target
-        progress[1] = 1 if finished else 0
+    target, finished = _switch(waypoints, position, detection, progress)
     w = waypoints[target]
 
     # --- reference horizon [4.24-4.25] ---------------------------------------------------
@@ -812,22 +823,8 @@ def prepare_avoiding_step(
     u_upper = limits[3]
 
     # --- switching [4.27] ------------------------------------------------------------
-    target = progress[0]
-    finished = progress[1] != 0
+    target, finished = _switch(waypoints, position, detection, progress)
     last = waypoints.shape[0] - 1
-    if not finished:
-        while True:
-            dx = waypoints[target, 0] - position[0]
-            dy = waypoints[target, 1] - position[1]
-            dz = waypoints[target, 2] - position[2]
-            if math.sqrt(dx * dx + dy * dy + dz * dz) > detection:
-                break
-            if target == last:
-                finished = True
-                break
-            target += 1
-        progress[0] = target
-        progress[1] = 1 if finished else 0
     w = waypoints[target]
 
     # --- corridor of the leg flown: the next one only once the position is inside it ---
