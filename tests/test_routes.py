@@ -141,3 +141,15 @@ def test_the_default_clearance_is_sized_for_the_fastest_leg() -> None:
     assert scenario_clearance(fast) == pytest.approx(default_clearance(4.0, 1.0, 0.1))
     slow = scenario("mission.leg_speeds=[1.0]")
     assert scenario_clearance(slow) == pytest.approx(default_clearance(2.0, 1.0, 0.1))
+
+
+def test_the_pre_flight_check_hands_its_plan_to_the_flight() -> None:
+    """run flies the route check planned (not a second planning of the same route)."""
+    from waypoint_mpc.evaluation.preflight import check_scenario
+
+    s = scenario()
+    report = check_scenario(s)
+    assert report.ok and report.plan is not None
+    np.testing.assert_array_equal(report.plan.waypoints, flight_plan(s).waypoints)
+    assert check_scenario(scenario("planning.enabled=false")).plan is None
+    assert check_scenario(scenario("planning.clearance=12")).plan is None  # no route

@@ -456,8 +456,9 @@ def run(
         ):
             target = claim.path
             # A scenario whose pre-flight check has errors never flies.
-            _preflight(loaded.name, check_scenario(loaded).to_dict(), force)
-            plan = _plan_or_refuse(loaded)
+            report = check_scenario(loaded)
+            _preflight(loaded.name, report.to_dict(), force)
+            plan = _plan_or_refuse(loaded, report.plan)
             with _compile_notice(f"controller and {loaded.plant.value}"):
                 warm_up(loaded, plan)
             outcome = run_scenario(loaded, plan)
@@ -470,14 +471,15 @@ def run(
         raise typer.Exit(EXIT_MISSION_FAILED)
 
 
-def _plan_or_refuse(loaded: Any) -> Any:
-    """The scenario's flight plan; a planner failure exits 1 with its reason (even with
-    --force: no half route is ever flown)."""
+def _plan_or_refuse(loaded: Any, planned: Any = None) -> Any:
+    """The scenario's flight plan (``planned``, when the pre-flight check already made it);
+    a planner failure exits 1 with its reason (even with --force: no half route is ever
+    flown)."""
     from waypoint_mpc.planning import NoRouteError
     from waypoint_mpc.scenarios.routes import flight_plan
 
     try:
-        plan = flight_plan(loaded)
+        plan = planned if planned is not None else flight_plan(loaded)
     except NoRouteError as exc:
         errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(EXIT_CHECK_FAILED) from None

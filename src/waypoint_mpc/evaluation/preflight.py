@@ -89,7 +89,7 @@ import functools
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import numpy as np
@@ -105,7 +105,7 @@ from waypoint_mpc.scenarios.files import (
     ThrustSpec,
     budget_problems,
 )
-from waypoint_mpc.scenarios.routes import flight_plan
+from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
 from waypoint_mpc.scenarios.timing import check_timing
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
@@ -171,9 +171,12 @@ class Finding:
 
 @dataclass(frozen=True, slots=True)
 class CheckReport:
-    """Every finding of :func:`check_scenario`, errors first."""
+    """Every finding of :func:`check_scenario`, errors first; ``plan`` is the flight plan
+    the check made on the way (planning on and a route found), so that ``run`` flies it
+    instead of planning the same route again."""
 
     findings: tuple[Finding, ...]
+    plan: FlightPlan | None = field(default=None, compare=False)
 
     @property
     def errors(self) -> tuple[Finding, ...]:
@@ -271,6 +274,7 @@ def _first_within(
 class _Collector:
     def __init__(self) -> None:
         self.findings: list[Finding] = []
+        self.plan: FlightPlan | None = None
 
     def add(self, code: CheckCode, severity: Severity, item: str, message: str) -> None:
         self.findings.append(Finding(code, severity, item, message))
@@ -299,7 +303,7 @@ class _Collector:
 
     def report(self) -> CheckReport:
         ordered = sorted(self.findings, key=lambda f: f.severity is not Severity.ERROR)
-        return CheckReport(tuple(ordered))
+        return CheckReport(tuple(ordered), self.plan)
 
 
 def _fmt(vector: Sequence[float] | FloatArray) -> str:
@@ -538,7 +542,7 @@ def _check_thrust(
 def _check_route(out: _Collector, scenario: Scenario) -> None:
     """Run the planner as ``run`` will; its failure is a ``no-route`` error."""
     try:
-        flight_plan(scenario)
+        out.plan = flight_plan(scenario)
     except NoRouteError as exc:
         out.error(CheckCode.NO_ROUTE, exc.item, str(exc))
     except ConfigError as exc:
