@@ -35,7 +35,7 @@ from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
-from waypoint_mpc.scenarios.timing import route_timing
+from waypoint_mpc.scenarios.timing import flying_time_limit, route_timing
 from waypoint_mpc.simulation import SimulationConfig
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -677,14 +677,8 @@ def _time_limit(scenario: Scenario) -> float:
         return scenario.simulation.max_time
     mission = scenario.mission
     points = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
-    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    speed = mission.speed if mission.speed > 0.0 else math.inf
-    speeds = np.full(lengths.shape, speed)
-    if mission.leg_speeds is not None and len(mission.leg_speeds) == lengths.size:
-        speeds = np.array([speed if v is None else v for v in mission.leg_speeds])
-    holds = sum(mission.holds_s) if mission.holds_s is not None else 0.0
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        return 3.0 * float(np.sum(lengths / speeds)) + holds + 20.0
+    speed = mission.speed if mission.speed > 0.0 else math.inf  # refused elsewhere
+    return flying_time_limit(points, speed, mission.leg_speeds, mission.holds_s)
 
 
 def budget_problems(scenario: Scenario) -> list[tuple[str, object, str]]:

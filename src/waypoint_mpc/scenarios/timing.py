@@ -71,19 +71,35 @@ def route_timing(
     return speeds, holds
 
 
+def flying_time_limit(
+    waypoints: Sequence[Sequence[float]] | np.ndarray,
+    speed: float,
+    leg_speeds: Sequence[float | None] | None,
+    holds_s: Sequence[float] | None,
+) -> float:
+    """The default time limit [s] from a scenario's own fields, as the simulator's
+    ``default_time_limit`` computes it from the mission: 3 x the sum of each leg's length
+    over its speed (null entries, or a list of the wrong length: ``speed``), plus the
+    holds, plus 20 s."""
+    lengths = np.linalg.norm(np.diff(np.asarray(waypoints, dtype=float), axis=0), axis=1)
+    speeds = np.full(lengths.shape, speed)
+    if leg_speeds is not None and len(leg_speeds) == lengths.size:
+        speeds = np.array([speed if v is None else v for v in leg_speeds], dtype=float)
+    holds = float(sum(holds_s)) if holds_s is not None else 0.0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return 3.0 * float(np.sum(lengths / speeds)) + holds + 20.0
+
+
 def time_limit(
     waypoints: Sequence[Sequence[float]],
     speed: float,
     leg_speeds: Sequence[float | None] | None,
     holds_s: Sequence[float] | None,
 ) -> float | None:
-    """A ``simulation.max_time`` [s] that allows for slower legs and holds, as the default
-    (3 x length / speed + 20 s) does for the mission speed: 3 x the sum of each leg's
-    length over its speed, plus the holds, plus 20 s. None when the default already does
-    (no leg slower than ``speed``, no hold)."""
-    lengths = np.linalg.norm(np.diff(np.asarray(waypoints, dtype=float), axis=0), axis=1)
-    speeds = [speed if s is None else s for s in (leg_speeds or [None] * len(lengths))]
-    total_hold = float(sum(holds_s)) if holds_s is not None else 0.0
-    if min(speeds, default=speed) >= speed and total_hold == 0.0:
+    """A ``simulation.max_time`` [s] to write into an imported scenario: the
+    :func:`flying_time_limit`, or None when the mission speed alone gives it (no leg slower
+    than ``speed``, no hold)."""
+    slower = any(v is not None and v < speed for v in leg_speeds or ())
+    if not slower and not any(holds_s or ()):
         return None
-    return float(3.0 * sum(d / s for d, s in zip(lengths, speeds, strict=True)) + total_hold + 20.0)
+    return flying_time_limit(waypoints, speed, leg_speeds, holds_s)
