@@ -20,6 +20,31 @@ FloatArray = NDArray[np.float64]
 _PLANE_MERGE_DECIMALS = 9
 """Facets of a convex hull closer than this (in normal and offset) are one face."""
 
+BOX_MIN_EXTENT = 2e-9
+"""[m] a box must be thicker than this on every axis: thinner, its largest inscribed ball
+(radius under 1e-9 m) counts as no interior, as for any other polytope."""
+
+_BOX_NORMALS = np.array(
+    [[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0], [0, 0, -1.0]]
+)
+"""A box's faces: +x, -x, +y, -y, +z, -z (the order of its offsets)."""
+
+
+def box_halfspaces(
+    lower: FloatArray, upper: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """H-form and vertices of many boxes ``lower <= r <= upper`` (n, 3), vectorised:
+    normals (n, 6, 3), offsets (n, 6) and the 8 vertices (n, 8, 3) in lexicographic order
+    (x, then y, then z), rounded to 1e-12 m as general polytopes' vertices are."""
+    n = lower.shape[0]
+    normals = np.broadcast_to(_BOX_NORMALS, (n, 6, 3)).copy()
+    offsets = np.empty((n, 6))
+    offsets[:, 0::2] = upper
+    offsets[:, 1::2] = -lower
+    bits = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=bool)
+    vertices = np.where(bits[None], upper[:, None, :], lower[:, None, :])
+    return normals, offsets, np.round(vertices, 12)
+
 
 def _read_only(array: ArrayLike) -> FloatArray:
     out = np.array(array, dtype=float)
@@ -103,19 +128,22 @@ class Polytope:
                 f"must exceed min {lo.tolist()} on every axis (not on {axis}): "
                 "a box needs an interior",
             )
-        eye = np.eye(3)
-        Theta = np.vstack([eye[0], -eye[0], eye[1], -eye[1], eye[2], -eye[2]])
-        theta = np.array([hi[0], -lo[0], hi[1], -lo[1], hi[2], -lo[2]])
-        try:
-            return cls.from_halfspaces(Theta, theta, name=name)
-        except GeometryError as exc:
-            # In the box's terms (its corners), not in those of its internal H-form.
+        if np.any(hi - lo <= BOX_MIN_EXTENT):
             raise GeometryError(
                 f"{name}.max",
                 hi.tolist(),
                 f"the box from min {lo.tolist()} to max {hi.tolist()} cannot be built: "
-                f"{_plain_reason(exc.reason)}",
-            ) from None
+                "the polytope is flat or a single point: no interior",
+            )
+        # Closed form: no linear programs (a box is bounded and has an interior by now).
+        Theta, theta, vertices = box_halfspaces(lo[None], hi[None])
+        return cls(
+            normals=_read_only(Theta[0]),
+            offsets=_read_only(theta[0]),
+            vertices=_read_only(vertices[0]),
+            box_bounds=(_read_only(lo), _read_only(hi)),
+            name=name,
+        )
 
     @classmethod
     def from_vertices(cls, points: ArrayLike, name: str = "hull") -> Polytope:
@@ -144,15 +172,17 @@ class Polytope:
             np.round(hull.equations, _PLANE_MERGE_DECIMALS), axis=0, return_index=True
         )
         planes = hull.equations[first]
-        try:
-            return cls.from_halfspaces(planes[:, :3], -planes[:, 3], name=name)
-        except GeometryError as exc:
-            # In the points' terms, not in those of the hull's internal H-form.
-            raise GeometryError(
-                f"{name}.vertices",
-                pts.tolist(),
-                f"the convex hull of these points cannot be built: {_plain_reason(exc.reason)}",
-            ) from None
+        Theta, theta = planes[:, :3], -planes[:, 3]
+        norms = np.linalg.norm(Theta, axis=1)
+        # A non-degenerate hull is bounded, has an interior, and its vertices are the
+        # points Qhull names: no linear programs (rounded as _vertices_of rounds them).
+        return cls(
+            normals=_read_only(Theta / norms[:, None]),
+            offsets=_read_only(theta / norms),
+            vertices=_read_only(np.unique(np.round(pts[hull.vertices], 12), axis=0)),
+            box_bounds=_as_box(Theta / norms[:, None], theta / norms),
+            name=name,
+        )
 
     # --- queries ------------------------------------------------------------------------
 
