@@ -18,6 +18,7 @@ from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission, corner_speed
 from waypoint_mpc.guidance.solver import PrioritySoftenedSolver, SoftenedQPSolver
+from waypoint_mpc.world import polytope_kernels
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -255,7 +256,7 @@ def test_compiled_projection_matches_a_qp_projection(polytope: Polytope) -> None
             q = polytope.vertices[rng.integers(len(polytope.vertices))] + 0.3 * rng.normal(size=3)
         expected = _qp_projection(polytope, q) if polytope.contains(q) is False else q
         x[:] = centre
-        n = step_kernel.project_polytope(
+        n = polytope_kernels.project_polytope(
             polytope.normals, polytope.offsets, 0, polytope.n_faces, q, x, active, 0
         )
         assert n >= 0
@@ -263,7 +264,7 @@ def test_compiled_projection_matches_a_qp_projection(polytope: Polytope) -> None
         assert np.linalg.norm(x - q) == pytest.approx(polytope.distance(q), abs=1e-6)
         assert np.max(polytope.face_signed_distances(x)) <= 1e-9  # feasible
         # Warm-started from the previous answer and its active faces: the same point.
-        n_warm = step_kernel.project_polytope(
+        n_warm = polytope_kernels.project_polytope(
             polytope.normals, polytope.offsets, 0, polytope.n_faces, q, warm, warm_active, n_warm
         )
         assert n_warm >= 0

@@ -20,8 +20,10 @@ projection onto a polytope (:func:`project_polytope`), the separating or corrido
 folding), the braking reference, and the QP's vectors in ``w = L' dU`` (``solver``).
 
 Numba caching: ``cache=True`` stores the machine code beside this file and invalidates it
-when this file changes. Everything compiled here lives in this file, so no stale code can be
-loaded from a change elsewhere.
+when this file changes. Two compiled helpers come from the world layer (the projection
+``world.polytope_kernels.project_polytope`` and the grid query
+``world.spatial_index.grid_query``, shared with the analysis and the planner); numba does not
+notice a change there, so touch this file after editing them (CI starts from no cache).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
+
+from waypoint_mpc.world.polytope_kernels import project_polytope
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -428,144 +432,11 @@ INSIDE_TOLERANCE = 1e-9
 """[m] a point whose largest face signed distance is at most this counts as inside (or on)
 an obstacle; its separating half-space is then the nearest face's (``avoidance``)."""
 
-PROJECTION_ITERATIONS = 64
-"""Iteration limit of :func:`project_polytope` (a few suffice in 3-D; the limit only guards
-against cycling at degenerate vertices, after which the nearest face is used instead)."""
-
 AIM_TOLERANCE = 0.05
 """[m] as ``avoidance.AIM_TOLERANCE``."""
 
 MODE_SEPARATING, MODE_CORRIDOR = 0, 1
 """Mode codes of :func:`prepare_avoiding_step` (``avoidance.AvoidanceMode``)."""
-
-_DROP_BLAND_AFTER = 24
-"""Iterations after which :func:`project_polytope` drops the lowest-index negative
-multiplier instead of the most negative one (Bland's rule: no cycling)."""
-
-
-@_compiled
-def project_polytope(
-    normals: np.ndarray,
-    offsets: np.ndarray,
-    start: int,
-    stop: int,
-    point: np.ndarray,
-    x: np.ndarray,
-    active: np.ndarray,
-    n_active: int,
-) -> int:
-    """Exact Euclidean projection of ``point`` onto ``{y : normals[k] . y <= offsets[k]}``,
-    ``start <= k < stop`` (unit normals), by a primal active-set method.
-
-    In 3-D at most three faces are active at the answer (a face, an edge, a vertex). From a
-    feasible ``x`` the method minimises ``||y - point||`` on the intersection of the active
-    face planes (a 1-3 unknown Gram system, which also gives the multipliers), steps towards
-    that minimiser until a face blocks (it joins the active set: it cannot depend on the
-    active ones, since the step is parallel to their planes), and drops a face whose
-    multiplier is negative once the minimiser is reached. Every iterate stays feasible.
-
-    Args:
-        x: (3,) in: a feasible start, either strictly inside (``n_active = 0``) or a
-            previous answer whose active faces are ``active[:n_active]``; out: the answer.
-        active: (3,) int, in/out: the active faces (stacked indices).
-
-    Returns:
-        The number of active faces at the answer (0 if ``point`` is inside), or -1 if the
-        iteration limit was reached (``x`` is then feasible but maybe not the closest).
-    """
-    q0, q1, q2 = point[0], point[1], point[2]
-    n_w = n_active
-    lam0 = lam1 = lam2 = 0.0
-    for iteration in range(PROJECTION_ITERATIONS):
-        # The minimiser xs of ||y - q|| on the active planes, and the multipliers lam.
-        if n_w == 0:
-            s0, s1, s2 = q0, q1, q2
-        elif n_w == 1:
-            i = active[0]
-            lam0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
-            s0 = q0 - lam0 * normals[i, 0]
-            s1 = q1 - lam0 * normals[i, 1]
-            s2 = q2 - lam0 * normals[i, 2]
-        elif n_w == 2:
-            i, j = active[0], active[1]
-            g = normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1]
-            g += normals[i, 2] * normals[j, 2]
-            r0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
-            r1 = normals[j, 0] * q0 + normals[j, 1] * q1 + normals[j, 2] * q2 - offsets[j]
-            det = 1.0 - g * g
-            lam0 = (r0 - g * r1) / det
-            lam1 = (r1 - g * r0) / det
-            s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0]
-            s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1]
-            s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2]
-        else:
-            i, j, k = active[0], active[1], active[2]
-            gij = normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1]
-            gij += normals[i, 2] * normals[j, 2]
-            gik = normals[i, 0] * normals[k, 0] + normals[i, 1] * normals[k, 1]
-            gik += normals[i, 2] * normals[k, 2]
-            gjk = normals[j, 0] * normals[k, 0] + normals[j, 1] * normals[k, 1]
-            gjk += normals[j, 2] * normals[k, 2]
-            r0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
-            r1 = normals[j, 0] * q0 + normals[j, 1] * q1 + normals[j, 2] * q2 - offsets[j]
-            r2 = normals[k, 0] * q0 + normals[k, 1] * q1 + normals[k, 2] * q2 - offsets[k]
-            # Cramer's rule on the symmetric Gram matrix [[1, gij, gik], [gij, 1, gjk], ...].
-            c00 = 1.0 - gjk * gjk
-            c01 = gik * gjk - gij
-            c02 = gij * gjk - gik
-            c11 = 1.0 - gik * gik
-            c12 = gij * gik - gjk
-            c22 = 1.0 - gij * gij
-            det = c00 + gij * c01 + gik * c02
-            lam0 = (c00 * r0 + c01 * r1 + c02 * r2) / det
-            lam1 = (c01 * r0 + c11 * r1 + c12 * r2) / det
-            lam2 = (c02 * r0 + c12 * r1 + c22 * r2) / det
-            s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0] - lam2 * normals[k, 0]
-            s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1] - lam2 * normals[k, 1]
-            s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2] - lam2 * normals[k, 2]
-        p0, p1, p2 = s0 - x[0], s1 - x[1], s2 - x[2]
-        if n_w == 3 or max(abs(p0), abs(p1), abs(p2)) <= 1e-12:
-            # x is (or, at a vertex, moves to) the minimiser on the active planes.
-            x[0], x[1], x[2] = s0, s1, s2
-            drop = -1
-            worst = -1e-12
-            for m in range(n_w):
-                lam = lam0 if m == 0 else (lam1 if m == 1 else lam2)
-                if lam < worst:
-                    drop = m
-                    if iteration >= _DROP_BLAND_AFTER:
-                        break  # Bland: the first negative one
-                    worst = lam
-            if drop < 0:
-                return n_w
-            for m in range(drop, n_w - 1):
-                active[m] = active[m + 1]
-            n_w -= 1
-            continue
-        alpha = 1.0
-        block = -1
-        for k in range(start, stop):
-            skip = False
-            for m in range(n_w):
-                if active[m] == k:
-                    skip = True
-            if skip:
-                continue
-            ap = normals[k, 0] * p0 + normals[k, 1] * p1 + normals[k, 2] * p2
-            if ap > 1e-15:
-                room = offsets[k] - (
-                    normals[k, 0] * x[0] + normals[k, 1] * x[1] + normals[k, 2] * x[2]
-                )
-                ratio = max(room, 0.0) / ap
-                if ratio < alpha:
-                    alpha, block = ratio, k
-        x[0] += alpha * p0
-        x[1] += alpha * p1
-        x[2] += alpha * p2
-        if block >= 0:
-            active[n_w] = block
-            n_w += 1
-    return -1
 
 
 @_compiled

@@ -16,7 +16,7 @@ general polytopes are built one by one (:class:`Polytope`) and stacked.
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from typing import overload
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,8 +30,8 @@ IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
 
-def _frozen(array: ArrayLike, dtype: type = np.float64) -> NDArray[np.generic]:
-    out = np.ascontiguousarray(array, dtype=dtype)
+def _frozen(array: ArrayLike, dtype: type = np.float64) -> NDArray[Any]:
+    out: NDArray[Any] = np.ascontiguousarray(array, dtype=dtype)
     if out.flags.writeable and out.base is not None:
         out = out.copy()
     out.setflags(write=False)

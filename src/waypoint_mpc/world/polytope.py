@@ -8,12 +8,13 @@ below is a true Euclidean distance [m]: the signed distance of a point to face `
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import GeometryError
+from waypoint_mpc.world import polytope_kernels
 
 FloatArray = NDArray[np.float64]
 
@@ -37,13 +38,13 @@ def box_halfspaces(
     normals (n, 6, 3), offsets (n, 6) and the 8 vertices (n, 8, 3) in lexicographic order
     (x, then y, then z), rounded to 1e-12 m as general polytopes' vertices are."""
     n = lower.shape[0]
-    normals = np.broadcast_to(_BOX_NORMALS, (n, 6, 3)).copy()
+    normals: FloatArray = np.broadcast_to(_BOX_NORMALS, (n, 6, 3)).copy()
     offsets = np.empty((n, 6))
     offsets[:, 0::2] = upper
     offsets[:, 1::2] = -lower
     bits = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=bool)
     vertices = np.where(bits[None], upper[:, None, :], lower[:, None, :])
-    return normals, offsets, np.round(vertices, 12)
+    return normals, offsets, np.round(vertices.astype(float), 12)
 
 
 def _read_only(array: ArrayLike) -> FloatArray:
@@ -74,6 +75,15 @@ class Polytope:
     vertices: FloatArray
     box_bounds: tuple[FloatArray, FloatArray] | None
     name: str
+    _centre: FloatArray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def centre(self) -> FloatArray:
+        """A point strictly inside [m] (3,): the vertices' mean (cached)."""
+        if self._centre is None:
+            object.__setattr__(self, "_centre", _read_only(self.vertices.mean(axis=0)))
+        assert self._centre is not None
+        return self._centre
 
     # --- constructors -------------------------------------------------------------------
 
@@ -209,7 +219,7 @@ class Polytope:
         """Exact Euclidean distance [m] from ``point`` (3,) to the polytope; 0 inside.
 
         docs/method.md §4 eq. 4.20: ``min ||r - y||`` over ``Theta r <= theta``. Closed form for
-        boxes; otherwise the small QP is solved exactly with DAQP.
+        boxes; otherwise the exact projection (``polytope_kernels``, compiled).
         """
         p = np.asarray(point, dtype=float)
         if self.box_bounds is not None:
@@ -220,26 +230,24 @@ class Polytope:
                 excess = max(float(lo[i]) - float(p[i]), float(p[i]) - float(hi[i]), 0.0)
                 total += excess * excess
             return math.sqrt(total)
-        lower_bound = float(np.max(self.normals @ p - self.offsets))
-        if lower_bound <= 0.0:
-            return 0.0
-        return float(np.linalg.norm(self.closest_point(p) - p))
+        return float(
+            polytope_kernels.point_distance(
+                self.normals, self.offsets, 0, self.n_faces, self.centre, np.ascontiguousarray(p)
+            )
+        )
 
     def closest_point(self, point: ArrayLike) -> FloatArray:
-        """The point of the polytope nearest to ``point`` [m], (3,) (a projection QP)."""
-        import daqp
-
+        """The point of the polytope nearest to ``point`` [m], (3,): the exact projection
+        (``polytope_kernels.closest_point``; the clamp for a box)."""
         p = np.asarray(point, dtype=float)
-        if self.contains(p):
-            return p.copy()
         if self.box_bounds is not None:
             return np.clip(p, *self.box_bounds)
-        x, _, exitflag, _ = daqp.solve(
-            np.eye(3), -p, np.array(self.normals, order="C"), np.array(self.offsets)
-        )
-        if exitflag < 1:  # cannot happen for a non-empty polytope; guard anyway
-            raise GeometryError(self.name, exitflag, "projection QP failed")
-        return np.asarray(x, dtype=float)
+        out = np.empty(3)
+        if not polytope_kernels.closest_point(
+            self.normals, self.offsets, 0, self.n_faces, self.centre, np.ascontiguousarray(p), out
+        ):  # pragma: no cover - the iteration limit guards against cycling only
+            raise GeometryError(self.name, p.tolist(), "projection did not converge")
+        return out
 
     def distances(self, points: ArrayLike) -> FloatArray:
         """Exact distances [m] of many points (n, 3) to the polytope, (n,)."""
@@ -262,23 +270,19 @@ class Polytope:
     def min_distance(self, points: ArrayLike) -> tuple[float, int]:
         """Smallest exact distance [m] from any of ``points`` (n, 3) and the index of that point.
 
-        The largest face distance is a lower bound of the distance, so points are visited
-        in order of that bound and the search stops once the bound exceeds the best so far.
+        The largest face distance is a lower bound of the distance: a point whose bound is
+        no better than the best so far gets no projection (compiled, one pass).
         """
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         if self.box_bounds is not None:
             d = self.distances(pts)
             i = int(np.argmin(d))
             return float(d[i]), i
-        bound = np.maximum((pts @ self.normals.T - self.offsets).max(axis=1), 0.0)
-        best, best_index = float("inf"), 0
-        for i in np.argsort(bound, kind="stable"):
-            if bound[i] >= best:
-                break
-            distance = self.distance(pts[i])
-            if distance < best:
-                best, best_index = distance, int(i)
-        return float(best), best_index
+        best, index = polytope_kernels.min_point_distance(
+            self.normals, self.offsets, 0, self.n_faces, self.centre,
+            np.ascontiguousarray(pts), math.inf,
+        )  # fmt: skip
+        return float(best), max(int(index), 0)
 
     def segment_overlap(self, starts: ArrayLike, ends: ArrayLike) -> FloatArray:
         """Fraction of each straight segment inside the polytope (Cyrus–Beck clipping), (n,).
