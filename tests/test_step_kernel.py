@@ -321,9 +321,17 @@ def _fly_and_compare(
             width = 2 * len(d.obstacles)
             np.testing.assert_allclose(ctl._stage_normals[:, :width], qp.stage_normals, atol=1e-9)
             np.testing.assert_allclose(ctl._stage_offsets[:, :width], qp.stage_offsets, atol=1e-9)
-            distances = ctl._obstacle_distances
+            n = ctl._n_perceived
+            kernel = dict(
+                zip(
+                    ctl._perceived_obstacles[:n].tolist(),
+                    ctl._obstacle_distances[:n].tolist(),
+                    strict=True,
+                )
+            )
+            assert sorted(kernel) == sorted(twin.distances)  # the index misses none
             for i, dist in twin.distances.items():
-                assert distances[i] == pytest.approx(dist, abs=1e-8)
+                assert kernel[i] == pytest.approx(dist, abs=1e-8)
             seen["rows"] += 1
         if ctl.mode is AvoidanceMode.CORRIDOR:
             assert d.corridor == twin.corridor

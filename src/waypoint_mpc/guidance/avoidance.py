@@ -89,6 +89,7 @@ from numpy.typing import ArrayLike, NDArray
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission, SpeedLimits, corner_speed
+from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -160,22 +161,18 @@ class FaceChoice:
 
 
 class ObstacleField:
-    """All obstacles of a scenario, stacked for fast perception.
+    """All obstacles of a scenario, stacked for fast perception (the readable twin of the
+    compiled step scans them all; the step itself asks their spatial index).
 
     Args:
-        obstacles: the convex obstacles.
+        obstacles: the convex obstacles (a list of polytopes is stacked once).
     """
 
-    def __init__(self, obstacles: Sequence[Polytope]) -> None:
-        self.obstacles = tuple(obstacles)
-        if self.obstacles:
-            self._normals = np.vstack([o.normals for o in self.obstacles])
-            self._offsets = np.concatenate([o.offsets for o in self.obstacles])
-        else:
-            self._normals = np.zeros((0, 3))
-            self._offsets = np.zeros(0)
-        counts = [o.n_faces for o in self.obstacles]
-        self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+    def __init__(self, obstacles: Sequence[Polytope] | ObstacleSet) -> None:
+        self.obstacles = as_obstacle_set(obstacles)
+        self._normals = self.obstacles.normals
+        self._offsets = self.obstacles.offsets
+        self._starts = self.obstacles.face_starts
 
     def __len__(self) -> int:
         return len(self.obstacles)

@@ -338,24 +338,30 @@ class GuidanceController:
         self._limits = own([self._env_lower, self._env_upper, box.lower, box.upper])
         self._F = own(model.F)
         self._G = own(model.G)
-        if obstacles:
-            self._normals = own(np.vstack([o.normals for o in obstacles]))
-            self._offsets = own(np.concatenate([o.offsets for o in obstacles]))
-        else:
-            self._normals, self._offsets = own(np.zeros((0, 3))), own(np.zeros(0))
-        self._starts = own(np.cumsum([0] + [o.n_faces for o in obstacles]), np.int64)
-        self._boxes = np.zeros((len(obstacles), 2, 3))
-        for i, o in enumerate(obstacles):
-            if o.box_bounds is not None:
-                self._boxes[i] = o.box_bounds
-        self._is_box = own([o.box_bounds is not None for o in obstacles], np.bool_)
+        self._normals = own(obstacles.normals)
+        self._offsets = own(obstacles.offsets)
+        self._starts = own(obstacles.face_starts, np.int64)
+        # Box corners where is_box (the closed-form distance), else the bounding box.
+        self._boxes = own(np.stack([obstacles.lower, obstacles.upper], axis=1).reshape(-1, 2, 3))
+        self._is_box = own(obstacles.is_box, np.bool_)
+        self._centres = own(obstacles.centres)
         self._face_axis = face_axis_codes(self._normals)
-        self._general_obstacles = [i for i, o in enumerate(obstacles) if o.box_bounds is None]
-        self._exact_distance = np.full(len(obstacles), math.inf)
+        grid = obstacles.grid
+        self._grid = (
+            own(grid.params),
+            own(grid.starts, np.int64),
+            own(grid.items, np.int64),
+            own(grid.lower),
+            own(grid.upper),
+            np.zeros(len(obstacles) + 1, dtype=np.int64),  # this controller's query stamps
+        )
+        self._candidates = np.zeros(max(len(obstacles), 1), dtype=np.int64)
         # Obstacles that may impose a face off the coordinate axes (one row per step each).
-        n_general = sum(
-            bool(np.any(self._face_axis[self._starts[i] : self._starts[i + 1]] < 0))
-            for i in range(len(obstacles))
+        general = (self._face_axis < 0).astype(np.int64)
+        n_general = (
+            int(np.count_nonzero(np.add.reduceat(general, self._starts[:-1])))
+            if len(obstacles)
+            else 0
         )
         fixed = 3 * N + 3 * M
         self._upper = np.zeros(fixed + N * n_general)
@@ -369,7 +375,7 @@ class GuidanceController:
         self._perceived = np.zeros((max(len(obstacles), 1), 4), dtype=np.int64)
         self._distances = np.zeros(max(len(obstacles), 1))
         self._memory = np.zeros(9)  # [x_{k-1}; u_{k-1}]
-        self._progress_codes = np.zeros(2, dtype=np.int64)  # [target, finished]
+        self._progress_codes = np.zeros(3, dtype=np.int64)  # [target, finished, perceived]
         self._kept = np.full(len(obstacles), -1, dtype=np.int64)
         self._heading = float(cfg.heading)
 
@@ -397,11 +403,14 @@ class GuidanceController:
         )
         self._Linv = own(solver.Linv)
         self._GL = own(solver.GL)
+        # A ball about each obstacle's centre holding its vertices (a quick distance bound).
         spheres = np.zeros((len(obstacles), 4))
-        for i, o in enumerate(obstacles):
-            centre = o.vertices.mean(axis=0)
-            spheres[i, :3] = centre
-            spheres[i, 3] = np.linalg.norm(o.vertices - centre, axis=1).max() * (1 + 1e-9) + 1e-9
+        if len(obstacles):
+            spheres[:, :3] = obstacles.centres
+            owner = np.repeat(np.arange(len(obstacles)), np.diff(obstacles.vertex_starts))
+            spread = np.linalg.norm(obstacles.vertices - obstacles.centres[owner], axis=1)
+            radius = np.maximum.reduceat(spread, obstacles.vertex_starts[:-1])
+            spheres[:, 3] = radius * (1 + 1e-9) + 1e-9
         self._spheres = own(spheres)
         self._plan = np.zeros((N, 3))
         self._avoid_progress = np.zeros(5, dtype=np.int64)
@@ -435,7 +444,9 @@ class GuidanceController:
         self._stage_normals = np.zeros((N, 2 * K, 3))
         self._stage_offsets = np.zeros((N, 2 * K))
         self._selected = np.zeros(K, dtype=np.int64)
-        self._obstacle_distances = np.zeros(len(obstacles))
+        self._perceived_obstacles = np.zeros(max(len(obstacles), 1), dtype=np.int64)
+        self._obstacle_distances = np.zeros(max(len(obstacles), 1))
+        self._n_perceived = 0
         self._speeds = np.zeros(2)
         self._linear_w = np.zeros(3 * M)
 
@@ -485,7 +496,7 @@ class GuidanceController:
             self._progress = self._timed_progress(p, start, self._hold).state
         else:
             self._progress = advance_target(TargetState(), p, self.mission)
-        self._progress_codes[:] = (self._progress.target, int(self._progress.finished))
+        self._progress_codes[:] = (self._progress.target, int(self._progress.finished), 0)
         self._faces: tuple[FaceChoice, ...] = ()
         self._kept[:] = -1
         self._leg = 0
@@ -659,16 +670,6 @@ class GuidanceController:
             return self._prepare(p, x)[3]
         return self._prepare_avoiding(p, x).qp
 
-    def _distances_to_general(self, p: FloatArray) -> None:
-        """Exact distances [m] of the non-box obstacles that may be perceived (eq. 4.20)."""
-        radius = self.config.perception_radius
-        for i in self._general_obstacles:
-            o = self.obstacles.obstacles[i]
-            bound = float(np.max(o.normals @ p - o.offsets))
-            self._exact_distance[i] = (
-                o.distance(p) if radius > 0.0 and bound <= radius else math.inf
-            )
-
     def _choices(self, n_perceived: int) -> tuple[FaceChoice, ...]:
         rows = self._perceived[:n_perceived].tolist()
         distances = self._distances[:n_perceived].tolist()
@@ -728,8 +729,6 @@ class GuidanceController:
             )
         if self.mode is not AvoidanceMode.FACE:
             return self._step_avoiding(p, v, started)
-        if self._general_obstacles:
-            self._distances_to_general(p)
         reference = np.empty((self._N, 3))
         waypoints = self._waypoints
         if self._timed:
@@ -752,7 +751,9 @@ class GuidanceController:
             self._boxes,
             self._is_box,
             self._face_axis,
-            self._exact_distance,
+            self._centres,
+            *self._grid,
+            self._candidates,
             reference,
             self._free_response,
             self._linear,
@@ -766,7 +767,7 @@ class GuidanceController:
             self._after_kernel(timed, self._progress_codes)
             progress, holding = self._progress, timed.holding
         else:
-            target, finished = self._progress_codes.tolist()
+            target, finished = self._progress_codes[:2].tolist()
             progress = self._progress
             if target != progress.target or bool(finished) != progress.finished:
                 self._progress = progress = TargetState(target=target, finished=bool(finished))
@@ -850,7 +851,7 @@ class GuidanceController:
         if self._timed:
             timed = self._before_kernel(p, self._avoid_progress, self._avoid_scalars)
             waypoints = self._waypoints[: timed.stop + 1]
-        n_selected, n_rows, changed = prepare_avoiding_step(
+        n_selected, n_rows, changed, self._n_perceived = prepare_avoiding_step(
             p,
             v,
             self._memory,
@@ -868,6 +869,8 @@ class GuidanceController:
             self._boxes,
             self._is_box,
             self._spheres,
+            *self._grid,
+            self._candidates,
             self._plan,
             self._corridor_normals,
             self._corridor_offsets,
@@ -881,6 +884,7 @@ class GuidanceController:
             self._stage_normals,
             self._stage_offsets,
             self._selected,
+            self._perceived_obstacles,
             self._obstacle_distances,
             self._speeds,
         )

@@ -35,7 +35,8 @@ from typing import Any, TypeVar, cast
 import numba
 import numpy as np
 
-from waypoint_mpc.world.polytope_kernels import project_polytope
+from waypoint_mpc.world.polytope_kernels import point_distance, project_polytope
+from waypoint_mpc.world.spatial_index import grid_query
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -89,11 +90,13 @@ def face_axis_codes(normals: np.ndarray) -> np.ndarray:
     """Per face (n_faces, 3) unit normal: ``2a`` for ``+e_a``, ``2a + 1`` for ``-e_a``, else
     :data:`GENERAL_FACE`. Only exact axes fold: then the folded row is the same row."""
     codes = np.full(normals.shape[0], GENERAL_FACE, dtype=np.int64)
-    for k, n in enumerate(normals):
-        nonzero = np.nonzero(n)[0]
-        if nonzero.size == 1 and abs(n[nonzero[0]]) == 1.0:
-            axis = int(nonzero[0])
-            codes[k] = 2 * axis + (0 if n[axis] > 0.0 else 1)
+    if normals.shape[0] == 0:
+        return codes
+    nonzero = normals != 0.0
+    axis = np.argmax(nonzero, axis=1)
+    value = normals[np.arange(normals.shape[0]), axis]
+    folds = (nonzero.sum(axis=1) == 1) & (np.abs(value) == 1.0)
+    codes[folds] = 2 * axis[folds] + np.where(value[folds] > 0.0, 0, 1)
     return codes
 
 
@@ -163,7 +166,14 @@ def prepare_step(
     boxes: np.ndarray,
     is_box: np.ndarray,
     face_axis: np.ndarray,
-    exact_distance: np.ndarray,
+    centres: np.ndarray,
+    grid_params: np.ndarray,
+    grid_starts: np.ndarray,
+    grid_items: np.ndarray,
+    grid_lower: np.ndarray,
+    grid_upper: np.ndarray,
+    grid_stamps: np.ndarray,
+    candidates: np.ndarray,
     reference: np.ndarray,
     free_response: np.ndarray,
     linear: np.ndarray,
@@ -177,9 +187,10 @@ def prepare_step(
     Args:
         position, velocity: ``y_k`` [m], ``r'_k`` [m/s] (3,).
         memory: ``[x_{k-1} (6); u_{k-1} (3)]`` (9,), read only here.
-        progress: ``[target index, finished]`` (2,) int, updated (switching, [4.27]).
+        progress: ``[target index, finished, obstacles perceived at the last step]`` (3,)
+            int, updated (switching, [4.27]).
         kept: face chosen per obstacle at the last step, -1 if not perceived (p,) int,
-            updated.
+            updated (only the obstacles perceived at the last step or now are visited).
         waypoints: (q, 3) [m]. scalars: ``[v, lambda, T, beta, face margin]``.
         F, G: prediction matrices (3N, 9), (3N, 3M). limits: rows ``r_min, r_max, u_min,
             u_max`` (4, 3).
@@ -187,14 +198,17 @@ def prepare_step(
             obstacle ``i`` owns faces ``starts[i]:starts[i + 1]``.
         boxes: ``[lower; upper]`` corners per obstacle (p, 2, 3), used where ``is_box``.
         face_axis: :func:`face_axis_codes` of ``normals``.
-        exact_distance: distance [m] of non-box obstacles (inf if beyond perception),
-            computed by the caller (a projection QP); unused for boxes (closed form).
+        centres: a point strictly inside each obstacle (p, 3): where the exact projection
+            onto a general polytope starts (``polytope_kernels.project_polytope``).
+        grid_*: the obstacles' spatial index (``world.spatial_index.ObstacleGrid``: params,
+            starts, items, padded boxes, stamps); only the obstacles whose box meets the ball
+            of radius ``beta`` about the position are visited. candidates: (p,) int scratch.
 
     Outputs (written): ``reference`` (N, 3); ``free_response`` ``f_k`` (3N,); ``linear``
     ``-2 b_k`` (3M,); ``upper``, ``lower`` bounds of the rows ``[G (env + folded faces);
     T_M; general faces (step-major)]`` (prefix of length 3N + 3M + N n_general);
     ``perceived`` rows ``[obstacle, face, rule code, general]`` and ``distances`` [m], one
-    per perceived obstacle in index order.
+    per perceived obstacle in index order (read at the next step: the last step's rows).
 
     Returns:
         (number perceived, number of general faces, whether the folded bounds cross, i.e.
@@ -257,31 +271,46 @@ def prepare_step(
     for a in range(3):
         env_lo[a] = limits[0, a]
         env_up[a] = limits[1, a]
+    # The last step's perceived obstacles: their kept faces are cleared below unless they
+    # are perceived again (every other obstacle's kept face is -1 already).
+    n_before = progress[2]
+    before = np.empty(n_before, dtype=np.int64)
+    for n in range(n_before):
+        before[n] = perceived[n, 0]
+    n_candidates = 0
+    if radius > 0.0:
+        query_lower = np.empty(3)
+        query_upper = np.empty(3)
+        for a in range(3):
+            query_lower[a] = position[a] - radius
+            query_upper[a] = position[a] + radius
+        n_candidates = grid_query(
+            grid_params, grid_starts, grid_items, grid_lower, grid_upper, query_lower,
+            query_upper, grid_stamps, candidates,
+        )  # fmt: skip
     n_perceived = 0
     n_general = 0
-    for i in range(is_box.shape[0]):
+    for c_index in range(n_candidates):
+        i = candidates[c_index]
         d = math.inf
-        if radius > 0.0:
-            if is_box[i]:
-                # The largest face distance bounds the distance from below: skip far boxes.
-                bound = -math.inf
-                for k in range(starts[i], starts[i + 1]):
-                    sd = (
-                        normals[k, 0] * position[0]
-                        + normals[k, 1] * position[1]
-                        + normals[k, 2] * position[2]
-                    ) - offsets[k]
-                    bound = max(bound, sd)
-                if bound <= radius:
-                    total = 0.0
-                    for a in range(3):
-                        excess = max(
-                            boxes[i, 0, a] - position[a], position[a] - boxes[i, 1, a], 0.0
-                        )
-                        total += excess * excess
-                    d = math.sqrt(total)
-            else:
-                d = exact_distance[i]
+        if is_box[i]:
+            # The largest face distance bounds the distance from below: skip far boxes.
+            bound = -math.inf
+            for k in range(starts[i], starts[i + 1]):
+                sd = (
+                    normals[k, 0] * position[0]
+                    + normals[k, 1] * position[1]
+                    + normals[k, 2] * position[2]
+                ) - offsets[k]
+                bound = max(bound, sd)
+            if bound <= radius:
+                total = 0.0
+                for a in range(3):
+                    excess = max(boxes[i, 0, a] - position[a], position[a] - boxes[i, 1, a], 0.0)
+                    total += excess * excess
+                d = math.sqrt(total)
+        else:
+            d = point_distance(normals, offsets, starts[i], starts[i + 1], centres[i], position)
         if not d <= radius:
             kept[i] = -1
             continue
@@ -302,6 +331,15 @@ def prepare_step(
             env_lo[code // 2] = max(env_lo[code // 2], c)
         else:  # -e_a . y >= c: y_a <= -c
             env_up[code // 2] = min(env_up[code // 2], -c)
+    # Clear the kept face of each obstacle perceived before but not now (both ascending).
+    now = 0
+    for n in range(n_before):
+        j = before[n]
+        while now < n_perceived and perceived[now, 0] < j:
+            now += 1
+        if now >= n_perceived or perceived[now, 0] != j:
+            kept[j] = -1
+    progress[2] = n_perceived
 
     # --- bounds of the rows [G; T_M; general faces] (METHOD §3 xi) -----------------------
     crossing = False
@@ -593,22 +631,22 @@ def _line_blocked(
     normals: np.ndarray,
     offsets: np.ndarray,
     starts: np.ndarray,
-    distances: np.ndarray,
+    perceived: np.ndarray,
+    n_perceived: int,
     origin: np.ndarray,
     point: np.ndarray,
 ) -> bool:
-    """A perceived obstacle (finite ``distances``) stands on the segment ``origin -> point``."""
+    """A perceived obstacle (``perceived[:n_perceived]``) stands on the segment ``origin ->
+    point``."""
     dx, dy, dz = point[0] - origin[0], point[1] - origin[1], point[2] - origin[2]
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     if length == 0.0:
         return False
     e = np.empty(3)
     e[0], e[1], e[2] = dx / length, dy / length, dz / length
-    for i in range(distances.shape[0]):
-        if (
-            distances[i] < math.inf
-            and ray_entry(normals, offsets, starts[i], starts[i + 1], origin, e) < length
-        ):
+    for n in range(n_perceived):
+        i = perceived[n]
+        if ray_entry(normals, offsets, starts[i], starts[i + 1], origin, e) < length:
             return True
     return False
 
@@ -632,6 +670,13 @@ def prepare_avoiding_step(
     boxes: np.ndarray,
     is_box: np.ndarray,
     spheres: np.ndarray,
+    grid_params: np.ndarray,
+    grid_starts: np.ndarray,
+    grid_items: np.ndarray,
+    grid_lower: np.ndarray,
+    grid_upper: np.ndarray,
+    grid_stamps: np.ndarray,
+    candidates: np.ndarray,
     plan: np.ndarray,
     corridor_normals: np.ndarray,
     corridor_offsets: np.ndarray,
@@ -645,9 +690,10 @@ def prepare_avoiding_step(
     stage_normals: np.ndarray,
     stage_offsets: np.ndarray,
     selected: np.ndarray,
+    perceived: np.ndarray,
     distances: np.ndarray,
     speeds: np.ndarray,
-) -> tuple[int, int, bool]:
+) -> tuple[int, int, bool, int]:
     """Everything of a ``separating`` or ``corridor`` step before the solve (the readable
     twin is ``GuidanceController._prepare_avoiding``: ``mission.advance_target``,
     ``avoidance.active_corridor``, ``avoidance.shifted_plan``, ``perception_reach``,
@@ -664,6 +710,9 @@ def prepare_avoiding_step(
             solved in ``w = L' dU``, where its Hessian is the identity (see ``solver``).
         spheres: per obstacle (p, 4) a strictly interior centre (the projections' start)
             and the radius of a ball about it holding the obstacle (a quick distance bound).
+        grid_*: the obstacles' spatial index (``world.spatial_index.ObstacleGrid``); only the
+            obstacles whose box meets the perception tube's bounding box are visited.
+            candidates: (p,) int scratch.
         plan: the previous step's predicted positions (N, 3) (read if ``progress[3]``;
             without a plan the stage points are the free response ``f``).
         corridor_normals, corridor_offsets, corridor_starts: every leg's corridor
@@ -677,12 +726,13 @@ def prepare_avoiding_step(
     obstacles with rows); ``stage_normals`` ``(N, 2K, 3)`` and ``stage_offsets`` (N, 2K) [m]
     (margin included) of those rows: slot ``j < K'`` obstacle ``j``'s half-space at stage
     point ``t``, slot ``K' + j`` the one of stage ``t - 1`` (at the position for ``t = 0``);
-    ``selected`` the obstacles with rows (index order); ``distances`` (p,) [m] per obstacle,
-    inf where not perceived; ``speeds`` ``[reference speed of the first stage, speed cap]``.
+    ``selected`` the obstacles with rows (index order); ``perceived`` the perceived
+    obstacles (index order) and ``distances`` [m] theirs; ``speeds`` ``[reference speed of
+    the first stage, speed cap]``.
 
     Returns:
         (number of obstacles with rows, number of avoidance rows, whether the separating
-        rows' normals changed since the last step).
+        rows' normals changed since the last step, number of obstacles perceived).
     """
     N = reference.shape[0]
     n_inputs = linear.shape[0]
@@ -752,15 +802,27 @@ def prepare_avoiding_step(
         reach = radius + 0.5 * longest
 
     # --- perception: exact distance from the position and the stage points ----------------
-    n_obstacles = is_box.shape[0]
     x = np.empty(3)
     active = np.zeros(3, dtype=np.int64)
     halfspace = np.empty(3)
+    n_candidates = 0
+    if reach > 0.0:
+        query_lower = np.empty(3)
+        query_upper = np.empty(3)
+        for a in range(3):
+            low, high = points[0, a], points[0, a]
+            for t in range(1, N + 1):
+                low = min(low, points[t, a])
+                high = max(high, points[t, a])
+            query_lower[a] = low - reach
+            query_upper[a] = high + reach
+        n_candidates = grid_query(
+            grid_params, grid_starts, grid_items, grid_lower, grid_upper, query_lower,
+            query_upper, grid_stamps, candidates,
+        )  # fmt: skip
     n_perceived = 0
-    for i in range(n_obstacles):
-        distances[i] = math.inf
-        if reach <= 0.0:
-            continue
+    for c_index in range(n_candidates):
+        i = candidates[c_index]
         near = math.inf  # the bounding sphere first: most obstacles are far
         for t in range(N + 1):
             dx = points[t, 0] - spheres[i, 0]
@@ -807,22 +869,23 @@ def prepare_avoiding_step(
                     n_w = 0
             best = min(best, d)
         if best <= reach:
-            distances[i] = best
+            perceived[n_perceived] = i
+            distances[n_perceived] = best
             n_perceived += 1
 
-    # --- the K nearest perceived obstacles, in index order ---------------------------
+    # --- the K nearest perceived obstacles, in index order (ties: the lower index) ------
     n_selected = min(n_perceived, capacity)
-    chosen = np.zeros(n_obstacles, dtype=np.bool_)
+    taken = np.zeros(n_perceived, dtype=np.bool_)
     for _ in range(n_selected):
-        nearest, nearest_i = math.inf, -1
-        for i in range(n_obstacles):
-            if not chosen[i] and distances[i] < nearest:
-                nearest, nearest_i = distances[i], i
-        chosen[nearest_i] = True
+        nearest, nearest_n = math.inf, -1
+        for n in range(n_perceived):
+            if not taken[n] and (nearest_n < 0 or distances[n] < nearest):
+                nearest, nearest_n = distances[n], n
+        taken[nearest_n] = True
     slot = 0
-    for i in range(n_obstacles):
-        if chosen[i]:
-            selected[slot] = i
+    for n in range(n_perceived):
+        if taken[n]:
+            selected[slot] = perceived[n]
             slot += 1
 
     # --- separating half-spaces per selected obstacle and stage --------------------------
@@ -904,15 +967,19 @@ def prepare_avoiding_step(
         and reach > 0.0
         and target > 0
         and not finished
-        and _line_blocked(normals, offsets, starts, distances, position, waypoints[target])
+        and _line_blocked(
+            normals, offsets, starts, perceived, n_perceived, position, waypoints[target]
+        )
     )
     if blocked:
         back = waypoints[target - 1]
         bx, by, bz = back[0] - position[0], back[1] - position[1], back[2] - position[2]
         if (
             math.sqrt(bx * bx + by * by + bz * bz) > AIM_TOLERANCE
-            and not _line_blocked(normals, offsets, starts, distances, position, back)
-            and not _line_blocked(normals, offsets, starts, distances, back, waypoints[target])
+            and not _line_blocked(normals, offsets, starts, perceived, n_perceived, position, back)
+            and not _line_blocked(
+                normals, offsets, starts, perceived, n_perceived, back, waypoints[target]
+            )
         ):
             aim = target - 1
     w = waypoints[aim]
@@ -939,9 +1006,8 @@ def prepare_avoiding_step(
         ev[0], ev[1], ev[2] = velocity[0] / v_norm, velocity[1] / v_norm, velocity[2] / v_norm
     along_velocity = math.inf
     if mode == MODE_SEPARATING and reach > 0.0:
-        for i in range(n_obstacles):
-            if distances[i] == math.inf:
-                continue
+        for n in range(n_perceived):
+            i = perceived[n]
             if distance > 0.0:
                 stop = min(stop, ray_entry(normals, offsets, starts[i], starts[i + 1], position, e))
             if v_norm > 1e-6:
@@ -1045,4 +1111,4 @@ def prepare_avoiding_step(
                 lower[row] = -math.inf
     else:
         n_rows = 0
-    return n_selected, n_rows, changed
+    return n_selected, n_rows, changed, n_perceived

@@ -212,12 +212,12 @@ class ObstacleSet(Sequence[Polytope]):
         return len(self.names)
 
     @overload
-    def __getitem__(self, index: int) -> Polytope: ...
+    def __getitem__(self, index: int | np.integer[Any]) -> Polytope: ...
 
     @overload
     def __getitem__(self, index: slice) -> list[Polytope]: ...
 
-    def __getitem__(self, index: int | slice) -> Polytope | list[Polytope]:
+    def __getitem__(self, index: int | np.integer[Any] | slice) -> Polytope | list[Polytope]:
         if isinstance(index, slice):
             return [self[k] for k in range(*index.indices(len(self)))]
         k = int(index)
