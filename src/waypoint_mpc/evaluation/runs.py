@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summarize
@@ -29,7 +30,7 @@ class RunOutcome:
     scenario: Scenario
     plan: FlightPlan
     mission: Mission
-    obstacles: list[Polytope]
+    obstacles: Sequence[Polytope]
     acceleration_box: AccelerationBox
     result: SimulationResult
     summary: RunSummary
@@ -78,7 +79,7 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
         scenario=scenario,
         plan=plan,
         mission=controller.mission,
-        obstacles=list(controller.obstacles.obstacles),
+        obstacles=controller.obstacles.obstacles,  # the stacked set: no copy per obstacle
         acceleration_box=controller.acceleration_box,
         result=result,
         summary=summary,
