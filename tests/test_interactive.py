@@ -8,6 +8,7 @@ The browser part skips when Chromium or Playwright is missing, unless
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import sys
@@ -32,6 +33,7 @@ from waypoint_mpc.reports.interactive import (
     write_run_html,
 )
 from waypoint_mpc.reports.run_folder import RESULT_FILES, write_outputs
+from waypoint_mpc.world.polytope import Polytope
 
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 CHROMIUM = "/usr/bin/chromium"
@@ -413,3 +415,37 @@ def test_a_planned_route_shows_its_via_points_user_legs_and_corridors(
     corridors = [t for t in fig.data if t.name == "corridors"]
     assert len(corridors) == len(plan.corridors)
     assert sum(bool(t.showlegend) for t in corridors) == 1  # one legend entry for all
+
+
+# --- large worlds: the page draws what run.png draws --------------------------------------
+
+
+def _city_block_world(outcome: RunOutcome) -> tuple[list[Polytope], int]:
+    """The short run's post, 8 roofs above its path and 300 boxes far away."""
+    near = [
+        Polytope.from_box([x, y, 5.0], [x + 0.8, y + 0.8, 6.0], name=f"roof-{i}")
+        for i, (x, y) in enumerate([(x, y) for x in (-1.0, 2.0, 5.0, 7.0) for y in (-2.0, 3.0)])
+    ]
+    far = [
+        Polytope.from_box([100.0 + 3 * i, 0.0, 0.0], [101.0 + 3 * i, 1.0, 5.0], name=f"far-{i}")
+        for i in range(300)
+    ]
+    return [*outcome.obstacles, *near, *far], len(outcome.obstacles) + len(near)
+
+
+def test_a_large_world_shows_the_obstacles_near_the_flight_and_says_how_many(
+    outcome: RunOutcome,
+) -> None:
+    world, n_near = _city_block_world(outcome)
+    fig = build_run_figure(dataclasses.replace(outcome, obstacles=world))
+    meshes = [t.name for t in fig.data if t.type == "mesh3d" and t.name.startswith("obstacle: ")]
+    assert meshes == [f"obstacle: {o.name}" for o in world[:n_near]]
+    caption = f"showing {n_near} of {len(world)} obstacles within 10 m of the path"
+    assert caption in fig.layout.title.text
+    assert f"obstacles ({caption})" in {t.name for t in fig.data}
+    # The scene and the camera are those of a world of the drawn obstacles alone.
+    alone = build_run_figure(dataclasses.replace(outcome, obstacles=world[:n_near]))
+    assert fig.layout.scene.xaxis.range == alone.layout.scene.xaxis.range
+    assert fig.layout.scene.xaxis.range[1] < 20.0
+    assert fig.layout.scene.camera.eye == alone.layout.scene.camera.eye
+    assert "showing" not in alone.layout.title.text  # a small world: all of it, as before

@@ -4,13 +4,19 @@ the stall marked. Checked on the matplotlib figure itself, before it becomes pix
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import numpy as np
 
-from waypoint_mpc.evaluation.analysis import summarize
+from waypoint_mpc.evaluation.analysis import ObstacleReport, summarize
 from waypoint_mpc.evaluation.runs import RunOutcome
-from waypoint_mpc.reports.run_figure import build_run_figure, run_figure
+from waypoint_mpc.reports.run_figure import (
+    DRAW_ALL_AT_MOST,
+    build_run_figure,
+    drawn_obstacles,
+    run_figure,
+)
 from waypoint_mpc.simulation import ExitStatus
 from waypoint_mpc.world.polytope import Polytope
 
@@ -151,3 +157,103 @@ def test_a_unicode_name_draws_without_glyph_warnings_or_boxes(
     assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"
     # What the font lacks becomes '?'; what it has (é) stays; '$' is never mathtext.
     assert drawable(title) == r"????? ? café \$x\$ (point-mass)"
+
+
+# --- large worlds: only the obstacles near the flight are drawn --------------------------
+
+
+def _large_world(outcome: RunOutcome) -> tuple[list[Polytope], int]:
+    """The short run's post, 24 roofs 4-5 m above its path (within 10 m of it), 30 blocks
+    12-20 m beside it and 300 far away: (obstacles, how many lie within 10 m)."""
+    near = [
+        Polytope.from_box([x, y, 5.0], [x + 0.8, y + 0.8, 6.0], name=f"roof-{i}")
+        for i, (x, y) in enumerate(itertools.product(np.linspace(-2.0, 6.0, 6), [-2, 0.5, 3, 5]))
+    ]
+    beside = [
+        Polytope.from_box([-20.0 - i % 9, y, 0.0], [-19.0 - i % 9, y + 1.0, 2.0], f"beside-{i}")
+        for i, y in enumerate(np.linspace(-5.0, 8.0, 30))
+    ]
+    far = [
+        Polytope.from_box([100.0 + 3 * i, 0.0, 0.0], [101.0 + 3 * i, 1.0, 5.0], name=f"far-{i}")
+        for i in range(300)
+    ]
+    return [*outcome.obstacles, *near, *beside, *far], len(outcome.obstacles) + len(near)
+
+
+def _obstacle_solids(fig: object) -> int:
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    ax3d = fig.axes[0]  # type: ignore[attr-defined]
+    return sum(isinstance(c, Poly3DCollection) for c in ax3d.collections)
+
+
+def test_a_large_world_draws_only_the_obstacles_near_the_flight_and_says_so(
+    outcome: RunOutcome,
+) -> None:
+    world, n_near = _large_world(outcome)
+    assert len(world) > DRAW_ALL_AT_MOST
+    drawn = drawn_obstacles(world, (outcome.result.path_positions, outcome.mission.waypoints))
+    assert drawn.indices.tolist() == list(range(n_near))  # the post and the roofs, in order
+    caption = f"showing {n_near} of {len(world)} obstacles within 10 m of the path"
+    assert drawn.caption() == caption
+    fig = _figure(dataclasses.replace(outcome, obstacles=world))
+    assert _obstacle_solids(fig) == n_near
+    assert caption in _legend(fig)
+    ax3d = fig.axes[0]  # type: ignore[attr-defined]
+    assert ax3d.get_xlim()[1] < 50.0 and ax3d.get_xlim()[0] > -19.0  # far ones do not count
+
+
+def test_an_obstacle_the_path_met_is_drawn_however_far(outcome: RunOutcome) -> None:
+    world, n_near = _large_world(outcome)
+    met = ObstacleReport("far-7", True, 0.5, 0.1, 0.0)
+    summary = dataclasses.replace(outcome.summary, obstacles=[*outcome.summary.obstacles, met])
+    fig = _figure(dataclasses.replace(outcome, obstacles=world), summary)
+    assert _obstacle_solids(fig) == n_near + 1
+    assert f"showing {n_near + 1} of {len(world)} obstacles within 10 m of the path" in _legend(fig)
+
+
+def test_a_larger_perception_radius_widens_what_is_drawn(outcome: RunOutcome) -> None:
+    world, n_near = _large_world(outcome)
+    fig = build_run_figure(
+        outcome.result,
+        outcome.mission,
+        world,
+        outcome.acceleration_box,
+        "wide",
+        outcome.summary,
+        perception_radius=30.0,
+    )
+    assert _obstacle_solids(fig) == n_near + 30  # the blocks beside the path too
+    assert f"showing {n_near + 30} of {len(world)} obstacles within 30 m of the path" in _legend(
+        fig
+    )
+
+
+def test_obstacles_near_a_long_diagonal_leg_are_drawn_and_those_off_it_are_not() -> None:
+    """A 400 m diagonal leg: its bounding box holds the whole world, but only obstacles
+    near the leg itself are drawn."""
+    on_leg = [
+        Polytope.from_box([t - 1, t + 4, 0.0], [t + 1, t + 6, 10.0], f"on-{i}")
+        for i, t in enumerate(np.linspace(20.0, 380.0, 10))
+    ]
+    corners = [
+        Polytope.from_box([x, y, 0.0], [x + 2.0, y + 2.0, 10.0], f"off-{i}")
+        for i, (x, y) in enumerate(
+            itertools.product(np.linspace(250, 390, 15), np.linspace(0, 140, 15))
+        )
+    ]
+    world = [*on_leg, *corners]
+    leg = np.array([[0.0, 0.0, 5.0], [400.0, 400.0, 5.0]])
+    drawn = drawn_obstacles(world, (leg,))
+    assert drawn.indices.tolist() == list(range(len(on_leg)))
+    assert drawn_obstacles(world[:DRAW_ALL_AT_MOST], (leg,)).every  # a small world: all
+
+
+def test_a_small_world_is_drawn_whole_without_a_caption(outcome: RunOutcome) -> None:
+    far = Polytope.from_box([100.0, 0.0, 0.0], [101.0, 1.0, 5.0], name="far")
+    world = [*outcome.obstacles, far]
+    drawn = drawn_obstacles(world, (outcome.result.path_positions,))
+    assert drawn.every and drawn.caption() is None
+    fig = _figure(dataclasses.replace(outcome, obstacles=world))
+    assert _obstacle_solids(fig) == 2
+    assert not [label for label in _legend(fig) if label.startswith("showing")]

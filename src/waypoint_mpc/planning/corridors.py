@@ -25,7 +25,7 @@ shrunk by ``min(c, s_env - mu)``. The corridor is generally not the largest such
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +39,7 @@ from waypoint_mpc.planning.geometry import (
     segment_polytope_distance,
 )
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -90,6 +91,18 @@ class Corridor:
         return found
 
 
+def near_obstacles(
+    obstacles: Sequence[Polytope], lower: FloatArray, upper: FloatArray, reach: float
+) -> NDArray[np.int64]:
+    """Indices (ascending) of the obstacles whose bounding box comes within ``reach`` [m]
+    of the box ``[lower, upper]`` on every axis: a superset of those within ``reach`` of
+    it, found by the obstacles' grid (stacked once when ``obstacles`` is a plain list)."""
+    grow = max(float(reach), 0.0)
+    return as_obstacle_set(obstacles).near_box(
+        np.asarray(lower, dtype=float) - grow, np.asarray(upper, dtype=float) + grow
+    )
+
+
 def build_corridor(
     start: ArrayLike,
     end: ArrayLike,
@@ -100,6 +113,7 @@ def build_corridor(
     radius: float,
     margin: float = DEFAULT_MARGIN,
     candidates: Sequence[int] | None = None,
+    edges_of: Callable[[int], tuple[FloatArray, FloatArray]] | None = None,
 ) -> Corridor:
     """The corridor of the leg ``start -> end`` ((3,) each, [m]); see the module docstring.
 
@@ -111,6 +125,8 @@ def build_corridor(
             allows it.
         radius: [m] how far the corridor may extend beyond the leg's bounding box.
         margin: ``mu`` [m], how far inside the corridor the leg stays at least.
+        edges_of: obstacle ``k``'s edges (:func:`geometry.obstacle_edges`), cached by the
+            caller (the planner's scene); computed here when None.
     """
     a = np.asarray(start, dtype=float)
     b = np.asarray(end, dtype=float)
@@ -129,7 +145,9 @@ def build_corridor(
     offsets: list[float] = [float(box_hi[i]) for i in range(3)] + [
         float(-box_lo[i]) for i in range(3)
     ]
-    indices = range(len(obstacles)) if candidates is None else candidates
+    indices = (
+        near_obstacles(obstacles, box_lo, box_hi, clearance) if candidates is None else candidates
+    )
     near: list[tuple[float, int, FloatArray, FloatArray]] = []
     for k in indices:
         obstacle = obstacles[k]
@@ -138,7 +156,8 @@ def build_corridor(
         )
         if float(np.linalg.norm(np.maximum(gap, 0.0))) >= clearance:
             continue  # at least c from the box, so from the corridor: nothing to add
-        closest = segment_polytope_distance(a, b, obstacle, obstacle_edges(obstacle))
+        edges = edges_of(int(k)) if edges_of is not None else obstacle_edges(obstacle)
+        closest = segment_polytope_distance(a, b, obstacle, edges)
         if closest.distance <= 0.0:
             raise GeometryError(
                 f"corridor, {obstacle.name}", 0.0, "the leg touches the obstacle: no corridor"
@@ -225,7 +244,8 @@ def check_corridor(
             problems.append(f"the corridor leaves the environment box by {outside:.3g} m")
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     distances: dict[int, float] = {}
-    for k, obstacle in enumerate(obstacles):
+    for k in near_obstacles(obstacles, lo, hi, min_distance).tolist():
+        obstacle = obstacles[k]
         gap = np.maximum(obstacle.vertices.min(axis=0) - hi, lo - obstacle.vertices.max(axis=0))
         if float(np.linalg.norm(np.maximum(gap, 0.0))) > min_distance:
             continue

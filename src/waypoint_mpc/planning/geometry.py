@@ -127,8 +127,10 @@ def polytope_edges(vertices: FloatArray, normals: FloatArray, offsets: FloatArra
     counts = active.T.astype(np.int64) @ active.astype(np.int64)
     pairs: set[tuple[int, int]] = set()
     rows, cols = np.nonzero(np.triu(counts, 1) >= 2)
-    for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
-        direction = np.cross(normals[i], normals[j])
+    # One vectorised cross product for all pairs (elementwise: the same bits as one by one).
+    directions = np.cross(normals[rows], normals[cols]).reshape(-1, 3)
+    for n, (i, j) in enumerate(zip(rows.tolist(), cols.tolist(), strict=True)):
+        direction = directions[n]
         if float(np.linalg.norm(direction)) < 1e-9:
             continue  # parallel planes (cannot share two vertices of a solid anyway)
         on_both = np.nonzero(active[:, i] & active[:, j])[0]

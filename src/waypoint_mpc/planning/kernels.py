@@ -7,6 +7,10 @@ stacked H-form: rows ``A[start[k]:stop[k]]`` with right-hand sides ``rhs`` (alre
 by the radius) belong to obstacle ``k``, whose axis-aligned bounding box is ``lo[k], hi[k]``
 (a cheap first rejection), and a list ``candidates`` of the obstacle indices to test.
 
+:func:`edge_nodes` walks the edges of one obstacle's node polytope and writes the graph
+nodes along them (``scene.Scene.nodes_of``; its reference is
+``scene.Scene.edge_nodes_reference``).
+
 The interior test is Cyrus-Beck clipping with strict inequalities: the segment meets the
 open polytope iff the clipped parameter interval ``(t0, t1)`` is non-empty. A segment that
 runs along a face, or touches an edge or a vertex, does not enter the interior. Arithmetic is
@@ -178,3 +182,112 @@ def points_inside(
                 out[i] = True
                 break
     return out
+
+
+@_compiled
+def _emit_interval(
+    p: np.ndarray,
+    q: np.ndarray,
+    t0: float,
+    t1: float,
+    length: float,
+    spacing: float,
+    max_samples: int,
+    edge: int,
+    points: np.ndarray,
+    edges: np.ndarray,
+    count: int,
+) -> int:
+    """Write the nodes of the free interval ``(t0, t1)`` of edge ``p -> q`` (its ends
+    inside the edge, then evenly spaced samples) from row ``count``; return the new count."""
+    n_samples = min(max_samples, int((t1 - t0) * length / spacing))
+    for m in range(-2, n_samples):
+        if m == -2:
+            if not t0 > 0.0:
+                continue
+            t = t0
+        elif m == -1:
+            if not t1 < 1.0:
+                continue
+            t = t1
+        else:
+            t = t0 + (t1 - t0) * (m + 1) / (n_samples + 1)
+        for i in range(3):
+            points[count, i] = p[i] + t * (q[i] - p[i])
+        edges[count] = edge
+        count += 1
+    return count
+
+
+@_compiled
+def edge_nodes(
+    vertices: np.ndarray,
+    edge_ends: np.ndarray,
+    lengths: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    pad: float,
+    spacing: float,
+    max_samples: int,
+    points: np.ndarray,
+    edges: np.ndarray,
+) -> int:
+    """The nodes along the edges of one node polytope (``scene.Scene.nodes_of``): for each
+    edge ``vertices[edge_ends[e]]`` of length ``lengths[e]`` [m], the parts outside the
+    interiors of the ``candidates`` (each shrunk by ``pad`` [m] where it meets one), their
+    ends inside the edge and ``min(max_samples, free length / spacing)`` samples between.
+    Writes the points (rows of ``points``) and their edges (``edges``), returns how many;
+    ``points`` needs ``len(edge_ends) * (len(candidates) + 1) * (max_samples + 2)`` rows."""
+    n_candidates = candidates.shape[0]
+    intervals = np.empty((n_candidates, 2))
+    hit = np.empty(n_candidates, dtype=np.int64)
+    spans = np.empty((n_candidates, 2))
+    count = 0
+    for e in range(edge_ends.shape[0]):
+        p = vertices[edge_ends[e, 0]]
+        q = vertices[edge_ends[e, 1]]
+        length = lengths[e]
+        if length <= 0.0:
+            continue
+        n = segment_hits_all(p, q, A, rhs, start, stop, lo, hi, candidates, intervals, hit)
+        shrink = pad / length
+        # The blocked spans clipped to [0, 1], sorted by start then end (insertion sort:
+        # an edge meets a handful of obstacles).
+        for s in range(n):
+            a = intervals[s, 0] if intervals[s, 0] > 0.0 else 0.0
+            b = intervals[s, 1] if intervals[s, 1] < 1.0 else 1.0
+            j = s
+            while j > 0 and (spans[j - 1, 0] > a or (spans[j - 1, 0] == a and spans[j - 1, 1] > b)):
+                spans[j, 0] = spans[j - 1, 0]
+                spans[j, 1] = spans[j - 1, 1]
+                j -= 1
+            spans[j, 0] = a
+            spans[j, 1] = b
+        # The free intervals between them, each shrunk where it touches a blocked one.
+        cursor = 0.0
+        touching = False
+        for s in range(n):
+            a = spans[s, 0]
+            b = spans[s, 1]
+            if a > cursor:
+                low = cursor + shrink if touching else cursor
+                high = a - shrink
+                if high > low:
+                    count = _emit_interval(
+                        p, q, low, high, length, spacing, max_samples, e, points, edges, count
+                    )
+            if b > cursor:
+                cursor = b
+                touching = True
+        if cursor < 1.0:
+            low = cursor + shrink if touching else cursor
+            if low < 1.0:
+                count = _emit_interval(
+                    p, q, low, 1.0, length, spacing, max_samples, e, points, edges, count
+                )
+    return count

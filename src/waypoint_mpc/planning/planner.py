@@ -53,11 +53,14 @@ graph can in principle miss a route (never seen with the default sampling).
 Determinism: the same input gives the same route bit for bit (no randomness, stable sorts,
 ties by index, IEEE arithmetic).
 
-**Cost.** Inflating ``n`` obstacles is ``O(n)`` small convex-hull computations, done only for
-the obstacles inside a leg's ellipsoid; a graph with ``N`` nodes costs ``O(N)`` array work per
-closed node plus a compiled edge test (about a microsecond per obstacle the segment's box
-overlaps) per popped node. A 1,000-building city plans in seconds (see
-``experiments/bench_planning.py``).
+**Cost.** Boxes are inflated in closed form, all at once; a general polytope's inflation
+(a few small convex hulls) is computed the first time a query comes near it. "Which obstacles
+can this box touch" is answered by a grid over the inflated boxes
+(:class:`~waypoint_mpc.planning.scene.Scene`), at the cost of the obstacles near the box,
+with the answer a scan of all would give. A graph with ``N`` nodes costs ``O(N)`` compiled
+work per closed node plus a compiled edge test (about a microsecond per obstacle the
+segment's box overlaps) per popped node. A city of 5,500 obstacles plans a 1.2 km mission in
+about half a second (see ``docs/planning.md`` and ``experiments/bench_planning.py``).
 """
 
 from __future__ import annotations
@@ -382,7 +385,7 @@ class _Planner:
         a, b = self.W[i], self.W[i + 1]
         scene = self.scene
         if math.isinf(bound):
-            candidates = scene.all
+            candidates = scene.everything()
         else:
             lo, hi = _ellipsoid_box(a, b, bound)
             candidates = scene.near_box(lo, hi)
@@ -401,18 +404,27 @@ class _Planner:
                 chunks.append(exits)
                 owners.append(np.full(exits.shape[0], -1, dtype=np.int64))
                 locals_.append(np.full(exits.shape[0], -1, dtype=np.int64))
+        # The nodes of every candidate, then one vectorised ellipsoid test over them all
+        # (row by row the same arithmetic as one obstacle at a time).
+        groups: list[tuple[int, FloatArray]] = []
         for k in candidates.tolist():
             nodes = scene.nodes_of(k)
-            if nodes is None or nodes.points.shape[0] == 0:
-                continue
-            pts = nodes.points
-            keep = np.arange(pts.shape[0])
+            if nodes is not None and nodes.points.shape[0]:
+                groups.append((k, nodes.points))
+        if groups:
+            sizes = np.array([pts.shape[0] for _, pts in groups], dtype=np.int64)
+            every = np.vstack([pts for _, pts in groups])
+            owner = np.repeat(np.array([k for k, _ in groups], dtype=np.int64), sizes)
+            local = np.arange(every.shape[0], dtype=np.int64) - np.repeat(
+                np.cumsum(sizes) - sizes, sizes
+            )
             if not math.isinf(bound):
-                reach = np.linalg.norm(pts - a, axis=1) + np.linalg.norm(pts - b, axis=1)
-                keep = np.nonzero(reach <= bound)[0]
-            chunks.append(pts[keep])
-            owners.append(np.full(keep.shape[0], k, dtype=np.int64))
-            locals_.append(keep.astype(np.int64))
+                reach = np.linalg.norm(every - a, axis=1) + np.linalg.norm(every - b, axis=1)
+                keep = np.flatnonzero(reach <= bound)
+                every, owner, local = every[keep], owner[keep], local[keep]
+            chunks.append(every)
+            owners.append(owner)
+            locals_.append(local)
         points = np.ascontiguousarray(np.vstack(chunks))
         return _LegGraph(
             self, points, np.concatenate(owners), np.concatenate(locals_), relax, candidates
@@ -851,7 +863,7 @@ def _plan_route(
             built.append(
                 build_corridor(
                     a, b, scene.obstacles, environment, c, radius=radius,
-                    margin=corridor_margin, candidates=near.tolist(),
+                    margin=corridor_margin, candidates=near.tolist(), edges_of=scene.edges_of,
                 )
             )  # fmt: skip
     length = float(np.linalg.norm(np.diff(route_points, axis=0), axis=1).sum())

@@ -4,9 +4,14 @@
 
 - every obstacle's support planes ``(A, h)`` (:func:`geometry.inflation_planes`) stacked
   into one H-form for the compiled tests (:mod:`kernels`), with the bounding box of each
-  obstacle inflated by ``c``;
-- an index of those boxes sorted by their lower x corner, so "which obstacles can this box
-  touch?" costs a binary search and one vectorised test over a slice, not a scan of all;
+  obstacle inflated by ``c``. A box's planes are its faces and its inflated box its box
+  grown by ``c`` (closed forms, vectorised over all boxes); a general polytope's planes
+  need a few convex hulls, so they are computed the first time a query may need them
+  (a city of thousands of hulls pays for the few near the route);
+- a uniform grid over the inflated boxes (:class:`~waypoint_mpc.world.spatial_index.
+  ObstacleGrid`, docs/method.md §12), so "which obstacles can this box touch?" costs the
+  obstacles near it, not all of them, and answers exactly what a scan of all would, in
+  ascending order (routes do not depend on the index);
 - the segment tests: conservative (misses the interior of every ``I_c``, compiled) and
   exact (the conservative test first, then the exact segment-to-polytope distance of
   :func:`geometry.segment_polytope_distance` for each obstacle it flags);
@@ -36,7 +41,9 @@ from waypoint_mpc.planning.geometry import (
     segment_polytope_distance,
 )
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
+from waypoint_mpc.world.spatial_index import ObstacleGrid, grid_query
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -55,12 +62,52 @@ _BOX_EDGES = np.array(
 """The 12 edges of a box as pairs of :func:`_box_corners` indices (x, then y, then z)."""
 
 
+_MAX_BOUND_SCALE = 1e3
+"""A general obstacle whose :func:`_inflation_bound` grows it more than this many times is
+prepared at once (its bound would put it near almost every query anyway)."""
+
+
+def _inflation_bound(
+    obstacles: ObstacleSet, indices: IntArray, clearance: float
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Boxes (m, 3) containing the inflated boxes of obstacles ``indices`` (m,), and which
+    of them are usable (False: prepare that obstacle instead), vectorised over obstacles.
+
+    With ``z`` inside ``P = {N x <= h}`` and ``rho = min_i (h_i - N_i z) > 0``, every ``x``
+    with ``N x <= h + c`` satisfies ``N (z + (x - z) / f) <= h`` for ``f = 1 + c / rho``, so
+    ``I_c`` (whose rows include the faces of ``P``) lies in ``z + f (P - z)``, whose box is
+    ``z + f (box(P) - z)``; a margin covers the rounding of the computed vertices.
+    """
+    m = indices.shape[0]
+    if m == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=bool)
+    first = obstacles.face_starts[indices]
+    counts = obstacles.face_starts[indices + 1] - first
+    offsets = np.cumsum(counts) - counts
+    rows = np.repeat(first - offsets, counts) + np.arange(int(counts.sum()))
+    z = obstacles.centres[indices]
+    slack = obstacles.offsets[rows] - np.einsum(
+        "ij,ij->i", obstacles.normals[rows], np.repeat(z, counts, axis=0)
+    )
+    rho = np.minimum.reduceat(slack, offsets)
+    lower, upper = obstacles.lower[indices], obstacles.upper[indices]
+    extent = np.max(upper - lower, axis=1)
+    with np.errstate(divide="ignore"):
+        scale = 1.0 + clearance / rho
+    usable = (rho > 1e-6 * (1.0 + extent)) & (scale < _MAX_BOUND_SCALE)
+    scale = np.where(usable, scale, 1.0)
+    lo = z + scale[:, None] * (lower - z)
+    hi = z + scale[:, None] * (upper - z)
+    margin = 1e-6 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)).max(axis=1, keepdims=True))
+    return lo - margin, hi + margin, usable
+
+
+_CORNER_BITS = np.array([[k & 1, k & 2, k & 4] for k in range(8)], dtype=bool)
+
+
 def _box_corners(lo: FloatArray, hi: FloatArray) -> FloatArray:
     """The 8 corners, index ``4 i_z + 2 i_y + i_x`` (bits pick lo/hi per axis)."""
-    out = np.empty((8, 3))
-    for k in range(8):
-        out[k] = [hi[0] if k & 1 else lo[0], hi[1] if k & 2 else lo[1], hi[2] if k & 4 else lo[2]]
-    return out
+    return np.where(_CORNER_BITS, hi, lo)
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,12 +133,24 @@ class Scene:
     """Obstacles inflated by ``clearance`` inside ``environment``; see the module docstring.
 
     Args:
-        obstacles: the obstacles (any number, overlapping allowed).
+        obstacles: the obstacles (any number, overlapping allowed); stacked once
+            (:func:`~waypoint_mpc.world.obstacle_set.as_obstacle_set`, free for an
+            :class:`~waypoint_mpc.world.obstacle_set.ObstacleSet`).
         environment: the flight volume.
         clearance: ``c`` [m] > 0.
         edge_spacing: [m] target spacing of the nodes sampled along edges.
         max_edge_samples: at most this many samples per edge (the route's via-points slide
             along edges afterwards, so a few are enough to find the right corridor).
+
+    Attributes:
+        A, support: the stacked support planes: obstacle ``k``'s are the rows
+            ``start[k]:stop[k]`` (valid once the obstacle is prepared, see below).
+        lo, hi: each obstacle's box inflated by ``c`` (n, 3) [m], padded by ``_BOX_PAD``
+            (for a general polytope not yet prepared: a box containing it).
+
+    A general polytope is *prepared* (its support planes appended to ``A``, its exact
+    inflated box written) by :meth:`near_box` when it is near the query, so every index
+    a query returns can be handed to the compiled tests.
     """
 
     def __init__(
@@ -102,49 +161,81 @@ class Scene:
         edge_spacing: float,
         max_edge_samples: int,
     ) -> None:
-        self.obstacles = tuple(obstacles)
+        stacked = as_obstacle_set(obstacles)
+        self.obstacles: ObstacleSet = stacked
         self.clearance = float(clearance)
         self.edge_spacing = float(edge_spacing)
         self.max_edge_samples = int(max_edge_samples)
         self.env_lower = np.asarray(environment.lower, dtype=float)
         self.env_upper = np.asarray(environment.upper, dtype=float)
         c = self.clearance
-        rows: list[FloatArray] = []
-        supports: list[FloatArray] = []
-        start = np.zeros(len(self.obstacles), dtype=np.int64)
-        stop = np.zeros(len(self.obstacles), dtype=np.int64)
-        lo = np.zeros((len(self.obstacles), 3))
-        hi = np.zeros((len(self.obstacles), 3))
-        count = 0
-        for k, obstacle in enumerate(self.obstacles):
-            A, h = inflation_planes(obstacle, c)
-            rows.append(A)
-            supports.append(h)
-            start[k], stop[k] = count, count + A.shape[0]
-            count += A.shape[0]
-            if obstacle.box_bounds is not None:
-                lo[k] = obstacle.box_bounds[0] - c
-                hi[k] = obstacle.box_bounds[1] + c
-            else:
-                vertices = halfspace_vertices(A, h + c, obstacle.vertices.mean(axis=0))
-                assert vertices is not None  # an inflated solid has an interior
-                lo[k], hi[k] = vertices.min(axis=0), vertices.max(axis=0)
-        self.A = np.ascontiguousarray(np.vstack(rows)) if rows else np.zeros((0, 3))
-        self.support = np.concatenate(supports) if supports else np.zeros(0)
-        self.start, self.stop = start, stop
-        self.lo = np.ascontiguousarray(lo - _BOX_PAD)
-        self.hi = np.ascontiguousarray(hi + _BOX_PAD)
-        self.raw_lo = np.array([p.vertices.min(axis=0) for p in self.obstacles]).reshape(-1, 3)
-        self.raw_hi = np.array([p.vertices.max(axis=0) for p in self.obstacles]).reshape(-1, 3)
-        self.all = np.arange(len(self.obstacles), dtype=np.int64)
-        self._order = np.argsort(self.lo[:, 0], kind="stable").astype(np.int64)
-        self._sorted_lo_x = self.lo[self._order, 0]
-        self._widest_x = float(np.max(self.hi[:, 0] - self.lo[:, 0])) if len(self.all) else 0.0
+        n = len(stacked)
+        # Every obstacle starts with its own faces: a box's support planes are exactly
+        # those (geometry.inflation_planes), and so its inflated box is its box grown by c.
+        self._rows = int(stacked.normals.shape[0])
+        self.A: FloatArray = np.array(stacked.normals, dtype=float, order="C")
+        self.support: FloatArray = np.array(stacked.offsets, dtype=float)
+        self.start = np.array(stacked.face_starts[:-1], dtype=np.int64)
+        self.stop = np.array(stacked.face_starts[1:], dtype=np.int64)
+        boxes = np.asarray(stacked.is_box)
+        lo = np.empty((n, 3))
+        hi = np.empty((n, 3))
+        lo[boxes] = stacked.lower[boxes] - c
+        hi[boxes] = stacked.upper[boxes] + c
+        self.lo = lo - _BOX_PAD
+        self.hi = hi + _BOX_PAD
+        # A general obstacle is prepared (support planes, exact inflated box) the first
+        # time a query may need it; until then lo, hi hold a box proven to contain its
+        # inflated box (_inflation_bound), and the index is built over those.
+        self._ready = boxes.copy()
+        general = np.flatnonzero(~boxes)
+        bound_lo, bound_hi, bounded = _inflation_bound(stacked, general, c)
+        self.lo[general], self.hi[general] = bound_lo, bound_hi
+        self._pending = int(general.shape[0])
         self._rhs: dict[float, FloatArray] = {}
+        for k in general[~bounded].tolist():
+            self._prepare(k)
+        self._index = ObstacleGrid(self.lo, self.hi)
+        self._found = np.empty(n, dtype=np.int64)
         self._edges: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._nodes: dict[int, ObstacleNodes | None] = {}
 
     # --- indexing ---------------------------------------------------------------------
+
+    def _prepare(self, k: int) -> None:
+        """Obstacle ``k``'s support planes and exact inflated box, appended to the stack."""
+        obstacle = self.obstacles[k]
+        c = self.clearance
+        A, h = inflation_planes(obstacle, c)
+        vertices = halfspace_vertices(A, h + c, obstacle.vertices.mean(axis=0))
+        assert vertices is not None  # an inflated solid has an interior
+        self.lo[k] = vertices.min(axis=0) - _BOX_PAD
+        self.hi[k] = vertices.max(axis=0) + _BOX_PAD
+        rows = A.shape[0]
+        if self._rows + rows > self.A.shape[0]:
+            capacity = max(2 * self.A.shape[0], self._rows + rows, 64)
+            grown_A = np.zeros((capacity, 3))
+            grown_h = np.zeros(capacity)
+            grown_A[: self._rows] = self.A[: self._rows]
+            grown_h[: self._rows] = self.support[: self._rows]
+            self.A, self.support = grown_A, grown_h
+        self.A[self._rows : self._rows + rows] = A
+        self.support[self._rows : self._rows + rows] = h
+        self.start[k], self.stop[k] = self._rows, self._rows + rows
+        self._rows += rows
+        self._ready[k] = True
+        self._pending -= 1
+        self._rhs.clear()
+
+    def _prepare_all(self, indices: IntArray) -> None:
+        pending = indices[~self._ready[indices]]
+        for k in pending.tolist():
+            self._prepare(k)
+        grid = self._index
+        if np.any(self.lo[pending] < grid.lower[pending]) or np.any(
+            self.hi[pending] > grid.upper[pending]
+        ):  # pragma: no cover - _inflation_bound contains them; never trust rounding blindly
+            self._index = ObstacleGrid(self.lo, self.hi)
 
     def rhs(self, radius: float) -> FloatArray:
         """Stacked right-hand sides ``h + radius`` (cached per radius)."""
@@ -156,14 +247,30 @@ class Scene:
         return out
 
     def near_box(self, lower: FloatArray, upper: FloatArray) -> IntArray:
-        """Obstacles whose box inflated by ``c`` overlaps ``[lower, upper]``, ascending."""
-        if not len(self.all):
-            return self.all
-        first = int(np.searchsorted(self._sorted_lo_x, lower[0] - self._widest_x, "left"))
-        last = int(np.searchsorted(self._sorted_lo_x, upper[0], "right"))
-        idx = self._order[first:last]
-        keep = np.all(self.lo[idx] <= upper, axis=1) & np.all(self.hi[idx] >= lower, axis=1)
-        return np.sort(idx[keep])
+        """Obstacles whose box inflated by ``c`` overlaps ``[lower, upper]``, ascending.
+
+        The grid's cells give the candidates, its compiled query tests them against
+        ``lo, hi`` (as a scan of all obstacles would); a general obstacle not yet prepared
+        is tested by its containing box, then prepared and tested by its own."""
+        lower = np.asarray(lower, dtype=float)
+        upper = np.asarray(upper, dtype=float)
+        grid = self._index
+        count = grid_query(
+            grid.params, grid.starts, grid.items, self.lo, self.hi, lower, upper, grid.stamps,
+            self._found,
+        )  # fmt: skip
+        idx = self._found[:count].copy()
+        if self._pending and not self._ready[idx].all():
+            self._prepare_all(idx)
+            keep = np.all(self.lo[idx] <= upper, axis=1) & np.all(self.hi[idx] >= lower, axis=1)
+            idx = idx[keep]
+        return idx
+
+    def everything(self) -> IntArray:
+        """Every obstacle's index, ascending, all prepared (a search over the whole graph)."""
+        every = np.arange(len(self.obstacles), dtype=np.int64)
+        self._prepare_all(every)
+        return every
 
     def edges_of(self, k: int) -> tuple[FloatArray, FloatArray]:
         out = self._edges.get(k)
@@ -229,46 +336,76 @@ class Scene:
         self._nodes[k] = out
         return out
 
-    def _build_nodes(self, k: int) -> ObstacleNodes | None:
+    def node_polytope(self, k: int) -> tuple[FloatArray, IntArray, FloatArray] | None:
+        """``Q`` of obstacle ``k`` (module docstring): its vertices [m] (n_v, 3), its edges as
+        vertex index pairs (n_e, 2) and their lengths [m] (n_e,); None without interior."""
         c = self.clearance
         r = c + NODE_OFFSET
+        if not self._ready[k]:
+            self._prepare_all(np.array([k], dtype=np.int64))
         env_lo = self.env_lower + r
         env_hi = self.env_upper - r
-        A = self.A[self.start[k] : self.stop[k]]
-        b = self.support[self.start[k] : self.stop[k]] + r
-        obstacle = self.obstacles[k]
-        if obstacle.box_bounds is not None and A.shape[0] == 6:
-            qlo = np.maximum(obstacle.box_bounds[0] - r, env_lo)
-            qhi = np.minimum(obstacle.box_bounds[1] + r, env_hi)
+        start, stop = int(self.start[k]), int(self.stop[k])
+        if self.obstacles.is_box[k] and stop - start == 6:
+            qlo = np.maximum(self.obstacles.lower[k] - r, env_lo)
+            qhi = np.minimum(self.obstacles.upper[k] + r, env_hi)
             if np.any(qhi <= qlo):
                 return None
             vertices = _box_corners(qlo, qhi)
-            edge_ends = _BOX_EDGES.copy()
-        else:
-            eye = np.eye(3)
-            Aq = np.vstack([A, eye, -eye])
-            bq = np.concatenate([b, env_hi, -env_lo])
-            centre = np.clip(obstacle.vertices.mean(axis=0), env_lo, env_hi)
-            found = halfspace_vertices(Aq, bq, centre)
-            if found is None:
-                return None
-            vertices = found
-            edge_ends = polytope_edges(vertices, Aq, bq)
-        qlo_box, qhi_box = vertices.min(axis=0), vertices.max(axis=0)
-        neighbours = self.near_box(qlo_box, qhi_box)
+            # An edge runs along one axis: its length is that coordinate's difference, as
+            # np.linalg.norm computes it (the other terms are exact zeros).
+            d = vertices[_BOX_EDGES[:, 1]] - vertices[_BOX_EDGES[:, 0]]
+            return vertices, _BOX_EDGES.copy(), np.sqrt(np.max(d * d, axis=1))
+        A = self.A[start:stop]
+        b = self.support[start:stop] + r
+        eye = np.eye(3)
+        Aq = np.vstack([A, eye, -eye])
+        bq = np.concatenate([b, env_hi, -env_lo])
+        centre = np.clip(self.obstacles[k].vertices.mean(axis=0), env_lo, env_hi)
+        found = halfspace_vertices(Aq, bq, centre)
+        if found is None:
+            return None
+        edge_ends = polytope_edges(found, Aq, bq)
+        lengths = np.array(
+            [float(np.linalg.norm(found[j] - found[i])) for i, j in edge_ends.tolist()]
+        )
+        return found, edge_ends, lengths
+
+    def _build_nodes(self, k: int) -> ObstacleNodes | None:
+        polytope = self.node_polytope(k)
+        if polytope is None:
+            return None
+        vertices, edge_ends, lengths = polytope
+        neighbours = self.near_box(vertices.min(axis=0), vertices.max(axis=0))
         neighbours = neighbours[neighbours != k]
+        kept = np.flatnonzero(~self.blocked_points(vertices, neighbours))
+        capacity = edge_ends.shape[0] * (neighbours.shape[0] + 1) * (self.max_edge_samples + 2)
+        along = np.empty((capacity, 3))
+        along_edge = np.empty(capacity, dtype=np.int64)
+        count = kernels.edge_nodes(
+            vertices, edge_ends, lengths, self.A, self.rhs(self.clearance), self.start,
+            self.stop, self.lo, self.hi, neighbours, NODE_OFFSET, self.edge_spacing,
+            self.max_edge_samples, along, along_edge,
+        )  # fmt: skip
+        return ObstacleNodes(
+            points=np.vstack([vertices[kept], along[:count]]),
+            edge=np.concatenate([np.full(kept.shape[0], -1, dtype=np.int64), along_edge[:count]]),
+            vertex=np.concatenate([kept.astype(np.int64), np.full(count, -1, dtype=np.int64)]),
+            vertices=vertices,
+            edge_ends=edge_ends,
+        )
+
+    def edge_nodes_reference(
+        self, vertices: FloatArray, edge_ends: IntArray, neighbours: IntArray
+    ) -> tuple[FloatArray, IntArray]:
+        """Readable reference of :func:`kernels.edge_nodes` (the compiled path of
+        :meth:`nodes_of`): the nodes along the edges (n, 3) and the edge of each (n,)."""
         points: list[FloatArray] = []
         edge_of: list[int] = []
-        vertex_of: list[int] = []
-        blocked = self.blocked_points(vertices, neighbours)
-        for i in np.nonzero(~blocked)[0].tolist():
-            points.append(vertices[i])
-            edge_of.append(-1)
-            vertex_of.append(i)
         n_nb = neighbours.shape[0]
         intervals = np.empty((n_nb, 2))
         hit = np.empty(n_nb, dtype=np.int64)
-        rhs_c = self.rhs(c)
+        rhs_c = self.rhs(self.clearance)
         for e, (i, j) in enumerate(edge_ends.tolist()):
             p, q = vertices[i], vertices[j]
             length = float(np.linalg.norm(q - p))
@@ -289,15 +426,8 @@ class Scene:
                 for t in ts:
                     points.append(p + t * (q - p))
                     edge_of.append(e)
-                    vertex_of.append(-1)
         pts = np.zeros((0, 3)) if not points else np.array(points)
-        return ObstacleNodes(
-            points=pts,
-            edge=np.array(edge_of, dtype=np.int64),
-            vertex=np.array(vertex_of, dtype=np.int64),
-            vertices=vertices,
-            edge_ends=edge_ends,
-        )
+        return pts, np.array(edge_of, dtype=np.int64)
 
 
 def _free_intervals(blocked: FloatArray, pad: float) -> list[tuple[float, float]]:

@@ -12,23 +12,83 @@ favourably for it, edge not yet tested), and, once an offer fails, the best *tes
 among the closed nodes scanned so far. Closed nodes are scanned for ``v`` in closing order
 and never twice, so each pair (closed node, node) is tested at most once; the scan tests the
 candidates cheapest first and stops at the first free one. The open set is an array and
-``argmin`` picks the next node: with a few thousand nodes that is faster in numpy than a
-heap of Python tuples.
+``argmin`` picks the next node: with thousands of nodes that is faster than a heap of
+Python tuples. The relaxation, one pass over every node per closed node, is compiled
+(:func:`relax_offers`, with its numpy reference beside it and the same bits).
 
-Cost: ``O(n)`` array work per closed node (the relaxation) plus one edge test per pop;
+Cost: ``O(n)`` compiled work per closed node (the relaxation) plus one edge test per pop;
 worst case ``O(n^2)`` edge tests, typically a small multiple of the nodes closed.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol, TypeVar, cast
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _compiled(function: _F) -> _F:
+    return cast(_F, numba.njit(cache=True, nogil=True)(function))
+
+
+@_compiled
+def relax_offers(
+    points: np.ndarray,
+    v: int,
+    g_v: float,
+    h: np.ndarray,
+    closed: np.ndarray,
+    cand: np.ndarray,
+    parent: np.ndarray,
+    verified: np.ndarray,
+    key: np.ndarray,
+) -> None:
+    """Node ``v`` closed at cost ``g_v`` offers ``g_v + |x_j - x_v|`` to every open node
+    ``j`` it beats (compiled; :func:`relax_offers_reference` is the same in numpy, bit for
+    bit: the distance sums its squares in the order numpy does, x, then y, then z)."""
+    px, py, pz = points[v, 0], points[v, 1], points[v, 2]
+    for j in range(points.shape[0]):
+        if closed[j]:
+            continue
+        dx = points[j, 0] - px
+        dy = points[j, 1] - py
+        dz = points[j, 2] - pz
+        offer = g_v + np.sqrt((dx * dx + dy * dy) + dz * dz)
+        if offer < cand[j]:
+            cand[j] = offer
+            parent[j] = v
+            verified[j] = False
+            key[j] = offer + h[j]
+
+
+def relax_offers_reference(
+    points: FloatArray,
+    v: int,
+    g_v: float,
+    h: FloatArray,
+    closed: NDArray[np.bool_],
+    cand: FloatArray,
+    parent: IntArray,
+    verified: NDArray[np.bool_],
+    key: FloatArray,
+) -> None:
+    """:func:`relax_offers` in numpy (the readable reference)."""
+    offer = g_v + np.linalg.norm(points - points[v], axis=1)
+    better = (offer < cand) & ~closed
+    cand[better] = offer[better]
+    parent[better] = v
+    verified[better] = False
+    key[better] = offer[better] + h[better]
 
 
 class EdgeOracle(Protocol):
@@ -117,12 +177,7 @@ def lazy_astar(points: FloatArray, source: int, target: int, oracle: EdgeOracle)
         n_closed += 1
         if v == target:
             break
-        offer = g[v] + np.linalg.norm(points - points[v], axis=1)
-        better = (offer < cand) & ~closed
-        cand[better] = offer[better]
-        parent[better] = v
-        verified[better] = False
-        key[better] = offer[better] + h[better]
+        relax_offers(points, v, float(g[v]), h, closed, cand, parent, verified, key)
     path = [target]
     while path[-1] != source:
         path.append(int(parent[path[-1]]))

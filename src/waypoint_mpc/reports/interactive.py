@@ -4,7 +4,10 @@ The page shows the 3-D scene (obstacles, the dense path coloured by speed, waypo
 their detection balls, the reference polyline), a time slider that moves the vehicle and
 its predicted horizon step by step, and the commands and speed over time against their
 limits. All JavaScript is inlined, so the file opens offline. Like :mod:`plots`, it takes
-results in and never runs inside the simulator.
+results in and never runs inside the simulator. A large world is drawn near the flight
+only, as ``run.png`` draws it (:func:`~waypoint_mpc.reports.run_figure.drawn_obstacles`,
+within the larger of 10 m and the perception radius), and the title says how many
+obstacles the page shows; the scene's range and the camera follow the obstacles drawn.
 
 plotly is an optional dependency (``pip install 'waypoint-mpc[html]'``), imported here
 only when a page is written.
@@ -23,6 +26,12 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.planning.geometry import halfspace_vertices
+from waypoint_mpc.reports.run_figure import (
+    DrawnObstacles,
+    collided_names,
+    draw_margin,
+    drawn_obstacles,
+)
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -218,6 +227,16 @@ def _add_route_extras(fig: Any, go: Any, outcome: RunOutcome, user: FloatArray) 
         )
 
 
+def drawn_for(outcome: RunOutcome) -> DrawnObstacles:
+    """The obstacles the page draws (those :mod:`run_figure` draws for the same run)."""
+    return drawn_obstacles(
+        outcome.obstacles,
+        (outcome.result.path_positions, outcome.mission.waypoints),
+        draw_margin(outcome.scenario.controller.perception_radius),
+        collided_names(outcome.summary),
+    )
+
+
 def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     """The plotly figure of a run: the 3-D scene with a time slider, and the commands.
 
@@ -229,6 +248,9 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
 
     result, mission = outcome.result, outcome.mission
     box = outcome.acceleration_box
+    drawn = drawn_for(outcome)
+    obstacles = outcome.obstacles if drawn.every else drawn.pick(outcome.obstacles)
+    caption = drawn.caption()
     speed_path = np.linalg.norm(result.path_velocities, axis=1)
     fig = make_subplots(
         rows=4,
@@ -249,7 +271,7 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     )
 
     # --- 3-D scene: static traces ----------------------------------------------------
-    for o in outcome.obstacles:
+    for o in obstacles:
         v, tri = _triangulated(o)
         fig.add_trace(
             go.Mesh3d(
@@ -272,7 +294,7 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
             row=1,
             col=1,
         )
-    edges = _edges(outcome.obstacles)
+    edges = _edges(obstacles)
     fig.add_trace(
         go.Scatter3d(
             x=edges[:, 0],
@@ -280,7 +302,7 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
             z=edges[:, 2],
             mode="lines",
             line={"color": _EDGE_COLOUR, "width": 2},
-            name="obstacles",
+            name="obstacles" if caption is None else f"obstacles ({caption})",
             legendgroup="obstacles",
             hoverinfo="skip",
         ),
@@ -533,7 +555,7 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     ]
     verdict, ok = _verdict(outcome)
     colour = "#2e7d32" if ok else "#c62828"
-    lower, upper = _scene_range(p, mission, outcome.obstacles)
+    lower, upper = _scene_range(p, mission, obstacles)
     fig.update_layout(
         title={
             "text": (
@@ -542,7 +564,8 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
                 f"<br><sup>{outcome.summary.exit_message}; "
                 f"reference speed {mission.speed:g} m/s, "
                 f"{result.n_steps} controller steps of "
-                f"{result.times[1] - result.times[0] if result.n_steps else 0:g} s</sup>"
+                f"{result.times[1] - result.times[0] if result.n_steps else 0:g} s"
+                f"{'' if caption is None else '; ' + caption}</sup>"
             ),
             "x": 0.01,
             "xanchor": "left",
@@ -566,7 +589,7 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
             "yaxis": {"title": {"text": "y [m]"}, "range": [lower[1], upper[1]]},
             "zaxis": {"title": {"text": "z [m]"}, "range": [lower[2], upper[2]]},
             "camera": {
-                "eye": dict(zip("xyz", camera_eye(p, mission, outcome.obstacles), strict=True)),
+                "eye": dict(zip("xyz", camera_eye(p, mission, obstacles), strict=True)),
                 "center": {"x": 0.0, "y": 0.0, "z": -0.08},
                 "up": {"x": 0, "y": 0, "z": 1},
             },

@@ -1,11 +1,20 @@
 """The figure of a run, ``run.png``, from results only (plotting never runs inside the
 simulator): the verdict in the title, the 3-D path with obstacles, numbered waypoints,
-collisions and the place where the vehicle stalled, and the commands against their limits."""
+collisions and the place where the vehicle stalled, and the commands against their limits.
+
+A world of more than :data:`DRAW_ALL_AT_MOST` obstacles (a city) is drawn near the flight
+only: :func:`drawn_obstacles` keeps those whose bounding box comes within a margin of the
+flown path or the route (found by the world's spatial index, so the cost follows the
+obstacles drawn, not the world), always with the ones the path met, and the figure says how
+many it shows. The interactive page (:mod:`~waypoint_mpc.reports.interactive`) draws the
+same subset."""
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +26,128 @@ from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.planning.geometry import halfspace_vertices
 from waypoint_mpc.simulation import SimulationResult
+from waypoint_mpc.world.obstacle_set import as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+DRAW_ALL_AT_MOST = 200
+"""A world of at most this many obstacles is drawn whole, as it always was; a larger one is
+drawn near the flight only (see :func:`drawn_obstacles`)."""
+
+DRAW_MARGIN_M = 10.0
+"""[m] in a larger world, the obstacles drawn are those within this distance (or the
+controller's perception radius, if larger) of the flown path or the route."""
+
+
+@dataclass(frozen=True, slots=True)
+class DrawnObstacles:
+    """The obstacles a run's figures draw.
+
+    Attributes:
+        indices: the obstacles drawn, ascending (indices into the world's obstacles).
+        total: how many obstacles the world has.
+        margin_m: [m] the distance from the path within which obstacles are drawn.
+    """
+
+    indices: IntArray
+    total: int
+    margin_m: float
+
+    @property
+    def every(self) -> bool:
+        """Every obstacle is drawn (a small world, or all of it near the path)."""
+        return int(self.indices.shape[0]) == self.total
+
+    def caption(self) -> str | None:
+        """What the figure shows, when it leaves obstacles out; None when it draws all."""
+        if self.every:
+            return None
+        return (
+            f"showing {self.indices.shape[0]:,} of {self.total:,} obstacles "
+            f"within {self.margin_m:g} m of the path"
+        )
+
+    def pick(self, obstacles: Sequence[Polytope]) -> list[Polytope]:
+        """The drawn obstacles of ``obstacles`` (the world they were chosen from)."""
+        return [obstacles[int(k)] for k in self.indices]
+
+
+def _path_boxes(paths: Iterable[FloatArray], step: float) -> tuple[FloatArray, FloatArray]:
+    """Boxes (m, 3) [m] that together cover the polylines ``paths`` (each (n, 3)), each
+    box about ``step`` [m] of path long (long segments are cut into pieces first)."""
+    lows: list[FloatArray] = []
+    highs: list[FloatArray] = []
+    for path in paths:
+        pts = np.asarray(path, dtype=float).reshape(-1, 3)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if pts.shape[0] == 0:
+            continue
+        if pts.shape[0] == 1:
+            lows.append(pts)
+            highs.append(pts)
+            continue
+        a, b = pts[:-1], pts[1:]
+        lengths = np.linalg.norm(b - a, axis=1)
+        pieces = np.maximum(np.ceil(lengths / step), 1.0).astype(np.int64)
+        segment = np.repeat(np.arange(a.shape[0]), pieces)
+        first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+        t0 = (np.arange(segment.shape[0]) - first) / pieces[segment]
+        t1 = t0 + 1.0 / pieces[segment]
+        d = (b - a)[segment]
+        p0 = a[segment] + t0[:, None] * d
+        p1 = a[segment] + t1[:, None] * d
+        lo, hi = np.minimum(p0, p1), np.maximum(p0, p1)
+        along = np.cumsum(lengths[segment] / pieces[segment])
+        chunk = np.floor((along - along[0]) / step).astype(np.int64)
+        heads = np.flatnonzero(np.concatenate([[True], chunk[1:] != chunk[:-1]]))
+        lows.append(np.minimum.reduceat(lo, heads, axis=0))
+        highs.append(np.maximum.reduceat(hi, heads, axis=0))
+    if not lows:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.vstack(lows), np.vstack(highs)
+
+
+def drawn_obstacles(
+    obstacles: Sequence[Polytope],
+    paths: Iterable[FloatArray],
+    margin: float = DRAW_MARGIN_M,
+    always: Iterable[str] = (),
+) -> DrawnObstacles:
+    """The obstacles to draw: all of a world of at most :data:`DRAW_ALL_AT_MOST`; of a
+    larger one, those whose bounding box comes within ``margin`` [m] of the polylines
+    ``paths`` (the flown path, the route; each (n, 3) [m]) and those named in ``always``
+    (the ones the path met). The world's spatial index answers the query, so its cost
+    follows the obstacles near the path."""
+    total = len(obstacles)
+    if total <= DRAW_ALL_AT_MOST:
+        return DrawnObstacles(np.arange(total, dtype=np.int64), total, float(margin))
+    stacked = as_obstacle_set(obstacles)
+    lo, hi = _path_boxes(paths, max(0.5 * margin, 1.0))
+    queries, near = stacked.grid.near_boxes(lo - margin, hi + margin)
+    gap = np.maximum(
+        np.maximum(stacked.lower[near] - hi[queries], lo[queries] - stacked.upper[near]), 0.0
+    )
+    chosen = near[np.linalg.norm(gap, axis=1) <= margin]
+    names = set(always)
+    if names:
+        named = [k for k, name in enumerate(stacked.names) if name in names]
+        chosen = np.concatenate([chosen, np.array(named, dtype=np.int64)])
+    return DrawnObstacles(np.unique(chosen).astype(np.int64), total, float(margin))
+
+
+def collided_names(summary: RunSummary | None) -> list[str]:
+    """The names of the obstacles the run's path met (none without a summary)."""
+    if summary is None:
+        return []
+    return [report.name for report in summary.obstacles if report.collided]
+
+
+def draw_margin(perception_radius: float) -> float:
+    """[m] :data:`DRAW_MARGIN_M`, or the perception radius [m] if larger."""
+    radius = float(perception_radius)
+    return max(DRAW_MARGIN_M, radius) if math.isfinite(radius) else DRAW_MARGIN_M
 
 
 def _inside_mask(result: SimulationResult, obstacles: Sequence[Polytope]) -> np.ndarray:
@@ -86,9 +214,12 @@ def run_figure(
     path: Path,
     summary: RunSummary | None = None,
     corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
+    perception_radius: float = 0.0,
 ) -> Path:
     """Write :func:`build_run_figure` as a PNG to ``path``."""
-    fig = build_run_figure(result, mission, obstacles, acceleration_box, title, summary, corridors)
+    fig = build_run_figure(
+        result, mission, obstacles, acceleration_box, title, summary, corridors, perception_radius
+    )
     fig.savefig(path, dpi=110)
     return path
 
@@ -101,6 +232,7 @@ def build_run_figure(
     title: str,
     summary: RunSummary | None = None,
     corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
+    perception_radius: float = 0.0,
 ) -> Any:
     """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
     (start and end marked), and the commands per axis against their limits. The path is
@@ -108,10 +240,21 @@ def build_run_figure(
     ``summary``, the title states the verdict and a stalled vehicle's resting place is
     marked. A planned route (``summary.planning``) is drawn dashed with its via-points,
     the user's own legs dotted, and ``corridors`` (``A x <= b`` per route leg) as faint
-    solids. Built without pyplot, so nothing global is left open."""
+    solids. A large world is drawn near the flight only (:func:`drawn_obstacles`, within
+    :func:`draw_margin` of ``perception_radius`` [m]), and a legend line says how many
+    obstacles it shows. Built without pyplot, so nothing global is left open."""
     from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+    drawn = drawn_obstacles(
+        obstacles,
+        (result.path_positions, mission.waypoints),
+        draw_margin(perception_radius),
+        collided_names(summary),
+    )
+    if not drawn.every:
+        obstacles = drawn.pick(obstacles)
     fig = Figure(figsize=(14, 7.5), constrained_layout=True)
     grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.0])
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
@@ -212,7 +355,14 @@ def build_run_figure(
     ax3d.set_xlabel("x [m]")
     ax3d.set_ylabel("y [m]")
     ax3d.set_zlabel("z [m]")
-    ax3d.legend(loc="upper left", fontsize=8)
+    handles, labels = ax3d.get_legend_handles_labels()
+    caption = drawn.caption()
+    if caption is not None:  # the obstacles' own legend line says which are shown
+        handles.append(
+            Patch(facecolor="tab:gray", edgecolor="k", alpha=0.25, linewidth=0.5, label=caption)
+        )
+        labels.append(caption)
+    ax3d.legend(handles, labels, loc="upper left", fontsize=8)
     ax3d.set_title(drawable(title))
     if summary is not None:
         fig.suptitle(
