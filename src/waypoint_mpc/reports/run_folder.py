@@ -501,6 +501,7 @@ def write_outputs(
                 staging / "run.png",
                 outcome.summary,
                 outcome.plan.corridors,
+                perception_radius=outcome.scenario.controller.perception_radius,
             )
         if html:
             from waypoint_mpc.reports.interactive import write_run_html
