@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from waypoint_mpc.evaluation.analysis import STALL_MIN_TIME, Verdict, summarize
+from waypoint_mpc.evaluation.analysis import NEAR_PATH_M, STALL_MIN_TIME, Verdict, summarize
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import ExitStatus, SimulationResult
@@ -92,6 +92,37 @@ def test_clearance_of_a_pass_beside_a_tetrahedron_is_its_closed_form_distance() 
     assert s.min_clearance_m == pytest.approx(1.5, abs=1e-9)  # the edge y = 2, z = 0
 
 
+def test_only_obstacles_within_the_near_radius_are_reported_in_the_worlds_order() -> None:
+    """Along y = 0, z = 0.5 for x in [0, 10]: a shed crossed, a post 3 m aside, a wall 12 m
+    aside (beyond NEAR_PATH_M = 10 m), a mast exactly 10 m aside."""
+    wall = Polytope.from_box([2, 12, 0], [4, 14, 1], name="wall")
+    shed = Polytope.from_box([4, -1, 0], [6, 1, 1], name="shed")
+    post = Polytope.from_box([8, 3, 0], [9, 4, 1], name="post")
+    mast = Polytope.from_box([1, -11, 0], [2, -10, 1], name="mast")
+    result = _straight_run(np.array([0.0, 0.0, 0.5]), np.array([1.0, 0.0, 0.0]), 10.0)
+    mission = _mission([[0, 0, 0.5], [10, 0, 0.5]])
+    s = summarize(result, mission, [wall, shed, post, mast], ENV, BOX, PERIOD)
+    assert NEAR_PATH_M == 10.0
+    assert [r.name for r in s.obstacles] == ["shed", "post", "mast"]
+    assert (s.obstacles_total, s.obstacles_near_path) == (4, 3)
+    assert [r.min_clearance_m for r in s.obstacles] == [0.0, 3.0, 10.0]
+    assert s.obstacles[0].time_inside_s == pytest.approx(2.0)
+    data = s.to_dict()
+    assert (data["obstacles_total"], data["obstacles_near_path"]) == (4, 3)
+    assert [o["name"] for o in data["obstacles"]] == ["shed", "post", "mast"]
+
+
+def test_the_clearance_to_an_obstacle_beyond_the_near_radius_is_still_exact() -> None:
+    """Nothing within 10 m: no reports, and the clearance is the nearest one's, 25 m."""
+    far = Polytope.from_box([5, 25, 0], [6, 26, 1], name="far")
+    farther = Polytope.from_vertices([[5, 40, 0], [6, 40, 0], [5, 41, 0], [5, 40, 1]])
+    result = _straight_run(np.array([0.0, 0.0, 0.5]), np.array([1.0, 0.0, 0.0]), 10.0)
+    s = summarize(result, _mission([[0, 0, 0.5], [10, 0, 0.5]]), [farther, far], ENV, BOX, PERIOD)
+    assert s.obstacles == [] and (s.obstacles_total, s.obstacles_near_path) == (2, 0)
+    assert s.min_clearance_m == 25.0
+    assert not s.collided and s.time_inside_s == 0.0 and s.max_penetration_m == 0.0
+
+
 def test_leg_speeds_come_from_the_waypoint_times() -> None:
     result = _straight_run(
         np.zeros(3), np.array([1.5, 0.0, 0.0]), 4.0, waypoint_times={0: 0.0, 1: 2.0, 2: 4.0}
@@ -103,6 +134,7 @@ def test_leg_speeds_come_from_the_waypoint_times() -> None:
     assert [leg.mean_speed_mps for leg in s.legs] == pytest.approx([1.5, 1.5])
     assert [leg.speed_ratio for leg in s.legs] == pytest.approx([0.75, 0.75])
     assert s.min_clearance_m is None  # no obstacles
+    assert s.obstacles == [] and (s.obstacles_total, s.obstacles_near_path) == (0, 0)
     # 1.5 m/s for 4 s along x: 6 m in all, all of it on completed legs.
     assert s.path_length_m == pytest.approx(6.0)
     assert s.mean_speed_mps == pytest.approx(1.5)

@@ -18,9 +18,11 @@ from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
 from waypoint_mpc.errors import ECHO_LIMIT, ConfigError, short_repr
 from waypoint_mpc.scenarios.files import (
+    FAST_YAML_CHARS,
     MAX_FILE_BYTES,
     ScenarioError,
     load_scenario,
+    safe_load,
     scenario_json_schema,
 )
 from waypoint_mpc.world.polytope import Polytope
@@ -130,6 +132,60 @@ def test_a_few_aliases_are_fine(tmp_path: Path) -> None:
     path = tmp_path / "anchors.yaml"
     path.write_text(text.replace("max_time: 20}", "max_time: 20, settle_time: 1}"))
     assert load_scenario(str(path)).vehicle.mass == 1.0
+
+
+@pytest.mark.parametrize("fast", [False, True], ids=["pyyaml", "libyaml"])
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [
+        (laughs(), "too many YAML aliases: a scenario may use 100 aliases expanding to 100000"),
+        (SHORT + "unknown: &x [1, *x]\n", "alias *x refers to itself"),
+        (SHORT + "unknown: " + "[" * 100 + "]" * 100 + "\n", "nested more than 64 levels deep"),
+        ("mission: [1,\n", "not valid YAML: while parsing a flow"),
+        ("a: '\udce9'\n", "not valid YAML: unacceptable character #xdce9"),
+    ],
+)
+def test_both_yaml_readers_keep_the_budget(fast: bool, text: str, reason: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        safe_load(text, "doc.yaml", fast=fast)
+    assert reason in info.value.reason and "doc.yaml" in info.value.reason
+
+
+@pytest.mark.parametrize("fast", [False, True], ids=["pyyaml", "libyaml"])
+def test_both_yaml_readers_refuse_deep_nesting_without_recursing(fast: bool) -> None:
+    text = "unknown: " + "[" * 100_000 + "]" * 100_000 + "\n"
+    with pytest.raises(ScenarioError) as info:
+        safe_load(text, "doc.yaml", fast=fast)
+    # libyaml's scanner reads ahead and stops at its own 1000 levels.
+    expected = "exceeded maximum nesting depth" if fast else "nested more than 64 levels deep"
+    assert expected in info.value.reason
+
+
+def test_both_yaml_readers_read_the_same_data() -> None:
+    lines = ["base: &b {min: [0, 0, 0], max: [1, 1, 1]}", "obstacles:"]
+    for k in range(3000):
+        lines.append(f"  - {{name: 'b{k}', box: {{min: [{k}, 0.5, -1e-3], max: [{k + 1}, 2, 3]}}}}")
+    lines += ["flags: [true, false, null, ~, .nan, .inf, -.inf, 0x1f, 1_000, '12', 2024-01-02]"]
+    lines += ["shared: [*b, *b]", "text: |", "  two", "  lines", "unicode: vol-über-Zürich"]
+    text = "\n".join(lines) + "\n"
+    assert len(text) > FAST_YAML_CHARS
+    slow, fast = safe_load(text, "doc.yaml", fast=False), safe_load(text, "doc.yaml", fast=True)
+    assert repr(slow) == repr(fast)  # nan != nan, so compare what they print
+    # YAML 1.1 as PyYAML reads it: -1e-3 (no dot) is a string, 0x1f and 1_000 are integers.
+    assert fast["obstacles"][2999]["box"] == {"min": [2999, 0.5, "-1e-3"], "max": [3000, 2, 3]}
+    assert fast["flags"][7:10] == [31, 1000, "12"]
+
+
+def test_a_long_document_is_read_by_libyaml(monkeypatch: pytest.MonkeyPatch) -> None:
+    from waypoint_mpc.scenarios import files
+
+    assert files._FastBoundedLoader is not None  # PyYAML's wheels carry libyaml
+
+    def refuse(text: str) -> None:
+        raise AssertionError("read by the Python scanner")
+
+    monkeypatch.setattr(files, "_BoundedLoader", refuse)
+    assert safe_load("x: [" + "1, " * 30_000 + "2]\n", "doc.yaml")["x"][-1] == 2
 
 
 def test_a_recursive_alias_is_refused(tmp_path: Path) -> None:
@@ -301,7 +357,7 @@ def test_an_absurd_box_is_refused_in_the_users_terms(short: Path, tmp_path: Path
     assert "add faces" not in message
     # The geometry itself, called directly, speaks of the box's corners too.
     with pytest.raises(ConfigError) as info:
-        Polytope.from_box([0, 0, 0], [1e308, 1, 1], name="tower")
+        Polytope.from_box([0, 0, 0], [1e308, 1, 0], name="tower")
     assert info.value.field == "tower.max"
     assert "add faces" not in str(info.value) and "min [0.0, 0.0, 0.0]" in str(info.value)
 

@@ -198,6 +198,46 @@ def test_from_halfspaces_accepts_a_redundant_face() -> None:
     assert len(vertices) == 10
 
 
+def test_from_halfspaces_solves_one_linear_program_for_a_bounded_set(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import scipy.optimize
+
+    calls = []
+    real = scipy.optimize.linprog
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(scipy.optimize, "linprog", counted)
+    Polytope.from_halfspaces(np.vstack([np.eye(3), -np.eye(3), [[1, 1, 1]]]), [1] * 6 + [2.5])
+    assert len(calls) == 1  # the Chebyshev centre; boundedness from the normals' hull
+    with pytest.raises(GeometryError, match="unbounded"):
+        Polytope.from_halfspaces(np.eye(3), [1, 1, 1])
+    assert len(calls) > 2  # a problem: the linear programs say which
+
+
+def test_from_halfspaces_fast_path_gives_the_linear_programs_vertices() -> None:
+    from waypoint_mpc.world import polytope
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        normals = rng.normal(size=(int(rng.integers(4, 16)), 3))
+        norms = np.linalg.norm(normals, axis=1)
+        Theta = normals / norms[:, None]
+        theta = rng.uniform(0.2, 3.0, size=Theta.shape[0]) + Theta @ rng.uniform(-5, 5, 3)
+        cheb = polytope._chebyshev_centre(Theta, theta)
+        try:
+            reference = polytope._checked_vertices_of(Theta, theta, "p", cheb)
+        except GeometryError as exc:  # unbounded: both say so, the same way
+            with pytest.raises(GeometryError) as info:
+                polytope._vertices_of(Theta, theta, "p")
+            assert str(info.value) == str(exc)
+            continue
+        np.testing.assert_array_equal(polytope._vertices_of(Theta, theta, "p"), reference)
+
+
 # --- refusals --------------------------------------------------------------------------
 
 

@@ -593,3 +593,139 @@ def test_leg_speeds_and_holds_of_the_wrong_length_are_findings() -> None:
     items = [f.item for f in found(report, CheckCode.INVALID_VALUE)]
     assert items == ["mission.leg_speeds"]  # the first problem of the timing fields
     assert check("mission.leg_speeds=[1.0, null]", "mission.holds_s=[0, 1, 0]").ok
+
+
+# --- large worlds: only the obstacles near a waypoint or a leg are visited --------------------
+
+FAR_ENVIRONMENT = {"min": [-5, -5, -5], "max": [400, 400, 30]}
+
+
+def _far_obstacles(seed: int, x_min: float, boxes: int = 250, hulls: int = 30) -> list[Any]:
+    """Boxes and hulls at x >= ``x_min``, inside FAR_ENVIRONMENT, one of them many grid
+    cells wide: far from every leg of the missions below."""
+    rng = np.random.default_rng(seed)
+    out: list[Any] = []
+    for k in range(boxes):
+        lo = [rng.uniform(x_min, 380.0), rng.uniform(0.0, 380.0), 0.0]
+        size = rng.uniform(1.0, 12.0, 3)
+        out.append({"name": f"far-box-{k}", "box": {"min": lo, "max": (lo + size).tolist()}})
+    for k in range(hulls):
+        middle = [rng.uniform(x_min + 10.0, 380.0), rng.uniform(10.0, 380.0), 10.0]
+        points = np.array(middle) + rng.normal(size=(8, 3)) * 3.0
+        out.append({"name": f"far-hull-{k}", "vertices": points.tolist()})
+    out.append({"name": "far-slab", "box": {"min": [x_min, 0, 0], "max": [395, 395, 0.5]}})
+    return out
+
+
+def _with_far_obstacles(data: dict[str, Any], x_min: float) -> tuple[Scenario, Scenario]:
+    """``data`` in FAR_ENVIRONMENT without and with far obstacles appended."""
+    near = {**data, "environment": FAR_ENVIRONMENT}
+    far = {**near, "obstacles": [*data["obstacles"], *_far_obstacles(0, x_min)]}
+    return Scenario.model_validate(near), Scenario.model_validate(far)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ("mission.waypoints.1=[10.5, 0, 1]",),  # waypoint-in-obstacle
+        ("mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]",),  # crossing
+        ("mission.waypoints=[[0, 0, 2], [14, 0, 2], [14, 6, 2]]",),  # along a face
+        ("mission.waypoints=[[0, 0, 1], [9, 0, 1], [11, 2, 1], [11, 6, 1]]",),  # a corner
+        ("mission.waypoints.2=[11, 2.2, 1]",),  # no-exterior-face
+        ("mission.speed=3",),  # braking-distance
+        ("mission.waypoints.2=[11, 2.2, 1]", "controller.perception_radius=6"),
+        ("obstacles.0.box.max=[12, 1, 0]",),  # cannot be built: invalid-value
+    ],
+)
+def test_far_obstacles_change_no_finding(overrides: tuple[str, ...]) -> None:
+    data = BASE
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    near, far = _with_far_obstacles(data, x_min=40.0)
+    findings = check_scenario(near).findings
+    assert findings  # each case finds something about the wall
+    assert check_scenario(far).findings == findings
+
+
+def _random_scenario(seed: int, leg_class: str, beta: float) -> dict[str, Any]:
+    from waypoint_mpc.world.random_worlds import random_world
+
+    world = random_world(seed, n_obstacles=(5, 20), leg_class=leg_class)  # type: ignore[arg-type]
+    obstacles: list[Any] = []
+    for o in world.obstacles:
+        if o.box_bounds is not None:
+            lo, hi = o.box_bounds
+            obstacles.append({"name": o.name, "box": {"min": lo.tolist(), "max": hi.tolist()}})
+        else:
+            obstacles.append({"name": o.name, "vertices": o.vertices.tolist()})
+    return apply_override(
+        {
+            **BASE,
+            "mission": {**BASE["mission"], "waypoints": world.waypoints.tolist(), "speed": 3},
+            "obstacles": obstacles,
+        },
+        f"controller.perception_radius={beta}",
+    )
+
+
+def test_random_worlds_find_the_same_with_and_without_far_obstacles() -> None:
+    """Boxes, rotated boxes and hulls in a 60 m world (crossing and other legs), then 280
+    more obstacles beyond x = 100 m: every finding stays as it was."""
+    codes: set[CheckCode] = set()
+    for seed in range(6):
+        for leg_class, beta in (("crossing", 1.0), ("any", 4.0)):
+            near, far = _with_far_obstacles(_random_scenario(seed, leg_class, beta), 100.0)
+            findings = check_scenario(near).findings
+            assert check_scenario(far).findings == findings
+            codes |= {f.code for f in findings}
+    assert {CheckCode.LEG_CROSSES_OBSTACLE, CheckCode.NO_EXTERIOR_FACE} <= codes
+
+
+def test_a_leg_across_an_obstacle_many_grid_cells_wide_crosses_it() -> None:
+    data = apply_override(BASE, "mission.waypoints=[[0, 0, 1], [300, 200, 1], [300, 260, 1]]")
+    _, far = _with_far_obstacles(data, x_min=40.0)
+    crossed = {f.item for f in found(check_scenario(far), CheckCode.LEG_CROSSES_OBSTACLE)}
+    slab = len(_far_obstacles(0, 40.0))  # the last, after the wall
+    assert f"leg 0->1, obstacles.{slab} (far-slab)" not in crossed  # 0.5 m high, z = 1
+    data = apply_override(data, "mission.waypoints.1=[300, 200, 0.25]")
+    _, far = _with_far_obstacles(data, x_min=40.0)
+    crossed = {f.item for f in found(check_scenario(far), CheckCode.LEG_CROSSES_OBSTACLE)}
+    assert f"leg 0->1, obstacles.{slab} (far-slab)" in crossed
+    assert f"leg 1->2, obstacles.{slab} (far-slab)" in crossed
+
+
+def test_an_obstacle_that_cannot_be_built_keeps_the_others_labels() -> None:
+    report = check(
+        "obstacles=[{box: {min: [10, -1, 0], max: [12, 1, 0]}}, "
+        "{name: wall, box: {min: [10, -1, 0], max: [12, 1, 2]}}]",
+        "mission.waypoints=[[0, 0, 1], [14, 0, 1], [14, 6, 1]]",
+    )
+    assert [f.item for f in found(report, CheckCode.INVALID_VALUE)] == ["obstacles.0.box.max"]
+    assert [f.item for f in found(report, CheckCode.LEG_CROSSES_OBSTACLE)] == [
+        "leg 0->1, obstacles.1 (wall)"
+    ]
+
+
+def test_obstacles_of_an_obstacles_file_are_checked_and_labelled_by_their_entry(
+    tmp_path: Any,
+) -> None:
+    """A YAML obstacles file after the inline wall: an unnamed box on leg 0->1 is labelled
+    ``obstacles_file.0``, a post on leg 1->2 ``obstacles_file.1 (post)``."""
+    path = tmp_path / "more.yaml"
+    path.write_text(
+        "- {box: {min: [4, -0.5, 0], max: [5, 0.5, 2]}}\n"
+        "- {name: post, box: {min: [8.5, 3, 0], max: [9.5, 4, 2]}}\n"
+    )
+    crossings = ["leg 0->1, obstacles_file.0", "leg 1->2, obstacles_file.1 (post)"]
+    data = {**BASE, "obstacles_file": str(path)}
+    report = check_scenario(Scenario.model_validate(data))
+    assert [f.item for f in found(report, CheckCode.LEG_CROSSES_OBSTACLE)] == crossings
+    off = check_scenario(
+        Scenario.model_validate(apply_override(data, "controller.perception_radius=0"))
+    )
+    assert "none of the 3 obstacle(s)" in found(off, CheckCode.AVOIDANCE_OFF)[0].message
+    # With an inline obstacle that cannot be built, the file's are still checked.
+    broken = apply_override(data, "obstacles.0.box.max=[12, 1, 0]")
+    report = check_scenario(Scenario.model_validate(broken))
+    assert [f.item for f in found(report, CheckCode.INVALID_VALUE)] == ["obstacles.0.box.max"]
+    assert [f.item for f in found(report, CheckCode.LEG_CROSSES_OBSTACLE)] == crossings

@@ -231,6 +231,76 @@ def test_halfspace_obstacle_loads() -> None:
     assert same_halfspaces(polytope, THETA_1, theta_1)
 
 
+MIXED = [
+    {"box": {"min": [0, 0, 0], "max": [1, 1, 1]}},
+    {"name": "wedge", "vertices": [[3, 0, 0], [4, 0, 0], [3, 1, 0], [3, 0, 1]]},
+    {"name": "tower", "box": {"min": [5, 0, 0], "max": [6, 1, 9]}},
+    {"box": {"min": [7, 0, 0], "max": [8, 1, 2]}},
+    {"halfspaces": {"Theta": THETA_1, "theta": [16, -9, 16, -6, 10, 0]}},
+    {"box": {"min": [0, 5, 0], "max": [1, 6, 1]}},
+]
+"""Boxes, a hull, boxes, an H-form, a box: runs of boxes between other obstacles."""
+
+
+def test_obstacles_build_as_one_set_equal_to_building_each_in_turn() -> None:
+    from waypoint_mpc.scenarios.files import ObstacleSpec, build_obstacle_specs
+    from waypoint_mpc.world.obstacle_set import ObstacleSet
+
+    specs = [ObstacleSpec.model_validate(entry) for entry in MIXED]
+    stacked = build_obstacle_specs(specs)
+    reference = ObstacleSet.from_polytopes([spec.build(i) for i, spec in enumerate(specs)])
+    assert stacked.names == reference.names == (
+        "obstacles.0", "wedge", "tower", "obstacles.3", "obstacles.4", "obstacles.5"
+    )  # fmt: skip
+    for name in ("normals", "offsets", "face_starts", "vertices", "vertex_starts", "is_box",
+                 "lower", "upper", "centres"):  # fmt: skip
+        assert np.array_equal(getattr(stacked, name), getattr(reference, name)), name
+    scenario = scenario_from_dict({**minimal(), "obstacles": MIXED}, build=False)
+    assert np.array_equal(scenario.build_obstacles().offsets, reference.offsets)
+    assert scenario.n_obstacles == 6
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_builtin_obstacles_are_the_polytopes_built_one_by_one(name: str) -> None:
+    from waypoint_mpc.world.obstacle_set import ObstacleSet
+
+    scenario = load_scenario(name)
+    stacked = scenario.build_obstacles()
+    reference = ObstacleSet.from_polytopes(
+        [spec.build(i) for i, spec in enumerate(scenario.obstacles)]
+    )
+    assert stacked.names == reference.names and len(stacked) == len(scenario.obstacles)
+    for array in ("normals", "offsets", "face_starts", "vertices", "is_box", "lower", "upper"):
+        assert np.array_equal(getattr(stacked, array), getattr(reference, array)), array
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [
+        ({1: {"vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]}, 3: {"box": {
+            "min": [0, 0, 0], "max": [1, 1, 0]}}}, "obstacles.1.vertices"),
+        ({2: {"box": {"min": [0, 0, 0], "max": [1, 0, 1]}}, 4: {"halfspaces": {
+            "Theta": THETA_1, "theta": [1, 1, 1, -1, 1, 1]}}}, "obstacles.2.box.max"),
+        ({5: {"box": {"min": [0, 0, 0], "max": [1, 1, 0]}}}, "obstacles.5.box.max"),
+    ],
+)  # fmt: skip
+def test_the_first_bad_obstacle_in_file_order_is_refused(
+    changes: dict[int, dict[str, Any]], field: str
+) -> None:
+    obstacles = [changes.get(i, entry) for i, entry in enumerate(MIXED)]
+    with raises_at(field):
+        scenario_from_dict({**minimal(), "obstacles": obstacles})
+
+
+def test_the_face_row_budget_counts_every_obstacle() -> None:
+    obstacles = [{"box": {"min": [2 * k, 8, 0], "max": [2 * k + 1, 9, 1]}} for k in range(2495)]
+    data = {**minimal(), "controller": {"avoidance": "face"}, "obstacles": obstacles}
+    with raises_at("controller.horizon", "20") as info:
+        scenario_from_dict(data)
+    assert "2495 obstacles" in str(info.value)
+    scenario_from_dict({**data, "obstacles": obstacles[:2494]}, build=False)
+
+
 # --- overrides -------------------------------------------------------------------------
 
 

@@ -13,13 +13,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.evaluation import path_kernels
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationResult
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 SATURATION_TOLERANCE = 1e-6
 """[m/s^2] a command this close to a bound counts as saturated."""
@@ -37,6 +40,13 @@ STALL_RADIUS = 1.0
 
 STALL_MIN_TIME = 5.0
 """... for at least this long [s] without completing the mission, has stalled there."""
+
+NEAR_PATH_M = 10.0
+"""[m] an obstacle the dense path comes this close to (or meets) gets an
+:class:`ObstacleReport`; farther ones count only towards ``min_clearance_m``."""
+
+_CHUNK = 16
+"""Consecutive dense-path samples that share one query box of the clearance search."""
 
 
 class Verdict(enum.Enum):
@@ -102,6 +112,9 @@ class AxisReport:
 
 @dataclass(frozen=True, slots=True)
 class ObstacleReport:
+    """One obstacle the path came within :data:`NEAR_PATH_M` of: whether and how long
+    [s] it was inside, how deep [m], and its clearance [m] (0 once it collided)."""
+
     name: str
     collided: bool
     time_inside_s: float
@@ -111,7 +124,13 @@ class ObstacleReport:
 
 @dataclass(frozen=True, slots=True)
 class RunSummary:
-    """The figures of one run; :meth:`to_dict` gives the ``summary.json`` content."""
+    """The figures of one run; :meth:`to_dict` gives the ``summary.json`` content.
+
+    ``obstacles`` reports, in the world's order, the obstacles the path came within
+    :data:`NEAR_PATH_M` of (those it met included): ``obstacles_near_path`` of the
+    world's ``obstacles_total``. ``collided``, ``time_inside_s``, ``max_penetration_m``
+    and ``min_clearance_m`` are over every obstacle (no farther one can be met, and the
+    clearance search widens until it finds the nearest)."""
 
     scenario: str
     plant: str
@@ -127,6 +146,8 @@ class RunSummary:
     max_penetration_m: float
     min_clearance_m: float | None
     obstacles: list[ObstacleReport]
+    obstacles_total: int
+    obstacles_near_path: int
     reference_speed_mps: float
     legs: list[LegReport]
     max_speed_mps: float
@@ -168,15 +189,113 @@ class RunSummary:
         return out
 
 
-def _path_collisions(result: SimulationResult, obstacle: Polytope) -> ObstacleReport:
+def _clearances(
+    obstacles: ObstacleSet, points: FloatArray, radius: float
+) -> tuple[IntArray, FloatArray]:
+    """The obstacles whose boxes come within ``radius`` [m] of the samples ``points`` (m, 3),
+    ascending, and their distances [m] to the samples: exact where at most ``radius``
+    (farther ones are ``inf`` or exact). The samples are queried :data:`_CHUNK` at a time."""
+    heads = np.arange(0, points.shape[0], _CHUNK)
+    lower = np.minimum.reduceat(points, heads, axis=0) - radius
+    upper = np.maximum.reduceat(points, heads, axis=0) + radius
+    chunks, near = obstacles.grid.near_boxes(lower, upper)
+    order = np.argsort(near, kind="stable")  # by obstacle, chunks ascending within
+    return path_kernels.near_distances(
+        obstacles.normals,
+        obstacles.offsets,
+        obstacles.face_starts,
+        obstacles.is_box,
+        obstacles.lower,
+        obstacles.upper,
+        obstacles.centres,
+        points,
+        _CHUNK,
+        chunks[order],
+        near[order],
+        radius,
+    )
+
+
+def _contacts(
+    result: SimulationResult, obstacles: ObstacleSet, finite: NDArray[np.bool_]
+) -> tuple[dict[int, float], FloatArray]:
+    """The time inside [s] of each obstacle the path entered, and each obstacle's deepest
+    penetration [m] (n,), from the segments between ``finite`` samples only; a segment can
+    meet only an obstacle whose box meets the segment's box."""
     pts = result.path_positions
-    dt = np.diff(result.path_times)
-    overlap = obstacle.segment_overlap(pts[:-1], pts[1:])
-    time_inside = float(np.sum(overlap * dt))
-    depth = float(obstacle.penetrations(pts).max()) if len(pts) else 0.0
-    collided = bool(time_inside > 0.0 or depth > 0.0)
-    clearance = 0.0 if collided else obstacle.min_distance(pts)[0]
-    return ObstacleReport(obstacle.name, collided, time_inside, depth, clearance)
+    if pts.shape[0] >= 2:
+        a, b = pts[:-1], pts[1:]
+        segments = np.flatnonzero(finite[:-1] & finite[1:])
+    else:  # one sample: a segment of no length, for its penetration only
+        a = b = pts
+        segments = np.zeros(1, dtype=np.int64)
+    queries, hits = obstacles.grid.near_boxes(
+        np.minimum(a[segments], b[segments]), np.maximum(a[segments], b[segments])
+    )
+    pair_segments = segments[queries]
+    overlap, depth = path_kernels.segment_contacts(
+        obstacles.normals,
+        obstacles.offsets,
+        obstacles.face_starts,
+        np.ascontiguousarray(a, dtype=float),
+        np.ascontiguousarray(b, dtype=float),
+        pair_segments,
+        hits,
+        len(obstacles),
+    )
+    time_inside: dict[int, float] = {}
+    if pts.shape[0] >= 2:
+        dt = np.diff(result.path_times)
+        for k in np.unique(hits[overlap > 0.0]).tolist():
+            # Over every segment, zeros included, so that numpy's pairwise sum groups the
+            # terms as it did when every obstacle was clipped against the whole path.
+            share = np.zeros(dt.shape[0])
+            mine = hits == k
+            share[pair_segments[mine]] = overlap[mine]
+            time_inside[k] = float(np.sum(share * dt))
+    return time_inside, depth
+
+
+def _path_collisions(
+    result: SimulationResult, obstacles: ObstacleSet
+) -> tuple[list[ObstacleReport], float | None]:
+    """The reports of the obstacles near the path (see :data:`NEAR_PATH_M`) and the least
+    clearance [m] from the path to any obstacle (``None`` without obstacles).
+
+    Only the obstacles the spatial index names near the path are visited. The figures are
+    those of ``Polytope``'s ``segment_overlap``, ``penetrations`` and ``min_distance`` over
+    the whole path (bit for bit for boxes; see ``path_kernels``). Samples that are not
+    finite (a diverged plant's last one) and the segments that end at them are left out."""
+    finite = np.all(np.isfinite(result.path_positions), axis=1)
+    if len(obstacles) == 0 or not finite.any():
+        return [], None
+    time_inside, depth = _contacts(result, obstacles, finite)
+    collided = {k for k, t in time_inside.items() if t > 0.0}
+    collided.update(np.flatnonzero(depth > 0.0).tolist())
+    samples = np.ascontiguousarray(result.path_positions[finite], dtype=float)
+    ids, distance = _clearances(obstacles, samples, NEAR_PATH_M)
+    clearance = dict(zip(ids.tolist(), distance.tolist(), strict=True))
+    near = sorted(collided | {k for k, d in clearance.items() if d <= NEAR_PATH_M})
+    reports = [
+        ObstacleReport(
+            name=obstacles.names[k],
+            collided=k in collided,
+            time_inside_s=time_inside.get(k, 0.0),
+            max_penetration_m=float(depth[k]),
+            min_clearance_m=0.0 if k in collided else clearance[k],
+        )
+        for k in near
+    ]
+    if reports:
+        return reports, min(r.min_clearance_m for r in reports)
+    # Nothing within NEAR_PATH_M: widen the search until the nearest obstacle is inside it
+    # (an obstacle within r has its box within r, so the best found is then the minimum).
+    radius = NEAR_PATH_M
+    while True:
+        radius *= 2.0
+        _, distance = _clearances(obstacles, samples, radius)
+        if distance.size and float(distance.min()) <= radius:
+            return [], float(distance.min())
 
 
 def _legs(result: SimulationResult, times: Sequence[float | None], speed: float) -> list[LegReport]:
@@ -315,13 +434,16 @@ def summarize(
     planning: PlanningReport | None = None,
 ) -> RunSummary:
     """All the figures of a run (see :class:`RunSummary`). Collisions are checked along the
-    plant's dense path, segment by segment (exact for the straight pieces between its samples).
+    plant's dense path, segment by segment (exact for the straight pieces between its samples),
+    against the obstacles near it only (``obstacles`` may be an ``ObstacleSet`` or any
+    sequence of polytopes; its grid finds them).
 
     ``mission`` is what was flown; when it is a planned route, ``user_index`` gives the row
     of each of the user's waypoints in it, and waypoints, legs and the verdict count the
     user's waypoints only (via-points are the planner's business). ``planning`` describes
     the route."""
-    reports = [_path_collisions(result, o) for o in obstacles]
+    world = as_obstacle_set(obstacles)
+    reports, min_clearance = _path_collisions(result, world)
     rows = list(range(mission.n_waypoints)) if user_index is None else [int(i) for i in user_index]
     user_waypoints = mission.waypoints[rows]
     times: list[float | None] = [result.waypoint_times.get(j) for j in rows]
@@ -358,8 +480,10 @@ def summarize(
         collided=any(r.collided for r in reports),
         time_inside_s=float(sum(r.time_inside_s for r in reports)),
         max_penetration_m=max((r.max_penetration_m for r in reports), default=0.0),
-        min_clearance_m=min((r.min_clearance_m for r in reports), default=None),
+        min_clearance_m=min_clearance,
         obstacles=reports,
+        obstacles_total=len(world),
+        obstacles_near_path=len(reports),
         reference_speed_mps=mission.speed,
         legs=legs,
         max_speed_mps=float(np.linalg.norm(result.path_velocities, axis=1).max()),

@@ -8,7 +8,8 @@ repeated waypoint, a thrust box that cannot hold hover) is reported, not raised.
 Items name what is wrong: a field path as ``--set`` writes it (``mission.waypoints.3``,
 ``controller.thrust``), a leg ``leg 2->3`` (the straight segment from ``mission.waypoints.2``
 to ``mission.waypoints.3``; indices are 0-based like ``--set``'s), an obstacle
-``obstacles.0 (name)``, or a leg against an obstacle ``leg 2->3, obstacles.0 (name)``.
+``obstacles.0 (name)`` (``obstacles_file.17 (name)`` for one of ``obstacles_file``), or a
+leg against an obstacle ``leg 2->3, obstacles.0 (name)``.
 
 Codes (their string values are stable; errors make ``waypoint-mpc check`` exit with 1 and
 ``waypoint-mpc run`` refuse to fly without ``--force``):
@@ -60,6 +61,11 @@ Decisions:
   overshoots waypoints by about as much, and an obstacle is perceived within ``beta`` of the
   position. Obstacles farther from a leg are never perceived while it is flown. A leg that
   crosses an obstacle is reported only as ``leg-crosses-obstacle`` for that obstacle.
+- **Only near obstacles are visited.** A waypoint is tested against the obstacles whose
+  bounding box holds it, a leg against those whose box comes within its search radius
+  (``beta + lambda`` for the face rule, else the contact tolerance), found by the
+  obstacles' grid (``world.spatial_index``) along the leg piece by piece: the others can
+  have no finding, so a city of thousands of buildings costs the few along the mission.
 - **Braking** (``braking-distance``, for obstacles near a leg that has an exterior face):
   the constraint of docs/method.md §4 is one half-space, so only the velocity component into its
   face must be cancelled, not the whole speed. The face is the one the controller picks
@@ -105,9 +111,11 @@ from waypoint_mpc.scenarios.files import (
     ThrustSpec,
     budget_problems,
 )
+from waypoint_mpc.scenarios.obstacle_files import FIELD as FILE_FIELD
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
 from waypoint_mpc.scenarios.timing import check_timing
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -118,6 +126,16 @@ _ON_FACE_TOLERANCE = 1e-9
 
 _CONTACT_TOLERANCE = 1e-9
 """[m] a leg this close to an obstacle touches it."""
+
+_QUERY_SLACK = 1e-6
+"""[m] the spatial queries look this much farther than needed, so that rounding in the
+pieces of a leg never drops an obstacle (the exact tests below decide)."""
+
+_PIECE_MIN = 1.0
+"""[m] a leg is queried in pieces about as long as the search radius, at least this ..."""
+
+_MAX_PIECES = 100_000
+"""... and in at most this many pieces (a leg of hundreds of kilometres)."""
 
 
 class Severity(enum.Enum):
@@ -323,17 +341,17 @@ def check_scenario(scenario: Scenario) -> CheckReport:
     out = _Collector()
     # The run's size (time limit, steps, samples, acceleration per kg): the loader refuses
     # these, but a Scenario validated directly may still carry them.
-    budget = budget_problems(scenario)
+    try:
+        budget = budget_problems(scenario)
+    except ConfigError as exc:  # an obstacles file that cannot be read: nothing to size
+        out.error(CheckCode.INVALID_VALUE, exc.field, f"{short_repr(exc.value)}: {exc.reason}")
+        return out.report()
     for path, value, reason in budget:
         out.error(CheckCode.INVALID_VALUE, path, f"{short_repr(value)}: {reason}")
     if budget:
         return out.report()
     mission = scenario.mission
     waypoints = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
-    labels = [
-        f"obstacles.{i}" + (f" ({spec.name})" if spec.name else "")
-        for i, spec in enumerate(scenario.obstacles)
-    ]
 
     # Values the model refuses, each reported once (the checks below skip what is missing).
     environment = out.build(
@@ -342,11 +360,7 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         )
     )
     thrust = out.build(scenario.controller.thrust.build)
-    obstacles: list[tuple[str, Polytope]] = []
-    for i, spec in enumerate(scenario.obstacles):
-        built = out.build(functools.partial(spec.build, i))
-        if built is not None:
-            obstacles.append((labels[i], built))
+    obstacles, labels = _build_obstacles(out, scenario)
     if waypoints.shape[0] < 2:
         out.error(
             CheckCode.INVALID_VALUE,
@@ -402,13 +416,18 @@ def check_scenario(scenario: Scenario) -> CheckReport:
     beta = scenario.controller.perception_radius
     beta_ok = math.isfinite(beta) and beta >= 0.0
 
-    _check_waypoints(out, waypoints, environment, obstacles, mission.detection_radius, lam_ok)
+    _check_waypoints(
+        out, waypoints, environment, obstacles, labels, mission.detection_radius, lam_ok
+    )
     accel = _check_thrust(out, thrust, mass, np.array(scenario.disturbance.force, dtype=float))
-    if beta_ok and beta == 0.0 and scenario.obstacles:
+    n_obstacles = len(scenario.obstacles) + sum(
+        label.startswith(f"{FILE_FIELD}.") for label in labels
+    )
+    if beta_ok and beta == 0.0 and n_obstacles:
         out.warning(
             CheckCode.AVOIDANCE_OFF,
             "controller.perception_radius",
-            f"beta = 0 switches obstacle avoidance off: none of the {len(scenario.obstacles)} "
+            f"beta = 0 switches obstacle avoidance off: none of the {n_obstacles} "
             "obstacle(s) will be avoided; set controller.perception_radius > 0 [m] to avoid them",
         )
     planning = scenario.planning.enabled
@@ -416,6 +435,7 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         out,
         waypoints,
         obstacles,
+        labels,
         crossing_is_error=not planning,
         face_rule=scenario.controller.avoidance is AvoidanceMode.FACE,
         beta=beta if beta_ok else 0.0,
@@ -428,25 +448,70 @@ def check_scenario(scenario: Scenario) -> CheckReport:
     if planning and environment is not None and not out.has_errors():
         _check_route(out, scenario)
     _check_planned_route(out, scenario, waypoints)
-    if environment is not None:
-        for label, obstacle in obstacles:
-            lo, hi = obstacle.vertices.min(axis=0), obstacle.vertices.max(axis=0)
-            if np.any(lo > environment.upper) or np.any(hi < environment.lower):
-                out.warning(
-                    CheckCode.OBSTACLE_OUTSIDE_ENVIRONMENT,
-                    label,
-                    f"spans {_fmt(lo)} to {_fmt(hi)} m, wholly outside the environment "
-                    f"{_fmt(environment.lower)} to {_fmt(environment.upper)} m: it can never "
-                    "be met; check its coordinates (or remove it)",
-                )
+    if environment is not None and len(obstacles):
+        # Every obstacle's vertex extremes at once (as each one's vertices.min/max).
+        heads = obstacles.vertex_starts[:-1]
+        lows = np.minimum.reduceat(obstacles.vertices, heads, axis=0)
+        highs = np.maximum.reduceat(obstacles.vertices, heads, axis=0)
+        outside = np.any(lows > environment.upper, axis=1) | np.any(
+            highs < environment.lower, axis=1
+        )
+        for k in np.flatnonzero(outside).tolist():
+            out.warning(
+                CheckCode.OBSTACLE_OUTSIDE_ENVIRONMENT,
+                labels[k],
+                f"spans {_fmt(lows[k])} to {_fmt(highs[k])} m, wholly outside the environment "
+                f"{_fmt(environment.lower)} to {_fmt(environment.upper)} m: it can never "
+                "be met; check its coordinates (or remove it)",
+            )
     return out.report()
+
+
+def _build_obstacles(out: _Collector, scenario: Scenario) -> tuple[ObstacleSet, list[str]]:
+    """The obstacles that can be built, stacked, and their labels (same order):
+    ``obstacles.3 (name)`` for ``obstacles``, then ``obstacles_file.17 (name)`` for the
+    file's. All at once when every one builds (the common case: the scenario stacks them
+    without per-obstacle work); otherwise one by one, so that each inline obstacle that
+    cannot be built is an ``invalid-value`` finding of its own (the file is one)."""
+    inline = [
+        f"obstacles.{i}" + (f" ({spec.name})" if spec.name else "")
+        for i, spec in enumerate(scenario.obstacles)
+    ]
+    try:
+        world = as_obstacle_set(scenario.build_obstacles())
+    except ConfigError:
+        built: list[Polytope] = []
+        labels: list[str] = []
+        for i, spec in enumerate(scenario.obstacles):
+            polytope = out.build(functools.partial(spec.build, i))
+            if polytope is not None:
+                built.append(polytope)
+                labels.append(inline[i])
+        parts = [ObstacleSet.from_polytopes(built)]
+        from_file = out.build(scenario.file_obstacles)
+        if from_file is not None:
+            parts.append(from_file)
+            labels += _file_labels(from_file.names)
+        return ObstacleSet.concatenate(parts), labels
+    return world, inline + _file_labels(world.names[len(inline) :])
+
+
+def _file_labels(names: Sequence[str]) -> list[str]:
+    """Labels of the obstacles of ``obstacles_file``, ``obstacles_file.j (name)`` (an
+    unnamed entry is named ``obstacles_file.j`` already: the label is that alone)."""
+    out = []
+    for j, name in enumerate(names):
+        item = f"{FILE_FIELD}.{j}"
+        out.append(item if name == item else f"{item} ({name})")
+    return out
 
 
 def _check_waypoints(
     out: _Collector,
     waypoints: FloatArray,
     environment: EnvironmentBox | None,
-    obstacles: list[tuple[str, Polytope]],
+    obstacles: ObstacleSet,
+    labels: Sequence[str],
     lam: float,
     lam_ok: bool,
 ) -> None:
@@ -487,14 +552,16 @@ def _check_waypoints(
                 f"{_fmt(w)} m: {where} lies outside the environment {_fmt(environment.lower)} "
                 f"to {_fmt(environment.upper)} m; move it inside or widen environment.min/max",
             )
-        for label, obstacle in obstacles:
+        # Only an obstacle whose box holds the waypoint can hold it.
+        for k in obstacles.near_box(w, w).tolist():
+            obstacle = obstacles[k]
             if obstacle.contains(w):
                 depth = obstacle.penetration(w)
                 how = f"{depth:.3g} m deep inside" if depth > 0.0 else "on the boundary of"
                 out.error(
                     CheckCode.WAYPOINT_IN_OBSTACLE,
                     item,
-                    f"{_fmt(w)} m: {where} lies {how} {label}; move it outside the obstacle",
+                    f"{_fmt(w)} m: {where} lies {how} {labels[k]}; move it outside the obstacle",
                 )
 
 
@@ -603,10 +670,25 @@ def _check_planned_route(out: _Collector, scenario: Scenario, waypoints: FloatAr
             )
 
 
+def _near_leg(obstacles: ObstacleSet, a: FloatArray, b: FloatArray, radius: float) -> list[int]:
+    """The obstacles whose boxes come within ``radius`` [m] of the segment ``a -> b``,
+    ascending: the leg is queried in pieces about ``radius`` long, so that a long diagonal
+    leg does not collect every obstacle of the box it spans."""
+    length = float(np.linalg.norm(b - a))
+    pieces = min(max(1, math.ceil(length / max(radius, _PIECE_MIN))), _MAX_PIECES)
+    ends = a + np.linspace(0.0, 1.0, pieces + 1)[:, None] * (b - a)
+    grow = radius + _QUERY_SLACK
+    lower = np.minimum(ends[:-1], ends[1:]) - grow
+    upper = np.maximum(ends[:-1], ends[1:]) + grow
+    _, near = obstacles.grid.near_boxes(lower, upper)
+    return [int(k) for k in np.unique(near)]
+
+
 def _check_legs(
     out: _Collector,
     waypoints: FloatArray,
-    obstacles: list[tuple[str, Polytope]],
+    obstacles: ObstacleSet,
+    labels: Sequence[str],
     crossing_is_error: bool,
     face_rule: bool,
     beta: float,
@@ -616,18 +698,23 @@ def _check_legs(
     margin: float | None,
     accel: tuple[FloatArray, FloatArray, FloatArray] | None,
 ) -> None:
+    """Each leg against the obstacles near it: contact within ``_CONTACT_TOLERANCE``, and
+    (the face rule with ``beta > 0``) the face and braking checks within ``beta + lambda``.
+    Farther obstacles can have no finding, so the spatial index leaves them out."""
+    if not crossing_is_error:
+        return  # the planner routes around obstacles; its failure is no-route
+    radius = _CONTACT_TOLERANCE + (beta + lam if face_rule and beta > 0.0 else 0.0)
     for j in range(waypoints.shape[0] - 1):
         a, b = waypoints[j], waypoints[j + 1]
         length = float(np.linalg.norm(b - a))
         if length == 0.0:  # reported as waypoint-duplicate
             continue
         leg = f"leg {j}->{j + 1}"
-        for label, obstacle in obstacles:
-            item = f"{leg}, {label}"
+        for k in _near_leg(obstacles, a, b, radius):
+            obstacle = obstacles[k]
+            item = f"{leg}, {labels[k]}"
             inside = float(obstacle.segment_overlap(a, b)[0]) * length
             distance, t_min = _segment_distance(obstacle, a, b)
-            if not crossing_is_error:
-                continue  # the planner routes around obstacles; its failure is no-route
             if inside > 0.0 or distance <= _CONTACT_TOLERANCE:
                 # A crossing shorter than the contact tolerance is a touch (a corner or an
                 # edge met exactly), not a length worth printing.

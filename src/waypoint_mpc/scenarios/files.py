@@ -4,15 +4,22 @@ mission, obstacles, environment, disturbance, simulation limits).
 The YAML structure is the pydantic model below; ``--set key.path=value`` overrides follow
 the same structure (list items by index, e.g. ``obstacles.0.box.max=[4, 11, 12]``). Every
 error names the field path and the offending value. Numbers must be finite everywhere.
+
+A large world keeps its obstacles in a file beside the scenario (``obstacles_file``: NPZ,
+read by ``scenarios.obstacle_files``, or YAML, a list of ``obstacles`` entries read here).
+A scenario builds its obstacles once (:meth:`Scenario.build_obstacles`), as one
+:class:`ObstacleSet`: every run of boxes in one vectorised step, the other obstacles one by
+one, inline ones first, in file order.
 """
 
 from __future__ import annotations
 
 import enum
+import functools
+import itertools
 import math
 import os
 import re
-import stat
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
@@ -25,6 +32,8 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    PrivateAttr,
+    TypeAdapter,
     ValidationError,
     model_validator,
 )
@@ -35,10 +44,22 @@ from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
+from waypoint_mpc.scenarios.obstacle_files import (
+    FIELD as OBSTACLES_FILE_FIELD,
+)
+from waypoint_mpc.scenarios.obstacle_files import (
+    MAX_GENERAL_OBSTACLES,
+    MAX_OBSTACLES,
+    EntryRanges,
+    ObstacleFileError,
+    file_size_problem,
+    read_npz_obstacles,
+)
 from waypoint_mpc.scenarios.timing import flying_time_limit, route_timing
 from waypoint_mpc.simulation import SimulationConfig
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet
 from waypoint_mpc.world.polytope import Polytope
 
 # --- ranges ----------------------------------------------------------------------------
@@ -73,6 +94,14 @@ MAX_RK4_STEPS = 1_000_000_000
 """Quadrotor integration steps per run: time limit / integration_step."""
 MAX_NAME_LENGTH = 100
 """[characters] of ``name`` (it becomes a folder name)."""
+MAX_PATH_LENGTH = 4096
+"""[characters] of ``obstacles_file``."""
+NORMAL_LIMIT = 1e6
+"""|entry| of an H-form normal (rows are normalised)."""
+OFFSET_LIMIT = 1e13
+"""[m] |offset| of an H-form face: a coordinate times a normal's entry."""
+OBSTACLE_FILE_SUFFIXES = (".npz", ".yaml", ".yml")
+"""The formats of ``obstacles_file``, by the file's suffix (any case)."""
 
 
 def _range(
@@ -95,8 +124,8 @@ ForceComponent = Annotated[float, _range(ge=-FORCE_LIMIT, le=FORCE_LIMIT)]
 Force3 = tuple[ForceComponent, ForceComponent, ForceComponent]
 Speed = Annotated[float, _range(le=100.0, domain_gt=0.0)]
 """[m/s] (0, 100]; below MIN_SPEED is refused by :func:`budget_problems`."""
-NormalComponent = Annotated[float, _range(ge=-1e6, le=1e6)]
-Offset = Annotated[float, _range(ge=-1e13, le=1e13)]
+NormalComponent = Annotated[float, _range(ge=-NORMAL_LIMIT, le=NORMAL_LIMIT)]
+Offset = Annotated[float, _range(ge=-OFFSET_LIMIT, le=OFFSET_LIMIT)]
 Seconds = Annotated[float, _range(ge=0.0, le=MAX_TIME)]
 InertiaEntry = Annotated[float, _range(ge=-1e4, le=1e4)]
 
@@ -128,6 +157,29 @@ RunName = Annotated[
         json_schema_extra={"pattern": r'^[^/\\.\s:*?"<>|\x00-\x1f]([^/\\:*?"<>|\x00-\x1f]*\S)?$'},
     ),
     AfterValidator(_safe_name),
+]
+
+
+def _obstacles_path(value: str) -> str:
+    """``obstacles_file`` as an absolute path (a relative one is relative to the working
+    folder here: :func:`load_raw` has already made a file's own relative to its folder)."""
+    if "\x00" in value:
+        raise ValueError("must not contain a NUL character")
+    if Path(value).suffix.lower() not in OBSTACLE_FILE_SUFFIXES:
+        raise ValueError(
+            "must name an NPZ (.npz) or YAML (.yaml, .yml) file of obstacles (docs/scenarios.md §4)"
+        )
+    return os.path.abspath(value)
+
+
+ObstaclesPath = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=MAX_PATH_LENGTH,
+        json_schema_extra={"pattern": r"\.([nN][pP][zZ]|[yY][aA]?[mM][lL])$"},
+    ),
+    AfterValidator(_obstacles_path),
 ]
 
 
@@ -388,8 +440,11 @@ class ObstacleSpec(_Strict):
             )
         return self
 
-    def build(self, index: int) -> Polytope:
-        name = self.name or f"obstacles.{index}"
+    def build(self, index: int, path: str = "obstacles") -> Polytope:
+        """The obstacle, item ``index`` of the list at ``path`` (``obstacles``, or
+        ``obstacles_file`` for the entries of a YAML obstacles file); named ``name``, else
+        ``path.index``; errors name ``path.index.box.max`` and the like."""
+        name = self.name or f"{path}.{index}"
         try:
             if self.box is not None:
                 return Polytope.from_box(self.box.min, self.box.max, name=name)
@@ -399,10 +454,10 @@ class ObstacleSpec(_Strict):
             return Polytope.from_halfspaces(self.halfspaces.Theta, self.halfspaces.theta, name=name)
         except ConfigError as exc:
             raise type(exc)(
-                self._scenario_path(index, name, exc.field), exc.value, exc.reason
+                self._scenario_path(index, name, exc.field, path), exc.value, exc.reason
             ) from None
 
-    def _scenario_path(self, index: int, name: str, field: str) -> str:
+    def _scenario_path(self, index: int, name: str, field: str, path: str = "obstacles") -> str:
         """The scenario path of a geometry error, which the geometry names after the
         obstacle (``building-1.max``) rather than after its place in the file."""
         suffix = field.removeprefix(name)
@@ -414,7 +469,42 @@ class ObstacleSpec(_Strict):
             form = "halfspaces" + (
                 _dotted(suffix) if suffix.startswith((".Theta", ".theta")) else ""
             )
-        return f"obstacles.{index}.{form}"
+        return f"{path}.{index}.{form}"
+
+
+def build_obstacle_specs(specs: Sequence[ObstacleSpec], path: str = "obstacles") -> ObstacleSet:
+    """The obstacles ``specs`` (items of the list at ``path``), stacked in their order: each
+    run of consecutive boxes in one vectorised step, the other obstacles one by one.
+
+    The same obstacles as ``[spec.build(i, path) for i, spec in enumerate(specs)]`` (the
+    reference), and the same error: when the fast path meets a bad obstacle, the reference
+    runs, so that the first bad one in file order raises its own error.
+    """
+    try:
+        return _stack_specs(specs, path)
+    except ConfigError:
+        for i, spec in enumerate(specs):
+            spec.build(i, path)
+        raise
+
+
+def _stack_specs(specs: Sequence[ObstacleSpec], path: str) -> ObstacleSet:
+    parts: list[ObstacleSet] = []
+    runs = itertools.groupby(enumerate(specs), key=lambda item: item[1].box is not None)
+    for is_box, run in runs:
+        items = list(run)
+        if not is_box:
+            parts.append(ObstacleSet.from_polytopes([spec.build(i, path) for i, spec in items]))
+            continue
+        boxes = [spec.box for _, spec in items if spec.box is not None]
+        parts.append(
+            ObstacleSet.from_boxes(
+                np.array([box.min for box in boxes], dtype=float),
+                np.array([box.max for box in boxes], dtype=float),
+                names=[spec.name or f"{path}.{i}" for i, spec in items],
+            )
+        )
+    return ObstacleSet.concatenate(parts)
 
 
 class EnvironmentSpec(_Strict):
@@ -497,6 +587,41 @@ class GeodeticOriginSpec(_Strict):
     """Altitude [m] AMSL of the origin (the ground, z = 0)."""
 
 
+class _Built:
+    """What a scenario built once and keeps (its obstacles), with what it was built from.
+
+    Not part of the scenario's value: every two compare equal, and a copy or a pickle
+    starts empty (a worker builds again rather than receive the arrays). A new one replaces
+    the old whenever something is built, so that copies (``model_copy``, which shares it)
+    never see each other's work; ``model_copy(update=...)`` with new obstacles or another
+    file finds its sources changed and builds again.
+    """
+
+    __slots__ = ("file", "file_obstacles", "inline", "obstacles")
+
+    def __init__(
+        self,
+        inline: list[ObstacleSpec] | None = None,
+        file: str | None = None,
+        obstacles: ObstacleSet | None = None,
+        file_obstacles: ObstacleSet | None = None,
+    ) -> None:
+        self.inline = inline
+        """The ``obstacles`` list ``obstacles`` was built from (held, compared by identity)."""
+        self.file = file
+        """The ``obstacles_file`` that ``file_obstacles`` (and ``obstacles``) came from."""
+        self.obstacles = obstacles
+        self.file_obstacles = file_obstacles
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Built)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[type[_Built], tuple[()]]:
+        return (_Built, ())
+
+
 class Scenario(_Strict):
     """A whole run. See the README for the file format."""
 
@@ -516,6 +641,10 @@ class Scenario(_Strict):
     """The flight volume r_min <= r <= r_max [m]."""
     obstacles: list[ObstacleSpec] = []
     """Convex obstacles: boxes, vertex sets or H-form."""
+    obstacles_file: ObstaclesPath | None = None
+    """A file of more obstacles, NPZ or YAML (docs/scenarios.md §4), which follow those of
+    obstacles; a relative path is relative to the scenario file's folder, and the loaded
+    scenario holds it absolute. null: none."""
     disturbance: DisturbanceSpec = DisturbanceSpec()
     """Constant disturbance (wind) force."""
     simulation: SimulationSpec = SimulationSpec()
@@ -525,6 +654,8 @@ class Scenario(_Strict):
     geodetic_origin: GeodeticOriginSpec | None = None
     """Latitude, longitude and altitude of the ENU origin (x east, y north, z up), for
     missions imported from or exported to ground-station files; null: none."""
+
+    _built: _Built = PrivateAttr(default_factory=_Built)
 
     # --- building the run's objects ------------------------------------------------------
 
@@ -551,8 +682,43 @@ class Scenario(_Strict):
             # mission.waypoints[2] -> mission.waypoints.2, the form --set accepts.
             raise type(exc)(_dotted(exc.field), exc.value, exc.reason) from None
 
-    def build_obstacles(self) -> list[Polytope]:
-        return [spec.build(i) for i, spec in enumerate(self.obstacles)]
+    def build_obstacles(self) -> ObstacleSet:
+        """Every obstacle, as one :class:`ObstacleSet`: ``obstacles`` (index ``i`` is
+        ``obstacles.<i>``), then those of ``obstacles_file``. Built on the first call, then
+        kept; an obstacle that cannot be built raises its ConfigError (``obstacles.3.box.max``,
+        or ``obstacles_file`` for the file), and nothing is kept."""
+        built = self._built
+        if (
+            built.obstacles is None
+            or built.inline is not self.obstacles
+            or built.file != self.obstacles_file
+        ):
+            inline = build_obstacle_specs(self.obstacles)
+            from_file = self.file_obstacles()
+            obstacles = ObstacleSet.concatenate([inline, from_file]) if from_file else inline
+            self._built = built = _Built(self.obstacles, self.obstacles_file, obstacles, from_file)
+        assert built.obstacles is not None
+        return built.obstacles
+
+    def file_obstacles(self) -> ObstacleSet:
+        """The obstacles of ``obstacles_file`` (none without one), read and built on the
+        first call, then kept; a file that cannot be used raises an ObstacleFileError
+        naming it and its first bad entry."""
+        path = self.obstacles_file
+        if path is None:
+            return ObstacleSet.empty()
+        built = self._built
+        if built.file == path and built.file_obstacles is not None:
+            return built.file_obstacles
+        from_file = load_obstacles_file(Path(path))
+        self._built = _Built(file=path, file_obstacles=from_file)
+        return from_file
+
+    @property
+    def n_obstacles(self) -> int:
+        """How many obstacles the scenario has: ``obstacles`` and those of
+        ``obstacles_file`` (which is read for it, once)."""
+        return len(self.obstacles) + len(self.file_obstacles())
 
     def build_controller_config(self) -> ControllerConfig:
         c = self.controller
@@ -631,6 +797,8 @@ class Scenario(_Strict):
         self.build_plant()
 
     def to_yaml(self) -> str:
+        """The scenario as YAML, every default filled in; ``obstacles_file`` stays a path
+        (absolute), its obstacles are not copied in."""
         return yaml.safe_dump(
             self.model_dump(mode="json"), sort_keys=False, default_flow_style=None
         )
@@ -692,13 +860,14 @@ def budget_problems(scenario: Scenario) -> list[tuple[str, object, str]]:
         out.append(("mission.speed", speed, f"must be >= {MIN_SPEED} m/s (1 cm/s)"))
         return out
     controller = scenario.controller
-    rows = controller.horizon * (6 + len(scenario.obstacles))
+    n_obstacles = scenario.n_obstacles
+    rows = controller.horizon * (6 + n_obstacles)
     if controller.avoidance is AvoidanceMode.FACE and rows > MAX_FACE_ROWS:
         out.append(
             (
                 "controller.horizon",
                 controller.horizon,
-                f"with avoidance: face and {len(scenario.obstacles)} obstacles the QP could "
+                f"with avoidance: face and {n_obstacles} obstacles the QP could "
                 f"have N x (6 + obstacles) = {rows} rows, more than {MAX_FACE_ROWS}; "
                 "shorten the horizon, use fewer obstacles or separating avoidance",
             )
@@ -785,7 +954,9 @@ def scenario_from_dict(data: object, source: str = "scenario", build: bool = Tru
     (:func:`budget_problems`), each error with its field path, all in one
     :class:`ScenarioError`. ``build=False`` stops there: domain problems (a repeated
     waypoint, a thrust box that cannot hold hover) then stay in the scenario for
-    ``check_scenario`` to report, all at once, instead of raising.
+    ``check_scenario`` to report, all at once, instead of raising. An ``obstacles_file``
+    is read, checked and built here either way: a file that cannot be used is refused (a
+    ScenarioError naming ``obstacles_file``, the file and its first bad entry).
     """
     if not isinstance(data, dict):
         raise ScenarioError(
@@ -799,6 +970,10 @@ def scenario_from_dict(data: object, source: str = "scenario", build: bool = Tru
         raise ScenarioError(
             [("(top level)", MISSING, "nested too deeply to be a scenario")], source
         ) from None
+    try:
+        scenario.file_obstacles()  # read, checked and built once, before anything else
+    except ConfigError as exc:
+        raise ScenarioError([(exc.field, exc.value, exc.reason)], source) from None
     budget = budget_problems(scenario)
     if budget:
         raise ScenarioError(budget, source)
@@ -838,17 +1013,21 @@ MAX_ALIAS_NODES = 100_000
 """YAML nodes the aliases of a document may expand to, together (their targets' sizes)."""
 MAX_DEPTH = 64
 """Nesting depth of YAML collections (a scenario needs 5)."""
+FAST_YAML_CHARS = 64 * 1024
+"""Documents longer than this are scanned and parsed by libyaml (when PyYAML has it): five
+times faster than PyYAML's own scanner, under the same budget (:class:`_FastBoundedLoader`)."""
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` with a budget: at most :data:`MAX_ALIASES` aliases, expanding to
-    at most :data:`MAX_ALIAS_NODES` nodes together, no recursive alias, at most
-    :data:`MAX_DEPTH` levels. Aliases share their target in the composed graph; it is the
-    consumers (validation, copies, messages) that would expand a "billion laughs" document,
-    so the budget is counted here, on the graph, before anything expands it."""
+class _Budget(yaml.composer.Composer):
+    """PyYAML's Python composer under a budget: at most :data:`MAX_ALIASES` aliases,
+    expanding to at most :data:`MAX_ALIAS_NODES` nodes together, no recursive alias, at
+    most :data:`MAX_DEPTH` levels. Aliases share their target in the composed graph; it is
+    the consumers (validation, copies, messages) that would expand a "billion laughs"
+    document, so the budget is counted here, on the graph, before anything expands it. A
+    loader puts it before its parser (which gives the events) and calls
+    :meth:`_start_budget` once built."""
 
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
+    def _start_budget(self) -> None:
         self._aliases = 0
         self._alias_nodes = 0
         self._depth = 0
@@ -866,8 +1045,9 @@ class _BoundedLoader(yaml.SafeLoader):
         return self._sizes[key]
 
     def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()  # type: ignore[no-untyped-call]
+        events: Any = self  # the parser's events, Python's or libyaml's
+        if events.check_event(yaml.AliasEvent):
+            event = events.peek_event()
             target = self.anchors.get(event.anchor) if event.anchor is not None else None
             if target is not None:
                 mark = event.start_mark
@@ -891,7 +1071,7 @@ class _BoundedLoader(yaml.SafeLoader):
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
-                event = self.peek_event()  # type: ignore[no-untyped-call]
+                event = events.peek_event()
                 raise yaml.composer.ComposerError(
                     None, None, f"nested more than {MAX_DEPTH} levels deep", event.start_mark
                 )
@@ -901,13 +1081,57 @@ class _BoundedLoader(yaml.SafeLoader):
         return node
 
 
-def safe_load(text: str, source: str, field: str = "(file)") -> Any:
-    """``yaml.safe_load`` within the budget of :class:`_BoundedLoader`; every failure is a
-    :class:`ScenarioError` naming ``field`` (never a traceback)."""
-    loader: _BoundedLoader | None = None
+class _BoundedLoader(_Budget, yaml.SafeLoader):
+    """``yaml.SafeLoader`` (PyYAML's Python scanner and parser) under :class:`_Budget`: the
+    reference loader, used for every document up to :data:`FAST_YAML_CHARS`."""
+
+    def __init__(self, stream: str) -> None:
+        yaml.SafeLoader.__init__(self, stream)
+        self._start_budget()
+
+
+_FastBoundedLoader: Any = None
+"""libyaml's loader under the budget, or None where PyYAML was built without libyaml."""
+if getattr(yaml, "__with_libyaml__", False):
+    from yaml._yaml import CParser
+    from yaml.constructor import SafeConstructor
+    from yaml.resolver import Resolver
+
+    class _CBoundedLoader(_Budget, CParser, SafeConstructor, Resolver):
+        """libyaml's scanner and parser (``CParser``, for the events) under
+        :class:`_Budget` (PyYAML's Python composer), so the budget, its messages and the
+        data are those of :class:`_BoundedLoader`, about five times faster; its marks
+        name no line snippet. libyaml's parser keeps its state on the heap and stops at
+        1000 levels, so a deep document never recurses in C: the composer refuses it at
+        :data:`MAX_DEPTH`."""
+
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)  # UnicodeEncodeError: a lone surrogate
+            _Budget.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
+            self._start_budget()
+
+    _FastBoundedLoader = _CBoundedLoader
+
+
+def safe_load(text: str, source: str, field: str = "(file)", fast: bool | None = None) -> Any:
+    """``yaml.safe_load`` within the budget of :class:`_Budget`; every failure is a
+    :class:`ScenarioError` naming ``field`` (never a traceback). ``fast``: read with
+    libyaml (:class:`_FastBoundedLoader`), or not; None: for texts over
+    :data:`FAST_YAML_CHARS`, where PyYAML has libyaml."""
+    if fast is None:
+        fast = len(text) > FAST_YAML_CHARS
+    loader: Any = None
     try:
-        loader = _BoundedLoader(text)  # reads (and checks) the first characters already
-        loader.name = source  # marks read "in <source>, line 3, column 5"
+        try:
+            # Either reads (and checks) the first characters already.
+            loader = _FastBoundedLoader(text) if fast and _FastBoundedLoader else None
+        except UnicodeEncodeError:  # a lone surrogate (from a --set): PyYAML's reader says
+            loader = None
+        if loader is None:
+            loader = _BoundedLoader(text)
+            loader.name = source  # marks read "in <source>, line 3, column 5"
         return loader.get_single_data()
     except yaml.YAMLError as exc:
         reason = "not valid YAML: " + str(exc).replace('"<unicode string>"', repr(source))
@@ -921,31 +1145,20 @@ def safe_load(text: str, source: str, field: str = "(file)") -> Any:
     raise ScenarioError([(field, source if field == "(file)" else text, reason)], source)
 
 
-def read_text_file(path: Path, what: str = "scenario") -> str:
+def read_text_file(path: Path, what: str = "scenario", kind: str = "a scenario file") -> str:
     """The text of a regular file of at most :data:`MAX_FILE_BYTES`, decoded as UTF-8 (a
     leading byte-order mark is dropped); anything else is a :class:`ScenarioError` naming
-    the file: not found, a directory, not a regular file (a FIFO or a device would block or
-    never end), too large, unreadable, or not UTF-8 (with the byte offset)."""
+    the file (as the field ``what``, a ``kind`` of file): not found, a directory, not a
+    regular file (a FIFO or a device would block or never end), too large, unreadable, or
+    not UTF-8 (with the byte offset)."""
     label = str(path)
 
     def refuse(reason: str) -> ScenarioError:
         return ScenarioError([(what, label, reason)], label)
 
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        raise refuse("file not found") from None
-    except OSError as exc:
-        raise refuse(f"cannot be read: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise refuse("is a directory, not a scenario file")
-    if not stat.S_ISREG(info.st_mode):
-        raise refuse("is not a regular file (a pipe, socket or device)")
-    if info.st_size > MAX_FILE_BYTES:
-        raise refuse(
-            f"is {info.st_size} bytes; a scenario file may hold at most {MAX_FILE_BYTES} "
-            "bytes (16 MiB)"
-        )
+    problem = file_size_problem(path, MAX_FILE_BYTES, kind)
+    if problem is not None:
+        raise refuse(problem)
     try:
         with path.open("rb") as handle:
             raw = handle.read(MAX_FILE_BYTES + 1)
@@ -968,7 +1181,8 @@ def load_raw(name_or_path: str) -> tuple[dict[str, Any], str]:
     """Raw scenario data and its source label, from a built-in name or a YAML path (read
     by :func:`read_text_file` and :func:`safe_load`, within their limits)."""
     path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") or os.path.lexists(path):
+    from_file = path.suffix in (".yaml", ".yml") or os.path.lexists(path)
+    if from_file:
         text, source = read_text_file(path), str(path)
     else:
         text, source = builtin_text(name_or_path), name_or_path
@@ -977,7 +1191,111 @@ def load_raw(name_or_path: str) -> tuple[dict[str, Any], str]:
         raise ScenarioError(
             [("(top level)", type(data).__name__, "a scenario is a mapping of sections")], source
         )
+    if from_file:
+        _resolve_obstacles_file(data, path)
     return data, source
+
+
+def _resolve_obstacles_file(data: dict[str, Any], scenario_path: Path) -> None:
+    """A relative ``obstacles_file`` of the file ``scenario_path`` made absolute, against
+    that file's folder (so a copy of the scenario, a sweep's worker or a run folder's
+    ``scenario.yaml`` still finds it); anything else is left for validation to judge."""
+    value = data.get(OBSTACLES_FILE_FIELD)
+    if isinstance(value, str) and value and "\x00" not in value and not os.path.isabs(value):
+        folder = os.path.dirname(os.path.abspath(scenario_path))
+        data[OBSTACLES_FILE_FIELD] = os.path.join(folder, value)
+
+
+# --- obstacles files ---------------------------------------------------------------------
+
+ENTRY_RANGES = EntryRanges(
+    coordinate=COORDINATE_LIMIT,
+    normal=NORMAL_LIMIT,
+    offset=OFFSET_LIMIT,
+    name_length=MAX_NAME_LENGTH,
+)
+"""The ranges of an NPZ obstacles file's numbers: those of ``obstacles`` entries."""
+
+_OBSTACLE_ENTRIES = TypeAdapter(list[ObstacleSpec])
+
+
+def load_obstacles_file(path: Path) -> ObstacleSet:
+    """The obstacles of an obstacles file, NPZ or YAML by its suffix (docs/scenarios.md
+    §4), in its order; any problem raises an :class:`ObstacleFileError` naming the file
+    and its first bad entry, and nothing is returned.
+
+    The last few files read are kept, by path, size and modification time, so that the
+    runs of a sweep (each its own scenario, in one worker) read a city once; an
+    ObstacleSet is immutable, so they may share it."""
+    try:
+        info = path.stat()
+    except (OSError, ValueError):
+        return _read_obstacles_file(path)  # which says what is wrong
+    return _kept_obstacles_file(str(path.absolute()), info.st_size, info.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=2)
+def _kept_obstacles_file(path: str, size: int, mtime_ns: int) -> ObstacleSet:
+    return _read_obstacles_file(Path(path))
+
+
+def _read_obstacles_file(path: Path) -> ObstacleSet:
+    if path.suffix.lower() == ".npz":
+        return read_npz_obstacles(path, ENTRY_RANGES)
+    return read_yaml_obstacles(path)
+
+
+def read_yaml_obstacles(path: Path) -> ObstacleSet:
+    """The obstacles of a YAML obstacles file: a list of entries exactly like the items of
+    ``obstacles`` (``{name, box}``, ``{name, vertices}``, ``{name, halfspaces}``), read
+    under the scenario's limits (:func:`read_text_file`, :func:`safe_load`) and named
+    ``name``, else ``obstacles_file.<index>``."""
+    label = str(path)
+
+    def refuse(reason: str) -> ObstacleFileError:
+        return ObstacleFileError(label, reason)
+
+    try:
+        data = safe_load(read_text_file(path, OBSTACLES_FILE_FIELD, "a YAML obstacles file"), label)
+    except ScenarioError as exc:
+        raise refuse(exc.reason) from None
+    if not isinstance(data, list):
+        raise refuse(
+            f"holds a {type(data).__name__} at its top level; a YAML obstacles file is a list "
+            "of obstacle entries, each like an item of obstacles: ({name, box}, ...)"
+        )
+    if len(data) > MAX_OBSTACLES:
+        raise refuse(
+            f"holds {len(data)} obstacles; an obstacles file may hold at most {MAX_OBSTACLES}"
+        )
+    general = sum(1 for entry in data if not (isinstance(entry, dict) and "box" in entry))
+    if general > MAX_GENERAL_OBSTACLES:
+        raise refuse(
+            f"holds {general} obstacles other than boxes; an obstacles file may hold at most "
+            f"{MAX_GENERAL_OBSTACLES} (boxes, built all at once, up to {MAX_OBSTACLES})"
+        )
+    try:
+        specs = _OBSTACLE_ENTRIES.validate_python(data)
+    except ValidationError as exc:
+        raise refuse(_first_entry_problem(exc)) from None
+    except RecursionError:
+        raise refuse("nested too deeply to be a list of obstacles") from None
+    try:
+        return build_obstacle_specs(specs, OBSTACLES_FILE_FIELD)
+    except ConfigError as exc:
+        index, _, part = exc.field.removeprefix(f"{OBSTACLES_FILE_FIELD}.").partition(".")
+        raise refuse(f"entry {index}: {part} = {short_repr(exc.value)}: {exc.reason}") from None
+
+
+def _first_entry_problem(error: ValidationError) -> str:
+    """``entry 3: box.max = [1, 2]: reason``, the first problem of a list of entries."""
+    item = error.errors()[0]
+    index, *rest = item["loc"] or ("?",)
+    value = item.get("input")
+    if item["type"] == "missing" and isinstance(value, dict):
+        value = MISSING
+    where = ".".join(str(p) for p in rest)
+    return f"entry {index}{': ' + where if where else ''} = {short_repr(value)}: {item['msg']}"
 
 
 def apply_override(data: dict[str, Any], assignment: str) -> dict[str, Any]:

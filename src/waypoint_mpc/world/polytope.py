@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -349,17 +350,63 @@ def _plain_reason(reason: str) -> str:
     return reason
 
 
-def _vertices_of(Theta: FloatArray, theta: FloatArray, name: str) -> FloatArray:
-    """Vertices of a bounded H-polytope with an interior; refuse empty, flat or unbounded."""
-    from scipy.optimize import linprog
-    from scipy.spatial import HalfspaceIntersection
+_BOUNDED_MARGIN = 1e-6
+"""The origin must lie this far inside the convex hull of the unit normals for the fast
+path of :func:`_vertices_of` to call a set bounded without linear programs."""
 
-    # Chebyshev centre: the largest ball inside; radius <= 0 means empty or flat.
+_FAST_VERTEX_LIMIT = 1e12
+"""[m] vertices beyond this send :func:`_vertices_of` down its linear-program path."""
+
+
+def _vertices_of(Theta: FloatArray, theta: FloatArray, name: str) -> FloatArray:
+    """Vertices of a bounded H-polytope with an interior; refuse empty, flat or unbounded.
+
+    Fast path: one linear program (the Chebyshev centre), a cheap boundedness test (the
+    set ``{r : Theta r <= theta}`` with an interior is bounded iff the origin lies strictly
+    inside the convex hull of its unit normals) and Qhull's half-space intersection. Only
+    when that path meets a problem does :func:`_checked_vertices_of` decide, with its
+    linear programs and messages; both give the same vertices for the same set.
+    """
+    from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+    cheb = _chebyshev_centre(Theta, theta)
+    if cheb.status != 0 or cheb.x[3] <= 1e-9:
+        return _checked_vertices_of(Theta, theta, name, cheb)
+    try:
+        dual = ConvexHull(Theta)
+        bounded = bool(np.all(dual.equations[:, 3] < -_BOUNDED_MARGIN))
+    except QhullError:  # normals on one plane or fewer than four: unbounded
+        bounded = False
+    if not bounded:
+        return _checked_vertices_of(Theta, theta, name, cheb)
+    try:
+        hs = HalfspaceIntersection(np.hstack([Theta, -theta[:, None]]), cheb.x[:3])
+    except QhullError:
+        return _checked_vertices_of(Theta, theta, name, cheb)
+    points = hs.intersections
+    if not np.all(np.abs(points) <= _FAST_VERTEX_LIMIT):
+        return _checked_vertices_of(Theta, theta, name, cheb)
+    return np.unique(np.round(points, 12), axis=0)
+
+
+def _chebyshev_centre(Theta: FloatArray, theta: FloatArray) -> Any:
+    """The largest ball inside ``Theta r <= theta``: ``x[:3]`` its centre, ``x[3]`` its
+    radius (``linprog``'s result; radius <= 0 means empty or flat)."""
+    from scipy.optimize import linprog
+
     n_faces = Theta.shape[0]
     c = np.zeros(4)
     c[3] = -1.0
     A_ub = np.hstack([Theta, np.ones((n_faces, 1))])
-    cheb = linprog(c, A_ub=A_ub, b_ub=theta, bounds=[(None, None)] * 3 + [(0, None)])
+    return linprog(c, A_ub=A_ub, b_ub=theta, bounds=[(None, None)] * 3 + [(0, None)])
+
+
+def _checked_vertices_of(Theta: FloatArray, theta: FloatArray, name: str, cheb: Any) -> FloatArray:
+    """:func:`_vertices_of` by linear programs (``cheb``: its Chebyshev centre), each
+    problem with its message: empty, flat, unbounded (and towards where)."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
     if cheb.status == 2:
         raise GeometryError(
             name, theta.tolist(), "the half-spaces have no common point: empty polytope"
