@@ -671,3 +671,24 @@ def test_a_damaged_member_is_refused_naming_it(tmp_path: Path) -> None:
     path.write_bytes(bytes(raw))
     _, _, reason = refusal(write(tmp_path / "s.yaml", scenario_text("world.npz")))
     assert reason == "box_max: cannot be read: Bad CRC-32 for file 'box_max.npy'"
+
+
+def test_face_mode_budget_counts_only_obstacles_that_add_rows(tmp_path: Path) -> None:
+    """With ``face`` avoidance a box's face folds into the environment rows: 5,000 boxes at
+    N = 200 stay far under the QP-size budget, 250 turned buildings (200 x 256 rows) not."""
+    from waypoint_mpc.world.city_worlds import city_world
+
+    face = ["controller.avoidance=face", "controller.horizon=200", "controller.control_horizon=5"]
+    boxes = city_world(5000, 0, seed=2).obstacles
+    save_obstacles_npz(tmp_path / "boxes.npz", boxes)
+    write(tmp_path / "boxes.yaml", scenario_text("boxes.npz"))
+    loaded = load_scenario(str(tmp_path / "boxes.yaml"), face, build=False)
+    assert loaded.n_obstacles == len(boxes) + 1 > 4000
+    turned = ObstacleSet.from_polytopes(list(city_world(0, 260, seed=2).obstacles)[:250])
+    save_obstacles_npz(tmp_path / "turned.npz", turned)
+    write(tmp_path / "turned.yaml", scenario_text("turned.npz"))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(str(tmp_path / "turned.yaml"), face, build=False)
+    (field, _, reason), *_ = info.value.problems
+    assert field == "controller.horizon"
+    assert "250 obstacles other than axis-aligned boxes" in reason

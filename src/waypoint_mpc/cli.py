@@ -159,7 +159,7 @@ def scenarios(
             name,
             s.plant.value,
             str(len(s.mission.waypoints)),
-            str(len(s.obstacles)),
+            str(s.n_obstacles),
             s.description.split(": ")[0],  # the headline; --show prints the whole scenario
         )
     console.print(table)
@@ -303,7 +303,7 @@ def import_(
     s = result.scenario
     errors.print(
         f"imported {result.kind}: {len(s.mission.waypoints)} waypoints, "
-        f"{len(s.obstacles)} obstacle(s)",
+        f"{s.n_obstacles} obstacle(s)",
         highlight=False,
         markup=False,
     )
@@ -808,7 +808,10 @@ def bench(
         return
     table = Table("figure", "value")
     for key, value in figures.items():
-        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+        rows = value.items() if isinstance(value, dict) else [("", value)]
+        for part, item in rows:  # a figure per world size, say, gets a row each
+            name = f"{key}[{part}]" if part else key
+            table.add_row(name, f"{item:.4g}" if isinstance(item, float) else str(item))
     console.print(table)
 
 

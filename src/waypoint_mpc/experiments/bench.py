@@ -116,6 +116,7 @@ BenchProgress = Callable[[int, int, str], None]
 def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     """Every benchmark figure as one flat JSON-ready dict."""
     from waypoint_mpc.experiments.bench_avoidance import avoidance_benchmarks
+    from waypoint_mpc.experiments.bench_city import city_benchmarks
     from waypoint_mpc.experiments.bench_planning import planning_benchmarks
     from waypoint_mpc.experiments.bench_sweep import sweep_benchmarks
 
@@ -128,6 +129,11 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             planning_benchmarks,
         ),
         ("sweep engine: 200 point-mass missions, serial and on 2 Dask workers", sweep_benchmarks),
+        (
+            "city scale: step by obstacle count; 5,000 boxes + 500 polytopes loaded, checked, "
+            "flown and summarized",
+            city_benchmarks,
+        ),
     ]
     figures: dict[str, Any] = {}
     for i, (what, bench) in enumerate(stages, start=1):

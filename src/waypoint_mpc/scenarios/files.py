@@ -82,8 +82,9 @@ MIN_SPEED = 0.01
 MAX_HORIZON = 200
 """[steps] N and M: at most 3M = 600 QP variables (docs/scenarios.md, "QP size")."""
 MAX_FACE_ROWS = 50_000
-"""QP position rows with ``avoidance: face``: N x (6 + obstacles), one face of every
-perceived obstacle per stage (the dense row block stays under 240 MB at 3M = 600)."""
+"""QP position rows with ``avoidance: face``: N x (6 + obstacles other than axis-aligned
+boxes), one face of every perceived such obstacle per stage (a box's face folds into the
+environment rows; the dense row block stays under 240 MB at 3M = 600)."""
 MAX_TIME = 1e6
 """[s] the time limit, given or computed from the mission (about 11.6 days)."""
 MAX_CONTROL_STEPS = 10_000_000
@@ -860,18 +861,23 @@ def budget_problems(scenario: Scenario) -> list[tuple[str, object, str]]:
         out.append(("mission.speed", speed, f"must be >= {MIN_SPEED} m/s (1 cm/s)"))
         return out
     controller = scenario.controller
-    n_obstacles = scenario.n_obstacles
-    rows = controller.horizon * (6 + n_obstacles)
-    if controller.avoidance is AvoidanceMode.FACE and rows > MAX_FACE_ROWS:
-        out.append(
-            (
-                "controller.horizon",
-                controller.horizon,
-                f"with avoidance: face and {n_obstacles} obstacles the QP could "
-                f"have N x (6 + obstacles) = {rows} rows, more than {MAX_FACE_ROWS}; "
-                "shorten the horizon, use fewer obstacles or separating avoidance",
+    if controller.avoidance is AvoidanceMode.FACE:
+        # An axis-aligned box's face folds into the environment rows; any other obstacle
+        # may add a row per stage (docs/method.md §10.1).
+        inline = sum(spec.box is None for spec in scenario.obstacles)
+        n_general = inline + int(np.count_nonzero(~scenario.file_obstacles().is_box))
+        rows = controller.horizon * (6 + n_general)
+        if rows > MAX_FACE_ROWS:
+            out.append(
+                (
+                    "controller.horizon",
+                    controller.horizon,
+                    f"with avoidance: face and {n_general} obstacles other than axis-aligned "
+                    f"boxes the QP could have N x (6 + those obstacles) = {rows} rows, more "
+                    f"than {MAX_FACE_ROWS}; shorten the horizon, use fewer such obstacles "
+                    "or separating avoidance",
+                )
             )
-        )
     sim = scenario.simulation
     field = "simulation.max_time"
     limit = _time_limit(scenario)

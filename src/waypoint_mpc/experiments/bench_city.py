@@ -1,0 +1,173 @@
+"""Benchmarks of worlds at city scale (figures, never assertions).
+
+Every figure flies the same mission, :data:`~waypoint_mpc.world.city_worlds.CITY_WAYPOINTS`
+(about 1.2 km at 20 m), across a synthetic 1 km x 1 km x 50 m city
+(:func:`~waypoint_mpc.world.city_worlds.city_world`, seed 1) on the point mass at 3 m/s,
+along the route the planner finds (clearance 1.13 m, the default at 3 m/s):
+
+- ``step_us_median_by_obstacles``: the median controller step [us] in cities of 10, 1,000
+  and 5,000 boxes and of 1,000 turned (general) buildings, in the default ``separating``
+  mode (``face_step_us_median_by_obstacles``: the study's ``face`` mode on the same routes),
+  each after a warm-up flight, so that per-step cost is compared at equal machine state;
+  ``step_ratio_5000_boxes_to_10`` puts the largest against the smallest.
+- ``city_*`` for 5,000 boxes plus 500 turned buildings, written to an obstacles file beside a
+  scenario file and run through the pipeline a user runs: ``load_s`` (reading the scenario
+  and building its obstacles), ``check_s`` (the pre-flight check, which plans the route),
+  ``fly_s``, ``summarize_s`` and their total ``city_total_s``; ``city_step_ratio`` is its step
+  median over the 10-box city's.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.planning import plan_route
+from waypoint_mpc.scenarios.files import Scenario, load_scenario
+from waypoint_mpc.simulation import SimulationResult, simulate
+from waypoint_mpc.world.city_worlds import CityWorld, city_world
+
+CITY_SEED = 1
+SPEED = 3.0
+CLEARANCE = 1.13
+WORLDS = {
+    "10 boxes": (10, 0),
+    "1000 boxes": (1000, 0),
+    "5000 boxes": (5000, 0),
+    "1000 polytopes": (0, 1000),
+}
+
+
+def _scenario_text(city: CityWorld, mode: str, obstacles_file: str | None) -> str:
+    waypoints = ", ".join(f"[{x:g}, {y:g}, {z:g}]" for x, y, z in city.waypoints)
+    top = ", ".join(f"{x:g}" for x in city.environment.upper)
+    lines = [
+        "name: city-bench",
+        "plant: point-mass",
+        f"controller: {{avoidance: {mode}, perception_radius: 2.0}}",
+        f"mission: {{speed: {SPEED:g}, detection_radius: 1.0, waypoints: [{waypoints}]}}",
+        f"environment: {{min: [0, 0, 0], max: [{top}]}}",
+        f"planning: {{clearance: {CLEARANCE:g}}}",
+        "simulation: {max_time: 3000}",
+    ]
+    if obstacles_file is not None:
+        lines.append(f"obstacles_file: {obstacles_file}")
+    return "\n".join(lines) + "\n"
+
+
+def _scenario(city: CityWorld, mode: str) -> Scenario:
+    """The bench scenario without obstacles (the controller is given the city's)."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "city.yaml"
+        path.write_text(_scenario_text(city, mode, None))
+        return load_scenario(str(path))
+
+
+def _fly(city: CityWorld, route: np.ndarray, mode: str) -> SimulationResult:
+    scenario = _scenario(city, mode)
+    mission = Mission(route, SPEED, scenario.mission.detection_radius)
+    controller = GuidanceController(scenario.build_controller_config(), mission, city.obstacles)
+    return simulate(controller, scenario.build_plant(), scenario.build_simulation_config())
+
+
+def step_benchmarks() -> dict[str, Any]:
+    """``step_us_median_by_obstacles`` (separating), ``face_step_us_median_by_obstacles``
+    and ``step_ratio_5000_boxes_to_10``; see the module docstring."""
+    by_obstacles: dict[str, float] = {}
+    face: dict[str, float] = {}
+    for label, (boxes, polytopes) in WORLDS.items():
+        city = city_world(boxes, polytopes, seed=CITY_SEED)
+        route = np.array(
+            plan_route(
+                city.waypoints, city.obstacles, city.environment, CLEARANCE, corridors=False
+            ).waypoints
+        )
+        for mode, out in (("separating", by_obstacles), ("face", face)):
+            _fly(city, route, mode)  # warm-up: compiled code loaded, caches filled
+            out[label] = float(np.median(_fly(city, route, mode).step_times) * 1e6)
+    return {
+        "step_us_median_by_obstacles": by_obstacles,
+        "face_step_us_median_by_obstacles": face,
+        "step_ratio_5000_boxes_to_10": by_obstacles["5000 boxes"] / by_obstacles["10 boxes"],
+    }
+
+
+def write_city(folder: Path, boxes: int = 5000, polytopes: int = 500) -> Path:
+    """The bench city as a scenario file beside an obstacles file (NPZ); its path."""
+    from waypoint_mpc.scenarios.obstacle_files import save_obstacles_npz
+
+    city = city_world(boxes, polytopes, seed=CITY_SEED)
+    save_obstacles_npz(folder / "city-obstacles.npz", city.obstacles)
+    path = folder / "city.yaml"
+    path.write_text(_scenario_text(city, "separating", "city-obstacles.npz"))
+    return path
+
+
+def pipeline_benchmarks() -> dict[str, Any]:
+    """``city_load_s``, ``city_check_s``, ``city_fly_s``, ``city_summarize_s``,
+    ``city_total_s``, ``city_step_us_median``, ``city_step_ratio`` (against the 10-box city
+    on the same mission, flown in the same process), and the world's size."""
+    from waypoint_mpc.evaluation.analysis import summarize
+    from waypoint_mpc.evaluation.preflight import check_scenario
+    from waypoint_mpc.evaluation.runs import planning_report
+
+    small = city_world(*WORLDS["10 boxes"], seed=CITY_SEED)
+    small_route = np.array(
+        plan_route(small.waypoints, small.obstacles, small.environment, CLEARANCE).waypoints
+    )
+    _fly(small, small_route, "separating")
+    small_median = float(np.median(_fly(small, small_route, "separating").step_times) * 1e6)
+    with tempfile.TemporaryDirectory() as folder:
+        path = write_city(Path(folder))
+        t0 = time.perf_counter()
+        scenario = load_scenario(str(path))
+        obstacles = scenario.build_obstacles()
+        t1 = time.perf_counter()
+        report = check_scenario(scenario)
+        t2 = time.perf_counter()
+        plan = report.plan
+        assert plan is not None, report.to_dict()
+        controller = plan.build_controller(scenario)
+        result = simulate(controller, scenario.build_plant(), scenario.build_simulation_config())
+        t3 = time.perf_counter()
+        cfg = controller.config
+        summary = summarize(
+            result,
+            controller.mission,
+            controller.obstacles.obstacles,
+            cfg.environment,
+            controller.acceleration_box,
+            cfg.period,
+            scenario=scenario.name,
+            user_index=plan.user_index,
+            planning=planning_report(plan),
+        )
+        t4 = time.perf_counter()
+    median = float(np.median(result.step_times) * 1e6)
+    return {
+        "city_obstacles": len(obstacles),
+        "city_general_polytopes": int(np.count_nonzero(~obstacles.is_box)),
+        "city_dense_samples": int(result.path_positions.shape[0]),
+        "city_verdict": summary.verdict.value,
+        "city_load_s": t1 - t0,
+        "city_check_s": t2 - t1,
+        "city_fly_s": t3 - t2,
+        "city_summarize_s": t4 - t3,
+        "city_total_s": t4 - t0,
+        "city_step_us_median": median,
+        "city_step_ratio": median / small_median,
+        "load_s": t1 - t0,
+        "check_s": t2 - t1,
+        "summarize_s": t4 - t3,
+    }
+
+
+def city_benchmarks() -> dict[str, Any]:
+    """Every figure of this module (see the module docstring)."""
+    return {**step_benchmarks(), **pipeline_benchmarks()}
