@@ -18,7 +18,7 @@ from waypoint_mpc.cli import (
     EXIT_MISSION_FAILED,
     app,
 )
-from waypoint_mpc.experiments import bench, bench_avoidance, bench_planning, bench_sweep
+from waypoint_mpc.experiments import bench, bench_avoidance, bench_city, bench_planning, bench_sweep
 
 runner = CliRunner()
 
@@ -108,8 +108,24 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
         bench_planning, "planning_benchmarks", lambda: calls.append("p") or {"d": 4}
     )
     monkeypatch.setattr(bench_sweep, "sweep_benchmarks", lambda: calls.append("s") or {"e": 5})
+    monkeypatch.setattr(
+        bench_city, "city_benchmarks", lambda: calls.append("c") or {"f": {"10 boxes": 6.0}}
+    )
     seen: list[tuple[int, int, str]] = []
     figures = bench.run_benchmarks(lambda i, n, what: seen.append((i, n, what)))
-    assert figures == {"a": 1, "b": 2, "c": 3, "d": 4, "e": 5}
-    assert [(i, n) for i, n, _ in seen] == [(k, 5) for k in range(1, 6)]
-    assert calls == ["pm", "q", "a", "p", "s"]
+    assert figures == {"a": 1, "b": 2, "c": 3, "d": 4, "e": 5, "f": {"10 boxes": 6.0}}
+    assert [(i, n) for i, n, _ in seen] == [(k, 6) for k in range(1, 7)]
+    assert calls == ["pm", "q", "a", "p", "s", "c"]
+
+
+def test_bench_table_gives_a_figure_per_world_its_own_row(monkeypatch: pytest.MonkeyPatch) -> None:
+    import waypoint_mpc.experiments.bench as bench_module
+
+    figures = {"step_us_median_by_obstacles": {"10 boxes": 29.5, "5000 boxes": 30.25}, "n": 3}
+    monkeypatch.setattr(bench_module, "run_benchmarks", lambda progress: figures)
+    result = CliRunner().invoke(cli.app, ["bench"])
+    assert result.exit_code == 0, result.output
+    assert "step_us_median_by_obstacles[10 boxes]" in result.output
+    assert "step_us_median_by_obstacles[5000 boxes]" in result.output and "30.25" in result.output
+    as_json = CliRunner().invoke(cli.app, ["bench", "--json"])
+    assert json.loads(as_json.output) == figures
