@@ -292,13 +292,20 @@ def test_the_first_bad_obstacle_in_file_order_is_refused(
         scenario_from_dict({**minimal(), "obstacles": obstacles})
 
 
-def test_the_face_row_budget_counts_every_obstacle() -> None:
-    obstacles = [{"box": {"min": [2 * k, 8, 0], "max": [2 * k + 1, 9, 1]}} for k in range(2495)]
-    data = {**minimal(), "controller": {"avoidance": "face"}, "obstacles": obstacles}
+def test_the_face_row_budget_counts_the_obstacles_that_add_rows() -> None:
+    """A box's face folds into the environment rows; any other obstacle may add a row per
+    stage: N x (6 + those) is bounded (20 x 2501 > 50000 >= 20 x 2500)."""
+    boxes = [{"box": {"min": [2 * k, 8, 0], "max": [2 * k + 1, 9, 1]}} for k in range(2495)]
+    data = {**minimal(), "controller": {"avoidance": "face"}, "obstacles": boxes}
+    scenario_from_dict(data, build=False)  # boxes only: 20 x 6 rows
+    hulls = [
+        {"vertices": [[2 * k, 8, 0], [2 * k + 1, 8, 0], [2 * k, 9, 0], [2 * k, 8, 1]]}
+        for k in range(2495)
+    ]
     with raises_at("controller.horizon", "20") as info:
-        scenario_from_dict(data)
-    assert "2495 obstacles" in str(info.value)
-    scenario_from_dict({**data, "obstacles": obstacles[:2494]}, build=False)
+        scenario_from_dict({**data, "obstacles": hulls}, build=False)
+    assert "2495 obstacles other than axis-aligned boxes" in str(info.value)
+    scenario_from_dict({**data, "obstacles": hulls[:2494]}, build=False)
 
 
 # --- overrides -------------------------------------------------------------------------
