@@ -287,6 +287,24 @@ def test_a_changed_base_changes_every_fingerprint(tmp_path: Path) -> None:
     assert first.spec.base == str(base.resolve())
 
 
+def test_an_edited_obstacles_file_changes_every_fingerprint(tmp_path: Path) -> None:
+    """The base keeps its obstacles in a file: the same path with other obstacles in it
+    must not be taken for the runs already flown (resume compares fingerprints)."""
+    from waypoint_mpc.scenarios.obstacle_files import save_obstacles_npz
+    from waypoint_mpc.world.obstacle_set import ObstacleSet
+
+    text = CliRunner().invoke(app, ["scenarios", "--show", "thesis-a2"]).stdout
+    (tmp_path / "base.yaml").write_text(text + "obstacles_file: far.npz\n")
+    far = tmp_path / "far.npz"
+    save_obstacles_npz(far, ObstacleSet.from_boxes([[40.0, 40, 0]], [[41.0, 41, 1]]))
+    first = plan_of(tmp_path, {**TINY, "base": "base.yaml"})
+    again = plan_of(tmp_path, {**TINY, "base": "base.yaml"})
+    assert [r.fingerprint for r in first.runs] == [r.fingerprint for r in again.runs]
+    save_obstacles_npz(far, ObstacleSet.from_boxes([[40.0, 40, 0]], [[42.0, 41, 1]]))
+    second = plan_of(tmp_path, {**TINY, "base": "base.yaml"})
+    assert not {r.fingerprint for r in first.runs} & {r.fingerprint for r in second.runs}
+
+
 def test_parts_inherit_and_merge_the_top_level(tmp_path: Path) -> None:
     plan = plan_of(
         tmp_path,

@@ -74,6 +74,19 @@ def derive(*labels: Any) -> int:
     return int.from_bytes(digest, "big") >> 11
 
 
+def file_digest(path: str) -> str:
+    """BLAKE2b of a file's bytes (``"missing"`` when it cannot be read: loading the
+    scenario then refuses it with the reason)."""
+    digest = hashlib.blake2b(digest_size=16)
+    try:
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+    except OSError:
+        return "missing"
+    return digest.hexdigest()
+
+
 def content_hash(value: Any) -> str:
     """32 hex digits (BLAKE2b-128) of ``value``'s canonical JSON."""
     return hashlib.blake2b(_canonical(value).encode(), digest_size=16).hexdigest()
@@ -532,6 +545,14 @@ def _expand(
         if d.choice is not None
     }
     base_hash = content_hash(part.start.data) if part.base is not None else "worlds"
+    # The obstacles of an obstacles file make the run as much as the file's path does:
+    # an edited file must not be taken for the runs already in the results.
+    files = [part.start.data.get("obstacles_file")] + [
+        o.split("=", 1)[1] for o in part.set_ if o.startswith("obstacles_file=")
+    ]
+    digests = [file_digest(f) for f in files if isinstance(f, str)]
+    if digests:
+        base_hash = content_hash([base_hash, *digests])
     uses_seed = bool(part.random) or part.worlds is not None
     worlds_default = part.worlds.model_dump() if part.worlds is not None else None
     worlds_plain = part.worlds.arguments() if part.worlds is not None else None
