@@ -1,26 +1,34 @@
 """The planner at city scale: its spatial index answers exactly what a scan of every
-obstacle answers (candidates, segment tests, graph nodes), its compiled paths match their
-readable references bit for bit, general polytopes are inflated only when a query comes
-near them, and far-away obstacles change nothing about a route."""
+obstacle answers (candidates, segment tests through the grid, graph nodes), its compiled
+paths (the grid segment tests, the search loop, the nodes) match their readable references
+bit for bit, general polytopes are inflated only when a query comes near them, and far-away
+obstacles change nothing about a route."""
 
 from __future__ import annotations
 
 import itertools
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
 
 from waypoint_mpc.planning import kernels, plan_route
 from waypoint_mpc.planning import scene as scene_module
+from waypoint_mpc.planning import search as search_module
 from waypoint_mpc.planning.geometry import (
     halfspace_vertices,
     inflation_planes,
     segment_polytope_distance,
 )
-from waypoint_mpc.planning.planner import BOUND_SLACKS
+from waypoint_mpc.planning.planner import BOUND_SLACKS, _Planner
 from waypoint_mpc.planning.scene import NODE_OFFSET, Scene
-from waypoint_mpc.planning.search import relax_offers, relax_offers_reference
+from waypoint_mpc.planning.search import (
+    lazy_astar,
+    lazy_astar_grid,
+    relax_offers,
+    relax_offers_reference,
+)
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 from waypoint_mpc.world.polytope import Polytope
@@ -248,6 +256,223 @@ def test_relaxing_offers_compiled_matches_numpy_bit_for_bit() -> None:
         relax_offers(points, v, g_v, h, closed, **mine)
         for name in state:
             assert np.array_equal(state[name], mine[name]), name
+
+
+# --- segment tests through the grid -------------------------------------------------------
+
+
+def _segments(
+    rng: np.random.Generator, scene: Scene, n: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Segments of every kind the grid traversal must get right, ``n`` of each: random,
+    vertical, parallel to x and to y, along cell borders and through cell corners, outside
+    the grid's extent and crossing into it, points (a == b), and long ones across the world
+    (through its largest obstacles)."""
+    x0, y0, cx, cy, nx, ny = scene._index.params
+    lo = np.array([x0 - 3.0 * cx, y0 - 3.0 * cy, -5.0])
+    hi = np.array([x0 + (nx + 3.0) * cx, y0 + (ny + 3.0) * cy, 55.0])
+
+    def anywhere() -> np.ndarray:
+        return lo + (hi - lo) * rng.random(3)
+
+    def border_x() -> float:
+        return float(x0 + rng.integers(0, int(nx) + 1) * cx)
+
+    def border_y() -> float:
+        return float(y0 + rng.integers(0, int(ny) + 1) * cy)
+
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    for _ in range(n):
+        a = anywhere()
+        out.append((a, a + rng.normal(0.0, 30.0, 3)))  # random
+        out.append((a, np.array([a[0], a[1], rng.uniform(-5.0, 55.0)])))  # vertical
+        b = anywhere()
+        out.append((a, np.array([b[0], a[1], b[2]])))  # along x
+        out.append((a, np.array([a[0], b[1], b[2]])))  # along y
+        x = border_x()
+        out.append((np.array([x, a[1], a[2]]), np.array([x, b[1], b[2]])))  # on a border
+        y = border_y()
+        out.append((np.array([a[0], y, a[2]]), np.array([b[0], y, b[2]])))
+        out.append((np.array([x, y, a[2]]), np.array([x, y, b[2]])))  # a vertical on a corner
+        k = int(rng.integers(1, 6))  # diagonally through cell corners
+        out.append((np.array([x, y, a[2]]), np.array([x + k * cx, y + k * cy, b[2]])))
+        out.append((np.array([x0 - 2.0 * cx, a[1], a[2]]), np.array([x0 - cx, b[1], b[2]])))
+        out.append((np.array([a[0], y0 + (ny + 1.0) * cy, a[2]]), b))  # outside to anywhere
+        out.append((a, a.copy()))  # a point
+        out.append((np.array([lo[0], a[1], 2.0]), np.array([hi[0], b[1], 1.0])))  # the width
+    return out
+
+
+def _touches(a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Does the closed segment's x-y projection meet the closed rectangle ``lower, upper``
+    (x-y)? Exact, in rationals (Liang-Barsky)."""
+    t0, t1 = Fraction(0), Fraction(1)
+    for axis in range(2):
+        p, q = Fraction(float(a[axis])), Fraction(float(b[axis]))
+        low, high = Fraction(float(lower[axis])), Fraction(float(upper[axis]))
+        if p == q:
+            if not low <= p <= high:
+                return False
+            continue
+        s0, s1 = sorted(((low - p) / (q - p), (high - p) / (q - p)))
+        t0, t1 = max(t0, s0), min(t1, s1)
+    return t0 <= t1
+
+
+def _box_meets(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Which boxes (n, 3) the segment's box meets, as the kernels' rejection test decides."""
+    return ~np.any((np.maximum(a, b) <= lo) | (np.minimum(a, b) >= hi), axis=1)
+
+
+def _grid_scene(which: str) -> Scene:
+    if which == "city":
+        obstacles, environment = city(6, 60)
+    else:
+        obstacles, environment = random_scene_world(1)
+    scene = Scene(obstacles, environment, 1.0, 2.0, 3)
+    scene.everything()  # every obstacle prepared: any may be a candidate
+    return scene
+
+
+@pytest.mark.parametrize("which", ["city", "random"])
+def test_the_grid_traversal_finds_every_candidate_whose_cells_the_segment_touches(
+    which: str,
+) -> None:
+    """The traversal's obstacles contain every member whose grid box the closed segment's
+    projection touches (exactly, in rationals) and whose box its box meets, and nothing
+    else; a vertical segment inside a cell visits only that cell."""
+    scene = _grid_scene(which)
+    grid = scene._index
+    n = len(scene.obstacles)
+    rng = np.random.default_rng(3)
+    out = np.empty(n, dtype=np.int64)
+    cx, cy = grid.params[2], grid.params[3]
+    touched_total = one_cell = 0
+    for a, b in _segments(rng, scene, 25):
+        member = rng.random(n) < rng.choice([0.3, 1.0])
+        count = kernels.segment_cells(
+            a, b, scene.lo, scene.hi, member, grid.params, grid.starts, grid.items,
+            grid.stamps, out,
+        )  # fmt: skip
+        found = out[:count].tolist()
+        assert len(set(found)) == count  # each obstacle once
+        meets = member & _box_meets(a, b, scene.lo, scene.hi)
+        assert set(found) <= set(np.flatnonzero(meets).tolist())
+        touched = {
+            k for k in np.flatnonzero(meets).tolist()
+            if _touches(a, b, grid.lower[k], grid.upper[k])
+        }  # fmt: skip
+        assert touched <= set(found), (a, b, touched - set(found))
+        touched_total += len(touched)
+        u, v = (a[0] - grid.params[0]) / cx, (a[1] - grid.params[1]) / cy
+        inside = 0 <= u < grid.params[4] and 0 <= v < grid.params[5]
+        in_a_cell = inside and min(u % 1, 1 - u % 1, v % 1, 1 - v % 1) > 1e-3
+        if a[0] == b[0] and a[1] == b[1] and in_a_cell:  # vertical, away from the borders
+            c = int(u) * int(grid.params[5]) + int(v)
+            listed = grid.items[grid.starts[c] : grid.starts[c + 1]]
+            assert set(found) == {k for k in listed.tolist() if meets[k]}
+            one_cell += 1
+    assert touched_total > 300 and one_cell > 20  # the segments do cross obstacles' cells
+
+
+@pytest.mark.parametrize("which", ["city", "random"])
+def test_the_grid_segment_tests_answer_what_the_full_scans_answer(which: str) -> None:
+    """Through the grid, each test gives the full scan's answer over the same (ascending)
+    candidates, bit for bit: the first hit, every hit with its interval and in order, the
+    first visible target, the points inside; for small and large candidate sets (the grid
+    falls back to the scan where a segment crosses more cells than there are candidates)."""
+    scene = _grid_scene(which)
+    n = len(scene.obstacles)
+    rng = np.random.default_rng(5)
+    hits = 0
+    segments = _segments(rng, scene, 20)
+    for index, (a, b) in enumerate(segments):
+        fraction = [0.02, 0.3, 1.0][index % 3]
+        candidates = np.flatnonzero(rng.random(n) < fraction).astype(np.int64)
+        member = scene.membership(candidates)
+        for radius in (scene.clearance, 0.5 * scene.clearance):
+            rhs = scene.rhs(radius)
+            scan = (scene.A, rhs, scene.start, scene.stop, scene.lo, scene.hi, candidates)
+            arrays = scene.segment_arrays(candidates, member, radius)
+            first = kernels.segment_hit(a, b, *scan)
+            assert kernels.grid_segment_hit(a, b, *arrays) == first
+            assert kernels.grid_segment_blocked(a, b, *arrays) == (first >= 0)
+            hits += first >= 0
+            m = candidates.shape[0]
+            ref_iv, ref_hit = np.empty((m, 2)), np.empty(m, dtype=np.int64)
+            iv, hit = np.empty((m, 2)), np.empty(m, dtype=np.int64)
+            count = kernels.segment_hits_all(a, b, *scan, ref_iv, ref_hit)
+            assert kernels.grid_segment_hits_all(a, b, *arrays, iv, hit) == count
+            assert np.array_equal(hit[:count], ref_hit[:count])
+            assert np.array_equal(iv[:count], ref_iv[:count])
+        targets = np.array([q for _, q in segments[index : index + 12]])
+        rows = rng.permutation(targets.shape[0]).astype(np.int64)
+        arrays = scene.segment_arrays(candidates, member, scene.clearance)
+        scan_c = (scene.A, scene.rhs(scene.clearance), scene.start, scene.stop)
+        expected = kernels.first_free(
+            a, np.ascontiguousarray(targets[rows]), *scan_c, scene.lo, scene.hi, candidates
+        )
+        assert kernels.grid_first_free(a, targets, rows, *arrays) == expected
+        points = np.array([p for p, _ in segments[index : index + 12]] + [a, b])
+        inside = kernels.points_inside(points, *scan_c, scene.lo, scene.hi, candidates)
+        assert np.array_equal(kernels.grid_points_inside(points, *arrays), inside)
+    assert hits > 40
+
+
+# --- the compiled search ------------------------------------------------------------------
+
+
+def _leg_graphs():
+    """Leg graphs of the planner, with and without a relaxed waypoint (a special node), in a
+    city, and in a closed room (no path)."""
+    obstacles, environment = city(6, 60, seed=4)
+    roof = obstacles.upper[10]
+    inspect = np.array([0.5 * (obstacles.lower[10, 0] + roof[0]), obstacles.lower[10, 1] + 1.0])
+    waypoints = np.array(
+        [[2.0, 3.0, 25.0], [120.0, 100.0, 12.0], [*inspect, roof[2] + 0.1], [60.0, 230.0, 40.0]]
+    )
+    scene = Scene(obstacles, environment, 1.1, 2.2, 3)
+    planner = _Planner(waypoints, scene, "w")
+    assert planner.relax[2] is not None  # the inspection point is relaxed
+    for i, slack in ((0, BOUND_SLACKS[0]), (1, BOUND_SLACKS[0]), (2, BOUND_SLACKS[1])):
+        straight = float(np.linalg.norm(waypoints[i + 1] - waypoints[i]))
+        yield planner._leg_graph(i, max((1 + slack) * straight, straight + 4.4))
+    slabs = []
+    for axis in range(3):
+        for side in (6.0, 13.0):
+            lo, hi = np.full(3, 6.0), np.full(3, 14.0)
+            lo[axis], hi[axis] = side, side + 1.0
+            slabs.append(Polytope.from_box(lo, hi, name=f"slab{axis}{int(side)}"))
+    room = Scene(slabs, EnvironmentBox([0.0, 0.0, 0.0], [20.0, 20.0, 20.0]), 0.3, 2.0, 3)
+    inside = _Planner(np.array([[10.0, 10.0, 10.0], [2.0, 2.0, 5.0]]), room, "w")
+    yield inside._leg_graph(0, math.inf)
+
+
+def test_the_compiled_search_finds_what_the_reference_search_finds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """lazy_astar_grid (compiled loop, heap, memo of the special edges) and lazy_astar (the
+    readable loop) give the same path, cost and closing order on the planner's graphs, in
+    both directions; so does the compiled one with a heap barely larger than the graph,
+    rebuilt again and again."""
+    special = 0
+    unreachable = 0
+    for graph in _leg_graphs():
+        special += graph.special_nodes().shape[0]
+        for source, target in ((0, 1), (1, 0)):
+            theirs = lazy_astar(graph.points, source, target, graph)
+            with monkeypatch.context() as patch:
+                patch.setattr(search_module, "_heap_capacity", lambda n: n + 1)
+                small = lazy_astar_grid(graph.points, source, target, graph)
+            for mine in (lazy_astar_grid(graph.points, source, target, graph), small):
+                assert (mine.path is None) == (theirs.path is None)
+                if mine.path is not None and theirs.path is not None:
+                    assert np.array_equal(mine.path, theirs.path)
+                assert mine.cost == theirs.cost
+                assert mine.closed == theirs.closed
+                assert np.array_equal(mine.reached, theirs.reached)
+            unreachable += theirs.path is None
+    assert special >= 2 and unreachable == 2
 
 
 # --- laziness -----------------------------------------------------------------------------

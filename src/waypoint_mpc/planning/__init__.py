@@ -4,7 +4,8 @@ A layer between ``world`` and ``guidance``: it imports only :mod:`waypoint_mpc.e
 :mod:`waypoint_mpc.world`, numpy, scipy and numba. Modules, bottom to top:
 
 - ``geometry``: exact segment-to-polytope distance, the inflated obstacles' support planes;
-- ``kernels``: compiled segment and point tests against many inflated obstacles;
+- ``kernels``: compiled segment and point tests against many inflated obstacles (through
+  the scene's grid), and the compiled loop of the search;
 - ``scene``: the obstacles inflated, indexed, and their visibility-graph nodes;
 - ``search``: lazy A* on a complete visibility graph;
 - ``corridors``: one convex free region per route leg, and its independent check;

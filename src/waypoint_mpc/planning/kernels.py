@@ -16,19 +16,82 @@ open polytope iff the clipped parameter interval ``(t0, t1)`` is non-empty. A se
 runs along a face, or touches an edge or a vertex, does not enter the interior. Arithmetic is
 plain IEEE (no fastmath), so results are reproducible bit for bit.
 
+**Through the grid.** :func:`segment_hit`, :func:`segment_hits_all`, :func:`first_free` and
+:func:`points_inside` scan every candidate (a box rejection each): they are the readable
+references. A leg's candidates in a city are thousands and a segment meets a few of them,
+so the planner calls their ``grid_`` twins, which visit only the obstacles listed in the
+cells of the scene's grid (``world.spatial_index.ObstacleGrid``: CSR cells over x-y,
+obstacle ``k`` listed in every cell its padded box overlaps) that the segment passes
+through, each once (a stamp per obstacle), and test those that are candidates
+(``member[k]``, a mask built once per candidate set) with the scan's two tests.
+
+:func:`segment_cells` is the traversal: a supercover of the segment's x-y projection, column
+by column from ``a``'s end (each column's rows computed from the column's borders, so that
+rounding does not accumulate along the segment as it can when stepping from crossing to
+crossing, as Amanatides-Woo do; the cells are the same). It visits every cell within
+:data:`GRID_MARGIN` cells of the closed segment: every cell the segment touches, both
+neighbours of a border it runs along, all four cells at a corner it passes; a vertical
+segment away from a border visits one cell; a segment beyond the grid's extent visits the
+border cells it is clamped onto (where the grid clamps obstacles too). A segment that
+enters an obstacle's interior has points inside that obstacle's box, padded twice (by the
+scene and by the grid) against rounding, so it touches a cell that lists the obstacle.
+
+So the twins answer what the scans answer over the same candidates in ascending order, bit
+for bit: :func:`grid_segment_hit` the least index hit (the first hit of such a scan),
+:func:`grid_segment_hits_all` the hits sorted with their intervals. Where only "blocked or
+not" matters (:func:`grid_segment_blocked`, :func:`grid_first_free`), any hit will do: they
+stop at the first one, and try the obstacle that blocked the previous segment from the same
+point first. The decision ``t0 < t1`` is computed without branches (:func:`_meets`, the
+same quotients as :func:`_clip`). A segment that would cross more cells than there are
+candidates (or has non-finite coordinates) takes the scan.
+
+**The search loop.** :func:`lazy_astar_run` is ``search.lazy_astar``'s loop compiled, its
+edges decided by these tests (``search.lazy_astar_grid`` drives it and says why); it lives
+here so that numba's cache, which does not notice changes to compiled functions imported
+from another file, sees the tests it calls.
+
 ``cache=True`` stores the machine code beside this file (``__pycache__``); it is invalidated
-when this file changes, and nothing here calls code compiled elsewhere.
+when this file changes, and nothing here calls code compiled elsewhere (the grid is read
+through its arrays, not through ``world.spatial_index``'s compiled functions).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar, cast
+from typing import Any, NamedTuple, TypeVar, cast
 
 import numba
 import numpy as np
 
 _F = TypeVar("_F", bound=Callable[..., Any])
+
+
+class SegmentArrays(NamedTuple):
+    """The arguments of the grid tests after the segment (``grid_segment_blocked(a, b,
+    *arrays)``): the obstacles' stacked planes ``A`` (rows) and right-hand sides ``rhs``,
+    their rows ``start, stop`` and boxes ``lo, hi`` (n, 3), the candidates (ascending) and
+    their mask ``member`` (n,), the grid (``params, starts, items``, its ``stamps``) and a
+    scratch ``found`` (n,)."""
+
+    A: np.ndarray
+    rhs: np.ndarray
+    start: np.ndarray
+    stop: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    candidates: np.ndarray
+    member: np.ndarray
+    params: np.ndarray
+    starts: np.ndarray
+    items: np.ndarray
+    stamps: np.ndarray
+    found: np.ndarray
+
+
+GRID_MARGIN = 1e-6
+"""[cells] :func:`segment_cells` visits every cell within this of the segment's projection
+(in cell units): far above the rounding of the cell coordinates (about 1e-13 cells for a
+few thousand cells), so no cell the segment touches is missed."""
 
 
 def _compiled(function: _F) -> _F:
@@ -291,3 +354,638 @@ def edge_nodes(
                     p, q, low, 1.0, length, spacing, max_samples, e, points, edges, count
                 )
     return count
+
+
+# --- through the grid ---------------------------------------------------------------------
+
+
+@_compiled
+def _grid_index(position: float, count: int) -> int:
+    """The cell holding ``position`` (in cells from the origin), clamped to ``[0, count)``
+    as the grid clamps the obstacles' spans (a NaN position to 0)."""
+    if not position >= 0.0:
+        return 0
+    if position >= count - 1:
+        return count - 1
+    return int(position)
+
+
+@_compiled
+def _traversal_pays(a: np.ndarray, b: np.ndarray, params: np.ndarray, n_candidates: int) -> bool:
+    """Does ``a -> b`` cross fewer cells (about ``|du| + |dv| + 2``) than there are
+    candidates to scan? False for non-finite coordinates."""
+    du = abs(b[0] - a[0]) / params[2]
+    dv = abs(b[1] - a[1]) / params[3]
+    return du + dv + 2.0 <= n_candidates
+
+
+@_compiled
+def _traverse(
+    a: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    out: np.ndarray,
+    first_hit: bool,
+) -> int:
+    """The traversal of :func:`segment_cells`, from ``a``'s end towards ``b``'s. With
+    ``first_hit`` it clips each obstacle as it is found and returns the first whose
+    interior the segment enters (-1 if none; ``A, rhs, start, stop`` are the obstacles'
+    planes); otherwise it writes them all to ``out`` and returns how many."""
+    x0, y0, cx, cy = params[0], params[1], params[2], params[3]
+    nx, ny = int(params[4]), int(params[5])
+    m = GRID_MARGIN
+    ua = (a[0] - x0) / cx
+    va = (a[1] - y0) / cy
+    ub = (b[0] - x0) / cx
+    vb = (b[1] - y0) / cy
+    du = ub - ua
+    dv = vb - va
+    umin, umax = min(ua, ub), max(ua, ub)
+    vmin, vmax = min(va, vb), max(va, vb)
+    i_lo = _grid_index(umin - m, nx)
+    i_hi = _grid_index(umax + m, nx)
+    counter = stamps.shape[0] - 1
+    stamps[counter] += 1
+    mark = stamps[counter]
+    count = 0
+    for step in range(i_hi - i_lo + 1):
+        i = i_lo + step if du >= 0.0 else i_hi - step
+        # Column i's slab [i - m, i + 1 + m], unbounded beyond the grid's first and last
+        # columns (what lies there is clamped onto them); the segment's rows over it.
+        s0 = umin if i == i_lo else max(umin, i - m)
+        s1 = umax if i == i_hi else min(umax, i + 1.0 + m)
+        if du == 0.0 or (s0 <= umin and s1 >= umax):  # the whole segment (vertical ones)
+            w0, w1 = vmin, vmax
+        else:
+            t0 = min(max((s0 - ua) / du, 0.0), 1.0)
+            t1 = min(max((s1 - ua) / du, 0.0), 1.0)
+            p = va + t0 * dv
+            q = va + t1 * dv
+            w0, w1 = min(p, q), max(p, q)
+        j_lo = _grid_index(w0 - m, ny)
+        j_hi = _grid_index(w1 + m, ny)
+        for row in range(j_hi - j_lo + 1):
+            j = j_lo + row if dv >= 0.0 else j_hi - row
+            c = i * ny + j
+            for e in range(starts[c], starts[c + 1]):
+                k = items[e]
+                if stamps[k] == mark:
+                    continue
+                stamps[k] = mark
+                if not member[k] or _box_misses(a, b, lo, hi, k):
+                    continue
+                if first_hit:
+                    if _meets(a[0], a[1], a[2], b[0], b[1], b[2], A, rhs, start[k], stop[k]):
+                        return k
+                else:
+                    out[count] = k
+                    count += 1
+    return -1 if first_hit else count
+
+
+@_compiled
+def segment_cells(
+    a: np.ndarray,
+    b: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """Write into ``out`` every obstacle ``k`` with ``member[k]`` that is listed in a cell
+    within :data:`GRID_MARGIN` of the x-y projection of ``a -> b`` and whose box ``lo[k],
+    hi[k]`` the segment's box meets (the scans' rejection), each once, cell by cell from
+    ``a`` towards ``b``; return how many (the module docstring says why nothing is missed).
+
+    ``params, starts, items``: the grid (``ObstacleGrid``); ``stamps`` (n + 1,): its
+    scratch, the last entry the counter (shared with its queries: each call takes a fresh
+    mark, nothing is cleared); ``out``: (n,) scratch.
+    """
+    empty = np.empty((0, 3))
+    none = np.empty(0, dtype=np.int64)
+    return _traverse(
+        a, b, empty, np.empty(0), none, none, lo, hi, member, params, starts, items, stamps,
+        out, False,
+    )  # fmt: skip
+
+
+@_compiled
+def grid_segment_hit(
+    a: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+) -> int:
+    """:func:`segment_hit` over ascending ``candidates`` (``member`` their mask), through
+    the grid: the least candidate whose interior ``a -> b`` enters, or -1. ``found``: (n,)
+    scratch."""
+    if not _traversal_pays(a, b, params, candidates.shape[0]):
+        return segment_hit(a, b, A, rhs, start, stop, lo, hi, candidates)
+    count = segment_cells(a, b, lo, hi, member, params, starts, items, stamps, found)
+    best = -1
+    for e in range(count):
+        k = found[e]
+        if best >= 0 and k > best:
+            continue
+        if _meets(a[0], a[1], a[2], b[0], b[1], b[2], A, rhs, start[k], stop[k]):
+            best = k
+    return best
+
+
+@_compiled
+def _meets(
+    ax: float,
+    ay: float,
+    az: float,
+    bx: float,
+    by: float,
+    bz: float,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: int,
+    stop: int,
+) -> bool:
+    """``t0 < t1`` of :func:`_clip` (does the segment enter the open polytope?), without
+    its branches: the same quotients, their maximum and minimum taken by selection, so the
+    same answer (:func:`_clip` stops once the interval is empty; it stays empty)."""
+    d0 = bx - ax
+    d1 = by - ay
+    d2 = bz - az
+    t0 = 0.0
+    t1 = 1.0
+    parallel_out = False
+    for f in range(start, stop):
+        num = rhs[f] - (A[f, 0] * ax + A[f, 1] * ay + A[f, 2] * az)
+        den = A[f, 0] * d0 + A[f, 1] * d1 + A[f, 2] * d2
+        r = num / (den if den != 0.0 else 1.0)
+        t1 = r if den > 0.0 and r < t1 else t1
+        t0 = r if den < 0.0 and r > t0 else t0
+        parallel_out = parallel_out or (den == 0.0 and num <= 0.0)
+    return t0 < t1 and not parallel_out
+
+
+@_compiled
+def _enters(
+    ax: float,
+    ay: float,
+    az: float,
+    bx: float,
+    by: float,
+    bz: float,
+    k: int,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> bool:
+    """Does the segment enter obstacle ``k``'s interior (the scans' two tests)?"""
+    if (
+        max(ax, bx) <= lo[k, 0]
+        or min(ax, bx) >= hi[k, 0]
+        or max(ay, by) <= lo[k, 1]
+        or min(ay, by) >= hi[k, 1]
+        or max(az, bz) <= lo[k, 2]
+        or min(az, bz) >= hi[k, 2]
+    ):
+        return False
+    return _meets(ax, ay, az, bx, by, bz, A, rhs, start[k], stop[k])
+
+
+@_compiled
+def _blocker(
+    a: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+) -> int:
+    """A candidate whose interior ``a -> b`` enters, or -1: the first the grid finds from
+    ``a`` (or the scan, where the grid does not pay). Any hit answers "blocked"."""
+    if not _traversal_pays(a, b, params, candidates.shape[0]):
+        return segment_hit(a, b, A, rhs, start, stop, lo, hi, candidates)
+    return _traverse(
+        a, b, A, rhs, start, stop, lo, hi, member, params, starts, items, stamps, found, True
+    )
+
+
+@_compiled
+def grid_segment_blocked(
+    a: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+) -> bool:
+    """``grid_segment_hit(...) >= 0``: does ``a -> b`` enter a candidate's interior? It
+    stops at the first hit found walking from ``a`` (any hit will do)."""
+    k = _blocker(
+        a, b, A, rhs, start, stop, lo, hi, candidates, member, params, starts, items, stamps,
+        found,
+    )  # fmt: skip
+    return k >= 0
+
+
+@_compiled
+def grid_first_free(
+    origin: np.ndarray,
+    points: np.ndarray,
+    rows: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+) -> int:
+    """:func:`first_free` with targets ``points[rows]``, through the grid: the position in
+    ``rows`` of the first target ``origin`` sees, or -1. The obstacle that blocked the last
+    target is tried first (segments from one origin are often blocked by the same one; any
+    hit answers "blocked", so the answer is the scan's)."""
+    last = -1
+    for r in range(rows.shape[0]):
+        b = points[rows[r]]
+        if last >= 0 and _enters(
+            origin[0], origin[1], origin[2], b[0], b[1], b[2], last, A, rhs, start, stop, lo, hi
+        ):
+            continue
+        last = _blocker(
+            origin, b, A, rhs, start, stop, lo, hi, candidates, member, params, starts, items,
+            stamps, found,
+        )  # fmt: skip
+        if last < 0:
+            return r
+    return -1
+
+
+@_compiled
+def grid_segment_hits_all(
+    a: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+    intervals: np.ndarray,
+    hit: np.ndarray,
+) -> int:
+    """:func:`segment_hits_all` over ascending ``candidates``, through the grid: the same
+    hits, intervals and order."""
+    if not _traversal_pays(a, b, params, candidates.shape[0]):
+        return segment_hits_all(a, b, A, rhs, start, stop, lo, hi, candidates, intervals, hit)
+    count = segment_cells(a, b, lo, hi, member, params, starts, items, stamps, found)
+    near = np.sort(found[:count])
+    n = 0
+    for e in range(count):
+        k = near[e]
+        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
+        if t0 < t1:
+            hit[n] = k
+            intervals[n, 0] = t0
+            intervals[n, 1] = t1
+            n += 1
+    return n
+
+
+@_compiled
+def grid_points_inside(
+    points: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+) -> np.ndarray:
+    """:func:`points_inside` through the grid: a point visits its own cell (or the few
+    within :data:`GRID_MARGIN` of it)."""
+    out = np.zeros(points.shape[0], dtype=np.bool_)
+    for i in range(points.shape[0]):
+        p = points[i]
+        if not _traversal_pays(p, p, params, candidates.shape[0]):
+            out[i] = points_inside(points[i : i + 1], A, rhs, start, stop, lo, hi, candidates)[0]
+            continue
+        count = segment_cells(p, p, lo, hi, member, params, starts, items, stamps, found)
+        for e in range(count):
+            k = found[e]
+            inside = True
+            for f in range(start[k], stop[k]):
+                if A[f, 0] * p[0] + A[f, 1] * p[1] + A[f, 2] * p[2] >= rhs[f]:
+                    inside = False
+                    break
+            if inside:
+                out[i] = True
+                break
+    return out
+
+
+# --- the lazy A* loop ---------------------------------------------------------------------
+
+SEARCH_DONE = 0
+""":func:`lazy_astar_run` closed the target."""
+SEARCH_UNREACHABLE = 1
+""":func:`lazy_astar_run` ran out of open nodes."""
+SEARCH_ASK = 2
+""":func:`lazy_astar_run` needs the oracle's answer for one edge of a special node."""
+
+
+@_compiled
+def _heap_less(hkey: np.ndarray, hnode: np.ndarray, x: int, y: int) -> bool:
+    """Entry ``x`` before entry ``y``: smaller key, ties by smaller node (numpy's argmin)."""
+    return hkey[x] < hkey[y] or (hkey[x] == hkey[y] and hnode[x] < hnode[y])
+
+
+@_compiled
+def _heap_swap(hkey: np.ndarray, hnode: np.ndarray, x: int, y: int) -> None:
+    hkey[x], hkey[y] = hkey[y], hkey[x]
+    hnode[x], hnode[y] = hnode[y], hnode[x]
+
+
+@_compiled
+def _heap_down(hkey: np.ndarray, hnode: np.ndarray, size: int, x: int) -> None:
+    while True:
+        least = x
+        for child in (2 * x + 1, 2 * x + 2):
+            if child < size and _heap_less(hkey, hnode, child, least):
+                least = child
+        if least == x:
+            return
+        _heap_swap(hkey, hnode, x, least)
+        x = least
+
+
+@_compiled
+def _heap_push(
+    hkey: np.ndarray, hnode: np.ndarray, size: int, key: np.ndarray, value: float, node: int
+) -> int:
+    """Push ``(value, node)``; return the new size. A full heap is first rebuilt from
+    ``key`` (one entry per node with a finite key: what the stale entries stood for)."""
+    if size == hkey.shape[0]:
+        size = 0
+        for j in range(key.shape[0]):
+            if key[j] < np.inf:
+                hkey[size] = key[j]
+                hnode[size] = j
+                size += 1
+        for x in range(size // 2 - 1, -1, -1):
+            _heap_down(hkey, hnode, size, x)
+    x = size
+    hkey[x] = value
+    hnode[x] = node
+    while x > 0:
+        up = (x - 1) // 2
+        if not _heap_less(hkey, hnode, x, up):
+            break
+        _heap_swap(hkey, hnode, x, up)
+        x = up
+    return size + 1
+
+
+@_compiled
+def _heap_pop(hkey: np.ndarray, hnode: np.ndarray, size: int) -> int:
+    """Drop the top entry; return the new size."""
+    size -= 1
+    hkey[0] = hkey[size]
+    hnode[0] = hnode[size]
+    _heap_down(hkey, hnode, size, 0)
+    return size
+
+
+@_compiled
+def _asked(i: int, j: int, slot: np.ndarray, memo_from: np.ndarray, memo_to: np.ndarray) -> int:
+    """The oracle's answer for edge ``i -> j`` of a special node (``slot >= 0``): 1 free,
+    0 blocked, -1 not asked yet; kept in ``memo_from[slot[i], j]`` (from special ``i``)
+    or else ``memo_to[slot[j], i]``."""
+    if slot[i] >= 0:
+        return int(memo_from[slot[i], j])
+    return int(memo_to[slot[j], i])
+
+
+@_compiled
+def lazy_astar_run(
+    points: np.ndarray,
+    xyz: np.ndarray,
+    offer: np.ndarray,
+    target: int,
+    h: np.ndarray,
+    g: np.ndarray,
+    cand: np.ndarray,
+    key: np.ndarray,
+    parent: np.ndarray,
+    verified: np.ndarray,
+    closed: np.ndarray,
+    closed_order: np.ndarray,
+    scanned: np.ndarray,
+    best_cost: np.ndarray,
+    best_parent: np.ndarray,
+    hkey: np.ndarray,
+    hnode: np.ndarray,
+    counters: np.ndarray,
+    slot: np.ndarray,
+    memo_from: np.ndarray,
+    memo_to: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    candidates: np.ndarray,
+    member: np.ndarray,
+    params: np.ndarray,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamps: np.ndarray,
+    found: np.ndarray,
+) -> tuple[int, int, int]:
+    """The loop of ``search.lazy_astar`` (its reference, step for step), compiled, with the
+    edges decided by the grid test (:func:`grid_segment_blocked`) except those of special
+    nodes, which the oracle answers (``search.lazy_astar_grid`` drives this).
+
+    The state arrays are ``lazy_astar``'s (``counters = [n_closed, heap size]``); the open
+    set is a binary heap ``hkey, hnode`` of (key, node) entries, stale ones skipped, whose
+    least valid entry is ``argmin(key)`` (ties by node). Returns ``(SEARCH_DONE, -1, -1)``,
+    ``(SEARCH_UNREACHABLE, -1, -1)``, or ``(SEARCH_ASK, i, j)`` when edge ``i -> j`` of a
+    special node is not yet in the memo: nothing of that pop has been changed, so the caller
+    writes the oracle's answer into the memo and calls again, and the pop starts over.
+    """
+    n_closed = counters[0]
+    size = counters[1]
+    while True:
+        while size > 0 and hkey[0] != key[hnode[0]]:
+            size = _heap_pop(hkey, hnode, size)
+        if size == 0:
+            counters[0], counters[1] = n_closed, size
+            return SEARCH_UNREACHABLE, -1, -1
+        v = hnode[0]
+        px, py, pz = points[v, 0], points[v, 1], points[v, 2]
+        if not verified[v]:
+            u = parent[v]
+            if slot[u] >= 0 or slot[v] >= 0:
+                free = _asked(u, v, slot, memo_from, memo_to)
+                if free < 0:
+                    counters[0], counters[1] = n_closed, size
+                    return SEARCH_ASK, u, v
+            else:
+                k = _blocker(
+                    points[u], points[v], A, rhs, start, stop, lo, hi, candidates, member,
+                    params, starts, items, stamps, found,
+                )  # fmt: skip
+                free = 1 if k < 0 else 0
+            if free == 0:
+                # The closed nodes not yet scanned for v, cheaper than its best so far,
+                # tested cheapest first (a stable sort, as numpy's) until one is free.
+                first = scanned[v]
+                pool = np.empty(n_closed - first, dtype=np.int64)
+                costs = np.empty(n_closed - first)
+                m = 0
+                for e in range(first, n_closed):
+                    w = closed_order[e]
+                    if w == u:
+                        continue
+                    dx = points[w, 0] - px
+                    dy = points[w, 1] - py
+                    dz = points[w, 2] - pz
+                    cost = g[w] + np.sqrt((dx * dx + dy * dy) + dz * dz)
+                    if cost < best_cost[v]:
+                        pool[m] = w
+                        costs[m] = cost
+                        m += 1
+                order = np.argsort(costs[:m], kind="mergesort")
+                # As grid_first_free: the obstacle that blocked the last one first.
+                hit = -1
+                last = -1
+                for r in range(m):
+                    w = pool[order[r]]
+                    if slot[v] >= 0 or slot[w] >= 0:
+                        free = _asked(v, w, slot, memo_from, memo_to)
+                        if free < 0:
+                            counters[0], counters[1] = n_closed, size
+                            return SEARCH_ASK, v, w
+                        if free == 1:
+                            hit = r
+                            break
+                        continue
+                    if last >= 0 and _enters(
+                        px, py, pz, points[w, 0], points[w, 1], points[w, 2], last, A, rhs,
+                        start, stop, lo, hi,
+                    ):  # fmt: skip
+                        continue
+                    last = _blocker(
+                        points[v], points[w], A, rhs, start, stop, lo, hi, candidates, member,
+                        params, starts, items, stamps, found,
+                    )  # fmt: skip
+                    if last < 0:
+                        hit = r
+                        break
+                size = _heap_pop(hkey, hnode, size)
+                scanned[v] = n_closed
+                if hit >= 0:
+                    best_cost[v] = costs[order[hit]]
+                    best_parent[v] = pool[order[hit]]
+                if best_parent[v] >= 0:
+                    cand[v] = best_cost[v]
+                    parent[v] = best_parent[v]
+                    verified[v] = True
+                    key[v] = cand[v] + h[v]
+                    size = _heap_push(hkey, hnode, size, key, key[v], v)
+                else:
+                    cand[v] = np.inf
+                    parent[v] = -1
+                    key[v] = np.inf
+                continue
+            verified[v] = True
+        size = _heap_pop(hkey, hnode, size)
+        closed[v] = True
+        g[v] = cand[v]
+        key[v] = np.inf
+        closed_order[n_closed] = v
+        n_closed += 1
+        if v == target:
+            counters[0], counters[1] = n_closed, size
+            return SEARCH_DONE, -1, -1
+        # search.relax_offers, pushing every improved key; the offers first, in one pass
+        # over the coordinates by axis that the compiler vectorises (the same operations,
+        # so the same bits).
+        g_v = g[v]
+        for j in range(offer.shape[0]):
+            dx = xyz[0, j] - px
+            dy = xyz[1, j] - py
+            dz = xyz[2, j] - pz
+            offer[j] = g_v + np.sqrt((dx * dx + dy * dy) + dz * dz)
+        for j in range(offer.shape[0]):
+            if offer[j] < cand[j] and not closed[j]:
+                cand[j] = offer[j]
+                parent[j] = v
+                verified[j] = False
+                key[j] = offer[j] + h[j]
+                size = _heap_push(hkey, hnode, size, key, key[j], j)

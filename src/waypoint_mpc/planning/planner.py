@@ -25,9 +25,10 @@ inside an obstacle or the box's boundary, or outside the box, has no route.
    in 3-D bend on edges, not only at vertices), minus those inside any inflated obstacle
    (:mod:`~waypoint_mpc.planning.scene`). A waypoint within ``c`` of an obstacle gets exit
    nodes at distance ``c`` and ``2 c`` in 27 directions. Lazy A*
-   (:mod:`~waypoint_mpc.planning.search`) finds the shortest graph path; an edge is tested
-   (compiled clipping against the inflated obstacles, :mod:`~waypoint_mpc.planning.kernels`)
-   only when it would close a node.
+   (:mod:`~waypoint_mpc.planning.search`, its loop compiled) finds the shortest graph path;
+   an edge is tested (compiled clipping against the leg's candidate obstacles in the grid
+   cells the segment passes through, :mod:`~waypoint_mpc.planning.kernels`) only when it
+   would close a node.
 3. Pruning that keeps the answer exact for the graph: a path of length ``L`` lies in the
    ellipsoid ``|x - w_i| + |x - w_{i+1}| <= L``, so the search first uses only the nodes and
    obstacles inside the ellipsoid of bound ``(1 + s) |w_{i+1} - w_i|`` for ``s = 0.25, 1,
@@ -58,9 +59,10 @@ ties by index, IEEE arithmetic).
 can this box touch" is answered by a grid over the inflated boxes
 (:class:`~waypoint_mpc.planning.scene.Scene`), at the cost of the obstacles near the box,
 with the answer a scan of all would give. A graph with ``N`` nodes costs ``O(N)`` compiled
-work per closed node plus a compiled edge test (about a microsecond per obstacle the
-segment's box overlaps) per popped node. A city of 5,500 obstacles plans a 1.2 km mission in
-about half a second (see ``docs/planning.md`` and ``experiments/bench_planning.py``).
+work per closed node plus compiled edge tests per popped node, each costing the candidates
+in the grid cells along the segment. A city of 5,500 obstacles plans a 1.2 km mission in
+about 1.4 s, a 1,000-building one in about 0.3 s (see ``docs/planning.md`` and
+``experiments/bench_planning.py``).
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ from waypoint_mpc.planning.corridors import DEFAULT_MARGIN, Corridor, build_corr
 from waypoint_mpc.planning.errors import NoRouteError
 from waypoint_mpc.planning.geometry import point_environment_slack, segment_polytope_distance
 from waypoint_mpc.planning.scene import NODE_OFFSET, Scene
-from waypoint_mpc.planning.search import lazy_astar
+from waypoint_mpc.planning.search import lazy_astar_grid
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -254,7 +256,7 @@ class _Planner:
         rho = min(c, own) - RELAX_TOLERANCE
         return _Relax(i, w, own, rho, c, escape), own
 
-    def _exits(self, relax: _Relax, candidates: IntArray) -> FloatArray:
+    def _exits(self, relax: _Relax, candidates: IntArray, member: NDArray[np.bool_]) -> FloatArray:
         """Exit nodes of a relaxed waypoint: free points at distance ~c and 2c from it."""
         directions = [np.array(d, dtype=float) for d in _LATTICE]
         if relax.escape is not None:
@@ -270,7 +272,7 @@ class _Planner:
         )
         pts = pts[inside]
         if pts.shape[0]:
-            pts = pts[~self.scene.blocked_points(pts, candidates)]
+            pts = pts[~self.scene.blocked_points(pts, candidates, member)]
         return pts
 
     # --- segment tests ------------------------------------------------------------------
@@ -283,12 +285,14 @@ class _Planner:
         rb: _Relax | None,
         candidates: IntArray | None,
         exact: bool,
+        member: NDArray[np.bool_] | None = None,
     ) -> bool:
         """Does ``a -> b`` keep the clearance (with the relaxation of a relaxed end)?
 
         ``exact``: after the conservative test fails, try the exact distance; otherwise the
         conservative test decides (the graph search). ``candidates``: obstacles that can
-        meet the segment (None: found here).
+        meet the segment (None: found here), ascending; ``member``: their mask, to test
+        through the grid (:meth:`Scene.membership`).
         """
         scene, c = self.scene, self.c
         d = b - a
@@ -298,9 +302,9 @@ class _Planner:
         if candidates is None:
             candidates = scene.near_box(np.minimum(a, b), np.maximum(a, b))
         if ra is None and rb is None:
-            if scene.hit(a, b, candidates, c) < 0:
+            if not scene.blocked(a, b, candidates, c, member):
                 return True
-            return exact and scene.clear_exact(a, b, candidates, c)
+            return exact and scene.clear_exact(a, b, candidates, c, member)
         ta = min(1.0, ra.radius / length) if ra is not None else 0.0
         tb = max(0.0, 1.0 - rb.radius / length) if rb is not None else 1.0
         cuts = sorted({0.0, 1.0, ta, tb})
@@ -320,10 +324,10 @@ class _Planner:
                 return False
             if relaxed:
                 near = scene.near_box(np.minimum(p0, p1), np.maximum(p0, p1))
-                if scene.hit(p0, p1, near, rho) >= 0 and not scene.clear_exact(p0, p1, near, rho):
+                if scene.blocked(p0, p1, near, rho) and not scene.clear_exact(p0, p1, near, rho):
                     return False
-            elif scene.hit(p0, p1, candidates, c) >= 0 and not (
-                exact and scene.clear_exact(p0, p1, candidates, c)
+            elif scene.blocked(p0, p1, candidates, c, member) and not (
+                exact and scene.clear_exact(p0, p1, candidates, c, member)
             ):
                 return False
         return True
@@ -359,7 +363,7 @@ class _Planner:
         while bounds:
             bound = bounds.pop(0)
             graph = self._leg_graph(i, bound)
-            result = lazy_astar(graph.points, 0, 1, graph)
+            result = lazy_astar_grid(graph.points, 0, 1, graph)
             searches += 1
             closed = result.closed
             if result.path is None:
@@ -389,6 +393,7 @@ class _Planner:
         else:
             lo, hi = _ellipsoid_box(a, b, bound)
             candidates = scene.near_box(lo, hi)
+        member = scene.membership(candidates)
         chunks: list[FloatArray] = [a[None, :], b[None, :]]
         owners: list[IntArray] = [np.array([-1, -1], dtype=np.int64)]
         locals_: list[IntArray] = [np.array([-1, -1], dtype=np.int64)]
@@ -400,7 +405,7 @@ class _Planner:
             relax[1] = rb
         for r in (ra, rb):
             if r is not None:
-                exits = self._exits(r, candidates)
+                exits = self._exits(r, candidates, member)
                 chunks.append(exits)
                 owners.append(np.full(exits.shape[0], -1, dtype=np.int64))
                 locals_.append(np.full(exits.shape[0], -1, dtype=np.int64))
@@ -427,8 +432,9 @@ class _Planner:
             locals_.append(local)
         points = np.ascontiguousarray(np.vstack(chunks))
         return _LegGraph(
-            self, points, np.concatenate(owners), np.concatenate(locals_), relax, candidates
-        )
+            self, points, np.concatenate(owners), np.concatenate(locals_), relax, candidates,
+            member,
+        )  # fmt: skip
 
     # --- post-processing ----------------------------------------------------------------
 
@@ -529,7 +535,7 @@ class _Planner:
         """Raise the NoRouteError that says why leg ``i`` has no route."""
         c = self.c
         leg = f"leg {i}->{i + 1}"
-        back = lazy_astar(graph.points, 1, 0, graph).reached
+        back = lazy_astar_grid(graph.points, 1, 0, graph).reached
         for index, reached_end in ((i, reached), (i + 1, back)):
             if reached_end.shape[0] <= 1:
                 r = self.relax[index]
@@ -601,7 +607,8 @@ class _LegGraph:
     """The graph of one user leg and the :class:`~search.EdgeOracle` of its edges.
 
     Nodes 0 and 1 are the leg's two user waypoints, then their exit nodes, then obstacle
-    nodes; the conservative test decides edges (the exact one is for post-processing).
+    nodes; the conservative test decides edges (the exact one is for post-processing),
+    against the leg's ``candidates`` (ascending) through the grid (``member``, their mask).
     """
 
     def __init__(
@@ -612,6 +619,7 @@ class _LegGraph:
         local: IntArray,
         relax: dict[int, _Relax],
         candidates: IntArray,
+        member: NDArray[np.bool_],
     ) -> None:
         self.planner = planner
         self.points = points
@@ -619,6 +627,9 @@ class _LegGraph:
         self.local = local
         self.relax = relax
         self.candidates = candidates
+        self.member = member
+        self.relaxed = np.zeros(points.shape[0], dtype=bool)
+        self.relaxed[list(relax)] = True
 
     def meta(self, j: int) -> _Meta | None:
         k = int(self.owner[j])
@@ -635,36 +646,47 @@ class _LegGraph:
         s = float((nodes.points[row] - p) @ (q - p) / float((q - p) @ (q - p)))
         return _Meta(k, edge, -1, min(max(s, 0.0), 1.0))
 
+    def special_nodes(self) -> IntArray:
+        """The relaxed waypoints: their edges need :meth:`_Planner.segment_ok`."""
+        return np.array(sorted(self.relax), dtype=np.int64)
+
+    def edge_arrays(self) -> kernels.SegmentArrays:
+        """The grid test :meth:`free` runs between the other nodes."""
+        scene = self.planner.scene
+        return scene.segment_arrays(self.candidates, self.member, scene.clearance)
+
     def free(self, i: int, j: int) -> bool:
         ri, rj = self.relax.get(i), self.relax.get(j)
         if ri is None and rj is None:
             scene = self.planner.scene
-            return scene.hit(self.points[i], self.points[j], self.candidates, scene.clearance) < 0
+            return not scene.blocked(
+                self.points[i], self.points[j], self.candidates, scene.clearance, self.member
+            )
         return self.planner.segment_ok(
-            self.points[i], self.points[j], ri, rj, self.candidates, exact=False
-        )
+            self.points[i], self.points[j], ri, rj, self.candidates, exact=False,
+            member=self.member,
+        )  # fmt: skip
 
     def first_free(self, i: int, candidates: IntArray) -> int:
-        scene = self.planner.scene
         if i in self.relax:
             for pos, j in enumerate(candidates.tolist()):
                 if self.free(i, j):
                     return pos
             return -1
-        special = [pos for pos, j in enumerate(candidates.tolist()) if j in self.relax]
+        scene = self.planner.scene
+        origin = self.points[i]
+        # A relaxed target needs Python's segment_ok: the runs between them go compiled.
+        special = np.flatnonzero(self.relaxed[candidates]).tolist() if self.relax else []
+        n = candidates.shape[0]
         begin = 0
-        for stop in [*special, candidates.shape[0]]:
+        for stop in [*special, n]:
             if stop > begin:
-                targets = np.ascontiguousarray(self.points[candidates[begin:stop]])
-                found = int(
-                    kernels.first_free(
-                        self.points[i], targets, scene.A, scene.rhs(scene.clearance),
-                        scene.start, scene.stop, scene.lo, scene.hi, self.candidates,
-                    )
-                )  # fmt: skip
+                found = scene.first_free(
+                    origin, self.points, candidates[begin:stop], self.candidates, self.member
+                )
                 if found >= 0:
                     return begin + found
-            if stop < candidates.shape[0] and self.free(i, int(candidates[stop])):
+            if stop < n and self.free(i, int(candidates[stop])):
                 return stop
             begin = stop + 1
         return -1

@@ -14,7 +14,10 @@
   ascending order (routes do not depend on the index);
 - the segment tests: conservative (misses the interior of every ``I_c``, compiled) and
   exact (the conservative test first, then the exact segment-to-polytope distance of
-  :func:`geometry.segment_polytope_distance` for each obstacle it flags);
+  :func:`geometry.segment_polytope_distance` for each obstacle it flags). Each scans its
+  candidates, or, given their mask (:meth:`Scene.membership`, built once per leg), visits
+  only the candidates in the grid cells the segment passes through (``kernels.grid_*``),
+  with the same answer;
 - the visibility-graph nodes of each obstacle, built on first use (:meth:`Scene.nodes_of`):
   the vertices of ``Q = I_{c+delta} ∩ E_{c+delta}`` (the obstacle inflated by ``c`` plus a
   tiny ``delta``, cut to the environment shrunk by as much, so that vertical edges of
@@ -197,6 +200,7 @@ class Scene:
             self._prepare(k)
         self._index = ObstacleGrid(self.lo, self.hi)
         self._found = np.empty(n, dtype=np.int64)
+        self._visited = np.empty(n, dtype=np.int64)  # scratch of the kernels' grid traversal
         self._edges: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._nodes: dict[int, ObstacleNodes | None] = {}
 
@@ -280,18 +284,83 @@ class Scene:
         return out
 
     # --- segment and point tests ------------------------------------------------------
+    #
+    # Each scans ``candidates`` or, given ``member`` (their mask; the candidates then
+    # ascending), goes through the grid (``kernels.grid_*``): the same answer.
 
-    def hit(self, a: FloatArray, b: FloatArray, candidates: IntArray, radius: float) -> int:
-        """First obstacle of ``candidates`` whose ``I_radius`` interior ``a -> b`` enters."""
-        return int(
-            kernels.segment_hit(
-                a, b, self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi,
-                candidates,
-            )
+    def membership(self, candidates: IntArray) -> NDArray[np.bool_]:
+        """The mask (n,) of ``candidates`` (all prepared), for the tests' ``member``: build it
+        once per candidate set that many segments are tested against."""
+        member = np.zeros(len(self.obstacles), dtype=bool)
+        member[candidates] = True
+        return member
+
+    def segment_arrays(
+        self, candidates: IntArray, member: NDArray[np.bool_], radius: float
+    ) -> kernels.SegmentArrays:
+        """What the grid tests take after the segment, for the ``I_radius`` of
+        ``candidates`` (ascending; ``member`` their mask). Valid until an obstacle is next
+        prepared (which may reallocate the planes)."""
+        grid = self._index
+        return kernels.SegmentArrays(
+            self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi, candidates,
+            member, grid.params, grid.starts, grid.items, grid.stamps, self._visited,
         )  # fmt: skip
 
+    def hit(
+        self,
+        a: FloatArray,
+        b: FloatArray,
+        candidates: IntArray,
+        radius: float,
+        member: NDArray[np.bool_] | None = None,
+    ) -> int:
+        """First obstacle of ``candidates`` whose ``I_radius`` interior ``a -> b`` enters."""
+        if member is None:
+            return int(
+                kernels.segment_hit(
+                    a, b, self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi,
+                    candidates,
+                )
+            )  # fmt: skip
+        return int(kernels.grid_segment_hit(a, b, *self.segment_arrays(candidates, member, radius)))
+
+    def blocked(
+        self,
+        a: FloatArray,
+        b: FloatArray,
+        candidates: IntArray,
+        radius: float,
+        member: NDArray[np.bool_] | None = None,
+    ) -> bool:
+        """Does ``a -> b`` enter the ``I_radius`` interior of a candidate? (``hit(...) >= 0``;
+        through the grid it stops at the first hit it finds.)"""
+        if member is None:
+            return self.hit(a, b, candidates, radius) >= 0
+        arrays = self.segment_arrays(candidates, member, radius)
+        return bool(kernels.grid_segment_blocked(a, b, *arrays))
+
+    def first_free(
+        self,
+        origin: FloatArray,
+        points: FloatArray,
+        rows: IntArray,
+        candidates: IntArray,
+        member: NDArray[np.bool_],
+    ) -> int:
+        """Position in ``rows`` of the first of ``points[rows]`` (rows of (m, 3) [m]) that
+        ``origin`` sees past the ``I_c`` of every candidate (ascending, ``member`` their
+        mask), or -1 (``kernels.grid_first_free``)."""
+        arrays = self.segment_arrays(candidates, member, self.clearance)
+        return int(kernels.grid_first_free(origin, points, rows, *arrays))
+
     def clear_exact(
-        self, a: FloatArray, b: FloatArray, candidates: IntArray, radius: float
+        self,
+        a: FloatArray,
+        b: FloatArray,
+        candidates: IntArray,
+        radius: float,
+        member: NDArray[np.bool_] | None = None,
     ) -> bool:
         """Does ``a -> b`` keep an exact distance >= ``radius`` from every candidate?
 
@@ -301,10 +370,14 @@ class Scene:
         n = candidates.shape[0]
         intervals = np.empty((n, 2))
         hit = np.empty(n, dtype=np.int64)
-        count = kernels.segment_hits_all(
-            a, b, self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi,
-            candidates, intervals, hit,
-        )  # fmt: skip
+        if member is None:
+            count = kernels.segment_hits_all(
+                a, b, self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi,
+                candidates, intervals, hit,
+            )  # fmt: skip
+        else:
+            arrays = self.segment_arrays(candidates, member, radius)
+            count = kernels.grid_segment_hits_all(a, b, *arrays, intervals, hit)
         for k in hit[:count].tolist():
             distance = segment_polytope_distance(a, b, self.obstacles[k], self.edges_of(k))
             if distance.distance < radius:
@@ -317,14 +390,23 @@ class Scene:
             np.all(point >= self.env_lower + margin) and np.all(point <= self.env_upper - margin)
         )
 
-    def blocked_points(self, points: FloatArray, candidates: IntArray) -> NDArray[np.bool_]:
+    def blocked_points(
+        self,
+        points: FloatArray,
+        candidates: IntArray,
+        member: NDArray[np.bool_] | None = None,
+    ) -> NDArray[np.bool_]:
         """Which points lie in the interior of a candidate's ``I_c``."""
-        return np.asarray(
-            kernels.points_inside(
-                np.ascontiguousarray(points), self.A, self.rhs(self.clearance), self.start,
-                self.stop, self.lo, self.hi, candidates,
-            )
-        )  # fmt: skip
+        points = np.ascontiguousarray(points)
+        if member is None:
+            return np.asarray(
+                kernels.points_inside(
+                    points, self.A, self.rhs(self.clearance), self.start, self.stop, self.lo,
+                    self.hi, candidates,
+                )
+            )  # fmt: skip
+        arrays = self.segment_arrays(candidates, member, self.clearance)
+        return np.asarray(kernels.grid_points_inside(points, *arrays))
 
     # --- graph nodes ------------------------------------------------------------------
 

@@ -16,8 +16,22 @@ candidates cheapest first and stops at the first free one. The open set is an ar
 Python tuples. The relaxation, one pass over every node per closed node, is compiled
 (:func:`relax_offers`, with its numpy reference beside it and the same bits).
 
-Cost: ``O(n)`` compiled work per closed node (the relaxation) plus one edge test per pop;
-worst case ``O(n^2)`` edge tests, typically a small multiple of the nodes closed.
+Cost: ``O(n)`` compiled work per closed node (the relaxation) plus the edge tests of each
+pop (one, and after a failure the scan of the closed nodes not yet tried for it); worst
+case ``O(n^2)`` edge tests. In a city's first graph (35,000 nodes, 1,400 closed) that is
+40,000 pops and 2.5 million edge tests.
+
+:func:`lazy_astar` is the readable loop, for any :class:`EdgeOracle`. Each of its pops costs
+a dozen numpy calls, so the planner runs :func:`lazy_astar_grid`: the same loop compiled
+(``kernels.lazy_astar_run``), step for step, for a :class:`GridEdgeOracle`, whose edges are
+the compiled grid segment test except those of a few special nodes (a relaxed waypoint).
+Compiled, ``argmin`` over every node per pop would cost more than the rest, so the open set
+is a binary heap of (key, node) entries, stale ones skipped, whose least valid entry is
+``argmin``'s choice (ties by node); the scan's stable sort is numba's merge sort (a stable
+sort's order is unique). A special node's edge goes back to the oracle: the loop returns
+before it changes anything of that pop, the answer is kept, and the pop starts over. Tests
+compare the two on the planner's graphs (with and without a relaxed waypoint, and without a
+path): the same path, cost and closing order.
 """
 
 from __future__ import annotations
@@ -29,6 +43,8 @@ from typing import Any, Protocol, TypeVar, cast
 import numba
 import numpy as np
 from numpy.typing import NDArray
+
+from waypoint_mpc.planning import kernels
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -100,6 +116,21 @@ class EdgeOracle(Protocol):
 
     def first_free(self, i: int, candidates: IntArray) -> int:
         """Position in ``candidates`` of the first node ``i`` sees, or -1."""
+        ...
+
+
+class GridEdgeOracle(EdgeOracle, Protocol):
+    """An :class:`EdgeOracle` whose edges are ``not kernels.grid_segment_blocked(x_i, x_j,
+    *edge_arrays())``, except the edges of its special nodes, which only :meth:`free`
+    decides."""
+
+    def special_nodes(self) -> IntArray:
+        """The nodes whose edges :meth:`free` decides (distinct indices)."""
+        ...
+
+    def edge_arrays(self) -> kernels.SegmentArrays:
+        """The grid test's arrays (asked again after every :meth:`free` of a special edge,
+        which may reallocate them)."""
         ...
 
 
@@ -178,10 +209,77 @@ def lazy_astar(points: FloatArray, source: int, target: int, oracle: EdgeOracle)
         if v == target:
             break
         relax_offers(points, v, float(g[v]), h, closed, cand, parent, verified, key)
+    return _result(source, target, parent, g, closed_order[:n_closed])
+
+
+def lazy_astar_grid(
+    points: FloatArray, source: int, target: int, oracle: GridEdgeOracle
+) -> SearchResult:
+    """:func:`lazy_astar` with its loop compiled (``kernels.lazy_astar_run``; see the module
+    docstring): the same result, bit for bit."""
+    n = points.shape[0]
+    points = np.ascontiguousarray(points, dtype=float)
+    h = np.linalg.norm(points - points[target], axis=1)
+    g = np.full(n, np.inf)
+    cand = np.full(n, np.inf)
+    key = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    verified = np.zeros(n, dtype=bool)
+    closed = np.zeros(n, dtype=bool)
+    closed_order = np.empty(n, dtype=np.int64)
+    scanned = np.zeros(n, dtype=np.int64)
+    best_cost = np.full(n, np.inf)
+    best_parent = np.full(n, -1, dtype=np.int64)
+    cand[source] = 0.0
+    key[source] = h[source]
+    verified[source] = True
+    parent[source] = source
+    # The open set: a heap of (key, node) entries, rebuilt from ``key`` when full.
+    capacity = _heap_capacity(n)
+    heap_key = np.empty(capacity)
+    heap_node = np.empty(capacity, dtype=np.int64)
+    heap_key[0], heap_node[0] = key[source], source
+    counters = np.array([0, 1], dtype=np.int64)  # nodes closed, heap entries
+    special = np.asarray(oracle.special_nodes(), dtype=np.int64)
+    slot = np.full(n, -1, dtype=np.int64)
+    slot[special] = np.arange(special.shape[0])
+    memo_from = np.full((special.shape[0], n), -1, dtype=np.int64)  # free(special, j)
+    memo_to = np.full((special.shape[0], n), -1, dtype=np.int64)  # free(i, special)
+    xyz = np.ascontiguousarray(points.T)  # (3, n): the relaxation reads it by axis
+    offer = np.empty(n)
+    while True:
+        status, i, j = kernels.lazy_astar_run(
+            points, xyz, offer, target, h, g, cand, key, parent, verified, closed,
+            closed_order, scanned, best_cost, best_parent, heap_key, heap_node, counters, slot,
+            memo_from, memo_to, *oracle.edge_arrays(),
+        )  # fmt: skip
+        if status != kernels.SEARCH_ASK:
+            break
+        answer = int(oracle.free(int(i), int(j)))
+        if slot[i] >= 0:
+            memo_from[slot[i], j] = answer
+        else:
+            memo_to[slot[j], i] = answer
+    n_closed = int(counters[0])
+    if status == kernels.SEARCH_UNREACHABLE:
+        return SearchResult(None, float("inf"), n_closed, closed_order[:n_closed].copy())
+    return _result(source, target, parent, g, closed_order[:n_closed])
+
+
+def _heap_capacity(n: int) -> int:
+    """Heap entries for ``n`` nodes: room for stale entries between rebuilds (a rebuild
+    keeps one entry per open node, so at least ``n + 1``)."""
+    return 2 * n + 16
+
+
+def _result(
+    source: int, target: int, parent: IntArray, g: FloatArray, reached: IntArray
+) -> SearchResult:
+    """The path to ``target`` along ``parent``, from a search that closed it."""
     path = [target]
     while path[-1] != source:
         path.append(int(parent[path[-1]]))
     path.reverse()
     return SearchResult(
-        np.array(path, dtype=np.int64), float(g[target]), n_closed, closed_order[:n_closed].copy()
+        np.array(path, dtype=np.int64), float(g[target]), reached.shape[0], reached.copy()
     )
