@@ -196,3 +196,25 @@ def test_city_worlds_are_reproducible_and_keep_their_waypoints_free() -> None:
     for w in a.waypoints:
         near = a.obstacles.near_points(w[None], 10.0)
         assert all(a.obstacles[int(k)].distance(w) >= 10.0 for k in near)
+
+
+def test_one_grid_answers_several_threads_at_once() -> None:
+    """The runs of a multi-threaded Dask worker share one obstacle set (obstacles files are
+    read once per process); its compiled queries release the GIL, so they run truly at
+    once and must not share scratch."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(8)
+    stacked = ObstacleSet.from_boxes(*_random_boxes(rng, 20000, span=1000.0))
+    grid = stacked.grid
+    # Large query boxes: long compiled loops overlap in time (with one shared scratch,
+    # about one answer in ten came out wrong on two cores).
+    boxes = [(c - 300.0, c + 300.0) for c in rng.uniform(0.0, 1000.0, size=(100, 3))]
+    expected = [_brute_force(grid, lo, hi) for lo, hi in boxes]
+
+    def answer(k: int) -> bool:
+        lo, hi = boxes[k]
+        return bool(np.array_equal(stacked.near_box(lo, hi), expected[k]))
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        assert all(pool.map(answer, list(range(len(boxes))) * 5))

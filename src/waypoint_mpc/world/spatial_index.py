@@ -73,7 +73,10 @@ class ObstacleGrid:
             and cell counts (floats, for the compiled query).
         starts: (nx * ny + 1,) int offsets into ``items``.
         items: obstacle indices, cell by cell, ascending within a cell.
-        stamps: (n + 1,) int scratch of :func:`grid_query` (its last entry the counter).
+        stamps: (n + 1,) int scratch of :func:`grid_query` (its last entry the counter),
+            for a caller that owns the grid in one thread (a planner's scene); the methods
+            below take a fresh one per call, so that one grid (an obstacle set shared by the
+            runs of a multi-threaded worker) can be queried from several threads at once.
     """
 
     def __init__(self, lower: FloatArray, upper: FloatArray) -> None:
@@ -146,7 +149,7 @@ class ObstacleGrid:
             self.upper,
             np.asarray(lower, dtype=float),
             np.asarray(upper, dtype=float),
-            self.stamps,
+            np.zeros(len(self) + 1, dtype=np.int64),
             out,
         )
         return out[:count].copy()
@@ -156,8 +159,9 @@ class ObstacleGrid:
         upper`` (m, 3): two index arrays, by query then obstacle."""
         lo = np.ascontiguousarray(lower, dtype=float).reshape(-1, 3)
         hi = np.ascontiguousarray(upper, dtype=float).reshape(-1, 3)
+        stamps = np.zeros(len(self) + 1, dtype=np.int64)
         return grid_pairs(
-            self.params, self.starts, self.items, self.lower, self.upper, lo, hi, self.stamps
+            self.params, self.starts, self.items, self.lower, self.upper, lo, hi, stamps
         )
 
 
