@@ -58,8 +58,11 @@ corners instead of meeting the next face head-on.
   the plan through.) Only when the position itself is inside does the nearest face apply,
   the shortest way out, as in the face rule's case 3.
 - *Exact closest points*: the box clamp for boxes; for other polytopes an exact projection
-  (``step_kernel.project_polytope``, a primal active-set method on the faces; here a tight
-  DAQP QP).
+  (``world.polytope_kernels.project_polytope``, a primal active-set method on the faces, in
+  the compiled step; here, in the readable twin, a tight DAQP QP: the independent answer).
+- *Only nearby obstacles are visited* by the compiled step: those whose bounding box meets
+  the tube's bounding box, from the obstacles' grid (docs/method.md §12); this readable twin
+  scans them all.
 
 **corridor**. The controller is given one convex free region ``A y <= b`` per mission leg
 (leg ``j``: waypoints ``j -> j+1``; unit rows, at most :data:`MAX_CORRIDOR_FACES`), e.g. by a
