@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summarize
 from waypoint_mpc.guidance.constraints import AccelerationBox
+from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.scenarios.files import Scenario
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
@@ -50,6 +51,25 @@ def planning_report(plan: FlightPlan) -> PlanningReport | None:
     )
 
 
+def summarize_flight(
+    scenario: Scenario, plan: FlightPlan, controller: GuidanceController, result: SimulationResult
+) -> RunSummary:
+    """The figures of ``result``, flown by ``controller`` along ``plan``: the user's
+    waypoints counted, the route described."""
+    cfg = controller.config
+    return summarize(
+        result,
+        controller.mission,
+        controller.obstacles.obstacles,
+        cfg.environment,
+        controller.acceleration_box,
+        cfg.period,
+        scenario=scenario.name,
+        user_index=plan.user_index,
+        planning=planning_report(plan),
+    )
+
+
 def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutcome:
     """Plan ``scenario``'s route (unless ``plan`` is given), fly it to completion and
     analyse it.
@@ -63,18 +83,7 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     started = time.perf_counter()
     result = simulate(controller, plant, scenario.build_simulation_config())
     wall = time.perf_counter() - started
-    cfg = controller.config
-    summary = summarize(
-        result,
-        controller.mission,
-        controller.obstacles.obstacles,
-        cfg.environment,
-        controller.acceleration_box,
-        cfg.period,
-        scenario=scenario.name,
-        user_index=plan.user_index,
-        planning=planning_report(plan),
-    )
+    summary = summarize_flight(scenario, plan, controller, result)
     return RunOutcome(
         scenario=scenario,
         plan=plan,

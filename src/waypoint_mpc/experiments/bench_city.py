@@ -76,21 +76,29 @@ def _fly(city: CityWorld, route: np.ndarray, mode: str) -> SimulationResult:
     return simulate(controller, scenario.build_plant(), scenario.build_simulation_config())
 
 
+def _step_medians(label: str, modes: tuple[str, ...]) -> list[float]:
+    """The median step [us] of the city ``WORLDS[label]`` in each of ``modes``, each after
+    a warm-up flight (compiled code loaded, caches filled)."""
+    city = city_world(*WORLDS[label], seed=CITY_SEED)
+    route = np.array(
+        plan_route(
+            city.waypoints, city.obstacles, city.environment, CLEARANCE, corridors=False
+        ).waypoints
+    )
+    medians = []
+    for mode in modes:
+        _fly(city, route, mode)
+        medians.append(float(np.median(_fly(city, route, mode).step_times) * 1e6))
+    return medians
+
+
 def step_benchmarks() -> dict[str, Any]:
     """``step_us_median_by_obstacles`` (separating), ``face_step_us_median_by_obstacles``
     and ``step_ratio_5000_boxes_to_10``; see the module docstring."""
     by_obstacles: dict[str, float] = {}
     face: dict[str, float] = {}
-    for label, (boxes, polytopes) in WORLDS.items():
-        city = city_world(boxes, polytopes, seed=CITY_SEED)
-        route = np.array(
-            plan_route(
-                city.waypoints, city.obstacles, city.environment, CLEARANCE, corridors=False
-            ).waypoints
-        )
-        for mode, out in (("separating", by_obstacles), ("face", face)):
-            _fly(city, route, mode)  # warm-up: compiled code loaded, caches filled
-            out[label] = float(np.median(_fly(city, route, mode).step_times) * 1e6)
+    for label in WORLDS:
+        by_obstacles[label], face[label] = _step_medians(label, ("separating", "face"))
     return {
         "step_us_median_by_obstacles": by_obstacles,
         "face_step_us_median_by_obstacles": face,
@@ -109,20 +117,16 @@ def write_city(folder: Path, boxes: int = 5000, polytopes: int = 500) -> Path:
     return path
 
 
-def pipeline_benchmarks() -> dict[str, Any]:
+def pipeline_benchmarks(small_median: float | None = None) -> dict[str, Any]:
     """``city_load_s``, ``city_check_s``, ``city_fly_s``, ``city_summarize_s``,
-    ``city_total_s``, ``city_step_us_median``, ``city_step_ratio`` (against the 10-box city
-    on the same mission, flown in the same process), and the world's size."""
-    from waypoint_mpc.evaluation.analysis import summarize
+    ``city_total_s``, ``city_step_us_median``, ``city_step_ratio`` (against
+    ``small_median``, the 10-box city's separating step median on the same mission, flown
+    here unless given), and the world's size."""
     from waypoint_mpc.evaluation.preflight import check_scenario
-    from waypoint_mpc.evaluation.runs import planning_report
+    from waypoint_mpc.evaluation.runs import summarize_flight
 
-    small = city_world(*WORLDS["10 boxes"], seed=CITY_SEED)
-    small_route = np.array(
-        plan_route(small.waypoints, small.obstacles, small.environment, CLEARANCE).waypoints
-    )
-    _fly(small, small_route, "separating")
-    small_median = float(np.median(_fly(small, small_route, "separating").step_times) * 1e6)
+    if small_median is None:
+        (small_median,) = _step_medians("10 boxes", ("separating",))
     with tempfile.TemporaryDirectory() as folder:
         path = write_city(Path(folder))
         t0 = time.perf_counter()
@@ -136,18 +140,7 @@ def pipeline_benchmarks() -> dict[str, Any]:
         controller = plan.build_controller(scenario)
         result = simulate(controller, scenario.build_plant(), scenario.build_simulation_config())
         t3 = time.perf_counter()
-        cfg = controller.config
-        summary = summarize(
-            result,
-            controller.mission,
-            controller.obstacles.obstacles,
-            cfg.environment,
-            controller.acceleration_box,
-            cfg.period,
-            scenario=scenario.name,
-            user_index=plan.user_index,
-            planning=planning_report(plan),
-        )
+        summary = summarize_flight(scenario, plan, controller, result)
         t4 = time.perf_counter()
     median = float(np.median(result.step_times) * 1e6)
     return {
@@ -170,4 +163,6 @@ def pipeline_benchmarks() -> dict[str, Any]:
 
 def city_benchmarks() -> dict[str, Any]:
     """Every figure of this module (see the module docstring)."""
-    return {**step_benchmarks(), **pipeline_benchmarks()}
+    steps = step_benchmarks()
+    small = steps["step_us_median_by_obstacles"]["10 boxes"]  # measured in this process
+    return {**steps, **pipeline_benchmarks(small)}
