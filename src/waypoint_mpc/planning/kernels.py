@@ -551,12 +551,8 @@ def _meets(
 
 @_compiled
 def _enters(
-    ax: float,
-    ay: float,
-    az: float,
-    bx: float,
-    by: float,
-    bz: float,
+    a: np.ndarray,
+    b: np.ndarray,
     k: int,
     A: np.ndarray,
     rhs: np.ndarray,
@@ -566,16 +562,9 @@ def _enters(
     hi: np.ndarray,
 ) -> bool:
     """Does the segment enter obstacle ``k``'s interior (the scans' two tests)?"""
-    if (
-        max(ax, bx) <= lo[k, 0]
-        or min(ax, bx) >= hi[k, 0]
-        or max(ay, by) <= lo[k, 1]
-        or min(ay, by) >= hi[k, 1]
-        or max(az, bz) <= lo[k, 2]
-        or min(az, bz) >= hi[k, 2]
-    ):
+    if _box_misses(a, b, lo, hi, k):
         return False
-    return _meets(ax, ay, az, bx, by, bz, A, rhs, start[k], stop[k])
+    return _meets(a[0], a[1], a[2], b[0], b[1], b[2], A, rhs, start[k], stop[k])
 
 
 @_compiled
@@ -658,9 +647,7 @@ def grid_first_free(
     last = -1
     for r in range(rows.shape[0]):
         b = points[rows[r]]
-        if last >= 0 and _enters(
-            origin[0], origin[1], origin[2], b[0], b[1], b[2], last, A, rhs, start, stop, lo, hi
-        ):
+        if last >= 0 and _enters(origin, b, last, A, rhs, start, stop, lo, hi):
             continue
         last = _blocker(
             origin, b, A, rhs, start, stop, lo, hi, candidates, member, params, starts, items,
@@ -936,9 +923,8 @@ def lazy_astar_run(
                             break
                         continue
                     if last >= 0 and _enters(
-                        px, py, pz, points[w, 0], points[w, 1], points[w, 2], last, A, rhs,
-                        start, stop, lo, hi,
-                    ):  # fmt: skip
+                        points[v], points[w], last, A, rhs, start, stop, lo, hi
+                    ):
                         continue
                     last = _blocker(
                         points[v], points[w], A, rhs, start, stop, lo, hi, candidates, member,

@@ -154,23 +154,10 @@ class SearchResult:
 def lazy_astar(points: FloatArray, source: int, target: int, oracle: EdgeOracle) -> SearchResult:
     """Shortest path from ``source`` to ``target`` over the complete graph on ``points``
     (n, 3) [m] whose edges ``oracle`` declares free; see the module docstring."""
-    n = points.shape[0]
-    h = np.linalg.norm(points - points[target], axis=1)
-    g = np.full(n, np.inf)
-    cand = np.full(n, np.inf)
-    key = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
-    verified = np.zeros(n, dtype=bool)
-    closed = np.zeros(n, dtype=bool)
-    closed_order = np.empty(n, dtype=np.int64)
     n_closed = 0
-    scanned = np.zeros(n, dtype=np.int64)
-    best_cost = np.full(n, np.inf)
-    best_parent = np.full(n, -1, dtype=np.int64)
-    cand[source] = 0.0
-    key[source] = h[source]
-    verified[source] = True
-    parent[source] = source
+    h, g, cand, key, parent, verified, closed, closed_order, scanned, best_cost, best_parent = (
+        _start(points, source, target)
+    )
     while True:
         v = int(np.argmin(key))
         if not np.isfinite(key[v]):
@@ -219,21 +206,9 @@ def lazy_astar_grid(
     docstring): the same result, bit for bit."""
     n = points.shape[0]
     points = np.ascontiguousarray(points, dtype=float)
-    h = np.linalg.norm(points - points[target], axis=1)
-    g = np.full(n, np.inf)
-    cand = np.full(n, np.inf)
-    key = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
-    verified = np.zeros(n, dtype=bool)
-    closed = np.zeros(n, dtype=bool)
-    closed_order = np.empty(n, dtype=np.int64)
-    scanned = np.zeros(n, dtype=np.int64)
-    best_cost = np.full(n, np.inf)
-    best_parent = np.full(n, -1, dtype=np.int64)
-    cand[source] = 0.0
-    key[source] = h[source]
-    verified[source] = True
-    parent[source] = source
+    h, g, cand, key, parent, verified, closed, closed_order, scanned, best_cost, best_parent = (
+        _start(points, source, target)
+    )
     # The open set: a heap of (key, node) entries, rebuilt from ``key`` when full.
     capacity = _heap_capacity(n)
     heap_key = np.empty(capacity)
@@ -264,6 +239,32 @@ def lazy_astar_grid(
     if status == kernels.SEARCH_UNREACHABLE:
         return SearchResult(None, float("inf"), n_closed, closed_order[:n_closed].copy())
     return _result(source, target, parent, g, closed_order[:n_closed])
+
+
+def _start(
+    points: FloatArray, source: int, target: int
+) -> tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, IntArray, NDArray[np.bool_],
+    NDArray[np.bool_], IntArray, IntArray, FloatArray, IntArray,
+]:  # fmt: skip
+    """A search's state before its first step, for both loops: ``h, g, cand, key, parent,
+    verified, closed, closed_order, scanned, best_cost, best_parent`` (see the module
+    docstring), with only ``source`` open (cost 0, verified, its own parent)."""
+    n = points.shape[0]
+    h = np.linalg.norm(points - points[target], axis=1)
+    cand = np.full(n, np.inf)
+    key = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    verified = np.zeros(n, dtype=bool)
+    cand[source] = 0.0
+    key[source] = h[source]
+    verified[source] = True
+    parent[source] = source
+    return (
+        h, np.full(n, np.inf), cand, key, parent, verified, np.zeros(n, dtype=bool),
+        np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.full(n, np.inf),
+        np.full(n, -1, dtype=np.int64),
+    )  # fmt: skip
 
 
 def _heap_capacity(n: int) -> int:
