@@ -13,7 +13,7 @@ import waypoint_mpc
 PACKAGE = Path(waypoint_mpc.__file__).parent
 
 LAYERS = (
-    ("errors",),
+    ("errors", "compilation"),
     ("world",),
     ("planning",),
     ("guidance",),
