@@ -70,6 +70,24 @@ from waypoint_mpc.guidance.avoidance import (
 )
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
 from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustBox
+from waypoint_mpc.guidance.kernel_state import (
+    FINISHED,
+    HAS_PLAN,
+    LEG,
+    SPEED,
+    TARGET,
+    CommandSettings,
+    StepProgress,
+    StepSettings,
+    make_avoiding_step_arrays,
+    make_command_arrays,
+    make_corridor_arrays,
+    make_face_step_arrays,
+    make_grid_arrays,
+    make_model_arrays,
+    make_obstacle_arrays,
+    own,
+)
 from waypoint_mpc.guidance.mission import (
     HoldState,
     Mission,
@@ -92,6 +110,7 @@ from waypoint_mpc.guidance.solver import (
 )
 from waypoint_mpc.guidance.step_kernel import (
     MODE_CORRIDOR,
+    MODE_FACE,
     MODE_SEPARATING,
     face_axis_codes,
     finish_step,
@@ -316,95 +335,40 @@ class GuidanceController:
 
     def _allocate(self) -> None:
         """The compiled step's constant data and buffers (private, writable, contiguous
-        copies, so that every controller calls the kernels with the same types)."""
+        copies, so that every controller calls the kernels with the same types), and the
+        records (``kernel_state``) that hand them to the kernels."""
         cfg, model = self.config, self.model
-        N, M = model.horizon, model.control_horizon
+        N = model.horizon
         obstacles = self.obstacles.obstacles
-
-        def own(a: ArrayLike, dtype: type = np.float64) -> NDArray[Any]:
-            return np.array(a, dtype=dtype, order="C")
-
+        mode = {
+            AvoidanceMode.FACE: MODE_FACE,
+            AvoidanceMode.SEPARATING: MODE_SEPARATING,
+            AvoidanceMode.CORRIDOR: MODE_CORRIDOR,
+        }[self.mode]
         self._N = N
         self._waypoints = own(self.mission.waypoints)
-        self._scalars = own(
-            [
-                self.mission.speed,
-                self.mission.detection_radius,
-                cfg.period,
-                cfg.perception_radius,
-                self._face_margin,
-            ]
-        )
-        self._command_scalars = own([cfg.period, cfg.mass, cfg.heading, cfg.gravity])
+        self._settings = StepSettings(
+            speed=self.mission.speed,
+            detection_radius=self.mission.detection_radius,
+            period=cfg.period,
+            perception_radius=cfg.perception_radius,
+            face_margin=self._face_margin,
+            braking_fraction=cfg.braking_fraction,
+            braking_buffer=BRAKING_BUFFER,
+            mode=float(mode),
+            max_obstacles=float(cfg.max_obstacles),
+        ).array()
+        self._codes = StepProgress(0, 0, 0, 0, 0, -1).array()  # filled by reset
+        command_settings = CommandSettings(
+            period=cfg.period, mass=cfg.mass, heading=cfg.heading, gravity=cfg.gravity
+        ).array()
         box = self.acceleration_box
         self._limits = own([self._env_lower, self._env_upper, box.lower, box.upper])
         self._F = own(model.F)
         self._G = own(model.G)
         self._normals = own(obstacles.normals)
-        self._offsets = own(obstacles.offsets)
         self._starts = own(obstacles.face_starts, np.int64)
-        # Box corners where is_box (the closed-form distance), else the bounding box.
-        self._boxes = own(np.stack([obstacles.lower, obstacles.upper], axis=1).reshape(-1, 2, 3))
-        self._is_box = own(obstacles.is_box, np.bool_)
-        self._centres = own(obstacles.centres)
         self._face_axis = face_axis_codes(self._normals)
-        grid = obstacles.grid
-        self._grid = (
-            own(grid.params),
-            own(grid.starts, np.int64),
-            own(grid.items, np.int64),
-            own(grid.lower),
-            own(grid.upper),
-            np.zeros(len(obstacles) + 1, dtype=np.int64),  # this controller's query stamps
-        )
-        self._candidates = np.zeros(max(len(obstacles), 1), dtype=np.int64)
-        # Obstacles that may impose a face off the coordinate axes (one row per step each).
-        general = (self._face_axis < 0).astype(np.int64)
-        n_general = (
-            int(np.count_nonzero(np.add.reduceat(general, self._starts[:-1])))
-            if len(obstacles)
-            else 0
-        )
-        fixed = 3 * N + 3 * M
-        self._upper = np.zeros(fixed + N * n_general)
-        self._lower = np.zeros_like(self._upper)
-        self._bound_views = [
-            (self._upper[: fixed + N * g], self._lower[: fixed + N * g])
-            for g in range(n_general + 1)
-        ]
-        self._free_response = np.zeros(3 * N)
-        self._linear = np.zeros(3 * M)
-        self._perceived = np.zeros((max(len(obstacles), 1), 4), dtype=np.int64)
-        self._distances = np.zeros(max(len(obstacles), 1))
-        self._memory = np.zeros(9)  # [x_{k-1}; u_{k-1}]
-        self._progress_codes = np.zeros(3, dtype=np.int64)  # [target, finished, perceived]
-        self._kept = np.full(len(obstacles), -1, dtype=np.int64)
-        self._heading = float(cfg.heading)
-
-    def _allocate_avoiding(self, solver: PrioritySoftenedSolver) -> None:
-        """Constant data and buffers of ``prepare_avoiding_step`` (separating, corridor)."""
-        cfg, model = self.config, self.model
-        N, M = model.horizon, model.control_horizon
-        obstacles = self.obstacles.obstacles
-        own = np.ascontiguousarray
-        K = cfg.max_obstacles
-        mode = MODE_SEPARATING if self.mode is AvoidanceMode.SEPARATING else MODE_CORRIDOR
-        self._avoid_scalars = own(
-            [
-                self.mission.speed,
-                self.mission.detection_radius,
-                cfg.period,
-                cfg.perception_radius,
-                self._face_margin,
-                cfg.braking_fraction,
-                BRAKING_BUFFER,
-                float(mode),
-                float(K),
-            ],
-            dtype=np.float64,
-        )
-        self._Linv = own(solver.Linv)
-        self._GL = own(solver.GL)
         # A ball about each obstacle's centre holding its vertices (a quick distance bound).
         spheres = np.zeros((len(obstacles), 4))
         if len(obstacles):
@@ -413,18 +377,89 @@ class GuidanceController:
             spread = np.linalg.norm(obstacles.vertices - obstacles.centres[owner], axis=1)
             radius = np.maximum.reduceat(spread, obstacles.vertex_starts[:-1])
             spheres[:, 3] = radius * (1 + 1e-9) + 1e-9
-        self._spheres = own(spheres)
+        self._obstacle_arrays = make_obstacle_arrays(
+            self._normals,
+            own(obstacles.offsets),
+            self._starts,
+            # Box corners where is_box (the closed-form distance), else the bounding box.
+            own(np.stack([obstacles.lower, obstacles.upper], axis=1).reshape(-1, 2, 3)),
+            own(obstacles.is_box, np.bool_),
+            self._face_axis,
+            own(obstacles.centres),
+            own(spheres),
+        )
+        grid = obstacles.grid
+        self._grid_arrays = make_grid_arrays(
+            own(grid.params),
+            own(grid.starts, np.int64),
+            own(grid.items, np.int64),
+            own(grid.lower),
+            own(grid.upper),
+            np.zeros(len(obstacles) + 1, dtype=np.int64),  # this controller's query stamps
+        )
+        self._candidates = np.zeros(max(len(obstacles), 1), dtype=np.int64)
+        self._free_response = np.zeros(3 * N)
+        self._memory = np.zeros(9)  # [x_{k-1}; u_{k-1}]
+        self._kept = np.full(len(obstacles), -1, dtype=np.int64)
+        self._heading = float(cfg.heading)
+        self._command_arrays = make_command_arrays(
+            self._memory, self._limits, command_settings, self._free_response, self._G
+        )
+        if self.mode is AvoidanceMode.FACE:
+            self._allocate_face()
+
+    def _allocate_face(self) -> None:
+        """Buffers and record of ``prepare_step`` (face mode)."""
+        N, M = self.model.horizon, self.model.control_horizon
+        n_obstacles = len(self.obstacles.obstacles)
+        # Obstacles that may impose a face off the coordinate axes (one row per step each).
+        general = (self._face_axis < 0).astype(np.int64)
+        n_general = (
+            int(np.count_nonzero(np.add.reduceat(general, self._starts[:-1]))) if n_obstacles else 0
+        )
+        fixed = 3 * N + 3 * M
+        self._upper = np.zeros(fixed + N * n_general)
+        self._lower = np.zeros_like(self._upper)
+        self._bound_views = [
+            (self._upper[: fixed + N * g], self._lower[: fixed + N * g])
+            for g in range(n_general + 1)
+        ]
+        self._linear = np.zeros(3 * M)
+        self._perceived = np.zeros((max(n_obstacles, 1), 4), dtype=np.int64)
+        self._distances = np.zeros(max(n_obstacles, 1))
+        no_w = np.zeros((0, 0))  # L^-1 and G L^-T: the face mode solves in dU
+        self._face_step = make_face_step_arrays(
+            self._settings,
+            self._codes,
+            self._memory,
+            self._kept,
+            make_model_arrays(self._F, self._G, no_w, no_w, self._limits),
+            self._obstacle_arrays,
+            self._grid_arrays,
+            self._candidates,
+            self._free_response,
+            self._linear,
+            self._upper,
+            self._lower,
+            self._perceived,
+            self._distances,
+        )
+
+    def _allocate_avoiding(self, solver: PrioritySoftenedSolver) -> None:
+        """Buffers and record of ``prepare_avoiding_step`` (separating, corridor)."""
+        cfg, model = self.config, self.model
+        N, M = model.horizon, model.control_horizon
+        n_obstacles = len(self.obstacles.obstacles)
+        K = cfg.max_obstacles
+        GL = own(solver.GL)
         self._plan = np.zeros((N, 3))
-        self._avoid_progress = np.zeros(5, dtype=np.int64)
         corridors = self.corridors
         if corridors:
-            self._corridor_normals = own(np.vstack([c.normals for c in corridors]))
-            self._corridor_offsets = own(np.concatenate([c.offsets for c in corridors]))
+            corridor_normals = own(np.vstack([c.normals for c in corridors]))
+            corridor_offsets = own(np.concatenate([c.offsets for c in corridors]))
         else:
-            self._corridor_normals, self._corridor_offsets = np.zeros((0, 3)), np.zeros(0)
-        self._corridor_starts = own(
-            np.cumsum([0] + [c.offsets.shape[0] for c in corridors]), dtype=np.int64
-        )
+            corridor_normals, corridor_offsets = np.zeros((0, 3)), np.zeros(0)
+        corridor_starts = own(np.cumsum([0] + [c.offsets.shape[0] for c in corridors]), np.int64)
         # Corridor rows A G_t L^-T of every leg: constant, one workspace each.
         self._corridor_rows = [
             own(
@@ -446,11 +481,33 @@ class GuidanceController:
         self._stage_normals = np.zeros((N, 2 * K, 3))
         self._stage_offsets = np.zeros((N, 2 * K))
         self._selected = np.zeros(K, dtype=np.int64)
-        self._perceived_obstacles = np.zeros(max(len(obstacles), 1), dtype=np.int64)
-        self._obstacle_distances = np.zeros(max(len(obstacles), 1))
+        self._perceived_obstacles = np.zeros(max(n_obstacles, 1), dtype=np.int64)
+        self._obstacle_distances = np.zeros(max(n_obstacles, 1))
         self._n_perceived = 0
         self._speeds = np.zeros(2)
         self._linear_w = np.zeros(3 * M)
+        self._avoiding_step = make_avoiding_step_arrays(
+            self._settings,
+            self._codes,
+            self._memory,
+            make_model_arrays(self._F, self._G, own(solver.Linv), GL, self._limits),
+            self._obstacle_arrays,
+            self._grid_arrays,
+            self._candidates,
+            self._plan,
+            make_corridor_arrays(corridor_normals, corridor_offsets, corridor_starts),
+            self._free_response,
+            self._linear_w,
+            self._avoid_upper,
+            self._avoid_lower,
+            self._rows,
+            self._stage_normals,
+            self._stage_offsets,
+            self._selected,
+            self._perceived_obstacles,
+            self._obstacle_distances,
+            self._speeds,
+        )
 
     def _views(self, n_rows: int) -> tuple[FloatArray, FloatArray]:
         views = self._avoid_views.get(n_rows)
@@ -498,19 +555,18 @@ class GuidanceController:
             self._progress = self._timed_progress(p, start, self._hold).state
         else:
             self._progress = advance_target(TargetState(), p, self.mission)
-        self._progress_codes[:] = (self._progress.target, int(self._progress.finished), 0)
+        self._codes[:] = StepProgress(
+            target=self._progress.target,
+            finished=int(self._progress.finished),
+            perceived_before=0,
+            leg=0,
+            has_plan=0,
+            rows_before=-1,
+        )
         self._faces: tuple[FaceChoice, ...] = ()
         self._kept[:] = -1
         self._leg = 0
         self._has_plan = False
-        if self.mode is not AvoidanceMode.FACE:
-            self._avoid_progress[:] = (
-                self._progress.target,
-                int(self._progress.finished),
-                0,
-                0,
-                -1,
-            )
 
     @property
     def progress(self) -> TargetState:
@@ -540,22 +596,21 @@ class GuidanceController:
         cut = self.mission.until(timed.stop)
         return Mission(cut.waypoints, timed.speed, cut.detection_radius)
 
-    def _before_kernel(
-        self, p: FloatArray, codes: NDArray[np.int64], scalars: FloatArray
-    ) -> TimedProgress:
+    def _before_kernel(self, p: FloatArray) -> TimedProgress:
         """Timed missions: switch here, and hand the compiled step the leg's speed, the
         waypoints up to the stop and the codes (finished while holding, for the hover)."""
         timed = self._timed_progress(p)
-        codes[0] = timed.state.target
-        codes[1] = 1 if (timed.state.finished or timed.holding) else 0
-        scalars[0] = timed.speed
+        codes = self._codes
+        codes[TARGET] = timed.state.target
+        codes[FINISHED] = 1 if (timed.state.finished or timed.holding) else 0
+        self._settings[SPEED] = timed.speed
         return timed
 
-    def _after_kernel(self, timed: TimedProgress, codes: NDArray[np.int64]) -> None:
+    def _after_kernel(self, timed: TimedProgress) -> None:
         self._hold = timed.hold
         self._progress = timed.state
-        codes[0] = timed.state.target
-        codes[1] = int(timed.state.finished)
+        self._codes[TARGET] = timed.state.target
+        self._codes[FINISHED] = int(timed.state.finished)
 
     # --- the law ------------------------------------------------------------------------
 
@@ -734,42 +789,16 @@ class GuidanceController:
         reference = np.empty((self._N, 3))
         waypoints = self._waypoints
         if self._timed:
-            timed = self._before_kernel(p, self._progress_codes, self._scalars)
+            timed = self._before_kernel(p)
             waypoints = self._waypoints[: timed.stop + 1]
-        n_perceived, n_general, crossing = prepare_step(
-            p,
-            v,
-            self._memory,
-            self._progress_codes,
-            self._kept,
-            waypoints,
-            self._scalars,
-            self._F,
-            self._G,
-            self._limits,
-            self._normals,
-            self._offsets,
-            self._starts,
-            self._boxes,
-            self._is_box,
-            self._face_axis,
-            self._centres,
-            *self._grid,
-            self._candidates,
-            reference,
-            self._free_response,
-            self._linear,
-            self._upper,
-            self._lower,
-            self._perceived,
-            self._distances,
-        )
+        n_perceived, n_general, crossing = prepare_step(p, v, waypoints, reference, self._face_step)
         holding = False
         if self._timed:
-            self._after_kernel(timed, self._progress_codes)
+            self._after_kernel(timed)
             progress, holding = self._progress, timed.holding
         else:
-            target, finished = self._progress_codes[:2].tolist()
+            codes = self._codes.tolist()
+            target, finished = codes[TARGET], codes[FINISHED]
             progress = self._progress
             if target != progress.target or bool(finished) != progress.finished:
                 self._progress = progress = TargetState(target=target, finished=bool(finished))
@@ -812,11 +841,7 @@ class GuidanceController:
             v,
             dU,
             fallback,
-            self._memory,
-            self._limits,
-            self._command_scalars,
-            self._free_response,
-            self._G,
+            self._command_arrays,
             predicted,
             acceleration,
             thrust_vector,
@@ -851,52 +876,19 @@ class GuidanceController:
         reference = np.empty((self._N, 3))
         waypoints = self._waypoints
         if self._timed:
-            timed = self._before_kernel(p, self._avoid_progress, self._avoid_scalars)
+            timed = self._before_kernel(p)
             waypoints = self._waypoints[: timed.stop + 1]
         n_selected, n_rows, changed, self._n_perceived = prepare_avoiding_step(
-            p,
-            v,
-            self._memory,
-            self._avoid_progress,
-            waypoints,
-            self._avoid_scalars,
-            self._F,
-            self._G,
-            self._Linv,
-            self._GL,
-            self._limits,
-            self._normals,
-            self._offsets,
-            self._starts,
-            self._boxes,
-            self._is_box,
-            self._spheres,
-            *self._grid,
-            self._candidates,
-            self._plan,
-            self._corridor_normals,
-            self._corridor_offsets,
-            self._corridor_starts,
-            reference,
-            self._free_response,
-            self._linear_w,
-            self._avoid_upper,
-            self._avoid_lower,
-            self._rows,
-            self._stage_normals,
-            self._stage_offsets,
-            self._selected,
-            self._perceived_obstacles,
-            self._obstacle_distances,
-            self._speeds,
+            p, v, waypoints, reference, self._avoiding_step
         )
         holding = False
         if self._timed:
-            self._after_kernel(timed, self._avoid_progress)
+            self._after_kernel(timed)
             progress, holding = self._progress, timed.holding
-            leg = int(self._avoid_progress[2])
+            leg = int(self._codes[LEG])
         else:
-            target, finished, leg = self._avoid_progress[:3].tolist()
+            codes = self._codes.tolist()
+            target, finished, leg = codes[TARGET], codes[FINISHED], codes[LEG]
             progress = self._progress
             if target != progress.target or bool(finished) != progress.finished:
                 self._progress = progress = TargetState(target=target, finished=bool(finished))
@@ -923,7 +915,7 @@ class GuidanceController:
         command, predicted = self._command(p, v, solution.dU, fallback)
         self._plan[:] = predicted
         self._has_plan = True
-        self._avoid_progress[3] = 1
+        self._codes[HAS_PLAN] = 1
         obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
         diagnostics = StepDiagnostics(
             progress.target,

@@ -2,9 +2,9 @@
 
 :func:`prepare_step` does for one sample what ``mission.advance_target`` [4.27],
 ``mission.reference_horizon`` [4.24-4.25], ``avoidance.ObstacleField.choose_faces`` (eq. 4.20
-and the face rule) and the filling of the QP vectors of ``solver`` (METHOD §3, §6) do;
+and the face rule) and the filling of the QP vectors of ``solver`` (docs/method.md §3, §6) do;
 :func:`finish_step` applies the first increment and does what
-``commands.command_from_acceleration`` does (METHOD §6-§7). Those Python functions stay
+``commands.command_from_acceleration`` does (docs/method.md §6-§7). Those Python functions stay
 the readable reference; ``tests/test_step_kernel.py`` checks this mirror against them on
 random data and on every step of real runs. In Python each of those small-array steps
 costs more in interpreter overhead than in arithmetic, which is why the two are fused here.
@@ -19,26 +19,47 @@ share :func:`finish_step`): perception in a tube about the previous plan, the ex
 projection onto a polytope (:func:`project_polytope`), the separating or corridor rows (no
 folding), the braking reference, and the QP's vectors in ``w = L' dU`` (``solver``).
 
-Numba caching: ``cache=True`` stores the machine code beside this file and invalidates it
-when this file changes. Two compiled helpers come from the world layer (the projection
+The controller hands each kernel its arrays as records built once (``kernel_state``), and
+reads and fills the settings and progress arrays through the slot names defined there; each
+stage of a kernel is a named helper inlined into it (``compilation.inlined``).
+
+Two compiled helpers come from the world layer (the projection
 ``world.polytope_kernels.project_polytope`` and the grid query
-``world.spatial_index.grid_query``, shared with the analysis and the planner); numba does not
-notice a change there, so touch this file after editing them (CI starts from no cache).
+``world.spatial_index.grid_query``, shared with the analysis and the planner); the compile
+module's cache key covers the sources a kernel inlines or calls (``compilation``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any, TypeVar, cast
+from typing import Any
 
-import numba
 import numpy as np
 
+from waypoint_mpc.compilation import compiled, inlined
+from waypoint_mpc.guidance.kernel_state import (
+    BRAKING_BUFFER,
+    BRAKING_FRACTION,
+    COMMAND_PERIOD,
+    DETECTION_RADIUS,
+    FACE_MARGIN,
+    FINISHED,
+    GRAVITY,
+    HAS_PLAN,
+    HEADING,
+    LEG,
+    MASS,
+    MAX_OBSTACLES,
+    MODE,
+    PERCEIVED_BEFORE,
+    PERCEPTION_RADIUS,
+    PERIOD,
+    ROWS_BEFORE,
+    SPEED,
+    TARGET,
+)
 from waypoint_mpc.world.polytope_kernels import point_distance, project_polytope
 from waypoint_mpc.world.spatial_index import grid_query
-
-_F = TypeVar("_F", bound=Callable[..., Any])
 
 ON_FACE_TOLERANCE = 1e-9
 """[m] as ``avoidance._ON_FACE_TOLERANCE`` (a test keeps the two equal)."""
@@ -50,25 +71,15 @@ GENERAL_FACE = -1
 """``face_axis`` code of a face whose normal is not a coordinate axis."""
 
 
-def _compiled(function: _F) -> _F:
-    """nopython, ``cache=True``, ``nogil=True``; no fastmath (results stay IEEE exact)."""
-    return cast(_F, numba.njit(cache=True, nogil=True)(function))
-
-
-def _inlined(function: _F) -> _F:
-    """As :func:`_compiled`, inlined into its (compiled) callers."""
-    return cast(_F, numba.njit(cache=True, nogil=True, inline="always")(function))
-
-
-@_inlined
+@inlined
 def _switch(
     waypoints: np.ndarray, position: np.ndarray, detection: float, progress: np.ndarray
 ) -> tuple[int, bool]:
     """Waypoint switching (docs/method.md §5, [4.27]): pass every waypoint whose ball of
-    radius ``detection`` holds the position; ``progress[:2]`` = [target, finished] updated
-    and returned."""
-    target = progress[0]
-    finished = progress[1] != 0
+    radius ``detection`` holds the position; ``progress[TARGET]``, ``progress[FINISHED]``
+    (``kernel_state.StepProgress``) updated and returned."""
+    target = progress[TARGET]
+    finished = progress[FINISHED] != 0
     if not finished:
         last = waypoints.shape[0] - 1
         while True:
@@ -81,8 +92,8 @@ def _switch(
                 finished = True
                 break
             target += 1
-        progress[0] = target
-        progress[1] = 1 if finished else 0
+        progress[TARGET] = target
+        progress[FINISHED] = 1 if finished else 0
     return target, finished
 
 
@@ -100,7 +111,7 @@ def face_axis_codes(normals: np.ndarray) -> np.ndarray:
     return codes
 
 
-@_compiled
+@compiled
 def choose_face(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -148,88 +159,116 @@ def choose_face(
     return best_position_face, RULE_INSIDE
 
 
-@_compiled
-def prepare_step(
-    position: np.ndarray,
-    velocity: np.ndarray,
-    memory: np.ndarray,
-    progress: np.ndarray,
-    kept: np.ndarray,
-    waypoints: np.ndarray,
-    scalars: np.ndarray,
-    F: np.ndarray,
-    G: np.ndarray,
-    limits: np.ndarray,
-    normals: np.ndarray,
-    offsets: np.ndarray,
-    starts: np.ndarray,
-    boxes: np.ndarray,
-    is_box: np.ndarray,
-    face_axis: np.ndarray,
-    centres: np.ndarray,
-    grid_params: np.ndarray,
-    grid_starts: np.ndarray,
-    grid_items: np.ndarray,
-    grid_lower: np.ndarray,
-    grid_upper: np.ndarray,
-    grid_stamps: np.ndarray,
-    candidates: np.ndarray,
-    reference: np.ndarray,
+# --- helpers shared by the two step kernels ---------------------------------------------
+
+
+@inlined
+def _free_response(
+    F: np.ndarray, position: np.ndarray, velocity: np.ndarray, memory: np.ndarray, out: np.ndarray
+) -> None:
+    """``out = f = F z``, ``z = [x - x_prev; y]`` (docs/method.md §2) (3N,)."""
+    z = np.empty(9)
+    for a in range(3):
+        z[a] = position[a] - memory[a]
+        z[3 + a] = velocity[a] - memory[3 + a]
+        z[6 + a] = position[a]
+    for r in range(out.shape[0]):
+        acc = 0.0
+        for c in range(9):
+            acc += F[r, c] * z[c]
+        out[r] = acc
+
+
+@inlined
+def _tracking_term(
+    G: np.ndarray, reference: np.ndarray, free_response: np.ndarray, out: np.ndarray
+) -> None:
+    """``out = b = G'(Yref - f)`` (docs/method.md §6) (3M,); ``G`` is block lower
+    triangular, so row ``r`` meets only the first ``3 (r // 3 + 1)`` inputs."""
+    n_inputs = out.shape[0]
+    for j in range(n_inputs):
+        out[j] = 0.0
+    for r in range(3 * reference.shape[0]):
+        e = reference[r // 3, r % 3] - free_response[r]
+        for j in range(min(3 * (r // 3 + 1), n_inputs)):
+            out[j] += G[r, j] * e
+
+
+@inlined
+def _box_and_thrust_bounds(
+    env_lower: np.ndarray,
+    env_upper: np.ndarray,
     free_response: np.ndarray,
-    linear: np.ndarray,
+    limits: np.ndarray,
+    memory: np.ndarray,
+    n_inputs: int,
     upper: np.ndarray,
     lower: np.ndarray,
-    perceived: np.ndarray,
-    distances: np.ndarray,
-) -> tuple[int, int, bool]:
-    """Everything of one step before the solve, from the measured state.
+) -> int:
+    """Bounds of the rows ``[G; T_M]`` (docs/method.md §3 ``xi``): the environment box
+    ``env_lower, env_upper`` (3,) less ``f``, the acceleration box less ``u_{k-1}``. Returns
+    the first row after them."""
+    n_positions = free_response.shape[0]
+    for r in range(n_positions):
+        upper[r] = env_upper[r % 3] - free_response[r]
+        lower[r] = env_lower[r % 3] - free_response[r]
+    for j in range(n_inputs):
+        a = j % 3
+        upper[n_positions + j] = limits[3, a] - memory[6 + a]
+        lower[n_positions + j] = limits[2, a] - memory[6 + a]
+    return n_positions + n_inputs
 
-    Args:
-        position, velocity: ``y_k`` [m], ``r'_k`` [m/s] (3,).
-        memory: ``[x_{k-1} (6); u_{k-1} (3)]`` (9,), read only here.
-        progress: ``[target index, finished, obstacles perceived at the last step]`` (3,)
-            int, updated (switching, [4.27]).
-        kept: face chosen per obstacle at the last step, -1 if not perceived (p,) int,
-            updated (only the obstacles perceived at the last step or now are visited).
-        waypoints: (q, 3) [m]. scalars: ``[v, lambda, T, beta, face margin]``.
-        F, G: prediction matrices (3N, 9), (3N, 3M). limits: rows ``r_min, r_max, u_min,
-            u_max`` (4, 3).
-        normals, offsets, starts: all obstacles' faces stacked (n_faces, 3), (n_faces,);
-            obstacle ``i`` owns faces ``starts[i]:starts[i + 1]``.
-        boxes: ``[lower; upper]`` corners per obstacle (p, 2, 3), used where ``is_box``.
-        face_axis: :func:`face_axis_codes` of ``normals``.
-        centres: a point strictly inside each obstacle (p, 3): where the exact projection
-            onto a general polytope starts (``polytope_kernels.project_polytope``).
-        grid_*: the obstacles' spatial index (``world.spatial_index.ObstacleGrid``: params,
-            starts, items, padded boxes, stamps); only the obstacles whose box meets the ball
-            of radius ``beta`` about the position are visited. candidates: (p,) int scratch.
 
-    Outputs (written): ``reference`` (N, 3); ``free_response`` ``f_k`` (3N,); ``linear``
-    ``-2 b_k`` (3M,); ``upper``, ``lower`` bounds of the rows ``[G (env + folded faces);
-    T_M; general faces (step-major)]`` (prefix of length 3N + 3M + N n_general);
-    ``perceived`` rows ``[obstacle, face, rule code, general]`` and ``distances`` [m], one
-    per perceived obstacle in index order (read at the next step: the last step's rows).
+@inlined
+def _largest_face_distance(
+    normals: np.ndarray, offsets: np.ndarray, start: int, stop: int, p0: float, p1: float, p2: float
+) -> float:
+    """The largest signed distance [m] of the point ``(p0, p1, p2)`` to the faces
+    ``start:stop``: a lower bound of its distance to their polytope (<= 0: inside)."""
+    bound = -math.inf
+    for k in range(start, stop):
+        sd = (normals[k, 0] * p0 + normals[k, 1] * p1 + normals[k, 2] * p2) - offsets[k]
+        bound = max(bound, sd)
+    return bound
 
-    Returns:
-        (number perceived, number of general faces, whether the folded bounds cross, i.e.
-        two chosen faces or a face and the environment leave no room on one axis: then the
-        hard QP is infeasible).
-    """
+
+@inlined
+def _box_distance(boxes: np.ndarray, i: int, p0: float, p1: float, p2: float) -> float:
+    """Distance [m] of the point ``(p0, p1, p2)`` to the box ``boxes[i]`` (closed form)."""
+    total = 0.0
+    for a in range(3):
+        p = p0 if a == 0 else (p1 if a == 1 else p2)
+        excess = max(boxes[i, 0, a] - p, p - boxes[i, 1, a], 0.0)
+        total += excess * excess
+    return math.sqrt(total)
+
+
+@inlined
+def _query_grid(
+    grid: Any, query_lower: np.ndarray, query_upper: np.ndarray, candidates: np.ndarray
+) -> int:
+    """The obstacles whose box meets the box ``query_lower, query_upper`` (``grid_query``)."""
+    return grid_query(
+        grid.params, grid.starts, grid.items, grid.lower, grid.upper, query_lower, query_upper,
+        grid.stamps, candidates,
+    )  # fmt: skip
+
+
+# --- the face mode ---------------------------------------------------------------------
+
+
+@inlined
+def _reference_horizon(
+    position: np.ndarray,
+    w: np.ndarray,
+    finished: bool,
+    speed: float,
+    period: float,
+    reference: np.ndarray,
+) -> None:
+    """[4.24-4.25]: ``N`` points (N, 3) along the line to ``w`` at ``speed``, stopping
+    there; all at ``w`` once finished."""
     N = reference.shape[0]
-    n_inputs = linear.shape[0]
-    speed, detection, period, radius, margin = (
-        scalars[0],
-        scalars[1],
-        scalars[2],
-        scalars[3],
-        scalars[4],
-    )
-
-    # --- switching [4.27]: pass every waypoint whose ball holds the position ------------
-    target, finished = _switch(waypoints, position, detection, progress)
-    w = waypoints[target]
-
-    # --- reference horizon [4.24-4.25] ---------------------------------------------------
     ox, oy, oz = w[0] - position[0], w[1] - position[1], w[2] - position[2]
     distance = math.sqrt(ox * ox + oy * oy + oz * oz)
     if finished or distance == 0.0:
@@ -243,37 +282,65 @@ def prepare_step(
             reference[i, 1] = position[1] + s * oy
             reference[i, 2] = position[2] + s * oz
 
-    # --- free response f = F z, z = [x - x_prev; y] (METHOD §2) --------------------------
-    z = np.empty(9)
-    for a in range(3):
-        z[a] = position[a] - memory[a]
-        z[3 + a] = velocity[a] - memory[3 + a]
-        z[6 + a] = position[a]
-    for r in range(3 * N):
-        acc = 0.0
-        for c in range(9):
-            acc += F[r, c] * z[c]
-        free_response[r] = acc
 
-    # --- linear term -2 b = -2 G'(Yref - f) (METHOD §6); G is block lower triangular ------
-    for j in range(n_inputs):
-        linear[j] = 0.0
-    for r in range(3 * N):
-        e = reference[r // 3, r % 3] - free_response[r]
-        for j in range(min(3 * (r // 3 + 1), n_inputs)):
-            linear[j] += G[r, j] * e
-    for j in range(n_inputs):
-        linear[j] *= -2.0
+@inlined
+def _perception_distance(obstacles: Any, i: int, position: np.ndarray, radius: float) -> float:
+    """Obstacle ``i``'s distance [m] from the position if it may be within ``radius``
+    (eq. 4.20), else inf (a box farther than its largest face distance says)."""
+    starts = obstacles.starts
+    if obstacles.is_box[i]:
+        # The largest face distance bounds the distance from below: skip far boxes.
+        bound = _largest_face_distance(
+            obstacles.normals, obstacles.offsets, starts[i], starts[i + 1],
+            position[0], position[1], position[2],
+        )  # fmt: skip
+        if bound <= radius:
+            return _box_distance(obstacles.boxes, i, position[0], position[1], position[2])
+        return math.inf
+    return point_distance(
+        obstacles.normals, obstacles.offsets, starts[i], starts[i + 1], obstacles.centres[i],
+        position,
+    )  # fmt: skip
 
-    # --- perception (eq. 4.20) and the face rule, folding axis faces ---------------------
-    env_lo = np.empty(3)
-    env_up = np.empty(3)
-    for a in range(3):
-        env_lo[a] = limits[0, a]
-        env_up[a] = limits[1, a]
+
+@inlined
+def _forget_unperceived(
+    kept: np.ndarray,
+    before: np.ndarray,
+    perceived: np.ndarray,
+    n_perceived: int,
+) -> None:
+    """Clear the kept face of each obstacle perceived before (``before``) but not now
+    (``perceived[:n_perceived, 0]``); both ascending."""
+    now = 0
+    for n in range(before.shape[0]):
+        j = before[n]
+        while now < n_perceived and perceived[now, 0] < j:
+            now += 1
+        if now >= n_perceived or perceived[now, 0] != j:
+            kept[j] = -1
+
+
+@inlined
+def _perceive_faces(
+    state: Any,
+    position: np.ndarray,
+    w: np.ndarray,
+    radius: float,
+    margin: float,
+    env_lower: np.ndarray,
+    env_upper: np.ndarray,
+) -> tuple[int, int]:
+    """Perception (eq. 4.20) and the face rule for every obstacle within ``radius``, in
+    index order: rows of ``state.perceived`` and ``state.distances``, ``state.kept``
+    updated; each chosen axis face folded into the environment bounds ``env_lower,
+    env_upper`` (3,) (module docstring). Returns (number perceived, general faces)."""
+    obstacles, progress, kept = state.obstacles, state.progress, state.kept
+    perceived, distances, candidates = state.perceived, state.distances, state.candidates
+    offsets, starts, face_axis = obstacles.offsets, obstacles.starts, obstacles.face_axis
     # The last step's perceived obstacles: their kept faces are cleared below unless they
     # are perceived again (every other obstacle's kept face is -1 already).
-    n_before = progress[2]
+    n_before = progress[PERCEIVED_BEFORE]
     before = np.empty(n_before, dtype=np.int64)
     for n in range(n_before):
         before[n] = perceived[n, 0]
@@ -284,37 +351,18 @@ def prepare_step(
         for a in range(3):
             query_lower[a] = position[a] - radius
             query_upper[a] = position[a] + radius
-        n_candidates = grid_query(
-            grid_params, grid_starts, grid_items, grid_lower, grid_upper, query_lower,
-            query_upper, grid_stamps, candidates,
-        )  # fmt: skip
+        n_candidates = _query_grid(state.grid, query_lower, query_upper, candidates)
     n_perceived = 0
     n_general = 0
     for c_index in range(n_candidates):
         i = candidates[c_index]
-        d = math.inf
-        if is_box[i]:
-            # The largest face distance bounds the distance from below: skip far boxes.
-            bound = -math.inf
-            for k in range(starts[i], starts[i + 1]):
-                sd = (
-                    normals[k, 0] * position[0]
-                    + normals[k, 1] * position[1]
-                    + normals[k, 2] * position[2]
-                ) - offsets[k]
-                bound = max(bound, sd)
-            if bound <= radius:
-                total = 0.0
-                for a in range(3):
-                    excess = max(boxes[i, 0, a] - position[a], position[a] - boxes[i, 1, a], 0.0)
-                    total += excess * excess
-                d = math.sqrt(total)
-        else:
-            d = point_distance(normals, offsets, starts[i], starts[i + 1], centres[i], position)
+        d = _perception_distance(obstacles, i, position, radius)
         if not d <= radius:
             kept[i] = -1
             continue
-        face, rule = choose_face(normals, offsets, starts[i], starts[i + 1], position, w, kept[i])
+        face, rule = choose_face(
+            obstacles.normals, offsets, starts[i], starts[i + 1], position, w, kept[i]
+        )
         kept[i] = face
         k = starts[i] + face
         code = face_axis[k]
@@ -328,63 +376,113 @@ def prepare_step(
         if code == GENERAL_FACE:
             n_general += 1
         elif code % 2 == 0:  # +e_a . y >= c: a lower bound on y_a
-            env_lo[code // 2] = max(env_lo[code // 2], c)
+            env_lower[code // 2] = max(env_lower[code // 2], c)
         else:  # -e_a . y >= c: y_a <= -c
-            env_up[code // 2] = min(env_up[code // 2], -c)
-    # Clear the kept face of each obstacle perceived before but not now (both ascending).
-    now = 0
-    for n in range(n_before):
-        j = before[n]
-        while now < n_perceived and perceived[now, 0] < j:
-            now += 1
-        if now >= n_perceived or perceived[now, 0] != j:
-            kept[j] = -1
-    progress[2] = n_perceived
+            env_upper[code // 2] = min(env_upper[code // 2], -c)
+    _forget_unperceived(kept, before, perceived, n_perceived)
+    progress[PERCEIVED_BEFORE] = n_perceived
+    return n_perceived, n_general
 
-    # --- bounds of the rows [G; T_M; general faces] (METHOD §3 xi) -----------------------
+
+@inlined
+def _general_face_bounds(
+    state: Any, n_perceived: int, n_general: int, margin: float, base: int, N: int
+) -> None:
+    """Upper bounds of the general faces' rows ``-n . (f_t + G_t dU) <= -c`` (step-major,
+    from row ``base``; docs/method.md §3)."""
+    obstacles, perceived = state.obstacles, state.perceived
+    normals, offsets, starts = obstacles.normals, obstacles.offsets, obstacles.starts
+    free_response, upper, lower = state.free_response, state.upper, state.lower
+    g = 0
+    for n in range(n_perceived):
+        if perceived[n, 3] == 0:
+            continue
+        k = starts[perceived[n, 0]] + perceived[n, 1]
+        c = offsets[k] + margin
+        for t in range(N):
+            row = base + t * n_general + g
+            upper[row] = (
+                free_response[3 * t] * normals[k, 0]
+                + free_response[3 * t + 1] * normals[k, 1]
+                + free_response[3 * t + 2] * normals[k, 2]
+            ) - c
+            lower[row] = -math.inf
+        g += 1
+
+
+@compiled
+def prepare_step(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    waypoints: np.ndarray,
+    reference: np.ndarray,
+    state: Any,
+) -> tuple[int, int, bool]:
+    """Everything of one face-mode step before the solve, from the measured state.
+
+    Args:
+        position, velocity: ``y_k`` [m], ``r'_k`` [m/s] (3,).
+        waypoints: (q, 3) [m] (a timed mission's: up to the waypoint the reference stops at).
+        reference: (N, 3) [m], written.
+        state: ``kernel_state.FaceStepArrays``: the settings, progress (switching, [4.27]),
+            the faces kept per obstacle (updated), the model, obstacles and grid (only the
+            obstacles whose box meets the ball of radius ``beta`` about the position are
+            visited) and the outputs.
+
+    Outputs (written): ``reference``; in ``state``: ``free_response`` ``f_k``; ``linear``
+    ``-2 b_k``; ``upper``, ``lower`` bounds of the rows ``[G (env + folded faces); T_M;
+    general faces (step-major)]`` (prefix of length 3N + 3M + N n_general); ``perceived``
+    rows ``[obstacle, face, rule code, general]`` and ``distances`` [m], one per perceived
+    obstacle in index order (read at the next step: the last step's rows).
+
+    Returns:
+        (number perceived, number of general faces, whether the folded bounds cross, i.e.
+        two chosen faces or a face and the environment leave no room on one axis: then the
+        hard QP is infeasible).
+    """
+    settings, model, memory = state.settings, state.model, state.memory
+    free_response, linear = state.free_response, state.linear
+    N = reference.shape[0]
+    n_inputs = linear.shape[0]
+    margin = settings[FACE_MARGIN]
+
+    target, finished = _switch(waypoints, position, settings[DETECTION_RADIUS], state.progress)
+    w = waypoints[target]
+    _reference_horizon(position, w, finished, settings[SPEED], settings[PERIOD], reference)
+    _free_response(model.F, position, velocity, memory, free_response)
+    _tracking_term(model.G, reference, free_response, linear)
+    for j in range(n_inputs):
+        linear[j] *= -2.0
+
+    limits = model.limits
+    env_lower = np.empty(3)
+    env_upper = np.empty(3)
+    for a in range(3):
+        env_lower[a] = limits[0, a]
+        env_upper[a] = limits[1, a]
+    n_perceived, n_general = _perceive_faces(
+        state, position, w, settings[PERCEPTION_RADIUS], margin, env_lower, env_upper
+    )
+
     crossing = False
     for a in range(3):
-        if env_lo[a] > env_up[a]:
+        if env_lower[a] > env_upper[a]:
             crossing = True
-    for r in range(3 * N):
-        upper[r] = env_up[r % 3] - free_response[r]
-        lower[r] = env_lo[r % 3] - free_response[r]
-    base = 3 * N
-    for j in range(n_inputs):
-        a = j % 3
-        upper[base + j] = limits[3, a] - memory[6 + a]
-        lower[base + j] = limits[2, a] - memory[6 + a]
-    base += n_inputs
+    base = _box_and_thrust_bounds(
+        env_lower, env_upper, free_response, limits, memory, n_inputs, state.upper, state.lower
+    )
     if n_general:
-        g = 0
-        for n in range(n_perceived):
-            if perceived[n, 3] == 0:
-                continue
-            k = starts[perceived[n, 0]] + perceived[n, 1]
-            c = offsets[k] + margin
-            for t in range(N):
-                row = base + t * n_general + g
-                upper[row] = (
-                    free_response[3 * t] * normals[k, 0]
-                    + free_response[3 * t + 1] * normals[k, 1]
-                    + free_response[3 * t + 2] * normals[k, 2]
-                ) - c
-                lower[row] = -math.inf
-            g += 1
+        _general_face_bounds(state, n_perceived, n_general, margin, base, N)
     return n_perceived, n_general, crossing
 
 
-@_compiled
+@compiled
 def finish_step(
     position: np.ndarray,
     velocity: np.ndarray,
     dU: np.ndarray,
     fallback: bool,
-    memory: np.ndarray,
-    limits: np.ndarray,
-    command_scalars: np.ndarray,
-    free_response: np.ndarray,
-    G: np.ndarray,
+    state: Any,
     predicted: np.ndarray,
     acceleration: np.ndarray,
     thrust_vector: np.ndarray,
@@ -392,18 +490,16 @@ def finish_step(
     attitude: np.ndarray,
 ) -> tuple[float, float]:
     """Apply ``u_k = u_{k-1} + du_k`` (or the braking fallback ``-v / T``), clipped to the
-    acceleration box, and turn it into thrust and attitude commands (METHOD §6-§7).
+    acceleration box, and turn it into thrust and attitude commands (docs/method.md §6-§7).
 
-    ``command_scalars`` is ``[T, mass, heading, gravity]``. Writes ``memory`` (now ``[x_k;
+    ``state`` is a ``kernel_state.CommandArrays``. Writes its ``memory`` (now ``[x_k;
     u_k]``), ``predicted`` ``Y_k = f + G dU`` (N, 3) and the command arrays (3,), (3,), (3,),
     (3, 3); returns (thrust magnitude [N], tilt [rad]).
     """
-    period, mass, heading, gravity = (
-        command_scalars[0],
-        command_scalars[1],
-        command_scalars[2],
-        command_scalars[3],
-    )
+    memory, limits, settings = state.memory, state.limits, state.settings
+    free_response, G = state.free_response, state.G
+    period, mass = settings[COMMAND_PERIOD], settings[MASS]
+    heading, gravity = settings[HEADING], settings[GRAVITY]
     for a in range(3):
         u = -velocity[a] / period if fallback else memory[6 + a] + dU[a]
         acceleration[a] = min(max(u, limits[2, a]), limits[3, a])
@@ -420,7 +516,7 @@ def finish_step(
             acc += G[r, j] * dU[j]
         predicted[r // 3, r % 3] = acc
 
-    # METHOD §7, written out as in commands.command_from_acceleration.
+    # docs/method.md §7, written out as in commands.command_from_acceleration.
     fx, fy, fz = (
         mass * acceleration[0],
         mass * acceleration[1],
@@ -455,7 +551,7 @@ def finish_step(
     return thrust, tilt
 
 
-@_compiled
+@compiled
 def all_finite(x: np.ndarray) -> bool:
     """True if no entry of ``x`` is NaN or infinite."""
     for value in x:  # noqa: SIM110 (a plain loop compiles to the tightest code)
@@ -473,11 +569,12 @@ an obstacle; its separating half-space is then the nearest face's (``avoidance``
 AIM_TOLERANCE = 0.05
 """[m] as ``avoidance.AIM_TOLERANCE``."""
 
-MODE_SEPARATING, MODE_CORRIDOR = 0, 1
-"""Mode codes of :func:`prepare_avoiding_step` (``avoidance.AvoidanceMode``)."""
+MODE_SEPARATING, MODE_CORRIDOR, MODE_FACE = 0, 1, 2
+"""Codes of ``avoidance.AvoidanceMode`` in the settings' ``MODE`` slot (``kernel_state``):
+:func:`prepare_avoiding_step` runs the first two; :func:`prepare_step` ignores the slot."""
 
 
-@_compiled
+@compiled
 def ray_entry(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -504,7 +601,7 @@ def ray_entry(
     return lo if lo <= hi else math.inf
 
 
-@_compiled
+@compiled
 def ray_exit(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -530,7 +627,7 @@ def ray_exit(
     return t
 
 
-@_compiled
+@compiled
 def authority(lower: np.ndarray, upper: np.ndarray, d0: float, d1: float, d2: float) -> float:
     """Largest ``t >= 0`` with ``t d`` inside the box ``[lower, upper]`` (which holds 0):
     the acceleration [m/s^2] the box allows along the unit direction ``d``."""
@@ -544,7 +641,7 @@ def authority(lower: np.ndarray, upper: np.ndarray, d0: float, d1: float, d2: fl
     return max(t, 0.0)
 
 
-@_compiled
+@compiled
 def corner_speed(
     waypoints: np.ndarray,
     target: int,
@@ -576,7 +673,7 @@ def corner_speed(
     return math.sqrt(2.0 * a * tolerance) / lost
 
 
-@_inlined
+@inlined
 def _separating_halfspace(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -626,7 +723,7 @@ def _separating_halfspace(
     return offsets[best_face], (-1 if best > INSIDE_TOLERANCE else -2)
 
 
-@_compiled
+@compiled
 def _line_blocked(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -651,140 +748,40 @@ def _line_blocked(
     return False
 
 
-@_compiled
-def prepare_avoiding_step(
-    position: np.ndarray,
-    velocity: np.ndarray,
-    memory: np.ndarray,
-    progress: np.ndarray,
-    waypoints: np.ndarray,
-    scalars: np.ndarray,
-    F: np.ndarray,
-    G: np.ndarray,
-    Linv: np.ndarray,
-    GL: np.ndarray,
-    limits: np.ndarray,
-    normals: np.ndarray,
-    offsets: np.ndarray,
-    starts: np.ndarray,
-    boxes: np.ndarray,
-    is_box: np.ndarray,
-    spheres: np.ndarray,
-    grid_params: np.ndarray,
-    grid_starts: np.ndarray,
-    grid_items: np.ndarray,
-    grid_lower: np.ndarray,
-    grid_upper: np.ndarray,
-    grid_stamps: np.ndarray,
-    candidates: np.ndarray,
-    plan: np.ndarray,
-    corridor_normals: np.ndarray,
-    corridor_offsets: np.ndarray,
-    corridor_starts: np.ndarray,
-    reference: np.ndarray,
-    free_response: np.ndarray,
-    linear: np.ndarray,
-    upper: np.ndarray,
-    lower: np.ndarray,
-    rows: np.ndarray,
-    stage_normals: np.ndarray,
-    stage_offsets: np.ndarray,
-    selected: np.ndarray,
-    perceived: np.ndarray,
-    distances: np.ndarray,
-    speeds: np.ndarray,
-) -> tuple[int, int, bool, int]:
-    """Everything of a ``separating`` or ``corridor`` step before the solve (the readable
-    twin is ``GuidanceController._prepare_avoiding``: ``mission.advance_target``,
-    ``avoidance.active_corridor``, ``avoidance.shifted_plan``, ``perception_reach``,
-    ``perceive_along``, ``nearest_obstacles``, ``separating_halfspaces``,
-    ``corridor_halfspaces``, ``braking_limits``, ``mission.braking_reference``, and
-    ``solver.PrioritySoftenedSolver.rows_of``).
-
-    Args:
-        progress: ``[target, finished, active corridor leg, has a plan, rows of the last
-            step]`` (5,) int, updated.
-        scalars: ``[v, lambda, T, beta, face margin, braking fraction, braking buffer, mode
-            code, K]``.
-        Linv: ``L^-1`` (3M, 3M) with ``L L' = 2 H``; GL: ``G L^-T`` (3N, 3M): the QP is
-            solved in ``w = L' dU``, where its Hessian is the identity (see ``solver``).
-        spheres: per obstacle (p, 4) a strictly interior centre (the projections' start)
-            and the radius of a ball about it holding the obstacle (a quick distance bound).
-        grid_*: the obstacles' spatial index (``world.spatial_index.ObstacleGrid``); only the
-            obstacles whose box meets the perception tube's bounding box are visited.
-            candidates: (p,) int scratch.
-        plan: the previous step's predicted positions (N, 3) (read if ``progress[3]``;
-            without a plan the stage points are the free response ``f``).
-        corridor_normals, corridor_offsets, corridor_starts: every leg's corridor
-            ``A y <= b`` (unit rows) stacked; leg ``j`` owns rows ``starts[j]:starts[j+1]``.
-
-    Outputs (written): ``reference`` (N, 3); ``free_response`` (3N,); ``linear`` the QP's
-    linear term in ``w``, ``L^-1 (-2 b)`` (3M,); ``upper``, ``lower`` the bounds of the rows
-    ``[G; T_M; avoidance rows]`` (env and thrust two-sided, no folding; the environment
-    box pulled in by the face margin, as the obstacles are pushed out); ``rows`` the
-    separating rows in ``w``, ``-n' GL_t`` (stage-major: row ``2 K' t + j``, ``K'`` the
-    obstacles with rows); ``stage_normals`` ``(N, 2K, 3)`` and ``stage_offsets`` (N, 2K) [m]
-    (margin included) of those rows: slot ``j < K'`` obstacle ``j``'s half-space at stage
-    point ``t``, slot ``K' + j`` the one of stage ``t - 1`` (at the position for ``t = 0``);
-    ``selected`` the obstacles with rows (index order); ``perceived`` the perceived
-    obstacles (index order) and ``distances`` [m] theirs; ``speeds`` ``[reference speed of
-    the first stage, speed cap]``.
-
-    Returns:
-        (number of obstacles with rows, number of avoidance rows, whether the separating
-        rows' normals changed since the last step, number of obstacles perceived).
-    """
-    N = reference.shape[0]
-    n_inputs = linear.shape[0]
-    speed, detection, period, radius = scalars[0], scalars[1], scalars[2], scalars[3]
-    margin, fraction, buffer = scalars[4], scalars[5], scalars[6]
-    mode = int(scalars[7])
-    capacity = int(scalars[8])
-    u_lower = limits[2]
-    u_upper = limits[3]
-
-    # --- switching [4.27] ------------------------------------------------------------
-    target, finished = _switch(waypoints, position, detection, progress)
-    last = waypoints.shape[0] - 1
-    w = waypoints[target]
-
-    # --- corridor of the leg flown: the next one only once the position is inside it ---
-    leg = progress[2]
-    if mode == MODE_CORRIDOR:
-        flown = target - 1
-        candidate = flown
-        while candidate > leg:
-            inside = True
-            for k in range(corridor_starts[candidate], corridor_starts[candidate + 1]):
-                sd = (
-                    corridor_normals[k, 0] * position[0]
-                    + corridor_normals[k, 1] * position[1]
-                    + corridor_normals[k, 2] * position[2]
-                ) - corridor_offsets[k]
-                if sd > INSIDE_TOLERANCE:
-                    inside = False
-                    break
-            if inside:
-                leg = candidate
+@inlined
+def _corridor_leg(corridors: Any, flown: int, leg: int, position: np.ndarray) -> int:
+    """The corridor of the leg flown (``avoidance.active_corridor``): the latest leg after
+    ``leg`` up to ``flown`` whose corridor holds the position, else ``leg``."""
+    normals, offsets, starts = corridors.normals, corridors.offsets, corridors.starts
+    candidate = flown
+    while candidate > leg:
+        inside = True
+        for k in range(starts[candidate], starts[candidate + 1]):
+            sd = (
+                normals[k, 0] * position[0]
+                + normals[k, 1] * position[1]
+                + normals[k, 2] * position[2]
+            ) - offsets[k]
+            if sd > INSIDE_TOLERANCE:
+                inside = False
                 break
-            candidate -= 1
-        progress[2] = leg
+        if inside:
+            return candidate
+        candidate -= 1
+    return leg
 
-    # --- free response f = F z, z = [x - x_prev; y] (METHOD §2) --------------------------
-    z = np.empty(9)
-    for a in range(3):
-        z[a] = position[a] - memory[a]
-        z[3 + a] = velocity[a] - memory[3 + a]
-        z[6 + a] = position[a]
-    for r in range(3 * N):
-        acc = 0.0
-        for c in range(9):
-            acc += F[r, c] * z[c]
-        free_response[r] = acc
 
-    # --- the previous plan shifted one step (or f without one): the tube of perception ----
-    has_plan = progress[3] != 0
-    points = np.empty((N + 1, 3))  # the position, then the stage points
+@inlined
+def _perception_tube(
+    position: np.ndarray,
+    plan: np.ndarray,
+    has_plan: bool,
+    free_response: np.ndarray,
+    points: np.ndarray,
+) -> float:
+    """``points`` (N + 1, 3): the position, then the previous plan shifted one step (or
+    ``f`` without one; ``avoidance.shifted_plan``). Returns the longest chord [m]."""
+    N = plan.shape[0]
     for a in range(3):
         points[0, a] = position[a]
     for t in range(N):
@@ -797,83 +794,102 @@ def prepare_avoiding_step(
         dy = points[t + 1, 1] - points[t, 1]
         dz = points[t + 1, 2] - points[t, 2]
         longest = max(longest, math.sqrt(dx * dx + dy * dy + dz * dz))
-    reach = 0.0
-    if radius > 0.0 and mode == MODE_SEPARATING:
-        reach = radius + 0.5 * longest
+    return longest
 
-    # --- perception: exact distance from the position and the stage points ----------------
-    x = np.empty(3)
-    active = np.zeros(3, dtype=np.int64)
-    halfspace = np.empty(3)
+
+@inlined
+def _tube_distance(
+    obstacles: Any, i: int, points: np.ndarray, reach: float, x: np.ndarray, active: np.ndarray
+) -> float:
+    """Obstacle ``i``'s exact distance [m] from the tube's points (inf if farther than
+    ``reach``, judged by its bounding sphere); ``x``, ``active`` projection scratch."""
+    normals, offsets, starts, spheres = (
+        obstacles.normals,
+        obstacles.offsets,
+        obstacles.starts,
+        obstacles.spheres,
+    )
+    n_points = points.shape[0]
+    near = math.inf  # the bounding sphere first: most obstacles are far
+    for t in range(n_points):
+        dx = points[t, 0] - spheres[i, 0]
+        dy = points[t, 1] - spheres[i, 1]
+        dz = points[t, 2] - spheres[i, 2]
+        near = min(near, dx * dx + dy * dy + dz * dz)
+    if math.sqrt(near) - spheres[i, 3] > reach:
+        return math.inf
+    best = math.inf
+    for a in range(3):
+        x[a] = spheres[i, a]
+    n_w = 0
+    for t in range(n_points):
+        # The largest face distance bounds the distance from below.
+        bound = _largest_face_distance(
+            normals, offsets, starts[i], starts[i + 1], points[t, 0], points[t, 1], points[t, 2]
+        )
+        if bound > min(best, reach):
+            continue
+        if bound <= 0.0:
+            best = 0.0
+            break
+        if obstacles.is_box[i]:
+            d = _box_distance(obstacles.boxes, i, points[t, 0], points[t, 1], points[t, 2])
+        else:
+            n_w = project_polytope(
+                normals, offsets, starts[i], starts[i + 1], points[t], x, active, n_w
+            )
+            if n_w > 0:
+                dx, dy, dz = points[t, 0] - x[0], points[t, 1] - x[1], points[t, 2] - x[2]
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            else:  # the iteration limit: the lower bound, and restart from inside
+                d = bound
+                for a in range(3):
+                    x[a] = spheres[i, a]
+                n_w = 0
+        best = min(best, d)
+    return best
+
+
+@inlined
+def _perceive_along(
+    state: Any, points: np.ndarray, reach: float, x: np.ndarray, active: np.ndarray
+) -> int:
+    """Every obstacle within ``reach`` of the tube ``points`` (``avoidance.perceive_along``),
+    in index order, into ``state.perceived`` and ``state.distances``; returns how many."""
+    candidates, perceived, distances = state.candidates, state.perceived, state.distances
     n_candidates = 0
     if reach > 0.0:
         query_lower = np.empty(3)
         query_upper = np.empty(3)
         for a in range(3):
             low, high = points[0, a], points[0, a]
-            for t in range(1, N + 1):
+            for t in range(1, points.shape[0]):
                 low = min(low, points[t, a])
                 high = max(high, points[t, a])
             query_lower[a] = low - reach
             query_upper[a] = high + reach
-        n_candidates = grid_query(
-            grid_params, grid_starts, grid_items, grid_lower, grid_upper, query_lower,
-            query_upper, grid_stamps, candidates,
-        )  # fmt: skip
+        n_candidates = _query_grid(state.grid, query_lower, query_upper, candidates)
     n_perceived = 0
     for c_index in range(n_candidates):
         i = candidates[c_index]
-        near = math.inf  # the bounding sphere first: most obstacles are far
-        for t in range(N + 1):
-            dx = points[t, 0] - spheres[i, 0]
-            dy = points[t, 1] - spheres[i, 1]
-            dz = points[t, 2] - spheres[i, 2]
-            near = min(near, dx * dx + dy * dy + dz * dz)
-        if math.sqrt(near) - spheres[i, 3] > reach:
-            continue
-        best = math.inf
-        for a in range(3):
-            x[a] = spheres[i, a]
-        n_w = 0
-        for t in range(N + 1):
-            bound = -math.inf  # the largest face distance bounds the distance from below
-            for k in range(starts[i], starts[i + 1]):
-                sd = (
-                    normals[k, 0] * points[t, 0]
-                    + normals[k, 1] * points[t, 1]
-                    + normals[k, 2] * points[t, 2]
-                ) - offsets[k]
-                bound = max(bound, sd)
-            if bound > min(best, reach):
-                continue
-            if bound <= 0.0:
-                best = 0.0
-                break
-            if is_box[i]:
-                total = 0.0
-                for a in range(3):
-                    excess = max(boxes[i, 0, a] - points[t, a], points[t, a] - boxes[i, 1, a], 0.0)
-                    total += excess * excess
-                d = math.sqrt(total)
-            else:
-                n_w = project_polytope(
-                    normals, offsets, starts[i], starts[i + 1], points[t], x, active, n_w
-                )
-                if n_w > 0:
-                    dx, dy, dz = points[t, 0] - x[0], points[t, 1] - x[1], points[t, 2] - x[2]
-                    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                else:  # the iteration limit: the lower bound, and restart from inside
-                    d = bound
-                    for a in range(3):
-                        x[a] = spheres[i, a]
-                    n_w = 0
-            best = min(best, d)
+        best = _tube_distance(state.obstacles, i, points, reach, x, active)
         if best <= reach:
             perceived[n_perceived] = i
             distances[n_perceived] = best
             n_perceived += 1
+    return n_perceived
 
-    # --- the K nearest perceived obstacles, in index order (ties: the lower index) ------
+
+@inlined
+def _select_nearest(
+    perceived: np.ndarray,
+    distances: np.ndarray,
+    n_perceived: int,
+    capacity: int,
+    selected: np.ndarray,
+) -> int:
+    """The ``capacity`` nearest perceived obstacles, in index order (ties: the lower index;
+    ``avoidance.nearest_obstacles``), into ``selected``; returns how many."""
     n_selected = min(n_perceived, capacity)
     taken = np.zeros(n_perceived, dtype=np.bool_)
     for _ in range(n_selected):
@@ -887,125 +903,177 @@ def prepare_avoiding_step(
         if taken[n]:
             selected[slot] = perceived[n]
             slot += 1
+    return n_selected
 
-    # --- separating half-spaces per selected obstacle and stage --------------------------
-    # Slot j: obstacle j's half-space at stage point t; slot K' + j: the one of stage t - 1
-    # (at the position for t = 0), so that each chord y_(t-1) -> y_t lies in one half-space.
-    width = 2 * n_selected
-    n_rows = N * width
-    changed = n_rows != progress[4]
-    progress[4] = n_rows
-    for j in range(n_selected):
-        i = selected[j]
+
+@inlined
+def _store_halfspace(
+    stage_normals: np.ndarray,
+    stage_offsets: np.ndarray,
+    t: int,
+    slot: int,
+    normal: np.ndarray,
+    offset: float,
+) -> bool:
+    """Write the half-space ``normal . y >= offset`` into stage ``t``'s ``slot``; True if
+    the normal differs from the one there (the rows must be rebuilt)."""
+    changed = False
+    for a in range(3):
+        if stage_normals[t, slot, a] != normal[a]:
+            changed = True
+        stage_normals[t, slot, a] = normal[a]
+    stage_offsets[t, slot] = offset
+    return changed
+
+
+@inlined
+def _obstacle_halfspaces(
+    obstacles: Any,
+    i: int,
+    j: int,
+    n_selected: int,
+    position: np.ndarray,
+    points: np.ndarray,
+    margin: float,
+    x: np.ndarray,
+    active: np.ndarray,
+    halfspace: np.ndarray,
+    stage_normals: np.ndarray,
+    stage_offsets: np.ndarray,
+) -> bool:
+    """Selected obstacle ``j`` (index ``i``)'s separating half-spaces
+    (``avoidance.separating_halfspaces``): slot ``j`` of stage ``t`` at stage point ``t``,
+    slot ``n_selected + j`` the one of stage ``t - 1`` (at the position for ``t = 0``).
+    Returns whether any normal changed."""
+    normals, offsets, starts, spheres = (
+        obstacles.normals,
+        obstacles.offsets,
+        obstacles.starts,
+        obstacles.spheres,
+    )
+    N = stage_normals.shape[0]
+    changed = False
+    for a in range(3):
+        x[a] = spheres[i, a]
+    through, n_w = _separating_halfspace(
+        normals, offsets, starts[i], starts[i + 1], obstacles.boxes[i], obstacles.is_box[i],
+        position, x, active, 0, halfspace,
+    )  # fmt: skip
+    n_w = max(n_w, 0)
+    if n_w == 0:
         for a in range(3):
             x[a] = spheres[i, a]
+    slot = n_selected + j
+    if _store_halfspace(stage_normals, stage_offsets, 0, slot, halfspace, through + margin):
+        changed = True
+    # The half-space in force: an inside stage point keeps the one before it.
+    c_prev = through
+    n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
+    for t in range(N):
         through, n_w = _separating_halfspace(
-            normals,
-            offsets,
-            starts[i],
-            starts[i + 1],
-            boxes[i],
-            is_box[i],
-            position,
-            x,
-            active,
-            0,
-            halfspace,
-        )
-        n_w = max(n_w, 0)
-        if n_w == 0:
+            normals, offsets, starts[i], starts[i + 1], obstacles.boxes[i], obstacles.is_box[i],
+            points[t + 1], x, active, n_w, halfspace,
+        )  # fmt: skip
+        if n_w == -2:  # inside or on the obstacle: keep the previous stage's
+            through = c_prev
+            halfspace[0], halfspace[1], halfspace[2] = n_prev0, n_prev1, n_prev2
+        if n_w <= 0:  # restart the next projection from inside
             for a in range(3):
                 x[a] = spheres[i, a]
-        slot = n_selected + j
-        for a in range(3):
-            if stage_normals[0, slot, a] != halfspace[a]:
-                changed = True
-            stage_normals[0, slot, a] = halfspace[a]
-        stage_offsets[0, slot] = through + margin
-        # The half-space in force: an inside stage point keeps the one before it.
+            n_w = 0
         c_prev = through
         n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
-        for t in range(N):
-            through, n_w = _separating_halfspace(
-                normals,
-                offsets,
-                starts[i],
-                starts[i + 1],
-                boxes[i],
-                is_box[i],
-                points[t + 1],
-                x,
-                active,
-                n_w,
-                halfspace,
-            )
-            if n_w == -2:  # inside or on the obstacle: keep the previous stage's
-                through = c_prev
-                halfspace[0], halfspace[1], halfspace[2] = n_prev0, n_prev1, n_prev2
-            if n_w <= 0:  # restart the next projection from inside
-                for a in range(3):
-                    x[a] = spheres[i, a]
-                n_w = 0
-            c_prev = through
-            n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
-            for a in range(3):
-                if stage_normals[t, j, a] != halfspace[a]:
-                    changed = True
-                stage_normals[t, j, a] = halfspace[a]
-            stage_offsets[t, j] = through + margin
-            if t + 1 < N:
-                for a in range(3):
-                    if stage_normals[t + 1, slot, a] != halfspace[a]:
-                        changed = True
-                    stage_normals[t + 1, slot, a] = halfspace[a]
-                stage_offsets[t + 1, slot] = through + margin
-
-    # --- the waypoint the reference heads for (avoidance.reference_aim) -------------------
-    aim = target
-    blocked = (
-        mode == MODE_SEPARATING
-        and reach > 0.0
-        and target > 0
-        and not finished
-        and _line_blocked(
-            normals, offsets, starts, perceived, n_perceived, position, waypoints[target]
-        )
-    )
-    if blocked:
-        back = waypoints[target - 1]
-        bx, by, bz = back[0] - position[0], back[1] - position[1], back[2] - position[2]
-        if (
-            math.sqrt(bx * bx + by * by + bz * bz) > AIM_TOLERANCE
-            and not _line_blocked(normals, offsets, starts, perceived, n_perceived, position, back)
-            and not _line_blocked(
-                normals, offsets, starts, perceived, n_perceived, back, waypoints[target]
-            )
+        if _store_halfspace(stage_normals, stage_offsets, t, j, halfspace, through + margin):
+            changed = True
+        if t + 1 < N and _store_halfspace(
+            stage_normals, stage_offsets, t + 1, slot, halfspace, through + margin
         ):
-            aim = target - 1
-    w = waypoints[aim]
+            changed = True
+    return changed
 
-    # --- braking: the reference's speed limits (mission.braking_reference) -----------------
+
+@inlined
+def _reference_aim(
+    obstacles: Any,
+    perceived: np.ndarray,
+    n_perceived: int,
+    position: np.ndarray,
+    waypoints: np.ndarray,
+    target: int,
+) -> int:
+    """The waypoint the reference heads for (``avoidance.reference_aim``): the previous one
+    while a perceived obstacle blocks the line to the target and not the way back."""
+    normals, offsets, starts = obstacles.normals, obstacles.offsets, obstacles.starts
+    if not _line_blocked(
+        normals, offsets, starts, perceived, n_perceived, position, waypoints[target]
+    ):
+        return target
+    back = waypoints[target - 1]
+    bx, by, bz = back[0] - position[0], back[1] - position[1], back[2] - position[2]
+    if (
+        math.sqrt(bx * bx + by * by + bz * bz) > AIM_TOLERANCE
+        and not _line_blocked(normals, offsets, starts, perceived, n_perceived, position, back)
+        and not _line_blocked(
+            normals, offsets, starts, perceived, n_perceived, back, waypoints[target]
+        )
+    ):
+        return target - 1
+    return target
+
+
+@inlined
+def _line_braking(
+    position: np.ndarray,
+    w: np.ndarray,
+    waypoints: np.ndarray,
+    target: int,
+    aim: int,
+    u_lower: np.ndarray,
+    u_upper: np.ndarray,
+    fraction: float,
+    detection: float,
+    e: np.ndarray,
+) -> tuple[float, float, float, float]:
+    """The braking rule along the line to the aimed waypoint ``w`` (``mission``): ``e``
+    (3,) its unit direction (0 at ``w``). Returns (distance [m], where along the line the
+    waypoint's speed holds [m], that speed [m/s], the deceleration along it [m/s^2])."""
     ox, oy, oz = w[0] - position[0], w[1] - position[1], w[2] - position[2]
     distance = math.sqrt(ox * ox + oy * oy + oz * oz)
-    cap = math.inf
-    stop = math.inf  # where along the reference line it must stop (an obstacle) [m]
     waypoint_at, waypoint_speed = math.inf, 0.0
     a_line = 0.0
-    e = np.zeros(3)
     if distance > 0.0:
         e[0], e[1], e[2] = ox / distance, oy / distance, oz / distance
         a_line = fraction * authority(u_lower, u_upper, -e[0], -e[1], -e[2])
-        if target == last or aim != target:
+        if target == waypoints.shape[0] - 1 or aim != target:
             waypoint_at, waypoint_speed = distance, 0.0
         else:
             waypoint_at = distance - detection
             waypoint_speed = corner_speed(waypoints, target, u_lower, u_upper, fraction, detection)
-    v_norm = math.sqrt(velocity[0] ** 2 + velocity[1] ** 2 + velocity[2] ** 2)
-    ev = np.zeros(3)
-    if v_norm > 1e-6:
-        ev[0], ev[1], ev[2] = velocity[0] / v_norm, velocity[1] / v_norm, velocity[2] / v_norm
+    return distance, waypoint_at, waypoint_speed, a_line
+
+
+@inlined
+def _free_runs(
+    state: Any,
+    mode: int,
+    reach: float,
+    radius: float,
+    leg: int,
+    n_perceived: int,
+    position: np.ndarray,
+    e: np.ndarray,
+    distance: float,
+    ev: np.ndarray,
+    v_norm: float,
+) -> tuple[float, float]:
+    """How far [m] the vehicle may go from the position along the reference line ``e``
+    before a perceived obstacle, and along its velocity ``ev`` before an obstacle
+    (separating) or its corridor's boundary (corridor); inf where nothing is in the way."""
+    stop = math.inf
     along_velocity = math.inf
     if mode == MODE_SEPARATING and reach > 0.0:
+        obstacles, perceived = state.obstacles, state.perceived
+        normals, offsets, starts = obstacles.normals, obstacles.offsets, obstacles.starts
         for n in range(n_perceived):
             i = perceived[n]
             if distance > 0.0:
@@ -1016,99 +1084,248 @@ def prepare_avoiding_step(
                     ray_entry(normals, offsets, starts[i], starts[i + 1], position, ev),
                 )
     elif mode == MODE_CORRIDOR and radius > 0.0 and v_norm > 1e-6:
+        corridors = state.corridors
         along_velocity = ray_exit(
-            corridor_normals,
-            corridor_offsets,
-            corridor_starts[leg],
-            corridor_starts[leg + 1],
+            corridors.normals,
+            corridors.offsets,
+            corridors.starts[leg],
+            corridors.starts[leg + 1],
             position,
             ev,
         )
-    clearance = margin + buffer
-    stop -= clearance
-    if along_velocity < math.inf:
-        a_v = fraction * authority(u_lower, u_upper, -ev[0], -ev[1], -ev[2])
-        cap = math.sqrt(2.0 * a_v * max(along_velocity - clearance, 0.0))
-    speeds[1] = cap
+    return stop, along_velocity
 
-    # --- reference horizon along the line to the target, at the braking speeds ----------
+
+@inlined
+def _braking_reference(
+    position: np.ndarray,
+    w: np.ndarray,
+    e: np.ndarray,
+    finished: bool,
+    distance: float,
+    speed: float,
+    cap: float,
+    waypoint_at: float,
+    waypoint_speed: float,
+    stop: float,
+    a_line: float,
+    period: float,
+    reference: np.ndarray,
+    speeds: np.ndarray,
+) -> None:
+    """The reference horizon along ``e`` at the braking speeds (``mission.braking_reference``):
+    never above ``speed`` or ``cap``, able to slow to ``waypoint_speed`` at ``waypoint_at``
+    and to stop at ``stop`` [m] with ``a_line``; ``speeds[0]`` its first stage's speed."""
+    N = reference.shape[0]
     if finished or distance == 0.0:
         for t in range(N):
             reference[t, 0], reference[t, 1], reference[t, 2] = w[0], w[1], w[2]
         speeds[0] = 0.0
-    else:
-        along = 0.0
-        for t in range(N):
-            v_t = min(speed, cap)
-            if waypoint_at < math.inf:
-                v_t = min(
-                    v_t,
-                    math.sqrt(waypoint_speed**2 + 2.0 * a_line * max(waypoint_at - along, 0.0)),
-                )
-            if stop < math.inf:
-                v_t = min(v_t, math.sqrt(2.0 * a_line * max(stop - along, 0.0)))
-            if t == 0:
-                speeds[0] = v_t
-            advanced = along + period * v_t
-            if advanced > stop:
-                advanced = max(along, stop)
-            along = min(advanced, distance)
-            reference[t, 0] = position[0] + along * e[0]
-            reference[t, 1] = position[1] + along * e[1]
-            reference[t, 2] = position[2] + along * e[2]
+        return
+    along = 0.0
+    for t in range(N):
+        v_t = min(speed, cap)
+        if waypoint_at < math.inf:
+            v_t = min(
+                v_t,
+                math.sqrt(waypoint_speed**2 + 2.0 * a_line * max(waypoint_at - along, 0.0)),
+            )
+        if stop < math.inf:
+            v_t = min(v_t, math.sqrt(2.0 * a_line * max(stop - along, 0.0)))
+        if t == 0:
+            speeds[0] = v_t
+        advanced = along + period * v_t
+        if advanced > stop:
+            advanced = max(along, stop)
+        along = min(advanced, distance)
+        reference[t, 0] = position[0] + along * e[0]
+        reference[t, 1] = position[1] + along * e[1]
+        reference[t, 2] = position[2] + along * e[2]
 
-    # --- the linear term, in w = L' dU -------------------------------------------
-    b = np.zeros(n_inputs)  # b = G'(Yref - f) (METHOD §6)
-    for r in range(3 * N):
-        err = reference[r // 3, r % 3] - free_response[r]
-        for j in range(min(3 * (r // 3 + 1), n_inputs)):
-            b[j] += G[r, j] * err
+
+@inlined
+def _separating_bounds(state: Any, width: int, changed: bool, base: int, n_inputs: int) -> None:
+    """Bounds of the separating rows (stage-major, from row ``base``), and the rows
+    ``-n' GL_t`` in ``w`` themselves when their normals ``changed``."""
+    stage_normals, stage_offsets = state.stage_normals, state.stage_offsets
+    free_response, upper, lower = state.free_response, state.upper, state.lower
+    rows, GL = state.rows, state.model.GL
+    for t in range(stage_normals.shape[0]):
+        for j in range(width):
+            row = t * width + j
+            n0, n1, n2 = stage_normals[t, j, 0], stage_normals[t, j, 1], stage_normals[t, j, 2]
+            upper[base + row] = (
+                n0 * free_response[3 * t]
+                + n1 * free_response[3 * t + 1]
+                + n2 * free_response[3 * t + 2]
+            ) - stage_offsets[t, j]
+            lower[base + row] = -math.inf
+            if changed:
+                for c in range(n_inputs):
+                    rows[row, c] = -(
+                        n0 * GL[3 * t, c] + n1 * GL[3 * t + 1, c] + n2 * GL[3 * t + 2, c]
+                    )
+
+
+@inlined
+def _corridor_bounds(state: Any, leg: int, margin: float, base: int, N: int) -> int:
+    """Bounds of the active corridor's rows ``A y_t <= b - margin`` (stage-major, from row
+    ``base``); returns their number."""
+    corridors = state.corridors
+    normals, offsets = corridors.normals, corridors.offsets
+    free_response, upper, lower = state.free_response, state.upper, state.lower
+    first, after = corridors.starts[leg], corridors.starts[leg + 1]
+    m = after - first
+    for t in range(N):
+        for k in range(first, after):
+            row = base + t * m + (k - first)
+            upper[row] = (offsets[k] - margin) - (
+                normals[k, 0] * free_response[3 * t]
+                + normals[k, 1] * free_response[3 * t + 1]
+                + normals[k, 2] * free_response[3 * t + 2]
+            )
+            lower[row] = -math.inf
+    return N * m
+
+
+@compiled
+def prepare_avoiding_step(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    waypoints: np.ndarray,
+    reference: np.ndarray,
+    state: Any,
+) -> tuple[int, int, bool, int]:
+    """Everything of a ``separating`` or ``corridor`` step before the solve (the readable
+    twin is ``GuidanceController._prepare_avoiding``: ``mission.advance_target``,
+    ``avoidance.active_corridor``, ``avoidance.shifted_plan``, ``perception_reach``,
+    ``perceive_along``, ``nearest_obstacles``, ``separating_halfspaces``,
+    ``corridor_halfspaces``, ``braking_limits``, ``mission.braking_reference``, and
+    ``solver.PrioritySoftenedSolver.rows_of``).
+
+    Args:
+        position, velocity, waypoints, reference: as in :func:`prepare_step`.
+        state: ``kernel_state.AvoidingStepArrays``: the settings (mode, ``K``, braking),
+            the progress (target, finished, corridor leg, has a plan, rows of the last step;
+            updated), the model (the QP is solved in ``w = L' dU``, where its Hessian is the
+            identity, see ``solver``), the obstacles and grid (only the obstacles whose box
+            meets the perception tube's bounding box are visited), the previous plan (without
+            one the stage points are the free response ``f``), the corridors and the outputs.
+
+    Outputs (written): ``reference`` (N, 3); in ``state``: ``free_response`` (3N,);
+    ``linear`` the QP's linear term in ``w``, ``L^-1 (-2 b)`` (3M,); ``upper``, ``lower``
+    the bounds of the rows ``[G; T_M; avoidance rows]`` (env and thrust two-sided, no
+    folding; the environment box pulled in by the face margin, as the obstacles are pushed
+    out); ``rows`` the separating rows in ``w``, ``-n' GL_t`` (stage-major: row ``2 K' t +
+    j``, ``K'`` the obstacles with rows); ``stage_normals`` ``(N, 2K, 3)`` and
+    ``stage_offsets`` (N, 2K) [m] (margin included) of those rows: slot ``j < K'`` obstacle
+    ``j``'s half-space at stage point ``t``, slot ``K' + j`` the one of stage ``t - 1`` (at
+    the position for ``t = 0``); ``selected`` the obstacles with rows (index order);
+    ``perceived`` the perceived obstacles (index order) and ``distances`` [m] theirs;
+    ``speeds`` ``[reference speed of the first stage, speed cap]``.
+
+    Returns:
+        (number of obstacles with rows, number of avoidance rows, whether the separating
+        rows' normals changed since the last step, number of obstacles perceived).
+    """
+    settings, progress, model = state.settings, state.progress, state.model
+    free_response, linear, limits = state.free_response, state.linear, model.limits
+    N = reference.shape[0]
+    n_inputs = linear.shape[0]
+    speed, detection = settings[SPEED], settings[DETECTION_RADIUS]
+    period, radius = settings[PERIOD], settings[PERCEPTION_RADIUS]
+    margin, fraction = settings[FACE_MARGIN], settings[BRAKING_FRACTION]
+    buffer = settings[BRAKING_BUFFER]
+    mode = int(settings[MODE])
+    capacity = int(settings[MAX_OBSTACLES])
+    u_lower = limits[2]
+    u_upper = limits[3]
+
+    target, finished = _switch(waypoints, position, detection, progress)
+    leg = progress[LEG]
+    if mode == MODE_CORRIDOR:  # the next leg's corridor once the position is inside it
+        leg = _corridor_leg(state.corridors, target - 1, leg, position)
+        progress[LEG] = leg
+    _free_response(model.F, position, velocity, state.memory, free_response)
+
+    points = np.empty((N + 1, 3))  # the position, then the stage points
+    longest = _perception_tube(position, state.plan, progress[HAS_PLAN] != 0, free_response, points)
+    reach = 0.0
+    if radius > 0.0 and mode == MODE_SEPARATING:
+        reach = radius + 0.5 * longest
+    x = np.empty(3)
+    active = np.zeros(3, dtype=np.int64)
+    halfspace = np.empty(3)
+    n_perceived = _perceive_along(state, points, reach, x, active)
+    selected = state.selected
+    n_selected = _select_nearest(state.perceived, state.distances, n_perceived, capacity, selected)
+
+    # Slot j: obstacle j's half-space at stage point t; slot K' + j: the one of stage t - 1
+    # (at the position for t = 0), so that each chord y_(t-1) -> y_t lies in one half-space.
+    width = 2 * n_selected
+    n_rows = N * width
+    changed = n_rows != progress[ROWS_BEFORE]
+    progress[ROWS_BEFORE] = n_rows
+    for j in range(n_selected):
+        if _obstacle_halfspaces(
+            state.obstacles, selected[j], j, n_selected, position, points, margin, x, active,
+            halfspace, state.stage_normals, state.stage_offsets,
+        ):  # fmt: skip
+            changed = True
+
+    aim = target
+    if mode == MODE_SEPARATING and reach > 0.0 and target > 0 and not finished:
+        aim = _reference_aim(
+            state.obstacles, state.perceived, n_perceived, position, waypoints, target
+        )
+    w = waypoints[aim]
+    e = np.zeros(3)
+    distance, waypoint_at, waypoint_speed, a_line = _line_braking(
+        position, w, waypoints, target, aim, u_lower, u_upper, fraction, detection, e
+    )
+    v_norm = math.sqrt(velocity[0] ** 2 + velocity[1] ** 2 + velocity[2] ** 2)
+    ev = np.zeros(3)
+    if v_norm > 1e-6:
+        ev[0], ev[1], ev[2] = velocity[0] / v_norm, velocity[1] / v_norm, velocity[2] / v_norm
+    stop, along_velocity = _free_runs(
+        state, mode, reach, radius, leg, n_perceived, position, e, distance, ev, v_norm
+    )
+    clearance = margin + buffer
+    stop -= clearance
+    cap = math.inf
+    if along_velocity < math.inf:
+        a_v = fraction * authority(u_lower, u_upper, -ev[0], -ev[1], -ev[2])
+        cap = math.sqrt(2.0 * a_v * max(along_velocity - clearance, 0.0))
+    speeds = state.speeds
+    speeds[1] = cap
+    _braking_reference(
+        position, w, e, finished, distance, speed, cap, waypoint_at, waypoint_speed, stop,
+        a_line, period, reference, speeds,
+    )  # fmt: skip
+
+    b = np.empty(n_inputs)  # the linear term in w: L^-1 (-2 b)
+    _tracking_term(model.G, reference, free_response, b)
+    Linv = model.Linv
     for i in range(n_inputs):
         acc = 0.0
         for j in range(i + 1):
             acc += Linv[i, j] * b[j]
         linear[i] = -2.0 * acc
 
-    # --- bounds of [G; T_M; avoidance rows], and the separating rows in w ------------------
     # The environment box is pulled in by the margin too (the path bends between samples).
-    for r in range(3 * N):
-        upper[r] = (limits[1, r % 3] - margin) - free_response[r]
-        lower[r] = (limits[0, r % 3] + margin) - free_response[r]
-    base = 3 * N
-    for j in range(n_inputs):
-        a = j % 3
-        upper[base + j] = limits[3, a] - memory[6 + a]
-        lower[base + j] = limits[2, a] - memory[6 + a]
-    base += n_inputs
+    env_lower = np.empty(3)
+    env_upper = np.empty(3)
+    for a in range(3):
+        env_lower[a] = limits[0, a] + margin
+        env_upper[a] = limits[1, a] - margin
+    base = _box_and_thrust_bounds(
+        env_lower, env_upper, free_response, limits, state.memory, n_inputs, state.upper,
+        state.lower,
+    )  # fmt: skip
     if mode == MODE_SEPARATING:
-        for t in range(N):
-            for j in range(width):
-                row = t * width + j
-                n0, n1, n2 = stage_normals[t, j, 0], stage_normals[t, j, 1], stage_normals[t, j, 2]
-                upper[base + row] = (
-                    n0 * free_response[3 * t]
-                    + n1 * free_response[3 * t + 1]
-                    + n2 * free_response[3 * t + 2]
-                ) - stage_offsets[t, j]
-                lower[base + row] = -math.inf
-                if changed:
-                    for c in range(n_inputs):
-                        rows[row, c] = -(
-                            n0 * GL[3 * t, c] + n1 * GL[3 * t + 1, c] + n2 * GL[3 * t + 2, c]
-                        )
+        _separating_bounds(state, width, changed, base, n_inputs)
     elif radius > 0.0:
-        first, after = corridor_starts[leg], corridor_starts[leg + 1]
-        m = after - first
-        n_rows = N * m
-        for t in range(N):
-            for k in range(first, after):
-                row = base + t * m + (k - first)
-                upper[row] = (corridor_offsets[k] - margin) - (
-                    corridor_normals[k, 0] * free_response[3 * t]
-                    + corridor_normals[k, 1] * free_response[3 * t + 1]
-                    + corridor_normals[k, 2] * free_response[3 * t + 2]
-                )
-                lower[row] = -math.inf
+        n_rows = _corridor_bounds(state, leg, margin, base, N)
     else:
         n_rows = 0
     return n_selected, n_rows, changed, n_perceived
