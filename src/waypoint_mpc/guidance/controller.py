@@ -359,7 +359,7 @@ class GuidanceController:
             max_obstacles=float(cfg.max_obstacles),
         ).array()
         self._codes = StepProgress(0, 0, 0, 0, 0, -1).array()  # filled by reset
-        command_settings = CommandSettings(
+        self._command_settings = CommandSettings(
             period=cfg.period, mass=cfg.mass, heading=cfg.heading, gravity=cfg.gravity
         ).array()
         box = self.acceleration_box
@@ -403,7 +403,7 @@ class GuidanceController:
         self._kept = np.full(len(obstacles), -1, dtype=np.int64)
         self._heading = float(cfg.heading)
         self._command_arrays = make_command_arrays(
-            self._memory, self._limits, command_settings, self._free_response, self._G
+            self._memory, self._limits, self._command_settings, self._free_response, self._G
         )
         if self.mode is AvoidanceMode.FACE:
             self._allocate_face()

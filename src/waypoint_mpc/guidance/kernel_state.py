@@ -21,12 +21,16 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import numba.core.types
+import numba.experimental.structref
 import numpy as np
-from numba.core import types
-from numba.experimental import structref
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.compilation import compiled
+
+# numba's own annotations are partial: the record machinery is used untyped.
+types: Any = numba.core.types
+structref: Any = numba.experimental.structref
 
 
 def own(a: ArrayLike, dtype: type = np.float64) -> NDArray[Any]:

@@ -140,6 +140,31 @@ class QPSolution:
         return float(self.slack.max()) if self.slack.size else 0.0
 
 
+def _failed(
+    hard_message: str,
+    soft_flag: int,
+    n_inputs: int,
+    zero_slack: FloatArray,
+    iterations: int,
+    elapsed: float,
+) -> QPSolution:
+    """Both stages failed (the softened one with DAQP's ``soft_flag``, or with a non-finite
+    answer if that flag is 1): zero increments, which the controller replaces by its
+    braking fallback."""
+    soft_message = _DAQP_EXIT_MESSAGES.get(soft_flag, f"exit flag {soft_flag}")
+    if soft_flag == 1:
+        soft_message = "non-finite solution"
+    return QPSolution(
+        dU=np.zeros(n_inputs),
+        slack=zero_slack,
+        status=SolveStatus.FAILED,
+        exitflag=soft_flag,
+        message=f"hard QP: {hard_message}; softened QP: {soft_message}",
+        iterations=iterations,
+        solve_time_s=elapsed,
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class SofteningSettings:
     """Penalty of the softened position rows.
@@ -441,17 +466,8 @@ class SoftenedQPSolver:
         elapsed = time.perf_counter() - started
         iterations += soft_iterations
         if soft_flag != 1 or not all_finite(xs):
-            soft_message = _DAQP_EXIT_MESSAGES.get(soft_flag, f"exit flag {soft_flag}")
-            if soft_flag == 1:
-                soft_message = "non-finite solution"
-            return QPSolution(
-                dU=np.zeros(3 * self._M),
-                slack=self._zero_slack,
-                status=SolveStatus.FAILED,
-                exitflag=soft_flag,
-                message=f"hard QP: {hard_message}; softened QP: {soft_message}",
-                iterations=iterations,
-                solve_time_s=elapsed,
+            return _failed(
+                hard_message, soft_flag, 3 * self._M, self._zero_slack, iterations, elapsed
             )
         slack = np.maximum(xs[:N], 0.0)
         softened = bool(slack.max() > SLACK_TOLERANCE)
@@ -720,17 +736,8 @@ class PrioritySoftenedSolver:
         elapsed = time.perf_counter() - started
         iterations += soft_iterations
         if soft_flag != 1 or not all_finite(xs):
-            soft_message = _DAQP_EXIT_MESSAGES.get(soft_flag, f"exit flag {soft_flag}")
-            if soft_flag == 1:
-                soft_message = "non-finite solution"
-            return QPSolution(
-                dU=np.zeros(3 * self._M),
-                slack=self._zero_slack,
-                status=SolveStatus.FAILED,
-                exitflag=soft_flag,
-                message=f"hard QP: {hard_message}; softened QP: {soft_message}",
-                iterations=iterations,
-                solve_time_s=elapsed,
+            return _failed(
+                hard_message, soft_flag, 3 * self._M, self._zero_slack, iterations, elapsed
             )
         slacks = np.maximum(xs[: 3 * N] * self._slack_scale, 0.0).reshape(3, N)
         slack = slacks.max(axis=0)
