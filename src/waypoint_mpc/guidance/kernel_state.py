@@ -390,6 +390,7 @@ AVOIDING_STEP_ARRAYS = _AvoidingStepArraysType(
 structref.define_boxing(_AvoidingStepArraysType, AvoidingStepArrays)
 
 
+# 20 positional parameters: a record's constructor takes each of its fields once, in order.
 @compiled
 def make_avoiding_step_arrays(
     settings: Any,
@@ -413,7 +414,6 @@ def make_avoiding_step_arrays(
     distances: Any,
     speeds: Any,
 ) -> AvoidingStepArrays:
-    # A record's constructor takes each field once (20 here), in the record's field order.
     record = structref.new(AVOIDING_STEP_ARRAYS)
     record.settings = settings
     record.progress = progress
