@@ -1097,6 +1097,23 @@ def _free_runs(
 
 
 @inlined
+def _speed_cap(
+    along_velocity: float,
+    clearance: float,
+    fraction: float,
+    u_lower: np.ndarray,
+    u_upper: np.ndarray,
+    ev: np.ndarray,
+) -> float:
+    """The speed [m/s] from which the box's ``fraction`` stops the vehicle along its
+    velocity ``ev`` within ``along_velocity - clearance`` [m]; inf with nothing ahead."""
+    if along_velocity < math.inf:
+        a_v = fraction * authority(u_lower, u_upper, -ev[0], -ev[1], -ev[2])
+        return math.sqrt(2.0 * a_v * max(along_velocity - clearance, 0.0))
+    return math.inf
+
+
+@inlined
 def _braking_reference(
     position: np.ndarray,
     w: np.ndarray,
@@ -1141,6 +1158,17 @@ def _braking_reference(
         reference[t, 0] = position[0] + along * e[0]
         reference[t, 1] = position[1] + along * e[1]
         reference[t, 2] = position[2] + along * e[2]
+
+
+@inlined
+def _linear_term_in_w(Linv: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = L^-1 (-2 b)`` (3M,), the linear term of the QP in ``w = L' dU`` (``solver``);
+    ``L^-1`` is lower triangular."""
+    for i in range(out.shape[0]):
+        acc = 0.0
+        for j in range(i + 1):
+            acc += Linv[i, j] * b[j]
+        out[i] = -2.0 * acc
 
 
 @inlined
@@ -1292,10 +1320,7 @@ def prepare_avoiding_step(
     )
     clearance = margin + buffer
     stop -= clearance
-    cap = math.inf
-    if along_velocity < math.inf:
-        a_v = fraction * authority(u_lower, u_upper, -ev[0], -ev[1], -ev[2])
-        cap = math.sqrt(2.0 * a_v * max(along_velocity - clearance, 0.0))
+    cap = _speed_cap(along_velocity, clearance, fraction, u_lower, u_upper, ev)
     speeds = state.speeds
     speeds[1] = cap
     _braking_reference(
@@ -1303,14 +1328,9 @@ def prepare_avoiding_step(
         a_line, period, reference, speeds,
     )  # fmt: skip
 
-    b = np.empty(n_inputs)  # the linear term in w: L^-1 (-2 b)
+    b = np.empty(n_inputs)
     _tracking_term(model.G, reference, free_response, b)
-    Linv = model.Linv
-    for i in range(n_inputs):
-        acc = 0.0
-        for j in range(i + 1):
-            acc += Linv[i, j] * b[j]
-        linear[i] = -2.0 * acc
+    _linear_term_in_w(model.Linv, b, linear)
 
     # The environment box is pulled in by the margin too (the path bends between samples).
     env_lower = np.empty(3)
