@@ -7,11 +7,13 @@ and turn it into thrust and attitude commands. It keeps only what the incrementa
 needs between steps (previous state and input), the mission progress and the faces chosen.
 
 The step runs the arithmetic before and after the solve as two compiled calls
-(``step_kernel``) on buffers allocated once; perception there asks the obstacles' grid
-(``world.spatial_index``), so a step's cost follows the obstacles near the vehicle, not the
-size of the world (docs/method.md §12). :meth:`GuidanceController.build_qp` builds the
-same QP from the readable Python functions of ``mission``, ``avoidance`` and ``qp``, in the
-exact form of METHOD §3 and §6, for tests and second solvers.
+(``step_kernel``) on buffers allocated once and handed over as records, with the settings
+and progress codes in the named slots of ``kernel_state``; perception there asks the
+obstacles' grid (``world.spatial_index``), so a step's cost follows the obstacles near the
+vehicle, not the size of the world (docs/method.md §12).
+:meth:`GuidanceController.build_qp` builds the same QP from the readable Python functions of
+``mission``, ``avoidance`` and ``qp``, in the exact form of METHOD §3 and §6, for tests and
+second solvers.
 
 Fallback (never apply a failed or non-finite solution): if the solver fails, the command
 is the hardest braking towards hover the acceleration box allows,
