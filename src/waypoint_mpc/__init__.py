@@ -41,7 +41,9 @@ if TYPE_CHECKING:
     from waypoint_mpc.vehicles.disturbances import ConstantForce
     from waypoint_mpc.vehicles.point_mass import PointMassPlant
     from waypoint_mpc.vehicles.quadrotor import QuadrotorParams, QuadrotorPlant
+    from waypoint_mpc.world.corridor import Corridor
     from waypoint_mpc.world.environment import EnvironmentBox
+    from waypoint_mpc.world.halfspaces import HalfSpaces
     from waypoint_mpc.world.polytope import Polytope
 
 _EXPORTS = {
@@ -49,7 +51,9 @@ _EXPORTS = {
     "ConfigError": "errors",
     "GeometryError": "errors",
     "SolverError": "errors",
+    "HalfSpaces": "world.halfspaces",
     "Polytope": "world.polytope",
+    "Corridor": "world.corridor",
     "EnvironmentBox": "world.environment",
     "Mission": "guidance.mission",
     "ThrustBox": "guidance.constraints",
@@ -83,9 +87,11 @@ __all__ = [
     "ConstantForce",
     "ControlOutput",
     "ControllerConfig",
+    "Corridor",
     "EnvironmentBox",
     "GeometryError",
     "GuidanceController",
+    "HalfSpaces",
     "Mission",
     "PointMassPlant",
     "Polytope",

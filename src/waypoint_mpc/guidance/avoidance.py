@@ -66,13 +66,16 @@ corners instead of meeting the next face head-on.
 
 **corridor**. The controller is given one convex free region ``A y <= b`` per mission leg
 (leg ``j``: waypoints ``j -> j+1``; unit rows, at most :data:`MAX_CORRIDOR_FACES`), e.g. by a
-route planner; every stage must stay in the active corridor, pulled in by the margin:
-``A y_i <= b - margin``. The active corridor is the flown leg's (towards the current
-target); when the target switches, the next corridor becomes active only once the position
-is inside it, and until then the previous one stays (consecutive corridors are expected to
-overlap around their shared waypoint, which both must contain). Obstacles themselves add no
-rows in this mode; ``beta = 0`` switches the corridor rows off as it switches avoidance off
-in the other modes.
+route planner: a :class:`~waypoint_mpc.world.corridor.Corridor`, its
+:class:`~waypoint_mpc.world.halfspaces.HalfSpaces`, or a raw pair ``(A, b)``, which
+:func:`validate_corridors` turns into a HalfSpaces at once (rows scaled to unit length), so
+everything past the boundary holds HalfSpaces; every stage must stay in the active
+corridor, pulled in by the margin: ``A y_i <= b - margin``. The active corridor is the
+flown leg's (towards the current target); when the target switches, the next corridor
+becomes active only once the position is inside it, and until then the previous one stays
+(consecutive corridors are expected to overlap around their shared waypoint, which both must
+contain). Obstacles themselves add no rows in this mode; ``beta = 0`` switches the corridor
+rows off as it switches avoidance off in the other modes.
 
 Both new modes also brake for what lies ahead (``mission.braking_reference``, with the
 limits of :func:`braking_limits`) and soften with per-kind slacks (``solver``).
@@ -92,6 +95,8 @@ from numpy.typing import ArrayLike, NDArray
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission, SpeedLimits, corner_speed
+from waypoint_mpc.world.corridor import Corridor
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
@@ -376,87 +381,76 @@ def separating_halfspaces(
 # --- corridors (AvoidanceMode.CORRIDOR) ----------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class Corridor:
-    """A convex free region ``normals @ y <= offsets`` for one leg (unit rows, [m]).
+_CORRIDOR_FORMS = "must be a Corridor, a HalfSpaces or a pair (A (m, 3), b (m,))"
 
-    Attributes:
-        normals: (m, 3) unit outward normals ``A``.
-        offsets: (m,) offsets ``b`` [m].
-    """
+CorridorLike = Corridor | HalfSpaces | tuple[ArrayLike, ArrayLike]
+"""What the controller accepts as one leg's corridor: a planner's :class:`Corridor`, its
+:class:`HalfSpaces`, or a raw pair ``(A (m, 3), b (m,))`` (converted at once)."""
 
-    normals: FloatArray
-    offsets: FloatArray
 
-    def contains(self, point: FloatArray, tolerance: float = INSIDE_TOLERANCE) -> bool:
-        return bool(
-            np.max(self.normals @ np.asarray(point, dtype=float) - self.offsets) <= tolerance
-        )
+def _corridor_region(item: CorridorLike, where: str) -> HalfSpaces:
+    """The half-spaces of one corridor given as :data:`CorridorLike`: a Corridor's or a
+    HalfSpaces' own (unit rows already), a raw pair's rows scaled to unit normals."""
+    if isinstance(item, Corridor):
+        return item.halfspaces
+    if isinstance(item, HalfSpaces):
+        return item
+    try:
+        A_raw, b_raw = item
+    except (TypeError, ValueError):
+        raise ConfigError(where, item, _CORRIDOR_FORMS) from None
+    return HalfSpaces.normalised(A_raw, b_raw, name=where)
 
 
 def validate_corridors(
-    corridors: Sequence[tuple[ArrayLike, ArrayLike]], mission: Mission
-) -> tuple[Corridor, ...]:
-    """One corridor ``(A (m, 3), b (m,))`` per leg of ``mission``, finite, ``1 <= m <=``
-    :data:`MAX_CORRIDOR_FACES`, no zero row, each containing its leg's two waypoints
-    (within 1e-6 m); rows are scaled to unit normals. ConfigError naming the corridor."""
+    corridors: Sequence[CorridorLike], mission: Mission
+) -> tuple[HalfSpaces, ...]:
+    """One corridor per leg of ``mission`` as a :class:`HalfSpaces` (see
+    :data:`CorridorLike`; a raw pair is converted here, its rows scaled to unit normals):
+    ``1 <=`` faces ``<=`` :data:`MAX_CORRIDOR_FACES`, each containing its leg's two
+    waypoints (within 1e-6 m). A ConfigError (GeometryError for malformed arrays) names the
+    corridor, ``corridors[j]``."""
     legs = mission.n_waypoints - 1
     if len(corridors) != legs:
         raise ConfigError("corridors", len(corridors), f"need one corridor per mission leg: {legs}")
     out = []
     for j, item in enumerate(corridors):
         where = f"corridors[{j}]"
-        try:
-            A_raw, b_raw = item
-            A = np.array(A_raw, dtype=float)
-            b = np.array(b_raw, dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError(where, item, "must be a pair (A (m, 3), b (m,))") from None
-        if A.ndim != 2 or A.shape[1] != 3 or b.shape != (A.shape[0],) or A.shape[0] == 0:
-            raise ConfigError(
-                where, (A.shape, b.shape), "must be a pair (A (m, 3), b (m,)), m >= 1"
-            )
-        if A.shape[0] > MAX_CORRIDOR_FACES:
-            raise ConfigError(where, A.shape[0], f"at most {MAX_CORRIDOR_FACES} faces")
-        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
-            raise ConfigError(where, "non-finite", "A and b must be finite numbers")
-        norms = np.linalg.norm(A, axis=1)
-        if np.any(norms <= 1e-12):
-            raise ConfigError(where, A.tolist(), "a row of A is zero")
-        A, b = A / norms[:, None], b / norms
-        A.setflags(write=False)
-        b.setflags(write=False)
-        corridor = Corridor(A, b)
+        region = _corridor_region(item, where)
+        if region.n_faces == 0:
+            raise ConfigError(where, 0, "needs at least one face")
+        if region.n_faces > MAX_CORRIDOR_FACES:
+            raise ConfigError(where, region.n_faces, f"at most {MAX_CORRIDOR_FACES} faces")
         for end in (j, j + 1):
-            if not corridor.contains(mission.waypoints[end], 1e-6):
+            if not region.contains(mission.waypoints[end], 1e-6):
                 raise ConfigError(
                     where,
                     mission.waypoints[end].tolist(),
                     f"must contain its leg's waypoints {j} and {j + 1}",
                 )
-        out.append(corridor)
+        out.append(region)
     return tuple(out)
 
 
 def active_corridor(
-    previous: int, target: int, position: FloatArray, corridors: Sequence[Corridor]
+    previous: int, target: int, position: FloatArray, corridors: Sequence[HalfSpaces]
 ) -> int:
     """The corridor (leg index) the stages use: the flown leg's (``target - 1``) if the
     position is inside it (``INSIDE_TOLERANCE``); else the latest leg in between whose
     corridor holds the position; else ``previous`` (see the module docstring)."""
     for leg in range(target - 1, previous, -1):
-        if corridors[leg].contains(position):
+        if corridors[leg].contains(position, INSIDE_TOLERANCE):
             return leg
     return previous
 
 
 def corridor_halfspaces(
-    corridor: Corridor, horizon: int, margin: float
+    corridor: HalfSpaces, horizon: int, margin: float
 ) -> tuple[FloatArray, FloatArray]:
     """Stage rows ``(normals (N, m, 3), offsets (N, m))`` in the ``n . y >= c`` form of
     :class:`~waypoint_mpc.guidance.qp.GuidanceQP`: ``A y <= b - margin`` on every stage."""
-    normals = np.tile(-corridor.normals, (horizon, 1, 1))
-    offsets = np.tile(-(corridor.offsets - margin), (horizon, 1))
+    normals = np.tile(-corridor.A, (horizon, 1, 1))
+    offsets = np.tile(-(corridor.b - margin), (horizon, 1))
     return normals, offsets
 
 
@@ -477,13 +471,13 @@ def ray_entry(obstacle: Polytope, origin: FloatArray, direction: FloatArray) -> 
     return lo if lo <= hi else math.inf
 
 
-def ray_exit(corridor: Corridor, origin: FloatArray, direction: FloatArray) -> float:
+def ray_exit(corridor: HalfSpaces, origin: FloatArray, direction: FloatArray) -> float:
     """Distance [m] along the unit ``direction`` from ``origin`` out of ``corridor``: 0 if
     ``origin`` is outside it, inf if the ray never leaves."""
-    room = corridor.offsets - corridor.normals @ origin
+    room = corridor.b - corridor.A @ origin
     if np.any(room < 0.0):
         return 0.0
-    rate = corridor.normals @ direction
+    rate = corridor.A @ direction
     with np.errstate(divide="ignore"):
         return float(np.min(room[rate > 0.0] / rate[rate > 0.0], initial=math.inf))
 
@@ -540,7 +534,7 @@ def braking_limits(
     fraction: float,
     clearance: float,
     obstacles: Sequence[Polytope] = (),
-    corridor: Corridor | None = None,
+    corridor: HalfSpaces | None = None,
     aim: int | None = None,
 ) -> SpeedLimits:
     """The braking rule's limits for this step (``mission.braking_reference``).

@@ -51,7 +51,7 @@ from waypoint_mpc.guidance.avoidance import (
     BRAKING_BUFFER,
     DEFAULT_MAX_OBSTACLES,
     AvoidanceMode,
-    Corridor,
+    CorridorLike,
     FaceChoice,
     FaceRule,
     ObstacleField,
@@ -99,6 +99,7 @@ from waypoint_mpc.guidance.step_kernel import (
     prepare_step,
 )
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -270,10 +271,13 @@ class GuidanceController:
         config: controller parameters.
         mission: waypoints, reference speed and detection radius.
         obstacles: convex obstacles (may be empty).
-        corridors: corridor mode: one convex free region ``(A (m, 3), b (m,))``, ``A y <= b``,
-            per mission leg (leg ``j``: waypoints ``j -> j+1``), each containing its leg's
-            waypoints (``avoidance.validate_corridors``); required in that mode, ignored
-            in the others.
+        corridors: corridor mode: one convex free region ``A y <= b`` per mission leg (leg
+            ``j``: waypoints ``j -> j+1``), each containing its leg's waypoints: a
+            :class:`~waypoint_mpc.world.corridor.Corridor` (what ``plan_route`` builds), a
+            :class:`~waypoint_mpc.world.halfspaces.HalfSpaces`, or a raw pair ``(A (m, 3),
+            b (m,))`` whose rows are scaled to unit normals here
+            (``avoidance.validate_corridors``); kept as :attr:`corridors`, one HalfSpaces
+            per leg. Required in that mode, ignored in the others.
     """
 
     def __init__(
@@ -281,19 +285,20 @@ class GuidanceController:
         config: ControllerConfig,
         mission: Mission,
         obstacles: Sequence[Polytope] = (),
-        corridors: Sequence[tuple[ArrayLike, ArrayLike]] | None = None,
+        corridors: Sequence[CorridorLike] | None = None,
     ) -> None:
         self.config = config
         self.mission = mission
         self.mode = config.avoidance
-        self.corridors: tuple[Corridor, ...] = ()
+        self.corridors: tuple[HalfSpaces, ...] = ()
         if self.mode is AvoidanceMode.CORRIDOR:
             if corridors is None:
                 raise ConfigError(
                     "controller.avoidance",
                     self.mode.value,
-                    "corridor mode needs corridors: one convex free region (A, b) per mission "
-                    "leg (e.g. from a route planner); use separating or face without them",
+                    "corridor mode needs corridors: one convex free region (a Corridor, a "
+                    "HalfSpaces or a pair (A, b)) per mission leg (e.g. from a route planner); "
+                    "use separating or face without them",
                 )
             self.corridors = validate_corridors(corridors, mission)
         self.obstacles = ObstacleField(obstacles)
@@ -418,20 +423,14 @@ class GuidanceController:
         self._avoid_progress = np.zeros(5, dtype=np.int64)
         corridors = self.corridors
         if corridors:
-            self._corridor_normals = own(np.vstack([c.normals for c in corridors]))
-            self._corridor_offsets = own(np.concatenate([c.offsets for c in corridors]))
+            self._corridor_normals = own(np.vstack([c.A for c in corridors]))
+            self._corridor_offsets = own(np.concatenate([c.b for c in corridors]))
         else:
             self._corridor_normals, self._corridor_offsets = np.zeros((0, 3)), np.zeros(0)
-        self._corridor_starts = own(
-            np.cumsum([0] + [c.offsets.shape[0] for c in corridors]), dtype=np.int64
-        )
+        self._corridor_starts = own(np.cumsum([0] + [c.n_faces for c in corridors]), dtype=np.int64)
         # Corridor rows A G_t L^-T of every leg: constant, one workspace each.
         self._corridor_rows = [
-            own(
-                np.einsum("mk,tkj->tmj", c.normals, solver.GL.reshape(N, 3, 3 * M)).reshape(
-                    -1, 3 * M
-                )
-            )
+            own(np.einsum("mk,tkj->tmj", c.A, solver.GL.reshape(N, 3, 3 * M)).reshape(-1, 3 * M))
             for c in corridors
         ]
         most = max([2 * N * K] + [r.shape[0] for r in self._corridor_rows])

@@ -8,7 +8,8 @@ A layer between ``world`` and ``guidance``: it imports only :mod:`waypoint_mpc.e
   the scene's grid), and the compiled loop of the search;
 - ``scene``: the obstacles inflated, indexed, and their visibility-graph nodes;
 - ``search``: lazy A* on a complete visibility graph;
-- ``corridors``: one convex free region per route leg, and its independent check;
+- ``corridors``: one convex free region per route leg (a ``world.Corridor``), and its
+  independent check;
 - ``clearance``: the default clearance from the vehicle's speed and agility;
 - ``planner``: :func:`plan_route`, the algorithm and its guarantees (module docstring).
 
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 from waypoint_mpc.planning.clearance import default_clearance
 from waypoint_mpc.planning.corridors import (
-    Corridor,
     CorridorCheck,
     build_corridor,
     check_corridor,
@@ -28,6 +28,7 @@ from waypoint_mpc.planning.corridors import (
 from waypoint_mpc.planning.errors import NoRouteError, NoRouteReason
 from waypoint_mpc.planning.geometry import SegmentDistance, segment_polytope_distance
 from waypoint_mpc.planning.planner import LegInfo, Route, plan_route
+from waypoint_mpc.world.corridor import Corridor  # the planner builds them; defined in world
 
 __all__ = [
     "Corridor",

@@ -1,6 +1,8 @@
 """Safe flight corridors: one convex free region around each route leg (DecompUtil style).
 
-For a leg ``[a, b]`` the corridor is ``{x : A x <= b}`` (unit rows), the intersection of
+For a leg ``[a, b]`` the corridor (a :class:`~waypoint_mpc.world.corridor.Corridor`, the one
+type the controller flies too) is the :class:`~waypoint_mpc.world.halfspaces.HalfSpaces`
+``{x : A x <= b}`` (unit rows), the intersection of
 
 - the leg's bounding box grown by ``radius`` on every side, cut to the environment box
   shrunk by ``e = min(c, s_env - mu)`` (``s_env``: how far the leg stays inside the box);
@@ -33,12 +35,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import GeometryError
 from waypoint_mpc.planning.geometry import (
-    halfspace_vertices,
     obstacle_edges,
     point_environment_slack,
     segment_polytope_distance,
 )
+from waypoint_mpc.world.corridor import Corridor
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.obstacle_set import as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
@@ -46,49 +49,6 @@ FloatArray = NDArray[np.float64]
 
 DEFAULT_MARGIN = 1e-3
 """[m] ``mu``: how far inside its corridor a leg stays at least."""
-
-
-def _read_only(array: ArrayLike) -> FloatArray:
-    out = np.array(array, dtype=float)
-    out.setflags(write=False)
-    return out
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class Corridor:
-    """A convex free region ``{x : A x <= b}`` around one route leg.
-
-    Attributes:
-        A: unit row normals (m, 3).
-        b: offsets [m] (m,).
-        start: the leg's first point [m] (3,).
-        end: the leg's last point [m] (3,).
-        clearance: the distance [m] the corridor keeps from every obstacle at least
-            (``min`` over obstacles of ``min(c, d_P - mu)``; see the module docstring).
-    """
-
-    A: FloatArray
-    b: FloatArray
-    start: FloatArray
-    end: FloatArray
-    clearance: float
-
-    def slack(self, points: ArrayLike) -> FloatArray:
-        """Smallest ``b - A x`` [m] of each point (n, 3) -> (n,): > 0 strictly inside."""
-        pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.asarray((self.b[None, :] - pts @ self.A.T).min(axis=1))
-
-    def contains(self, points: ArrayLike, tolerance: float = 0.0) -> NDArray[np.bool_]:
-        """Which points (n, 3) lie in the corridor (boundary included, within ``tolerance``)."""
-        return self.slack(points) >= -tolerance
-
-    def vertices(self) -> FloatArray:
-        """The corridor's vertices [m] (n, 3)."""
-        mid = 0.5 * (self.start + self.end)
-        found = halfspace_vertices(np.asarray(self.A), np.asarray(self.b), mid)
-        if found is None:
-            raise GeometryError("corridor", self.b.tolist(), "the corridor has no interior")
-        return found
 
 
 def near_obstacles(
@@ -178,11 +138,12 @@ def build_corridor(
         rows.append(-n)
         offsets.append(-(float(n @ y_star) + s))
         kept = min(kept, s)
+    # Each row divided by its length once more: the rows the controller flies (bit for
+    # bit what it flew when it scaled the planner's raw rows itself).
     return Corridor(
-        A=_read_only(np.array(rows)),
-        b=_read_only(np.array(offsets)),
-        start=_read_only(a),
-        end=_read_only(b),
+        halfspaces=HalfSpaces.normalised(np.array(rows), np.array(offsets), name="corridor"),
+        start=a,
+        end=b,
         clearance=float(kept),
     )
 

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import GeometryError
+from waypoint_mpc.world.halfspaces import HalfSpaces, halfspace_vertices
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -142,50 +143,18 @@ def polytope_edges(vertices: FloatArray, normals: FloatArray, offsets: FloatArra
     return np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2)
 
 
-def halfspace_vertices(
-    A: FloatArray, b: FloatArray, interior: FloatArray | None = None
-) -> FloatArray | None:
-    """Vertices (n, 3) of ``{x : A x <= b}`` (unit rows, bounded), or None if it has no
-    interior. ``interior`` is a point tried first as the strictly interior point Qhull needs;
-    otherwise the Chebyshev centre is found by a linear programme."""
-    from scipy.optimize import linprog
-    from scipy.spatial import HalfspaceIntersection, QhullError
-
-    point: FloatArray | None = None
-    if interior is not None and float(np.max(A @ interior - b)) < -1e-9:
-        point = interior
-    else:
-        n = A.shape[0]
-        res = linprog(
-            np.array([0.0, 0.0, 0.0, -1.0]),
-            A_ub=np.hstack([A, np.ones((n, 1))]),
-            b_ub=b,
-            bounds=[(None, None)] * 3 + [(0.0, None)],
-            method="highs",
-        )
-        if res.status != 0 or res.x[3] <= 1e-9:
-            return None
-        point = np.asarray(res.x[:3], dtype=float)
-    try:
-        hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), point)
-    except QhullError:
-        return None
-    vertices = np.asarray(hs.intersections, dtype=float)
-    vertices = vertices[np.all(np.isfinite(vertices), axis=1)]
-    return np.unique(np.round(vertices, 12), axis=0)
-
-
-def inflation_planes(obstacle: Polytope, radius: float) -> tuple[FloatArray, FloatArray]:
-    """Support planes ``(A (m, 3), h (m,))`` of ``obstacle`` whose offset ``A x <= h + r``
-    bounds the inflation of ``obstacle`` by ``r``; spikes are cut for ``r = radius``.
+def inflation_planes(obstacle: Polytope, radius: float) -> HalfSpaces:
+    """Support planes ``{ x : A x <= h }`` of ``obstacle`` (``A`` (m, 3), ``h`` (m,)) whose
+    offset ``A x <= h + r`` (:meth:`HalfSpaces.grown`) bounds the inflation of ``obstacle``
+    by ``r``; spikes are cut for ``r = radius``.
 
     See the module docstring. The rows stay valid support planes for every ``r >= 0``, so one
     set serves the clearance, the relaxed clearances near waypoints and the node offset.
     """
+    if obstacle.box_bounds is not None or radius <= 0.0:
+        return obstacle.halfspaces  # a box's corners are exactly sqrt(3) r away: nothing to cut
     A = np.array(obstacle.normals, dtype=float)
     h = np.array(obstacle.offsets, dtype=float)
-    if obstacle.box_bounds is not None or radius <= 0.0:
-        return A, h  # a box's corners are exactly sqrt(3) r away: nothing to cut
     centre = np.asarray(obstacle.vertices, dtype=float).mean(axis=0)
     for _ in range(_SPIKE_ROUNDS):
         vertices = halfspace_vertices(A, h + radius, centre)
@@ -208,7 +177,7 @@ def inflation_planes(obstacle: Polytope, radius: float) -> tuple[FloatArray, Flo
         _, keep = np.unique(np.round(np.hstack([A, h[:, None]]), 9), axis=0, return_index=True)
         keep.sort()
         A, h = A[keep], h[keep]
-    return A, h
+    return HalfSpaces(A, h)
 
 
 def _point_polytope_closest(obstacle: Polytope, point: FloatArray) -> FloatArray:

@@ -78,11 +78,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.planning import kernels
-from waypoint_mpc.planning.corridors import DEFAULT_MARGIN, Corridor, build_corridor
+from waypoint_mpc.planning.corridors import DEFAULT_MARGIN, build_corridor
 from waypoint_mpc.planning.errors import NoRouteError
 from waypoint_mpc.planning.geometry import point_environment_slack, segment_polytope_distance
 from waypoint_mpc.planning.scene import NODE_OFFSET, Scene
 from waypoint_mpc.planning.search import lazy_astar_grid
+from waypoint_mpc.world.corridor import Corridor
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
 

@@ -2,8 +2,10 @@
 
 :class:`Scene` holds, for one clearance ``c``:
 
-- every obstacle's support planes ``(A, h)`` (:func:`geometry.inflation_planes`) stacked
-  into one H-form for the compiled tests (:mod:`kernels`), with the bounding box of each
+- every obstacle's support planes (a :class:`~waypoint_mpc.world.halfspaces.HalfSpaces`
+  ``A x <= h``, :func:`geometry.inflation_planes`; :meth:`Scene.support_planes`) stacked
+  into one H-form for the compiled tests (:mod:`kernels`, which take the stacked arrays
+  ``A``, ``support`` and the per-radius right-hand sides ``h + r``), with the bounding box of each
   obstacle inflated by ``c``. A box's planes are its faces and its inflated box its box
   grown by ``c`` (closed forms, vectorised over all boxes); a general polytope's planes
   need a few convex hulls, so they are computed the first time a query may need them
@@ -37,13 +39,13 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.planning import kernels
 from waypoint_mpc.planning.geometry import (
-    halfspace_vertices,
     inflation_planes,
     obstacle_edges,
     polytope_edges,
     segment_polytope_distance,
 )
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 from waypoint_mpc.world.spatial_index import ObstacleGrid, grid_query
@@ -146,8 +148,9 @@ class Scene:
             along edges afterwards, so a few are enough to find the right corridor).
 
     Attributes:
-        A, support: the stacked support planes: obstacle ``k``'s are the rows
-            ``start[k]:stop[k]`` (valid once the obstacle is prepared, see below).
+        A, support: the stacked support planes, the raw arrays the compiled tests take:
+            obstacle ``k``'s are the rows ``start[k]:stop[k]`` (valid once the obstacle is
+            prepared, see below; :meth:`support_planes` hands them out as a HalfSpaces).
         lo, hi: each obstacle's box inflated by ``c`` (n, 3) [m], padded by ``_BOX_PAD``
             (for a general polytope not yet prepared: a box containing it).
 
@@ -210,9 +213,10 @@ class Scene:
         """Obstacle ``k``'s support planes and exact inflated box, appended to the stack."""
         obstacle = self.obstacles[k]
         c = self.clearance
-        A, h = inflation_planes(obstacle, c)
-        vertices = halfspace_vertices(A, h + c, obstacle.vertices.mean(axis=0))
+        planes = inflation_planes(obstacle, c)
+        vertices = planes.grown(c).vertices(interior=obstacle.vertices.mean(axis=0))
         assert vertices is not None  # an inflated solid has an interior
+        A, h = planes.A, planes.b
         self.lo[k] = vertices.min(axis=0) - _BOX_PAD
         self.hi[k] = vertices.max(axis=0) + _BOX_PAD
         rows = A.shape[0]
@@ -240,6 +244,14 @@ class Scene:
             self.hi[pending] > grid.upper[pending]
         ):  # pragma: no cover - _inflation_bound contains them; never trust rounding blindly
             self._index = ObstacleGrid(self.lo, self.hi)
+
+    def support_planes(self, k: int) -> HalfSpaces:
+        """Obstacle ``k``'s support planes ``A x <= h`` (prepared first if need be): its
+        ``I_r`` is ``support_planes(k).grown(r)``. A copy: the stack may grow later."""
+        if not self._ready[k]:
+            self._prepare_all(np.array([k], dtype=np.int64))
+        start, stop = int(self.start[k]), int(self.stop[k])
+        return HalfSpaces(self.A[start:stop], self.support[start:stop])
 
     def rhs(self, radius: float) -> FloatArray:
         """Stacked right-hand sides ``h + radius`` (cached per radius)."""
@@ -438,16 +450,14 @@ class Scene:
             # np.linalg.norm computes it (the other terms are exact zeros).
             d = vertices[_BOX_EDGES[:, 1]] - vertices[_BOX_EDGES[:, 0]]
             return vertices, _BOX_EDGES.copy(), np.sqrt(np.max(d * d, axis=1))
-        A = self.A[start:stop]
-        b = self.support[start:stop] + r
         eye = np.eye(3)
-        Aq = np.vstack([A, eye, -eye])
-        bq = np.concatenate([b, env_hi, -env_lo])
+        environment = HalfSpaces(np.vstack([eye, -eye]), np.concatenate([env_hi, -env_lo]))
+        q = self.support_planes(k).grown(r).intersection(environment)
         centre = np.clip(self.obstacles[k].vertices.mean(axis=0), env_lo, env_hi)
-        found = halfspace_vertices(Aq, bq, centre)
+        found = q.vertices(interior=centre)
         if found is None:
             return None
-        edge_ends = polytope_edges(found, Aq, bq)
+        edge_ends = polytope_edges(found, q.A, q.b)
         lengths = np.array(
             [float(np.linalg.norm(found[j] - found[i])) for i, j in edge_ends.tolist()]
         )

@@ -25,7 +25,6 @@ from numpy.typing import NDArray
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.planning.geometry import halfspace_vertices
 from waypoint_mpc.reports.run_figure import (
     DrawnObstacles,
     collided_names,
@@ -205,8 +204,8 @@ def _add_route_extras(fig: Any, go: Any, outcome: RunOutcome, user: FloatArray) 
             row=1,
             col=1,
         )
-    for n, (A, b) in enumerate(outcome.plan.corridors):
-        vertices = halfspace_vertices(np.asarray(A), np.asarray(b))
+    for n, corridor in enumerate(outcome.plan.corridors):
+        vertices = corridor.vertices()
         if vertices is None or len(vertices) < 4:
             continue
         fig.add_trace(

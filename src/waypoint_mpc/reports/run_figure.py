@@ -24,8 +24,8 @@ from numpy.typing import NDArray
 from waypoint_mpc.evaluation.analysis import RunSummary
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.planning.geometry import halfspace_vertices
 from waypoint_mpc.simulation import SimulationResult
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.obstacle_set import as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
@@ -158,12 +158,12 @@ def _inside_mask(result: SimulationResult, obstacles: Sequence[Polytope]) -> np.
     return mask
 
 
-def _draw_corridor(ax3d: Any, A: FloatArray, b: FloatArray) -> None:
+def _draw_corridor(ax3d: Any, corridor: HalfSpaces) -> None:
     """One corridor ``A x <= b`` as a faint convex solid (skipped if it has no interior)."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
     from scipy.spatial import ConvexHull
 
-    vertices = halfspace_vertices(np.asarray(A), np.asarray(b))
+    vertices = corridor.vertices()
     if vertices is None or len(vertices) < 4:
         return
     hull = ConvexHull(vertices)
@@ -213,7 +213,7 @@ def run_figure(
     title: str,
     path: Path,
     summary: RunSummary | None = None,
-    corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
+    corridors: Sequence[HalfSpaces] = (),
     perception_radius: float = 0.0,
 ) -> Path:
     """Write :func:`build_run_figure` as a PNG to ``path``."""
@@ -231,7 +231,7 @@ def build_run_figure(
     acceleration_box: AccelerationBox,
     title: str,
     summary: RunSummary | None = None,
-    corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
+    corridors: Sequence[HalfSpaces] = (),
     perception_radius: float = 0.0,
 ) -> Any:
     """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
@@ -297,8 +297,8 @@ def build_run_figure(
             ax3d.scatter(
                 *via.T, marker="D", s=18, color="0.3", depthshade=False, label="via-points"
             )
-        for A, b in corridors:
-            _draw_corridor(ax3d, A, b)
+        for corridor in corridors:
+            _draw_corridor(ax3d, corridor)
     else:
         ax3d.plot(*w.T, "k--", lw=0.8, label="reference polyline")
     for i, point in enumerate(w):

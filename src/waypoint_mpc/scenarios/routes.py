@@ -30,10 +30,10 @@ from waypoint_mpc.scenarios.files import (
     PlanningSpec,
     Scenario,
 )
+from waypoint_mpc.world.halfspaces import HalfSpaces
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-Halfspaces = tuple[FloatArray, FloatArray]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -43,7 +43,7 @@ class FlightPlan:
     Attributes:
         waypoints: the waypoints flown [m] (K, 3): the user's, with any via-points.
         user_index: the row of each of the user's waypoints in ``waypoints`` (q,).
-        corridors: one convex free region ``(A (m, 3), b (m,))`` per leg of ``waypoints``,
+        corridors: one convex free region ``A x <= b`` per leg of ``waypoints``,
             or none (planning off, or a plan written without them).
         planned: a route was planned here or earlier (``False``: waypoints as given).
         clearance_m: the clearance the route keeps [m], or ``None`` when not planned.
@@ -53,7 +53,7 @@ class FlightPlan:
 
     waypoints: FloatArray
     user_index: IntArray
-    corridors: tuple[Halfspaces, ...]
+    corridors: tuple[HalfSpaces, ...]
     planned: bool
     clearance_m: float | None
     planning_time_s: float
@@ -129,8 +129,13 @@ def flight_plan(scenario: Scenario) -> FlightPlan:
             waypoints=user,
             user_index=np.array(given.user_waypoints, dtype=np.int64),
             corridors=tuple(
-                (np.array(c.Theta, dtype=float), np.array(c.theta, dtype=float))
-                for c in given.corridors
+                HalfSpaces.normalised(
+                    c.Theta,
+                    c.theta,
+                    name=f"planning.route.corridors.{i}",
+                    labels=("Theta", "theta"),
+                )
+                for i, c in enumerate(given.corridors)
             ),
             planned=True,
             clearance_m=given.clearance,
@@ -155,7 +160,7 @@ def flight_plan(scenario: Scenario) -> FlightPlan:
     return FlightPlan(
         waypoints=np.array(route.waypoints),
         user_index=np.array(route.user_index, dtype=np.int64),
-        corridors=tuple((np.array(c.A), np.array(c.b)) for c in route.corridors),
+        corridors=tuple(c.halfspaces for c in route.corridors),
         planned=True,
         clearance_m=route.clearance,
         planning_time_s=route.planning_time_s,
@@ -169,7 +174,7 @@ def planned_scenario(scenario: Scenario, plan: FlightPlan) -> Scenario:
     off, so flying it flies exactly this route (``waypoint-mpc plan`` writes this)."""
     route = PlannedRouteSpec(
         user_waypoints=[int(i) for i in plan.user_index],
-        corridors=[HalfspaceSpec(Theta=A.tolist(), theta=b.tolist()) for A, b in plan.corridors],
+        corridors=[HalfspaceSpec(Theta=c.A.tolist(), theta=c.b.tolist()) for c in plan.corridors],
         clearance=plan.clearance_m,
     )
     mission = scenario.mission.model_copy(

@@ -3,7 +3,9 @@
 A city has thousands of buildings and a cluttered volume hundreds of rocks; one Python
 object per obstacle would cost more to build and to walk than the arithmetic they carry.
 :class:`ObstacleSet` keeps every obstacle's faces in one array (obstacle ``k`` owns rows
-``face_starts[k]:face_starts[k + 1]`` of ``normals`` and ``offsets``), its vertices likewise,
+``face_starts[k]:face_starts[k + 1]`` of ``normals`` and ``offsets``, handed out as one
+:class:`~waypoint_mpc.world.halfspaces.HalfSpaces` by :meth:`ObstacleSet.halfspaces`; the
+compiled kernels take the stacked arrays themselves), its vertices likewise,
 its axis-aligned bounding box, and a grid over those boxes (:class:`ObstacleGrid`, built on
 first use). It is also a ``Sequence[Polytope]``: indexing or iterating gives each obstacle as
 a :class:`Polytope` (made on first access, sharing the stacked arrays), so code written for
@@ -22,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import GeometryError
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.polytope import BOX_MIN_EXTENT, Polytope, box_halfspaces
 from waypoint_mpc.world.spatial_index import ObstacleGrid
 
@@ -227,11 +230,9 @@ class ObstacleSet(Sequence[Polytope]):
             raise IndexError(f"obstacle index {index} out of range ({len(self)} obstacles)")
         out = self._polytopes[k]
         if out is None:
-            fs, fe = int(self.face_starts[k]), int(self.face_starts[k + 1])
             vs, ve = int(self.vertex_starts[k]), int(self.vertex_starts[k + 1])
             out = Polytope(
-                normals=self.normals[fs:fe],
-                offsets=self.offsets[fs:fe],
+                halfspaces=self.halfspaces(k),
                 vertices=self.vertices[vs:ve],
                 box_bounds=(self.lower[k], self.upper[k]) if self.is_box[k] else None,
                 name=self.names[k],
@@ -245,6 +246,12 @@ class ObstacleSet(Sequence[Polytope]):
 
     def face_count(self, k: int) -> int:
         return int(self.face_starts[k + 1] - self.face_starts[k])
+
+    def halfspaces(self, k: int) -> HalfSpaces:
+        """Obstacle ``k``'s faces (``k`` >= 0): views of the stacked rows, not copies."""
+        fs, fe = int(self.face_starts[k]), int(self.face_starts[k + 1])
+        # The stack was checked when its obstacles were built: slices need no second check.
+        return HalfSpaces._trusted(self.normals[fs:fe], self.offsets[fs:fe])
 
     # --- queries ----------------------------------------------------------------------
 

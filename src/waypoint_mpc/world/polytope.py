@@ -1,8 +1,9 @@
 """Convex polytopes in H-form, ``P = { r : Theta r <= theta }`` (docs/method.md §1, eq. 3.4).
 
-Rows of ``Theta`` are normalised to unit length at construction, so every face quantity
-below is a true Euclidean distance [m]: the signed distance of a point to face ``s`` is
-``Theta_s r - theta_s`` (positive on the exterior side of that face).
+The H-form is a :class:`~waypoint_mpc.world.halfspaces.HalfSpaces` (``A = Theta``, ``b =
+theta``), whose rows are unit normals, so every face quantity below is a true Euclidean
+distance [m]: the signed distance of a point to face ``s`` is ``Theta_s r - theta_s``
+(positive on the exterior side of that face).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import GeometryError
 from waypoint_mpc.world import polytope_kernels
+from waypoint_mpc.world.halfspaces import HalfSpaces
 
 FloatArray = NDArray[np.float64]
 
@@ -63,20 +65,32 @@ class Polytope:
     interior (flat) and unbounded sets, each with a message saying which.
 
     Attributes:
-        normals: unit outward face normals ``Theta`` (n_faces, 3).
-        offsets: face offsets ``theta`` [m] (n_faces,), so that ``normals @ r <= offsets``.
+        halfspaces: the faces, ``{ r : Theta r <= theta }`` with unit rows.
         vertices: the polytope's vertices [m] (n_vertices, 3), for plots and checks.
         box_bounds: ``(lower, upper)`` corners when the polytope is an axis-aligned box
             (distance then has a closed form), else ``None``.
         name: a label for reports.
+
+    :attr:`normals` and :attr:`offsets` are the face arrays ``halfspaces.A`` and
+    ``halfspaces.b`` under the names the method and the kernels' callers use (``Theta``,
+    ``theta``): the same read-only arrays, not copies.
     """
 
-    normals: FloatArray
-    offsets: FloatArray
+    halfspaces: HalfSpaces
     vertices: FloatArray
     box_bounds: tuple[FloatArray, FloatArray] | None
     name: str
     _centre: FloatArray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def normals(self) -> FloatArray:
+        """Unit outward face normals ``Theta`` (n_faces, 3): ``halfspaces.A``."""
+        return self.halfspaces.A
+
+    @property
+    def offsets(self) -> FloatArray:
+        """Face offsets ``theta`` [m] (n_faces,): ``halfspaces.b``."""
+        return self.halfspaces.b
 
     @property
     def centre(self) -> FloatArray:
@@ -90,33 +104,31 @@ class Polytope:
 
     @classmethod
     def from_halfspaces(
-        cls, normals: ArrayLike, offsets: ArrayLike, name: str = "obstacle"
+        cls,
+        normals: HalfSpaces | ArrayLike,
+        offsets: ArrayLike | None = None,
+        name: str = "obstacle",
     ) -> Polytope:
-        """Polytope ``{ r : normals @ r <= offsets }``; rows need not be unit length."""
-        Theta = np.asarray(normals, dtype=float)
-        theta = np.asarray(offsets, dtype=float)
-        if Theta.ndim != 2 or Theta.shape[1] != 3:
-            raise GeometryError(f"{name}.Theta", Theta.shape, "must have shape (n_faces, 3)")
-        if theta.shape != (Theta.shape[0],):
-            raise GeometryError(
-                f"{name}.theta",
-                theta.shape,
-                f"must have one offset per face row of Theta, shape ({Theta.shape[0]},)",
-            )
-        if not (np.all(np.isfinite(Theta)) and np.all(np.isfinite(theta))):
-            raise GeometryError(f"{name}", "non-finite", "Theta and theta must be finite numbers")
-        row_norms = np.linalg.norm(Theta, axis=1)
-        if np.any(row_norms <= 1e-12):
-            bad = int(np.argmin(row_norms))
-            raise GeometryError(f"{name}.Theta[{bad}]", Theta[bad].tolist(), "face normal is zero")
-        Theta = Theta / row_norms[:, None]
-        theta = theta / row_norms
-        vertices = _vertices_of(Theta, theta, name)
+        """Polytope ``{ r : Theta r <= theta }``: a :class:`HalfSpaces` (kept as it is), or
+        the arrays ``normals`` (``Theta``, (n_faces, 3); rows need not be unit length, they
+        are normalised) and ``offsets`` (``theta`` [m], (n_faces,))."""
+        if isinstance(normals, HalfSpaces):
+            if offsets is not None:
+                raise GeometryError(
+                    f"{name}.theta", "given twice", "a HalfSpaces holds its offsets: pass it alone"
+                )
+            faces = normals
+        else:
+            if offsets is None:
+                raise GeometryError(
+                    f"{name}.theta", None, "give the offsets with the normals, or a HalfSpaces"
+                )
+            faces = HalfSpaces.normalised(normals, offsets, name=name, labels=("Theta", "theta"))
+        vertices = _vertices_of(faces.A, faces.b, name)
         return cls(
-            normals=_read_only(Theta),
-            offsets=_read_only(theta),
+            halfspaces=faces,
             vertices=_read_only(vertices),
-            box_bounds=_as_box(Theta, theta),
+            box_bounds=_as_box(faces.A, faces.b),
             name=name,
         )
 
@@ -149,8 +161,7 @@ class Polytope:
         # Closed form: no linear programs (a box is bounded and has an interior by now).
         Theta, theta, vertices = box_halfspaces(lo[None], hi[None])
         return cls(
-            normals=_read_only(Theta[0]),
-            offsets=_read_only(theta[0]),
+            halfspaces=HalfSpaces._trusted(Theta[0], theta[0]),
             vertices=_read_only(vertices[0]),
             box_bounds=(_read_only(lo), _read_only(hi)),
             name=name,
@@ -188,8 +199,7 @@ class Polytope:
         # A non-degenerate hull is bounded, has an interior, and its vertices are the
         # points Qhull names: no linear programs (rounded as _vertices_of rounds them).
         return cls(
-            normals=_read_only(Theta / norms[:, None]),
-            offsets=_read_only(theta / norms),
+            halfspaces=HalfSpaces._trusted(Theta / norms[:, None], theta / norms),
             vertices=_read_only(np.unique(np.round(pts[hull.vertices], 12), axis=0)),
             box_bounds=_as_box(Theta / norms[:, None], theta / norms),
             name=name,
@@ -199,15 +209,15 @@ class Polytope:
 
     @property
     def n_faces(self) -> int:
-        return int(self.offsets.shape[0])
+        return self.halfspaces.n_faces
 
     def face_signed_distances(self, point: ArrayLike) -> FloatArray:
         """Signed distance [m] of ``point`` (3,) to each face plane (n_faces,), > 0 outside it."""
-        return self.normals @ np.asarray(point, dtype=float) - self.offsets
+        return self.halfspaces.signed_distances(point)
 
     def contains(self, point: ArrayLike, tolerance: float = 0.0) -> bool:
         """True if ``point`` lies in the polytope (boundary included, within ``tolerance`` [m])."""
-        return bool(np.max(self.face_signed_distances(point)) <= tolerance)
+        return self.halfspaces.contains(point, tolerance)
 
     def penetration(self, point: ArrayLike) -> float:
         """Depth [m] of ``point`` inside: distance to the boundary if inside, else 0.
