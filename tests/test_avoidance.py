@@ -36,6 +36,8 @@ from waypoint_mpc.guidance.avoidance import (
 )
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.world.corridor import Corridor
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.polytope import Polytope
 
 BOX_A = Polytope.from_box([6.0, 6.0, 0.0], [16.0, 16.0, 10.0], name="A")
@@ -440,24 +442,59 @@ SLAB_Y = (np.array([[3.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([15.0, -3.0]))
 
 def test_corridors_are_scaled_to_unit_rows_and_must_hold_their_legs() -> None:
     first, second = validate_corridors([SLAB_X, SLAB_Y], LEGS)
-    np.testing.assert_allclose(first.normals, [[0, 1, 0], [0, -1, 0]])
-    np.testing.assert_allclose(first.offsets, [1.0, 1.0])
-    np.testing.assert_allclose(second.offsets, [5.0, -3.0])
+    assert isinstance(first, HalfSpaces) and isinstance(second, HalfSpaces)
+    np.testing.assert_allclose(first.A, [[0, 1, 0], [0, -1, 0]])
+    np.testing.assert_allclose(first.b, [1.0, 1.0])
+    np.testing.assert_allclose(second.b, [5.0, -3.0])
     assert first.contains(np.array([3.0, 1.0, 7.0])) and not first.contains(np.array([0, 1.1, 0]))
     with pytest.raises(ConfigError, match="one corridor per mission leg: 2"):
         validate_corridors([SLAB_X], LEGS)
     with pytest.raises(ConfigError, match=r"waypoints 1 and 2") as info:
         validate_corridors([SLAB_X, SLAB_X], LEGS)  # (4, 4, 1) is outside |y| <= 1
     assert info.value.field == "corridors[1]"
-    with pytest.raises(ConfigError, match=r"a row of A is zero"):
-        validate_corridors([SLAB_X, (np.zeros((1, 3)), np.ones(1))], LEGS)
-    with pytest.raises(ConfigError, match=r"\(A \(m, 3\), b \(m,\)\)"):
-        validate_corridors([SLAB_X, (np.ones((2, 2)), np.ones(2))], LEGS)
-    with pytest.raises(ConfigError, match=f"at most {MAX_CORRIDOR_FACES} faces"):
-        many = np.tile([[0.0, 1.0, 0.0]], (MAX_CORRIDOR_FACES + 1, 1))
-        validate_corridors([SLAB_X, (many, np.full(MAX_CORRIDOR_FACES + 1, 9.0))], LEGS)
-    with pytest.raises(ConfigError, match="finite"):
-        validate_corridors([SLAB_X, (SLAB_Y[0], np.array([np.nan, 1.0]))], LEGS)
+
+
+@pytest.mark.parametrize(
+    ("second", "field", "match"),
+    [
+        ((np.zeros((1, 3)), np.ones(1)), "corridors[1].A[0]", "face normal is zero"),
+        ((np.ones((2, 2)), np.ones(2)), "corridors[1].A", r"shape \(n_faces, 3\)"),
+        ((np.eye(3), np.ones(2)), "corridors[1].b", r"one offset per face row of A, shape \(3,\)"),
+        (
+            (
+                np.tile([[0.0, 1.0, 0.0]], (MAX_CORRIDOR_FACES + 1, 1)),
+                np.full(MAX_CORRIDOR_FACES + 1, 9.0),
+            ),
+            "corridors[1]",
+            f"at most {MAX_CORRIDOR_FACES} faces",
+        ),
+        ((np.zeros((0, 3)), np.zeros(0)), "corridors[1]", "needs at least one face"),
+        ((SLAB_Y[0], np.array([np.nan, 1.0])), "corridors[1]", "A and b must be finite numbers"),
+        ((1.0, 2.0, 3.0), "corridors[1]", r"a Corridor, a HalfSpaces or a pair \(A \(m, 3\)"),
+        (("ab", "cd"), "corridors[1]", "A and b must be arrays of numbers"),
+    ],
+)
+def test_a_bad_corridor_is_refused_naming_it_and_what_is_wrong(
+    second: object, field: str, match: str
+) -> None:
+    with pytest.raises(ConfigError, match=match) as info:
+        validate_corridors([SLAB_X, second], LEGS)  # type: ignore[list-item]
+    assert info.value.field == field
+
+
+def test_corridor_and_halfspaces_objects_are_taken_as_they_are() -> None:
+    """A Corridor (the planner's) or a HalfSpaces crosses the boundary unchanged, bit for bit;
+    a raw pair becomes the same HalfSpaces as HalfSpaces.normalised makes of it."""
+    region = HalfSpaces.normalised(*SLAB_Y)
+    leg = Corridor(region, LEGS.waypoints[1], LEGS.waypoints[2], 0.5)
+    first, second = validate_corridors([HalfSpaces.normalised(*SLAB_X), leg], LEGS)
+    assert second is region
+    raw_first, _ = validate_corridors([SLAB_X, SLAB_Y], LEGS)
+    assert raw_first.A.tobytes() == first.A.tobytes()
+    assert raw_first.b.tobytes() == first.b.tobytes()
+    # The leg must still lie in the object given: (4, 4, 1) is outside |y| <= 1.
+    with pytest.raises(ConfigError, match=r"waypoints 1 and 2"):
+        validate_corridors([SLAB_X, HalfSpaces.normalised(*SLAB_X)], LEGS)
 
 
 def test_the_next_corridor_takes_over_only_once_the_position_is_inside_it() -> None:

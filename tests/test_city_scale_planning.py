@@ -101,7 +101,8 @@ class ScanScene:
     def __init__(self, obstacles: list[Polytope], clearance: float) -> None:
         rows, offsets, lo, hi = [], [], [], []
         for obstacle in obstacles:
-            A, h = inflation_planes(obstacle, clearance)
+            planes = inflation_planes(obstacle, clearance)
+            A, h = planes.A, planes.b
             rows.append(A)
             offsets.append(h)
             if obstacle.box_bounds is not None:
@@ -548,7 +549,8 @@ def test_a_city_route_is_the_route_with_far_away_obstacles_removed() -> None:
     assert np.array_equal(route.leg_distance_m, near_only.leg_distance_m)
     assert np.array_equal(route.waypoint_clearance_m, near_only.waypoint_clearance_m)
     for mine, theirs in zip(route.corridors, near_only.corridors, strict=True):
-        assert np.array_equal(mine.A, theirs.A) and np.array_equal(mine.b, theirs.b)
+        assert np.array_equal(mine.halfspaces.A, theirs.halfspaces.A)
+        assert np.array_equal(mine.halfspaces.b, theirs.halfspaces.b)
 
 
 def test_inflation_bounds_contain_the_inflated_boxes_of_thin_and_sharp_hulls() -> None:

@@ -165,7 +165,7 @@ def test_compiled_distances_match_daqp_and_the_box_closed_form() -> None:
         assert best == pytest.approx(min(brute), abs=1e-8)
         assert brute[index] == pytest.approx(min(brute), abs=1e-8)
     box = Polytope.from_box([0.0, 0, 0], [1.0, 2, 3])
-    general = Polytope(box.normals, box.offsets, box.vertices, None, "box as H-form")
+    general = Polytope(box.halfspaces, box.vertices, None, "box as H-form")
     for q in rng.normal(scale=4.0, size=(50, 3)):
         assert general.distance(q) == pytest.approx(box.distance(q), abs=1e-12)
         np.testing.assert_allclose(general.closest_point(q), box.closest_point(q), atol=1e-12)

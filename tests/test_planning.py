@@ -87,7 +87,8 @@ def test_same_input_gives_the_bit_identical_route() -> None:
     assert first.waypoints.tobytes() == second.waypoints.tobytes()
     assert first.user_index.tolist() == second.user_index.tolist()
     for x, y in zip(first.corridors, second.corridors, strict=True):
-        assert x.A.tobytes() == y.A.tobytes() and x.b.tobytes() == y.b.tobytes()
+        assert x.halfspaces.A.tobytes() == y.halfspaces.A.tobytes()
+        assert x.halfspaces.b.tobytes() == y.halfspaces.b.tobytes()
 
 
 def test_route_goes_over_a_low_obstacle_when_that_is_shorter() -> None:
@@ -167,18 +168,20 @@ def test_corridors_contain_their_legs_and_keep_the_clearance_from_obstacles() ->
         rng = np.random.default_rng(0)
         lo, hi = corridor.vertices().min(axis=0), corridor.vertices().max(axis=0)
         samples = rng.uniform(lo, hi, size=(4000, 3))
-        samples = samples[corridor.contains(samples)]
+        samples = samples[corridor.contains_points(samples)]
         assert samples.shape[0] > 100
         assert float(WALL.distances(samples).min()) >= c - 1e-3 - 1e-9
 
 
 def test_check_corridor_reports_a_corridor_that_cuts_an_obstacle() -> None:
     from waypoint_mpc.planning import Corridor
+    from waypoint_mpc.world import HalfSpaces
 
     eye = np.eye(3)
     A = np.vstack([eye, -eye])
     b = np.array([19.0, 19.0, 9.0, -1.0, -1.0, -1.0])  # the box [1, 19]^2 x [1, 9]: the wall is in
-    corridor = Corridor(A, b, np.array([2.0, 2.0, 5.0]), np.array([18.0, 2.0, 5.0]), 0.0)
+    box = HalfSpaces(A, b)
+    corridor = Corridor(box, np.array([2.0, 2.0, 5.0]), np.array([18.0, 2.0, 5.0]), 0.0)
     report = check_corridor(corridor, [WALL], ENV)
     assert not report.ok
     assert "obstacles.0 (wall)" in report.problems[0]

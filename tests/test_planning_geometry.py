@@ -112,7 +112,8 @@ def test_segment_segment_distance_matches_a_dense_grid() -> None:
 def test_points_outside_the_inflation_keep_the_radius(radius: float) -> None:
     rng = np.random.default_rng(5)
     for obstacle in _random_polytopes(rng):
-        A, h = inflation_planes(obstacle, radius)
+        planes = inflation_planes(obstacle, radius)
+        A, h = planes.A, planes.b
         # Support planes: the polytope touches every one.
         assert np.allclose((obstacle.vertices @ A.T).max(axis=0), h, atol=1e-9)
         pts = rng.uniform(-4.0, 4.0, size=(3000, 3))

@@ -87,7 +87,7 @@ def test_corridors_contain_their_legs_and_no_sample_lies_in_an_obstacle(
             assert corridor.clearance >= c - 1e-3 - 1e-12
             vertices = corridor.vertices()
             samples = rng.uniform(vertices.min(axis=0), vertices.max(axis=0), size=(600, 3))
-            samples = samples[corridor.contains(samples)]
+            samples = samples[corridor.contains_points(samples)]
             for obstacle in mission.obstacles:
                 depth = (samples @ obstacle.normals.T - obstacle.offsets).max(axis=1)
                 assert np.all(depth > 0.0), (mission.seed, obstacle.name)

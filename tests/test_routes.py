@@ -85,9 +85,9 @@ def test_a_planned_scenario_flies_exactly_its_route_and_corridors() -> None:
     replay = flight_plan(again)
     np.testing.assert_allclose(replay.waypoints, plan.waypoints, rtol=0, atol=1e-12)
     assert replay.user_index.tolist() == plan.user_index.tolist()
-    for (A1, b1), (A2, b2) in zip(replay.corridors, plan.corridors, strict=True):
-        np.testing.assert_allclose(A1, A2, atol=1e-12)
-        np.testing.assert_allclose(b1, b2, atol=1e-12)
+    for mine, theirs in zip(replay.corridors, plan.corridors, strict=True):
+        np.testing.assert_allclose(mine.A, theirs.A, atol=1e-12)
+        np.testing.assert_allclose(mine.b, theirs.b, atol=1e-12)
     assert replay.clearance_m == plan.clearance_m
     # And through YAML, as `waypoint-mpc plan --out` writes it.
     assert load_scenario_text(written.to_yaml()).planning.route is not None

@@ -273,7 +273,7 @@ def test_compiled_projection_matches_a_qp_projection(polytope: Polytope) -> None
 
 def test_compiled_rays_and_corner_speeds_match_the_readable_ones() -> None:
     rng = np.random.default_rng(5)
-    corridor = avoidance.Corridor(DIAMOND.normals, DIAMOND.offsets)
+    corridor = DIAMOND.halfspaces
     for _ in range(2000):
         origin = DIAMOND.vertices.mean(axis=0) + rng.normal(scale=3.0, size=3)
         d = rng.normal(size=3)

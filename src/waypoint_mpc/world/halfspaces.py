@@ -73,7 +73,7 @@ def _checked(
         raise GeometryError(
             f"{name}.{a_label}[{bad}]",
             A[bad].tolist(),
-            f"must be a unit normal (its length is {norms[bad]!r}): build the set with "
+            f"must be a unit normal (its length is {float(norms[bad])!r}): build the set with "
             "HalfSpaces.normalised(A, b), which scales each row and its offset together",
         )
     return A, b
@@ -145,13 +145,13 @@ class HalfSpaces:
     def contains(self, point: ArrayLike, tolerance: float = 0.0) -> bool:
         """True if ``point`` (3,) satisfies every row within ``tolerance`` [m] (boundary
         included)."""
-        return bool(np.max(self.signed_distances(point)) <= tolerance)
+        return bool(np.max(self.signed_distances(point), initial=-np.inf) <= tolerance)
 
     def slack(self, points: ArrayLike) -> FloatArray:
         """Smallest ``b - A x`` [m] of each point (n, 3) -> (n,): > 0 strictly inside, the
         distance to the nearest face plane."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.asarray((self.b[None, :] - pts @ self.A.T).min(axis=1))
+        return np.asarray((self.b[None, :] - pts @ self.A.T).min(axis=1, initial=np.inf))
 
     def contains_points(self, points: ArrayLike, tolerance: float = 0.0) -> NDArray[np.bool_]:
         """Which of ``points`` (n, 3) lie in the set within ``tolerance`` [m], (n,)."""

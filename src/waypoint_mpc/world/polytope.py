@@ -82,6 +82,14 @@ class Polytope:
     name: str
     _centre: FloatArray | None = field(default=None, repr=False, compare=False)
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.halfspaces, HalfSpaces):  # e.g. the old (normals, offsets, ...)
+            raise GeometryError(
+                f"{self.name}.halfspaces",
+                type(self.halfspaces).__name__,
+                "must be a HalfSpaces: build the polytope with Polytope.from_halfspaces",
+            )
+
     @property
     def normals(self) -> FloatArray:
         """Unit outward face normals ``Theta`` (n_faces, 3): ``halfspaces.A``."""
