@@ -16,7 +16,9 @@ from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SolveStatus
+from waypoint_mpc.world.corridor import Corridor
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.halfspaces import HalfSpaces
 from waypoint_mpc.world.polytope import Polytope
 
 THRUST = ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81]))
@@ -195,6 +197,27 @@ def test_corridor_mode_without_corridors_is_refused_naming_the_setting() -> None
     assert info.value.field == "controller.avoidance"
     with pytest.raises(ConfigError, match="one corridor per mission leg"):
         GuidanceController(_config(avoidance="corridor"), mission, corridors=[])
+
+
+def test_corridors_given_as_corridors_halfspaces_or_pairs_build_the_same_qp() -> None:
+    """The controller keeps one HalfSpaces per leg: a Corridor's own, a HalfSpaces as given,
+    a raw (A, b) pair scaled to unit rows at once; all three give the same QP rows."""
+    mission = Mission(np.array([[0, 0, 1], [4, 0, 1]], float), 2.0, 0.5)
+    pair = (np.array([[0.0, 2.0, 0.0], [0.0, -1.0, 0.0]]), np.array([2.0, 1.0]))  # |y| <= 1
+    region = HalfSpaces.normalised(*pair)
+    leg = Corridor(region, mission.waypoints[0], mission.waypoints[1], 0.5)
+    rows = []
+    for given in (pair, region, leg):
+        ctl = GuidanceController(_config(avoidance="corridor"), mission, corridors=[given])
+        assert isinstance(ctl.corridors[0], HalfSpaces)
+        np.testing.assert_array_equal(ctl.corridors[0].A, [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+        qp = ctl.build_qp(np.array([1.0, 0.0, 1.0]), np.zeros(3))
+        assert qp.stage_normals is not None and qp.stage_offsets is not None
+        rows.append((qp.stage_normals.tobytes(), qp.stage_offsets.tobytes()))
+    assert rows[0] == rows[1] == rows[2]
+    with pytest.raises(ConfigError, match="a Corridor, a HalfSpaces or a pair") as info:
+        GuidanceController(_config(avoidance="corridor"), mission, corridors=[(1.0, 2.0, 3.0)])
+    assert info.value.field == "corridors[0]"
 
 
 def test_the_first_separating_step_linearises_at_the_position_then_at_the_plan() -> None:
