@@ -124,3 +124,28 @@ def test_points_outside_the_inflation_keep_the_radius(radius: float) -> None:
         assert vertices is not None
         worst = max(obstacle.distance(v) for v in vertices)
         assert worst <= SPIKE_FACTOR * radius * 1.5
+
+
+def test_the_scene_hands_out_each_obstacles_support_planes_as_halfspaces() -> None:
+    from waypoint_mpc.planning.scene import Scene
+    from waypoint_mpc.world.environment import EnvironmentBox
+    from waypoint_mpc.world.halfspaces import HalfSpaces
+
+    rng = np.random.default_rng(7)
+    box = Polytope.from_box([-1.0, -1.0, 0.0], [1.0, 1.0, 2.0], name="box")
+    obstacles = [box, *_random_polytopes(rng)[:3]]
+    scene = Scene(obstacles, EnvironmentBox([-20, -20, -20], [20, 20, 20]), 0.5, 1.0, 3)
+    planes = scene.support_planes(0)
+    assert isinstance(planes, HalfSpaces)
+    np.testing.assert_array_equal(planes.A, box.normals)  # a box's planes are its faces
+    np.testing.assert_array_equal(planes.b, box.offsets)
+    for k, obstacle in enumerate(obstacles[1:], start=1):
+        planes = scene.support_planes(k)
+        expected = inflation_planes(obstacle, 0.5)
+        assert planes.A.tobytes() == expected.A.tobytes()
+        # Support planes: the obstacle touches each one (h_i = max over P of A_i y).
+        np.testing.assert_allclose(
+            (obstacle.vertices @ planes.A.T).max(axis=0), planes.b, atol=1e-9
+        )
+        # I_c, the planes grown by c, holds every point within c of the obstacle.
+        assert planes.grown(0.5).contains(obstacle.vertices[0] + 0.49 * planes.A[0])
