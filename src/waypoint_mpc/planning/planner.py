@@ -81,6 +81,7 @@ from waypoint_mpc.planning import kernels
 from waypoint_mpc.planning.corridors import DEFAULT_MARGIN, Corridor, build_corridor
 from waypoint_mpc.planning.errors import NoRouteError
 from waypoint_mpc.planning.geometry import point_environment_slack, segment_polytope_distance
+from waypoint_mpc.planning.openings import opening_nodes
 from waypoint_mpc.planning.scene import NODE_OFFSET, Scene
 from waypoint_mpc.planning.search import lazy_astar_grid
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -366,9 +367,16 @@ class _Planner:
             result = lazy_astar_grid(graph.points, 0, 1, graph)
             searches += 1
             closed = result.closed
-            if result.path is None:
-                if math.isinf(bound):
+            if result.path is None and math.isinf(bound):
+                # Second tier (docs/planning.md, "Openings"): the nodes inside openings
+                # framed by several obstacles, only where the first tier has no path.
+                graph = self._leg_graph(i, bound, openings=True)
+                result = lazy_astar_grid(graph.points, 0, 1, graph)
+                searches += 1
+                closed = result.closed
+                if result.path is None:
                     self._fail(i, graph, result.reached)
+            if result.path is None:
                 continue
             if result.cost <= bound * (1.0 + 1e-12):
                 found = (graph.points[result.path], graph, result.path)
@@ -385,7 +393,7 @@ class _Planner:
         )  # fmt: skip
         return points, info
 
-    def _leg_graph(self, i: int, bound: float) -> _LegGraph:
+    def _leg_graph(self, i: int, bound: float, openings: bool = False) -> _LegGraph:
         a, b = self.W[i], self.W[i + 1]
         scene = self.scene
         if math.isinf(bound):
@@ -430,6 +438,11 @@ class _Planner:
             chunks.append(every)
             owners.append(owner)
             locals_.append(local)
+        if openings:
+            extra = opening_nodes(scene, candidates)
+            chunks.append(extra)
+            owners.append(np.full(extra.shape[0], -1, dtype=np.int64))
+            locals_.append(np.full(extra.shape[0], -1, dtype=np.int64))
         points = np.ascontiguousarray(np.vstack(chunks))
         return _LegGraph(
             self, points, np.concatenate(owners), np.concatenate(locals_), relax, candidates,
