@@ -65,9 +65,7 @@ def _box_q(scene: Scene, k: int) -> tuple[FloatArray, FloatArray]:
     return lower, upper
 
 
-def pair_polytope(
-    scene: Scene, j: int, k: int
-) -> tuple[FloatArray, IntArray] | None:
+def pair_polytope(scene: Scene, j: int, k: int) -> tuple[FloatArray, IntArray] | None:
     """``Q_j ∩ Q_k``: its vertices [m] (n, 3) and edges (vertex index pairs, (m, 2)), or
     None when it has no interior (the two inflations do not overlap there)."""
     if scene.obstacles.is_box[j] and scene.obstacles.is_box[k]:

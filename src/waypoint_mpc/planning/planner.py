@@ -544,6 +544,51 @@ class _Planner:
 
     # --- failure ------------------------------------------------------------------------
 
+    def _probe(self, i: int, clearance: float) -> Route | None:
+        """Leg ``i`` alone planned with ``clearance`` (no corridors, no further probes), or
+        None when it has no route."""
+        try:
+            return _plan_route(
+                self.W[i : i + 2],
+                self.scene.obstacles,
+                EnvironmentBox(self.scene.env_lower, self.scene.env_upper),
+                clearance,
+                edge_spacing=self.scene.edge_spacing,
+                max_edge_samples=self.scene.max_edge_samples,
+                corridors=False,
+                corridor_radius=None,
+                corridor_margin=DEFAULT_MARGIN,
+                item_prefix=self.prefix,
+                probe=True,
+            )
+        except NoRouteError:
+            return None
+
+    def _largest_working_clearance(
+        self, i: int, working: float, trial: Route
+    ) -> tuple[float, Route]:
+        """The largest clearance on the centimetre lattice with which leg ``i`` has a route,
+        by bisection between ``working`` (has ``trial``) and ``c`` (has none): the free space
+        shrinks as the clearance grows, so existence is monotone. Returns it and its route;
+        below 1 cm, ``working`` itself."""
+        low = math.floor(working * 100.0)  # [cm] works (monotone), probed below if used
+        high = math.ceil(self.c * 100.0)  # [cm] >= c: fails
+        if low < 1:
+            return working, trial
+        best: Route | None = trial if low / 100.0 == working else None
+        while high - low > 1:
+            middle = (low + high) // 2
+            found = self._probe(i, middle / 100.0)
+            if found is None:
+                high = middle
+            else:
+                low, best = middle, found
+        if best is None:
+            best = self._probe(i, low / 100.0)
+            if best is None:  # pragma: no cover - monotone in c; never trust it blindly
+                return working, trial
+        return low / 100.0, best
+
     def _fail(self, i: int, graph: _LegGraph, reached: IntArray) -> None:
         """Raise the NoRouteError that says why leg ``i`` has no route."""
         c = self.c
@@ -564,32 +609,21 @@ class _Planner:
                     f"waypoint {index} at {_fmt(self.W[index])} {where}; move it into open "
                     "space or lower the clearance",
                 )
-        for factor in () if self.probe else (0.5, 0.25, 0.125):
-            smaller = c * factor
-            try:
-                trial = _plan_route(
-                    self.W[i : i + 2],
-                    self.scene.obstacles,
-                    EnvironmentBox(self.scene.env_lower, self.scene.env_upper),
-                    smaller,
-                    edge_spacing=self.scene.edge_spacing,
-                    max_edge_samples=self.scene.max_edge_samples,
-                    corridors=False,
-                    corridor_radius=None,
-                    corridor_margin=DEFAULT_MARGIN,
-                    item_prefix=self.prefix,
-                    probe=True,
+        if not self.probe:
+            for factor in (0.5, 0.25, 0.125):
+                trial = self._probe(i, c * factor)
+                if trial is None:
+                    continue
+                best, trial = self._largest_working_clearance(i, c * factor, trial)
+                raise NoRouteError(
+                    leg,
+                    "clearance-too-large",
+                    f"no path from waypoint {i} to {i + 1} keeps the clearance c = {c:.3g} m: "
+                    f"every way passes a gap narrower than 2c; the largest clearance that "
+                    f"works is c = {best:.4g} m (to 1 cm), with a route of "
+                    f"{trial.length_m:.4g} m. Lower the clearance or move the waypoints",
+                    suggested_clearance=best,
                 )
-            except NoRouteError:
-                continue
-            raise NoRouteError(
-                leg,
-                "clearance-too-large",
-                f"no path from waypoint {i} to {i + 1} keeps the clearance c = {c:.3g} m: "
-                f"every way passes a gap narrower than 2c; with c = {smaller:.3g} m a route "
-                f"of {trial.length_m:.4g} m exists. Lower the clearance or move the waypoints",
-                suggested_clearance=smaller,
-            )
         # Not connected even with c / 8: the end whose side of the graph is smaller is the
         # one closed in (a pocket has few nodes around it, the open world many).
         pocket = i if reached.shape[0] <= back.shape[0] else i + 1
