@@ -260,9 +260,12 @@ def test_a_clearance_larger_than_the_only_gap_says_which_clearance_works() -> No
     error = _no_route([[2.0, 10.0, 5.0], [18.0, 10.0, 5.0]], walls, 1.0)
     assert error.item == "leg 0->1"
     assert error.reason == "clearance-too-large"
-    assert error.suggested_clearance == pytest.approx(0.5)
-    route = plan_route([[2.0, 10.0, 5.0], [18.0, 10.0, 5.0]], walls, ENV, 0.5)
-    assert float(route.leg_distance_m.min()) >= 0.5 - 1e-9
+    # The largest clearance that works, to 1 cm: 2c < 1.5 m.
+    assert error.suggested_clearance == pytest.approx(0.74)
+    route = plan_route([[2.0, 10.0, 5.0], [18.0, 10.0, 5.0]], walls, ENV, 0.74)
+    assert float(route.leg_distance_m.min()) >= 0.74 - 1e-9
+    with pytest.raises(NoRouteError):
+        plan_route([[2.0, 10.0, 5.0], [18.0, 10.0, 5.0]], walls, ENV, 0.75)
 
 
 def test_a_wall_across_the_whole_environment_is_no_route_not_a_recursion() -> None:

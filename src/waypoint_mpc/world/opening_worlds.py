@@ -8,10 +8,10 @@ reach beyond the box on every side but the ground, so the only ways from the fro
 window (four: left, right, below, above), with the left and right boxes of a 5- or 6-box
 wall split at a random height into two that touch. Openings are ``2c + 1 cm`` to ``5c``
 wide and high, at random places; a wall may be turned about the vertical (its boxes then
-general polytopes; two walls turn alike). Two walls stand at least ``2c + 0.1 m`` apart, so the space between
-them is free, and their openings are offset at random. By construction a route keeping
-``c`` exists: through each opening's free core (its opening shrunk by ``c`` on every
-framed side), at least 1 cm wide.
+general polytopes; two walls turn alike). Two walls stand at least ``2c + 0.1 m`` apart,
+so the space between them is free, and their openings are offset at random. By
+construction a route keeping ``c`` exists: through each opening's free core (its opening
+shrunk by ``c`` on every framed side), at least 1 cm wide.
 """
 
 from __future__ import annotations

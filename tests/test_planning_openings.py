@@ -1,0 +1,232 @@
+"""Routes through openings framed by several obstacles (docs/planning.md, "Openings"):
+windows of four boxes, doors on the ground, the gap under a bridge, a slot between walls
+whose inflations overlap, turned walls, two openings one behind the other; checked against
+the construction (every opening's free core is at least 1 cm wide) and against a grid
+search over the exact free space written apart from the planner."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from waypoint_mpc import EnvironmentBox, Polytope
+from waypoint_mpc.planning import NoRouteError, default_clearance, plan_route
+from waypoint_mpc.world.opening_worlds import OPENING_ENVIRONMENT, opening_mission
+
+FloatArray = NDArray[np.float64]
+C = default_clearance(3.0)  # 1.13 m, the default at 3 m/s
+ENV = EnvironmentBox(np.array([-20.0, -20.0, 0.0]), np.array([20.0, 20.0, 20.0]))
+
+
+def window_wall(
+    x0: float, x1: float, z0: float, z1: float, y0: float = -0.25, y1: float = 0.25
+) -> list[Polytope]:
+    """A wall across the whole of ENV, with the window [x0, x1] x [z0, z1], of four boxes."""
+    lo, hi = ENV.lower, ENV.upper
+    return [
+        Polytope.from_box([lo[0] - 1, y0, lo[2] - 1], [x0, y1, hi[2] + 1], name="left"),
+        Polytope.from_box([x1, y0, lo[2] - 1], [hi[0] + 1, y1, hi[2] + 1], name="right"),
+        Polytope.from_box([x0, y0, lo[2] - 1], [x1, y1, z0], name="below"),
+        Polytope.from_box([x0, y0, z1], [x1, y1, hi[2] + 1], name="above"),
+    ]
+
+
+def assert_route_keeps(route: Any, clearance: float) -> None:
+    assert float(route.leg_distance_m.min()) >= clearance - 1e-9
+
+
+START, GOAL = np.array([6.0, -10.0, 3.0]), np.array([-5.0, 10.0, 14.0])
+
+
+@pytest.mark.parametrize("width", [4.0, 3.0, 2.5, 2.0 * C + 0.01])
+def test_a_window_of_four_boxes_is_found_down_to_a_core_of_one_centimetre(width: float) -> None:
+    # The issue's case: refused before with "with c = 0.563 m a route ... exists".
+    for centre_x, centre_z in ((0.0, 8.0), (5.0, 4.0), (-7.0, 12.0)):
+        walls = window_wall(
+            centre_x - width / 2, centre_x + width / 2, centre_z - width / 2, centre_z + width / 2
+        )
+        route = plan_route([START, GOAL], walls, ENV, C)
+        assert_route_keeps(route, C)
+        # The route crosses the wall's plane inside the window's free core.
+        crossing = [
+            a + (0.0 - a[1]) / (b[1] - a[1]) * (b - a)
+            for a, b in zip(route.waypoints[:-1], route.waypoints[1:], strict=True)
+            if (a[1] - 0.0) * (b[1] - 0.0) <= 0.0 and a[1] != b[1]
+        ]
+        assert len(crossing) == 1
+        assert abs(crossing[0][0] - centre_x) <= width / 2 - C + 1e-6
+        assert abs(crossing[0][2] - centre_z) <= width / 2 - C + 1e-6
+
+
+def test_a_door_on_the_ground_is_found() -> None:
+    lo, hi = ENV.lower, ENV.upper
+    width = 2.0 * C + 0.05
+    walls = [
+        Polytope.from_box([lo[0] - 1, -0.4, -1], [3.0, 0.4, hi[2] + 1], name="left"),
+        Polytope.from_box([3.0 + width, -0.4, -1], [hi[0] + 1, 0.4, hi[2] + 1], name="right"),
+        Polytope.from_box([3.0, -0.4, 2.0 * C + 0.05], [3.0 + width, 0.4, hi[2] + 1], name="top"),
+    ]
+    route = plan_route([START, GOAL], walls, ENV, C)
+    assert_route_keeps(route, C)
+
+
+def test_the_gap_under_a_bridge_between_two_buildings_is_found() -> None:
+    # Two buildings along the street, joined by a bridge that closes the street from
+    # 2c + 2 cm above the ground upwards: the gap under it is the only way.
+    lo, hi = ENV.lower, ENV.upper
+    gap = 2.0 * C + 0.02
+    obstacles = [
+        Polytope.from_box([lo[0] - 1, -3, -1], [0.0, 3, hi[2] + 1], name="west"),
+        Polytope.from_box([gap, -3, -1], [hi[0] + 1, 3, hi[2] + 1], name="east"),
+        Polytope.from_box([-1.0, -1, 2.0 * C + 0.02], [gap + 1.0, 1, hi[2] + 1], name="bridge"),
+    ]
+    route = plan_route([[1.0, -12.0, 5.0], [1.0, 12.0, 5.0]], obstacles, ENV, C)
+    assert_route_keeps(route, C)
+
+
+def test_a_slot_between_walls_whose_inflations_overlap_is_found() -> None:
+    # Two thin walls 0.4 m apart (their inflations overlap between them), each with a
+    # window; the windows overlap in 2.3 m x 2.3 m, a core of 4 cm.
+    front = window_wall(-2.0, 1.0, 5.0, 8.0, -0.5, -0.3)
+    back = window_wall(-1.3, 2.0, 5.7, 9.0, 0.1, 0.3)
+    route = plan_route([START, GOAL], front + back, ENV, C)
+    assert_route_keeps(route, C)
+
+
+def test_two_turned_walls_one_behind_the_other_with_offset_openings_are_passed() -> None:
+    found = [opening_mission(seed, walls=2, turned=True) for seed in range(4)]
+    for mission in found:
+        route = plan_route(
+            mission.waypoints, mission.obstacles, mission.environment, mission.clearance,
+            corridors=False,
+        )  # fmt: skip
+        assert_route_keeps(route, mission.clearance)
+
+
+@pytest.mark.parametrize(("walls", "turned"), [(1, False), (1, True), (2, False), (2, True)])
+def test_the_opening_family_always_has_a_route_that_keeps_c(walls: int, turned: bool) -> None:
+    for seed in range(5):
+        mission = opening_mission(100 + seed, walls=walls, turned=turned)
+        assert mission.core_m >= 0.01 - 1e-9
+        route = plan_route(
+            mission.waypoints, mission.obstacles, mission.environment, mission.clearance,
+            corridors=False,
+        )  # fmt: skip
+        assert_route_keeps(route, mission.clearance)
+
+
+# --- the independent answer: a grid search over the exact free space ------------------
+
+
+def _exact_distances(points: FloatArray, obstacle: Polytope) -> FloatArray:
+    """Exact distances (n,) of ``points`` to a box or a turned box, from its three pairs of
+    opposite faces (a box's distance is the norm of its per-axis excesses)."""
+    normals = np.asarray(obstacle.normals)
+    offsets = np.asarray(obstacle.offsets)
+    assert normals.shape[0] == 6, "the oracle knows boxes and turned boxes only"
+    excess = np.zeros((points.shape[0], 3))
+    used: set[int] = set()
+    axis = 0
+    for i in range(6):
+        if i in used:
+            continue
+        j = next(
+            k for k in range(6) if k not in used and k != i and normals[k] @ normals[i] < -0.999
+        )
+        used |= {i, j}
+        assert all(abs(float(normals[i] @ normals[m])) < 1e-9 for m in range(6) if m not in (i, j))
+        excess[:, axis] = np.maximum(
+            np.maximum(points @ normals[i] - offsets[i], points @ normals[j] - offsets[j]), 0.0
+        )
+        axis += 1
+    return np.asarray(np.linalg.norm(excess, axis=1))
+
+
+def grid_finds_a_path(
+    start: FloatArray,
+    goal: FloatArray,
+    obstacles: tuple[Polytope, ...],
+    environment: EnvironmentBox,
+    clearance: float,
+    step: float,
+) -> bool:
+    """Are the grid points nearest ``start`` and ``goal`` joined through 26-neighbour grid
+    moves over points at exact distance >= clearance + step from every obstacle and from
+    the box's faces? Such a chain is a path keeping > clearance: every point of a move
+    (at most step sqrt(3) long) lies within step sqrt(3) / 2 of a grid point."""
+    lower, upper = np.asarray(environment.lower), np.asarray(environment.upper)
+    axes = [np.arange(lower[d], upper[d] + 0.5 * step, step) for d in range(3)]
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    points = mesh.reshape(-1, 3)
+    need = clearance + step
+    free = np.all(points >= lower + need, axis=1) & np.all(points <= upper - need, axis=1)
+    for obstacle in obstacles:
+        free &= _exact_distances(points, obstacle) >= need
+    labels, _ = ndimage.label(free.reshape(mesh.shape[:3]), structure=np.ones((3, 3, 3)))
+
+    def cell(p: FloatArray) -> tuple[int, ...]:
+        return tuple(round((p[d] - lower[d]) / step) for d in range(3))
+
+    a, b = labels[cell(start)], labels[cell(goal)]
+    return bool(a != 0 and a == b)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_where_the_grid_finds_a_path_with_c_plus_its_step_the_planner_finds_one(seed: int) -> None:
+    # Wider openings (up to 5c) leave the 0.25 m grid room; narrow ones it cannot see, and
+    # the construction answers for them (the family test above).
+    mission = opening_mission(200 + seed)
+    step = 0.25
+    for w in mission.waypoints:
+        snapped = OPENING_ENVIRONMENT.lower + step * np.round(
+            (w - OPENING_ENVIRONMENT.lower) / step
+        )
+        assert np.linalg.norm(snapped - w) <= step * math.sqrt(3.0) / 2 + 1e-12
+    grid = grid_finds_a_path(
+        mission.waypoints[0], mission.waypoints[1], mission.obstacles, mission.environment,
+        mission.clearance, step,
+    )  # fmt: skip
+    try:
+        route = plan_route(
+            mission.waypoints, mission.obstacles, mission.environment, mission.clearance,
+            corridors=False,
+        )  # fmt: skip
+    except NoRouteError:
+        assert not grid, "the grid found a path the planner missed"
+        return
+    assert_route_keeps(route, mission.clearance)
+
+
+def test_the_grid_oracle_sees_a_wide_window_and_no_way_through_a_narrow_one() -> None:
+    # The oracle itself, against the construction: a 4 m window leaves a 1.74 m core (the
+    # 0.25 m grid needs 2 (c + step) = 2.76 m); a 2.2 m window has none.
+    step = 0.25
+    wide = tuple(window_wall(-2.0, 2.0, 6.0, 10.0))
+    narrow = tuple(window_wall(-1.1, 1.1, 6.9, 9.1))
+    assert grid_finds_a_path(START, GOAL, wide, ENV, C, step)
+    assert not grid_finds_a_path(START, GOAL, narrow, ENV, C, step)
+
+
+# --- refusals: the largest clearance that works ----------------------------------------
+
+
+def test_a_refusal_suggests_the_largest_clearance_that_works_to_one_centimetre() -> None:
+    width = 1.99  # a window too narrow for c = 1.13: works up to c = 0.995 m
+    walls = window_wall(-1.0, 0.99, 7.0, 9.5)
+    with pytest.raises(NoRouteError) as caught:
+        plan_route([START, GOAL], walls, ENV, C)
+    error = caught.value
+    assert error.reason == "clearance-too-large" and error.item == "leg 0->1"
+    suggested = error.suggested_clearance
+    assert suggested is not None
+    assert f"the largest clearance that works is c = {suggested:.4g} m" in error.detail
+    assert suggested == pytest.approx(0.99)  # 2c <= 1.99 m, on the centimetre lattice
+    assert_route_keeps(plan_route([START, GOAL], walls, ENV, suggested), suggested)
+    with pytest.raises(NoRouteError):
+        plan_route([START, GOAL], walls, ENV, suggested + 0.01)
+    assert width - 2 * suggested > 0.0
