@@ -230,3 +230,41 @@ def test_a_refusal_suggests_the_largest_clearance_that_works_to_one_centimetre()
     with pytest.raises(NoRouteError):
         plan_route([START, GOAL], walls, ENV, suggested + 0.01)
     assert width - 2 * suggested > 0.0
+
+
+# --- flights -------------------------------------------------------------------------
+
+
+def window_scenario(plant: str) -> Any:
+    from waypoint_mpc.scenarios.files import Scenario
+
+    walls = window_wall(3.0, 7.0, 2.0, 6.0)  # the 4 m x 4 m window, off-centre
+    return Scenario.model_validate(
+        {
+            "name": "window",
+            "plant": plant,
+            "mission": {"speed": 3.0, "waypoints": [[-2.0, -8.0, 7.0], [9.0, 8.0, 3.0]]},
+            "environment": {"min": ENV.lower.tolist(), "max": ENV.upper.tolist()},
+            "obstacles": [
+                {
+                    "name": w.name,
+                    "box": {"min": list(w.box_bounds[0]), "max": list(w.box_bounds[1])},
+                }
+                for w in walls
+                if w.box_bounds is not None
+            ],
+            "simulation": {"max_time": 60},
+        }
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
+def test_both_plants_fly_a_route_through_a_window_clean(plant: str) -> None:
+    from waypoint_mpc.evaluation.runs import run_scenario
+
+    outcome = run_scenario(window_scenario(plant))
+    s = outcome.summary
+    assert s.planning is not None and s.planning.via_points >= 1
+    assert s.passed, s.verdict_message
+    assert not s.collided
