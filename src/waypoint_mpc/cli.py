@@ -283,6 +283,14 @@ def import_(
     buffer: Annotated[
         float, typer.Option("--buffer", help="Grow every building footprint by this much [m].")
     ] = 0.0,
+    terrain: Annotated[
+        str | None,
+        typer.Option(
+            "--terrain",
+            help="Read items above terrain (QGC AltitudeMode 3, MAV frames 10, 11) over this "
+            "terrain: flat (the ground at the planned home's altitude).",
+        ),
+    ] = None,
 ) -> None:
     """Turn a ground-station mission into a scenario (docs/missions.md).
 
@@ -295,7 +303,7 @@ def import_(
     try:
         _refuse_existing(out, overwrite)
         with _interruptible():
-            result = import_mission(file, buildings, speed, buffer)
+            result = import_mission(file, buildings, speed, buffer, terrain)
         text = result.scenario.to_yaml()
     except ConfigError as exc:
         raise _fail(exc) from None

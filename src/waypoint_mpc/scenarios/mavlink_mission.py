@@ -3,8 +3,10 @@ the scenario's mission, and back.
 
 **Frames** (``MAV_FRAME``): 0 ``GLOBAL`` (altitude AMSL), 3 ``GLOBAL_RELATIVE_ALT``
 (altitude above the home position), and their deprecated ``_INT`` twins 5 and 6. The
-terrain frames 10 and 11 are refused (their altitudes follow a terrain model this package
-does not have), as is any other frame for an item with a position. Items without a
+terrain frames 10 and 11 (altitude above the terrain below the item) are read only with a
+terrain model: ``terrain="flat"`` (``import --terrain flat``) puts the ground everywhere at
+the home position's altitude, so ``h = alt_home + alt`` as in frame 3; without one they are
+refused, naming the option. Any other frame for an item with a position is refused. Items without a
 position (a speed change) may carry any frame (QGroundControl writes 2, ``MISSION``).
 
 **Positions**: ``(lat, lon, alt)`` becomes a local ENU point about the home position
@@ -148,6 +150,7 @@ class MissionItem:
         frame: ``MAV_FRAME``.
         params: ``param1..param4, x (lat), y (lon), z (alt)``; None for null / NaN.
         autocontinue: go on to the next item by itself.
+        altitude_mode: see below.
     """
 
     label: str
@@ -155,6 +158,9 @@ class MissionItem:
     frame: int
     params: tuple[float | None, ...]
     autocontinue: bool = True
+    altitude_mode: int | None = None
+    """QGroundControl's ``AltitudeMode`` when it set the frame (3: "calculated above
+    terrain", read as frame 10 with the item's ``Altitude``), for messages."""
 
 
 @dataclass(slots=True)
@@ -195,10 +201,18 @@ class ImportedMission:
         }
 
 
+TERRAIN_MODELS = ("flat",)
+"""The terrain models items above terrain can be read with (``import --terrain``)."""
+
+
 def interpret_items(
-    items: Sequence[MissionItem], origin: GeodeticOrigin, speed: float
+    items: Sequence[MissionItem],
+    origin: GeodeticOrigin,
+    speed: float,
+    terrain: str | None = None,
 ) -> ImportedMission:
-    """The mission of ``items`` flown from ``origin`` at ``speed`` (module docstring).
+    """The mission of ``items`` flown from ``origin`` at ``speed`` (module docstring);
+    ``terrain`` (None or ``"flat"``) reads the items given above terrain.
 
     Raises:
         ConfigError: an item that cannot be flown faithfully, naming it (``field``).
@@ -212,7 +226,7 @@ def interpret_items(
         speed=speed,
         items=len(items),
     )
-    state = _State(mission)
+    state = _State(mission, terrain=terrain)
     for item in items:
         if state.ended_by is not None:
             mission.warnings.append(
@@ -239,6 +253,7 @@ class _State:
     speed: float | None = None
     heading_from: str | None = None
     ended_by: str | None = None
+    terrain: str | None = None
 
     def add(self, point: FloatArray, source: str, hold: float = 0.0) -> None:
         m = self.mission
@@ -305,14 +320,26 @@ class _State:
         below the previous waypoint."""
         frame, (lat, lon, alt) = item.frame, item.params[4:7]
         origin = self.mission.origin
-        if frame in _FRAMES_TERRAIN:
+        if frame in _FRAMES_TERRAIN and self.terrain is None:
+            given = (
+                f"QGroundControl AltitudeMode {item.altitude_mode} (calculated above terrain, "
+                f"{alt:g} m) with no AMSL altitude"
+                if item.altitude_mode is not None
+                else f"frame {frame}"
+            )
             raise ConfigError(
                 item.label,
-                f"frame {frame}",
-                f"{command_name(item.command)}: altitudes above terrain need a terrain model; "
-                "use altitudes relative to home (frame 3) or AMSL (frame 0)",
+                given,
+                f"{command_name(item.command)}: the altitude is above terrain and no terrain "
+                "model is loaded; pass --terrain flat to read it above a flat ground at the "
+                "home position's altitude, or give altitudes relative to home (frame 3) or "
+                "AMSL (frame 0)",
             )
-        if frame not in _FRAMES_AMSL and frame not in _FRAMES_RELATIVE:
+        if (
+            frame not in _FRAMES_AMSL
+            and frame not in _FRAMES_RELATIVE
+            and frame not in _FRAMES_TERRAIN
+        ):
             raise ConfigError(
                 item.label,
                 f"frame {frame}",

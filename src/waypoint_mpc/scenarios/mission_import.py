@@ -39,6 +39,9 @@ from waypoint_mpc.scenarios.geojson_buildings import BuildingSet, load_buildings
 from waypoint_mpc.scenarios.input_files import input_stem, read_input
 from waypoint_mpc.scenarios.mavlink_mission import (
     DEFAULT_SPEED,
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
+    TERRAIN_MODELS,
     ImportedMission,
     MissionItem,
     interpret_items,
@@ -49,6 +52,7 @@ from waypoint_mpc.scenarios.wpl import is_wpl, parse_wpl
 
 ENVIRONMENT_MARGIN_M = 10.0
 """Room [m] around the mission (without a geofence) and above its highest point."""
+_TERRAIN_FRAMES = (FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT)
 CIRCLE_SIDES = 16
 """A circular exclusion zone becomes the prism of this regular polygon around it."""
 
@@ -67,20 +71,40 @@ def import_mission(
     buildings: str | None = None,
     speed: float | None = None,
     buffer_m: float = 0.0,
+    terrain: str | None = None,
 ) -> ImportResult:
     """The scenario of the mission file ``name`` (a path or ``example:NAME``), with the
-    buildings of the GeoJSON file ``buildings`` (module docstring).
+    buildings of the GeoJSON file ``buildings`` (module docstring); ``terrain`` (None or
+    ``"flat"``) reads items given above terrain (docs/missions.md).
 
     Raises:
         ScenarioError: unreadable input or an item that cannot be flown, naming it.
     """
+    if terrain is not None and terrain not in TERRAIN_MODELS:
+        raise ScenarioError(
+            [
+                (
+                    "--terrain",
+                    terrain,
+                    "unknown terrain model; the one there is: flat (the ground at the planned "
+                    "home position's altitude)",
+                )
+            ],
+            name,
+        )
     text, source = read_input(name)
     try:
         kind, origin, items, hover, fence, warnings = _read(text, name)
         if speed is not None and not (math.isfinite(speed) and speed > 0):
             raise ConfigError("--speed", speed, "must be a speed > 0 [m/s]")
         mission_speed = speed if speed is not None else hover if hover else DEFAULT_SPEED
-        mission = interpret_items(items, origin, mission_speed)
+        mission = interpret_items(items, origin, mission_speed, terrain)
+        above = [item.label for item in items if item.frame in _TERRAIN_FRAMES]
+        if above and terrain is not None:
+            warnings.append(
+                f"--terrain {terrain}: {len(above)} item(s) above terrain ({', '.join(above)}) "
+                f"read above a flat ground at the home's altitude, {origin.alt:g} m AMSL"
+            )
         warnings.extend(mission.warnings)
         building_set: BuildingSet | None = None
         if buildings is not None:

@@ -8,6 +8,9 @@ A plan is ``{"fileType": "Plan", "version": 1, "groundStation": ..., "mission": 
 - ``mission.hoverSpeed`` [m/s]: the mission speed (multirotors fly it between waypoints);
 - ``mission.items``: each ``SimpleItem`` (``command``, ``frame``, ``params`` [7], null for
   NaN, ``autoContinue``) is interpreted by :mod:`waypoint_mpc.scenarios.mavlink_mission`;
+  an item in ``AltitudeMode`` 3 ("calculated above terrain") whose AMSL altitude
+  (``params[6]``) is null, because QGroundControl had no terrain data, is read as frame 10
+  with its ``Altitude`` (above terrain), which needs ``--terrain flat``;
   a ``ComplexItem`` (survey, corridor scan, structure scan) is refused: it is a pattern
   QGroundControl expands into waypoints on upload, and not the waypoints themselves;
 - ``geoFence.polygons`` (``{"inclusion", "polygon": [[lat, lon], ...], "version"}``) and
@@ -30,6 +33,8 @@ from typing import Any
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
 from waypoint_mpc.scenarios.mavlink_mission import (
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
     FRAME_MISSION,
     MissionItem,
     RouteToWrite,
@@ -86,14 +91,18 @@ def parse_plan(text: str) -> PlanFile:
     mission = data.get("mission")
     if not isinstance(mission, dict):
         raise ConfigError("mission", _short(mission), "a plan needs a mission object")
-    origin = _home(mission.get("plannedHomePosition"))
+    raw_items = mission.get("items")
+    try:
+        origin = _home(mission.get("plannedHomePosition"))
+    except ConfigError:
+        _refuse_terrain_without_home(raw_items)
+        raise
     hover = mission.get("hoverSpeed")
     hover_speed: float | None = None
     if hover is not None:
         if not (_is_number(hover) and math.isfinite(hover) and hover > 0):
             raise ConfigError("mission.hoverSpeed", hover, "must be a speed > 0 [m/s]")
         hover_speed = float(hover)
-    raw_items = mission.get("items")
     if not isinstance(raw_items, list):
         raise ConfigError("mission.items", _short(raw_items), "must be a list of mission items")
     items = tuple(_item(raw, f"mission.items.{i}") for i, raw in enumerate(raw_items))
@@ -112,6 +121,34 @@ def _home(home: Any) -> GeodeticOrigin:
         return GeodeticOrigin(float(home[0]), float(home[1]), float(home[2]))
     except ConfigError as exc:
         raise ConfigError(where, home, exc.reason) from None
+
+
+ALTITUDE_MODE_CALC_ABOVE_TERRAIN = 3
+"""QGroundControl's ``AltitudeMode`` "calculated above terrain": written in frame 0 with the
+AMSL altitude it computed from its terrain data (null without), ``Altitude`` above terrain."""
+
+
+def _above_terrain(raw: Any) -> bool:
+    return isinstance(raw, dict) and (
+        raw.get("frame") in (FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT)
+        or raw.get("AltitudeMode") == ALTITUDE_MODE_CALC_ABOVE_TERRAIN
+    )
+
+
+def _refuse_terrain_without_home(raw_items: Any) -> None:
+    """Heights above terrain are read above a ground at the home's altitude: without a
+    home, name the first such item."""
+    if not isinstance(raw_items, list):
+        return
+    for i, raw in enumerate(raw_items):
+        if _above_terrain(raw):
+            raise ConfigError(
+                f"mission.items.{i}",
+                "above terrain",
+                "an altitude above terrain is read above a flat ground at the planned home "
+                "position's altitude (--terrain flat), and the plan has no valid "
+                "mission.plannedHomePosition [latitude, longitude, altitude AMSL]",
+            )
 
 
 def _item(raw: Any, where: str) -> MissionItem:
@@ -147,6 +184,17 @@ def _item(raw: Any, where: str) -> MissionItem:
     auto = raw.get("autoContinue", True)
     if not isinstance(auto, bool):
         raise ConfigError(f"{where}.autoContinue", auto, "must be true or false")
+    mode = raw.get("AltitudeMode")
+    above: Any = raw.get("Altitude")
+    if (
+        mode == ALTITUDE_MODE_CALC_ABOVE_TERRAIN
+        and values[6] is None
+        and _is_number(above)
+        and math.isfinite(float(above))
+    ):
+        # No AMSL altitude was computed: what is known is the height above terrain.
+        values[6] = float(above)
+        return MissionItem(where, command, FRAME_GLOBAL_TERRAIN_ALT, tuple(values), auto, mode)
     return MissionItem(where, command, frame, tuple(values), auto)
 
 
