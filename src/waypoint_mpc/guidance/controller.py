@@ -135,6 +135,11 @@ class ControllerConfig:
             (``2 K N`` rows at most; separating mode).
         braking_fraction: ``f`` in (0, 1], the share of the acceleration box's authority the
             braking reference plans with (separating and corridor modes; ``mission``).
+        known_disturbance: ``F_d`` [N] (3,), the steady disturbance (wind) force the braking
+            reference and the corner speeds plan against (separating and corridor modes):
+            they use the authority of the braking box, the acceleration box shifted by
+            ``F_d / m`` (the net acceleration is ``u + F_d / m``), along the braking
+            direction (docs/method.md §11.3). The QP's thrust box is unchanged.
     """
 
     environment: EnvironmentBox
@@ -152,6 +157,7 @@ class ControllerConfig:
     avoidance: AvoidanceMode = AvoidanceMode.SEPARATING
     max_obstacles: int = DEFAULT_MAX_OBSTACLES
     braking_fraction: float = 0.6
+    known_disturbance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "avoidance", avoidance_mode(self.avoidance))
@@ -190,10 +196,27 @@ class ControllerConfig:
             )
         PredictionModel.build(self.period, self.horizon, self.control_horizon)  # validates N, M, T
         _ = self.acceleration_box  # validates the mass and that the thrust box holds hover
+        force = np.asarray(self.known_disturbance, dtype=float)
+        if force.shape != (3,) or not np.all(np.isfinite(force)):
+            raise ConfigError(
+                "disturbance.force", self.known_disturbance, "must be 3 finite numbers [N]"
+            )
+        object.__setattr__(self, "known_disturbance", tuple(float(f) for f in force))
 
     @property
     def acceleration_box(self) -> AccelerationBox:
         return self.thrust.acceleration_box(self.mass, self.gravity)
+
+    @property
+    def braking_box(self) -> AccelerationBox:
+        """The net accelerations [m/s^2] the vehicle can reach under the known steady
+        disturbance, ``u + F_d / m`` for ``u`` in the acceleration box: the braking rule's
+        authority (docs/method.md §11.3). The acceleration box itself without one."""
+        box = self.acceleration_box
+        if not any(self.known_disturbance):
+            return box
+        wind = np.asarray(self.known_disturbance) / self.mass
+        return AccelerationBox(lower=box.lower + wind, upper=box.upper + wind)
 
     @property
     def face_margin(self) -> float:
@@ -300,6 +323,7 @@ class GuidanceController:
         self.model = PredictionModel.build(config.period, config.horizon, config.control_horizon)
         self.H = cost_hessian(self.model, config.control_weight)
         self.acceleration_box = config.acceleration_box
+        self.braking_box = config.braking_box
         self._env_lower = config.environment.lower
         self._env_upper = config.environment.upper
         self._no_faces = (np.zeros((0, 3)), np.zeros(0))
@@ -338,6 +362,8 @@ class GuidanceController:
         self._command_scalars = own([cfg.period, cfg.mass, cfg.heading, cfg.gravity])
         box = self.acceleration_box
         self._limits = own([self._env_lower, self._env_upper, box.lower, box.upper])
+        brake = self.braking_box  # rows 4, 5: the braking rule's box (prepare_avoiding_step)
+        self._avoid_limits = own([*self._limits, brake.lower, brake.upper])
         self._F = own(model.F)
         self._G = own(model.G)
         self._normals = own(obstacles.normals)
@@ -639,7 +665,7 @@ class GuidanceController:
             x[3:],
             progress.target,
             mission,
-            self.acceleration_box,
+            self.braking_box,
             cfg.braking_fraction,
             self._face_margin + BRAKING_BUFFER,
             obstacles=seen,
@@ -864,7 +890,7 @@ class GuidanceController:
             self._G,
             self._Linv,
             self._GL,
-            self._limits,
+            self._avoid_limits,
             self._normals,
             self._offsets,
             self._starts,

@@ -706,6 +706,9 @@ def prepare_avoiding_step(
             step]`` (5,) int, updated.
         scalars: ``[v, lambda, T, beta, face margin, braking fraction, braking buffer, mode
             code, K]``.
+        limits: as :func:`prepare_step`'s (rows ``r_min, r_max, u_min, u_max``), then the
+            braking box's ``lower, upper`` [m/s^2] (6, 3): the acceleration box shifted by the
+            known steady disturbance, which the braking reference and corner speeds use.
         Linv: ``L^-1`` (3M, 3M) with ``L L' = 2 H``; GL: ``G L^-T`` (3N, 3M): the QP is
             solved in ``w = L' dU``, where its Hessian is the identity (see ``solver``).
         spheres: per obstacle (p, 4) a strictly interior centre (the projections' start)
@@ -740,8 +743,10 @@ def prepare_avoiding_step(
     margin, fraction, buffer = scalars[4], scalars[5], scalars[6]
     mode = int(scalars[7])
     capacity = int(scalars[8])
-    u_lower = limits[2]
-    u_upper = limits[3]
+    # The braking rule's box (rows 4, 5): the acceleration box shifted by the known steady
+    # disturbance (controller.ControllerConfig.braking_box); rows 2, 3 bound the QP.
+    u_lower = limits[4]
+    u_upper = limits[5]
 
     # --- switching [4.27] ------------------------------------------------------------
     target, finished = _switch(waypoints, position, detection, progress)

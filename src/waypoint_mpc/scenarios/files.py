@@ -738,6 +738,11 @@ class Scenario(_Strict):
             softening=SofteningSettings(penalty=c.slack_penalty),
             obstacle_margin=c.obstacle_margin,
             avoidance=c.avoidance,
+            known_disturbance=(
+                float(self.disturbance.force[0]),
+                float(self.disturbance.force[1]),
+                float(self.disturbance.force[2]),
+            ),
         )
 
     def build_controller(self) -> GuidanceController:
