@@ -45,6 +45,13 @@ code                                severity  meaning
 ``braking-distance``                warning   at the reference speed the velocity into the
                                               face the controller will impose cannot be
                                               cancelled within the perception radius
+``braking-wind``                    warning   separating and corridor modes with a steady
+                                              disturbance: at a waypoint where the vehicle
+                                              stops, stopping from the leg's speed with the
+                                              authority the wind leaves along the leg takes
+                                              more than the room: the leg plus the free
+                                              distance beyond the waypoint to the
+                                              environment box or the first obstacle
 ``avoidance-off``                   warning   ``beta = 0`` with obstacles: none is avoided
 ``obstacle-outside-environment``    warning   an obstacle lies wholly outside the environment
 ==================================  ========  ================================================
@@ -79,6 +86,18 @@ Decisions:
   ``T^2/8 max|u|``). It is a worst case: it assumes the vehicle is still at ``v`` when it
   perceives the obstacle (one slowing for a waypoint just before the face needs less, one
   overshooting a waypoint towards it needs this).
+- **Braking against the wind** (``braking-wind``, separating and corridor modes, a nonzero
+  ``disturbance.force``): their braking reference and corner speeds plan with the braking
+  box, the acceleration box shifted by ``a_d = F_d / m`` (docs/method.md §11.3), so the
+  reference stops at a stop waypoint (the last, or one with a hold) with what the wind
+  leaves. At a stop waypoint ``b`` of a leg ``a -> b`` flown at ``v``, with ``e`` the
+  leg's direction and ``a_net`` the largest net deceleration against ``e``
+  (:func:`braking_deceleration` along ``-e``, the disturbance included), the warning fires
+  when ``v^2 / (2 a_net) > |b - a| + d_ahead``, ``d_ahead`` the free distance from ``b``
+  along ``e`` to the environment box or the first obstacle on that ray: entering the leg
+  at ``v``, not even the whole thrust box stops the vehicle before what lies beyond. A
+  warning, not an error: the reference slows down from the leg's start, and the check
+  assumes the worst case of arriving at ``v``.
 - ``beta = 0``: only ``avoidance-off`` is reported for the obstacles; the face and braking
   checks concern avoidance and are skipped.
 - **Planning.** With ``planning.enabled`` the legs the user wrote are not what flies: the
@@ -157,6 +176,7 @@ class CheckCode(enum.Enum):
     LEG_SHORTER_THAN_DETECTION = "leg-shorter-than-detection"
     NO_EXTERIOR_FACE = "no-exterior-face"
     BRAKING_DISTANCE = "braking-distance"
+    BRAKING_WIND = "braking-wind"
     AVOIDANCE_OFF = "avoidance-off"
     OBSTACLE_OUTSIDE_ENVIRONMENT = "obstacle-outside-environment"
     NO_ROUTE = "no-route"
@@ -445,6 +465,13 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         margin=config.face_margin if config is not None else None,
         accel=accel,
     )
+    if (
+        accel is not None
+        and environment is not None
+        and speed_ok
+        and scenario.controller.avoidance is not AvoidanceMode.FACE
+    ):
+        _check_wind_braking(out, scenario, waypoints, environment, obstacles, labels, accel)
     if planning and environment is not None and not out.has_errors():
         _check_route(out, scenario)
     _check_planned_route(out, scenario, waypoints)
@@ -800,3 +827,96 @@ def _check_braking(
         f"{available:.3g} m remain once it is perceived: the path may enter the obstacle; "
         f"{slower}raise controller.perception_radius to >= {beta_needed:.3g} m",
     )
+
+
+def _ray_room(
+    origin: FloatArray,
+    direction: FloatArray,
+    environment: EnvironmentBox,
+    obstacles: ObstacleSet,
+) -> tuple[float, str]:
+    """Free distance [m] from ``origin`` along the unit ``direction`` to the environment box's
+    boundary or the first obstacle on the ray, and what it meets there."""
+    ahead, what = math.inf, "the environment box"
+    for i in range(3):
+        d = float(direction[i])
+        if d > 1e-12:
+            ahead = min(ahead, (float(environment.upper[i]) - float(origin[i])) / d)
+        elif d < -1e-12:
+            ahead = min(ahead, (float(environment.lower[i]) - float(origin[i])) / d)
+    ahead = max(ahead, 0.0)
+    end = origin + ahead * direction
+    lo, hi = np.minimum(origin, end), np.maximum(origin, end)
+    near = np.flatnonzero(
+        np.all(obstacles.lower <= hi, axis=1) & np.all(obstacles.upper >= lo, axis=1)
+    )
+    for k in near.tolist():
+        # Cyrus-Beck: the ray's parameter interval inside obstacle k.
+        t0, t1 = 0.0, ahead
+        start, stop = int(obstacles.face_starts[k]), int(obstacles.face_starts[k + 1])
+        for r in range(start, stop):
+            n, h = obstacles.normals[r], float(obstacles.offsets[r])
+            rate = float(n @ direction)
+            slack = h - float(n @ origin)
+            if abs(rate) < 1e-15:
+                if slack < 0.0:
+                    t0, t1 = 1.0, 0.0
+                    break
+                continue
+            t = slack / rate
+            if rate > 0.0:
+                t1 = min(t1, t)
+            else:
+                t0 = max(t0, t)
+        if t0 <= t1 and t0 < ahead:
+            ahead, what = t0, f"obstacle {k}"
+    return ahead, what
+
+
+def _check_wind_braking(
+    out: _Collector,
+    scenario: Scenario,
+    waypoints: FloatArray,
+    environment: EnvironmentBox,
+    obstacles: ObstacleSet,
+    labels: list[str],
+    accel: tuple[FloatArray, FloatArray, FloatArray],
+) -> None:
+    """``braking-wind`` (module docstring): stop waypoints the wind leaves too little room."""
+    lower, upper, wind = accel
+    if not np.any(wind):
+        return
+    mission = scenario.mission
+    holds = mission.holds_s or []
+    last = waypoints.shape[0] - 1
+    for j in range(last):
+        stop = j + 1 == last or (j + 1 < len(holds) and holds[j + 1] > 0.0)
+        if not stop:
+            continue
+        a, b = waypoints[j], waypoints[j + 1]
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:
+            continue
+        e = (b - a) / length
+        speeds = mission.leg_speeds or []
+        leg_speed = speeds[j] if j < len(speeds) else None
+        v = float(leg_speed if leg_speed is not None else mission.speed)
+        decel = braking_deceleration(lower, upper, -e, wind)
+        if decel <= 0.0:
+            continue  # disturbance-uncompensable says why
+        needed = v * v / (2.0 * decel)
+        ahead, what = _ray_room(b, e, environment, obstacles)
+        if what.startswith("obstacle "):
+            what = labels[int(what.split()[1])]
+        if needed <= length + ahead:
+            continue
+        slower = math.sqrt(2.0 * decel * (length + ahead))
+        out.warning(
+            CheckCode.BRAKING_WIND,
+            f"mission.waypoints.{j + 1}",
+            f"stopping here from {v:.3g} m/s against the disturbance takes {needed:.3g} m at "
+            f"the {decel:.3g} m/s^2 the wind leaves along leg {j}->{j + 1}, but the leg is "
+            f"{length:.3g} m and {what} lies {ahead:.3g} m beyond the waypoint: arriving at "
+            f"speed the vehicle cannot stop before it; lower the leg's speed to <= "
+            f"{slower:.3g} m/s or move the waypoint away from it",
+        )

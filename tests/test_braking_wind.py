@@ -1,0 +1,99 @@
+"""Braking that knows the wind (docs/method.md §11.3): in the separating and corridor modes
+the braking reference and the corner speeds plan with the braking box, the acceleration
+box shifted by the scenario's steady disturbance; ``check`` warns (``braking-wind``) where
+a stop waypoint leaves too little room to stop against it. The issue's wall case: a 100 m
+world, 0.66 N of wind towards a wall, 3 m/s, the last waypoint 3.6 m from the wall."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.evaluation.preflight import CheckCode, check_scenario
+from waypoint_mpc.scenarios.files import Scenario, apply_override
+
+WALL_CASE: dict[str, Any] = {
+    "name": "wind-towards-a-wall",
+    "plant": "point-mass",
+    "mission": {"speed": 3.0, "waypoints": [[10.0, 50.0, 10.0], [96.4, 50.0, 10.0]]},
+    "environment": {"min": [0, 0, 0], "max": [100, 100, 20]},
+    "disturbance": {"force": [0.66, 0.0, 0.0]},
+    "simulation": {"max_time": 80},
+}
+
+
+def scenario(*overrides: str) -> Scenario:
+    data = WALL_CASE
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    return Scenario.model_validate(data)
+
+
+def test_the_braking_box_is_the_acceleration_box_shifted_by_the_wind() -> None:
+    config = scenario().build_controller_config()
+    box, brake = config.acceleration_box, config.braking_box
+    np.testing.assert_array_equal(brake.lower, box.lower + np.array([0.66, 0.0, 0.0]))
+    np.testing.assert_array_equal(brake.upper, box.upper + np.array([0.66, 0.0, 0.0]))
+    # Braking a motion along +x (with the wind) has 1 - 0.66 m/s^2 left; braking one along
+    # -x (into the wind) gets 1 + 0.66.
+    assert brake.authority(np.array([-1.0, 0.0, 0.0])) == pytest.approx(0.34)
+    assert brake.authority(np.array([1.0, 0.0, 0.0])) == pytest.approx(1.66)
+    # Without a disturbance it is the acceleration box itself: nothing else changes.
+    still = scenario("disturbance.force=[0, 0, 0]").build_controller_config()
+    assert still.braking_box.lower.tolist() == still.acceleration_box.lower.tolist()
+    assert still.braking_box.upper.tolist() == still.acceleration_box.upper.tolist()
+
+
+def test_the_controller_refuses_a_disturbance_that_is_not_three_numbers() -> None:
+    from waypoint_mpc.errors import ConfigError
+    from waypoint_mpc.guidance.controller import ControllerConfig
+
+    base = scenario().build_controller_config()
+    with pytest.raises(ConfigError, match=r"disturbance\.force"):
+        ControllerConfig(base.environment, base.thrust, known_disturbance=(1.0, float("nan"), 0))
+
+
+@pytest.mark.slow
+def test_the_wall_case_completes_without_leaving_the_environment() -> None:
+    from waypoint_mpc.evaluation.runs import run_scenario
+
+    s = scenario()
+    assert check_scenario(s).ok
+    outcome = run_scenario(s)
+    summary = outcome.summary
+    assert summary.passed, summary.verdict_message
+    assert float(outcome.result.positions[:, 0].max()) < 100.0
+
+
+def test_check_warns_where_the_wind_leaves_too_little_room_to_stop() -> None:
+    # 0.9 N towards the wall leaves 0.1 m/s^2: stopping from 3 m/s takes 45 m, and the
+    # 20 m leg and the 3.6 m beyond the waypoint are 23.6 m.
+    s = scenario("disturbance.force=[0.9, 0, 0]", "mission.waypoints.0=[76.4, 50, 10]")
+    report = check_scenario(s)
+    found = [f for f in report.findings if f.code is CheckCode.BRAKING_WIND]
+    assert len(found) == 1
+    finding = found[0]
+    assert finding.item == "mission.waypoints.1"
+    assert "takes 45 m" in finding.message and "the environment box lies 3.6 m" in finding.message
+    # The advice is the speed that stops within the room: sqrt(2 * 0.1 * 23.6).
+    assert f"<= {np.sqrt(2 * 0.1 * 23.6):.3g} m/s" in finding.message
+    # An obstacle on the ray beyond the waypoint is what lies ahead when it is nearer.
+    blocked = scenario(
+        "disturbance.force=[0.9, 0, 0]",
+        "mission.waypoints.0=[76.4, 50, 10]",
+        "obstacles=[{name: post, box: {min: [98, 45, 0], max: [99, 55, 20]}}]",
+    )
+    messages = [
+        f.message for f in check_scenario(blocked).findings if f.code is CheckCode.BRAKING_WIND
+    ]
+    assert len(messages) == 1 and "obstacles.0 (post) lies 1.6 m" in messages[0]
+
+
+def test_face_mode_and_calm_air_have_no_wind_braking_finding() -> None:
+    for overrides in (("controller.avoidance=face",), ("disturbance.force=[0, 0, 0]",)):
+        s = scenario(
+            "disturbance.force=[0.9, 0, 0]", "mission.waypoints.0=[76.4, 50, 10]", *overrides
+        )
+        assert CheckCode.BRAKING_WIND not in check_scenario(s).codes()
