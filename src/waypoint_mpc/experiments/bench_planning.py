@@ -11,6 +11,14 @@ beforehand); the compiled kernels are loaded by one untimed warm-up call first.
   city (:func:`city`): 1,000 box buildings, 10 x 10 blocks of 10 on a 100 m grid
   (1 km x 1 km, 20 m streets, 2 m gaps between buildings), heights uniform 10-50 m, cruise
   altitude 30 m, so legs must pass around and over buildings; c = 1.5 m.
+- ``plan_s_openings``: median of 3 planning times [s] of a wall across the whole flight
+  volume with one 4 m x 4 m window framed by four boxes, off the line between the two
+  waypoints (the second tier of nodes, ``planning.openings``), c = 1.13 m (3 m/s).
+- ``openings_completeness``: the share of the :data:`OPENING_FAMILY` missions of
+  :func:`~waypoint_mpc.world.opening_worlds.opening_mission` (windows, doors and slots from
+  ``2c + 1 cm`` to ``5c`` wide, walls of 2 to 6 boxes, turned or not, one or two deep; a
+  route keeping c exists in each by construction) that the planner finds a route for
+  keeping c; ``openings_plan_s_max`` the slowest of them.
 - ``path_length_ratio_vs_grid``: the largest ratio, over a few small worlds, of the
   planner's length to a grid-search optimum (26-connected Dijkstra on a 0.5 m grid of the
   points at exact distance >= c from every obstacle, then string-pulled with the same exact
@@ -132,6 +140,58 @@ def grid_length(
     return float(np.linalg.norm(np.diff(np.array(pulled), axis=0), axis=1).sum())
 
 
+OPENING_FAMILY = 200
+"""Missions (seeds 0..199) of the openings family the completeness rate is taken over."""
+
+
+def window_wall_mission() -> tuple[FloatArray, list[Polytope], EnvironmentBox]:
+    """The ``plan_s_openings`` mission: waypoints (2, 3), the wall's 4 boxes, the box."""
+    environment = EnvironmentBox(np.array([-20.0, -20.0, 0.0]), np.array([20.0, 20.0, 20.0]))
+    lo, hi = environment.lower, environment.upper
+    x0, x1, z0, z1 = 3.0, 7.0, 2.0, 6.0  # the window
+    wall = [
+        Polytope.from_box([lo[0] - 1, -0.25, -1], [x0, 0.25, hi[2] + 1], name="left"),
+        Polytope.from_box([x1, -0.25, -1], [hi[0] + 1, 0.25, hi[2] + 1], name="right"),
+        Polytope.from_box([x0, -0.25, -1], [x1, 0.25, z0], name="below"),
+        Polytope.from_box([x0, -0.25, z1], [x1, 0.25, hi[2] + 1], name="above"),
+    ]
+    return np.array([[-2.0, -8.0, 7.0], [9.0, 8.0, 3.0]]), wall, environment
+
+
+def opening_benchmarks() -> dict[str, float]:
+    """``plan_s_openings``, ``openings_completeness``, ``openings_plan_s_max``."""
+    from waypoint_mpc.planning import NoRouteError
+    from waypoint_mpc.world.opening_worlds import opening_mission
+
+    waypoints, wall, environment = window_wall_mission()
+    plan_route(waypoints, wall, environment, 1.13)  # warm-up
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        plan_route(waypoints, wall, environment, 1.13)
+        times.append(time.perf_counter() - t0)
+    found = 0
+    slowest = 0.0
+    for seed in range(OPENING_FAMILY):
+        mission = opening_mission(seed)
+        t0 = time.perf_counter()
+        try:
+            route = plan_route(
+                mission.waypoints, mission.obstacles, mission.environment, mission.clearance,
+                corridors=False,
+            )  # fmt: skip
+        except NoRouteError:
+            continue
+        finally:
+            slowest = max(slowest, time.perf_counter() - t0)
+        found += bool(float(route.leg_distance_m.min()) >= mission.clearance - 1e-9)
+    return {
+        "plan_s_openings": float(np.median(times)),
+        "openings_completeness": found / OPENING_FAMILY,
+        "openings_plan_s_max": slowest,
+    }
+
+
 def planning_benchmarks() -> dict[str, float]:
     """The figures of the module docstring."""
     warm = random_world(0, n_obstacles=(15, 15))
@@ -165,4 +225,5 @@ def planning_benchmarks() -> dict[str, float]:
             np.linalg.norm(np.diff(CITY_WAYPOINTS, axis=0), axis=1).sum()
         ),
         "path_length_ratio_vs_grid": float(max(ratios)),
+        **opening_benchmarks(),
     }
