@@ -212,6 +212,15 @@ CASES = [
         ("mission.speed=1",),
     ),
     Case(
+        # Separating mode, 0.95 N along leg 1->2 (+y): 0.05 m/s^2 left to stop from 2 m/s
+        # takes 40 m; the leg is 6 m and the box's face 14 m beyond waypoint 2.
+        CheckCode.BRAKING_WIND,
+        Severity.WARNING,
+        "mission.waypoints.2",
+        ("controller.avoidance=separating", "disturbance.force=[0, 0.95, 0]", "mission.speed=2"),
+        ("controller.avoidance=separating", "disturbance.force=[0, 0.8, 0]", "mission.speed=2"),
+    ),
+    Case(
         CheckCode.AVOIDANCE_OFF,
         Severity.WARNING,
         "controller.perception_radius",
@@ -320,6 +329,7 @@ def test_codes_have_stable_string_values() -> None:
         "leg-shorter-than-detection",
         "no-exterior-face",
         "braking-distance",
+        "braking-wind",
         "avoidance-off",
         "obstacle-outside-environment",
         "no-route",
