@@ -220,7 +220,8 @@ class ModelArrays(structref.StructRefProxy):  # type: ignore[misc]
     """The prediction matrices ``F`` (3N, 9), ``G`` (3N, 3M) (docs/method.md §2); ``Linv``
     ``L^-1`` (3M, 3M) with ``L L' = 2 H`` and ``GL`` ``G L^-T`` (3N, 3M), the QP in ``w = L'
     dU`` (``solver``; empty (0, 0) in face mode); ``limits`` rows ``r_min, r_max, u_min,
-    u_max`` (4, 3)."""
+    u_max`` (4, 3); in the per-stage modes two more rows, the braking box's lower and upper
+    bounds [m/s^2] (6, 3): the acceleration box shifted by the known steady disturbance."""
 
     __slots__ = ()
 

@@ -1266,8 +1266,10 @@ def prepare_avoiding_step(
     buffer = settings[BRAKING_BUFFER]
     mode = int(settings[MODE])
     capacity = int(settings[MAX_OBSTACLES])
-    u_lower = limits[2]
-    u_upper = limits[3]
+    # The braking rule's box (rows 4, 5): the acceleration box shifted by the known steady
+    # disturbance (controller.ControllerConfig.braking_box); rows 2, 3 bound the QP.
+    u_lower = limits[4]
+    u_upper = limits[5]
 
     target, finished = _switch(waypoints, position, detection, progress)
     leg = progress[LEG]
