@@ -126,21 +126,18 @@ class ScanScene:
         inside = np.all(self.lo <= upper, axis=1) & np.all(self.hi >= lower, axis=1)
         return np.flatnonzero(inside)
 
+    def planes(self, radius: float) -> kernels.ObstaclePlanes:
+        return kernels.ObstaclePlanes(
+            self.A, self.support + radius, self.start, self.stop, self.lo, self.hi
+        )
+
     def hit(self, a: np.ndarray, b: np.ndarray, radius: float) -> int:
-        return int(
-            kernels.segment_hit(
-                a, b, self.A, self.support + radius, self.start, self.stop, self.lo, self.hi,
-                self.every,
-            )
-        )  # fmt: skip
+        return int(kernels.segment_hit(a, b, self.planes(radius), self.every))
 
     def entered(self, a: np.ndarray, b: np.ndarray, radius: float) -> list[int]:
         n = len(self.every)
         intervals, hit = np.empty((n, 2)), np.empty(n, dtype=np.int64)
-        count = kernels.segment_hits_all(
-            a, b, self.A, self.support + radius, self.start, self.stop, self.lo, self.hi,
-            self.every, intervals, hit,
-        )  # fmt: skip
+        count = kernels.segment_hits_all(a, b, self.planes(radius), self.every, intervals, hit)
         return hit[:count].tolist()
 
 
@@ -230,10 +227,7 @@ def test_graph_nodes_are_those_of_the_scan_and_the_compiled_path_matches_its_ref
         along_edges += int(on_edges.sum())
         # Every node keeps outside every other inflated obstacle (by NODE_OFFSET).
         others = np.delete(scan.every, k)
-        inside = kernels.points_inside(
-            np.ascontiguousarray(nodes.points), scan.A, scan.support + c, scan.start,
-            scan.stop, scan.lo, scan.hi, others,
-        )  # fmt: skip
+        inside = kernels.points_inside(np.ascontiguousarray(nodes.points), scan.planes(c), others)
         assert not inside.any()
     assert along_edges > 1000
     assert NODE_OFFSET > 0.0
@@ -350,10 +344,8 @@ def test_the_grid_traversal_finds_every_candidate_whose_cells_the_segment_touche
     touched_total = one_cell = 0
     for a, b in _segments(rng, scene, 25):
         member = rng.random(n) < rng.choice([0.3, 1.0])
-        count = kernels.segment_cells(
-            a, b, scene.lo, scene.hi, member, grid.params, grid.starts, grid.items,
-            grid.stamps, out,
-        )  # fmt: skip
+        grid_arrays = kernels.GridArrays(grid.params, grid.starts, grid.items, grid.stamps)
+        count = kernels.segment_cells(a, b, scene.planes(1.0), member, grid_arrays, out)
         found = out[:count].tolist()
         assert len(set(found)) == count  # each obstacle once
         meets = member & _box_meets(a, b, scene.lo, scene.hi)
@@ -391,31 +383,28 @@ def test_the_grid_segment_tests_answer_what_the_full_scans_answer(which: str) ->
         candidates = np.flatnonzero(rng.random(n) < fraction).astype(np.int64)
         member = scene.membership(candidates)
         for radius in (scene.clearance, 0.5 * scene.clearance):
-            rhs = scene.rhs(radius)
-            scan = (scene.A, rhs, scene.start, scene.stop, scene.lo, scene.hi, candidates)
+            scan = (scene.planes(radius), candidates)
             arrays = scene.segment_arrays(candidates, member, radius)
             first = kernels.segment_hit(a, b, *scan)
-            assert kernels.grid_segment_hit(a, b, *arrays) == first
-            assert kernels.grid_segment_blocked(a, b, *arrays) == (first >= 0)
+            assert kernels.grid_segment_hit(a, b, arrays) == first
+            assert kernels.grid_segment_blocked(a, b, arrays) == (first >= 0)
             hits += first >= 0
             m = candidates.shape[0]
             ref_iv, ref_hit = np.empty((m, 2)), np.empty(m, dtype=np.int64)
             iv, hit = np.empty((m, 2)), np.empty(m, dtype=np.int64)
             count = kernels.segment_hits_all(a, b, *scan, ref_iv, ref_hit)
-            assert kernels.grid_segment_hits_all(a, b, *arrays, iv, hit) == count
+            assert kernels.grid_segment_hits_all(a, b, arrays, iv, hit) == count
             assert np.array_equal(hit[:count], ref_hit[:count])
             assert np.array_equal(iv[:count], ref_iv[:count])
         targets = np.array([q for _, q in segments[index : index + 12]])
         rows = rng.permutation(targets.shape[0]).astype(np.int64)
         arrays = scene.segment_arrays(candidates, member, scene.clearance)
-        scan_c = (scene.A, scene.rhs(scene.clearance), scene.start, scene.stop)
-        expected = kernels.first_free(
-            a, np.ascontiguousarray(targets[rows]), *scan_c, scene.lo, scene.hi, candidates
-        )
-        assert kernels.grid_first_free(a, targets, rows, *arrays) == expected
+        planes_c = scene.planes(scene.clearance)
+        expected = kernels.first_free(a, np.ascontiguousarray(targets[rows]), planes_c, candidates)
+        assert kernels.grid_first_free(a, targets, rows, arrays) == expected
         points = np.array([p for p, _ in segments[index : index + 12]] + [a, b])
-        inside = kernels.points_inside(points, *scan_c, scene.lo, scene.hi, candidates)
-        assert np.array_equal(kernels.grid_points_inside(points, *arrays), inside)
+        inside = kernels.points_inside(points, planes_c, candidates)
+        assert np.array_equal(kernels.grid_points_inside(points, arrays), inside)
     assert hits > 40
 
 

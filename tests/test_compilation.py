@@ -19,7 +19,7 @@ import pytest
 
 from waypoint_mpc import compilation
 
-CALLEE = '''\
+CALLEE = """\
 import numba
 
 from waypoint_mpc.compilation import compiled, inlined
@@ -43,9 +43,9 @@ def plain_inlined_value():
 @numba.njit(cache=True)
 def plain_compiled_value():
     return 10.0
-'''
+"""
 
-CALLER = '''\
+CALLER = """\
 import numba
 
 from waypoint_mpc.compilation import compiled
@@ -76,7 +76,7 @@ def plain_through_inlined():
 @numba.njit(cache=True)
 def plain_through_compiled():
     return plain_compiled_value() + 0.5
-'''
+"""
 
 PROBE = """\
 import json

@@ -35,6 +35,7 @@ and functions compile without a disk cache (never a cache that can go stale).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import re
@@ -152,14 +153,14 @@ def source_digest(module: str) -> str:
 def _source_keyed(locator: type[Any]) -> type[Any]:
     """``locator`` (a numba cache locator) with :func:`source_digest` as its source stamp."""
 
-    def __init__(self: Any, py_func: Callable[..., Any], py_file: str) -> None:
+    def initialise(self: Any, py_func: Callable[..., Any], py_file: str) -> None:
         locator.__init__(self, py_func, py_file)
         self._module_name = py_func.__module__
 
     def get_source_stamp(self: Any) -> str:
         return source_digest(self._module_name)
 
-    namespace = {"__init__": __init__, "get_source_stamp": get_source_stamp}
+    namespace = {"__init__": initialise, "get_source_stamp": get_source_stamp}
     return type(f"SourceKeyed{locator.__name__}", (locator,), namespace)
 
 
@@ -181,11 +182,10 @@ numba without the internals this module uses: then nothing is cached on disk.)""
 def _compile(function: F, **options: Any) -> F:
     dispatcher = numba.njit(nogil=True, **options)(function)
     if _CACHE is not None and isinstance(dispatcher, _Dispatcher):
-        try:
-            # What Dispatcher.enable_caching does, with the source-keyed cache.
-            dispatcher._cache = _CACHE(dispatcher.py_func)
-        except RuntimeError:  # no writable cache location: compile in each process
-            pass
+        # What Dispatcher.enable_caching does, with the source-keyed cache; without a
+        # writable cache location (numba raises), compile in each process.
+        with contextlib.suppress(RuntimeError):
+            cast(Any, dispatcher)._cache = _CACHE(dispatcher.py_func)
     return cast(F, dispatcher)
 
 

@@ -12,30 +12,21 @@ numpy's matrix products (BLAS, fused multiply-adds) may round a face distance's 
 differently, and the projection's warm start differs with the samples given, so the
 figures agree to rounding (about 1e-14 m).
 
-:func:`near_distances` compiles ``polytope_kernels.min_point_distance`` into itself; numba's
-on-disk cache does not notice when that changes: touch this file too.
+:func:`near_distances` compiles ``polytope_kernels.min_point_distance`` into itself (the
+compile cache follows that module: ``waypoint_mpc.compilation``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any, TypeVar, cast
 
-import numba
 import numpy as np
 
+from waypoint_mpc.compilation import compiled
 from waypoint_mpc.world.polytope_kernels import min_point_distance
 
-_F = TypeVar("_F", bound=Callable[..., Any])
 
-
-def _compiled(function: _F) -> _F:
-    """nopython, ``cache=True``, ``nogil=True``; no fastmath (results stay IEEE exact)."""
-    return cast(_F, numba.njit(cache=True, nogil=True)(function))
-
-
-@_compiled
+@compiled
 def segment_contacts(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -95,7 +86,7 @@ def segment_contacts(
     return overlap, depth
 
 
-@_compiled
+@compiled
 def near_distances(
     normals: np.ndarray,
     offsets: np.ndarray,

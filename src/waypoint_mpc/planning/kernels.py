@@ -3,9 +3,12 @@
 The planner asks "does this segment enter the interior of any inflated obstacle?" tens of
 thousands of times per route; in numpy each question costs a dozen array calls, compiled it
 costs a few hundred floating-point operations. Every function takes the obstacles as one
-stacked H-form: rows ``A[start[k]:stop[k]]`` with right-hand sides ``rhs`` (already offset
-by the radius) belong to obstacle ``k``, whose axis-aligned bounding box is ``lo[k], hi[k]``
-(a cheap first rejection), and a list ``candidates`` of the obstacle indices to test.
+stacked H-form, :class:`ObstaclePlanes`: rows ``A[start[k]:stop[k]]`` with right-hand sides
+``rhs`` (already offset by the radius) belong to obstacle ``k``, whose axis-aligned bounding
+box is ``lo[k], hi[k]`` (a cheap first rejection), and a list ``candidates`` of the obstacle
+indices to test. The grid tests take all they need after the segment as one
+:class:`SegmentArrays` (the planes, the candidates and their mask, the grid's
+:class:`GridArrays`, a scratch), built once per candidate set.
 
 :func:`edge_nodes` walks the edges of one obstacle's node polytope and writes the graph
 nodes along them (``scene.Scene.nodes_of``; its reference is
@@ -45,33 +48,24 @@ point first. The decision ``t0 < t1`` is computed without branches (:func:`_meet
 same quotients as :func:`_clip`). A segment that would cross more cells than there are
 candidates (or has non-finite coordinates) takes the scan.
 
-**The search loop.** :func:`lazy_astar_run` is ``search.lazy_astar``'s loop compiled, its
-edges decided by these tests (``search.lazy_astar_grid`` drives it and says why); it lives
-here so that numba's cache, which does not notice changes to compiled functions imported
-from another file, sees the tests it calls.
-
-``cache=True`` stores the machine code beside this file (``__pycache__``); it is invalidated
-when this file changes, and nothing here calls code compiled elsewhere (the grid is read
-through its arrays, not through ``world.spatial_index``'s compiled functions).
+The compiled search loop (``search.lazy_astar_grid``) decides its edges with
+:func:`grid_segment_blocker` and :func:`segment_enters`. Everything here is compiled with
+``waypoint_mpc.compilation`` (its disk cache follows the modules a function imports).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any, NamedTuple, TypeVar, cast
+from typing import NamedTuple
 
-import numba
 import numpy as np
 
-_F = TypeVar("_F", bound=Callable[..., Any])
+from waypoint_mpc.compilation import compiled
 
 
-class SegmentArrays(NamedTuple):
-    """The arguments of the grid tests after the segment (``grid_segment_blocked(a, b,
-    *arrays)``): the obstacles' stacked planes ``A`` (rows) and right-hand sides ``rhs``,
-    their rows ``start, stop`` and boxes ``lo, hi`` (n, 3), the candidates (ascending) and
-    their mask ``member`` (n,), the grid (``params, starts, items``, its ``stamps``) and a
-    scratch ``found`` (n,)."""
+class ObstaclePlanes(NamedTuple):
+    """The obstacles inflated by one radius, stacked: planes ``A`` (rows, 3) and right-hand
+    sides ``rhs`` (rows,), obstacle ``k``'s rows ``start[k]:stop[k]`` and its box ``lo[k],
+    hi[k]`` (n, 3) [m]."""
 
     A: np.ndarray
     rhs: np.ndarray
@@ -79,12 +73,27 @@ class SegmentArrays(NamedTuple):
     stop: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    candidates: np.ndarray
-    member: np.ndarray
+
+
+class GridArrays(NamedTuple):
+    """``world.spatial_index.ObstacleGrid``'s arrays: ``params`` (origin, cell size, cell
+    counts), the CSR cells ``starts, items`` and the ``stamps`` scratch (n + 1,)."""
+
     params: np.ndarray
     starts: np.ndarray
     items: np.ndarray
     stamps: np.ndarray
+
+
+class SegmentArrays(NamedTuple):
+    """What the grid tests take after the segment (``grid_segment_blocked(a, b, arrays)``):
+    the ``planes``, the ``candidates`` (ascending) and their mask ``member`` (n,), the
+    ``grid`` and a scratch ``found`` (n,)."""
+
+    planes: ObstaclePlanes
+    candidates: np.ndarray
+    member: np.ndarray
+    grid: GridArrays
     found: np.ndarray
 
 
@@ -94,11 +103,7 @@ GRID_MARGIN = 1e-6
 few thousand cells), so no cell the segment touches is missed."""
 
 
-def _compiled(function: _F) -> _F:
-    return cast(_F, numba.njit(cache=True, nogil=True)(function))
-
-
-@_compiled
+@compiled
 def _clip(
     a: np.ndarray,
     b: np.ndarray,
@@ -132,7 +137,7 @@ def _clip(
     return t0, t1
 
 
-@_compiled
+@compiled
 def _box_misses(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> bool:
     for i in range(3):  # noqa: SIM110 - numba compiles loops, not generators
         if max(a[i], b[i]) <= lo[k, i] or min(a[i], b[i]) >= hi[k, i]:
@@ -140,39 +145,26 @@ def _box_misses(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, k:
     return False
 
 
-@_compiled
+@compiled
 def segment_hit(
-    a: np.ndarray,
-    b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
+    a: np.ndarray, b: np.ndarray, planes: ObstaclePlanes, candidates: np.ndarray
 ) -> int:
     """First obstacle of ``candidates`` whose interior ``a -> b`` enters, or -1."""
     for j in range(candidates.shape[0]):
         k = candidates[j]
-        if _box_misses(a, b, lo, hi, k):
+        if _box_misses(a, b, planes.lo, planes.hi, k):
             continue
-        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
+        t0, t1 = _clip(a, b, planes.A, planes.rhs, planes.start[k], planes.stop[k])
         if t0 < t1:
             return k
     return -1
 
 
-@_compiled
+@compiled
 def segment_hits_all(
     a: np.ndarray,
     b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
+    planes: ObstaclePlanes,
     candidates: np.ndarray,
     intervals: np.ndarray,
     hit: np.ndarray,
@@ -182,9 +174,9 @@ def segment_hits_all(
     n = 0
     for j in range(candidates.shape[0]):
         k = candidates[j]
-        if _box_misses(a, b, lo, hi, k):
+        if _box_misses(a, b, planes.lo, planes.hi, k):
             continue
-        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
+        t0, t1 = _clip(a, b, planes.A, planes.rhs, planes.start[k], planes.stop[k])
         if t0 < t1:
             hit[n] = k
             intervals[n, 0] = t0
@@ -193,37 +185,21 @@ def segment_hits_all(
     return n
 
 
-@_compiled
+@compiled
 def first_free(
-    origin: np.ndarray,
-    targets: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
+    origin: np.ndarray, targets: np.ndarray, planes: ObstaclePlanes, candidates: np.ndarray
 ) -> int:
     """Index of the first row of ``targets`` (n, 3) that ``origin`` sees, or -1."""
     for i in range(targets.shape[0]):
-        if segment_hit(origin, targets[i], A, rhs, start, stop, lo, hi, candidates) < 0:
+        if segment_hit(origin, targets[i], planes, candidates) < 0:
             return i
     return -1
 
 
-@_compiled
-def points_inside(
-    points: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-) -> np.ndarray:
+@compiled
+def points_inside(points: np.ndarray, planes: ObstaclePlanes, candidates: np.ndarray) -> np.ndarray:
     """For each point (n, 3): does it lie in the interior of a candidate obstacle?"""
+    A, rhs, start, stop, lo, hi = planes
     out = np.zeros(points.shape[0], dtype=np.bool_)
     for i in range(points.shape[0]):
         p = points[i]
@@ -247,7 +223,7 @@ def points_inside(
     return out
 
 
-@_compiled
+@compiled
 def _emit_interval(
     p: np.ndarray,
     q: np.ndarray,
@@ -282,17 +258,12 @@ def _emit_interval(
     return count
 
 
-@_compiled
+@compiled
 def edge_nodes(
     vertices: np.ndarray,
     edge_ends: np.ndarray,
     lengths: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
+    planes: ObstaclePlanes,
     candidates: np.ndarray,
     pad: float,
     spacing: float,
@@ -317,7 +288,7 @@ def edge_nodes(
         length = lengths[e]
         if length <= 0.0:
             continue
-        n = segment_hits_all(p, q, A, rhs, start, stop, lo, hi, candidates, intervals, hit)
+        n = segment_hits_all(p, q, planes, candidates, intervals, hit)
         shrink = pad / length
         # The blocked spans clipped to [0, 1], sorted by start then end (insertion sort:
         # an edge meets a handful of obstacles).
@@ -359,7 +330,7 @@ def edge_nodes(
 # --- through the grid ---------------------------------------------------------------------
 
 
-@_compiled
+@compiled
 def _grid_index(position: float, count: int) -> int:
     """The cell holding ``position`` (in cells from the origin), clamped to ``[0, count)``
     as the grid clamps the obstacles' spans (a NaN position to 0)."""
@@ -370,7 +341,7 @@ def _grid_index(position: float, count: int) -> int:
     return int(position)
 
 
-@_compiled
+@compiled
 def _traversal_pays(a: np.ndarray, b: np.ndarray, params: np.ndarray, n_candidates: int) -> bool:
     """Does ``a -> b`` cross fewer cells (about ``|du| + |dv| + 2``) than there are
     candidates to scan? False for non-finite coordinates."""
@@ -379,28 +350,22 @@ def _traversal_pays(a: np.ndarray, b: np.ndarray, params: np.ndarray, n_candidat
     return du + dv + 2.0 <= n_candidates
 
 
-@_compiled
+@compiled
 def _traverse(
     a: np.ndarray,
     b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
+    planes: ObstaclePlanes,
     member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
+    grid: GridArrays,
     out: np.ndarray,
     first_hit: bool,
 ) -> int:
     """The traversal of :func:`segment_cells`, from ``a``'s end towards ``b``'s. With
     ``first_hit`` it clips each obstacle as it is found and returns the first whose
-    interior the segment enters (-1 if none; ``A, rhs, start, stop`` are the obstacles'
-    planes); otherwise it writes them all to ``out`` and returns how many."""
+    interior the segment enters (-1 if none); otherwise it writes them all to ``out`` and
+    returns how many (the planes' rows are not read)."""
+    params, starts, items, stamps = grid
+    A, rhs, start, stop, lo, hi = planes
     x0, y0, cx, cy = params[0], params[1], params[2], params[3]
     nx, ny = int(params[4]), int(params[5])
     m = GRID_MARGIN
@@ -453,60 +418,37 @@ def _traverse(
     return -1 if first_hit else count
 
 
-@_compiled
+@compiled
 def segment_cells(
     a: np.ndarray,
     b: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
+    planes: ObstaclePlanes,
     member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
+    grid: GridArrays,
     out: np.ndarray,
 ) -> int:
     """Write into ``out`` every obstacle ``k`` with ``member[k]`` that is listed in a cell
     within :data:`GRID_MARGIN` of the x-y projection of ``a -> b`` and whose box ``lo[k],
-    hi[k]`` the segment's box meets (the scans' rejection), each once, cell by cell from
-    ``a`` towards ``b``; return how many (the module docstring says why nothing is missed).
+    hi[k]`` (of ``planes``) the segment's box meets (the scans' rejection), each once, cell
+    by cell from ``a`` towards ``b``; return how many (the module docstring says why nothing
+    is missed).
 
-    ``params, starts, items``: the grid (``ObstacleGrid``); ``stamps`` (n + 1,): its
-    scratch, the last entry the counter (shared with its queries: each call takes a fresh
-    mark, nothing is cleared); ``out``: (n,) scratch.
+    ``grid``: the grid, whose ``stamps`` (n + 1,) are its scratch, the last entry the
+    counter (shared with its queries: each call takes a fresh mark, nothing is cleared);
+    ``out``: (n,) scratch.
     """
-    empty = np.empty((0, 3))
-    none = np.empty(0, dtype=np.int64)
-    return _traverse(
-        a, b, empty, np.empty(0), none, none, lo, hi, member, params, starts, items, stamps,
-        out, False,
-    )  # fmt: skip
+    return _traverse(a, b, planes, member, grid, out, False)
 
 
-@_compiled
-def grid_segment_hit(
-    a: np.ndarray,
-    b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
-) -> int:
+@compiled
+def grid_segment_hit(a: np.ndarray, b: np.ndarray, arrays: SegmentArrays) -> int:
     """:func:`segment_hit` over ascending ``candidates`` (``member`` their mask), through
-    the grid: the least candidate whose interior ``a -> b`` enters, or -1. ``found``: (n,)
-    scratch."""
-    if not _traversal_pays(a, b, params, candidates.shape[0]):
-        return segment_hit(a, b, A, rhs, start, stop, lo, hi, candidates)
-    count = segment_cells(a, b, lo, hi, member, params, starts, items, stamps, found)
+    the grid: the least candidate whose interior ``a -> b`` enters, or -1."""
+    planes, candidates, member, grid, found = arrays
+    if not _traversal_pays(a, b, grid.params, candidates.shape[0]):
+        return segment_hit(a, b, planes, candidates)
+    count = segment_cells(a, b, planes, member, grid, found)
+    A, rhs, start, stop = planes.A, planes.rhs, planes.start, planes.stop
     best = -1
     for e in range(count):
         k = found[e]
@@ -517,7 +459,7 @@ def grid_segment_hit(
     return best
 
 
-@_compiled
+@compiled
 def _meets(
     ax: float,
     ay: float,
@@ -549,96 +491,36 @@ def _meets(
     return t0 < t1 and not parallel_out
 
 
-@_compiled
-def _enters(
-    a: np.ndarray,
-    b: np.ndarray,
-    k: int,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-) -> bool:
+@compiled
+def segment_enters(a: np.ndarray, b: np.ndarray, k: int, planes: ObstaclePlanes) -> bool:
     """Does the segment enter obstacle ``k``'s interior (the scans' two tests)?"""
-    if _box_misses(a, b, lo, hi, k):
+    if _box_misses(a, b, planes.lo, planes.hi, k):
         return False
-    return _meets(a[0], a[1], a[2], b[0], b[1], b[2], A, rhs, start[k], stop[k])
+    return _meets(
+        a[0], a[1], a[2], b[0], b[1], b[2], planes.A, planes.rhs, planes.start[k],
+        planes.stop[k],
+    )  # fmt: skip
 
 
-@_compiled
-def _blocker(
-    a: np.ndarray,
-    b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
-) -> int:
+@compiled
+def grid_segment_blocker(a: np.ndarray, b: np.ndarray, arrays: SegmentArrays) -> int:
     """A candidate whose interior ``a -> b`` enters, or -1: the first the grid finds from
     ``a`` (or the scan, where the grid does not pay). Any hit answers "blocked"."""
-    if not _traversal_pays(a, b, params, candidates.shape[0]):
-        return segment_hit(a, b, A, rhs, start, stop, lo, hi, candidates)
-    return _traverse(
-        a, b, A, rhs, start, stop, lo, hi, member, params, starts, items, stamps, found, True
-    )
+    if not _traversal_pays(a, b, arrays.grid.params, arrays.candidates.shape[0]):
+        return segment_hit(a, b, arrays.planes, arrays.candidates)
+    return _traverse(a, b, arrays.planes, arrays.member, arrays.grid, arrays.found, True)
 
 
-@_compiled
-def grid_segment_blocked(
-    a: np.ndarray,
-    b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
-) -> bool:
+@compiled
+def grid_segment_blocked(a: np.ndarray, b: np.ndarray, arrays: SegmentArrays) -> bool:
     """``grid_segment_hit(...) >= 0``: does ``a -> b`` enter a candidate's interior? It
     stops at the first hit found walking from ``a`` (any hit will do)."""
-    k = _blocker(
-        a, b, A, rhs, start, stop, lo, hi, candidates, member, params, starts, items, stamps,
-        found,
-    )  # fmt: skip
-    return k >= 0
+    return grid_segment_blocker(a, b, arrays) >= 0
 
 
-@_compiled
+@compiled
 def grid_first_free(
-    origin: np.ndarray,
-    points: np.ndarray,
-    rows: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
+    origin: np.ndarray, points: np.ndarray, rows: np.ndarray, arrays: SegmentArrays
 ) -> int:
     """:func:`first_free` with targets ``points[rows]``, through the grid: the position in
     ``rows`` of the first target ``origin`` sees, or -1. The obstacle that blocked the last
@@ -647,47 +529,29 @@ def grid_first_free(
     last = -1
     for r in range(rows.shape[0]):
         b = points[rows[r]]
-        if last >= 0 and _enters(origin, b, last, A, rhs, start, stop, lo, hi):
+        if last >= 0 and segment_enters(origin, b, last, arrays.planes):
             continue
-        last = _blocker(
-            origin, b, A, rhs, start, stop, lo, hi, candidates, member, params, starts, items,
-            stamps, found,
-        )  # fmt: skip
+        last = grid_segment_blocker(origin, b, arrays)
         if last < 0:
             return r
     return -1
 
 
-@_compiled
+@compiled
 def grid_segment_hits_all(
-    a: np.ndarray,
-    b: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
-    intervals: np.ndarray,
-    hit: np.ndarray,
+    a: np.ndarray, b: np.ndarray, arrays: SegmentArrays, intervals: np.ndarray, hit: np.ndarray
 ) -> int:
     """:func:`segment_hits_all` over ascending ``candidates``, through the grid: the same
     hits, intervals and order."""
-    if not _traversal_pays(a, b, params, candidates.shape[0]):
-        return segment_hits_all(a, b, A, rhs, start, stop, lo, hi, candidates, intervals, hit)
-    count = segment_cells(a, b, lo, hi, member, params, starts, items, stamps, found)
+    planes, candidates, member, grid, found = arrays
+    if not _traversal_pays(a, b, grid.params, candidates.shape[0]):
+        return segment_hits_all(a, b, planes, candidates, intervals, hit)
+    count = segment_cells(a, b, planes, member, grid, found)
     near = np.sort(found[:count])
     n = 0
     for e in range(count):
         k = near[e]
-        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
+        t0, t1 = _clip(a, b, planes.A, planes.rhs, planes.start[k], planes.stop[k])
         if t0 < t1:
             hit[n] = k
             intervals[n, 0] = t0
@@ -696,32 +560,19 @@ def grid_segment_hits_all(
     return n
 
 
-@_compiled
-def grid_points_inside(
-    points: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
-) -> np.ndarray:
+@compiled
+def grid_points_inside(points: np.ndarray, arrays: SegmentArrays) -> np.ndarray:
     """:func:`points_inside` through the grid: a point visits its own cell (or the few
     within :data:`GRID_MARGIN` of it)."""
+    planes, candidates, member, grid, found = arrays
+    A, rhs, start, stop = planes.A, planes.rhs, planes.start, planes.stop
     out = np.zeros(points.shape[0], dtype=np.bool_)
     for i in range(points.shape[0]):
         p = points[i]
-        if not _traversal_pays(p, p, params, candidates.shape[0]):
-            out[i] = points_inside(points[i : i + 1], A, rhs, start, stop, lo, hi, candidates)[0]
+        if not _traversal_pays(p, p, grid.params, candidates.shape[0]):
+            out[i] = points_inside(points[i : i + 1], planes, candidates)[0]
             continue
-        count = segment_cells(p, p, lo, hi, member, params, starts, items, stamps, found)
+        count = segment_cells(p, p, planes, member, grid, found)
         for e in range(count):
             k = found[e]
             inside = True
@@ -733,245 +584,3 @@ def grid_points_inside(
                 out[i] = True
                 break
     return out
-
-
-# --- the lazy A* loop ---------------------------------------------------------------------
-
-SEARCH_DONE = 0
-""":func:`lazy_astar_run` closed the target."""
-SEARCH_UNREACHABLE = 1
-""":func:`lazy_astar_run` ran out of open nodes."""
-SEARCH_ASK = 2
-""":func:`lazy_astar_run` needs the oracle's answer for one edge of a special node."""
-
-
-@_compiled
-def _heap_less(hkey: np.ndarray, hnode: np.ndarray, x: int, y: int) -> bool:
-    """Entry ``x`` before entry ``y``: smaller key, ties by smaller node (numpy's argmin)."""
-    return hkey[x] < hkey[y] or (hkey[x] == hkey[y] and hnode[x] < hnode[y])
-
-
-@_compiled
-def _heap_swap(hkey: np.ndarray, hnode: np.ndarray, x: int, y: int) -> None:
-    hkey[x], hkey[y] = hkey[y], hkey[x]
-    hnode[x], hnode[y] = hnode[y], hnode[x]
-
-
-@_compiled
-def _heap_down(hkey: np.ndarray, hnode: np.ndarray, size: int, x: int) -> None:
-    while True:
-        least = x
-        for child in (2 * x + 1, 2 * x + 2):
-            if child < size and _heap_less(hkey, hnode, child, least):
-                least = child
-        if least == x:
-            return
-        _heap_swap(hkey, hnode, x, least)
-        x = least
-
-
-@_compiled
-def _heap_push(
-    hkey: np.ndarray, hnode: np.ndarray, size: int, key: np.ndarray, value: float, node: int
-) -> int:
-    """Push ``(value, node)``; return the new size. A full heap is first rebuilt from
-    ``key`` (one entry per node with a finite key: what the stale entries stood for)."""
-    if size == hkey.shape[0]:
-        size = 0
-        for j in range(key.shape[0]):
-            if key[j] < np.inf:
-                hkey[size] = key[j]
-                hnode[size] = j
-                size += 1
-        for x in range(size // 2 - 1, -1, -1):
-            _heap_down(hkey, hnode, size, x)
-    x = size
-    hkey[x] = value
-    hnode[x] = node
-    while x > 0:
-        up = (x - 1) // 2
-        if not _heap_less(hkey, hnode, x, up):
-            break
-        _heap_swap(hkey, hnode, x, up)
-        x = up
-    return size + 1
-
-
-@_compiled
-def _heap_pop(hkey: np.ndarray, hnode: np.ndarray, size: int) -> int:
-    """Drop the top entry; return the new size."""
-    size -= 1
-    hkey[0] = hkey[size]
-    hnode[0] = hnode[size]
-    _heap_down(hkey, hnode, size, 0)
-    return size
-
-
-@_compiled
-def _asked(i: int, j: int, slot: np.ndarray, memo_from: np.ndarray, memo_to: np.ndarray) -> int:
-    """The oracle's answer for edge ``i -> j`` of a special node (``slot >= 0``): 1 free,
-    0 blocked, -1 not asked yet; kept in ``memo_from[slot[i], j]`` (from special ``i``)
-    or else ``memo_to[slot[j], i]``."""
-    if slot[i] >= 0:
-        return int(memo_from[slot[i], j])
-    return int(memo_to[slot[j], i])
-
-
-@_compiled
-def lazy_astar_run(
-    points: np.ndarray,
-    xyz: np.ndarray,
-    offer: np.ndarray,
-    target: int,
-    h: np.ndarray,
-    g: np.ndarray,
-    cand: np.ndarray,
-    key: np.ndarray,
-    parent: np.ndarray,
-    verified: np.ndarray,
-    closed: np.ndarray,
-    closed_order: np.ndarray,
-    scanned: np.ndarray,
-    best_cost: np.ndarray,
-    best_parent: np.ndarray,
-    hkey: np.ndarray,
-    hnode: np.ndarray,
-    counters: np.ndarray,
-    slot: np.ndarray,
-    memo_from: np.ndarray,
-    memo_to: np.ndarray,
-    A: np.ndarray,
-    rhs: np.ndarray,
-    start: np.ndarray,
-    stop: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    candidates: np.ndarray,
-    member: np.ndarray,
-    params: np.ndarray,
-    starts: np.ndarray,
-    items: np.ndarray,
-    stamps: np.ndarray,
-    found: np.ndarray,
-) -> tuple[int, int, int]:
-    """The loop of ``search.lazy_astar`` (its reference, step for step), compiled, with the
-    edges decided by the grid test (:func:`grid_segment_blocked`) except those of special
-    nodes, which the oracle answers (``search.lazy_astar_grid`` drives this).
-
-    The state arrays are ``lazy_astar``'s (``counters = [n_closed, heap size]``); the open
-    set is a binary heap ``hkey, hnode`` of (key, node) entries, stale ones skipped, whose
-    least valid entry is ``argmin(key)`` (ties by node). Returns ``(SEARCH_DONE, -1, -1)``,
-    ``(SEARCH_UNREACHABLE, -1, -1)``, or ``(SEARCH_ASK, i, j)`` when edge ``i -> j`` of a
-    special node is not yet in the memo: nothing of that pop has been changed, so the caller
-    writes the oracle's answer into the memo and calls again, and the pop starts over.
-    """
-    n_closed = counters[0]
-    size = counters[1]
-    while True:
-        while size > 0 and hkey[0] != key[hnode[0]]:
-            size = _heap_pop(hkey, hnode, size)
-        if size == 0:
-            counters[0], counters[1] = n_closed, size
-            return SEARCH_UNREACHABLE, -1, -1
-        v = hnode[0]
-        px, py, pz = points[v, 0], points[v, 1], points[v, 2]
-        if not verified[v]:
-            u = parent[v]
-            if slot[u] >= 0 or slot[v] >= 0:
-                free = _asked(u, v, slot, memo_from, memo_to)
-                if free < 0:
-                    counters[0], counters[1] = n_closed, size
-                    return SEARCH_ASK, u, v
-            else:
-                k = _blocker(
-                    points[u], points[v], A, rhs, start, stop, lo, hi, candidates, member,
-                    params, starts, items, stamps, found,
-                )  # fmt: skip
-                free = 1 if k < 0 else 0
-            if free == 0:
-                # The closed nodes not yet scanned for v, cheaper than its best so far,
-                # tested cheapest first (a stable sort, as numpy's) until one is free.
-                first = scanned[v]
-                pool = np.empty(n_closed - first, dtype=np.int64)
-                costs = np.empty(n_closed - first)
-                m = 0
-                for e in range(first, n_closed):
-                    w = closed_order[e]
-                    if w == u:
-                        continue
-                    dx = points[w, 0] - px
-                    dy = points[w, 1] - py
-                    dz = points[w, 2] - pz
-                    cost = g[w] + np.sqrt((dx * dx + dy * dy) + dz * dz)
-                    if cost < best_cost[v]:
-                        pool[m] = w
-                        costs[m] = cost
-                        m += 1
-                order = np.argsort(costs[:m], kind="mergesort")
-                # As grid_first_free: the obstacle that blocked the last one first.
-                hit = -1
-                last = -1
-                for r in range(m):
-                    w = pool[order[r]]
-                    if slot[v] >= 0 or slot[w] >= 0:
-                        free = _asked(v, w, slot, memo_from, memo_to)
-                        if free < 0:
-                            counters[0], counters[1] = n_closed, size
-                            return SEARCH_ASK, v, w
-                        if free == 1:
-                            hit = r
-                            break
-                        continue
-                    if last >= 0 and _enters(
-                        points[v], points[w], last, A, rhs, start, stop, lo, hi
-                    ):
-                        continue
-                    last = _blocker(
-                        points[v], points[w], A, rhs, start, stop, lo, hi, candidates, member,
-                        params, starts, items, stamps, found,
-                    )  # fmt: skip
-                    if last < 0:
-                        hit = r
-                        break
-                size = _heap_pop(hkey, hnode, size)
-                scanned[v] = n_closed
-                if hit >= 0:
-                    best_cost[v] = costs[order[hit]]
-                    best_parent[v] = pool[order[hit]]
-                if best_parent[v] >= 0:
-                    cand[v] = best_cost[v]
-                    parent[v] = best_parent[v]
-                    verified[v] = True
-                    key[v] = cand[v] + h[v]
-                    size = _heap_push(hkey, hnode, size, key, key[v], v)
-                else:
-                    cand[v] = np.inf
-                    parent[v] = -1
-                    key[v] = np.inf
-                continue
-            verified[v] = True
-        size = _heap_pop(hkey, hnode, size)
-        closed[v] = True
-        g[v] = cand[v]
-        key[v] = np.inf
-        closed_order[n_closed] = v
-        n_closed += 1
-        if v == target:
-            counters[0], counters[1] = n_closed, size
-            return SEARCH_DONE, -1, -1
-        # search.relax_offers, pushing every improved key; the offers first, in one pass
-        # over the coordinates by axis that the compiler vectorises (the same operations,
-        # so the same bits).
-        g_v = g[v]
-        for j in range(offer.shape[0]):
-            dx = xyz[0, j] - px
-            dy = xyz[1, j] - py
-            dz = xyz[2, j] - pz
-            offer[j] = g_v + np.sqrt((dx * dx + dy * dy) + dz * dz)
-        for j in range(offer.shape[0]):
-            if offer[j] < cand[j] and not closed[j]:
-                cand[j] = offer[j]
-                parent[j] = v
-                verified[j] = False
-                key[j] = offer[j] + h[j]
-                size = _heap_push(hkey, hnode, size, key, key[j], j)

@@ -295,17 +295,26 @@ class Scene:
         member[candidates] = True
         return member
 
+    def planes(self, radius: float) -> kernels.ObstaclePlanes:
+        """The obstacles' ``I_radius`` as the compiled tests take them. Valid until an
+        obstacle is next prepared (which may reallocate the planes)."""
+        return kernels.ObstaclePlanes(
+            self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi
+        )
+
     def segment_arrays(
         self, candidates: IntArray, member: NDArray[np.bool_], radius: float
     ) -> kernels.SegmentArrays:
         """What the grid tests take after the segment, for the ``I_radius`` of
-        ``candidates`` (ascending; ``member`` their mask). Valid until an obstacle is next
-        prepared (which may reallocate the planes)."""
+        ``candidates`` (ascending; ``member`` their mask). Valid as :meth:`planes`."""
         grid = self._index
         return kernels.SegmentArrays(
-            self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi, candidates,
-            member, grid.params, grid.starts, grid.items, grid.stamps, self._visited,
-        )  # fmt: skip
+            self.planes(radius),
+            candidates,
+            member,
+            kernels.GridArrays(grid.params, grid.starts, grid.items, grid.stamps),
+            self._visited,
+        )
 
     def hit(
         self,
@@ -317,13 +326,8 @@ class Scene:
     ) -> int:
         """First obstacle of ``candidates`` whose ``I_radius`` interior ``a -> b`` enters."""
         if member is None:
-            return int(
-                kernels.segment_hit(
-                    a, b, self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi,
-                    candidates,
-                )
-            )  # fmt: skip
-        return int(kernels.grid_segment_hit(a, b, *self.segment_arrays(candidates, member, radius)))
+            return int(kernels.segment_hit(a, b, self.planes(radius), candidates))
+        return int(kernels.grid_segment_hit(a, b, self.segment_arrays(candidates, member, radius)))
 
     def blocked(
         self,
@@ -338,7 +342,7 @@ class Scene:
         if member is None:
             return self.hit(a, b, candidates, radius) >= 0
         arrays = self.segment_arrays(candidates, member, radius)
-        return bool(kernels.grid_segment_blocked(a, b, *arrays))
+        return bool(kernels.grid_segment_blocked(a, b, arrays))
 
     def first_free(
         self,
@@ -352,7 +356,7 @@ class Scene:
         ``origin`` sees past the ``I_c`` of every candidate (ascending, ``member`` their
         mask), or -1 (``kernels.grid_first_free``)."""
         arrays = self.segment_arrays(candidates, member, self.clearance)
-        return int(kernels.grid_first_free(origin, points, rows, *arrays))
+        return int(kernels.grid_first_free(origin, points, rows, arrays))
 
     def clear_exact(
         self,
@@ -371,13 +375,10 @@ class Scene:
         intervals = np.empty((n, 2))
         hit = np.empty(n, dtype=np.int64)
         if member is None:
-            count = kernels.segment_hits_all(
-                a, b, self.A, self.rhs(radius), self.start, self.stop, self.lo, self.hi,
-                candidates, intervals, hit,
-            )  # fmt: skip
+            count = kernels.segment_hits_all(a, b, self.planes(radius), candidates, intervals, hit)
         else:
             arrays = self.segment_arrays(candidates, member, radius)
-            count = kernels.grid_segment_hits_all(a, b, *arrays, intervals, hit)
+            count = kernels.grid_segment_hits_all(a, b, arrays, intervals, hit)
         for k in hit[:count].tolist():
             distance = segment_polytope_distance(a, b, self.obstacles[k], self.edges_of(k))
             if distance.distance < radius:
@@ -400,13 +401,10 @@ class Scene:
         points = np.ascontiguousarray(points)
         if member is None:
             return np.asarray(
-                kernels.points_inside(
-                    points, self.A, self.rhs(self.clearance), self.start, self.stop, self.lo,
-                    self.hi, candidates,
-                )
-            )  # fmt: skip
+                kernels.points_inside(points, self.planes(self.clearance), candidates)
+            )
         arrays = self.segment_arrays(candidates, member, self.clearance)
-        return np.asarray(kernels.grid_points_inside(points, *arrays))
+        return np.asarray(kernels.grid_points_inside(points, arrays))
 
     # --- graph nodes ------------------------------------------------------------------
 
@@ -465,9 +463,8 @@ class Scene:
         along = np.empty((capacity, 3))
         along_edge = np.empty(capacity, dtype=np.int64)
         count = kernels.edge_nodes(
-            vertices, edge_ends, lengths, self.A, self.rhs(self.clearance), self.start,
-            self.stop, self.lo, self.hi, neighbours, NODE_OFFSET, self.edge_spacing,
-            self.max_edge_samples, along, along_edge,
+            vertices, edge_ends, lengths, self.planes(self.clearance), neighbours, NODE_OFFSET,
+            self.edge_spacing, self.max_edge_samples, along, along_edge,
         )  # fmt: skip
         return ObstacleNodes(
             points=np.vstack([vertices[kept], along[:count]]),
@@ -487,16 +484,13 @@ class Scene:
         n_nb = neighbours.shape[0]
         intervals = np.empty((n_nb, 2))
         hit = np.empty(n_nb, dtype=np.int64)
-        rhs_c = self.rhs(self.clearance)
+        planes = self.planes(self.clearance)
         for e, (i, j) in enumerate(edge_ends.tolist()):
             p, q = vertices[i], vertices[j]
             length = float(np.linalg.norm(q - p))
             if length <= 0.0:
                 continue
-            count = kernels.segment_hits_all(
-                p, q, self.A, rhs_c, self.start, self.stop, self.lo, self.hi, neighbours,
-                intervals, hit,
-            )  # fmt: skip
+            count = kernels.segment_hits_all(p, q, planes, neighbours, intervals, hit)
             for t0, t1 in _free_intervals(intervals[:count], NODE_OFFSET / length):
                 ts: list[float] = []
                 if t0 > 0.0:

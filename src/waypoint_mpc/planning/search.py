@@ -23,8 +23,9 @@ case ``O(n^2)`` edge tests. In a city's first graph (35,000 nodes, 1,400 closed)
 
 :func:`lazy_astar` is the readable loop, for any :class:`EdgeOracle`. Each of its pops costs
 a dozen numpy calls, so the planner runs :func:`lazy_astar_grid`: the same loop compiled
-(``kernels.lazy_astar_run``), step for step, for a :class:`GridEdgeOracle`, whose edges are
-the compiled grid segment test except those of a few special nodes (a relaxed waypoint).
+(:func:`lazy_astar_run`), step for step, for a :class:`GridEdgeOracle`, whose edges are
+the compiled grid segment test (``kernels.grid_segment_blocker``) except those of a few
+special nodes (a relaxed waypoint).
 Compiled, ``argmin`` over every node per pop would cost more than the rest, so the open set
 is a binary heap of (key, node) entries, stale ones skipped, whose least valid entry is
 ``argmin``'s choice (ties by node); the scan's stable sort is numba's merge sort (a stable
@@ -36,28 +37,24 @@ path): the same path, cost and closing order.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol, TypeVar, cast
+from typing import NamedTuple, Protocol
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.planning import kernels
+from waypoint_mpc.compilation import compiled, inlined
+from waypoint_mpc.planning.kernels import (
+    SegmentArrays,
+    grid_segment_blocker,
+    segment_enters,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-_F = TypeVar("_F", bound=Callable[..., Any])
-
-
-def _compiled(function: _F) -> _F:
-    return cast(_F, numba.njit(cache=True, nogil=True)(function))
-
-
-@_compiled
+@compiled
 def relax_offers(
     points: np.ndarray,
     v: int,
@@ -121,14 +118,14 @@ class EdgeOracle(Protocol):
 
 class GridEdgeOracle(EdgeOracle, Protocol):
     """An :class:`EdgeOracle` whose edges are ``not kernels.grid_segment_blocked(x_i, x_j,
-    *edge_arrays())``, except the edges of its special nodes, which only :meth:`free`
+    edge_arrays())``, except the edges of its special nodes, which only :meth:`free`
     decides."""
 
     def special_nodes(self) -> IntArray:
         """The nodes whose edges :meth:`free` decides (distinct indices)."""
         ...
 
-    def edge_arrays(self) -> kernels.SegmentArrays:
+    def edge_arrays(self) -> SegmentArrays:
         """The grid test's arrays (asked again after every :meth:`free` of a special edge,
         which may reallocate them)."""
         ...
@@ -202,54 +199,86 @@ def lazy_astar(points: FloatArray, source: int, target: int, oracle: EdgeOracle)
 def lazy_astar_grid(
     points: FloatArray, source: int, target: int, oracle: GridEdgeOracle
 ) -> SearchResult:
-    """:func:`lazy_astar` with its loop compiled (``kernels.lazy_astar_run``; see the module
+    """:func:`lazy_astar` with its loop compiled (:func:`lazy_astar_run`; see the module
     docstring): the same result, bit for bit."""
     n = points.shape[0]
     points = np.ascontiguousarray(points, dtype=float)
-    h, g, cand, key, parent, verified, closed, closed_order, scanned, best_cost, best_parent = (
-        _start(points, source, target)
-    )
+    state = _start(points, source, target)
     # The open set: a heap of (key, node) entries, rebuilt from ``key`` when full.
     capacity = _heap_capacity(n)
-    heap_key = np.empty(capacity)
-    heap_node = np.empty(capacity, dtype=np.int64)
-    heap_key[0], heap_node[0] = key[source], source
-    counters = np.array([0, 1], dtype=np.int64)  # nodes closed, heap entries
-    special = np.asarray(oracle.special_nodes(), dtype=np.int64)
+    heap = OpenHeap(
+        np.empty(capacity), np.empty(capacity, dtype=np.int64), np.array([0, 1], dtype=np.int64)
+    )
+    heap.keys[0], heap.nodes[0] = state.key[source], source
+    special_nodes = np.asarray(oracle.special_nodes(), dtype=np.int64)
     slot = np.full(n, -1, dtype=np.int64)
-    slot[special] = np.arange(special.shape[0])
-    memo_from = np.full((special.shape[0], n), -1, dtype=np.int64)  # free(special, j)
-    memo_to = np.full((special.shape[0], n), -1, dtype=np.int64)  # free(i, special)
+    slot[special_nodes] = np.arange(special_nodes.shape[0])
+    special = SpecialEdges(
+        slot,
+        np.full((special_nodes.shape[0], n), -1, dtype=np.int64),
+        np.full((special_nodes.shape[0], n), -1, dtype=np.int64),
+    )
     xyz = np.ascontiguousarray(points.T)  # (3, n): the relaxation reads it by axis
     offer = np.empty(n)
     while True:
-        status, i, j = kernels.lazy_astar_run(
-            points, xyz, offer, target, h, g, cand, key, parent, verified, closed,
-            closed_order, scanned, best_cost, best_parent, heap_key, heap_node, counters, slot,
-            memo_from, memo_to, *oracle.edge_arrays(),
-        )  # fmt: skip
-        if status != kernels.SEARCH_ASK:
+        status, i, j = lazy_astar_run(
+            points, xyz, offer, target, state, heap, special, oracle.edge_arrays()
+        )
+        if status != SEARCH_ASK:
             break
         answer = int(oracle.free(int(i), int(j)))
         if slot[i] >= 0:
-            memo_from[slot[i], j] = answer
+            special.from_special[slot[i], j] = answer
         else:
-            memo_to[slot[j], i] = answer
-    n_closed = int(counters[0])
-    if status == kernels.SEARCH_UNREACHABLE:
-        return SearchResult(None, float("inf"), n_closed, closed_order[:n_closed].copy())
-    return _result(source, target, parent, g, closed_order[:n_closed])
+            special.to_special[slot[j], i] = answer
+    n_closed = int(heap.counters[0])
+    if status == SEARCH_UNREACHABLE:
+        return SearchResult(None, float("inf"), n_closed, state.closed_order[:n_closed].copy())
+    return _result(source, target, state.parent, state.g, state.closed_order[:n_closed])
 
 
-def _start(
-    points: FloatArray, source: int, target: int
-) -> tuple[
-    FloatArray, FloatArray, FloatArray, FloatArray, IntArray, NDArray[np.bool_],
-    NDArray[np.bool_], IntArray, IntArray, FloatArray, IntArray,
-]:  # fmt: skip
-    """A search's state before its first step, for both loops: ``h, g, cand, key, parent,
-    verified, closed, closed_order, scanned, best_cost, best_parent`` (see the module
-    docstring), with only ``source`` open (cost 0, verified, its own parent)."""
+class SearchState(NamedTuple):
+    """A search's state per node (n,), shared by both loops (module docstring): the
+    heuristic ``h``, the closed cost ``g``, the best offer ``cand``, the open key ``key``
+    (``cand + h``, ``inf`` when not open), the offer's ``parent`` and whether its edge is
+    ``verified``, ``closed`` and the ``closed_order``, how many closed nodes were
+    ``scanned`` for a node, its best tested ``best_cost`` and ``best_parent``."""
+
+    h: FloatArray
+    g: FloatArray
+    cand: FloatArray
+    key: FloatArray
+    parent: IntArray
+    verified: NDArray[np.bool_]
+    closed: NDArray[np.bool_]
+    closed_order: IntArray
+    scanned: IntArray
+    best_cost: FloatArray
+    best_parent: IntArray
+
+
+class OpenHeap(NamedTuple):
+    """The compiled loop's open set: a binary heap of (``keys``, ``nodes``) entries (stale
+    ones skipped), and ``counters = [nodes closed, heap entries]`` kept between calls."""
+
+    keys: FloatArray
+    nodes: IntArray
+    counters: IntArray
+
+
+class SpecialEdges(NamedTuple):
+    """The oracle's answers for edges of the special nodes (1 free, 0 blocked, -1 not asked):
+    ``slot[i]`` is node ``i``'s row (-1 for other nodes); ``from_special[slot[i], j]``
+    answers ``i -> j`` from special ``i``, else ``to_special[slot[j], i]``."""
+
+    slot: IntArray
+    from_special: IntArray
+    to_special: IntArray
+
+
+def _start(points: FloatArray, source: int, target: int) -> SearchState:
+    """A search's state before its first step, for both loops, with only ``source`` open
+    (cost 0, verified, its own parent)."""
     n = points.shape[0]
     h = np.linalg.norm(points - points[target], axis=1)
     cand = np.full(n, np.inf)
@@ -260,7 +289,7 @@ def _start(
     key[source] = h[source]
     verified[source] = True
     parent[source] = source
-    return (
+    return SearchState(
         h, np.full(n, np.inf), cand, key, parent, verified, np.zeros(n, dtype=bool),
         np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.full(n, np.inf),
         np.full(n, -1, dtype=np.int64),
@@ -284,3 +313,278 @@ def _result(
     return SearchResult(
         np.array(path, dtype=np.int64), float(g[target]), reached.shape[0], reached.copy()
     )
+
+
+# --- the compiled loop ----------------------------------------------------------------------
+
+SEARCH_DONE = 0
+""":func:`lazy_astar_run` closed the target."""
+SEARCH_UNREACHABLE = 1
+""":func:`lazy_astar_run` ran out of open nodes."""
+SEARCH_ASK = 2
+""":func:`lazy_astar_run` needs the oracle's answer for one edge of a special node."""
+
+
+@compiled
+def _heap_less(hkey: np.ndarray, hnode: np.ndarray, x: int, y: int) -> bool:
+    """Entry ``x`` before entry ``y``: smaller key, ties by smaller node (numpy's argmin)."""
+    return hkey[x] < hkey[y] or (hkey[x] == hkey[y] and hnode[x] < hnode[y])
+
+
+@compiled
+def _heap_swap(hkey: np.ndarray, hnode: np.ndarray, x: int, y: int) -> None:
+    hkey[x], hkey[y] = hkey[y], hkey[x]
+    hnode[x], hnode[y] = hnode[y], hnode[x]
+
+
+@compiled
+def _heap_down(hkey: np.ndarray, hnode: np.ndarray, size: int, x: int) -> None:
+    while True:
+        least = x
+        for child in (2 * x + 1, 2 * x + 2):
+            if child < size and _heap_less(hkey, hnode, child, least):
+                least = child
+        if least == x:
+            return
+        _heap_swap(hkey, hnode, x, least)
+        x = least
+
+
+@compiled
+def _heap_push(
+    hkey: np.ndarray, hnode: np.ndarray, size: int, key: np.ndarray, value: float, node: int
+) -> int:
+    """Push ``(value, node)``; return the new size. A full heap is first rebuilt from
+    ``key`` (one entry per node with a finite key: what the stale entries stood for)."""
+    if size == hkey.shape[0]:
+        size = 0
+        for j in range(key.shape[0]):
+            if key[j] < np.inf:
+                hkey[size] = key[j]
+                hnode[size] = j
+                size += 1
+        for x in range(size // 2 - 1, -1, -1):
+            _heap_down(hkey, hnode, size, x)
+    x = size
+    hkey[x] = value
+    hnode[x] = node
+    while x > 0:
+        up = (x - 1) // 2
+        if not _heap_less(hkey, hnode, x, up):
+            break
+        _heap_swap(hkey, hnode, x, up)
+        x = up
+    return size + 1
+
+
+@compiled
+def _heap_pop(hkey: np.ndarray, hnode: np.ndarray, size: int) -> int:
+    """Drop the top entry; return the new size."""
+    size -= 1
+    hkey[0] = hkey[size]
+    hnode[0] = hnode[size]
+    _heap_down(hkey, hnode, size, 0)
+    return size
+
+
+@inlined
+def _asked(i: int, j: int, special: SpecialEdges) -> int:
+    """The oracle's answer for edge ``i -> j`` of a special node: 1 free, 0 blocked, -1 not
+    asked yet (:class:`SpecialEdges`)."""
+    slot = special.slot
+    if slot[i] >= 0:
+        return int(special.from_special[slot[i], j])
+    return int(special.to_special[slot[j], i])
+
+
+@inlined
+def _drop_stale(heap_keys: np.ndarray, heap_nodes: np.ndarray, key: np.ndarray, size: int) -> int:
+    """Pop the top entries whose key is no longer their node's; return the new size."""
+    while size > 0 and heap_keys[0] != key[heap_nodes[0]]:
+        size = _heap_pop(heap_keys, heap_nodes, size)
+    return size
+
+
+@inlined
+def _edge_answer(
+    u: int, v: int, points: np.ndarray, special: SpecialEdges, arrays: SegmentArrays
+) -> int:
+    """Is edge ``u -> v`` free: 1 free, 0 blocked, -1 the oracle must answer (a special
+    node's edge not asked yet); the grid test decides the others."""
+    if special.slot[u] >= 0 or special.slot[v] >= 0:
+        return _asked(u, v, special)
+    k = grid_segment_blocker(points[u], points[v], arrays)
+    return 1 if k < 0 else 0
+
+
+@inlined
+def _cheaper_closed(
+    points: np.ndarray, state: SearchState, v: int, u: int, n_closed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The closed nodes not yet scanned for ``v`` (``u`` aside) that would give it a cheaper
+    parent than its best so far, and those costs, cheapest first (a stable sort, as
+    numpy's)."""
+    px, py, pz = points[v, 0], points[v, 1], points[v, 2]
+    first = state.scanned[v]
+    pool = np.empty(n_closed - first, dtype=np.int64)
+    costs = np.empty(n_closed - first)
+    m = 0
+    for e in range(first, n_closed):
+        w = state.closed_order[e]
+        if w == u:
+            continue
+        dx = points[w, 0] - px
+        dy = points[w, 1] - py
+        dz = points[w, 2] - pz
+        cost = state.g[w] + np.sqrt((dx * dx + dy * dy) + dz * dz)
+        if cost < state.best_cost[v]:
+            pool[m] = w
+            costs[m] = cost
+            m += 1
+    order = np.argsort(costs[:m], kind="mergesort")
+    return pool[order], costs[order]
+
+
+@inlined
+def _first_free_parent(
+    points: np.ndarray, v: int, pool: np.ndarray, special: SpecialEdges, arrays: SegmentArrays
+) -> tuple[int, int]:
+    """``(r, -1)``: the position ``r`` in ``pool`` of the first node whose edge to ``v`` is
+    free (-1 if none); or ``(-1, w)`` when the oracle must answer edge ``v -> w`` first. As
+    ``kernels.grid_first_free``: the obstacle that blocked the last edge is tried first."""
+    last = -1
+    for r in range(pool.shape[0]):
+        w = pool[r]
+        if special.slot[v] >= 0 or special.slot[w] >= 0:
+            free = _asked(v, w, special)
+            if free < 0:
+                return -1, w
+            if free == 1:
+                return r, -1
+            continue
+        if last >= 0 and segment_enters(points[v], points[w], last, arrays.planes):
+            continue
+        last = grid_segment_blocker(points[v], points[w], arrays)
+        if last < 0:
+            return r, -1
+    return -1, -1
+
+
+@inlined
+def _reparent(state: SearchState, v: int, pool: np.ndarray, costs: np.ndarray, hit: int) -> bool:
+    """After ``v``'s offered edge failed and ``pool`` (cheapest first) was scanned up to its
+    first free edge ``hit`` (-1: none): ``v`` takes its best tested parent, if it has one.
+    Returns whether ``v`` is open again (its key to push)."""
+    if hit >= 0:
+        state.best_cost[v] = costs[hit]
+        state.best_parent[v] = pool[hit]
+    if state.best_parent[v] >= 0:
+        state.cand[v] = state.best_cost[v]
+        state.parent[v] = state.best_parent[v]
+        state.verified[v] = True
+        state.key[v] = state.cand[v] + state.h[v]
+        return True
+    state.cand[v] = np.inf
+    state.parent[v] = -1
+    state.key[v] = np.inf
+    return False
+
+
+@inlined
+def _relax(
+    xyz: np.ndarray,
+    offer: np.ndarray,
+    state: SearchState,
+    v: int,
+    heap_keys: np.ndarray,
+    heap_nodes: np.ndarray,
+    size: int,
+) -> int:
+    """:func:`relax_offers` for the node ``v`` just closed, pushing every improved key;
+    returns the heap's size. The offers first, in one pass over the coordinates by axis
+    (``xyz`` (3, n)) that the compiler vectorises (the same operations, so the same bits)."""
+    px, py, pz = xyz[0, v], xyz[1, v], xyz[2, v]
+    g_v = state.g[v]
+    for j in range(offer.shape[0]):
+        dx = xyz[0, j] - px
+        dy = xyz[1, j] - py
+        dz = xyz[2, j] - pz
+        offer[j] = g_v + np.sqrt((dx * dx + dy * dy) + dz * dz)
+    for j in range(offer.shape[0]):
+        if offer[j] < state.cand[j] and not state.closed[j]:
+            state.cand[j] = offer[j]
+            state.parent[j] = v
+            state.verified[j] = False
+            state.key[j] = offer[j] + state.h[j]
+            size = _heap_push(heap_keys, heap_nodes, size, state.key, state.key[j], j)
+    return size
+
+
+@inlined
+def _pause(counters: np.ndarray, n_closed: int, size: int) -> None:
+    """Keep the loop's counters for the next call."""
+    counters[0] = n_closed
+    counters[1] = size
+
+
+@compiled
+def lazy_astar_run(
+    points: np.ndarray,
+    xyz: np.ndarray,
+    offer: np.ndarray,
+    target: int,
+    state: SearchState,
+    heap: OpenHeap,
+    special: SpecialEdges,
+    arrays: SegmentArrays,
+) -> tuple[int, int, int]:
+    """The loop of :func:`lazy_astar` (its reference, step for step), compiled, with the
+    edges decided by the grid test (``kernels.grid_segment_blocker`` over ``arrays``) except
+    those of special nodes, which the oracle answers (:func:`lazy_astar_grid` drives this).
+
+    ``points`` (n, 3) and ``xyz`` (its transpose) are the nodes, ``offer`` (n,) scratch; the
+    open set is the binary heap ``heap``, stale entries skipped, whose least valid entry is
+    ``argmin(key)`` (ties by node). Returns ``(SEARCH_DONE, -1, -1)``,
+    ``(SEARCH_UNREACHABLE, -1, -1)``, or ``(SEARCH_ASK, i, j)`` when edge ``i -> j`` of a
+    special node is not yet in ``special``: nothing of that pop has been changed, so the
+    caller writes the oracle's answer there and calls again, and the pop starts over.
+    """
+    keys, nodes, counters = heap
+    n_closed = counters[0]
+    size = counters[1]
+    while True:
+        size = _drop_stale(keys, nodes, state.key, size)
+        if size == 0:
+            _pause(counters, n_closed, size)
+            return SEARCH_UNREACHABLE, -1, -1
+        v = nodes[0]
+        if not state.verified[v]:
+            u = state.parent[v]
+            free = _edge_answer(u, v, points, special, arrays)
+            if free < 0:
+                _pause(counters, n_closed, size)
+                return SEARCH_ASK, u, v
+            if free == 0:
+                # The closed nodes not yet scanned for v, cheaper than its best so far,
+                # tested cheapest first until one is free.
+                pool, costs = _cheaper_closed(points, state, v, u, n_closed)
+                hit, ask = _first_free_parent(points, v, pool, special, arrays)
+                if ask >= 0:
+                    _pause(counters, n_closed, size)
+                    return SEARCH_ASK, v, ask
+                size = _heap_pop(keys, nodes, size)
+                state.scanned[v] = n_closed
+                if _reparent(state, v, pool, costs, hit):
+                    size = _heap_push(keys, nodes, size, state.key, state.key[v], v)
+                continue
+            state.verified[v] = True
+        size = _heap_pop(keys, nodes, size)
+        state.closed[v] = True
+        state.g[v] = state.cand[v]
+        state.key[v] = np.inf
+        state.closed_order[n_closed] = v
+        n_closed += 1
+        if v == target:
+            _pause(counters, n_closed, size)
+            return SEARCH_DONE, -1, -1
+        size = _relax(xyz, offer, state, v, keys, nodes, size)

@@ -6,26 +6,17 @@ Every function takes obstacles as one stacked H-form (``world.obstacle_set``): f
 fastmath). The projection replaces a QP solver call (DAQP) per distance: ``tests`` check it
 against DAQP's projection and against the closed form for boxes.
 
-The controller's compiled step (``guidance.step_kernel``) inlines :func:`project_polytope`;
-numba's on-disk cache does not notice when it changes here: touch ``step_kernel.py`` too.
+The controller's compiled step (``guidance.step_kernel``) inlines :func:`project_polytope`
+(the compile cache follows this module: ``waypoint_mpc.compilation``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any, TypeVar, cast
 
-import numba
 import numpy as np
 
-_F = TypeVar("_F", bound=Callable[..., Any])
-
-
-def _compiled(function: _F) -> _F:
-    """nopython, ``cache=True``, ``nogil=True``; no fastmath (results stay IEEE exact)."""
-    return cast(_F, numba.njit(cache=True, nogil=True)(function))
-
+from waypoint_mpc.compilation import compiled
 
 PROJECTION_ITERATIONS = 64
 """Iteration limit of :func:`project_polytope` (a few suffice in 3-D; the limit only guards
@@ -37,7 +28,7 @@ _DROP_BLAND_AFTER = 24
 multiplier instead of the most negative one (Bland's rule: no cycling)."""
 
 
-@_compiled
+@compiled
 def project_polytope(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -162,7 +153,7 @@ def project_polytope(
     return -1
 
 
-@_compiled
+@compiled
 def point_distance(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -187,7 +178,7 @@ def point_distance(
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@_compiled
+@compiled
 def closest_point(
     normals: np.ndarray,
     offsets: np.ndarray,
@@ -213,7 +204,7 @@ def closest_point(
     return project_polytope(normals, offsets, start, stop, point, out, active, 0) >= 0
 
 
-@_compiled
+@compiled
 def min_point_distance(
     normals: np.ndarray,
     offsets: np.ndarray,

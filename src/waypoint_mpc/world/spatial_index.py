@@ -19,25 +19,21 @@ every query returns a superset of the obstacles whose box meets the query box, a
 callers' exact tests do the rest.
 
 :func:`grid_query` is compiled (numba) and is also called from the controller's compiled
-step (``guidance.step_kernel``). Numba's on-disk cache does not notice when a function it
-inlined from another file changes: after editing :func:`grid_query`, touch
-``guidance/step_kernel.py`` (or delete its ``__pycache__``) before timing anything.
+step (``guidance.step_kernel``; the compile cache follows this module:
+``waypoint_mpc.compilation``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any, TypeVar, cast
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.compilation import compiled, inlined
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-_F = TypeVar("_F", bound=Callable[..., Any])
 
 BOX_PAD = 1e-9
 """[m] boxes are padded by this plus 1e-15 of their coordinates' size."""
@@ -48,10 +44,6 @@ cell), so obstacles much larger than the typical one cannot blow up its memory."
 
 MAX_CELLS_PER_AXIS = 4096
 """At most this many cells along x or along y."""
-
-
-def _compiled(function: _F) -> _F:
-    return cast(_F, numba.njit(cache=True, nogil=True)(function))
 
 
 def padded_bounds(lower: FloatArray, upper: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -165,7 +157,7 @@ class ObstacleGrid:
         )
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@inlined
 def _cell(position: float, count: int) -> int:
     """The cell holding ``position`` (in cells from the origin), clamped to the grid (an
     infinite or NaN position included)."""
@@ -176,7 +168,7 @@ def _cell(position: float, count: int) -> int:
     return int(position)
 
 
-@_compiled
+@compiled
 def grid_query(
     params: np.ndarray,
     starts: np.ndarray,
@@ -225,7 +217,7 @@ def grid_query(
     return count
 
 
-@_compiled
+@compiled
 def grid_pairs(
     params: np.ndarray,
     starts: np.ndarray,

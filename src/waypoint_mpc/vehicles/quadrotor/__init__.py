@@ -8,8 +8,9 @@ Modules, one role each:
 - ``attitude_control``: geometric SO(3) attitude loop and its gain design;
 - ``flight_loop``: the compiled per-period loop (attitude law, mixer, RK4, guards, log);
 - ``plant``: ``QuadrotorState`` and ``QuadrotorPlant`` (the ``Plant`` protocol);
-- ``benchmark``: real-time factors of this plant and of RotorPy;
-- ``jit``: the numba decorator every compiled function uses.
+- ``benchmark``: real-time factors of this plant and of RotorPy.
+
+Its compiled functions use ``waypoint_mpc.compilation``'s decorators, as all compiled code.
 """
 
 from waypoint_mpc.vehicles.quadrotor.attitude_control import AttitudeController, AttitudeGains

@@ -38,10 +38,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.compilation import compiled
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.commands import ThrustCommand
 from waypoint_mpc.vehicles.quadrotor.dynamics import pack_model
-from waypoint_mpc.vehicles.quadrotor.jit import compiled
 from waypoint_mpc.vehicles.quadrotor.params import QuadrotorParams
 
 FloatArray = NDArray[np.float64]

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.vehicles.quadrotor.jit import compiled
+from waypoint_mpc.compilation import compiled
 from waypoint_mpc.vehicles.quadrotor.params import QuadrotorParams
 
 FloatArray = NDArray[np.float64]

@@ -18,9 +18,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.compilation import compiled
 from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque_into
 from waypoint_mpc.vehicles.quadrotor.dynamics import rk4_step_into
-from waypoint_mpc.vehicles.quadrotor.jit import compiled
 from waypoint_mpc.vehicles.quadrotor.mixer import mix_into
 
 FloatArray = NDArray[np.float64]
