@@ -228,3 +228,45 @@ def test_a_module_without_a_package_is_keyed_on_its_own_file(tmp_path: Path) -> 
         sys.modules.pop("lonely_module", None)
     assert len(before) == 64
     assert after != before
+
+
+def _parsed_imports(path: Path, module: str, root: Path) -> set[str]:
+    """The package modules ``path`` imports, by Python's own parser (the independent answer
+    to the text scan of ``compilation``)."""
+    import ast
+
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.startswith("waypoint_mpc"))
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([node.module] if node.module else []))
+            if base.partition(".")[0] != "waypoint_mpc":
+                continue
+            for alias in node.names:
+                submodule = f"{base}.{alias.name}"
+                out.add(submodule if compilation._module_file(root, submodule) else base)
+    return out
+
+
+def test_the_import_scan_finds_every_import_the_parser_finds() -> None:
+    import waypoint_mpc
+
+    root = Path(waypoint_mpc.__path__[0])
+    missed = {}
+    for path in sorted(root.rglob("*.py")):
+        parts = list(path.relative_to(root.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        module = ".".join(parts)
+        scanned = compilation._imports(
+            path.read_text(encoding="utf-8"), module, path.name == "__init__.py", root
+        )
+        parsed = _parsed_imports(path, module, root)
+        if not parsed <= scanned:
+            missed[module] = parsed - scanned
+    assert missed == {}
