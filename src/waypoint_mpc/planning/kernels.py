@@ -150,11 +150,12 @@ def segment_hit(
     a: np.ndarray, b: np.ndarray, planes: ObstaclePlanes, candidates: np.ndarray
 ) -> int:
     """First obstacle of ``candidates`` whose interior ``a -> b`` enters, or -1."""
+    A, rhs, start, stop, lo, hi = planes  # once: a field read in a loop costs a refcount
     for j in range(candidates.shape[0]):
         k = candidates[j]
-        if _box_misses(a, b, planes.lo, planes.hi, k):
+        if _box_misses(a, b, lo, hi, k):
             continue
-        t0, t1 = _clip(a, b, planes.A, planes.rhs, planes.start[k], planes.stop[k])
+        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
         if t0 < t1:
             return k
     return -1
@@ -171,12 +172,13 @@ def segment_hits_all(
 ) -> int:
     """Every obstacle of ``candidates`` whose interior ``a -> b`` enters: writes the ids to
     ``hit`` and their (t0, t1) to ``intervals`` (rows), returns how many."""
+    A, rhs, start, stop, lo, hi = planes
     n = 0
     for j in range(candidates.shape[0]):
         k = candidates[j]
-        if _box_misses(a, b, planes.lo, planes.hi, k):
+        if _box_misses(a, b, lo, hi, k):
             continue
-        t0, t1 = _clip(a, b, planes.A, planes.rhs, planes.start[k], planes.stop[k])
+        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
         if t0 < t1:
             hit[n] = k
             intervals[n, 0] = t0
@@ -526,10 +528,11 @@ def grid_first_free(
     ``rows`` of the first target ``origin`` sees, or -1. The obstacle that blocked the last
     target is tried first (segments from one origin are often blocked by the same one; any
     hit answers "blocked", so the answer is the scan's)."""
+    planes = arrays.planes
     last = -1
     for r in range(rows.shape[0]):
         b = points[rows[r]]
-        if last >= 0 and segment_enters(origin, b, last, arrays.planes):
+        if last >= 0 and segment_enters(origin, b, last, planes):
             continue
         last = grid_segment_blocker(origin, b, arrays)
         if last < 0:
@@ -547,11 +550,12 @@ def grid_segment_hits_all(
     if not _traversal_pays(a, b, grid.params, candidates.shape[0]):
         return segment_hits_all(a, b, planes, candidates, intervals, hit)
     count = segment_cells(a, b, planes, member, grid, found)
+    A, rhs, start, stop = planes.A, planes.rhs, planes.start, planes.stop
     near = np.sort(found[:count])
     n = 0
     for e in range(count):
         k = near[e]
-        t0, t1 = _clip(a, b, planes.A, planes.rhs, planes.start[k], planes.stop[k])
+        t0, t1 = _clip(a, b, A, rhs, start[k], stop[k])
         if t0 < t1:
             hit[n] = k
             intervals[n, 0] = t0
@@ -566,10 +570,11 @@ def grid_points_inside(points: np.ndarray, arrays: SegmentArrays) -> np.ndarray:
     within :data:`GRID_MARGIN` of it)."""
     planes, candidates, member, grid, found = arrays
     A, rhs, start, stop = planes.A, planes.rhs, planes.start, planes.stop
+    params = grid.params
     out = np.zeros(points.shape[0], dtype=np.bool_)
     for i in range(points.shape[0]):
         p = points[i]
-        if not _traversal_pays(p, p, grid.params, candidates.shape[0]):
+        if not _traversal_pays(p, p, params, candidates.shape[0]):
             out[i] = points_inside(points[i : i + 1], planes, candidates)[0]
             continue
         count = segment_cells(p, p, planes, member, grid, found)

@@ -424,20 +424,22 @@ def _cheaper_closed(
     """The closed nodes not yet scanned for ``v`` (``u`` aside) that would give it a cheaper
     parent than its best so far, and those costs, cheapest first (a stable sort, as
     numpy's)."""
+    # The fields once, outside the loops (each read of a field costs a refcount pair).
+    g, closed_order, best_cost = state.g, state.closed_order, state.best_cost
     px, py, pz = points[v, 0], points[v, 1], points[v, 2]
     first = state.scanned[v]
     pool = np.empty(n_closed - first, dtype=np.int64)
     costs = np.empty(n_closed - first)
     m = 0
     for e in range(first, n_closed):
-        w = state.closed_order[e]
+        w = closed_order[e]
         if w == u:
             continue
         dx = points[w, 0] - px
         dy = points[w, 1] - py
         dz = points[w, 2] - pz
-        cost = state.g[w] + np.sqrt((dx * dx + dy * dy) + dz * dz)
-        if cost < state.best_cost[v]:
+        cost = g[w] + np.sqrt((dx * dx + dy * dy) + dz * dz)
+        if cost < best_cost[v]:
             pool[m] = w
             costs[m] = cost
             m += 1
@@ -452,17 +454,18 @@ def _first_free_parent(
     """``(r, -1)``: the position ``r`` in ``pool`` of the first node whose edge to ``v`` is
     free (-1 if none); or ``(-1, w)`` when the oracle must answer edge ``v -> w`` first. As
     ``kernels.grid_first_free``: the obstacle that blocked the last edge is tried first."""
+    slot, planes = special.slot, arrays.planes
     last = -1
     for r in range(pool.shape[0]):
         w = pool[r]
-        if special.slot[v] >= 0 or special.slot[w] >= 0:
+        if slot[v] >= 0 or slot[w] >= 0:
             free = _asked(v, w, special)
             if free < 0:
                 return -1, w
             if free == 1:
                 return r, -1
             continue
-        if last >= 0 and segment_enters(points[v], points[w], last, arrays.planes):
+        if last >= 0 and segment_enters(points[v], points[w], last, planes):
             continue
         last = grid_segment_blocker(points[v], points[w], arrays)
         if last < 0:
@@ -503,6 +506,14 @@ def _relax(
     """:func:`relax_offers` for the node ``v`` just closed, pushing every improved key;
     returns the heap's size. The offers first, in one pass over the coordinates by axis
     (``xyz`` (3, n)) that the compiler vectorises (the same operations, so the same bits)."""
+    h, cand, key, parent, verified, closed = (
+        state.h,
+        state.cand,
+        state.key,
+        state.parent,
+        state.verified,
+        state.closed,
+    )
     px, py, pz = xyz[0, v], xyz[1, v], xyz[2, v]
     g_v = state.g[v]
     for j in range(offer.shape[0]):
@@ -511,12 +522,12 @@ def _relax(
         dz = xyz[2, j] - pz
         offer[j] = g_v + np.sqrt((dx * dx + dy * dy) + dz * dz)
     for j in range(offer.shape[0]):
-        if offer[j] < state.cand[j] and not state.closed[j]:
-            state.cand[j] = offer[j]
-            state.parent[j] = v
-            state.verified[j] = False
-            state.key[j] = offer[j] + state.h[j]
-            size = _heap_push(heap_keys, heap_nodes, size, state.key, state.key[j], j)
+        if offer[j] < cand[j] and not closed[j]:
+            cand[j] = offer[j]
+            parent[j] = v
+            verified[j] = False
+            key[j] = offer[j] + h[j]
+            size = _heap_push(heap_keys, heap_nodes, size, key, key[j], j)
     return size
 
 
@@ -550,16 +561,21 @@ def lazy_astar_run(
     caller writes the oracle's answer there and calls again, and the pop starts over.
     """
     keys, nodes, counters = heap
+    # The fields once, outside the loop (each read of a field costs a refcount pair).
+    g, cand, key, parent, verified, closed, closed_order, scanned = (
+        state.g, state.cand, state.key, state.parent, state.verified, state.closed,
+        state.closed_order, state.scanned,
+    )  # fmt: skip
     n_closed = counters[0]
     size = counters[1]
     while True:
-        size = _drop_stale(keys, nodes, state.key, size)
+        size = _drop_stale(keys, nodes, key, size)
         if size == 0:
             _pause(counters, n_closed, size)
             return SEARCH_UNREACHABLE, -1, -1
         v = nodes[0]
-        if not state.verified[v]:
-            u = state.parent[v]
+        if not verified[v]:
+            u = parent[v]
             free = _edge_answer(u, v, points, special, arrays)
             if free < 0:
                 _pause(counters, n_closed, size)
@@ -573,16 +589,16 @@ def lazy_astar_run(
                     _pause(counters, n_closed, size)
                     return SEARCH_ASK, v, ask
                 size = _heap_pop(keys, nodes, size)
-                state.scanned[v] = n_closed
+                scanned[v] = n_closed
                 if _reparent(state, v, pool, costs, hit):
-                    size = _heap_push(keys, nodes, size, state.key, state.key[v], v)
+                    size = _heap_push(keys, nodes, size, key, key[v], v)
                 continue
-            state.verified[v] = True
+            verified[v] = True
         size = _heap_pop(keys, nodes, size)
-        state.closed[v] = True
-        state.g[v] = state.cand[v]
-        state.key[v] = np.inf
-        state.closed_order[n_closed] = v
+        closed[v] = True
+        g[v] = cand[v]
+        key[v] = np.inf
+        closed_order[n_closed] = v
         n_closed += 1
         if v == target:
             _pause(counters, n_closed, size)
