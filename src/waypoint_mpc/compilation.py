@@ -65,9 +65,8 @@ except (ImportError, AttributeError):  # pragma: no cover - a numba without thes
     _RESULT_IMPL = None
 
 _IMPORT_LINE = re.compile(
-    r"^[ \t]*(?:from[ \t]+(?P<base>\.*[\w.]*)[ \t]+import[ \t]+"
-    r"(?P<names>\([^)]*\)|[^\n]*)|import[ \t]+(?P<modules>[^\n]*))",
-    re.MULTILINE,
+    r"\n[ \t]*(?:from[ \t]+(?P<base>\.*[\w.]*)[ \t]+import[ \t]+"
+    r"(?P<names>\([^)]*\)|[^\n]*)|import[ \t]+(?P<modules>[^\n]*))"
 )
 """An ``import a.b, c`` or ``from a.b import (x, y)`` statement (anywhere: inside functions
 and ``TYPE_CHECKING`` blocks too, which only over-includes)."""
@@ -89,7 +88,8 @@ def _imports(source: str, module: str, is_package: bool, root: Path) -> set[str]
     top = module.partition(".")[0]
     package = module if is_package else module.rpartition(".")[0]
     out: set[str] = set()
-    for match in _IMPORT_LINE.finditer(source):
+    # Lines start after a newline: a pattern that starts with one is searched fast.
+    for match in _IMPORT_LINE.finditer("\n" + source):
         if match["modules"] is not None:
             for item in match["modules"].split("#")[0].split(","):
                 words = item.split()
@@ -113,41 +113,61 @@ def _imports(source: str, module: str, is_package: bool, root: Path) -> set[str]
     return {name for name in out if name.partition(".")[0] == top}
 
 
-def source_closure(module: str) -> dict[str, Path]:
-    """``module`` and the modules of its top-level package it imports, transitively (module
-    docstring), with their files; empty for a module outside a package."""
+@functools.cache
+def _source(root: Path, name: str) -> tuple[Path, bytes, frozenset[str]] | None:
+    """Module ``name``'s file, its bytes and the package modules it imports (read once per
+    process), or None if it has no file under ``root``."""
+    path = _module_file(root, name)
+    if path is None:
+        return None
+    data = path.read_bytes()
+    imported = _imports(data.decode("utf-8"), name, path.name == "__init__.py", root)
+    return path, data, frozenset(imported)
+
+
+def _closure_sources(module: str) -> dict[str, tuple[Path, bytes, frozenset[str]]]:
     top = module.partition(".")[0]
     roots = list(getattr(sys.modules.get(top), "__path__", ()))
     if not roots:
         return {}
     root = Path(roots[0])
-    closure: dict[str, Path] = {}
+    closure: dict[str, tuple[Path, bytes, frozenset[str]]] = {}
     pending = [module]
     while pending:
         name = pending.pop()
-        path = None if name in closure else _module_file(root, name)
-        if path is None:
-            continue
-        closure[name] = path
-        text = path.read_text(encoding="utf-8")
-        pending.extend(_imports(text, name, path.name == "__init__.py", root))
+        found = None if name in closure else _source(root, name)
+        if found is not None:
+            closure[name] = found
+            pending.extend(found[2])
     return closure
+
+
+def source_closure(module: str) -> dict[str, Path]:
+    """``module`` and the modules of its top-level package it imports, transitively (module
+    docstring), with their files; empty for a module outside a package."""
+    return {name: found[0] for name, found in _closure_sources(module).items()}
 
 
 @functools.cache
 def source_digest(module: str) -> str:
     """The digest (sha256, hex) of the sources of :func:`source_closure` (``module``'s own
     file for a module outside a package) and of this file: the cache key of ``module``'s
-    compiled functions (module docstring). Computed once per module and process."""
-    hasher = hashlib.sha256(Path(__file__).read_bytes())
-    closure = source_closure(module)
-    if not closure:
+    compiled functions (module docstring). Computed once per module and process (each file
+    read once)."""
+    hasher = hashlib.sha256(_own_source())
+    sources = {name: found[1] for name, found in _closure_sources(module).items()}
+    if not sources:
         own = getattr(sys.modules.get(module), "__file__", None)
-        closure = {module: Path(own)} if own else {}
-    for name in sorted(closure):
+        sources = {module: Path(own).read_bytes()} if own else {}
+    for name in sorted(sources):
         hasher.update(f"\0{name}\0".encode())
-        hasher.update(closure[name].read_bytes())
+        hasher.update(sources[name])
     return hasher.hexdigest()
+
+
+@functools.cache
+def _own_source() -> bytes:
+    return Path(__file__).read_bytes()
 
 
 def _source_keyed(locator: type[Any]) -> type[Any]:
