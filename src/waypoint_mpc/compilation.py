@@ -26,8 +26,9 @@ name``), not when a submodule is (``from pkg import module``). Over-including is
 The digest of a module is computed once per process (the first time one of its functions is
 decorated) and shared by every function of that module; each file is read and scanned
 once: about 8 ms for all the package's compiled modules, within the noise of their import.
-An edit made while a process runs is seen by the next process (as numba's own stamp). The cache stays where numba puts it (``__pycache__`` beside
-the sources, or ``NUMBA_CACHE_DIR``). This uses numba internals (``numba.core.caching``'s
+An edit made while a process runs is seen by the next process (as numba's own stamp).
+The cache stays where numba puts it (``__pycache__`` beside the sources, or
+``NUMBA_CACHE_DIR``). This uses numba internals (``numba.core.caching``'s
 locators and ``FunctionCache``, the dispatcher's ``_cache`` slot, as
 ``Dispatcher.enable_caching`` sets it), kept to this module and pinned by
 ``tests/test_compilation.py``; where they are missing, :data:`SOURCE_KEYED_CACHE` is False

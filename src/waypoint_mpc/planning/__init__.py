@@ -1,13 +1,14 @@
 """Route planning: via-points and safe flight corridors that keep a clearance from obstacles.
 
 A layer between ``world`` and ``guidance``: it imports only :mod:`waypoint_mpc.errors`,
-:mod:`waypoint_mpc.world`, numpy, scipy and numba. Modules, bottom to top:
+:mod:`waypoint_mpc.compilation`, :mod:`waypoint_mpc.world`, numpy and scipy. Modules, bottom to top:
 
 - ``geometry``: exact segment-to-polytope distance, the inflated obstacles' support planes;
 - ``kernels``: compiled segment and point tests against many inflated obstacles (through
-  the scene's grid), and the compiled loop of the search;
+  the scene's grid);
 - ``scene``: the obstacles inflated, indexed, and their visibility-graph nodes;
-- ``search``: lazy A* on a complete visibility graph;
+- ``search``: lazy A* on a complete visibility graph (the readable loop and the compiled
+  one);
 - ``corridors``: one convex free region per route leg, and its independent check;
 - ``clearance``: the default clearance from the vehicle's speed and agility;
 - ``planner``: :func:`plan_route`, the algorithm and its guarantees (module docstring).
