@@ -49,7 +49,8 @@ def _node_halfspaces(scene: Scene, k: int) -> tuple[FloatArray, FloatArray]:
     """``Q_k`` as ``{x : A x <= b}`` (unit rows): obstacle ``k``'s support planes offset by
     ``c + delta``, and the environment box shrunk by as much."""
     r = scene.clearance + NODE_OFFSET
-    A, h = inflation_planes(scene.obstacles[k], scene.clearance)
+    planes = inflation_planes(scene.obstacles[k], scene.clearance)
+    A, h = planes.A, planes.b
     eye = np.eye(3)
     return (
         np.vstack([A, eye, -eye]),
