@@ -108,7 +108,7 @@ def softened_run() -> list[RecordedStep]:
 def clarabel_solve(
     qp: GuidanceQP, softened_penalty: tuple[float, float] | None = None
 ) -> tuple[str, np.ndarray]:
-    """Solve ``qp`` with Clarabel (interior point): the hard QP of METHOD §3, or, with
+    """Solve ``qp`` with Clarabel (interior point): the hard QP of docs/method.md §3, or, with
     ``softened_penalty = (mu, w)``, the softened one of ``solver``'s docstring built here
     independently from ``Xi`` and ``xi``. Returns (status, x)."""
     import clarabel

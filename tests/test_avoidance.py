@@ -1,4 +1,4 @@
-"""Perception (METHOD §4, eq. 4.20) and the face rule of ``avoidance``'s docstring, on the
+"""Perception (docs/method.md §4, eq. 4.20) and the face rule of ``avoidance``'s docstring, on the
 SCENARIOS.md boxes at the positions the missions fly through and on non-axis-aligned
 polytopes, each expectation derived by hand from the face signed distances; then the
 separating half-spaces, the corridors and the braking limits of the other two modes."""

@@ -1,4 +1,4 @@
-"""From commanded acceleration to thrust and attitude (METHOD §7 [4.47-4.52]), with the
+"""From commanded acceleration to thrust and attitude (docs/method.md §7 [4.47-4.52]), with the
 passive (Shuster) attitude convention checked against scipy's active rotations."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Environment, thrust and acceleration boxes: the METHOD §8 envelope by hand, the prism
+"""Environment, thrust and acceleration boxes: the docs/method.md §8 envelope by hand, the prism
 inside the tilt cone and magnitude shell, u = F/m + g [4.19], and every refusal."""
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def _corners(box: ThrustBox) -> np.ndarray:
     return np.array(list(itertools.product(*zip(box.lower, box.upper, strict=True))))
 
 
-# --- the envelope of METHOD §8 ---------------------------------------------------------
+# --- the envelope of docs/method.md §8 ---------------------------------------------------------
 
 
 def test_envelope_box_matches_method_section_8_by_hand() -> None:

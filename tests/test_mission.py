@@ -1,4 +1,4 @@
-"""Mission: validation, the reference horizon of METHOD §5 [4.24-4.25] and the switching
+"""Mission: validation, the reference horizon of docs/method.md §5 [4.24-4.25] and the switching
 rule [4.27], against hand-computed references and a rollout that flies the reference; and
 the braking reference of the separating and corridor modes."""
 

@@ -25,7 +25,7 @@ def test_constant_command_and_wind_give_the_exact_parabola() -> None:
     t = seg.times[:, None]
     assert np.allclose(seg.positions, p0 + v0 * t + 0.5 * a * t**2, atol=1e-13)
     assert np.allclose(seg.state.velocity, v0 + a * 0.1)
-    assert np.allclose(a, cmd.acceleration + wind / m)  # u includes gravity (METHOD §2)
+    assert np.allclose(a, cmd.acceleration + wind / m)  # u includes gravity (docs/method.md §2)
 
 
 class _Gust:

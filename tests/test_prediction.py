@@ -1,4 +1,4 @@
-"""PredictionModel: the matrices of METHOD §2-3 against direct rollouts, both of the
+"""PredictionModel: the matrices of docs/method.md §2-3 against direct rollouts, both of the
 incremental model and of the original double integrator driven by u_k = u_{k-1} + du_k."""
 
 from __future__ import annotations

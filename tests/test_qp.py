@@ -1,4 +1,4 @@
-"""The QP of one step (METHOD §3, §6) against direct evaluation of the model and costs,
+"""The QP of one step (docs/method.md §3, §6) against direct evaluation of the model and costs,
 with the face rows of the study and the per-stage rows of the separating and corridor modes."""
 
 from __future__ import annotations

@@ -166,7 +166,7 @@ def test_builtin_vehicle_is_table_v(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_builtin_thrust_box_is_the_rounded_tilt_envelope(name: str) -> None:
-    """SCENARIOS.md: phi_max = 35 deg, |F| in [2, 20] N gives the box of METHOD §8, of which
+    """SCENARIOS.md: phi_max = 35 deg, |F| in [2, 20] N gives the box of docs/method.md §8, of which
     the built-ins carry the rounded form: half-width F_lo tan(phi)/sqrt(2) ~ 1 N."""
     exact = ThrustBox.from_envelope(math.radians(35), 2.0, 20.0)
     box = load_scenario(name).build_controller_config().thrust
@@ -199,7 +199,7 @@ def test_tilt_and_magnitude_thrust_builds_the_method_8_box() -> None:
     reference = ThrustBox.from_envelope(math.radians(35.0), 2.0, 20.0)
     np.testing.assert_allclose(box.lower, reference.lower, rtol=0, atol=1e-12)
     np.testing.assert_allclose(box.upper, reference.upper, rtol=0, atol=1e-12)
-    # METHOD §8 by hand: horizontal reach h = F_lo tan(phi), square half-width h/sqrt(2),
+    # docs/method.md §8 by hand: horizontal reach h = F_lo tan(phi), square half-width h/sqrt(2),
     # top at sqrt(F_hi^2 - h^2).
     h = 2.0 * math.tan(math.radians(35.0))
     np.testing.assert_allclose(box.lower, [-h / math.sqrt(2), -h / math.sqrt(2), 2.0])

@@ -174,7 +174,7 @@ def test_bad_softening_settings_are_refused(field: str, kwargs: dict[str, float]
 def test_faces_leaving_no_room_on_an_axis_go_straight_to_the_softened_stage() -> None:
     """x >= 0.5 and x <= 0.2 (two box faces folded onto the x rows): the merged bounds
     cross, which DAQP would not notice on one two-sided row. The softened answer is the one
-    Clarabel gives for the rows of METHOD §3 as written."""
+    Clarabel gives for the rows of docs/method.md §3 as written."""
     model = PredictionModel.build(0.1, 10, 10)
     normals = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
     qp = _simple_qp(model, np.zeros(30), normals, np.array([0.5, -0.2]))

@@ -138,7 +138,7 @@ def test_every_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> No
             step_kernel.face_axis_codes(ctl.obstacles.obstacles[c.obstacle].normals)[c.face] < 0
             for c in d.faces
         )
-        # The same QP solved from scratch, from the Python-built blocks of METHOD §3.
+        # The same QP solved from scratch, from the Python-built blocks of docs/method.md §3.
         # (A cold start may stop up to DAQP's primal tolerance from the optimum: ~1e-7.)
         fresh = SoftenedQPSolver(qp).solve(qp)
         assert d.solution.status is fresh.status

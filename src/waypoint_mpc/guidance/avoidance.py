@@ -1,6 +1,6 @@
-"""Obstacle perception and the face rule (METHOD §4): which half-space each obstacle imposes.
+"""Obstacle perception and the face rule (docs/method.md §4): which half-space each obstacle imposes.
 
-Decisions on the points METHOD §4 leaves open, in order of priority:
+Decisions on the points docs/method.md §4 leaves open, in order of priority:
 
 1. **Faces admitting both the position and the target** (the rule of eq. 4.22 as written in
    its formula: the exterior half-space contains ``y_k`` and ``w_j``). Every such face keeps
@@ -41,7 +41,7 @@ corners instead of meeting the next face head-on.
   would also count obstacles behind the vehicle, and cost rows). The new plan can leave the
   old tube only gradually (its first stages are bound by the velocity and the thrust box),
   and an obstacle the new plan reaches is perceived at the next step. ``beta = 0`` still
-  switches avoidance off (METHOD §4).
+  switches avoidance off (docs/method.md §4).
 - *Chords*: a row per stage only keeps the samples out; two consecutive samples on planes
   of different orientation (wrapping around an edge) could still have the straight path
   between them cut the edge. So each stage's half-space also binds the next stage (and the
@@ -120,7 +120,7 @@ class AvoidanceMode(enum.StrEnum):
     """How obstacles enter the QP (``ControllerConfig.avoidance``; see the module docstring)."""
 
     FACE = "face"
-    """The study's rule (METHOD §4): one face per perceived obstacle, on every stage."""
+    """The study's rule (docs/method.md §4): one face per perceived obstacle, on every stage."""
     SEPARATING = "separating"
     """Per stage, the half-space through the obstacle's point closest to the previous plan."""
     CORRIDOR = "corridor"
@@ -187,7 +187,7 @@ class ObstacleField:
         return float(self.obstacles[choice.obstacle].offsets[choice.face])
 
     def perceive(self, position: FloatArray, radius: float) -> list[tuple[int, float]]:
-        """Obstacles within ``radius`` [m] of ``position`` (METHOD §4, eq. 4.20): (index, distance).
+        """Obstacles within ``radius`` [m] of ``position`` (docs/method.md §4, eq. 4.20): (index, distance).
 
         ``radius = 0`` switches avoidance off. The largest face distance is a lower bound of
         the true distance, so the exact distance (closed form or QP) is only computed for

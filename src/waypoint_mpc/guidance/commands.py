@@ -18,7 +18,7 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True, slots=True)
 class ThrustCommand:
-    """Thrust and attitude command of METHOD §7, as sent to a vehicle.
+    """Thrust and attitude command of docs/method.md §7, as sent to a vehicle.
 
     Attributes:
         acceleration: commanded acceleration ``u_k = F/m + g`` [m/s^2], shape (3,), ground
@@ -77,7 +77,7 @@ def axis_angle_attitude(axis: FloatArray, angle: float) -> FloatArray:
 def command_from_acceleration(
     acceleration: FloatArray, mass: float, heading: float = 0.0, gravity: float = GRAVITY
 ) -> ThrustCommand:
-    """Turn a commanded acceleration into thrust and attitude commands (METHOD §7).
+    """Turn a commanded acceleration into thrust and attitude commands (docs/method.md §7).
 
     Args:
         acceleration: ``u_k`` [m/s^2], shape (3,), gravity included (hover is zero).
@@ -98,7 +98,7 @@ def command_from_acceleration(
         nx, ny, nz = 0.0, 0.0, 1.0
     tilt = math.acos(min(1.0, max(-1.0, nz)))
     horizontal = math.hypot(nx, ny)  # |e3 x n| = sin(tilt)
-    # Any horizontal axis serves when the thrust is vertical (METHOD §7); x is the convention.
+    # Any horizontal axis serves when the thrust is vertical (docs/method.md §7); x is the convention.
     ax, ay = (-ny / horizontal, nx / horizontal) if horizontal > 1e-12 else (1.0, 0.0)
     # D_a(phi) of axis_angle_attitude with a = [ax, ay, 0], cos(phi) = nz, sin(phi) = horizontal,
     # then D = D3(psi) D_a: written out because this runs every controller step.

@@ -1,4 +1,4 @@
-"""Box constraints of the QP: thrust and the acceleration box (METHOD §3, §8).
+"""Box constraints of the QP: thrust and the acceleration box (docs/method.md §3, §8).
 
 The environment box is part of the world: :mod:`waypoint_mpc.world.environment`.
 """
@@ -32,7 +32,7 @@ class ThrustBox:
 
     @classmethod
     def from_envelope(cls, max_tilt: float, min_thrust: float, max_thrust: float) -> ThrustBox:
-        """METHOD §8 [5.1-5.2]: the right square prism inscribed in the tilt cone.
+        """docs/method.md §8 [5.1-5.2]: the right square prism inscribed in the tilt cone.
 
         Args:
             max_tilt: tilt limit ``phi_max`` [rad], in (0, pi/2).
@@ -64,7 +64,7 @@ class ThrustBox:
         )
 
     def acceleration_box(self, mass: float, gravity: float = GRAVITY) -> AccelerationBox:
-        """``u_min = F_min/m + g``, ``u_max = F_max/m + g`` [m/s^2] (METHOD §3, eq. 4.19).
+        """``u_min = F_min/m + g``, ``u_max = F_max/m + g`` [m/s^2] (docs/method.md §3, eq. 4.19).
 
         Refuses bounds that cannot hold hover (``u = 0`` outside the box): the incremental
         controller starts from hover and could never command it.

@@ -1,4 +1,4 @@
-"""The guidance controller: reference, perception, QP, solve, command (METHOD §4-§7).
+"""The guidance controller: reference, perception, QP, solve, command (docs/method.md §4-§7).
 
 ``GuidanceController.step(position, velocity)`` is the whole law of one sample: switch the
 target waypoint, build the reference horizon, perceive obstacles and choose their faces,
@@ -11,7 +11,7 @@ The step runs the arithmetic before and after the solve as two compiled calls
 (``world.spatial_index``), so a step's cost follows the obstacles near the vehicle, not the
 size of the world (docs/method.md §12). :meth:`GuidanceController.build_qp` builds the
 same QP from the readable Python functions of ``mission``, ``avoidance`` and ``qp``, in the
-exact form of METHOD §3 and §6, for tests and second solvers.
+exact form of docs/method.md §3 and §6, for tests and second solvers.
 
 Fallback (never apply a failed or non-finite solution): if the solver fails, the command
 is the hardest braking towards hover the acceleration box allows,
@@ -119,17 +119,17 @@ class ControllerConfig:
         period: sampling period ``T`` [s].
         control_weight: ``rho`` > 0, weight of ``||dU||^2``.
         perception_radius: ``beta`` [m] >= 0; 0 switches avoidance off.
-        mass: vehicle mass [kg] (thrust box to acceleration box, METHOD §3).
+        mass: vehicle mass [kg] (thrust box to acceleration box, docs/method.md §3).
         gravity: [m/s^2].
-        heading: heading command ``psi`` [rad] (METHOD §7).
+        heading: heading command ``psi`` [rad] (docs/method.md §7).
         softening: slack penalty of the position rows (see ``solver``).
         obstacle_margin: [m] >= 0 added to every imposed face offset, or ``None`` for the
             inter-sample bound ``T^2/8 * max ||u||`` over the acceleration box. The method
             constrains predicted positions only at the samples; between two samples a
             constant acceleration ``a`` bends the path by at most ``|a| T^2 / 8`` from
             the chord, so with this margin the path between samples stays outside too
-            (the unmodelled disturbance excepted). 0 reproduces METHOD §4 exactly.
-        avoidance: how obstacles enter the QP: ``face`` (the study's rule, METHOD §4),
+            (the unmodelled disturbance excepted). 0 reproduces docs/method.md §4 exactly.
+        avoidance: how obstacles enter the QP: ``face`` (the study's rule, docs/method.md §4),
             ``separating`` (default) or ``corridor`` (see ``avoidance``); a mode or its name.
         max_obstacles: ``K`` >= 1, the nearest perceived obstacles that get separating rows
             (``2 K N`` rows at most; separating mode).

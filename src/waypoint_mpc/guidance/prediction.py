@@ -1,6 +1,6 @@
 """What the MPC believes: the incremental double-integrator model and its predictions.
 
-METHOD §2: state ``x = [r; r']`` (6), input ``u = F/m + g`` [m/s^2] (3), output ``y = r``;
+docs/method.md §2: state ``x = [r; r']`` (6), input ``u = F/m + g`` [m/s^2] (3), output ``y = r``;
 zero-order hold with period ``T`` [s]; incremental form ``z = [dx; y]`` (9). This module
 knows nothing of any plant.
 """
@@ -32,7 +32,7 @@ def _frozen(a: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class PredictionModel:
-    """The incremental model and the horizon matrices ``Y = F z + G dU`` (METHOD §2).
+    """The incremental model and the horizon matrices ``Y = F z + G dU`` (docs/method.md §2).
 
     Attributes:
         period: sampling period ``T`` [s].

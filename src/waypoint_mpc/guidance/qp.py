@@ -1,4 +1,4 @@
-"""The guidance QP of one step, built separately from solving it (METHOD §3 and §6).
+"""The guidance QP of one step, built separately from solving it (docs/method.md §3 and §6).
 
 ``min_dU  J = dU' H dU - 2 b' dU + c   s.t.  Xi dU <= xi`` with
 
@@ -31,7 +31,7 @@ FloatArray = NDArray[np.float64]
 
 
 def cost_hessian(model: PredictionModel, rho: float) -> FloatArray:
-    """``H = G'G + rho I(3M)`` (METHOD §6, eq. 4.43), (3M, 3M), symmetric positive definite."""
+    """``H = G'G + rho I(3M)`` (docs/method.md §6, eq. 4.43), (3M, 3M), symmetric positive definite."""
     H = model.G.T @ model.G + rho * np.eye(3 * model.control_horizon)
     H = 0.5 * (H + H.T)
     H.setflags(write=False)
@@ -40,7 +40,7 @@ def cost_hessian(model: PredictionModel, rho: float) -> FloatArray:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class GuidanceQP:
-    """All data of one step's QP, in the blocks of METHOD §3.
+    """All data of one step's QP, in the blocks of docs/method.md §3.
 
     Attributes:
         model: the prediction model (gives ``G``, ``T_M``, ``N``, ``M``).
@@ -131,7 +131,7 @@ class GuidanceQP:
 
     @property
     def Xi(self) -> FloatArray:
-        """``Xi = [G; -G; -O G; T_M; -T_M]`` (METHOD §3, eq. 4.39)."""
+        """``Xi = [G; -G; -O G; T_M; -T_M]`` (docs/method.md §3, eq. 4.39)."""
         G, T_M = self.model.G, self.model.T_M
         return np.vstack([G, -G, -self.obstacle_matrix() @ G, T_M, -T_M])
 
@@ -172,5 +172,5 @@ class GuidanceQP:
         return (self.free_response + self.model.G @ dU).reshape(-1, 3)
 
     def unconstrained_solution(self) -> FloatArray:
-        """``dU* = H^-1 b`` (METHOD §6, eq. 2.11), the minimiser without constraints."""
+        """``dU* = H^-1 b`` (docs/method.md §6, eq. 2.11), the minimiser without constraints."""
         return np.asarray(np.linalg.solve(self.H, self.b), dtype=np.float64)

@@ -1,7 +1,7 @@
 """Solving the guidance QP fast and never failing silently: DAQP, warm-started, softened
 only when the hard problem is infeasible.
 
-Each step first solves the hard QP of METHOD §3 (``qp``). Infeasibility is normal in this
+Each step first solves the hard QP of docs/method.md §3 (``qp``). Infeasibility is normal in this
 method (a vehicle too fast to stop before a face, or one that has already entered an
 obstacle); when DAQP reports it (or fails otherwise, or the merged bounds of one axis
 cross, see ``SoftenedQPSolver``), the step is solved again with the
@@ -252,7 +252,7 @@ class _Stage:
 class SoftenedQPSolver:
     """Two-stage warm-started DAQP solver of the guidance QP for one prediction model.
 
-    The rows given to DAQP are those of METHOD §3 with each obstacle row whose face normal is
+    The rows given to DAQP are those of docs/method.md §3 with each obstacle row whose face normal is
     a coordinate axis merged into the environment row of that axis (the same row of ``G``
     with the tighter bound, see ``step_kernel``): ``[G (two-sided); T_M (two-sided); -O_g G]``
     where ``O_g`` keeps only the other ("general") faces, rows ordered (step, face). The

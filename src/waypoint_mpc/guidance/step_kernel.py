@@ -2,9 +2,9 @@
 
 :func:`prepare_step` does for one sample what ``mission.advance_target`` [4.27],
 ``mission.reference_horizon`` [4.24-4.25], ``avoidance.ObstacleField.choose_faces`` (eq. 4.20
-and the face rule) and the filling of the QP vectors of ``solver`` (METHOD §3, §6) do;
+and the face rule) and the filling of the QP vectors of ``solver`` (docs/method.md §3, §6) do;
 :func:`finish_step` applies the first increment and does what
-``commands.command_from_acceleration`` does (METHOD §6-§7). Those Python functions stay
+``commands.command_from_acceleration`` does (docs/method.md §6-§7). Those Python functions stay
 the readable reference; ``tests/test_step_kernel.py`` checks this mirror against them on
 random data and on every step of real runs. In Python each of those small-array steps
 costs more in interpreter overhead than in arithmetic, which is why the two are fused here.
@@ -243,7 +243,7 @@ def prepare_step(
             reference[i, 1] = position[1] + s * oy
             reference[i, 2] = position[2] + s * oz
 
-    # --- free response f = F z, z = [x - x_prev; y] (METHOD §2) --------------------------
+    # --- free response f = F z, z = [x - x_prev; y] (docs/method.md §2) --------------------------
     z = np.empty(9)
     for a in range(3):
         z[a] = position[a] - memory[a]
@@ -255,7 +255,7 @@ def prepare_step(
             acc += F[r, c] * z[c]
         free_response[r] = acc
 
-    # --- linear term -2 b = -2 G'(Yref - f) (METHOD §6); G is block lower triangular ------
+    # --- linear term -2 b = -2 G'(Yref - f) (docs/method.md §6); G is block lower triangular ------
     for j in range(n_inputs):
         linear[j] = 0.0
     for r in range(3 * N):
@@ -341,7 +341,7 @@ def prepare_step(
             kept[j] = -1
     progress[2] = n_perceived
 
-    # --- bounds of the rows [G; T_M; general faces] (METHOD §3 xi) -----------------------
+    # --- bounds of the rows [G; T_M; general faces] (docs/method.md §3 xi) -----------------------
     crossing = False
     for a in range(3):
         if env_lo[a] > env_up[a]:
@@ -392,7 +392,7 @@ def finish_step(
     attitude: np.ndarray,
 ) -> tuple[float, float]:
     """Apply ``u_k = u_{k-1} + du_k`` (or the braking fallback ``-v / T``), clipped to the
-    acceleration box, and turn it into thrust and attitude commands (METHOD §6-§7).
+    acceleration box, and turn it into thrust and attitude commands (docs/method.md §6-§7).
 
     ``command_scalars`` is ``[T, mass, heading, gravity]``. Writes ``memory`` (now ``[x_k;
     u_k]``), ``predicted`` ``Y_k = f + G dU`` (N, 3) and the command arrays (3,), (3,), (3,),
@@ -420,7 +420,7 @@ def finish_step(
             acc += G[r, j] * dU[j]
         predicted[r // 3, r % 3] = acc
 
-    # METHOD §7, written out as in commands.command_from_acceleration.
+    # docs/method.md §7, written out as in commands.command_from_acceleration.
     fx, fy, fz = (
         mass * acceleration[0],
         mass * acceleration[1],
@@ -770,7 +770,7 @@ def prepare_avoiding_step(
             candidate -= 1
         progress[2] = leg
 
-    # --- free response f = F z, z = [x - x_prev; y] (METHOD §2) --------------------------
+    # --- free response f = F z, z = [x - x_prev; y] (docs/method.md §2) --------------------------
     z = np.empty(9)
     for a in range(3):
         z[a] = position[a] - memory[a]
@@ -1058,7 +1058,7 @@ def prepare_avoiding_step(
             reference[t, 2] = position[2] + along * e[2]
 
     # --- the linear term, in w = L' dU -------------------------------------------
-    b = np.zeros(n_inputs)  # b = G'(Yref - f) (METHOD §6)
+    b = np.zeros(n_inputs)  # b = G'(Yref - f) (docs/method.md §6)
     for r in range(3 * N):
         err = reference[r // 3, r % 3] - free_response[r]
         for j in range(min(3 * (r // 3 + 1), n_inputs)):

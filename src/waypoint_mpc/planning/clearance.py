@@ -13,7 +13,7 @@
 
 For ``v = 3 m/s``, ``a_lat = 1 m/s^2``, ``T = 0.1 s``: ``0.3 + 0.3 + 0.53 = 1.13 m``. The full
 braking distance ``v^2 / (2 a_lat)`` (4.5 m there) would be far too conservative: the route
-never points at an obstacle, and the controller's own obstacle constraints (METHOD §4) still
+never points at an obstacle, and the controller's own obstacle constraints (docs/method.md §4) still
 act on every step; the planner only has to keep their job easy.
 """
 

@@ -310,14 +310,14 @@ class VehicleSpec(_Strict):
 
 
 class ThrustSpec(_Strict):
-    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt + magnitude (METHOD §8)."""
+    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt + magnitude (docs/method.md §8)."""
 
     min: Force3 | None = None
-    """Box form: lower thrust bound F_min [N], ground frame (METHOD §3)."""
+    """Box form: lower thrust bound F_min [N], ground frame (docs/method.md §3)."""
     max: Force3 | None = None
     """Box form: upper thrust bound F_max [N], ground frame."""
     max_tilt_deg: Annotated[float, _range(gt=0.0, lt=90.0)] | None = None
-    """Envelope form: tilt limit phi_max [deg] (METHOD §8)."""
+    """Envelope form: tilt limit phi_max [deg] (docs/method.md §8)."""
     min_thrust: Annotated[float, _range(gt=0.0, le=FORCE_LIMIT)] | None = None
     """Envelope form: least thrust magnitude [N]."""
     max_thrust: Annotated[float, _range(gt=0.0, le=FORCE_LIMIT)] | None = None
@@ -359,7 +359,7 @@ class ThrustSpec(_Strict):
 
 
 class ControllerSpec(_Strict):
-    """MPC parameters (METHOD §2-§6); names as in ``ControllerConfig``."""
+    """MPC parameters (docs/method.md §2-§6); names as in ``ControllerConfig``."""
 
     horizon: Annotated[int, Field(ge=1, le=MAX_HORIZON)] = 20
     """Prediction horizon N [steps]."""
@@ -368,18 +368,18 @@ class ControllerSpec(_Strict):
     period: Annotated[float, _range(ge=0.001, le=5.0)] = 0.1
     """Sampling period T [s]."""
     control_weight: Annotated[float, _range(ge=1e-6, le=1e6)] = 20.0
-    """Weight rho on the input increments (METHOD §3)."""
+    """Weight rho on the input increments (docs/method.md §3)."""
     perception_radius: Annotated[float, _range(ge=0.0, le=1000.0)] = 1.0
-    """Obstacle perception radius beta [m]; 0 turns avoidance off (METHOD §4)."""
+    """Obstacle perception radius beta [m]; 0 turns avoidance off (docs/method.md §4)."""
     obstacle_margin: Annotated[float, _range(ge=0.0, le=100.0)] | None = None
     """Faces pushed out by this much [m]; null: T^2/8 max|u| (the inter-sample bound);
-    0: METHOD §4 exactly."""
+    0: docs/method.md §4 exactly."""
     slack_penalty: Annotated[float, _range(ge=1e-3, le=1e9)] = 1e5
     """Exact L1 penalty on the slack of softened position rows (used only when the hard QP
     is infeasible)."""
     avoidance: AvoidanceMode = AvoidanceMode.SEPARATING
     """How obstacles enter the QP: face (the study's rule: one face per perceived obstacle,
-    METHOD §4), separating (per predicted stage, the half-space through the obstacle's point
+    docs/method.md §4), separating (per predicted stage, the half-space through the obstacle's point
     closest to the previous plan; brakes for corners and obstacles; the default) or corridor
     (per stage, a convex free region given per mission leg, e.g. by a route planner)."""
     thrust: ThrustSpec = ThrustSpec(min=(-1.0, -1.0, 2.0), max=(1.0, 1.0, 19.81))
@@ -396,7 +396,7 @@ class MissionSpec(_Strict):
     detection_radius: Annotated[float, _range(le=1000.0, domain_gt=0.0)] = 1.0
     """Waypoint detection radius lambda [m]: the target switches inside this ball."""
     heading_deg: Annotated[float, _range(ge=-360.0, le=360.0)] = 0.0
-    """Heading (yaw) command [deg] of the attitude command (METHOD §7)."""
+    """Heading (yaw) command [deg] of the attitude command (docs/method.md §7)."""
     leg_speeds: list[Annotated[float, _range(ge=MIN_SPEED, le=100.0)] | None] | None = None
     """Reference speed [m/s] of each leg between the user's waypoints (one per leg, > 0);
     null entries, or null, fly at speed. On a planned route a leg's speed applies to all
