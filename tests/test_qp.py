@@ -51,7 +51,7 @@ def test_unconstrained_solution_is_H_inverse_b_and_zeroes_the_gradient() -> None
         assert qp.cost(dU + 1e-3 * rng.standard_normal(dU.shape)) > qp.cost(dU)
 
 
-def test_rows_of_Xi_xi_mean_what_METHOD_section_3_says() -> None:
+def test_rows_of_Xi_xi_mean_what_method_section_3_says() -> None:
     """Each row block of Xi dU <= xi holds exactly when the quantity it encodes is in bounds."""
     rng = np.random.default_rng(4)
     qp = _qp(rng, n_faces=3)
@@ -100,5 +100,5 @@ def test_stage_rows_hold_exactly_when_each_stage_is_in_its_own_half_spaces() -> 
         Y = qp.predicted_positions(dU)
         np.testing.assert_allclose(slack[:, 0], Y @ base.face_normals[0] - base.face_offsets[0])
         np.testing.assert_allclose(slack[:, 1:], np.einsum("tjk,tk->tj", normals, Y) - offsets)
-    # Without stage rows the matrix is METHOD's blockdiag(Theta_k, ..., Theta_k).
+    # Without stage rows the matrix is docs/method.md §3's blockdiag(Theta_k, ..., Theta_k).
     np.testing.assert_array_equal(base.obstacle_matrix(), np.kron(np.eye(N), base.face_normals))

@@ -78,7 +78,7 @@ def test_roof_inspection_on_the_quadrotor_visits_all_15_waypoints_and_no_buildin
     assert {"tilt_max_deg", "rotor_speed_max_radps", "rotor_saturation_time_s"} <= set(
         s.plant_extremes
     )
-    # The MPC's thrust box keeps the tilt within the prism of docs/method.md §8 (35 deg) with margin.
+    # The MPC's thrust box keeps the tilt within docs/method.md §8's prism (35 deg) with margin.
     assert s.plant_extremes["tilt_max_deg"] < 35.0
 
 

@@ -1,4 +1,4 @@
-"""Obstacle perception and the face rule (docs/method.md §4): which half-space each obstacle imposes.
+"""Obstacle perception and the face rule (docs/method.md §4): the half-space each obstacle imposes.
 
 Decisions on the points docs/method.md §4 leaves open, in order of priority:
 
@@ -187,7 +187,8 @@ class ObstacleField:
         return float(self.obstacles[choice.obstacle].offsets[choice.face])
 
     def perceive(self, position: FloatArray, radius: float) -> list[tuple[int, float]]:
-        """Obstacles within ``radius`` [m] of ``position`` (docs/method.md §4, eq. 4.20): (index, distance).
+        """Obstacles within ``radius`` [m] of ``position``: (index, distance) (docs/method.md §4,
+        eq. 4.20).
 
         ``radius = 0`` switches avoidance off. The largest face distance is a lower bound of
         the true distance, so the exact distance (closed form or QP) is only computed for

@@ -98,7 +98,7 @@ def command_from_acceleration(
         nx, ny, nz = 0.0, 0.0, 1.0
     tilt = math.acos(min(1.0, max(-1.0, nz)))
     horizontal = math.hypot(nx, ny)  # |e3 x n| = sin(tilt)
-    # Any horizontal axis serves when the thrust is vertical (docs/method.md §7); x is the convention.
+    # Any horizontal axis serves when the thrust is vertical (docs/method.md §7); x by convention.
     ax, ay = (-ny / horizontal, nx / horizontal) if horizontal > 1e-12 else (1.0, 0.0)
     # D_a(phi) of axis_angle_attitude with a = [ax, ay, 0], cos(phi) = nz, sin(phi) = horizontal,
     # then D = D3(psi) D_a: written out because this runs every controller step.

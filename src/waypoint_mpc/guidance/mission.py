@@ -307,7 +307,7 @@ def timed_switch(
 def reference_horizon(
     position: ArrayLike, target: ArrayLike, speed: float, period: float, horizon: int, hover: bool
 ) -> FloatArray:
-    """Future reference positions ``yref_{k+1..k+N|k}`` [m], shape (N, 3) (docs/method.md §5, 4.24-4.25).
+    """Future reference positions ``yref_{k+1..k+N|k}`` [m], (N, 3) (docs/method.md §5, 4.24-4.25).
 
     A straight line from ``position`` towards ``target`` at ``speed`` [m/s], sampled every
     ``period`` [s], clipped at the target (no overshoot); all at ``target`` when ``hover``.

@@ -14,8 +14,8 @@ half-space is ``n . y >= c``, i.e. the row ``-n . y <= -c`` on every predicted p
 The ``separating`` and ``corridor`` modes (``avoidance``) impose half-spaces that differ
 from stage to stage: ``stage_normals`` ``(N, r, 3)`` and ``stage_offsets`` ``(N, r)``, the
 rows ``-n_(t,j) . y_t <= -c_(t,j)``. ``O`` is then ``blockdiag(Theta_1, ..., Theta_N)`` with
-``Theta_t`` the face rows stacked on stage ``t``'s rows; with no stage rows it is METHOD's
-``blockdiag(Theta_k, ..., Theta_k)``.
+``Theta_t`` the face rows stacked on stage ``t``'s rows; with no stage rows it is the
+``blockdiag(Theta_k, ..., Theta_k)`` of docs/method.md §3.
 """
 
 from __future__ import annotations
@@ -31,7 +31,10 @@ FloatArray = NDArray[np.float64]
 
 
 def cost_hessian(model: PredictionModel, rho: float) -> FloatArray:
-    """``H = G'G + rho I(3M)`` (docs/method.md §6, eq. 4.43), (3M, 3M), symmetric positive definite."""
+    """``H = G'G + rho I(3M)`` (docs/method.md §6, eq. 4.43).
+
+    (3M, 3M), symmetric positive definite.
+    """
     H = model.G.T @ model.G + rho * np.eye(3 * model.control_horizon)
     H = 0.5 * (H + H.T)
     H.setflags(write=False)

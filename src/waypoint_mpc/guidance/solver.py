@@ -252,8 +252,8 @@ class _Stage:
 class SoftenedQPSolver:
     """Two-stage warm-started DAQP solver of the guidance QP for one prediction model.
 
-    The rows given to DAQP are those of docs/method.md §3 with each obstacle row whose face normal is
-    a coordinate axis merged into the environment row of that axis (the same row of ``G``
+    The rows given to DAQP are those of docs/method.md §3 with each obstacle row whose face
+    normal is a coordinate axis merged into the environment row of that axis (the same row of ``G``
     with the tighter bound, see ``step_kernel``): ``[G (two-sided); T_M (two-sided); -O_g G]``
     where ``O_g`` keeps only the other ("general") faces, rows ordered (step, face). The
     optimum is the one of ``GuidanceQP.Xi``, ``xi``; only duplicate rows are gone.

@@ -310,7 +310,8 @@ class VehicleSpec(_Strict):
 
 
 class ThrustSpec(_Strict):
-    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt + magnitude (docs/method.md §8)."""
+    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt and magnitude (docs/method.md
+    §8)."""
 
     min: Force3 | None = None
     """Box form: lower thrust bound F_min [N], ground frame (docs/method.md §3)."""
