@@ -24,8 +24,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.guidance.controller import GuidanceController, StepDiagnostics
-from waypoint_mpc.vehicles.base import Plant, PlantStatus
+from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
+from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
+from waypoint_mpc.world.environment import EnvironmentBox
 
 FloatArray = NDArray[np.float64]
 
@@ -213,6 +214,10 @@ def simulate(
 ) -> SimulationResult:
     """Fly ``controller.mission`` on ``plant`` in closed loop.
 
+    Each period: a controller step, the plant flying its command for one period, then the
+    exit checks in order (plant diverged, left the environment, settled at the last
+    waypoint); the time limit ends the loop otherwise.
+
     Args:
         controller: the guidance law (reset here to the initial state).
         plant: the simulated vehicle.
@@ -235,150 +240,219 @@ def simulate(
     max_steps = int(np.ceil(max_time / period - 1e-9))
     env = controller.config.environment
 
-    times, positions, velocities = [0.0], [state.position.copy()], [state.velocity.copy()]
-    diagnostics: list[StepDiagnostics] = []
-    accelerations, thrusts, tilts = [], [], []
-    path_t: list[FloatArray] = [np.zeros(1)]
-    path_p: list[FloatArray] = [state.position[None, :].copy()]
-    path_v: list[FloatArray] = [state.velocity[None, :].copy()]
-    channels: dict[str, list[FloatArray]] = {}
-    events: list[Event] = []
-    waypoint_times: dict[int, float] = {0: 0.0}
-    exit_status = ExitStatus.TIME_LIMIT
-    settled_since: float | None = None
-    last = mission.n_waypoints - 1
-    previous_target = 1
-    bound = speed_bound(mission.speed)
-    overspeed: list[float] | None = None  # [start time, peak speed] of an ongoing episode
-
+    log = _FlightLog.starting_at(state.position, state.velocity)
+    overspeed = _OverspeedWatch(speed_bound(mission.speed))
+    settle = _SettleWatch(mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, cfg)
+    stop: ExitStatus | None = None
     for k in range(max_steps):
-        t = round(
-            k * period, 12
-        )  # k T without float noise in reports (50.9, not 50.900000000000006)
+        # k T without float noise in reports (50.9, not 50.900000000000006)
+        t = round(k * period, 12)
         out = controller.step(state.position, state.velocity)
-        d = out.diagnostics
-        for reached in range(previous_target, d.target + (1 if d.finished else 0)):
-            waypoint_times[reached] = t
-            events.append(
-                Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {reached + 1} reached", reached)
-            )
-        previous_target = d.target + (1 if d.finished else 0)
-        if d.softened:
-            q = d.solution
-            events.append(
-                Event(
-                    t,
-                    EventKind.SOFTENED,
-                    f"position constraints softened, max slack {q.max_slack:.3g} m "
-                    f"(obstacles {q.slack_obstacles_m:.3g} m, ground {q.slack_ground_m:.3g} m, "
-                    f"walls {q.slack_walls_m:.3g} m)",
-                    q.max_slack,
-                )
-            )
-        if d.fallback:
-            events.append(
-                Event(
-                    t,
-                    EventKind.FALLBACK,
-                    f"QP failed ({d.solution.message}): braking fallback applied",
-                )
-            )
-        diagnostics.append(d)
-        accelerations.append(out.command.acceleration)
-        thrusts.append(out.command.thrust_vector)
-        tilts.append(out.command.tilt)
-
+        log.record_step(t, out)
         start_speed = float(np.linalg.norm(state.velocity))
         segment = plant.fly(state, out.command, t, period)
         state = segment.state
-        path_t.append(t + segment.times)
-        path_p.append(segment.positions)
-        path_v.append(segment.velocities)
-        for name, series in segment.channels.items():
-            channels.setdefault(name, []).append(series)
-        times.append(round(t + period, 12))
-        positions.append(state.position.copy())
-        velocities.append(state.velocity.copy())
+        log.record_segment(t, period, segment)
+        log.add(overspeed.observe(t, start_speed, segment))
+        stop = (
+            _plant_exit(segment, t + period, log)
+            or _environment_exit(state.position, env, cfg.environment_margin)
+            or settle.exit(t + period, out.diagnostics.finished, state)
+        )
+        if stop is not None:
+            break
+    log.add(overspeed.close())
+    return log.result(plant.name, stop or ExitStatus.TIME_LIMIT, controller.model.horizon)
+
+
+def _plant_exit(segment: FlightSegment[Any], end_time: float, log: _FlightLog) -> ExitStatus | None:
+    """PLANT_DIVERGED, with the plant's event, once a segment ends in anything but OK."""
+    if segment.status is PlantStatus.OK:
+        return None
+    log.add(Event(end_time, EventKind.PLANT, segment.status.message))
+    return ExitStatus.PLANT_DIVERGED
+
+
+def _environment_exit(
+    position: FloatArray, env: EnvironmentBox, margin: float
+) -> ExitStatus | None:
+    """LEFT_ENVIRONMENT once the vehicle is more than ``margin`` [m] outside the box."""
+    outside = np.maximum(np.maximum(env.lower - position, position - env.upper), 0.0)
+    return ExitStatus.LEFT_ENVIRONMENT if float(np.linalg.norm(outside)) > margin else None
+
+
+@dataclass(slots=True)
+class _SettleWatch:
+    """COMPLETED once the mission is finished and the vehicle has stayed in the last
+    waypoint's detection ball, slower than ``settle_speed``, for ``settle_time``."""
+
+    waypoint: FloatArray
+    radius: float
+    config: SimulationConfig
+    since: float | None = None
+
+    def exit(self, end_time: float, finished: bool, state: VehicleState) -> ExitStatus | None:
+        near = np.linalg.norm(state.position - self.waypoint) <= self.radius
+        slow = np.linalg.norm(state.velocity) <= self.config.settle_speed
+        if not (finished and near and slow):
+            self.since = None
+            return None
+        self.since = end_time if self.since is None else self.since
+        if end_time - self.since >= self.config.settle_time - 1e-9:
+            return ExitStatus.COMPLETED
+        return None
+
+
+@dataclass(slots=True)
+class _OverspeedWatch:
+    """One overspeed event per episode above ``bound`` [m/s], at the time it began, with
+    the episode's peak speed; the event is logged when the episode ends."""
+
+    bound: float
+    episode: list[float] | None = None  # [start time, peak speed] of an ongoing episode
+
+    def observe(self, t: float, start_speed: float, segment: FlightSegment[Any]) -> Event | None:
         speeds = np.linalg.norm(segment.velocities, axis=1)
         fastest = max(start_speed, float(speeds.max()) if speeds.size else 0.0)
-        if fastest > bound:
-            if overspeed is None:
-                first = 0.0 if start_speed > bound else float(segment.times[speeds > bound][0])
-                overspeed = [round(t + first, 12), fastest]
-            overspeed[1] = max(overspeed[1], fastest)
-        elif overspeed is not None:
-            events.append(_overspeed_event(overspeed, bound))
-            overspeed = None
+        if fastest > self.bound:
+            if self.episode is None:
+                above = speeds > self.bound
+                first = 0.0 if start_speed > self.bound else float(segment.times[above][0])
+                self.episode = [round(t + first, 12), fastest]
+            self.episode[1] = max(self.episode[1], fastest)
+            return None
+        return self.close()
 
-        if segment.status is not PlantStatus.OK:
-            events.append(Event(t + period, EventKind.PLANT, segment.status.message))
-            exit_status = ExitStatus.PLANT_DIVERGED
-            break
-        outside = np.maximum(
-            np.maximum(env.lower - state.position, state.position - env.upper), 0.0
+    def close(self) -> Event | None:
+        """The ongoing episode's event (the run ended during it), if there is one."""
+        if self.episode is None:
+            return None
+        start, peak = self.episode
+        self.episode = None
+        return Event(
+            start,
+            EventKind.OVERSPEED,
+            f"speed {peak:.3g} m/s above the bound {self.bound:.3g} m/s (1.5 v + 0.5 m/s)",
+            peak,
         )
-        if float(np.linalg.norm(outside)) > cfg.environment_margin:
-            exit_status = ExitStatus.LEFT_ENVIRONMENT
-            break
-        near_last = (
-            np.linalg.norm(state.position - mission.waypoints[last]) <= mission.detection_radius
+
+
+def _step_events(t: float, d: StepDiagnostics, passed: int) -> list[Event]:
+    """A step's events at ``t`` [s]: waypoints reached since ``passed`` (the count passed
+    before it), a softened step with each kind's slack, a braking fallback."""
+    reached_now = range(passed, d.target + (1 if d.finished else 0))
+    events = [
+        Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {i + 1} reached", i) for i in reached_now
+    ]
+    if d.softened:
+        q = d.solution
+        message = (
+            f"position constraints softened, max slack {q.max_slack:.3g} m "
+            f"(obstacles {q.slack_obstacles_m:.3g} m, ground {q.slack_ground_m:.3g} m, "
+            f"walls {q.slack_walls_m:.3g} m)"
         )
-        slow = np.linalg.norm(state.velocity) <= cfg.settle_speed
-        if d.finished and near_last and slow:
-            settled_since = t + period if settled_since is None else settled_since
-            if t + period - settled_since >= cfg.settle_time - 1e-9:
-                exit_status = ExitStatus.COMPLETED
-                break
-        else:
-            settled_since = None
-
-    if overspeed is not None:
-        events.append(_overspeed_event(overspeed, bound))
-    events.sort(key=lambda e: e.time)  # stable: overspeed events are added when they end
-
-    def frozen(a: ArrayLike, dtype: Any = float) -> Any:
-        arr = np.array(a, dtype=dtype)
-        arr.setflags(write=False)
-        return arr
-
-    K = len(diagnostics)
-    N = controller.model.horizon
-    return SimulationResult(
-        plant=plant.name,
-        times=frozen(times),
-        positions=frozen(positions),
-        velocities=frozen(velocities),
-        accelerations=frozen(accelerations).reshape(K, 3),
-        thrust_vectors=frozen(thrusts).reshape(K, 3),
-        tilt_commands=frozen(tilts),
-        targets=frozen([d.target for d in diagnostics], np.int64),
-        softened=frozen([d.softened for d in diagnostics], bool),
-        max_slack=frozen([d.solution.max_slack for d in diagnostics]),
-        fallback=frozen([d.fallback for d in diagnostics], bool),
-        exitflags=frozen([d.solution.exitflag for d in diagnostics], np.int64),
-        iterations=frozen([d.solution.iterations for d in diagnostics], np.int64),
-        solve_times=frozen([d.solution.solve_time_s for d in diagnostics]),
-        step_times=frozen([d.step_time_s for d in diagnostics]),
-        n_perceived=frozen([d.n_perceived for d in diagnostics], np.int64),
-        predictions=frozen([d.predicted for d in diagnostics]).reshape(K, N, 3),
-        path_times=frozen(np.concatenate(path_t)),
-        path_positions=frozen(np.concatenate(path_p)),
-        path_velocities=frozen(np.concatenate(path_v)),
-        channels={name: frozen(np.concatenate(parts)) for name, parts in channels.items()},
-        events=tuple(events),
-        exit_status=exit_status,
-        waypoint_times=waypoint_times,
-        slack_obstacles=frozen([d.solution.slack_obstacles_m for d in diagnostics]),
-        slack_ground=frozen([d.solution.slack_ground_m for d in diagnostics]),
-        slack_walls=frozen([d.solution.slack_walls_m for d in diagnostics]),
-    )
+        events.append(Event(t, EventKind.SOFTENED, message, q.max_slack))
+    if d.fallback:
+        message = f"QP failed ({d.solution.message}): braking fallback applied"
+        events.append(Event(t, EventKind.FALLBACK, message))
+    return events
 
 
-def _overspeed_event(episode: list[float], bound: float) -> Event:
-    start, peak = episode
-    return Event(
-        start,
-        EventKind.OVERSPEED,
-        f"speed {peak:.3g} m/s above the bound {bound:.3g} m/s (1.5 v + 0.5 m/s)",
-        peak,
-    )
+def _frozen(a: ArrayLike, dtype: Any = float) -> Any:
+    arr = np.array(a, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(slots=True)
+class _FlightLog:
+    """What a run records as it flies: controller samples, the dense plant path, events."""
+
+    times: list[float]
+    positions: list[FloatArray]
+    velocities: list[FloatArray]
+    path_t: list[FloatArray]
+    path_p: list[FloatArray]
+    path_v: list[FloatArray]
+    diagnostics: list[StepDiagnostics] = field(default_factory=list)
+    accelerations: list[FloatArray] = field(default_factory=list)
+    thrusts: list[FloatArray] = field(default_factory=list)
+    tilts: list[float] = field(default_factory=list)
+    channels: dict[str, list[FloatArray]] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+    waypoint_times: dict[int, float] = field(default_factory=lambda: {0: 0.0})
+    passed: int = 1
+    """Waypoints passed so far (the first is the start)."""
+
+    @classmethod
+    def starting_at(cls, position: FloatArray, velocity: FloatArray) -> _FlightLog:
+        return cls(
+            times=[0.0],
+            positions=[position.copy()],
+            velocities=[velocity.copy()],
+            path_t=[np.zeros(1)],
+            path_p=[position[None, :].copy()],
+            path_v=[velocity[None, :].copy()],
+        )
+
+    def add(self, event: Event | None) -> None:
+        if event is not None:
+            self.events.append(event)
+
+    def record_step(self, t: float, out: ControlOutput) -> None:
+        d = out.diagnostics
+        for event in _step_events(t, d, self.passed):
+            if event.kind is EventKind.WAYPOINT_REACHED:
+                self.waypoint_times[int(event.value)] = t
+            self.events.append(event)
+        self.passed = d.target + (1 if d.finished else 0)
+        self.diagnostics.append(d)
+        self.accelerations.append(out.command.acceleration)
+        self.thrusts.append(out.command.thrust_vector)
+        self.tilts.append(out.command.tilt)
+
+    def record_segment(self, t: float, period: float, segment: FlightSegment[Any]) -> None:
+        self.path_t.append(t + segment.times)
+        self.path_p.append(segment.positions)
+        self.path_v.append(segment.velocities)
+        for name, series in segment.channels.items():
+            self.channels.setdefault(name, []).append(series)
+        self.times.append(round(t + period, 12))
+        self.positions.append(segment.state.position.copy())
+        self.velocities.append(segment.state.velocity.copy())
+
+    def result(self, plant: str, exit_status: ExitStatus, horizon: int) -> SimulationResult:
+        self.events.sort(key=lambda e: e.time)  # stable: overspeed events come as they end
+        ds = self.diagnostics
+        K = len(ds)
+        return SimulationResult(
+            plant=plant,
+            times=_frozen(self.times),
+            positions=_frozen(self.positions),
+            velocities=_frozen(self.velocities),
+            accelerations=_frozen(self.accelerations).reshape(K, 3),
+            thrust_vectors=_frozen(self.thrusts).reshape(K, 3),
+            tilt_commands=_frozen(self.tilts),
+            targets=_frozen([d.target for d in ds], np.int64),
+            softened=_frozen([d.softened for d in ds], bool),
+            max_slack=_frozen([d.solution.max_slack for d in ds]),
+            fallback=_frozen([d.fallback for d in ds], bool),
+            exitflags=_frozen([d.solution.exitflag for d in ds], np.int64),
+            iterations=_frozen([d.solution.iterations for d in ds], np.int64),
+            solve_times=_frozen([d.solution.solve_time_s for d in ds]),
+            step_times=_frozen([d.step_time_s for d in ds]),
+            n_perceived=_frozen([d.n_perceived for d in ds], np.int64),
+            predictions=_frozen([d.predicted for d in ds]).reshape(K, horizon, 3),
+            path_times=_frozen(np.concatenate(self.path_t)),
+            path_positions=_frozen(np.concatenate(self.path_p)),
+            path_velocities=_frozen(np.concatenate(self.path_v)),
+            channels={
+                name: _frozen(np.concatenate(parts)) for name, parts in self.channels.items()
+            },
+            events=tuple(self.events),
+            exit_status=exit_status,
+            waypoint_times=self.waypoint_times,
+            slack_obstacles=_frozen([d.solution.slack_obstacles_m for d in ds]),
+            slack_ground=_frozen([d.solution.slack_ground_m for d in ds]),
+            slack_walls=_frozen([d.solution.slack_walls_m for d in ds]),
+        )
