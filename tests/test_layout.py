@@ -20,6 +20,7 @@ LAYERS = (
     ("vehicles",),
     ("simulation",),
     ("scenarios",),
+    ("missions",),  # mission interchange (issue 17 item 4); no modules until that lands
     ("evaluation",),
     ("reports",),
     ("experiments",),
@@ -67,6 +68,14 @@ def test_imports_flow_downwards_only(path: Path) -> None:
     own = RANK[_layer_of(path)]
     upward = {layer for layer in _imported_layers(path) if RANK.get(layer, -1) > own}
     assert not upward, f"{path.relative_to(PACKAGE)} imports higher layers {sorted(upward)}"
+
+
+def test_the_package_docstring_lists_the_layers_in_their_order() -> None:
+    doc = waypoint_mpc.__doc__ or ""
+    block = doc.split("::\n\n", 1)[1].split("\n\n", 1)[0]
+    # One line a layer: the names before the two spaces that start its description.
+    listed = [tuple(line.strip().split("  ", 1)[0].split(", ")) for line in block.splitlines()]
+    assert listed == list(LAYERS)
 
 
 def test_guidance_never_imports_vehicles_simulation_or_reports() -> None:

@@ -1,12 +1,16 @@
 """Waypoint-based MPC guidance with polytopic obstacle avoidance for multirotor vehicles.
 
-The package is layered; each layer imports only the ones before it::
+The package is layered; each layer imports only the ones before it (one line a layer,
+bottom to top, the order ``tests/test_layout.py`` enforces)::
 
+    errors, compilation  the exception hierarchy; the compile decorators (numba)
     world        obstacles (convex polytopes) and the flight volume
+    planning     routes that keep a clearance from obstacles, and safe flight corridors
     guidance     the embeddable controller: reference, prediction, constraints, QP, commands
     vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
     simulation   the closed loop: the clock, the logs, the exit status
     scenarios    scenario files, their schema and the built-ins
+    missions     mission interchange: QGroundControl plans, WPL, GeoJSON, geodetic, import, export
     evaluation   the pre-flight check, the analysis of a flight, run_scenario
     reports      the results folder, run.png and run.html
     experiments  the study's reproduction and the benchmarks
@@ -19,7 +23,13 @@ The names below are the public API, re-exported here and imported on first use, 
 from __future__ import annotations
 
 import importlib
+from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
+
+try:
+    __version__ = version("waypoint-mpc")
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"
 
 if TYPE_CHECKING:
     from waypoint_mpc.errors import ConfigError, GeometryError, SolverError, WaypointMPCError
@@ -35,6 +45,7 @@ if TYPE_CHECKING:
         StepDiagnostics,
     )
     from waypoint_mpc.guidance.mission import Mission
+    from waypoint_mpc.planning.planner import Route, plan_route
     from waypoint_mpc.reports.run_folder import write_outputs
     from waypoint_mpc.scenarios.files import Scenario, builtin_names, load_scenario
     from waypoint_mpc.simulation import SimulationConfig, SimulationResult, simulate
@@ -51,6 +62,8 @@ _EXPORTS = {
     "SolverError": "errors",
     "Polytope": "world.polytope",
     "EnvironmentBox": "world.environment",
+    "Route": "planning.planner",
+    "plan_route": "planning.planner",
     "Mission": "guidance.mission",
     "ThrustBox": "guidance.constraints",
     "ThrustCommand": "guidance.commands",
@@ -91,6 +104,7 @@ __all__ = [
     "Polytope",
     "QuadrotorParams",
     "QuadrotorPlant",
+    "Route",
     "RunOutcome",
     "RunSummary",
     "Scenario",
@@ -104,6 +118,7 @@ __all__ = [
     "builtin_names",
     "check_scenario",
     "load_scenario",
+    "plan_route",
     "run_scenario",
     "simulate",
     "summarize",

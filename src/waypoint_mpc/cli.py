@@ -1,4 +1,17 @@
-"""Command line: ``waypoint-mpc scenarios | check | run | reproduce | schema | bench``.
+"""Command line: ``waypoint-mpc COMMAND`` (docs/cli.md). The commands:
+
+    scenarios  list the built-in scenarios, or print one as YAML (``--show NAME``)
+    schema     print the JSON Schema of scenario files, for editors
+    check      the pre-flight check: every feasibility problem of a scenario, without flying
+    run        fly a scenario, print its summary and write its results folder
+    plan       plan a scenario's route and corridors, written as a scenario file
+    import     turn a ground-station mission (QGroundControl .plan, WPL) into a scenario
+    export     write the route a run flew, or a scenario flies, for QGroundControl
+    inspect    plan a roof-inspection tour over GeoJSON buildings, written as a scenario
+    reproduce  fly every run of the study and write its figures, table and REPORT.md
+    sweep      fly a parameter sweep or Monte Carlo study on Dask: results.parquet, REPORT.md
+    campaign   fly random missions through random worlds and tabulate how they went
+    bench      benchmark the controller step and the closed loop (figures, not pass/fail)
 
 Exit codes (the same for every command; docs/cli.md):
 
