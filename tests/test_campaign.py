@@ -39,6 +39,7 @@ def test_the_scenario_of_a_random_world_holds_that_world_exactly() -> None:
     assert scenario.disturbance.force == (0.1, -0.2, 0.0)
 
 
+@pytest.mark.slow
 def test_a_campaign_is_the_same_whatever_the_workers() -> None:
     settings = CampaignSettings(missions=2, plants=("point-mass",))
     serial = fly_campaign(settings, workers=1)

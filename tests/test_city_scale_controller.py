@@ -82,7 +82,7 @@ def _fly(ctl: GuidanceController, steps: int, twin: bool) -> tuple[np.ndarray, s
     return commands, seen
 
 
-@pytest.mark.parametrize("mode", ["face", "separating"])
+@pytest.mark.parametrize("mode", ["face", pytest.param("separating", marks=pytest.mark.slow)])
 def test_the_indexed_step_perceives_what_a_scan_of_every_obstacle_perceives(mode: str) -> None:
     ctl = _controller(mode, OBSTACLES)
     _, seen = _fly(ctl, 700, twin=True)

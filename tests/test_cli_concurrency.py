@@ -54,6 +54,7 @@ def _wait_for(path: Path, process: subprocess.Popen[str], timeout: float = 30) -
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_two_runs_into_the_same_out_at_once_one_flies_the_other_exits_2(
     tmp_path: Path, scenario: Path
 ) -> None:
@@ -69,6 +70,7 @@ def test_two_runs_into_the_same_out_at_once_one_flies_the_other_exits_2(
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
+@pytest.mark.slow
 def test_two_runs_with_the_same_default_name_get_name_and_name_2(
     tmp_path: Path, scenario: Path
 ) -> None:

@@ -26,6 +26,7 @@ def flat(text: str) -> str:
     return " ".join(text.split())
 
 
+@pytest.mark.slow
 def test_reproduce_writes_report_table_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "study"
     result = invoke("--out", str(out), *QUICK)

@@ -33,7 +33,7 @@ def _console_script() -> str:
     [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
     ids=["SIGINT", "SIGTERM"],
 )
-@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
+@pytest.mark.parametrize("plant", ["point-mass", pytest.param("quadrotor", marks=pytest.mark.slow)])
 def test_a_signal_mid_flight_exits_cleanly_and_leaves_nothing(
     tmp_path: Path, signum: int, code: int, word: str, plant: str
 ) -> None:
@@ -153,6 +153,7 @@ def test_ctrl_c_on_campaign_leaves_no_worker_process(tmp_path: Path) -> None:
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_reproduce_leaves_no_worker_process(tmp_path: Path) -> None:
     out = tmp_path / "study"
     only = [a for run in ("a1-v3-beta0", "a1-v4-beta0", "a1-v5-beta0") for a in ("--only", run)]

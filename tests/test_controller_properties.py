@@ -34,7 +34,13 @@ LOWER = np.asarray(SCENARIO.environment.min, float)
 UPPER = np.asarray(SCENARIO.environment.max, float)
 
 
-@pytest.fixture(scope="module", params=[m.value for m in AvoidanceMode])
+@pytest.fixture(
+    scope="module",
+    params=[
+        pytest.param(m.value, marks=pytest.mark.slow) if m is AvoidanceMode.SEPARATING else m.value
+        for m in AvoidanceMode
+    ],
+)
 def controller(request: pytest.FixtureRequest) -> GuidanceController:
     mission = SCENARIO.build_mission()
     obstacles = SCENARIO.build_obstacles()

@@ -144,6 +144,23 @@ def _all_examples() -> list[Example]:
 
 EXAMPLES = _all_examples()
 FAST = [e for e in EXAMPLES if e.fast]
+
+FLIES_NOTHING = frozenset({"scenarios", "schema"})
+"""Commands that only list or print: their examples stay in the fast selection."""
+
+
+def _quick(example: Example) -> bool:
+    """In the fast selection (``-m "not slow"``): a bash line whose commands only list or
+    print, or a single command refused before anything flies (exit 2). The others fly,
+    plan or sweep, at 2-25 s each, and run in the full suite (CI)."""
+    if example.language != "bash":
+        return False
+    commands = re.findall(r"waypoint-mpc\s+([\w-]+)", example.text)
+    only_prints = bool(commands) and set(commands) <= FLIES_NOTHING
+    return only_prints or (len(commands) == 1 and example.exit_code == 2)
+
+
+RUNNABLE = [pytest.param(e, id=e.name, marks=[] if _quick(e) else [pytest.mark.slow]) for e in FAST]
 SCENARIOS = [e for e in EXAMPLES if e.marker == "scenario"]
 
 
@@ -162,7 +179,7 @@ def _tail(text: str, lines: int = 25) -> str:
 # --- the examples ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("example", FAST, ids=lambda e: e.name)
+@pytest.mark.parametrize("example", RUNNABLE)
 def test_example(example: Example, tmp_path: Path) -> None:
     if example.language == "bash":
         argv = ["bash", "-c", example.text]

@@ -147,6 +147,7 @@ def test_grid_never_misses_a_box_the_query_touches(
             assert k in got
 
 
+@pytest.mark.slow
 def test_compiled_distances_match_daqp_and_the_box_closed_form() -> None:
     rng = np.random.default_rng(5)
     for trial in range(30):

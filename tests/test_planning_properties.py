@@ -32,6 +32,7 @@ def planned() -> list[tuple[RandomMission, float, Route]]:
     return out
 
 
+@pytest.mark.slow
 def test_every_leg_keeps_the_exact_clearance_from_every_obstacle(
     planned: list[tuple[RandomMission, float, Route]],
 ) -> None:

@@ -67,6 +67,7 @@ def test_hover_state_is_an_equilibrium() -> None:
     np.testing.assert_allclose(dx, 0.0, atol=1e-14)
 
 
+@pytest.mark.slow
 def test_hover_rotor_speeds_hold_the_vehicle_still_for_five_seconds() -> None:
     x0 = _state()
     path = _hold(x0, np.full(4, P.hover_rotor_speed), 5.0)

@@ -53,6 +53,7 @@ def _check_against_clarabel(steps: list[RecordedStep]) -> dict[str, int]:
     return counts
 
 
+@pytest.mark.slow
 def test_daqp_matches_clarabel_on_every_qp_of_roof_inspection(roof_run: list[RecordedStep]) -> None:
     counts = _check_against_clarabel(roof_run)
     assert counts["feasible"] >= len(roof_run) - 2  # Clarabel may stall on a rare QP
@@ -61,6 +62,7 @@ def test_daqp_matches_clarabel_on_every_qp_of_roof_inspection(roof_run: list[Rec
     )
 
 
+@pytest.mark.slow
 def test_softening_happens_exactly_when_the_hard_qp_is_infeasible(
     softened_run: list[RecordedStep],
 ) -> None:
@@ -245,6 +247,7 @@ def _slanted_run() -> list[RecordedStep]:
     return steps
 
 
+@pytest.mark.slow
 def test_daqp_matches_clarabel_with_slanted_faces() -> None:
     steps = _slanted_run()
     counts = _check_against_clarabel(steps)
@@ -418,6 +421,7 @@ def test_the_prioritised_softened_stage_matches_clarabel(
     np.testing.assert_allclose(solution.slack, slacks.max(axis=0), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_priority_solver_matches_clarabel_on_every_qp_of_a_separating_run() -> None:
     """Roof-inspection in separating mode (point mass): every hard QP as Clarabel solves it."""
     steps = record_run("roof-inspection", ["controller.avoidance=separating"], max_steps=250)

@@ -113,7 +113,9 @@ into the box (the last target lies behind it): every face rule, both kinds of fa
 softened steps where the vehicle cannot stop in time."""
 
 
-@pytest.mark.parametrize("beta", [0.0, 0.4, 1.5])
+@pytest.mark.parametrize(
+    "beta", [0.0, *(pytest.param(b, marks=pytest.mark.slow) for b in (0.4, 1.5))]
+)
 def test_every_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
     ctl = GuidanceController(_config(beta), MISSION, [BOX, DIAMOND, TETRA, WEDGE])
     T = ctl.config.period
@@ -355,7 +357,9 @@ def _fly_and_compare(
     return seen
 
 
-@pytest.mark.parametrize("beta", [0.0, 0.4, 1.5])
+@pytest.mark.parametrize(
+    "beta", [0.0, *(pytest.param(b, marks=pytest.mark.slow) for b in (0.4, 1.5))]
+)
 def test_every_separating_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
     """MISSION past and over boxes, hulls and a wedge, ending head-on into the box: the
     separating rows keep the vehicle out (in front of the box, it stops)."""
@@ -389,6 +393,7 @@ def test_every_corridor_step_matches_the_python_twin_and_a_fresh_solve() -> None
     assert ctl.progress.finished
 
 
+@pytest.mark.slow
 def test_a_target_hidden_behind_an_obstacle_is_reached_by_way_of_the_legs_start() -> None:
     """Off the clear leg A -> B, close to a box that hides B (the line p -> B crosses it)
     while p -> A and the leg itself are clear: the reference heads back towards A instead

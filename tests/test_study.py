@@ -87,6 +87,7 @@ def test_select_runs_keeps_study_order_and_refuses_unknown_names() -> None:
 # --- what reproduce writes -----------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_reproduce_writes_every_figure_as_png_and_svg(study: StudyReport) -> None:
     figures = study.out_dir / "figures"
     assert sorted(p.name for p in figures.iterdir()) == sorted(
@@ -100,6 +101,7 @@ def test_reproduce_writes_every_figure_as_png_and_svg(study: StudyReport) -> Non
     ]
 
 
+@pytest.mark.slow
 def test_every_run_has_its_own_results_folder(study: StudyReport) -> None:
     for run in REDUCED:
         folder = study.out_dir / "runs" / run.name
@@ -113,6 +115,7 @@ def test_every_run_has_its_own_results_folder(study: StudyReport) -> None:
         assert flown["plant"] == "point-mass"
 
 
+@pytest.mark.slow
 def test_table_has_one_row_per_run_in_study_order(study: StudyReport) -> None:
     rows = read_csv(study.out_dir / "results.csv")
     assert [r["run"] for r in rows] == [r.name for r in REDUCED]
@@ -126,6 +129,7 @@ def _number(text: str) -> float | None:
     return None if text == "" else float(text)
 
 
+@pytest.mark.slow
 def test_table_values_equal_each_runs_summary_json(study: StudyReport) -> None:
     """Read back independently: results.csv against runs/NAME/summary.json, and the mean
     speed against the path length in runs/NAME/path.csv up to the mission time."""
@@ -156,6 +160,7 @@ def test_table_values_equal_each_runs_summary_json(study: StudyReport) -> None:
         assert float(row["speed_ratio"]) == pytest.approx(expected / summary["reference_speed_mps"])
 
 
+@pytest.mark.slow
 def test_the_runs_behave_as_in_the_study(study: StudyReport) -> None:
     """A2 at 5 m/s without avoidance sinks into the roof; B with beta = 1.5 m stays out of
     the buildings while B without avoidance does not (SCENARIOS.md's contrast)."""
@@ -165,6 +170,7 @@ def test_the_runs_behave_as_in_the_study(study: StudyReport) -> None:
     assert not collided["b-beta1.5"]
 
 
+@pytest.mark.slow
 def test_report_shows_every_figure_every_run_and_the_parameters(study: StudyReport) -> None:
     report = (study.out_dir / "REPORT.md").read_text()
     for stem in FIGURES:
@@ -181,6 +187,7 @@ def test_report_shows_every_figure_every_run_and_the_parameters(study: StudyRepo
         assert (study.out_dir / link).is_file(), link
 
 
+@pytest.mark.slow
 def test_records_carry_the_dense_path_and_commands(study: StudyReport) -> None:
     for record in study.records:
         folder = study.out_dir / "runs" / record.run.name
@@ -222,6 +229,7 @@ def test_reproduce_refuses_a_non_empty_directory_and_writes_nothing(tmp_path: Pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging left behind
 
 
+@pytest.mark.slow
 def test_overwrite_replaces_an_earlier_reproduction_only(tmp_path: Path) -> None:
     out = tmp_path / "out"
     short = StudyRun(Family.A2, 3.0, 0.0, overrides=("simulation.max_time=2",))

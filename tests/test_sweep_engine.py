@@ -89,6 +89,7 @@ def reference(local: Executor, tmp_path_factory: pytest.TempPathFactory) -> Path
     return folder / "out"
 
 
+@pytest.mark.slow
 def test_a_local_cluster_sweep_writes_rows_report_and_spec(reference: Path) -> None:
     assert sorted(p.name for p in reference.iterdir()) == [
         "REPORT.md",
@@ -131,6 +132,7 @@ def test_a_local_cluster_sweep_writes_rows_report_and_spec(reference: Path) -> N
     assert [r.run for r in again.runs] == [r["run"] for r in rows]
 
 
+@pytest.mark.slow
 def test_a_run_that_raises_is_an_error_row_and_the_sweep_goes_on(
     local: Executor, tmp_path: Path
 ) -> None:
@@ -145,6 +147,7 @@ def test_a_run_that_raises_is_an_error_row_and_the_sweep_goes_on(
     assert "## Errors" in (tmp_path / "out" / "REPORT.md").read_text()
 
 
+@pytest.mark.slow
 def test_identical_tasks_and_runs_are_never_merged(local: Executor, tmp_path: Path) -> None:
     counted = list(local.submit([("same", os.getpid, ())] * 3))
     assert len(counted) == 3  # pure=False, unique keys: three tasks, not one
@@ -175,6 +178,7 @@ class StopAfter:
             raise KeyboardInterrupt
 
 
+@pytest.mark.slow
 def test_resume_flies_only_the_runs_an_interruption_left(
     local: Executor, reference: Path, tmp_path: Path
 ) -> None:
@@ -194,6 +198,7 @@ def test_resume_flies_only_the_runs_an_interruption_left(
     assert again.where == "no cluster (nothing left to fly)"
 
 
+@pytest.mark.slow
 def test_resume_with_a_grown_or_shrunk_spec(local: Executor, tmp_path: Path) -> None:
     small = {**RAISES, "grid": {"controller.horizon": [20], "controller.control_horizon": [5]}}
     out = tmp_path / "out"
@@ -277,6 +282,7 @@ def dask_cluster(folder: Path) -> Iterator[str]:
             child.kill()
 
 
+@pytest.mark.slow
 def test_a_dask_scheduler_and_workers_give_the_local_results(
     reference: Path, tmp_path: Path
 ) -> None:
@@ -307,6 +313,7 @@ def test_an_unreachable_scheduler_is_refused_at_once_with_its_address(tmp_path: 
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_the_command_flies_a_sweep_on_a_local_cluster(tmp_path: Path) -> None:
     small = {**RAISES, "grid": {"controller.horizon": [20], "controller.control_horizon": [5, 20]}}
     spec = write(tmp_path, small)
@@ -328,6 +335,7 @@ def _console_script() -> str:
     return str(Path(sys.executable).parent / "waypoint-mpc")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("to", ["group", "process"])
 def test_sigint_exits_130_leaves_no_worker_and_keeps_the_finished_runs(
     tmp_path: Path, to: str
