@@ -160,7 +160,23 @@ def _quick(example: Example) -> bool:
     return only_prints or (len(commands) == 1 and example.exit_code == 2)
 
 
-RUNNABLE = [pytest.param(e, id=e.name, marks=[] if _quick(e) else [pytest.mark.slow]) for e in FAST]
+def _distinct(examples: list[Example]) -> list[Example]:
+    """The first of each command or script that several documents show word for word: run
+    in the same fresh empty directory, a repeat could only give the same exit code."""
+    seen: set[tuple[str, str, int]] = set()
+    out = []
+    for e in examples:
+        key = (e.language, e.text, e.exit_code)
+        if key not in seen:
+            seen.add(key)
+            out.append(e)
+    return out
+
+
+RUNNABLE = [
+    pytest.param(e, id=e.name, marks=[] if _quick(e) else [pytest.mark.slow])
+    for e in _distinct(FAST)
+]
 SCENARIOS = [e for e in EXAMPLES if e.marker == "scenario"]
 
 
