@@ -161,6 +161,7 @@ def test_both_yaml_readers_refuse_deep_nesting_without_recursing(fast: bool) -> 
     assert expected in info.value.reason
 
 
+@pytest.mark.slow
 def test_both_yaml_readers_read_the_same_data() -> None:
     lines = ["base: &b {min: [0, 0, 0], max: [1, 1, 1]}", "obstacles:"]
     for k in range(3000):

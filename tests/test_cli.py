@@ -154,6 +154,7 @@ def test_run_repeated_set_applies_each_override(short: Path, tmp_path: Path) -> 
     assert scenario.mission.waypoints[2] == (4.0, 3.0, 1.0)
 
 
+@pytest.mark.slow
 def test_run_quadrotor_plant_on_a_short_mission(short: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     result = invoke("run", str(short), "--plant", "quadrotor", "--out", str(out), "--no-figure")

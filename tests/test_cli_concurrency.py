@@ -83,6 +83,7 @@ def test_two_runs_with_the_same_default_name_get_name_and_name_2(
         assert {p.name for p in folder.iterdir()} == RESULTS
 
 
+@pytest.mark.slow
 def test_overwrite_is_refused_for_a_folder_a_live_run_holds(tmp_path: Path, scenario: Path) -> None:
     out = tmp_path / "held"
     live = _start(scenario, "--out", str(out), *ENDLESS)

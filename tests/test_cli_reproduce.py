@@ -75,6 +75,7 @@ def test_bad_options_exit_with_2_and_name_the_option(
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_default_directory_is_a_new_runs_reproduce_each_time(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -88,6 +89,7 @@ def test_default_directory_is_a_new_runs_reproduce_each_time(
     ]
 
 
+@pytest.mark.slow
 def test_html_writes_each_runs_page(tmp_path: Path) -> None:
     pytest.importorskip("plotly")
     out = tmp_path / "study"

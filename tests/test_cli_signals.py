@@ -30,8 +30,10 @@ def _console_script() -> str:
 
 @pytest.mark.parametrize(
     ("signum", "code", "word"),
-    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
-    ids=["SIGINT", "SIGTERM"],
+    [
+        pytest.param(signal.SIGINT, 130, "interrupted", id="SIGINT"),
+        pytest.param(signal.SIGTERM, 143, "terminated", id="SIGTERM", marks=pytest.mark.slow),
+    ],
 )
 @pytest.mark.parametrize("plant", ["point-mass", pytest.param("quadrotor", marks=pytest.mark.slow)])
 def test_a_signal_mid_flight_exits_cleanly_and_leaves_nothing(

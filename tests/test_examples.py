@@ -151,13 +151,12 @@ FLIES_NOTHING = frozenset({"scenarios", "schema"})
 
 def _quick(example: Example) -> bool:
     """In the fast selection (``-m "not slow"``): a bash line whose commands only list or
-    print, or a single command refused before anything flies (exit 2). The others fly,
-    plan or sweep, at 2-25 s each, and run in the full suite (CI)."""
+    print. Each of the others starts the package in a new process and most fly, plan or
+    sweep, at 1-25 s each; they run in the full suite (CI)."""
     if example.language != "bash":
         return False
     commands = re.findall(r"waypoint-mpc\s+([\w-]+)", example.text)
-    only_prints = bool(commands) and set(commands) <= FLIES_NOTHING
-    return only_prints or (len(commands) == 1 and example.exit_code == 2)
+    return bool(commands) and set(commands) <= FLIES_NOTHING
 
 
 def _distinct(examples: list[Example]) -> list[Example]:

@@ -114,6 +114,7 @@ def test_state_derivative_matches_rotorpy() -> None:
         np.testing.assert_allclose(ours[10:13], theirs["wdot"], rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_two_second_manoeuvre_matches_rotorpy_trajectory() -> None:
     commands = _manoeuvre(2.0)
     x0 = hover_state_vector(P, np.zeros(3), np.zeros(3))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -101,6 +102,7 @@ def _accepts_or_refuses(data: object) -> None:
     scenario_from_dict(yaml.safe_load(scenario.to_yaml()))  # what a run writes reloads
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(path=st.sampled_from(LEAVES), value=st.one_of(numbers, scalars))
 def test_any_value_in_any_field(path: str, value: object) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -113,9 +114,12 @@ into the box (the last target lies behind it): every face rule, both kinds of fa
 softened steps where the vehicle cannot stop in time."""
 
 
-@pytest.mark.parametrize(
-    "beta", [0.0, *(pytest.param(b, marks=pytest.mark.slow) for b in (0.4, 1.5))]
-)
+def _slow(value: float) -> Any:
+    """A parameter left out of the fast selection (``-m "not slow"``)."""
+    return pytest.param(value, marks=pytest.mark.slow)
+
+
+@pytest.mark.parametrize("beta", [_slow(0.0), 0.4, _slow(1.5)])  # 0.4: obstacles perceived
 def test_every_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
     ctl = GuidanceController(_config(beta), MISSION, [BOX, DIAMOND, TETRA, WEDGE])
     T = ctl.config.period
@@ -357,9 +361,7 @@ def _fly_and_compare(
     return seen
 
 
-@pytest.mark.parametrize(
-    "beta", [0.0, *(pytest.param(b, marks=pytest.mark.slow) for b in (0.4, 1.5))]
-)
+@pytest.mark.parametrize("beta", [_slow(0.0), 0.4, _slow(1.5)])  # 0.4: obstacles perceived
 def test_every_separating_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
     """MISSION past and over boxes, hulls and a wedge, ending head-on into the box: the
     separating rows keep the vehicle out (in front of the box, it stops)."""
