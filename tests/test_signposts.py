@@ -8,6 +8,7 @@ here, so a new command or module fails these tests until it is documented.
 
 from __future__ import annotations
 
+import functools
 import io
 import re
 import tokenize
@@ -64,6 +65,7 @@ def _documents() -> list[Path]:
     return sorted([ROOT / "README.md", *DOCS.glob("*.md")])
 
 
+@functools.cache  # two tests read every file
 def _prose(path: Path) -> str:
     """What a file says in words: a document whole, a Python file's comments and strings."""
     text = path.read_text()
