@@ -144,6 +144,38 @@ def _all_examples() -> list[Example]:
 
 EXAMPLES = _all_examples()
 FAST = [e for e in EXAMPLES if e.fast]
+
+FLIES_NOTHING = frozenset({"scenarios", "schema"})
+"""Commands that only list or print: their examples stay in the fast selection."""
+
+
+def _quick(example: Example) -> bool:
+    """In the fast selection (``-m "not slow"``): a bash line whose commands only list or
+    print. Each of the others starts the package in a new process and most fly, plan or
+    sweep, at 1-25 s each; they run in the full suite (CI)."""
+    if example.language != "bash":
+        return False
+    commands = re.findall(r"waypoint-mpc\s+([\w-]+)", example.text)
+    return bool(commands) and set(commands) <= FLIES_NOTHING
+
+
+def _distinct(examples: list[Example]) -> list[Example]:
+    """The first of each command or script that several documents show word for word: run
+    in the same fresh empty directory, a repeat could only give the same exit code."""
+    seen: set[tuple[str, str, int]] = set()
+    out = []
+    for e in examples:
+        key = (e.language, e.text, e.exit_code)
+        if key not in seen:
+            seen.add(key)
+            out.append(e)
+    return out
+
+
+RUNNABLE = [
+    pytest.param(e, id=e.name, marks=[] if _quick(e) else [pytest.mark.slow])
+    for e in _distinct(FAST)
+]
 SCENARIOS = [e for e in EXAMPLES if e.marker == "scenario"]
 
 
@@ -162,7 +194,7 @@ def _tail(text: str, lines: int = 25) -> str:
 # --- the examples ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("example", FAST, ids=lambda e: e.name)
+@pytest.mark.parametrize("example", RUNNABLE)
 def test_example(example: Example, tmp_path: Path) -> None:
     if example.language == "bash":
         argv = ["bash", "-c", example.text]

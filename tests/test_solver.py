@@ -53,6 +53,7 @@ def _check_against_clarabel(steps: list[RecordedStep]) -> dict[str, int]:
     return counts
 
 
+@pytest.mark.slow
 def test_daqp_matches_clarabel_on_every_qp_of_roof_inspection(roof_run: list[RecordedStep]) -> None:
     counts = _check_against_clarabel(roof_run)
     assert counts["feasible"] >= len(roof_run) - 2  # Clarabel may stall on a rare QP
@@ -61,6 +62,7 @@ def test_daqp_matches_clarabel_on_every_qp_of_roof_inspection(roof_run: list[Rec
     )
 
 
+@pytest.mark.slow
 def test_softening_happens_exactly_when_the_hard_qp_is_infeasible(
     softened_run: list[RecordedStep],
 ) -> None:
@@ -174,7 +176,7 @@ def test_bad_softening_settings_are_refused(field: str, kwargs: dict[str, float]
 def test_faces_leaving_no_room_on_an_axis_go_straight_to_the_softened_stage() -> None:
     """x >= 0.5 and x <= 0.2 (two box faces folded onto the x rows): the merged bounds
     cross, which DAQP would not notice on one two-sided row. The softened answer is the one
-    Clarabel gives for the rows of METHOD §3 as written."""
+    Clarabel gives for the rows of docs/method.md §3 as written."""
     model = PredictionModel.build(0.1, 10, 10)
     normals = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
     qp = _simple_qp(model, np.zeros(30), normals, np.array([0.5, -0.2]))
@@ -245,6 +247,7 @@ def _slanted_run() -> list[RecordedStep]:
     return steps
 
 
+@pytest.mark.slow
 def test_daqp_matches_clarabel_with_slanted_faces() -> None:
     steps = _slanted_run()
     counts = _check_against_clarabel(steps)
@@ -418,6 +421,7 @@ def test_the_prioritised_softened_stage_matches_clarabel(
     np.testing.assert_allclose(solution.slack, slacks.max(axis=0), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_priority_solver_matches_clarabel_on_every_qp_of_a_separating_run() -> None:
     """Roof-inspection in separating mode (point mass): every hard QP as Clarabel solves it."""
     steps = record_run("roof-inspection", ["controller.avoidance=separating"], max_steps=250)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -113,7 +114,12 @@ into the box (the last target lies behind it): every face rule, both kinds of fa
 softened steps where the vehicle cannot stop in time."""
 
 
-@pytest.mark.parametrize("beta", [0.0, 0.4, 1.5])
+def _slow(value: float) -> Any:
+    """A parameter left out of the fast selection (``-m "not slow"``)."""
+    return pytest.param(value, marks=pytest.mark.slow)
+
+
+@pytest.mark.parametrize("beta", [_slow(0.0), 0.4, _slow(1.5)])  # 0.4: obstacles perceived
 def test_every_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
     ctl = GuidanceController(_config(beta), MISSION, [BOX, DIAMOND, TETRA, WEDGE])
     T = ctl.config.period
@@ -138,7 +144,7 @@ def test_every_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> No
             step_kernel.face_axis_codes(ctl.obstacles.obstacles[c.obstacle].normals)[c.face] < 0
             for c in d.faces
         )
-        # The same QP solved from scratch, from the Python-built blocks of METHOD §3.
+        # The same QP solved from scratch, from the Python-built blocks of docs/method.md §3.
         # (A cold start may stop up to DAQP's primal tolerance from the optimum: ~1e-7.)
         fresh = SoftenedQPSolver(qp).solve(qp)
         assert d.solution.status is fresh.status
@@ -355,7 +361,7 @@ def _fly_and_compare(
     return seen
 
 
-@pytest.mark.parametrize("beta", [0.0, 0.4, 1.5])
+@pytest.mark.parametrize("beta", [_slow(0.0), 0.4, _slow(1.5)])  # 0.4: obstacles perceived
 def test_every_separating_step_matches_the_python_twin_and_a_fresh_solve(beta: float) -> None:
     """MISSION past and over boxes, hulls and a wedge, ending head-on into the box: the
     separating rows keep the vehicle out (in front of the box, it stops)."""
@@ -389,6 +395,7 @@ def test_every_corridor_step_matches_the_python_twin_and_a_fresh_solve() -> None
     assert ctl.progress.finished
 
 
+@pytest.mark.slow
 def test_a_target_hidden_behind_an_obstacle_is_reached_by_way_of_the_legs_start() -> None:
     """Off the clear leg A -> B, close to a box that hides B (the line p -> B crosses it)
     while p -> A and the leg itself are clear: the reference heads back towards A instead
