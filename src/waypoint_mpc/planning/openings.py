@@ -29,8 +29,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.planning.geometry import halfspace_vertices, inflation_planes, polytope_edges
+from waypoint_mpc.planning.geometry import inflation_planes, polytope_edges
 from waypoint_mpc.planning.scene import NODE_OFFSET, Scene
+from waypoint_mpc.world.halfspaces import halfspace_vertices
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
