@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.geodetic import (
+from waypoint_mpc.missions.geodetic import (
     GeodeticOrigin,
     enu_to_geodetic,
     geodetic_to_enu,

@@ -13,20 +13,20 @@ import pytest
 from shapely.geometry import Polygon
 
 from waypoint_mpc.scenarios.files import ScenarioError
-from waypoint_mpc.scenarios.footprints import (
+from waypoint_mpc.missions.footprints import (
     DECOMPOSITION_TOLERANCE,
     checked_polygon,
     convex_pieces,
     is_convex,
     pieces_union,
 )
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_geodetic
-from waypoint_mpc.scenarios.geojson_buildings import (
+from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_geodetic
+from waypoint_mpc.missions.geojson_buildings import (
     STOREY_HEIGHT_M,
     buildings_from_geojson,
     load_buildings,
 )
-from waypoint_mpc.scenarios.input_files import read_input
+from waypoint_mpc.missions.input_files import read_input
 from waypoint_mpc.world.polytope import Polytope
 
 ORIGIN = GeodeticOrigin(47.3977419, 8.545594, 488.0)

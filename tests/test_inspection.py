@@ -13,9 +13,9 @@ import pytest
 from shapely.geometry import LineString, Point
 
 from waypoint_mpc.scenarios.files import ScenarioError
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_geodetic
-from waypoint_mpc.scenarios.geojson_buildings import load_buildings
-from waypoint_mpc.scenarios.inspection import (
+from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_geodetic
+from waypoint_mpc.missions.geojson_buildings import load_buildings
+from waypoint_mpc.missions.inspection import (
     ENVIRONMENT_MARGIN_M,
     ROOF_CELL_M,
     inspection_scenario,
@@ -124,7 +124,7 @@ def test_bad_options_are_refused(standoff: float, speed: float, hold: float) -> 
 def test_a_roof_point_inside_a_taller_building_is_refused(tmp_path: Path) -> None:
     data = json.loads(
         (
-            Path(__file__).parents[1] / "src/waypoint_mpc/scenarios/examples/block.geojson"
+            Path(__file__).parents[1] / "src/waypoint_mpc/missions/examples/block.geojson"
         ).read_text()
     )
     # The canopy (3-5 m) sits against the kiosk; make it an overhang under a 20 m tower.

@@ -20,6 +20,7 @@ LAYERS = (
     ("vehicles",),
     ("simulation",),
     ("scenarios",),
+    ("missions",),
     ("evaluation",),
     ("reports",),
     ("experiments",),

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.scenarios.files import PlanningSpec, ScenarioError
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, geodetic_to_enu
-from waypoint_mpc.scenarios.input_files import read_input
-from waypoint_mpc.scenarios.mission_export import export_route
-from waypoint_mpc.scenarios.mission_import import import_mission
-from waypoint_mpc.scenarios.qgc_plan import parse_plan
+from waypoint_mpc.missions.geodetic import GeodeticOrigin, geodetic_to_enu
+from waypoint_mpc.missions.input_files import read_input
+from waypoint_mpc.missions.mission_export import export_route
+from waypoint_mpc.missions.mission_import import import_mission
+from waypoint_mpc.missions.qgc_plan import parse_plan
 from waypoint_mpc.scenarios.routes import flight_plan
 
 HOME = [47.3977419, 8.545594, 488.0]

@@ -7,6 +7,7 @@ The package is layered; each layer imports only the ones before it::
     vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
     simulation   the closed loop: the clock, the logs, the exit status
     scenarios    scenario files, their schema and the built-ins
+    missions     mission interchange: QGC plans, WPL, GeoJSON, import/export, inspection
     evaluation   the pre-flight check, the analysis of a flight, run_scenario
     reports      the results folder, run.png and run.html
     experiments  the study's reproduction and the benchmarks

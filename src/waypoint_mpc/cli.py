@@ -290,7 +290,7 @@ def import_(
     geodetic_origin). Items that cannot be flown faithfully are refused with exit code 2,
     naming the item; items that do not change the path are skipped with a warning.
     """
-    from waypoint_mpc.scenarios.mission_import import import_mission
+    from waypoint_mpc.missions.mission_import import import_mission
 
     try:
         _refuse_existing(out, overwrite)
@@ -335,8 +335,8 @@ def export(
     scenario without a geodetic origin and no --origin.
     """
     from waypoint_mpc.planning import NoRouteError
-    from waypoint_mpc.scenarios.geodetic import parse_origin
-    from waypoint_mpc.scenarios.mission_export import export_route
+    from waypoint_mpc.missions.geodetic import parse_origin
+    from waypoint_mpc.missions.mission_export import export_route
 
     try:
         _refuse_existing(out, overwrite)
@@ -378,8 +378,8 @@ def inspect_(
 ) -> None:
     """Plan a roof-inspection tour over buildings and write it as a scenario (planning on,
     so the planner routes between the roofs; docs/missions.md)."""
-    from waypoint_mpc.scenarios.geodetic import parse_origin
-    from waypoint_mpc.scenarios.inspection import inspection_scenario
+    from waypoint_mpc.missions.geodetic import parse_origin
+    from waypoint_mpc.missions.inspection import inspection_scenario
 
     try:
         _refuse_existing(out, overwrite)

@@ -1,5 +1,5 @@
 """Input files of ``import`` and ``inspect``: a path, or ``example:NAME`` for a file shipped
-with the package in ``waypoint_mpc/scenarios/examples/`` (docs/missions.md)."""
+with the package in ``waypoint_mpc/missions/examples/`` (docs/missions.md)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ EXAMPLE_PREFIX = "example:"
 
 def example_names() -> list[str]:
     """The shipped example files."""
-    folder = resources.files("waypoint_mpc.scenarios") / "examples"
+    folder = resources.files("waypoint_mpc.missions") / "examples"
     return sorted(p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith("."))
 
 
@@ -26,7 +26,7 @@ def read_input(name: str, what: str = "FILE") -> tuple[str, str]:
             raise ScenarioError(
                 [(what, name, f"no such shipped example; choose one of {example_names()}")], name
             )
-        folder = resources.files("waypoint_mpc.scenarios") / "examples"
+        folder = resources.files("waypoint_mpc.missions") / "examples"
         return (folder / example).read_text(encoding="utf-8"), name
     path = Path(name)
     if not path.is_file():

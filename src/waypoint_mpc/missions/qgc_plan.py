@@ -7,7 +7,7 @@ A plan is ``{"fileType": "Plan", "version": 1, "groundStation": ..., "mission": 
   ENU frame (the ground, z = 0);
 - ``mission.hoverSpeed`` [m/s]: the mission speed (multirotors fly it between waypoints);
 - ``mission.items``: each ``SimpleItem`` (``command``, ``frame``, ``params`` [7], null for
-  NaN, ``autoContinue``) is interpreted by :mod:`waypoint_mpc.scenarios.mavlink_mission`;
+  NaN, ``autoContinue``) is interpreted by :mod:`waypoint_mpc.missions.mavlink_mission`;
   a ``ComplexItem`` (survey, corridor scan, structure scan) is refused: it is a pattern
   QGroundControl expands into waypoints on upload, and not the waypoints themselves;
 - ``geoFence.polygons`` (``{"inclusion", "polygon": [[lat, lon], ...], "version"}``) and
@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
-from waypoint_mpc.scenarios.mavlink_mission import (
+from waypoint_mpc.missions.geodetic import GeodeticOrigin
+from waypoint_mpc.missions.mavlink_mission import (
     FRAME_MISSION,
     MissionItem,
     RouteToWrite,

@@ -4,9 +4,9 @@
 The scenario's frame is local ENU about the mission's home position (recorded as
 ``geodetic_origin``); the ground is ``z = 0``. The parts:
 
-- **mission**: the items as :mod:`waypoint_mpc.scenarios.mavlink_mission` reads them;
+- **mission**: the items as :mod:`waypoint_mpc.missions.mavlink_mission` reads them;
   speed: ``--speed``, else the plan's ``hoverSpeed``, else 5 m/s;
-- **obstacles**: the buildings (:mod:`waypoint_mpc.scenarios.geojson_buildings`) and the
+- **obstacles**: the buildings (:mod:`waypoint_mpc.missions.geojson_buildings`) and the
   plan's exclusion geofences: polygons (cut into convex pieces) and circles (the
   circumscribed 16-gon), as prisms from the ground to the top of the environment (a
   geofence holds at every altitude);
@@ -17,7 +17,7 @@ The scenario's frame is local ENU about the mission's home position (recorded as
 
 Refused (exit 2, naming the item): a waypoint on or below the ground, outside the
 inclusion geofence or inside an exclusion zone, and everything
-:mod:`~waypoint_mpc.scenarios.mavlink_mission` refuses.
+:mod:`~waypoint_mpc.missions.mavlink_mission` refuses.
 """
 
 from __future__ import annotations
@@ -33,19 +33,19 @@ from shapely.geometry import Point, Polygon
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.files import Scenario, ScenarioError, scenario_from_dict
-from waypoint_mpc.scenarios.footprints import checked_polygon, convex_pieces
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_enu
-from waypoint_mpc.scenarios.geojson_buildings import BuildingSet, load_buildings
-from waypoint_mpc.scenarios.input_files import input_stem, read_input
-from waypoint_mpc.scenarios.mavlink_mission import (
+from waypoint_mpc.missions.footprints import checked_polygon, convex_pieces
+from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_enu
+from waypoint_mpc.missions.geojson_buildings import BuildingSet, load_buildings
+from waypoint_mpc.missions.input_files import input_stem, read_input
+from waypoint_mpc.missions.mavlink_mission import (
     DEFAULT_SPEED,
     ImportedMission,
     MissionItem,
     interpret_items,
 )
-from waypoint_mpc.scenarios.qgc_plan import FenceZone, parse_plan
+from waypoint_mpc.missions.qgc_plan import FenceZone, parse_plan
 from waypoint_mpc.scenarios.timing import time_limit
-from waypoint_mpc.scenarios.wpl import is_wpl, parse_wpl
+from waypoint_mpc.missions.wpl import is_wpl, parse_wpl
 
 ENVIRONMENT_MARGIN_M = 10.0
 """Room [m] around the mission (without a geofence) and above its highest point."""

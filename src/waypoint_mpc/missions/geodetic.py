@@ -13,7 +13,7 @@ metres) is nearly constant over a mission's few kilometres, so only altitude *di
 matter and they are kept. A point at the origin's altitude ``d`` metres away lies
 ``d^2 / (2 R)`` below the tangent plane (8 cm at 1 km): pymap3d's z includes that drop.
 Building footprints and the ground, by contrast, are projected onto the tangent plane
-(``z = 0`` is the ground everywhere; see :mod:`waypoint_mpc.scenarios.geojson_buildings`).
+(``z = 0`` is the ground everywhere; see :mod:`waypoint_mpc.missions.geojson_buildings`).
 """
 
 from __future__ import annotations

@@ -33,15 +33,15 @@ from shapely.ops import polylabel
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.files import Scenario, ScenarioError, scenario_from_dict
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, enu_to_geodetic
-from waypoint_mpc.scenarios.geojson_buildings import (
+from waypoint_mpc.missions.geodetic import GeodeticOrigin, enu_to_geodetic
+from waypoint_mpc.missions.geojson_buildings import (
     Building,
     buildings_from_geojson,
     footprint_bounds,
     read_geojson,
 )
-from waypoint_mpc.scenarios.input_files import input_stem
-from waypoint_mpc.scenarios.mavlink_mission import START_HEIGHT_M
+from waypoint_mpc.missions.input_files import input_stem
+from waypoint_mpc.missions.mavlink_mission import START_HEIGHT_M
 from waypoint_mpc.scenarios.timing import time_limit
 from waypoint_mpc.world.polytope import Polytope
 

@@ -8,7 +8,7 @@ does not have), as is any other frame for an item with a position. Items without
 position (a speed change) may carry any frame (QGroundControl writes 2, ``MISSION``).
 
 **Positions**: ``(lat, lon, alt)`` becomes a local ENU point about the home position
-(:mod:`waypoint_mpc.scenarios.geodetic`): ``h = alt`` (frame 0) or ``h = alt_home + alt``
+(:mod:`waypoint_mpc.missions.geodetic`): ``h = alt`` (frame 0) or ``h = alt_home + alt``
 (frame 3). The home is the ground: ``z = 0``. A null (NaN) altitude is refused; a null or
 0/0 latitude and longitude, for take-off, landing and loiter, is the current position
 (MAVLink's convention). The mission starts at rest ``START_HEIGHT_M`` (1 m) over the home
@@ -55,7 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.geodetic import (
+from waypoint_mpc.missions.geodetic import (
     GeodeticOrigin,
     enu_to_geodetic,
     geodetic_to_enu,

@@ -7,7 +7,7 @@ tab-separated fields::
     INDEX CURRENT_WP COORD_FRAME COMMAND PARAM1 PARAM2 PARAM3 PARAM4 LAT LON ALT AUTOCONTINUE
 
 Row 0 is the home position (``LAT``, ``LON``, ``ALT`` AMSL), the origin of the local ENU
-frame; the others are interpreted by :mod:`waypoint_mpc.scenarios.mavlink_mission`. A WPL
+frame; the others are interpreted by :mod:`waypoint_mpc.missions.mavlink_mission`. A WPL
 file carries no mission speed: it is the ``--speed`` of ``import``, else
 ``mavlink_mission.DEFAULT_SPEED``. Written as QGroundControl writes it: numbers with 18
 significant digits (``%.18g``, exact for every double), lines ending in CR LF.
@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
-from waypoint_mpc.scenarios.mavlink_mission import MissionItem, RouteToWrite, route_items
+from waypoint_mpc.missions.geodetic import GeodeticOrigin
+from waypoint_mpc.missions.mavlink_mission import MissionItem, RouteToWrite, route_items
 
 HEADER = "QGC WPL 110"
 FIELDS = 12

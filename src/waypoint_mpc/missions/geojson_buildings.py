@@ -17,10 +17,10 @@ too). Each feature whose geometry is a ``Polygon`` or ``MultiPolygon`` is one bu
 
 Features without geometry or with another geometry (points, lines) are skipped with a
 warning: they are not footprints. The footprint is projected onto the local tangent plane
-about the scenario's geodetic origin (:func:`waypoint_mpc.scenarios.geodetic.ground_to_enu`;
+about the scenario's geodetic origin (:func:`waypoint_mpc.missions.geodetic.ground_to_enu`;
 the ground is ``z = 0``), optionally grown by a buffer [m] (mitred corners, so every side
 moves out by the buffer; corners sharper than ~11.5 deg are bevelled), and cut into convex
-pieces (:mod:`waypoint_mpc.scenarios.footprints`); each piece becomes one prism from
+pieces (:mod:`waypoint_mpc.missions.footprints`); each piece becomes one prism from
 ``min_height`` to ``height``, written as its vertices.
 """
 
@@ -38,9 +38,9 @@ from shapely.geometry import Polygon
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.files import ScenarioError
-from waypoint_mpc.scenarios.footprints import checked_polygon, convex_pieces
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_enu
-from waypoint_mpc.scenarios.input_files import read_input
+from waypoint_mpc.missions.footprints import checked_polygon, convex_pieces
+from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_enu
+from waypoint_mpc.missions.input_files import read_input
 
 FloatArray = NDArray[np.float64]
 
