@@ -10,7 +10,7 @@ import pytest
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.guidance.controller import StepDiagnostics
 from waypoint_mpc.guidance.qp import GuidanceQP
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 
 REQUIRED_KEYS = {
     "collided",

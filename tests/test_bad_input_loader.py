@@ -17,14 +17,10 @@ from typer.testing import CliRunner, Result
 from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
 from waypoint_mpc.errors import ECHO_LIMIT, ConfigError, short_repr
-from waypoint_mpc.scenarios.files import (
-    FAST_YAML_CHARS,
-    MAX_FILE_BYTES,
-    ScenarioError,
-    load_scenario,
-    safe_load,
-    scenario_json_schema,
-)
+from waypoint_mpc.scenarios.loading import load_scenario
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.safe_yaml import FAST_YAML_CHARS, MAX_FILE_BYTES, safe_load
+from waypoint_mpc.scenarios.schema import scenario_json_schema
 from waypoint_mpc.world.polytope import Polytope
 
 runner = CliRunner()
@@ -177,14 +173,14 @@ def test_both_yaml_readers_read_the_same_data() -> None:
 
 
 def test_a_long_document_is_read_by_libyaml(monkeypatch: pytest.MonkeyPatch) -> None:
-    from waypoint_mpc.scenarios import files
+    from waypoint_mpc.scenarios import safe_yaml
 
-    assert files._FastBoundedLoader is not None  # PyYAML's wheels carry libyaml
+    assert safe_yaml._FastBoundedLoader is not None  # PyYAML's wheels carry libyaml
 
     def refuse(text: str) -> None:
         raise AssertionError("read by the Python scanner")
 
-    monkeypatch.setattr(files, "_BoundedLoader", refuse)
+    monkeypatch.setattr(safe_yaml, "_BoundedLoader", refuse)
     assert safe_load("x: [" + "1, " * 30_000 + "2]\n", "doc.yaml")["x"][-1] == 2
 
 

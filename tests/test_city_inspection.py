@@ -8,7 +8,7 @@ import itertools
 import pytest
 
 from waypoint_mpc.evaluation.runs import run_scenario
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 
 
 def test_five_of_the_six_city_legs_cross_buildings() -> None:

@@ -18,7 +18,7 @@ from typer.testing import CliRunner, Result
 from conftest import REQUIRED_KEYS
 from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
-from waypoint_mpc.scenarios.files import builtin_names, load_scenario, scenario_from_dict
+from waypoint_mpc.scenarios.loading import builtin_names, load_scenario, scenario_from_dict
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -75,7 +75,7 @@ def test_scenarios_show_unknown_name_exits_2_with_the_choices() -> None:
 
 
 def test_schema_prints_the_json_schema_of_scenario_files() -> None:
-    from waypoint_mpc.scenarios.files import scenario_json_schema
+    from waypoint_mpc.scenarios.schema import scenario_json_schema
 
     result = invoke("schema")
     assert result.exit_code == 0, result.output

@@ -14,7 +14,7 @@ import yaml
 from typer.testing import CliRunner
 
 from waypoint_mpc.cli import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, app
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 
 runner = CliRunner()
 

@@ -21,7 +21,7 @@ from waypoint_mpc.guidance.controller import (
     MAX_MEASURED_SPEED_MPS,
     GuidanceController,
 )
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 
 EXAMPLES = settings(
     max_examples=40,

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from waypoint_mpc.scenarios.files import ScenarioError
 from waypoint_mpc.missions.footprints import (
     DECOMPOSITION_TOLERANCE,
     checked_polygon,
@@ -27,6 +26,7 @@ from waypoint_mpc.missions.geojson_buildings import (
     load_buildings,
 )
 from waypoint_mpc.missions.input_files import read_input
+from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.world.polytope import Polytope
 
 ORIGIN = GeodeticOrigin(47.3977419, 8.545594, 488.0)

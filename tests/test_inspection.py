@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
-from waypoint_mpc.scenarios.files import ScenarioError
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_geodetic
 from waypoint_mpc.missions.geojson_buildings import load_buildings
 from waypoint_mpc.missions.inspection import (
@@ -21,6 +20,7 @@ from waypoint_mpc.missions.inspection import (
     inspection_scenario,
     tour_order,
 )
+from waypoint_mpc.scenarios.problems import ScenarioError
 
 
 def tour_length(home: np.ndarray, points: np.ndarray, order: list[int]) -> float:
@@ -123,9 +123,7 @@ def test_bad_options_are_refused(standoff: float, speed: float, hold: float) -> 
 
 def test_a_roof_point_inside_a_taller_building_is_refused(tmp_path: Path) -> None:
     data = json.loads(
-        (
-            Path(__file__).parents[1] / "src/waypoint_mpc/missions/examples/block.geojson"
-        ).read_text()
+        (Path(__file__).parents[1] / "src/waypoint_mpc/missions/examples/block.geojson").read_text()
     )
     # The canopy (3-5 m) sits against the kiosk; make it an overhang under a 20 m tower.
     data["features"][3]["properties"]["height"] = 20

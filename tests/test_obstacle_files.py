@@ -19,21 +19,16 @@ from typer.testing import CliRunner
 from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
 from waypoint_mpc.scenarios import obstacle_files
-from waypoint_mpc.scenarios.files import (
-    MAX_FILE_BYTES,
-    Scenario,
-    ScenarioError,
-    load_obstacles_file,
-    load_raw,
-    load_scenario,
-    scenario_from_dict,
-    scenario_json_schema,
-)
+from waypoint_mpc.scenarios.loading import load_raw, load_scenario, scenario_from_dict
 from waypoint_mpc.scenarios.obstacle_files import (
     MAX_NPZ_BYTES,
     ObstacleFileError,
+    load_obstacles_file,
     save_obstacles_npz,
 )
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.safe_yaml import MAX_FILE_BYTES
+from waypoint_mpc.scenarios.schema import Scenario, scenario_json_schema
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 
 ARRAYS = (
@@ -606,9 +601,7 @@ def test_a_yaml_file_over_the_size_limit_is_refused_unread(tmp_path: Path) -> No
 def test_a_yaml_file_with_too_many_entries_is_refused(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from waypoint_mpc.scenarios import files
-
-    monkeypatch.setattr(files, "MAX_OBSTACLES", 2)
+    monkeypatch.setattr(obstacle_files, "MAX_OBSTACLES", 2)
     entries = [{"box": {"min": [0, 0, 0], "max": [1, 1, 1]}}] * 3
     reason = yaml_refusal(tmp_path, yaml.safe_dump(entries))
     assert reason == "holds 3 obstacles; an obstacles file may hold at most 2"

@@ -22,13 +22,9 @@ from waypoint_mpc.evaluation.preflight import (
     braking_deceleration,
     check_scenario,
 )
-from waypoint_mpc.scenarios.files import (
-    Scenario,
-    ScenarioError,
-    apply_override,
-    builtin_names,
-    load_scenario,
-)
+from waypoint_mpc.scenarios.loading import apply_override, builtin_names, load_scenario
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.schema import Scenario
 
 # A point-mass mission flown at 1 m/s: leg 0->1 heads along +x straight at the wall's face
 # x = 10 and stops 1 m before it; leg 1->2 runs along +y, parallel to that face. The

@@ -11,13 +11,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from waypoint_mpc.scenarios.files import PlanningSpec, ScenarioError
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, geodetic_to_enu
 from waypoint_mpc.missions.input_files import read_input
 from waypoint_mpc.missions.mission_export import export_route
 from waypoint_mpc.missions.mission_import import import_mission
 from waypoint_mpc.missions.qgc_plan import parse_plan
+from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.scenarios.routes import flight_plan
+from waypoint_mpc.scenarios.schema import PlanningSpec
 
 HOME = [47.3977419, 8.545594, 488.0]
 A, F = 6378137.0, 1 / 298.257223563

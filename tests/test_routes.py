@@ -12,12 +12,13 @@ import pytest
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.planning import NoRouteError, default_clearance, plan_route
-from waypoint_mpc.scenarios.files import Scenario, apply_override, load_scenario
+from waypoint_mpc.scenarios.loading import apply_override, load_scenario
 from waypoint_mpc.scenarios.routes import (
     flight_plan,
     planned_scenario,
     scenario_clearance,
 )
+from waypoint_mpc.scenarios.schema import Scenario
 
 # A wall straight across the leg 0->1 (it reaches the ground and stops at z = 4).
 CROSSING: dict[str, Any] = {

@@ -16,7 +16,7 @@ from conftest import REQUIRED_KEYS
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.reports.run_folder import check_out_dir, default_run_directory, write_outputs
-from waypoint_mpc.scenarios.files import load_scenario, scenario_from_dict
+from waypoint_mpc.scenarios.loading import load_scenario, scenario_from_dict
 
 RESULT_FILES = {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png"}
 

@@ -17,10 +17,7 @@ import yaml
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.constraints import ThrustBox
-from waypoint_mpc.scenarios.files import (
-    PlantKind,
-    Scenario,
-    ScenarioError,
+from waypoint_mpc.scenarios.loading import (
     apply_override,
     builtin_names,
     builtin_text,
@@ -28,6 +25,8 @@ from waypoint_mpc.scenarios.files import (
     load_scenario,
     scenario_from_dict,
 )
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.schema import PlantKind, Scenario
 from waypoint_mpc.world.polytope import Polytope
 
 # --- SCENARIOS.md, typed independently ---------------------------------------------------
@@ -243,7 +242,7 @@ MIXED = [
 
 
 def test_obstacles_build_as_one_set_equal_to_building_each_in_turn() -> None:
-    from waypoint_mpc.scenarios.files import ObstacleSpec, build_obstacle_specs
+    from waypoint_mpc.scenarios.obstacle_specs import ObstacleSpec, build_obstacle_specs
     from waypoint_mpc.world.obstacle_set import ObstacleSet
 
     specs = [ObstacleSpec.model_validate(entry) for entry in MIXED]
@@ -634,7 +633,7 @@ def test_file_round_trips_through_to_yaml(tmp_path: Path) -> None:
 def _validator() -> Any:
     import jsonschema
 
-    from waypoint_mpc.scenarios.files import scenario_json_schema
+    from waypoint_mpc.scenarios.schema import scenario_json_schema
 
     schema = scenario_json_schema()
     jsonschema.Draft202012Validator.check_schema(schema)
@@ -668,7 +667,7 @@ def test_schema_refuses_what_loading_refuses(change: dict[str, Any], where: list
 
 
 def test_schema_describes_every_field_for_editors() -> None:
-    from waypoint_mpc.scenarios.files import scenario_json_schema
+    from waypoint_mpc.scenarios.schema import scenario_json_schema
 
     schema = scenario_json_schema()
     models = [schema, *schema["$defs"].values()]
@@ -734,7 +733,7 @@ def test_corridor_mode_without_corridors_is_refused_naming_the_setting() -> None
 
 
 def test_the_schema_lists_and_describes_the_avoidance_modes() -> None:
-    from waypoint_mpc.scenarios.files import scenario_json_schema
+    from waypoint_mpc.scenarios.schema import scenario_json_schema
 
     schema = scenario_json_schema()
     field = schema["$defs"]["ControllerSpec"]["properties"]["avoidance"]

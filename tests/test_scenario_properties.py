@@ -13,12 +13,9 @@ from hypothesis import strategies as st
 from conftest import SHORT_SCENARIO_YAML as SHORT
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.preflight import check_scenario
-from waypoint_mpc.scenarios.files import (
-    Scenario,
-    apply_override,
-    safe_load,
-    scenario_from_dict,
-)
+from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
+from waypoint_mpc.scenarios.safe_yaml import safe_load
+from waypoint_mpc.scenarios.schema import Scenario
 
 BASE: dict[str, Any] = yaml.safe_load(SHORT)
 FULL: dict[str, Any] = scenario_from_dict(BASE).model_dump(mode="json")

@@ -9,7 +9,7 @@ import pytest
 from waypoint_mpc.evaluation.analysis import summarize
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.guidance.controller import GuidanceController
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationConfig, simulate, speed_bound
 from waypoint_mpc.vehicles.point_mass import PointMassPlant
 

@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from waypoint_mpc.scenarios.files import PlanningSpec, ScenarioError
 from waypoint_mpc.missions.geodetic import GeodeticOrigin
 from waypoint_mpc.missions.mission_export import export_route
 from waypoint_mpc.missions.mission_import import import_mission
 from waypoint_mpc.missions.wpl import parse_wpl
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.schema import PlanningSpec
 
 HOME = "0\t1\t0\t16\t0\t0\t0\t0\t47.3977419\t8.545594\t488\t1"
 MISSION = (

@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     )
     from waypoint_mpc.guidance.mission import Mission
     from waypoint_mpc.reports.run_folder import write_outputs
-    from waypoint_mpc.scenarios.files import Scenario, builtin_names, load_scenario
+    from waypoint_mpc.scenarios.loading import builtin_names, load_scenario
+    from waypoint_mpc.scenarios.schema import Scenario
     from waypoint_mpc.simulation import SimulationConfig, SimulationResult, simulate
     from waypoint_mpc.vehicles.disturbances import ConstantForce
     from waypoint_mpc.vehicles.point_mass import PointMassPlant
@@ -66,9 +67,9 @@ _EXPORTS = {
     "SimulationConfig": "simulation",
     "SimulationResult": "simulation",
     "simulate": "simulation",
-    "Scenario": "scenarios.files",
-    "load_scenario": "scenarios.files",
-    "builtin_names": "scenarios.files",
+    "Scenario": "scenarios",
+    "load_scenario": "scenarios",
+    "builtin_names": "scenarios",
     "CheckReport": "evaluation.preflight",
     "check_scenario": "evaluation.preflight",
     "RunSummary": "evaluation.analysis",

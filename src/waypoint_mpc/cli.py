@@ -144,7 +144,7 @@ def scenarios(
     ] = None,
 ) -> None:
     """List the built-in scenarios (or print one with --show NAME)."""
-    from waypoint_mpc.scenarios.files import builtin_names, builtin_text, load_scenario
+    from waypoint_mpc.scenarios.loading import builtin_names, builtin_text, load_scenario
 
     if show is not None:
         try:
@@ -168,7 +168,7 @@ def scenarios(
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editors: yaml-language-server etc.)."""
-    from waypoint_mpc.scenarios.files import scenario_json_schema
+    from waypoint_mpc.scenarios.schema import scenario_json_schema
 
     sys.stdout.write(json.dumps(scenario_json_schema(), indent=2) + "\n")
 
@@ -192,7 +192,7 @@ def plan(
     off, and planning.route keeps the user's waypoints among them and the corridors. Exit
     code 1 when no route exists (the reason is printed), 2 for unreadable input.
     """
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
     from waypoint_mpc.scenarios.routes import planned_scenario
 
     try:
@@ -334,9 +334,9 @@ def export(
     Exit code 1 when no route exists (the reason is printed), 2 for unreadable input or a
     scenario without a geodetic origin and no --origin.
     """
-    from waypoint_mpc.planning import NoRouteError
     from waypoint_mpc.missions.geodetic import parse_origin
     from waypoint_mpc.missions.mission_export import export_route
+    from waypoint_mpc.planning import NoRouteError
 
     try:
         _refuse_existing(out, overwrite)
@@ -434,7 +434,7 @@ def run(
         claim_results_folder,
         write_outputs,
     )
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
 
     overrides = _overrides(set_, plant)
     try:
@@ -552,7 +552,7 @@ def reproduce(
     from waypoint_mpc.experiments.study import reproduce as reproduce_study
     from waypoint_mpc.experiments.study_runs import select_runs
     from waypoint_mpc.reports.run_folder import reserve_new_folder
-    from waypoint_mpc.scenarios.files import PlantKind
+    from waypoint_mpc.scenarios.schema import PlantKind
 
     try:
         kind = None
@@ -831,7 +831,7 @@ def check(
     all of them are reported at once.
     """
     from waypoint_mpc.evaluation.preflight import check_scenario
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
 
     overrides = _overrides(set_, plant)
     try:

@@ -17,8 +17,8 @@ from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summari
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.scenarios.files import Scenario
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
+from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import SimulationResult, simulate
 from waypoint_mpc.world.polytope import Polytope
 

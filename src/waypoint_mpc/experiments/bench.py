@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 from waypoint_mpc.simulation import simulate
 
 

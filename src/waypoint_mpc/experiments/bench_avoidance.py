@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 from waypoint_mpc.simulation import simulate
 from waypoint_mpc.world.polytope import Polytope
 

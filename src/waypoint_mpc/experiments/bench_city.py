@@ -29,7 +29,8 @@ import numpy as np
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.planning import plan_route
-from waypoint_mpc.scenarios.files import Scenario, load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
+from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import SimulationResult, simulate
 from waypoint_mpc.world.city_worlds import CityWorld, city_world
 

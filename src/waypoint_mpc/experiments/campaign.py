@@ -32,7 +32,8 @@ import numpy as np
 from waypoint_mpc.errors import ConfigError, WaypointMPCError
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.experiments.workers import WorkerPool
-from waypoint_mpc.scenarios.files import Scenario, scenario_from_dict
+from waypoint_mpc.scenarios.loading import scenario_from_dict
+from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.world.random_worlds import LegClass, RandomMission, random_world
 
 

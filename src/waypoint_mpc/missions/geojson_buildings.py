@@ -37,10 +37,10 @@ from numpy.typing import NDArray
 from shapely.geometry import Polygon
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.files import ScenarioError
 from waypoint_mpc.missions.footprints import checked_polygon, convex_pieces
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_enu
 from waypoint_mpc.missions.input_files import read_input
+from waypoint_mpc.scenarios.problems import ScenarioError
 
 FloatArray = NDArray[np.float64]
 

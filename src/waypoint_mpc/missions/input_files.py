@@ -6,7 +6,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from waypoint_mpc.scenarios.files import ScenarioError
+from waypoint_mpc.scenarios.problems import ScenarioError
 
 EXAMPLE_PREFIX = "example:"
 

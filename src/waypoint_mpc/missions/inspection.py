@@ -32,7 +32,6 @@ from shapely.geometry import Point, Polygon, box
 from shapely.ops import polylabel
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.files import Scenario, ScenarioError, scenario_from_dict
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, enu_to_geodetic
 from waypoint_mpc.missions.geojson_buildings import (
     Building,
@@ -42,6 +41,9 @@ from waypoint_mpc.missions.geojson_buildings import (
 )
 from waypoint_mpc.missions.input_files import input_stem
 from waypoint_mpc.missions.mavlink_mission import START_HEIGHT_M
+from waypoint_mpc.scenarios.loading import scenario_from_dict
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.scenarios.timing import time_limit
 from waypoint_mpc.world.polytope import Polytope
 

@@ -20,13 +20,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.files import Scenario, ScenarioError, load_scenario
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_geodetic
 from waypoint_mpc.missions.mavlink_mission import RouteToWrite
 from waypoint_mpc.missions.qgc_plan import plan_text
-from waypoint_mpc.scenarios.routes import flight_plan
-from waypoint_mpc.scenarios.timing import route_timing
 from waypoint_mpc.missions.wpl import wpl_text
+from waypoint_mpc.scenarios.loading import load_scenario
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.routes import flight_plan
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.timing import route_timing
 
 FloatArray = NDArray[np.float64]
 FORMATS = ("plan", "wpl")

@@ -32,7 +32,6 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.files import Scenario, ScenarioError, scenario_from_dict
 from waypoint_mpc.missions.footprints import checked_polygon, convex_pieces
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, ground_to_enu
 from waypoint_mpc.missions.geojson_buildings import BuildingSet, load_buildings
@@ -44,8 +43,11 @@ from waypoint_mpc.missions.mavlink_mission import (
     interpret_items,
 )
 from waypoint_mpc.missions.qgc_plan import FenceZone, parse_plan
-from waypoint_mpc.scenarios.timing import time_limit
 from waypoint_mpc.missions.wpl import is_wpl, parse_wpl
+from waypoint_mpc.scenarios.loading import scenario_from_dict
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.timing import time_limit
 
 ENVIRONMENT_MARGIN_M = 10.0
 """Room [m] around the mission (without a geofence) and above its highest point."""

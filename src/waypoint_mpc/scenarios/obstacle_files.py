@@ -1,9 +1,10 @@
 """Obstacles files: the many obstacles of a large world, kept beside the scenario
 (``obstacles_file:``, docs/scenarios.md §4).
 
-Two formats. A YAML file is a list of entries exactly like the items of ``obstacles:``; it
-is read and validated by the scenario loader (``scenarios.files``), whose model the entries
-are. An NPZ file (``numpy.savez`` or ``savez_compressed``) holds arrays, read here:
+Two formats, both read here. A YAML file is a list of entries exactly like the items of
+``obstacles:`` (validated as :class:`~waypoint_mpc.scenarios.obstacle_specs.ObstacleSpec`),
+read under the scenario's limits (``scenarios.safe_yaml``). An NPZ file (``numpy.savez`` or
+``savez_compressed``) holds arrays, read here:
 
 - boxes: ``box_min``, ``box_max`` (n, 3) [m], optional ``box_names`` (n,) strings;
 - convex hulls: ``hull_points`` (V, 3) [m] and ``hull_starts`` (m + 1,): hull ``k`` is the
@@ -23,8 +24,8 @@ nothing is returned half-built.
 
 from __future__ import annotations
 
+import functools
 import math
-import stat
 import struct
 import zipfile
 import zlib
@@ -35,8 +36,18 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import TypeAdapter, ValidationError
 
 from waypoint_mpc.errors import ConfigError, GeometryError, short_repr
+from waypoint_mpc.scenarios.field_types import (
+    COORDINATE_LIMIT,
+    MAX_NAME_LENGTH,
+    NORMAL_LIMIT,
+    OFFSET_LIMIT,
+)
+from waypoint_mpc.scenarios.obstacle_specs import ObstacleSpec, build_obstacle_specs
+from waypoint_mpc.scenarios.problems import MISSING, ScenarioError
+from waypoint_mpc.scenarios.safe_yaml import file_size_problem, mebibytes, read_text_file, safe_load
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 from waypoint_mpc.world.polytope import BOX_MIN_EXTENT, Polytope
 
@@ -80,7 +91,7 @@ class ObstacleFileError(ConfigError):
 @dataclass(frozen=True, slots=True)
 class EntryRanges:
     """The ranges of an obstacle's numbers, those of the scenario's inline obstacles
-    (``scenarios.files``: docs/scenarios.md §3, Ranges).
+    (``scenarios.field_types``: docs/scenarios.md §3, Ranges).
 
     Attributes:
         coordinate: [m] the largest |x|, |y|, |z| of a box corner or hull point.
@@ -93,31 +104,6 @@ class EntryRanges:
     normal: float
     offset: float
     name_length: int
-
-
-def file_size_problem(path: Path, limit: int, kind: str) -> str | None:
-    """Why ``path`` cannot be read as ``kind`` of file (``"a scenario file"``) of at most
-    ``limit`` bytes, or None: not found, a directory, not a regular file (a pipe would
-    block), too large, not readable."""
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        return "file not found"
-    except OSError as exc:
-        return f"cannot be read: {exc.strerror or exc}"
-    except ValueError as exc:  # a name the file system cannot encode (a lone surrogate)
-        return f"cannot be read: {exc}"
-    if stat.S_ISDIR(info.st_mode):
-        return f"is a directory, not {kind}"
-    if not stat.S_ISREG(info.st_mode):
-        return "is not a regular file (a pipe, socket or device)"
-    if info.st_size > limit:
-        return f"is {info.st_size} bytes; {kind} may hold at most {limit} bytes ({_mib(limit)})"
-    return None
-
-
-def _mib(size: int) -> str:
-    return f"{size // (1024 * 1024)} MiB" if size < 1024**3 else f"{size // 1024**3} GiB"
 
 
 def read_npz_obstacles(path: Path, ranges: EntryRanges) -> ObstacleSet:
@@ -249,7 +235,7 @@ def _read_arrays(
     if declared > MAX_NPZ_DATA_BYTES:
         raise refuse(
             f"its arrays declare {declared} bytes uncompressed; an obstacles file may declare "
-            f"at most {MAX_NPZ_DATA_BYTES} bytes ({_mib(MAX_NPZ_DATA_BYTES)}) in all"
+            f"at most {MAX_NPZ_DATA_BYTES} bytes ({mebibytes(MAX_NPZ_DATA_BYTES)}) in all"
         )
     headers = {key: _header(archive, info, key, refuse) for key, info in members.items()}
     _check_headers(headers, refuse)
@@ -530,3 +516,95 @@ def _halfspace_sets(
         except GeometryError as exc:
             raise refuse(_geometry_reason(f"halfspace set {k}", label, "offsets", exc)) from None
     return ObstacleSet.from_polytopes(sets)
+
+
+# --- YAML obstacles files ----------------------------------------------------------------
+
+ENTRY_RANGES = EntryRanges(
+    coordinate=COORDINATE_LIMIT,
+    normal=NORMAL_LIMIT,
+    offset=OFFSET_LIMIT,
+    name_length=MAX_NAME_LENGTH,
+)
+"""The ranges of an NPZ obstacles file's numbers: those of ``obstacles`` entries."""
+
+_OBSTACLE_ENTRIES = TypeAdapter(list[ObstacleSpec])
+
+
+def load_obstacles_file(path: Path) -> ObstacleSet:
+    """The obstacles of an obstacles file, NPZ or YAML by its suffix (docs/scenarios.md
+    §4), in its order; any problem raises an :class:`ObstacleFileError` naming the file
+    and its first bad entry, and nothing is returned.
+
+    The last few files read are kept, by path, size and modification time, so that the
+    runs of a sweep (each its own scenario, in one worker) read a city once; an
+    ObstacleSet is immutable, so they may share it."""
+    try:
+        info = path.stat()
+    except (OSError, ValueError):
+        return _read_obstacles_file(path)  # which says what is wrong
+    return _kept_obstacles_file(str(path.absolute()), info.st_size, info.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=2)
+def _kept_obstacles_file(path: str, size: int, mtime_ns: int) -> ObstacleSet:
+    return _read_obstacles_file(Path(path))
+
+
+def _read_obstacles_file(path: Path) -> ObstacleSet:
+    if path.suffix.lower() == ".npz":
+        return read_npz_obstacles(path, ENTRY_RANGES)
+    return read_yaml_obstacles(path)
+
+
+def read_yaml_obstacles(path: Path) -> ObstacleSet:
+    """The obstacles of a YAML obstacles file: a list of entries exactly like the items of
+    ``obstacles`` (``{name, box}``, ``{name, vertices}``, ``{name, halfspaces}``), read
+    under the scenario's limits (:func:`read_text_file`, :func:`safe_load`) and named
+    ``name``, else ``obstacles_file.<index>``."""
+    label = str(path)
+
+    def refuse(reason: str) -> ObstacleFileError:
+        return ObstacleFileError(label, reason)
+
+    try:
+        data = safe_load(read_text_file(path, FIELD, "a YAML obstacles file"), label)
+    except ScenarioError as exc:
+        raise refuse(exc.reason) from None
+    if not isinstance(data, list):
+        raise refuse(
+            f"holds a {type(data).__name__} at its top level; a YAML obstacles file is a list "
+            "of obstacle entries, each like an item of obstacles: ({name, box}, ...)"
+        )
+    if len(data) > MAX_OBSTACLES:
+        raise refuse(
+            f"holds {len(data)} obstacles; an obstacles file may hold at most {MAX_OBSTACLES}"
+        )
+    general = sum(1 for entry in data if not (isinstance(entry, dict) and "box" in entry))
+    if general > MAX_GENERAL_OBSTACLES:
+        raise refuse(
+            f"holds {general} obstacles other than boxes; an obstacles file may hold at most "
+            f"{MAX_GENERAL_OBSTACLES} (boxes, built all at once, up to {MAX_OBSTACLES})"
+        )
+    try:
+        specs = _OBSTACLE_ENTRIES.validate_python(data)
+    except ValidationError as exc:
+        raise refuse(_first_entry_problem(exc)) from None
+    except RecursionError:
+        raise refuse("nested too deeply to be a list of obstacles") from None
+    try:
+        return build_obstacle_specs(specs, FIELD)
+    except ConfigError as exc:
+        index, _, part = exc.field.removeprefix(f"{FIELD}.").partition(".")
+        raise refuse(f"entry {index}: {part} = {short_repr(exc.value)}: {exc.reason}") from None
+
+
+def _first_entry_problem(error: ValidationError) -> str:
+    """``entry 3: box.max = [1, 2]: reason``, the first problem of a list of entries."""
+    item = error.errors()[0]
+    index, *rest = item["loc"] or ("?",)
+    value = item.get("input")
+    if item["type"] == "missing" and isinstance(value, dict):
+        value = MISSING
+    where = ".".join(str(p) for p in rest)
+    return f"entry {index}{': ' + where if where else ''} = {short_repr(value)}: {item['msg']}"

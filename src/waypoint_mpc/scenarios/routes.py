@@ -24,12 +24,8 @@ from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.planning import Route, default_clearance, plan_route
-from waypoint_mpc.scenarios.files import (
-    HalfspaceSpec,
-    PlannedRouteSpec,
-    PlanningSpec,
-    Scenario,
-)
+from waypoint_mpc.scenarios.obstacle_specs import HalfspaceSpec
+from waypoint_mpc.scenarios.schema import PlannedRouteSpec, PlanningSpec, Scenario
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

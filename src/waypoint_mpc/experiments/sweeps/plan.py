@@ -52,7 +52,8 @@ from waypoint_mpc.experiments.sweeps.spec import (
     WorldsSpec,
     problems_of,
 )
-from waypoint_mpc.scenarios.files import ScenarioError, apply_override, load_raw, scenario_from_dict
+from waypoint_mpc.scenarios.loading import apply_override, load_raw, scenario_from_dict
+from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.world.random_worlds import RandomMission, random_world
 
 WORLD_KEY_PREFIX = "worlds."

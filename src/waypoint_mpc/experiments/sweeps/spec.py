@@ -30,7 +30,7 @@ from pydantic import (
     model_validator,
 )
 
-from waypoint_mpc.scenarios.files import ScenarioError
+from waypoint_mpc.scenarios.problems import ScenarioError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 

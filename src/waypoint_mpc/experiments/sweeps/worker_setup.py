@@ -23,7 +23,7 @@ def warm_up() -> None:
     import waypoint_mpc.experiments.sweeps.tasks
     import waypoint_mpc.reports.run_figure  # noqa: F401  (run.png, with --keep-runs)
     from waypoint_mpc.evaluation.runs import warm_up as fly_one_period
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
     from waypoint_mpc.scenarios.routes import flight_plan
 
     for plant in ("point-mass", "quadrotor"):
