@@ -18,7 +18,11 @@ from waypoint_mpc.cli import (
     EXIT_MISSION_FAILED,
     app,
 )
-from waypoint_mpc.experiments import bench, bench_avoidance, bench_city, bench_planning, bench_sweep
+from waypoint_mpc.experiments.bench import avoidance as bench_avoidance
+from waypoint_mpc.experiments.bench import city as bench_city
+from waypoint_mpc.experiments.bench import planning as bench_planning
+from waypoint_mpc.experiments.bench import suite as bench
+from waypoint_mpc.experiments.bench import sweep as bench_sweep
 
 runner = CliRunner()
 
@@ -119,7 +123,7 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
 
 
 def test_bench_table_gives_a_figure_per_world_its_own_row(monkeypatch: pytest.MonkeyPatch) -> None:
-    import waypoint_mpc.experiments.bench as bench_module
+    import waypoint_mpc.experiments.bench.suite as bench_module
 
     figures = {"step_us_median_by_obstacles": {"10 boxes": 29.5, "5000 boxes": 30.25}, "n": 3}
     monkeypatch.setattr(bench_module, "run_benchmarks", lambda progress: figures)

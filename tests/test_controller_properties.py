@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.experiments.bench_avoidance import leg_corridors
+from waypoint_mpc.experiments.bench.avoidance import leg_corridors
 from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import (
     MAX_MEASURED_POSITION_M,

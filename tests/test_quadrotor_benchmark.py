@@ -7,7 +7,7 @@ import math
 import pytest
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.vehicles.quadrotor.benchmark import rtf_quadrotor_plant, rtf_rotorpy
+from waypoint_mpc.experiments.bench.quadrotor_rtf import rtf_quadrotor_plant, rtf_rotorpy
 
 
 def test_plant_real_time_factor_is_a_positive_number() -> None:

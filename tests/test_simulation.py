@@ -173,7 +173,7 @@ def test_a_quadrotor_blown_past_its_speed_guard_stops_with_plant_diverged() -> N
 
 @pytest.mark.parametrize("mode", ["separating", "corridor"])
 def test_roof_inspection_in_the_new_modes_visits_every_waypoint_and_no_building(mode: str) -> None:
-    from waypoint_mpc.experiments.bench_avoidance import leg_corridors
+    from waypoint_mpc.experiments.bench.avoidance import leg_corridors
 
     scenario = load_scenario(
         "roof-inspection", ["plant=point-mass", f"controller.avoidance={mode}"]

@@ -796,7 +796,7 @@ def bench(
     ] = False,
 ) -> None:
     """Benchmark the controller step and the closed loop (figures, not pass/fail)."""
-    from waypoint_mpc.experiments.bench import run_benchmarks
+    from waypoint_mpc.experiments.bench.suite import run_benchmarks
 
     def progress(step: int, total: int, what: str) -> None:
         errors.print(f"bench [{step}/{total}] {what}...", highlight=False)

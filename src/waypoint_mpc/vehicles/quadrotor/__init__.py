@@ -8,7 +8,6 @@ Modules, one role each:
 - ``attitude_control``: geometric SO(3) attitude loop and its gain design;
 - ``flight_loop``: the compiled per-period loop (attitude law, mixer, RK4, guards, log);
 - ``plant``: ``QuadrotorState`` and ``QuadrotorPlant`` (the ``Plant`` protocol);
-- ``benchmark``: real-time factors of this plant and of RotorPy;
 - ``jit``: the numba decorator every compiled function uses.
 """
 

@@ -81,7 +81,7 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     roof-inspection, after one warm-up run (numba's compile or cache load is reported
     separately as ``quadrotor_startup_s``), and RotorPy's own ``simulate`` over the same
     simulated time at the same 500 Hz, measured in the same process."""
-    from waypoint_mpc.vehicles.quadrotor.benchmark import rtf_rotorpy
+    from waypoint_mpc.experiments.bench.quadrotor_rtf import rtf_rotorpy
 
     scenario = load_scenario(
         "roof-inspection", ["plant=quadrotor", "controller.perception_radius=1.5"]
@@ -115,10 +115,10 @@ BenchProgress = Callable[[int, int, str], None]
 
 def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     """Every benchmark figure as one flat JSON-ready dict."""
-    from waypoint_mpc.experiments.bench_avoidance import avoidance_benchmarks
-    from waypoint_mpc.experiments.bench_city import city_benchmarks
-    from waypoint_mpc.experiments.bench_planning import planning_benchmarks
-    from waypoint_mpc.experiments.bench_sweep import sweep_benchmarks
+    from waypoint_mpc.experiments.bench.avoidance import avoidance_benchmarks
+    from waypoint_mpc.experiments.bench.city import city_benchmarks
+    from waypoint_mpc.experiments.bench.planning import planning_benchmarks
+    from waypoint_mpc.experiments.bench.sweep import sweep_benchmarks
 
     stages: list[tuple[str, Callable[[], dict[str, Any]]]] = [
         ("controller step and point-mass run (roof-inspection)", point_mass_benchmark),

@@ -1,6 +1,6 @@
 """Benchmarks of the route planner (figures, never assertions).
 
-Run: ``python -c "from waypoint_mpc.experiments.bench_planning import planning_benchmarks
+Run: ``python -c "from waypoint_mpc.experiments.bench.planning import planning_benchmarks
 as b; print(b())"``. Timings include nothing but :func:`plan_route` (the worlds are built
 beforehand); the compiled kernels are loaded by one untimed warm-up call first.
 

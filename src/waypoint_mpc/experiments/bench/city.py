@@ -11,7 +11,8 @@ along the route the planner finds (clearance 1.13 m, the default at 3 m/s):
   each after a warm-up flight, so that per-step cost is compared at equal machine state;
   ``step_ratio_5000_boxes_to_10`` puts the largest against the smallest.
 - ``city_*`` for 5,000 boxes plus 500 turned buildings, written to an obstacles file beside a
-  scenario file and run through the pipeline a user runs: ``load_s`` (reading the scenario
+  scenario file (:func:`~waypoint_mpc.scenarios.city_files.write_city_scenario`) and run
+  through the pipeline a user runs: ``load_s`` (reading the scenario
   and building its obstacles), ``check_s`` (the pre-flight check, which plans the route),
   ``fly_s``, ``summarize_s`` and their total ``city_total_s``; ``city_step_ratio`` is its step
   median over the 10-box city's.
@@ -26,15 +27,18 @@ from typing import Any
 
 import numpy as np
 
+from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.planning import plan_route
+from waypoint_mpc.scenarios.city_files import city_scenario_text, write_city_scenario
 from waypoint_mpc.scenarios.loading import load_scenario
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import SimulationResult, simulate
 from waypoint_mpc.world.city_worlds import CityWorld, city_world
 
 CITY_SEED = 1
+NAME = "city-bench"
 SPEED = 3.0
 CLEARANCE = 1.13
 WORLDS = {
@@ -43,30 +47,23 @@ WORLDS = {
     "5000 boxes": (5000, 0),
     "1000 polytopes": (0, 1000),
 }
-
-
-def _scenario_text(city: CityWorld, mode: str, obstacles_file: str | None) -> str:
-    waypoints = ", ".join(f"[{x:g}, {y:g}, {z:g}]" for x, y, z in city.waypoints)
-    top = ", ".join(f"{x:g}" for x in city.environment.upper)
-    lines = [
-        "name: city-bench",
-        "plant: point-mass",
-        f"controller: {{avoidance: {mode}, perception_radius: 2.0}}",
-        f"mission: {{speed: {SPEED:g}, detection_radius: 1.0, waypoints: [{waypoints}]}}",
-        f"environment: {{min: [0, 0, 0], max: [{top}]}}",
-        f"planning: {{clearance: {CLEARANCE:g}}}",
-        "simulation: {max_time: 3000}",
-    ]
-    if obstacles_file is not None:
-        lines.append(f"obstacles_file: {obstacles_file}")
-    return "\n".join(lines) + "\n"
+PIPELINE_WORLD = (5000, 500)
+"""Boxes and turned buildings of the city run through the user's pipeline."""
 
 
 def _scenario(city: CityWorld, mode: str) -> Scenario:
     """The bench scenario without obstacles (the controller is given the city's)."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "city.yaml"
-        path.write_text(_scenario_text(city, mode, None))
+        text = city_scenario_text(
+            city,
+            name=NAME,
+            avoidance=AvoidanceMode(mode),
+            speed=SPEED,
+            clearance=CLEARANCE,
+            obstacles_file=None,
+        )
+        path.write_text(text)
         return load_scenario(str(path))
 
 
@@ -107,17 +104,6 @@ def step_benchmarks() -> dict[str, Any]:
     }
 
 
-def write_city(folder: Path, boxes: int = 5000, polytopes: int = 500) -> Path:
-    """The bench city as a scenario file beside an obstacles file (NPZ); its path."""
-    from waypoint_mpc.scenarios.obstacle_files import save_obstacles_npz
-
-    city = city_world(boxes, polytopes, seed=CITY_SEED)
-    save_obstacles_npz(folder / "city-obstacles.npz", city.obstacles)
-    path = folder / "city.yaml"
-    path.write_text(_scenario_text(city, "separating", "city-obstacles.npz"))
-    return path
-
-
 def pipeline_benchmarks(small_median: float | None = None) -> dict[str, Any]:
     """``city_load_s``, ``city_check_s``, ``city_fly_s``, ``city_summarize_s``,
     ``city_total_s``, ``city_step_us_median``, ``city_step_ratio`` (against
@@ -129,7 +115,8 @@ def pipeline_benchmarks(small_median: float | None = None) -> dict[str, Any]:
     if small_median is None:
         (small_median,) = _step_medians("10 boxes", ("separating",))
     with tempfile.TemporaryDirectory() as folder:
-        path = write_city(Path(folder))
+        city = city_world(*PIPELINE_WORLD, seed=CITY_SEED)
+        path = write_city_scenario(Path(folder), city, name=NAME)
         t0 = time.perf_counter()
         scenario = load_scenario(str(path))
         obstacles = scenario.build_obstacles()
