@@ -15,13 +15,17 @@ Every mission of a campaign is flown with the same ``avoidance`` mode and planni
 so two campaigns with the same seeds compare guidance laws on identical missions. The
 result is one :class:`MissionRow` per mission and a table of rates per leg class and plant
 (:func:`campaign_table`). ``waypoint-mpc campaign`` runs it from the command line.
+
+The missions fly on the sweep engine (``experiments/sweeps``), the one worker stack: each
+is a planned run whose world the worker draws into the campaign's template
+(``sweeps.worlds``, where a random world becomes scenario data), with its own draws as
+overrides; a local Dask cluster flies them, or this process for one worker.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -29,12 +33,22 @@ from typing import Any
 
 import numpy as np
 
-from waypoint_mpc.errors import ConfigError, WaypointMPCError
-from waypoint_mpc.evaluation.runs import run_scenario
-from waypoint_mpc.experiments.workers import WorkerPool
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.evaluation.runs import RunOutcome
+from waypoint_mpc.experiments.sweeps.engine import fly_runs
+from waypoint_mpc.experiments.sweeps.executors import (
+    Executor,
+    SerialExecutor,
+    default_workers,
+    open_executor,
+)
+from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start, yaml_value
+from waypoint_mpc.experiments.sweeps.rows import ERROR_COLUMN
+from waypoint_mpc.experiments.sweeps.tasks import RunResult
+from waypoint_mpc.experiments.sweeps.worlds import mission_template, with_world
 from waypoint_mpc.scenarios.loading import scenario_from_dict
 from waypoint_mpc.scenarios.schema import Scenario
-from waypoint_mpc.world.random_worlds import LegClass, RandomMission, random_world
+from waypoint_mpc.world.random_worlds import LegClass, RandomMission
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,6 +107,16 @@ class MissionRow:
     error: str
 
 
+MissionKey = tuple[LegClass, str, int]
+"""(leg class, plant, seed) of one mission."""
+
+CampaignProgress = Callable[[int, int], None]
+"""``progress(done, total)`` after each batch of missions."""
+
+ERROR_CHARS = 300
+"""A mission's ``error`` keeps this many characters of the reason."""
+
+
 def mission_scenario(
     mission: RandomMission,
     *,
@@ -103,31 +127,18 @@ def mission_scenario(
     avoidance: str,
     planning: bool,
 ) -> Scenario:
-    """The scenario that flies ``mission`` (obstacles in H-form, exactly as drawn)."""
-    data: dict[str, Any] = {
-        "name": f"random-{mission.leg_class}-{mission.seed}",
-        "plant": plant,
-        "controller": {"perception_radius": perception_radius, "avoidance": avoidance},
-        "planning": {"enabled": planning},
-        "mission": {
-            "waypoints": mission.waypoints.tolist(),
-            "speed": speed,
-            "detection_radius": 1.0,
-        },
-        "environment": {
-            "min": mission.environment.lower.tolist(),
-            "max": mission.environment.upper.tolist(),
-        },
-        "obstacles": [
-            {
-                "name": o.name,
-                "halfspaces": {"Theta": o.normals.tolist(), "theta": o.offsets.tolist()},
-            }
-            for o in mission.obstacles
-        ],
-        "disturbance": {"force": list(wind)},
-    }
-    return scenario_from_dict(data, data["name"])
+    """The scenario that flies ``mission`` (obstacles in H-form, exactly as drawn): what
+    each worker of :func:`fly_campaign` builds, here in one piece."""
+    data = mission_template(
+        name=f"random-{mission.leg_class}-{mission.seed}",
+        plant=plant,
+        speed=speed,
+        perception_radius=perception_radius,
+        wind=wind,
+        avoidance=avoidance,
+        planning=planning,
+    )
+    return scenario_from_dict(with_world(data, mission), data["name"])
 
 
 def _draws(
@@ -142,38 +153,99 @@ def _draws(
     return speed, beta, (magnitude * math.cos(heading), magnitude * math.sin(heading), 0.0)
 
 
-def fly_mission(
-    settings: CampaignSettings, leg_class: LegClass, plant: str, seed: int
+PART = "campaign"
+"""The one part of a campaign's runs (the key of its :class:`Start`)."""
+
+
+@dataclass(frozen=True, slots=True)
+class CampaignPlan:
+    """A campaign's missions as runs of the sweep engine: one :class:`PlannedRun` per
+    (leg class, plant, seed) in that order, each drawing its world
+    (``random_world(seed, leg_class=...)``) into the campaign's template, its own draws
+    (``v``, ``beta``, wind) and plant as overrides."""
+
+    runs: tuple[PlannedRun, ...]
+    starts: dict[str, Start]
+    draws: tuple[tuple[float, float, tuple[float, float, float]], ...]
+    """``v``, ``beta`` and the wind of each run, by its index."""
+
+
+def plan_campaign(settings: CampaignSettings, keys: Sequence[MissionKey]) -> CampaignPlan:
+    """The runs that fly the missions ``keys`` of ``settings``."""
+    template = mission_template(
+        name="random",
+        plant="quadrotor",
+        speed=3.0,
+        perception_radius=1.0,
+        wind=(0.0, 0.0, 0.0),
+        avoidance=settings.avoidance,
+        planning=settings.planning,
+    )
+    runs: list[PlannedRun] = []
+    draws = []
+    for index, (leg_class, plant, seed) in enumerate(keys):
+        speed, beta, wind = _draws(settings, seed)
+        overrides = (
+            f"name={yaml_value(f'random-{leg_class}-{seed}')}",
+            f"plant={yaml_value(plant)}",
+            f"mission.speed={yaml_value(speed)}",
+            f"controller.perception_radius={yaml_value(beta)}",
+            f"disturbance.force={yaml_value(list(wind))}",
+        )
+        label = f"{leg_class}-{plant}-{seed}"
+        runs.append(
+            PlannedRun(index, label, PART, 0, seed, label, {}, overrides, {"leg_class": leg_class})
+        )
+        draws.append((speed, beta, wind))
+    start = Start(data=template, source="campaign", worlds=True)
+    return CampaignPlan(tuple(runs), {PART: start}, tuple(draws))
+
+
+def mission_figures(outcome: RunOutcome, run_dir: Path | None) -> dict[str, Any]:
+    """What a mission's row takes from its flight, computed on the worker (the sweep
+    engine's ``collect``)."""
+    s = outcome.summary
+    return {
+        "verdict": s.verdict.value,
+        "passed": s.passed,
+        "collided": s.collided,
+        "waypoints_reached": s.waypoints_reached,
+        "stalled": s.stall is not None,
+        "left_environment": s.max_environment_excursion_m > 1e-3,
+        "max_environment_excursion_m": s.max_environment_excursion_m,
+        "max_penetration_m": s.max_penetration_m,
+        "min_clearance_m": s.min_clearance_m,
+        "max_speed_mps": s.max_speed_mps,
+        "softened_steps": s.softened_steps,
+        "fallback_steps": s.fallback_steps,
+        "via_points": outcome.plan.via_points,
+        "planning_time_s": outcome.plan.planning_time_s,
+    }
+
+
+def _mission_row(
+    key: MissionKey, draws: tuple[float, float, tuple[float, float, float]], result: RunResult
 ) -> MissionRow:
-    """Draw mission ``seed`` of ``leg_class``, fly it on ``plant`` and judge it."""
-    mission = random_world(seed, leg_class=leg_class)
-    speed, beta, wind = _draws(settings, seed)
+    """Mission ``key``'s row from its run's result (a flight's figures, or its error)."""
+    leg_class, plant, seed = key
+    speed, beta, wind = draws
+    row = result.row
     common: dict[str, Any] = {
         "leg_class": leg_class,
         "plant": plant,
         "seed": seed,
-        "obstacles": len(mission.obstacles),
-        "waypoints": len(mission.waypoints),
-        "crossing_legs": len(mission.crossing_legs),
+        "obstacles": row["world.obstacles"],
+        "waypoints": row["world.waypoints"],
+        "crossing_legs": row["world.crossing_legs"],
         "speed_mps": speed,
         "perception_radius_m": beta,
         "wind_n": float(np.hypot(wind[0], wind[1])),
     }
-    scenario = mission_scenario(
-        mission,
-        plant=plant,
-        speed=speed,
-        perception_radius=beta,
-        wind=wind,
-        avoidance=settings.avoidance,
-        planning=settings.planning,
-    )
-    try:
-        outcome = run_scenario(scenario)
-    except WaypointMPCError as exc:  # the planner found no route (or the mission is refused)
+    error = row.get(ERROR_COLUMN)
+    if error is not None:  # the planner found no route, or the mission was refused
         return MissionRow(
             **common,
-            verdict="no-route" if type(exc).__name__ == "NoRouteError" else "refused",
+            verdict="no-route" if row["verdict"] == "no-route" else "refused",
             passed=False,
             collided=False,
             waypoints_reached=0,
@@ -187,32 +259,35 @@ def fly_mission(
             fallback_steps=0,
             via_points=0,
             planning_time_s=0.0,
-            error=str(exc)[:300],
+            error=str(error).partition(": ")[2][:ERROR_CHARS],  # "Type: message"
         )
-    s = outcome.summary
-    plan = outcome.plan
-    return MissionRow(
-        **common,
-        verdict=s.verdict.value,
-        passed=s.passed,
-        collided=s.collided,
-        waypoints_reached=s.waypoints_reached,
-        stalled=s.stall is not None,
-        left_environment=s.max_environment_excursion_m > 1e-3,
-        max_environment_excursion_m=s.max_environment_excursion_m,
-        max_penetration_m=s.max_penetration_m,
-        min_clearance_m=s.min_clearance_m,
-        max_speed_ratio=s.max_speed_mps / speed,
-        softened_steps=s.softened_steps,
-        fallback_steps=s.fallback_steps,
-        via_points=plan.via_points,
-        planning_time_s=plan.planning_time_s,
-        error="",
-    )
+    figures = dict(result.payload)
+    max_speed = figures.pop("max_speed_mps")
+    return MissionRow(**common, **figures, max_speed_ratio=max_speed / speed, error="")
 
 
-CampaignProgress = Callable[[int, int], None]
-"""``progress(done, total)`` after each mission."""
+def _fly(
+    settings: CampaignSettings,
+    keys: Sequence[MissionKey],
+    executor: Executor,
+    progress: CampaignProgress | None = None,
+) -> list[MissionRow]:
+    plan = plan_campaign(settings, keys)
+    rows: dict[int, MissionRow] = {}
+    for results in fly_runs(executor, plan.runs, plan.starts, collect=mission_figures):
+        for result in results:
+            rows[result.index] = _mission_row(keys[result.index], plan.draws[result.index], result)
+        if progress is not None:
+            progress(len(rows), len(keys))
+    return [rows[i] for i in range(len(keys))]
+
+
+def fly_mission(
+    settings: CampaignSettings, leg_class: LegClass, plant: str, seed: int
+) -> MissionRow:
+    """Draw mission ``seed`` of ``leg_class``, fly it on ``plant`` (in this process) and
+    judge it."""
+    return _fly(settings, [(leg_class, plant, seed)], SerialExecutor())[0]
 
 
 def fly_campaign(
@@ -220,9 +295,11 @@ def fly_campaign(
     workers: int | None = None,
     progress: CampaignProgress | None = None,
 ) -> list[MissionRow]:
-    """Fly ``settings.missions`` missions of each leg class on each plant, in parallel.
-    Rows come back in a fixed order (class, plant, seed), whatever the scheduling."""
-    keys = [
+    """Fly ``settings.missions`` missions of each leg class on each plant on the sweep
+    engine: a local Dask cluster of ``workers`` processes (default one per core, at most
+    one per mission), or this process for one. Rows come back in a fixed order (class,
+    plant, seed), whatever the scheduling."""
+    keys: list[MissionKey] = [
         (leg_class, plant, settings.base_seed + i)
         for leg_class in settings.leg_classes
         for plant in settings.plants
@@ -230,20 +307,9 @@ def fly_campaign(
     ]
     if workers is not None and workers < 1:
         raise ConfigError("--workers", workers, "must be at least 1")
-    count = max(1, min(workers or os.cpu_count() or 1, len(keys)))
-    pool = WorkerPool(count)
-    rows: dict[str, MissionRow] = {}
-    try:
-        tasks = [(f"{c}/{p}/{s}", fly_mission, (settings, c, p, s)) for c, p, s in keys]
-        for label, row in pool.submit(tasks):
-            rows[label] = row
-            if progress is not None:
-                progress(len(rows), len(keys))
-    except BaseException:  # an interrupt or a failed mission: no worker stays behind
-        pool.terminate()
-        raise
-    pool.close()
-    return [rows[f"{c}/{p}/{s}"] for c, p, s in keys]
+    count = max(1, min(workers or default_workers(), len(keys)))
+    with open_executor(workers=count, serial_if_one=True) as executor:
+        return _fly(settings, keys, executor, progress)
 
 
 CSV_COLUMNS = tuple(f.name for f in fields(MissionRow))

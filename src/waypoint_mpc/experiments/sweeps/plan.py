@@ -52,9 +52,10 @@ from waypoint_mpc.experiments.sweeps.spec import (
     WorldsSpec,
     problems_of,
 )
+from waypoint_mpc.experiments.sweeps.worlds import with_world, world_template
 from waypoint_mpc.scenarios.loading import apply_override, load_raw, scenario_from_dict
 from waypoint_mpc.scenarios.problems import ScenarioError
-from waypoint_mpc.world.random_worlds import RandomMission, random_world
+from waypoint_mpc.world.random_worlds import random_world
 
 WORLD_KEY_PREFIX = "worlds."
 """Grid and random keys under this prefix set ``worlds`` fields instead of scenario fields."""
@@ -122,59 +123,6 @@ def draw(distribution: Distribution, seed: int, key: str) -> Any:
         return value if n.clip is None else float(min(max(value, n.clip[0]), n.clip[1]))
     options = distribution.choice or []
     return copy.deepcopy(options[int(rng.integers(len(options)))])
-
-
-# --- a run's scenario data --------------------------------------------------------------------
-
-
-def world_sections(mission: RandomMission) -> dict[str, Any]:
-    """The environment, obstacles (H-form, exactly as drawn) and waypoints of a random
-    world, in the scenario file's form (as ``experiments.campaign.mission_scenario`` writes
-    them)."""
-    return {
-        "environment": {
-            "min": mission.environment.lower.tolist(),
-            "max": mission.environment.upper.tolist(),
-        },
-        "obstacles": [
-            {
-                "name": o.name,
-                "halfspaces": {"Theta": o.normals.tolist(), "theta": o.offsets.tolist()},
-            }
-            for o in mission.obstacles
-        ],
-        "waypoints": mission.waypoints.tolist(),
-    }
-
-
-def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any]:
-    """``data`` with its environment, obstacles and waypoints replaced by ``mission``'s."""
-    sections = world_sections(mission)
-    out = dict(data)
-    out["environment"] = sections["environment"]
-    out["obstacles"] = sections["obstacles"]
-    mission_data = out.get("mission")
-    out["mission"] = {**(mission_data if isinstance(mission_data, dict) else {})}
-    out["mission"]["waypoints"] = sections["waypoints"]
-    return out
-
-
-def world_template(mission: RandomMission) -> dict[str, Any]:
-    """A world-only part's base: ``mission_scenario``'s scenario (the study's controller,
-    the quadrotor, v = 3 m/s, lambda = beta = 1 m, no wind, separating avoidance, route
-    planning on), every field filled in."""
-    from waypoint_mpc.experiments.campaign import mission_scenario
-
-    scenario = mission_scenario(
-        mission,
-        plant="quadrotor",
-        speed=3.0,
-        perception_radius=1.0,
-        wind=(0.0, 0.0, 0.0),
-        avoidance="separating",
-        planning=True,
-    )
-    return scenario.model_dump(mode="json")
 
 
 # --- the plan ---------------------------------------------------------------------------------

@@ -15,8 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
-from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start, with_world
+from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start
 from waypoint_mpc.experiments.sweeps.rows import error_row, identity, result_row
+from waypoint_mpc.experiments.sweeps.worlds import with_world
 from waypoint_mpc.reports.run_folder import write_outputs
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
 from waypoint_mpc.world.random_worlds import random_world
