@@ -28,7 +28,7 @@ from waypoint_mpc.reports.interactive import (
     CAMERA_EYE,
     MAX_FRAMES,
     PLOT_DIV_ID,
-    build_run_figure,
+    build_interactive_figure,
     frame_steps,
     write_run_html,
 )
@@ -80,7 +80,7 @@ def test_frame_steps_are_evenly_spread_and_keep_first_and_last() -> None:
 def test_figure_holds_one_mesh_per_obstacle_the_path_and_the_waypoints(
     outcome: RunOutcome,
 ) -> None:
-    fig = build_run_figure(outcome)
+    fig = build_interactive_figure(outcome)
     by_name: dict[str, Any] = {}
     for t in fig.data:  # the first of a name (the path has a legend proxy after it)
         by_name.setdefault(t.name, t)
@@ -109,7 +109,7 @@ def test_figure_holds_one_mesh_per_obstacle_the_path_and_the_waypoints(
 
 
 def test_figure_has_commands_with_limits_and_speed_with_reference(outcome: RunOutcome) -> None:
-    fig = build_run_figure(outcome)
+    fig = build_interactive_figure(outcome)
     commands = [t for t in fig.data if t.name == "commanded u"]
     assert len(commands) == 3
     for i, trace in enumerate(commands):
@@ -124,7 +124,7 @@ def test_figure_has_commands_with_limits_and_speed_with_reference(outcome: RunOu
 
 
 def test_frames_show_the_vehicle_and_its_predicted_horizon(outcome: RunOutcome) -> None:
-    fig = build_run_figure(outcome)
+    fig = build_interactive_figure(outcome)
     result = outcome.result
     assert len(fig.frames) == len(frame_steps(result.n_steps))
     assert len(fig.layout.sliders[0].steps) == len(fig.frames)
@@ -142,7 +142,7 @@ def test_frames_show_the_vehicle_and_its_predicted_horizon(outcome: RunOutcome) 
 
 
 def test_initial_view_turns_away_from_an_obstacle_hiding_a_waypoint(outcome: RunOutcome) -> None:
-    fig = build_run_figure(outcome)
+    fig = build_interactive_figure(outcome)
     eye = fig.layout.scene.camera.eye
     chosen = np.array([eye.x, eye.y, eye.z])
     w = outcome.mission.waypoints
@@ -164,7 +164,7 @@ def test_initial_view_turns_away_from_an_obstacle_hiding_a_waypoint(outcome: Run
 
 
 def test_title_states_scenario_plant_and_verdict(outcome: RunOutcome) -> None:
-    title = build_run_figure(outcome).layout.title.text
+    title = build_interactive_figure(outcome).layout.title.text
     assert "short" in title and "point-mass" in title
     assert outcome.summary.verdict_message in title
     assert "complete: 3 of 3 waypoints, no collision" in title
@@ -331,7 +331,7 @@ def test_page_renders_in_headless_chromium_and_the_slider_moves_the_vehicle(
     assert float(full.std()) > 20.0
     assert _distinct_colours(full) > 500
     # ...and the obstacle meshes are part of it: hiding them changes many pixels.
-    meshes = [i for i, t in enumerate(build_run_figure(outcome).data) if t.type == "mesh3d"]
+    meshes = [i for i, t in enumerate(build_interactive_figure(outcome).data) if t.type == "mesh3d"]
     obstacle_traces = meshes[: len(outcome.obstacles)]
     page.evaluate(
         "([id, idx]) => Plotly.restyle(id, {visible: false}, idx)",
@@ -403,7 +403,7 @@ def test_a_planned_route_shows_its_via_points_user_legs_and_corridors(
 ) -> None:
     plan = planned_outcome.plan
     assert plan.planned and plan.via_points >= 1
-    fig = build_run_figure(planned_outcome)
+    fig = build_interactive_figure(planned_outcome)
     by_name = {t.name: t for t in fig.data if t.name}
     route = by_name["planned route"]
     np.testing.assert_array_equal(route.x, planned_outcome.mission.waypoints[:, 0])
@@ -437,14 +437,14 @@ def test_a_large_world_shows_the_obstacles_near_the_flight_and_says_how_many(
     outcome: RunOutcome,
 ) -> None:
     world, n_near = _city_block_world(outcome)
-    fig = build_run_figure(dataclasses.replace(outcome, obstacles=world))
+    fig = build_interactive_figure(dataclasses.replace(outcome, obstacles=world))
     meshes = [t.name for t in fig.data if t.type == "mesh3d" and t.name.startswith("obstacle: ")]
     assert meshes == [f"obstacle: {o.name}" for o in world[:n_near]]
     caption = f"showing {n_near} of {len(world)} obstacles within 10 m of the path"
     assert caption in fig.layout.title.text
     assert f"obstacles ({caption})" in {t.name for t in fig.data}
     # The scene and the camera are those of a world of the drawn obstacles alone.
-    alone = build_run_figure(dataclasses.replace(outcome, obstacles=world[:n_near]))
+    alone = build_interactive_figure(dataclasses.replace(outcome, obstacles=world[:n_near]))
     assert fig.layout.scene.xaxis.range == alone.layout.scene.xaxis.range
     assert fig.layout.scene.xaxis.range[1] < 20.0
     assert fig.layout.scene.camera.eye == alone.layout.scene.camera.eye

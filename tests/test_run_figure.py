@@ -13,7 +13,7 @@ from waypoint_mpc.evaluation.analysis import ObstacleReport, summarize
 from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.reports.run_figure import (
     DRAW_ALL_AT_MOST,
-    build_run_figure,
+    build_run_png,
     drawn_obstacles,
     run_figure,
 )
@@ -22,7 +22,7 @@ from waypoint_mpc.world.polytope import Polytope
 
 
 def _figure(outcome: RunOutcome, summary: object | None = None) -> object:
-    return build_run_figure(
+    return build_run_png(
         outcome.result,
         outcome.mission,
         outcome.obstacles,
@@ -121,7 +121,7 @@ def test_run_figure_writes_a_png(outcome: RunOutcome, tmp_path: Path) -> None:
 
 
 def test_a_planned_route_is_drawn_with_its_via_points(planned_outcome: RunOutcome) -> None:
-    fig = build_run_figure(
+    fig = build_run_png(
         planned_outcome.result,
         planned_outcome.mission,
         planned_outcome.obstacles,
@@ -214,7 +214,7 @@ def test_an_obstacle_the_path_met_is_drawn_however_far(outcome: RunOutcome) -> N
 
 def test_a_larger_perception_radius_widens_what_is_drawn(outcome: RunOutcome) -> None:
     world, n_near = _large_world(outcome)
-    fig = build_run_figure(
+    fig = build_run_png(
         outcome.result,
         outcome.mission,
         world,

@@ -237,22 +237,11 @@ def drawn_for(outcome: RunOutcome) -> DrawnObstacles:
     )
 
 
-def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
-    """The plotly figure of a run: the 3-D scene with a time slider, and the commands.
-
-    Returns a ``plotly.graph_objects.Figure``. Raises :class:`ConfigError` when plotly is
-    not installed.
-    """
-    go = require_plotly()
+def _new_figure() -> Any:
+    """The page's grid: the 3-D scene on the left, four time panels on the right."""
     from plotly.subplots import make_subplots
 
-    result, mission = outcome.result, outcome.mission
-    box = outcome.acceleration_box
-    drawn = drawn_for(outcome)
-    obstacles = outcome.obstacles if drawn.every else drawn.pick(outcome.obstacles)
-    caption = drawn.caption()
-    speed_path = np.linalg.norm(result.path_velocities, axis=1)
-    fig = make_subplots(
+    return make_subplots(
         rows=4,
         cols=2,
         column_widths=[0.6, 0.4],
@@ -270,7 +259,9 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
         ),
     )
 
-    # --- 3-D scene: static traces ----------------------------------------------------
+
+def _add_obstacles(fig: Any, go: Any, obstacles: Sequence[Polytope], caption: str | None) -> None:
+    """Each obstacle drawn as a shaded mesh, and their edges as one trace."""
     for o in obstacles:
         v, tri = _triangulated(o)
         fig.add_trace(
@@ -309,6 +300,12 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
         row=1,
         col=1,
     )
+
+
+def _add_route(fig: Any, go: Any, outcome: RunOutcome) -> None:
+    """The waypoints' detection balls, the route (planned, or the reference polyline) with
+    a planned route's extras, and the numbered waypoints."""
+    mission = outcome.mission
     ball_v, ball_t = _balls(mission.waypoints, mission.detection_radius)
     fig.add_trace(
         go.Mesh3d(
@@ -366,6 +363,11 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
         row=1,
         col=1,
     )
+
+
+def _add_path(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
+    """The dense path coloured by speed, and its legend proxy."""
+    result, mission = outcome.result, outcome.mission
     p = result.path_positions
     fig.add_trace(
         go.Scatter3d(
@@ -418,7 +420,11 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
         col=1,
     )
 
-    # --- 2-D panels: commands against limits, speed against the reference -------------
+
+def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
+    """The 2-D panels: each command against its limits, the speed against the reference."""
+    result, mission = outcome.result, outcome.mission
+    box = outcome.acceleration_box
     t = result.times[:-1]
     u = result.accelerations
     for i, axis in enumerate("xyz"):
@@ -480,8 +486,14 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     fig.update_yaxes(title_text="|v| [m/s]", rangemode="tozero", row=4, col=2)
     fig.update_xaxes(title_text="time [s]", row=4, col=2)
 
-    # --- animated traces: the vehicle, its predicted horizon, a time cursor -----------
-    steps = frame_steps(result.n_steps, max_frames)
+
+def _panel_ranges(
+    fig: Any, outcome: RunOutcome, speed_path: FloatArray
+) -> list[tuple[float, float]]:
+    """Each time panel's fixed y range (the time cursor spans it), set on the figure."""
+    result, mission = outcome.result, outcome.mission
+    box = outcome.acceleration_box
+    u = result.accelerations
     y_ranges = []
     for i in range(3):
         lo = min(float(box.lower[i]), float(u[:, i].min(initial=0.0)))
@@ -492,6 +504,15 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     v_hi = 1.1 * max(float(speed_path.max()), mission.speed)
     y_ranges.append((0.0, v_hi))
     fig.update_yaxes(range=[0.0, v_hi], row=4, col=2)
+    return y_ranges
+
+
+def _add_animation(
+    fig: Any, go: Any, outcome: RunOutcome, y_ranges: list[tuple[float, float]], steps: Any
+) -> None:
+    """The moving traces (the vehicle, its predicted horizon, a time cursor per panel) and
+    one frame per step of ``steps``."""
+    result = outcome.result
 
     def moving(k: int) -> list[Any]:
         here = result.positions[k]
@@ -544,6 +565,47 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
     # Frames carry data only for the moving traces; every other trace stays as drawn.
     fig.frames = [go.Frame(name=f"{int(k)}", data=moving(int(k)), traces=animated) for k in steps]
 
+
+def _title(outcome: RunOutcome, caption: str | None) -> dict[str, Any]:
+    """The page's title: the run, its verdict in colour, and how it was flown."""
+    result, mission = outcome.result, outcome.mission
+    verdict, ok = _verdict(outcome)
+    colour = "#2e7d32" if ok else "#c62828"
+    return {
+        "text": (
+            f"<b>{outcome.scenario.name}</b> on {result.plant}: "
+            f"<span style='color:{colour}'><b>{verdict}</b></span>"
+            f"<br><sup>{outcome.summary.exit_message}; "
+            f"reference speed {mission.speed:g} m/s, "
+            f"{result.n_steps} controller steps of "
+            f"{result.times[1] - result.times[0] if result.n_steps else 0:g} s"
+            f"{'' if caption is None else '; ' + caption}</sup>"
+        ),
+        "x": 0.01,
+        "xanchor": "left",
+        "font": {"size": 20},
+    }
+
+
+def _scene(p: FloatArray, mission: Mission, obstacles: Sequence[Polytope]) -> dict[str, Any]:
+    """The 3-D scene's axes (the range of what is drawn) and camera."""
+    lower, upper = _scene_range(p, mission, obstacles)
+    return {
+        "aspectmode": "data",
+        "xaxis": {"title": {"text": "x [m]"}, "range": [lower[0], upper[0]]},
+        "yaxis": {"title": {"text": "y [m]"}, "range": [lower[1], upper[1]]},
+        "zaxis": {"title": {"text": "z [m]"}, "range": [lower[2], upper[2]]},
+        "camera": {
+            "eye": dict(zip("xyz", camera_eye(p, mission, obstacles), strict=True)),
+            "center": {"x": 0.0, "y": 0.0, "z": -0.08},
+            "up": {"x": 0, "y": 0, "z": 1},
+        },
+    }
+
+
+def _controls(outcome: RunOutcome, steps: Any) -> tuple[list[Any], list[Any]]:
+    """The play/pause buttons and the time slider (one slider step per frame)."""
+    result = outcome.result
     redraw = {"frame": {"duration": 0, "redraw": True}, "mode": "immediate"}
     slider_steps = [
         {
@@ -553,24 +615,75 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
         }
         for k in steps
     ]
-    verdict, ok = _verdict(outcome)
-    colour = "#2e7d32" if ok else "#c62828"
-    lower, upper = _scene_range(p, mission, obstacles)
-    fig.update_layout(
-        title={
-            "text": (
-                f"<b>{outcome.scenario.name}</b> on {result.plant}: "
-                f"<span style='color:{colour}'><b>{verdict}</b></span>"
-                f"<br><sup>{outcome.summary.exit_message}; "
-                f"reference speed {mission.speed:g} m/s, "
-                f"{result.n_steps} controller steps of "
-                f"{result.times[1] - result.times[0] if result.n_steps else 0:g} s"
-                f"{'' if caption is None else '; ' + caption}</sup>"
-            ),
-            "x": 0.01,
+    menus = [
+        {
+            "type": "buttons",
+            "direction": "left",
+            "x": 0.0,
+            "y": 0.02,
             "xanchor": "left",
-            "font": {"size": 20},
-        },
+            "yanchor": "bottom",
+            "pad": {"r": 10, "t": 10},
+            "showactive": False,
+            "buttons": [
+                {
+                    "label": "▶ play",
+                    "method": "animate",
+                    "args": [
+                        None,
+                        {
+                            "frame": {"duration": 60, "redraw": True},
+                            "fromcurrent": True,
+                            "transition": {"duration": 0},
+                        },
+                    ],
+                },
+                {
+                    "label": "❚❚ pause",
+                    "method": "animate",
+                    "args": [[None], {**redraw, "transition": {"duration": 0}}],
+                },
+            ],
+        }
+    ]
+    sliders = [
+        {
+            "active": 0,
+            "x": 0.12,
+            "y": 0.02,
+            "len": 0.45,
+            "xanchor": "left",
+            "yanchor": "bottom",
+            "pad": {"t": 10, "b": 0},
+            "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"size": 14}},
+            "steps": slider_steps,
+        }
+    ]
+    return menus, sliders
+
+
+def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
+    """The plotly figure of a run: the 3-D scene with a time slider, and the commands.
+
+    Returns a ``plotly.graph_objects.Figure``. Raises :class:`ConfigError` when plotly is
+    not installed.
+    """
+    go = require_plotly()
+    result = outcome.result
+    drawn = drawn_for(outcome)
+    obstacles = outcome.obstacles if drawn.every else drawn.pick(outcome.obstacles)
+    caption = drawn.caption()
+    speed_path = np.linalg.norm(result.path_velocities, axis=1)
+    fig = _new_figure()
+    _add_obstacles(fig, go, obstacles, caption)
+    _add_route(fig, go, outcome)
+    _add_path(fig, go, outcome, speed_path)
+    _add_panels(fig, go, outcome, speed_path)
+    steps = frame_steps(result.n_steps, max_frames)
+    _add_animation(fig, go, outcome, _panel_ranges(fig, outcome, speed_path), steps)
+    menus, sliders = _controls(outcome, steps)
+    fig.update_layout(
+        title=_title(outcome, caption),
         height=900,
         margin={"l": 10, "r": 20, "t": 90, "b": 80},
         template="plotly_white",
@@ -583,61 +696,9 @@ def build_run_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) -> Any:
             "yanchor": "top",
             "font": {"size": 12},
         },
-        scene={
-            "aspectmode": "data",
-            "xaxis": {"title": {"text": "x [m]"}, "range": [lower[0], upper[0]]},
-            "yaxis": {"title": {"text": "y [m]"}, "range": [lower[1], upper[1]]},
-            "zaxis": {"title": {"text": "z [m]"}, "range": [lower[2], upper[2]]},
-            "camera": {
-                "eye": dict(zip("xyz", camera_eye(p, mission, obstacles), strict=True)),
-                "center": {"x": 0.0, "y": 0.0, "z": -0.08},
-                "up": {"x": 0, "y": 0, "z": 1},
-            },
-        },
-        updatemenus=[
-            {
-                "type": "buttons",
-                "direction": "left",
-                "x": 0.0,
-                "y": 0.02,
-                "xanchor": "left",
-                "yanchor": "bottom",
-                "pad": {"r": 10, "t": 10},
-                "showactive": False,
-                "buttons": [
-                    {
-                        "label": "▶ play",
-                        "method": "animate",
-                        "args": [
-                            None,
-                            {
-                                "frame": {"duration": 60, "redraw": True},
-                                "fromcurrent": True,
-                                "transition": {"duration": 0},
-                            },
-                        ],
-                    },
-                    {
-                        "label": "❚❚ pause",
-                        "method": "animate",
-                        "args": [[None], {**redraw, "transition": {"duration": 0}}],
-                    },
-                ],
-            }
-        ],
-        sliders=[
-            {
-                "active": 0,
-                "x": 0.12,
-                "y": 0.02,
-                "len": 0.45,
-                "xanchor": "left",
-                "yanchor": "bottom",
-                "pad": {"t": 10, "b": 0},
-                "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"size": 14}},
-                "steps": slider_steps,
-            }
-        ],
+        scene=_scene(result.path_positions, outcome.mission, obstacles),
+        updatemenus=menus,
+        sliders=sliders,
     )
     # The 3-D scene keeps the left 55 % (the colour bar follows), above the slider.
     fig.update_scenes(domain={"x": [0.0, 0.55], "y": [0.12, 1.0]})
@@ -650,7 +711,7 @@ def write_run_html(outcome: RunOutcome, path: Path) -> Path:
 
     Raises :class:`ConfigError` when plotly is not installed (the ``html`` extra).
     """
-    fig = build_run_figure(outcome)
+    fig = build_interactive_figure(outcome)
     path = Path(path)
     fig.write_html(
         path,

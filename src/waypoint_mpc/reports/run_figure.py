@@ -216,48 +216,19 @@ def run_figure(
     corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
     perception_radius: float = 0.0,
 ) -> Path:
-    """Write :func:`build_run_figure` as a PNG to ``path``."""
-    fig = build_run_figure(
+    """Write :func:`build_run_png` as a PNG to ``path``."""
+    fig = build_run_png(
         result, mission, obstacles, acceleration_box, title, summary, corridors, perception_radius
     )
     fig.savefig(path, dpi=110)
     return path
 
 
-def build_run_figure(
-    result: SimulationResult,
-    mission: Mission,
-    obstacles: Sequence[Polytope],
-    acceleration_box: AccelerationBox,
-    title: str,
-    summary: RunSummary | None = None,
-    corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
-    perception_radius: float = 0.0,
-) -> Any:
-    """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
-    (start and end marked), and the commands per axis against their limits. The path is
-    drawn red where it is inside an obstacle, with a cross where it enters one; with
-    ``summary``, the title states the verdict and a stalled vehicle's resting place is
-    marked. A planned route (``summary.planning``) is drawn dashed with its via-points,
-    the user's own legs dotted, and ``corridors`` (``A x <= b`` per route leg) as faint
-    solids. A large world is drawn near the flight only (:func:`drawn_obstacles`, within
-    :func:`draw_margin` of ``perception_radius`` [m]), and a legend line says how many
-    obstacles it shows. Built without pyplot, so nothing global is left open."""
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
+def _draw_path(ax3d: Any, result: SimulationResult, obstacles: Sequence[Polytope]) -> None:
+    """The obstacles as faint solids, and the path: red inside an obstacle, with a cross
+    where it enters one."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    drawn = drawn_obstacles(
-        obstacles,
-        (result.path_positions, mission.waypoints),
-        draw_margin(perception_radius),
-        collided_names(summary),
-    )
-    if not drawn.every:
-        obstacles = drawn.pick(obstacles)
-    fig = Figure(figsize=(14, 7.5), constrained_layout=True)
-    grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.0])
-    ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     for o in obstacles:
         ax3d.add_collection3d(
             Poly3DCollection(
@@ -285,7 +256,17 @@ def build_run_figure(
             label="collision",
             zorder=6,
         )
-    route = mission.waypoints
+
+
+def _draw_route(
+    ax3d: Any,
+    route: FloatArray,
+    summary: RunSummary | None,
+    corridors: Sequence[tuple[FloatArray, FloatArray]],
+) -> FloatArray:
+    """The route: a planned one dashed with its via-points, the user's legs dotted and the
+    ``corridors`` as faint solids; else the reference polyline. The user's waypoints (m, 3),
+    numbered."""
     planned = summary is not None and summary.planning is not None
     rows = summary.planning.user_waypoints if planned else list(range(len(route)))  # type: ignore[union-attr]
     w = route[rows]
@@ -303,6 +284,11 @@ def build_run_figure(
         ax3d.plot(*w.T, "k--", lw=0.8, label="reference polyline")
     for i, point in enumerate(w):
         ax3d.text(*point, f" {_waypoint_label(i, len(w))}", fontsize=8, zorder=7)
+    return w
+
+
+def _draw_waypoint_marks(ax3d: Any, w: FloatArray, summary: RunSummary | None) -> None:
+    """Start, end, a stalled vehicle's resting place and the waypoints, marked."""
     ax3d.scatter(
         *w[0],
         marker="o",
@@ -346,6 +332,12 @@ def build_run_figure(
         label="waypoints",
         zorder=5,
     )
+
+
+def _fit_scene(
+    ax3d: Any, pts: FloatArray, route: FloatArray, obstacles: Sequence[Polytope]
+) -> None:
+    """Equal axes around everything drawn (the ground kept in view), labelled in metres."""
     everything = np.vstack([pts, route, *[o.vertices for o in obstacles]])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     centre, half = (lo + hi) / 2.0, max(float((hi - lo).max()) / 2.0, 1.0)
@@ -355,23 +347,25 @@ def build_run_figure(
     ax3d.set_xlabel("x [m]")
     ax3d.set_ylabel("y [m]")
     ax3d.set_zlabel("z [m]")
+
+
+def _add_legend(ax3d: Any, caption: str | None) -> None:
+    """The scene's legend, with a line for the obstacles shown when not all are."""
+    from matplotlib.patches import Patch
+
     handles, labels = ax3d.get_legend_handles_labels()
-    caption = drawn.caption()
     if caption is not None:  # the obstacles' own legend line says which are shown
         handles.append(
             Patch(facecolor="tab:gray", edgecolor="k", alpha=0.25, linewidth=0.5, label=caption)
         )
         labels.append(caption)
     ax3d.legend(handles, labels, loc="upper left", fontsize=8)
-    ax3d.set_title(drawable(title))
-    if summary is not None:
-        fig.suptitle(
-            drawable(("" if summary.passed else "FAILED: ") + summary.verdict_message),
-            color="tab:green" if summary.passed else "tab:red",
-            fontsize=13,
-            fontweight="bold",
-        )
 
+
+def _draw_commands(
+    fig: Any, grid: Any, result: SimulationResult, acceleration_box: AccelerationBox
+) -> None:
+    """The commanded acceleration per axis against its limits, over time."""
     t = result.times[:-1]
     for i, axis in enumerate("xyz"):
         ax = fig.add_subplot(grid[i, 1])
@@ -386,4 +380,53 @@ def build_run_figure(
             ax.legend(loc="upper right", fontsize=8)
             ax.set_title("commanded acceleration (gravity included)")
     ax.set_xlabel("time [s]")
+
+
+def build_run_png(
+    result: SimulationResult,
+    mission: Mission,
+    obstacles: Sequence[Polytope],
+    acceleration_box: AccelerationBox,
+    title: str,
+    summary: RunSummary | None = None,
+    corridors: Sequence[tuple[FloatArray, FloatArray]] = (),
+    perception_radius: float = 0.0,
+) -> Any:
+    """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
+    (start and end marked), and the commands per axis against their limits. The path is
+    drawn red where it is inside an obstacle, with a cross where it enters one; with
+    ``summary``, the title states the verdict and a stalled vehicle's resting place is
+    marked. A planned route (``summary.planning``) is drawn dashed with its via-points,
+    the user's own legs dotted, and ``corridors`` (``A x <= b`` per route leg) as faint
+    solids. A large world is drawn near the flight only (:func:`drawn_obstacles`, within
+    :func:`draw_margin` of ``perception_radius`` [m]), and a legend line says how many
+    obstacles it shows. Built without pyplot, so nothing global is left open."""
+    from matplotlib.figure import Figure
+
+    drawn = drawn_obstacles(
+        obstacles,
+        (result.path_positions, mission.waypoints),
+        draw_margin(perception_radius),
+        collided_names(summary),
+    )
+    if not drawn.every:
+        obstacles = drawn.pick(obstacles)
+    fig = Figure(figsize=(14, 7.5), constrained_layout=True)
+    grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.0])
+    ax3d = fig.add_subplot(grid[:, 0], projection="3d")
+    _draw_path(ax3d, result, obstacles)
+    w = _draw_route(ax3d, mission.waypoints, summary, corridors)
+    _draw_waypoint_marks(ax3d, w, summary)
+    _fit_scene(ax3d, result.path_positions, mission.waypoints, obstacles)
+    _add_legend(ax3d, drawn.caption())
+    ax3d.set_title(drawable(title))
+    if summary is not None:
+        fig.suptitle(
+            drawable(("" if summary.passed else "FAILED: ") + summary.verdict_message),
+            color="tab:green" if summary.passed else "tab:red",
+            fontsize=13,
+            fontweight="bold",
+        )
+
+    _draw_commands(fig, grid, result, acceleration_box)
     return fig

@@ -240,7 +240,7 @@ class ResultsClaim:
                 self.path.rmdir()
             except OSError:  # something was put there meanwhile: leave it
                 return
-            _remove_empty(self.created_parents)
+            remove_empty_folders(self.created_parents)
 
     @contextlib.contextmanager
     def staging(self) -> Iterator[Path]:
@@ -348,11 +348,11 @@ def claim_results_folder(
     if held is not None:
         yield held
         return
-    created_parents = [p for p in reversed(out_dir.parents) if not p.exists()]
+    created_parents = missing_parents(out_dir)
     try:
         out_dir.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        _remove_empty(created_parents)
+        remove_empty_folders(created_parents)
         raise ConfigError(
             "--out", str(out_dir), f"its folder cannot be made: {_os_reason(exc)}"
         ) from None
@@ -366,7 +366,7 @@ def claim_results_folder(
                 "--out", str(out_dir), "is a file or a link, not a results directory"
             ) from None
     except OSError as exc:
-        _remove_empty(created_parents)
+        remove_empty_folders(created_parents)
         raise ConfigError("--out", str(out_dir), f"cannot be made: {_os_reason(exc)}") from None
     claim = ResultsClaim(out_dir, created, created_parents)
     try:
@@ -394,7 +394,7 @@ def _make_new_folder(name: str, root: Path) -> tuple[Path, list[Path]]:
         n += 1
         if candidate.exists() or candidate.is_symlink():
             continue
-        created_parents = [p for p in reversed(candidate.parents) if not p.exists()]
+        created_parents = missing_parents(candidate)
         try:
             root.mkdir(parents=True, exist_ok=True)
             os.mkdir(candidate)
@@ -405,7 +405,7 @@ def _make_new_folder(name: str, root: Path) -> tuple[Path, list[Path]]:
                 "--out", str(root), "is not a directory: results cannot go there"
             ) from None
         except OSError as exc:
-            _remove_empty(created_parents)
+            remove_empty_folders(created_parents)
             raise ConfigError(
                 "--out", str(candidate), f"cannot be made: {_os_reason(exc)}"
             ) from None
@@ -445,7 +445,7 @@ def reserve_new_folder(name: str, root: Path = Path("runs")) -> Iterator[Path]:
         except OSError:  # results are in it (or another run holds it): keep it
             pass
         else:
-            _remove_empty(created_parents)
+            remove_empty_folders(created_parents)
 
 
 @contextlib.contextmanager
@@ -510,7 +510,15 @@ def write_outputs(
     return visible_entries(out_dir)
 
 
-def _remove_empty(folders: list[Path]) -> None:
+def missing_parents(path: Path) -> list[Path]:
+    """The parents of ``path`` that do not exist yet, outermost first (what making it
+    creates, and :func:`remove_empty_folders` may remove again)."""
+    return [p for p in reversed(path.parents) if not p.exists()]
+
+
+def remove_empty_folders(folders: list[Path]) -> None:
+    """Remove ``folders`` (outermost first, as :func:`missing_parents` lists them) from the
+    innermost out, stopping at the first that is not empty or cannot go."""
     for folder in reversed(folders):
         try:
             folder.rmdir()

@@ -46,7 +46,13 @@ from waypoint_mpc.experiments.sweeps.store import (
     write_parquet,
     write_text,
 )
-from waypoint_mpc.reports.run_folder import LOCK_FILE, folder_lock, package_version
+from waypoint_mpc.reports.run_folder import (
+    LOCK_FILE,
+    folder_lock,
+    missing_parents,
+    package_version,
+    remove_empty_folders,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,18 +80,6 @@ class SweepSummary:
     errors: int
     wall_time_s: float
     where: str
-
-
-def _created_parents(path: Path) -> list[Path]:
-    return [p for p in reversed(path.parents) if not p.exists()]
-
-
-def _remove_empty(folders: list[Path]) -> None:
-    for folder in reversed(folders):
-        try:
-            folder.rmdir()
-        except OSError:
-            break
 
 
 @contextlib.contextmanager
@@ -122,7 +116,7 @@ def run_sweep(
     out_dir = Path(out_dir)
     check_sweep_dir(out_dir, resume)
     existed = out_dir.exists()
-    parents = _created_parents(out_dir)
+    parents = missing_parents(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
         # Held for the whole sweep: a second sweep (or --resume) on this folder is refused.
@@ -133,7 +127,7 @@ def run_sweep(
         # A new folder that received nothing goes again (with the parents made for it).
         if not existed and (not out_dir.exists() or not any(out_dir.iterdir())):
             shutil.rmtree(out_dir, ignore_errors=True)
-            _remove_empty(parents)
+            remove_empty_folders(parents)
         raise
 
 
