@@ -413,7 +413,7 @@ def reproduce(
             html=html,
         )
         (staging / "REPORT.md").write_text(
-            report_markdown(
+            study_report_markdown(
                 report, {run.family: s for run, s in zip(selected, scenarios, strict=True)}
             )
         )
@@ -507,7 +507,7 @@ def _waypoint_line(family: Family, scenario: Scenario) -> str:
     return f"Waypoints of {family.title} [m]: {points}."
 
 
-def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> str:
+def study_report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> str:
     """``REPORT.md``: provenance, parameters per family, figures, table and definitions."""
     records = report.records
     families = [f for f in Family if any(r.run.family is f for r in records)]

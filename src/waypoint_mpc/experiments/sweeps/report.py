@@ -286,7 +286,7 @@ def heatmap_figure(
 # --- the report ---------------------------------------------------------------------------------
 
 
-def report_markdown(
+def sweep_report_markdown(
     plan: SweepPlan,
     rows: Sequence[Mapping[str, Any]],
     info: ReportInfo,
@@ -437,5 +437,5 @@ def write_report(
         raise
     figures = {k: Path("figures") / p.name for k, p in drawn.items()}
     path = out_dir / "REPORT.md"
-    write_text(path, report_markdown(plan, rows, info, figures, not_drawn))
+    write_text(path, sweep_report_markdown(plan, rows, info, figures, not_drawn))
     return path
