@@ -2,6 +2,7 @@
 
     spec          the sweep spec's schema (pydantic) and loading; the shipped specs
     plan          the spec expanded into runs (ids, seeds, draws, overrides), checked first
+    worlds        a random world as scenario data (also campaign's)
     rows          a run's row: identity, parameters, summary.json flattened
     tasks         what a worker does: fly a batch of runs, one row each
     executors     where tasks run: a LocalCluster, a running scheduler, or this process
