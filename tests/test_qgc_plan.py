@@ -18,7 +18,7 @@ from waypoint_mpc.missions.mission_import import import_mission
 from waypoint_mpc.missions.qgc_plan import parse_plan
 from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.scenarios.routes import flight_plan
-from waypoint_mpc.scenarios.schema import PlanningSpec
+from waypoint_mpc.scenarios.sections import PlanningSpec
 
 HOME = [47.3977419, 8.545594, 488.0]
 A, F = 6378137.0, 1 / 298.257223563

@@ -26,7 +26,8 @@ from waypoint_mpc.scenarios.loading import (
     scenario_from_dict,
 )
 from waypoint_mpc.scenarios.problems import ScenarioError
-from waypoint_mpc.scenarios.schema import PlantKind, Scenario
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import PlantKind
 from waypoint_mpc.world.polytope import Polytope
 
 # --- SCENARIOS.md, typed independently ---------------------------------------------------

@@ -17,7 +17,7 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.experiments.study import CSV_COLUMNS, StudyReport, check_study_dir, reproduce
 from waypoint_mpc.experiments.study_figures import command_difference, inside_mask, split_path
 from waypoint_mpc.experiments.study_runs import Family, RunRecord, StudyRun, select_runs, study_runs
-from waypoint_mpc.scenarios.schema import PlantKind
+from waypoint_mpc.scenarios.sections import PlantKind
 from waypoint_mpc.world.polytope import Polytope
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

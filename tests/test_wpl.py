@@ -13,7 +13,7 @@ from waypoint_mpc.missions.mission_export import export_route
 from waypoint_mpc.missions.mission_import import import_mission
 from waypoint_mpc.missions.wpl import parse_wpl
 from waypoint_mpc.scenarios.problems import ScenarioError
-from waypoint_mpc.scenarios.schema import PlanningSpec
+from waypoint_mpc.scenarios.sections import PlanningSpec
 
 HOME = "0\t1\t0\t16\t0\t0\t0\t0\t47.3977419\t8.545594\t488\t1"
 MISSION = (

@@ -552,7 +552,7 @@ def reproduce(
     from waypoint_mpc.experiments.study import reproduce as reproduce_study
     from waypoint_mpc.experiments.study_runs import select_runs
     from waypoint_mpc.reports.run_folder import reserve_new_folder
-    from waypoint_mpc.scenarios.schema import PlantKind
+    from waypoint_mpc.scenarios.sections import PlantKind
 
     try:
         kind = None

@@ -109,7 +109,8 @@ from waypoint_mpc.planning import NoRouteError
 from waypoint_mpc.scenarios.budget import budget_problems
 from waypoint_mpc.scenarios.obstacle_files import FIELD as FILE_FIELD
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
-from waypoint_mpc.scenarios.schema import Scenario, ThrustSpec
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import ThrustSpec
 from waypoint_mpc.scenarios.timing import check_timing
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set

@@ -47,7 +47,8 @@ from waypoint_mpc.experiments.study_runs import (
 from waypoint_mpc.experiments.sweeps.engine import fly_runs
 from waypoint_mpc.experiments.sweeps.executors import Executor, default_workers, open_executor
 from waypoint_mpc.reports.run_folder import RESULT_FILES, package_version, staged_results
-from waypoint_mpc.scenarios.schema import PlantKind, Scenario
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import PlantKind
 
 FloatArray = NDArray[np.float64]
 

@@ -21,7 +21,8 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.experiments.sweeps.plan import PlannedRun, SweepPlan, plan_sweep
 from waypoint_mpc.experiments.sweeps.spec import builtin_spec
 from waypoint_mpc.scenarios.loading import load_scenario
-from waypoint_mpc.scenarios.schema import PlantKind, Scenario
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import PlantKind
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]

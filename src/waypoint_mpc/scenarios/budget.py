@@ -18,7 +18,8 @@ from waypoint_mpc.scenarios.field_types import (
     MAX_TIME,
     MIN_SPEED,
 )
-from waypoint_mpc.scenarios.schema import PlantKind, Scenario
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import PlantKind
 from waypoint_mpc.scenarios.timing import flying_time_limit
 
 

@@ -25,7 +25,8 @@ from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.planning import Route, default_clearance, plan_route
 from waypoint_mpc.scenarios.obstacle_specs import HalfspaceSpec
-from waypoint_mpc.scenarios.schema import PlannedRouteSpec, PlanningSpec, Scenario
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import PlannedRouteSpec, PlanningSpec
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
