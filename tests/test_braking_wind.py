@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from waypoint_mpc.evaluation.preflight import CheckCode, check_scenario
-from waypoint_mpc.scenarios.files import Scenario, apply_override
+from waypoint_mpc.scenarios.loading import apply_override
+from waypoint_mpc.scenarios.schema import Scenario
 
 WALL_CASE: dict[str, Any] = {
     "name": "wind-towards-a-wall",

@@ -20,7 +20,7 @@ LAYERS = (
     ("vehicles",),
     ("simulation",),
     ("scenarios",),
-    ("missions",),  # mission interchange (issue 17 item 4); no modules until that lands
+    ("missions",),
     ("evaluation",),
     ("reports",),
     ("experiments",),

@@ -236,7 +236,7 @@ def test_a_refusal_suggests_the_largest_clearance_that_works_to_one_centimetre()
 
 
 def window_scenario(plant: str) -> Any:
-    from waypoint_mpc.scenarios.files import Scenario
+    from waypoint_mpc.scenarios.schema import Scenario
 
     walls = window_wall(3.0, 7.0, 2.0, 6.0)  # the 4 m x 4 m window, off-centre
     return Scenario.model_validate(

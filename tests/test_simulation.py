@@ -9,7 +9,7 @@ import pytest
 from waypoint_mpc.evaluation.analysis import summarize
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.guidance.controller import GuidanceController
-from waypoint_mpc.scenarios.files import load_scenario
+from waypoint_mpc.scenarios.loading import load_scenario
 from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationConfig, simulate, speed_bound
 from waypoint_mpc.vehicles.point_mass import PointMassPlant
 
@@ -173,7 +173,7 @@ def test_a_quadrotor_blown_past_its_speed_guard_stops_with_plant_diverged() -> N
 
 @pytest.mark.parametrize("mode", ["separating", "corridor"])
 def test_roof_inspection_in_the_new_modes_visits_every_waypoint_and_no_building(mode: str) -> None:
-    from waypoint_mpc.experiments.bench_avoidance import leg_corridors
+    from waypoint_mpc.experiments.bench.avoidance import leg_corridors
 
     scenario = load_scenario(
         "roof-inspection", ["plant=point-mass", f"controller.avoidance={mode}"]

@@ -17,10 +17,10 @@ import pytest
 from typer.testing import CliRunner
 
 from waypoint_mpc.cli import app
-from waypoint_mpc.scenarios.files import ScenarioError
-from waypoint_mpc.scenarios.mavlink_mission import interpret_items
-from waypoint_mpc.scenarios.mission_import import import_mission
-from waypoint_mpc.scenarios.qgc_plan import parse_plan
+from waypoint_mpc.missions.mavlink_mission import interpret_items
+from waypoint_mpc.missions.mission_import import import_mission
+from waypoint_mpc.missions.qgc_plan import parse_plan
+from waypoint_mpc.scenarios.problems import ScenarioError
 
 PLAN = Path(__file__).parent / "data" / "PX4SITL-PX4-MultiRotor.plan"
 HOME = (47.397, 8.5455, 488.056)  # the plan's plannedHomePosition

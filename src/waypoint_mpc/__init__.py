@@ -10,7 +10,7 @@ bottom to top, the order ``tests/test_layout.py`` enforces)::
     vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
     simulation   the closed loop: the clock, the logs, the exit status
     scenarios    scenario files, their schema and the built-ins
-    missions     mission interchange: QGroundControl plans, WPL, GeoJSON, geodetic, import, export
+    missions     mission interchange: QGC plans, WPL, GeoJSON, import/export, inspection
     evaluation   the pre-flight check, the analysis of a flight, run_scenario
     reports      the results folder, run.png and run.html
     experiments  the study's reproduction and the benchmarks
@@ -47,7 +47,8 @@ if TYPE_CHECKING:
     from waypoint_mpc.guidance.mission import Mission
     from waypoint_mpc.planning.planner import Route, plan_route
     from waypoint_mpc.reports.run_folder import write_outputs
-    from waypoint_mpc.scenarios.files import Scenario, builtin_names, load_scenario
+    from waypoint_mpc.scenarios.loading import builtin_names, load_scenario
+    from waypoint_mpc.scenarios.schema import Scenario
     from waypoint_mpc.simulation import SimulationConfig, SimulationResult, simulate
     from waypoint_mpc.vehicles.disturbances import ConstantForce
     from waypoint_mpc.vehicles.point_mass import PointMassPlant
@@ -82,9 +83,9 @@ _EXPORTS = {
     "SimulationConfig": "simulation",
     "SimulationResult": "simulation",
     "simulate": "simulation",
-    "Scenario": "scenarios.files",
-    "load_scenario": "scenarios.files",
-    "builtin_names": "scenarios.files",
+    "Scenario": "scenarios",
+    "load_scenario": "scenarios",
+    "builtin_names": "scenarios",
     "CheckReport": "evaluation.preflight",
     "check_scenario": "evaluation.preflight",
     "RunSummary": "evaluation.analysis",

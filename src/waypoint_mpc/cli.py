@@ -157,7 +157,7 @@ def scenarios(
     ] = None,
 ) -> None:
     """List the built-in scenarios (or print one with --show NAME)."""
-    from waypoint_mpc.scenarios.files import builtin_names, builtin_text, load_scenario
+    from waypoint_mpc.scenarios.loading import builtin_names, builtin_text, load_scenario
 
     if show is not None:
         try:
@@ -181,7 +181,7 @@ def scenarios(
 @app.command()
 def schema() -> None:
     """Print the JSON Schema of scenario files (for editors: yaml-language-server etc.)."""
-    from waypoint_mpc.scenarios.files import scenario_json_schema
+    from waypoint_mpc.scenarios.schema import scenario_json_schema
 
     sys.stdout.write(json.dumps(scenario_json_schema(), indent=2) + "\n")
 
@@ -205,7 +205,7 @@ def plan(
     off, and planning.route keeps the user's waypoints among them and the corridors. Exit
     code 1 when no route exists (the reason is printed), 2 for unreadable input.
     """
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
     from waypoint_mpc.scenarios.routes import planned_scenario
 
     try:
@@ -311,7 +311,7 @@ def import_(
     geodetic_origin). Items that cannot be flown faithfully are refused with exit code 2,
     naming the item; items that do not change the path are skipped with a warning.
     """
-    from waypoint_mpc.scenarios.mission_import import import_mission
+    from waypoint_mpc.missions.mission_import import import_mission
 
     try:
         _refuse_existing(out, overwrite)
@@ -355,9 +355,9 @@ def export(
     Exit code 1 when no route exists (the reason is printed), 2 for unreadable input or a
     scenario without a geodetic origin and no --origin.
     """
+    from waypoint_mpc.missions.geodetic import parse_origin
+    from waypoint_mpc.missions.mission_export import export_route
     from waypoint_mpc.planning import NoRouteError
-    from waypoint_mpc.scenarios.geodetic import parse_origin
-    from waypoint_mpc.scenarios.mission_export import export_route
 
     try:
         _refuse_existing(out, overwrite)
@@ -399,8 +399,8 @@ def inspect_(
 ) -> None:
     """Plan a roof-inspection tour over buildings and write it as a scenario (planning on,
     so the planner routes between the roofs; docs/missions.md)."""
-    from waypoint_mpc.scenarios.geodetic import parse_origin
-    from waypoint_mpc.scenarios.inspection import inspection_scenario
+    from waypoint_mpc.missions.geodetic import parse_origin
+    from waypoint_mpc.missions.inspection import inspection_scenario
 
     try:
         _refuse_existing(out, overwrite)
@@ -455,7 +455,7 @@ def run(
         claim_results_folder,
         write_outputs,
     )
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
 
     overrides = _overrides(set_, plant)
     try:
@@ -573,7 +573,7 @@ def reproduce(
     from waypoint_mpc.experiments.study import reproduce as reproduce_study
     from waypoint_mpc.experiments.study_runs import select_runs
     from waypoint_mpc.reports.run_folder import reserve_new_folder
-    from waypoint_mpc.scenarios.files import PlantKind
+    from waypoint_mpc.scenarios.sections import PlantKind
 
     try:
         kind = None
@@ -817,7 +817,7 @@ def bench(
     ] = False,
 ) -> None:
     """Benchmark the controller step and the closed loop (figures, not pass/fail)."""
-    from waypoint_mpc.experiments.bench import run_benchmarks
+    from waypoint_mpc.experiments.bench.suite import run_benchmarks
 
     def progress(step: int, total: int, what: str) -> None:
         errors.print(f"bench [{step}/{total}] {what}...", highlight=False)
@@ -852,7 +852,7 @@ def check(
     all of them are reported at once.
     """
     from waypoint_mpc.evaluation.preflight import check_scenario
-    from waypoint_mpc.scenarios.files import load_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
 
     overrides = _overrides(set_, plant)
     try:

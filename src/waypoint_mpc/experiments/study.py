@@ -47,7 +47,8 @@ from waypoint_mpc.experiments.study_runs import (
 from waypoint_mpc.experiments.sweeps.engine import fly_runs
 from waypoint_mpc.experiments.sweeps.executors import Executor, default_workers, open_executor
 from waypoint_mpc.reports.run_folder import RESULT_FILES, package_version, staged_results
-from waypoint_mpc.scenarios.files import PlantKind, Scenario
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.scenarios.sections import PlantKind
 
 FloatArray = NDArray[np.float64]
 
@@ -413,7 +414,7 @@ def reproduce(
             html=html,
         )
         (staging / "REPORT.md").write_text(
-            report_markdown(
+            study_report_markdown(
                 report, {run.family: s for run, s in zip(selected, scenarios, strict=True)}
             )
         )
@@ -507,7 +508,7 @@ def _waypoint_line(family: Family, scenario: Scenario) -> str:
     return f"Waypoints of {family.title} [m]: {points}."
 
 
-def report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> str:
+def study_report_markdown(report: StudyReport, scenarios: dict[Family, Scenario]) -> str:
     """``REPORT.md``: provenance, parameters per family, figures, table and definitions."""
     records = report.records
     families = [f for f in Family if any(r.run.family is f for r in records)]

@@ -62,7 +62,7 @@ with the answer a scan of all would give. A graph with ``N`` nodes costs ``O(N)`
 work per closed node plus compiled edge tests per popped node, each costing the candidates
 in the grid cells along the segment. A city of 5,500 obstacles plans a 1.2 km mission in
 about 1.4 s, a 1,000-building one in about 0.3 s (see ``docs/planning.md`` and
-``experiments/bench_planning.py``).
+``experiments/bench/planning.py``).
 """
 
 from __future__ import annotations

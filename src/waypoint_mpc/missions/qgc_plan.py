@@ -7,7 +7,7 @@ A plan is ``{"fileType": "Plan", "version": 1, "groundStation": ..., "mission": 
   ENU frame (the ground, z = 0);
 - ``mission.hoverSpeed`` [m/s]: the mission speed (multirotors fly it between waypoints);
 - ``mission.items``: each ``SimpleItem`` (``command``, ``frame``, ``params`` [7], null for
-  NaN, ``autoContinue``) is interpreted by :mod:`waypoint_mpc.scenarios.mavlink_mission`;
+  NaN, ``autoContinue``) is interpreted by :mod:`waypoint_mpc.missions.mavlink_mission`;
   an item in ``AltitudeMode`` 3 ("calculated above terrain") whose AMSL altitude
   (``params[6]``) is null, because QGroundControl had no terrain data, is read as frame 10
   with its ``Altitude`` (above terrain), which needs ``--terrain flat``;
@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
-from waypoint_mpc.scenarios.mavlink_mission import (
+from waypoint_mpc.missions.geodetic import GeodeticOrigin
+from waypoint_mpc.missions.mavlink_mission import (
     FRAME_GLOBAL_TERRAIN_ALT,
     FRAME_GLOBAL_TERRAIN_ALT_INT,
     FRAME_MISSION,

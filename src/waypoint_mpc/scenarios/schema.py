@@ -1,0 +1,294 @@
+"""Scenario files: one validated description of a whole run (vehicle, plant, controller,
+mission, obstacles, environment, disturbance, simulation limits).
+
+The YAML structure is the pydantic model below: its sections in ``scenarios.sections``,
+their field types and ranges in ``scenarios.field_types``, the ``obstacles`` entries in
+``scenarios.obstacle_specs``; ``scenarios.loading`` reads files and applies ``--set``
+overrides. Every error names the field path and the offending value. Numbers must be finite
+everywhere.
+
+A large world keeps its obstacles in a file beside the scenario (``obstacles_file``: NPZ or
+YAML, read by ``scenarios.obstacle_files``). A scenario builds its obstacles once
+(:meth:`Scenario.build_obstacles`), as one :class:`ObstacleSet`: every run of boxes in one
+vectorised step, the other obstacles one by one, inline ones first, in file order."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from pydantic import (
+    Field,
+    PrivateAttr,
+)
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance.avoidance import AvoidanceMode
+from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.guidance.solver import SofteningSettings
+from waypoint_mpc.scenarios.field_types import (
+    ObstaclesPath,
+    RunName,
+    StrictModel,
+)
+from waypoint_mpc.scenarios.obstacle_files import (
+    load_obstacles_file,
+)
+from waypoint_mpc.scenarios.obstacle_specs import ObstacleSpec, build_obstacle_specs
+from waypoint_mpc.scenarios.problems import dotted_path
+from waypoint_mpc.scenarios.sections import (
+    ControllerSpec,
+    DisturbanceSpec,
+    EnvironmentSpec,
+    GeodeticOriginSpec,
+    MissionSpec,
+    PlanningSpec,
+    PlantKind,
+    SimulationSpec,
+    VehicleSpec,
+)
+from waypoint_mpc.scenarios.timing import route_timing
+from waypoint_mpc.simulation import SimulationConfig
+from waypoint_mpc.vehicles.disturbances import ConstantForce
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet
+
+
+class _Built:
+    """What a scenario built once and keeps (its obstacles), with what it was built from.
+
+    Not part of the scenario's value: every two compare equal, and a copy or a pickle
+    starts empty (a worker builds again rather than receive the arrays). A new one replaces
+    the old whenever something is built, so that copies (``model_copy``, which shares it)
+    never see each other's work; ``model_copy(update=...)`` with new obstacles or another
+    file finds its sources changed and builds again.
+    """
+
+    __slots__ = ("file", "file_obstacles", "inline", "obstacles")
+
+    def __init__(
+        self,
+        inline: list[ObstacleSpec] | None = None,
+        file: str | None = None,
+        obstacles: ObstacleSet | None = None,
+        file_obstacles: ObstacleSet | None = None,
+    ) -> None:
+        self.inline = inline
+        """The ``obstacles`` list ``obstacles`` was built from (held, compared by identity)."""
+        self.file = file
+        """The ``obstacles_file`` that ``file_obstacles`` (and ``obstacles``) came from."""
+        self.obstacles = obstacles
+        self.file_obstacles = file_obstacles
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Built)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[type[_Built], tuple[()]]:
+        return (_Built, ())
+
+
+class Scenario(StrictModel):
+    """A whole run. See the README for the file format."""
+
+    name: RunName = "scenario"
+    """Run name (results go to runs/<name> by default)."""
+    description: Annotated[str, Field(max_length=100_000)] = ""
+    """Free text."""
+    plant: PlantKind = PlantKind.QUADROTOR
+    """What flies: the full quadrotor or the point mass."""
+    vehicle: VehicleSpec = VehicleSpec()
+    """The vehicle: a preset with optional parameter overrides."""
+    controller: ControllerSpec = ControllerSpec()
+    """MPC parameters and thrust limits."""
+    mission: MissionSpec
+    """Waypoints, reference speed, detection radius, heading."""
+    environment: EnvironmentSpec
+    """The flight volume r_min <= r <= r_max [m]."""
+    obstacles: list[ObstacleSpec] = []  # noqa: RUF012 (pydantic copies defaults)
+    """Convex obstacles: boxes, vertex sets or H-form."""
+    obstacles_file: ObstaclesPath | None = None
+    """A file of more obstacles, NPZ or YAML (docs/scenarios.md §4), which follow those of
+    obstacles; a relative path is relative to the scenario file's folder, and the loaded
+    scenario holds it absolute. null: none."""
+    disturbance: DisturbanceSpec = DisturbanceSpec()
+    """Constant disturbance (wind) force."""
+    simulation: SimulationSpec = SimulationSpec()
+    """Run limits and plant integration settings."""
+    planning: PlanningSpec = PlanningSpec()
+    """Route planning around the obstacles before the flight."""
+    geodetic_origin: GeodeticOriginSpec | None = None
+    """Latitude, longitude and altitude of the ENU origin (x east, y north, z up), for
+    missions imported from or exported to ground-station files; null: none."""
+
+    _built: _Built = PrivateAttr(default_factory=_Built)
+
+    # --- building the run's objects ------------------------------------------------------
+
+    def build_mission(self) -> Mission:
+        route = self.planning.route
+        n_rows = len(self.mission.waypoints)
+        speeds, holds = route_timing(
+            self.mission.leg_speeds,
+            self.mission.holds_s,
+            route.user_waypoints if route is not None else range(n_rows),
+            n_rows,
+        )
+        try:
+            return Mission(
+                np.array(self.mission.waypoints),
+                self.mission.speed,
+                self.mission.detection_radius,
+                None
+                if speeds is None
+                else np.array([self.mission.speed if v is None else v for v in speeds]),
+                None if holds is None else np.array(holds),
+            )
+        except ConfigError as exc:
+            # mission.waypoints[2] -> mission.waypoints.2, the form --set accepts.
+            raise type(exc)(dotted_path(exc.field), exc.value, exc.reason) from None
+
+    def build_obstacles(self) -> ObstacleSet:
+        """Every obstacle, as one :class:`ObstacleSet`: ``obstacles`` (index ``i`` is
+        ``obstacles.<i>``), then those of ``obstacles_file``. Built on the first call, then
+        kept; an obstacle that cannot be built raises its ConfigError (``obstacles.3.box.max``,
+        or ``obstacles_file`` for the file), and nothing is kept."""
+        built = self._built
+        if (
+            built.obstacles is None
+            or built.inline is not self.obstacles
+            or built.file != self.obstacles_file
+        ):
+            inline = build_obstacle_specs(self.obstacles)
+            from_file = self.file_obstacles()
+            obstacles = ObstacleSet.concatenate([inline, from_file]) if from_file else inline
+            self._built = built = _Built(self.obstacles, self.obstacles_file, obstacles, from_file)
+        assert built.obstacles is not None
+        return built.obstacles
+
+    def file_obstacles(self) -> ObstacleSet:
+        """The obstacles of ``obstacles_file`` (none without one), read and built on the
+        first call, then kept; a file that cannot be used raises an ObstacleFileError
+        naming it and its first bad entry."""
+        path = self.obstacles_file
+        if path is None:
+            return ObstacleSet.empty()
+        built = self._built
+        if built.file == path and built.file_obstacles is not None:
+            return built.file_obstacles
+        from_file = load_obstacles_file(Path(path))
+        self._built = _Built(file=path, file_obstacles=from_file)
+        return from_file
+
+    @property
+    def n_obstacles(self) -> int:
+        """How many obstacles the scenario has: ``obstacles`` and those of
+        ``obstacles_file`` (which is read for it, once)."""
+        return len(self.obstacles) + len(self.file_obstacles())
+
+    def build_controller_config(self) -> ControllerConfig:
+        c = self.controller
+        return ControllerConfig(
+            environment=EnvironmentBox(
+                np.array(self.environment.min), np.array(self.environment.max)
+            ),
+            thrust=c.thrust.build(),
+            horizon=c.horizon,
+            control_horizon=c.control_horizon,
+            period=c.period,
+            control_weight=c.control_weight,
+            perception_radius=c.perception_radius,
+            mass=self.vehicle.resolved_mass,
+            heading=math.radians(self.mission.heading_deg),
+            softening=SofteningSettings(penalty=c.slack_penalty),
+            obstacle_margin=c.obstacle_margin,
+            avoidance=c.avoidance,
+            known_disturbance=(
+                float(self.disturbance.force[0]),
+                float(self.disturbance.force[1]),
+                float(self.disturbance.force[2]),
+            ),
+        )
+
+    def build_controller(self) -> GuidanceController:
+        return GuidanceController(
+            self.build_controller_config(), self.build_mission(), self.build_obstacles()
+        )
+
+    def build_simulation_config(self) -> SimulationConfig:
+        s = self.simulation
+        return SimulationConfig(
+            max_time=s.max_time,
+            settle_time=s.settle_time,
+            settle_speed=s.settle_speed,
+            environment_margin=s.environment_margin,
+        )
+
+    def build_disturbance(self) -> ConstantForce:
+        return ConstantForce(np.array(self.disturbance.force))
+
+    def build_plant(self) -> Any:
+        """The plant this scenario flies."""
+        from waypoint_mpc.vehicles.point_mass import PointMassPlant
+
+        if self.plant is PlantKind.POINT_MASS:
+            return PointMassPlant(
+                self.vehicle.resolved_mass,
+                self.build_disturbance(),
+                log_rate=self.simulation.log_rate,
+            )
+        from waypoint_mpc.vehicles.quadrotor import QuadrotorPlant
+
+        try:
+            return QuadrotorPlant(
+                params=self.vehicle.build_quadrotor(),
+                disturbance=self.build_disturbance(),
+                inner_rate=self.simulation.inner_rate,
+                integration_step=self.simulation.integration_step,
+                log_rate=self.simulation.log_rate,
+            )
+        except ConfigError as exc:
+            if exc.field.startswith("quadrotor."):
+                raise ConfigError(
+                    f"simulation.{exc.field.removeprefix('quadrotor.')}", exc.value, exc.reason
+                ) from None
+            raise
+
+    def validate_run(self) -> None:
+        """Build every object once so that domain errors surface before anything runs.
+        (In corridor mode the controller needs the planner's corridors, which exist only
+        once the route is planned; its parts are built here, the whole at flight time.)"""
+        if self.controller.avoidance is AvoidanceMode.CORRIDOR:
+            self.build_controller_config()
+            self.build_mission()
+            self.build_obstacles()
+        else:
+            self.build_controller()
+        self.build_simulation_config()
+        self.build_plant()
+
+    def to_yaml(self) -> str:
+        """The scenario as YAML, every default filled in; ``obstacles_file`` stays a path
+        (absolute), its obstacles are not copied in."""
+        return yaml.safe_dump(
+            self.model_dump(mode="json"), sort_keys=False, default_flow_style=None
+        )
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a scenario file, for editors and other tools.
+
+    It states the structure, types and units; the checks that need the whole scenario (a
+    thrust box that holds hover, obstacles with an interior, ...) happen on loading.
+    """
+    schema = Scenario.model_json_schema()
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "waypoint-mpc scenario",
+        **{k: v for k, v in schema.items() if k != "title"},
+    }
