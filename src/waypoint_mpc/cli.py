@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -32,6 +33,7 @@ from waypoint_mpc.errors import ConfigError
 
 app = typer.Typer(
     add_completion=False,
+    rich_markup_mode="markdown",
     no_args_is_help=True,
     help="Waypoint MPC guidance with polytopic obstacle avoidance for multirotors.",
 )
@@ -47,6 +49,68 @@ EXIT_SIGTERM = 143
 COMPILE_NOTICE_AFTER_S = 0.5
 """Loading the compiled kernels from numba's cache takes well under this; compiling them
 (first use after an install) takes several seconds, so a slower warm-up gets a notice."""
+
+
+OPTION_RANGES: dict[str, tuple[float, float, str]] = {
+    "--speed": (0.01, 100.0, "m/s"),
+    "--buffer": (0.0, 100.0, "m"),
+    "--standoff": (0.01, 1_000.0, "m"),
+    "--hold": (0.0, 86_400.0, "s"),
+    "--workers": (1, 1024, "processes"),
+    "--batch": (1, 10_000, "runs per task"),
+    "--missions": (1, 100_000, "missions"),
+    "--seed": (0, 2**32 - 1, ""),
+    "--max-runs": (1, 10_000_000, "runs"),
+}
+"""Every numeric option's range (docs/cli.md §3): checked before a command does any work.
+(``--origin``'s latitude, longitude and altitude have theirs in ``GeodeticOrigin``.)"""
+
+
+def _check_options(*given: tuple[str, float | None]) -> None:
+    """Refuse (``ConfigError``, exit 2) an option outside :data:`OPTION_RANGES`; None is
+    an option left out."""
+    for option, value in given:
+        if value is None:
+            continue
+        low, high, unit = OPTION_RANGES[option]
+        finite = not isinstance(value, float) or math.isfinite(value)
+        if isinstance(value, bool) or not finite or not low <= value <= high:
+            raise ConfigError(
+                option, value, f"must be a number in [{low:g}, {high:g}]{' ' + unit if unit else ''}"
+            )
+
+
+Result = TypeVar("Result")
+
+WAIT_POLL_S = 0.05
+"""How often the main thread looks up from waiting on :func:`_off_main_thread` [s]."""
+
+
+def _off_main_thread(work: Callable[[], Result]) -> Result:
+    """``work()``, computed in a daemon thread while the main thread waits for it.
+
+    A signal is handled by the main thread only, between Python instructions: a long call
+    into C (GEOS, Qhull, a compiled planner kernel) on the main thread would hold SIGINT and
+    SIGTERM until it returns. Here the main thread only waits, so the signal's exception
+    (KeyboardInterrupt, Terminated) is raised within :data:`WAIT_POLL_S`, the command exits,
+    and the thread ends with the process. ``work`` must write nothing: its caller writes."""
+    if threading.current_thread() is not threading.main_thread():
+        return work()
+    outcome: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            outcome["value"] = work()
+        except BaseException as exc:  # re-raised in the main thread
+            outcome["error"] = exc
+
+    worker = threading.Thread(target=target, name="waypoint-mpc-work", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(WAIT_POLL_S)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]  # type: ignore[no-any-return]
 
 
 class Terminated(BaseException):
@@ -196,7 +260,8 @@ def plan(
     from waypoint_mpc.scenarios.routes import planned_scenario
 
     try:
-        loaded = load_scenario(scenario, _overrides(set_, plant))
+        with _interruptible():
+            loaded = _off_main_thread(lambda: load_scenario(scenario, _overrides(set_, plant)))
         if not loaded.planning.enabled:
             raise ConfigError(
                 "planning.enabled",
@@ -205,8 +270,8 @@ def plan(
             )
         _refuse_existing(out, overwrite)
         with _interruptible():
-            flight = _plan_or_refuse(loaded)
-        text = planned_scenario(loaded, flight).to_yaml()
+            flight = _plan_or_refuse(loaded, background=True)
+            text = _off_main_thread(lambda: planned_scenario(loaded, flight).to_yaml())
     except ConfigError as exc:
         raise _fail(exc) from None
     _write_out(out, text, "planned scenario")
@@ -293,10 +358,11 @@ def import_(
     from waypoint_mpc.scenarios.mission_import import import_mission
 
     try:
+        _check_options(("--speed", speed), ("--buffer", buffer))
         _refuse_existing(out, overwrite)
         with _interruptible():
-            result = import_mission(file, buildings, speed, buffer)
-        text = result.scenario.to_yaml()
+            result = _off_main_thread(lambda: import_mission(file, buildings, speed, buffer))
+            text = result.scenario.to_yaml()
     except ConfigError as exc:
         raise _fail(exc) from None
     _warn(result.warnings)
@@ -339,10 +405,10 @@ def export(
     from waypoint_mpc.scenarios.mission_export import export_route
 
     try:
-        _refuse_existing(out, overwrite)
         geodetic = parse_origin(origin) if origin is not None else None
+        _refuse_existing(out, overwrite)
         with _interruptible():
-            result = export_route(target, format_, geodetic)
+            result = _off_main_thread(lambda: export_route(target, format_, geodetic))
     except NoRouteError as exc:
         errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(EXIT_CHECK_FAILED) from None
@@ -382,11 +448,16 @@ def inspect_(
     from waypoint_mpc.scenarios.inspection import inspection_scenario
 
     try:
-        _refuse_existing(out, overwrite)
+        _check_options(
+            ("--standoff", standoff), ("--speed", speed), ("--buffer", buffer), ("--hold", hold)
+        )
         geodetic = parse_origin(origin) if origin is not None else None
+        _refuse_existing(out, overwrite)
         with _interruptible():
-            result = inspection_scenario(buildings, standoff, speed, geodetic, buffer, hold)
-        text = result.scenario.to_yaml()
+            result = _off_main_thread(
+                lambda: inspection_scenario(buildings, standoff, speed, geodetic, buffer, hold)
+            )
+            text = result.scenario.to_yaml()
     except ConfigError as exc:
         raise _fail(exc) from None
     _warn(result.warnings)
@@ -471,15 +542,20 @@ def run(
         raise typer.Exit(EXIT_MISSION_FAILED)
 
 
-def _plan_or_refuse(loaded: Any, planned: Any = None) -> Any:
-    """The scenario's flight plan (``planned``, when the pre-flight check already made it);
-    a planner failure exits 1 with its reason (even with --force: no half route is ever
-    flown)."""
+def _plan_or_refuse(loaded: Any, planned: Any = None, background: bool = False) -> Any:
+    """The scenario's flight plan (``planned``, when the pre-flight check already made it;
+    computed by :func:`_off_main_thread` when ``background``); a planner failure exits 1
+    with its reason (even with --force: no half route is ever flown)."""
     from waypoint_mpc.planning import NoRouteError
     from waypoint_mpc.scenarios.routes import flight_plan
 
     try:
-        plan = planned if planned is not None else flight_plan(loaded)
+        if planned is not None:
+            plan = planned
+        elif background:
+            plan = _off_main_thread(lambda: flight_plan(loaded))
+        else:
+            plan = flight_plan(loaded)
     except NoRouteError as exc:
         errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
         raise typer.Exit(EXIT_CHECK_FAILED) from None
@@ -555,6 +631,7 @@ def reproduce(
     from waypoint_mpc.scenarios.files import PlantKind
 
     try:
+        _check_options(("--workers", workers))
         kind = None
         if plant is not None:
             choices = [k.value for k in PlantKind]
@@ -618,10 +695,17 @@ def sweep(
         int | None,
         typer.Option("--batch", help="Runs per Dask task (default: ~16 tasks per worker)."),
     ] = None,
+    max_runs: Annotated[
+        int | None,
+        typer.Option(
+            "--max-runs",
+            help="Refuse a spec of more runs than this (default: 100000; docs/sweeps.md).",
+        ),
+    ] = None,
 ) -> None:
     """Fly a parameter sweep / Monte Carlo study on Dask: results.parquet and REPORT.md
     (an experiment: exit 0 whatever the success rate; docs/sweeps.md)."""
-    from waypoint_mpc.experiments.sweeps.plan import load_plan
+    from waypoint_mpc.experiments.sweeps.plan import MAX_SWEEP_RUNS, load_plan
     from waypoint_mpc.experiments.sweeps.progress import RichSweepProgress
     from waypoint_mpc.experiments.sweeps.runner import run_sweep
     from waypoint_mpc.experiments.sweeps.store import kept_runs
@@ -632,12 +716,10 @@ def sweep(
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     target = out
     try:
-        for option, value in (("--workers", workers), ("--batch", batch)):
-            if value is not None and value < 1:
-                raise ConfigError(option, value, "must be at least 1")
+        _check_options(("--workers", workers), ("--batch", batch), ("--max-runs", max_runs))
         if resume and out is None:
             raise ConfigError("--resume", True, "name the sweep's folder to continue with --out")
-        plan = load_plan(spec)
+        plan = load_plan(spec, max_runs=max_runs if max_runs is not None else MAX_SWEEP_RUNS)
         target = out if out is not None else default_run_directory(plan.name)
         with RichSweepProgress(errors) as progress:
             summary = run_sweep(
@@ -727,6 +809,7 @@ def campaign(
     from waypoint_mpc.reports.run_folder import claim_results_folder
 
     try:
+        _check_options(("--missions", missions), ("--seed", seed), ("--workers", workers))
         modes = [m.value for m in AvoidanceMode]
         if avoidance not in modes:
             raise ConfigError("--avoidance", avoidance, f"choose one of {modes}")

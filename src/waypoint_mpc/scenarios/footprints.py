@@ -32,6 +32,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.scenarios.interchange_limits import MIN_FOOTPRINT_AREA_M2, MIN_FOOTPRINT_WIDTH_M
 
 FloatArray = NDArray[np.float64]
 
@@ -79,7 +80,34 @@ def checked_polygon(
     cleaned = shapely.simplify(polygon, 0.0)  # drops repeated and collinear corners
     if not isinstance(cleaned, Polygon) or cleaned.is_empty or cleaned.area <= 0.0:
         raise ConfigError(where, _corners(polygon), "the footprint has no area")
+    # Degenerate outlines (corners collinear in latitude and longitude, which the projection
+    # bends by micrometres; slivers) are refused here, before they become obstacles.
+    if cleaned.area < MIN_FOOTPRINT_AREA_M2:
+        raise ConfigError(
+            where,
+            _corners(polygon),
+            f"the footprint's area is {cleaned.area:.3g} m^2, less than the minimum "
+            f"{MIN_FOOTPRINT_AREA_M2:g} m^2 (corners nearly collinear?)",
+        )
+    width = inscribed_width(cleaned)
+    if width < MIN_FOOTPRINT_WIDTH_M:
+        raise ConfigError(
+            where,
+            _corners(polygon),
+            f"the footprint is a sliver: {width:.3g} m wide at its widest (largest inscribed "
+            f"circle), less than the minimum width {MIN_FOOTPRINT_WIDTH_M:g} m",
+        )
     return orient(cleaned, sign=1.0)
+
+
+def inscribed_width(polygon: Polygon) -> float:
+    """The diameter [m] of the largest circle inside ``polygon`` (to 1 % of it, or 1 mm)."""
+    # An upper bound first (4 area / perimeter: the inscribed radius is at most 2 A / P),
+    # so the search's tolerance is relative to the answer.
+    bound = 4.0 * polygon.area / max(polygon.length, 1e-12)
+    tolerance = max(0.005 * bound, 5e-4)
+    circle = shapely.maximum_inscribed_circle(polygon, tolerance)
+    return 2.0 * float(circle.length)
 
 
 def is_convex(polygon: Polygon) -> bool:

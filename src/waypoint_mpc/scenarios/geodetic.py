@@ -26,6 +26,7 @@ import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.scenarios.interchange_limits import MAX_ALTITUDE_M, MIN_ALTITUDE_M
 
 FloatArray = NDArray[np.float64]
 
@@ -52,8 +53,12 @@ class GeodeticOrigin:
                     value,
                     f"must be a finite angle in [-{bound:g}, {bound:g}] deg",
                 )
-        if not math.isfinite(self.alt):
-            raise ConfigError("origin.alt", self.alt, "must be a finite altitude [m]")
+        if not (math.isfinite(self.alt) and MIN_ALTITUDE_M <= self.alt <= MAX_ALTITUDE_M):
+            raise ConfigError(
+                "origin.alt",
+                self.alt,
+                f"must be a finite altitude in [{MIN_ALTITUDE_M:g}, {MAX_ALTITUDE_M:g}] m",
+            )
 
     def as_dict(self) -> dict[str, float]:
         return {"lat": float(self.lat), "lon": float(self.lon), "alt": float(self.alt)}

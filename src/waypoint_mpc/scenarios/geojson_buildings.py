@@ -41,6 +41,13 @@ from waypoint_mpc.scenarios.files import ScenarioError
 from waypoint_mpc.scenarios.footprints import checked_polygon, convex_pieces
 from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_enu
 from waypoint_mpc.scenarios.input_files import read_input
+from waypoint_mpc.scenarios.interchange_limits import (
+    MAX_BUFFER_M,
+    MAX_FOOTPRINT_CORNERS,
+    MAX_FOOTPRINTS,
+    MAX_GEOJSON_FILE_BYTES,
+    check_range,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -104,7 +111,7 @@ class BuildingSet:
 def read_geojson(name: str, what: str = "--buildings") -> tuple[dict[str, Any], str]:
     """The parsed GeoJSON of a path or ``example:NAME`` and its label; a ``ScenarioError``
     when it cannot be read or is not JSON."""
-    text, source = read_input(name, what)
+    text, source = read_input(name, what, MAX_GEOJSON_FILE_BYTES, "a GeoJSON file")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -128,9 +135,25 @@ def buildings_from_geojson(
     data: dict[str, Any], origin: GeodeticOrigin, buffer_m: float = 0.0, source: str = "geojson"
 ) -> BuildingSet:
     """As :func:`load_buildings`, from parsed GeoJSON."""
-    if not (math.isfinite(buffer_m) and buffer_m >= 0.0):
-        raise ScenarioError([("--buffer", buffer_m, "must be a distance >= 0 [m]")], source)
+    try:
+        check_range("--buffer", buffer_m, 0.0, MAX_BUFFER_M, "m")
+    except ConfigError as exc:
+        raise ScenarioError([(exc.field, exc.value, exc.reason)], source) from None
     features = _features(data, source)
+    # The file's size in footprints, counted before any is projected or decomposed.
+    count = sum(_footprint_count(feature) for feature in features)
+    if count > MAX_FOOTPRINTS:
+        raise ScenarioError(
+            [
+                (
+                    "features",
+                    count,
+                    f"{count} footprints; a file may hold at most {MAX_FOOTPRINTS} "
+                    "(split it, or keep the buildings near the mission)",
+                )
+            ],
+            source,
+        )
     buildings: list[Building] = []
     warnings: list[str] = []
     for index, feature in enumerate(features):
@@ -172,6 +195,19 @@ def footprint_bounds(data: dict[str, Any], source: str = "geojson") -> tuple[flo
 
 
 _FOOTPRINTS = ("Polygon", "MultiPolygon")
+
+
+def _footprint_count(feature: Any) -> int:
+    """The polygons of a feature (a MultiPolygon's each), 0 for anything else."""
+    geometry = feature.get("geometry") if isinstance(feature, dict) else None
+    if not isinstance(geometry, dict):
+        return 0
+    coordinates = geometry.get("coordinates")
+    if geometry.get("type") == "Polygon":
+        return 1
+    if geometry.get("type") == "MultiPolygon" and isinstance(coordinates, list):
+        return len(coordinates)
+    return 0
 
 
 def _features(data: dict[str, Any], source: str) -> list[Any]:
@@ -250,6 +286,14 @@ def _polygons(geometry: dict[str, Any], where: str) -> list[list[list[list[float
         )
         if not isinstance(rings, list) or not rings:
             raise ConfigError(path, _short(rings), "a polygon is a list of rings (outline first)")
+        corners = sum(len(ring) - 1 for ring in rings if isinstance(ring, list))
+        if corners > MAX_FOOTPRINT_CORNERS:
+            raise ConfigError(
+                path,
+                f"{corners} corners",
+                f"a footprint may have at most {MAX_FOOTPRINT_CORNERS} corners (outline and "
+                "holes together); simplify it",
+            )
         checked = []
         for r, ring in enumerate(rings):
             checked.append(_ring(ring, f"{path}.{r}"))

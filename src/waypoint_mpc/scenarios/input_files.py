@@ -6,7 +6,9 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.files import ScenarioError
+from waypoint_mpc.scenarios.interchange_limits import MAX_MISSION_FILE_BYTES, check_file_size
 
 EXAMPLE_PREFIX = "example:"
 
@@ -17,9 +19,14 @@ def example_names() -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.is_file() and not p.name.startswith("."))
 
 
-def read_input(name: str, what: str = "FILE") -> tuple[str, str]:
+def read_input(
+    name: str,
+    what: str = "FILE",
+    limit: int = MAX_MISSION_FILE_BYTES,
+    kind: str = "a mission file",
+) -> tuple[str, str]:
     """The text of a path or ``example:NAME``, and its label; a ``ScenarioError`` (exit 2)
-    when it cannot be read."""
+    when it cannot be read or holds more than ``limit`` bytes (checked before reading)."""
     if name.startswith(EXAMPLE_PREFIX):
         example = name.removeprefix(EXAMPLE_PREFIX)
         if example not in example_names():
@@ -31,6 +38,10 @@ def read_input(name: str, what: str = "FILE") -> tuple[str, str]:
     path = Path(name)
     if not path.is_file():
         raise ScenarioError([(what, name, "file not found")], name)
+    try:
+        check_file_size(path, limit, kind, what)
+    except ConfigError as exc:
+        raise ScenarioError([(exc.field, exc.value, exc.reason)], name) from None
     try:
         return path.read_text(encoding="utf-8"), name
     except (OSError, UnicodeDecodeError) as exc:

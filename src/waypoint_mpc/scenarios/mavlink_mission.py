@@ -40,7 +40,10 @@ degrees clockwise from north: ``heading = 90 - yaw``), sets it; a later differen
 ignored with a warning. Any other navigation command (``NAV_*``, 16-99: loiter unlimited
 or turns, spline waypoints, VTOL take-off and landing, ...) and ``DO_JUMP`` (177),
 ``DO_SET_HOME`` (179), ``DO_VTOL_TRANSITION`` (3000) change the path and are refused;
-every other command (camera, gimbal, servo, conditions) is skipped with a warning.
+an unknown command that carries a position (a user waypoint, 31000-31009, or any
+command not known to be position-free, in a global frame, with a latitude and longitude)
+is refused too: the vehicle would fly to it. Every other command (camera, gimbal, servo,
+conditions) is skipped with a warning.
 ``autoContinue: false`` warns (the vehicle would wait there for the pilot; the simulation
 goes on).
 """
@@ -62,6 +65,7 @@ from waypoint_mpc.scenarios.geodetic import (
     ground_to_enu,
     ground_to_geodetic,
 )
+from waypoint_mpc.scenarios.interchange_limits import MAX_MISSION_ITEMS
 
 FloatArray = NDArray[np.float64]
 
@@ -128,6 +132,19 @@ COMMAND_NAMES = {
     3000: "DO_VTOL_TRANSITION",
 }
 _POSITIONAL = {NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_LOITER_TIME}
+_USER_POSITION_COMMANDS = range(31000, 31010)
+"""``MAV_CMD_WAYPOINT_USER_1..5`` and ``MAV_CMD_SPATIAL_USER_1..5``: user-defined items
+whose params 5-7 are a position (MAVLink's common.xml)."""
+_NO_POSITION_COMMANDS = frozenset(
+    {112, 113, 114, 115, 176, 180, 181, 182, 183, 184, 194, 197, 200, 202, 203, 204, 205, 206}
+    | {214, 220, 221, 222, 530, 531, 2000, 2001, 2003, 2004, 2500, 2501, 2502, 2503, 2504}
+    | {189}  # DO_LAND_START: a marker; the vehicle does not fly to its position
+    | set(range(31010, 31015))  # MAV_CMD_USER_1..5: user commands without a position
+)
+"""Commands known to carry no position in params 5-7 (conditions, camera, gimbal, servo,
+relay, ...): skipped with a warning whatever those params hold."""
+_POSITION_FRAMES = {0, 3, 5, 6, 10, 11}
+"""Global frames: an item in one, with a latitude and longitude, is at a place."""
 _PATH_CHANGING = {DO_JUMP, DO_SET_HOME, DO_VTOL_TRANSITION}
 _FRAMES_AMSL = {FRAME_GLOBAL, FRAME_GLOBAL_INT}
 _FRAMES_RELATIVE = {FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -203,6 +220,12 @@ def interpret_items(
     Raises:
         ConfigError: an item that cannot be flown faithfully, naming it (``field``).
     """
+    if len(items) > MAX_MISSION_ITEMS:
+        raise ConfigError(
+            "mission.items",
+            f"{len(items)} items",
+            f"a mission may hold at most {MAX_MISSION_ITEMS} items; split it",
+        )
     mission = ImportedMission(
         origin=origin,
         waypoints=[(0.0, 0.0, START_HEIGHT_M)],
@@ -280,6 +303,16 @@ class _State:
                 "this command changes the path in a way the mission model cannot fly "
                 "(supported: 16, 19, 20, 21, 22, 93, 178, 195, 201); replace it with "
                 "waypoints in the ground station",
+            )
+        elif _carries_position(item):
+            lat, lon, alt = item.params[4:7]
+            raise ConfigError(
+                item.label,
+                f"{command_name(command)} at lat, lon, alt = {[lat, lon, alt]} (frame "
+                f"{item.frame})",
+                "an unknown command that carries a position (params 5-7 in a global frame, "
+                "or a user waypoint 31000-31009): the vehicle would fly to it, and skipping it "
+                "would lose that place; replace it with a waypoint (16) in the ground station",
             )
         else:
             self.mission.warnings.append(
@@ -398,6 +431,18 @@ class _State:
                 f"{label}: {what} asks for heading {heading:.1f} deg, but the mission flies "
                 f"one heading, {m.heading_deg:.1f} deg (from {self.heading_from}); ignored"
             )
+
+
+def _carries_position(item: MissionItem) -> bool:
+    """Whether a command this module does not read holds a position: a user waypoint
+    (31000-31009), or any command not known to be position-free whose frame is global and
+    whose latitude and longitude are given (not null, not both 0: MAVLink's "unset")."""
+    if item.command in _USER_POSITION_COMMANDS:
+        return True
+    if item.command in _NO_POSITION_COMMANDS or item.frame not in _POSITION_FRAMES:
+        return False
+    lat, lon = item.params[4], item.params[5]
+    return lat is not None and lon is not None and not (lat == 0.0 and lon == 0.0)
 
 
 def _wrap(angle_deg: float) -> float:

@@ -29,6 +29,7 @@ from typing import Any
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
+from waypoint_mpc.scenarios.interchange_limits import MAX_MISSION_ITEMS
 from waypoint_mpc.scenarios.mavlink_mission import (
     FRAME_MISSION,
     MissionItem,
@@ -96,6 +97,12 @@ def parse_plan(text: str) -> PlanFile:
     raw_items = mission.get("items")
     if not isinstance(raw_items, list):
         raise ConfigError("mission.items", _short(raw_items), "must be a list of mission items")
+    if len(raw_items) > MAX_MISSION_ITEMS:
+        raise ConfigError(
+            "mission.items",
+            f"{len(raw_items)} items",
+            f"a mission may hold at most {MAX_MISSION_ITEMS} items; split it",
+        )
     items = tuple(_item(raw, f"mission.items.{i}") for i, raw in enumerate(raw_items))
     fence = _fence(data.get("geoFence"))
     rally = data.get("rallyPoints")

@@ -19,6 +19,7 @@ import math
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
+from waypoint_mpc.scenarios.interchange_limits import MAX_MISSION_ITEMS
 from waypoint_mpc.scenarios.mavlink_mission import MissionItem, RouteToWrite, route_items
 
 HEADER = "QGC WPL 110"
@@ -40,6 +41,13 @@ def parse_wpl(text: str) -> tuple[GeodeticOrigin, list[MissionItem], list[str]]:
         )
     if header.split() != HEADER.split():
         raise ConfigError("line 1", header, f"unsupported version: only {HEADER!r} is read")
+    items = sum(1 for line in lines[1:] if line.strip()) - 1  # row 0 is the home
+    if items > MAX_MISSION_ITEMS:
+        raise ConfigError(
+            "(file)",
+            f"{items} items",
+            f"a mission may hold at most {MAX_MISSION_ITEMS} items; split it",
+        )
     rows: list[tuple[int, list[str]]] = []
     for number, line in enumerate(lines[1:], start=2):
         if not line.strip():

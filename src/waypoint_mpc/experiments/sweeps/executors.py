@@ -10,9 +10,10 @@ outlives it:
 - every task is submitted with ``pure=False`` and a unique key (``LABEL-<uuid4>``): two
   tasks with equal arguments are two tasks, never one result shared;
 - leaving the iteration of :meth:`DaskExecutor.submit` early cancels the tasks not done;
-- the local cluster's workers ignore SIGINT (inherited: SIGINT is ignored while they
-  start; and worker_setup.py), so a Ctrl-C at the terminal, which reaches the whole
-  process group, is handled by the parent alone, which then closes the cluster;
+- the local cluster's workers ignore SIGINT (blocked while they start, a mask they
+  inherit; then ignored by worker_setup.py), so a Ctrl-C at the terminal, which reaches
+  the whole process group, is handled by the parent alone, which then closes the cluster;
+  one that arrives while they start stays pending and is handled when they exist;
 - an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
   address, as is one without workers.
 """
@@ -150,18 +151,22 @@ class DaskExecutor:
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore SIGINT while the local worker processes are started: they inherit the ignored
-    disposition (a Ctrl-C at the terminal reaches them too, and would kill them mid-import
-    with a traceback each). A Ctrl-C in that instant is lost."""
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT (``pthread_sigmask``) while the local worker processes are started.
+
+    Threads started meanwhile (Dask's event loop, which spawns the workers) and the
+    processes they start inherit the blocked mask, so a Ctrl-C at the terminal, which
+    reaches the whole process group, never kills a worker mid-import (the worker then
+    ignores SIGINT itself, worker_setup). In this process a blocked signal stays pending:
+    it is delivered when the block ends, never lost (an ignored one would be)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @contextlib.contextmanager
@@ -207,9 +212,49 @@ def _probe(address: str, timeout: float) -> None:
         raise ConfigError("--scheduler", address, f"cannot reach {host}:{port}: {outcome['error']}")
 
 
+def _ask_identity(address: str, timeout: float) -> None:
+    """Refuse a listener that is not an answering Dask scheduler (it accepts connections but
+    never replies: a hung scheduler, another server) within ``timeout``: the scheduler's
+    ``identity`` call must be answered, handshake included, before the deadline. (Dask's
+    ``Client`` start-up has no deadline over its whole handshake.)"""
+    import asyncio
+
+    comm_module = importlib.import_module("distributed.comm")
+
+    async def ask() -> Any:
+        comm = await comm_module.connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    async def within_deadline() -> Any:
+        return await asyncio.wait_for(ask(), timeout)
+
+    try:
+        reply = asyncio.run(within_deadline())
+    except (TimeoutError, asyncio.TimeoutError):
+        raise ConfigError(
+            "--scheduler",
+            address,
+            f"accepts connections but no Dask scheduler answered within {timeout:g} s "
+            "(a hung scheduler, or another server on that port)",
+        ) from None
+    except Exception as exc:
+        raise ConfigError(
+            "--scheduler", address, f"no Dask scheduler answered: {type(exc).__name__}: {exc}"
+        ) from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise ConfigError(
+            "--scheduler", address, f"answered, but not as a Dask scheduler: {str(reply)[:80]}"
+        )
+
+
 def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     """A ``Client`` of the scheduler at ``address`` with at least one worker."""
     _probe(address, timeout)
+    _ask_identity(address, timeout)
     try:
         client = _distributed().Client(address, timeout=f"{timeout}s", set_as_default=False)
     except Exception as exc:
@@ -232,14 +277,14 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
 def _local_cluster(dd: Any, count: int) -> Any:
     """A LocalCluster whose ``count`` worker processes are being started (not yet joined).
 
-    SIGINT is ignored only until the worker processes exist (they inherit the ignored
-    disposition, see :func:`_sigint_ignored`): a fraction of a second.
+    SIGINT is blocked only until the worker processes exist (they inherit the blocked
+    mask, see :func:`_sigint_blocked`): a fraction of a second.
     """
     import multiprocessing
     import time
 
     before = {p.pid for p in multiprocessing.active_children()}
-    with _sigint_ignored():
+    with _sigint_blocked():
         cluster = dd.LocalCluster(
             n_workers=0,
             threads_per_worker=1,

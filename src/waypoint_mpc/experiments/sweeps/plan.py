@@ -55,6 +55,10 @@ from waypoint_mpc.experiments.sweeps.spec import (
 from waypoint_mpc.scenarios.files import ScenarioError, apply_override, load_raw, scenario_from_dict
 from waypoint_mpc.world.random_worlds import RandomMission, random_world
 
+MAX_SWEEP_RUNS = 100_000
+"""A spec may describe at most this many runs unless the caller allows more (``sweep
+--max-runs``); counted from the spec before any run is expanded (docs/sweeps.md)."""
+
 WORLD_KEY_PREFIX = "worlds."
 """Grid and random keys under this prefix set ``worlds`` fields instead of scenario fields."""
 
@@ -645,13 +649,46 @@ def _parameter_kinds(parts: Sequence[Part]) -> dict[str, str]:
     return kinds
 
 
+def spec_size(spec: SweepSpec) -> int:
+    """The number of runs ``spec`` describes (grid points x repeats, over its parts),
+    counted from the spec alone: nothing is expanded."""
+    total = 0
+    for p in spec.parts or [None]:
+        grid = {**(spec.grid or {}), **((p.grid if p is not None else None) or {})}
+        repeats = (p.repeats if p is not None else None) or spec.repeats
+        total += math.prod(len(values) for values in grid.values()) * repeats
+    return total
+
+
 def plan_sweep(
-    spec: SweepSpec, spec_dir: Path = Path("."), source: str = "sweep spec", check: bool = True
+    spec: SweepSpec,
+    spec_dir: Path = Path("."),
+    source: str = "sweep spec",
+    check: bool = True,
+    max_runs: int = MAX_SWEEP_RUNS,
 ) -> SweepPlan:
     """Expand ``spec`` into its runs, refusing it (:class:`SpecError`, every problem named
-    by its spec field) if any key path, value, bound or run id is wrong. Bases given as
-    files are read relative to ``spec_dir``. ``check=False`` skips the checks against the
+    by its spec field) if any key path, value, bound or run id is wrong, or if it describes
+    more than ``max_runs`` runs (checked first, from the spec's size). Bases given as files
+    are read relative to ``spec_dir``. ``check=False`` skips the checks against the
     scenarios (for a spec known to be good: the shipped study)."""
+    size = spec_size(spec)
+    if size > max_runs:
+        counts = " x ".join(
+            f"{len(v)} ({k})" for k, v in (spec.grid or {}).items()
+        ) or "its parts"
+        raise SpecError(
+            [
+                (
+                    "grid",
+                    f"{size} runs",
+                    f"the spec describes {size} runs ({counts}, x {spec.repeats} repeats); "
+                    f"a sweep may fly at most {max_runs}: shrink the grid or repeats, or "
+                    "pass --max-runs N to allow more",
+                )
+            ],
+            source,
+        )
     parts, problems, resolved = _parts(spec, Path(spec_dir))
     if not problems and check:
         for part in parts:
@@ -695,12 +732,14 @@ def plan_sweep(
     )
 
 
-def load_plan(path: Path | str, check: bool = True) -> SweepPlan:
+def load_plan(
+    path: Path | str, check: bool = True, max_runs: int = MAX_SWEEP_RUNS
+) -> SweepPlan:
     """Read, validate and expand the spec file at ``path`` (bases relative to its folder),
-    or the shipped spec of that name (``study``)."""
+    or the shipped spec of that name (``study``); at most ``max_runs`` runs."""
     from waypoint_mpc.experiments.sweeps.spec import load_spec
 
     spec = load_spec(path)
     path = Path(path)
     folder = path.resolve().parent if path.is_file() else Path(".")
-    return plan_sweep(spec, folder, str(path), check=check)
+    return plan_sweep(spec, folder, str(path), check=check, max_runs=max_runs)
