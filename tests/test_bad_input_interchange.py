@@ -142,9 +142,10 @@ def test_position_free_unknown_commands_are_still_skipped_with_a_warning(tmp_pat
 def test_a_mission_of_400000_waypoints_is_refused_quickly_by_its_item_count(
     tmp_path: Path,
 ) -> None:
-    lat, lon = north(10.0)
+    # Short numbers, so that 400,000 rows fit under the file size limit (12 MB): the item
+    # count refuses it. (The 91 MB plan of the issue is refused by its size, unread.)
     rows = [f"0\t1\t0\t16\t0\t0\t0\t0\t{HOME[0]}\t{HOME[1]}\t{HOME[2]}\t1"]
-    rows += [f"{k}\t0\t3\t16\t0\t0\t0\t0\t{lat:.7f}\t{lon:.7f}\t{k % 50}\t1" for k in range(1, 400_001)]
+    rows += [f"{k}\t0\t3\t16\t0\t0\t0\t0\t47\t8\t{k % 50}\t1" for k in range(1, 400_001)]
     path = write(tmp_path, "huge.waypoints", "QGC WPL 110\n" + "\n".join(rows) + "\n")
     assert Path(path).stat().st_size < MAX_MISSION_FILE_BYTES
     output = refused("import", path, within_s=4.0)

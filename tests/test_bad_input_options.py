@@ -6,17 +6,18 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
-import click
 import pytest
 import typer
+from typer.core import TyperOption
 from typer.testing import CliRunner
 
 from waypoint_mpc.cli import EXIT_BAD_INPUT, OPTION_RANGES, app
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS: dict[str, click.Command] = typer.main.get_command(app).commands  # type: ignore[attr-defined]
+COMMANDS: dict[str, Any] = typer.main.get_command(app).commands  # type: ignore[attr-defined]
 EXTREMES = ["1e308", "-1e308", "nan", "inf", "-inf", "1" * 400, "-" + "9" * 400]
 
 
@@ -36,11 +37,11 @@ def numeric_options() -> list[tuple[str, str]]:
     found = []
     for name, command in sorted(COMMANDS.items()):
         for param in command.params:
-            if isinstance(param, click.Option) and isinstance(
-                param.type, click.types.IntParamType | click.types.FloatParamType
-            ):
+            if not isinstance(param, TyperOption):
+                continue
+            if param.type_descriptor.annotation in (int, float):
                 found.append((name, param.opts[0]))
-            elif isinstance(param, click.Option) and param.opts[0] == "--origin":
+            elif param.opts[0] == "--origin":
                 found.append((name, "--origin"))
     return found
 
@@ -96,7 +97,7 @@ UNIT = re.compile(r"\[[^\[\]\s]{1,12}\]")
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_help_keeps_every_bracketed_unit(command: str) -> None:
     texts = [COMMANDS[command].help or ""] + [
-        p.help or "" for p in COMMANDS[command].params if isinstance(p, click.Option)
+        p.help or "" for p in COMMANDS[command].params if isinstance(p, TyperOption)
     ]
     units = {u for text in texts for u in UNIT.findall(text)}
     shown = " ".join(help_text(command).split())
