@@ -227,3 +227,35 @@ def test_the_clearance_of_slivers_is_exact(width: float) -> None:
         if name in by_name:
             assert by_name[name] == pytest.approx(expected, abs=1e-9)
     assert all(not r.collided for r in reports)
+
+
+@pytest.mark.parametrize("width", [1e-4, 1e-5, 1e-6])
+def test_the_clearance_of_a_thin_wedge_is_that_of_its_corners_hull(width: float) -> None:
+    # Three corners, the middle one `width` off the line of the others: the faces of such a
+    # wedge are nearly parallel, and its H-form may run far past its corners; the clearance
+    # is the distance to the corners' hull all the same (shapely's triangle, exactly).
+    corners = np.array([[5.0, 3.0], [12.0, 3.0 + width], [19.0, 3.0]])
+    obstacles = ObstacleSet.from_polytopes([_prism(corners, 0.0, 10.0)])
+    t = np.linspace(0.0, 1.0, 1001)
+    a, b = np.array([40.0, -20.0, 5.0]), np.array([48.0, 30.0, 5.0])  # beyond the tip
+    path = a + t[:, None] * (b - a)
+    result = SimpleNamespace(path_positions=path, path_times=t * 20.0)
+    _, clearance = _path_collisions(result, obstacles)  # type: ignore[arg-type]
+    triangle = Polygon(corners)
+    exact = min(triangle.distance(Point(p[:2])) for p in path)
+    assert exact > 20.0
+    assert clearance == pytest.approx(exact, abs=1e-6)
+
+
+def test_the_hull_distance_agrees_with_the_exact_projection() -> None:
+    from waypoint_mpc.evaluation.analysis import _hull_distance
+
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        points = rng.normal(size=(12, 3))
+        solid = Polytope.from_vertices(points)
+        samples = rng.normal(size=(50, 3)) * 4.0
+        samples = samples[[not solid.contains(p) for p in samples]]
+        expected = min(solid.distance(p) for p in samples)
+        bound = np.zeros(samples.shape[0])
+        assert _hull_distance(solid.vertices, samples, bound) == pytest.approx(expected, abs=1e-9)

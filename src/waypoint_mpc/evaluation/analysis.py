@@ -6,6 +6,7 @@ functions of a result and its scenario.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -274,6 +275,7 @@ def _path_collisions(
     collided.update(np.flatnonzero(depth > 0.0).tolist())
     samples = np.ascontiguousarray(result.path_positions[finite], dtype=float)
     ids, distance = _clearances(obstacles, samples, NEAR_PATH_M)
+    distance = _hull_checked(obstacles, samples, ids, distance)
     clearance = dict(zip(ids.tolist(), distance.tolist(), strict=True))
     near = sorted(collided | {k for k, d in clearance.items() if d <= NEAR_PATH_M})
     reports = [
@@ -293,9 +295,102 @@ def _path_collisions(
     radius = NEAR_PATH_M
     while True:
         radius *= 2.0
-        _, distance = _clearances(obstacles, samples, radius)
+        ids, distance = _clearances(obstacles, samples, radius)
+        distance = _hull_checked(obstacles, samples, ids, distance)
         if distance.size and float(distance.min()) <= radius:
             return [], float(distance.min())
+
+
+HULL_CHECK_TOLERANCE = 1e-9
+"""[m] an obstacle whose face distance is below its vertex box's by more than this has
+faces that do not describe its vertices' hull (see :func:`_hull_checked`)."""
+
+
+def _hull_checked(
+    obstacles: ObstacleSet, samples: FloatArray, ids: IntArray, distance: FloatArray
+) -> FloatArray:
+    """``distance`` (of obstacles ``ids`` to ``samples``), with the exact distance to the
+    convex hull of its vertices for every obstacle whose faces say less than its vertices'
+    bounding box does.
+
+    The distance to any set containing the vertices' hull is at most the distance to that
+    hull, and the vertices' bounding box contains the hull: for faces that describe the
+    hull, the box's distance is a lower bound of theirs. Faces that fall below it describe
+    a larger body: a thin wedge (a sliver of a footprint) whose nearly parallel faces were
+    merged into one, which then runs far beyond its corners. Those obstacles (rare; none of
+    a consistent world, whose figures stay bit for bit) get the hull's exact distance."""
+    out = distance
+    for slot, k in enumerate(ids.tolist()):
+        if obstacles.is_box[k] or not math.isfinite(float(distance[slot])):
+            continue
+        lower, upper = obstacles.lower[k], obstacles.upper[k]
+        box = np.linalg.norm(
+            np.maximum(np.maximum(lower - samples, samples - upper), 0.0), axis=1
+        )
+        if float(distance[slot]) >= float(box.min()) - HULL_CHECK_TOLERANCE:
+            continue
+        start, stop = obstacles.vertex_starts[k], obstacles.vertex_starts[k + 1]
+        if out is distance:
+            out = distance.copy()
+        out[slot] = _hull_distance(obstacles.vertices[start:stop], samples, box)
+    return out
+
+
+def _hull_distance(vertices: FloatArray, samples: FloatArray, lower_bound: FloatArray) -> float:
+    """The least distance [m] from ``samples`` (m, 3), all outside the convex hull of
+    ``vertices``, to that hull: the nearest of its (triangulated) boundary triangles.
+    Samples are visited nearest box first (``lower_bound``, (m,)), and the search stops
+    once the box alone is farther than the best found."""
+    from scipy.spatial import ConvexHull
+
+    triangles = vertices[ConvexHull(vertices).simplices]  # (t, 3 corners, 3)
+    best = math.inf
+    order = np.argsort(lower_bound, kind="stable")
+    for head in range(0, order.shape[0], 256):
+        chunk = order[head : head + 256]
+        if float(lower_bound[chunk[0]]) >= best:
+            break
+        points = samples[chunk]
+        for a, b, c in triangles:
+            best = min(best, float(_point_triangle_distances(points, a, b, c).min()))
+    return best
+
+
+def _point_triangle_distances(
+    points: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray
+) -> FloatArray:
+    """Distances [m] of ``points`` (m, 3) to the triangle ``a b c`` (closed): the nearest
+    point by the triangle's Voronoi regions (Ericson, Real-Time Collision Detection §5.1.5)."""
+    ab, ac = b - a, c - a
+    ap = points - a
+    d1, d2 = ap @ ab, ap @ ac
+    bp = points - b
+    d3, d4 = bp @ ab, bp @ ac
+    cp = points - c
+    d5, d6 = cp @ ab, cp @ ac
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # The face region first; the edge and corner regions overwrite it, in the reverse
+        # of Ericson's order (a region tested earlier there wins here).
+        total = va + vb + vc
+        v = np.where(total != 0.0, vb / total, 0.0)
+        w = np.where(total != 0.0, vc / total, 0.0)
+        closest = a + v[:, None] * ab + w[:, None] * ac
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        on_bc = (va <= 0.0) & (d4 - d3 >= 0.0) & (d5 - d6 >= 0.0)
+        closest = np.where(on_bc[:, None], b + t_bc[:, None] * (c - b), closest)
+        t_ac = d2 / (d2 - d6)
+        on_ac = (vb <= 0.0) & (d2 >= 0.0) & (d6 <= 0.0)
+        closest = np.where(on_ac[:, None], a + t_ac[:, None] * ac, closest)
+        closest = np.where(((d6 >= 0.0) & (d5 <= d6))[:, None], c, closest)
+        t_ab = d1 / (d1 - d3)
+        on_ab = (vc <= 0.0) & (d1 >= 0.0) & (d3 <= 0.0)
+        closest = np.where(on_ab[:, None], a + t_ab[:, None] * ab, closest)
+    closest = np.where(((d3 >= 0.0) & (d4 <= d3))[:, None], b, closest)
+    closest = np.where(((d1 <= 0.0) & (d2 <= 0.0))[:, None], a, closest)
+    return np.asarray(np.linalg.norm(points - closest, axis=1), dtype=float)
 
 
 def _legs(result: SimulationResult, times: Sequence[float | None], speed: float) -> list[LegReport]:
