@@ -100,7 +100,12 @@ def test_an_unknown_command_with_a_position_is_refused_by_item(
     tmp_path: Path, command: int, frame: int
 ) -> None:
     lat, lon = north(20.0)
-    items = [TAKEOFF, waypoint(10.0), item(command, frame, [0, 0, 0, 0, lat, lon, 12]), waypoint(30)]
+    items = [
+        TAKEOFF,
+        waypoint(10.0),
+        item(command, frame, [0, 0, 0, 0, lat, lon, 12]),
+        waypoint(30),
+    ]
     out = tmp_path / "s.yaml"
     output = refused("import", write(tmp_path, "m.plan", plan(items)), "--out", str(out))
     assert "mission.items.2" in output and str(command) in output
@@ -162,7 +167,10 @@ def test_a_plan_with_too_many_items_is_refused_by_its_item_count(tmp_path: Path)
 
 @pytest.mark.parametrize(
     ("option", "name", "limit"),
-    [("FILE", "big.plan", MAX_MISSION_FILE_BYTES), ("--buildings", "big.geojson", MAX_GEOJSON_FILE_BYTES)],
+    [
+        ("FILE", "big.plan", MAX_MISSION_FILE_BYTES),
+        ("--buildings", "big.geojson", MAX_GEOJSON_FILE_BYTES),
+    ],
 )
 def test_an_oversized_file_is_refused_before_it_is_read(
     tmp_path: Path, option: str, name: str, limit: int
@@ -185,7 +193,9 @@ def polygon_feature(corners: list[tuple[float, float]], name: str = "b") -> dict
     }
 
 
-def ring_corners(n: int, radius_m: float, centre_m: tuple[float, float]) -> list[tuple[float, float]]:
+def ring_corners(
+    n: int, radius_m: float, centre_m: tuple[float, float]
+) -> list[tuple[float, float]]:
     xy = [
         (
             centre_m[0] + radius_m * (1 + 0.3 * (k % 2)) * math.cos(2 * math.pi * k / n),
@@ -280,9 +290,7 @@ def test_a_zero_area_footprint_is_refused(tmp_path: Path) -> None:
     corners = [(lat0, lon0), (lat0 + 0.00006, lon0), (lat0 + 0.00012, lon0)]
     buildings = write(tmp_path, "b.geojson", collection([polygon_feature(corners, "sliver")]))
     out = tmp_path / "s.yaml"
-    output = refused(
-        "import", "example:block.plan", "--buildings", buildings, "--out", str(out)
-    )
+    output = refused("import", "example:block.plan", "--buildings", buildings, "--out", str(out))
     assert "features.0 (sliver)" in output
     assert f"minimum {MIN_FOOTPRINT_AREA_M2:g} m^2" in output
     assert not out.exists()
@@ -303,5 +311,7 @@ def test_a_narrow_but_real_footprint_is_accepted(tmp_path: Path) -> None:
     xy = [(30.0, 30.0), (60.0, 30.0), (60.0, 30.5), (30.0, 30.5)]  # a 50 cm wall
     corners = [(float(a), float(b)) for a, b in ground_to_geodetic(ORIGIN, xy)]
     buildings = write(tmp_path, "b.geojson", collection([polygon_feature(corners, "wall")]))
-    code, output, _ = invoke("inspect", buildings, "--standoff", "3", "--out", str(tmp_path / "i.yaml"))
+    code, output, _ = invoke(
+        "inspect", buildings, "--standoff", "3", "--out", str(tmp_path / "i.yaml")
+    )
     assert code == 0, output

@@ -13,7 +13,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -148,19 +148,21 @@ def test_a_scheduler_that_accepts_and_never_answers_is_refused_within_seconds(
 
 def test_sigint_while_blocked_stays_pending_and_is_delivered_after() -> None:
     delivered = []
-    with pytest.raises(KeyboardInterrupt):
-        with executors._signals_held():
-            with executors._sigint_blocked():
-                os.kill(os.getpid(), signal.SIGINT)
-                time.sleep(0.05)
-                delivered.append("inside")  # not interrupted here
+    with (
+        pytest.raises(KeyboardInterrupt),
+        executors._signals_held(),
+        executors._sigint_blocked(),
+    ):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        delivered.append("inside")  # not interrupted here
     assert delivered == ["inside"]
 
 
 class _FakeCluster:
     """A LocalCluster stand-in that takes a real Ctrl-C while its workers start."""
 
-    made: list[_FakeCluster] = []
+    made: ClassVar[list[_FakeCluster]] = []
 
     def __init__(self, **_: Any) -> None:
         self.closed = False
@@ -186,9 +188,8 @@ def test_ctrl_c_in_the_worker_spawn_window_is_not_lost(monkeypatch: pytest.Monke
     calls = iter([[], workers])  # before the cluster, then its two workers
     monkeypatch.setattr(multiprocessing, "active_children", lambda: next(calls, workers))
     _FakeCluster.made.clear()
-    with pytest.raises(KeyboardInterrupt):
-        with executors.open_executor(workers=2):
-            pytest.fail("the Ctrl-C was lost: the sweep went on")
+    with pytest.raises(KeyboardInterrupt), executors.open_executor(workers=2):
+        pytest.fail("the Ctrl-C was lost: the sweep went on")
     assert _FakeCluster.made and _FakeCluster.made[0].closed
 
 
@@ -198,7 +199,12 @@ def test_ctrl_c_in_the_worker_spawn_window_is_not_lost(monkeypatch: pytest.Monke
 def _prism(corners: np.ndarray, low: float, high: float) -> Polytope:
     k = corners.shape[0]
     return Polytope.from_vertices(
-        np.vstack([np.column_stack([corners, np.full(k, low)]), np.column_stack([corners, np.full(k, high)])])
+        np.vstack(
+            [
+                np.column_stack([corners, np.full(k, low)]),
+                np.column_stack([corners, np.full(k, high)]),
+            ]
+        )
     )
 
 
@@ -213,7 +219,9 @@ def test_the_clearance_of_slivers_is_exact(width: float) -> None:
     start = np.array([10.0, 5.0])
     wall = np.array([start, start + 14 * u, start + 14 * u + width * n, start + width * n])
     box_lo, box_hi = np.array([40.0, 0.0, 0.0]), np.array([40.0 + width, 14.0, 10.0])
-    obstacles = ObstacleSet.from_polytopes([_prism(wall, 0.0, 10.0), Polytope.from_box(box_lo, box_hi)])
+    obstacles = ObstacleSet.from_polytopes(
+        [_prism(wall, 0.0, 10.0), Polytope.from_box(box_lo, box_hi)]
+    )
     t = np.linspace(0.0, 1.0, 2001)
     a, b = np.array([0.0, 30.0, 5.0]), np.array([60.0, 25.0, 5.0])
     path = a + t[:, None] * (b - a)

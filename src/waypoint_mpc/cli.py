@@ -76,7 +76,9 @@ def _check_options(*given: tuple[str, float | None]) -> None:
         finite = not isinstance(value, float) or math.isfinite(value)
         if isinstance(value, bool) or not finite or not low <= value <= high:
             raise ConfigError(
-                option, value, f"must be a number in [{low:g}, {high:g}]{' ' + unit if unit else ''}"
+                option,
+                value,
+                f"must be a number in [{low:g}, {high:g}]{' ' + unit if unit else ''}",
             )
 
 
@@ -110,7 +112,7 @@ def _off_main_thread(work: Callable[[], Result]) -> Result:
         worker.join(WAIT_POLL_S)
     if "error" in outcome:
         raise outcome["error"]
-    return outcome["value"]  # type: ignore[no-any-return]
+    return outcome["value"]
 
 
 class Terminated(BaseException):

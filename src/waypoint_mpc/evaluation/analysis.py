@@ -324,9 +324,7 @@ def _hull_checked(
         if obstacles.is_box[k] or not math.isfinite(float(distance[slot])):
             continue
         lower, upper = obstacles.lower[k], obstacles.upper[k]
-        box = np.linalg.norm(
-            np.maximum(np.maximum(lower - samples, samples - upper), 0.0), axis=1
-        )
+        box = np.linalg.norm(np.maximum(np.maximum(lower - samples, samples - upper), 0.0), axis=1)
         if float(distance[slot]) >= float(box.min()) - HULL_CHECK_TOLERANCE:
             continue
         start, stop = obstacles.vertex_starts[k], obstacles.vertex_starts[k + 1]

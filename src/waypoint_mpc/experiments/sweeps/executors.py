@@ -234,7 +234,7 @@ def _ask_identity(address: str, timeout: float) -> None:
 
     try:
         reply = asyncio.run(within_deadline())
-    except (TimeoutError, asyncio.TimeoutError):
+    except TimeoutError:
         raise ConfigError(
             "--scheduler",
             address,

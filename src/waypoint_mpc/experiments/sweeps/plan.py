@@ -653,7 +653,8 @@ def spec_size(spec: SweepSpec) -> int:
     """The number of runs ``spec`` describes (grid points x repeats, over its parts),
     counted from the spec alone: nothing is expanded."""
     total = 0
-    for p in spec.parts or [None]:
+    parts: list[PartSpec | None] = list(spec.parts) if spec.parts else [None]
+    for p in parts:
         grid = {**(spec.grid or {}), **((p.grid if p is not None else None) or {})}
         repeats = (p.repeats if p is not None else None) or spec.repeats
         total += math.prod(len(values) for values in grid.values()) * repeats
@@ -674,9 +675,7 @@ def plan_sweep(
     scenarios (for a spec known to be good: the shipped study)."""
     size = spec_size(spec)
     if size > max_runs:
-        counts = " x ".join(
-            f"{len(v)} ({k})" for k, v in (spec.grid or {}).items()
-        ) or "its parts"
+        counts = " x ".join(f"{len(v)} ({k})" for k, v in (spec.grid or {}).items()) or "its parts"
         raise SpecError(
             [
                 (
@@ -732,9 +731,7 @@ def plan_sweep(
     )
 
 
-def load_plan(
-    path: Path | str, check: bool = True, max_runs: int = MAX_SWEEP_RUNS
-) -> SweepPlan:
+def load_plan(path: Path | str, check: bool = True, max_runs: int = MAX_SWEEP_RUNS) -> SweepPlan:
     """Read, validate and expand the spec file at ``path`` (bases relative to its folder),
     or the shipped spec of that name (``study``); at most ``max_runs`` runs."""
     from waypoint_mpc.experiments.sweeps.spec import load_spec
