@@ -315,3 +315,37 @@ def test_a_narrow_but_real_footprint_is_accepted(tmp_path: Path) -> None:
         "inspect", buildings, "--standoff", "3", "--out", str(tmp_path / "i.yaml")
     )
     assert code == 0, output
+
+
+def test_a_fence_polygon_of_too_many_corners_is_refused(tmp_path: Path) -> None:
+    data = plan([TAKEOFF, waypoint(10.0)])
+    corners = [list(c) for c in ring_corners(MAX_FOOTPRINT_CORNERS + 1, 80.0, (0.0, 0.0))]
+    data["geoFence"] = {"polygons": [{"inclusion": False, "polygon": corners, "version": 1}]}
+    output = refused("import", write(tmp_path, "m.plan", data))
+    assert (
+        "geoFence.polygons.0.polygon" in output and f"{MAX_FOOTPRINT_CORNERS + 1} corners" in output
+    )
+
+
+def test_a_roof_kilometres_wide_is_refused_before_its_cells_are_cut(tmp_path: Path) -> None:
+    xy = [(20.0, 20.0), (5020.0, 20.0), (5020.0, 5020.0), (20.0, 5020.0)]
+    corners = [(float(a), float(b)) for a, b in ground_to_geodetic(ORIGIN, xy)]
+    buildings = write(tmp_path, "b.geojson", collection([polygon_feature(corners, "hangar")]))
+    out = tmp_path / "i.yaml"
+    output = refused("inspect", buildings, "--standoff", "3", "--out", str(out))
+    assert "40000 roof cells" in output and "at most 1000 roof points" in output
+    assert not out.exists()
+
+
+def test_a_run_folder_with_a_garbled_summary_is_refused(tmp_path: Path) -> None:
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "scenario.yaml").write_text(
+        runner.invoke(app, ["scenarios", "--show", "thesis-a1"]).output
+    )
+    (folder / "summary.json").write_text(json.dumps({"planning": {"planned_waypoints": ["x"]}}))
+    out = tmp_path / "r.wpl"
+    output = refused(
+        "export", str(folder), "--format", "wpl", "--origin", "47.39,8.54,400", "--out", str(out)
+    )
+    assert "planned_waypoints" in output and not out.exists()

@@ -41,6 +41,7 @@ from waypoint_mpc.scenarios.geojson_buildings import (
     read_geojson,
 )
 from waypoint_mpc.scenarios.input_files import input_stem
+from waypoint_mpc.scenarios.interchange_limits import MAX_ROOF_POINTS
 from waypoint_mpc.scenarios.mavlink_mission import START_HEIGHT_M
 from waypoint_mpc.scenarios.timing import time_limit
 from waypoint_mpc.world.polytope import Polytope
@@ -91,6 +92,13 @@ def _roof_spots(polygon: Polygon) -> list[tuple[float, float]]:
         return [_pole(polygon)]
     nx = math.ceil((hi_x - lo_x) / ROOF_CELL_M)
     ny = math.ceil((hi_y - lo_y) / ROOF_CELL_M)
+    if nx * ny > MAX_ROOF_POINTS:  # before the cells are cut: a roof kilometres wide
+        raise ConfigError(
+            "--standoff",
+            f"{nx * ny} roof cells",
+            f"a roof {hi_x - lo_x:.0f} m x {hi_y - lo_y:.0f} m needs {nx * ny} cells of "
+            f"{ROOF_CELL_M:g} m; a tour may have at most {MAX_ROOF_POINTS} roof points",
+        )
     width, height = (hi_x - lo_x) / nx, (hi_y - lo_y) / ny
     spots = []
     for j in range(ny):
@@ -174,6 +182,13 @@ def inspection_scenario(
                         f"the home position is inside {building.where} ({building.name}): "
                         "start from a street or a pad outside every building",
                     )
+        if len(spots) > MAX_ROOF_POINTS:
+            raise ConfigError(
+                "BUILDINGS",
+                f"{len(spots)} roof points",
+                f"a tour may have at most {MAX_ROOF_POINTS} roof points; inspect fewer "
+                "buildings at a time",
+            )
         points = np.array([p.position for p in spots], dtype=float)
         _check_clear(spots, found.obstacle_dicts())
         order = tour_order(home, points)

@@ -27,6 +27,8 @@ MAX_FOOTPRINTS = 10_000
 MAX_FOOTPRINT_CORNERS = 1_000
 """Corners per footprint, outline and holes together (the decomposition into convex pieces
 grows faster than linearly with them)."""
+MAX_ROOF_POINTS = 1_000
+"""``inspect``: roof points (waypoints) per tour; the tour's 2-opt grows with their square."""
 MIN_FOOTPRINT_AREA_M2 = 1.0
 """A footprint (or geofence polygon) must cover at least this area [m^2]."""
 MIN_FOOTPRINT_WIDTH_M = 0.2

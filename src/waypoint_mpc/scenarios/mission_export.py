@@ -22,6 +22,11 @@ from numpy.typing import NDArray
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.files import Scenario, ScenarioError, load_scenario
 from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_geodetic
+from waypoint_mpc.scenarios.interchange_limits import (
+    MAX_MISSION_FILE_BYTES,
+    MAX_MISSION_ITEMS,
+    check_file_size,
+)
 from waypoint_mpc.scenarios.mavlink_mission import RouteToWrite
 from waypoint_mpc.scenarios.qgc_plan import plan_text
 from waypoint_mpc.scenarios.routes import flight_plan
@@ -61,15 +66,30 @@ def route_of(target: str) -> tuple[Scenario, FloatArray, list[int]]:
         summary_file = folder / "summary.json"
         if summary_file.is_file():
             try:
+                check_file_size(summary_file, MAX_MISSION_FILE_BYTES, "a summary.json", target)
                 summary = json.loads(summary_file.read_text())
-            except json.JSONDecodeError:
+            except ConfigError as exc:
+                raise ScenarioError([(exc.field, exc.value, exc.reason)], target) from None
+            except (json.JSONDecodeError, UnicodeDecodeError, OSError):
                 raise ScenarioError(
                     [(str(summary_file), "summary.json", "not valid JSON")], target
                 ) from None
             planning = summary.get("planning") if isinstance(summary, dict) else None
             if isinstance(planning, dict) and "planned_waypoints" in planning:
-                waypoints = np.array(planning["planned_waypoints"], dtype=float).reshape(-1, 3)
-                rows = [int(i) for i in planning["user_waypoints"]]
+                try:
+                    waypoints = np.array(planning["planned_waypoints"], dtype=float).reshape(-1, 3)
+                    rows = [int(i) for i in planning["user_waypoints"]]
+                except (KeyError, TypeError, ValueError):
+                    raise ScenarioError(
+                        [
+                            (
+                                str(summary_file),
+                                "planning.planned_waypoints",
+                                "not a list of [x, y, z] rows with their user_waypoints",
+                            )
+                        ],
+                        target,
+                    ) from None
                 return scenario, waypoints, rows
     else:
         scenario = load_scenario(target)
@@ -82,6 +102,12 @@ def export_route(target: str, fmt: str, origin: GeodeticOrigin | None = None) ->
     if fmt not in FORMATS:
         raise ConfigError("--format", fmt, f"choose one of {list(FORMATS)}")
     scenario, waypoints, rows = route_of(target)
+    if waypoints.shape[0] > MAX_MISSION_ITEMS or not np.all(np.isfinite(waypoints)):
+        raise ConfigError(
+            "RUN_OR_SCENARIO",
+            f"{waypoints.shape[0]} waypoints",
+            f"a route to export must be finite and at most {MAX_MISSION_ITEMS} waypoints",
+        )
     if origin is None:
         spec = scenario.geodetic_origin
         if spec is None:

@@ -29,7 +29,11 @@ from typing import Any
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.geodetic import GeodeticOrigin
-from waypoint_mpc.scenarios.interchange_limits import MAX_MISSION_ITEMS
+from waypoint_mpc.scenarios.interchange_limits import (
+    MAX_FOOTPRINT_CORNERS,
+    MAX_FOOTPRINTS,
+    MAX_MISSION_ITEMS,
+)
 from waypoint_mpc.scenarios.mavlink_mission import (
     FRAME_MISSION,
     MissionItem,
@@ -166,6 +170,14 @@ def _fence(fence: Any) -> tuple[FenceZone, ...]:
     polygons = fence.get("polygons", [])
     if not isinstance(polygons, list):
         raise ConfigError("geoFence.polygons", _short(polygons), "must be a list")
+    circles = fence.get("circles", [])
+    zones_given = len(polygons) + (len(circles) if isinstance(circles, list) else 0)
+    if zones_given > MAX_FOOTPRINTS:
+        raise ConfigError(
+            "geoFence",
+            f"{zones_given} zones",
+            f"a geofence may have at most {MAX_FOOTPRINTS} polygons and circles",
+        )
     for i, raw in enumerate(polygons):
         where = f"geoFence.polygons.{i}"
         if not isinstance(raw, dict):
@@ -176,13 +188,18 @@ def _fence(fence: Any) -> tuple[FenceZone, ...]:
         corners = raw.get("polygon")
         if not isinstance(corners, list):
             raise ConfigError(f"{where}.polygon", _short(corners), "must be [[lat, lon], ...]")
+        if len(corners) > MAX_FOOTPRINT_CORNERS:
+            raise ConfigError(
+                f"{where}.polygon",
+                f"{len(corners)} corners",
+                f"a fence polygon may have at most {MAX_FOOTPRINT_CORNERS} corners",
+            )
         points = [_lat_lon(c, f"{where}.polygon.{k}") for k, c in enumerate(corners)]
         if len(points) > 1 and points[0] == points[-1]:
             points = points[:-1]  # QGroundControl leaves the ring open; accept it closed too
         if len(set(points)) < 3:
             raise ConfigError(f"{where}.polygon", len(points), "a fence polygon needs 3 corners")
         zones.append(FenceZone(where, inclusion, tuple(points)))
-    circles = fence.get("circles", [])
     if not isinstance(circles, list):
         raise ConfigError("geoFence.circles", _short(circles), "must be a list")
     for i, raw in enumerate(circles):
