@@ -8,7 +8,11 @@ from pathlib import Path
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.scenarios.files import ScenarioError
-from waypoint_mpc.scenarios.interchange_limits import MAX_MISSION_FILE_BYTES, check_file_size
+from waypoint_mpc.scenarios.interchange_limits import (
+    MAX_MISSION_FILE_BYTES,
+    MAX_MISSION_ITEMS,
+    check_file_size,
+)
 
 EXAMPLE_PREFIX = "example:"
 
@@ -23,7 +27,7 @@ def read_input(
     name: str,
     what: str = "FILE",
     limit: int = MAX_MISSION_FILE_BYTES,
-    kind: str = "a mission file",
+    kind: str = f"a mission file (of at most {MAX_MISSION_ITEMS} items)",
 ) -> tuple[str, str]:
     """The text of a path or ``example:NAME``, and its label; a ``ScenarioError`` (exit 2)
     when it cannot be read or holds more than ``limit`` bytes (checked before reading)."""

@@ -162,6 +162,12 @@ def _sigint_blocked() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    # multiprocessing starts its resource tracker on first use with every signal blocked,
+    # then unblocks them in the thread that asked (Dask's event loop, which would then
+    # start the workers unblocked): it is started here, before the block, once.
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
