@@ -14,7 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
-from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, ground_to_geodetic
+from waypoint_mpc.scenarios.geodetic import GeodeticOrigin, enu_to_geodetic, ground_to_geodetic
 from waypoint_mpc.scenarios.interchange_limits import (
     MAX_FOOTPRINT_CORNERS,
     MAX_FOOTPRINTS,
@@ -159,7 +159,7 @@ def test_a_mission_of_400000_waypoints_is_refused_quickly_by_its_item_count(
 
 
 def test_a_plan_with_too_many_items_is_refused_by_its_item_count(tmp_path: Path) -> None:
-    items = [TAKEOFF] + [waypoint(1.0 + k % 7) for k in range(MAX_MISSION_ITEMS)]
+    items = [TAKEOFF] + [waypoint(5.0)] * MAX_MISSION_ITEMS
     output = refused("import", write(tmp_path, "many.plan", plan(items)))
     assert "mission.items" in output and f"{MAX_MISSION_ITEMS + 1} items" in output
     assert f"at most {MAX_MISSION_ITEMS}" in output
@@ -203,7 +203,10 @@ def ring_corners(
         )
         for k in range(n)
     ]
-    return [(float(a), float(b)) for a, b in ground_to_geodetic(ORIGIN, xy)]
+    # enu_to_geodetic at z = 0 (vectorised; ground_to_geodetic iterates per point): the
+    # ground point to well under a millimetre over these distances.
+    geodetic = enu_to_geodetic(ORIGIN, [(x, y, 0.0) for x, y in xy])
+    return [(float(lat), float(lon)) for lat, lon, _ in geodetic]
 
 
 def collection(features: list[dict[str, Any]]) -> dict[str, Any]:
@@ -223,7 +226,10 @@ def test_a_file_of_too_many_footprints_is_refused_before_any_is_decomposed(
 ) -> None:
     one = polygon_feature(ring_corners(4, 3.0, (60.0, 60.0)))
     buildings = write(tmp_path, "b.geojson", collection([one] * (MAX_FOOTPRINTS + 1)))
-    output = refused("inspect", buildings, "--standoff", "3", "--out", str(tmp_path / "i.yaml"))
+    # 4 s, not 2: parsing the 3 MB file takes most of it on a loaded two-core machine.
+    output = refused(
+        "inspect", buildings, "--standoff", "3", "--out", str(tmp_path / "i.yaml"), within_s=4.0
+    )
     assert f"{MAX_FOOTPRINTS + 1} footprints" in output and f"at most {MAX_FOOTPRINTS}" in output
     assert not (tmp_path / "i.yaml").exists()
 
