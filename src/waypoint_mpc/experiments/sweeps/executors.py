@@ -15,7 +15,8 @@ outlives it:
   the whole process group, is handled by the parent alone, which then closes the cluster;
   one that arrives while they start stays pending and is handled when they exist;
 - an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
-  address, as is one without workers.
+  address, as is one without workers, and a listener that accepts the connection but never
+  answers as a scheduler (the client's start-up runs under that deadline, in a thread).
 """
 
 from __future__ import annotations
@@ -218,55 +219,44 @@ def _probe(address: str, timeout: float) -> None:
         raise ConfigError("--scheduler", address, f"cannot reach {host}:{port}: {outcome['error']}")
 
 
-def _ask_identity(address: str, timeout: float) -> None:
-    """Refuse a listener that is not an answering Dask scheduler (it accepts connections but
-    never replies: a hung scheduler, another server) within ``timeout``: the scheduler's
-    ``identity`` call must be answered, handshake included, before the deadline. (Dask's
-    ``Client`` start-up has no deadline over its whole handshake.)"""
-    import asyncio
+def _client_within(address: str, timeout: float) -> Any:
+    """A ``Client`` of the scheduler at ``address``, or a ``ConfigError`` when none is made
+    within ``timeout`` (plus a second's grace): Dask's own ``timeout`` does not bound its
+    whole handshake, and a listener that accepts the connection but never answers (a hung
+    scheduler, another server on that port) would hold the client's start-up for minutes.
+    It is made in a daemon thread, so the deadline holds whatever Dask does."""
+    outcome: dict[str, Any] = {}
 
-    comm_module = importlib.import_module("distributed.comm")
-
-    async def ask() -> Any:
-        comm = await comm_module.connect(address, timeout=timeout)
+    def attempt() -> None:
         try:
-            await comm.write({"op": "identity", "reply": True})
-            return await comm.read()
-        finally:
-            comm.abort()
+            outcome["client"] = _distributed().Client(
+                address, timeout=f"{timeout}s", set_as_default=False
+            )
+        except Exception as exc:
+            outcome["error"] = exc
 
-    async def within_deadline() -> Any:
-        return await asyncio.wait_for(ask(), timeout)
-
-    try:
-        reply = asyncio.run(within_deadline())
-    except TimeoutError:
+    thread = threading.Thread(target=attempt, name="dask-client-start", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if thread.is_alive():
         raise ConfigError(
             "--scheduler",
             address,
             f"accepts connections but no Dask scheduler answered within {timeout:g} s "
             "(a hung scheduler, or another server on that port)",
-        ) from None
-    except Exception as exc:
+        )
+    if "error" in outcome:
+        exc = outcome["error"]
         raise ConfigError(
             "--scheduler", address, f"no Dask scheduler answered: {type(exc).__name__}: {exc}"
-        ) from None
-    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
-        raise ConfigError(
-            "--scheduler", address, f"answered, but not as a Dask scheduler: {str(reply)[:80]}"
         )
+    return outcome["client"]
 
 
 def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     """A ``Client`` of the scheduler at ``address`` with at least one worker."""
     _probe(address, timeout)
-    _ask_identity(address, timeout)
-    try:
-        client = _distributed().Client(address, timeout=f"{timeout}s", set_as_default=False)
-    except Exception as exc:
-        raise ConfigError(
-            "--scheduler", address, f"no Dask scheduler answered: {type(exc).__name__}: {exc}"
-        ) from None
+    client = _client_within(address, timeout)
     try:
         client.wait_for_workers(1, timeout=timeout)
     except Exception:
