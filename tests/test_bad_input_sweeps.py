@@ -267,3 +267,31 @@ def test_the_hull_distance_agrees_with_the_exact_projection() -> None:
         expected = min(solid.distance(p) for p in samples)
         bound = np.zeros(samples.shape[0])
         assert _hull_distance(solid.vertices, samples, bound) == pytest.approx(expected, abs=1e-9)
+
+
+def _sigint_held(pid: int) -> bool:
+    """SIGINT blocked or ignored in process ``pid`` (Linux: /proc/PID/status)."""
+    fields = dict(
+        line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+    )
+    bit = 1 << (signal.SIGINT - 1)
+    return bool(int(fields["SigBlk"], 16) & bit or int(fields["SigIgn"], 16) & bit)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
+def test_local_workers_start_with_sigint_held_and_the_parent_takes_it_again() -> None:
+    import multiprocessing
+
+    before = {p.pid for p in multiprocessing.active_children()}
+    with executors.open_executor(workers=1) as executor:
+        started = [
+            p
+            for p in multiprocessing.active_children()
+            if p.pid not in before and "Worker" in p.name
+        ]
+        assert started, "no worker process was started"
+        # Born with SIGINT blocked (then ignored by worker_setup): a Ctrl-C at the
+        # terminal never kills a worker mid-start.
+        assert all(_sigint_held(p.pid) for p in started)
+        assert executor.workers == 1
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
