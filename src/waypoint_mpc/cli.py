@@ -30,6 +30,12 @@ from rich.markup import escape
 from rich.table import Table
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.scenarios.interchange_limits import (
+    MAX_BUFFER_M,
+    MAX_HOLD_S,
+    MAX_SPEED_MPS,
+    MAX_STANDOFF_M,
+)
 
 app = typer.Typer(
     add_completion=False,
@@ -52,10 +58,10 @@ COMPILE_NOTICE_AFTER_S = 0.5
 
 
 OPTION_RANGES: dict[str, tuple[float, float, str]] = {
-    "--speed": (0.01, 100.0, "m/s"),
-    "--buffer": (0.0, 100.0, "m"),
-    "--standoff": (0.01, 1_000.0, "m"),
-    "--hold": (0.0, 86_400.0, "s"),
+    "--speed": (0.01, MAX_SPEED_MPS, "m/s"),
+    "--buffer": (0.0, MAX_BUFFER_M, "m"),
+    "--standoff": (0.01, MAX_STANDOFF_M, "m"),
+    "--hold": (0.0, MAX_HOLD_S, "s"),
     "--workers": (1, 1024, "processes"),
     "--batch": (1, 10_000, "runs per task"),
     "--missions": (1, 100_000, "missions"),
