@@ -10,11 +10,13 @@ outlives it:
 - every task is submitted with ``pure=False`` and a unique key (``LABEL-<uuid4>``): two
   tasks with equal arguments are two tasks, never one result shared;
 - leaving the iteration of :meth:`DaskExecutor.submit` early cancels the tasks not done;
-- the local cluster's workers ignore SIGINT (inherited: SIGINT is ignored while they
-  start; and worker_setup.py), so a Ctrl-C at the terminal, which reaches the whole
-  process group, is handled by the parent alone, which then closes the cluster;
+- the local cluster's workers ignore SIGINT (blocked while they start, a mask they
+  inherit; then ignored by worker_setup.py), so a Ctrl-C at the terminal, which reaches
+  the whole process group, is handled by the parent alone, which then closes the cluster;
+  one that arrives while they start stays pending and is handled when they exist;
 - an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
-  address, as is one without workers.
+  address, as is one without workers, and a listener that accepts the connection but never
+  answers as a scheduler (the client's start-up runs under that deadline, in a thread).
 """
 
 from __future__ import annotations
@@ -150,18 +152,28 @@ class DaskExecutor:
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore SIGINT while the local worker processes are started: they inherit the ignored
-    disposition (a Ctrl-C at the terminal reaches them too, and would kill them mid-import
-    with a traceback each). A Ctrl-C in that instant is lost."""
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT (``pthread_sigmask``) while the local worker processes are started.
+
+    Threads started meanwhile (Dask's event loop, which spawns the workers) and the
+    processes they start inherit the blocked mask, so a Ctrl-C at the terminal, which
+    reaches the whole process group, never kills a worker mid-import (the worker then
+    ignores SIGINT itself, worker_setup). In this process a blocked signal stays pending:
+    it is delivered when the block ends, never lost (an ignored one would be)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # multiprocessing starts its resource tracker on first use with every signal blocked,
+    # then unblocks them in the thread that asked (Dask's event loop, which would then
+    # start the workers unblocked): it is started here, before the block, once.
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @contextlib.contextmanager
@@ -207,15 +219,44 @@ def _probe(address: str, timeout: float) -> None:
         raise ConfigError("--scheduler", address, f"cannot reach {host}:{port}: {outcome['error']}")
 
 
+def _client_within(address: str, timeout: float) -> Any:
+    """A ``Client`` of the scheduler at ``address``, or a ``ConfigError`` when none is made
+    within ``timeout`` (plus a second's grace): Dask's own ``timeout`` does not bound its
+    whole handshake, and a listener that accepts the connection but never answers (a hung
+    scheduler, another server on that port) would hold the client's start-up for minutes.
+    It is made in a daemon thread, so the deadline holds whatever Dask does."""
+    outcome: dict[str, Any] = {}
+
+    def attempt() -> None:
+        try:
+            outcome["client"] = _distributed().Client(
+                address, timeout=f"{timeout}s", set_as_default=False
+            )
+        except Exception as exc:
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=attempt, name="dask-client-start", daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if thread.is_alive():
+        raise ConfigError(
+            "--scheduler",
+            address,
+            f"accepts connections but no Dask scheduler answered within {timeout:g} s "
+            "(a hung scheduler, or another server on that port)",
+        )
+    if "error" in outcome:
+        exc = outcome["error"]
+        raise ConfigError(
+            "--scheduler", address, f"no Dask scheduler answered: {type(exc).__name__}: {exc}"
+        )
+    return outcome["client"]
+
+
 def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     """A ``Client`` of the scheduler at ``address`` with at least one worker."""
     _probe(address, timeout)
-    try:
-        client = _distributed().Client(address, timeout=f"{timeout}s", set_as_default=False)
-    except Exception as exc:
-        raise ConfigError(
-            "--scheduler", address, f"no Dask scheduler answered: {type(exc).__name__}: {exc}"
-        ) from None
+    client = _client_within(address, timeout)
     try:
         client.wait_for_workers(1, timeout=timeout)
     except Exception:
@@ -232,14 +273,14 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
 def _local_cluster(dd: Any, count: int) -> Any:
     """A LocalCluster whose ``count`` worker processes are being started (not yet joined).
 
-    SIGINT is ignored only until the worker processes exist (they inherit the ignored
-    disposition, see :func:`_sigint_ignored`): a fraction of a second.
+    SIGINT is blocked only until the worker processes exist (they inherit the blocked
+    mask, see :func:`_sigint_blocked`): a fraction of a second.
     """
     import multiprocessing
     import time
 
     before = {p.pid for p in multiprocessing.active_children()}
-    with _sigint_ignored():
+    with _sigint_blocked():
         cluster = dd.LocalCluster(
             n_workers=0,
             threads_per_worker=1,
