@@ -187,3 +187,32 @@ def test_run_bad_input_still_exits_2_before_the_check(short: Path, tmp_path: Pat
     result = invoke("run", str(short), "--out", str(tmp_path / "out"), "--set", "mission.speed=-2")
     assert result.exit_code == 2
     assert "mission.speed" in flat(result.stderr)
+
+
+# --- a thin wedge ----------------------------------------------------------------------------
+
+SLIVER = (
+    "obstacles.0={name: sliver, vertices: [[5, 3, 0], [12, 3.0000000001, 0], [19, 3, 0], "
+    "[5, 3, 10], [12, 3.0000000001, 10], [19, 3, 10]]}"
+)
+"""A prism over a triangle whose middle corner is 1e-10 m off the line of the others."""
+
+
+def test_run_refuses_a_wedge_too_thin_for_its_faces_with_exit_2(
+    short: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "runs"
+    result = invoke("run", str(short), "--set", SLIVER, "--out", str(out))
+    assert result.exit_code == EXIT_BAD_INPUT == 2, result.output
+    message = flat(result.stderr)
+    assert message.startswith("error:")
+    assert "obstacles.0.vertices" in message
+    assert "obstacle 'sliver' is thinner than the minimum width for its faces" in message
+    assert "Traceback" not in result.output
+    assert not out.exists()
+
+
+def test_check_reports_a_wedge_too_thin_for_its_faces(short: Path) -> None:
+    result = invoke("check", str(short), "--set", SLIVER)
+    assert result.exit_code == EXIT_CHECK_FAILED == 1, result.output
+    assert "obstacle 'sliver' is thinner than the minimum width" in flat(result.stdout)

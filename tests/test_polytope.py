@@ -550,3 +550,117 @@ def test_faces_of_hulls_lie_on_their_planes_and_cover_the_surface() -> None:
         for face, n, c in zip(faces, poly.normals, poly.offsets, strict=True):
             np.testing.assert_allclose(face @ n, c, atol=1e-9)
         assert sum(_polygon_area(f) for f in faces) == pytest.approx(area, rel=1e-12)
+
+
+# --- thin wedges ---------------------------------------------------------------------------
+
+
+def _wedge_footprint(width: float, shift: float, turn: float) -> np.ndarray:
+    """The corners (5, 3), (12, 3 + width), (19, 3), turned by ``turn`` [rad] about the
+    origin and moved by ``shift`` [m] along x and y: a triangle ``width`` [m] thin."""
+    corners = np.array([[5.0, 3.0], [12.0, 3.0 + width], [19.0, 3.0]])
+    c, s = math.cos(turn), math.sin(turn)
+    return corners @ np.array([[c, s], [-s, c]]) + shift
+
+
+def _wedge(footprint: np.ndarray, name: str = "wedge") -> Polytope:
+    """The prism over ``footprint`` from z = 0 to z = 10."""
+    return Polytope.from_vertices(
+        np.vstack([np.column_stack([footprint, np.full(3, z)]) for z in (0.0, 10.0)]), name=name
+    )
+
+
+def _exact_vertices(poly: Polytope) -> list[np.ndarray]:
+    """The H-form's own vertices in exact rational arithmetic: every point where three face
+    planes meet that all faces hold (independent of Qhull and of rounding)."""
+    from fractions import Fraction
+
+    A = [[Fraction(float(v)) for v in row] for row in poly.normals]
+    b = [Fraction(float(v)) for v in poly.offsets]
+
+    def det(m: list[list[Fraction]]) -> Fraction:
+        return (
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        )
+
+    out = []
+    for rows in itertools.combinations(range(poly.n_faces), 3):
+        m = [A[r] for r in rows]
+        d = det(m)
+        if d == 0:
+            continue
+        x = [
+            det([[b[r] if col == c else m[k][col] for col in range(3)] for k, r in enumerate(rows)])
+            / d
+            for c in range(3)
+        ]
+        if all(sum(a * v for a, v in zip(row, x, strict=True)) <= off for row, off in zip(A, b)):
+            out.append(np.array([float(v) for v in x]))
+    return out
+
+
+@pytest.mark.parametrize("width", [1e-3, 1e-4, 1e-5, 1e-6, 1e-7])
+@pytest.mark.parametrize(("shift", "turn"), [(0.0, 0.0), (0.0, 0.7), (1000.0, 2.1)])
+def test_a_thin_wedge_is_its_corners_hull_or_refused_by_its_width(
+    width: float, shift: float, turn: float
+) -> None:
+    from shapely.geometry import Point, Polygon
+
+    from waypoint_mpc.world.polytope import HULL_MIN_WIDTH_FACTOR, HULL_TOLERANCE
+
+    footprint = _wedge_footprint(width, shift, turn)
+    size = 1.0 + float(np.abs(footprint).max())
+    try:
+        poly = _wedge(footprint, name="sliver")
+    except GeometryError as exc:
+        # Refused only where its faces cannot hold it: thinner than the stated minimum.
+        assert "obstacle 'sliver' is thinner than the minimum width" in str(exc)
+        assert width < 2.0 * HULL_MIN_WIDTH_FACTOR * size * 14.0
+        return
+    assert shift > 0.0 or width >= 1e-7  # near the origin every width here is accepted
+    triangle = Polygon(footprint)
+    # The H-form holds every corner, and its own vertices (exactly) lie on the corners' hull.
+    corners = np.vstack([np.column_stack([footprint, np.full(3, z)]) for z in (0.0, 10.0)])
+    assert np.all(corners @ poly.normals.T - poly.offsets <= 1e-9 * size)
+    vertices = _exact_vertices(poly)
+    assert len(vertices) >= 6
+    for v in vertices:
+        assert -1e-9 <= v[2] <= 10.0 + 1e-9
+        assert triangle.distance(Point(v[:2])) <= HULL_TOLERANCE
+    # The distance from points around it, beyond its tips and its long side, is the
+    # triangle's (shapely), to the tolerance: no division by zero, no body past its tips.
+    centre = footprint.mean(axis=0)
+    for angle in np.linspace(0.0, 2.0 * math.pi, 24, endpoint=False):
+        for reach in (0.5, 20.0):
+            p2 = centre + (7.0 + reach) * np.array([math.cos(angle), math.sin(angle)])
+            expected = triangle.distance(Point(p2))
+            got = poly.distance(np.array([p2[0], p2[1], 5.0]))
+            assert got == pytest.approx(expected, abs=10 * HULL_TOLERANCE)
+    # A segment beyond a tip misses it; one across the long side goes through it.
+    tip = footprint[2] + (footprint[2] - footprint[0]) / 14.0  # 1 m past the tip
+    normal = np.array([footprint[0][1] - footprint[2][1], footprint[2][0] - footprint[0][0]])
+    normal /= np.linalg.norm(normal)
+    starts = np.array([[*(tip - 5.0 * normal), 5.0], [*(centre - 5.0 * normal), 5.0]])
+    ends = np.array([[*(tip + 5.0 * normal), 5.0], [*(centre + 5.0 * normal), 5.0]])
+    overlap = poly.segment_overlap(starts, ends)
+    assert overlap[0] == 0.0
+    assert 0.0 < overlap[1] < 1e-3
+
+
+def test_a_wedge_too_thin_for_its_faces_is_refused_naming_it() -> None:
+    # 1e-10 m off the line: its two short sides round alike at 9 decimals; merged, the
+    # face kept for both ran without end past the tips (distance 0 at 41 m past a tip).
+    footprint = _wedge_footprint(1e-10, 0.0, 0.0)
+    with pytest.raises(GeometryError, match=r"obstacle 'sliver' is thinner than the minimum"):
+        _wedge(footprint, name="sliver")
+
+
+def test_the_projection_is_exact_at_a_thin_wedges_tip() -> None:
+    # Two faces meeting at 1.4e-7 rad: the normal equations' 1 - g^2 loses every digit;
+    # the distance from 41 m past the tip along the long side is 41 m (hand value).
+    poly = _wedge(_wedge_footprint(1e-6, 0.0, 0.0))
+    assert poly.distance([60.0, 3.0, 5.0]) == pytest.approx(41.0, abs=1e-7)
+    assert poly.distance([40.0, -20.0, 5.0]) == pytest.approx(math.hypot(21.0, 23.0), abs=1e-7)
+    assert np.allclose(poly.closest_point([60.0, 3.0, 5.0]), [19.0, 3.0, 5.0], atol=1e-7)

@@ -24,6 +24,19 @@ FloatArray = NDArray[np.float64]
 _PLANE_MERGE_DECIMALS = 9
 """Facets of a convex hull closer than this (in normal and offset) are one face."""
 
+_PLANE_SAME_TOLERANCE = 1e-12
+"""Facets whose planes agree within this (normal components; offsets relative to 1 +
+|offset| [m]) are one face: a flat face's triangles agree to rounding (about 1e-15)."""
+
+HULL_TOLERANCE = 1e-6
+"""[m] :meth:`Polytope.from_vertices` refuses a hull whose faces may place a corner
+farther than this from its points (a thin wedge: see :func:`_refuse_too_thin`)."""
+
+HULL_MIN_WIDTH_FACTOR = float(np.finfo(float).eps) / HULL_TOLERANCE
+"""A wedge (two faces meeting at a sharp or nearly flat edge) must be at least this x its
+size [m] x (1 + its largest coordinate [m]) wide: e.g. 3.4e-8 m for 14 m at 10 m from the
+origin, 3.1e-6 m at 1 km (docs/bad-input.md)."""
+
 BOX_MIN_EXTENT = 2e-9
 """[m] a box must be thicker than this on every axis: thinner, its largest inscribed ball
 (radius under 1e-9 m) counts as no interior, as for any other polytope."""
@@ -198,12 +211,10 @@ class Polytope:
         # Qhull returns triangulated facets: merge those lying on one plane into one face.
         # Rounding only groups them; each face keeps an unrounded plane, so the hull still
         # passes through its points to machine precision.
-        _, first = np.unique(
-            np.round(hull.equations, _PLANE_MERGE_DECIMALS), axis=0, return_index=True
-        )
-        planes = hull.equations[first]
+        planes, face_of_facet = _merged_planes(hull.equations)
         Theta, theta = planes[:, :3], -planes[:, 3]
         norms = np.linalg.norm(Theta, axis=1)
+        _refuse_too_thin(Theta / norms[:, None], face_of_facet, hull.neighbors, pts, name)
         # A non-degenerate hull is bounded, has an interior, and its vertices are the
         # points Qhull names: no linear programs (rounded as _vertices_of rounds them).
         return cls(
@@ -336,6 +347,74 @@ class Polytope:
             angles = np.arctan2((on_face - centre) @ w, (on_face - centre) @ u)
             out.append(on_face[np.argsort(angles)])
         return out
+
+
+def _merged_planes(equations: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
+    """Qhull's facet planes ``[n, -theta]`` (n_facets, 4), one per face: facets that round
+    alike (:data:`_PLANE_MERGE_DECIMALS`) are one face only if their planes also agree
+    within :data:`_PLANE_SAME_TOLERANCE`; any other facet keeps its own plane.
+
+    Rounding alone fuses the nearly parallel facets of a thin wedge (its two sides at a
+    corner 1e-9 m off the line round alike), and the face kept for both then runs past the
+    corner without end. Returns the planes and each facet's face (n_facets,)."""
+    _, first, group = np.unique(
+        np.round(equations, _PLANE_MERGE_DECIMALS),
+        axis=0,
+        return_index=True,
+        return_inverse=True,
+    )
+    planes = equations[first]
+    group = group.reshape(-1)
+    scale = 1.0 + np.abs(planes[:, 3])
+    apart = np.abs(equations - planes[group]).max(axis=1)
+    stray = apart > _PLANE_SAME_TOLERANCE * scale[group]
+    if not np.any(stray):
+        return planes, group
+    _, own, own_group = np.unique(equations[stray], axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(own, kind="stable")  # the stray faces in Qhull's facet order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.shape[0])
+    group = group.copy()
+    group[stray] = planes.shape[0] + rank[own_group.reshape(-1)]
+    return np.vstack([planes, equations[stray][own[order]]]), group
+
+
+def _refuse_too_thin(
+    Theta: FloatArray,
+    face_of_facet: NDArray[np.intp],
+    neighbours: NDArray[np.int32],
+    points: FloatArray,
+    name: str,
+) -> None:
+    """Refuse a hull whose faces cannot place its corners within :data:`HULL_TOLERANCE`.
+
+    A corner is where faces meet; two faces at an angle ``a`` between their normals place
+    it to about ``eps (1 + R) / sin a`` [m] (``eps`` machine epsilon, ``R`` the largest
+    coordinate): a thin wedge (a corner a hair off the line of its neighbours) makes ``a``
+    tiny and its faces run past its corners. Only faces that meet (Qhull's neighbouring
+    facets) count: a thin slab's opposite faces never meet."""
+    mine = np.repeat(face_of_facet, neighbours.shape[1])
+    theirs = face_of_facet[neighbours.reshape(-1)]
+    meet = mine != theirs
+    if not np.any(meet):
+        return
+    sines = np.linalg.norm(np.cross(Theta[mine[meet]], Theta[theirs[meet]]), axis=1)
+    size = 1.0 + float(np.abs(points).max())
+    sine = float(sines.min())
+    error = np.finfo(float).eps * size / sine if sine > 0.0 else math.inf
+    if error <= HULL_TOLERANCE:
+        return
+    extent = float((points.max(axis=0) - points.min(axis=0)).max())
+    raise GeometryError(
+        f"{name}.vertices",
+        f"{points.shape[0]} points",
+        f"obstacle {name!r} is thinner than the minimum width for its faces: two faces meet at "
+        f"{sine:.2g} rad, so they could place a corner {error:.2g} m from its points (more "
+        f"than {HULL_TOLERANCE:g} m); a wedge this size ({extent:.3g} m across, coordinates "
+        f"up to {size - 1.0:.3g} m) must be at least "
+        f"{HULL_MIN_WIDTH_FACTOR * size * extent:.2g} m wide "
+        f"({HULL_MIN_WIDTH_FACTOR:g} x its size x (1 + its largest coordinate [m]))",
+    )
 
 
 def _as_box(Theta: FloatArray, theta: FloatArray) -> tuple[FloatArray, FloatArray] | None:

@@ -23,6 +23,13 @@ PROJECTION_ITERATIONS = 64
 against cycling at degenerate vertices, after which the nearest face is used instead)."""
 
 
+ILL_CONDITIONED_GRAM = 1e-8
+"""Below this Gram determinant of the active faces' normals (two of them within about
+1e-4 rad of parallel, as at a thin wedge's edges) :func:`project_polytope` solves its
+active planes by cross products: ``1 - g^2`` loses every digit there (it is 0 at 1.4e-8
+rad), and the normal equations' error grows as 1/angle^2 (24 m at a 1e-5 m wedge)."""
+
+
 _DROP_BLAND_AFTER = 24
 """Iterations after which :func:`project_polytope` drops the lowest-index negative
 multiplier instead of the most negative one (Bland's rule: no cycling)."""
@@ -78,11 +85,34 @@ def project_polytope(
             r0 = normals[i, 0] * q0 + normals[i, 1] * q1 + normals[i, 2] * q2 - offsets[i]
             r1 = normals[j, 0] * q0 + normals[j, 1] * q1 + normals[j, 2] * q2 - offsets[j]
             det = 1.0 - g * g
-            lam0 = (r0 - g * r1) / det
-            lam1 = (r1 - g * r0) / det
-            s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0]
-            s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1]
-            s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2]
+            if det >= ILL_CONDITIONED_GRAM:
+                lam0 = (r0 - g * r1) / det
+                lam1 = (r1 - g * r0) / det
+                s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0]
+                s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1]
+                s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2]
+            else:
+                # Nearly parallel planes (a thin wedge's sharp edge or flat crease): 1 - g^2
+                # cancels. The dual basis u = n_j x d, v = d x n_i (d = n_i x n_j) has no
+                # cancellation: s - q = -(r0 u + r1 v) / |d|^2, lam = -(s - q) . (u, v) / |d|^2.
+                d0 = normals[i, 1] * normals[j, 2] - normals[i, 2] * normals[j, 1]
+                d1 = normals[i, 2] * normals[j, 0] - normals[i, 0] * normals[j, 2]
+                d2 = normals[i, 0] * normals[j, 1] - normals[i, 1] * normals[j, 0]
+                dd = d0 * d0 + d1 * d1 + d2 * d2
+                if dd == 0.0:  # exactly parallel active faces: no edge to project onto
+                    return -1
+                u0 = normals[j, 1] * d2 - normals[j, 2] * d1
+                u1 = normals[j, 2] * d0 - normals[j, 0] * d2
+                u2 = normals[j, 0] * d1 - normals[j, 1] * d0
+                v0 = d1 * normals[i, 2] - d2 * normals[i, 1]
+                v1 = d2 * normals[i, 0] - d0 * normals[i, 2]
+                v2 = d0 * normals[i, 1] - d1 * normals[i, 0]
+                y0 = -(r0 * u0 + r1 * v0) / dd
+                y1 = -(r0 * u1 + r1 * v1) / dd
+                y2 = -(r0 * u2 + r1 * v2) / dd
+                lam0 = -(y0 * u0 + y1 * u1 + y2 * u2) / dd
+                lam1 = -(y0 * v0 + y1 * v1 + y2 * v2) / dd
+                s0, s1, s2 = q0 + y0, q1 + y1, q2 + y2
         else:
             i, j, k = active[0], active[1], active[2]
             gij = normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1]
@@ -102,12 +132,36 @@ def project_polytope(
             c12 = gij * gik - gjk
             c22 = 1.0 - gij * gij
             det = c00 + gij * c01 + gik * c02
-            lam0 = (c00 * r0 + c01 * r1 + c02 * r2) / det
-            lam1 = (c01 * r0 + c11 * r1 + c12 * r2) / det
-            lam2 = (c02 * r0 + c12 * r1 + c22 * r2) / det
-            s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0] - lam2 * normals[k, 0]
-            s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1] - lam2 * normals[k, 1]
-            s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2] - lam2 * normals[k, 2]
+            if det >= ILL_CONDITIONED_GRAM:
+                lam0 = (c00 * r0 + c01 * r1 + c02 * r2) / det
+                lam1 = (c01 * r0 + c11 * r1 + c12 * r2) / det
+                lam2 = (c02 * r0 + c12 * r1 + c22 * r2) / det
+                s0 = q0 - lam0 * normals[i, 0] - lam1 * normals[j, 0] - lam2 * normals[k, 0]
+                s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1] - lam2 * normals[k, 1]
+                s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2] - lam2 * normals[k, 2]
+            else:
+                # Two of the planes nearly parallel: the Gram determinant cancels. The vertex
+                # by the dual basis w_i = n_j x n_k, ... (no cancellation): s - q =
+                # -(r0 w_i + r1 w_j + r2 w_k) / T with T = n_i . w_i; lam_m = -(s - q) . w_m / T.
+                a0 = normals[j, 1] * normals[k, 2] - normals[j, 2] * normals[k, 1]
+                a1 = normals[j, 2] * normals[k, 0] - normals[j, 0] * normals[k, 2]
+                a2 = normals[j, 0] * normals[k, 1] - normals[j, 1] * normals[k, 0]
+                b0 = normals[k, 1] * normals[i, 2] - normals[k, 2] * normals[i, 1]
+                b1 = normals[k, 2] * normals[i, 0] - normals[k, 0] * normals[i, 2]
+                b2 = normals[k, 0] * normals[i, 1] - normals[k, 1] * normals[i, 0]
+                e0 = normals[i, 1] * normals[j, 2] - normals[i, 2] * normals[j, 1]
+                e1 = normals[i, 2] * normals[j, 0] - normals[i, 0] * normals[j, 2]
+                e2 = normals[i, 0] * normals[j, 1] - normals[i, 1] * normals[j, 0]
+                t = normals[i, 0] * a0 + normals[i, 1] * a1 + normals[i, 2] * a2
+                if t == 0.0:  # the three planes share a direction: no vertex
+                    return -1
+                y0 = -(r0 * a0 + r1 * b0 + r2 * e0) / t
+                y1 = -(r0 * a1 + r1 * b1 + r2 * e1) / t
+                y2 = -(r0 * a2 + r1 * b2 + r2 * e2) / t
+                lam0 = -(y0 * a0 + y1 * a1 + y2 * a2) / t
+                lam1 = -(y0 * b0 + y1 * b1 + y2 * b2) / t
+                lam2 = -(y0 * e0 + y1 * e1 + y2 * e2) / t
+                s0, s1, s2 = q0 + y0, q1 + y1, q2 + y2
         p0, p1, p2 = s0 - x[0], s1 - x[1], s2 - x[2]
         if n_w == 3 or max(abs(p0), abs(p1), abs(p2)) <= 1e-12:
             # x is (or, at a vertex, moves to) the minimiser on the active planes.
