@@ -596,7 +596,10 @@ def _exact_vertices(poly: Polytope) -> list[np.ndarray]:
             / d
             for c in range(3)
         ]
-        if all(sum(a * v for a, v in zip(row, x, strict=True)) <= off for row, off in zip(A, b)):
+        if all(
+            sum(a * v for a, v in zip(row, x, strict=True)) <= off
+            for row, off in zip(A, b, strict=True)
+        ):
             out.append(np.array([float(v) for v in x]))
     return out
 

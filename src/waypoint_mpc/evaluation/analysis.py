@@ -316,9 +316,10 @@ def _hull_checked(
     The distance to any set containing the vertices' hull is at most the distance to that
     hull, and the vertices' bounding box contains the hull: for faces that describe the
     hull, the box's distance is a lower bound of theirs. Faces that fall below it describe
-    a larger body: a thin wedge (a sliver of a footprint) whose nearly parallel faces were
-    merged into one, which then runs far beyond its corners. Those obstacles (rare; none of
-    a consistent world, whose figures stay bit for bit) get the hull's exact distance."""
+    a larger body: a thin wedge's faces may place its corners up to ``HULL_TOLERANCE``
+    (1e-6 m, ``world.polytope``) past them; thinner wedges are refused when built. Those
+    obstacles (rare; none of a consistent world, whose figures stay bit for bit) get the
+    hull's exact distance, so the reported clearance is exact to the corners."""
     out = distance
     for slot, k in enumerate(ids.tolist()):
         if obstacles.is_box[k] or not math.isfinite(float(distance[slot])):
