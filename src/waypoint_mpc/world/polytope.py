@@ -32,6 +32,11 @@ HULL_TOLERANCE = 1e-6
 """[m] :meth:`Polytope.from_vertices` refuses a hull whose faces may place a corner
 farther than this from its points (a thin wedge: see :func:`_refuse_too_thin`)."""
 
+_NOWHERE_NEAR_PARALLEL = 1.0 - 1e-6
+"""Faces that meet with ``|cos| <`` this (an angle above 1.4e-3 rad) satisfy the limit of
+:func:`_refuse_too_thin` wherever that limit is below 1e-3 rad (coordinates up to 4.5e6
+m; scenario files allow 1e6 m): no cross products for them."""
+
 HULL_MIN_WIDTH_FACTOR = float(np.finfo(float).eps) / HULL_TOLERANCE
 """A wedge (two faces meeting at a sharp or nearly flat edge) must be at least this x its
 size [m] x (1 + its largest coordinate [m]) wide: e.g. 3.4e-8 m for 14 m at 10 m from the
@@ -396,10 +401,14 @@ def _refuse_too_thin(
     mine = np.repeat(face_of_facet, neighbours.shape[1])
     theirs = face_of_facet[neighbours.reshape(-1)]
     meet = mine != theirs
-    if not np.any(meet):
-        return
-    sines = np.linalg.norm(np.cross(Theta[mine[meet]], Theta[theirs[meet]]), axis=1)
     size = 1.0 + float(np.abs(points).max())
+    cosines = np.abs((Theta @ Theta.T)[mine[meet], theirs[meet]])
+    if not cosines.size:
+        return
+    limit = np.finfo(float).eps * size / HULL_TOLERANCE  # [rad] the least angle allowed
+    if limit < 1e-3 and float(cosines.max()) < _NOWHERE_NEAR_PARALLEL:
+        return  # every edge's angle is above 1.4e-3 rad, the limit below 1e-3 rad
+    sines = np.linalg.norm(np.cross(Theta[mine[meet]], Theta[theirs[meet]]), axis=1)
     sine = float(sines.min())
     error = np.finfo(float).eps * size / sine if sine > 0.0 else math.inf
     if error <= HULL_TOLERANCE:
