@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -107,6 +108,10 @@ WAIT_POLL_S = 0.05
 """How often the main thread looks up from waiting on :func:`_off_main_thread` [s]."""
 
 
+_WORK_THREAD = "waypoint-mpc-work"
+"""The name of :func:`_off_main_thread`'s worker thread."""
+
+
 def _off_main_thread(work: Callable[[], Result]) -> Result:
     """``work()``, computed in a daemon thread while the main thread waits for it.
 
@@ -125,13 +130,26 @@ def _off_main_thread(work: Callable[[], Result]) -> Result:
         except BaseException as exc:  # re-raised in the main thread
             outcome["error"] = exc
 
-    worker = threading.Thread(target=target, name="waypoint-mpc-work", daemon=True)
+    worker = threading.Thread(target=target, name=_WORK_THREAD, daemon=True)
     worker.start()
     while worker.is_alive():
         worker.join(WAIT_POLL_S)
     if "error" in outcome:
         raise outcome["error"]
     return outcome["value"]
+
+
+def _exit_if_work_runs(code: int) -> None:
+    """Exit at once with ``code`` while a :func:`_off_main_thread` worker still runs.
+
+    Interpreter shutdown with that daemon thread inside C++ (GEOS, Qhull) can abort the
+    process ("terminate called without an active exception", SIGABRT) instead of exiting
+    with ``code``. Nothing is lost: the worker writes nothing, and the staged writes have
+    cleaned up before the signal's exception got here."""
+    if any(t.name == _WORK_THREAD and t.is_alive() for t in threading.enumerate()):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 class Terminated(BaseException):
@@ -169,8 +187,10 @@ def _interruptible() -> Iterator[None]:
             raise
         if behind is Terminated:
             errors.print("terminated (SIGTERM): stopped; no partial results were left")
+            _exit_if_work_runs(EXIT_SIGTERM)
             raise typer.Exit(EXIT_SIGTERM) from None
         errors.print("interrupted (Ctrl-C): stopped; no partial results were left")
+        _exit_if_work_runs(EXIT_SIGINT)
         raise typer.Exit(EXIT_SIGINT) from None
     finally:
         if previous is not None:
