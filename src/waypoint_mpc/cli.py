@@ -139,17 +139,18 @@ def _off_main_thread(work: Callable[[], Result]) -> Result:
     return outcome["value"]
 
 
-def _exit_if_work_runs(code: int) -> None:
-    """Exit at once with ``code`` while a :func:`_off_main_thread` worker still runs.
+def _exit_now(code: int) -> None:
+    """Flush and exit at once with ``code``, skipping interpreter shutdown.
 
-    Interpreter shutdown with that daemon thread inside C++ (GEOS, Qhull) can abort the
-    process ("terminate called without an active exception", SIGABRT) instead of exiting
-    with ``code``. Nothing is lost: the worker writes nothing, and the staged writes have
-    cleaned up before the signal's exception got here."""
-    if any(t.name == _WORK_THREAD and t.is_alive() for t in threading.enumerate()):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+    Shutting the interpreter down after a signal, with a worker thread of
+    :func:`_off_main_thread` (or a native library's thread) still inside C++ code (GEOS,
+    Qhull), can abort the process ("terminate called without an active exception",
+    SIGABRT) instead of exiting with ``code``. Used where nothing is left to clean up: the
+    interchange commands' workers write nothing, and their staged writes have removed any
+    partial file before the signal's exception arrives."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 class Terminated(BaseException):
@@ -173,9 +174,11 @@ def _signal_behind(exc: BaseException) -> type[BaseException] | None:
 
 
 @contextlib.contextmanager
-def _interruptible() -> Iterator[None]:
+def _interruptible(exit_at_once: bool = False) -> Iterator[None]:
     """SIGINT exits 130 and SIGTERM 143 with one line, no traceback; the staged writes
-    have removed their partial results by the time the exception arrives here."""
+    have removed their partial results by the time the exception arrives here. With
+    ``exit_at_once`` (commands with no clean-up of their own above this) the process then
+    exits without interpreter shutdown (:func:`_exit_now`)."""
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -186,12 +189,13 @@ def _interruptible() -> Iterator[None]:
         if behind is None:
             raise
         if behind is Terminated:
-            errors.print("terminated (SIGTERM): stopped; no partial results were left")
-            _exit_if_work_runs(EXIT_SIGTERM)
-            raise typer.Exit(EXIT_SIGTERM) from None
-        errors.print("interrupted (Ctrl-C): stopped; no partial results were left")
-        _exit_if_work_runs(EXIT_SIGINT)
-        raise typer.Exit(EXIT_SIGINT) from None
+            code, message = EXIT_SIGTERM, "terminated (SIGTERM): stopped"
+        else:
+            code, message = EXIT_SIGINT, "interrupted (Ctrl-C): stopped"
+        errors.print(f"{message}; no partial results were left")
+        if exit_at_once:
+            _exit_now(code)
+        raise typer.Exit(code) from None
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -301,7 +305,7 @@ def plan(
     from waypoint_mpc.scenarios.routes import planned_scenario
 
     try:
-        with _interruptible():
+        with _interruptible(exit_at_once=True):
             loaded = _off_main_thread(lambda: load_scenario(scenario, _overrides(set_, plant)))
         if not loaded.planning.enabled:
             raise ConfigError(
@@ -310,7 +314,7 @@ def plan(
                 "this scenario flies its waypoints as given; pass --set planning.enabled=true",
             )
         _refuse_existing(out, overwrite)
-        with _interruptible():
+        with _interruptible(exit_at_once=True):
             flight = _plan_or_refuse(loaded, background=True)
             text = _off_main_thread(lambda: planned_scenario(loaded, flight).to_yaml())
     except ConfigError as exc:
@@ -343,7 +347,7 @@ def _write_out(out: Path | None, text: str, what: str) -> None:
         return
     staging = out.with_name(f".{out.name}.partial")
     try:
-        with _interruptible():
+        with _interruptible(exit_at_once=True):
             try:
                 staging.write_text(text)
                 staging.replace(out)
@@ -409,7 +413,7 @@ def import_(
     try:
         _check_options(("--speed", speed), ("--buffer", buffer))
         _refuse_existing(out, overwrite)
-        with _interruptible():
+        with _interruptible(exit_at_once=True):
             result = _off_main_thread(
                 lambda: import_mission(file, buildings, speed, buffer, terrain)
             )
@@ -458,7 +462,7 @@ def export(
     try:
         geodetic = parse_origin(origin) if origin is not None else None
         _refuse_existing(out, overwrite)
-        with _interruptible():
+        with _interruptible(exit_at_once=True):
             result = _off_main_thread(lambda: export_route(target, format_, geodetic))
     except NoRouteError as exc:
         errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
@@ -504,7 +508,7 @@ def inspect_(
         )
         geodetic = parse_origin(origin) if origin is not None else None
         _refuse_existing(out, overwrite)
-        with _interruptible():
+        with _interruptible(exit_at_once=True):
             result = _off_main_thread(
                 lambda: inspection_scenario(buildings, standoff, speed, geodetic, buffer, hold)
             )

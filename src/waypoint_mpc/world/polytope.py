@@ -24,10 +24,6 @@ FloatArray = NDArray[np.float64]
 _PLANE_MERGE_DECIMALS = 9
 """Facets of a convex hull closer than this (in normal and offset) are one face."""
 
-_PLANE_SAME_TOLERANCE = 1e-12
-"""Facets whose planes agree within this (normal components; offsets relative to 1 +
-|offset| [m]) are one face: a flat face's triangles agree to rounding (about 1e-15)."""
-
 HULL_TOLERANCE = 1e-6
 """[m] :meth:`Polytope.from_vertices` refuses a hull whose faces may place a corner
 farther than this from its points (a thin wedge: see :func:`_refuse_too_thin`)."""
@@ -38,7 +34,7 @@ _NOWHERE_NEAR_PARALLEL = 1.0 - 1e-6
 m; scenario files allow 1e6 m): no cross products for them."""
 
 HULL_MIN_WIDTH_FACTOR = float(np.finfo(float).eps) / HULL_TOLERANCE
-"""A wedge (two faces meeting at a sharp or nearly flat edge) must be at least this x its
+"""A wedge (two faces meeting at a sharp edge) must be at least this x its
 size [m] x (1 + its largest coordinate [m]) wide: e.g. 3.4e-8 m for 14 m at 10 m from the
 origin, 3.1e-6 m at 1 km (docs/bad-input.md)."""
 
@@ -356,32 +352,17 @@ class Polytope:
 
 def _merged_planes(equations: FloatArray) -> tuple[FloatArray, NDArray[np.intp]]:
     """Qhull's facet planes ``[n, -theta]`` (n_facets, 4), one per face: facets that round
-    alike (:data:`_PLANE_MERGE_DECIMALS`) are one face only if their planes also agree
-    within :data:`_PLANE_SAME_TOLERANCE`; any other facet keeps its own plane.
-
-    Rounding alone fuses the nearly parallel facets of a thin wedge (its two sides at a
-    corner 1e-9 m off the line round alike), and the face kept for both then runs past the
-    corner without end. Returns the planes and each facet's face (n_facets,)."""
+    alike (:data:`_PLANE_MERGE_DECIMALS`) are one face. Returns the planes and each facet's
+    face (n_facets,). Nearly coplanar facets of a flat face differ by rounding only; a thin
+    wedge whose two sides fuse here is refused by :func:`_refuse_too_thin`, as its fused
+    side then meets the opposite one at a sharp edge."""
     _, first, group = np.unique(
         np.round(equations, _PLANE_MERGE_DECIMALS),
         axis=0,
         return_index=True,
         return_inverse=True,
     )
-    planes = equations[first]
-    group = group.reshape(-1)
-    scale = 1.0 + np.abs(planes[:, 3])
-    apart = np.abs(equations - planes[group]).max(axis=1)
-    stray = apart > _PLANE_SAME_TOLERANCE * scale[group]
-    if not np.any(stray):
-        return planes, group
-    _, own, own_group = np.unique(equations[stray], axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(own, kind="stable")  # the stray faces in Qhull's facet order
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.shape[0])
-    group = group.copy()
-    group[stray] = planes.shape[0] + rank[own_group.reshape(-1)]
-    return np.vstack([planes, equations[stray][own[order]]]), group
+    return equations[first], group.reshape(-1)
 
 
 def _refuse_too_thin(
@@ -402,13 +383,18 @@ def _refuse_too_thin(
     theirs = face_of_facet[neighbours.reshape(-1)]
     meet = mine != theirs
     size = 1.0 + float(np.abs(points).max())
-    cosines = np.abs((Theta @ Theta.T)[mine[meet], theirs[meet]])
+    # Only sharp edges (normals more than 90 degrees apart) can run past a corner: at a
+    # nearly flat edge both faces hold the corner's neighbourhood (nearly coplanar facets
+    # of one face, e.g. a footprint's nearly collinear corners, are fine).
+    signed = (Theta @ Theta.T)[mine[meet], theirs[meet]]
+    sharp = signed < 0.0
+    cosines = np.abs(signed[sharp])
     if not cosines.size:
         return
     limit = np.finfo(float).eps * size / HULL_TOLERANCE  # [rad] the least angle allowed
     if limit < 1e-3 and float(cosines.max()) < _NOWHERE_NEAR_PARALLEL:
         return  # every edge's angle is above 1.4e-3 rad, the limit below 1e-3 rad
-    sines = np.linalg.norm(np.cross(Theta[mine[meet]], Theta[theirs[meet]]), axis=1)
+    sines = np.linalg.norm(np.cross(Theta[mine[meet][sharp]], Theta[theirs[meet][sharp]]), axis=1)
     sine = float(sines.min())
     error = np.finfo(float).eps * size / sine if sine > 0.0 else math.inf
     if error <= HULL_TOLERANCE:
