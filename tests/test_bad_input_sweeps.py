@@ -130,6 +130,7 @@ def silent_server() -> Iterator[int]:
         server.close()
 
 
+@pytest.mark.slow  # waits out the 5 s connection deadline
 def test_a_scheduler_that_accepts_and_never_answers_is_refused_within_seconds(
     tmp_path: Path, silent_server: int
 ) -> None:
@@ -278,6 +279,7 @@ def _sigint_held(pid: int) -> bool:
     return bool(int(fields["SigBlk"], 16) & bit or int(fields["SigIgn"], 16) & bit)
 
 
+@pytest.mark.slow  # starts a Dask local cluster
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
 def test_local_workers_start_with_sigint_held_and_the_parent_takes_it_again() -> None:
     import multiprocessing
