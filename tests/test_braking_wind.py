@@ -98,3 +98,51 @@ def test_face_mode_and_calm_air_have_no_wind_braking_finding() -> None:
             "disturbance.force=[0.9, 0, 0]", "mission.waypoints.0=[76.4, 50, 10]", *overrides
         )
         assert CheckCode.BRAKING_WIND not in check_scenario(s).codes()
+
+
+def corner_case(*overrides: str) -> Scenario:
+    # A corner at waypoint 1 (not a stop: the mission turns to +y there), 6 m after the
+    # start, with a post 3.6 m beyond it straight ahead and the wind blowing into the post.
+    return scenario(
+        "mission.waypoints=[[84, 50, 10], [90, 50, 10], [90, 80, 10]]",
+        "obstacles=[{name: post, box: {min: [93.6, 45, 0], max: [95, 55, 20]}}]",
+        *overrides,
+    )
+
+
+def test_check_warns_of_a_face_a_leg_heads_into_downwind_past_a_turn() -> None:
+    # Hand-derived: leg 0->1 runs along +x into the post's face x = 93.6 (normal -x), 9.6 m
+    # from the leg's start. 0.66 N on 1 kg leaves 1 - 0.66 = 0.34 m/s^2 along -x: cancelling
+    # 3 m/s takes 9 / 0.68 = 13.2 m > 9.6 m. The speed that fits: sqrt(2 * 0.34 * 9.6).
+    found = [f for f in check_scenario(corner_case()).findings if f.code is CheckCode.BRAKING_WIND]
+    assert [f.item for f in found] == ["leg 0->1, obstacles.0 (post)"]
+    message = found[0].message
+    assert "normal [-1, 0, 0]" in message and "3.6 m beyond waypoint 1" in message
+    assert "takes 13.2 m" in message and "9.6 m from the leg's start" in message
+    assert f"<= {np.sqrt(2 * 0.34 * 9.6):.3g} m/s" in message
+    # A turned leg closes on the face at v cos(30 deg), along the normal only: the leg
+    # from (84, 50 - 6 tan 30, 10) reaches the face's plane 9.6 m along the normal, over
+    # which cancelling (3 cos 30)^2 takes 6.75 / 0.68 = 9.93 m: still a warning; at
+    # 2.9 m/s, 6.31 / 0.68 = 9.28 m fits.
+    turned = "mission.waypoints.0=[84, 46.5359, 10]"
+    found = [
+        f for f in check_scenario(corner_case(turned)).findings if f.code is CheckCode.BRAKING_WIND
+    ]
+    assert len(found) == 1 and "takes 9.93 m" in found[0].message
+    assert (
+        CheckCode.BRAKING_WIND
+        not in check_scenario(corner_case(turned, "mission.speed=2.9")).codes()
+    )
+
+
+def test_no_face_warning_where_the_wind_does_not_push_into_it_or_leaves_enough() -> None:
+    # 0.5 N leaves 0.5 m/s^2: 9 m <= 9.6 m. The wind away from the post (or across the
+    # leg) only helps. Waypoint 1 with a hold is a stop: the stop check alone speaks.
+    for overrides in (
+        ("disturbance.force=[0.5, 0, 0]",),
+        ("disturbance.force=[-0.66, 0, 0]",),
+        ("disturbance.force=[0, 0.66, 0]",),
+    ):
+        assert CheckCode.BRAKING_WIND not in check_scenario(corner_case(*overrides)).codes()
+    held = check_scenario(corner_case("mission.holds_s=[0, 2, 0]")).findings
+    assert [f.item for f in held if f.code is CheckCode.BRAKING_WIND] == ["mission.waypoints.1"]

@@ -64,28 +64,14 @@ def test_a_window_of_four_boxes_is_found_down_to_a_core_of_one_centimetre(width:
 
 
 def test_a_door_on_the_ground_is_found() -> None:
-    lo, hi = ENV.lower, ENV.upper
-    width = 2.0 * C + 0.05
-    walls = [
-        Polytope.from_box([lo[0] - 1, -0.4, -1], [3.0, 0.4, hi[2] + 1], name="left"),
-        Polytope.from_box([3.0 + width, -0.4, -1], [hi[0] + 1, 0.4, hi[2] + 1], name="right"),
-        Polytope.from_box([3.0, -0.4, 2.0 * C + 0.05], [3.0 + width, 0.4, hi[2] + 1], name="top"),
-    ]
-    route = plan_route([START, GOAL], walls, ENV, C)
+    route = plan_route([START, GOAL], door_case(), ENV, C)
     assert_route_keeps(route, C)
 
 
 def test_the_gap_under_a_bridge_between_two_buildings_is_found() -> None:
     # Two buildings along the street, joined by a bridge that closes the street from
     # 2c + 2 cm above the ground upwards: the gap under it is the only way.
-    lo, hi = ENV.lower, ENV.upper
-    gap = 2.0 * C + 0.02
-    obstacles = [
-        Polytope.from_box([lo[0] - 1, -3, -1], [0.0, 3, hi[2] + 1], name="west"),
-        Polytope.from_box([gap, -3, -1], [hi[0] + 1, 3, hi[2] + 1], name="east"),
-        Polytope.from_box([-1.0, -1, 2.0 * C + 0.02], [gap + 1.0, 1, hi[2] + 1], name="bridge"),
-    ]
-    route = plan_route([[1.0, -12.0, 5.0], [1.0, 12.0, 5.0]], obstacles, ENV, C)
+    route = plan_route([[1.0, -12.0, 5.0], [1.0, 12.0, 5.0]], bridge_case(), ENV, C)
     assert_route_keeps(route, C)
 
 
@@ -235,36 +221,105 @@ def test_a_refusal_suggests_the_largest_clearance_that_works_to_one_centimetre()
 # --- flights -------------------------------------------------------------------------
 
 
-def window_scenario(plant: str) -> Any:
-    from waypoint_mpc.scenarios.schema import Scenario
-
-    walls = window_wall(3.0, 7.0, 2.0, 6.0)  # the issue's 4 m x 4 m window, off-centre
-    return Scenario.model_validate(
-        {
-            "name": "window",
-            "plant": plant,
-            "mission": {"speed": 3.0, "waypoints": [[-2.0, -8.0, 7.0], [9.0, 8.0, 3.0]]},
-            "environment": {"min": ENV.lower.tolist(), "max": ENV.upper.tolist()},
-            "obstacles": [
-                {
-                    "name": w.name,
-                    "box": {"min": list(w.box_bounds[0]), "max": list(w.box_bounds[1])},
-                }
-                for w in walls
-                if w.box_bounds is not None
-            ],
-            "simulation": {"max_time": 60},
-        }
-    )
+def door_case() -> list[Polytope]:
+    lo, hi = ENV.lower, ENV.upper
+    width = 2.0 * C + 0.05
+    return [
+        Polytope.from_box([lo[0] - 1, -0.4, -1], [3.0, 0.4, hi[2] + 1], name="left"),
+        Polytope.from_box([3.0 + width, -0.4, -1], [hi[0] + 1, 0.4, hi[2] + 1], name="right"),
+        Polytope.from_box([3.0, -0.4, 2.0 * C + 0.05], [3.0 + width, 0.4, hi[2] + 1], name="top"),
+    ]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
-def test_both_plants_fly_a_route_through_a_window_clean(plant: str) -> None:
+def bridge_case() -> list[Polytope]:
+    lo, hi = ENV.lower, ENV.upper
+    gap = 2.0 * C + 0.02
+    return [
+        Polytope.from_box([lo[0] - 1, -3, -1], [0.0, 3, hi[2] + 1], name="west"),
+        Polytope.from_box([gap, -3, -1], [hi[0] + 1, 3, hi[2] + 1], name="east"),
+        Polytope.from_box([-1.0, -1, 2.0 * C + 0.02], [gap + 1.0, 1, hi[2] + 1], name="bridge"),
+    ]
+
+
+def flight_case(kind: str) -> tuple[FloatArray, list[Polytope], EnvironmentBox]:
+    """One case of each kind the tests above plan: waypoints, obstacles, box."""
+    ends = np.vstack([START, GOAL])
+    if kind == "window":  # the issue's 4 m x 4 m window, off the waypoints' line
+        return np.array([[-2.0, -8.0, 7.0], [9.0, 8.0, 3.0]]), window_wall(3, 7, 2, 6), ENV
+    if kind == "window-2c+1cm":
+        w = 2.0 * C + 0.01
+        return ends, window_wall(-w / 2, w / 2, 8.0 - w / 2, 8.0 + w / 2), ENV
+    if kind == "door":
+        return ends, door_case(), ENV
+    if kind == "bridge-gap":
+        return np.array([[1.0, -12.0, 5.0], [1.0, 12.0, 5.0]]), bridge_case(), ENV
+    if kind == "overlapping-slot":
+        front = window_wall(-2.0, 1.0, 5.0, 8.0, -0.5, -0.3)
+        return ends, front + window_wall(-1.3, 2.0, 5.7, 9.0, 0.1, 0.3), ENV
+    # "turned-wall": one turned wall; "two-walls-offset": two walls, openings offset.
+    turned = kind == "turned-wall"
+    mission = opening_mission(0, walls=1 if turned else 2, turned=turned)
+    return mission.waypoints, list(mission.obstacles), mission.environment
+
+
+FLIGHT_KINDS = (
+    "window", "window-2c+1cm", "door", "bridge-gap", "overlapping-slot", "turned-wall",
+    "two-walls-offset",
+)  # fmt: skip
+
+
+def fly(kind: str, plant: str) -> None:
     from waypoint_mpc.evaluation.runs import run_scenario
+    from waypoint_mpc.experiments.bench.opening_flights import opening_scenario
 
-    outcome = run_scenario(window_scenario(plant))
+    waypoints, obstacles, environment = flight_case(kind)
+    outcome = run_scenario(opening_scenario(kind, plant, waypoints, obstacles, environment, C))
     s = outcome.summary
     assert s.planning is not None and s.planning.via_points >= 1
     assert s.passed, s.verdict_message
-    assert not s.collided
+    assert not s.collided and s.min_clearance_m is not None and s.min_clearance_m > 0.0
+
+
+@pytest.mark.parametrize("kind", FLIGHT_KINDS)
+def test_the_point_mass_flies_each_kind_of_opening_clean(kind: str) -> None:
+    fly(kind, "point-mass")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", FLIGHT_KINDS)
+def test_the_quadrotor_flies_each_kind_of_opening_clean(kind: str) -> None:
+    fly(kind, "quadrotor")
+
+
+def test_a_box_thinner_than_2c_suggests_the_largest_clearance_that_works() -> None:
+    # A box 3 m tall refuses c = 1.6 m outright (2c > 3 m); a slot 2.15 m wide through a
+    # wall across it narrows the way further: 2c < 2.15 m holds up to c = 1.07 m.
+    box = EnvironmentBox(np.array([-20.0, -20.0, 0.0]), np.array([20.0, 20.0, 3.0]))
+    wall = [
+        Polytope.from_box([-21.0, -0.3, -1.0], [0.0, 0.3, 4.0], name="left"),
+        Polytope.from_box([2.15, -0.3, -1.0], [21.0, 0.3, 4.0], name="right"),
+    ]
+    ends = [[5.0, -10.0, 1.5], [-4.0, 10.0, 1.5]]
+    with pytest.raises(NoRouteError) as caught:
+        plan_route(ends, wall, box, 1.6)
+    error = caught.value
+    assert error.item == "environment" and error.reason == "clearance-too-large"
+    assert error.suggested_clearance == pytest.approx(1.07)
+    assert "3 m across on z" in error.detail
+    assert "the largest clearance that works is c = 1.07 m (to 1 cm)" in error.detail
+    assert_route_keeps(plan_route(ends, wall, box, 1.07), 1.07)
+    with pytest.raises(NoRouteError):
+        plan_route(ends, wall, box, 1.08)
+    # Without the wall only the box limits: c < 1.5 m, so 1.49 m on the lattice.
+    with pytest.raises(NoRouteError) as caught:
+        plan_route(ends, [], box, 1.6)
+    assert caught.value.suggested_clearance == pytest.approx(1.49)
+    plan_route(ends, [], box, 1.49)
+    with pytest.raises(NoRouteError, match="3 m across on z"):
+        plan_route(ends, [], box, 1.5)
+    # A wall with no way through: no clearance works, and the message says so.
+    closed = [Polytope.from_box([-21.0, -0.3, -1.0], [21.0, 0.3, 4.0], name="closed")]
+    with pytest.raises(NoRouteError) as caught:
+        plan_route(ends, closed, box, 1.6)
+    assert caught.value.suggested_clearance is None
+    assert "no clearance of 1 cm or more works; use one below 1.5 m" in caught.value.detail

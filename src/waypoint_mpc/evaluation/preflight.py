@@ -51,7 +51,11 @@ code                                severity  meaning
                                               authority the wind leaves along the leg takes
                                               more than the room: the leg plus the free
                                               distance beyond the waypoint to the
-                                              environment box or the first obstacle
+                                              environment box or the first obstacle; at
+                                              one where it turns, cancelling the closing
+                                              speed on the face the leg heads into, the
+                                              wind blowing into it, takes more than the
+                                              distance from the leg's start to that face
 ``avoidance-off``                   warning   ``beta = 0`` with obstacles: none is avoided
 ``obstacle-outside-environment``    warning   an obstacle lies wholly outside the environment
 ==================================  ========  ================================================
@@ -97,7 +101,19 @@ Decisions:
   along ``e`` to the environment box or the first obstacle on that ray: entering the leg
   at ``v``, not even the whole thrust box stops the vehicle before what lies beyond. A
   warning, not an error: the reference slows down from the leg's start, and the check
-  assumes the worst case of arriving at ``v``.
+  assumes the worst case of arriving at ``v``. At a waypoint where the vehicle does not
+  stop (it turns onto the next leg) the obstacle met is the one the leg heads into: the
+  first face on the same ray, met ``d_ahead`` beyond ``b``, with ``n`` its unit normal
+  (outward, towards the leg; a face of the environment box counts too). When the wind
+  blows into it (``a_d . n < 0``), the leg closes on it at ``v_c = v (-e . n)``, and
+  ``a_n`` is the largest net acceleration along ``n`` (:func:`braking_deceleration`, the
+  disturbance included); the warning (item ``leg j->j+1, obstacles.k (name)``, or
+  ``leg j->j+1, environment``) fires when ``v_c^2 / (2 a_n) > (|b - a| + d_ahead)(-e . n)``,
+  the distance from the leg's start to the face's plane: entering the leg at ``v`` and
+  not turning in time, not even the whole thrust box cancels the closing speed before the
+  face. Faces the wind does not blow into are left to ``braking-distance`` (face mode) and
+  the braking reference. Legs are the mission's as written (with planning on, the route
+  bends them around obstacles at ``c``, whose default is sized with the wind).
 - ``beta = 0``: only ``avoidance-off`` is reported for the obstacles; the face and braking
   checks concern avoidance and are skipped.
 - **Planning.** With ``planning.enabled`` the legs the user wrote are not what flies: the
@@ -832,16 +848,24 @@ def _ray_room(
     direction: FloatArray,
     environment: EnvironmentBox,
     obstacles: ObstacleSet,
-) -> tuple[float, str]:
+) -> tuple[float, str, FloatArray]:
     """Free distance [m] from ``origin`` along the unit ``direction`` to the environment box's
-    boundary or the first obstacle on the ray, and what it meets there."""
+    boundary or the first obstacle on the ray, what it meets there, and the unit normal of
+    the face it meets, pointing back into free space (3,)."""
     ahead, what = math.inf, "the environment box"
+    normal = -np.asarray(direction, dtype=float)
     for i in range(3):
         d = float(direction[i])
         if d > 1e-12:
-            ahead = min(ahead, (float(environment.upper[i]) - float(origin[i])) / d)
+            wall = (float(environment.upper[i]) - float(origin[i])) / d
         elif d < -1e-12:
-            ahead = min(ahead, (float(environment.lower[i]) - float(origin[i])) / d)
+            wall = (float(environment.lower[i]) - float(origin[i])) / d
+        else:
+            continue
+        if wall < ahead:
+            ahead = wall
+            normal = np.zeros(3)
+            normal[i] = -1.0 if d > 0.0 else 1.0
     ahead = max(ahead, 0.0)
     end = origin + ahead * direction
     lo, hi = np.minimum(origin, end), np.maximum(origin, end)
@@ -849,8 +873,9 @@ def _ray_room(
         np.all(obstacles.lower <= hi, axis=1) & np.all(obstacles.upper >= lo, axis=1)
     )
     for k in near.tolist():
-        # Cyrus-Beck: the ray's parameter interval inside obstacle k.
+        # Cyrus-Beck: the ray's parameter interval inside obstacle k, and its entry face.
         t0, t1 = 0.0, ahead
+        entry, entry_t = -1, -math.inf
         start, stop = int(obstacles.face_starts[k]), int(obstacles.face_starts[k + 1])
         for r in range(start, stop):
             n, h = obstacles.normals[r], float(obstacles.offsets[r])
@@ -866,9 +891,12 @@ def _ray_room(
                 t1 = min(t1, t)
             else:
                 t0 = max(t0, t)
+                if t > entry_t:
+                    entry, entry_t = r, t
         if t0 <= t1 and t0 < ahead:
             ahead, what = t0, f"obstacle {k}"
-    return ahead, what
+            normal = np.array(obstacles.normals[entry], dtype=float)
+    return ahead, what, normal
 
 
 def _check_wind_braking(
@@ -880,41 +908,98 @@ def _check_wind_braking(
     labels: list[str],
     accel: tuple[FloatArray, FloatArray, FloatArray],
 ) -> None:
-    """``braking-wind`` (module docstring): stop waypoints the wind leaves too little room."""
-    lower, upper, wind = accel
+    """``braking-wind`` (module docstring): stop waypoints the wind leaves too little room,
+    and faces a leg heads into downwind at a waypoint where the vehicle does not stop."""
+    wind = accel[2]
     if not np.any(wind):
         return
     mission = scenario.mission
     holds = mission.holds_s or []
+    speeds = mission.leg_speeds or []
     last = waypoints.shape[0] - 1
     for j in range(last):
-        stop = j + 1 == last or (j + 1 < len(holds) and holds[j + 1] > 0.0)
-        if not stop:
-            continue
         a, b = waypoints[j], waypoints[j + 1]
         length = float(np.linalg.norm(b - a))
         if length == 0.0:
             continue
         e = (b - a) / length
-        speeds = mission.leg_speeds or []
         leg_speed = speeds[j] if j < len(speeds) else None
         v = float(leg_speed if leg_speed is not None else mission.speed)
-        decel = braking_deceleration(lower, upper, -e, wind)
-        if decel <= 0.0:
-            continue  # disturbance-uncompensable says why
-        needed = v * v / (2.0 * decel)
-        ahead, what = _ray_room(b, e, environment, obstacles)
+        ahead, what, normal = _ray_room(b, e, environment, obstacles)
         if what.startswith("obstacle "):
             what = labels[int(what.split()[1])]
-        if needed <= length + ahead:
-            continue
-        slower = math.sqrt(2.0 * decel * (length + ahead))
-        out.warning(
-            CheckCode.BRAKING_WIND,
-            f"mission.waypoints.{j + 1}",
-            f"stopping here from {v:.3g} m/s against the disturbance takes {needed:.3g} m at "
-            f"the {decel:.3g} m/s^2 the wind leaves along leg {j}->{j + 1}, but the leg is "
-            f"{length:.3g} m and {what} lies {ahead:.3g} m beyond the waypoint: arriving at "
-            f"speed the vehicle cannot stop before it; lower the leg's speed to <= "
-            f"{slower:.3g} m/s or move the waypoint away from it",
-        )
+        stop = j + 1 == last or (j + 1 < len(holds) and holds[j + 1] > 0.0)
+        if stop:
+            _check_stop_braking(out, j, v, length, e, ahead, what, accel)
+        else:
+            _check_face_ahead(out, j, v, length, e, ahead, what, normal, accel)
+
+
+def _check_stop_braking(
+    out: _Collector,
+    j: int,
+    v: float,
+    length: float,
+    e: FloatArray,
+    ahead: float,
+    what: str,
+    accel: tuple[FloatArray, FloatArray, FloatArray],
+) -> None:
+    """``braking-wind`` at the stop waypoint ending leg ``j`` (flown at ``v`` along ``e``,
+    ``length`` long, ``what`` lying ``ahead`` beyond it)."""
+    lower, upper, wind = accel
+    decel = braking_deceleration(lower, upper, -e, wind)
+    if decel <= 0.0:
+        return  # disturbance-uncompensable says why
+    needed = v * v / (2.0 * decel)
+    if needed <= length + ahead:
+        return
+    slower = math.sqrt(2.0 * decel * (length + ahead))
+    out.warning(
+        CheckCode.BRAKING_WIND,
+        f"mission.waypoints.{j + 1}",
+        f"stopping here from {v:.3g} m/s against the disturbance takes {needed:.3g} m at "
+        f"the {decel:.3g} m/s^2 the wind leaves along leg {j}->{j + 1}, but the leg is "
+        f"{length:.3g} m and {what} lies {ahead:.3g} m beyond the waypoint: arriving at "
+        f"speed the vehicle cannot stop before it; lower the leg's speed to <= "
+        f"{slower:.3g} m/s or move the waypoint away from it",
+    )
+
+
+def _check_face_ahead(
+    out: _Collector,
+    j: int,
+    v: float,
+    length: float,
+    e: FloatArray,
+    ahead: float,
+    what: str,
+    normal: FloatArray,
+    accel: tuple[FloatArray, FloatArray, FloatArray],
+) -> None:
+    """``braking-wind`` for the face leg ``j`` heads into beyond a waypoint where the
+    vehicle turns (module docstring): ``normal`` is the face's, pointing back at the leg."""
+    lower, upper, wind = accel
+    cosine = -float(e @ normal)  # > 0: the leg closes on the face
+    if cosine <= 1e-12 or float(wind @ normal) >= 0.0:
+        return  # the wind does not blow into the face: braking-wind is not the concern
+    decel = braking_deceleration(lower, upper, normal, wind)
+    if decel <= 0.0:
+        return  # disturbance-uncompensable says why
+    closing = v * cosine
+    needed = closing * closing / (2.0 * decel)
+    room = (length + ahead) * cosine  # the face's plane from the leg's start
+    if needed <= room:
+        return
+    slower = math.sqrt(2.0 * decel * room) / cosine
+    where = "environment" if what == "the environment box" else what
+    out.warning(
+        CheckCode.BRAKING_WIND,
+        f"leg {j}->{j + 1}, {where}",
+        f"the leg heads into a face of {what} (normal {_fmt(normal)}) {ahead:.3g} m beyond "
+        f"waypoint {j + 1}, with the wind blowing into it: closing on it at {closing:.3g} m/s "
+        f"(at {v:.3g} m/s), cancelling that at the {decel:.3g} m/s^2 the wind leaves along "
+        f"the normal takes {needed:.3g} m, but the face is {room:.3g} m from the leg's start: "
+        f"arriving at speed and not turning in time the vehicle meets it; lower the leg's "
+        f"speed to <= {slower:.3g} m/s or move the waypoint away from it",
+    )

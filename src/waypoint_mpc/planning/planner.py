@@ -859,6 +859,33 @@ def plan_route(
     )
 
 
+def _largest_clearance_below(limit: float, plan: Callable[[float], Route]) -> float | None:
+    """The largest clearance [m] on the centimetre lattice, strictly below ``limit`` [m],
+    with which ``plan`` finds a route (bisection: the free space shrinks as the clearance
+    grows, so existence is monotone), or None when not even 1 cm works."""
+
+    def works(cm: int) -> bool:
+        try:
+            plan(cm / 100.0)
+        except NoRouteError:
+            return False
+        return True
+
+    top = math.ceil(limit * 100.0) - 1  # [cm] the largest lattice value below the limit
+    if top < 1:
+        return None
+    if works(top):
+        return top / 100.0
+    low, high = 0, top  # [cm] low works (0: nothing tried yet), high fails
+    while high - low > 1:
+        middle = (low + high) // 2
+        if works(middle):
+            low = middle
+        else:
+            high = middle
+    return low / 100.0 if low >= 1 else None
+
+
 def _plan_route(
     waypoints: ArrayLike,
     obstacles: Sequence[Polytope],
@@ -894,12 +921,27 @@ def _plan_route(
     thinnest = float(np.min(upper - lower))
     if thinnest <= 2.0 * c:
         axis = "xyz"[int(np.argmin(upper - lower))]
+        best = None
+        if not probe:
+            best = _largest_clearance_below(
+                0.5 * thinnest,
+                lambda trial: _plan_route(
+                    W, obstacles, environment, trial, edge_spacing=edge_spacing,
+                    max_edge_samples=max_edge_samples, corridors=False, corridor_radius=None,
+                    corridor_margin=corridor_margin, item_prefix=item_prefix, probe=True,
+                ),
+            )  # fmt: skip
+        advice = (
+            f"the largest clearance that works is c = {best:.4g} m (to 1 cm)"
+            if best is not None
+            else f"no clearance of 1 cm or more works; use one below {0.5 * thinnest:.4g} m"
+        )
         raise NoRouteError(
             "environment",
             "clearance-too-large",
             f"the environment box is {thinnest:.4g} m across on {axis}: keeping c = {c:.4g} m "
-            f"from both sides leaves no room; use a clearance below {0.5 * thinnest:.4g} m",
-            suggested_clearance=0.25 * thinnest,
+            f"from both sides leaves no room; {advice}",
+            suggested_clearance=best,
         )
     scene = Scene(obstacles, environment, c, spacing, max_edge_samples)
     planner = _Planner(W, scene, item_prefix, probe)

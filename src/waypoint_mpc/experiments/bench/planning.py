@@ -19,6 +19,8 @@ beforehand); the compiled kernels are loaded by one untimed warm-up call first.
   ``2c + 1 cm`` to ``5c`` wide, walls of 2 to 6 boxes, turned or not, one or two deep; a
   route keeping c exists in each by construction) that the planner finds a route for
   keeping c; ``openings_plan_s_max`` the slowest of them.
+- ``openings_flown_*``: the same missions planned and flown on both plants
+  (:mod:`~waypoint_mpc.experiments.bench.opening_flights`).
 - ``path_length_ratio_vs_grid``: the largest ratio, over a few small worlds, of the
   planner's length to a grid-search optimum (26-connected Dijkstra on a 0.5 m grid of the
   points at exact distance >= c from every obstacle, then string-pulled with the same exact
@@ -194,6 +196,8 @@ def opening_benchmarks() -> dict[str, float]:
 
 def planning_benchmarks() -> dict[str, float]:
     """The figures of the module docstring."""
+    from waypoint_mpc.experiments.bench.opening_flights import opening_flight_benchmarks
+
     warm = random_world(0, n_obstacles=(15, 15))
     plan_route(warm.waypoints, warm.obstacles, warm.environment, 1.0)
     times = []
@@ -226,4 +230,5 @@ def planning_benchmarks() -> dict[str, float]:
         ),
         "path_length_ratio_vs_grid": float(max(ratios)),
         **opening_benchmarks(),
+        **opening_flight_benchmarks(),
     }

@@ -125,7 +125,8 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
         ("full quadrotor closed loop and RotorPy", quadrotor_benchmark),
         ("controller step per avoidance mode (roof-inspection)", avoidance_benchmarks),
         (
-            "route planning: 15 obstacles, 1,000 buildings, against a grid search, openings",
+            "route planning: 15 obstacles, 1,000 buildings, against a grid search, openings "
+            "(planned, and flown on both plants)",
             planning_benchmarks,
         ),
         ("sweep engine: 200 point-mass missions, serial and on 2 Dask workers", sweep_benchmarks),
