@@ -30,6 +30,7 @@ beforehand); the compiled kernels are loaded by one untimed warm-up call first.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -194,7 +195,7 @@ def opening_benchmarks() -> dict[str, float]:
     }
 
 
-def planning_benchmarks() -> dict[str, float]:
+def planning_benchmarks() -> dict[str, Any]:
     """The figures of the module docstring."""
     from waypoint_mpc.experiments.bench.opening_flights import opening_flight_benchmarks
 
