@@ -323,3 +323,31 @@ def test_a_box_thinner_than_2c_suggests_the_largest_clearance_that_works() -> No
         plan_route(ends, closed, box, 1.6)
     assert caught.value.suggested_clearance is None
     assert "no clearance of 1 cm or more works; use one below 1.5 m" in caught.value.detail
+
+
+def test_a_window_that_is_a_shortcut_past_a_way_round_is_taken() -> None:
+    # The wall leaves a way round at x > 16 m (free core 17.13 to 18.87 m); the first tier
+    # finds it, and the opening nodes give the shorter route through the 4 m window.
+    lo, hi = ENV.lower, ENV.upper
+    walls = [
+        Polytope.from_box([lo[0] - 1, -0.25, -1], [-2, 0.25, hi[2] + 1], name="left"),
+        Polytope.from_box([2, -0.25, -1], [16, 0.25, hi[2] + 1], name="right"),
+        Polytope.from_box([-2, -0.25, -1], [2, 0.25, 6], name="below"),
+        Polytope.from_box([-2, -0.25, 10], [2, 0.25, hi[2] + 1], name="above"),
+    ]
+    start, goal = np.array([8.0, -10.0, 3.0]), np.array([4.0, 10.0, 14.0])
+    route = plan_route([start, goal], walls, ENV, C)
+    assert_route_keeps(route, C)
+    # Any way round passes the wall's plane at x >= 16 m: no shorter than the best such
+    # broken line (closed form per z, minimised over a fine z grid).
+    z = np.linspace(0.0, 20.0, 20001)
+    round_m = np.min(np.hypot(np.hypot(16 - start[0], start[1]), z - start[2]) + np.hypot(
+        np.hypot(16 - goal[0], goal[1]), z - goal[2]
+    ))  # fmt: skip
+    assert route.length_m < round_m
+    crossing = [
+        a + (0.0 - a[1]) / (b[1] - a[1]) * (b - a)
+        for a, b in zip(route.waypoints[:-1], route.waypoints[1:], strict=True)
+        if a[1] * b[1] <= 0.0 and a[1] != b[1]
+    ]
+    assert len(crossing) == 1 and abs(crossing[0][0]) <= 2.0 - C + 1e-6

@@ -19,9 +19,12 @@ edge, at distance ``c + delta`` from both obstacles. A passage bent by a third o
 is cut on that edge where the third inflation begins. Two boxes meet in a box (closed
 form); general polytopes in a small convex hull.
 
-These nodes are a second tier: the planner adds them only when the graph of the first
-tier (all obstacles, every node) has no path, so every route found without them is
-unchanged bit for bit, and a pair polytope is computed only for a leg that needs one.
+These nodes are a second tier: the planner adds them when the graph of the first tier
+(all obstacles, every node) has no path, and to look for a shortcut on a leg whose
+first-tier route is longer than ``1 / (1 - SHORTCUT_GAIN)`` times its straight line
+(``planner.SHORTCUT_GAIN``), taking it only when it is shorter by more than that share;
+so a pair polytope is computed only for a leg that fails or detours, and every other
+route is unchanged bit for bit.
 """
 
 from __future__ import annotations

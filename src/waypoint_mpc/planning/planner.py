@@ -99,6 +99,11 @@ RELAX_TOLERANCE = 1e-10
 exactly at the waypoint, so rounding must not refuse it)."""
 
 _SWEEPS = 30
+SHORTCUT_GAIN = 0.05
+"""Openings as shortcuts (docs/planning.md, "Openings"): a leg whose first-tier route is
+longer than its straight line over ``1 - SHORTCUT_GAIN`` is searched once more with the
+opening nodes inside that route's ellipsoid; the route found replaces it when shorter by
+more than this share, so routes the opening nodes would only shave stay as they were."""
 _IMPROVEMENT = 1e-9
 """[m] a post-processing move must shorten the route by more than this."""
 
@@ -388,11 +393,39 @@ class _Planner:
         meta = [graph.meta(int(j)) for j in path]
         points = self._improve(i, points.copy(), meta)
         length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+        # No route is shorter than the straight leg: a shortcut can only save GAIN of a
+        # route at least 1 / (1 - GAIN) times that long (so nearly straight legs pay nothing).
+        if graph.openings is None and length * (1.0 - SHORTCUT_GAIN) > straight:
+            shortcut = self._opening_shortcut(i, length)
+            if shortcut is not None:
+                points, graph, length, extra_closed = shortcut
+                closed += extra_closed
+                searches += 1
         info = LegInfo(
             i, 0, points.shape[0] - 1, False, length, straight, graph.points.shape[0], closed,
             searches,
         )  # fmt: skip
         return points, info
+
+    def _opening_shortcut(
+        self, i: int, length: float
+    ) -> tuple[FloatArray, _LegGraph, float, int] | None:
+        """Leg ``i`` searched once more with the opening nodes inside the ellipsoid of its
+        first-tier route's ``length`` [m]: the improved route, its graph, its length and
+        the nodes closed, when it is shorter by more than SHORTCUT_GAIN; else None."""
+        graph = self._leg_graph(i, length * (1.0 + 1e-9), openings=True)
+        if not graph.openings:
+            return None
+        result = lazy_astar_grid(graph.points, 0, 1, graph)
+        if result.path is None or result.cost >= length * (1.0 - SHORTCUT_GAIN):
+            return None
+        path = result.path
+        meta = [graph.meta(int(j)) for j in path]
+        points = self._improve(i, graph.points[path].copy(), meta)
+        shorter = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+        if shorter >= length * (1.0 - SHORTCUT_GAIN):
+            return None
+        return points, graph, shorter, result.closed
 
     def _leg_graph(self, i: int, bound: float, openings: bool = False) -> _LegGraph:
         a, b = self.W[i], self.W[i + 1]
@@ -439,15 +472,20 @@ class _Planner:
             chunks.append(every)
             owners.append(owner)
             locals_.append(local)
+        added: int | None = None
         if openings:
             extra = opening_nodes(scene, candidates)
+            if not math.isinf(bound) and extra.shape[0]:
+                reach = np.linalg.norm(extra - a, axis=1) + np.linalg.norm(extra - b, axis=1)
+                extra = extra[reach <= bound]
+            added = int(extra.shape[0])
             chunks.append(extra)
             owners.append(np.full(extra.shape[0], -1, dtype=np.int64))
             locals_.append(np.full(extra.shape[0], -1, dtype=np.int64))
         points = np.ascontiguousarray(np.vstack(chunks))
         return _LegGraph(
             self, points, np.concatenate(owners), np.concatenate(locals_), relax, candidates,
-            member,
+            member, added,
         )  # fmt: skip
 
     # --- post-processing ----------------------------------------------------------------
@@ -668,8 +706,11 @@ class _LegGraph:
         relax: dict[int, _Relax],
         candidates: IntArray,
         member: NDArray[np.bool_],
+        openings: int | None = None,
     ) -> None:
         self.planner = planner
+        # None: the first tier; else the number of opening nodes (the last rows) it holds.
+        self.openings = openings
         self.points = points
         self.owner = owner
         self.local = local
