@@ -928,25 +928,34 @@ def _check_wind_braking(
         ahead, what, normal = _ray_room(b, e, environment, obstacles)
         if what.startswith("obstacle "):
             what = labels[int(what.split()[1])]
+        leg = _LegAhead(j, v, length, e, ahead, what, normal)
         stop = j + 1 == last or (j + 1 < len(holds) and holds[j + 1] > 0.0)
         if stop:
-            _check_stop_braking(out, j, v, length, e, ahead, what, accel)
+            _check_stop_braking(out, leg, accel)
         else:
-            _check_face_ahead(out, j, v, length, e, ahead, what, normal, accel)
+            _check_face_ahead(out, leg, accel)
+
+
+@dataclass(frozen=True, slots=True)
+class _LegAhead:
+    """Leg ``j -> j+1`` as the wind checks see it: flown at ``v`` [m/s] along the unit
+    ``e`` (3,), ``length`` [m] long; ``what`` lies ``ahead`` [m] beyond its end on that ray,
+    met through a face of unit ``normal`` (3,) pointing back at the leg."""
+
+    j: int
+    v: float
+    length: float
+    e: FloatArray
+    ahead: float
+    what: str
+    normal: FloatArray
 
 
 def _check_stop_braking(
-    out: _Collector,
-    j: int,
-    v: float,
-    length: float,
-    e: FloatArray,
-    ahead: float,
-    what: str,
-    accel: tuple[FloatArray, FloatArray, FloatArray],
+    out: _Collector, leg: _LegAhead, accel: tuple[FloatArray, FloatArray, FloatArray]
 ) -> None:
-    """``braking-wind`` at the stop waypoint ending leg ``j`` (flown at ``v`` along ``e``,
-    ``length`` long, ``what`` lying ``ahead`` beyond it)."""
+    """``braking-wind`` at the stop waypoint ending ``leg``."""
+    j, v, length, e, ahead, what = leg.j, leg.v, leg.length, leg.e, leg.ahead, leg.what
     lower, upper, wind = accel
     decel = braking_deceleration(lower, upper, -e, wind)
     if decel <= 0.0:
@@ -967,18 +976,12 @@ def _check_stop_braking(
 
 
 def _check_face_ahead(
-    out: _Collector,
-    j: int,
-    v: float,
-    length: float,
-    e: FloatArray,
-    ahead: float,
-    what: str,
-    normal: FloatArray,
-    accel: tuple[FloatArray, FloatArray, FloatArray],
+    out: _Collector, leg: _LegAhead, accel: tuple[FloatArray, FloatArray, FloatArray]
 ) -> None:
-    """``braking-wind`` for the face leg ``j`` heads into beyond a waypoint where the
-    vehicle turns (module docstring): ``normal`` is the face's, pointing back at the leg."""
+    """``braking-wind`` for the face ``leg`` heads into beyond a waypoint where the vehicle
+    turns (module docstring)."""
+    j, v, length, e, ahead, what = leg.j, leg.v, leg.length, leg.e, leg.ahead, leg.what
+    normal = leg.normal
     lower, upper, wind = accel
     cosine = -float(e @ normal)  # > 0: the leg closes on the face
     if cosine <= 1e-12 or float(wind @ normal) >= 0.0:
