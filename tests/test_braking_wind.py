@@ -133,6 +133,13 @@ def test_check_warns_of_a_face_a_leg_heads_into_downwind_past_a_turn() -> None:
         CheckCode.BRAKING_WIND
         not in check_scenario(corner_case(turned, "mission.speed=2.9")).codes()
     )
+    # A face of the environment box counts too: the wall x = 100 lies 3.6 m beyond a turn
+    # 6.4 m from the start, 10 m in all < 13.2 m.
+    walled = scenario("mission.waypoints=[[90, 50, 10], [96.4, 50, 10], [96.4, 80, 10]]")
+    found = [f for f in check_scenario(walled).findings if f.code is CheckCode.BRAKING_WIND]
+    assert [f.item for f in found] == ["leg 0->1, environment"]
+    assert "a face of the environment box (normal [-1, 0, 0])" in found[0].message
+    assert "10 m from the leg's start" in found[0].message
 
 
 def test_no_face_warning_where_the_wind_does_not_push_into_it_or_leaves_enough() -> None:
