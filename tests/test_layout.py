@@ -17,6 +17,7 @@ LAYERS = (
     ("world",),
     ("planning",),
     ("guidance",),
+    ("estimation",),
     ("vehicles",),
     ("simulation",),
     ("scenarios",),

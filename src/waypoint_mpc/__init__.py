@@ -7,6 +7,7 @@ bottom to top, the order ``tests/test_layout.py`` enforces)::
     world        obstacles (convex polytopes) and the flight volume
     planning     routes that keep a clearance from obstacles, and safe flight corridors
     guidance     the embeddable controller: reference, prediction, constraints, QP, commands
+    estimation   the embeddable state estimator: a Kalman filter on IMU and delayed GNSS
     vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
     simulation   the closed loop: the clock, the logs, the exit status
     scenarios    scenario files, their schema and the built-ins

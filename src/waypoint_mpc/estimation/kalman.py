@@ -1,0 +1,333 @@
+"""The Kalman filter on position, velocity and a disturbance acceleration (docs/method.md
+§12), with EKF2's delayed horizon: every IMU tick's state, covariance and inputs are kept
+for ``horizon_s``; a GNSS fix stamped in the past is fused into the state of its own
+instant and the ticks since are re-propagated from it.
+
+Model, per ground axis: ``p' = v``, ``v' = u + d + w_v``, ``d' = w_d``, where ``u`` is the
+commanded acceleration (what the MPC asked for, ``F/m + g``) and ``d`` the acceleration
+the command does not explain (wind, thrust error); ``w_v``, ``w_d`` white, of densities
+``unmodelled_acceleration_density`` and ``disturbance_random_walk``. The accelerometer,
+rotated to the ground with the vehicle's attitude and with gravity added, measures
+``u + d``; a GNSS fix measures ``p`` and ``v``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.estimation import kernels
+from waypoint_mpc.estimation.measurements import GnssFix, ImuSample, finite_vector
+
+FloatArray = NDArray[np.float64]
+
+GRAVITY = 9.81
+"""[m/s^2], as ``guidance.commands.GRAVITY`` (estimation sits beside guidance, not above)."""
+
+NIS_GATE = 27.856
+"""chi^2 with 6 degrees of freedom at 0.9999: a fix whose NIS lies beyond it is an outlier."""
+
+DIVERGED_AFTER = 10
+"""Consecutive outlier fixes after which the filter counts as diverged (its covariance no
+longer describes its error: a sensor fault, or a model far from the vehicle)."""
+
+
+def _non_negative(name: str, value: float, unit: str, positive: bool = False) -> None:
+    ok = math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)
+    if not ok:
+        raise ConfigError(
+            name, value, f"must be a finite number {'>' if positive else '>='} 0 [{unit}]"
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorSettings:
+    """The filter's noise model and its delayed horizon (method.md §12).
+
+    Attributes:
+        gnss_position_sigma_m: a fix's position noise, each axis [m] (> 0).
+        gnss_velocity_sigma_mps: a fix's velocity noise, each axis [m/s] (> 0).
+        accelerometer_sigma_mps2: an IMU sample's acceleration noise, each axis, at the
+            IMU rate [m/s^2] (> 0); with the unmodelled acceleration's share (below).
+        unmodelled_acceleration_density: ``w_v`` [m/s^2/sqrt(Hz)]: what neither ``u`` nor
+            ``d`` explains (the attitude loop's lag on a quadrotor).
+        disturbance_random_walk: ``w_d`` [m/s^3/sqrt(Hz)]: how fast ``d`` may change.
+        initial_position_sigma_m, initial_velocity_sigma_mps,
+        initial_disturbance_sigma_mps2: the prior's spread about the initial state (and
+            ``d = 0``).
+        horizon_s: how far back [s] a fix may be stamped and still be fused (older ones are
+            dropped and counted as stale).
+        gravity: [m/s^2].
+    """
+
+    gnss_position_sigma_m: float = 0.5
+    gnss_velocity_sigma_mps: float = 0.3
+    accelerometer_sigma_mps2: float = 0.35
+    unmodelled_acceleration_density: float = 0.3
+    disturbance_random_walk: float = 0.1
+    initial_position_sigma_m: float = 0.5
+    initial_velocity_sigma_mps: float = 0.3
+    initial_disturbance_sigma_mps2: float = 1.0
+    horizon_s: float = 1.0
+    gravity: float = GRAVITY
+
+    def __post_init__(self) -> None:
+        for name, unit, positive in (
+            ("gnss_position_sigma_m", "m", True),
+            ("gnss_velocity_sigma_mps", "m/s", True),
+            ("accelerometer_sigma_mps2", "m/s^2", True),
+            ("unmodelled_acceleration_density", "m/s^2/sqrt(Hz)", False),
+            ("disturbance_random_walk", "m/s^3/sqrt(Hz)", False),
+            ("initial_position_sigma_m", "m", True),
+            ("initial_velocity_sigma_mps", "m/s", True),
+            ("initial_disturbance_sigma_mps2", "m/s^2", True),
+            ("horizon_s", "s", True),
+            ("gravity", "m/s^2", True),
+        ):
+            _non_negative(f"estimator.{name}", float(getattr(self, name)), unit, positive)
+
+
+@dataclass(frozen=True, slots=True)
+class FixReport:
+    """What :meth:`KalmanEstimator.update` did with a fix: ``fused`` (False for a stale fix,
+    stamped before the horizon), its normalised innovation squared ``nis`` (6 degrees of
+    freedom; NaN when not fused) and the stamp of the tick it was fused at [s]."""
+
+    fused: bool
+    nis: float
+    fused_at: float
+
+
+_CAPACITY_FLOOR = 64
+
+
+class KalmanEstimator:
+    """Position, velocity and disturbance acceleration of a vehicle from IMU and GNSS.
+
+    Args:
+        settings: the noise model and the horizon.
+        position: initial position [m] (3,); velocity: [m/s] (3,); the prior's mean
+            (with ``d = 0``), spread by the settings' initial sigmas.
+        time: the initial time [s].
+
+    ``predict`` once per IMU tick, ``update`` for each GNSS fix with the instant it was
+    measured (its stamp, earlier than the filter's time by the receiver's delay).
+    """
+
+    def __init__(
+        self,
+        settings: EstimatorSettings,
+        position: ArrayLike,
+        velocity: ArrayLike,
+        time: float = 0.0,
+    ) -> None:
+        self.settings = s = settings
+        self._qv2 = s.unmodelled_acceleration_density**2
+        self._qd2 = s.disturbance_random_walk**2
+        self._r_acc = s.accelerometer_sigma_mps2**2
+        self._rp = s.gnss_position_sigma_m**2
+        self._rv = s.gnss_velocity_sigma_mps**2
+        self._capacity = _CAPACITY_FLOOR
+        self._allocate(2 * self._capacity)
+        p = finite_vector("estimator.position", position, "m")
+        v = finite_vector("estimator.velocity", velocity, "m/s")
+        if not math.isfinite(time):
+            raise ConfigError("estimator.time", time, "must be a finite number [s]")
+        self._times[0] = float(time)
+        self._states[0, :, 0] = p
+        self._states[0, :, 1] = v
+        sigmas = (s.initial_position_sigma_m, s.initial_velocity_sigma_mps)
+        prior = np.diag([sigmas[0] ** 2, sigmas[1] ** 2, s.initial_disturbance_sigma_mps2**2])
+        self._covariances[0] = prior
+        self._count = 1
+        self.nis: list[float] = []
+        """Every fused fix's NIS, in the order fused."""
+        self.stale_fixes = 0
+        self._outliers = 0
+
+    def _allocate(self, size: int) -> None:
+        self._times = np.zeros(size)
+        self._states = np.zeros((size, 3, 3))
+        self._covariances = np.zeros((size, 3, 3, 3))
+        self._commands = np.zeros((size, 3))
+        self._accelerations = np.zeros((size, 3))
+        self._measured = np.zeros(size, dtype=np.bool_)
+        self._dts = np.zeros(size)
+
+    # --- the estimate ---------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        """The filter's time [s]: its last tick."""
+        return float(self._times[self._count - 1])
+
+    @property
+    def position(self) -> FloatArray:
+        """[m] (3,), a copy."""
+        return self._states[self._count - 1, :, 0].copy()
+
+    @property
+    def velocity(self) -> FloatArray:
+        """[m/s] (3,), a copy."""
+        return self._states[self._count - 1, :, 1].copy()
+
+    @property
+    def disturbance(self) -> FloatArray:
+        """The disturbance acceleration ``d`` [m/s^2] (3,), a copy."""
+        return self._states[self._count - 1, :, 2].copy()
+
+    @property
+    def covariance(self) -> FloatArray:
+        """Per axis, the covariance of ``[p, v, d]`` (3 axes, 3, 3), a copy."""
+        return self._covariances[self._count - 1].copy()
+
+    @property
+    def diverged(self) -> bool:
+        """The state or covariance is not finite, or the last :data:`DIVERGED_AFTER` fixes
+        were all outliers (NIS beyond :data:`NIS_GATE`)."""
+        last = self._count - 1
+        if not (
+            kernels.all_finite(self._states[last]) and kernels.all_finite(self._covariances[last])
+        ):
+            return True
+        return self._outliers >= DIVERGED_AFTER
+
+    # --- prediction -------------------------------------------------------------------------
+
+    def predict(self, imu: ImuSample | None, dt: float, command: ArrayLike) -> None:
+        """Advance one IMU tick of ``dt`` [s] under the commanded acceleration ``command``
+        [m/s^2] (3,), then fuse ``imu`` (taken at the tick's end; ``None``: no IMU)."""
+        u = finite_vector("estimator.command", command, "m/s^2")
+        if imu is None:
+            self._advance(np.zeros((1, 3)), dt, u, measured=False)
+        else:
+            self._advance(imu.acceleration(self.settings.gravity)[None, :], dt, u, measured=True)
+
+    def predict_many(
+        self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
+    ) -> None:
+        """``predict`` for ``n`` consecutive IMU ticks of ``dt`` [s] under one held command:
+        specific forces (n, 3) [m/s^2], body frame; attitudes (n, 3, 3) body to ground or
+        ``None`` (identity). One compiled call (the simulator's path)."""
+        f = np.asarray(specific_forces, dtype=float)
+        if f.ndim != 2 or f.shape[1] != 3 or not np.all(np.isfinite(f)):
+            raise ConfigError(
+                "imu.specific_force", f.shape, "must be (n, 3) finite numbers [m/s^2]"
+            )
+        a = (
+            f.copy()
+            if attitudes is None
+            else np.einsum("nij,nj->ni", np.asarray(attitudes, float), f)
+        )
+        if not np.all(np.isfinite(a)):
+            raise ConfigError("imu.attitude", "non-finite", "must be finite rotation matrices")
+        a[:, 2] -= self.settings.gravity
+        self._advance(a, dt, finite_vector("estimator.command", command, "m/s^2"), measured=True)
+
+    def _advance(self, accelerations: FloatArray, dt: float, u: FloatArray, measured: bool) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
+        n = accelerations.shape[0]
+        self._capacity = max(self._capacity, math.ceil(self.settings.horizon_s / dt) + 2)
+        if self._count + n > self._times.size:
+            self._make_room(n)
+        first, stop = self._count, self._count + n
+        self._times[first:stop] = self._times[first - 1] + dt * np.arange(1, n + 1)
+        self._commands[first:stop] = u
+        self._accelerations[first:stop] = accelerations
+        self._measured[first:stop] = measured
+        self._dts[first:stop] = dt
+        kernels.replay(
+            self._states,
+            self._covariances,
+            self._commands,
+            self._accelerations,
+            self._measured,
+            self._dts,
+            first,
+            stop,
+            self._qv2,
+            self._qd2,
+            self._r_acc,
+        )
+        self._count = stop
+
+    def _make_room(self, n: int) -> None:
+        """Keep the last ``capacity`` entries (the horizon), in buffers large enough for
+        ``n`` more."""
+        keep = min(self._count, self._capacity)
+        size = max(2 * self._capacity, keep + n + 1)
+        old = (
+            self._times,
+            self._states,
+            self._covariances,
+            self._commands,
+            self._accelerations,
+            self._measured,
+            self._dts,
+        )
+        start = self._count - keep
+        if size != self._times.size:
+            self._allocate(size)
+        for target, source in zip(
+            (
+                self._times,
+                self._states,
+                self._covariances,
+                self._commands,
+                self._accelerations,
+                self._measured,
+                self._dts,
+            ),
+            old,
+            strict=True,
+        ):
+            target[:keep] = source[start : self._count].copy()
+        self._count = keep
+
+    # --- GNSS -----------------------------------------------------------------------------
+
+    def update(self, fix: GnssFix, stamp: float) -> FixReport:
+        """Fuse ``fix``, measured at ``stamp`` [s] (at most the filter's time), into the
+        state of the tick nearest its stamp, then re-propagate the ticks since (method.md
+        §12.3). A fix stamped before the horizon is dropped (``fused`` False)."""
+        if not math.isfinite(stamp):
+            raise ConfigError("gnss.stamp", stamp, "must be a finite time [s]")
+        times = self._times[: self._count]
+        half = 0.5 * float(self._dts[self._count - 1]) if self._count > 1 else 0.0
+        if stamp > times[-1] + half + 1e-9:
+            raise ConfigError(
+                "gnss.stamp",
+                stamp,
+                f"is later than the filter's time {times[-1]:.6g} s: predict up to a fix's "
+                "instant before fusing it",
+            )
+        j = int(np.searchsorted(times, stamp))
+        if j == self._count or (j > 0 and stamp - times[j - 1] < times[j] - stamp):
+            j -= 1
+        if j < 0 or abs(times[j] - stamp) > max(half, 1e-9) + 1e-9:
+            self.stale_fixes += 1
+            return FixReport(False, math.nan, math.nan)
+        nis = kernels.fuse_fix(
+            self._states[j], self._covariances[j], fix.position, fix.velocity, self._rp, self._rv
+        )
+        kernels.replay(
+            self._states,
+            self._covariances,
+            self._commands,
+            self._accelerations,
+            self._measured,
+            self._dts,
+            j + 1,
+            self._count,
+            self._qv2,
+            self._qd2,
+            self._r_acc,
+        )
+        self.nis.append(nis)
+        self._outliers = self._outliers + 1 if not nis <= NIS_GATE else 0
+        return FixReport(True, nis, float(times[j]))
