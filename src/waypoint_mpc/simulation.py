@@ -16,7 +16,11 @@ a disturbance, or thrown by a softened step).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
+import math
+import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,8 +28,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, KalmanEstimator
+from waypoint_mpc.estimation.measurements import GnssFix
+from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
 from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
 from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
+from waypoint_mpc.vehicles.sensors import SensorSimulator, SensorSuite
 from waypoint_mpc.world.environment import EnvironmentBox
 
 FloatArray = NDArray[np.float64]
@@ -38,6 +46,7 @@ class ExitStatus(enum.Enum):
     TIME_LIMIT = "time-limit"
     PLANT_DIVERGED = "plant-diverged"
     LEFT_ENVIRONMENT = "left-environment"
+    ESTIMATOR_DIVERGED = "estimator-diverged"
 
     @property
     def message(self) -> str:
@@ -46,6 +55,10 @@ class ExitStatus(enum.Enum):
             ExitStatus.TIME_LIMIT: "time limit reached before the mission was complete",
             ExitStatus.PLANT_DIVERGED: "the plant diverged (see the events)",
             ExitStatus.LEFT_ENVIRONMENT: "the vehicle left the environment box beyond the margin",
+            ExitStatus.ESTIMATOR_DIVERGED: (
+                "the state estimator diverged: its state is not finite, or its GNSS "
+                "innovations stayed far beyond its noise model (see the events)"
+            ),
         }[self]
 
 
@@ -55,6 +68,7 @@ class EventKind(enum.Enum):
     FALLBACK = "fallback"
     PLANT = "plant"
     OVERSPEED = "overspeed"
+    ESTIMATOR = "estimator"
 
 
 OVERSPEED_FACTOR = 1.5
@@ -92,19 +106,23 @@ class SimulationConfig:
         environment_margin: a run stops once the vehicle is this far outside the
             environment box [m] (the box is a soft constraint, so small excursions are
             possible and are reported, not stopped).
+        command_delay_s: the plant flies each command this long [s] after the controller
+            issued it: a FIFO of whole controller periods (a delay that is not a whole
+            number of periods is refused by :func:`simulate`); 0: none.
     """
 
     max_time: float | None = None
     settle_time: float = 1.0
     settle_speed: float = 0.1
     environment_margin: float = 5.0
+    command_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.max_time is not None and not (np.isfinite(self.max_time) and self.max_time > 0.0):
             raise ConfigError(
                 "simulation.max_time", self.max_time, "must be a finite number > 0 [s] or null"
             )
-        for name in ("settle_time", "settle_speed", "environment_margin"):
+        for name in ("settle_time", "settle_speed", "environment_margin", "command_delay_s"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"simulation.{name}", value, "must be a finite number >= 0")
@@ -155,6 +173,8 @@ class SimulationResult:
     slack_obstacles: FloatArray | None = None
     slack_ground: FloatArray | None = None
     slack_walls: FloatArray | None = None
+    estimation: EstimationLog | None = None
+    """Sensors and estimator: what the controller was fed (``None``: the exact state)."""
 
     @property
     def n_steps(self) -> int:
@@ -192,6 +212,8 @@ class SimulationResult:
         cols["qp_iterations"] = self.iterations
         cols["solve_us"] = self.solve_times * 1e6
         cols["step_us"] = self.step_times * 1e6
+        if self.estimation is not None:
+            cols.update(self.estimation.columns())
         return cols
 
 
@@ -211,6 +233,7 @@ def simulate(
     config: SimulationConfig | None = None,
     initial_position: ArrayLike | None = None,
     initial_velocity: ArrayLike | None = None,
+    sensing: SensingConfig | None = None,
 ) -> SimulationResult:
     """Fly ``controller.mission`` on ``plant`` in closed loop.
 
@@ -224,8 +247,14 @@ def simulate(
         config: limits; defaults to :class:`SimulationConfig`.
         initial_position: [m] (3,); defaults to the first waypoint.
         initial_velocity: [m/s] (3,); defaults to rest.
+        sensing: sensors, estimator and disturbance model (docs/method.md §12); ``None``
+            (and no command delay): the controller reads the plant's exact state.
     """
     cfg = config or SimulationConfig()
+    if sensing is not None or cfg.command_delay_s > 0.0:
+        return _simulate_sensed(
+            controller, plant, cfg, sensing or SensingConfig(), initial_position, initial_velocity
+        )
     mission = controller.mission
     period = controller.config.period
     p0 = (
@@ -456,3 +485,319 @@ class _FlightLog:
             slack_ground=_frozen([d.solution.slack_ground_m for d in ds]),
             slack_walls=_frozen([d.solution.slack_walls_m for d in ds]),
         )
+
+
+# --- sensors, estimator and latency (docs/method.md §12) ----------------------------------
+
+
+class EstimatorKind(enum.Enum):
+    """What the controller reads: the plant's exact state or the Kalman filter's estimate."""
+
+    EXACT = "exact"
+    KALMAN = "kalman"
+
+
+class DisturbanceModel(enum.Enum):
+    """Whether the MPC is handed an estimate of the disturbance acceleration (§12.4)."""
+
+    NONE = "none"
+    ESTIMATED = "estimated"
+
+
+OBSERVER_SETTINGS = EstimatorSettings(
+    gnss_position_sigma_m=0.01,
+    gnss_velocity_sigma_mps=0.01,
+    initial_position_sigma_m=0.01,
+    initial_velocity_sigma_mps=0.01,
+)
+"""The disturbance observer's filter with the exact state (``estimator: exact``,
+``disturbance_model: estimated``): the state, measured each period, as a fix of 1 cm and
+1 cm/s (nominal: a filter needs a noise), no IMU."""
+
+
+@dataclass(frozen=True, slots=True)
+class SensingConfig:
+    """Sensors, estimator and disturbance model of a run.
+
+    Attributes:
+        sensors: the simulated GNSS and IMU; ``None``: ideal (no sensor is simulated).
+        estimator: ``exact`` (the plant's state; sensors, if any, are only logged) or
+            ``kalman`` (the filter of ``waypoint_mpc.estimation`` on the sensors).
+        disturbance_model: ``estimated`` hands the MPC the filter's disturbance (with
+            ``exact``, a disturbance observer's on the exact state).
+        estimator_settings: the filter's noise model; ``None``: the sensors' own figures
+            (``estimator_settings_for``).
+    """
+
+    sensors: SensorSuite | None = None
+    estimator: EstimatorKind = EstimatorKind.EXACT
+    disturbance_model: DisturbanceModel = DisturbanceModel.NONE
+    estimator_settings: EstimatorSettings | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "estimator", EstimatorKind(self.estimator))
+        object.__setattr__(self, "disturbance_model", DisturbanceModel(self.disturbance_model))
+        if self.estimator is EstimatorKind.KALMAN and self.sensors is None:
+            raise ConfigError(
+                "controller.estimator",
+                self.estimator.value,
+                "has no sensors to feed it: set sensors.preset: px4-defaults (or use "
+                "estimator: exact with ideal sensors)",
+            )
+
+    def settings(self) -> EstimatorSettings:
+        if self.estimator_settings is not None:
+            return self.estimator_settings
+        if self.estimator is EstimatorKind.EXACT or self.sensors is None:
+            return OBSERVER_SETTINGS
+        return estimator_settings_for(self.sensors)
+
+
+def estimator_settings_for(sensors: SensorSuite) -> EstimatorSettings:
+    """The filter told the sensors' white-noise figures (as EKF2 is told EKF2_GPS_P_NOISE
+    and the others); a sensor without noise is given a nominal 1 cm, 1 cm/s, 0.01 m/s^2."""
+    g, imu = sensors.gnss, sensors.imu
+    return EstimatorSettings(
+        gnss_position_sigma_m=max(g.position_noise_m, 0.01),
+        gnss_velocity_sigma_mps=max(g.velocity_noise_mps, 0.01),
+        accelerometer_sigma_mps2=max(imu.accelerometer_sigma_mps2, 0.01),
+        initial_position_sigma_m=max(g.position_noise_m, 0.01),
+        initial_velocity_sigma_mps=max(g.velocity_noise_mps, 0.01),
+        horizon_s=max(1.0, 2.0 * g.delay_s + 1.0 / g.rate_hz),
+    )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class EstimationLog:
+    """What a sensed run fed the controller, at the controller samples (K rows).
+
+    Attributes:
+        estimator, disturbance_model: the choices (``EstimatorKind``, ``DisturbanceModel``
+            values).
+        positions, velocities: the state the controller was given (K, 3) [m], [m/s].
+        disturbances: the disturbance acceleration it was given (K, 3) [m/s^2]; NaN with
+            ``disturbance_model: none``.
+        gnss_positions, gnss_velocities: the latest GNSS fix delivered by each step (K, 3);
+            NaN before the first (and without sensors).
+        estimator_times: wall time of the estimator's work per period [s] (K,).
+        nis: the normalised innovation squared of every fused fix (6 degrees of freedom).
+        stale_fixes: fixes older than the filter's horizon when they arrived (dropped).
+    """
+
+    estimator: str
+    disturbance_model: str
+    positions: FloatArray
+    velocities: FloatArray
+    disturbances: FloatArray
+    gnss_positions: FloatArray
+    gnss_velocities: FloatArray
+    estimator_times: FloatArray
+    nis: FloatArray
+    stale_fixes: int
+
+    def columns(self) -> dict[str, Any]:
+        """The ``timeseries.csv`` columns: estimated state and disturbance, measured fix."""
+        cols: dict[str, Any] = {}
+        for pattern, values in (
+            ("{}_est_m", self.positions),
+            ("v{}_est_mps", self.velocities),
+            ("dist_{}_est_mps2", self.disturbances),
+            ("{}_gnss_m", self.gnss_positions),
+            ("v{}_gnss_mps", self.gnss_velocities),
+        ):
+            for i, axis in enumerate("xyz"):
+                cols[pattern.format(axis)] = values[:, i]
+        cols["estimator_us"] = self.estimator_times * 1e6
+        return cols
+
+
+class _Estimation:
+    """The controller's view of the vehicle in a sensed run: the exact state, the Kalman
+    filter on the simulated sensors, or the exact state with a disturbance observer."""
+
+    def __init__(
+        self, sensing: SensingConfig, p0: FloatArray, v0: FloatArray, gravity: float
+    ) -> None:
+        self.sensing = sensing
+        self.sensors = SensorSimulator(sensing.sensors, gravity) if sensing.sensors else None
+        wants_filter = (
+            sensing.estimator is EstimatorKind.KALMAN
+            or sensing.disturbance_model is DisturbanceModel.ESTIMATED
+        )
+        self.filter = KalmanEstimator(sensing.settings(), p0, v0) if wants_filter else None
+        self.delay = sensing.sensors.gnss.delay_s if sensing.sensors else 0.0
+        self.pending: list[tuple[float, float, GnssFix]] = []  # (available at, stamp, fix)
+        self.last_fix = (np.full(3, np.nan), np.full(3, np.nan))
+        self.rows: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]] = []
+        self.times: list[float] = []
+        self.spent = 0.0
+
+    def estimate(self, state: VehicleState) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+        """Position, velocity and (``estimated``) disturbance for this step, logged."""
+        started = time.perf_counter()
+        f = self.filter
+        kalman = self.sensing.estimator is EstimatorKind.KALMAN
+        p = f.position if kalman and f is not None else state.position
+        v = f.velocity if kalman and f is not None else state.velocity
+        d = (
+            f.disturbance
+            if f is not None and self.sensing.disturbance_model is DisturbanceModel.ESTIMATED
+            else None
+        )
+        self.times.append(self.spent + time.perf_counter() - started)
+        self.rows.append((p, v, np.full(3, np.nan) if d is None else d, *self.last_fix))
+        self.spent = 0.0
+        return p, v, d
+
+    def observe(
+        self,
+        start_time: float,
+        start: VehicleState,
+        segment: FlightSegment[Any],
+        command: FloatArray,
+        period: float,
+    ) -> None:
+        """Read the sensors over ``segment`` and advance the estimator to its end."""
+        end = start_time + period
+        readings = None
+        if self.sensors is not None and segment.status is PlantStatus.OK:
+            readings = self.sensors.read(start_time, start.velocity, segment)
+            for stamp, p, v in zip(
+                readings.fix_times, readings.fix_positions, readings.fix_velocities, strict=True
+            ):
+                self.pending.append((float(stamp) + self.delay, float(stamp), GnssFix(p, v)))
+        f = self.filter
+        if f is None or segment.status is not PlantStatus.OK:
+            self._deliver(end, None)
+            return
+        started = time.perf_counter()
+        if self.sensing.estimator is EstimatorKind.KALMAN and readings is not None:
+            forces = readings.specific_forces
+            f.predict_many(forces, readings.attitudes, readings.imu_period, command)
+            self._deliver(end, f)
+        else:  # the disturbance observer: the exact state as a fix each period
+            f.predict(None, period, command)
+            f.update(GnssFix(segment.state.position, segment.state.velocity), f.time)
+            self._deliver(end, None)
+        self.spent = time.perf_counter() - started
+
+    def _deliver(self, now: float, f: KalmanEstimator | None) -> None:
+        """Hand over (and log) the fixes that have arrived by ``now`` [s], in order."""
+        arrived = [item for item in self.pending if item[0] <= now + 1e-9]
+        if not arrived:
+            return
+        self.pending = [item for item in self.pending if item[0] > now + 1e-9]
+        for _, stamp, fix in sorted(arrived, key=lambda item: item[1]):
+            if f is not None:
+                f.update(fix, stamp)
+            self.last_fix = (fix.position, fix.velocity)
+
+    def log(self) -> EstimationLog:
+        K = len(self.rows)
+        parts = [np.array([row[i] for row in self.rows]).reshape(K, 3) for i in range(5)]
+        for a in parts:
+            a.setflags(write=False)
+        f = self.filter
+        kalman = self.sensing.estimator is EstimatorKind.KALMAN
+        return EstimationLog(
+            estimator=self.sensing.estimator.value,
+            disturbance_model=self.sensing.disturbance_model.value,
+            positions=parts[0],
+            velocities=parts[1],
+            disturbances=parts[2],
+            gnss_positions=parts[3],
+            gnss_velocities=parts[4],
+            estimator_times=_frozen(self.times),
+            nis=_frozen(f.nis if f is not None and kalman else []),
+            stale_fixes=f.stale_fixes if f is not None else 0,
+        )
+
+    def divergence(self, end_time: float, log: _FlightLog) -> ExitStatus | None:
+        """ESTIMATOR_DIVERGED, with an event, once the filter counts as diverged."""
+        f = self.filter
+        if f is None or not f.diverged:
+            return None
+        last = f.nis[-1] if f.nis else math.nan
+        log.add(
+            Event(
+                end_time,
+                EventKind.ESTIMATOR,
+                f"the estimator diverged (last NIS {last:.3g}, gate {NIS_GATE:g})",
+                last,
+            )
+        )
+        return ExitStatus.ESTIMATOR_DIVERGED
+
+
+def command_delay_steps(delay: float, period: float) -> int:
+    """``simulation.command_delay_s`` as whole controller periods, or ConfigError."""
+    steps = delay / period
+    k = round(steps)
+    if abs(steps - k) > 1e-9 * max(1.0, steps):
+        raise ConfigError(
+            "simulation.command_delay_s",
+            delay,
+            f"must be a whole number of controller periods ({period:g} s): the command "
+            "FIFO holds whole periods",
+        )
+    return int(k)
+
+
+def _simulate_sensed(
+    controller: GuidanceController,
+    plant: Plant[Any],
+    cfg: SimulationConfig,
+    sensing: SensingConfig,
+    initial_position: ArrayLike | None,
+    initial_velocity: ArrayLike | None,
+) -> SimulationResult:
+    """:func:`simulate` with sensors, an estimator, a disturbance model or a command delay:
+    the same loop and exit checks, with the controller fed the estimate, the plant flying
+    the command issued ``command_delay_s`` earlier, and the estimator's own exit."""
+    mission = controller.mission
+    config = controller.config
+    period = config.period
+    delay_steps = command_delay_steps(cfg.command_delay_s, period)
+    if sensing.sensors is not None:
+        sensing.sensors.check_rates(getattr(plant, "log_rate", 100.0), period)
+    p0 = (
+        mission.waypoints[0]
+        if initial_position is None
+        else np.asarray(initial_position, dtype=float)
+    )
+    v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
+    controller.reset(p0, v0)
+    state = plant.initial_state(p0, v0)
+    max_time = cfg.max_time if cfg.max_time is not None else default_time_limit(controller)
+    max_steps = int(np.ceil(max_time / period - 1e-9))
+    hover = command_from_acceleration(np.zeros(3), config.mass, config.heading, config.gravity)
+    queue: deque[ThrustCommand] = deque([hover] * delay_steps)
+    estimation = _Estimation(sensing, p0, v0, config.gravity)
+    log = _FlightLog.starting_at(state.position, state.velocity)
+    overspeed = _OverspeedWatch(speed_bound(mission.speed))
+    settle = _SettleWatch(mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, cfg)
+    stop: ExitStatus | None = None
+    for k in range(max_steps):
+        t = round(k * period, 12)
+        p, v, d = estimation.estimate(state)
+        out = controller.step(p, v, d)
+        log.record_step(t, out)
+        queue.append(out.command)
+        flown = queue.popleft()
+        start_speed = float(np.linalg.norm(state.velocity))
+        segment = plant.fly(state, flown, t, period)
+        estimation.observe(t, state, segment, flown.acceleration, period)
+        state = segment.state
+        log.record_segment(t, period, segment)
+        log.add(overspeed.observe(t, start_speed, segment))
+        stop = (
+            _plant_exit(segment, t + period, log)
+            or _environment_exit(state.position, config.environment, cfg.environment_margin)
+            or estimation.divergence(t + period, log)
+            or settle.exit(t + period, out.diagnostics.finished, state)
+        )
+        if stop is not None:
+            break
+    log.add(overspeed.close())
+    result = log.result(plant.name, stop or ExitStatus.TIME_LIMIT, controller.model.horizon)
+    return dataclasses.replace(result, estimation=estimation.log())

@@ -126,11 +126,19 @@ class KalmanEstimator:
         time: float = 0.0,
     ) -> None:
         self.settings = s = settings
-        self._qv2 = s.unmodelled_acceleration_density**2
-        self._qd2 = s.disturbance_random_walk**2
-        self._r_acc = s.accelerometer_sigma_mps2**2
-        self._rp = s.gnss_position_sigma_m**2
-        self._rv = s.gnss_velocity_sigma_mps**2
+        # [qv2, qd2, r_imu, gravity, r_position, r_velocity], as the kernels take them
+        self._noise = np.array(
+            [
+                s.unmodelled_acceleration_density**2,
+                s.disturbance_random_walk**2,
+                s.accelerometer_sigma_mps2**2,
+                s.gravity,
+                s.gnss_position_sigma_m**2,
+                s.gnss_velocity_sigma_mps**2,
+            ]
+        )
+        self._identity = np.zeros((0, 3, 3))
+        self._no_force = np.zeros((1, 3))
         self._capacity = _CAPACITY_FLOOR
         self._allocate(2 * self._capacity)
         p = finite_vector("estimator.position", position, "m")
@@ -190,11 +198,8 @@ class KalmanEstimator:
         """The state or covariance is not finite, or the last :data:`DIVERGED_AFTER` fixes
         were all outliers (NIS beyond :data:`NIS_GATE`)."""
         last = self._count - 1
-        if not (
-            kernels.all_finite(self._states[last]) and kernels.all_finite(self._covariances[last])
-        ):
-            return True
-        return self._outliers >= DIVERGED_AFTER
+        total = float(self._states[last].sum()) + float(self._covariances[last].sum())
+        return not math.isfinite(total) or self._outliers >= DIVERGED_AFTER
 
     # --- prediction -------------------------------------------------------------------------
 
@@ -203,9 +208,26 @@ class KalmanEstimator:
         [m/s^2] (3,), then fuse ``imu`` (taken at the tick's end; ``None``: no IMU)."""
         u = finite_vector("estimator.command", command, "m/s^2")
         if imu is None:
-            self._advance(np.zeros((1, 3)), dt, u, measured=False)
+            self._check_dt(dt, 1)
+            first = self._count
+            self._times[first] = self._times[first - 1] + dt
+            self._commands[first] = u
+            self._measured[first] = False
+            self._dts[first] = dt
+            kernels.replay(
+                self._states,
+                self._covariances,
+                self._commands,
+                self._accelerations,
+                self._measured,
+                self._dts,
+                first,
+                first + 1,
+                self._noise,
+            )
+            self._count += 1
         else:
-            self._advance(imu.acceleration(self.settings.gravity)[None, :], dt, u, measured=True)
+            self.predict_many(imu.specific_force[None, :], imu.attitude[None, :, :], dt, u)
 
     def predict_many(
         self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
@@ -213,48 +235,49 @@ class KalmanEstimator:
         """``predict`` for ``n`` consecutive IMU ticks of ``dt`` [s] under one held command:
         specific forces (n, 3) [m/s^2], body frame; attitudes (n, 3, 3) body to ground or
         ``None`` (identity). One compiled call (the simulator's path)."""
-        f = np.asarray(specific_forces, dtype=float)
-        if f.ndim != 2 or f.shape[1] != 3 or not np.all(np.isfinite(f)):
-            raise ConfigError(
-                "imu.specific_force", f.shape, "must be (n, 3) finite numbers [m/s^2]"
-            )
-        a = (
-            f.copy()
-            if attitudes is None
-            else np.einsum("nij,nj->ni", np.asarray(attitudes, float), f)
-        )
-        if not np.all(np.isfinite(a)):
-            raise ConfigError("imu.attitude", "non-finite", "must be finite rotation matrices")
-        a[:, 2] -= self.settings.gravity
-        self._advance(a, dt, finite_vector("estimator.command", command, "m/s^2"), measured=True)
-
-    def _advance(self, accelerations: FloatArray, dt: float, u: FloatArray, measured: bool) -> None:
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
-        n = accelerations.shape[0]
-        self._capacity = max(self._capacity, math.ceil(self.settings.horizon_s / dt) + 2)
-        if self._count + n > self._times.size:
-            self._make_room(n)
-        first, stop = self._count, self._count + n
-        self._times[first:stop] = self._times[first - 1] + dt * np.arange(1, n + 1)
-        self._commands[first:stop] = u
-        self._accelerations[first:stop] = accelerations
-        self._measured[first:stop] = measured
-        self._dts[first:stop] = dt
-        kernels.replay(
+        f = np.ascontiguousarray(specific_forces, dtype=np.float64)
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise ConfigError("imu.specific_force", f.shape, "must be (n, 3) [m/s^2]")
+        R = self._identity if attitudes is None else np.ascontiguousarray(attitudes, np.float64)
+        if attitudes is not None and R.shape != (f.shape[0], 3, 3):
+            raise ConfigError("imu.attitude", R.shape, "must be (n, 3, 3), one per sample")
+        u = np.ascontiguousarray(command, dtype=np.float64)
+        if u.shape != (3,):
+            raise ConfigError("estimator.command", command, "must be 3 numbers [m/s^2]")
+        self._check_dt(dt, f.shape[0])
+        ok = kernels.advance(
+            self._times,
             self._states,
             self._covariances,
             self._commands,
             self._accelerations,
             self._measured,
             self._dts,
-            first,
-            stop,
-            self._qv2,
-            self._qd2,
-            self._r_acc,
+            self._count,
+            f,
+            R,
+            attitudes is not None,
+            u,
+            dt,
+            self._noise,
         )
-        self._count = stop
+        if not ok:
+            raise ConfigError(
+                "imu.specific_force",
+                {"specific_forces": f.tolist(), "command": u.tolist()},
+                "must be (n, 3) finite numbers [m/s^2], with a finite command and attitude "
+                "(a sensor fault?); the filter was left unchanged",
+            )
+        self._count += f.shape[0]
+
+    def _check_dt(self, dt: float, n: int) -> None:
+        """Refuse a bad interval; make room in the buffers for ``n`` more ticks."""
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
+        if self._capacity * dt < self.settings.horizon_s:
+            self._capacity = math.ceil(self.settings.horizon_s / dt) + 2
+        if self._count + n > self._times.size:
+            self._make_room(n)
 
     def _make_room(self, n: int) -> None:
         """Keep the last ``capacity`` entries (the horizon), in buffers large enough for
@@ -297,37 +320,32 @@ class KalmanEstimator:
         §12.3). A fix stamped before the horizon is dropped (``fused`` False)."""
         if not math.isfinite(stamp):
             raise ConfigError("gnss.stamp", stamp, "must be a finite time [s]")
-        times = self._times[: self._count]
+        last = float(self._times[self._count - 1])
         half = 0.5 * float(self._dts[self._count - 1]) if self._count > 1 else 0.0
-        if stamp > times[-1] + half + 1e-9:
+        if stamp > last + half + 1e-9:
             raise ConfigError(
                 "gnss.stamp",
                 stamp,
-                f"is later than the filter's time {times[-1]:.6g} s: predict up to a fix's "
+                f"is later than the filter's time {last:.6g} s: predict up to a fix's "
                 "instant before fusing it",
             )
-        j = int(np.searchsorted(times, stamp))
-        if j == self._count or (j > 0 and stamp - times[j - 1] < times[j] - stamp):
-            j -= 1
-        if j < 0 or abs(times[j] - stamp) > max(half, 1e-9) + 1e-9:
-            self.stale_fixes += 1
-            return FixReport(False, math.nan, math.nan)
-        nis = kernels.fuse_fix(
-            self._states[j], self._covariances[j], fix.position, fix.velocity, self._rp, self._rv
-        )
-        kernels.replay(
+        j, nis = kernels.fuse_delayed(
+            self._times,
             self._states,
             self._covariances,
             self._commands,
             self._accelerations,
             self._measured,
             self._dts,
-            j + 1,
             self._count,
-            self._qv2,
-            self._qd2,
-            self._r_acc,
+            float(stamp),
+            fix.position,
+            fix.velocity,
+            self._noise,
         )
+        if j < 0:
+            self.stale_fixes += 1
+            return FixReport(False, math.nan, math.nan)
         self.nis.append(nis)
         self._outliers = self._outliers + 1 if not nis <= NIS_GATE else 0
-        return FixReport(True, nis, float(times[j]))
+        return FixReport(True, nis, float(self._times[j]))

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.evaluation import path_kernels
+from waypoint_mpc.evaluation.estimation_report import estimation_figures, tracking_error_rms
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import EventKind, ExitStatus, SimulationResult
@@ -54,6 +55,7 @@ class Verdict(enum.Enum):
     """How the mission went, worst first when several apply (the headline names them all)."""
 
     DIVERGED = "diverged"
+    ESTIMATOR_DIVERGED = "estimator-diverged"
     LEFT_ENVIRONMENT = "left-environment"
     COLLIDED = "collided"
     WAYPOINTS_MISSED = "waypoints-missed"
@@ -176,6 +178,12 @@ class RunSummary:
     verdict: Verdict
     failures: list[Verdict]
     verdict_message: str
+    tracking_error_rms_m: float = 0.0
+    estimation_error_rms_m: float | None = None
+    estimation_error_rms_mps: float | None = None
+    nis_mean: float | None = None
+    innovations_consistent: bool | None = None
+    estimator_us_median: float | None = None
 
     @property
     def passed(self) -> bool:
@@ -491,6 +499,8 @@ def _verdict(
     failures: list[tuple[Verdict, str]] = []
     if result.exit_status is ExitStatus.PLANT_DIVERGED:
         failures.append((Verdict.DIVERGED, "diverged"))
+    if result.exit_status is ExitStatus.ESTIMATOR_DIVERGED:
+        failures.append((Verdict.ESTIMATOR_DIVERGED, "the state estimator diverged"))
     if excursion > ENVIRONMENT_TOLERANCE:
         failures.append(
             (Verdict.LEFT_ENVIRONMENT, f"left the environment (by up to {excursion:.2f} m)")
@@ -605,4 +615,6 @@ def summarize(
         verdict=failures[0] if failures else Verdict.COMPLETE,
         failures=failures,
         verdict_message=headline,
+        tracking_error_rms_m=tracking_error_rms(result, mission),
+        **asdict(estimation_figures(result)),
     )

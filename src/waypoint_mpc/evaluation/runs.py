@@ -81,7 +81,8 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     controller = plan.build_controller(scenario)
     plant = scenario.build_plant()
     started = time.perf_counter()
-    result = simulate(controller, plant, scenario.build_simulation_config())
+    config, sensing = scenario.build_simulation_config(), scenario.build_sensing()
+    result = simulate(controller, plant, config, sensing=sensing)
     wall = time.perf_counter() - started
     summary = summarize_flight(scenario, plan, controller, result)
     return RunOutcome(
@@ -104,4 +105,4 @@ def warm_up(scenario: Scenario, plan: FlightPlan) -> None:
     config = dataclasses.replace(
         scenario.build_simulation_config(), max_time=controller.config.period
     )
-    simulate(controller, scenario.build_plant(), config)
+    simulate(controller, scenario.build_plant(), config, sensing=scenario.build_sensing())

@@ -350,6 +350,7 @@ class GuidanceController:
         self.H = cost_hessian(self.model, config.control_weight)
         self.acceleration_box = config.acceleration_box
         self.braking_box = config.braking_box
+        self._disturbed = False
         self._env_lower = config.environment.lower
         self._env_upper = config.environment.upper
         self._no_faces = (np.zeros((0, 3)), np.zeros(0))
@@ -667,7 +668,7 @@ class GuidanceController:
         )
 
     def _prepare(
-        self, p: FloatArray, x: FloatArray
+        self, p: FloatArray, x: FloatArray, previous: FloatArray | None = None
     ) -> tuple[TargetState, tuple[FaceChoice, ...], FloatArray, GuidanceQP]:
         """Switching, reference, perception and face rule, QP: everything before the solve,
         from the position ``p`` (3,) and state ``x = [p; v]`` (6,), without changing state.
@@ -684,10 +685,16 @@ class GuidanceController:
             p, target, speed, cfg.period, cfg.horizon, progress.finished or hover
         )
         faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
-        z = np.concatenate([x - self._memory[:6], p])
+        z = np.concatenate([x - (self._memory[:6] if previous is None else previous), p])
         return progress, faces, reference, self._qp(z, reference.reshape(-1), faces)
 
-    def _prepare_avoiding(self, p: FloatArray, x: FloatArray) -> AvoidingStep:
+    def _prepare_avoiding(
+        self,
+        p: FloatArray,
+        x: FloatArray,
+        previous: FloatArray | None = None,
+        braking_box: AccelerationBox | None = None,
+    ) -> AvoidingStep:
         """The readable twin of the compiled :func:`step_kernel.prepare_avoiding_step`
         (separating and corridor modes), from the position ``p`` and state ``x = [p; v]``,
         without changing state."""
@@ -700,7 +707,7 @@ class GuidanceController:
             progress = advance_target(self._progress, p, mission)
         corridor = self.mode is AvoidanceMode.CORRIDOR
         leg = active_corridor(self._leg, progress.target, p, self.corridors) if corridor else 0
-        z = np.concatenate([x - self._memory[:6], p])
+        z = np.concatenate([x - (self._memory[:6] if previous is None else previous), p])
         points = shifted_plan(self._plan if self._has_plan else None, self.model.F @ z)
         reach = 0.0 if corridor else perception_reach(cfg.perception_radius, p, points)
         perceived = perceive_along(self.obstacles, p, points, reach)
@@ -723,7 +730,7 @@ class GuidanceController:
             x[3:],
             progress.target,
             mission,
-            self.braking_box,
+            self.braking_box if braking_box is None else braking_box,
             cfg.braking_fraction,
             self._face_margin + BRAKING_BUFFER,
             obstacles=seen,
@@ -748,13 +755,48 @@ class GuidanceController:
         )
         return AvoidingStep(progress, leg, selected, dict(perceived), reference, speed, limits, qp)
 
-    def build_qp(self, position: ArrayLike, velocity: ArrayLike) -> GuidanceQP:
+    def build_qp(
+        self, position: ArrayLike, velocity: ArrayLike, disturbance: ArrayLike | None = None
+    ) -> GuidanceQP:
         """The QP the next :meth:`step` would solve, without changing any state."""
         p = np.asarray(position, dtype=float)
         x = np.concatenate([p, np.asarray(velocity, dtype=float)])
+        previous, brake = None, None
+        if disturbance is not None:
+            previous, brake = self.disturbed_memory(p, x[3:], _disturbance(disturbance))
         if self.mode is AvoidanceMode.FACE:
-            return self._prepare(p, x)[3]
-        return self._prepare_avoiding(p, x).qp
+            return self._prepare(p, x, previous)[3]
+        return self._prepare_avoiding(p, x, previous, brake).qp
+
+    # --- offset-free MPC (docs/method.md §12.4) -------------------------------------------
+
+    def disturbed_memory(
+        self, p: FloatArray, v: FloatArray, d: FloatArray
+    ) -> tuple[FloatArray, AccelerationBox]:
+        """The previous state ``x~_{k-1} = A^-1 (x_k - B (u_{k-1} + d))`` (6,) that makes the
+        incremental model's free response the model's own under ``u_{k-1} + d`` (eq. 12.7),
+        and the braking box shifted by ``d`` (eq. 12.8), for the estimate ``x_k = [p; v]``
+        and the disturbance acceleration ``d`` [m/s^2] (3,)."""
+        T = self.config.period
+        w = self._memory[6:] + d
+        previous = np.concatenate([p - T * v + 0.5 * T * T * w, v - T * w])
+        box = self.acceleration_box
+        return previous, AccelerationBox(lower=box.lower + d, upper=box.upper + d)
+
+    def _use_disturbance(self, p: FloatArray, v: FloatArray, disturbance: ArrayLike | None) -> None:
+        """Hand the compiled step the disturbed previous state and braking box, or (without
+        a disturbance, after one was given) the configured braking box back."""
+        if disturbance is None:
+            if self._disturbed:
+                self.braking_box = brake = self.config.braking_box
+                self._avoid_limits[4], self._avoid_limits[5] = brake.lower, brake.upper
+                self._disturbed = False
+            return
+        previous, brake = self.disturbed_memory(p, v, _disturbance(disturbance))
+        self._memory[:6] = previous
+        self.braking_box = brake
+        self._avoid_limits[4], self._avoid_limits[5] = brake.lower, brake.upper
+        self._disturbed = True
 
     def _choices(self, n_perceived: int) -> tuple[FaceChoice, ...]:
         rows = self._perceived[:n_perceived].tolist()
@@ -771,8 +813,16 @@ class GuidanceController:
         key = tuple((o, f) for o, f in general[:, :2].tolist())
         return key, self._normals[self._starts[general[:, 0]] + general[:, 1]]
 
-    def step(self, position: ArrayLike, velocity: ArrayLike) -> ControlOutput:
+    def step(
+        self, position: ArrayLike, velocity: ArrayLike, disturbance: ArrayLike | None = None
+    ) -> ControlOutput:
         """One sample of the law from the measured position [m] and velocity [m/s] (3,).
+
+        ``disturbance``: an estimate of the disturbance acceleration ``d`` [m/s^2] (3,)
+        (offset-free MPC, docs/method.md §12.4): the prediction starts from the model under
+        ``u_{k-1} + d`` instead of the last measured increment, and the braking reference
+        plans with the acceleration box shifted by ``d`` (in place of
+        ``known_disturbance``). ``None``: the law as without one.
 
         The measured state is checked first: a position or velocity that is not a finite
         3-vector, or beyond any flight (``|position| > MAX_MEASURED_POSITION_M`` = 1e6 m or
@@ -813,6 +863,7 @@ class GuidanceController:
                 f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
                 "on every axis (a sensor fault?); the controller was left unchanged",
             )
+        self._use_disturbance(p, v, disturbance)
         if self.mode is not AvoidanceMode.FACE:
             return self._step_avoiding(p, v, started)
         reference = np.empty((self._N, 3))
@@ -962,6 +1013,21 @@ class GuidanceController:
         )
         self._steps += 1
         return ControlOutput(command, diagnostics)
+
+
+def _disturbance(value: ArrayLike) -> FloatArray:
+    """A disturbance acceleration estimate as a finite (3,) [m/s^2], or ConfigError."""
+    try:
+        d = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        d = np.full(1, np.nan)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(np.abs(d) > 1e3):
+        raise ConfigError(
+            "disturbance estimate",
+            value,
+            "must be 3 finite numbers [m/s^2], |d| <= 1e3 on every axis",
+        )
+    return d
 
 
 @dataclass(frozen=True, slots=True, eq=False)

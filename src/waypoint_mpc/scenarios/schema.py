@@ -51,8 +51,15 @@ from waypoint_mpc.scenarios.sections import (
     SimulationSpec,
     VehicleSpec,
 )
+from waypoint_mpc.scenarios.sensor_specs import SensorsSpec
 from waypoint_mpc.scenarios.timing import route_timing
-from waypoint_mpc.simulation import SimulationConfig
+from waypoint_mpc.simulation import (
+    DisturbanceModel,
+    EstimatorKind,
+    SensingConfig,
+    SimulationConfig,
+    command_delay_steps,
+)
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.obstacle_set import ObstacleSet
@@ -120,6 +127,8 @@ class Scenario(StrictModel):
     """Constant disturbance (wind) force."""
     simulation: SimulationSpec = SimulationSpec()
     """Run limits and plant integration settings."""
+    sensors: SensorsSpec = SensorsSpec()
+    """Simulated GNSS and IMU (docs/method.md §12); ideal by default: the exact state."""
     planning: PlanningSpec = PlanningSpec()
     """Route planning around the obstacles before the flight."""
     geodetic_origin: GeodeticOriginSpec | None = None
@@ -208,12 +217,31 @@ class Scenario(StrictModel):
             softening=SofteningSettings(penalty=c.slack_penalty),
             obstacle_margin=c.obstacle_margin,
             avoidance=c.avoidance,
-            known_disturbance=(
-                float(self.disturbance.force[0]),
-                float(self.disturbance.force[1]),
-                float(self.disturbance.force[2]),
-            ),
+            known_disturbance=self._known_disturbance(),
         )
+
+    def _known_disturbance(self) -> tuple[float, float, float]:
+        """The steady force the braking plans against: the scenario's, unless the MPC
+        estimates the disturbance itself (then it is not told it, docs/method.md §12.4)."""
+        if self.controller.disturbance_model is DisturbanceModel.ESTIMATED:
+            return (0.0, 0.0, 0.0)
+        f = self.disturbance.force
+        return (float(f[0]), float(f[1]), float(f[2]))
+
+    def build_sensing(self) -> SensingConfig | None:
+        """Sensors, estimator and disturbance model; ``None`` when all are off (ideal
+        sensors, exact state, no disturbance model): the loop the study flies."""
+        sensors = self.sensors.build()
+        c = self.controller
+        if (
+            sensors is None
+            and c.estimator is EstimatorKind.EXACT
+            and c.disturbance_model is DisturbanceModel.NONE
+        ):
+            return None
+        if sensors is not None:
+            sensors.check_rates(self.simulation.log_rate, c.period)
+        return SensingConfig(sensors, c.estimator, c.disturbance_model)
 
     def build_controller(self) -> GuidanceController:
         return GuidanceController(
@@ -227,6 +255,7 @@ class Scenario(StrictModel):
             settle_time=s.settle_time,
             settle_speed=s.settle_speed,
             environment_margin=s.environment_margin,
+            command_delay_s=s.command_delay_s,
         )
 
     def build_disturbance(self) -> ConstantForce:
@@ -269,7 +298,9 @@ class Scenario(StrictModel):
             self.build_obstacles()
         else:
             self.build_controller()
-        self.build_simulation_config()
+        config = self.build_simulation_config()
+        command_delay_steps(config.command_delay_s, self.controller.period)
+        self.build_sensing()
         self.build_plant()
 
     def to_yaml(self) -> str:

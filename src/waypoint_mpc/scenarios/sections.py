@@ -33,6 +33,7 @@ from waypoint_mpc.scenarios.field_types import (
     number_range,
 )
 from waypoint_mpc.scenarios.obstacle_specs import HalfspaceSpec
+from waypoint_mpc.simulation import DisturbanceModel, EstimatorKind
 
 
 class PlantKind(enum.Enum):
@@ -196,6 +197,13 @@ class ControllerSpec(StrictModel):
     (per stage, a convex free region given per mission leg, e.g. by a route planner)."""
     thrust: ThrustSpec = ThrustSpec(min=(-1.0, -1.0, 2.0), max=(1.0, 1.0, 19.81))
     """Thrust limits, as a box or as tilt + magnitude."""
+    estimator: EstimatorKind = EstimatorKind.EXACT
+    """What the controller reads: exact (the plant's state) or kalman (the Kalman filter on
+    the simulated sensors, docs/method.md §12; needs sensors)."""
+    disturbance_model: DisturbanceModel = DisturbanceModel.NONE
+    """none, or estimated: the MPC is handed the estimated disturbance acceleration (the
+    filter's, or a disturbance observer's on the exact state) for its prediction and its
+    braking, in place of the scenario's disturbance.force (docs/method.md §12.4)."""
 
 
 class MissionSpec(StrictModel):
@@ -251,6 +259,9 @@ class SimulationSpec(StrictModel):
     """Quadrotor attitude-loop rate [Hz]."""
     integration_step: Annotated[float, number_range(ge=1e-6, le=0.1)] = 1e-3
     """Quadrotor RK4 step [s]."""
+    command_delay_s: Annotated[float, number_range(ge=0.0, le=10.0)] = 0.0
+    """The plant flies each command this long [s] after it was issued: a whole number of
+    controller periods (a FIFO of commands; other values are refused)."""
 
 
 class PlannedRouteSpec(StrictModel):

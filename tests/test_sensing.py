@@ -1,0 +1,259 @@
+"""Sensors, latency, the estimator in the loop and offset-free MPC (docs/method.md §12):
+the ``sensors`` section and its bad input, the sensors' own statistics, the command FIFO,
+the exact path left as it was, the offset a noisy estimate leaves without a disturbance
+model and its removal with one, the wall case without being told the wind, and the
+estimator's own verdict."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.simulation import (
+    EstimatorKind,
+    ExitStatus,
+    SensingConfig,
+    SimulationConfig,
+    simulate,
+)
+from waypoint_mpc.vehicles.base import FlightSegment
+from waypoint_mpc.vehicles.point_mass import PointMassState
+from waypoint_mpc.vehicles.sensors import GnssModel, ImuModel, SensorSimulator, SensorSuite
+
+WAYPOINT = [10.0, 10.0, 5.0]
+HOVER: dict[str, Any] = {
+    "name": "hover-in-wind",
+    "plant": "point-mass",
+    "mission": {"speed": 1.0, "waypoints": [WAYPOINT, [10.0, 10.0, 5.0001]]},
+    "environment": {"min": [0, 0, 0], "max": [20, 20, 20]},
+    "disturbance": {"force": [0.5, 0.0, 0.0]},
+    "planning": {"enabled": False},
+    "simulation": {"max_time": 40, "settle_time": 1000},
+}
+
+
+def scenario(base: dict[str, Any], *overrides: str) -> Scenario:
+    data = base
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    return Scenario.model_validate(data)
+
+
+def test_the_px4_preset_is_ekf2s_defaults_as_densities_at_its_100_hz_step() -> None:
+    suite = scenario(HOVER, "sensors.preset=px4-defaults").sensors.build()
+    assert suite is not None
+    g, imu = suite.gnss, suite.imu
+    # EKF2_GPS_P_NOISE, EKF2_GPS_V_NOISE, EKF2_GPS_DELAY
+    assert (g.position_noise_m, g.velocity_noise_mps, g.delay_s) == (0.5, 0.3, 0.11)
+    # EKF2_ACC_NOISE 0.35, EKF2_GYR_NOISE 0.015, EKF2_ACC_B_NOISE 0.003, EKF2_GYR_B_NOISE
+    # 0.001, each times sqrt(0.01 s); at 100 Hz a sample's noise is EKF2_ACC_NOISE again.
+    assert imu.accelerometer_noise_density == pytest.approx(0.035)
+    assert imu.gyro_noise_density == pytest.approx(0.0015)
+    assert imu.accelerometer_bias_random_walk == pytest.approx(0.0003)
+    assert imu.gyro_bias_random_walk == pytest.approx(0.0001)
+    assert imu.accelerometer_sigma_mps2 == pytest.approx(0.35)
+    over = scenario(HOVER, "sensors.preset=px4-defaults", "sensors.gnss.delay_s=0.2")
+    assert over.sensors.build().gnss.delay_s == 0.2  # type: ignore[union-attr]
+    assert scenario(HOVER).sensors.build() is None  # ideal: no sensors
+
+
+def test_the_sensors_read_the_flight_with_the_noise_they_are_given() -> None:
+    """A point mass accelerating at 1 m/s^2 along x for 20 s: the IMU's samples scatter
+    about the specific force with the density's sigma, the fixes about the path with
+    theirs (4000 IMU and 100 fix samples: the sample sigmas are within 3 % and 15 %)."""
+    suite = SensorSuite(
+        GnssModel(position_noise_m=0.5, velocity_noise_mps=0.3, rate_hz=5.0, delay_s=0.0),
+        ImuModel(
+            accelerometer_noise_density=0.035,
+            accelerometer_bias_random_walk=0.0,
+            rate_hz=100.0,
+        ),
+        seed=3,
+    )
+    sensors = SensorSimulator(suite, gravity=9.81)
+    forces, fixes, truth = [], [], []
+    for k in range(200):
+        t0 = 0.1 * k
+        times = np.linspace(0.01, 0.1, 10)
+        v = np.array([1.0 * t0, 0.0, 0.0]) + np.outer(times, [1.0, 0.0, 0.0])
+        p = np.outer(0.5 * (t0 + times) ** 2, [1.0, 0.0, 0.0])
+        segment = FlightSegment(PointMassState(p[-1], v[-1]), times, p, v)
+        r = sensors.read(t0, np.array([t0, 0.0, 0.0]), segment)
+        forces.append(r.specific_forces)
+        fixes.append(
+            r.fix_positions - p[np.isin(np.round(times + t0, 9), np.round(r.fix_times, 9))]
+        )
+        truth.append(r.fix_times)
+    f = np.vstack(forces) - np.array([1.0, 0.0, 9.81])
+    assert np.std(f) == pytest.approx(0.35, rel=0.03)
+    e = np.vstack(fixes)
+    assert len(e) == 100 and np.std(e) == pytest.approx(0.5, rel=0.15)
+
+
+def refusal(*overrides: str) -> str:
+    """The message of the ScenarioError that loading ``HOVER`` with ``overrides`` raises."""
+    data = HOVER
+    for assignment in overrides:
+        data = apply_override(data, assignment)
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(data)
+    return str(caught.value)
+
+
+def test_bad_sensing_input_is_refused_with_the_field_and_the_reason() -> None:
+    px4 = "sensors.preset=px4-defaults"
+    cases = [
+        (
+            (px4, "sensors.gnss.position_noise_m=-0.1"),
+            ("sensors.gnss.position_noise_m", "greater than or equal to 0"),
+        ),
+        (
+            (px4, "sensors.imu.gyro_noise_density=-1"),
+            ("sensors.imu.gyro_noise_density", "greater than or equal to 0"),
+        ),
+        ((px4, "sensors.gnss.delay_s=2"), ("sensors.gnss.delay_s", "less than or equal to 1")),
+        (("sensors.gnss.delay_s=0.1",), ("sensors", "ideal sensors have nothing to override")),
+        (
+            ("simulation.command_delay_s=0.05",),
+            ("simulation.command_delay_s", "whole number of controller periods"),
+        ),
+        (("controller.estimator=kalman",), ("controller.estimator", "no sensors to feed it")),
+        (
+            (px4, "sensors.gnss.rate_hz=3"),
+            ("sensors.gnss.rate_hz", "must divide simulation.log_rate"),
+        ),
+        (
+            (px4, "controller.period=0.015"),
+            ("sensors.imu.rate_hz", "whole number of samples per controller period"),
+        ),
+    ]
+    for overrides, (field, reason) in cases:
+        message = refusal(*overrides)
+        assert field in message and reason in message, message
+    with pytest.raises(ConfigError, match=r"sensors\.gnss\.delay_s.*>= 0"):
+        GnssModel(delay_s=-0.01)
+    with pytest.raises(ConfigError, match=r"controller\.estimator.*no sensors"):
+        SensingConfig(estimator=EstimatorKind.KALMAN)
+    controller = scenario(HOVER).build_controller()
+    with pytest.raises(ConfigError, match=r"disturbance estimate.*3 finite numbers"):
+        controller.step(WAYPOINT, [0.0, 0.0, 0.0], [float("nan"), 0.0, 0.0])
+
+
+def test_without_sensing_the_run_is_the_exact_loop_and_a_command_delay_shifts_it() -> None:
+    """No sensors section: the study's loop (no estimation log). A delay of two periods: the
+    plant flies hover for two periods, then the commands of the undelayed run's... own
+    controller, which sees a different state: checked against the FIFO directly."""
+    s = scenario(HOVER, "simulation.max_time=2")
+    assert s.build_sensing() is None
+    plain = run_scenario(s).result
+    assert plain.estimation is None
+    delayed = run_scenario(
+        scenario(HOVER, "simulation.max_time=2", "simulation.command_delay_s=0.2")
+    )
+    r = delayed.result
+    # The first two periods fly the hover command: only the wind accelerates the vehicle.
+    np.testing.assert_allclose(r.velocities[2], [2 * 0.1 * 0.5, 0.0, 0.0], atol=1e-12)
+    # From then on, period k flies the command of step k - 2.
+    a = np.diff(r.velocities, axis=0) / 0.1 - [0.5, 0.0, -9.81] - [0, 0, 9.81]
+    np.testing.assert_allclose(a[2:], r.accelerations[:-2], atol=1e-9)
+
+
+def steady_offset(s: Scenario) -> tuple[float, float]:
+    """(the mean x offset [m] of the state the controller was given, the true one), over
+    the last 30 s of a 40 s hover."""
+    r = run_scenario(s).result
+    given = r.positions if r.estimation is None else r.estimation.positions
+    return float(np.mean(given[100:-1, 0]) - WAYPOINT[0]), float(
+        np.mean(r.positions[100:, 0]) - WAYPOINT[0]
+    )
+
+
+@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
+def test_a_constant_force_leaves_an_offset_without_the_disturbance_model_and_none_with_it(
+    plant: str,
+) -> None:
+    """0.5 N on 1 kg, px4-defaults sensors, the Kalman estimator (seeded). Without the
+    model the MPC reads the disturbance from the last increment of a noisy estimate, whose
+    spikes saturate the 1 m/s^2 horizontal box on one side more than the other: the
+    estimate is held ~0.2-0.3 m downwind. With it the estimate is held at the waypoint
+    (the mean of 300 samples correlated over ~1 s: its sigma is ~0.05 m, so 0.08 m bounds
+    it). On the exact state both are offset-free (the incremental model), the observer's
+    within 1 mm."""
+    sensed = ("sensors.preset=px4-defaults", "controller.estimator=kalman", f"plant={plant}")
+    none, _ = steady_offset(scenario(HOVER, *sensed))
+    held, true = steady_offset(scenario(HOVER, *sensed, "controller.disturbance_model=estimated"))
+    assert none > 0.15 and abs(held) < 0.08, (none, held)
+    assert abs(true) < 0.15  # what is left is the estimate's own error (GNSS noise)
+    _, exact = steady_offset(
+        scenario(
+            HOVER,
+            f"plant={plant}",
+            "controller.disturbance_model=estimated",
+            "simulation.max_time=20",
+        )
+    )
+    assert abs(exact) < 1e-3
+
+
+def test_the_wall_case_completes_with_the_estimated_disturbance_and_no_known_wind() -> None:
+    from tests.test_braking_wind import WALL_CASE
+
+    s = scenario(WALL_CASE, "controller.disturbance_model=estimated")
+    assert s.build_controller_config().known_disturbance == (0.0, 0.0, 0.0)
+    outcome = run_scenario(s)
+    assert outcome.summary.passed, outcome.summary.verdict_message
+    assert float(outcome.result.positions[:, 0].max()) < 100.0
+
+
+def test_a_diverging_filter_ends_the_run_with_its_own_verdict() -> None:
+    """A GNSS bias of 20 m that wanders every second, which the filter (told 0.5 m white
+    noise) cannot explain: ten fixes in a row beyond the gate end the run."""
+    s = scenario(
+        HOVER,
+        "sensors.preset=px4-defaults",
+        "controller.estimator=kalman",
+        "sensors.gnss.bias_sigma_m=20",
+        "sensors.gnss.bias_time_constant_s=0.5",
+    )
+    outcome = run_scenario(s)
+    assert outcome.result.exit_status is ExitStatus.ESTIMATOR_DIVERGED
+    assert outcome.summary.verdict.value == "estimator-diverged"
+    assert any(e.kind.value == "estimator" for e in outcome.result.events)
+
+
+def test_a_sensed_run_logs_estimate_measurement_and_truth_and_sums_them_up() -> None:
+    s = scenario(
+        HOVER,
+        "sensors.preset=px4-defaults",
+        "controller.estimator=kalman",
+        "simulation.max_time=10",
+    )
+    outcome = run_scenario(s)
+    table = outcome.result.table()
+    for column in ("x_est_m", "vz_est_mps", "dist_x_est_mps2", "x_gnss_m", "vy_gnss_mps", "x_m"):
+        assert column in table
+    summary = outcome.summary.to_dict()
+    e = outcome.result.estimation
+    assert e is not None
+    error = e.positions - outcome.result.positions[:-1]
+    assert summary["estimation_error_rms_m"] == pytest.approx(
+        float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+    )
+    assert summary["innovations_consistent"] in (True, False) and summary["nis_mean"] > 0
+    assert summary["tracking_error_rms_m"] > 0
+    # A run on the exact state has no sensing figures.
+    plain = run_scenario(scenario(HOVER, "simulation.max_time=1")).summary.to_dict()
+    assert plain["estimation_error_rms_m"] is None and plain["innovations_consistent"] is None
+
+
+def test_simulate_refuses_a_command_delay_that_is_not_whole_periods() -> None:
+    s = scenario(HOVER)
+    with pytest.raises(ConfigError, match=r"simulation\.command_delay_s"):
+        simulate(s.build_controller(), s.build_plant(), SimulationConfig(command_delay_s=0.15))
