@@ -1,4 +1,4 @@
-"""The Kalman filter of ``estimation`` (docs/method.md §12) against independent answers: a
+"""The Kalman filter of ``estimation`` (docs/method.md §13) against independent answers: a
 case worked by hand, a textbook filter written here, batch least squares over the whole
 run, and the chi^2 consistency of its errors and innovations over a Monte Carlo."""
 
@@ -287,7 +287,7 @@ def test_bad_measurements_are_refused_with_the_field_and_the_reason() -> None:
     with pytest.raises(ConfigError, match=r"(?s)imu\.attitude.*rotation matrix"):
         ImuSample([0.0, 0.0, 9.81], 2.0 * np.eye(3))
     f = KalmanEstimator(SETTINGS, np.zeros(3), np.zeros(3))
-    with pytest.raises(ConfigError, match=r"imu\.specific_force.*\(n, 3\) finite"):
+    with pytest.raises(ConfigError, match=r"(?s)imu\.specific_force.*must be finite numbers"):
         f.predict_many([[0.0, nan, 9.81]], None, 0.01, np.zeros(3))
     with pytest.raises(ConfigError, match=r"estimator\.command"):
         f.predict(None, 0.01, [nan, 0.0, 0.0])

@@ -1,4 +1,4 @@
-"""Offset-free MPC (docs/method.md §12.4): with a disturbance estimate ``d`` the free
+"""Offset-free MPC (docs/method.md §13.4): with a disturbance estimate ``d`` the free
 response is the model's own under ``u_{k-1} + d`` (a rollout of the double integrator),
 the braking reference plans with the box shifted by ``d``, and the compiled step equals its
 readable twin and a fresh solve of the QP; without one nothing changes."""

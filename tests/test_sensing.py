@@ -1,4 +1,4 @@
-"""Sensors, latency, the estimator in the loop and offset-free MPC (docs/method.md §12):
+"""Sensors, latency, the estimator in the loop and offset-free MPC (docs/method.md §13):
 the ``sensors`` section and its bad input, the sensors' own statistics, the command FIFO,
 the exact path left as it was, the offset a noisy estimate leaves without a disturbance
 model and its removal with one, the wall case without being told the wind, and the

@@ -247,7 +247,7 @@ def simulate(
         config: limits; defaults to :class:`SimulationConfig`.
         initial_position: [m] (3,); defaults to the first waypoint.
         initial_velocity: [m/s] (3,); defaults to rest.
-        sensing: sensors, estimator and disturbance model (docs/method.md §12); ``None``
+        sensing: sensors, estimator and disturbance model (docs/method.md §13); ``None``
             (and no command delay): the controller reads the plant's exact state.
     """
     cfg = config or SimulationConfig()
@@ -487,7 +487,7 @@ class _FlightLog:
         )
 
 
-# --- sensors, estimator and latency (docs/method.md §12) ----------------------------------
+# --- sensors, estimator and latency (docs/method.md §13) ----------------------------------
 
 
 class EstimatorKind(enum.Enum):
@@ -498,7 +498,7 @@ class EstimatorKind(enum.Enum):
 
 
 class DisturbanceModel(enum.Enum):
-    """Whether the MPC is handed an estimate of the disturbance acceleration (§12.4)."""
+    """Whether the MPC is handed an estimate of the disturbance acceleration (§13.4)."""
 
     NONE = "none"
     ESTIMATED = "estimated"
@@ -611,6 +611,9 @@ class EstimationLog:
         return cols
 
 
+_NO_DISTURBANCE = np.full(3, np.nan)
+
+
 class _Estimation:
     """The controller's view of the vehicle in a sensed run: the exact state, the Kalman
     filter on the simulated sensors, or the exact state with a disturbance observer."""
@@ -626,7 +629,7 @@ class _Estimation:
         )
         self.filter = KalmanEstimator(sensing.settings(), p0, v0) if wants_filter else None
         self.delay = sensing.sensors.gnss.delay_s if sensing.sensors else 0.0
-        self.pending: list[tuple[float, float, GnssFix]] = []  # (available at, stamp, fix)
+        self.pending: deque[tuple[float, float, GnssFix]] = deque()  # (arrival, stamp, fix)
         self.last_fix = (np.full(3, np.nan), np.full(3, np.nan))
         self.rows: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]] = []
         self.times: list[float] = []
@@ -636,16 +639,15 @@ class _Estimation:
         """Position, velocity and (``estimated``) disturbance for this step, logged."""
         started = time.perf_counter()
         f = self.filter
-        kalman = self.sensing.estimator is EstimatorKind.KALMAN
-        p = f.position if kalman and f is not None else state.position
-        v = f.velocity if kalman and f is not None else state.velocity
-        d = (
-            f.disturbance
-            if f is not None and self.sensing.disturbance_model is DisturbanceModel.ESTIMATED
-            else None
-        )
+        p, v, d = state.position, state.velocity, None
+        if f is not None:
+            fp, fv, fd = f.estimate()
+            if self.sensing.estimator is EstimatorKind.KALMAN:
+                p, v = fp, fv
+            if self.sensing.disturbance_model is DisturbanceModel.ESTIMATED:
+                d = fd
         self.times.append(self.spent + time.perf_counter() - started)
-        self.rows.append((p, v, np.full(3, np.nan) if d is None else d, *self.last_fix))
+        self.rows.append((p, v, _NO_DISTURBANCE if d is None else d, *self.last_fix))
         self.spent = 0.0
         return p, v, d
 
@@ -670,24 +672,24 @@ class _Estimation:
         if f is None or segment.status is not PlantStatus.OK:
             self._deliver(end, None)
             return
-        started = time.perf_counter()
         if self.sensing.estimator is EstimatorKind.KALMAN and readings is not None:
+            started = time.perf_counter()
             forces = readings.specific_forces
             f.predict_many(forces, readings.attitudes, readings.imu_period, command)
             self._deliver(end, f)
         else:  # the disturbance observer: the exact state as a fix each period
+            exact = GnssFix(segment.state.position, segment.state.velocity)
+            started = time.perf_counter()
             f.predict(None, period, command)
-            f.update(GnssFix(segment.state.position, segment.state.velocity), f.time)
+            f.update(exact, f.time)
             self._deliver(end, None)
         self.spent = time.perf_counter() - started
 
     def _deliver(self, now: float, f: KalmanEstimator | None) -> None:
         """Hand over (and log) the fixes that have arrived by ``now`` [s], in order."""
-        arrived = [item for item in self.pending if item[0] <= now + 1e-9]
-        if not arrived:
-            return
-        self.pending = [item for item in self.pending if item[0] > now + 1e-9]
-        for _, stamp, fix in sorted(arrived, key=lambda item: item[1]):
+        pending = self.pending  # in stamp order: every fix is late by the same delay
+        while pending and pending[0][0] <= now + 1e-9:
+            _, stamp, fix = pending.popleft()
             if f is not None:
                 f.update(fix, stamp)
             self.last_fix = (fix.position, fix.velocity)

@@ -1,5 +1,5 @@
 """The Kalman filter on position, velocity and a disturbance acceleration (docs/method.md
-§12), with EKF2's delayed horizon: every IMU tick's state, covariance and inputs are kept
+§13), with EKF2's delayed horizon: every IMU tick's state, covariance and inputs are kept
 for ``horizon_s``; a GNSS fix stamped in the past is fused into the state of its own
 instant and the ticks since are re-propagated from it.
 
@@ -46,7 +46,7 @@ def _non_negative(name: str, value: float, unit: str, positive: bool = False) ->
 
 @dataclass(frozen=True, slots=True)
 class EstimatorSettings:
-    """The filter's noise model and its delayed horizon (method.md §12).
+    """The filter's noise model and its delayed horizon (method.md §13).
 
     Attributes:
         gnss_position_sigma_m: a fix's position noise, each axis [m] (> 0).
@@ -138,67 +138,76 @@ class KalmanEstimator:
             ]
         )
         self._identity = np.zeros((0, 3, 3))
-        self._no_force = np.zeros((1, 3))
+        self._no_force = np.zeros((0, 3))
         self._capacity = _CAPACITY_FLOOR
-        self._allocate(2 * self._capacity)
+        self._buffer = np.zeros((2 * self._capacity, kernels.ROW))
         p = finite_vector("estimator.position", position, "m")
         v = finite_vector("estimator.velocity", velocity, "m/s")
         if not math.isfinite(time):
             raise ConfigError("estimator.time", time, "must be a finite number [s]")
-        self._times[0] = float(time)
-        self._states[0, :, 0] = p
-        self._states[0, :, 1] = v
-        sigmas = (s.initial_position_sigma_m, s.initial_velocity_sigma_mps)
-        prior = np.diag([sigmas[0] ** 2, sigmas[1] ** 2, s.initial_disturbance_sigma_mps2**2])
-        self._covariances[0] = prior
+        first = self._buffer[0]
+        first[kernels.TIME] = float(time)
+        first[kernels.STATE : kernels.STATE + 9 : 3] = p
+        first[kernels.STATE + 1 : kernels.STATE + 9 : 3] = v
+        prior = np.diag(
+            [
+                s.initial_position_sigma_m**2,
+                s.initial_velocity_sigma_mps**2,
+                s.initial_disturbance_sigma_mps2**2,
+            ]
+        )
+        first[kernels.COVARIANCE : kernels.COMMAND] = np.tile(prior.ravel(), 3)
         self._count = 1
         self.nis: list[float] = []
         """Every fused fix's NIS, in the order fused."""
         self.stale_fixes = 0
         self._outliers = 0
 
-    def _allocate(self, size: int) -> None:
-        self._times = np.zeros(size)
-        self._states = np.zeros((size, 3, 3))
-        self._covariances = np.zeros((size, 3, 3, 3))
-        self._commands = np.zeros((size, 3))
-        self._accelerations = np.zeros((size, 3))
-        self._measured = np.zeros(size, dtype=np.bool_)
-        self._dts = np.zeros(size)
+    def _last_state(self) -> FloatArray:
+        """The last row's state, (3 axes, 3) ``[p, v, d]`` (a view)."""
+        row = self._buffer[self._count - 1]
+        return row[kernels.STATE : kernels.COVARIANCE].reshape(3, 3)
 
     # --- the estimate ---------------------------------------------------------------------
 
     @property
     def time(self) -> float:
         """The filter's time [s]: its last tick."""
-        return float(self._times[self._count - 1])
+        return float(self._buffer[self._count - 1, kernels.TIME])
 
     @property
     def position(self) -> FloatArray:
         """[m] (3,), a copy."""
-        return self._states[self._count - 1, :, 0].copy()
+        return self._last_state()[:, 0].copy()
 
     @property
     def velocity(self) -> FloatArray:
         """[m/s] (3,), a copy."""
-        return self._states[self._count - 1, :, 1].copy()
+        return self._last_state()[:, 1].copy()
 
     @property
     def disturbance(self) -> FloatArray:
         """The disturbance acceleration ``d`` [m/s^2] (3,), a copy."""
-        return self._states[self._count - 1, :, 2].copy()
+        return self._last_state()[:, 2].copy()
+
+    def estimate(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Position [m], velocity [m/s] and disturbance acceleration [m/s^2], each (3,), in
+        one copy."""
+        row = self._buffer[self._count - 1]
+        p, v, d = row[kernels.STATE : kernels.COVARIANCE].reshape(3, 3).T.copy()
+        return p, v, d
 
     @property
     def covariance(self) -> FloatArray:
         """Per axis, the covariance of ``[p, v, d]`` (3 axes, 3, 3), a copy."""
-        return self._covariances[self._count - 1].copy()
+        row = self._buffer[self._count - 1]
+        return row[kernels.COVARIANCE : kernels.COMMAND].reshape(3, 3, 3).copy()
 
     @property
     def diverged(self) -> bool:
         """The state or covariance is not finite, or the last :data:`DIVERGED_AFTER` fixes
         were all outliers (NIS beyond :data:`NIS_GATE`)."""
-        last = self._count - 1
-        total = float(self._states[last].sum()) + float(self._covariances[last].sum())
+        total = float(self._buffer[self._count - 1, kernels.STATE : kernels.COMMAND].sum())
         return not math.isfinite(total) or self._outliers >= DIVERGED_AFTER
 
     # --- prediction -------------------------------------------------------------------------
@@ -206,28 +215,10 @@ class KalmanEstimator:
     def predict(self, imu: ImuSample | None, dt: float, command: ArrayLike) -> None:
         """Advance one IMU tick of ``dt`` [s] under the commanded acceleration ``command``
         [m/s^2] (3,), then fuse ``imu`` (taken at the tick's end; ``None``: no IMU)."""
-        u = finite_vector("estimator.command", command, "m/s^2")
         if imu is None:
-            self._check_dt(dt, 1)
-            first = self._count
-            self._times[first] = self._times[first - 1] + dt
-            self._commands[first] = u
-            self._measured[first] = False
-            self._dts[first] = dt
-            kernels.replay(
-                self._states,
-                self._covariances,
-                self._commands,
-                self._accelerations,
-                self._measured,
-                self._dts,
-                first,
-                first + 1,
-                self._noise,
-            )
-            self._count += 1
+            self._advance(self._no_force, None, dt, command)
         else:
-            self.predict_many(imu.specific_force[None, :], imu.attitude[None, :, :], dt, u)
+            self._advance(imu.specific_force[None, :], imu.attitude[None, :, :], dt, command)
 
     def predict_many(
         self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
@@ -236,80 +227,47 @@ class KalmanEstimator:
         specific forces (n, 3) [m/s^2], body frame; attitudes (n, 3, 3) body to ground or
         ``None`` (identity). One compiled call (the simulator's path)."""
         f = np.ascontiguousarray(specific_forces, dtype=np.float64)
-        if f.ndim != 2 or f.shape[1] != 3:
-            raise ConfigError("imu.specific_force", f.shape, "must be (n, 3) [m/s^2]")
+        if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] < 1:
+            raise ConfigError("imu.specific_force", f.shape, "must be (n, 3) [m/s^2], n >= 1")
+        self._advance(f, attitudes, dt, command)
+
+    def _advance(
+        self, f: FloatArray, attitudes: ArrayLike | None, dt: float, command: ArrayLike
+    ) -> None:
         R = self._identity if attitudes is None else np.ascontiguousarray(attitudes, np.float64)
         if attitudes is not None and R.shape != (f.shape[0], 3, 3):
             raise ConfigError("imu.attitude", R.shape, "must be (n, 3, 3), one per sample")
         u = np.ascontiguousarray(command, dtype=np.float64)
         if u.shape != (3,):
-            raise ConfigError("estimator.command", command, "must be 3 numbers [m/s^2]")
-        self._check_dt(dt, f.shape[0])
-        ok = kernels.advance(
-            self._times,
-            self._states,
-            self._covariances,
-            self._commands,
-            self._accelerations,
-            self._measured,
-            self._dts,
-            self._count,
-            f,
-            R,
-            attitudes is not None,
-            u,
-            dt,
-            self._noise,
-        )
-        if not ok:
-            raise ConfigError(
-                "imu.specific_force",
-                {"specific_forces": f.tolist(), "command": u.tolist()},
-                "must be (n, 3) finite numbers [m/s^2], with a finite command and attitude "
-                "(a sensor fault?); the filter was left unchanged",
-            )
-        self._count += f.shape[0]
-
-    def _check_dt(self, dt: float, n: int) -> None:
-        """Refuse a bad interval; make room in the buffers for ``n`` more ticks."""
+            raise ConfigError("estimator.command", command, "must be 3 finite numbers [m/s^2]")
         if not (math.isfinite(dt) and dt > 0.0):
             raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
+        n = max(f.shape[0], 1)
         if self._capacity * dt < self.settings.horizon_s:
             self._capacity = math.ceil(self.settings.horizon_s / dt) + 2
-        if self._count + n > self._times.size:
+        if self._count + n > self._buffer.shape[0]:
             self._make_room(n)
+        if not kernels.advance(
+            self._buffer, self._count, f, R, attitudes is not None, u, dt, self._noise
+        ):
+            what = "estimator.command" if not np.all(np.isfinite(u)) else "imu.specific_force"
+            raise ConfigError(
+                what,
+                {"specific_forces": f.tolist(), "command": u.tolist()},
+                "must be finite numbers [m/s^2], with a finite attitude (a sensor fault?); "
+                "the filter was left unchanged",
+            )
+        self._count += n
 
     def _make_room(self, n: int) -> None:
-        """Keep the last ``capacity`` entries (the horizon), in buffers large enough for
-        ``n`` more."""
+        """Keep the last ``capacity`` rows (the horizon), in a buffer large enough for ``n``
+        more."""
         keep = min(self._count, self._capacity)
         size = max(2 * self._capacity, keep + n + 1)
-        old = (
-            self._times,
-            self._states,
-            self._covariances,
-            self._commands,
-            self._accelerations,
-            self._measured,
-            self._dts,
-        )
-        start = self._count - keep
-        if size != self._times.size:
-            self._allocate(size)
-        for target, source in zip(
-            (
-                self._times,
-                self._states,
-                self._covariances,
-                self._commands,
-                self._accelerations,
-                self._measured,
-                self._dts,
-            ),
-            old,
-            strict=True,
-        ):
-            target[:keep] = source[start : self._count].copy()
+        kept = self._buffer[self._count - keep : self._count].copy()
+        if size != self._buffer.shape[0]:
+            self._buffer = np.zeros((size, kernels.ROW))
+        self._buffer[:keep] = kept
         self._count = keep
 
     # --- GNSS -----------------------------------------------------------------------------
@@ -317,11 +275,11 @@ class KalmanEstimator:
     def update(self, fix: GnssFix, stamp: float) -> FixReport:
         """Fuse ``fix``, measured at ``stamp`` [s] (at most the filter's time), into the
         state of the tick nearest its stamp, then re-propagate the ticks since (method.md
-        §12.3). A fix stamped before the horizon is dropped (``fused`` False)."""
+        §13.3). A fix stamped before the horizon is dropped (``fused`` False)."""
         if not math.isfinite(stamp):
             raise ConfigError("gnss.stamp", stamp, "must be a finite time [s]")
-        last = float(self._times[self._count - 1])
-        half = 0.5 * float(self._dts[self._count - 1]) if self._count > 1 else 0.0
+        last = float(self._buffer[self._count - 1, kernels.TIME])
+        half = 0.5 * float(self._buffer[self._count - 1, kernels.DT]) if self._count > 1 else 0.0
         if stamp > last + half + 1e-9:
             raise ConfigError(
                 "gnss.stamp",
@@ -330,22 +288,11 @@ class KalmanEstimator:
                 "instant before fusing it",
             )
         j, nis = kernels.fuse_delayed(
-            self._times,
-            self._states,
-            self._covariances,
-            self._commands,
-            self._accelerations,
-            self._measured,
-            self._dts,
-            self._count,
-            float(stamp),
-            fix.position,
-            fix.velocity,
-            self._noise,
+            self._buffer, self._count, float(stamp), fix.position, fix.velocity, self._noise
         )
         if j < 0:
             self.stale_fixes += 1
             return FixReport(False, math.nan, math.nan)
         self.nis.append(nis)
         self._outliers = self._outliers + 1 if not nis <= NIS_GATE else 0
-        return FixReport(True, nis, float(self._times[j]))
+        return FixReport(True, nis, float(self._buffer[j, kernels.TIME]))

@@ -1,12 +1,13 @@
 """The compiled arithmetic of :class:`~waypoint_mpc.estimation.kalman.KalmanEstimator`
-(docs/method.md §12): one axis at a time, state ``[p, v, d]`` (position [m], velocity [m/s],
+(docs/method.md §13): one axis at a time, state ``[p, v, d]`` (position [m], velocity [m/s],
 disturbance acceleration [m/s^2]); the three axes share no covariance (isotropic noise, a
 ground-frame model), so each is a 3-state filter. Scalar code throughout: the matrices are
 3x3, where a BLAS call or an allocation costs more than the arithmetic.
 
-Buffers (the delayed horizon): entry ``i`` holds the time, the state ``(3 axes, 3)`` and the
-covariance ``(3 axes, 3, 3)`` after the IMU tick ``i``, with that tick's inputs (the command
-``u`` (3,), the measured acceleration (3,), whether there was one, the interval ``dt``).
+The delayed horizon is one buffer, a row per IMU tick (one array, so that a call hands
+numba few arguments): the tick's time, the state ``x[k, j]`` (axis ``k``, ``[p, v, d]``)
+and covariance ``P[k, i, j]`` after it, and its inputs (the command ``u`` (3,), the
+measured acceleration (3,), whether there was one, the interval ``dt``); the slices below.
 """
 
 from __future__ import annotations
@@ -17,28 +18,38 @@ import numpy as np
 
 from waypoint_mpc.compilation import compiled, inlined
 
+TIME = 0
+STATE = 1  # 9 entries: x[k, j] at STATE + 3 k + j
+COVARIANCE = 10  # 27 entries: P[k, i, j] at COVARIANCE + 9 k + 3 i + j
+COMMAND = 37
+ACCELERATION = 40
+MEASURED = 43
+DT = 44
+ROW = 45
+
+# Noise vector entries: [qv2, qd2, r_imu, gravity, r_position, r_velocity].
+QV2, QD2, R_IMU, GRAVITY, R_POSITION, R_VELOCITY = range(6)
+
 
 @inlined
-def _propagate_axis(
-    x: np.ndarray, P: np.ndarray, u: float, dt: float, qv2: float, qd2: float
-) -> None:
-    """``x <- F x + G u``, ``P <- F P F^T + Q`` for one axis (method.md §12, eq. 12.2-12.3):
+def _propagate_axis(row: np.ndarray, k: int, u: float, dt: float, qv2: float, qd2: float) -> None:
+    """``x <- F x + G u``, ``P <- F P F^T + Q`` for axis ``k`` (method.md §13, eq. 13.2-13.3):
     ``F = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]``; ``Q`` of white acceleration (density^2
     ``qv2``) on ``v`` and a random-walk disturbance (density^2 ``qd2``), integrated exactly."""
+    x = STATE + 3 * k
+    c = COVARIANCE + 9 * k
     h = 0.5 * dt * dt
-    w = u + x[2]
-    x[0] += dt * x[1] + h * w
-    x[1] += dt * w
-    # F P: rows combine; then (F P) F^T: columns combine.
-    a = np.empty((3, 3))
+    w = u + row[x + 2]
+    row[x] += dt * row[x + 1] + h * w
+    row[x + 1] += dt * w
+    # F P (rows combine), then (F P) F^T (columns combine), in place.
     for j in range(3):
-        a[0, j] = P[0, j] + dt * P[1, j] + h * P[2, j]
-        a[1, j] = P[1, j] + dt * P[2, j]
-        a[2, j] = P[2, j]
+        row[c + j] += dt * row[c + 3 + j] + h * row[c + 6 + j]
+        row[c + 3 + j] += dt * row[c + 6 + j]
     for i in range(3):
-        P[i, 0] = a[i, 0] + dt * a[i, 1] + h * a[i, 2]
-        P[i, 1] = a[i, 1] + dt * a[i, 2]
-        P[i, 2] = a[i, 2]
+        r = c + 3 * i
+        row[r] += dt * row[r + 1] + h * row[r + 2]
+        row[r + 1] += dt * row[r + 2]
     d2 = dt * dt
     d3 = d2 * dt
     d4 = d3 * dt
@@ -46,125 +57,88 @@ def _propagate_axis(
     q01 = qv2 * d2 / 2.0 + qd2 * d4 / 8.0
     q02 = qd2 * d3 / 6.0
     q12 = qd2 * d2 / 2.0
-    P[0, 0] += qv2 * d3 / 3.0 + qd2 * d5 / 20.0
-    P[1, 1] += qv2 * dt + qd2 * d3 / 3.0
-    P[2, 2] += qd2 * dt
-    P[0, 1] += q01
-    P[1, 0] += q01
-    P[0, 2] += q02
-    P[2, 0] += q02
-    P[1, 2] += q12
-    P[2, 1] += q12
+    row[c] += qv2 * d3 / 3.0 + qd2 * d5 / 20.0
+    row[c + 4] += qv2 * dt + qd2 * d3 / 3.0
+    row[c + 8] += qd2 * dt
+    row[c + 1] += q01
+    row[c + 3] += q01
+    row[c + 2] += q02
+    row[c + 6] += q02
+    row[c + 5] += q12
+    row[c + 7] += q12
 
 
 @inlined
-def _fuse_scalar(x: np.ndarray, P: np.ndarray, index: int, innovation: float, r: float) -> float:
-    """Fuse a measurement of state ``index`` with ``innovation`` and variance ``r``; returns
-    ``innovation^2 / S``."""
-    S = P[index, index] + r
-    k0 = P[0, index] / S
-    k1 = P[1, index] / S
-    k2 = P[2, index] / S
-    x[0] += k0 * innovation
-    x[1] += k1 * innovation
-    x[2] += k2 * innovation
-    r0, r1, r2 = P[index, 0], P[index, 1], P[index, 2]
-    P[0, 0] -= k0 * r0
-    P[0, 1] -= k0 * r1
-    P[0, 2] -= k0 * r2
-    P[1, 0] -= k1 * r0
-    P[1, 1] -= k1 * r1
-    P[1, 2] -= k1 * r2
-    P[2, 0] -= k2 * r0
-    P[2, 1] -= k2 * r1
-    P[2, 2] -= k2 * r2
+def _fuse_scalar(row: np.ndarray, k: int, index: int, innovation: float, r: float) -> float:
+    """Fuse a measurement of state ``index`` of axis ``k`` with ``innovation`` and variance
+    ``r``; returns ``innovation^2 / S``."""
+    x = STATE + 3 * k
+    c = COVARIANCE + 9 * k
+    S = row[c + 4 * index] + r
+    k0 = row[c + index] / S
+    k1 = row[c + 3 + index] / S
+    k2 = row[c + 6 + index] / S
+    row[x] += k0 * innovation
+    row[x + 1] += k1 * innovation
+    row[x + 2] += k2 * innovation
+    base = c + 3 * index
+    r0, r1, r2 = row[base], row[base + 1], row[base + 2]
+    row[c] -= k0 * r0
+    row[c + 1] -= k0 * r1
+    row[c + 2] -= k0 * r2
+    row[c + 3] -= k1 * r0
+    row[c + 4] -= k1 * r1
+    row[c + 5] -= k1 * r2
+    row[c + 6] -= k2 * r0
+    row[c + 7] -= k2 * r1
+    row[c + 8] -= k2 * r2
     return innovation * innovation / S
 
 
 @inlined
-def _tick(
-    x: np.ndarray,
-    P: np.ndarray,
-    u: np.ndarray,
-    a: np.ndarray,
-    measured: bool,
-    dt: float,
-    qv2: float,
-    qd2: float,
-    r: float,
-) -> None:
-    """One IMU tick on every axis: propagate, then fuse the measured acceleration
-    ``a = u + d + n`` (variance ``r``, eq. 12.4)."""
+def _tick(row: np.ndarray, noise: np.ndarray) -> None:
+    """One IMU tick on every axis from the previous tick's state (already copied into
+    ``row``): propagate, then fuse the measured acceleration ``a = u + d + n`` (eq. 13.4)."""
+    dt = row[DT]
     for k in range(3):
-        _propagate_axis(x[k], P[k], u[k], dt, qv2, qd2)
-        if measured:
-            _fuse_scalar(x[k], P[k], 2, a[k] - u[k] - x[k, 2], r)
+        u = row[COMMAND + k]
+        _propagate_axis(row, k, u, dt, noise[QV2], noise[QD2])
+        if row[MEASURED] != 0.0:
+            innovation = row[ACCELERATION + k] - u - row[STATE + 3 * k + 2]
+            _fuse_scalar(row, k, 2, innovation, noise[R_IMU])
 
 
-@compiled
-def propagate(
-    x: np.ndarray, P: np.ndarray, u: np.ndarray, dt: float, qv2: float, qd2: float
-) -> None:
-    """``x <- F x + G u``, ``P <- F P F^T + Q`` in place for every axis (eq. 12.2, 12.3)."""
-    for k in range(3):
-        _propagate_axis(x[k], P[k], u[k], dt, qv2, qd2)
-
-
-@compiled
-def fuse_fix(
-    x: np.ndarray, P: np.ndarray, position: np.ndarray, velocity: np.ndarray, rp: float, rv: float
+@inlined
+def _fuse_fix(
+    row: np.ndarray, position: np.ndarray, velocity: np.ndarray, rp: float, rv: float
 ) -> float:
-    """Fuse a position and velocity fix (variances ``rp``, ``rv``) per axis (eq. 12.5), as
+    """Fuse a position and velocity fix (variances ``rp``, ``rv``) per axis (eq. 13.5), as
     two sequential scalar updates (the noises are independent, so this is the joint
-    update); returns the normalised innovation squared summed over the axes (6 degrees of
-    freedom: the two scalar terms of each axis add up to its joint NIS)."""
+    update); returns the NIS summed over the axes (6 degrees of freedom: each axis's two
+    scalar terms add up to its joint NIS)."""
     nis = 0.0
     for k in range(3):
-        nis += _fuse_scalar(x[k], P[k], 0, position[k] - x[k, 0], rp)
-        nis += _fuse_scalar(x[k], P[k], 1, velocity[k] - x[k, 1], rv)
+        x = STATE + 3 * k
+        nis += _fuse_scalar(row, k, 0, position[k] - row[x], rp)
+        nis += _fuse_scalar(row, k, 1, velocity[k] - row[x + 1], rv)
     return nis
 
 
 @compiled
-def replay(
-    states: np.ndarray,
-    covariances: np.ndarray,
-    commands: np.ndarray,
-    accelerations: np.ndarray,
-    measured: np.ndarray,
-    dts: np.ndarray,
-    first: int,
-    stop: int,
-    noise: np.ndarray,
-) -> None:
-    """Recompute the entries ``first .. stop-1`` from the one before each, with their own
-    inputs (the re-propagation after a delayed fix, method.md §12.3). ``noise`` is
-    ``[qv2, qd2, r]``: the two process densities squared and the IMU's variance."""
+def replay(buffer: np.ndarray, first: int, stop: int, noise: np.ndarray) -> None:
+    """Recompute the rows ``first .. stop-1`` from the one before each, with their own
+    inputs (the re-propagation after a delayed fix, method.md §13.3)."""
     for i in range(first, stop):
-        states[i] = states[i - 1]
-        covariances[i] = covariances[i - 1]
-        _tick(
-            states[i],
-            covariances[i],
-            commands[i],
-            accelerations[i],
-            measured[i],
-            dts[i],
-            noise[0],
-            noise[1],
-            noise[2],
-        )
+        row = buffer[i]
+        previous = buffer[i - 1]
+        for j in range(STATE, COMMAND):
+            row[j] = previous[j]
+        _tick(row, noise)
 
 
 @compiled
 def advance(
-    times: np.ndarray,
-    states: np.ndarray,
-    covariances: np.ndarray,
-    commands: np.ndarray,
-    accelerations: np.ndarray,
-    measured: np.ndarray,
-    dts: np.ndarray,
+    buffer: np.ndarray,
     first: int,
     forces: np.ndarray,
     attitudes: np.ndarray,
@@ -174,66 +148,58 @@ def advance(
     noise: np.ndarray,
 ) -> bool:
     """Append one tick per row of ``forces`` (n, 3) (body frame; rotated by ``attitudes``
-    (n, 3, 3) when ``rotate``; gravity ``noise[3]`` added) from entry ``first - 1``.
-    Returns False (writing nothing) when an input is not finite."""
-    n = forces.shape[0]
-    for value in forces.ravel():
-        if not math.isfinite(value):
-            return False
+    (n, 3, 3) when ``rotate``; gravity added) after row ``first - 1``; ``forces`` with no
+    rows and ``rotate`` False: one tick without an IMU sample. Returns False (writing
+    nothing the filter reads) when an input is not finite."""
     for value in u:
         if not math.isfinite(value):
             return False
-    for j in range(n):
-        i = first + j
+    n = forces.shape[0]
+    ticks = max(n, 1)
+    start = buffer[first - 1, TIME]
+    for j in range(ticks):
+        row = buffer[first + j]
         for k in range(3):
-            if rotate:
-                accelerations[i, k] = (
-                    attitudes[j, k, 0] * forces[j, 0]
-                    + attitudes[j, k, 1] * forces[j, 1]
-                    + attitudes[j, k, 2] * forces[j, 2]
-                )
-            else:
-                accelerations[i, k] = forces[j, k]
-            commands[i, k] = u[k]
-        if not (
-            math.isfinite(accelerations[i, 0])
-            and math.isfinite(accelerations[i, 1])
-            and math.isfinite(accelerations[i, 2])
-        ):
-            return False
-        accelerations[i, 2] -= noise[3]
-        measured[i] = True
-        dts[i] = dt
-        times[i] = times[first - 1] + dt * (j + 1)
-    replay(states, covariances, commands, accelerations, measured, dts, first, first + n, noise)
+            a = 0.0
+            if n:
+                if rotate:
+                    a = (
+                        attitudes[j, k, 0] * forces[j, 0]
+                        + attitudes[j, k, 1] * forces[j, 1]
+                        + attitudes[j, k, 2] * forces[j, 2]
+                    )
+                else:
+                    a = forces[j, k]
+                if not math.isfinite(a):
+                    return False
+            row[ACCELERATION + k] = a
+            row[COMMAND + k] = u[k]
+        row[ACCELERATION + 2] -= noise[GRAVITY] if n else 0.0
+        row[MEASURED] = 1.0 if n else 0.0
+        row[DT] = dt
+        row[TIME] = start + dt * (j + 1)
+    replay(buffer, first, first + ticks, noise)
     return True
 
 
 @compiled
 def fuse_delayed(
-    times: np.ndarray,
-    states: np.ndarray,
-    covariances: np.ndarray,
-    commands: np.ndarray,
-    accelerations: np.ndarray,
-    measured: np.ndarray,
-    dts: np.ndarray,
+    buffer: np.ndarray,
     count: int,
     stamp: float,
     position: np.ndarray,
     velocity: np.ndarray,
     noise: np.ndarray,
 ) -> tuple[int, float]:
-    """Fuse a fix stamped ``stamp`` into the entry nearest it (within half a tick) and
-    re-propagate the entries after it (method.md §12.3). Returns (the entry, the NIS), or
-    (-1, NaN) when the stamp lies before the first entry (a stale fix).
-    ``noise`` is ``[qv2, qd2, r_imu, gravity, r_position, r_velocity]``."""
-    j = int(np.searchsorted(times[:count], stamp))
-    if j == count or (j > 0 and stamp - times[j - 1] < times[j] - stamp):
+    """Fuse a fix stamped ``stamp`` into the row nearest it (within half a tick) and
+    re-propagate the rows after it (method.md §13.3). Returns (the row, the NIS), or
+    (-1, NaN) when the stamp lies before the first row (a stale fix)."""
+    half = 0.5 * buffer[count - 1, DT] if count > 1 else 0.0
+    j = count - 1
+    while j > 0 and buffer[j, TIME] > stamp + half + 1e-9:  # fixes are recent: scan back
         j -= 1
-    half = 0.5 * dts[count - 1] if count > 1 else 0.0
-    if j < 0 or abs(times[j] - stamp) > max(half, 1e-9) + 1e-9:
+    if abs(buffer[j, TIME] - stamp) > max(half, 1e-9) + 1e-9:
         return -1, math.nan
-    nis = fuse_fix(states[j], covariances[j], position, velocity, noise[4], noise[5])
-    replay(states, covariances, commands, accelerations, measured, dts, j + 1, count, noise)
+    nis = _fuse_fix(buffer[j], position, velocity, noise[R_POSITION], noise[R_VELOCITY])
+    replay(buffer, j + 1, count, noise)
     return j, nis

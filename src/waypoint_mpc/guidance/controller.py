@@ -768,14 +768,14 @@ class GuidanceController:
             return self._prepare(p, x, previous)[3]
         return self._prepare_avoiding(p, x, previous, brake).qp
 
-    # --- offset-free MPC (docs/method.md §12.4) -------------------------------------------
+    # --- offset-free MPC (docs/method.md §13.4) -------------------------------------------
 
     def disturbed_memory(
         self, p: FloatArray, v: FloatArray, d: FloatArray
     ) -> tuple[FloatArray, AccelerationBox]:
         """The previous state ``x~_{k-1} = A^-1 (x_k - B (u_{k-1} + d))`` (6,) that makes the
-        incremental model's free response the model's own under ``u_{k-1} + d`` (eq. 12.7),
-        and the braking box shifted by ``d`` (eq. 12.8), for the estimate ``x_k = [p; v]``
+        incremental model's free response the model's own under ``u_{k-1} + d`` (eq. 13.7),
+        and the braking box shifted by ``d`` (eq. 13.8), for the estimate ``x_k = [p; v]``
         and the disturbance acceleration ``d`` [m/s^2] (3,)."""
         T = self.config.period
         w = self._memory[6:] + d
@@ -784,18 +784,26 @@ class GuidanceController:
         return previous, AccelerationBox(lower=box.lower + d, upper=box.upper + d)
 
     def _use_disturbance(self, p: FloatArray, v: FloatArray, disturbance: ArrayLike | None) -> None:
-        """Hand the compiled step the disturbed previous state and braking box, or (without
-        a disturbance, after one was given) the configured braking box back."""
+        """Hand the compiled step the disturbed previous state and braking box (eq. 13.7,
+        13.8), or (without a disturbance, after one was given) the configured braking box
+        back. ``braking_box`` stays the configured box: the readable twin takes the
+        shifted one from :meth:`disturbed_memory`."""
+        limits = self._avoid_limits
         if disturbance is None:
             if self._disturbed:
-                self.braking_box = brake = self.config.braking_box
-                self._avoid_limits[4], self._avoid_limits[5] = brake.lower, brake.upper
+                brake = self.braking_box
+                limits[4], limits[5] = brake.lower, brake.upper
                 self._disturbed = False
             return
-        previous, brake = self.disturbed_memory(p, v, _disturbance(disturbance))
-        self._memory[:6] = previous
-        self.braking_box = brake
-        self._avoid_limits[4], self._avoid_limits[5] = brake.lower, brake.upper
+        d = _disturbance(disturbance)
+        T = self.config.period
+        memory = self._memory
+        w = memory[6:] + d
+        memory[:3] = p - T * v + (0.5 * T * T) * w
+        memory[3:6] = v - T * w
+        box = self.acceleration_box
+        np.add(box.lower, d, out=limits[4])
+        np.add(box.upper, d, out=limits[5])
         self._disturbed = True
 
     def _choices(self, n_perceived: int) -> tuple[FaceChoice, ...]:
@@ -819,7 +827,7 @@ class GuidanceController:
         """One sample of the law from the measured position [m] and velocity [m/s] (3,).
 
         ``disturbance``: an estimate of the disturbance acceleration ``d`` [m/s^2] (3,)
-        (offset-free MPC, docs/method.md §12.4): the prediction starts from the model under
+        (offset-free MPC, docs/method.md §13.4): the prediction starts from the model under
         ``u_{k-1} + d`` instead of the last measured increment, and the braking reference
         plans with the acceleration box shifted by ``d`` (in place of
         ``known_disturbance``). ``None``: the law as without one.
@@ -1018,16 +1026,18 @@ class GuidanceController:
 def _disturbance(value: ArrayLike) -> FloatArray:
     """A disturbance acceleration estimate as a finite (3,) [m/s^2], or ConfigError."""
     try:
-        d = np.asarray(value, dtype=float)
+        d = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         d = np.full(1, np.nan)
-    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(np.abs(d) > 1e3):
-        raise ConfigError(
-            "disturbance estimate",
-            value,
-            "must be 3 finite numbers [m/s^2], |d| <= 1e3 on every axis",
-        )
-    return d
+    if d.shape == (3,):
+        dx, dy, dz = d.tolist()
+        if abs(dx) <= 1e3 and abs(dy) <= 1e3 and abs(dz) <= 1e3:  # False for NaN too
+            return d
+    raise ConfigError(
+        "disturbance estimate",
+        value,
+        "must be 3 finite numbers [m/s^2], |d| <= 1e3 on every axis",
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -412,9 +412,12 @@ def build_run_png(
     if not drawn.every:
         obstacles = drawn.pick(obstacles)
     fig = Figure(figsize=(14, 7.5), constrained_layout=True)
-    grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.0])
+    sensed = result.estimation is not None  # one more panel: the estimate against the truth
+    grid = fig.add_gridspec(4 if sensed else 3, 2, width_ratios=[1.25, 1.0])
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     _draw_path(ax3d, result, obstacles)
+    if sensed:
+        _draw_estimated_path(ax3d, result)
     w = _draw_route(ax3d, mission.waypoints, summary, corridors)
     _draw_waypoint_marks(ax3d, w, summary)
     _fit_scene(ax3d, result.path_positions, mission.waypoints, obstacles)
@@ -429,4 +432,44 @@ def build_run_png(
         )
 
     _draw_commands(fig, grid, result, acceleration_box)
+    if sensed:
+        _draw_estimation_error(fig.add_subplot(grid[3, 1]), result)
     return fig
+
+
+# --- the estimate against the truth (sensed runs, docs/method.md §13) -----------------------
+
+
+def _draw_estimated_path(ax3d: Any, result: SimulationResult) -> None:
+    """The positions the controller was given, dotted over the true path."""
+    e = result.estimation
+    assert e is not None
+    ax3d.plot(*e.positions.T, color="tab:orange", lw=1.0, ls=":", label="estimate")
+
+
+def _draw_estimation_error(ax: Any, result: SimulationResult) -> None:
+    """Distance from the truth of the estimate the controller was given and of the last
+    GNSS fix delivered, over time."""
+    e = result.estimation
+    assert e is not None
+    K = result.n_steps
+    t, truth = result.times[:K], result.positions[:K]
+    ax.plot(
+        t,
+        np.linalg.norm(e.gnss_positions - truth, axis=1),
+        color="tab:gray",
+        lw=0.6,
+        label="last GNSS fix",
+    )
+    ax.plot(
+        t,
+        np.linalg.norm(e.positions - truth, axis=1),
+        color="tab:orange",
+        lw=1.2,
+        label=f"estimate ({e.estimator})",
+    )
+    ax.set_ylabel("error [m]")
+    ax.set_xlabel("time [s]")
+    ax.set_title("position against the truth")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)

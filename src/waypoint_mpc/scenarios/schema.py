@@ -128,7 +128,7 @@ class Scenario(StrictModel):
     simulation: SimulationSpec = SimulationSpec()
     """Run limits and plant integration settings."""
     sensors: SensorsSpec = SensorsSpec()
-    """Simulated GNSS and IMU (docs/method.md §12); ideal by default: the exact state."""
+    """Simulated GNSS and IMU (docs/method.md §13); ideal by default: the exact state."""
     planning: PlanningSpec = PlanningSpec()
     """Route planning around the obstacles before the flight."""
     geodetic_origin: GeodeticOriginSpec | None = None
@@ -222,7 +222,7 @@ class Scenario(StrictModel):
 
     def _known_disturbance(self) -> tuple[float, float, float]:
         """The steady force the braking plans against: the scenario's, unless the MPC
-        estimates the disturbance itself (then it is not told it, docs/method.md §12.4)."""
+        estimates the disturbance itself (then it is not told it, docs/method.md §13.4)."""
         if self.controller.disturbance_model is DisturbanceModel.ESTIMATED:
             return (0.0, 0.0, 0.0)
         f = self.disturbance.force

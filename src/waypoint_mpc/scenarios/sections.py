@@ -199,11 +199,11 @@ class ControllerSpec(StrictModel):
     """Thrust limits, as a box or as tilt + magnitude."""
     estimator: EstimatorKind = EstimatorKind.EXACT
     """What the controller reads: exact (the plant's state) or kalman (the Kalman filter on
-    the simulated sensors, docs/method.md §12; needs sensors)."""
+    the simulated sensors, docs/method.md §13; needs sensors)."""
     disturbance_model: DisturbanceModel = DisturbanceModel.NONE
     """none, or estimated: the MPC is handed the estimated disturbance acceleration (the
     filter's, or a disturbance observer's on the exact state) for its prediction and its
-    braking, in place of the scenario's disturbance.force (docs/method.md §12.4)."""
+    braking, in place of the scenario's disturbance.force (docs/method.md §13.4)."""
 
 
 class MissionSpec(StrictModel):
