@@ -118,6 +118,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.avoidance import avoidance_benchmarks
     from waypoint_mpc.experiments.bench.city import city_benchmarks
     from waypoint_mpc.experiments.bench.planning import planning_benchmarks
+    from waypoint_mpc.experiments.bench.sensing import sensing_benchmarks
     from waypoint_mpc.experiments.bench.sweep import sweep_benchmarks
 
     stages: list[tuple[str, Callable[[], dict[str, Any]]]] = [
@@ -133,6 +134,10 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             "city scale: step by obstacle count; 5,000 boxes + 500 polytopes loaded, checked, "
             "flown and summarized",
             city_benchmarks,
+        ),
+        (
+            "sensing: the estimator against the step; hover in a 0.5 N force",
+            sensing_benchmarks,
         ),
     ]
     figures: dict[str, Any] = {}

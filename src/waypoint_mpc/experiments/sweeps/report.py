@@ -286,6 +286,56 @@ def heatmap_figure(
 # --- the report ---------------------------------------------------------------------------------
 
 
+ERROR_COLUMNS = (
+    ("tracking_error_rms_m", "tracking error RMS [m]"),
+    ("estimation_error_rms_m", "estimation error RMS [m]"),
+)
+"""Summary figures a sweep with sensors reports the median of, per parameter value."""
+
+
+def _median_cell(rows: Sequence[Mapping[str, Any]], column: str) -> str:
+    values = sorted(float(r[column]) for r in rows if _is_number(r.get(column)))
+    if not values:
+        return "-"
+    n = len(values)
+    median = values[n // 2] if n % 2 else 0.5 * (values[n // 2 - 1] + values[n // 2])
+    return f"{median:.3g}"
+
+
+def _error_lines(
+    plan: SweepPlan,
+    rows: Sequence[Mapping[str, Any]],
+    parameters: Sequence[tuple[str, str, bool]],
+    own: Mapping[str, set[str]],
+    by_part: Mapping[str, Sequence[Mapping[str, Any]]],
+) -> list[str]:
+    """A sweep whose runs read sensors (``estimation_error_rms_m`` given): the success rate
+    beside the median tracking and estimation errors, per part and parameter value."""
+    if not any(_is_number(r.get("estimation_error_rms_m")) for r in rows):
+        return []
+    parts = [p.name for p in plan.parts]
+    header = ["part", "value", "runs", "success rate", *(label for _, label in ERROR_COLUMNS)]
+    lines = ["## Tracking and estimation error by parameter", ""]
+    lines += ["Medians over the runs of each group (failed runs included).", ""]
+    for key, _, continuous in parameters:
+        if continuous:  # binned draws: the success tables above give their bins
+            continue
+        lines += [f"### `{key}`", "", "| " + " | ".join(header) + " |"]
+        lines.append("|" + "---|" * len(header))
+        for part in parts:
+            present = by_part[part] if key in own[part] else []
+            labels: dict[str, list[Mapping[str, Any]]] = {}
+            for row in present:
+                labels.setdefault(_label(row.get(key)), []).append(row)
+            for label, members in labels.items():
+                rate = rate_of(members)
+                cells = [f"`{part}`", label, str(rate.runs), _percent(rate)]
+                cells += [_median_cell(members, column) for column, _ in ERROR_COLUMNS]
+                lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
 def sweep_report_markdown(
     plan: SweepPlan,
     rows: Sequence[Mapping[str, Any]],
@@ -341,6 +391,7 @@ def sweep_report_markdown(
             for g in groups(present, key, continuous):
                 entries.append(((f"`{part}`", g.label) if len(parts) > 1 else (g.label,), g.rate))
         lines += [*_table(["part", key] if len(parts) > 1 else [key], entries), ""]
+    lines += _error_lines(plan, rows, parameters, own, by_part)
     heatmaps = [k for k in figures if k.startswith("heatmap:")]
     if heatmaps:
         lines += ["## Heatmaps", ""]
