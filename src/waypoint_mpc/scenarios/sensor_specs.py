@@ -1,6 +1,6 @@
 """The ``sensors`` section of a scenario: a preset (``ideal``: the exact state, no sensor
 simulated; ``px4-defaults``: PX4 EKF2's parameter defaults) with per-sensor overrides
-(docs/scenarios.md, docs/quadrotor.md §8)."""
+(docs/scenarios.md, docs/quadrotor.md §14)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Simulated sensors: GNSS and an IMU that read the plant's flight with noise, bias and
-delay (docs/quadrotor.md §8). They belong to the simulated vehicle; what reads them (the
+delay (docs/quadrotor.md §14). They belong to the simulated vehicle; what reads them (the
 estimator) belongs to the user's stack (``waypoint_mpc.estimation``).
 
 - **GNSS**: position and velocity with white noise, a first-order Gauss-Markov position
