@@ -257,16 +257,7 @@ def simulate(
         )
     mission = controller.mission
     period = controller.config.period
-    p0 = (
-        mission.waypoints[0]
-        if initial_position is None
-        else np.asarray(initial_position, dtype=float)
-    )
-    v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
-    controller.reset(p0, v0)
-    state = plant.initial_state(p0, v0)
-    max_time = cfg.max_time if cfg.max_time is not None else default_time_limit(controller)
-    max_steps = int(np.ceil(max_time / period - 1e-9))
+    _, _, state, max_steps = _start(controller, plant, cfg, initial_position, initial_velocity)
     env = controller.config.environment
 
     log = _FlightLog.starting_at(state.position, state.velocity)
@@ -292,6 +283,28 @@ def simulate(
             break
     log.add(overspeed.close())
     return log.result(plant.name, stop or ExitStatus.TIME_LIMIT, controller.model.horizon)
+
+
+def _start(
+    controller: GuidanceController,
+    plant: Plant[Any],
+    cfg: SimulationConfig,
+    initial_position: ArrayLike | None,
+    initial_velocity: ArrayLike | None,
+) -> tuple[FloatArray, FloatArray, Any, int]:
+    """The initial position and velocity (the first waypoint, at rest, by default), the
+    controller reset to them, the plant's initial state, and the number of steps allowed."""
+    mission = controller.mission
+    p0 = (
+        mission.waypoints[0]
+        if initial_position is None
+        else np.asarray(initial_position, dtype=float)
+    )
+    v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
+    controller.reset(p0, v0)
+    state = plant.initial_state(p0, v0)
+    max_time = cfg.max_time if cfg.max_time is not None else default_time_limit(controller)
+    return p0, v0, state, int(np.ceil(max_time / controller.config.period - 1e-9))
 
 
 def _plant_exit(segment: FlightSegment[Any], end_time: float, log: _FlightLog) -> ExitStatus | None:
@@ -762,16 +775,7 @@ def _simulate_sensed(
     delay_steps = command_delay_steps(cfg.command_delay_s, period)
     if sensing.sensors is not None:
         sensing.sensors.check_rates(getattr(plant, "log_rate", 100.0), period)
-    p0 = (
-        mission.waypoints[0]
-        if initial_position is None
-        else np.asarray(initial_position, dtype=float)
-    )
-    v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
-    controller.reset(p0, v0)
-    state = plant.initial_state(p0, v0)
-    max_time = cfg.max_time if cfg.max_time is not None else default_time_limit(controller)
-    max_steps = int(np.ceil(max_time / period - 1e-9))
+    p0, v0, state, max_steps = _start(controller, plant, cfg, initial_position, initial_velocity)
     hover = command_from_acceleration(np.zeros(3), config.mass, config.heading, config.gravity)
     queue: deque[ThrustCommand] = deque([hover] * delay_steps)
     estimation = _Estimation(sensing, p0, v0, config.gravity)
