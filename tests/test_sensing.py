@@ -257,3 +257,34 @@ def test_simulate_refuses_a_command_delay_that_is_not_whole_periods() -> None:
     s = scenario(HOVER)
     with pytest.raises(ConfigError, match=r"simulation\.command_delay_s"):
         simulate(s.build_controller(), s.build_plant(), SimulationConfig(command_delay_s=0.15))
+
+
+def test_the_sensing_spec_plans_its_cells_and_its_report_gives_the_errors() -> None:
+    from waypoint_mpc.experiments.sweeps.plan import load_plan
+    from waypoint_mpc.experiments.sweeps.report import ReportInfo, sweep_report_markdown
+
+    plan = load_plan("sensing", check=False)
+    assert [p.name for p in plan.parts] == ["ideal", "px4"]
+    assert len(plan.runs) == 10 * (2 * 2 + 2 * 4 * 2)
+    # Two sensed runs of one cell: the report gives the median errors beside the rate.
+    rows = [
+        {
+            "part": "px4",
+            "run": f"r{i}",
+            "passed": i == 0,
+            "verdict": "complete" if i == 0 else "collided",
+            "plant": "quadrotor",
+            "sensors.gnss.delay_s": 0.1,
+            "controller.disturbance_model": "estimated",
+            "tracking_error_rms_m": 0.2 + 0.2 * i,
+            "estimation_error_rms_m": 0.1,
+            "error": None,
+        }
+        for i in range(2)
+    ]
+    info = ReportInfo(
+        flown=2, reused=0, dropped=0, wall_time_s=1.0, where="here", version="x", kept_runs=False
+    )
+    report = sweep_report_markdown(plan, rows, info, {})
+    assert "## Tracking and estimation error by parameter" in report
+    assert "| `px4` | 0.1 | 2 | 50.0 % (9.5\N{EN DASH}90.5) | 0.3 | 0.1 |" in report
