@@ -34,6 +34,8 @@ except PackageNotFoundError:  # run from a source tree that was never installed
 
 if TYPE_CHECKING:
     from waypoint_mpc.errors import ConfigError, GeometryError, SolverError, WaypointMPCError
+    from waypoint_mpc.estimation.kalman import EstimatorSettings, KalmanEstimator
+    from waypoint_mpc.estimation.measurements import GnssFix, ImuSample
     from waypoint_mpc.evaluation.analysis import RunSummary, summarize
     from waypoint_mpc.evaluation.preflight import CheckReport, check_scenario
     from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
@@ -50,10 +52,11 @@ if TYPE_CHECKING:
     from waypoint_mpc.reports.run_folder import write_outputs
     from waypoint_mpc.scenarios.loading import builtin_names, load_scenario
     from waypoint_mpc.scenarios.schema import Scenario
-    from waypoint_mpc.simulation import SimulationConfig, SimulationResult, simulate
+    from waypoint_mpc.simulation import SensingConfig, SimulationConfig, SimulationResult, simulate
     from waypoint_mpc.vehicles.disturbances import ConstantForce
     from waypoint_mpc.vehicles.point_mass import PointMassPlant
     from waypoint_mpc.vehicles.quadrotor import QuadrotorParams, QuadrotorPlant
+    from waypoint_mpc.vehicles.sensors import SensorSuite
     from waypoint_mpc.world.corridor import Corridor
     from waypoint_mpc.world.environment import EnvironmentBox
     from waypoint_mpc.world.halfspaces import HalfSpaces
@@ -81,6 +84,12 @@ _EXPORTS = {
     "PointMassPlant": "vehicles.point_mass",
     "QuadrotorParams": "vehicles.quadrotor",
     "QuadrotorPlant": "vehicles.quadrotor",
+    "KalmanEstimator": "estimation.kalman",
+    "EstimatorSettings": "estimation.kalman",
+    "ImuSample": "estimation.measurements",
+    "GnssFix": "estimation.measurements",
+    "SensorSuite": "vehicles.sensors",
+    "SensingConfig": "simulation",
     "SimulationConfig": "simulation",
     "SimulationResult": "simulation",
     "simulate": "simulation",
@@ -104,9 +113,13 @@ __all__ = [
     "ControllerConfig",
     "Corridor",
     "EnvironmentBox",
+    "EstimatorSettings",
     "GeometryError",
+    "GnssFix",
     "GuidanceController",
     "HalfSpaces",
+    "ImuSample",
+    "KalmanEstimator",
     "Mission",
     "PointMassPlant",
     "Polytope",
@@ -116,6 +129,8 @@ __all__ = [
     "RunOutcome",
     "RunSummary",
     "Scenario",
+    "SensingConfig",
+    "SensorSuite",
     "SimulationConfig",
     "SimulationResult",
     "SolverError",
