@@ -218,7 +218,10 @@ class KalmanEstimator:
         if imu is None:
             self._advance(self._no_force, None, dt, command)
         else:
-            self._advance(imu.specific_force[None, :], imu.attitude[None, :, :], dt, command)
+            # Writable copies: one compiled signature for every caller (the samples are
+            # read-only).
+            force, attitude = np.array(imu.specific_force[None, :]), np.array(imu.attitude[None])
+            self._advance(force, attitude, dt, command)
 
     def predict_many(
         self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
@@ -226,7 +229,7 @@ class KalmanEstimator:
         """``predict`` for ``n`` consecutive IMU ticks of ``dt`` [s] under one held command:
         specific forces (n, 3) [m/s^2], body frame; attitudes (n, 3, 3) body to ground or
         ``None`` (identity). One compiled call (the simulator's path)."""
-        f = np.ascontiguousarray(specific_forces, dtype=np.float64)
+        f = np.array(specific_forces, dtype=np.float64)  # a writable copy (one signature)
         if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] < 1:
             raise ConfigError("imu.specific_force", f.shape, "must be (n, 3) [m/s^2], n >= 1")
         self._advance(f, attitudes, dt, command)
@@ -234,10 +237,10 @@ class KalmanEstimator:
     def _advance(
         self, f: FloatArray, attitudes: ArrayLike | None, dt: float, command: ArrayLike
     ) -> None:
-        R = self._identity if attitudes is None else np.ascontiguousarray(attitudes, np.float64)
+        R = self._identity if attitudes is None else np.array(attitudes, np.float64)
         if attitudes is not None and R.shape != (f.shape[0], 3, 3):
             raise ConfigError("imu.attitude", R.shape, "must be (n, 3, 3), one per sample")
-        u = np.ascontiguousarray(command, dtype=np.float64)
+        u = np.array(command, dtype=np.float64)
         if u.shape != (3,):
             raise ConfigError("estimator.command", command, "must be 3 finite numbers [m/s^2]")
         if not (math.isfinite(dt) and dt > 0.0):
