@@ -649,6 +649,13 @@ def _print_summary(s: dict[str, Any], wall: float) -> None:
         f"controller step     median {s['step_us_median']:.0f} us, "
         f"p99 {s['step_us_p99']:.0f} us; run {wall:.2f} s wall",
     ]
+    if s.get("estimation_error_rms_m") is not None:  # sensors or an estimator (method.md §13)
+        nis = s.get("nis_mean")
+        lines.append(
+            f"estimation error    {s['estimation_error_rms_m']:.3f} m, "
+            f"{s['estimation_error_rms_mps']:.3f} m/s RMS; NIS mean "
+            + ("-" if nis is None else f"{nis:.2f} (6 if consistent)")
+        )
     for line in lines:
         console.print("  " + line, highlight=False)
 
