@@ -15,8 +15,9 @@ Attitude convention, stated once: ``q`` rotates body to ground, ``v_G = R(q) v_B
 passive ``v_B = D v_G``, docs/method.md §1) is therefore ``D = R(q)^T``; the third row of ``D``
 (third column of ``R``) is the body z axis in ground components.
 
-Equations (docs/method.md §1 and §9; no aerodynamic drag, no ground contact, so the model can be
-cross-checked against RotorPy with ``aero=False``):
+Equations (docs/method.md §1 and §9; no ground contact; in still air no aerodynamic drag, so the
+model can be cross-checked against RotorPy with ``aero=False``; with wind or drag set,
+:func:`rk4_air_step_into` adds the drag of docs/wind.md §5 to ``F_d`` at every RK4 stage):
 
 - ``r' = v``;  ``m v' = R [0, 0, sum k_f w_i^2] - m g e3 + F_d``  (F_d: disturbance, ground);
 - ``q' = q (x) [omega, 0] / 2``  (quaternion kinematics, body rates);
@@ -151,6 +152,69 @@ def state_derivative_into(
     dx[10] = Ji[0] * mx + Ji[1] * my + Ji[2] * mz
     dx[11] = Ji[3] * mx + Ji[4] * my + Ji[5] * mz
     dx[12] = Ji[6] * mx + Ji[7] * my + Ji[8] * mz
+
+
+@compiled
+def aerodynamic_force_into(
+    x: FloatArray, wind: FloatArray, drag: FloatArray, model: FloatArray, out: FloatArray
+) -> None:
+    """Drag [N] (3,), ground frame, at state ``x`` in ``wind`` [m/s] (3,), into ``out``:
+    body drag ``-R diag(c) |v_b| v_b`` and rotor drag ``-k_r T R [v_b,x, v_b,y, 0]`` on the
+    body-axis air velocity ``v_b = R^T (v - wind)`` (docs/wind.md §5; the readable twin is
+    ``vehicles.aerodynamics.aerodynamic_force``). ``drag`` = ``[c_x, c_y, c_z, k_r]``."""
+    R = rotation_matrix(x[6:10])
+    ax = x[3] - wind[0]
+    ay = x[4] - wind[1]
+    az = x[5] - wind[2]
+    bx = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
+    by = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
+    bz = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
+    speed = math.sqrt(bx * bx + by * by + bz * bz)
+    thrust = 0.0
+    for i in range(4):
+        thrust += model[_KF] * x[13 + i] * x[13 + i]
+    fx = -drag[0] * speed * bx - drag[3] * thrust * bx
+    fy = -drag[1] * speed * by - drag[3] * thrust * by
+    fz = -drag[2] * speed * bz
+    for i in range(3):
+        out[i] = R[i, 0] * fx + R[i, 1] * fy + R[i, 2] * fz
+
+
+@compiled
+def rk4_air_step_into(
+    x: FloatArray,
+    command: FloatArray,
+    model: FloatArray,
+    force: FloatArray,
+    wind: FloatArray,
+    drag: FloatArray,
+    step: float,
+    out: FloatArray,
+    work: FloatArray,
+) -> None:
+    """:func:`rk4_step_into` with drag in ``wind`` [m/s] (3,) evaluated at every stage
+    (the wind held over the step); ``work`` is scratch (6, 17)."""
+    k = work[:4]
+    tmp = work[4]
+    aero = work[5, :3]
+    total = work[5, 3:6]
+    half = 0.5 * step
+    for stage in range(4):
+        source = x if stage == 0 else tmp
+        aerodynamic_force_into(source, wind, drag, model, aero)
+        for i in range(3):
+            total[i] = force[i] + aero[i]
+        state_derivative_into(source, command, model, total, k[stage])
+        if stage < 3:
+            h = half if stage < 2 else step
+            for i in range(17):
+                tmp[i] = x[i] + h * k[stage, i]
+    sixth = step / 6.0
+    for i in range(17):
+        out[i] = x[i] + sixth * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+    norm = math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
+    for i in range(6, 10):
+        out[i] /= norm
 
 
 @compiled

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.compilation import compiled
 from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque_into
-from waypoint_mpc.vehicles.quadrotor.dynamics import rk4_step_into
+from waypoint_mpc.vehicles.quadrotor.dynamics import rk4_air_step_into, rk4_step_into
 from waypoint_mpc.vehicles.quadrotor.mixer import mix_into
 
 FloatArray = NDArray[np.float64]
@@ -81,6 +81,8 @@ def fly_segment(
     log_every: int,
     speed_guard: float,
     rate_guard: float,
+    wind: FloatArray,
+    drag: FloatArray,
 ) -> tuple[FloatArray, FloatArray, int]:
     """Fly one held command; returns ``(final state (17,), log (n, LOG_WIDTH), status)``.
 
@@ -98,6 +100,9 @@ def fly_segment(
         log_every: inner periods between log rows.
         speed_guard: largest admissible speed [m/s].
         rate_guard: largest admissible body-rate magnitude [rad/s].
+        wind: the wind [m/s] of each inner period (n_inner, 3), held over it, or (0, 3):
+            still air without drag, today's arithmetic exactly (docs/wind.md §5).
+        drag: ``[c_x, c_y, c_z, k_r]`` (4,) of ``vehicles.aerodynamics`` (used with wind).
 
     A state that already violates a guard is logged once at time 0 and returned with its
     status; otherwise integration stops after the first RK4 step that violates one, and
@@ -114,14 +119,18 @@ def fly_segment(
     f_max = k_f * model[5] * model[5]  # k_f w_max^2 (dynamics.pack_model layout)
     torque = np.empty(3)
     rotor_command = np.empty(4)
-    work = np.empty((5, 17))
+    work = np.empty((6, 17))
+    air = wind.shape[0] > 0
     row = 0
     for k in range(n_inner):
         attitude_torque_into(x, attitude_command, gains, model, torque)
         # mix_into's speeds already lie in [0, w_max]: no further clip needed.
         saturated = mix_into(thrust, torque, allocation_inverse, k_f, f_max, rotor_command)
         for j in range(substeps):
-            rk4_step_into(x, rotor_command, model, force, step, x, work)
+            if air:
+                rk4_air_step_into(x, rotor_command, model, force, wind[k], drag, step, x, work)
+            else:
+                rk4_step_into(x, rotor_command, model, force, step, x, work)
             status = check_guards(x, speed_guard, rate_guard)
             if status != STATUS_OK:
                 _write_row(log, row, (k * substeps + j + 1) * step, x, saturated)

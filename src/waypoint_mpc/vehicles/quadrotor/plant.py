@@ -28,8 +28,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.atmosphere.field import WindField
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.commands import ThrustCommand
+from waypoint_mpc.vehicles.aerodynamics import AirSupply, DragCoefficients, aerodynamic_forces
 from waypoint_mpc.vehicles.base import FlightSegment, PlantStatus
 from waypoint_mpc.vehicles.disturbances import ConstantForce, Disturbance
 from waypoint_mpc.vehicles.quadrotor.attitude_control import AttitudeGains
@@ -67,6 +69,8 @@ _STATUS = (
     PlantStatus.OVER_SPIN,
 )
 _QUATERNION_TOLERANCE = 1e-6
+_STILL_AIR = np.zeros((0, 3))
+_NO_DRAG = np.zeros(4)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -218,6 +222,12 @@ class QuadrotorPlant:
         speed_guard: speed [m/s] beyond which the flight stops with ``OVER_SPEED``.
         body_rate_guard: body-rate magnitude [rad/s] beyond which it stops with
             ``OVER_SPIN`` (50 rad/s: beyond a 2000 deg/s gyro, far beyond any sane flight).
+        wind: the air (docs/wind.md); ``None`` with ``drag`` ``None``: still air, no drag,
+            exactly the plant without this feature. Its realisation restarts at
+            :meth:`initial_state` and advances with each :meth:`fly`, so segments must
+            be flown in order (as the simulator does).
+        drag: drag coefficients (``None``: the published defaults when ``wind`` is given,
+            none otherwise).
     """
 
     name: ClassVar[str] = "quadrotor"
@@ -230,6 +240,8 @@ class QuadrotorPlant:
     log_rate: float = 100.0
     speed_guard: float = 50.0
     body_rate_guard: float = 50.0
+    wind: WindField | None = None
+    drag: DragCoefficients | None = None
 
     _model: FloatArray = field(init=False, repr=False, compare=False)
     _inverse: FloatArray = field(init=False, repr=False, compare=False)
@@ -237,6 +249,7 @@ class QuadrotorPlant:
     _force: FloatArray | None = field(init=False, repr=False, compare=False)
     _substeps: int = field(init=False, repr=False, compare=False)
     _log_every: int = field(init=False, repr=False, compare=False)
+    _air: AirSupply | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -284,6 +297,9 @@ class QuadrotorPlant:
         set_(self, "_model", pack_model(self.params))
         set_(self, "_inverse", np.array(Mixer(self.params).inverse))
         set_(self, "_gains", gains.packed)
+        air = self.wind is not None or self.drag is not None
+        drag = self.drag if self.drag is not None else DragCoefficients.published()
+        set_(self, "_air", AirSupply(self.wind, drag) if air else None)
         if self.disturbance.is_constant:
             f = np.array(self.disturbance.force(0.0, np.zeros(3)), dtype=float)
             if f.shape != (3,) or not np.all(np.isfinite(f)):
@@ -320,6 +336,8 @@ class QuadrotorPlant:
             raise ConfigError("initial_state.position", position, "must have shape (3,) [m]")
         if v.shape != (3,):
             raise ConfigError("initial_state.velocity", velocity, "must have shape (3,) [m/s]")
+        if self._air is not None:
+            self._air.restart()
         return QuadrotorState(hover_state_vector(self.params, p, v, heading))
 
     def fly(
@@ -346,6 +364,13 @@ class QuadrotorPlant:
         D = np.array(command.attitude, dtype=float)
         thrust = float(command.thrust)
         step = self.integration_step
+        air = self._air
+        wind = (
+            _STILL_AIR
+            if air is None
+            else air.sample(time, self.inner_period, n_inner, state.position, state.velocity)
+        )
+        drag = _NO_DRAG if air is None else air.drag.packed
         if self._force is not None:
             x, log, code = fly_segment(
                 x0,
@@ -361,29 +386,54 @@ class QuadrotorPlant:
                 self._log_every,
                 self.speed_guard,
                 self.body_rate_guard,
+                wind,
+                drag,
             )
         else:
-            x, log, code = self._fly_varying(x0, thrust, D, time, n_inner)
+            x, log, code = self._fly_varying(x0, thrust, D, time, n_inner, wind, drag)
         if code == 0:
             log[-1, LOG_TIME] = duration  # exact, not a sum of steps
         log.setflags(write=False)
+        channels = {
+            "tilt": log[:, LOG_TILT],
+            "rotor_speeds": log[:, LOG_ROTOR_SPEEDS],
+            "rotor_saturated": log[:, LOG_SATURATED],
+            "body_rates": log[:, LOG_BODY_RATES],
+            "attitude": log[:, LOG_QUATERNION],
+        }
+        if air is not None:
+            channels.update(self._air_channels(log, wind, air.drag))
         return FlightSegment(
             state=QuadrotorState._trusted(x),
             times=log[:, LOG_TIME],
             positions=log[:, LOG_POSITION],
             velocities=log[:, LOG_VELOCITY],
-            channels={
-                "tilt": log[:, LOG_TILT],
-                "rotor_speeds": log[:, LOG_ROTOR_SPEEDS],
-                "rotor_saturated": log[:, LOG_SATURATED],
-                "body_rates": log[:, LOG_BODY_RATES],
-                "attitude": log[:, LOG_QUATERNION],
-            },
+            channels=channels,
             status=_STATUS[code],
         )
 
+    def _air_channels(
+        self, log: FloatArray, wind: FloatArray, drag: DragCoefficients
+    ) -> dict[str, FloatArray]:
+        """``wind`` [m/s] (n, 3): the wind of the inner period each row ends; ``aero_force``
+        [N] (n, 3): the drag at the row's state in that wind, both ground frame."""
+        period = np.ceil(log[:, LOG_TIME] * self.inner_rate - 1e-6).astype(np.int64) - 1
+        at_rows = wind[np.clip(period, 0, len(wind) - 1)]
+        thrust = self.params.k_f * np.sum(log[:, LOG_ROTOR_SPEEDS] ** 2, axis=1)
+        forces = aerodynamic_forces(
+            log[:, LOG_VELOCITY] - at_rows, log[:, LOG_QUATERNION], thrust, drag
+        )
+        return {"wind": at_rows, "aero_force": forces}
+
     def _fly_varying(
-        self, x0: FloatArray, thrust: float, D: FloatArray, time: float, n_inner: int
+        self,
+        x0: FloatArray,
+        thrust: float,
+        D: FloatArray,
+        time: float,
+        n_inner: int,
+        wind: FloatArray,
+        drag: FloatArray,
     ) -> tuple[FloatArray, FloatArray, int]:
         """Slow path for a time/position-dependent disturbance: one call per inner period."""
         period = self.inner_period
@@ -407,6 +457,8 @@ class QuadrotorPlant:
                 1,
                 self.speed_guard,
                 self.body_rate_guard,
+                wind[k : k + 1] if len(wind) else wind,
+                drag,
             )
             piece = piece.copy()
             piece[:, LOG_TIME] += k * period

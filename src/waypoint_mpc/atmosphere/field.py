@@ -1,0 +1,125 @@
+"""The wind at the vehicle: mean wind with shear, Dryden turbulence and gusts, composed
+(docs/wind.md §4).
+
+:class:`WindField` is the description (a frozen value, what a scenario's ``wind`` section
+builds); :meth:`WindField.stream` starts one realisation of it, a :class:`WindStream`,
+which a plant advances as it flies: each call gives the air velocity at the vehicle for
+the next ``n`` sample periods, in time order. Turbulence is the frozen field of
+MIL-F-8785C advected past the vehicle at its airspeed: each sample advances the Dryden
+filters by ``V dt``, ``V = max(|v - w|, V_min)`` with the vehicle's velocity ``v`` and the
+wind ``w`` at the start of the call (held over the call: a controller period, in which a
+multirotor's airspeed changes little). The u component lies along the horizontal mean
+wind (x in calm air), v across it, w vertical.
+
+Seeding: ``seed`` starts a ``numpy`` ``SeedSequence`` that spawns one generator for the
+turbulence and one for the random gusts, so the same seed gives bit-identical wind
+whatever the call sizes (the turbulence draws 5 normals a sample, in order) and adding
+random gusts leaves the turbulence unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.atmosphere.dryden import (
+    STATE_SIZE,
+    TurbulenceParameters,
+    dryden_advance,
+    stationary_state,
+)
+from waypoint_mpc.atmosphere.gusts import GustStream, OneCosineGust, RandomGusts
+from waypoint_mpc.atmosphere.mean_wind import MeanWind
+from waypoint_mpc.errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_MIN_AIRSPEED = 2.0
+"""[m/s] the floor V_min on the advection speed (docs/wind.md §2): the frozen-field form
+needs V >> sigma, which a hovering multirotor in calm air breaks."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Turbulence:
+    """Dryden turbulence: its parameters and the advection floor ``min_airspeed`` [m/s] > 0."""
+
+    parameters: TurbulenceParameters
+    min_airspeed: float = DEFAULT_MIN_AIRSPEED
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.min_airspeed) and self.min_airspeed > 0.0):
+            raise ConfigError(
+                "wind.turbulence.min_airspeed",
+                self.min_airspeed,
+                "must be a finite number > 0 [m/s]",
+            )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class WindField:
+    """Everything the air does: mean wind, turbulence (or none), gusts, and the seed."""
+
+    mean: MeanWind = field(default_factory=MeanWind)
+    turbulence: Turbulence | None = None
+    gusts: tuple[OneCosineGust, ...] = ()
+    random_gusts: RandomGusts | None = None
+    seed: int = 0
+
+    def stream(self) -> WindStream:
+        """A new realisation, from the start (time 0)."""
+        turbulence_seed, gust_seed = np.random.SeedSequence(self.seed).spawn(2)
+        rng = np.random.default_rng(turbulence_seed)
+        state = (
+            stationary_state(rng, self.turbulence.parameters)
+            if self.turbulence is not None
+            else np.zeros(STATE_SIZE)
+        )
+        return WindStream(
+            self,
+            rng,
+            state,
+            GustStream(self.gusts, self.random_gusts, np.random.default_rng(gust_seed)),
+        )
+
+
+@dataclass(slots=True)
+class WindStream:
+    """One realisation of a :class:`WindField`, advanced in time order by :meth:`sample`."""
+
+    field: WindField
+    rng: np.random.Generator
+    state: FloatArray
+    gusts: GustStream
+    last: FloatArray | None = None
+    """The last wind sampled [m/s] (3,), for the airspeed of the next call."""
+
+    def sample(
+        self, time: float, period: float, n: int, position: FloatArray, velocity: FloatArray
+    ) -> FloatArray:
+        """The wind [m/s] (n, 3), ground frame, at ``time + i period`` [s], i = 0..n-1, for a
+        vehicle at ``position`` [m] moving at ``velocity`` [m/s] at ``time``."""
+        f = self.field
+        mean = f.mean.at(float(position[2]))
+        wind = np.empty((n, 3))
+        wind[:] = mean
+        if f.turbulence is not None:
+            reference = mean if self.last is None else self.last
+            airspeed = max(float(np.linalg.norm(velocity - reference)), f.turbulence.min_airspeed)
+            normals = self.rng.standard_normal((n, STATE_SIZE))
+            local = np.empty((n, 3))
+            p = f.turbulence.parameters
+            dryden_advance(
+                self.state, normals, np.full(n, airspeed * period), p.sigma, p.length_scale, local
+            )
+            heading = f.mean.heading
+            c, s = math.cos(heading), math.sin(heading)
+            wind[:, 0] += c * local[:, 0] - s * local[:, 1]
+            wind[:, 1] += s * local[:, 0] + c * local[:, 1]
+            wind[:, 2] += local[:, 2]
+        if f.gusts or f.random_gusts is not None:
+            wind += self.gusts.velocities(time + period * np.arange(n))
+        self.last = wind[-1].copy()
+        return wind
