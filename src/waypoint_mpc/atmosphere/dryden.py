@@ -8,7 +8,8 @@ Spectra, one-sided in the spatial frequency Omega [rad/m] (docs/wind.md §2)::
 (``w`` as ``v``). They are the outputs of the standard's shaping filters on distance ``x``
 flown through the frozen field, driven by unit-intensity white noise ``n(x)``::
 
-    u = sigma_u sqrt(2 L_u) / (1 + L_u p) n,   v = sigma_v sqrt(L_v) (1 + sqrt(3) L_v p) / (1 + L_v p)^2 n
+    u = sigma_u sqrt(2 L_u) / (1 + L_u p) n
+    v = sigma_v sqrt(L_v) (1 + sqrt(3) L_v p) / (1 + L_v p)^2 n
 
 (``p = d/dx``; the standard's ``sqrt(1/pi)`` belongs to its unit one-sided noise spectrum).
 Both filters are linear with constant coefficients in ``x``, so their state transition
@@ -173,7 +174,8 @@ def _tail(x: float, m: int) -> float:
 def _lateral_coefficients(h: float, length: float, out: FloatArray) -> None:
     """Exact step ``h`` [m] of the lateral filter's states (z1, z2), ``z2' = -z2/L + n``,
     ``z1' = -z1/L + z2``: ``out = [e^(-h/L), h e^(-h/L), l11, l21, l22]``, the transition
-    and the Cholesky factor of the noise covariance ``Q = int_0^h e^(-2t/L) [[t^2, t], [t, 1]] dt``."""
+    and the Cholesky factor of the noise covariance
+    ``Q = int_0^h e^(-2t/L) [[t^2, t], [t, 1]] dt``."""
     a = 1.0 / length
     x = 2.0 * a * h
     q22 = _tail(x, 0) / (2.0 * a)

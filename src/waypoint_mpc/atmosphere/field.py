@@ -120,6 +120,6 @@ class WindStream:
             wind[:, 1] += s * local[:, 0] + c * local[:, 1]
             wind[:, 2] += local[:, 2]
         if f.gusts or f.random_gusts is not None:
-            wind += self.gusts.velocities(time + period * np.arange(n))
+            wind += self.gusts.velocities(time + period * np.arange(n, dtype=np.float64))
         self.last = wind[-1].copy()
         return wind
