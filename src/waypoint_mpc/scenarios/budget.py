@@ -21,6 +21,7 @@ from waypoint_mpc.scenarios.field_types import (
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.scenarios.sections import PlantKind
 from waypoint_mpc.scenarios.timing import flying_time_limit
+from waypoint_mpc.scenarios.wind_section import wind_problems
 
 
 def _time_limit(scenario: Scenario) -> float:
@@ -76,6 +77,7 @@ def budget_problems(scenario: Scenario) -> list[tuple[str, object, str]]:
             )
         )
         return out
+    out += wind_problems(scenario.wind, limit)
     counts = [
         (
             "controller.period",

@@ -23,6 +23,8 @@ import yaml
 from pydantic import (
     Field,
     PrivateAttr,
+    SerializerFunctionWrapHandler,
+    model_serializer,
 )
 
 from waypoint_mpc.errors import ConfigError
@@ -52,6 +54,7 @@ from waypoint_mpc.scenarios.sections import (
     VehicleSpec,
 )
 from waypoint_mpc.scenarios.timing import route_timing
+from waypoint_mpc.scenarios.wind_section import WindSpec
 from waypoint_mpc.simulation import SimulationConfig
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -126,7 +129,24 @@ class Scenario(StrictModel):
     """Latitude, longitude and altitude of the ENU origin (x east, y north, z up), for
     missions imported from or exported to ground-station files; null: none."""
 
+    wind: WindSpec | None = None
+    """The air: mean wind, shear, turbulence, gusts (docs/wind.md); with it drag acts on the
+    vehicle. null: still air (and no drag unless vehicle.body_drag or rotor_drag is set)."""
+
     _built: _Built = PrivateAttr(default_factory=_Built)
+
+    @model_serializer(mode="wrap")
+    def _without_unset_air(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        """A scenario without wind or drag writes exactly the fields it always wrote."""
+        data: dict[str, Any] = handler(self)
+        if data.get("wind", 0) is None:
+            del data["wind"]
+        vehicle = data.get("vehicle")
+        if isinstance(vehicle, dict):
+            for name in ("body_drag", "rotor_drag"):
+                if name in vehicle and vehicle[name] is None:
+                    del vehicle[name]
+        return data
 
     # --- building the run's objects ------------------------------------------------------
 
@@ -232,15 +252,25 @@ class Scenario(StrictModel):
     def build_disturbance(self) -> ConstantForce:
         return ConstantForce(np.array(self.disturbance.force))
 
+    def build_wind(self) -> Any:
+        """The wind field (``atmosphere.field.WindField``), or None in still air."""
+        return None if self.wind is None else self.wind.build()
+
     def build_plant(self) -> Any:
         """The plant this scenario flies."""
         from waypoint_mpc.vehicles.point_mass import PointMassPlant
 
+        wind = self.build_wind()
+        drag = self.vehicle.resolved_drag(wind is not None)
+        if wind is not None:
+            self._check_mean_wind_drag(wind, drag)
         if self.plant is PlantKind.POINT_MASS:
             return PointMassPlant(
                 self.vehicle.resolved_mass,
                 self.build_disturbance(),
                 log_rate=self.simulation.log_rate,
+                wind=wind,
+                drag=drag,
             )
         from waypoint_mpc.vehicles.quadrotor import QuadrotorPlant
 
@@ -251,6 +281,8 @@ class Scenario(StrictModel):
                 inner_rate=self.simulation.inner_rate,
                 integration_step=self.simulation.integration_step,
                 log_rate=self.simulation.log_rate,
+                wind=wind,
+                drag=drag,
             )
         except ConfigError as exc:
             if exc.field.startswith("quadrotor."):
@@ -258,6 +290,21 @@ class Scenario(StrictModel):
                     f"simulation.{exc.field.removeprefix('quadrotor.')}", exc.value, exc.reason
                 ) from None
             raise
+
+    def _check_mean_wind_drag(self, wind: Any, drag: Any) -> None:
+        """Refuse a mean wind whose drag on the hovering vehicle, where the mission flies
+        highest, exceeds the vehicle's greatest thrust (docs/wind.md §6)."""
+        from waypoint_mpc.scenarios.wind_section import check_drag_within_thrust, hover_drag
+
+        height = max(float(w[2]) for w in self.mission.waypoints)
+        weight = self.vehicle.resolved_mass * 9.81
+        force = hover_drag(wind, drag.body, drag.rotor, weight, height)
+        if self.plant is PlantKind.QUADROTOR:
+            most = float(self.vehicle.build_quadrotor().max_thrust)
+        else:
+            box = self.controller.thrust.build()
+            most = float(np.linalg.norm(np.maximum(np.abs(box.lower), np.abs(box.upper))))
+        check_drag_within_thrust(wind, force, most, height)
 
     def validate_run(self) -> None:
         """Build every object once so that domain errors surface before anything runs.

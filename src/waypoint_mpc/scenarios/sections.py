@@ -83,6 +83,37 @@ class VehicleSpec(StrictModel):
     """Rotor moment constant [N m/(rad/s)^2] (quadrotor only)."""
     layout: Layout | None = None
     """Rotor layout, x or plus (quadrotor only)."""
+    body_drag: (
+        tuple[
+            Annotated[float, number_range(ge=0.0, le=100.0)],
+            Annotated[float, number_range(ge=0.0, le=100.0)],
+            Annotated[float, number_range(ge=0.0, le=100.0)],
+        ]
+        | None
+    ) = None
+    """Parasitic drag c per body axis [N/(m/s)^2] (both plants, docs/wind.md §5); null: (0.005,
+    0.005, 0.01) with a wind section, none without one."""
+    rotor_drag: Annotated[float, number_range(ge=0.0, le=10.0)] | None = None
+    """Rotor drag k_r [s/m]: force per newton of thrust per m/s of in-plane airspeed (both
+    plants); null: 0.045 with a wind section, none without one."""
+
+    def resolved_drag(self, wind: bool) -> Any:
+        """The drag coefficients (``DragCoefficients``), or None: still air without drag
+        (no wind section and neither coefficient set: the plants as they always were)."""
+        from waypoint_mpc.vehicles.aerodynamics import (
+            PUBLISHED_BODY_DRAG,
+            PUBLISHED_ROTOR_DRAG,
+            DragCoefficients,
+        )
+
+        if not wind and self.body_drag is None and self.rotor_drag is None:
+            return None
+        unset_body = PUBLISHED_BODY_DRAG if wind else (0.0, 0.0, 0.0)
+        unset_rotor = PUBLISHED_ROTOR_DRAG if wind else 0.0
+        return DragCoefficients(
+            np.array(self.body_drag if self.body_drag is not None else unset_body, dtype=float),
+            self.rotor_drag if self.rotor_drag is not None else unset_rotor,
+        )
 
     @property
     def resolved_mass(self) -> float:

@@ -37,7 +37,8 @@ def world_sections(mission: RandomMission) -> dict[str, Any]:
 
 
 def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any]:
-    """``data`` with its environment, obstacles and waypoints replaced by ``mission``'s."""
+    """``data`` with its environment, obstacles and waypoints replaced by ``mission``'s; a
+    ``wind`` section without a seed gets the world's."""
     sections = world_sections(mission)
     out = dict(data)
     out["environment"] = sections["environment"]
@@ -45,6 +46,10 @@ def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any
     mission_data = out.get("mission")
     out["mission"] = {**(mission_data if isinstance(mission_data, dict) else {})}
     out["mission"]["waypoints"] = sections["waypoints"]
+    wind = out.get("wind")
+    if isinstance(wind, dict) and wind.get("seed") is None:
+        # Every run's air is its own: the world's seed (docs/wind.md §4).
+        out["wind"] = {**wind, "seed": mission.seed}
     return out
 
 
