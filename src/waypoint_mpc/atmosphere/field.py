@@ -12,9 +12,11 @@ multirotor's airspeed changes little). The u component lies along the horizontal
 wind (x in calm air), v across it, w vertical.
 
 Seeding: ``seed`` starts a ``numpy`` ``SeedSequence`` that spawns one generator for the
-turbulence and one for the random gusts, so the same seed gives bit-identical wind
-whatever the call sizes (the turbulence draws 5 normals a sample, in order) and adding
-random gusts leaves the turbulence unchanged.
+turbulence and one for the random gusts: the same seed and the same calls give
+bit-identical wind, and the noise drawn does not depend on how the samples are split into
+calls (5 normals a sample, in order), so two control periods see the same noise (the same
+wind where the advection speed is the same) and adding random gusts changes the
+turbulence only through the airspeed.
 """
 
 from __future__ import annotations
