@@ -192,6 +192,22 @@ class SimulationResult:
         cols["qp_iterations"] = self.iterations
         cols["solve_us"] = self.solve_times * 1e6
         cols["step_us"] = self.step_times * 1e6
+        cols.update(self.air_columns(self.times[:-1]))
+        return cols
+
+    def air_columns(self, times: FloatArray) -> dict[str, Any]:
+        """With wind (a plant that logs ``wind`` and ``aero_force``): the wind at the vehicle
+        ``wind_{x,y,z}_mps`` [m/s] and the drag ``aero_{x,y,z}_N`` [N], ground frame, at
+        ``times`` [s] (the last dense sample at or before each; the first before any);
+        empty without wind (docs/wind.md §7)."""
+        if "wind" not in self.channels:
+            return {}
+        rows = np.searchsorted(self.path_times[1:], np.asarray(times) + 1e-9, side="right") - 1
+        rows = np.clip(rows, 0, len(self.channels["wind"]) - 1)
+        cols: dict[str, Any] = {}
+        for name, key, unit in (("wind", "wind", "mps"), ("aero", "aero_force", "N")):
+            for i, axis in enumerate("xyz"):
+                cols[f"{name}_{axis}_{unit}"] = self.channels[key][rows, i]
         return cols
 
 

@@ -6,6 +6,7 @@ functions of a result and its scenario.
 from __future__ import annotations
 
 import enum
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -124,6 +125,57 @@ class ObstacleReport:
 
 
 @dataclass(frozen=True, slots=True)
+class WindReport:
+    """The air a run flew through and what it did (a run with a ``wind`` section, from the
+    dense log, docs/wind.md §7): the mean wind speed at the vehicle [m/s], the mean wind
+    and the realised standard deviation per ground axis [m/s], the largest gust (the
+    largest departure of the wind from its run mean) [m/s], the largest drag [N], and how
+    far the vehicle strayed from the route flown (the straight legs between its
+    waypoints): RMS and largest cross-track distance [m]."""
+
+    mean_speed_mps: float
+    mean_mps: tuple[float, float, float]
+    sigma_mps: tuple[float, float, float]
+    largest_gust_mps: float
+    max_aero_force_n: float
+    cross_track_rms_m: float
+    cross_track_max_m: float
+
+
+def _cross_track(points: FloatArray, waypoints: FloatArray) -> FloatArray:
+    """Distance [m] (n,) of each point (n, 3) from the polyline through ``waypoints``."""
+    best = np.full(len(points), np.inf)
+    for a, b in itertools.pairwise(waypoints):
+        d = b - a
+        length2 = float(d @ d)
+        s = (
+            np.clip((points - a) @ d / length2, 0.0, 1.0)
+            if length2 > 0.0
+            else np.zeros(len(points))
+        )
+        best = np.minimum(best, np.linalg.norm(points - a - s[:, None] * d, axis=1))
+    return best
+
+
+def wind_report(result: SimulationResult, mission: Mission) -> WindReport | None:
+    """:class:`WindReport` of a run with wind, None without."""
+    if "wind" not in result.channels or len(result.channels["wind"]) == 0:
+        return None
+    wind = result.channels["wind"]
+    mean = wind.mean(axis=0)
+    off = _cross_track(result.path_positions, mission.waypoints)
+    return WindReport(
+        mean_speed_mps=float(np.linalg.norm(wind, axis=1).mean()),
+        mean_mps=(float(mean[0]), float(mean[1]), float(mean[2])),
+        sigma_mps=tuple(float(x) for x in wind.std(axis=0)),  # type: ignore[arg-type]
+        largest_gust_mps=float(np.linalg.norm(wind - mean, axis=1).max()),
+        max_aero_force_n=float(np.linalg.norm(result.channels["aero_force"], axis=1).max()),
+        cross_track_rms_m=float(np.sqrt(np.mean(off**2))),
+        cross_track_max_m=float(off.max()),
+    )
+
+
+@dataclass(frozen=True, slots=True)
 class RunSummary:
     """The figures of one run; :meth:`to_dict` gives the ``summary.json`` content.
 
@@ -176,6 +228,8 @@ class RunSummary:
     verdict: Verdict
     failures: list[Verdict]
     verdict_message: str
+    wind: WindReport | None = None
+    """With a ``wind`` section only (``summary.json`` has no ``wind`` key without one)."""
 
     @property
     def passed(self) -> bool:
@@ -187,6 +241,8 @@ class RunSummary:
         out["verdict"] = self.verdict.value
         out["failures"] = [f.value for f in self.failures]
         out["passed"] = self.passed
+        if out.get("wind", 0) is None:
+            del out["wind"]
         return out
 
 
@@ -605,4 +661,5 @@ def summarize(
         verdict=failures[0] if failures else Verdict.COMPLETE,
         failures=failures,
         verdict_message=headline,
+        wind=wind_report(result, mission),
     )

@@ -236,16 +236,18 @@ def drawn_for(outcome: RunOutcome) -> DrawnObstacles:
     )
 
 
-def _new_figure() -> Any:
-    """The page's grid: the 3-D scene on the left, four time panels on the right."""
+def _new_figure(wind: bool = False) -> Any:
+    """The page's grid: the 3-D scene on the left, four time panels on the right (five
+    with the wind at the vehicle)."""
     from plotly.subplots import make_subplots
 
+    rows = 5 if wind else 4
     return make_subplots(
-        rows=4,
+        rows=rows,
         cols=2,
         column_widths=[0.6, 0.4],
-        specs=[[{"type": "scene", "rowspan": 4}, {"type": "xy"}]]
-        + [[None, {"type": "xy"}] for _ in range(3)],
+        specs=[[{"type": "scene", "rowspan": rows}, {"type": "xy"}]]
+        + [[None, {"type": "xy"}] for _ in range(rows - 1)],
         shared_xaxes=True,
         horizontal_spacing=0.1,
         vertical_spacing=0.05,
@@ -255,8 +257,37 @@ def _new_figure() -> Any:
             "",
             "",
             "speed",
+            *(("wind at the vehicle",) if wind else ()),
         ),
     )
+
+
+_WIND_ROW = 5
+
+
+def _add_wind_panel(fig: Any, go: Any, outcome: RunOutcome) -> tuple[float, float]:
+    """The wind at the vehicle per axis [m/s] (a run with a ``wind`` section); returns
+    the panel's y range."""
+    result = outcome.result
+    wind = result.channels["wind"]
+    for i, (axis, colour) in enumerate(zip("xyz", ("#1565c0", "#ef6c00", "#2e7d32"), strict=True)):
+        fig.add_trace(
+            go.Scatter(
+                x=result.path_times[1:],
+                y=wind[:, i],
+                mode="lines",
+                line={"color": colour, "width": 1},
+                name=f"wind w_{axis}",
+                hovertemplate=f"w_{axis} = %{{y:.2f}} m/s<extra></extra>",
+            ),
+            row=_WIND_ROW,
+            col=2,
+        )
+    lo, hi = float(wind.min(initial=0.0)), float(wind.max(initial=0.0))
+    pad = 0.08 * (hi - lo or 1.0)
+    fig.update_yaxes(title_text="wind [m/s]", range=[lo - pad, hi + pad], row=_WIND_ROW, col=2)
+    fig.update_xaxes(title_text="time [s]", row=_WIND_ROW, col=2)
+    return lo - pad, hi + pad
 
 
 def _add_obstacles(fig: Any, go: Any, obstacles: Sequence[Polytope], caption: str | None) -> None:
@@ -538,7 +569,7 @@ def _add_animation(
                 },
                 text=[f"t = {tk:.1f} s"],
             ),
-            *[go.Scatter(x=[tk, tk], y=list(y_ranges[i]), mode="lines") for i in range(4)],
+            *[go.Scatter(x=[tk, tk], y=list(span), mode="lines") for span in y_ranges],
         ]
 
     first = int(steps[0]) if len(steps) else 0
@@ -555,8 +586,8 @@ def _add_animation(
             "showlegend": False,
             "hoverinfo": "skip",
         }
-    ] * 4
-    cells = [(1, 1), (1, 1), (1, 2), (2, 2), (3, 2), (4, 2)]
+    ] * len(y_ranges)
+    cells = [(1, 1), (1, 1)] + [(row, 2) for row in range(1, len(y_ranges) + 1)]
     for trace, style, (row, col) in zip(initial, styles, cells, strict=True):
         trace.update(**style)
         fig.add_trace(trace, row=row, col=col)
@@ -673,17 +704,21 @@ def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) 
     obstacles = outcome.obstacles if drawn.every else drawn.pick(outcome.obstacles)
     caption = drawn.caption()
     speed_path = np.linalg.norm(result.path_velocities, axis=1)
-    fig = _new_figure()
+    wind = "wind" in result.channels
+    fig = _new_figure(wind)
     _add_obstacles(fig, go, obstacles, caption)
     _add_route(fig, go, outcome)
     _add_path(fig, go, outcome, speed_path)
     _add_panels(fig, go, outcome, speed_path)
+    ranges = _panel_ranges(fig, outcome, speed_path)
+    if wind:
+        ranges.append(_add_wind_panel(fig, go, outcome))
     steps = frame_steps(result.n_steps, max_frames)
-    _add_animation(fig, go, outcome, _panel_ranges(fig, outcome, speed_path), steps)
+    _add_animation(fig, go, outcome, ranges, steps)
     menus, sliders = _controls(outcome, steps)
     fig.update_layout(
         title=_title(outcome, caption),
-        height=900,
+        height=1100 if wind else 900,
         margin={"l": 10, "r": 20, "t": 90, "b": 80},
         template="plotly_white",
         hovermode="closest",

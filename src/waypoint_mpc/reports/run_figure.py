@@ -400,7 +400,8 @@ def build_run_png(
     the user's own legs dotted, and ``corridors`` (``A x <= b`` per route leg) as faint
     solids. A large world is drawn near the flight only (:func:`drawn_obstacles`, within
     :func:`draw_margin` of ``perception_radius`` [m]), and a legend line says how many
-    obstacles it shows. Built without pyplot, so nothing global is left open."""
+    obstacles it shows. Built without pyplot, so nothing global is left open.
+    A run with wind adds a panel of the wind at the vehicle."""
     from matplotlib.figure import Figure
 
     drawn = drawn_obstacles(
@@ -411,8 +412,9 @@ def build_run_png(
     )
     if not drawn.every:
         obstacles = drawn.pick(obstacles)
-    fig = Figure(figsize=(14, 7.5), constrained_layout=True)
-    grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1.0])
+    wind = "wind" in result.channels
+    fig = Figure(figsize=(14, 9.5 if wind else 7.5), constrained_layout=True)
+    grid = fig.add_gridspec(4 if wind else 3, 2, width_ratios=[1.25, 1.0])
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     _draw_path(ax3d, result, obstacles)
     w = _draw_route(ax3d, mission.waypoints, summary, corridors)
@@ -429,4 +431,21 @@ def build_run_png(
         )
 
     _draw_commands(fig, grid, result, acceleration_box)
+    if wind:
+        _draw_wind(fig.add_subplot(grid[3, 1]), result)
     return fig
+
+
+def _draw_wind(ax: Any, result: SimulationResult) -> None:
+    """The wind at the vehicle per axis over time (a run with a ``wind`` section)."""
+    t = result.path_times[1:]
+    wind = result.channels["wind"]
+    for i, (axis, colour) in enumerate(
+        zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True)
+    ):
+        ax.plot(t, wind[:, i], color=colour, lw=0.8, label=f"w_{axis}")
+    ax.set_ylabel("wind [m/s]")
+    ax.set_xlabel("time [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8, ncols=3)
+    ax.set_title("wind at the vehicle (ground frame)")

@@ -56,6 +56,7 @@ def _path_columns(result: SimulationResult) -> dict[str, Any]:
         cols[f"{axis}_m"] = result.path_positions[:, i]
     for i, axis in enumerate("xyz"):
         cols[f"v{axis}_mps"] = result.path_velocities[:, i]
+    cols.update(result.air_columns(result.path_times))  # with wind only
     return cols
 
 

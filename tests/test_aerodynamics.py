@@ -1,0 +1,130 @@
+"""Drag on the relative air velocity (docs/wind.md §5) against hand-derived cases, the
+compiled form against its readable twin, and the steady state in a mean wind, where the
+drag must equal the lateral part of the thrust holding the vehicle at rest."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.atmosphere.field import WindField
+from waypoint_mpc.atmosphere.mean_wind import MeanWind
+from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.guidance.commands import ThrustCommand, heading_rotation
+from waypoint_mpc.scenarios.loading import scenario_from_dict
+from waypoint_mpc.vehicles.aerodynamics import (
+    DragCoefficients,
+    aerodynamic_force,
+    aerodynamic_forces,
+    point_mass_drag,
+)
+from waypoint_mpc.vehicles.quadrotor import QuadrotorPlant
+from waypoint_mpc.vehicles.quadrotor.dynamics import aerodynamic_force_into, pack_model
+from waypoint_mpc.vehicles.quadrotor.params import QuadrotorParams
+
+DRAG = DragCoefficients(np.array([0.01, 0.02, 0.03]), 0.045)
+YAW_90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # body x -> ground y
+
+
+def test_drag_matches_the_hand_derived_case() -> None:
+    """Yawed 90 deg, v - w = (3, 0, 4) m/s, T = 9.81 N: v_b = (0, -3, 4), |v_b| = 5;
+    body drag -(0.01 * 5 * 0, 0.02 * 5 * -3, 0.03 * 5 * 4) = (0, 0.3, -0.6); rotor drag
+    -0.045 * 9.81 * (0, -3) = (0, 1.32435); in ground axes R (0, 1.62435, -0.6)."""
+    force = aerodynamic_force(np.array([3.0, 0.0, 4.0]), YAW_90, 9.81, DRAG)
+    np.testing.assert_allclose(force, [-1.62435, 0.0, -0.6], atol=1e-12)
+
+
+def test_the_point_mass_drag_takes_ground_axes_and_the_thrust_plane() -> None:
+    """Thrust along z: as a level vehicle, (-(0.01 * 5 * 3) - 0.045 * 9.81 * 3, 0, -0.03 * 5 * 4)."""
+    force = point_mass_drag(np.array([3.0, 0.0, 4.0]), np.array([0.0, 0.0, 9.81]), DRAG)
+    np.testing.assert_allclose(force, [-0.15 - 1.32435, 0.0, -0.6], atol=1e-12)
+
+
+def test_the_compiled_drag_equals_its_readable_twin() -> None:
+    rng = np.random.default_rng(2)
+    params = QuadrotorParams.table_v()
+    model = pack_model(params)
+    for _ in range(20):
+        x = np.zeros(17)
+        x[3:6] = rng.normal(0.0, 3.0, 3)
+        q = rng.normal(size=4)
+        x[6:10] = q / np.linalg.norm(q)
+        x[13:17] = rng.uniform(200.0, 900.0, 4)
+        wind = rng.normal(0.0, 2.0, 3)
+        out = np.empty(3)
+        aerodynamic_force_into(x, wind, DRAG.packed, model, out)
+        thrust = params.k_f * float(np.sum(x[13:17] ** 2))
+        twin = aerodynamic_forces((x[3:6] - wind)[None], x[6:10][None], np.array([thrust]), DRAG)
+        np.testing.assert_allclose(out, twin[0], rtol=1e-12, atol=1e-12)
+
+
+def test_the_air_kernel_without_drag_flies_the_still_air_kernel_bit_for_bit() -> None:
+    """Zero coefficients in zero wind add exactly zero force at every stage."""
+    command = ThrustCommand(
+        acceleration=np.array([0.3, -0.2, 0.0]),
+        thrust_vector=np.array([0.3, -0.2, 9.81]),
+        thrust=math.sqrt(0.13 + 9.81**2),
+        tilt=0.0,
+        tilt_axis=np.array([1.0, 0.0, 0.0]),
+        heading=0.0,
+        attitude=heading_rotation(0.0).T,
+    )
+    still = QuadrotorPlant()
+    air = QuadrotorPlant(drag=DragCoefficients())
+    a = still.fly(still.initial_state(np.zeros(3), np.array([1.0, 0, 0])), command, 0.0, 0.5)
+    b = air.fly(air.initial_state(np.zeros(3), np.array([1.0, 0, 0])), command, 0.0, 0.5)
+    assert np.array_equal(a.state.vector, b.state.vector)
+    assert np.array_equal(a.positions, b.positions)
+    assert "wind" not in a.channels and np.array_equal(b.channels["wind"], np.zeros((50, 3)))
+
+
+def _hover_in_wind(plant: str) -> dict[str, Any]:
+    return {
+        "name": f"hover-{plant}",
+        "plant": plant,
+        "mission": {"speed": 1.0, "waypoints": [[0, 0, 5], [0.5, 0, 5]]},
+        "environment": {"min": [-20, -20, 0], "max": [20, 20, 20]},
+        "simulation": {"max_time": 15.0, "settle_time": 1000.0},
+        "planning": {"enabled": False},
+        "wind": {"mean": [1.5, -1.0, 0.0]},
+    }
+
+
+@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
+def test_in_a_steady_mean_wind_the_vehicle_settles_where_drag_equals_the_lateral_thrust(
+    plant: str,
+) -> None:
+    """At rest in U = (1.5, -1, 0) m/s the drag is c |U| U + k_r T (U - (U . t) t) by hand
+    (T t the thrust holding the vehicle, the published coefficients; body drag in ground
+    axes: the 3 deg tilt changes it by < 1e-4 N), and the controller's lateral thrust
+    cancels it."""
+    outcome = run_scenario(scenario_from_dict(_hover_in_wind(plant)))
+    result = outcome.result
+    assert np.linalg.norm(result.velocities[-1]) < 0.01
+    thrust = result.thrust_vectors[-1]
+    U = np.array([1.5, -1.0, 0.0])
+    by_hand = DragCoefficients.published().body * np.linalg.norm(U) * U
+    axis = thrust / np.linalg.norm(thrust)
+    by_hand += 0.045 * np.linalg.norm(thrust) * (U - (U @ axis) * axis)
+    aero = result.channels["aero_force"][-1]
+    np.testing.assert_allclose(aero, by_hand, atol=2e-3)
+    np.testing.assert_allclose(thrust[:2], -aero[:2], atol=2e-3)
+
+
+def test_a_wind_field_realises_the_mean_wind_at_the_vehicle() -> None:
+    plant = QuadrotorPlant(wind=WindField(MeanWind(np.array([2.0, 0.0, 0.0]))))
+    command = ThrustCommand(
+        acceleration=np.zeros(3),
+        thrust_vector=np.array([0.0, 0.0, 9.81]),
+        thrust=9.81,
+        tilt=0.0,
+        tilt_axis=np.array([1.0, 0.0, 0.0]),
+        heading=0.0,
+        attitude=np.eye(3),
+    )
+    segment = plant.fly(plant.initial_state(np.zeros(3), np.zeros(3)), command, 0.0, 0.1)
+    np.testing.assert_array_equal(segment.channels["wind"], np.tile([2.0, 0.0, 0.0], (10, 1)))
+    assert segment.velocities[-1, 0] > 0.0  # blown downwind
