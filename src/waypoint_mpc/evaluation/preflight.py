@@ -54,6 +54,10 @@ code                                severity  meaning
                                               environment box or the first obstacle
 ``avoidance-off``                   warning   ``beta = 0`` with obstacles: none is avoided
 ``obstacle-outside-environment``    warning   an obstacle lies wholly outside the environment
+``wind-authority``                  warning   with a ``wind`` section: the drag of the mean
+                                              wind plus 3 sigma_u of turbulence on the
+                                              hovering vehicle needs more lateral thrust
+                                              than the thrust box gives (docs/wind.md §6)
 ==================================  ========  ================================================
 
 Decisions:
@@ -121,6 +125,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError, short_repr
+from waypoint_mpc.evaluation.wind_preflight import wind_authority_problem
 from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, choose_face
 from waypoint_mpc.guidance.commands import GRAVITY
 from waypoint_mpc.guidance.constraints import ThrustBox
@@ -178,6 +183,7 @@ class CheckCode(enum.Enum):
     AVOIDANCE_OFF = "avoidance-off"
     OBSTACLE_OUTSIDE_ENVIRONMENT = "obstacle-outside-environment"
     NO_ROUTE = "no-route"
+    WIND_AUTHORITY = "wind-authority"
 
 
 @dataclass(frozen=True, slots=True)
@@ -470,6 +476,10 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         and scenario.controller.avoidance is not AvoidanceMode.FACE
     ):
         _check_wind_braking(out, scenario, waypoints, environment, obstacles, labels, accel)
+    if thrust is not None and not out.has_errors():
+        problem = wind_authority_problem(scenario, thrust)
+        if problem is not None:
+            out.warning(CheckCode.WIND_AUTHORITY, "wind", problem)
     if planning and environment is not None and not out.has_errors():
         _check_route(out, scenario)
     _check_planned_route(out, scenario, waypoints)

@@ -1,0 +1,172 @@
+"""The scenario file's ``wind`` section (docs/scenarios.md, docs/wind.md): what it builds,
+every refused input with its field and reason, the pre-flight ``wind-authority`` warning,
+files unchanged without it, and the sweeps' per-run seeds."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.atmosphere.dryden import TurbulenceIntensity, low_altitude_parameters
+from waypoint_mpc.evaluation.preflight import CheckCode, check_scenario
+from waypoint_mpc.experiments.sweeps.worlds import with_world
+from waypoint_mpc.scenarios.loading import load_scenario, scenario_from_dict
+from waypoint_mpc.scenarios.problems import ScenarioError
+from waypoint_mpc.vehicles.aerodynamics import DragCoefficients
+from waypoint_mpc.world.random_worlds import random_world
+
+BASE: dict[str, Any] = {
+    "name": "windy",
+    "plant": "point-mass",
+    "mission": {"speed": 2.0, "waypoints": [[0, 0, 5], [10, 0, 5]]},
+    "environment": {"min": [-5, -5, 0], "max": [15, 5, 10]},
+    "simulation": {"max_time": 30.0},
+    "planning": {"enabled": False},
+}
+
+
+def scenario(wind: dict[str, Any] | None, **extra: Any) -> Any:
+    data = {**BASE, **extra}
+    if wind is not None:
+        data["wind"] = wind
+    return scenario_from_dict(data)
+
+
+def refused(wind: dict[str, Any], **extra: Any) -> tuple[str, str]:
+    with pytest.raises(ScenarioError) as info:
+        scenario(wind, **extra)
+    return info.value.field, info.value.reason
+
+
+def test_a_wind_section_builds_its_field_and_switches_drag_on() -> None:
+    s = scenario(
+        {
+            "mean": [3.0, 4.0, 0.0],
+            "shear": "power",
+            "turbulence": {"intensity": "moderate", "scales": "mil-hdbk-1797"},
+            "gusts": [{"start": 2.0, "duration": 1.0, "amplitude": [0, 2, 0]}],
+            "random_gusts": {"rate": 0.1, "amplitude": 1.0},
+            "seed": 12,
+        }
+    )
+    field = s.build_wind()
+    assert field.seed == 12 and field.mean.speed == pytest.approx(5.0)
+    moderate = low_altitude_parameters(TurbulenceIntensity.MODERATE, 10.0)
+    assert field.turbulence is not None
+    np.testing.assert_allclose(field.turbulence.parameters.sigma, moderate.sigma)
+    np.testing.assert_allclose(
+        field.turbulence.parameters.length_scale, moderate.length_scale * [1, 0.5, 0.5]
+    )
+    plant = s.build_plant()
+    assert plant.wind.seed == 12 and plant._air is not None
+    assert s.vehicle.resolved_drag(True).rotor == DragCoefficients.published().rotor
+
+
+def test_without_a_wind_section_nothing_changes() -> None:
+    """No drag, the closed-form point mass, and scenario.yaml / summary.json without new keys."""
+    s = scenario(None)
+    assert s.vehicle.resolved_drag(False) is None
+    assert "wind" not in s.model_dump(mode="json")
+    assert "drag" not in s.to_yaml()
+    assert s.build_plant()._air is None
+    assert "wind" not in load_scenario("thesis-a1").to_yaml()
+
+
+def test_drag_can_be_set_without_wind() -> None:
+    s = scenario(None, vehicle={"body_drag": [0.1, 0.1, 0.2]})
+    drag = s.vehicle.resolved_drag(False)
+    np.testing.assert_array_equal(drag.body, [0.1, 0.1, 0.2])
+    assert drag.rotor == 0.0
+    assert "body_drag" in s.to_yaml()
+
+
+@pytest.mark.parametrize(
+    ("wind", "field", "reason"),
+    [
+        (
+            {"turbulence": {"intensity": "extreme"}},
+            "wind.turbulence.intensity",
+            "'light', 'moderate' or 'severe'",
+        ),
+        (
+            {"turbulence": {"model": "karman", "intensity": "light"}},
+            "wind.turbulence.model",
+            "'dryden' or 'none'",
+        ),
+        (
+            {"turbulence": {"sigma": [1.0, -0.5, 1.0], "length_scale": [10, 10, 10]}},
+            "wind.turbulence.sigma.1",
+            "greater than or equal to 0",
+        ),
+        (
+            {"turbulence": {"sigma": [1.0, 1.0, 1.0], "length_scale": [10, -1, 10]}},
+            "wind.turbulence.length_scale.1",
+            "greater than 0",
+        ),
+        ({"turbulence": {}}, "wind.turbulence", "give either intensity, or sigma and length_scale"),
+        (
+            {"turbulence": {"sigma": [1.0, 1.0, 1.0]}},
+            "wind.turbulence",
+            "needs both sigma and length_scale",
+        ),
+        (
+            {"gusts": [{"start": 30.0, "duration": 2.0, "amplitude": [1, 0, 0]}]},
+            "wind.gusts.0.start",
+            "starts at or after the run's time limit (30 s)",
+        ),
+        (
+            {"gusts": [{"start": -1.0, "duration": 2.0, "amplitude": [1, 0, 0]}]},
+            "wind.gusts.0.start",
+            "greater than or equal to 0",
+        ),
+        (
+            {"random_gusts": {"rate": 0.0, "amplitude": 1.0}},
+            "wind.random_gusts.rate",
+            "greater than 0",
+        ),
+        (
+            {"shear": "log", "roughness_length": 10.0, "reference_height": 5.0},
+            "wind.roughness_length",
+            "below the reference height",
+        ),
+    ],
+)
+def test_bad_wind_input_is_refused_with_its_field_and_reason(
+    wind: dict[str, Any], field: str, reason: str
+) -> None:
+    got_field, got_reason = refused(wind)
+    assert got_field == field
+    assert reason in got_reason
+
+
+def test_a_mean_wind_whose_drag_exceeds_the_greatest_thrust_is_refused() -> None:
+    """40 m/s on the point mass: body drag 0.005 x 40^2 = 8 N plus rotor drag 0.045 x 9.81
+    x 40 = 17.66 N = 25.66 N, beyond the thrust box's greatest |(1, 1, 19.81)| = 19.86 N."""
+    field, reason = refused({"mean": [40.0, 0.0, 0.0]})
+    assert field == "wind.mean"
+    assert "25.66 N at 40 m/s" in reason and "greatest thrust 19.86 N" in reason
+
+
+def test_check_warns_when_drag_plus_3_sigma_exceeds_the_lateral_authority() -> None:
+    """Light turbulence (sigma_u 1.46 m/s) on 1 m/s: 1 + 4.37 m/s gives 0.045 x 9.81 x 5.37
+    + 0.005 x 5.37^2 = 2.52 N of drag against the box's 1 N."""
+    report = check_scenario(
+        scenario({"mean": [1.0, 0.0, 0.0], "turbulence": {"intensity": "light"}})
+    )
+    found = [f for f in report.warnings if f.code is CheckCode.WIND_AUTHORITY]
+    assert len(found) == 1 and found[0].item == "wind"
+    assert "plus 3 sigma_u = 4.37 m/s" in found[0].message
+    assert "2.52 N of lateral drag" in found[0].message and "x: -2.52 N needed" in found[0].message
+    calm = check_scenario(scenario({"mean": [1.0, 0.0, 0.0]}))
+    assert CheckCode.WIND_AUTHORITY not in calm.codes()
+
+
+def test_a_random_world_gives_its_seed_to_a_wind_section_without_one() -> None:
+    world = random_world(31)
+    data = with_world({**BASE, "wind": {"turbulence": {"intensity": "light"}}}, world)
+    assert data["wind"]["seed"] == 31
+    kept = with_world({**BASE, "wind": {"seed": 4}}, world)
+    assert kept["wind"]["seed"] == 4
+    assert "wind" not in with_world(BASE, world)
