@@ -14,6 +14,7 @@ PACKAGE = Path(waypoint_mpc.__file__).parent
 
 LAYERS = (
     ("errors", "compilation"),
+    ("atmosphere",),
     ("world",),
     ("planning",),
     ("guidance",),

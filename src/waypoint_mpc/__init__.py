@@ -4,6 +4,7 @@ The package is layered; each layer imports only the ones before it (one line a l
 bottom to top, the order ``tests/test_layout.py`` enforces)::
 
     errors, compilation  the exception hierarchy; the compile decorators (numba)
+    atmosphere   the air: mean wind and shear, Dryden turbulence, gusts (docs/wind.md)
     world        obstacles (convex polytopes) and the flight volume
     planning     routes that keep a clearance from obstacles, and safe flight corridors
     guidance     the embeddable controller: reference, prediction, constraints, QP, commands

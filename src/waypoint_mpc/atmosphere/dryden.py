@@ -237,3 +237,27 @@ def dryden_advance(
                 * ((1.0 - sqrt3) * state[k] + sqrt3 * L * state[k + 1])
                 / (L * math.sqrt(L))
             )
+
+
+@compiled
+def dryden_wind_into(
+    state: FloatArray,
+    normals: FloatArray,
+    distance: float,
+    sigma: FloatArray,
+    length: FloatArray,
+    heading: float,
+    out: FloatArray,
+) -> None:
+    """:func:`dryden_advance` at one distance step ``distance`` [m] for all ``n`` samples,
+    the turbulence turned from the wind axes (u along ``heading`` [rad] from +x, v to its
+    left, w up) into the ground frame and added to ``out`` (n, 3) [m/s]."""
+    n = normals.shape[0]
+    local = np.empty((n, 3))
+    dryden_advance(state, normals, np.full(n, distance), sigma, length, local)
+    c = math.cos(heading)
+    s = math.sin(heading)
+    for i in range(n):
+        out[i, 0] += c * local[i, 0] - s * local[i, 1]
+        out[i, 1] += s * local[i, 0] + c * local[i, 1]
+        out[i, 2] += local[i, 2]

@@ -22,7 +22,8 @@ turbulence only through the airspeed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.atmosphere.dryden import (
     STATE_SIZE,
     TurbulenceParameters,
-    dryden_advance,
+    dryden_wind_into,
     stationary_state,
 )
 from waypoint_mpc.atmosphere.gusts import GustStream, OneCosineGust, RandomGusts
@@ -38,6 +39,9 @@ from waypoint_mpc.atmosphere.mean_wind import MeanWind
 from waypoint_mpc.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
+
+NORMAL_BLOCK = 4096
+"""Samples of normals drawn at once (about 8 s of turbulence at 500 Hz)."""
 
 DEFAULT_MIN_AIRSPEED = 2.0
 """[m/s] the floor V_min on the advection speed (docs/wind.md §2): the frozen-field form
@@ -64,7 +68,7 @@ class Turbulence:
 class WindField:
     """Everything the air does: mean wind, turbulence (or none), gusts, and the seed."""
 
-    mean: MeanWind = field(default_factory=MeanWind)
+    mean: MeanWind = dataclass_field(default_factory=MeanWind)
     turbulence: Turbulence | None = None
     gusts: tuple[OneCosineGust, ...] = ()
     random_gusts: RandomGusts | None = None
@@ -97,6 +101,23 @@ class WindStream:
     gusts: GustStream
     last: FloatArray | None = None
     """The last wind sampled [m/s] (3,), for the airspeed of the next call."""
+    heading: float = 0.0
+    """The mean wind's heading [rad]: the turbulence's u axis."""
+    buffer: FloatArray = dataclass_field(default_factory=lambda: np.empty((0, STATE_SIZE)))
+    """Normals drawn ahead, in blocks (one draw is slow next to a controller period's
+    filter steps); the stream of draws is the same whatever the block size."""
+    used: int = 0
+
+    def _normals(self, n: int) -> FloatArray:
+        """The next ``n`` rows of standard normals (n, 5), in the generator's order."""
+        if self.used + n > len(self.buffer):
+            rest = self.buffer[self.used :]
+            block = self.rng.standard_normal((max(NORMAL_BLOCK, n), STATE_SIZE))
+            self.buffer = np.concatenate([rest, block]) if len(rest) else block
+            self.used = 0
+        rows = self.buffer[self.used : self.used + n]
+        self.used += n
+        return rows
 
     def sample(
         self, time: float, period: float, n: int, position: FloatArray, velocity: FloatArray
@@ -109,18 +130,21 @@ class WindStream:
         wind[:] = mean
         if f.turbulence is not None:
             reference = mean if self.last is None else self.last
-            airspeed = max(float(np.linalg.norm(velocity - reference)), f.turbulence.min_airspeed)
-            normals = self.rng.standard_normal((n, STATE_SIZE))
-            local = np.empty((n, 3))
-            p = f.turbulence.parameters
-            dryden_advance(
-                self.state, normals, np.full(n, airspeed * period), p.sigma, p.length_scale, local
+            d = velocity - reference
+            airspeed = max(
+                math.sqrt(float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])),
+                f.turbulence.min_airspeed,
             )
-            heading = f.mean.heading
-            c, s = math.cos(heading), math.sin(heading)
-            wind[:, 0] += c * local[:, 0] - s * local[:, 1]
-            wind[:, 1] += s * local[:, 0] + c * local[:, 1]
-            wind[:, 2] += local[:, 2]
+            p = f.turbulence.parameters
+            dryden_wind_into(
+                self.state,
+                self._normals(n),
+                airspeed * period,
+                p.sigma,
+                p.length_scale,
+                self.heading,
+                wind,
+            )
         if f.gusts or f.random_gusts is not None:
             wind += self.gusts.velocities(time + period * np.arange(n, dtype=np.float64))
         self.last = wind[-1].copy()

@@ -124,11 +124,12 @@ class AirSupply:
 
     Without a wind field the air is still (zero wind) and only the drag acts."""
 
-    __slots__ = ("_stream", "drag", "wind")
+    __slots__ = ("_stream", "drag", "packed", "wind")
 
     def __init__(self, wind: WindField | None, drag: DragCoefficients) -> None:
         self.wind = wind
         self.drag = drag
+        self.packed = drag.packed
         self._stream: WindStream | None = None
         self.restart()
 

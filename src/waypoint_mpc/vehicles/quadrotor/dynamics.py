@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.compilation import compiled
+from waypoint_mpc.compilation import compiled, inlined
 from waypoint_mpc.vehicles.quadrotor.params import QuadrotorParams
 
 FloatArray = NDArray[np.float64]
@@ -154,21 +154,31 @@ def state_derivative_into(
     dx[12] = Ji[6] * mx + Ji[7] * my + Ji[8] * mz
 
 
-@compiled
+@inlined
 def aerodynamic_force_into(
     x: FloatArray, wind: FloatArray, drag: FloatArray, model: FloatArray, out: FloatArray
 ) -> None:
     """Drag [N] (3,), ground frame, at state ``x`` in ``wind`` [m/s] (3,), into ``out``:
     body drag ``-R diag(c) |v_b| v_b`` and rotor drag ``-k_r T R [v_b,x, v_b,y, 0]`` on the
     body-axis air velocity ``v_b = R^T (v - wind)`` (docs/wind.md §5; the readable twin is
-    ``vehicles.aerodynamics.aerodynamic_force``). ``drag`` = ``[c_x, c_y, c_z, k_r]``."""
-    R = rotation_matrix(x[6:10])
+    ``vehicles.aerodynamics.aerodynamic_force``). ``drag`` = ``[c_x, c_y, c_z, k_r]``.
+    Allocation-free: ``R`` (``rotation_matrix``) is written out entry by entry."""
+    qx, qy, qz, qw = x[6], x[7], x[8], x[9]
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qz * qw)
+    r02 = 2.0 * (qx * qz + qy * qw)
+    r10 = 2.0 * (qx * qy + qz * qw)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qx * qw)
+    r20 = 2.0 * (qx * qz - qy * qw)
+    r21 = 2.0 * (qy * qz + qx * qw)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
     ax = x[3] - wind[0]
     ay = x[4] - wind[1]
     az = x[5] - wind[2]
-    bx = R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az
-    by = R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az
-    bz = R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az
+    bx = r00 * ax + r10 * ay + r20 * az
+    by = r01 * ax + r11 * ay + r21 * az
+    bz = r02 * ax + r12 * ay + r22 * az
     speed = math.sqrt(bx * bx + by * by + bz * bz)
     thrust = 0.0
     for i in range(4):
@@ -176,8 +186,44 @@ def aerodynamic_force_into(
     fx = -drag[0] * speed * bx - drag[3] * thrust * bx
     fy = -drag[1] * speed * by - drag[3] * thrust * by
     fz = -drag[2] * speed * bz
-    for i in range(3):
-        out[i] = R[i, 0] * fx + R[i, 1] * fy + R[i, 2] * fz
+    out[0] = r00 * fx + r01 * fy + r02 * fz
+    out[1] = r10 * fx + r11 * fy + r12 * fz
+    out[2] = r20 * fx + r21 * fy + r22 * fz
+
+
+@compiled
+def aerodynamic_forces(
+    states: FloatArray, winds: FloatArray, drag: FloatArray, model: FloatArray
+) -> FloatArray:
+    """:func:`aerodynamic_force_into` of many states: ``states`` (n, 17), ``winds`` (n, 3)
+    [m/s]; returns (n, 3) [N]."""
+    n = states.shape[0]
+    out = np.empty((n, 3))
+    for k in range(n):
+        aerodynamic_force_into(states[k], winds[k], drag, model, out[k])
+    return out
+
+
+@compiled
+def air_log(
+    log: FloatArray, wind: FloatArray, drag: FloatArray, model: FloatArray, inner_rate: float
+) -> tuple[FloatArray, FloatArray]:
+    """The plant's ``wind`` and ``aero_force`` channels (n, 3) of a segment's log rows
+    (``flight_loop`` layout: time, then the state): the wind of the inner period each row
+    ends [m/s] and the drag at the row's state in it [N]."""
+    n = log.shape[0]
+    winds = np.empty((n, 3))
+    forces = np.empty((n, 3))
+    x = np.empty(17)
+    last = wind.shape[0] - 1
+    for r in range(n):
+        k = min(max(math.ceil(log[r, 0] * inner_rate - 1e-6) - 1, 0), last)
+        for i in range(3):
+            winds[r, i] = wind[k, i]
+        for i in range(17):
+            x[i] = log[r, 1 + i]
+        aerodynamic_force_into(x, winds[r], drag, model, forces[r])
+    return winds, forces
 
 
 @compiled
@@ -199,12 +245,13 @@ def rk4_air_step_into(
     aero = work[5, :3]
     total = work[5, 3:6]
     half = 0.5 * step
+    for i in range(17):
+        tmp[i] = x[i]
     for stage in range(4):
-        source = x if stage == 0 else tmp
-        aerodynamic_force_into(source, wind, drag, model, aero)
+        aerodynamic_force_into(tmp, wind, drag, model, aero)
         for i in range(3):
             total[i] = force[i] + aero[i]
-        state_derivative_into(source, command, model, total, k[stage])
+        state_derivative_into(tmp, command, model, total, k[stage])
         if stage < 3:
             h = half if stage < 2 else step
             for i in range(17):

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.atmosphere.field import WindField
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.commands import ThrustCommand
-from waypoint_mpc.vehicles.aerodynamics import AirSupply, DragCoefficients, aerodynamic_forces
+from waypoint_mpc.vehicles.aerodynamics import AirSupply, DragCoefficients
 from waypoint_mpc.vehicles.base import FlightSegment, PlantStatus
 from waypoint_mpc.vehicles.disturbances import ConstantForce, Disturbance
 from waypoint_mpc.vehicles.quadrotor.attitude_control import AttitudeGains
@@ -42,6 +42,7 @@ from waypoint_mpc.vehicles.quadrotor.dynamics import (
     ROTOR_SPEEDS,
     STATE_SIZE,
     VELOCITY,
+    air_log,
     hover_state_vector,
     pack_model,
 )
@@ -370,7 +371,7 @@ class QuadrotorPlant:
             if air is None
             else air.sample(time, self.inner_period, n_inner, state.position, state.velocity)
         )
-        drag = _NO_DRAG if air is None else air.drag.packed
+        drag = _NO_DRAG if air is None else air.packed
         if self._force is not None:
             x, log, code = fly_segment(
                 x0,
@@ -402,7 +403,7 @@ class QuadrotorPlant:
             "attitude": log[:, LOG_QUATERNION],
         }
         if air is not None:
-            channels.update(self._air_channels(log, wind, air.drag))
+            channels.update(self._air_channels(log, wind, drag))
         return FlightSegment(
             state=QuadrotorState._trusted(x),
             times=log[:, LOG_TIME],
@@ -413,17 +414,12 @@ class QuadrotorPlant:
         )
 
     def _air_channels(
-        self, log: FloatArray, wind: FloatArray, drag: DragCoefficients
+        self, log: FloatArray, wind: FloatArray, drag: FloatArray
     ) -> dict[str, FloatArray]:
         """``wind`` [m/s] (n, 3): the wind of the inner period each row ends; ``aero_force``
         [N] (n, 3): the drag at the row's state in that wind, both ground frame."""
-        period = np.ceil(log[:, LOG_TIME] * self.inner_rate - 1e-6).astype(np.int64) - 1
-        at_rows = wind[np.clip(period, 0, len(wind) - 1)]
-        thrust = self.params.k_f * np.sum(log[:, LOG_ROTOR_SPEEDS] ** 2, axis=1)
-        forces = aerodynamic_forces(
-            log[:, LOG_VELOCITY] - at_rows, log[:, LOG_QUATERNION], thrust, drag
-        )
-        return {"wind": at_rows, "aero_force": forces}
+        winds, forces = air_log(log, wind, drag, self._model, self.inner_rate)
+        return {"wind": winds, "aero_force": forces}
 
     def _fly_varying(
         self,
