@@ -38,7 +38,8 @@ def test_drag_matches_the_hand_derived_case() -> None:
 
 
 def test_the_point_mass_drag_takes_ground_axes_and_the_thrust_plane() -> None:
-    """Thrust along z: as a level vehicle, (-(0.01 * 5 * 3) - 0.045 * 9.81 * 3, 0, -0.03 * 5 * 4)."""
+    """Thrust along z: as a level vehicle,
+    (-(0.01 * 5 * 3) - 0.045 * 9.81 * 3, 0, -0.03 * 5 * 4)."""
     force = point_mass_drag(np.array([3.0, 0.0, 4.0]), np.array([0.0, 0.0, 9.81]), DRAG)
     np.testing.assert_allclose(force, [-0.15 - 1.32435, 0.0, -0.6], atol=1e-12)
 

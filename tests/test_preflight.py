@@ -217,6 +217,13 @@ CASES = [
         ("controller.avoidance=separating", "disturbance.force=[0, 0.8, 0]", "mission.speed=2"),
     ),
     Case(
+        CheckCode.WIND_AUTHORITY,
+        Severity.WARNING,
+        "wind",
+        ("wind={mean: [1, 0, 0], turbulence: {intensity: light}}",),
+        ("wind={mean: [1, 0, 0]}",),
+    ),
+    Case(
         CheckCode.AVOIDANCE_OFF,
         Severity.WARNING,
         "controller.perception_radius",
@@ -329,6 +336,7 @@ def test_codes_have_stable_string_values() -> None:
         "avoidance-off",
         "obstacle-outside-environment",
         "no-route",
+        "wind-authority",
     }
 
 

@@ -74,6 +74,12 @@ def test_without_a_wind_section_nothing_changes() -> None:
     assert "wind" not in load_scenario("thesis-a1").to_yaml()
 
 
+def test_intensity_none_is_still_air_with_drag() -> None:
+    s = scenario({"turbulence": {"intensity": "none"}})
+    assert s.build_wind().turbulence is None
+    assert s.build_plant()._air is not None
+
+
 def test_drag_can_be_set_without_wind() -> None:
     s = scenario(None, vehicle={"body_drag": [0.1, 0.1, 0.2]})
     drag = s.vehicle.resolved_drag(False)
@@ -88,7 +94,7 @@ def test_drag_can_be_set_without_wind() -> None:
         (
             {"turbulence": {"intensity": "extreme"}},
             "wind.turbulence.intensity",
-            "'light', 'moderate' or 'severe'",
+            "'none', 'light', 'moderate' or 'severe'",
         ),
         (
             {"turbulence": {"model": "karman", "intensity": "light"}},

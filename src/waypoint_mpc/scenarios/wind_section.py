@@ -42,14 +42,24 @@ class TurbulenceModel(enum.Enum):
     NONE = "none"
 
 
+class TurbulenceLevel(enum.Enum):
+    """MIL-F-8785C's intensities, and ``none`` (no turbulence: a sweep's calm cell)."""
+
+    NONE = "none"
+    LIGHT = "light"
+    MODERATE = "moderate"
+    SEVERE = "severe"
+
+
 class TurbulenceSpec(StrictModel):
     """Dryden turbulence (docs/wind.md §2): an intensity of MIL-F-8785C's low-altitude model
     at ``height``, or explicit ``sigma`` and ``length_scale``."""
 
     model: TurbulenceModel = TurbulenceModel.DRYDEN
     """dryden (MIL-F-8785C's forms), or none."""
-    intensity: TurbulenceIntensity | None = None
-    """light, moderate or severe (W20 = 15, 30, 45 kt); or give sigma and length_scale."""
+    intensity: TurbulenceLevel | None = None
+    """none, light, moderate or severe (W20 = 15, 30, 45 kt); or give sigma and
+    length_scale."""
     sigma: tuple[Sigma, Sigma, Sigma] | None = None
     """Standard deviations [m/s] of u (along the mean wind), v (across), w (vertical)."""
     length_scale: tuple[LengthScale, LengthScale, LengthScale] | None = None
@@ -74,10 +84,11 @@ class TurbulenceSpec(StrictModel):
         return self
 
     def build(self) -> Turbulence | None:
-        if self.model is TurbulenceModel.NONE:
+        if self.model is TurbulenceModel.NONE or self.intensity is TurbulenceLevel.NONE:
             return None
         if self.intensity is not None:
-            parameters = low_altitude_parameters(self.intensity, self.height, self.scales)
+            level = TurbulenceIntensity(self.intensity.value)
+            parameters = low_altitude_parameters(level, self.height, self.scales)
         else:
             parameters = TurbulenceParameters(np.array(self.sigma), np.array(self.length_scale))
         return Turbulence(parameters, self.min_airspeed)

@@ -24,6 +24,7 @@ import math
 import re
 import secrets
 import shutil
+import statistics
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -341,6 +342,7 @@ def sweep_report_markdown(
             for g in groups(present, key, continuous):
                 entries.append(((f"`{part}`", g.label) if len(parts) > 1 else (g.label,), g.rate))
         lines += [*_table(["part", key] if len(parts) > 1 else [key], entries), ""]
+    lines += _outcome_tables(plan, rows, parameters, by_part)
     heatmaps = [k for k in figures if k.startswith("heatmap:")]
     if heatmaps:
         lines += ["## Heatmaps", ""]
@@ -376,6 +378,60 @@ def sweep_report_markdown(
         "",
     ]
     return "\n".join(lines)
+
+
+OUTCOME_MARKER = "wind.cross_track_rms_m"
+"""A sweep whose rows carry this column (runs with a ``wind`` section) gets the outcome
+tables of :func:`_outcome_tables`."""
+
+
+def _median(values: Sequence[Any]) -> str:
+    numbers = [float(v) for v in values if _is_number(v) and math.isfinite(float(v))]
+    return f"{statistics.median(numbers):.3g}" if numbers else "\N{EN DASH}"
+
+
+def _outcome_tables(
+    plan: SweepPlan,
+    rows: Sequence[Mapping[str, Any]],
+    parameters: Sequence[tuple[str, str, bool]],
+    by_part: Mapping[str, Sequence[Mapping[str, Any]]],
+) -> list[str]:
+    """With wind: per grid key (and part), runs, success rate, collisions (runs that
+    collided), the median of the minimum clearance and of the RMS and largest cross-track
+    error (docs/wind.md §8)."""
+    if not any(OUTCOME_MARKER in r for r in rows):
+        return []
+    lines = ["## Outcomes by parameter", ""]
+    own = _part_keys(plan)
+    for key, what, continuous in parameters:
+        if continuous or what != "grid":
+            continue  # draws and worlds: the success-rate tables above have them
+        head = "| part | " if len(by_part) > 1 else "| "
+        lines += [
+            f"### `{key}`",
+            "",
+            head + f"{key} | runs | passed | collided | min clearance [m] (median) | "
+            "cross-track RMS [m] (median) | cross-track max [m] (median) |",
+            "|---" * (8 if len(by_part) > 1 else 7) + "|",
+        ]
+        for part, members in by_part.items():
+            if key not in own[part] or not members:
+                continue
+            for g in groups(members, key, False):
+                chosen = [r for r in members if _label(r.get(key)) == g.label]
+                cells = [
+                    g.label,
+                    str(g.rate.runs),
+                    _percent(g.rate),
+                    str(g.rate.collided),
+                    _median([r.get("min_clearance_m") for r in chosen]),
+                    _median([r.get("wind.cross_track_rms_m") for r in chosen]),
+                    _median([r.get("wind.cross_track_max_m") for r in chosen]),
+                ]
+                prefix = f"| `{part}` | " if len(by_part) > 1 else "| "
+                lines.append(prefix + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
 
 
 def _draw_figures(

@@ -1,0 +1,28 @@
+# Real air on random-world missions (docs/wind.md §8): both plants, Dryden turbulence from
+# none to severe (MIL-F-8785C low altitude at 10 m, no mean wind), with and without a 3 m/s
+# crosswind 1-cosine gust 8 s into the flight. Drag is on in every cell (a wind section is
+# present), with the published coefficients; the controller is not told about the air.
+# Two parts: the default controller (the study's Table A, its thrust box of 1 N sideways),
+# and the same with the tilt form of the thrust limits (35 deg, 2 to 20 N: about 6.9 N
+# sideways). Paired seeds: repeat r flies the same world, and the same turbulence (the
+# world's seed), in every cell of both parts. `repeats` sizes it (20: 640 runs).
+name: turbulence
+description: >-
+  Random-world missions in turbulence and gusts: success rate, collisions, minimum
+  clearance and cross-track error against the MIL-F-8785C intensity, on both plants, with
+  the default thrust box and with the 35 deg tilt envelope.
+set:
+  - "wind.gusts=[{start: 8.0, duration: 3.0, amplitude: [0.0, 0.0, 0.0]}]"
+worlds: {leg_class: crossing}
+grid:
+  plant: [quadrotor, point-mass]
+  wind.turbulence.intensity: [none, light, moderate, severe]
+  wind.gusts.0.amplitude.1: [0.0, 3.0]
+repeats: 20
+parts:
+  - name: table-a
+    description: the default controller (thrust box 1 N sideways)
+  - name: tilt-35
+    description: the tilt form of the thrust limits, 35 deg and 2 to 20 N
+    set:
+      - "controller.thrust={max_tilt_deg: 35.0, min_thrust: 2.0, max_thrust: 20.0}"
