@@ -48,5 +48,5 @@ def wind_authority_problem(scenario: Scenario, thrust: ThrustBox) -> str | None:
         f"{3.0 * sigma:.3g} m/s of turbulence gives {float(np.linalg.norm(force[:2])):.3g} N "
         f"of lateral drag on the hovering vehicle, beyond the thrust box's lateral authority "
         f"({'; '.join(short)}): it will be blown off its waypoints in the gusts; widen "
-        "controller.thrust (e.g. the tilt form) or fly in less wind"
+        "controller.thrust's lateral bounds or fly in less wind"
     )

@@ -76,6 +76,18 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
     }
 
 
+def _best_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float:
+    """The best real-time factor of ``repeats`` closed-loop flights of ``scenario`` on the
+    (warm) ``plant``."""
+    rtfs = []
+    for _ in range(repeats):
+        controller = scenario.build_controller()
+        t0 = time.perf_counter()
+        result = simulate(controller, plant, scenario.build_simulation_config())
+        rtfs.append(result.duration / (time.perf_counter() - t0))
+    return float(max(rtfs))
+
+
 def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     """Real-time factor of the full closed loop (MPC + attitude loop + rotors) on
     roof-inspection, after one warm-up run (numba's compile or cache load is reported
@@ -90,16 +102,10 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     plant = scenario.build_plant()
     warm = simulate(scenario.build_controller(), plant, scenario.build_simulation_config())
     startup = time.perf_counter() - t0
-    rtfs = []
-    for _ in range(repeats):
-        controller = scenario.build_controller()
-        t0 = time.perf_counter()
-        result = simulate(controller, plant, scenario.build_simulation_config())
-        rtfs.append(result.duration / (time.perf_counter() - t0))
     out: dict[str, Any] = {
         "quadrotor_sim_s": warm.duration,
         "quadrotor_startup_s": startup,
-        "rtf_quadrotor": float(max(rtfs)),
+        "rtf_quadrotor": _best_closed_loop_rtf(scenario, plant, repeats),
     }
     out.update(quadrotor_wind_benchmark(repeats))
     rotorpy = rtf_rotorpy(min(warm.duration, 10.0), rate_hz=scenario.simulation.inner_rate)
@@ -134,13 +140,7 @@ def quadrotor_wind_benchmark(repeats: int = 3) -> dict[str, Any]:
     for label, scenario in (("still", still), ("wind", windy)):
         plant = scenario.build_plant()
         simulate(scenario.build_controller(), plant, scenario.build_simulation_config())  # warm
-        rtfs = []
-        for _ in range(repeats):
-            controller = scenario.build_controller()
-            t0 = time.perf_counter()
-            result = simulate(controller, plant, scenario.build_simulation_config())
-            rtfs.append(result.duration / (time.perf_counter() - t0))
-        closed[label] = float(max(rtfs))
+        closed[label] = _best_closed_loop_rtf(scenario, plant, repeats)
         plant_alone[label] = max(
             rtf_quadrotor_plant(20.0, scenario.build_plant()) for _ in range(repeats)
         )

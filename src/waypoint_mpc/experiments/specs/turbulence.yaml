@@ -3,14 +3,14 @@
 # crosswind 1-cosine gust 8 s into the flight. Drag is on in every cell (a wind section is
 # present), with the published coefficients; the controller is not told about the air.
 # Two parts: the default controller (the study's Table A, its thrust box of 1 N sideways),
-# and the same with the tilt form of the thrust limits (35 deg, 2 to 20 N: about 6.9 N
-# sideways). Paired seeds: repeat r flies the same world, and the same turbulence (the
+# and the same with a thrust box of 5 N sideways (up to about 36 deg of tilt at hover),
+# which separates the guidance's rejection of the air from the box's lack of authority. Paired seeds: repeat r flies the same world, and the same turbulence (the
 # world's seed), in every cell of both parts. `repeats` sizes it (20: 640 runs).
 name: turbulence
 description: >-
   Random-world missions in turbulence and gusts: success rate, collisions, minimum
   clearance and cross-track error against the MIL-F-8785C intensity, on both plants, with
-  the default thrust box and with the 35 deg tilt envelope.
+  the default thrust box and with a box of 5 N sideways.
 set:
   - "wind.gusts=[{start: 8.0, duration: 3.0, amplitude: [0.0, 0.0, 0.0]}]"
 worlds: {leg_class: crossing}
@@ -22,7 +22,7 @@ repeats: 20
 parts:
   - name: table-a
     description: the default controller (thrust box 1 N sideways)
-  - name: tilt-35
-    description: the tilt form of the thrust limits, 35 deg and 2 to 20 N
+  - name: box-5n
+    description: a thrust box of 5 N sideways
     set:
-      - "controller.thrust={max_tilt_deg: 35.0, min_thrust: 2.0, max_thrust: 20.0}"
+      - "controller.thrust={min: [-5.0, -5.0, 2.0], max: [5.0, 5.0, 19.81]}"
