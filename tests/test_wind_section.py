@@ -170,7 +170,7 @@ def test_check_warns_when_drag_plus_3_sigma_exceeds_the_lateral_authority() -> N
 
 
 def test_a_random_world_gives_its_seed_to_a_wind_section_without_one() -> None:
-    world = random_world(31)
+    world = random_world(31, n_obstacles=(1, 1), kinds=("box",), leg_class="any")
     data = with_world({**BASE, "wind": {"turbulence": {"intensity": "light"}}}, world)
     assert data["wind"]["seed"] == 31
     kept = with_world({**BASE, "wind": {"seed": 4}}, world)

@@ -240,24 +240,37 @@ def dryden_advance(
 
 
 @compiled
-def dryden_wind_into(
+def dryden_wind(
     state: FloatArray,
     normals: FloatArray,
-    distance: float,
+    period: float,
+    min_airspeed: float,
+    air_velocity: FloatArray,
     sigma: FloatArray,
     length: FloatArray,
     heading: float,
-    out: FloatArray,
-) -> None:
-    """:func:`dryden_advance` at one distance step ``distance`` [m] for all ``n`` samples,
-    the turbulence turned from the wind axes (u along ``heading`` [rad] from +x, v to its
-    left, w up) into the ground frame and added to ``out`` (n, 3) [m/s]."""
+    mean: FloatArray,
+) -> FloatArray:
+    """The wind (n, 3) [m/s], ground frame: ``mean`` (3,) plus the turbulence of
+    :func:`dryden_advance` over ``n`` samples ``period`` [s] apart, advected at
+    ``V = max(|air_velocity|, min_airspeed)`` [m/s] (``h = V period`` a sample) and turned
+    from the wind axes (u along ``heading`` [rad] from +x, v to its left, w up) into the
+    ground frame."""
     n = normals.shape[0]
+    speed = math.sqrt(
+        air_velocity[0] * air_velocity[0]
+        + air_velocity[1] * air_velocity[1]
+        + air_velocity[2] * air_velocity[2]
+    )
     local = np.empty((n, 3))
-    dryden_advance(state, normals, np.full(n, distance), sigma, length, local)
+    dryden_advance(
+        state, normals, np.full(n, max(speed, min_airspeed) * period), sigma, length, local
+    )
     c = math.cos(heading)
     s = math.sin(heading)
+    out = np.empty((n, 3))
     for i in range(n):
-        out[i, 0] += c * local[i, 0] - s * local[i, 1]
-        out[i, 1] += s * local[i, 0] + c * local[i, 1]
-        out[i, 2] += local[i, 2]
+        out[i, 0] = mean[0] + c * local[i, 0] - s * local[i, 1]
+        out[i, 1] = mean[1] + s * local[i, 0] + c * local[i, 1]
+        out[i, 2] = mean[2] + local[i, 2]
+    return out

@@ -31,11 +31,11 @@ from numpy.typing import NDArray
 from waypoint_mpc.atmosphere.dryden import (
     STATE_SIZE,
     TurbulenceParameters,
-    dryden_wind_into,
+    dryden_wind,
     stationary_state,
 )
 from waypoint_mpc.atmosphere.gusts import GustStream, OneCosineGust, RandomGusts
-from waypoint_mpc.atmosphere.mean_wind import MeanWind
+from waypoint_mpc.atmosphere.mean_wind import MeanWind, ShearLaw
 from waypoint_mpc.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -125,26 +125,23 @@ class WindStream:
         """The wind [m/s] (n, 3), ground frame, at ``time + i period`` [s], i = 0..n-1, for a
         vehicle at ``position`` [m] moving at ``velocity`` [m/s] at ``time``."""
         f = self.field
-        mean = f.mean.at(float(position[2]))
-        wind = np.empty((n, 3))
-        wind[:] = mean
+        mean = f.mean.velocity if f.mean.shear is ShearLaw.NONE else f.mean.at(float(position[2]))
         if f.turbulence is not None:
-            reference = mean if self.last is None else self.last
-            d = velocity - reference
-            airspeed = max(
-                math.sqrt(float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])),
-                f.turbulence.min_airspeed,
-            )
             p = f.turbulence.parameters
-            dryden_wind_into(
+            wind = dryden_wind(
                 self.state,
                 self._normals(n),
-                airspeed * period,
+                period,
+                f.turbulence.min_airspeed,
+                velocity - (mean if self.last is None else self.last),
                 p.sigma,
                 p.length_scale,
                 self.heading,
-                wind,
+                mean,
             )
+        else:
+            wind = np.empty((n, 3))
+            wind[:] = mean
         if f.gusts or f.random_gusts is not None:
             wind += self.gusts.velocities(time + period * np.arange(n, dtype=np.float64))
         self.last = wind[-1].copy()
