@@ -270,7 +270,7 @@ def dryden_wind(
     s = math.sin(heading)
     out = np.empty((n, 3))
     for i in range(n):
-        out[i, 0] = mean[0] + c * local[i, 0] - s * local[i, 1]
-        out[i, 1] = mean[1] + s * local[i, 0] + c * local[i, 1]
+        out[i, 0] = mean[0] + (c * local[i, 0] - s * local[i, 1])
+        out[i, 1] = mean[1] + (s * local[i, 0] + c * local[i, 1])
         out[i, 2] = mean[2] + local[i, 2]
     return out
