@@ -176,3 +176,15 @@ def test_a_random_world_gives_its_seed_to_a_wind_section_without_one() -> None:
     kept = with_world({**BASE, "wind": {"seed": 4}}, world)
     assert kept["wind"]["seed"] == 4
     assert "wind" not in with_world(BASE, world)
+
+
+def test_the_shipped_turbulence_sweep_gives_paired_runs_their_own_seeds() -> None:
+    """640 runs; repeat r has one seed in every cell (the same world and turbulence), and
+    different repeats have different seeds."""
+    from waypoint_mpc.experiments.sweeps.plan import load_plan
+
+    plan = load_plan("turbulence", check=False)
+    assert len(plan.runs) == 640 and [p.name for p in plan.parts] == ["table-a", "box-5n"]
+    seeds = {(run.repeat, run.seed) for run in plan.runs}
+    assert len(seeds) == 20 == len({seed for _, seed in seeds})
+    assert any("wind.turbulence.intensity=severe" in run.overrides for run in plan.runs)
