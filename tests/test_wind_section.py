@@ -188,3 +188,49 @@ def test_the_shipped_turbulence_sweep_gives_paired_runs_their_own_seeds() -> Non
     seeds = {(run.repeat, run.seed) for run in plan.runs}
     assert len(seeds) == 20 == len({seed for _, seed in seeds})
     assert any("wind.turbulence.intensity=severe" in run.overrides for run in plan.runs)
+
+
+def test_a_sweep_report_with_wind_tabulates_the_outcomes_by_intensity() -> None:
+    """Two runs a cell, made up: the table counts them and takes the medians."""
+    from waypoint_mpc.experiments.sweeps.plan import plan_sweep
+    from waypoint_mpc.experiments.sweeps.report import ReportInfo, sweep_report_markdown
+    from waypoint_mpc.experiments.sweeps.spec import spec_from_dict
+
+    plan = plan_sweep(
+        spec_from_dict(
+            {"base": "thesis-a1", "grid": {"wind.turbulence.intensity": ["none", "severe"]}}
+        ),
+        check=False,
+    )
+    rows = [
+        {
+            "part": plan.parts[0].name,
+            "wind.turbulence.intensity": level,
+            "passed": passed,
+            "collided": collided,
+            "verdict": "complete" if passed else "collided",
+            "error": None,
+            "min_clearance_m": clearance,
+            "wind.cross_track_rms_m": rms,
+            "wind.cross_track_max_m": 2.0 * rms,
+        }
+        for level, passed, collided, clearance, rms in [
+            ("none", True, False, 1.0, 0.2),
+            ("none", True, False, 2.0, 0.4),
+            ("severe", False, True, 0.0, 3.0),
+            ("severe", True, False, 0.5, 5.0),
+        ]
+    ]
+    info = ReportInfo(
+        flown=4, reused=0, dropped=0, wall_time_s=1.0, where="here", version="0", kept_runs=False
+    )
+    text = sweep_report_markdown(plan, rows, info, {})
+    table = text.split("## Outcomes by parameter", 1)[1]
+    assert "| none | 2 | 100.0 % " in table and "| 0 | 1.5 | 0.3 | 0.6 |" in table
+    assert "| severe | 2 | 50.0 % " in table and "| 1 | 0.25 | 4 | 8 |" in table
+    assert "## Outcomes by parameter" not in sweep_report_markdown(
+        plan,
+        [{k: v for k, v in r.items() if not k.startswith("wind.cross")} for r in rows],
+        info,
+        {},
+    )
