@@ -62,6 +62,17 @@ def test_the_compiled_drag_equals_its_readable_twin() -> None:
         np.testing.assert_allclose(out, twin[0], rtol=1e-12, atol=1e-12)
 
 
+def test_the_point_mass_compiled_drag_equals_its_readable_twin() -> None:
+    from waypoint_mpc.vehicles.point_mass import _drag_acceleration
+
+    rng = np.random.default_rng(5)
+    out = np.empty(3)
+    for thrust in (rng.normal(0.0, 3.0, 3) + np.array([0.0, 0.0, 9.81]), np.zeros(3)):
+        v, wind = rng.normal(0.0, 3.0, 3), rng.normal(0.0, 2.0, 3)
+        _drag_acceleration(v, wind, DRAG.packed, thrust, 1.5, out)
+        np.testing.assert_allclose(1.5 * out, point_mass_drag(v - wind, thrust, DRAG), rtol=1e-12)
+
+
 def test_the_air_kernel_without_drag_flies_the_still_air_kernel_bit_for_bit() -> None:
     """Zero coefficients in zero wind add exactly zero force at every stage."""
     command = ThrustCommand(

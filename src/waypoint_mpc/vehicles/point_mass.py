@@ -22,7 +22,7 @@ from waypoint_mpc.atmosphere.field import WindField
 from waypoint_mpc.compilation import compiled
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
-from waypoint_mpc.vehicles.aerodynamics import AirSupply, DragCoefficients, point_mass_drag
+from waypoint_mpc.vehicles.aerodynamics import AirSupply, DragCoefficients
 from waypoint_mpc.vehicles.base import FlightSegment, PlantStatus
 from waypoint_mpc.vehicles.disturbances import ConstantForce, Disturbance
 
@@ -136,23 +136,70 @@ class PointMassPlant:
         times: FloatArray,
         base: FloatArray,
     ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
-        """RK4 with drag in the wind, one step a log interval (module docstring)."""
+        """RK4 with drag in the wind, one step a log interval (module docstring): one
+        compiled call for a constant disturbance, one a step otherwise."""
         assert self._air is not None
         n = len(times)
         h = float(times[0])
         wind = self._air.sample(time, h, n, state.position, state.velocity)
-        drag = self._air.drag
+        drag = self._air.packed
         thrust = np.asarray(command.thrust_vector, dtype=float)
         positions = np.empty((n, 3))
         velocities = np.empty((n, 3))
         forces = np.empty((n, 3))
-        p, v, t_prev = state.position.copy(), state.velocity.copy(), 0.0
-        for i in range(n):
-            acceleration = base + self.disturbance.force(time + t_prev, p) / self._mass
-            _rk4_drag_step(p, v, acceleration, wind[i], drag.packed, thrust, self._mass, h)
-            positions[i], velocities[i], t_prev = p, v, float(times[i])
-            forces[i] = point_mass_drag(v - wind[i], thrust, drag)
+        p, v = state.position.copy(), state.velocity.copy()
+        if self.disturbance.is_constant:
+            acceleration = base + self.disturbance.force(time, p) / self._mass
+            _fly_drag(
+                p, v, acceleration, wind, drag, thrust, self._mass, h, positions, velocities, forces
+            )
+        else:
+            for i in range(n):
+                t0 = time + (float(times[i - 1]) if i else 0.0)
+                acceleration = base + self.disturbance.force(t0, p) / self._mass
+                k = slice(i, i + 1)
+                _fly_drag(
+                    p,
+                    v,
+                    acceleration,
+                    wind[k],
+                    drag,
+                    thrust,
+                    self._mass,
+                    h,
+                    positions[k],
+                    velocities[k],
+                    forces[k],
+                )
         return positions, velocities, {"wind": wind, "aero_force": forces}
+
+
+@compiled
+def _fly_drag(
+    p: FloatArray,
+    v: FloatArray,
+    acceleration: FloatArray,
+    wind: FloatArray,
+    drag: FloatArray,
+    thrust: FloatArray,
+    mass: float,
+    h: float,
+    positions: FloatArray,
+    velocities: FloatArray,
+    forces: FloatArray,
+) -> None:
+    """``n = len(wind)`` RK4 steps of ``h`` [s] from ``p``, ``v`` (updated in place) under
+    ``acceleration`` [m/s^2] (thrust, gravity, disturbance) plus drag in ``wind[i]``;
+    writes the states after each step and the drag [N] there. (Eleven arguments: the
+    state, the step's inputs and the three outputs, all arrays the caller owns.)"""
+    a = np.empty(3)
+    for i in range(wind.shape[0]):
+        _rk4_drag_step(p, v, acceleration, wind[i], drag, thrust, mass, h)
+        _drag_acceleration(v, wind[i], drag, thrust, mass, a)
+        for j in range(3):
+            positions[i, j] = p[j]
+            velocities[i, j] = v[j]
+            forces[i, j] = mass * a[j]
 
 
 @compiled
