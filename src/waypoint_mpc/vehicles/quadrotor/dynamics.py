@@ -192,19 +192,6 @@ def aerodynamic_force_into(
 
 
 @compiled
-def aerodynamic_forces(
-    states: FloatArray, winds: FloatArray, drag: FloatArray, model: FloatArray
-) -> FloatArray:
-    """:func:`aerodynamic_force_into` of many states: ``states`` (n, 17), ``winds`` (n, 3)
-    [m/s]; returns (n, 3) [N]."""
-    n = states.shape[0]
-    out = np.empty((n, 3))
-    for k in range(n):
-        aerodynamic_force_into(states[k], winds[k], drag, model, out[k])
-    return out
-
-
-@compiled
 def air_log(
     log: FloatArray, wind: FloatArray, drag: FloatArray, model: FloatArray, inner_rate: float
 ) -> tuple[FloatArray, FloatArray]:
