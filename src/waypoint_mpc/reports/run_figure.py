@@ -480,7 +480,6 @@ def _draw_estimation_error(ax: Any, result: SimulationResult) -> None:
     ax.legend(loc="upper right", fontsize=8)
 
 
-
 def _draw_wind(ax: Any, result: SimulationResult) -> None:
     """The wind at the vehicle per axis over time (a run with a ``wind`` section)."""
     t = result.path_times[1:]
