@@ -12,6 +12,7 @@
     sweep      fly a parameter sweep or Monte Carlo study on Dask: results.parquet, REPORT.md
     campaign   fly random missions through random worlds and tabulate how they went
     bench      benchmark the controller step and the closed loop (figures, not pass/fail)
+    serve      the scenario as a MAVLink vehicle for ground stations and scripts (extra: mavlink)
 
 Exit codes (the same for every command; docs/cli.md):
 
@@ -81,6 +82,7 @@ OPTION_RANGES: dict[str, tuple[float, float, str]] = {
     "--missions": (1, 100_000, "missions"),
     "--seed": (0, 2**32 - 1, ""),
     "--max-runs": (1, 10_000_000, "runs"),
+    "--speed-up": (0.01, 1000.0, "x real time"),
 }
 """Every numeric option's range (docs/cli.md §3): checked before a command does any work.
 (``--origin``'s latitude, longitude and altitude have theirs in ``GeodeticOrigin``.)"""
@@ -1030,6 +1032,74 @@ def _print_findings(out: Console, name: str, report: dict[str, Any]) -> None:
     else:
         verdict = "[green]ready to fly[/]"
     out.print(f"{escape(name)}: {n_err} error(s), {n_warn} warning(s): {verdict}", highlight=False)
+
+
+@app.command()
+def serve(
+    scenario: ScenarioArgument,
+    mavlink: Annotated[
+        str,
+        typer.Option(
+            "--mavlink",
+            help="The link, as pymavlink writes it: udpout:HOST:PORT (send to a ground "
+            "station), udpin:HOST:PORT, tcpin:HOST:PORT.",
+        ),
+    ] = "udpout:127.0.0.1:14550",
+    speed_up: Annotated[
+        float, typer.Option("--speed-up", help="Simulated seconds per wall-clock second.")
+    ] = 1.0,
+    origin: Annotated[
+        str | None,
+        typer.Option(
+            "--origin",
+            help="lat,lon,alt of the ENU origin (default: the scenario's geodetic_origin, "
+            "else PX4 SITL's home).",
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write every flight as a results folder in this folder."),
+    ] = None,
+    set_: SetOption = None,
+    plant: PlantOption = None,
+) -> None:
+    """Serve the scenario as a MAVLink vehicle until stopped (docs/mavlink.md).
+
+    Ground stations (QGroundControl, MAVSDK, pymavlink) upload missions, arm, start, hold,
+    return and land it; the missions are planned through the scenario's obstacles and flown
+    by the MPC, in real time or --speed-up times faster. Needs the extra mavlink (pymavlink).
+    Stops with exit code 130 (SIGINT) or 143 (SIGTERM).
+    """
+    from waypoint_mpc.mavlink.codec import dialect
+    from waypoint_mpc.mavlink.endpoint import EndpointAddress
+    from waypoint_mpc.mavlink.vehicle import ServerSettings, VehicleServer
+    from waypoint_mpc.missions.geodetic import parse_origin
+    from waypoint_mpc.scenarios.loading import load_scenario
+
+    try:
+        _check_options(("--speed-up", speed_up))
+        address = EndpointAddress.parse(mavlink)
+        geo = parse_origin(origin) if origin is not None else None
+        dialect()
+        loaded = load_scenario(scenario, _overrides(set_, plant))
+        settings = ServerSettings(address, speed_up, geo, out)
+        with _interruptible(exit_at_once=True):
+            server = VehicleServer(loaded, settings)
+            errors.print(
+                f"serving {loaded.name} ({loaded.plant.value}) on {address} at "
+                f"{speed_up:g}x; stop with Ctrl-C",
+                highlight=False,
+            )
+            stop = threading.Event()
+            worker = threading.Thread(target=server.serve_forever, args=(stop,), daemon=True)
+            worker.start()
+            try:
+                while worker.is_alive():
+                    worker.join(WAIT_POLL_S)
+            finally:
+                stop.set()
+    except ConfigError as exc:
+        raise _fail(exc) from None
 
 
 def main() -> None:  # pragma: no cover - console entry point

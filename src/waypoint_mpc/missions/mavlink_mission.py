@@ -227,9 +227,12 @@ def interpret_items(
     origin: GeodeticOrigin,
     speed: float,
     terrain: str | None = None,
+    start: Sequence[float] | None = None,
 ) -> ImportedMission:
     """The mission of ``items`` flown from ``origin`` at ``speed`` (module docstring);
-    ``terrain`` (None or ``"flat"``) reads the items given above terrain.
+    ``terrain`` (None or ``"flat"``) reads the items given above terrain; ``start`` [m]
+    (ENU) is where the vehicle starts (default ``START_HEIGHT_M`` over the origin; a
+    served vehicle starts a mission where it is).
 
     Raises:
         ConfigError: an item that cannot be flown faithfully, naming it (``field``).
@@ -242,7 +245,9 @@ def interpret_items(
         )
     mission = ImportedMission(
         origin=origin,
-        waypoints=[(0.0, 0.0, START_HEIGHT_M)],
+        waypoints=[
+            (0.0, 0.0, START_HEIGHT_M) if start is None else tuple(float(c) for c in start)
+        ],
         sources=["home"],
         leg_speeds=[],
         holds_s=[0.0],
