@@ -4,7 +4,9 @@ station or script.
 ``udpout:HOST:PORT`` sends to a ground station listening there (QGroundControl and MAVSDK
 listen on 14550 by default) and answers whoever replies; ``udpin:HOST:PORT`` listens and
 answers every sender; ``tcpin:HOST:PORT`` accepts TCP connections; ``tcp:HOST:PORT``
-connects to one (the offboard client to a TCP vehicle). Port 0 binds a free port
+connects to one (the offboard client to a TCP vehicle). Each UDP datagram is parsed on its
+own (MAVLink sends whole frames per datagram), so garbage in one never eats the next; a
+TCP stream resynchronises after a bad frame by MAVLink's own checksum. Port 0 binds a free port
 (:attr:`Endpoint.local_address` says which). Every peer has its own parser, so two clients
 at once, or garbage from one, never corrupt another's frames; a UDP peer silent for
 :data:`PEER_TIMEOUT_S` is forgotten (the ``udpout`` target never is).
@@ -198,7 +200,11 @@ class Endpoint:
                 return
             except OSError:  # ICMP port unreachable from a vanished peer, and the like
                 return
-            self._parse(self._peer_udp((str(address[0]), int(address[1]))), data, received)
+            peer = self._peer_udp((str(address[0]), int(address[1])))
+            # A datagram holds whole frames: what a garbled one leaves unfinished must not
+            # swallow the next datagram's frames, so each datagram starts a fresh parse.
+            peer.parser = new_parser()
+            self._parse(peer, data, received)
 
     def _read_tcp(self, sock: socket.socket, received: list[tuple[Peer, Any]]) -> None:
         peer = next(p for p in self._peers.values() if p.tcp_socket is sock)

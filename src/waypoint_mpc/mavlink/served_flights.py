@@ -157,6 +157,16 @@ class FlightBuilder:
         """ConfigError when the mission, flown from the start, leaves the environment or
         starts inside an obstacle (what the schema and the model refuse)."""
         mission = read_items(items, self.origin, self.scenario.mission.speed, 0, list(self.start))
+        low = np.array(self.scenario.environment.min, dtype=float)
+        high = np.array(self.scenario.environment.max, dtype=float)
+        for point, source in zip(mission.waypoints, mission.sources, strict=True):
+            p = np.array(point)
+            if np.any(p < low) or np.any(p > high):
+                raise ConfigError(
+                    source,
+                    [round(float(c), 3) for c in p],
+                    f"outside the environment box {low.tolist()} .. {high.tolist()} m (ENU)",
+                )
         self.flight_scenario(mission.waypoints, mission.speed, mission.leg_speeds, mission.holds_s)
 
     def goto(
