@@ -100,7 +100,9 @@ class GroundStation:
         self.sock.close()
 
 
-def waypoint(seq: int, lat: float, lon: float, alt: float, command: int = 16, frame: int = 6) -> Any:
+def waypoint(
+    seq: int, lat: float, lon: float, alt: float, command: int = 16, frame: int = 6
+) -> Any:
     return mavlink.MAVLink_mission_item_int_message(
         1, 1, seq, frame, command, 0, 1, 0.0, 0.0, 0.0, float("nan"),
         round(lat * 1e7), round(lon * 1e7), alt, 0,

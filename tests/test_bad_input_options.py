@@ -30,6 +30,8 @@ def required_arguments(command: str, tmp_path: Path) -> list[str]:
         "sweep": ["study", "--out", str(tmp_path / "sweep")],
         "reproduce": ["--out", str(tmp_path / "study")],
         "campaign": ["--out", str(tmp_path / "campaign")],
+        "serve": ["roof-inspection"],
+        "offboard": ["roof-inspection"],
     }.get(command, [])
 
 

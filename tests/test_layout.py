@@ -23,6 +23,7 @@ LAYERS = (
     ("missions",),
     ("evaluation",),
     ("reports",),
+    ("mavlink",),
     ("experiments",),
     ("cli",),
 )

@@ -26,7 +26,7 @@ from mavsdk.plugins.action.action import Action  # noqa: E402
 from mavsdk.plugins.mission_raw.mission_raw import MissionItem, MissionRaw  # noqa: E402
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
 
-O = DEFAULT_ORIGIN
+ORIGIN = DEFAULT_ORIGIN
 STREETS = [(4, 4, 10), (26, 26, 10), (26, 48, 10), (48, 48, 25), (37, 59, 35)]
 """Five waypoints through the city: up, along two streets, over the block-12 tower."""
 WAIT_S = 30.0
@@ -46,7 +46,7 @@ def _free_udp_port() -> int:
 
 
 def _quantized(e: float, n: float) -> tuple[int, int]:
-    lat, lon, _ = pymap3d.enu2geodetic(e, n, O.alt, O.lat, O.lon, O.alt)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, ORIGIN.alt, ORIGIN.lat, ORIGIN.lon, ORIGIN.alt)
     return round(float(lat) * 1e7), round(float(lon) * 1e7)
 
 
@@ -91,7 +91,7 @@ def test_mavsdk_flies_a_mission_through_the_city_as_run_flies_it() -> None:
             time.sleep(0.05)
         time.sleep(0.3)  # a few hover samples at the end
     finally:
-        sdk = None  # noqa: F841 (MAVSDK's threads end with it)
+        del sdk  # MAVSDK's threads end with it
         server.close()
 
     with lock:
@@ -105,7 +105,9 @@ def test_mavsdk_flies_a_mission_through_the_city_as_run_flies_it() -> None:
     # their altitudes relative to home (frame 6), converted here by pymap3d on its own.
     points = [[4.0, 4.0, 1.0]]
     for x, y, z in quantized:
-        e, n, u = pymap3d.geodetic2enu(x * 1e-7, y * 1e-7, O.alt + z, O.lat, O.lon, O.alt)
+        e, n, u = pymap3d.geodetic2enu(
+            x * 1e-7, y * 1e-7, ORIGIN.alt + z, ORIGIN.lat, ORIGIN.lon, ORIGIN.alt
+        )
         points.append([float(e), float(n), float(u)])
     expected = load_scenario(
         "city-inspection",

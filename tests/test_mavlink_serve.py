@@ -10,18 +10,18 @@ from collections.abc import Iterator
 import numpy as np
 import pymap3d
 import pytest
-from mavlink_client import GroundStation, mavlink, waypoint
 
+from mavlink_client import GroundStation, mavlink, waypoint
 from waypoint_mpc.mavlink.endpoint import EndpointAddress
 from waypoint_mpc.mavlink.vehicle import DEFAULT_ORIGIN, ServerSettings, VehicleServer
 from waypoint_mpc.scenarios.loading import load_scenario
 
 CITY = ("city-inspection", ["plant=point-mass"])
-O = DEFAULT_ORIGIN  # city-inspection has no geodetic_origin
+ORIGIN = DEFAULT_ORIGIN  # city-inspection has no geodetic_origin
 
 
 def _geo(e: float, n: float) -> tuple[float, float]:
-    lat, lon, _ = pymap3d.enu2geodetic(e, n, O.alt, O.lat, O.lon, O.alt)
+    lat, lon, _ = pymap3d.enu2geodetic(e, n, ORIGIN.alt, ORIGIN.lat, ORIGIN.lon, ORIGIN.alt)
     return float(lat), float(lon)
 
 
@@ -100,13 +100,13 @@ def test_download_returns_what_was_uploaded(gcs: GroundStation) -> None:
             id="DO_JUMP",
         ),
         pytest.param(
-            waypoint(1, 91.0, O.lon, 10.0), mavlink.MAV_MISSION_INVALID_PARAM5_X, id="lat-91"
+            waypoint(1, 91.0, ORIGIN.lon, 10.0), mavlink.MAV_MISSION_INVALID_PARAM5_X, id="lat-91"
         ),
         pytest.param(
-            waypoint(1, O.lat, 181.0, 10.0), mavlink.MAV_MISSION_INVALID_PARAM6_Y, id="lon-181"
+            waypoint(1, ORIGIN.lat, 181.0, 10.0), mavlink.MAV_MISSION_INVALID_PARAM6_Y, id="lon-181"
         ),
         pytest.param(
-            waypoint(1, O.lat, O.lon, 10.0, frame=1),
+            waypoint(1, ORIGIN.lat, ORIGIN.lon, 10.0, frame=1),
             mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
             id="local-frame",
         ),
@@ -199,7 +199,9 @@ def test_two_clients_at_once_each_served_one_upload_at_a_time(vehicle: VehicleSe
         b.close()
 
 
-def test_the_geofence_is_every_obstacle_footprint(gcs: GroundStation, vehicle: VehicleServer) -> None:
+def test_the_geofence_is_every_obstacle_footprint(
+    gcs: GroundStation, vehicle: VehicleServer
+) -> None:
     fence = gcs.download(mission_type=1)
     assert {m.command for m in fence} == {mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION}
     # polygons: runs of param1 vertices each; one per obstacle

@@ -13,6 +13,7 @@
     campaign   fly random missions through random worlds and tabulate how they went
     bench      benchmark the controller step and the closed loop (figures, not pass/fail)
     serve      the scenario as a MAVLink vehicle for ground stations and scripts (extra: mavlink)
+    offboard   fly a scenario's mission on a MAVLink vehicle (PX4 offboard; extra: mavlink)
 
 Exit codes (the same for every command; docs/cli.md):
 
@@ -1085,10 +1086,13 @@ def serve(
         settings = ServerSettings(address, speed_up, geo, out)
         with _interruptible(exit_at_once=True):
             server = VehicleServer(loaded, settings)
+            with _compile_notice(f"controller and {loaded.plant.value}"):
+                server.warm_up()
             errors.print(
                 f"serving {loaded.name} ({loaded.plant.value}) on {address} at "
                 f"{speed_up:g}x; stop with Ctrl-C",
                 highlight=False,
+                soft_wrap=True,  # one line, whatever the terminal's width
             )
             stop = threading.Event()
             worker = threading.Thread(target=server.serve_forever, args=(stop,), daemon=True)
@@ -1100,6 +1104,53 @@ def serve(
                 stop.set()
     except ConfigError as exc:
         raise _fail(exc) from None
+
+
+@app.command()
+def offboard(
+    scenario: ScenarioArgument,
+    mavlink: Annotated[
+        str,
+        typer.Option(
+            "--mavlink",
+            help="The vehicle's link: udpout:HOST:PORT (PX4 SITL's offboard port 14540, or a "
+            "`serve` on udpin), tcp:HOST:PORT.",
+        ),
+    ] = "udpout:127.0.0.1:14540",
+    speed_up: Annotated[
+        float,
+        typer.Option("--speed-up", help="The vehicle's simulated seconds per wall second."),
+    ] = 1.0,
+    set_: SetOption = None,
+    plant: PlantOption = None,
+) -> None:
+    """Fly the scenario's mission on a MAVLink vehicle with our controller (docs/mavlink.md).
+
+    Streams acceleration setpoints (SET_POSITION_TARGET_LOCAL_NED) before arming and
+    switching to offboard, as PX4 requires, one per state the vehicle reports; holds at the
+    end. Exit code 0 when the mission completed, 3 when it did not.
+    """
+    from waypoint_mpc.mavlink.codec import dialect
+    from waypoint_mpc.mavlink.endpoint import EndpointAddress
+    from waypoint_mpc.mavlink.offboard import fly_offboard
+    from waypoint_mpc.scenarios.loading import load_scenario
+
+    try:
+        _check_options(("--speed-up", speed_up))
+        address = EndpointAddress.parse(mavlink)
+        dialect()
+        loaded = load_scenario(scenario, _overrides(set_, plant))
+        with _interruptible(exit_at_once=True):
+            result = fly_offboard(loaded, address, speed_up)
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    console.print(
+        f"offboard {loaded.name}: {result.message}, {result.waypoints_reached}/"
+        f"{result.waypoints_total} waypoints, {result.duration_s:.1f} s",
+        highlight=False,
+    )
+    if not result.completed:
+        raise typer.Exit(EXIT_MISSION_FAILED)
 
 
 def main() -> None:  # pragma: no cover - console entry point

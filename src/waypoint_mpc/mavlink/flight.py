@@ -71,6 +71,8 @@ class PacingStats:
     periods: int = 0
     max_lag_s: float = 0.0
     rate_error: float = 0.0
+    origin: tuple[float, float] | None = None
+    """(wall [s], simulated time [s]) where the current flight's pacing began."""
 
 
 @dataclass(slots=True)
@@ -210,6 +212,11 @@ class FlightEngine:
         stats.max_lag_s = max(stats.max_lag_s, now - deadline)
         if deadline > now:
             self.interrupt.wait(deadline - now)
+        if stats.origin is not None:
+            wall0, sim0 = stats.origin
+            elapsed = time.monotonic() - wall0
+            if elapsed > 0.0:
+                stats.rate_error = (sim_time - sim0) / (elapsed * self.clock.speed_up) - 1.0
 
     def _run(self) -> None:
         while True:
@@ -226,12 +233,11 @@ class FlightEngine:
 
     def _fly(self, flight: Flight) -> None:
         outcome, detail = "interrupted", ""
-        start_time = start_wall = 0.0
         try:
             prepared = flight.build(self.state.position.copy())
             # the flight's clock starts once it is planned (the vehicle hovered meanwhile)
             start_time = max(self.clock.now(), self._last.time)
-            start_wall = time.monotonic()
+            self.stats.origin = (self.clock.wall_at(start_time), start_time)
             if prepared.setpoints is not None:
                 outcome, detail = self._fly_setpoints(prepared, start_time)
             elif prepared.controller is None:
@@ -243,10 +249,6 @@ class FlightEngine:
         except WaypointMPCError as exc:  # refused by the check, or no route
             outcome, detail = "refused", str(exc)
         finally:
-            elapsed_wall = time.monotonic() - start_wall
-            flown = self._last.time - start_time
-            if start_wall > 0.0 and elapsed_wall > 0.0 and flown > 0.0:
-                self.stats.rate_error = flown / (elapsed_wall * self.clock.speed_up) - 1.0
             with self._wake:
                 if self._pending is None:  # nothing follows: hover at rest where it is
                     self.state = self.plant.initial_state(self.state.position.copy(), np.zeros(3))

@@ -135,6 +135,23 @@ class VehicleServer:
 
     # --- running ---------------------------------------------------------------------------
 
+    def warm_up(self) -> None:
+        """Load (or, on first use, compile) the controller's and the plant's kernels before
+        anything is paced: one controller step and one plant period, thrown away."""
+        from waypoint_mpc.guidance.commands import command_from_acceleration
+
+        scenario = self.scenario
+        plant = scenario.build_plant()
+        period = scenario.controller.period
+        hover = command_from_acceleration(np.zeros(3), plant.mass)
+        plant.fly(plant.initial_state(self.start, np.zeros(3)), hover, 0.0, period)
+        try:
+            controller = scenario.build_controller()
+        except ConfigError:  # corridor mode: its controller needs a planned route
+            return
+        controller.reset(self.start, np.zeros(3))
+        controller.step(self.start, np.zeros(3))
+
     def serve_forever(self, stop: threading.Event | None = None) -> None:
         stop = stop or self._stop
         self.engine.start()
@@ -146,6 +163,7 @@ class VehicleServer:
             self.endpoint.close()
 
     def start_thread(self) -> VehicleServer:
+        self.warm_up()
         self._thread = threading.Thread(
             target=self.serve_forever, name="mavlink-serve", daemon=True
         )
@@ -470,8 +488,8 @@ class VehicleServer:
     # --- offboard ----------------------------------------------------------------------------
 
     def _setpoint(self, message: Any) -> None:
-        if int(message.coordinate_frame) != 1 or int(message.type_mask) & 0b1_1100_0000:
-            return  # only LOCAL_NED acceleration setpoints are flown
+        if int(message.coordinate_frame) != 1 or int(message.type_mask) & 0b11_1100_0000:
+            return  # only LOCAL_NED acceleration setpoints (not forces) are flown
         a = np.array([message.afx, message.afy, message.afz], dtype=float)
         if np.all(np.isfinite(a)):
             self.status.setpoint = _Setpoint(ned_to_enu(a), time.monotonic())

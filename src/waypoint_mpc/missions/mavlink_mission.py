@@ -246,7 +246,9 @@ def interpret_items(
     mission = ImportedMission(
         origin=origin,
         waypoints=[
-            (0.0, 0.0, START_HEIGHT_M) if start is None else tuple(float(c) for c in start)
+            (0.0, 0.0, START_HEIGHT_M)
+            if start is None
+            else (float(start[0]), float(start[1]), float(start[2]))
         ],
         sources=["home"],
         leg_speeds=[],
