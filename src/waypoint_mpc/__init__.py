@@ -13,6 +13,7 @@ bottom to top, the order ``tests/test_layout.py`` enforces)::
     missions     mission interchange: QGC plans, WPL, GeoJSON, import/export, inspection
     evaluation   the pre-flight check, the analysis of a flight, run_scenario
     reports      the results folder, run.png and run.html
+    mavlink      serve: the simulator as a MAVLink vehicle; offboard: the controller as a client
     experiments  the study's reproduction and the benchmarks
     cli          the ``waypoint-mpc`` command
 
