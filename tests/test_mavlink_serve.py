@@ -217,3 +217,47 @@ def test_the_geofence_is_every_obstacle_footprint(
 
 
 os.environ.setdefault("MAVSDK_QUIET", "1")
+
+
+def _landed_state(gcs: GroundStation) -> int:
+    return int(gcs.receive("EXTENDED_SYS_STATE").landed_state)
+
+
+@pytest.mark.slow
+def test_takeoff_then_return_lands_disarmed_and_each_flight_is_a_results_folder(
+    tmp_path: object,
+) -> None:
+    from pathlib import Path
+
+    folder = Path(str(tmp_path)) / "flights"
+    scenario = load_scenario(CITY[0], CITY[1])
+    settings = ServerSettings(
+        EndpointAddress.parse("udpin:127.0.0.1:0"), speed_up=20.0, results=folder
+    )
+    server = VehicleServer(scenario, settings).start_thread()
+    gcs = GroundStation(server.endpoint.local_address[1])
+    try:
+        gcs.heartbeat()
+        nan = float("nan")
+        assert gcs.command(22, nan, nan, nan, nan, nan, nan, nan) == 1  # not armed yet
+        assert gcs.command(400, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+        assert gcs.command(22, nan, nan, nan, nan, nan, nan, nan) == 0
+        # up 2.5 m from the start 1 m over the pad (PX4's default take-off height)
+        top = gcs.receive("LOCAL_POSITION_NED", lambda m: abs(m.z + 3.5) < 0.05, wait=10.0)
+        assert (abs(top.x - 4.0), abs(top.y - 4.0)) < (0.05, 0.05)
+        assert _landed_state(gcs) == mavlink.MAV_LANDED_STATE_IN_AIR
+        assert gcs.command(400, 0.0) == 1  # no disarming in the air ...
+        gcs.receive("HEARTBEAT", lambda m: m.custom_mode == (4 << 16) | (3 << 24), wait=10.0)
+        assert gcs.command(20) == 0  # ... but a return lands and disarms
+        gcs.receive(
+            "HEARTBEAT",
+            lambda m: not m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+            wait=10.0,
+        )
+        assert _landed_state(gcs) == mavlink.MAV_LANDED_STATE_ON_GROUND
+    finally:
+        gcs.close()
+        server.close()
+    written = sorted(p.name for p in folder.iterdir())
+    assert written == ["flight-001", "flight-002"]  # the take-off and the return
+    assert (folder / "flight-002" / "summary.json").is_file()
