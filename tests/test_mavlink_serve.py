@@ -261,3 +261,20 @@ def test_takeoff_then_return_lands_disarmed_and_each_flight_is_a_results_folder(
     written = sorted(p.name for p in folder.iterdir())
     assert written == ["flight-001", "flight-002"]  # the take-off and the return
     assert (folder / "flight-002" / "summary.json").is_file()
+
+
+@pytest.mark.slow
+def test_a_mission_uploaded_in_flight_replaces_the_one_flown(
+    gcs: GroundStation, vehicle: VehicleServer
+) -> None:
+    first = _items([(4, 4, 10), (26, 26, 10), (26, 100, 10)])  # up, then a long street north
+    assert gcs.upload(first) == mavlink.MAV_MISSION_ACCEPTED
+    assert gcs.command(400, 1.0) == 0 and gcs.command(300) == 0
+    gcs.receive("MISSION_ITEM_REACHED", lambda m: m.seq == 1, wait=15.0)
+    second = _items([(48, 26, 10), (48, 4, 10)])  # east along the street, then south
+    assert gcs.upload(second) == mavlink.MAV_MISSION_ACCEPTED
+    gcs.receive("MISSION_ITEM_REACHED", lambda m: m.seq == 1, wait=15.0)
+    # it ends over the second mission's last waypoint
+    end = gcs.receive("LOCAL_POSITION_NED", lambda m: m.vx**2 + m.vy**2 < 0.01, wait=10.0)
+    assert math.hypot(end.x - 4.0, end.y - 48.0) < 1.0  # NED: north 4, east 48
+    assert [m.x for m in gcs.download()] == [m.x for m in second]
