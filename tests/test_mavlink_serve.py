@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -278,3 +279,63 @@ def test_a_mission_uploaded_in_flight_replaces_the_one_flown(
     end = gcs.receive("LOCAL_POSITION_NED", lambda m: m.vx**2 + m.vy**2 < 0.01, wait=10.0)
     assert math.hypot(end.x - 4.0, end.y - 48.0) < 1.0  # NED: north 4, east 48
     assert [m.x for m in gcs.download()] == [m.x for m in second]
+
+
+def test_a_flight_the_preflight_check_refuses_is_reported_and_the_vehicle_holds(
+    gcs: GroundStation,
+) -> None:
+    inside = _items([(4, 4, 10), (15, 15, 5)])  # (15, 15, 5) is inside block-00 (18 m tall)
+    assert gcs.upload(inside) == mavlink.MAV_MISSION_ACCEPTED  # a place in the box: read
+    assert gcs.command(400, 1.0) == 0 and gcs.command(300) == 0
+    text = gcs.receive("STATUSTEXT", wait=10.0)
+    assert text.severity == mavlink.MAV_SEVERITY_ERROR and "flight refused" in text.text
+    hover = gcs.receive("LOCAL_POSITION_NED")
+    assert (hover.x, hover.y, hover.z) == (4.0, 4.0, -1.0)  # nothing flew
+
+
+def test_a_flood_of_requests_is_answered_and_the_server_keeps_serving(
+    gcs: GroundStation,
+) -> None:
+    for _ in range(500):
+        gcs.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))
+        gcs.send(mavlink.MAVLink_command_long_message(1, 1, 31337, 0, 0, 0, 0, 0, 0, 0, 0))
+    answers = 0
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:  # the answers, until they stop coming
+        try:
+            data = gcs.sock.recv(65536)
+        except TimeoutError:
+            break
+        kinds = [m.get_type() for m in gcs.mav.parse_buffer(data) or []]
+        answers += kinds.count("MISSION_COUNT") + kinds.count("COMMAND_ACK")
+    # every one the kernel's buffers kept was answered (UDP may drop some of a flood)
+    assert answers > 100
+    assert gcs.upload(_items(STREETS[:2])) == mavlink.MAV_MISSION_ACCEPTED
+    assert gcs.receive("LOCAL_POSITION_NED") is not None
+
+
+def test_tcp_clients_and_the_scenario_s_geodetic_origin() -> None:
+    import socket as sockets
+
+    origin = {"lat": -33.8568, "lon": 151.2153, "alt": 20.0}
+    scenario = load_scenario(CITY[0], [*CITY[1], f"geodetic_origin={origin}"])
+    server = VehicleServer(
+        scenario, ServerSettings(EndpointAddress.parse("tcpin:127.0.0.1:0"))
+    ).start_thread()
+    conn = sockets.create_connection(server.endpoint.local_address, timeout=5.0)
+    try:
+        parser = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        conn.sendall(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(parser))
+        found = None
+        deadline = time.monotonic() + 5.0
+        while found is None and time.monotonic() < deadline:
+            for m in parser.parse_buffer(conn.recv(4096)) or []:
+                if m.get_type() == "GLOBAL_POSITION_INT":
+                    found = m
+        assert found is not None, "no GLOBAL_POSITION_INT over TCP"
+        lat, lon, _ = pymap3d.enu2geodetic(4.0, 4.0, 1.0, origin["lat"], origin["lon"], 20.0)
+        assert abs(found.lat - lat * 1e7) <= 1 and abs(found.lon - lon * 1e7) <= 1
+        assert found.alt == 21000  # 1 m over the origin's 20 m AMSL [mm]
+    finally:
+        conn.close()
+        server.close()

@@ -474,9 +474,10 @@ class VehicleServer:
         m = dialect()
         if outcome == "interrupted":
             return
-        if outcome == "refused":
-            self._send(m.MAVLink_statustext_message(3, f"flight refused: {detail}"[:50].encode()))
-            s.log.append(f"flight refused: {detail}")
+        if outcome in ("refused", "failed"):
+            # MAV_SEVERITY_ERROR; STATUSTEXT holds 50 characters (the log keeps it whole)
+            self._send(m.MAVLink_statustext_message(3, f"flight {outcome}: {detail}"[:50].encode()))
+            s.log.append(f"flight {outcome}: {detail}")
         if outcome == "landed":
             s.in_air = False
             s.armed = False  # PX4 disarms after landing
