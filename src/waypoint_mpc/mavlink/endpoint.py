@@ -207,7 +207,9 @@ class Endpoint:
             self._parse(peer, data, received)
 
     def _read_tcp(self, sock: socket.socket, received: list[tuple[Peer, Any]]) -> None:
-        peer = next(p for p in self._peers.values() if p.tcp_socket is sock)
+        peer = next((p for p in self._peers.values() if p.tcp_socket is sock), None)
+        if peer is None:  # dropped earlier in this poll
+            return
         try:
             data = sock.recv(READ_SIZE)
         except (BlockingIOError, InterruptedError):

@@ -248,6 +248,8 @@ class FlightEngine:
             outcome = "interrupted"
         except WaypointMPCError as exc:  # refused by the check, or no route
             outcome, detail = "refused", str(exc)
+        except Exception as exc:  # a flight that breaks ends; the vehicle hovers on
+            outcome, detail = "failed", repr(exc)
         finally:
             with self._wake:
                 if self._pending is None:  # nothing follows: hover at rest where it is

@@ -30,7 +30,6 @@ from waypoint_mpc.mavlink.mission_transfer import (
     ITEM_TIMEOUT_S,
     MissionProtocol,
     RawItem,
-    read_items,
     refusal_of,
 )
 from waypoint_mpc.mavlink.served_flights import FlightBuilder, PreparedFlight
@@ -59,6 +58,9 @@ OFFBOARD_LOSS_WALL_S = 0.25
 ACCELERATION_ONLY_MASK = 0b0000_1100_0011_1111
 """SET_POSITION_TARGET_LOCAL_NED type mask: position, velocity, yaw and yaw rate ignored."""
 
+PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+"""``flight_sw_version`` of AUTOPILOT_VERSION: PX4 1.15.0, a release (type 255), the
+conventions followed here (ground stations check the PX4 version they talk to)."""
 LANDED_ON_GROUND = 1
 LANDED_IN_AIR = 2
 MAV_TYPE_QUADROTOR = 2
@@ -182,8 +184,8 @@ class VehicleServer:
             self.messages_handled += 1
             try:
                 self._handle(peer, message)
-            except (ValueError, TypeError, OverflowError) as exc:  # a field we cannot use
-                self.status.log.append(f"{message.get_type()} ignored: {exc}")
+            except Exception as exc:  # one message never stops the vehicle: logged, dropped
+                self.status.log.append(f"{message.get_type()} ignored: {exc!r}")
         self.missions.tick()
         self._drain_events()
         self._offboard_watch()
@@ -368,7 +370,7 @@ class VehicleServer:
             )
             self._send(
                 m.MAVLink_autopilot_version_message(
-                    capabilities, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
+                    capabilities, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
                 ),
                 peer,
             )
@@ -520,7 +522,6 @@ class VehicleServer:
                 self._enter(FlightMode.HOLD)
             return None
         try:
-            read_items(items, self.origin, self.scenario.mission.speed)
             self.builder.check_mission(items)
         except ConfigError as exc:
             return refusal_of(exc)
