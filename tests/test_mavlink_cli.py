@@ -141,3 +141,11 @@ def test_sigterm_stops_serve_with_143_and_one_line() -> None:
     said = _stop(process, signal.SIGTERM, lines)
     assert process.returncode == 143
     assert len(said) == 1 and "terminated (SIGTERM)" in said[0]
+
+
+def test_serve_refuses_an_out_folder_that_holds_something(tmp_path: Path) -> None:
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "summary.json").write_text("{}")
+    result = runner.invoke(app, ["serve", "roof-inspection", "--out", str(tmp_path / "old")])
+    output = " ".join(result.output.split())
+    assert result.exit_code == 2 and "--out" in output and "choose a new folder" in output

@@ -339,3 +339,19 @@ def test_tcp_clients_and_the_scenario_s_geodetic_origin() -> None:
     finally:
         conn.close()
         server.close()
+
+
+@pytest.mark.slow
+def test_hold_brakes_and_hovers_and_continue_finishes_the_mission(gcs: GroundStation) -> None:
+    assert gcs.upload(_items(STREETS[:3])) == mavlink.MAV_MISSION_ACCEPTED
+    assert gcs.command(400, 1.0) == 0 and gcs.command(300) == 0
+    gcs.receive("MISSION_ITEM_REACHED", lambda m: m.seq == 1, wait=15.0)
+    custom, px4_loiter = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), (4.0, 3.0)
+    assert gcs.command(176, custom, *px4_loiter) == 0  # hold, mid-leg
+    stopped = gcs.receive("LOCAL_POSITION_NED", lambda m: m.vx**2 + m.vy**2 < 1e-6, wait=10.0)
+    time.sleep(0.5)  # 10 s of the vehicle's time at 20x: it stays
+    later = gcs.receive("LOCAL_POSITION_NED")
+    assert (later.x, later.y, later.z) == (stopped.x, stopped.y, stopped.z)
+    assert 26.0 < stopped.x < 48.0  # between items 1 and 2 (north 26 .. 48), short of 2
+    assert gcs.command(193, 1.0) == 0  # continue: on to item 2 and the mission's end
+    gcs.receive("MISSION_ITEM_REACHED", lambda m: m.seq == 2, wait=15.0)

@@ -111,6 +111,10 @@ WAIT_POLL_S = 0.05
 """How often the main thread looks up from waiting on :func:`_off_main_thread` [s]."""
 
 
+SERVE_STOP_S = 10.0
+"""How long a stopped ``serve`` waits [s] for its flight thread to end (a results folder
+being written is finished first)."""
+
 _WORK_THREAD = "waypoint-mpc-work"
 """The name of :func:`_off_main_thread`'s worker thread."""
 
@@ -1082,6 +1086,10 @@ def serve(
         address = EndpointAddress.parse(mavlink)
         geo = parse_origin(origin) if origin is not None else None
         dialect()
+        if out is not None and out.is_dir():
+            _refuse_nonempty(out, False)  # flights are never written over other results
+        elif out is not None and out.exists():
+            raise ConfigError("--out", str(out), "is a file; name a folder")
         loaded = load_scenario(scenario, _overrides(set_, plant))
         settings = ServerSettings(address, speed_up, geo, out)
         with _interruptible(exit_at_once=True):
@@ -1101,7 +1109,10 @@ def serve(
                 while worker.is_alive():
                     worker.join(WAIT_POLL_S)
             finally:
+                # the flight stops between two periods, a results folder being written is
+                # finished (written whole: staged, then moved), the link closes
                 stop.set()
+                worker.join(SERVE_STOP_S)
     except ConfigError as exc:
         raise _fail(exc) from None
 
