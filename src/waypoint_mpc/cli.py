@@ -1124,10 +1124,10 @@ def offboard(
         str,
         typer.Option(
             "--mavlink",
-            help="The vehicle's link: udpout:HOST:PORT (PX4 SITL's offboard port 14540, or a "
-            "`serve` on udpin), tcp:HOST:PORT.",
+            help="The vehicle's link: udpin:HOST:PORT (listen where the vehicle sends: PX4 "
+            "SITL sends to 14540), udpout:HOST:PORT (a `serve` on udpin), tcp:HOST:PORT.",
         ),
-    ] = "udpout:127.0.0.1:14540",
+    ] = "udpin:0.0.0.0:14540",
     speed_up: Annotated[
         float,
         typer.Option("--speed-up", help="The vehicle's simulated seconds per wall second."),
