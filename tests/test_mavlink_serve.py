@@ -355,3 +355,10 @@ def test_hold_brakes_and_hovers_and_continue_finishes_the_mission(gcs: GroundSta
     assert 26.0 < stopped.x < 48.0  # between items 1 and 2 (north 26 .. 48), short of 2
     assert gcs.command(193, 1.0) == 0  # continue: on to item 2 and the mission's end
     gcs.receive("MISSION_ITEM_REACHED", lambda m: m.seq == 2, wait=15.0)
+
+
+def test_a_refused_mission_says_why_in_statustext(gcs: GroundStation) -> None:
+    outside = _items([(4, 4, 10), (500, 500, 10)])
+    assert gcs.upload(outside) == mavlink.MAV_MISSION_INVALID
+    text = gcs.receive("STATUSTEXT")
+    assert text.text.startswith("mission refused: item 1")  # the item, then the reason

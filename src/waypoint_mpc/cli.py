@@ -1091,7 +1091,13 @@ def serve(
         elif out is not None and out.exists():
             raise ConfigError("--out", str(out), "is a file; name a folder")
         loaded = load_scenario(scenario, _overrides(set_, plant))
-        settings = ServerSettings(address, speed_up, geo, out)
+        settings = ServerSettings(
+            address,
+            speed_up,
+            geo,
+            out,
+            report=lambda line: errors.print(f"serve: {line}", highlight=False, markup=False),
+        )
         with _interruptible(exit_at_once=True):
             server = VehicleServer(loaded, settings)
             with _compile_notice(f"controller and {loaded.plant.value}"):

@@ -271,6 +271,9 @@ class MissionProtocol:
             result, reason = refused
             self._ack(peer, result)
             self.log.append(f"upload refused: {reason}")
+            # the ack has no room for why: a ground station shows this text beside it
+            notice = f"mission refused: {reason}"[:50]
+            self.send(dialect().MAVLink_statustext_message(4, notice.encode()), peer)
             return
         self.items = items
         self._ack(peer, dialect().MAV_MISSION_ACCEPTED)

@@ -49,6 +49,8 @@ STATUS_HZ = 1.0
 """HEARTBEAT, SYS_STATUS, EXTENDED_SYS_STATE, HOME_POSITION, MISSION_CURRENT [Hz]."""
 TAKEOFF_ALTITUDE_M = 2.5
 """A take-off without an altitude climbs this high over the ground (PX4 MIS_TAKEOFF_ALT)."""
+LOG_KEPT = 100
+"""The server keeps this many of its latest log lines (``status.log``, ``missions.log``)."""
 FORCE_DISARM_MAGIC = 21196.0
 """``param2`` of a disarm that is obeyed in the air (MAVLink's force value)."""
 OFFBOARD_LOSS_S = 0.5
@@ -84,6 +86,9 @@ class ServerSettings:
     results: Path | None = None
     item_timeout_s: float = ITEM_TIMEOUT_S
     telemetry_hz: float = TELEMETRY_HZ
+    report: Callable[[str], None] | None = None
+    """Called (in the server's thread) with each line worth telling the user: a refused
+    upload or flight, a timed-out transfer, a lost offboard stream."""
 
 
 @dataclass(slots=True)
@@ -131,6 +136,7 @@ class VehicleServer:
         )
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._reported: dict[int, int] = {}
         self._next_status = 0.0
         self._next_position = 0.0
         self.messages_handled = 0
@@ -189,6 +195,7 @@ class VehicleServer:
         self.missions.tick()
         self._drain_events()
         self._offboard_watch()
+        self._report()
         now = time.monotonic()
         if self._fresh.is_set() or now >= self._next_position:
             self._fresh.clear()
@@ -200,6 +207,16 @@ class VehicleServer:
         if now >= self._next_status:
             self._next_status = now + 1.0 / STATUS_HZ
             self._send_status()
+
+    def _report(self) -> None:
+        """Hand the new log lines to ``settings.report``; keep the last ``LOG_KEPT``."""
+        for log in (self.missions.log, self.status.log):
+            report = self.settings.report
+            if report is not None:
+                for line in log[self._reported.get(id(log), 0) :]:
+                    report(line)
+            del log[: max(len(log) - LOG_KEPT, 0)]
+            self._reported[id(log)] = len(log)
 
     def _send(self, message: Any, peer: Peer | None = None) -> None:
         self.endpoint.send(message, peer)
