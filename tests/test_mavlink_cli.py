@@ -102,6 +102,9 @@ def _serve(port: int, speed_up: float) -> tuple[subprocess.Popen[str], queue.Que
 
 
 def _stop(process: subprocess.Popen[str], signum: int, lines: queue.Queue[str]) -> list[str]:
+    # Not in the very instant the "serving" line appears: a signal inside rich's print of a
+    # line (written, its buffer not yet cleared) has rich write that line a second time.
+    time.sleep(0.3)
     process.send_signal(signum)
     try:
         process.wait(timeout=20)
@@ -132,7 +135,7 @@ def test_offboard_client_completes_roof_inspection_on_a_served_vehicle() -> None
     last = scenario.mission.waypoints[-1]
     assert sum((a - b) ** 2 for a, b in zip(result.positions[-1], last, strict=True)) ** 0.5 < 0.5
     assert process.returncode == 130
-    assert len(said) == 1 and "interrupted (Ctrl-C)" in said[0] and "Traceback" not in said[0]
+    _one_signal_line(said, "interrupted (Ctrl-C)")
 
 
 @pytest.mark.slow
@@ -140,7 +143,14 @@ def test_sigterm_stops_serve_with_143_and_one_line() -> None:
     process, lines = _serve(_free_udp_port(), 1.0)
     said = _stop(process, signal.SIGTERM, lines)
     assert process.returncode == 143
-    assert len(said) == 1 and "terminated (SIGTERM)" in said[0]
+    _one_signal_line(said, "terminated (SIGTERM)")
+
+
+def _one_signal_line(said: list[str], words: str) -> None:
+    """The signal gets one line and no traceback; anything else is the server's reports."""
+    assert [line for line in said if words in line] == [said[-1]], said
+    assert all(line.startswith("serve: ") for line in said[:-1]), said
+    assert not any("Traceback" in line for line in said), said
 
 
 def test_serve_refuses_an_out_folder_that_holds_something(tmp_path: Path) -> None:

@@ -78,6 +78,8 @@ class OffboardClient:
         self.vehicle_time = -1.0
         self._new_state = False
         self._acks: dict[int, int] = {}
+        self.vehicle_mode: int | None = None
+        """The vehicle's PX4 main mode, from its heartbeats."""
         self._last_heartbeat = 0.0
 
     def close(self) -> None:
@@ -93,9 +95,12 @@ class OffboardClient:
             self.endpoint.send(m.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))  # onboard
         for peer, message in self.endpoint.poll(wait):
             kind = message.get_type()
-            if kind == "HEARTBEAT" and message.autopilot != 8 and self.vehicle is None:
-                self.vehicle = peer
-                self.target = (message.get_srcSystem(), message.get_srcComponent())
+            if kind == "HEARTBEAT" and message.autopilot != 8:
+                if self.vehicle is None:
+                    self.vehicle = peer
+                    self.target = (message.get_srcSystem(), message.get_srcComponent())
+                if peer is self.vehicle:
+                    self.vehicle_mode = (int(message.custom_mode) >> 16) & 0xFF
             elif kind == "LOCAL_POSITION_NED":
                 t = message.time_boot_ms / 1000.0
                 if t > self.vehicle_time:
@@ -194,7 +199,11 @@ class OffboardClient:
         finished = False
         passed = 1
         last_sent = time.monotonic()
+        self.vehicle_mode = PX4_MAIN_OFFBOARD  # acknowledged; its heartbeats say so next
         while self.vehicle_time - start < limit:
+            if self.vehicle_mode != PX4_MAIN_OFFBOARD:  # its failsafe, or a pilot's switch
+                total = mission.n_waypoints
+                return self._result(False, passed, total, start, positions, "left offboard")
             if self._new_state:
                 self._new_state = False
                 out = controller.step(self.position.copy(), self.velocity.copy())

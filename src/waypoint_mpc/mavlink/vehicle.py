@@ -53,10 +53,12 @@ LOG_KEPT = 100
 """The server keeps this many of its latest log lines (``status.log``, ``missions.log``)."""
 FORCE_DISARM_MAGIC = 21196.0
 """``param2`` of a disarm that is obeyed in the air (MAVLink's force value)."""
-OFFBOARD_LOSS_S = 0.5
+OFFBOARD_LOSS_S = 1.0
 """Offboard mode falls back to hold when no setpoint arrived for this long [s] of the
-vehicle's time (never less than :data:`OFFBOARD_LOSS_WALL_S` of wall time)."""
-OFFBOARD_LOSS_WALL_S = 0.25
+vehicle's time (PX4's ``COM_OF_LOSS_T`` default), and never sooner than
+:data:`OFFBOARD_LOSS_WALL_S` of wall time (a sped-up vehicle must not punish a client for
+its scheduler's hiccups)."""
+OFFBOARD_LOSS_WALL_S = 0.5
 ACCELERATION_ONLY_MASK = 0b0000_1100_0011_1111
 """SET_POSITION_TARGET_LOCAL_NED type mask: position, velocity, yaw and yaw rate ignored."""
 
