@@ -151,6 +151,10 @@ def test_commands_with_bad_fields_are_denied_and_unknown_ones_unsupported(
     assert gcs.command(400, 7.0) == mavlink.MAV_RESULT_DENIED  # arm with param1 neither 0 nor 1
     assert gcs.command(178, 1.0, -3.0) == mavlink.MAV_RESULT_DENIED  # a negative speed
     assert gcs.command(31337) == mavlink.MAV_RESULT_UNSUPPORTED
+    # a command for another vehicle on the link is not this one's to answer
+    gcs.send(mavlink.MAVLink_command_long_message(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    with pytest.raises(AssertionError, match="no COMMAND_ACK"):
+        gcs.receive("COMMAND_ACK", wait=0.5)
     # mission start with no mission: rejected, nothing flies
     assert gcs.command(400, 1.0) == mavlink.MAV_RESULT_ACCEPTED
     assert gcs.command(300) != mavlink.MAV_RESULT_ACCEPTED

@@ -65,6 +65,8 @@ ACCELERATION_ONLY_MASK = 0b0000_1100_0011_1111
 PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 """``flight_sw_version`` of AUTOPILOT_VERSION: PX4 1.15.0, a release (type 255), the
 conventions followed here (ground stations check the PX4 version they talk to)."""
+SYSTEM_ID = 1
+"""The vehicle's MAVLink system id (component 1, the autopilot)."""
 LANDED_ON_GROUND = 1
 LANDED_IN_AIR = 2
 MAV_TYPE_QUADROTOR = 2
@@ -263,6 +265,8 @@ class VehicleServer:
     # --- messages --------------------------------------------------------------------------
 
     def _handle(self, peer: Peer, message: Any) -> None:
+        if getattr(message, "target_system", 0) not in (0, SYSTEM_ID):
+            return  # addressed to another vehicle on the same link
         if self.missions.handle(peer, message):
             return
         kind = message.get_type()
