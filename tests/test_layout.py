@@ -25,6 +25,7 @@ LAYERS = (
     ("missions",),
     ("evaluation",),
     ("reports",),
+    ("mavlink",),
     ("experiments",),
     ("cli",),
 )

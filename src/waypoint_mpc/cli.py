@@ -12,6 +12,8 @@
     sweep      fly a parameter sweep or Monte Carlo study on Dask: results.parquet, REPORT.md
     campaign   fly random missions through random worlds and tabulate how they went
     bench      benchmark the controller step and the closed loop (figures, not pass/fail)
+    serve      the scenario as a MAVLink vehicle for ground stations and scripts (extra: mavlink)
+    offboard   fly a scenario's mission on a MAVLink vehicle (PX4 offboard; extra: mavlink)
 
 Exit codes (the same for every command; docs/cli.md):
 
@@ -81,6 +83,7 @@ OPTION_RANGES: dict[str, tuple[float, float, str]] = {
     "--missions": (1, 100_000, "missions"),
     "--seed": (0, 2**32 - 1, ""),
     "--max-runs": (1, 10_000_000, "runs"),
+    "--speed-up": (0.01, 1000.0, "x real time"),
 }
 """Every numeric option's range (docs/cli.md §3): checked before a command does any work.
 (``--origin``'s latitude, longitude and altitude have theirs in ``GeodeticOrigin``.)"""
@@ -107,6 +110,10 @@ Result = TypeVar("Result")
 WAIT_POLL_S = 0.05
 """How often the main thread looks up from waiting on :func:`_off_main_thread` [s]."""
 
+
+SERVE_STOP_S = 10.0
+"""How long a stopped ``serve`` waits [s] for its flight thread to end (a results folder
+being written is finished first)."""
 
 _WORK_THREAD = "waypoint-mpc-work"
 """The name of :func:`_off_main_thread`'s worker thread."""
@@ -1037,6 +1044,137 @@ def _print_findings(out: Console, name: str, report: dict[str, Any]) -> None:
     else:
         verdict = "[green]ready to fly[/]"
     out.print(f"{escape(name)}: {n_err} error(s), {n_warn} warning(s): {verdict}", highlight=False)
+
+
+@app.command()
+def serve(
+    scenario: ScenarioArgument,
+    mavlink: Annotated[
+        str,
+        typer.Option(
+            "--mavlink",
+            help="The link, as pymavlink writes it: udpout:HOST:PORT (send to a ground "
+            "station), udpin:HOST:PORT, tcpin:HOST:PORT.",
+        ),
+    ] = "udpout:127.0.0.1:14550",
+    speed_up: Annotated[
+        float, typer.Option("--speed-up", help="Simulated seconds per wall-clock second.")
+    ] = 1.0,
+    origin: Annotated[
+        str | None,
+        typer.Option(
+            "--origin",
+            help="lat,lon,alt of the ENU origin (default: the scenario's geodetic_origin, "
+            "else PX4 SITL's home).",
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write every flight as a results folder in this folder."),
+    ] = None,
+    set_: SetOption = None,
+    plant: PlantOption = None,
+) -> None:
+    """Serve the scenario as a MAVLink vehicle until stopped (docs/mavlink.md).
+
+    Ground stations (QGroundControl, MAVSDK, pymavlink) upload missions, arm, start, hold,
+    return and land it; the missions are planned through the scenario's obstacles and flown
+    by the MPC, in real time or --speed-up times faster. Needs the extra mavlink (pymavlink).
+    Stops with exit code 130 (SIGINT) or 143 (SIGTERM).
+    """
+    from waypoint_mpc.mavlink.codec import dialect
+    from waypoint_mpc.mavlink.endpoint import EndpointAddress
+    from waypoint_mpc.mavlink.vehicle import ServerSettings, VehicleServer
+    from waypoint_mpc.missions.geodetic import parse_origin
+    from waypoint_mpc.scenarios.loading import load_scenario
+
+    try:
+        _check_options(("--speed-up", speed_up))
+        address = EndpointAddress.parse(mavlink)
+        geo = parse_origin(origin) if origin is not None else None
+        dialect()
+        if out is not None and out.is_dir():
+            _refuse_nonempty(out, False)  # flights are never written over other results
+        elif out is not None and out.exists():
+            raise ConfigError("--out", str(out), "is a file; name a folder")
+        loaded = load_scenario(scenario, _overrides(set_, plant))
+        settings = ServerSettings(
+            address,
+            speed_up,
+            geo,
+            out,
+            report=lambda line: errors.print(f"serve: {line}", highlight=False, markup=False),
+        )
+        with _interruptible(exit_at_once=True):
+            server = VehicleServer(loaded, settings)
+            with _compile_notice(f"controller and {loaded.plant.value}"):
+                server.warm_up()
+            errors.print(
+                f"serving {loaded.name} ({loaded.plant.value}) on {address} at "
+                f"{speed_up:g}x; stop with Ctrl-C",
+                highlight=False,
+                soft_wrap=True,  # one line, whatever the terminal's width
+            )
+            stop = threading.Event()
+            worker = threading.Thread(target=server.serve_forever, args=(stop,), daemon=True)
+            worker.start()
+            try:
+                while worker.is_alive():
+                    worker.join(WAIT_POLL_S)
+            finally:
+                # the flight stops between two periods, a results folder being written is
+                # finished (written whole: staged, then moved), the link closes
+                stop.set()
+                worker.join(SERVE_STOP_S)
+    except ConfigError as exc:
+        raise _fail(exc) from None
+
+
+@app.command()
+def offboard(
+    scenario: ScenarioArgument,
+    mavlink: Annotated[
+        str,
+        typer.Option(
+            "--mavlink",
+            help="The vehicle's link: udpin:HOST:PORT (listen where the vehicle sends: PX4 "
+            "SITL sends to 14540), udpout:HOST:PORT (a `serve` on udpin), tcp:HOST:PORT.",
+        ),
+    ] = "udpin:0.0.0.0:14540",
+    speed_up: Annotated[
+        float,
+        typer.Option("--speed-up", help="The vehicle's simulated seconds per wall second."),
+    ] = 1.0,
+    set_: SetOption = None,
+    plant: PlantOption = None,
+) -> None:
+    """Fly the scenario's mission on a MAVLink vehicle with our controller (docs/mavlink.md).
+
+    Streams acceleration setpoints (SET_POSITION_TARGET_LOCAL_NED) before arming and
+    switching to offboard, as PX4 requires, one per state the vehicle reports; holds at the
+    end. Exit code 0 when the mission completed, 3 when it did not.
+    """
+    from waypoint_mpc.mavlink.codec import dialect
+    from waypoint_mpc.mavlink.endpoint import EndpointAddress
+    from waypoint_mpc.mavlink.offboard import fly_offboard
+    from waypoint_mpc.scenarios.loading import load_scenario
+
+    try:
+        _check_options(("--speed-up", speed_up))
+        address = EndpointAddress.parse(mavlink)
+        dialect()
+        loaded = load_scenario(scenario, _overrides(set_, plant))
+        with _interruptible(exit_at_once=True):
+            result = fly_offboard(loaded, address, speed_up)
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    console.print(
+        f"offboard {loaded.name}: {result.message}, {result.waypoints_reached}/"
+        f"{result.waypoints_total} waypoints, {result.duration_s:.1f} s",
+        highlight=False,
+    )
+    if not result.completed:
+        raise typer.Exit(EXIT_MISSION_FAILED)
 
 
 def main() -> None:  # pragma: no cover - console entry point
