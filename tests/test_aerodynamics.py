@@ -10,8 +10,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from waypoint_mpc.atmosphere.field import WindField
-from waypoint_mpc.atmosphere.mean_wind import MeanWind
+from waypoint_mpc.atmosphere.dryden import TurbulenceIntensity, low_altitude_parameters
+from waypoint_mpc.atmosphere.field import Turbulence, WindField
+from waypoint_mpc.atmosphere.gusts import OneCosineGust, RandomGusts
+from waypoint_mpc.atmosphere.mean_wind import MeanWind, ShearLaw
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.guidance.commands import ThrustCommand, heading_rotation
 from waypoint_mpc.scenarios.loading import scenario_from_dict
@@ -140,3 +142,47 @@ def test_a_wind_field_realises_the_mean_wind_at_the_vehicle() -> None:
     segment = plant.fly(plant.initial_state(np.zeros(3), np.zeros(3)), command, 0.0, 0.1)
     np.testing.assert_array_equal(segment.channels["wind"], np.tile([2.0, 0.0, 0.0], (10, 1)))
     assert segment.velocities[-1, 0] > 0.0  # blown downwind
+
+
+class _ZeroForceInTime:
+    """A zero force the plant cannot tell is constant: it takes its slow path, which samples
+    the wind in Python (``WindStream.sample``) and flies one inner period a call."""
+
+    is_constant = False
+
+    def force(self, time: float, position: np.ndarray) -> np.ndarray:
+        return np.zeros(3)
+
+
+def test_the_flight_call_that_realises_the_wind_flies_the_sampled_wind_bit_for_bit() -> None:
+    """The one-call path (wind realised inside the compiled flight call, docs/wind.md §9)
+    against the slow path, a second route through the same models: sheared mean wind,
+    turbulence, a fixed and random gusts, three controller periods."""
+    wind = WindField(
+        mean=MeanWind(np.array([2.0, 1.0, 0.0]), shear=ShearLaw.POWER),
+        turbulence=Turbulence(low_altitude_parameters(TurbulenceIntensity.MODERATE, 10.0)),
+        gusts=(OneCosineGust(0.05, 0.2, np.array([0.0, 2.0, 0.5])),),
+        random_gusts=RandomGusts(rate=5.0, amplitude=1.0, duration=0.1),
+        seed=3,
+    )
+    command = ThrustCommand(
+        acceleration=np.zeros(3),
+        thrust_vector=np.array([0.0, 0.0, 9.81]),
+        thrust=9.81,
+        tilt=0.0,
+        tilt_axis=np.array([1.0, 0.0, 0.0]),
+        heading=0.0,
+        attitude=heading_rotation(0.0).T,
+    )
+    fast = QuadrotorPlant(wind=wind)
+    slow = QuadrotorPlant(wind=wind, disturbance=_ZeroForceInTime())
+    a = fast.initial_state(np.array([0.0, 0.0, 5.0]), np.array([1.0, 0.0, 0.0]))
+    b = slow.initial_state(np.array([0.0, 0.0, 5.0]), np.array([1.0, 0.0, 0.0]))
+    for k in range(3):
+        fa = fast.fly(a, command, 0.1 * k, 0.1)
+        fb = slow.fly(b, command, 0.1 * k, 0.1)
+        assert np.array_equal(fa.state.vector, fb.state.vector)
+        assert np.array_equal(fa.channels["wind"], fb.channels["wind"])
+        assert np.array_equal(fa.channels["aero_force"], fb.channels["aero_force"])
+        a, b = fa.state, fb.state
+    assert np.ptp(fa.channels["wind"][:, 1]) > 0.1  # the air did move

@@ -240,7 +240,7 @@ def dryden_advance(
 
 
 @compiled
-def dryden_wind(
+def dryden_wind_into(
     state: FloatArray,
     normals: FloatArray,
     period: float,
@@ -250,9 +250,10 @@ def dryden_wind(
     length: FloatArray,
     heading: float,
     mean: FloatArray,
-) -> FloatArray:
-    """The wind (n, 3) [m/s], ground frame: ``mean`` (3,) plus the turbulence of
-    :func:`dryden_advance` over ``n`` samples ``period`` [s] apart, advected at
+    out: FloatArray,
+) -> None:
+    """The wind (n, 3) [m/s], ground frame, into ``out``: ``mean`` (3,) plus the turbulence
+    of :func:`dryden_advance` over ``n`` samples ``period`` [s] apart, advected at
     ``V = max(|air_velocity|, min_airspeed)`` [m/s] (``h = V period`` a sample) and turned
     from the wind axes (u along ``heading`` [rad] from +x, v to its left, w up) into the
     ground frame."""
@@ -268,9 +269,7 @@ def dryden_wind(
     )
     c = math.cos(heading)
     s = math.sin(heading)
-    out = np.empty((n, 3))
     for i in range(n):
         out[i, 0] = mean[0] + (c * local[i, 0] - s * local[i, 1])
         out[i, 1] = mean[1] + (s * local[i, 0] + c * local[i, 1])
         out[i, 2] = mean[2] + local[i, 2]
-    return out

@@ -31,11 +31,12 @@ from numpy.typing import NDArray
 from waypoint_mpc.atmosphere.dryden import (
     STATE_SIZE,
     TurbulenceParameters,
-    dryden_wind,
+    dryden_wind_into,
     stationary_state,
 )
 from waypoint_mpc.atmosphere.gusts import GustStream, OneCosineGust, RandomGusts
 from waypoint_mpc.atmosphere.mean_wind import MeanWind, ShearLaw
+from waypoint_mpc.compilation import compiled
 from waypoint_mpc.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -78,31 +79,95 @@ class WindField:
         """A new realisation, from the start (time 0)."""
         turbulence_seed, gust_seed = np.random.SeedSequence(self.seed).spawn(2)
         rng = np.random.default_rng(turbulence_seed)
-        state = (
-            stationary_state(rng, self.turbulence.parameters)
-            if self.turbulence is not None
-            else np.zeros(STATE_SIZE)
-        )
+        state = np.full(AIR_STATE_SIZE, np.nan)  # the last wind: none sampled yet
+        constants = np.zeros(AIR_CONSTANTS_SIZE)
+        if self.turbulence is not None:
+            p = self.turbulence.parameters
+            state[:STATE_SIZE] = stationary_state(rng, p)
+            constants[0] = self.turbulence.min_airspeed
+            constants[2:5] = p.sigma
+            constants[5:8] = p.length_scale
+        else:
+            state[:STATE_SIZE] = 0.0
         return WindStream(
             self,
             rng,
             state,
+            constants,
             GustStream(self.gusts, self.random_gusts, np.random.default_rng(gust_seed)),
         )
 
 
+AIR_STATE_SIZE = STATE_SIZE + 3
+"""A realisation's state: the Dryden filters' (5), then the last wind sampled [m/s] (3,),
+NaN before the first sample."""
+AIR_CONSTANTS_SIZE = 8
+"""``[V_min, heading, sigma (3), L (3)]`` of the turbulence (zeros without it)."""
+NO_NORMALS = np.empty((0, STATE_SIZE))
+"""The normals of a field without turbulence (none drawn)."""
+NO_GUSTS = np.empty((0, 3))
+"""The gusts of a field without any."""
+
+
+@compiled
+def wind_into(
+    air_state: FloatArray,
+    constants: FloatArray,
+    period: float,
+    normals: FloatArray,
+    gusts: FloatArray,
+    mean: FloatArray,
+    velocity: FloatArray,
+    out: FloatArray,
+) -> None:
+    """The wind [m/s] (n, 3) of ``n`` samples ``period`` [s] apart into ``out``, ground
+    frame: ``mean`` (3,), plus the turbulence when ``normals`` (n, 5) are given (advected
+    at the airspeed ``velocity`` [m/s] (3,) minus the last wind, or minus ``mean`` before
+    the first), plus ``gusts`` (n, 3) when given; advances ``air_state`` (``AIR_STATE_SIZE``)
+    in place. One compiled call a period: the quadrotor's flight call makes it itself."""
+    n = out.shape[0]
+    if normals.shape[0] > 0:
+        base = mean if math.isnan(air_state[STATE_SIZE]) else air_state[STATE_SIZE:]
+        air = np.empty(3)
+        for i in range(3):
+            air[i] = velocity[i] - base[i]
+        dryden_wind_into(
+            air_state[:STATE_SIZE],
+            normals,
+            period,
+            constants[0],
+            air,
+            constants[2:5],
+            constants[5:8],
+            constants[1],
+            mean,
+            out,
+        )
+    else:
+        for k in range(n):
+            for i in range(3):
+                out[k, i] = mean[i]
+    if gusts.shape[0] > 0:
+        for k in range(n):
+            for i in range(3):
+                out[k, i] += gusts[k, i]
+    for i in range(3):
+        air_state[STATE_SIZE + i] = out[n - 1, i]
+
+
 @dataclass(slots=True)
 class WindStream:
-    """One realisation of a :class:`WindField`, advanced in time order by :meth:`sample`."""
+    """One realisation of a :class:`WindField`, advanced in time order by :meth:`sample`
+    (or by a compiled flight call given :meth:`inputs`)."""
 
     field: WindField
     rng: np.random.Generator
     state: FloatArray
+    """``AIR_STATE_SIZE``: the filters' state, then the last wind sampled (for the
+    airspeed of the next call)."""
+    constants: FloatArray
+    """``AIR_CONSTANTS_SIZE``: what :func:`wind_into` needs of the turbulence."""
     gusts: GustStream
-    last: FloatArray | None = None
-    """The last wind sampled [m/s] (3,), for the airspeed of the next call."""
-    heading: float = 0.0
-    """The mean wind's heading [rad]: the turbulence's u axis."""
     buffer: FloatArray = dataclass_field(default_factory=lambda: np.empty((0, STATE_SIZE)))
     """Normals drawn ahead, in blocks (one draw is slow next to a controller period's
     filter steps); the stream of draws is the same whatever the block size."""
@@ -119,30 +184,28 @@ class WindStream:
         self.used += n
         return rows
 
+    def inputs(
+        self, time: float, period: float, n: int, height: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(mean (3,), normals (n, 5) or none, gusts (n, 3) or none)`` of :func:`wind_into`
+        for the next ``n`` samples ``period`` [s] apart from ``time`` [s], the vehicle at
+        ``height`` [m]: what is drawn or evaluated in Python (the stream's random
+        draws, the gusts), nothing per sample."""
+        f = self.field
+        mean = f.mean.velocity if f.mean.shear is ShearLaw.NONE else f.mean.at(height)
+        normals = NO_NORMALS if f.turbulence is None else self._normals(n)
+        if f.gusts or f.random_gusts is not None:
+            gusts = self.gusts.velocities(time + period * np.arange(n, dtype=np.float64))
+        else:
+            gusts = NO_GUSTS
+        return mean, normals, gusts
+
     def sample(
         self, time: float, period: float, n: int, position: FloatArray, velocity: FloatArray
     ) -> FloatArray:
         """The wind [m/s] (n, 3), ground frame, at ``time + i period`` [s], i = 0..n-1, for a
         vehicle at ``position`` [m] moving at ``velocity`` [m/s] at ``time``."""
-        f = self.field
-        mean = f.mean.velocity if f.mean.shear is ShearLaw.NONE else f.mean.at(float(position[2]))
-        if f.turbulence is not None:
-            p = f.turbulence.parameters
-            wind = dryden_wind(
-                self.state,
-                self._normals(n),
-                period,
-                f.turbulence.min_airspeed,
-                velocity - (mean if self.last is None else self.last),
-                p.sigma,
-                p.length_scale,
-                self.heading,
-                mean,
-            )
-        else:
-            wind = np.empty((n, 3))
-            wind[:] = mean
-        if f.gusts or f.random_gusts is not None:
-            wind += self.gusts.velocities(time + period * np.arange(n, dtype=np.float64))
-        self.last = wind[-1].copy()
+        mean, normals, gusts = self.inputs(time, period, n, float(position[2]))
+        wind = np.empty((n, 3))
+        wind_into(self.state, self.constants, period, normals, gusts, mean, velocity, wind)
         return wind

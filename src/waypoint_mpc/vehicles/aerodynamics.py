@@ -25,7 +25,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.atmosphere.field import WindField, WindStream
+from waypoint_mpc.atmosphere.field import (
+    AIR_CONSTANTS_SIZE,
+    AIR_STATE_SIZE,
+    NO_GUSTS,
+    NO_NORMALS,
+    WindField,
+    WindStream,
+)
 from waypoint_mpc.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -124,13 +131,21 @@ class AirSupply:
 
     Without a wind field the air is still (zero wind) and only the drag acts."""
 
-    __slots__ = ("_stream", "drag", "packed", "wind")
+    __slots__ = ("_still", "_stream", "drag", "packed", "wind")
 
     def __init__(self, wind: WindField | None, drag: DragCoefficients) -> None:
         self.wind = wind
         self.drag = drag
         self.packed = drag.packed
         self._stream: WindStream | None = None
+        # Still air's inputs for the compiled flight call: no turbulence, no gusts, zero mean.
+        self._still = (
+            np.zeros(AIR_STATE_SIZE),
+            np.zeros(AIR_CONSTANTS_SIZE),
+            np.zeros(3),
+            NO_NORMALS,
+            NO_GUSTS,
+        )
         self.restart()
 
     def restart(self) -> None:
@@ -144,3 +159,16 @@ class AirSupply:
         if self._stream is None:
             return np.zeros((n, 3))
         return self._stream.sample(time, period, n, position, velocity)
+
+    def inputs(
+        self, time: float, period: float, n: int, height: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(state, constants, mean, normals, gusts)`` for ``atmosphere.field.wind_into``
+        over the next ``n`` periods from ``time`` [s] at ``height`` [m], for a compiled
+        flight call that realises the wind itself (``WindStream.inputs``); ``state`` is
+        advanced in place by that call."""
+        stream = self._stream
+        if stream is None:
+            return self._still
+        mean, normals, gusts = stream.inputs(time, period, n, height)
+        return stream.state, stream.constants, mean, normals, gusts

@@ -226,29 +226,50 @@ def rk4_air_step_into(
     work: FloatArray,
 ) -> None:
     """:func:`rk4_step_into` with drag in ``wind`` [m/s] (3,) evaluated at every stage
-    (the wind held over the step); ``work`` is scratch (6, 17)."""
-    k = work[:4]
+    (the wind held over the step); ``work`` is scratch (6, 17). Unrolled like
+    :func:`rk4_step_into` (a stage loop over a 2-D scratch costs about a third more)."""
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
     tmp = work[4]
-    aero = work[5, :3]
-    total = work[5, 3:6]
+    total = work[5]
     half = 0.5 * step
+    _drag_total_into(x, wind, drag, model, force, total)
+    state_derivative_into(x, command, model, total, k1)
     for i in range(17):
-        tmp[i] = x[i]
-    for stage in range(4):
-        aerodynamic_force_into(tmp, wind, drag, model, aero)
-        for i in range(3):
-            total[i] = force[i] + aero[i]
-        state_derivative_into(tmp, command, model, total, k[stage])
-        if stage < 3:
-            h = half if stage < 2 else step
-            for i in range(17):
-                tmp[i] = x[i] + h * k[stage, i]
+        tmp[i] = x[i] + half * k1[i]
+    _drag_total_into(tmp, wind, drag, model, force, total)
+    state_derivative_into(tmp, command, model, total, k2)
+    for i in range(17):
+        tmp[i] = x[i] + half * k2[i]
+    _drag_total_into(tmp, wind, drag, model, force, total)
+    state_derivative_into(tmp, command, model, total, k3)
+    for i in range(17):
+        tmp[i] = x[i] + step * k3[i]
+    _drag_total_into(tmp, wind, drag, model, force, total)
+    state_derivative_into(tmp, command, model, total, k4)
     sixth = step / 6.0
     for i in range(17):
-        out[i] = x[i] + sixth * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+        out[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     norm = math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
     for i in range(6, 10):
         out[i] /= norm
+
+
+@inlined
+def _drag_total_into(
+    x: FloatArray,
+    wind: FloatArray,
+    drag: FloatArray,
+    model: FloatArray,
+    force: FloatArray,
+    out: FloatArray,
+) -> None:
+    """``force`` plus the drag at ``x`` (:func:`aerodynamic_force_into`) into ``out[:3]``."""
+    aerodynamic_force_into(x, wind, drag, model, out[3:6])
+    for i in range(3):
+        out[i] = force[i] + out[3 + i]
 
 
 @compiled

@@ -18,9 +18,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.atmosphere.field import wind_into
 from waypoint_mpc.compilation import compiled
 from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque_into
-from waypoint_mpc.vehicles.quadrotor.dynamics import rk4_air_step_into, rk4_step_into
+from waypoint_mpc.vehicles.quadrotor.dynamics import air_log, rk4_air_step_into, rk4_step_into
 from waypoint_mpc.vehicles.quadrotor.mixer import mix_into
 
 FloatArray = NDArray[np.float64]
@@ -139,3 +140,58 @@ def fly_segment(
             _write_row(log, row, (k + 1) * substeps * step, x, saturated)
             row += 1
     return x, log[:row], status
+
+
+# 21 parameters: fly_segment's 15 and the air's; one compiled call a controller period is
+# the point (docs/wind.md §9), and packing them into arrays would cost a copy a call.
+@compiled
+def fly_air_segment(
+    x0: FloatArray,
+    thrust: float,
+    attitude_command: FloatArray,
+    force: FloatArray,
+    model: FloatArray,
+    allocation_inverse: FloatArray,
+    gains: FloatArray,
+    n_inner: int,
+    substeps: int,
+    step: float,
+    log_every: int,
+    speed_guard: float,
+    rate_guard: float,
+    drag: FloatArray,
+    inner_rate: float,
+    air_state: FloatArray,
+    air_constants: FloatArray,
+    mean: FloatArray,
+    normals: FloatArray,
+    gusts: FloatArray,
+    period: float,
+) -> tuple[FloatArray, FloatArray, int, FloatArray, FloatArray, FloatArray]:
+    """:func:`fly_segment` in moving air, realising the wind itself: the wind of each inner
+    period (``atmosphere.field.wind_into`` from ``air_state``, ``air_constants``, ``mean``,
+    ``normals`` and ``gusts``, advected at the velocity of ``x0``), the flight with drag
+    ``drag`` (4,), and the log's ``wind`` and ``aero_force`` channels (``dynamics.air_log``
+    at ``inner_rate`` [Hz]); returns ``(state, log, status, wind (n_inner, 3), log winds,
+    log forces)``. The same arithmetic as the three calls, so the same numbers."""
+    wind = np.empty((n_inner, 3))
+    wind_into(air_state, air_constants, period, normals, gusts, mean, x0[3:6], wind)
+    x, log, status = fly_segment(
+        x0,
+        thrust,
+        attitude_command,
+        force,
+        model,
+        allocation_inverse,
+        gains,
+        n_inner,
+        substeps,
+        step,
+        log_every,
+        speed_guard,
+        rate_guard,
+        wind,
+        drag,
+    )
+    winds, forces = air_log(log, wind, drag, model, inner_rate)
+    return x, log, status, wind, winds, forces

@@ -56,6 +56,7 @@ from waypoint_mpc.vehicles.quadrotor.flight_loop import (
     LOG_TIME,
     LOG_VELOCITY,
     LOG_WIDTH,
+    fly_air_segment,
     fly_segment,
 )
 from waypoint_mpc.vehicles.quadrotor.mixer import Mixer
@@ -366,13 +367,37 @@ class QuadrotorPlant:
         thrust = float(command.thrust)
         step = self.integration_step
         air = self._air
-        wind = (
-            _STILL_AIR
-            if air is None
-            else air.sample(time, self.inner_period, n_inner, state.position, state.velocity)
-        )
-        drag = _NO_DRAG if air is None else air.packed
-        if self._force is not None:
+        air_channels: dict[str, FloatArray] = {}
+        if air is not None and self._force is not None:
+            # The wind realised inside the flight call: one compiled call a period (§9).
+            air_state, constants, mean, normals, gusts = air.inputs(
+                time, self.inner_period, n_inner, float(state.vector[2])
+            )
+            x, log, code, _, winds, forces = fly_air_segment(
+                x0,
+                thrust,
+                D,
+                self._force,
+                self._model,
+                self._inverse,
+                self._gains,
+                n_inner,
+                self._substeps,
+                step,
+                self._log_every,
+                self.speed_guard,
+                self.body_rate_guard,
+                air.packed,
+                self.inner_rate,
+                air_state,
+                constants,
+                mean,
+                normals,
+                gusts,
+                self.inner_period,
+            )
+            air_channels = {"wind": winds, "aero_force": forces}
+        elif self._force is not None:
             x, log, code = fly_segment(
                 x0,
                 thrust,
@@ -387,11 +412,19 @@ class QuadrotorPlant:
                 self._log_every,
                 self.speed_guard,
                 self.body_rate_guard,
-                wind,
-                drag,
+                _STILL_AIR,
+                _NO_DRAG,
             )
         else:
+            wind = (
+                _STILL_AIR
+                if air is None
+                else air.sample(time, self.inner_period, n_inner, state.position, state.velocity)
+            )
+            drag = _NO_DRAG if air is None else air.packed
             x, log, code = self._fly_varying(x0, thrust, D, time, n_inner, wind, drag)
+            if air is not None:
+                air_channels = self._air_channels(log, wind, drag)
         if code == 0:
             log[-1, LOG_TIME] = duration  # exact, not a sum of steps
         log.setflags(write=False)
@@ -402,8 +435,7 @@ class QuadrotorPlant:
             "body_rates": log[:, LOG_BODY_RATES],
             "attitude": log[:, LOG_QUATERNION],
         }
-        if air is not None:
-            channels.update(self._air_channels(log, wind, drag))
+        channels.update(air_channels)  # after the others: the log's column order
         return FlightSegment(
             state=QuadrotorState._trusted(x),
             times=log[:, LOG_TIME],
