@@ -21,6 +21,7 @@ from waypoint_mpc.atmosphere.dryden import (
     dryden_advance,
     dryden_psd,
     low_altitude_parameters,
+    mil_f_8785c_parameters,
     stationary_state,
 )
 from waypoint_mpc.atmosphere.field import Turbulence, WindField
@@ -196,6 +197,35 @@ def test_mil_f_8785c_low_altitude_parameters_match_the_hand_worked_light_case() 
 def test_heights_beyond_the_low_altitude_model_are_refused() -> None:
     with pytest.raises(ConfigError, match=r"wind\.turbulence\.height.*1000 ft"):
         low_altitude_parameters(TurbulenceIntensity.LIGHT, 400.0)
+
+
+FT = 0.3048
+
+
+def test_mil_f_8785c_blends_linearly_from_1000_to_2000_ft_and_uses_the_chart_above() -> None:
+    """Hand-worked. At 1000 ft the low-altitude model is isotropic: 0.177 + 0.000823 x 1000 =
+    1, so sigma = 0.1 W20 = 1.5 kt = 2.5317 ft/s and L = 1000 ft on every axis. At 2000 ft
+    the chart (light: exceedance 1e-2) between 1750 ft (6.9 ft/s) and 3750 ft (7.4 ft/s)
+    gives 6.9 + 0.5 x 250/2000 = 6.9625 ft/s, L = 1750 ft. At 1500 ft, halfway: sigma =
+    4.7471 ft/s = 1.44692 m/s, L = 1375 ft = 419.10 m. At 5000 ft moderate (1e-3):
+    10.6 - 0.5 x 1250/3750 = 10.4333 ft/s."""
+    light = TurbulenceIntensity.LIGHT
+    at_1000 = mil_f_8785c_parameters(light, 1000 * FT)
+    np.testing.assert_allclose(at_1000.sigma, 2.5317 * FT, rtol=1e-4)
+    np.testing.assert_allclose(at_1000.length_scale, 1000 * FT, rtol=1e-12)
+    np.testing.assert_allclose(mil_f_8785c_parameters(light, 2000 * FT).sigma, 6.9625 * FT)
+    mid = mil_f_8785c_parameters(light, 1500 * FT)
+    np.testing.assert_allclose(mid.sigma, 1.44692, rtol=1e-4)
+    np.testing.assert_allclose(mid.length_scale, 419.10, rtol=1e-4)
+    handbook = mil_f_8785c_parameters(light, 1500 * FT, ScaleVariant.MIL_HDBK_1797)
+    np.testing.assert_allclose(handbook.length_scale, mid.length_scale * [1.0, 0.5, 0.5])
+    high = mil_f_8785c_parameters(TurbulenceIntensity.MODERATE, 5000 * FT)
+    np.testing.assert_allclose(high.sigma, 10.4333 * FT, rtol=1e-4)
+    np.testing.assert_allclose(high.length_scale, 1750 * FT)
+    low = mil_f_8785c_parameters(light, 10.0)  # below 1000 ft: the low-altitude model
+    np.testing.assert_array_equal(low.sigma, low_altitude_parameters(light, 10.0).sigma)
+    with pytest.raises(ConfigError, match=r"wind\.turbulence\.height.*80000 ft"):
+        mil_f_8785c_parameters(light, 25000.0)
 
 
 @pytest.mark.parametrize(

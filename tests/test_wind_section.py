@@ -133,6 +133,11 @@ def test_drag_can_be_set_without_wind() -> None:
             "greater than 0",
         ),
         (
+            {"turbulence": {"intensity": "light", "height": 30000.0}},
+            "wind.turbulence.height",
+            "less than or equal to 24384",
+        ),
+        (
             {"shear": "log", "roughness_length": 10.0, "reference_height": 5.0},
             "wind.roughness_length",
             "below the reference height",

@@ -21,7 +21,9 @@ sigma and spectrum independent of the integration step (docs/wind.md §2).
 Low-altitude parameters (below 1000 ft, h in ft, :func:`low_altitude_parameters`):
 ``sigma_w = 0.1 W20``, ``sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4``,
 ``L_w = h``, ``L_u = L_v = h / (0.177 + 0.000823 h)^1.2``, with ``W20`` = 15, 30, 45 kt for
-light, moderate, severe; MIL-HDBK-1797 halves ``L_w`` and ``L_v``.
+light, moderate, severe; MIL-HDBK-1797 halves ``L_w`` and ``L_v``. Higher up,
+:func:`mil_f_8785c_parameters` (the medium/high-altitude model from 2000 ft, linear blend
+from 1000 ft).
 """
 
 from __future__ import annotations
@@ -45,8 +47,27 @@ KNOT = 1852.0 / 3600.0
 LOW_ALTITUDE_MIN_FT = 10.0
 """The low-altitude model's lowest height (MIL-F-8785C: 10 ft); lower heights use it."""
 LOW_ALTITUDE_MAX_FT = 1000.0
-"""Its highest height; above it the standard blends into the medium/high-altitude model,
-which is not offered (docs/wind.md §2)."""
+"""Its highest height; from 1000 to 2000 ft the standard blends it linearly into the
+medium/high-altitude model (:func:`mil_f_8785c_parameters`)."""
+MEDIUM_ALTITUDE_MIN_FT = 2000.0
+"""The medium/high-altitude model's lowest height."""
+MEDIUM_ALTITUDE_LENGTH_FT = 1750.0
+"""The medium/high-altitude Dryden scale, L_u = L_v = L_w [ft] (MIL-F-8785C's form;
+MIL-HDBK-1797 writes it L_u = 2 L_v = 2 L_w = 1750 ft)."""
+HIGH_ALTITUDE_TABLE_FT = (
+    500.0, 1750.0, 3750.0, 7500.0, 15000.0, 25000.0, 35000.0, 45000.0, 55000.0, 65000.0,
+    75000.0, 80000.0,
+)  # fmt: skip
+"""Heights [ft] of the standard's probability-of-exceedance chart (MIL-F-8785C Figure 7, as
+tabulated by the MATLAB Aerospace Blockset's Dryden and von Karman blocks)."""
+HIGH_ALTITUDE_SIGMA_FT_S = {
+    # Exceedance probability 1e-2 (light), 1e-3 (moderate), 1e-5 (severe), one per height.
+    "light": (6.6, 6.9, 7.4, 6.7, 4.6, 2.7, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0),
+    "moderate": (8.6, 9.6, 10.6, 10.1, 8.0, 6.6, 5.0, 4.2, 2.7, 0.0, 0.0, 0.0),
+    "severe": (15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0, 15.1, 12.1, 7.9, 6.2, 5.1),
+}
+"""sigma_u = sigma_v = sigma_w [ft/s] of the medium/high-altitude model at
+:data:`HIGH_ALTITUDE_TABLE_FT`, linear in height between them."""
 STATE_SIZE = 5
 """Filter state: u (1), then v and w (2 each: the two states of the lateral filter)."""
 
@@ -126,6 +147,59 @@ def low_altitude_parameters(
     return TurbulenceParameters(
         sigma=np.array([sigma_uv, sigma_uv, sigma_w]),
         length_scale=np.array([length_uv, halve * length_uv, halve * length_w]),
+    )
+
+
+def mil_f_8785c_parameters(
+    intensity: TurbulenceIntensity,
+    height: float,
+    variant: ScaleVariant = ScaleVariant.MIL_F_8785C,
+) -> TurbulenceParameters:
+    """MIL-F-8785C's sigma and L at ``height`` [m] above the ground, at any height up to
+    80,000 ft (docs/wind.md §2).
+
+    Up to 1000 ft the low-altitude model (:func:`low_altitude_parameters`); from 2000 ft the
+    medium/high-altitude one: isotropic, sigma from the probability-of-exceedance chart
+    (light 1e-2, moderate 1e-3, severe 1e-5; :data:`HIGH_ALTITUDE_SIGMA_FT_S`, linear in
+    height), L = 1750 ft; between them each sigma and L linear in height from its value
+    at 1000 ft to its value at 2000 ft. Above 80,000 ft (the chart's top) refused.
+    """
+    h = height / FOOT
+    top = HIGH_ALTITUDE_TABLE_FT[-1]
+    if not (math.isfinite(h) and h <= top * (1.0 + 1e-12)):
+        raise ConfigError(
+            "wind.turbulence.height",
+            height,
+            f"must be at most {top * FOOT:g} m (80000 ft: the top of MIL-F-8785C's chart)",
+        )
+    if h <= LOW_ALTITUDE_MAX_FT:
+        return low_altitude_parameters(intensity, height, variant)
+    high = _high_altitude_parameters(intensity, max(h, MEDIUM_ALTITUDE_MIN_FT), variant)
+    if h >= MEDIUM_ALTITUDE_MIN_FT:
+        return high
+    low = low_altitude_parameters(intensity, LOW_ALTITUDE_MAX_FT * FOOT, variant)
+    weight = (h - LOW_ALTITUDE_MAX_FT) / (MEDIUM_ALTITUDE_MIN_FT - LOW_ALTITUDE_MAX_FT)
+    return TurbulenceParameters(
+        sigma=(1.0 - weight) * low.sigma + weight * high.sigma,
+        length_scale=(1.0 - weight) * low.length_scale + weight * high.length_scale,
+    )
+
+
+def _high_altitude_parameters(
+    intensity: TurbulenceIntensity, height_ft: float, variant: ScaleVariant
+) -> TurbulenceParameters:
+    """The medium/high-altitude model at ``height_ft`` [ft] >= 2000."""
+    sigma = (
+        float(
+            np.interp(height_ft, HIGH_ALTITUDE_TABLE_FT, HIGH_ALTITUDE_SIGMA_FT_S[intensity.value])
+        )
+        * FOOT
+    )
+    length = MEDIUM_ALTITUDE_LENGTH_FT * FOOT
+    halve = 0.5 if variant is ScaleVariant.MIL_HDBK_1797 else 1.0
+    return TurbulenceParameters(
+        sigma=np.array([sigma, sigma, sigma]),
+        length_scale=np.array([length, halve * length, halve * length]),
     )
 
 

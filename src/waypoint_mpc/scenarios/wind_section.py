@@ -15,11 +15,11 @@ from pydantic import Field, model_validator
 
 from waypoint_mpc.atmosphere.dryden import (
     FOOT,
-    LOW_ALTITUDE_MAX_FT,
+    HIGH_ALTITUDE_TABLE_FT,
     ScaleVariant,
     TurbulenceIntensity,
     TurbulenceParameters,
-    low_altitude_parameters,
+    mil_f_8785c_parameters,
 )
 from waypoint_mpc.atmosphere.field import DEFAULT_MIN_AIRSPEED, Turbulence, WindField
 from waypoint_mpc.atmosphere.gusts import GustAmplitudes, OneCosineGust, RandomGusts
@@ -64,7 +64,7 @@ class TurbulenceSpec(StrictModel):
     """Standard deviations [m/s] of u (along the mean wind), v (across), w (vertical)."""
     length_scale: tuple[LengthScale, LengthScale, LengthScale] | None = None
     """Length scales L_u, L_v, L_w [m]."""
-    height: Annotated[float, number_range(ge=0.0, le=LOW_ALTITUDE_MAX_FT * FOOT)] = 10.0
+    height: Annotated[float, number_range(ge=0.0, le=HIGH_ALTITUDE_TABLE_FT[-1] * FOOT)] = 10.0
     """Height [m] the intensity's sigma and L are taken at (below 3.05 m: 3.05 m, the
     standard's 10 ft)."""
     scales: ScaleVariant = ScaleVariant.MIL_F_8785C
@@ -88,7 +88,7 @@ class TurbulenceSpec(StrictModel):
             return None
         if self.intensity is not None:
             level = TurbulenceIntensity(self.intensity.value)
-            parameters = low_altitude_parameters(level, self.height, self.scales)
+            parameters = mil_f_8785c_parameters(level, self.height, self.scales)
         else:
             parameters = TurbulenceParameters(np.array(self.sigma), np.array(self.length_scale))
         return Turbulence(parameters, self.min_airspeed)
