@@ -330,3 +330,17 @@ def test_the_turbulence_is_advected_at_the_airspeed_with_its_floor() -> None:
         lag = round(10.0 / speed / dt)
         rho = _autocorrelation(wind[:, 0], lag + 1)
         assert rho[lag] / rho[0] == pytest.approx(math.exp(-1.0), abs=0.04)
+
+
+def test_the_longitudinal_turbulence_lies_along_the_horizontal_mean_wind() -> None:
+    """u only (sigma_v = sigma_w = 0) in a mean wind towards +y: the turbulence is all on y
+    (x changes by cos(pi/2) u ~ 1e-16 u at most), and the mean is kept."""
+    field = WindField(
+        mean=MeanWind(np.array([0.0, 3.0, 0.0])),
+        turbulence=Turbulence(TurbulenceParameters(np.array([2.0, 0.0, 0.0]), np.full(3, 10.0))),
+        seed=1,
+    )
+    wind = field.stream().sample(0.0, 0.01, 200, np.zeros(3), np.zeros(3))
+    assert np.max(np.abs(wind[:, 0])) < 1e-12
+    assert np.std(wind[:, 1]) > 0.5
+    np.testing.assert_array_equal(wind[:, 2], 0.0)

@@ -85,6 +85,7 @@ class WindField:
             p = self.turbulence.parameters
             state[:STATE_SIZE] = stationary_state(rng, p)
             constants[0] = self.turbulence.min_airspeed
+            constants[1] = self.mean.heading  # u along the horizontal mean wind (§4)
             constants[2:5] = p.sigma
             constants[5:8] = p.length_scale
         else:
