@@ -4,7 +4,6 @@ drag must equal the lateral part of the thrust holding the vehicle at rest."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -75,17 +74,23 @@ def test_the_point_mass_compiled_drag_equals_its_readable_twin() -> None:
         np.testing.assert_allclose(1.5 * out, point_mass_drag(v - wind, thrust, DRAG), rtol=1e-12)
 
 
-def test_the_air_kernel_without_drag_flies_the_still_air_kernel_bit_for_bit() -> None:
-    """Zero coefficients in zero wind add exactly zero force at every stage."""
-    command = ThrustCommand(
-        acceleration=np.array([0.3, -0.2, 0.0]),
-        thrust_vector=np.array([0.3, -0.2, 9.81]),
-        thrust=math.sqrt(0.13 + 9.81**2),
+def _level_command(acceleration: np.ndarray) -> ThrustCommand:
+    """A command of thrust ``acceleration + g`` (1 kg) held level at heading 0."""
+    thrust_vector = acceleration + np.array([0.0, 0.0, 9.81])
+    return ThrustCommand(
+        acceleration=acceleration,
+        thrust_vector=thrust_vector,
+        thrust=float(np.linalg.norm(thrust_vector)),
         tilt=0.0,
         tilt_axis=np.array([1.0, 0.0, 0.0]),
         heading=0.0,
         attitude=heading_rotation(0.0).T,
     )
+
+
+def test_the_air_kernel_without_drag_flies_the_still_air_kernel_bit_for_bit() -> None:
+    """Zero coefficients in zero wind add exactly zero force at every stage."""
+    command = _level_command(np.array([0.3, -0.2, 0.0]))
     still = QuadrotorPlant()
     air = QuadrotorPlant(drag=DragCoefficients())
     a = still.fly(still.initial_state(np.zeros(3), np.array([1.0, 0, 0])), command, 0.0, 0.5)
@@ -165,15 +170,7 @@ def test_the_flight_call_that_realises_the_wind_flies_the_sampled_wind_bit_for_b
         random_gusts=RandomGusts(rate=5.0, amplitude=1.0, duration=0.1),
         seed=3,
     )
-    command = ThrustCommand(
-        acceleration=np.zeros(3),
-        thrust_vector=np.array([0.0, 0.0, 9.81]),
-        thrust=9.81,
-        tilt=0.0,
-        tilt_axis=np.array([1.0, 0.0, 0.0]),
-        heading=0.0,
-        attitude=heading_rotation(0.0).T,
-    )
+    command = _level_command(np.zeros(3))
     fast = QuadrotorPlant(wind=wind)
     slow = QuadrotorPlant(wind=wind, disturbance=_ZeroForceInTime())
     a = fast.initial_state(np.array([0.0, 0.0, 5.0]), np.array([1.0, 0.0, 0.0]))

@@ -368,12 +368,8 @@ class QuadrotorPlant:
         step = self.integration_step
         air = self._air
         air_channels: dict[str, FloatArray] = {}
-        if air is not None and self._force is not None:
-            # The wind realised inside the flight call: one compiled call a period (§9).
-            air_state, constants, mean, normals, gusts = air.inputs(
-                time, self.inner_period, n_inner, float(state.vector[2])
-            )
-            x, log, code, _, winds, forces = fly_air_segment(
+        if self._force is not None:
+            loop = (
                 x0,
                 thrust,
                 D,
@@ -387,6 +383,14 @@ class QuadrotorPlant:
                 self._log_every,
                 self.speed_guard,
                 self.body_rate_guard,
+            )
+        if air is not None and self._force is not None:
+            # The wind realised inside the flight call: one compiled call a period (§9).
+            air_state, constants, mean, normals, gusts = air.inputs(
+                time, self.inner_period, n_inner, float(state.vector[2])
+            )
+            x, log, code, _, winds, forces = fly_air_segment(
+                *loop,
                 air.packed,
                 self.inner_rate,
                 air_state,
@@ -398,23 +402,7 @@ class QuadrotorPlant:
             )
             air_channels = {"wind": winds, "aero_force": forces}
         elif self._force is not None:
-            x, log, code = fly_segment(
-                x0,
-                thrust,
-                D,
-                self._force,
-                self._model,
-                self._inverse,
-                self._gains,
-                n_inner,
-                self._substeps,
-                step,
-                self._log_every,
-                self.speed_guard,
-                self.body_rate_guard,
-                _STILL_AIR,
-                _NO_DRAG,
-            )
+            x, log, code = fly_segment(*loop, _STILL_AIR, _NO_DRAG)
         else:
             wind = (
                 _STILL_AIR
