@@ -9,7 +9,9 @@ MIL-F-8785C advected past the vehicle at its airspeed: each sample advances the 
 filters by ``V dt``, ``V = max(|v - w|, V_min)`` with the vehicle's velocity ``v`` and the
 wind ``w`` at the start of the call (held over the call: a controller period, in which a
 multirotor's airspeed changes little). The u component lies along the horizontal mean
-wind (x in calm air), v across it, w vertical.
+wind (x in calm air), v across it, w vertical. The arithmetic is :func:`wind_into`, one
+compiled call a period, which the quadrotor's flight call makes itself from
+:meth:`WindStream.inputs` (docs/wind.md §9).
 
 Seeding: ``seed`` starts a ``numpy`` ``SeedSequence`` that spawns one generator for the
 turbulence and one for the random gusts: the same seed and the same calls give
