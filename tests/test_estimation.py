@@ -11,7 +11,7 @@ import pytest
 from scipy import stats
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.estimation.kalman import EstimatorSettings, KalmanEstimator
+from waypoint_mpc.estimation.kalman import EstimatorSettings, FixBatch, KalmanEstimator
 from waypoint_mpc.estimation.measurements import GnssFix, ImuSample
 
 SETTINGS = EstimatorSettings(
@@ -308,3 +308,63 @@ def test_a_filter_fed_fixes_far_beyond_its_noise_model_counts_as_diverged() -> N
             f.predict(None, 0.01, np.zeros(3))
         f.update(GnssFix([50.0 * (-1) ** k, 0.0, 0.0], np.zeros(3)), f.time)
     assert f.diverged
+
+
+def test_a_period_in_one_call_equals_its_ticks_and_fixes_one_by_one() -> None:
+    """The simulator's path (``period``: a controller period's IMU ticks and delayed fixes
+    in one compiled call) against the object API (``predict`` per tick, ``update`` per
+    fix), bit for bit: tilted attitudes, 10 ticks a period, a fix every other period
+    fused 11 ticks late, and a stale one."""
+    rng = np.random.default_rng(11)
+    one_by_one = KalmanEstimator(SETTINGS, np.zeros(3), np.zeros(3))
+    batched = KalmanEstimator(SETTINGS, np.zeros(3), np.zeros(3))
+    batch = FixBatch(capacity=1)  # grows to 2 below
+    dt, ticks = 0.01, 10
+    for k in range(12):
+        forces = rng.normal([0.0, 0.0, 9.81], 0.5, (ticks, 3))
+        angles = rng.normal(0.0, 0.2, (ticks, 3))
+        R = np.array([rotation(a) for a in angles])
+        u = rng.normal(0.0, 1.0, 3)
+        for j in range(ticks):
+            one_by_one.predict(ImuSample(forces[j], R[j]), dt, u)
+        batch.clear()
+        if k % 2 == 1:
+            for stamp in (one_by_one.time - 0.11, one_by_one.time - 5.0):  # late; stale
+                fix = GnssFix(rng.normal(0.0, 0.5, 3), rng.normal(0.0, 0.3, 3))
+                one_by_one.update(fix, stamp)
+                batch.add(stamp, fix.position, fix.velocity)
+        estimate = batched.period(forces, R, dt, u, batch)
+        assert np.array_equal(estimate, np.array(one_by_one.estimate()))
+    assert np.array_equal(batched.covariance, one_by_one.covariance)
+    assert batched.nis == one_by_one.nis and len(batched.nis) == 6
+    assert batched.stale_fixes == one_by_one.stale_fixes == 6
+    assert [r.fused for r in batched.last_reports] == [True, False]
+
+
+def rotation(angles: np.ndarray) -> np.ndarray:
+    """``exp([angles]x)`` (Rodrigues)."""
+    theta = float(np.linalg.norm(angles))
+    k = angles / theta
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(theta) * K + (1.0 - math.cos(theta)) * K @ K
+
+
+def test_a_period_refuses_bad_inputs_with_the_field_and_changes_nothing() -> None:
+    f = KalmanEstimator(SETTINGS, np.zeros(3), np.zeros(3))
+    f.period(np.tile([0.0, 0.0, 9.81], (10, 1)), None, 0.01, np.zeros(3))
+    before = (f.time, f.covariance, f.estimate())
+    level = np.tile([0.0, 0.0, 9.81], (10, 1))
+    with pytest.raises(ConfigError, match=r"imu\.attitude.*\(10, 3, 3\), one per sample"):
+        f.period(level, np.tile(np.eye(3), (9, 1, 1)), 0.01, np.zeros(3))
+    with pytest.raises(ConfigError, match=r"imu\.specific_force.*\(n, 3\)"):
+        f.period(np.zeros((10, 2)), None, 0.01, np.zeros(3))
+    bad = FixBatch()
+    bad.add(f.time, [0.0, float("nan"), 0.0], np.zeros(3))
+    with pytest.raises(ConfigError, match=r"gnss\.fix.*must be finite numbers"):
+        f.period(level, None, 0.01, np.zeros(3), bad)
+    late = FixBatch()
+    late.add(f.time + 0.5, np.zeros(3), np.zeros(3))
+    with pytest.raises(ConfigError, match=r"gnss\.stamp.*later than the filter's time"):
+        f.period(level, None, 0.01, np.zeros(3), late)
+    assert f.time == before[0] and np.array_equal(f.covariance, before[1])
+    assert np.array_equal(np.array(f.estimate()), np.array(before[2]))

@@ -28,8 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, KalmanEstimator
-from waypoint_mpc.estimation.measurements import GnssFix
+from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, FixBatch, KalmanEstimator
 from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
 from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
 from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
@@ -534,6 +533,7 @@ class DisturbanceModel(enum.Enum):
 
 
 OBSERVER_SETTINGS = EstimatorSettings(
+    unmodelled_acceleration_density=0.3,  # no IMU: the attitude loop's lag is unmodelled
     gnss_position_sigma_m=0.01,
     gnss_velocity_sigma_mps=0.01,
     initial_position_sigma_m=0.01,
@@ -648,7 +648,12 @@ class _Estimation:
     filter on the simulated sensors, or the exact state with a disturbance observer."""
 
     def __init__(
-        self, sensing: SensingConfig, p0: FloatArray, v0: FloatArray, gravity: float
+        self,
+        sensing: SensingConfig,
+        p0: FloatArray,
+        v0: FloatArray,
+        gravity: float,
+        max_steps: int,
     ) -> None:
         self.sensing = sensing
         self.sensors = SensorSimulator(sensing.sensors, gravity) if sensing.sensors else None
@@ -658,7 +663,16 @@ class _Estimation:
         )
         self.filter = KalmanEstimator(sensing.settings(), p0, v0) if wants_filter else None
         self.delay = sensing.sensors.gnss.delay_s if sensing.sensors else 0.0
-        self.pending: deque[tuple[float, float, GnssFix]] = deque()  # (arrival, stamp, fix)
+        # (arrival, stamp, position, velocity) of the fixes on their way
+        self.pending: deque[tuple[float, float, FloatArray, FloatArray]] = deque()
+        self.batch = FixBatch()
+        self.reads_filter = sensing.estimator is EstimatorKind.KALMAN
+        self.hands_disturbance = sensing.disturbance_model is DisturbanceModel.ESTIMATED
+        # The filter's estimate at each step, [p, v, d] rows: the filter writes step k + 1's
+        # in the period after step k, so the controller reads it without a copy.
+        self.estimates = np.zeros((max_steps + 1, 3, 3))
+        self.estimates[0, :2] = p0, v0
+        self.step = 0
         self.last_fix = (np.full(3, np.nan), np.full(3, np.nan))
         self.rows: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]] = []
         self.times: list[float] = []
@@ -667,13 +681,12 @@ class _Estimation:
     def estimate(self, state: VehicleState) -> tuple[FloatArray, FloatArray, FloatArray | None]:
         """Position, velocity and (``estimated``) disturbance for this step, logged."""
         started = time.perf_counter()
-        f = self.filter
         p, v, d = state.position, state.velocity, None
-        if f is not None:
-            fp, fv, fd = f.estimate()
-            if self.sensing.estimator is EstimatorKind.KALMAN:
+        if self.filter is not None:
+            fp, fv, fd = self.estimates[self.step]
+            if self.reads_filter:
                 p, v = fp, fv
-            if self.sensing.disturbance_model is DisturbanceModel.ESTIMATED:
+            if self.hands_disturbance:
                 d = fd
         self.times.append(self.spent + time.perf_counter() - started)
         self.rows.append((p, v, _NO_DISTURBANCE if d is None else d, *self.last_fix))
@@ -688,7 +701,8 @@ class _Estimation:
         command: FloatArray,
         period: float,
     ) -> None:
-        """Read the sensors over ``segment`` and advance the estimator to its end."""
+        """Read the sensors over ``segment`` and advance the estimator to its end: one
+        compiled call a period (``KalmanEstimator.period``)."""
         end = start_time + period
         readings = None
         if self.sensors is not None and segment.status is PlantStatus.OK:
@@ -696,32 +710,37 @@ class _Estimation:
             for stamp, p, v in zip(
                 readings.fix_times, readings.fix_positions, readings.fix_velocities, strict=True
             ):
-                self.pending.append((float(stamp) + self.delay, float(stamp), GnssFix(p, v)))
+                self.pending.append((float(stamp) + self.delay, float(stamp), p, v))
         f = self.filter
+        started = time.perf_counter()
+        k = self.step
+        self.step = k + 1
         if f is None or segment.status is not PlantStatus.OK:
-            self._deliver(end, None)
-            return
-        if self.sensing.estimator is EstimatorKind.KALMAN and readings is not None:
-            started = time.perf_counter()
-            forces = readings.specific_forces
-            f.predict_many(forces, readings.attitudes, readings.imu_period, command)
-            self._deliver(end, f)
+            self._deliver(end)
+            self.estimates[k + 1] = self.estimates[k]
+        elif self.reads_filter and readings is not None:
+            self._deliver(end)
+            forces, attitudes = readings.specific_forces, readings.attitudes
+            out = self.estimates[k + 1]
+            f.period(forces, attitudes, readings.imu_period, command, self.batch, out)
         else:  # the disturbance observer: the exact state as a fix each period
-            exact = GnssFix(segment.state.position, segment.state.velocity)
-            started = time.perf_counter()
-            f.predict(None, period, command)
-            f.update(exact, f.time)
-            self._deliver(end, None)
+            self._deliver(end, fuse=False)
+            self.batch.clear()
+            self.batch.add(end, segment.state.position, segment.state.velocity)
+            f.period(None, None, period, command, self.batch, self.estimates[k + 1])
         self.spent = time.perf_counter() - started
 
-    def _deliver(self, now: float, f: KalmanEstimator | None) -> None:
-        """Hand over (and log) the fixes that have arrived by ``now`` [s], in order."""
+    def _deliver(self, now: float, fuse: bool = True) -> None:
+        """Gather (and log) the fixes that have arrived by ``now`` [s], in order, into the
+        period's batch (when ``fuse``)."""
+        batch = self.batch
+        batch.clear()
         pending = self.pending  # in stamp order: every fix is late by the same delay
         while pending and pending[0][0] <= now + 1e-9:
-            _, stamp, fix = pending.popleft()
-            if f is not None:
-                f.update(fix, stamp)
-            self.last_fix = (fix.position, fix.velocity)
+            _, stamp, p, v = pending.popleft()
+            if fuse:
+                batch.add(stamp, p, v)
+            self.last_fix = (p, v)
 
     def log(self) -> EstimationLog:
         K = len(self.rows)
@@ -794,7 +813,7 @@ def _simulate_sensed(
     p0, v0, state, max_steps = _start(controller, plant, cfg, initial_position, initial_velocity)
     hover = command_from_acceleration(np.zeros(3), config.mass, config.heading, config.gravity)
     queue: deque[ThrustCommand] = deque([hover] * delay_steps)
-    estimation = _Estimation(sensing, p0, v0, config.gravity)
+    estimation = _Estimation(sensing, p0, v0, config.gravity, max_steps)
     log = _FlightLog.starting_at(state.position, state.velocity)
     overspeed = _OverspeedWatch(speed_bound(mission.speed))
     settle = _SettleWatch(mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, cfg)

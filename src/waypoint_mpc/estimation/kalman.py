@@ -54,7 +54,9 @@ class EstimatorSettings:
         accelerometer_sigma_mps2: an IMU sample's acceleration noise, each axis, at the
             IMU rate [m/s^2] (> 0); with the unmodelled acceleration's share (below).
         unmodelled_acceleration_density: ``w_v`` [m/s^2/sqrt(Hz)]: what neither ``u`` nor
-            ``d`` explains (the attitude loop's lag on a quadrotor).
+            ``d`` explains. Small with an IMU: the accelerometer sees the attitude loop's
+            lag, so ``d`` takes it up at the IMU rate (0.3 left the innovations 10-20 %
+            below their chi^2 mean on both plants, method.md §13.2); larger without one.
         disturbance_random_walk: ``w_d`` [m/s^3/sqrt(Hz)]: how fast ``d`` may change.
         initial_position_sigma_m, initial_velocity_sigma_mps,
         initial_disturbance_sigma_mps2: the prior's spread about the initial state (and
@@ -67,7 +69,7 @@ class EstimatorSettings:
     gnss_position_sigma_m: float = 0.5
     gnss_velocity_sigma_mps: float = 0.3
     accelerometer_sigma_mps2: float = 0.35
-    unmodelled_acceleration_density: float = 0.3
+    unmodelled_acceleration_density: float = 0.03
     disturbance_random_walk: float = 0.1
     initial_position_sigma_m: float = 0.5
     initial_velocity_sigma_mps: float = 0.3
@@ -158,6 +160,15 @@ class KalmanEstimator:
         )
         first[kernels.COVARIANCE : kernels.COMMAND] = np.tile(prior.ravel(), 3)
         self._count = 1
+        self._command = np.zeros(3)
+        self._horizon = s.horizon_s
+        self._estimate = np.zeros((3, 3))  # [p, v, d] rows, axes columns
+        self._estimate[:] = first[kernels.STATE : kernels.COVARIANCE].reshape(3, 3).T
+        self._estimate_view = self._estimate.view()
+        self._estimate_view.setflags(write=False)
+        self._no_fixes = FixBatch(1)
+        self._one_fix = FixBatch(1)
+        self._last = self._no_fixes
         self.nis: list[float] = []
         """Every fused fix's NIS, in the order fused."""
         self.stale_fixes = 0
@@ -216,43 +227,113 @@ class KalmanEstimator:
         """Advance one IMU tick of ``dt`` [s] under the commanded acceleration ``command``
         [m/s^2] (3,), then fuse ``imu`` (taken at the tick's end; ``None``: no IMU)."""
         if imu is None:
-            self._advance(self._no_force, None, dt, command)
+            self._run(1, self._no_force, self._identity, dt, command, None)
         else:
             # Writable copies: one compiled signature for every caller (the samples are
             # read-only).
             force, attitude = np.array(imu.specific_force[None, :]), np.array(imu.attitude[None])
-            self._advance(force, attitude, dt, command)
+            self._run(1, force, attitude, dt, command, None)
 
     def predict_many(
         self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
     ) -> None:
         """``predict`` for ``n`` consecutive IMU ticks of ``dt`` [s] under one held command:
         specific forces (n, 3) [m/s^2], body frame; attitudes (n, 3, 3) body to ground or
-        ``None`` (identity). One compiled call (the simulator's path)."""
-        f = np.array(specific_forces, dtype=np.float64)  # a writable copy (one signature)
-        if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] < 1:
-            raise ConfigError("imu.specific_force", f.shape, "must be (n, 3) [m/s^2], n >= 1")
-        self._advance(f, attitudes, dt, command)
+        ``None`` (identity). One compiled call."""
+        self.period(specific_forces, attitudes, dt, command)
 
-    def _advance(
-        self, f: FloatArray, attitudes: ArrayLike | None, dt: float, command: ArrayLike
+    def period(
+        self,
+        specific_forces: ArrayLike | None,
+        attitudes: ArrayLike | None,
+        dt: float,
+        command: ArrayLike,
+        fixes: FixBatch | None = None,
+        out: FloatArray | None = None,
+    ) -> FloatArray:
+        """A controller period in one compiled call (the simulator's path; method.md §13.3):
+        ``n`` IMU ticks of ``dt`` [s] under one held ``command`` [m/s^2] (3,), as ``n``
+        calls of ``predict`` (``specific_forces`` (n, 3) [m/s^2], body frame, or ``None``:
+        one tick without an IMU sample; ``attitudes`` (n, 3, 3) body to ground or ``None``),
+        then the fixes of ``fixes`` fused at their stamps, as ``update`` would, in order
+        (their reports: :attr:`last_reports`). Returns the estimate, ``[p, v, d]`` (rows)
+        per axis (columns), (3, 3): written into ``out`` (a writable float (3, 3) array)
+        when given, else a read-only view that the next call rewrites."""
+        estimate = self._estimate if out is None else out
+        if estimate.shape != (3, 3) or estimate.dtype != np.float64:
+            raise ConfigError("estimator.out", estimate.shape, "must be a float (3, 3) array")
+        if specific_forces is None:
+            self._run(1, self._no_force, self._identity, dt, command, fixes, estimate)
+            return self._estimate_view if out is None else out
+        f, R = _float_array(specific_forces), self._identity
+        if attitudes is not None:
+            R = _float_array(attitudes)
+        if f.ndim != 2 or f.shape[0] < 1 or (attitudes is not None and R.ndim != 3):
+            raise ConfigError(
+                "imu.specific_force",
+                f.shape,
+                "must be (n, 3) [m/s^2], n >= 1, with attitudes (n, 3, 3) or None",
+            )
+        self._run(f.shape[0], f, R, dt, command, fixes, estimate)
+        return self._estimate_view if out is None else out
+
+    def _run(
+        self,
+        ticks: int,
+        f: FloatArray,
+        R: FloatArray,
+        dt: float,
+        command: ArrayLike,
+        fixes: FixBatch | None,
+        estimate: FloatArray | None = None,
     ) -> None:
-        R = self._identity if attitudes is None else np.array(attitudes, np.float64)
-        if attitudes is not None and R.shape != (f.shape[0], 3, 3):
-            raise ConfigError("imu.attitude", R.shape, "must be (n, 3, 3), one per sample")
-        u = np.array(command, dtype=np.float64)
-        if u.shape != (3,):
-            raise ConfigError("estimator.command", command, "must be 3 finite numbers [m/s^2]")
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
-        n = max(f.shape[0], 1)
-        if self._capacity * dt < self.settings.horizon_s:
-            self._capacity = math.ceil(self.settings.horizon_s / dt) + 2
-        if self._count + n > self._buffer.shape[0]:
-            self._make_room(n)
-        if not kernels.advance(
-            self._buffer, self._count, f, R, attitudes is not None, u, dt, self._noise
-        ):
+        """The one compiled call behind ``predict``, ``period`` and ``update``; the estimate
+        goes to ``estimate`` (default: the filter's own)."""
+        if ticks:
+            try:
+                self._command[:] = command
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    "estimator.command", command, "must be 3 finite numbers [m/s^2]"
+                ) from None
+            if not dt > 0.0:  # (NaN too)
+                raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
+            if self._capacity * dt < self._horizon:
+                self._capacity = math.ceil(self._horizon / dt) + 2
+            if self._count + ticks > len(self._buffer):
+                self._make_room(ticks)
+        batch = self._no_fixes if fixes is None else fixes
+        code = kernels.period(
+            self._buffer,
+            self._count,
+            ticks,
+            f,
+            R,
+            self._command,
+            dt,
+            self._noise,
+            batch.count,
+            batch.rows,
+            self._estimate if estimate is None else estimate,
+        )
+        if code < 0:
+            self._refuse(code, f, R, dt, batch)
+        self._count = code
+        self._last = batch
+        if batch.count:
+            self._book(batch)
+
+    def _refuse(self, code: int, f: FloatArray, R: FloatArray, dt: float, batch: FixBatch) -> None:
+        if code == kernels.BAD_INPUT:
+            u = self._command
+            if not (math.isfinite(dt) and dt > 0.0):
+                raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
+            if f.shape[1:] != (3,):
+                raise ConfigError("imu.specific_force", f.shape, "must be (n, 3) [m/s^2]")
+            if len(R) and R.shape != (len(f), 3, 3):
+                raise ConfigError(
+                    "imu.attitude", R.shape, f"must be ({len(f)}, 3, 3), one per sample"
+                )
             what = "estimator.command" if not np.all(np.isfinite(u)) else "imu.specific_force"
             raise ConfigError(
                 what,
@@ -260,7 +341,43 @@ class KalmanEstimator:
                 "must be finite numbers [m/s^2], with a finite attitude (a sensor fault?); "
                 "the filter was left unchanged",
             )
-        self._count += n
+        rows = batch.rows[: batch.count]
+        if code == kernels.NON_FINITE_FIX:
+            raise ConfigError(
+                "gnss.fix",
+                rows[:, : kernels.FIX_ROW].tolist(),
+                "must be finite numbers (stamp [s], position [m], velocity [m/s]); the filter "
+                "was left unchanged",
+            )
+        stamps = rows[:, kernels.FIX_STAMP].tolist()
+        raise ConfigError(
+            "gnss.stamp",
+            stamps[0] if len(stamps) == 1 else stamps,
+            f"is later than the filter's time {self.time:.6g} s: predict up to a fix's "
+            "instant before fusing it",
+        )
+
+    def _book(self, batch: FixBatch) -> None:
+        """Count the call's fixes: NIS, outliers, stale fixes."""
+        for i in range(batch.count):
+            if batch.rows[i, kernels.FIX_ROW] < 0:
+                self.stale_fixes += 1
+                continue
+            nis = float(batch.rows[i, kernels.FIX_NIS])
+            self.nis.append(nis)
+            self._outliers = self._outliers + 1 if not nis <= NIS_GATE else 0
+
+    @property
+    def last_reports(self) -> list[FixReport]:
+        """What the last call did with each of its fixes, in order."""
+        return [self._report(self._last, i) for i in range(self._last.count)]
+
+    def _report(self, batch: FixBatch, i: int) -> FixReport:
+        j = int(batch.rows[i, kernels.FIX_ROW])
+        if j < 0:
+            return FixReport(False, math.nan, math.nan)
+        nis = float(batch.rows[i, kernels.FIX_NIS])
+        return FixReport(True, nis, float(self._buffer[j, kernels.TIME]))
 
     def _make_room(self, n: int) -> None:
         """Keep the last ``capacity`` rows (the horizon), in a buffer large enough for ``n``
@@ -281,21 +398,42 @@ class KalmanEstimator:
         §13.3). A fix stamped before the horizon is dropped (``fused`` False)."""
         if not math.isfinite(stamp):
             raise ConfigError("gnss.stamp", stamp, "must be a finite time [s]")
-        last = float(self._buffer[self._count - 1, kernels.TIME])
-        half = 0.5 * float(self._buffer[self._count - 1, kernels.DT]) if self._count > 1 else 0.0
-        if stamp > last + half + 1e-9:
-            raise ConfigError(
-                "gnss.stamp",
-                stamp,
-                f"is later than the filter's time {last:.6g} s: predict up to a fix's "
-                "instant before fusing it",
-            )
-        j, nis = kernels.fuse_delayed(
-            self._buffer, self._count, float(stamp), fix.position, fix.velocity, self._noise
-        )
-        if j < 0:
-            self.stale_fixes += 1
-            return FixReport(False, math.nan, math.nan)
-        self.nis.append(nis)
-        self._outliers = self._outliers + 1 if not nis <= NIS_GATE else 0
-        return FixReport(True, nis, float(self._buffer[j, kernels.TIME]))
+        one = self._one_fix
+        one.clear()
+        one.add(stamp, fix.position, fix.velocity)
+        self._run(0, self._no_force, self._identity, math.nan, self._command, one)
+        return self._report(one, 0)
+
+
+def _float_array(value: ArrayLike) -> FloatArray:
+    """``value`` as a writable float64 array, copied only when it is not one already (one
+    compiled signature for every caller, and no copy on the simulator's path)."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.flags.writeable:
+        return value
+    return np.array(value, dtype=np.float64)
+
+
+class FixBatch:
+    """Room for the GNSS fixes of a period (:meth:`KalmanEstimator.period`), allocated once:
+    ``rows`` (capacity, ``kernels.FIX_WIDTH``), a fix a row (stamp [s], position [m],
+    velocity [m/s], then what fusing it did); the first ``count`` are the fixes."""
+
+    def __init__(self, capacity: int = 4) -> None:
+        self.rows = np.zeros((max(capacity, 1), kernels.FIX_WIDTH))
+        self.count = 0
+
+    def clear(self) -> None:
+        self.count = 0
+
+    def add(self, stamp: float, position: ArrayLike, velocity: ArrayLike) -> None:
+        """Append a fix measured at ``stamp`` [s] (checked when fused)."""
+        i = self.count
+        if i == len(self.rows):
+            grown = np.zeros((2 * i, kernels.FIX_WIDTH))
+            grown[:i] = self.rows
+            self.rows = grown
+        row = self.rows[i]
+        row[kernels.FIX_STAMP] = stamp
+        row[kernels.FIX_POSITION : kernels.FIX_VELOCITY] = position
+        row[kernels.FIX_VELOCITY : kernels.FIX_ROW] = velocity
+        self.count = i + 1

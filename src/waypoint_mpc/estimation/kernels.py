@@ -136,26 +136,22 @@ def replay(buffer: np.ndarray, first: int, stop: int, noise: np.ndarray) -> None
         _tick(row, noise)
 
 
-@compiled
-def advance(
+@inlined
+def _append_ticks(
     buffer: np.ndarray,
     first: int,
+    ticks: int,
     forces: np.ndarray,
     attitudes: np.ndarray,
     rotate: bool,
     u: np.ndarray,
     dt: float,
     noise: np.ndarray,
-) -> bool:
-    """Append one tick per row of ``forces`` (n, 3) (body frame; rotated by ``attitudes``
-    (n, 3, 3) when ``rotate``; gravity added) after row ``first - 1``; ``forces`` with no
-    rows and ``rotate`` False: one tick without an IMU sample. Returns False (writing
-    nothing the filter reads) when an input is not finite."""
-    for value in u:
-        if not math.isfinite(value):
-            return False
+) -> None:
+    """Write ``ticks`` rows after row ``first - 1`` (inputs already checked finite): with
+    ``forces`` of ``ticks`` rows (body frame; rotated by ``attitudes`` when ``rotate``;
+    gravity added) the ticks carry an IMU sample, with no rows none; then propagate them."""
     n = forces.shape[0]
-    ticks = max(n, 1)
     start = buffer[first - 1, TIME]
     for j in range(ticks):
         row = buffer[first + j]
@@ -170,8 +166,6 @@ def advance(
                     )
                 else:
                     a = forces[j, k]
-                if not math.isfinite(a):
-                    return False
             row[ACCELERATION + k] = a
             row[COMMAND + k] = u[k]
         row[ACCELERATION + 2] -= noise[GRAVITY] if n else 0.0
@@ -179,11 +173,42 @@ def advance(
         row[DT] = dt
         row[TIME] = start + dt * (j + 1)
     replay(buffer, first, first + ticks, noise)
+
+
+@inlined
+def _inputs_valid(
+    ticks: int, forces: np.ndarray, attitudes: np.ndarray, u: np.ndarray, dt: float
+) -> bool:
+    """Shapes as :func:`period` documents them, and every number finite."""
+    if ticks == 0:
+        return True
+    n = forces.shape[0]
+    rotate = attitudes.shape[0] > 0
+    if u.shape[0] != 3 or forces.shape[1] != 3 or (n != 0 and n != ticks):
+        return False
+    if rotate and (attitudes.shape[0] != n or attitudes.shape[1] != 3 or attitudes.shape[2] != 3):
+        return False
+    if not (math.isfinite(dt) and dt > 0.0):
+        return False
+    for value in u:
+        if not math.isfinite(value):
+            return False
+    for j in range(n):
+        for k in range(3):
+            a = forces[j, k]
+            if rotate:
+                a = (
+                    attitudes[j, k, 0] * forces[j, 0]
+                    + attitudes[j, k, 1] * forces[j, 1]
+                    + attitudes[j, k, 2] * forces[j, 2]
+                )
+            if not math.isfinite(a):
+                return False
     return True
 
 
-@compiled
-def fuse_delayed(
+@inlined
+def _fuse_one(
     buffer: np.ndarray,
     count: int,
     stamp: float,
@@ -203,3 +228,74 @@ def fuse_delayed(
     nis = _fuse_fix(buffer[j], position, velocity, noise[R_POSITION], noise[R_VELOCITY])
     replay(buffer, j + 1, count, noise)
     return j, nis
+
+
+BAD_INPUT = -1
+""":func:`period`'s answer for IMU samples, a command or an interval that are not finite
+or not of the documented shapes."""
+NON_FINITE_FIX = -2
+"""... for a fix that is not finite."""
+FIX_FROM_THE_FUTURE = -3
+"""... for a fix stamped after the filter's time (once the period's ticks are added)."""
+
+# A fix's row in a batch of fixes: its stamp [s], position [m], velocity [m/s], and what
+# fusing it did: the buffer row it was fused at (-1: stale) and its NIS.
+FIX_STAMP, FIX_POSITION, FIX_VELOCITY, FIX_ROW, FIX_NIS, FIX_WIDTH = 0, 1, 4, 7, 8, 9
+
+
+@compiled
+def period(
+    buffer: np.ndarray,
+    count: int,
+    ticks: int,
+    forces: np.ndarray,
+    attitudes: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    noise: np.ndarray,
+    n_fixes: int,
+    fixes: np.ndarray,
+    estimate: np.ndarray,
+) -> int:
+    """A controller period of the filter in one call (method.md §13.3): append ``ticks``
+    IMU ticks of ``dt`` under the command ``u`` (3,) after row ``count - 1`` (``forces``
+    (ticks, 3), body frame, rotated by ``attitudes`` (ticks, 3, 3) unless that has no rows;
+    ``forces`` with no rows: ticks without an IMU sample), then fuse the first ``n_fixes``
+    rows of ``fixes`` (``FIX_WIDTH`` columns) at their stamps, each with the
+    re-propagation since, in order, writing each one's ``FIX_ROW`` and ``FIX_NIS``;
+    ``estimate`` (3, 3) gets the last row's ``[p, v, d]`` (rows) per axis (columns).
+    Returns the new row count, or a negative code (:data:`BAD_INPUT`,
+    :data:`NON_FINITE_FIX`, :data:`FIX_FROM_THE_FUTURE`) having changed nothing the filter
+    reads. The caller preallocates every array: the period allocates nothing."""
+    if not _inputs_valid(ticks, forces, attitudes, u, dt):
+        return BAD_INPUT
+    last = buffer[count - 1, TIME] + dt * ticks if ticks else buffer[count - 1, TIME]
+    last_dt = dt if ticks else buffer[count - 1, DT]
+    half = 0.5 * last_dt if count + ticks > 1 else 0.0
+    for i in range(n_fixes):
+        for c in range(FIX_ROW):
+            if not math.isfinite(fixes[i, c]):
+                return NON_FINITE_FIX
+        if fixes[i, FIX_STAMP] > last + half + 1e-9:
+            return FIX_FROM_THE_FUTURE
+    if ticks:
+        rotate = attitudes.shape[0] > 0
+        _append_ticks(buffer, count, ticks, forces, attitudes, rotate, u, dt, noise)
+    count += ticks
+    for i in range(n_fixes):
+        fix = fixes[i]
+        j, nis = _fuse_one(
+            buffer,
+            count,
+            fix[FIX_STAMP],
+            fix[FIX_POSITION:FIX_VELOCITY],
+            fix[FIX_VELOCITY:FIX_ROW],
+            noise,
+        )
+        fix[FIX_ROW] = j
+        fix[FIX_NIS] = nis
+    row = buffer[count - 1]
+    for k in range(3):
+        for s in range(3):
+            estimate[s, k] = row[STATE + 3 * k + s]
+    return count
