@@ -6,12 +6,18 @@ estimator's own verdict."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 import pytest
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.evaluation.estimation_report import (
+    NIS_DEGREES,
+    estimation_figures,
+    nis_bounds,
+)
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
 from waypoint_mpc.scenarios.problems import ScenarioError
@@ -21,6 +27,7 @@ from waypoint_mpc.simulation import (
     ExitStatus,
     SensingConfig,
     SimulationConfig,
+    estimator_settings_for,
     simulate,
 )
 from waypoint_mpc.vehicles.base import FlightSegment
@@ -246,7 +253,7 @@ def test_a_sensed_run_logs_estimate_measurement_and_truth_and_sums_them_up() -> 
     assert summary["estimation_error_rms_m"] == pytest.approx(
         float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
     )
-    assert summary["innovations_consistent"] in (True, False) and summary["nis_mean"] > 0
+    assert summary["innovations_consistent"] is True and summary["nis_mean"] > 0
     assert summary["tracking_error_rms_m"] > 0
     # A run on the exact state has no sensing figures.
     plain = run_scenario(scenario(HOVER, "simulation.max_time=1")).summary.to_dict()
@@ -288,3 +295,79 @@ def test_the_sensing_spec_plans_its_cells_and_its_report_gives_the_errors() -> N
     report = sweep_report_markdown(plan, rows, info, {})
     assert "## Tracking and estimation error by parameter" in report
     assert "| `px4` | 0.1 | 2 | 50.0 % (9.5\N{EN DASH}90.5) | 0.3 | 0.1 |" in report
+
+
+def test_the_nis_bound_is_the_two_sided_chi2_interval_of_the_summed_fixes() -> None:
+    """Wilson-Hilferty's chi^2 quantiles (k (1 - 2/(9k) + z sqrt(2/(9k)))^3, z = -+1.96),
+    to 0.1 % at k = 6 n = 600: a mean NIS over 100 fixes within [5.34, 6.70]."""
+    lo, hi = nis_bounds(100)
+    k, z = 600, 1.959964
+    for bound, sign in ((lo, -1.0), (hi, 1.0)):
+        wilson = k * (1 - 2 / (9 * k) + sign * z * np.sqrt(2 / (9 * k))) ** 3
+        assert bound == pytest.approx(wilson, rel=1e-3)
+    assert 5.3 < lo / 100 < 5.4 and 6.65 < hi / 100 < 6.75
+
+
+@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
+def test_the_filter_is_consistent_when_nominal_and_flagged_when_told_too_little_noise(
+    plant: str,
+) -> None:
+    """A 20 s hover in 0.5 N with px4-defaults (100 fixes, 110 ms late): the mean NIS lies
+    within its 95 % chi^2 bound (above) and close to the chi^2 mean of the GNSS noise
+    actually drawn (the independent answer: the filter's error adds to the innovation what
+    its variance adds to S, 4-10 % of the sensors'; measured 0.99 and 0.96), whereas a
+    filter told GNSS noise 10 times smaller than the sensors' is flagged (NIS ~100 times
+    its mean)."""
+    s = scenario(
+        HOVER,
+        f"plant={plant}",
+        "sensors.preset=px4-defaults",
+        "controller.estimator=kalman",
+        "simulation.max_time=20",
+    )
+    sensing = s.build_sensing()
+    assert sensing is not None and sensing.sensors is not None
+    outcome, drawn = run_reading_the_noise(s)
+    nominal = estimation_figures(outcome.result)
+    assert nominal.innovations_consistent is True, nominal
+    assert nominal.nis_mean is not None and 0.85 < nominal.nis_mean / drawn < 1.15
+    told = estimator_settings_for(sensing.sensors)
+    mistuned = dataclasses.replace(
+        sensing,
+        estimator_settings=dataclasses.replace(
+            told,
+            gnss_position_sigma_m=told.gnss_position_sigma_m / 10,
+            gnss_velocity_sigma_mps=told.gnss_velocity_sigma_mps / 10,
+        ),
+    )
+    result = simulate(
+        s.build_controller(), s.build_plant(), s.build_simulation_config(), sensing=mistuned
+    )
+    flagged = estimation_figures(result)
+    assert flagged.innovations_consistent is False and flagged.nis_mean is not None
+    assert flagged.nis_mean > 20 * NIS_DEGREES
+
+
+def run_reading_the_noise(s: Scenario) -> tuple[Any, float]:
+    """The run of ``s``, and the mean over its fixes of the chi^2 of the GNSS noise the
+    sensors drew (fix minus truth, scaled by the sensors' sigmas)."""
+    drawn: list[np.ndarray] = []
+    read = SensorSimulator.read
+
+    def reading(self: SensorSimulator, start: float, v0: np.ndarray, segment: Any) -> Any:
+        readings = read(self, start, v0, segment)
+        at = self._fix_index(start, segment.times)
+        g = self.suite.gnss
+        drawn.append(
+            np.sum(((readings.fix_positions - segment.positions[at]) / g.position_noise_m) ** 2, 1)
+            + np.sum(
+                ((readings.fix_velocities - segment.velocities[at]) / g.velocity_noise_mps) ** 2,
+                1,
+            )
+        )
+        return readings
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(SensorSimulator, "read", reading)
+        outcome = run_scenario(s)
+    return outcome, float(np.mean(np.concatenate(drawn)))
