@@ -172,10 +172,15 @@ def test_without_sensing_the_run_is_the_exact_loop_and_a_command_delay_shifts_it
     np.testing.assert_allclose(a[2:], r.accelerations[:-2], atol=1e-9)
 
 
-def steady_offset(s: Scenario) -> tuple[float, float]:
+def steady_offset(s: Scenario, sensing: SensingConfig | None = None) -> tuple[float, float]:
     """(the mean x offset [m] of the state the controller was given, the true one), over
-    the last 30 s of a 40 s hover."""
-    r = run_scenario(s).result
+    the last 30 s of a 40 s hover (``sensing``: in place of the scenario's)."""
+    if sensing is None:
+        r = run_scenario(s).result
+    else:
+        r = simulate(
+            s.build_controller(), s.build_plant(), s.build_simulation_config(), sensing=sensing
+        )
     given = r.positions if r.estimation is None else r.estimation.positions
     return float(np.mean(given[100:-1, 0]) - WAYPOINT[0]), float(
         np.mean(r.positions[100:, 0]) - WAYPOINT[0]
@@ -183,21 +188,33 @@ def steady_offset(s: Scenario) -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
-def test_a_constant_force_leaves_an_offset_without_the_disturbance_model_and_none_with_it(
+def test_a_constant_force_is_held_with_either_model_and_a_spiky_estimate_needs_the_model(
     plant: str,
 ) -> None:
-    """0.5 N on 1 kg, px4-defaults sensors, the Kalman estimator (seeded). Without the
-    model the MPC reads the disturbance from the last increment of a noisy estimate, whose
-    spikes saturate the 1 m/s^2 horizontal box on one side more than the other: the
-    estimate is held ~0.2-0.3 m downwind. With it the estimate is held at the waypoint
-    (the mean of 300 samples correlated over ~1 s: its sigma is ~0.05 m, so 0.08 m bounds
-    it). On the exact state both are offset-free (the incremental model), the observer's
-    within 1 mm."""
+    """0.5 N on 1 kg, px4-defaults sensors, the Kalman estimator (seeded). The estimate is
+    held at the waypoint with and without the model (the mean of 300 samples correlated
+    over ~1 s: its sigma is ~0.05 m, so 0.08 m bounds it). A filter tuned with q_v = 0.3
+    (the attitude lag counted as unmodelled, method.md §13.2) gives a spiky estimate:
+    without the model the MPC reads the disturbance from its last increment, whose spikes
+    saturate the 1 m/s^2 horizontal box on one side more than the other, and the estimate
+    is held ~0.2 m downwind; with it, at the waypoint. On the exact state both are
+    offset-free (the incremental model), the observer's within 1 mm."""
     sensed = ("sensors.preset=px4-defaults", "controller.estimator=kalman", f"plant={plant}")
-    none, _ = steady_offset(scenario(HOVER, *sensed))
-    held, true = steady_offset(scenario(HOVER, *sensed, "controller.disturbance_model=estimated"))
-    assert none > 0.15 and abs(held) < 0.08, (none, held)
+    plain = scenario(HOVER, *sensed)
+    modelled = scenario(HOVER, *sensed, "controller.disturbance_model=estimated")
+    none, _ = steady_offset(plain)
+    held, true = steady_offset(modelled)
+    assert abs(none) < 0.08 and abs(held) < 0.08, (none, held)
     assert abs(true) < 0.15  # what is left is the estimate's own error (GNSS noise)
+    spiky: list[float] = []
+    for s in (plain, modelled):
+        sensing = s.build_sensing()
+        assert sensing is not None and sensing.sensors is not None
+        settings = dataclasses.replace(
+            estimator_settings_for(sensing.sensors), unmodelled_acceleration_density=0.3
+        )
+        spiky.append(steady_offset(s, dataclasses.replace(sensing, estimator_settings=settings))[0])
+    assert spiky[0] > 0.15 and abs(spiky[1]) < 0.08, spiky
     _, exact = steady_offset(
         scenario(
             HOVER,

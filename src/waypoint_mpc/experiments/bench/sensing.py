@@ -7,12 +7,15 @@ hover in a constant force with and without the disturbance model.
   run: the median of the estimator's work per period (prediction over the period's IMU
   samples, the fixes that arrived, reading the estimate) over the median controller step
   of the same run (goal: at most 0.1). The smallest ratio of ``repeats`` runs.
-- ``hover_steady_error_m``: a 40 s hover at (10, 10, 5) m in a constant 0.5 N force along
-  x on 1 kg; the steady error is the distance of the true mean position over the last
-  30 s from the waypoint, per plant, for the exact state (``exact``, the disturbance
-  observer with ``estimated``) and px4-defaults with the Kalman filter, each with
-  ``none`` and ``estimated`` (goal: at most 0.05 m with ``estimated``). The px4 figures
-  hold the estimate's own error (GNSS noise averaged over the 30 s) besides the offset.
+- ``hover_bias_m``, ``hover_rms_m``, ``hover_held_bias_m``: a 40 s hover at (10, 10, 5) m
+  in a constant 0.5 N force along x on 1 kg, over the last 30 s, per plant, for the exact
+  state (``exact``, the disturbance observer with ``estimated``) and px4-defaults with the
+  Kalman filter, each with ``none`` and ``estimated`` (goal: a steady error of at most
+  0.05 m with ``estimated``): the distance of the true mean position from the waypoint
+  (the bias); the RMS distance of the true position from it; the distance of the mean
+  estimate (what the controller holds) from it. With sensors the true figures carry the
+  estimate's own error (GNSS noise, averaged over the 30 s): the held bias is the offset
+  the MPC leaves.
 """
 
 from __future__ import annotations
@@ -49,16 +52,25 @@ def hover_scenario(plant: str, sensed: bool, estimated: bool) -> Any:
     return scenario_from_dict(data)
 
 
-def hover_steady_error(plant: str, sensed: bool, estimated: bool) -> float:
-    """[m] see the module docstring."""
+def hover_steady_error(plant: str, sensed: bool, estimated: bool) -> dict[str, float]:
+    """``bias_m``, ``rms_m``, ``held_bias_m`` [m]: see the module docstring."""
     result = run_scenario(hover_scenario(plant, sensed, estimated)).result
-    tail = result.positions[result.times >= 10.0 - 1e-9]
-    return float(np.linalg.norm(tail.mean(axis=0) - np.array(HOVER_WAYPOINT)))
+    K = result.n_steps
+    tail = result.times[:K] >= 10.0 - 1e-9
+    offsets = result.positions[:K][tail] - np.array(HOVER_WAYPOINT)
+    e = result.estimation
+    held = offsets if e is None else e.positions[:K][tail] - np.array(HOVER_WAYPOINT)
+    return {
+        "bias_m": float(np.linalg.norm(offsets.mean(axis=0))),
+        "rms_m": float(np.sqrt(np.mean(np.sum(offsets * offsets, axis=1)))),
+        "held_bias_m": float(np.linalg.norm(held.mean(axis=0))),
+    }
 
 
 def sensing_benchmarks(repeats: int = 3) -> dict[str, Any]:
     """Keys: ``estimator_us_median``, ``sensed_step_us_median`` [us],
-    ``estimator_step_ratio``, ``hover_steady_error_m`` (a dict: plant, sensors, model)."""
+    ``estimator_step_ratio``, ``hover_bias_m``, ``hover_rms_m``, ``hover_held_bias_m``
+    (dicts by plant, sensors and model)."""
     scenario = load_scenario("roof-inspection", ["plant=point-mass", *SENSED, ESTIMATED])
     run_scenario(scenario)  # warm-up: compile or load the kernels
     best: tuple[float, float, float] | None = None
@@ -69,7 +81,7 @@ def sensing_benchmarks(repeats: int = 3) -> dict[str, Any]:
         if best is None or ratio < best[0]:
             best = (ratio, estimator, summary.step_us_median)
     assert best is not None
-    hover: dict[str, float] = {}
+    hover: dict[str, dict[str, float]] = {"bias_m": {}, "rms_m": {}, "held_bias_m": {}}
     for plant in ("point-mass", "quadrotor"):
         for sensed in (False, True):
             for estimated in (False, True):
@@ -77,10 +89,11 @@ def sensing_benchmarks(repeats: int = 3) -> dict[str, Any]:
                     f"{plant}, {'px4-defaults kalman' if sensed else 'exact'}, "
                     f"{'estimated' if estimated else 'none'}"
                 )
-                hover[name] = hover_steady_error(plant, sensed, estimated)
+                for figure, value in hover_steady_error(plant, sensed, estimated).items():
+                    hover[figure][name] = value
     return {
         "estimator_us_median": best[1],
         "sensed_step_us_median": best[2],
         "estimator_step_ratio": best[0],
-        "hover_steady_error_m": hover,
+        **{f"hover_{figure}": values for figure, values in hover.items()},
     }
