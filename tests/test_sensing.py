@@ -288,8 +288,8 @@ def test_the_sensing_spec_plans_its_cells_and_its_report_gives_the_errors() -> N
     from waypoint_mpc.experiments.sweeps.report import ReportInfo, sweep_report_markdown
 
     plan = load_plan("sensing", check=False)
-    assert [p.name for p in plan.parts] == ["ideal", "px4"]
-    assert len(plan.runs) == 10 * (2 * 2 + 2 * 4 * 2)
+    assert [p.name for p in plan.parts] == ["ideal", "px4", "ideal-turbulent", "px4-turbulent"]
+    assert len(plan.runs) == 10 * (2 * 2 + 2 * 4 * 2 + 2 * 2 + 2 * 2)
     # Two sensed runs of one cell: the report gives the median errors beside the rate.
     rows = [
         {
@@ -388,3 +388,29 @@ def run_reading_the_noise(s: Scenario) -> tuple[Any, float]:
         patch.setattr(SensorSimulator, "read", reading)
         outcome = run_scenario(s)
     return outcome, float(np.mean(np.concatenate(drawn)))
+
+
+def test_a_sensed_run_flies_in_turbulence_and_logs_and_draws_both() -> None:
+    """Sensors and wind together (the sensing spec's turbulent cells): light Dryden
+    turbulence beside the constant force, px4-defaults on the Kalman filter with the
+    disturbance model; the run holds the hover, and its table and figure carry both."""
+    from waypoint_mpc.reports.run_figure import build_run_png
+
+    s = scenario(
+        HOVER,
+        "sensors.preset=px4-defaults",
+        "controller.estimator=kalman",
+        "controller.disturbance_model=estimated",
+        "wind.turbulence.intensity=light",
+        "simulation.max_time=10",
+    )
+    outcome = run_scenario(s)
+    assert outcome.summary.passed, outcome.summary.verdict_message
+    table = outcome.result.table()
+    assert {"x_est_m", "dist_x_est_mps2", "x_gnss_m", "wind_x_mps", "wind_z_mps"} <= set(table)
+    assert np.std(table["wind_x_mps"]) > 0.05  # turbulent, not still air
+    fig: Any = build_run_png(
+        outcome.result, outcome.mission, outcome.obstacles, outcome.acceleration_box, "t"
+    )
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[-2:] == ["position against the truth", "wind at the vehicle (ground frame)"]
