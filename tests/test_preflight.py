@@ -224,6 +224,20 @@ CASES = [
         ("wind={mean: [1, 0, 0]}",),
     ),
     Case(
+        CheckCode.ESTIMATOR_WITHOUT_SENSORS,
+        Severity.ERROR,
+        "controller.estimator",
+        ("controller.estimator=kalman",),
+        ("controller.estimator=kalman", "sensors.preset=px4-defaults"),
+    ),
+    Case(
+        CheckCode.SENSORS_UNREAD,
+        Severity.WARNING,
+        "sensors",
+        ("sensors.preset=px4-defaults",),
+        ("sensors.preset=px4-defaults", "controller.estimator=kalman"),
+    ),
+    Case(
         CheckCode.AVOIDANCE_OFF,
         Severity.WARNING,
         "controller.perception_radius",
@@ -337,6 +351,8 @@ def test_codes_have_stable_string_values() -> None:
         "obstacle-outside-environment",
         "no-route",
         "wind-authority",
+        "estimator-without-sensors",
+        "sensors-unread",
     }
 
 

@@ -62,6 +62,10 @@ code                                severity  meaning
                                               wind plus 3 sigma_u of turbulence on the
                                               hovering vehicle needs more lateral thrust
                                               than the thrust box gives (docs/wind.md §6)
+``estimator-without-sensors``       error     ``controller.estimator: kalman`` with ideal
+                                              sensors: nothing feeds it (method.md §13)
+``sensors-unread``                  warning   simulated sensors with ``estimator: exact``:
+                                              only logged, the controller reads the truth
 ==================================  ========  ================================================
 
 Decisions:
@@ -141,6 +145,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError, short_repr
+from waypoint_mpc.evaluation.sensing_preflight import estimator_without_sensors, sensors_unread
 from waypoint_mpc.evaluation.wind_preflight import wind_authority_problem
 from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, choose_face
 from waypoint_mpc.guidance.commands import GRAVITY
@@ -200,6 +205,8 @@ class CheckCode(enum.Enum):
     OBSTACLE_OUTSIDE_ENVIRONMENT = "obstacle-outside-environment"
     NO_ROUTE = "no-route"
     WIND_AUTHORITY = "wind-authority"
+    ESTIMATOR_WITHOUT_SENSORS = "estimator-without-sensors"
+    SENSORS_UNREAD = "sensors-unread"
 
 
 @dataclass(frozen=True, slots=True)
@@ -390,6 +397,13 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         out.error(CheckCode.INVALID_VALUE, path, f"{short_repr(value)}: {reason}")
     if budget:
         return out.report()
+    # --- sensing (docs/method.md §13) ---
+    unfed = estimator_without_sensors(scenario)
+    if unfed is not None:
+        out.error(CheckCode.ESTIMATOR_WITHOUT_SENSORS, "controller.estimator", unfed)
+    unread = sensors_unread(scenario)
+    if unread is not None:
+        out.warning(CheckCode.SENSORS_UNREAD, "sensors", unread)
     mission = scenario.mission
     waypoints = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
 
