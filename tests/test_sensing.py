@@ -414,3 +414,10 @@ def test_a_sensed_run_flies_in_turbulence_and_logs_and_draws_both() -> None:
     )
     titles = [ax.get_title() for ax in fig.axes]
     assert titles[-2:] == ["position against the truth", "wind at the vehicle (ground frame)"]
+    pytest.importorskip("plotly")
+    from waypoint_mpc.reports.interactive import build_interactive_figure
+
+    traces = {t.name: t for t in build_interactive_figure(outcome, max_frames=5).data}
+    assert {"estimate (kalman)", "wind w_x"} <= set(traces)
+    e = outcome.result.estimation
+    assert e is not None and np.array_equal(traces["estimate (kalman)"].x, e.positions[:, 0])

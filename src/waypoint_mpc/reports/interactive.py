@@ -31,6 +31,7 @@ from waypoint_mpc.reports.run_figure import (
     draw_margin,
     drawn_obstacles,
 )
+from waypoint_mpc.simulation import EstimationLog
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -451,6 +452,29 @@ def _add_path(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) ->
     )
 
 
+def _add_estimate(fig: Any, go: Any, times: FloatArray, e: EstimationLog) -> None:
+    """A sensed run's estimate (what the controller was given at each sample ``times``
+    [s], docs/method.md §13) beside the true path in the 3-D scene."""
+    times = times[: len(e.positions)]
+    fig.add_trace(
+        go.Scatter3d(
+            x=e.positions[:, 0],
+            y=e.positions[:, 1],
+            z=e.positions[:, 2],
+            mode="lines",
+            line={"color": "#ff7f0e", "width": 3, "dash": "dash"},
+            name=f"estimate ({e.estimator})",
+            customdata=times,
+            hovertemplate=(
+                "t = %{customdata:.2f} s<br>estimate (%{x:.2f}, %{y:.2f}, %{z:.2f}) m"
+                "<extra></extra>"
+            ),
+        ),
+        row=1,
+        col=1,
+    )
+
+
 def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
     """The 2-D panels: each command against its limits, the speed against the reference."""
     result, mission = outcome.result, outcome.mission
@@ -709,6 +733,8 @@ def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) 
     _add_obstacles(fig, go, obstacles, caption)
     _add_route(fig, go, outcome)
     _add_path(fig, go, outcome, speed_path)
+    if result.estimation is not None:
+        _add_estimate(fig, go, result.times, result.estimation)
     _add_panels(fig, go, outcome, speed_path)
     ranges = _panel_ranges(fig, outcome, speed_path)
     if wind:

@@ -3,7 +3,8 @@
 # and without the disturbance model, in a steady wind (0.3 N, 0.2 N); and, in the two
 # `-turbulent` parts, the same steady force with light Dryden turbulence added (the `wind:`
 # section: drag on, MIL-F-8785C light at low altitude; the controller is told neither), on
-# the exact state and at the goal's 100 ms GNSS delay.
+# the exact state and at the goal's 100 ms GNSS delay, with 180 s to fly (drag on the 1 N
+# box slows the missions: at 90 s most ran out of time a waypoint short).
 name: sensing
 description: >-
   Sensors, latency and offset-free MPC on random worlds: both plants, ideal sensors
@@ -30,13 +31,17 @@ parts:
       controller.disturbance_model: [none, estimated]
   - name: ideal-turbulent
     description: ideal sensors, the exact state, light turbulence beside the steady force
-    set: [wind.turbulence.intensity=light]
+    set: [wind.turbulence.intensity=light, simulation.max_time=180]
     grid:
       plant: [point-mass, quadrotor]
       controller.disturbance_model: [none, estimated]
   - name: px4-turbulent
     description: px4-defaults sensors, the Kalman filter, light turbulence beside the steady force
-    set: [sensors.preset=px4-defaults, controller.estimator=kalman, wind.turbulence.intensity=light]
+    set:
+      - sensors.preset=px4-defaults
+      - controller.estimator=kalman
+      - wind.turbulence.intensity=light
+      - simulation.max_time=180
     run_name: "{part}-{plant}-d{sensors.gnss.delay_s:g}-{controller.disturbance_model}-r{repeat}"
     grid:
       plant: [point-mass, quadrotor]
