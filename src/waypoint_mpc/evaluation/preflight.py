@@ -397,13 +397,7 @@ def check_scenario(scenario: Scenario) -> CheckReport:
         out.error(CheckCode.INVALID_VALUE, path, f"{short_repr(value)}: {reason}")
     if budget:
         return out.report()
-    # --- sensing (docs/method.md §13) ---
-    unfed = estimator_without_sensors(scenario)
-    if unfed is not None:
-        out.error(CheckCode.ESTIMATOR_WITHOUT_SENSORS, "controller.estimator", unfed)
-    unread = sensors_unread(scenario)
-    if unread is not None:
-        out.warning(CheckCode.SENSORS_UNREAD, "sensors", unread)
+    _check_sensing(out, scenario)
     mission = scenario.mission
     waypoints = np.array(mission.waypoints, dtype=float).reshape(-1, 3)
 
@@ -530,6 +524,16 @@ def check_scenario(scenario: Scenario) -> CheckReport:
                 "be met; check its coordinates (or remove it)",
             )
     return out.report()
+
+
+def _check_sensing(out: _Collector, scenario: Scenario) -> None:
+    """``estimator-without-sensors`` and ``sensors-unread`` (docs/method.md §13)."""
+    unfed = estimator_without_sensors(scenario)
+    if unfed is not None:
+        out.error(CheckCode.ESTIMATOR_WITHOUT_SENSORS, "controller.estimator", unfed)
+    unread = sensors_unread(scenario)
+    if unread is not None:
+        out.warning(CheckCode.SENSORS_UNREAD, "sensors", unread)
 
 
 def _build_obstacles(out: _Collector, scenario: Scenario) -> tuple[ObstacleSet, list[str]]:
