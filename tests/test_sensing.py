@@ -6,12 +6,18 @@ estimator's own verdict."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 import pytest
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.evaluation.estimation_report import (
+    NIS_DEGREES,
+    estimation_figures,
+    nis_bounds,
+)
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
 from waypoint_mpc.scenarios.problems import ScenarioError
@@ -21,6 +27,7 @@ from waypoint_mpc.simulation import (
     ExitStatus,
     SensingConfig,
     SimulationConfig,
+    estimator_settings_for,
     simulate,
 )
 from waypoint_mpc.vehicles.base import FlightSegment
@@ -165,10 +172,15 @@ def test_without_sensing_the_run_is_the_exact_loop_and_a_command_delay_shifts_it
     np.testing.assert_allclose(a[2:], r.accelerations[:-2], atol=1e-9)
 
 
-def steady_offset(s: Scenario) -> tuple[float, float]:
+def steady_offset(s: Scenario, sensing: SensingConfig | None = None) -> tuple[float, float]:
     """(the mean x offset [m] of the state the controller was given, the true one), over
-    the last 30 s of a 40 s hover."""
-    r = run_scenario(s).result
+    the last 30 s of a 40 s hover (``sensing``: in place of the scenario's)."""
+    if sensing is None:
+        r = run_scenario(s).result
+    else:
+        r = simulate(
+            s.build_controller(), s.build_plant(), s.build_simulation_config(), sensing=sensing
+        )
     given = r.positions if r.estimation is None else r.estimation.positions
     return float(np.mean(given[100:-1, 0]) - WAYPOINT[0]), float(
         np.mean(r.positions[100:, 0]) - WAYPOINT[0]
@@ -176,21 +188,33 @@ def steady_offset(s: Scenario) -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
-def test_a_constant_force_leaves_an_offset_without_the_disturbance_model_and_none_with_it(
+def test_a_constant_force_is_held_with_either_model_and_a_spiky_estimate_needs_the_model(
     plant: str,
 ) -> None:
-    """0.5 N on 1 kg, px4-defaults sensors, the Kalman estimator (seeded). Without the
-    model the MPC reads the disturbance from the last increment of a noisy estimate, whose
-    spikes saturate the 1 m/s^2 horizontal box on one side more than the other: the
-    estimate is held ~0.2-0.3 m downwind. With it the estimate is held at the waypoint
-    (the mean of 300 samples correlated over ~1 s: its sigma is ~0.05 m, so 0.08 m bounds
-    it). On the exact state both are offset-free (the incremental model), the observer's
-    within 1 mm."""
+    """0.5 N on 1 kg, px4-defaults sensors, the Kalman estimator (seeded). The estimate is
+    held at the waypoint with and without the model (the mean of 300 samples correlated
+    over ~1 s: its sigma is ~0.05 m, so 0.08 m bounds it). A filter tuned with q_v = 0.3
+    (the attitude lag counted as unmodelled, method.md §13.2) gives a spiky estimate:
+    without the model the MPC reads the disturbance from its last increment, whose spikes
+    saturate the 1 m/s^2 horizontal box on one side more than the other, and the estimate
+    is held ~0.2 m downwind; with it, at the waypoint. On the exact state both are
+    offset-free (the incremental model), the observer's within 1 mm."""
     sensed = ("sensors.preset=px4-defaults", "controller.estimator=kalman", f"plant={plant}")
-    none, _ = steady_offset(scenario(HOVER, *sensed))
-    held, true = steady_offset(scenario(HOVER, *sensed, "controller.disturbance_model=estimated"))
-    assert none > 0.15 and abs(held) < 0.08, (none, held)
+    plain = scenario(HOVER, *sensed)
+    modelled = scenario(HOVER, *sensed, "controller.disturbance_model=estimated")
+    none, _ = steady_offset(plain)
+    held, true = steady_offset(modelled)
+    assert abs(none) < 0.08 and abs(held) < 0.08, (none, held)
     assert abs(true) < 0.15  # what is left is the estimate's own error (GNSS noise)
+    spiky: list[float] = []
+    for s in (plain, modelled):
+        sensing = s.build_sensing()
+        assert sensing is not None and sensing.sensors is not None
+        settings = dataclasses.replace(
+            estimator_settings_for(sensing.sensors), unmodelled_acceleration_density=0.3
+        )
+        spiky.append(steady_offset(s, dataclasses.replace(sensing, estimator_settings=settings))[0])
+    assert spiky[0] > 0.15 and abs(spiky[1]) < 0.08, spiky
     _, exact = steady_offset(
         scenario(
             HOVER,
@@ -246,7 +270,7 @@ def test_a_sensed_run_logs_estimate_measurement_and_truth_and_sums_them_up() -> 
     assert summary["estimation_error_rms_m"] == pytest.approx(
         float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
     )
-    assert summary["innovations_consistent"] in (True, False) and summary["nis_mean"] > 0
+    assert summary["innovations_consistent"] is True and summary["nis_mean"] > 0
     assert summary["tracking_error_rms_m"] > 0
     # A run on the exact state has no sensing figures.
     plain = run_scenario(scenario(HOVER, "simulation.max_time=1")).summary.to_dict()
@@ -264,8 +288,8 @@ def test_the_sensing_spec_plans_its_cells_and_its_report_gives_the_errors() -> N
     from waypoint_mpc.experiments.sweeps.report import ReportInfo, sweep_report_markdown
 
     plan = load_plan("sensing", check=False)
-    assert [p.name for p in plan.parts] == ["ideal", "px4"]
-    assert len(plan.runs) == 10 * (2 * 2 + 2 * 4 * 2)
+    assert [p.name for p in plan.parts] == ["ideal", "px4", "ideal-turbulent", "px4-turbulent"]
+    assert len(plan.runs) == 10 * (2 * 2 + 2 * 4 * 2 + 2 * 2 + 2 * 2)
     # Two sensed runs of one cell: the report gives the median errors beside the rate.
     rows = [
         {
@@ -288,3 +312,112 @@ def test_the_sensing_spec_plans_its_cells_and_its_report_gives_the_errors() -> N
     report = sweep_report_markdown(plan, rows, info, {})
     assert "## Tracking and estimation error by parameter" in report
     assert "| `px4` | 0.1 | 2 | 50.0 % (9.5\N{EN DASH}90.5) | 0.3 | 0.1 |" in report
+
+
+def test_the_nis_bound_is_the_two_sided_chi2_interval_of_the_summed_fixes() -> None:
+    """Wilson-Hilferty's chi^2 quantiles (k (1 - 2/(9k) + z sqrt(2/(9k)))^3, z = -+1.96),
+    to 0.1 % at k = 6 n = 600: a mean NIS over 100 fixes within [5.34, 6.70]."""
+    lo, hi = nis_bounds(100)
+    k, z = 600, 1.959964
+    for bound, sign in ((lo, -1.0), (hi, 1.0)):
+        wilson = k * (1 - 2 / (9 * k) + sign * z * np.sqrt(2 / (9 * k))) ** 3
+        assert bound == pytest.approx(wilson, rel=1e-3)
+    assert 5.3 < lo / 100 < 5.4 and 6.65 < hi / 100 < 6.75
+
+
+@pytest.mark.parametrize("plant", ["point-mass", "quadrotor"])
+def test_the_filter_is_consistent_when_nominal_and_flagged_when_told_too_little_noise(
+    plant: str,
+) -> None:
+    """A 20 s hover in 0.5 N with px4-defaults (100 fixes, 110 ms late): the mean NIS lies
+    within its 95 % chi^2 bound (above) and close to the chi^2 mean of the GNSS noise
+    actually drawn (the independent answer: the filter's error adds to the innovation what
+    its variance adds to S, 4-10 % of the sensors'; measured 0.99 and 0.96), whereas a
+    filter told GNSS noise 10 times smaller than the sensors' is flagged (NIS ~100 times
+    its mean)."""
+    s = scenario(
+        HOVER,
+        f"plant={plant}",
+        "sensors.preset=px4-defaults",
+        "controller.estimator=kalman",
+        "simulation.max_time=20",
+    )
+    sensing = s.build_sensing()
+    assert sensing is not None and sensing.sensors is not None
+    outcome, drawn = run_reading_the_noise(s)
+    nominal = estimation_figures(outcome.result)
+    assert nominal.innovations_consistent is True, nominal
+    assert nominal.nis_mean is not None and 0.85 < nominal.nis_mean / drawn < 1.15
+    told = estimator_settings_for(sensing.sensors)
+    mistuned = dataclasses.replace(
+        sensing,
+        estimator_settings=dataclasses.replace(
+            told,
+            gnss_position_sigma_m=told.gnss_position_sigma_m / 10,
+            gnss_velocity_sigma_mps=told.gnss_velocity_sigma_mps / 10,
+        ),
+    )
+    result = simulate(
+        s.build_controller(), s.build_plant(), s.build_simulation_config(), sensing=mistuned
+    )
+    flagged = estimation_figures(result)
+    assert flagged.innovations_consistent is False and flagged.nis_mean is not None
+    assert flagged.nis_mean > 20 * NIS_DEGREES
+
+
+def run_reading_the_noise(s: Scenario) -> tuple[Any, float]:
+    """The run of ``s``, and the mean over its fixes of the chi^2 of the GNSS noise the
+    sensors drew (fix minus truth, scaled by the sensors' sigmas)."""
+    drawn: list[np.ndarray] = []
+    read = SensorSimulator.read
+
+    def reading(self: SensorSimulator, start: float, v0: np.ndarray, segment: Any) -> Any:
+        readings = read(self, start, v0, segment)
+        at = self._fix_index(start, segment.times)
+        g = self.suite.gnss
+        drawn.append(
+            np.sum(((readings.fix_positions - segment.positions[at]) / g.position_noise_m) ** 2, 1)
+            + np.sum(
+                ((readings.fix_velocities - segment.velocities[at]) / g.velocity_noise_mps) ** 2,
+                1,
+            )
+        )
+        return readings
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(SensorSimulator, "read", reading)
+        outcome = run_scenario(s)
+    return outcome, float(np.mean(np.concatenate(drawn)))
+
+
+def test_a_sensed_run_flies_in_turbulence_and_logs_and_draws_both() -> None:
+    """Sensors and wind together (the sensing spec's turbulent cells): light Dryden
+    turbulence beside the constant force, px4-defaults on the Kalman filter with the
+    disturbance model; the run holds the hover, and its table and figure carry both."""
+    from waypoint_mpc.reports.run_figure import build_run_png
+
+    s = scenario(
+        HOVER,
+        "sensors.preset=px4-defaults",
+        "controller.estimator=kalman",
+        "controller.disturbance_model=estimated",
+        "wind.turbulence.intensity=light",
+        "simulation.max_time=10",
+    )
+    outcome = run_scenario(s)
+    assert outcome.summary.passed, outcome.summary.verdict_message
+    table = outcome.result.table()
+    assert {"x_est_m", "dist_x_est_mps2", "x_gnss_m", "wind_x_mps", "wind_z_mps"} <= set(table)
+    assert np.std(table["wind_x_mps"]) > 0.05  # turbulent, not still air
+    fig: Any = build_run_png(
+        outcome.result, outcome.mission, outcome.obstacles, outcome.acceleration_box, "t"
+    )
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[-2:] == ["position against the truth", "wind at the vehicle (ground frame)"]
+    pytest.importorskip("plotly")
+    from waypoint_mpc.reports.interactive import build_interactive_figure
+
+    traces = {t.name: t for t in build_interactive_figure(outcome, max_frames=5).data}
+    assert {"estimate (kalman)", "wind w_x"} <= set(traces)
+    e = outcome.result.estimation
+    assert e is not None and np.array_equal(traces["estimate (kalman)"].x, e.positions[:, 0])
