@@ -1,13 +1,20 @@
-"""Shared fixtures: recorded QPs from real closed-loop runs, and a second QP solver."""
+"""Shared fixtures: recorded QPs from real closed-loop runs, a second QP solver, and one
+real local Dask cluster for the session."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
+from waypoint_mpc.experiments.sweeps.executors import (
+    Executor,
+    open_executor,
+    reusing_local_cluster,
+)
 from waypoint_mpc.guidance.controller import StepDiagnostics
 from waypoint_mpc.guidance.qp import GuidanceQP
 from waypoint_mpc.scenarios.loading import load_scenario
@@ -65,6 +72,29 @@ def planned_outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
     path = tmp_path_factory.mktemp("scenario") / "planned.yaml"
     path.write_text(PLANNED_SCENARIO_YAML)
     return run_scenario(load_scenario(str(path)))
+
+
+CLUSTER_WORKERS = 2
+"""Worker processes of the session's local cluster: what the commands start by default on
+a 2-core machine, and what the tests ask for with ``workers=2``."""
+
+
+@pytest.fixture(scope="session")
+def local_cluster() -> Iterator[Executor]:
+    """A local Dask cluster started as every command starts one (``open_executor``: a
+    scheduler and 2 worker processes on localhost, warmed up), once per test session. The
+    tests that start, stop or interrupt a cluster start their own; the others borrow this
+    one (``reused_cluster``) instead of paying 5-10 s of start-up each."""
+    with open_executor(workers=CLUSTER_WORKERS) as executor:
+        yield executor
+
+
+@pytest.fixture
+def reused_cluster(local_cluster: Executor) -> Iterator[Executor]:
+    """Within the test, every call that would start a local cluster of 2 workers
+    (``reproduce``, ``campaign``, ``sweep``, in-process) flies on ``local_cluster``."""
+    with reusing_local_cluster(local_cluster, CLUSTER_WORKERS):
+        yield local_cluster
 
 
 @dataclass

@@ -48,8 +48,8 @@ def refused(tmp_path: Path, scenario: str, *sets: str, names: tuple[str, ...] = 
         message = flat(result.stderr)
         assert message.startswith("error:"), message
         assert "Traceback" not in result.output
-        for name in names:
-            assert name in message, (name, message)
+        for name in names:  # rich may break a long path anywhere, even inside a word
+            assert "".join(name.split()) in "".join(message.split()), (name, message)
         messages.append(message)
     assert not (tmp_path / "results").exists()
     assert not (tmp_path / "runs").exists()

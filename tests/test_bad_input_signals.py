@@ -21,6 +21,10 @@ import pytest
 from conftest import PLANNED_SCENARIO_YAML
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, enu_to_geodetic
 
+pytestmark = pytest.mark.xdist_group("test_bad_input_signals")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): its slow inputs (module
+fixture) are written once."""
+
 HOME = GeodeticOrigin(47.3977419, 8.545594, 488.0)
 STOP_WITHIN_S = 1.0
 """The promise (docs/cli.md, Option ranges); the tests allow a loaded machine twice that."""

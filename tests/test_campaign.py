@@ -40,6 +40,7 @@ def test_the_scenario_of_a_random_world_holds_that_world_exactly() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("reused_cluster")  # 2 workers: the session's cluster
 def test_a_campaign_is_the_same_whatever_the_workers() -> None:
     settings = CampaignSettings(missions=2, plants=("point-mass",))
     serial = fly_campaign(settings, workers=1)

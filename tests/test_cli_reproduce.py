@@ -27,6 +27,7 @@ def flat(text: str) -> str:
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("reused_cluster")  # 2 runs, 2 workers: the session's cluster
 def test_reproduce_writes_report_table_and_figures(tmp_path: Path) -> None:
     out = tmp_path / "study"
     result = invoke("--out", str(out), *QUICK)

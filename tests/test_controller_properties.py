@@ -23,6 +23,10 @@ from waypoint_mpc.guidance.controller import (
 )
 from waypoint_mpc.scenarios.loading import load_scenario
 
+pytestmark = pytest.mark.xdist_group("test_controller_properties")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): its recorded runs
+(module fixture, ~15 s) are flown once."""
+
 EXAMPLES = settings(
     max_examples=40,
     deadline=None,

@@ -4,9 +4,15 @@ The convention (stated for readers in docs/index.md, "Examples"):
 
 - A fenced block tagged ``bash`` in README.md or docs/*.md holds runnable examples, one
   command per line, no continuation lines; lines starting with ``#`` are comments.
-- Each command runs alone with ``bash -c`` in a fresh empty directory (so ``runs/`` lands
-  there), with this environment's ``waypoint-mpc`` and ``python`` first on PATH. A line may
-  end with ``# exit N``, the exit code it must return; without it, 0.
+- Each command runs alone in a fresh empty directory (so ``runs/`` lands there), with this
+  environment's ``waypoint-mpc`` and ``python`` first on PATH. A line may end with
+  ``# exit N``, the exit code it must return; without it, 0. A line of commands joined by
+  ``&&`` runs its ``waypoint-mpc`` commands (each with at most a ``> FILE`` for its stdout)
+  in this process, through the console script's own entry point (``cli.app``), and its
+  other commands with ``bash -c``, each as bash would in turn; any other line runs whole
+  with ``bash -c``. The commands are what the documents show; what a new process adds is
+  the package's import and the compiled kernels' load, 1-3 s a command, which the console
+  script's own tests (tests/test_cli.py, the signal tests) pay instead.
 - A block tagged ``python`` is one script; it must exit 0.
 - ``<!-- example: slow -->`` or ``<!-- example: skip -->`` on the line before a block keeps
   the test from running it (the whole study, benchmarks, the HTML page; package
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -27,6 +34,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
+
+from waypoint_mpc.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -194,26 +204,161 @@ def _tail(text: str, lines: int = 25) -> str:
 # --- the examples ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("example", RUNNABLE)
-def test_example(example: Example, tmp_path: Path) -> None:
-    if example.language == "bash":
-        argv = ["bash", "-c", example.text]
-    else:
-        script = tmp_path / "example.py"
-        script.write_text(example.text)
-        argv = [sys.executable, script.name]
-    assert (Path(sys.executable).parent / "waypoint-mpc").exists(), "install the package first"
+# --- running a line ------------------------------------------------------------------------
+
+OPERATORS = frozenset({"&&", "||", ";", "|", "&", "(", ")", "<", ">", ">>", "<<", "<&", ">&"})
+"""Tokens of bash's syntax the splitter below can meet (shlex's punctuation)."""
+
+
+def _expands(command: str) -> bool:
+    """Whether bash would expand something in ``command`` (a variable, a command, a glob
+    or ``~``, an escape) or read a comment: such a line runs whole in bash. Brackets are
+    left alone: bash matches ``[12,11,9]`` against file names, and none matches in a
+    fresh directory, so the word stays as written."""
+    single = double = False
+    for char in command:
+        if char == "'" and not double:
+            single = not single
+        elif char == '"' and not single:
+            double = not double
+        elif not single and (char in "$`\\" or (not double and char in "*?~#")):
+            return True
+    return False
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One command of an ``&&`` chain: ``waypoint-mpc`` arguments run in this process (with
+    ``stdout_to``, the file its stdout is written to), or ``shell`` text for ``bash -c``."""
+
+    arguments: tuple[str, ...] = ()
+    stdout_to: str | None = None
+    shell: str | None = None
+
+
+def chain(text: str) -> list[Step] | None:
+    """The steps of a line of commands joined by ``&&``, or None when the line must run
+    whole in bash (other operators between commands, a ``waypoint-mpc`` command with a
+    redirection other than a final ``> FILE``, expansions, or unbalanced quotes)."""
+    command = _EXIT.sub("", text).strip()
+    if _expands(command):
+        return None
+    lexer = shlex.shlex(command, posix=True, punctuation_chars=True)
+    lexer.whitespace_split = True
+    lexer.commenters = ""
+    try:
+        tokens = list(lexer)
+    except ValueError:  # unbalanced quotes
+        return None
+    segments: list[list[str]] = [[]]
+    for token in tokens:
+        if token == "&&":
+            segments.append([])
+        else:
+            segments[-1].append(token)
+    steps = []
+    for words in segments:
+        operators = [w for w in words if w in OPERATORS]
+        if not words or any(w in ("||", ";", "&", "(", ")") for w in operators):
+            return None
+        if words[0] != "waypoint-mpc":
+            steps.append(
+                Step(shell=" ".join(w if w in OPERATORS else shlex.quote(w) for w in words))
+            )
+        elif not operators:
+            steps.append(Step(arguments=tuple(words[1:])))
+        elif operators == [">"] and len(words) > 3 and words[-2] == ">":
+            steps.append(Step(arguments=tuple(words[1:-2]), stdout_to=words[-1]))
+        else:
+            return None
+    return steps
+
+
+@dataclass(frozen=True, slots=True)
+class Finished:
+    exit_code: int
+    stdout: str
+    stderr: str
+
+
+def _bash(text: str, folder: Path) -> Finished:
     done = subprocess.run(
-        argv,
-        cwd=tmp_path,
+        ["bash", "-c", text],
+        cwd=folder,
         env=_environment(),
         capture_output=True,
         text=True,
         timeout=TIMEOUT_S,
         check=False,
     )
-    assert done.returncode == example.exit_code, (
-        f"{example.name}: exit code {done.returncode}, the document says "
+    return Finished(done.returncode, done.stdout, done.stderr)
+
+
+def _in_process(step: Step, folder: Path, monkeypatch: pytest.MonkeyPatch) -> Finished:
+    """``waypoint-mpc ARGS [> FILE]`` through ``cli.app`` with ``folder`` as the working
+    directory. An exception the command let through fails the test (a process would end
+    with a traceback), whatever exit code the document gives."""
+    with monkeypatch.context() as patch:
+        patch.chdir(folder)
+        result = CliRunner().invoke(app, list(step.arguments))
+    if step.stdout_to is not None:
+        (folder / step.stdout_to).write_bytes(result.stdout_bytes)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise AssertionError(
+            f"waypoint-mpc {shlex.join(step.arguments)} raised "
+            f"{type(result.exception).__name__}: {result.exception}"
+        ) from result.exception
+    return Finished(result.exit_code, result.stdout, result.stderr)
+
+
+def run_line(text: str, folder: Path, monkeypatch: pytest.MonkeyPatch) -> Finished:
+    """Run one line of a ``bash`` block as bash would, the exit code of the first command
+    of an ``&&`` chain that fails (or of the last)."""
+    steps = chain(text)
+    if steps is None:
+        return _bash(text, folder)
+    finished = Finished(0, "", "")
+    for step in steps:
+        if step.shell is not None:
+            finished = _bash(step.shell, folder)
+        else:
+            finished = _in_process(step, folder, monkeypatch)
+        if finished.exit_code != 0:
+            break
+    return finished
+
+
+STARTS_A_CLUSTER = re.compile(r"waypoint-mpc\s+(reproduce|campaign|sweep)\b")
+"""Commands that fly on a local Dask cluster: in this process they borrow the session's."""
+
+
+@pytest.mark.parametrize("example", RUNNABLE)
+def test_example(
+    example: Example,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    request: pytest.FixtureRequest,
+) -> None:
+    assert (Path(sys.executable).parent / "waypoint-mpc").exists(), "install the package first"
+    if example.language == "bash" and STARTS_A_CLUSTER.search(example.text):
+        request.getfixturevalue("reused_cluster")
+    if example.language == "bash":
+        done = run_line(example.text, tmp_path, monkeypatch)
+    else:
+        script = tmp_path / "example.py"
+        script.write_text(example.text)
+        process = subprocess.run(
+            [sys.executable, script.name],
+            cwd=tmp_path,
+            env=_environment(),
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT_S,
+            check=False,
+        )
+        done = Finished(process.returncode, process.stdout, process.stderr)
+    assert done.exit_code == example.exit_code, (
+        f"{example.name}: exit code {done.exit_code}, the document says "
         f"{example.exit_code}\n$ {example.text}\n--- stdout\n{_tail(done.stdout)}"
         f"\n--- stderr\n{_tail(done.stderr)}"
     )

@@ -35,6 +35,10 @@ from waypoint_mpc.reports.interactive import (
 from waypoint_mpc.reports.run_folder import RESULT_FILES, write_outputs
 from waypoint_mpc.world.polytope import Polytope
 
+pytestmark = pytest.mark.xdist_group("test_interactive")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): its pages and the
+browser (module fixtures) are made once."""
+
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 CHROMIUM = "/usr/bin/chromium"
 REQUIRE_BROWSER = os.environ.get("WAYPOINT_MPC_REQUIRE_BROWSER") == "1"

@@ -629,7 +629,8 @@ def test_run_and_check_refuse_a_bad_file_with_exit_2_and_write_nothing(tmp_path:
         assert result.exit_code == EXIT_BAD_INPUT, result.output
         message = " ".join(result.stderr.split())
         assert message.startswith("error:") and "Traceback" not in result.output
-        assert str(path) in message and "box_min: shape (3, 2), expected (n, 3)" in message
+        assert "box_min: shape (3, 2), expected (n, 3)" in message
+        assert str(path) in "".join(message.split())  # rich may break a long path anywhere
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
 
 

@@ -13,12 +13,18 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import CLUSTER_WORKERS
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.experiments.study import CSV_COLUMNS, StudyReport, check_study_dir, reproduce
 from waypoint_mpc.experiments.study_figures import command_difference, inside_mask, split_path
 from waypoint_mpc.experiments.study_runs import Family, RunRecord, StudyRun, select_runs, study_runs
+from waypoint_mpc.experiments.sweeps.executors import Executor, reusing_local_cluster
 from waypoint_mpc.scenarios.sections import PlantKind
 from waypoint_mpc.world.polytope import Polytope
+
+pytestmark = pytest.mark.xdist_group("test_study")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): the reduced study
+(module fixture, ~20 s) is flown once."""
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -35,9 +41,11 @@ FIGURES = ("a1-xy", "a2-xz", "b-paths-3d", "b-commands", "b-command-difference")
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory: pytest.TempPathFactory) -> StudyReport:
+def study(tmp_path_factory: pytest.TempPathFactory, local_cluster: Executor) -> StudyReport:
+    """The reduced study on 2 workers: the session's local cluster (conftest)."""
     out = tmp_path_factory.mktemp("study") / "reproduce"
-    return reproduce(out, plant=PlantKind.POINT_MASS, runs=REDUCED, workers=2)
+    with reusing_local_cluster(local_cluster, CLUSTER_WORKERS):
+        return reproduce(out, plant=PlantKind.POINT_MASS, runs=REDUCED, workers=2)
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:

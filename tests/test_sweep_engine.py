@@ -1,4 +1,4 @@
-"""Sweeps flown on real Dask clusters: a LocalCluster (shared by the module), ``dask
+"""Sweeps flown on real Dask clusters: a LocalCluster (the session's, conftest), ``dask
 scheduler`` + ``dask worker`` processes on localhost giving the same results, a run that
 raises (an error row, the sweep goes on), resume after an interruption and after the spec
 grew, and the command line end to end. Tiny point-mass missions (2 s of flight)."""
@@ -23,10 +23,22 @@ import yaml
 from typer.testing import CliRunner
 
 from waypoint_mpc.cli import EXIT_BAD_INPUT, app
-from waypoint_mpc.experiments.sweeps.executors import Executor, open_executor
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.experiments.sweeps import executors
+from waypoint_mpc.experiments.sweeps.executors import (
+    Executor,
+    SerialExecutor,
+    Task,
+    open_executor,
+    reusing_local_cluster,
+)
 from waypoint_mpc.experiments.sweeps.plan import SweepPlan, load_plan
 from waypoint_mpc.experiments.sweeps.rows import TIMING_COLUMNS
 from waypoint_mpc.experiments.sweeps.runner import run_sweep
+
+pytestmark = pytest.mark.xdist_group("test_sweep_engine")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): the reference sweep
+(module fixture) is flown once."""
 
 SPEC: dict[str, Any] = {
     "name": "tiny",
@@ -77,9 +89,9 @@ def reproducible(path: Path) -> list[dict[str, Any]]:
 
 
 @pytest.fixture(scope="module")
-def local() -> Iterator[Executor]:
-    with open_executor(workers=2) as executor:
-        yield executor
+def local(local_cluster: Executor) -> Executor:
+    """The session's local cluster (conftest): 2 worker processes."""
+    return local_cluster
 
 
 @pytest.fixture(scope="module")
@@ -311,6 +323,29 @@ def test_an_unreachable_scheduler_is_refused_at_once_with_its_address(tmp_path: 
     assert address in " ".join(result.stderr.split())
     assert time.monotonic() - started < 10
     assert not (tmp_path / "out").exists()
+
+
+def test_a_lent_cluster_serves_only_requests_of_its_own_size_and_stays_open() -> None:
+    """``reusing_local_cluster``: the executor lent for 5 workers (here one that runs in
+    this process, so no cluster starts) is what ``open_executor`` gives for 5 local
+    workers, and it still works after the block; a scheduler address, one worker in this
+    process and the end of the loan are served as without it."""
+    lent = SerialExecutor()
+    double: Task = ("double", lambda x: 2 * x, (21,))
+    with reusing_local_cluster(lent, 5):
+        with open_executor(workers=5) as executor:
+            assert executor is lent
+        assert list(lent.submit([double])) == [("double", 42)]
+        with open_executor(workers=1, serial_if_one=True) as executor:
+            assert executor is not lent
+        with (
+            pytest.raises(ConfigError, match="cannot reach"),
+            open_executor("tcp://127.0.0.1:9"),
+        ):
+            pass
+    with pytest.raises(ConfigError, match="--workers"), open_executor(workers=0):
+        pass
+    assert not executors._REUSED
 
 
 @pytest.mark.slow

@@ -17,6 +17,10 @@ outlives it:
 - an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
   address, as is one without workers, and a listener that accepts the connection but never
   answers as a scheduler (the client's start-up runs under that deadline, in a thread).
+
+Inside :func:`reusing_local_cluster`, a call that would start a local cluster of as many
+workers as one already open gets that one instead and leaves it open (the test suite starts
+one real cluster for its in-process commands instead of one per command).
 """
 
 from __future__ import annotations
@@ -342,6 +346,24 @@ def _signals_held() -> Iterator[None]:
                 raise KeyboardInterrupt
 
 
+_REUSED: list[tuple[int, Executor]] = []
+"""The local clusters :func:`reusing_local_cluster` lends, innermost last."""
+
+
+@contextlib.contextmanager
+def reusing_local_cluster(executor: Executor, workers: int) -> Iterator[None]:
+    """Within the block, :func:`open_executor` gives ``executor`` (a local cluster of
+    ``workers`` processes that the caller keeps open, e.g. from ``open_executor(workers=
+    workers)``) wherever it would start a local cluster of ``workers`` processes, and
+    closes nothing of it; other requests (another count, a scheduler, one worker in this
+    process) are served as always."""
+    _REUSED.append((workers, executor))
+    try:
+        yield
+    finally:
+        _REUSED.remove((workers, executor))
+
+
 @contextlib.contextmanager
 def open_executor(
     scheduler: str | None = None,
@@ -369,6 +391,10 @@ def open_executor(
     count = workers if workers is not None else default_workers()
     if scheduler is None and count == 1 and serial_if_one:
         yield SerialExecutor()
+        return
+    lent = [e for n, e in _REUSED if n == count]
+    if scheduler is None and lent:
+        yield lent[-1]
         return
     dd = _distributed()
     cluster: Any = None
