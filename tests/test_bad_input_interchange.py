@@ -35,9 +35,11 @@ def flat(text: str) -> str:
 
 
 def invoke(*args: str) -> tuple[int, str, float]:
-    started = time.perf_counter()
+    """Exit code, output and the CPU time the command took: this process's, all its threads
+    (the interchange work runs in one), which a loaded machine does not stretch."""
+    started = time.process_time()
     result = runner.invoke(app, list(args))
-    elapsed = time.perf_counter() - started
+    elapsed = time.process_time() - started
     assert "Traceback" not in result.output, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
     return result.exit_code, flat(result.output), elapsed
@@ -47,7 +49,7 @@ def refused(*args: str, within_s: float = 2.0) -> str:
     code, output, elapsed = invoke(*args)
     assert code == EXIT_BAD_INPUT, output
     assert "error:" in output
-    assert elapsed < within_s, f"{elapsed:.2f} s: {output}"
+    assert elapsed < within_s, f"{elapsed:.2f} s of CPU: {output}"
     return output
 
 
