@@ -74,6 +74,20 @@ def planned_outcome(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
     return run_scenario(load_scenario(str(path)))
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """On an empty numba cache (a fresh clone, as CI has), compile the kernels once, in two
+    processes at once, before any test or xdist worker starts (tests/kernel_warmup.py)."""
+    import kernel_warmup
+
+    if hasattr(session.config, "workerinput") or not kernel_warmup.cache_is_empty():
+        return  # an xdist worker (the controller did it), or kernels already cached
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.write_line("numba's cache is empty: compiling the kernels first (~1 min)")
+    for process in kernel_warmup.start_all():
+        process.wait()  # a failure shows again in the tests that use those kernels
+
+
 CLUSTER_WORKERS = 2
 """Worker processes of the session's local cluster: what the commands start by default on
 a 2-core machine, and what the tests ask for with ``workers=2``."""

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_process import wait_until_working
 from conftest import PLANNED_SCENARIO_YAML
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, enu_to_geodetic
 
@@ -98,32 +99,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 INTO_THE_WORK_S = 1.0
 """How long after a command has started its work the signal is sent [s] (the work then
-takes minutes)."""
-
-
-def _catches_sigterm(pid: int) -> bool | None:
-    """Whether process ``pid`` has a SIGTERM handler of its own (Linux: ``SigCgt`` in
-    /proc/PID/status); None where that cannot be read."""
-    try:
-        status = Path(f"/proc/{pid}/status").read_text()
-    except OSError:
-        return None
-    for line in status.splitlines():
-        if line.startswith("SigCgt:"):
-            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
-    return None
-
-
-def wait_until_working(process: subprocess.Popen[str], timeout: float = 60.0) -> None:
-    """Until the command is ``INTO_THE_WORK_S`` into its work: the CLI installs its SIGTERM
-    handler once its imports are done, as the work begins (``cli._interruptible``), so a
-    signal sent after that meets the work, however long the imports took on a loaded
-    machine. Where /proc cannot tell, 6 s (imports done on any machine this runs on)."""
-    deadline = time.monotonic() + timeout
-    while (catches := _catches_sigterm(process.pid)) is False and process.poll() is None:
-        assert time.monotonic() < deadline, "the command never started its work"
-        time.sleep(0.02)
-    time.sleep(6.0 if catches is None else INTO_THE_WORK_S)
+takes minutes); where that cannot be seen, 6 s after the start (imports done)."""
 
 
 def command_line(command: str, inputs: dict[str, Path], out: Path) -> list[str]:
@@ -163,7 +139,7 @@ def test_a_signal_stops_a_long_interchange_command_within_a_second(
         text=True,
         env=dict(os.environ, MPLBACKEND="Agg"),
     )
-    wait_until_working(process)
+    wait_until_working(process, then_s=INTO_THE_WORK_S, otherwise_s=6.0)
     assert process.poll() is None, process.communicate()
     sent = time.monotonic()
     process.send_signal(signum)

@@ -14,6 +14,7 @@ from pathlib import Path
 import psutil
 import pytest
 
+from cli_process import wait_until_working
 from conftest import SHORT_SCENARIO_YAML as SHORT
 
 # A mission that never settles: the flight goes on for minutes unless interrupted.
@@ -49,7 +50,9 @@ def test_a_signal_mid_flight_exits_cleanly_and_leaves_nothing(
         text=True,
         env=dict(os.environ, MPLBACKEND="Agg"),
     )
-    time.sleep(4.0)  # imports, the pre-flight check and the warm-up are done by then
+    # Imports done (the command's SIGTERM handler is in place), then the pre-flight check
+    # and the warm-up (a fraction of a second with the kernels cached): mid-flight.
+    wait_until_working(process, then_s=1.5, otherwise_s=4.0)
     assert process.poll() is None, process.communicate()
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)

@@ -349,6 +349,19 @@ def test_a_lent_cluster_serves_only_requests_of_its_own_size_and_stays_open() ->
 
 
 @pytest.mark.slow
+def test_a_lent_cluster_works_in_the_borrowers_directory(
+    local: Executor, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """As the workers of a cluster the borrower started would (they start in its working
+    directory): relative paths given to tasks mean the same on both sides."""
+    monkeypatch.chdir(tmp_path)
+    with reusing_local_cluster(local, 2), open_executor(workers=2) as executor:
+        assert executor is local
+        where = [found for _, found in executor.submit([("cwd", os.getcwd, ())] * 4)]
+    assert where == [str(tmp_path)] * 4
+
+
+@pytest.mark.slow
 def test_the_command_flies_a_sweep_on_a_local_cluster(tmp_path: Path) -> None:
     small = {**RAISES, "grid": {"controller.horizon": [20], "controller.control_horizon": [5, 20]}}
     spec = write(tmp_path, small)

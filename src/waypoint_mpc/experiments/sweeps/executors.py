@@ -19,8 +19,9 @@ outlives it:
   answers as a scheduler (the client's start-up runs under that deadline, in a thread).
 
 Inside :func:`reusing_local_cluster`, a call that would start a local cluster of as many
-workers as one already open gets that one instead and leaves it open (the test suite starts
-one real cluster for its in-process commands instead of one per command).
+workers as one already open gets that one instead (its workers moved to the caller's
+working directory) and leaves it open: the test suite starts one real cluster for its
+in-process commands instead of one per command.
 """
 
 from __future__ import annotations
@@ -354,9 +355,10 @@ _REUSED: list[tuple[int, Executor]] = []
 def reusing_local_cluster(executor: Executor, workers: int) -> Iterator[None]:
     """Within the block, :func:`open_executor` gives ``executor`` (a local cluster of
     ``workers`` processes that the caller keeps open, e.g. from ``open_executor(workers=
-    workers)``) wherever it would start a local cluster of ``workers`` processes, and
-    closes nothing of it; other requests (another count, a scheduler, one worker in this
-    process) are served as always."""
+    workers)``) wherever it would start a local cluster of ``workers`` processes, with its
+    workers moved to the caller's working directory, and closes nothing of it; other
+    requests (another count, a scheduler, one worker in this process) are served as
+    always."""
     _REUSED.append((workers, executor))
     try:
         yield
@@ -394,6 +396,10 @@ def open_executor(
         return
     lent = [e for n, e in _REUSED if n == count]
     if scheduler is None and lent:
+        if isinstance(lent[-1], DaskExecutor):
+            # Its workers then resolve relative paths as a cluster started here would (its
+            # worker processes start in this directory).
+            lent[-1].client.run(os.chdir, os.getcwd())
         yield lent[-1]
         return
     dd = _distributed()

@@ -1,0 +1,84 @@
+"""Fill numba's disk cache before the tests start, in two processes at once, when it is empty
+(a fresh clone, as CI has): otherwise each pytest-xdist worker and each worker of the
+session's Dask cluster compiles the same kernels at the same time on first use (about 80 s
+of CPU each on a 2-core machine). Each part compiles a disjoint share of the kernels.
+
+``python tests/kernel_warmup.py PART`` compiles one part; conftest.py starts both.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+PARTS = ("face-corridor-quadrotor", "separating-and-planner")
+
+
+def cache_is_empty() -> bool:
+    """No numba cache index for any of the package's functions where numba keeps them
+    (``NUMBA_CACHE_DIR``, or ``__pycache__`` beside the sources)."""
+    import waypoint_mpc
+
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    where = Path(root) if root else Path(waypoint_mpc.__file__).parent
+    return next(where.rglob("*.nbi"), None) is None
+
+
+def _fly_one_period(name: str, plant: str) -> None:
+    from waypoint_mpc.evaluation.runs import warm_up
+    from waypoint_mpc.scenarios.loading import load_scenario
+    from waypoint_mpc.scenarios.routes import flight_plan
+
+    scenario = load_scenario(name, [f"plant={plant}"])
+    warm_up(scenario, flight_plan(scenario))
+
+
+def warm_face_corridor_quadrotor() -> None:
+    """The face rule's step kernel (the study's scenarios), the corridor rule's, and the
+    quadrotor's flight loop."""
+    from waypoint_mpc.experiments.bench.avoidance import leg_corridors
+    from waypoint_mpc.guidance.avoidance import AvoidanceMode
+    from waypoint_mpc.guidance.controller import GuidanceController
+    from waypoint_mpc.scenarios.loading import load_scenario
+
+    _fly_one_period("thesis-a2", "quadrotor")
+    _fly_one_period("thesis-a2", "point-mass")
+    roof = load_scenario("roof-inspection", ["plant=point-mass"])
+    mission, obstacles = roof.build_mission(), roof.build_obstacles()
+    config = dataclasses.replace(roof.build_controller_config(), avoidance=AvoidanceMode.CORRIDOR)
+    controller = GuidanceController(
+        config, mission, obstacles, corridors=leg_corridors(mission, obstacles)
+    )
+    controller.step(mission.waypoints[0], np.zeros(3))
+
+
+def warm_separating_and_planner() -> None:
+    """The planner's search and grid kernels, the separating rule's step kernel (the
+    default), and the path kernels of the pre-flight check and of a run's analysis."""
+    from waypoint_mpc.evaluation.preflight import check_scenario
+    from waypoint_mpc.evaluation.runs import run_scenario
+    from waypoint_mpc.scenarios.loading import load_scenario
+
+    _fly_one_period("city-inspection", "point-mass")
+    check_scenario(load_scenario("city-inspection", ["plant=point-mass"]))
+    run_scenario(load_scenario("thesis-a1", ["plant=point-mass", "simulation.max_time=2"]))
+
+
+def start_all() -> list[subprocess.Popen[bytes]]:
+    """Both parts, each in a process of its own (they run while the caller goes on)."""
+    return [
+        subprocess.Popen([sys.executable, __file__, part], stdout=subprocess.DEVNULL)
+        for part in PARTS
+    ]
+
+
+if __name__ == "__main__":
+    {
+        "face-corridor-quadrotor": warm_face_corridor_quadrotor,
+        "separating-and-planner": warm_separating_and_planner,
+    }[sys.argv[1]]()
