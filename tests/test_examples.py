@@ -281,9 +281,10 @@ class Finished:
     stderr: str
 
 
-def _bash(text: str, folder: Path) -> Finished:
+def _process(argv: list[str], folder: Path) -> Finished:
+    """``argv`` in a new process in ``folder``, with this environment's scripts on PATH."""
     done = subprocess.run(
-        ["bash", "-c", text],
+        argv,
         cwd=folder,
         env=_environment(),
         capture_output=True,
@@ -316,11 +317,11 @@ def run_line(text: str, folder: Path, monkeypatch: pytest.MonkeyPatch) -> Finish
     of an ``&&`` chain that fails (or of the last)."""
     steps = chain(text)
     if steps is None:
-        return _bash(text, folder)
+        return _process(["bash", "-c", text], folder)
     finished = Finished(0, "", "")
     for step in steps:
         if step.shell is not None:
-            finished = _bash(step.shell, folder)
+            finished = _process(["bash", "-c", step.shell], folder)
         else:
             finished = _in_process(step, folder, monkeypatch)
         if finished.exit_code != 0:
@@ -347,16 +348,7 @@ def test_example(
     else:
         script = tmp_path / "example.py"
         script.write_text(example.text)
-        process = subprocess.run(
-            [sys.executable, script.name],
-            cwd=tmp_path,
-            env=_environment(),
-            capture_output=True,
-            text=True,
-            timeout=TIMEOUT_S,
-            check=False,
-        )
-        done = Finished(process.returncode, process.stdout, process.stderr)
+        done = _process([sys.executable, script.name], tmp_path)
     assert done.exit_code == example.exit_code, (
         f"{example.name}: exit code {done.exit_code}, the document says "
         f"{example.exit_code}\n$ {example.text}\n--- stdout\n{_tail(done.stdout)}"
