@@ -3,8 +3,11 @@ real local Dask cluster for the session."""
 
 from __future__ import annotations
 
+import signal
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,3 +234,21 @@ def _polish(
         else:
             return refined
     return x
+
+
+def wait_for_sigterm_handler(pid: int, timeout_s: float = 60.0) -> None:
+    """Block until process ``pid`` has installed its own SIGTERM handler (bit 15 of
+    ``SigCgt`` in /proc/PID/status): the command's signal handling is in place from then
+    on, however slowly a loaded machine got it through its imports."""
+    deadline = time.monotonic() + timeout_s
+    bit = 1 << (signal.SIGTERM - 1)
+    while time.monotonic() < deadline:
+        try:
+            status = Path(f"/proc/{pid}/status").read_text()
+        except OSError:
+            return  # gone: the caller's poll() reports it
+        caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
+        if int(caught.split()[1], 16) & bit:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"process {pid} installed no SIGTERM handler in {timeout_s} s")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import PLANNED_SCENARIO_YAML
+from conftest import PLANNED_SCENARIO_YAML, wait_for_sigterm_handler
 from waypoint_mpc.missions.geodetic import GeodeticOrigin, enu_to_geodetic
 
 HOME = GeodeticOrigin(47.3977419, 8.545594, 488.0)
@@ -129,7 +129,8 @@ def test_a_signal_stops_a_long_interchange_command_within_a_second(
         text=True,
         env=dict(os.environ, MPLBACKEND="Agg"),
     )
-    time.sleep(6.0)  # imports done, well into the work
+    wait_for_sigterm_handler(process.pid)  # the command's own handling is in place
+    time.sleep(6.0)  # well into the work
     assert process.poll() is None, process.communicate()
     sent = time.monotonic()
     process.send_signal(signum)

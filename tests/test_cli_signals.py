@@ -15,6 +15,7 @@ import psutil
 import pytest
 
 from conftest import SHORT_SCENARIO_YAML as SHORT
+from conftest import wait_for_sigterm_handler
 
 # A mission that never settles: the flight goes on for minutes unless interrupted.
 ENDLESS = ["--set", "simulation.settle_time=100000", "--set", "simulation.max_time=200000"]
@@ -49,7 +50,8 @@ def test_a_signal_mid_flight_exits_cleanly_and_leaves_nothing(
         text=True,
         env=dict(os.environ, MPLBACKEND="Agg"),
     )
-    time.sleep(4.0)  # imports, the pre-flight check and the warm-up are done by then
+    wait_for_sigterm_handler(process.pid)  # the command's own handling is in place
+    time.sleep(4.0)  # the pre-flight check and the warm-up are done by then
     assert process.poll() is None, process.communicate()
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
