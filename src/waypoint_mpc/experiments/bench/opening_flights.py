@@ -1,6 +1,6 @@
 """Benchmarks: the openings family flown on both plants (figures, never assertions).
 
-Every mission of :data:`~waypoint_mpc.experiments.bench.planning.OPENING_FAMILY` (seeds
+Every mission of :data:`OPENING_FAMILY` (seeds
 0..199 of :func:`~waypoint_mpc.world.opening_worlds.opening_mission`: windows, doors and
 slots from ``2c + 1 cm`` to ``5c`` wide in walls of 2 to 6 boxes, turned or not, one or two
 deep, ``c = 1.13 m``) is planned with its own clearance and flown at 3 m/s with every other
@@ -35,6 +35,10 @@ from waypoint_mpc.world.polytope import Polytope
 FloatArray = NDArray[np.float64]
 
 PLANTS = ("point-mass", "quadrotor")
+
+OPENING_FAMILY = 200
+"""Missions (seeds 0..199) of the openings family the completeness rate is taken over
+(planned by the planning bench, flown here)."""
 
 
 def opening_scenario(
@@ -79,7 +83,6 @@ def fly_clean(scenario: Scenario) -> tuple[bool, float | None, str]:
 
 def opening_flight_benchmarks(missions: int | None = None) -> dict[str, Any]:
     """The figures of the module docstring (``missions`` seeds, default the whole family)."""
-    from waypoint_mpc.experiments.bench.planning import OPENING_FAMILY
     from waypoint_mpc.world.opening_worlds import opening_mission
 
     count = OPENING_FAMILY if missions is None else int(missions)

@@ -14,7 +14,7 @@ beforehand); the compiled kernels are loaded by one untimed warm-up call first.
 - ``plan_s_openings``: median of 3 planning times [s] of a wall across the whole flight
   volume with one 4 m x 4 m window framed by four boxes, off the line between the two
   waypoints (the second tier of nodes, ``planning.openings``), c = 1.13 m (3 m/s).
-- ``openings_completeness``: the share of the :data:`OPENING_FAMILY` missions of
+- ``openings_completeness``: the share of the ``OPENING_FAMILY`` (``opening_flights``) missions of
   :func:`~waypoint_mpc.world.opening_worlds.opening_mission` (windows, doors and slots from
   ``2c + 1 cm`` to ``5c`` wide, walls of 2 to 6 boxes, turned or not, one or two deep; a
   route keeping c exists in each by construction) that the planner finds a route for
@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.experiments.bench.opening_flights import OPENING_FAMILY, opening_flight_benchmarks
 from waypoint_mpc.planning import plan_route, segment_polytope_distance
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.polytope import Polytope
@@ -143,10 +144,6 @@ def grid_length(
     return float(np.linalg.norm(np.diff(np.array(pulled), axis=0), axis=1).sum())
 
 
-OPENING_FAMILY = 200
-"""Missions (seeds 0..199) of the openings family the completeness rate is taken over."""
-
-
 def window_wall_mission() -> tuple[FloatArray, list[Polytope], EnvironmentBox]:
     """The ``plan_s_openings`` mission: waypoints (2, 3), the wall's 4 boxes, the box."""
     environment = EnvironmentBox(np.array([-20.0, -20.0, 0.0]), np.array([20.0, 20.0, 20.0]))
@@ -197,8 +194,6 @@ def opening_benchmarks() -> dict[str, float]:
 
 def planning_benchmarks() -> dict[str, Any]:
     """The figures of the module docstring."""
-    from waypoint_mpc.experiments.bench.opening_flights import opening_flight_benchmarks
-
     warm = random_world(0, n_obstacles=(15, 15))
     plan_route(warm.waypoints, warm.obstacles, warm.environment, 1.0)
     times = []
