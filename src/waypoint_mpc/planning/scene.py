@@ -184,8 +184,10 @@ class Scene:
         self.start = np.array(stacked.face_starts[:-1], dtype=np.int64)
         self.stop = np.array(stacked.face_starts[1:], dtype=np.int64)
         boxes = np.asarray(stacked.is_box)
-        lo = np.empty((n, 3))
-        hi = np.empty((n, 3))
+        # Zeros, not np.empty: a general obstacle's rows are set just below, and garbage
+        # there made the padding below raise "invalid value" warnings.
+        lo = np.zeros((n, 3))
+        hi = np.zeros((n, 3))
         lo[boxes] = stacked.lower[boxes] - c
         hi[boxes] = stacked.upper[boxes] + c
         self.lo = lo - _BOX_PAD
