@@ -323,6 +323,15 @@ def test_a_box_thinner_than_2c_suggests_the_largest_clearance_that_works() -> No
         plan_route(ends, closed, box, 1.6)
     assert caught.value.suggested_clearance is None
     assert "no clearance of 1 cm or more works; use one below 1.5 m" in caught.value.detail
+    assert "even c = 1 cm fails at mission.waypoints.0: waypoint-enclosed" in caught.value.detail
+    # Another cause than the clearance: the refusal names it (here a waypoint outside).
+    outside = [[5.0, -10.0, 1.5], [-4.0, 30.0, 1.5]]
+    with pytest.raises(NoRouteError) as caught:
+        plan_route(outside, [], box, 1.6)
+    assert caught.value.suggested_clearance is None
+    assert "even c = 1 cm fails at mission.waypoints.1: waypoint-outside-environment: " in (
+        caught.value.detail
+    )
 
 
 def test_a_window_that_is_a_shortcut_past_a_way_round_is_taken() -> None:

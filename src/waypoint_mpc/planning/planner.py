@@ -900,23 +900,28 @@ def plan_route(
     )
 
 
-def _largest_clearance_below(limit: float, plan: Callable[[float], Route]) -> float | None:
+def _largest_clearance_below(
+    limit: float, plan: Callable[[float], Route]
+) -> tuple[float | None, NoRouteError | None]:
     """The largest clearance [m] on the centimetre lattice, strictly below ``limit`` [m],
     with which ``plan`` finds a route (bisection: the free space shrinks as the clearance
-    grows, so existence is monotone), or None when not even 1 cm works."""
+    grows, so existence is monotone), or None when not even 1 cm works; beside it, why
+    1 cm failed when it was tried and failed (so the refusal can name the real obstacle)."""
+    failures: dict[int, NoRouteError] = {}
 
     def works(cm: int) -> bool:
         try:
             plan(cm / 100.0)
-        except NoRouteError:
+        except NoRouteError as error:
+            failures[cm] = error
             return False
         return True
 
     top = math.ceil(limit * 100.0) - 1  # [cm] the largest lattice value below the limit
     if top < 1:
-        return None
+        return None, None
     if works(top):
-        return top / 100.0
+        return top / 100.0, None
     low, high = 0, top  # [cm] low works (0: nothing tried yet), high fails
     while high - low > 1:
         middle = (low + high) // 2
@@ -924,7 +929,7 @@ def _largest_clearance_below(limit: float, plan: Callable[[float], Route]) -> fl
             low = middle
         else:
             high = middle
-    return low / 100.0 if low >= 1 else None
+    return (low / 100.0, None) if low >= 1 else (None, failures.get(1))
 
 
 def _plan_route(
@@ -962,9 +967,9 @@ def _plan_route(
     thinnest = float(np.min(upper - lower))
     if thinnest <= 2.0 * c:
         axis = "xyz"[int(np.argmin(upper - lower))]
-        best = None
+        best, smallest_failure = None, None
         if not probe:
-            best = _largest_clearance_below(
+            best, smallest_failure = _largest_clearance_below(
                 0.5 * thinnest,
                 lambda trial: _plan_route(
                     W, obstacles, environment, trial, edge_spacing=edge_spacing,
@@ -977,6 +982,11 @@ def _plan_route(
             if best is not None
             else f"no clearance of 1 cm or more works; use one below {0.5 * thinnest:.4g} m"
         )
+        if best is None and smallest_failure is not None:  # name what blocks even 1 cm
+            advice += (
+                f" (even c = 1 cm fails at {smallest_failure.item}: "
+                f"{smallest_failure.reason}: {smallest_failure.detail})"
+            )
         raise NoRouteError(
             "environment",
             "clearance-too-large",
