@@ -14,7 +14,11 @@ from waypoint_mpc.atmosphere.field import Turbulence, WindField
 from waypoint_mpc.atmosphere.gusts import OneCosineGust, RandomGusts
 from waypoint_mpc.atmosphere.mean_wind import MeanWind, ShearLaw
 from waypoint_mpc.evaluation.runs import run_scenario
-from waypoint_mpc.guidance.commands import ThrustCommand, heading_rotation
+from waypoint_mpc.guidance.commands import (
+    ThrustCommand,
+    command_from_acceleration,
+    heading_rotation,
+)
 from waypoint_mpc.scenarios.loading import scenario_from_dict
 from waypoint_mpc.vehicles.aerodynamics import (
     DragCoefficients,
@@ -89,7 +93,7 @@ def _level_command(acceleration: np.ndarray) -> ThrustCommand:
 
 
 def test_the_air_kernel_without_drag_flies_the_still_air_kernel_bit_for_bit() -> None:
-    """Zero coefficients in zero wind add exactly zero force at every stage."""
+    """Zero coefficients in zero wind add exactly zero force to every step."""
     command = _level_command(np.array([0.3, -0.2, 0.0]))
     still = QuadrotorPlant()
     air = QuadrotorPlant(drag=DragCoefficients())
@@ -183,3 +187,71 @@ def test_the_flight_call_that_realises_the_wind_flies_the_sampled_wind_bit_for_b
         assert np.array_equal(fa.channels["aero_force"], fb.channels["aero_force"])
         a, b = fa.state, fb.state
     assert np.ptp(fa.channels["wind"][:, 1]) > 0.1  # the air did move
+
+
+def _every_stage_flight(
+    plant: QuadrotorPlant, x0: np.ndarray, command: ThrustCommand, wind: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """A second implementation of the quadrotor's flight in ``wind`` (n_inner, 3), in
+    Python: the same attitude law and mixer each inner period, and RK4 with the drag
+    evaluated at every stage (the readable ``aerodynamic_force``), where the plant holds it
+    over each step from its start. Returns the positions after each inner period and the
+    largest rate of change of the drag within a step [N/s]."""
+    from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque_into
+    from waypoint_mpc.vehicles.quadrotor.dynamics import state_derivative
+    from waypoint_mpc.vehicles.quadrotor.mixer import Mixer, mix_into
+
+    params = plant.params
+    model, drag = pack_model(params), DragCoefficients.published()
+    inverse, gains = np.array(Mixer(params).inverse), plant.resolved_gains.packed
+    f_max = params.k_f * params.max_rotor_speed**2
+    h = plant.integration_step
+    torque, rotors = np.empty(3), np.empty(4)
+
+    def drag_at(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        thrust = params.k_f * float(np.sum(x[13:17] ** 2))
+        return aerodynamic_forces((x[3:6] - w)[None], x[6:10][None], np.array([thrust]), drag)[0]
+
+    x, positions, rate = x0.copy(), [], 0.0
+    for w in wind:
+        attitude_torque_into(x, command.attitude, gains, model, torque)
+        mix_into(command.thrust, torque, inverse, params.k_f, f_max, rotors)
+        for _ in range(round(plant.inner_period / h)):
+            k1 = state_derivative(x, rotors, model, drag_at(x, w))
+            k2 = state_derivative(x + h / 2 * k1, rotors, model, drag_at(x + h / 2 * k1, w))
+            k3 = state_derivative(x + h / 2 * k2, rotors, model, drag_at(x + h / 2 * k2, w))
+            k4 = state_derivative(x + h * k3, rotors, model, drag_at(x + h * k3, w))
+            rate = max(rate, float(np.linalg.norm(drag_at(x + h * k3, w) - drag_at(x, w))) / h)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x[6:10] /= np.linalg.norm(x[6:10])
+        positions.append(x[:3].copy())
+    return np.array(positions), rate
+
+
+def test_drag_held_over_each_step_stays_within_its_bound_of_drag_at_every_stage() -> None:
+    """Holding the drag over each RK4 step from its start (docs/wind.md §5) against the
+    drag evaluated at every stage: 2 s of a quadrotor at 3 m/s tilting into moderate
+    turbulence (the second implementation flies the wind the plant realised). Over a step
+    of h the held force is off by at most R h (R the drag's largest rate of change over a
+    step), so the velocity by R h t / (2 m) after t and the position by R h t^2 / (4 m);
+    the attitude and rotors do not feel the drag, and its feedback on the velocity error
+    is a damping of time constant m / (k_r T), about 2 s."""
+    wind_field = WindField(
+        turbulence=Turbulence(low_altitude_parameters(TurbulenceIntensity.MODERATE, 10.0)),
+        seed=4,
+    )
+    plant = QuadrotorPlant(wind=wind_field)
+    tilted = command_from_acceleration(np.array([1.0, 0.5, 0.0]), plant.mass)
+    p0, v0, seconds = np.array([0.0, 0.0, 10.0]), np.array([3.0, 0.0, 0.0]), 2.0
+    state = plant.initial_state(p0, v0)
+    segment = plant.fly(state, tilted, 0.0, seconds)
+    n_inner = round(seconds * plant.inner_rate)
+    wind = wind_field.stream().sample(0.0, plant.inner_period, n_inner, p0, v0)  # the same air
+    reference, rate = _every_stage_flight(plant, np.array(state.vector), tilted, wind)
+    every = round(plant.inner_rate / plant.log_rate)
+    difference = float(
+        np.max(np.linalg.norm(segment.positions - reference[every - 1 :: every], axis=1))
+    )
+    bound = rate * plant.integration_step * seconds**2 / (4.0 * plant.mass)
+    assert difference <= bound  # measured: 0.19 mm against a bound of 19 mm
+    assert difference < 1e-3  # tiny: the air moves the vehicle 3.1 m in these 2 s

@@ -195,6 +195,24 @@ def test_the_shipped_turbulence_sweep_gives_paired_runs_their_own_seeds() -> Non
     assert any("wind.turbulence.intensity=severe" in run.overrides for run in plan.runs)
 
 
+def test_the_turbulence_sweep_flies_each_repeat_in_its_own_air() -> None:
+    """The spec makes the wind section with its overrides (``set``, ``grid``), after the
+    world is drawn: the section must still take the world's seed, the same in every cell
+    of a repeat and another in each repeat (a seed of 0 for all was a bug: 100 missions
+    flew one realisation of the turbulence)."""
+    from waypoint_mpc.experiments.sweeps.plan import load_plan
+    from waypoint_mpc.experiments.sweeps.tasks import scenario_data
+
+    plan = load_plan("turbulence", check=False)
+    flown: dict[int, set[int]] = {}
+    for run in plan.runs:
+        if run.repeat < 2 and "plant=quadrotor" in run.overrides:
+            data, mission = scenario_data(run, plan.starts[run.part])
+            assert mission is not None and data["wind"]["seed"] == mission.seed == run.seed
+            flown.setdefault(run.repeat, set()).add(data["wind"]["seed"])
+    assert len(flown[0]) == len(flown[1]) == 1 and flown[0] != flown[1]
+
+
 def test_a_sweep_report_with_wind_tabulates_the_outcomes_by_intensity() -> None:
     """Two runs a cell, made up: the table counts them and takes the medians."""
     from waypoint_mpc.experiments.sweeps.plan import plan_sweep

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -25,12 +26,16 @@ def _check_seconds(sim_seconds: float) -> float:
 
 
 def rtf_quadrotor_plant(
-    sim_seconds: float, plant: QuadrotorPlant | None = None, period: float = 0.1
+    sim_seconds: float,
+    plant: QuadrotorPlant | None = None,
+    period: float = 0.1,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> float:
     """Real-time factor of ``plant`` alone (default Table V) holding a hover command.
 
     Flies ``sim_seconds`` [s] as consecutive segments of ``period`` [s] (the MPC period),
-    after one untimed segment that loads or compiles the numba code.
+    after one untimed segment that loads or compiles the numba code, timed by ``clock``
+    [s] (the wall clock; ``time.process_time`` for CPU time).
     """
     seconds = _check_seconds(sim_seconds)
     plant = plant if plant is not None else QuadrotorPlant()
@@ -38,11 +43,10 @@ def rtf_quadrotor_plant(
     state = plant.initial_state(np.zeros(3), np.zeros(3))
     plant.fly(state, command, 0.0, period)
     n = max(1, round(seconds / period))
-    start = time.perf_counter()
+    start = clock()
     for k in range(n):
         state = plant.fly(state, command, k * period, period).state
-    wall = time.perf_counter() - start
-    return n * period / wall
+    return n * period / (clock() - start)
 
 
 def rtf_rotorpy(sim_seconds: float, rate_hz: float = 500.0) -> float | None:

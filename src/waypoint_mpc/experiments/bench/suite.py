@@ -94,6 +94,7 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     separately as ``quadrotor_startup_s``), and RotorPy's own ``simulate`` over the same
     simulated time at the same 500 Hz, measured in the same process."""
     from waypoint_mpc.experiments.bench.quadrotor_rtf import rtf_rotorpy
+    from waypoint_mpc.experiments.bench.wind import quadrotor_wind_benchmark
 
     scenario = load_scenario(
         "roof-inspection", ["plant=quadrotor", "controller.perception_radius=1.5"]
@@ -107,51 +108,13 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
         "quadrotor_startup_s": startup,
         "rtf_quadrotor": _best_closed_loop_rtf(scenario, plant, repeats),
     }
-    out.update(quadrotor_wind_benchmark(repeats))
+    out.update(quadrotor_wind_benchmark())
     rotorpy = rtf_rotorpy(min(warm.duration, 10.0), rate_hz=scenario.simulation.inner_rate)
     if rotorpy is not None:
         out["rtf_rotorpy"] = rotorpy
         out["rtf_rotorpy_sim_s"] = min(warm.duration, 10.0)
         out["rtf_ratio"] = out["rtf_quadrotor"] / rotorpy
     return out
-
-
-WIND_SETTINGS = ("wind.mean=[1.0, 0.5, 0.0]", "wind.turbulence.intensity=light")
-"""The air of the wind keys: a 1.1 m/s mean wind, light turbulence, published drag."""
-
-
-def quadrotor_wind_benchmark(repeats: int = 3) -> dict[str, Any]:
-    """The cost of real air on the quadrotor (docs/wind.md §9), measured in the same run as
-    the still-air keys: the closed loop's real-time factor on roof-inspection with
-    :data:`WIND_SETTINGS` (``rtf_quadrotor_wind``), the plant's alone holding hover for 20 s
-    in still air and in that air (``rtf_quadrotor_plant``, ``rtf_quadrotor_plant_wind``),
-    and the fractions of real-time factor they lose (``wind_cost_closed_loop``,
-    ``wind_cost_plant``; the goal: at most 0.2), best of ``repeats`` each."""
-    from waypoint_mpc.experiments.bench.quadrotor_rtf import rtf_quadrotor_plant
-
-    still = load_scenario(
-        "roof-inspection", ["plant=quadrotor", "controller.perception_radius=1.5"]
-    )
-    windy = load_scenario(
-        "roof-inspection", ["plant=quadrotor", "controller.perception_radius=1.5", *WIND_SETTINGS]
-    )
-    closed: dict[str, float] = {}
-    plant_alone: dict[str, float] = {}
-    for label, scenario in (("still", still), ("wind", windy)):
-        plant = scenario.build_plant()
-        simulate(scenario.build_controller(), plant, scenario.build_simulation_config())  # warm
-        closed[label] = _best_closed_loop_rtf(scenario, plant, repeats)
-        plant_alone[label] = max(
-            rtf_quadrotor_plant(20.0, scenario.build_plant()) for _ in range(repeats)
-        )
-    return {
-        "rtf_quadrotor_still": closed["still"],
-        "rtf_quadrotor_wind": closed["wind"],
-        "wind_cost_closed_loop": 1.0 - closed["wind"] / closed["still"],
-        "rtf_quadrotor_plant": plant_alone["still"],
-        "rtf_quadrotor_plant_wind": plant_alone["wind"],
-        "wind_cost_plant": 1.0 - plant_alone["wind"] / plant_alone["still"],
-    }
 
 
 BenchProgress = Callable[[int, int, str], None]

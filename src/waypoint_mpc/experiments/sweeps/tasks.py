@@ -17,10 +17,10 @@ from typing import Any
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start
 from waypoint_mpc.experiments.sweeps.rows import error_row, identity, result_row
-from waypoint_mpc.experiments.sweeps.worlds import with_world
+from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_air
 from waypoint_mpc.reports.run_folder import write_outputs
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
-from waypoint_mpc.world.random_worlds import random_world
+from waypoint_mpc.world.random_worlds import RandomMission, random_world
 
 Collect = Callable[[RunOutcome, Path | None], Any]
 """``collect(outcome, run_dir)``: a payload computed in the worker from a flown run
@@ -59,19 +59,31 @@ class RunResult:
     payload: Any = None
 
 
+def scenario_data(run: PlannedRun, start: Start) -> tuple[dict[str, Any], RandomMission | None]:
+    """``run``'s scenario data (its world, then its overrides) and its world, if any. A
+    ``wind`` section without a seed takes the world's after the overrides, which may be
+    what made it (docs/wind.md §4)."""
+    data = start.data
+    mission = None
+    if start.worlds and run.worlds is not None:
+        mission = random_world(run.seed, **run.worlds)
+        data = with_world(data, mission)
+    for assignment in run.overrides:
+        data = apply_override(data, assignment)
+    if mission is not None:
+        data = with_world_air(data, mission.seed)
+    return data, mission
+
+
 def fly(run: PlannedRun, start: Start, batch: Batch) -> RunResult:
     """Build ``run``'s scenario (world, overrides), fly it, write and collect what was asked."""
     head = identity(run.run, run.part, run.repeat, run.seed, run.fingerprint, run.params)
     try:
-        data = start.data
-        if start.worlds and run.worlds is not None:
-            mission = random_world(run.seed, **run.worlds)
+        data, mission = scenario_data(run, start)
+        if mission is not None:
             head["world.obstacles"] = len(mission.obstacles)
             head["world.waypoints"] = len(mission.waypoints)
             head["world.crossing_legs"] = len(mission.crossing_legs)
-            data = with_world(data, mission)
-        for assignment in run.overrides:
-            data = apply_override(data, assignment)
         # Schema only: run_scenario builds (and so checks) every object it flies.
         scenario = scenario_from_dict(data, start.source, build=False)
         outcome = run_scenario(scenario)

@@ -46,10 +46,17 @@ def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any
     mission_data = out.get("mission")
     out["mission"] = {**(mission_data if isinstance(mission_data, dict) else {})}
     out["mission"]["waypoints"] = sections["waypoints"]
+    return with_world_air(out, mission.seed)
+
+
+def with_world_air(data: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """``data`` with the world's ``seed`` in a ``wind`` section that has none, so every
+    run's air is its own (docs/wind.md §4). A sweep applies it again after its overrides,
+    which may be what made the section (``set: [wind.turbulence.intensity=light]``)."""
+    out = dict(data)
     wind = out.get("wind")
     if isinstance(wind, dict) and wind.get("seed") is None:
-        # Every run's air is its own: the world's seed (docs/wind.md §4).
-        out["wind"] = {**wind, "seed": mission.seed}
+        out["wind"] = {**wind, "seed": seed}
     return out
 
 

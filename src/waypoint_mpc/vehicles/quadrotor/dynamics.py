@@ -17,7 +17,8 @@ passive ``v_B = D v_G``, docs/method.md §1) is therefore ``D = R(q)^T``; the th
 
 Equations (docs/method.md §1 and §9; no ground contact; in still air no aerodynamic drag, so the
 model can be cross-checked against RotorPy with ``aero=False``; with wind or drag set,
-:func:`rk4_air_step_into` adds the drag of docs/wind.md §5 to ``F_d`` at every RK4 stage):
+:func:`held_force_into` adds the drag of docs/wind.md §5 to ``F_d``, held over each RK4
+step from its start):
 
 - ``r' = v``;  ``m v' = R [0, 0, sum k_f w_i^2] - m g e3 + F_d``  (F_d: disturbance, ground);
 - ``q' = q (x) [omega, 0] / 2``  (quaternion kinematics, body rates);
@@ -213,52 +214,8 @@ def air_log(
     return winds, forces
 
 
-@compiled
-def rk4_air_step_into(
-    x: FloatArray,
-    command: FloatArray,
-    model: FloatArray,
-    force: FloatArray,
-    wind: FloatArray,
-    drag: FloatArray,
-    step: float,
-    out: FloatArray,
-    work: FloatArray,
-) -> None:
-    """:func:`rk4_step_into` with drag in ``wind`` [m/s] (3,) evaluated at every stage
-    (the wind held over the step); ``work`` is scratch (6, 17). Unrolled like
-    :func:`rk4_step_into` (a stage loop over a 2-D scratch costs about a third more)."""
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    tmp = work[4]
-    total = work[5]
-    half = 0.5 * step
-    _drag_total_into(x, wind, drag, model, force, total)
-    state_derivative_into(x, command, model, total, k1)
-    for i in range(17):
-        tmp[i] = x[i] + half * k1[i]
-    _drag_total_into(tmp, wind, drag, model, force, total)
-    state_derivative_into(tmp, command, model, total, k2)
-    for i in range(17):
-        tmp[i] = x[i] + half * k2[i]
-    _drag_total_into(tmp, wind, drag, model, force, total)
-    state_derivative_into(tmp, command, model, total, k3)
-    for i in range(17):
-        tmp[i] = x[i] + step * k3[i]
-    _drag_total_into(tmp, wind, drag, model, force, total)
-    state_derivative_into(tmp, command, model, total, k4)
-    sixth = step / 6.0
-    for i in range(17):
-        out[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    norm = math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
-    for i in range(6, 10):
-        out[i] /= norm
-
-
 @inlined
-def _drag_total_into(
+def held_force_into(
     x: FloatArray,
     wind: FloatArray,
     drag: FloatArray,
@@ -266,10 +223,12 @@ def _drag_total_into(
     force: FloatArray,
     out: FloatArray,
 ) -> None:
-    """``force`` plus the drag at ``x`` (:func:`aerodynamic_force_into`) into ``out[:3]``."""
-    aerodynamic_force_into(x, wind, drag, model, out[3:6])
+    """``force`` [N] (3,) plus the drag at ``x`` in ``wind`` [m/s] (3,)
+    (:func:`aerodynamic_force_into`) into ``out`` (3,): the force an RK4 step holds from its
+    start (docs/wind.md §5: drag's time constant is seconds, the step a millisecond)."""
+    aerodynamic_force_into(x, wind, drag, model, out)
     for i in range(3):
-        out[i] = force[i] + out[3 + i]
+        out[i] += force[i]
 
 
 @compiled

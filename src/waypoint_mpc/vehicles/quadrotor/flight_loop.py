@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.atmosphere.field import wind_into
 from waypoint_mpc.compilation import compiled
 from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque_into
-from waypoint_mpc.vehicles.quadrotor.dynamics import air_log, rk4_air_step_into, rk4_step_into
+from waypoint_mpc.vehicles.quadrotor.dynamics import air_log, held_force_into, rk4_step_into
 from waypoint_mpc.vehicles.quadrotor.mixer import mix_into
 
 FloatArray = NDArray[np.float64]
@@ -120,7 +120,8 @@ def fly_segment(
     f_max = k_f * model[5] * model[5]  # k_f w_max^2 (dynamics.pack_model layout)
     torque = np.empty(3)
     rotor_command = np.empty(4)
-    work = np.empty((6, 17))
+    work = np.empty((5, 17))
+    held = np.empty(3)
     air = wind.shape[0] > 0
     row = 0
     for k in range(n_inner):
@@ -129,7 +130,9 @@ def fly_segment(
         saturated = mix_into(thrust, torque, allocation_inverse, k_f, f_max, rotor_command)
         for j in range(substeps):
             if air:
-                rk4_air_step_into(x, rotor_command, model, force, wind[k], drag, step, x, work)
+                # Drag held over the step from its start (docs/wind.md §5).
+                held_force_into(x, wind[k], drag, model, force, held)
+                rk4_step_into(x, rotor_command, model, held, step, x, work)
             else:
                 rk4_step_into(x, rotor_command, model, force, step, x, work)
             status = check_guards(x, speed_guard, rate_guard)
