@@ -368,3 +368,24 @@ def test_a_period_refuses_bad_inputs_with_the_field_and_changes_nothing() -> Non
         f.period(level, None, 0.01, np.zeros(3), late)
     assert f.time == before[0] and np.array_equal(f.covariance, before[1])
     assert np.array_equal(np.array(f.estimate()), np.array(before[2]))
+
+
+def test_the_hot_path_equals_period_and_refuses_what_is_not_an_array() -> None:
+    """``period_of_arrays`` (the simulator's call, no Python checks) against ``period``,
+    bit for bit, and a list where an array belongs refused by name (numba's typing)."""
+    rng = np.random.default_rng(5)
+    checked = KalmanEstimator(SETTINGS, np.zeros(3), np.zeros(3))
+    hot = KalmanEstimator(SETTINGS, np.zeros(3), np.zeros(3))
+    batch, out = FixBatch(), np.zeros((3, 3))
+    for k in range(30):  # 300 ticks: past the first buffer (128 rows), so it grows
+        forces = rng.normal([0.0, 0.0, 9.81], 0.5, (10, 3))
+        u = rng.normal(0.0, 1.0, 3)
+        batch.clear()
+        if k % 2:
+            batch.add(checked.time, rng.normal(0.0, 0.5, 3), rng.normal(0.0, 0.3, 3))
+        estimate = checked.period(forces, None, 0.01, u, batch)
+        hot.period_of_arrays(forces, None, 0.01, u, batch, out)
+        assert np.array_equal(out, estimate)
+    assert hot.nis == checked.nis and len(hot.nis) == 15
+    with pytest.raises(ConfigError, match=r"estimator\.period_of_arrays.*takes float arrays"):
+        hot.period_of_arrays(np.zeros(3), None, 0.01, np.zeros(3), batch, out)

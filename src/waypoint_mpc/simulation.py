@@ -640,12 +640,14 @@ class EstimationLog:
         return cols
 
 
-_NO_DISTURBANCE = np.full(3, np.nan)
-
-
 class _Estimation:
     """The controller's view of the vehicle in a sensed run: the exact state, the Kalman
-    filter on the simulated sensors, or the exact state with a disturbance observer."""
+    filter on the simulated sensors, or the exact state with a disturbance observer.
+
+    Per period it times only the estimator's own work (the filter's compiled call and
+    handing its estimate over; docs/method.md §13.3): the sensors (the receiver's delay
+    included) are the simulated vehicle's, and the log is written outside the timed
+    part, into arrays allocated once."""
 
     def __init__(
         self,
@@ -662,36 +664,37 @@ class _Estimation:
             or sensing.disturbance_model is DisturbanceModel.ESTIMATED
         )
         self.filter = KalmanEstimator(sensing.settings(), p0, v0) if wants_filter else None
-        self.delay = sensing.sensors.gnss.delay_s if sensing.sensors else 0.0
-        # (arrival, stamp, position, velocity) of the fixes on their way
-        self.pending: deque[tuple[float, float, FloatArray, FloatArray]] = deque()
         self.batch = FixBatch()
         self.reads_filter = sensing.estimator is EstimatorKind.KALMAN
         self.hands_disturbance = sensing.disturbance_model is DisturbanceModel.ESTIMATED
-        # The filter's estimate at each step, [p, v, d] rows: the filter writes step k + 1's
-        # in the period after step k, so the controller reads it without a copy.
+        # The filter's estimate at each step, [p, v, d] rows (step k + 1's comes from the
+        # period after step k).
         self.estimates = np.zeros((max_steps + 1, 3, 3))
         self.estimates[0, :2] = p0, v0
         self.step = 0
-        self.last_fix = (np.full(3, np.nan), np.full(3, np.nan))
-        self.rows: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]] = []
-        self.times: list[float] = []
+        # The log, allocated once: the exact state given (estimator: exact), the latest
+        # fix delivered by each step (as (step, fix row) at its arrival), the time spent.
+        self.given = np.zeros((max_steps + 1, 2, 3))
+        self.fixes_at: list[tuple[int, FloatArray]] = []
+        self.times = np.zeros(max_steps + 1)
         self.spent = 0.0
+        # The estimate the filter writes each period and the views of its rows that the
+        # controller is handed (the disturbance ``None`` with ``disturbance_model: none``),
+        # made once; each period's is copied into ``estimates`` after the timed part.
+        self.current = self.estimates[0].copy()
+        disturbance = self.current[2] if self.hands_disturbance else None
+        self.handed = (self.current[0], self.current[1], disturbance)
 
     def estimate(self, state: VehicleState) -> tuple[FloatArray, FloatArray, FloatArray | None]:
         """Position, velocity and (``estimated``) disturbance for this step, logged."""
-        started = time.perf_counter()
-        p, v, d = state.position, state.velocity, None
-        if self.filter is not None:
-            fp, fv, fd = self.estimates[self.step]
-            if self.reads_filter:
-                p, v = fp, fv
-            if self.hands_disturbance:
-                d = fd
-        self.times.append(self.spent + time.perf_counter() - started)
-        self.rows.append((p, v, _NO_DISTURBANCE if d is None else d, *self.last_fix))
+        k = self.step
+        self.times[k] = self.spent
         self.spent = 0.0
-        return p, v, d
+        if self.reads_filter:
+            return self.handed
+        p, v = state.position, state.velocity
+        self.given[k, 0], self.given[k, 1] = p, v
+        return p, v, self.handed[2]
 
     def observe(
         self,
@@ -703,61 +706,55 @@ class _Estimation:
     ) -> None:
         """Read the sensors over ``segment`` and advance the estimator to its end: one
         compiled call a period (``KalmanEstimator.period``)."""
-        end = start_time + period
         readings = None
         if self.sensors is not None and segment.status is PlantStatus.OK:
             readings = self.sensors.read(start_time, start.velocity, segment)
-            for stamp, p, v in zip(
-                readings.fix_times, readings.fix_positions, readings.fix_velocities, strict=True
-            ):
-                self.pending.append((float(stamp) + self.delay, float(stamp), p, v))
         f = self.filter
-        started = time.perf_counter()
         k = self.step
         self.step = k + 1
+        if readings is not None and len(readings.delivered_fixes):
+            self.fixes_at.append((k + 1, readings.delivered_fixes[-1]))
         if f is None or segment.status is not PlantStatus.OK:
-            self._deliver(end)
             self.estimates[k + 1] = self.estimates[k]
-        elif self.reads_filter and readings is not None:
-            self._deliver(end)
+            return
+        started = time.perf_counter()
+        if self.reads_filter and readings is not None:
+            self.batch.load(readings.delivered_fixes)
             forces, attitudes = readings.specific_forces, readings.attitudes
-            out = self.estimates[k + 1]
-            f.period(forces, attitudes, readings.imu_period, command, self.batch, out)
+            f.period_of_arrays(
+                forces, attitudes, readings.imu_period, command, self.batch, self.current
+            )
         else:  # the disturbance observer: the exact state as a fix each period
-            self._deliver(end, fuse=False)
-            self.batch.clear()
-            self.batch.add(end, segment.state.position, segment.state.velocity)
-            f.period(None, None, period, command, self.batch, self.estimates[k + 1])
+            batch = self.batch
+            batch.clear()
+            batch.add(start_time + period, segment.state.position, segment.state.velocity)
+            f.period(None, None, period, command, batch, self.current)
         self.spent = time.perf_counter() - started
-
-    def _deliver(self, now: float, fuse: bool = True) -> None:
-        """Gather (and log) the fixes that have arrived by ``now`` [s], in order, into the
-        period's batch (when ``fuse``)."""
-        batch = self.batch
-        batch.clear()
-        pending = self.pending  # in stamp order: every fix is late by the same delay
-        while pending and pending[0][0] <= now + 1e-9:
-            _, stamp, p, v = pending.popleft()
-            if fuse:
-                batch.add(stamp, p, v)
-            self.last_fix = (p, v)
+        self.estimates[k + 1] = self.current
 
     def log(self) -> EstimationLog:
-        K = len(self.rows)
-        parts = [np.array([row[i] for row in self.rows]).reshape(K, 3) for i in range(5)]
-        for a in parts:
-            a.setflags(write=False)
+        K = self.step  # estimate() and observe() run once a step each
+        given = self.estimates[:K, :2] if self.reads_filter else self.given[:K]
+        disturbances = self.estimates[:K, 2] if self.hands_disturbance else np.full((K, 3), np.nan)
+        # The latest fix delivered by each step: each fix's row index forward-filled.
+        delivered = np.full((len(self.fixes_at) + 1, 6), np.nan)
+        latest = np.zeros(K, dtype=np.int64)
+        for i, (k, row) in enumerate(self.fixes_at):
+            delivered[i + 1] = row[1:]
+            if k < K:
+                latest[k] = i + 1
+        fixes = delivered[np.maximum.accumulate(latest)] if K else np.zeros((0, 6))
         f = self.filter
         kalman = self.sensing.estimator is EstimatorKind.KALMAN
         return EstimationLog(
             estimator=self.sensing.estimator.value,
             disturbance_model=self.sensing.disturbance_model.value,
-            positions=parts[0],
-            velocities=parts[1],
-            disturbances=parts[2],
-            gnss_positions=parts[3],
-            gnss_velocities=parts[4],
-            estimator_times=_frozen(self.times),
+            positions=_frozen(given[:, 0]),
+            velocities=_frozen(given[:, 1]),
+            disturbances=_frozen(disturbances),
+            gnss_positions=_frozen(fixes[:, :3]),
+            gnss_velocities=_frozen(fixes[:, 3:]),
+            estimator_times=_frozen(self.times[:K]),
             nis=_frozen(f.nis if f is not None and kalman else []),
             stale_fixes=f.stale_fixes if f is not None else 0,
         )

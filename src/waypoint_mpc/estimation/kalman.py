@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numba.core.errors import NumbaError
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
@@ -128,21 +130,26 @@ class KalmanEstimator:
         time: float = 0.0,
     ) -> None:
         self.settings = s = settings
-        # [qv2, qd2, r_imu, gravity, r_position, r_velocity], as the kernels take them
-        self._noise = np.array(
-            [
-                s.unmodelled_acceleration_density**2,
-                s.disturbance_random_walk**2,
-                s.accelerometer_sigma_mps2**2,
-                s.gravity,
-                s.gnss_position_sigma_m**2,
-                s.gnss_velocity_sigma_mps**2,
-            ]
-        )
+        # [qv2, qd2, r_imu, gravity, r_position, r_velocity, horizon, gate], as the kernels
+        # take them
+        self._settings = np.zeros(kernels.SETTINGS)
+        self._settings[: kernels.HORIZON] = [
+            s.unmodelled_acceleration_density**2,
+            s.disturbance_random_walk**2,
+            s.accelerometer_sigma_mps2**2,
+            s.gravity,
+            s.gnss_position_sigma_m**2,
+            s.gnss_velocity_sigma_mps**2,
+        ]
+        self._settings[kernels.HORIZON] = s.horizon_s
+        self._settings[kernels.GATE] = NIS_GATE
+        self._no_command = np.zeros(3)
         self._identity = np.zeros((0, 3, 3))
         self._no_force = np.zeros((0, 3))
-        self._capacity = _CAPACITY_FLOOR
-        self._buffer = np.zeros((2 * self._capacity, kernels.ROW))
+        self._buffer = np.zeros((2 * _CAPACITY_FLOOR, kernels.ROW))
+        self._counters = np.zeros(kernels.COUNTERS, dtype=np.int64)
+        self._counters[kernels.KEEP] = _CAPACITY_FLOOR
+        self._nis = np.zeros(_CAPACITY_FLOOR)
         p = finite_vector("estimator.position", position, "m")
         v = finite_vector("estimator.velocity", velocity, "m/s")
         if not math.isfinite(time):
@@ -158,10 +165,8 @@ class KalmanEstimator:
                 s.initial_disturbance_sigma_mps2**2,
             ]
         )
-        first[kernels.COVARIANCE : kernels.COMMAND] = np.tile(prior.ravel(), 3)
-        self._count = 1
-        self._command = np.zeros(3)
-        self._horizon = s.horizon_s
+        first[kernels.COVARIANCE : kernels.COMMAND] = prior.ravel()
+        self._counters[kernels.COUNT] = 1
         self._estimate = np.zeros((3, 3))  # [p, v, d] rows, axes columns
         self._estimate[:] = first[kernels.STATE : kernels.COVARIANCE].reshape(3, 3).T
         self._estimate_view = self._estimate.view()
@@ -169,10 +174,21 @@ class KalmanEstimator:
         self._no_fixes = FixBatch(1)
         self._one_fix = FixBatch(1)
         self._last = self._no_fixes
-        self.nis: list[float] = []
+
+    @property
+    def _count(self) -> int:
+        """The buffer's rows in use."""
+        return int(self._counters[kernels.COUNT])
+
+    @property
+    def nis(self) -> list[float]:
         """Every fused fix's NIS, in the order fused."""
-        self.stale_fixes = 0
-        self._outliers = 0
+        return self._nis[: self._counters[kernels.NIS_COUNT]].tolist()
+
+    @property
+    def stale_fixes(self) -> int:
+        """The fixes stamped before the horizon, dropped."""
+        return int(self._counters[kernels.STALE])
 
     def _last_state(self) -> FloatArray:
         """The last row's state, (3 axes, 3) ``[p, v, d]`` (a view)."""
@@ -212,27 +228,28 @@ class KalmanEstimator:
     def covariance(self) -> FloatArray:
         """Per axis, the covariance of ``[p, v, d]`` (3 axes, 3, 3), a copy."""
         row = self._buffer[self._count - 1]
-        return row[kernels.COVARIANCE : kernels.COMMAND].reshape(3, 3, 3).copy()
+        return np.tile(row[kernels.COVARIANCE : kernels.COMMAND].reshape(1, 3, 3), (3, 1, 1))
 
     @property
     def diverged(self) -> bool:
         """The state or covariance is not finite, or the last :data:`DIVERGED_AFTER` fixes
         were all outliers (NIS beyond :data:`NIS_GATE`)."""
-        total = float(self._buffer[self._count - 1, kernels.STATE : kernels.COMMAND].sum())
-        return not math.isfinite(total) or self._outliers >= DIVERGED_AFTER
+        counters = self._counters
+        return bool(counters[kernels.NOT_FINITE]) or counters[kernels.OUTLIERS] >= DIVERGED_AFTER
 
     # --- prediction -------------------------------------------------------------------------
 
     def predict(self, imu: ImuSample | None, dt: float, command: ArrayLike) -> None:
         """Advance one IMU tick of ``dt`` [s] under the commanded acceleration ``command``
         [m/s^2] (3,), then fuse ``imu`` (taken at the tick's end; ``None``: no IMU)."""
+        u, step = _command(command), _interval(dt)
         if imu is None:
-            self._run(1, self._no_force, self._identity, dt, command, None)
+            self._run(1, self._no_force, self._identity, u, step, self._no_fixes, self._estimate)
         else:
             # Writable copies: one compiled signature for every caller (the samples are
             # read-only).
             force, attitude = np.array(imu.specific_force[None, :]), np.array(imu.attitude[None])
-            self._run(1, force, attitude, dt, command, None)
+            self._run(1, force, attitude, u, step, self._no_fixes, self._estimate)
 
     def predict_many(
         self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
@@ -259,73 +276,167 @@ class KalmanEstimator:
         (their reports: :attr:`last_reports`). Returns the estimate, ``[p, v, d]`` (rows)
         per axis (columns), (3, 3): written into ``out`` (a writable float (3, 3) array)
         when given, else a read-only view that the next call rewrites."""
+        batch = self._no_fixes if fixes is None else fixes
         estimate = self._estimate if out is None else out
-        if estimate.shape != (3, 3) or estimate.dtype != np.float64:
-            raise ConfigError("estimator.out", estimate.shape, "must be a float (3, 3) array")
+        f, R = specific_forces, attitudes
+        if (
+            type(f) is np.ndarray
+            and (R is None or type(R) is np.ndarray)
+            and type(command) is np.ndarray
+            and type(estimate) is np.ndarray
+            and estimate.dtype is _FLOAT
+            and len(f)
+        ):
+            self.period_of_arrays(f, R, dt, command, batch, estimate)
+        else:
+            self._checked_period(specific_forces, attitudes, dt, command, batch, estimate)
+        return self._estimate_view if out is None else out
+
+    def period_of_arrays(
+        self,
+        specific_forces: FloatArray,
+        attitudes: FloatArray | None,
+        dt: float,
+        command: FloatArray,
+        fixes: FixBatch,
+        out: FloatArray,
+    ) -> None:
+        """:meth:`period` for a hot loop that hands arrays (a simulator, a vehicle's IMU
+        driver): the same call, every argument given, the estimate written into ``out``
+        (a float (3, 3) array), with no type checks in Python (each costs as much as the
+        filter's arithmetic there, docs/method.md §13.3). The values and shapes are
+        checked by the compiled call, as in :meth:`period`; an argument that is not an
+        array of the right rank is refused by numba's typing, as ConfigError."""
+        R = self._identity if attitudes is None else attitudes
+        try:  # (no context manager, no checks: this is the hot path)
+            code = kernels.period(
+                self._buffer,
+                self._counters,
+                len(specific_forces),
+                specific_forces,
+                R,
+                command,
+                dt,
+                self._settings,
+                fixes.count,
+                fixes.rows,
+                self._nis,
+                out,
+            )
+        except NumbaError as exc:
+            raise ConfigError(
+                "estimator.period_of_arrays",
+                type(exc).__name__,
+                "takes float arrays: specific forces (n, 3), attitudes (n, 3, 3) or None, "
+                "the command (3,), out (3, 3) (use period for other inputs)",
+            ) from None
+        if code:
+            self._retry(code, len(specific_forces), specific_forces, R, command, dt, fixes, out)
+        self._last = fixes
+
+    def _checked_period(
+        self,
+        specific_forces: ArrayLike | None,
+        attitudes: ArrayLike | None,
+        dt: float,
+        command: ArrayLike,
+        batch: FixBatch,
+        estimate: Any,
+    ) -> None:
+        """``period`` for inputs of other types than the simulator's: converted, checked."""
+        if type(estimate) is not np.ndarray or estimate.dtype is not _FLOAT:
+            raise ConfigError("estimator.out", estimate, "must be a float (3, 3) array")
+        u, step = _command(command), _interval(dt)
         if specific_forces is None:
-            self._run(1, self._no_force, self._identity, dt, command, fixes, estimate)
-            return self._estimate_view if out is None else out
+            self._run(1, self._no_force, self._identity, u, step, batch, estimate)
+            return
         f, R = _float_array(specific_forces), self._identity
         if attitudes is not None:
             R = _float_array(attitudes)
-        if f.ndim != 2 or f.shape[0] < 1 or (attitudes is not None and R.ndim != 3):
+        if f.ndim != 2 or f.shape[0] < 1 or R.ndim != 3:
             raise ConfigError(
                 "imu.specific_force",
                 f.shape,
                 "must be (n, 3) [m/s^2], n >= 1, with attitudes (n, 3, 3) or None",
             )
-        self._run(f.shape[0], f, R, dt, command, fixes, estimate)
-        return self._estimate_view if out is None else out
+        self._run(f.shape[0], f, R, u, step, batch, estimate)
 
     def _run(
         self,
         ticks: int,
         f: FloatArray,
         R: FloatArray,
+        u: FloatArray,
         dt: float,
-        command: ArrayLike,
-        fixes: FixBatch | None,
-        estimate: FloatArray | None = None,
+        batch: FixBatch,
+        estimate: FloatArray,
     ) -> None:
         """The one compiled call behind ``predict``, ``period`` and ``update``; the estimate
-        goes to ``estimate`` (default: the filter's own)."""
-        if ticks:
-            try:
-                self._command[:] = command
-            except (TypeError, ValueError):
-                raise ConfigError(
-                    "estimator.command", command, "must be 3 finite numbers [m/s^2]"
-                ) from None
-            if not dt > 0.0:  # (NaN too)
-                raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
-            if self._capacity * dt < self._horizon:
-                self._capacity = math.ceil(self._horizon / dt) + 2
-            if self._count + ticks > len(self._buffer):
-                self._make_room(ticks)
-        batch = self._no_fixes if fixes is None else fixes
+        goes to ``estimate``."""
         code = kernels.period(
             self._buffer,
-            self._count,
+            self._counters,
             ticks,
             f,
             R,
-            self._command,
+            u,
             dt,
-            self._noise,
+            self._settings,
             batch.count,
             batch.rows,
-            self._estimate if estimate is None else estimate,
+            self._nis,
+            estimate,
         )
-        if code < 0:
-            self._refuse(code, f, R, dt, batch)
-        self._count = code
+        if code:
+            self._retry(code, ticks, f, R, u, dt, batch, estimate)
         self._last = batch
-        if batch.count:
-            self._book(batch)
 
-    def _refuse(self, code: int, f: FloatArray, R: FloatArray, dt: float, batch: FixBatch) -> None:
+    def _retry(
+        self,
+        code: int,
+        ticks: int,
+        f: FloatArray,
+        R: FloatArray,
+        u: FloatArray,
+        dt: float,
+        batch: FixBatch,
+        estimate: FloatArray,
+    ) -> None:
+        """After the kernel's ``code``: make room and call it again, or refuse."""
+        if code == kernels.NEED_ROOM:
+            self._make_room(ticks, dt, batch.count)
+            code = kernels.period(
+                self._buffer,
+                self._counters,
+                ticks,
+                f,
+                R,
+                u,
+                dt,
+                self._settings,
+                batch.count,
+                batch.rows,
+                self._nis,
+                estimate,
+            )
+        if code < 0:
+            self._refuse(code, f, R, u, dt, batch, estimate)
+
+    def _refuse(
+        self,
+        code: int,
+        f: FloatArray,
+        R: FloatArray,
+        u: FloatArray,
+        dt: float,
+        batch: FixBatch,
+        out: FloatArray,
+    ) -> None:
         if code == kernels.BAD_INPUT:
-            u = self._command
+            if out.shape != (3, 3):
+                raise ConfigError("estimator.out", out.shape, "must be a float (3, 3) array")
+            if u.shape != (3,):
+                raise ConfigError("estimator.command", u, "must be 3 finite numbers [m/s^2]")
             if not (math.isfinite(dt) and dt > 0.0):
                 raise ConfigError("estimator.dt", dt, "must be a finite number > 0 [s]")
             if f.shape[1:] != (3,):
@@ -357,16 +468,6 @@ class KalmanEstimator:
             "instant before fusing it",
         )
 
-    def _book(self, batch: FixBatch) -> None:
-        """Count the call's fixes: NIS, outliers, stale fixes."""
-        for i in range(batch.count):
-            if batch.rows[i, kernels.FIX_ROW] < 0:
-                self.stale_fixes += 1
-                continue
-            nis = float(batch.rows[i, kernels.FIX_NIS])
-            self.nis.append(nis)
-            self._outliers = self._outliers + 1 if not nis <= NIS_GATE else 0
-
     @property
     def last_reports(self) -> list[FixReport]:
         """What the last call did with each of its fixes, in order."""
@@ -379,16 +480,32 @@ class KalmanEstimator:
         nis = float(batch.rows[i, kernels.FIX_NIS])
         return FixReport(True, nis, float(self._buffer[j, kernels.TIME]))
 
-    def _make_room(self, n: int) -> None:
-        """Keep the last ``capacity`` rows (the horizon), in a buffer large enough for ``n``
-        more."""
-        keep = min(self._count, self._capacity)
-        size = max(2 * self._capacity, keep + n + 1)
-        kept = self._buffer[self._count - keep : self._count].copy()
+    def _make_room(self, ticks: int, dt: float, fixes: int) -> None:
+        """Keep the horizon's rows (``counters[KEEP]``) in a buffer large enough for
+        ``ticks`` more, and make the NIS log large enough for ``fixes`` more (the kernel
+        asked: :data:`kernels.NEED_ROOM`)."""
+        counters = self._counters
+        logged = int(counters[kernels.NIS_COUNT])
+        if logged + fixes > len(self._nis):
+            grown = np.zeros(2 * (logged + fixes))
+            grown[:logged] = self._nis[:logged]
+            self._nis = grown
+        if not ticks:
+            return
+        horizon = float(self._settings[kernels.HORIZON])
+        if counters[kernels.KEEP] * dt < horizon:
+            counters[kernels.KEEP] = math.ceil(horizon / dt) + 2
+        capacity = int(counters[kernels.KEEP])
+        count = self._count
+        if count + ticks <= len(self._buffer):
+            return
+        keep = min(count, capacity)
+        size = max(2 * capacity, keep + ticks + 1)
+        kept = self._buffer[count - keep : count].copy()
         if size != self._buffer.shape[0]:
             self._buffer = np.zeros((size, kernels.ROW))
         self._buffer[:keep] = kept
-        self._count = keep
+        counters[kernels.COUNT] = keep
 
     # --- GNSS -----------------------------------------------------------------------------
 
@@ -401,8 +518,31 @@ class KalmanEstimator:
         one = self._one_fix
         one.clear()
         one.add(stamp, fix.position, fix.velocity)
-        self._run(0, self._no_force, self._identity, math.nan, self._command, one)
+        no_ticks = (self._no_force, self._identity, self._no_command, math.nan)
+        self._run(0, *no_ticks, one, self._estimate)
         return self._report(one, 0)
+
+
+_FLOAT = np.dtype(np.float64)
+
+
+def _command(value: ArrayLike) -> FloatArray:
+    """A commanded acceleration as a float (3,) array (finiteness: the kernel's check)."""
+    try:
+        u = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError("estimator.command", value, "must be 3 finite numbers [m/s^2]") from None
+    if u.shape != (3,):
+        raise ConfigError("estimator.command", value, "must be 3 finite numbers [m/s^2]")
+    return u
+
+
+def _interval(value: float) -> float:
+    """An IMU tick's interval as a float (its range: the kernel's check)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError("estimator.dt", value, "must be a finite number > 0 [s]") from None
 
 
 def _float_array(value: ArrayLike) -> FloatArray:
@@ -424,6 +564,16 @@ class FixBatch:
 
     def clear(self) -> None:
         self.count = 0
+
+    def load(self, fixes: FloatArray) -> None:
+        """Hold exactly ``fixes``, (m, 7) rows ``[stamp [s], position (3) [m], velocity (3)
+        [m/s]]`` (a receiver's delivered fixes), in one copy."""
+        m = len(fixes)
+        if m > len(self.rows):
+            self.rows = np.zeros((2 * m, kernels.FIX_WIDTH))
+        if m:
+            self.rows[:m, : kernels.FIX_ROW] = fixes
+        self.count = m
 
     def add(self, stamp: float, position: ArrayLike, velocity: ArrayLike) -> None:
         """Append a fix measured at ``stamp`` [s] (checked when fused)."""

@@ -1,12 +1,15 @@
 """The compiled arithmetic of :class:`~waypoint_mpc.estimation.kalman.KalmanEstimator`
 (docs/method.md §13): one axis at a time, state ``[p, v, d]`` (position [m], velocity [m/s],
 disturbance acceleration [m/s^2]); the three axes share no covariance (isotropic noise, a
-ground-frame model), so each is a 3-state filter. Scalar code throughout: the matrices are
-3x3, where a BLAS call or an allocation costs more than the arithmetic.
+ground-frame model), so each is a 3-state filter. Each axis starts from the same prior,
+has the same noise and is measured at the same instants, so the three covariances are
+one: it is propagated and updated once a tick and its gains serve every axis (the
+arithmetic each axis's own copy would get, a third of the work). Scalar code throughout:
+the matrices are 3x3, where a BLAS call or an allocation costs more than the arithmetic.
 
 The delayed horizon is one buffer, a row per IMU tick (one array, so that a call hands
 numba few arguments): the tick's time, the state ``x[k, j]`` (axis ``k``, ``[p, v, d]``)
-and covariance ``P[k, i, j]`` after it, and its inputs (the command ``u`` (3,), the
+and the axes' covariance ``P[i, j]`` after it, and its inputs (the command ``u`` (3,), the
 measured acceleration (3,), whether there was one, the interval ``dt``); the slices below.
 """
 
@@ -20,28 +23,34 @@ from waypoint_mpc.compilation import compiled, inlined
 
 TIME = 0
 STATE = 1  # 9 entries: x[k, j] at STATE + 3 k + j
-COVARIANCE = 10  # 27 entries: P[k, i, j] at COVARIANCE + 9 k + 3 i + j
-COMMAND = 37
-ACCELERATION = 40
-MEASURED = 43
-DT = 44
-ROW = 45
+COVARIANCE = 10  # 9 entries: P[i, j] at COVARIANCE + 3 i + j, every axis's
+COMMAND = 19
+ACCELERATION = 22
+MEASURED = 25
+DT = 26
+ROW = 27
 
 # Noise vector entries: [qv2, qd2, r_imu, gravity, r_position, r_velocity].
 QV2, QD2, R_IMU, GRAVITY, R_POSITION, R_VELOCITY = range(6)
 
 
 @inlined
-def _propagate_axis(row: np.ndarray, k: int, u: float, dt: float, qv2: float, qd2: float) -> None:
-    """``x <- F x + G u``, ``P <- F P F^T + Q`` for axis ``k`` (method.md §13, eq. 13.2-13.3):
-    ``F = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]``; ``Q`` of white acceleration (density^2
-    ``qv2``) on ``v`` and a random-walk disturbance (density^2 ``qd2``), integrated exactly."""
+def _propagate_state(row: np.ndarray, k: int, u: float, dt: float) -> None:
+    """``x <- F x + G u`` for axis ``k`` (method.md §13, eq. 13.2):
+    ``F = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]``, ``G = [dt^2/2, dt, 0]``."""
     x = STATE + 3 * k
-    c = COVARIANCE + 9 * k
     h = 0.5 * dt * dt
     w = u + row[x + 2]
     row[x] += dt * row[x + 1] + h * w
     row[x + 1] += dt * w
+
+
+@inlined
+def _propagate_covariance(row: np.ndarray, dt: float, qv2: float, qd2: float) -> None:
+    """``P <- F P F^T + Q`` (eq. 13.3): ``Q`` of white acceleration (density^2 ``qv2``) on
+    ``v`` and a random-walk disturbance (density^2 ``qd2``), integrated exactly."""
+    c = COVARIANCE
+    h = 0.5 * dt * dt
     # F P (rows combine), then (F P) F^T (columns combine), in place.
     for j in range(3):
         row[c + j] += dt * row[c + 3 + j] + h * row[c + 6 + j]
@@ -69,18 +78,29 @@ def _propagate_axis(row: np.ndarray, k: int, u: float, dt: float, qv2: float, qd
 
 
 @inlined
-def _fuse_scalar(row: np.ndarray, k: int, index: int, innovation: float, r: float) -> float:
-    """Fuse a measurement of state ``index`` of axis ``k`` with ``innovation`` and variance
-    ``r``; returns ``innovation^2 / S``."""
+def _fuse_axis(row: np.ndarray, k: int, innovation: float, k0: float, k1: float, k2: float) -> None:
+    """Axis ``k``'s state update with the gains ``k0, k1, k2`` for ``innovation``."""
     x = STATE + 3 * k
-    c = COVARIANCE + 9 * k
+    row[x] += k0 * innovation
+    row[x + 1] += k1 * innovation
+    row[x + 2] += k2 * innovation
+
+
+@inlined
+def _fuse_scalars(
+    row: np.ndarray, index: int, i0: float, i1: float, i2: float, r: float
+) -> tuple[float, float, float]:
+    """Fuse a measurement of state ``index`` on every axis, innovations ``i0, i1, i2``
+    with variance ``r``: the axes' one gain, each axis's state, the covariance once;
+    returns each axis's ``innovation^2 / S``."""
+    c = COVARIANCE
     S = row[c + 4 * index] + r
     k0 = row[c + index] / S
     k1 = row[c + 3 + index] / S
     k2 = row[c + 6 + index] / S
-    row[x] += k0 * innovation
-    row[x + 1] += k1 * innovation
-    row[x + 2] += k2 * innovation
+    _fuse_axis(row, 0, i0, k0, k1, k2)
+    _fuse_axis(row, 1, i1, k0, k1, k2)
+    _fuse_axis(row, 2, i2, k0, k1, k2)
     base = c + 3 * index
     r0, r1, r2 = row[base], row[base + 1], row[base + 2]
     row[c] -= k0 * r0
@@ -92,7 +112,7 @@ def _fuse_scalar(row: np.ndarray, k: int, index: int, innovation: float, r: floa
     row[c + 6] -= k2 * r0
     row[c + 7] -= k2 * r1
     row[c + 8] -= k2 * r2
-    return innovation * innovation / S
+    return i0 * i0 / S, i1 * i1 / S, i2 * i2 / S
 
 
 @inlined
@@ -101,26 +121,45 @@ def _tick(row: np.ndarray, noise: np.ndarray) -> None:
     ``row``): propagate, then fuse the measured acceleration ``a = u + d + n`` (eq. 13.4)."""
     dt = row[DT]
     for k in range(3):
-        u = row[COMMAND + k]
-        _propagate_axis(row, k, u, dt, noise[QV2], noise[QD2])
-        if row[MEASURED] != 0.0:
-            innovation = row[ACCELERATION + k] - u - row[STATE + 3 * k + 2]
-            _fuse_scalar(row, k, 2, innovation, noise[R_IMU])
+        _propagate_state(row, k, row[COMMAND + k], dt)
+    _propagate_covariance(row, dt, noise[QV2], noise[QD2])
+    if row[MEASURED] != 0.0:
+        a = ACCELERATION
+        u = COMMAND
+        d = STATE + 2
+        _fuse_scalars(
+            row,
+            2,
+            row[a] - row[u] - row[d],
+            row[a + 1] - row[u + 1] - row[d + 3],
+            row[a + 2] - row[u + 2] - row[d + 6],
+            noise[R_IMU],
+        )
 
 
 @inlined
 def _fuse_fix(
     row: np.ndarray, position: np.ndarray, velocity: np.ndarray, rp: float, rv: float
 ) -> float:
-    """Fuse a position and velocity fix (variances ``rp``, ``rv``) per axis (eq. 13.5), as
-    two sequential scalar updates (the noises are independent, so this is the joint
-    update); returns the NIS summed over the axes (6 degrees of freedom: each axis's two
-    scalar terms add up to its joint NIS)."""
+    """Fuse a position and velocity fix (variances ``rp``, ``rv``) (eq. 13.5), as two
+    sequential scalar updates (the noises are independent, so this is the joint update);
+    returns the NIS summed over the axes (6 degrees of freedom: each axis's two scalar
+    terms add up to its joint NIS), added axis by axis."""
+    x = STATE
+    p0, p1, p2 = _fuse_scalars(
+        row, 0, position[0] - row[x], position[1] - row[x + 3], position[2] - row[x + 6], rp
+    )
+    x = STATE + 1
+    v0, v1, v2 = _fuse_scalars(
+        row, 1, velocity[0] - row[x], velocity[1] - row[x + 3], velocity[2] - row[x + 6], rv
+    )
     nis = 0.0
-    for k in range(3):
-        x = STATE + 3 * k
-        nis += _fuse_scalar(row, k, 0, position[k] - row[x], rp)
-        nis += _fuse_scalar(row, k, 1, velocity[k] - row[x + 1], rv)
+    nis += p0
+    nis += v0
+    nis += p1
+    nis += v1
+    nis += p2
+    nis += v2
     return nis
 
 
@@ -237,38 +276,91 @@ NON_FINITE_FIX = -2
 """... for a fix that is not finite."""
 FIX_FROM_THE_FUTURE = -3
 """... for a fix stamped after the filter's time (once the period's ticks are added)."""
+NEED_ROOM = -4
+"""... when the buffer or the NIS log must grow first (the caller grows them and calls
+again; nothing was changed)."""
 
 # A fix's row in a batch of fixes: its stamp [s], position [m], velocity [m/s], and what
 # fusing it did: the buffer row it was fused at (-1: stale) and its NIS.
 FIX_STAMP, FIX_POSITION, FIX_VELOCITY, FIX_ROW, FIX_NIS, FIX_WIDTH = 0, 1, 4, 7, 8, 9
 
+# The filter's counters, one int array that the period updates in place: the buffer's row
+# count, the rows the horizon keeps (at the last interval), the NIS values logged, the
+# stale fixes, the outliers in a row, whether the last row is not finite.
+COUNT, KEEP, NIS_COUNT, STALE, OUTLIERS, NOT_FINITE, COUNTERS = range(7)
+
+# The period's settings beside the noise vector (``settings[:6]``): the horizon [s] and
+# the NIS gate.
+HORIZON, GATE, SETTINGS = 6, 7, 8
+
+
+@inlined
+def _room(buffer: np.ndarray, counters: np.ndarray, ticks: int, dt: float, horizon: float) -> bool:
+    """Make room for ``ticks`` rows: past the buffer's end keep the horizon's last rows
+    (``counters[KEEP]``, for the interval ``dt``) at its start. False when the buffer must
+    first be reallocated (to twice the kept rows, the caller's ``_make_room``)."""
+    if counters[KEEP] * dt < horizon:
+        counters[KEEP] = math.ceil(horizon / dt) + 2
+    count = counters[COUNT]
+    size = buffer.shape[0]
+    if count + ticks <= size:
+        return True
+    keep = min(count, counters[KEEP])
+    if max(2 * counters[KEEP], keep + ticks + 1) != size:
+        return False
+    for i in range(keep):
+        source = buffer[count - keep + i]
+        target = buffer[i]
+        for c in range(ROW):
+            target[c] = source[c]
+    counters[COUNT] = keep
+    return True
+
+
+@inlined
+def _book(counters: np.ndarray, nis_log: np.ndarray, j: int, nis: float, gate: float) -> None:
+    """Count a fix fused at row ``j`` (-1: stale) with ``nis``: the NIS log, the stale
+    fixes, the outliers in a row (NIS beyond ``gate``)."""
+    if j < 0:
+        counters[STALE] += 1
+        return
+    nis_log[counters[NIS_COUNT]] = nis
+    counters[NIS_COUNT] += 1
+    counters[OUTLIERS] = counters[OUTLIERS] + 1 if not nis <= gate else 0
+
 
 @compiled
 def period(
     buffer: np.ndarray,
-    count: int,
+    counters: np.ndarray,
     ticks: int,
     forces: np.ndarray,
     attitudes: np.ndarray,
     u: np.ndarray,
     dt: float,
-    noise: np.ndarray,
+    settings: np.ndarray,
     n_fixes: int,
     fixes: np.ndarray,
+    nis_log: np.ndarray,
     estimate: np.ndarray,
 ) -> int:
     """A controller period of the filter in one call (method.md §13.3): append ``ticks``
-    IMU ticks of ``dt`` under the command ``u`` (3,) after row ``count - 1`` (``forces``
-    (ticks, 3), body frame, rotated by ``attitudes`` (ticks, 3, 3) unless that has no rows;
-    ``forces`` with no rows: ticks without an IMU sample), then fuse the first ``n_fixes``
-    rows of ``fixes`` (``FIX_WIDTH`` columns) at their stamps, each with the
-    re-propagation since, in order, writing each one's ``FIX_ROW`` and ``FIX_NIS``;
-    ``estimate`` (3, 3) gets the last row's ``[p, v, d]`` (rows) per axis (columns).
-    Returns the new row count, or a negative code (:data:`BAD_INPUT`,
-    :data:`NON_FINITE_FIX`, :data:`FIX_FROM_THE_FUTURE`) having changed nothing the filter
-    reads. The caller preallocates every array: the period allocates nothing."""
+    IMU ticks of ``dt`` under the command ``u`` (3,) after the buffer's last row
+    (``forces`` (ticks, 3), body frame, rotated by ``attitudes`` (ticks, 3, 3) unless that
+    has no rows; ``forces`` with no rows: ticks without an IMU sample), then fuse the first
+    ``n_fixes`` rows of ``fixes`` (``FIX_WIDTH`` columns) at their stamps, each with the
+    re-propagation since, in order, writing each one's ``FIX_ROW`` and ``FIX_NIS``; the
+    fused fixes' NIS go to ``nis_log`` and the ``counters`` are updated; ``estimate``
+    (3, 3) gets the last row's ``[p, v, d]`` (rows) per axis (columns). ``settings``: the
+    noise vector, then :data:`HORIZON` and :data:`GATE`. Returns 0, or a negative code
+    (:data:`BAD_INPUT`, :data:`NON_FINITE_FIX`, :data:`FIX_FROM_THE_FUTURE`,
+    :data:`NEED_ROOM`) having changed nothing the filter reads. The caller preallocates
+    every array: the period allocates nothing."""
     if not _inputs_valid(ticks, forces, attitudes, u, dt):
         return BAD_INPUT
+    if estimate.shape[0] != 3 or estimate.shape[1] != 3:
+        return BAD_INPUT
+    count = counters[COUNT]
     last = buffer[count - 1, TIME] + dt * ticks if ticks else buffer[count - 1, TIME]
     last_dt = dt if ticks else buffer[count - 1, DT]
     half = 0.5 * last_dt if count + ticks > 1 else 0.0
@@ -278,10 +370,16 @@ def period(
                 return NON_FINITE_FIX
         if fixes[i, FIX_STAMP] > last + half + 1e-9:
             return FIX_FROM_THE_FUTURE
+    if counters[NIS_COUNT] + n_fixes > nis_log.shape[0]:
+        return NEED_ROOM
     if ticks:
+        if not _room(buffer, counters, ticks, dt, settings[HORIZON]):
+            return NEED_ROOM
+        count = counters[COUNT]
         rotate = attitudes.shape[0] > 0
-        _append_ticks(buffer, count, ticks, forces, attitudes, rotate, u, dt, noise)
+        _append_ticks(buffer, count, ticks, forces, attitudes, rotate, u, dt, settings)
     count += ticks
+    counters[COUNT] = count
     for i in range(n_fixes):
         fix = fixes[i]
         j, nis = _fuse_one(
@@ -290,12 +388,17 @@ def period(
             fix[FIX_STAMP],
             fix[FIX_POSITION:FIX_VELOCITY],
             fix[FIX_VELOCITY:FIX_ROW],
-            noise,
+            settings,
         )
         fix[FIX_ROW] = j
         fix[FIX_NIS] = nis
+        _book(counters, nis_log, j, nis, settings[GATE])
     row = buffer[count - 1]
+    total = 0.0
+    for c in range(STATE, COMMAND):
+        total += row[c]
+    counters[NOT_FINITE] = 0 if math.isfinite(total) else 1
     for k in range(3):
         for s in range(3):
             estimate[s, k] = row[STATE + 3 * k + s]
-    return count
+    return 0

@@ -163,6 +163,9 @@ class Readings:
         imu_period: [s].
         fix_times: the instants the GNSS fixes measure (m,) [s].
         fix_positions, fix_velocities: (m, 3) [m], [m/s].
+        delivered_fixes: the fixes the receiver delivered by the segment's end, late by
+            ``delay_s`` (these or earlier segments' ones), in stamp order, a row each
+            ``[stamp [s], position (3) [m], velocity (3) [m/s]]`` (n, 7).
     """
 
     specific_forces: FloatArray
@@ -171,6 +174,7 @@ class Readings:
     fix_times: FloatArray
     fix_positions: FloatArray
     fix_velocities: FloatArray
+    delivered_fixes: FloatArray
 
 
 def _rotations(quaternions: FloatArray) -> FloatArray:
@@ -213,6 +217,7 @@ class SensorSimulator:
         self._attitude_error = np.zeros(3)
         self._imu_period = 1.0 / imu.rate_hz
         self._fix_period = 1.0 / gnss.rate_hz
+        self._on_the_way = np.zeros((0, 7))  # measured fixes not yet delivered, stamp order
 
     def read(
         self, start_time: float, start_velocity: FloatArray, segment: FlightSegment[Any]
@@ -238,14 +243,28 @@ class SensorSimulator:
         fix_velocities = segment.velocities[fix_index] + self._rng.normal(
             0.0, g.velocity_noise_mps, (m, 3)
         )
+        fix_times = start_time + times[fix_index]
         return Readings(
             specific,
             attitudes,
             self._imu_period,
-            start_time + times[fix_index],
+            fix_times,
             fix_positions,
             fix_velocities,
+            self._deliver(fix_times, fix_positions, fix_velocities, start_time + times[-1]),
         )
+
+    def _deliver(
+        self, stamps: FloatArray, positions: FloatArray, velocities: FloatArray, now: float
+    ) -> FloatArray:
+        """Queue the fixes just measured and hand over those that have arrived by ``now``
+        [s] (``stamp + delay_s``), (n, 7) rows ``[stamp, position, velocity]``."""
+        queue = self._on_the_way
+        if len(stamps):
+            queue = np.vstack([queue, np.column_stack([stamps, positions, velocities])])
+        arrived = int(np.count_nonzero(queue[:, 0] + self.suite.gnss.delay_s <= now + 1e-9))
+        self._on_the_way = queue[arrived:]
+        return queue[:arrived]
 
     @staticmethod
     def _sample_index(times: FloatArray, period: float) -> NDArray[np.int64]:
