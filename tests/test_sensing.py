@@ -104,6 +104,29 @@ def test_the_sensors_read_the_flight_with_the_noise_they_are_given() -> None:
     assert len(e) == 100 and np.std(e) == pytest.approx(0.5, rel=0.15)
 
 
+def test_the_receiver_delivers_each_fix_once_its_delay_after_its_stamp() -> None:
+    """GNSS at 5 Hz late by 110 ms, read over 0.1 s segments: by hand, the fix stamped at
+    0.2 j s arrives at 0.2 j + 0.11 s, so it is delivered by the segment ending at the
+    first multiple of 0.1 s after that (0.2 j + 0.2 s), with the values it measured."""
+    suite = SensorSuite(GnssModel(delay_s=0.11), ImuModel(), seed=2)
+    sensors = SensorSimulator(suite, gravity=9.81)
+    times = np.linspace(0.01, 0.1, 10)
+    measured, delivered = [], []
+    for k in range(20):
+        t0 = 0.1 * k
+        p = np.outer(np.ones(10), [t0, 0.0, 0.0])
+        segment = FlightSegment(PointMassState(p[-1], np.zeros(3)), times, p, 0.0 * p)
+        r = sensors.read(t0, np.zeros(3), segment)
+        measured.append(np.column_stack([r.fix_times, r.fix_positions, r.fix_velocities]))
+        delivered.append(r.delivered_fixes)
+        for stamp in r.delivered_fixes[:, 0]:
+            assert round(stamp + 0.2, 9) == round(t0 + 0.1, 9)
+    # The fixes stamped 0.2 .. 1.8 s (arriving by 1.91 s <= 2.0 s), in order, once; the
+    # one stamped 2.0 s is still on its way.
+    np.testing.assert_array_equal(np.vstack(delivered), np.vstack(measured)[:9])
+    assert len(np.vstack(measured)) == 10
+
+
 def refusal(*overrides: str) -> str:
     """The message of the ScenarioError that loading ``HOVER`` with ``overrides`` raises."""
     data = HOVER

@@ -308,7 +308,8 @@ class KalmanEstimator:
         checked by the compiled call, as in :meth:`period`; an argument that is not an
         array of the right rank is refused by numba's typing, as ConfigError."""
         R = self._identity if attitudes is None else attitudes
-        try:  # (no context manager, no checks: this is the hot path)
+        # The call of _run written out, and no context manager, no checks: the hot path.
+        try:
             code = kernels.period(
                 self._buffer,
                 self._counters,
@@ -402,25 +403,12 @@ class KalmanEstimator:
         batch: FixBatch,
         estimate: FloatArray,
     ) -> None:
-        """After the kernel's ``code``: make room and call it again, or refuse."""
+        """After the kernel's ``code``: make room and run again, or refuse."""
         if code == kernels.NEED_ROOM:
-            self._make_room(ticks, dt, batch.count)
-            code = kernels.period(
-                self._buffer,
-                self._counters,
-                ticks,
-                f,
-                R,
-                u,
-                dt,
-                self._settings,
-                batch.count,
-                batch.rows,
-                self._nis,
-                estimate,
-            )
-        if code < 0:
-            self._refuse(code, f, R, u, dt, batch, estimate)
+            self._make_room(ticks, dt, batch.count)  # room for the call: it cannot recur
+            self._run(ticks, f, R, u, dt, batch, estimate)
+            return
+        self._refuse(code, f, R, u, dt, batch, estimate)
 
     def _refuse(
         self,
