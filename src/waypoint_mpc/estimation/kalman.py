@@ -132,7 +132,7 @@ class KalmanEstimator:
         self.settings = s = settings
         # [qv2, qd2, r_imu, gravity, r_position, r_velocity, horizon, gate], as the kernels
         # take them
-        self._settings = np.zeros(kernels.SETTINGS)
+        self._settings = np.zeros(kernels.SETTINGS + _CAPACITY_FLOOR)  # then the NIS log
         self._settings[: kernels.HORIZON] = [
             s.unmodelled_acceleration_density**2,
             s.disturbance_random_walk**2,
@@ -149,7 +149,6 @@ class KalmanEstimator:
         self._buffer = np.zeros((2 * _CAPACITY_FLOOR, kernels.ROW))
         self._counters = np.zeros(kernels.COUNTERS, dtype=np.int64)
         self._counters[kernels.KEEP] = _CAPACITY_FLOOR
-        self._nis = np.zeros(_CAPACITY_FLOOR)
         p = finite_vector("estimator.position", position, "m")
         v = finite_vector("estimator.velocity", velocity, "m/s")
         if not math.isfinite(time):
@@ -183,7 +182,8 @@ class KalmanEstimator:
     @property
     def nis(self) -> list[float]:
         """Every fused fix's NIS, in the order fused."""
-        return self._nis[: self._counters[kernels.NIS_COUNT]].tolist()
+        logged = kernels.SETTINGS + self._counters[kernels.NIS_COUNT]
+        return self._settings[kernels.SETTINGS : logged].tolist()
 
     @property
     def stale_fixes(self) -> int:
@@ -321,7 +321,6 @@ class KalmanEstimator:
                 self._settings,
                 fixes.count,
                 fixes.rows,
-                self._nis,
                 out,
             )
         except NumbaError as exc:
@@ -385,7 +384,6 @@ class KalmanEstimator:
             self._settings,
             batch.count,
             batch.rows,
-            self._nis,
             estimate,
         )
         if code:
@@ -474,10 +472,10 @@ class KalmanEstimator:
         asked: :data:`kernels.NEED_ROOM`)."""
         counters = self._counters
         logged = int(counters[kernels.NIS_COUNT])
-        if logged + fixes > len(self._nis):
-            grown = np.zeros(2 * (logged + fixes))
-            grown[:logged] = self._nis[:logged]
-            self._nis = grown
+        if kernels.SETTINGS + logged + fixes > len(self._settings):
+            grown = np.zeros(kernels.SETTINGS + 2 * (logged + fixes))
+            grown[: kernels.SETTINGS + logged] = self._settings[: kernels.SETTINGS + logged]
+            self._settings = grown
         if not ticks:
             return
         horizon = float(self._settings[kernels.HORIZON])

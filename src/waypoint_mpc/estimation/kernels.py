@@ -290,7 +290,8 @@ FIX_STAMP, FIX_POSITION, FIX_VELOCITY, FIX_ROW, FIX_NIS, FIX_WIDTH = 0, 1, 4, 7,
 COUNT, KEEP, NIS_COUNT, STALE, OUTLIERS, NOT_FINITE, COUNTERS = range(7)
 
 # The period's settings beside the noise vector (``settings[:6]``): the horizon [s] and
-# the NIS gate.
+# the NIS gate; after them (from SETTINGS on) the NIS of every fused fix (one array: a
+# call hands numba few arguments).
 HORIZON, GATE, SETTINGS = 6, 7, 8
 
 
@@ -324,7 +325,7 @@ def _book(counters: np.ndarray, nis_log: np.ndarray, j: int, nis: float, gate: f
     if j < 0:
         counters[STALE] += 1
         return
-    nis_log[counters[NIS_COUNT]] = nis
+    nis_log[SETTINGS + counters[NIS_COUNT]] = nis
     counters[NIS_COUNT] += 1
     counters[OUTLIERS] = counters[OUTLIERS] + 1 if not nis <= gate else 0
 
@@ -341,7 +342,6 @@ def period(
     settings: np.ndarray,
     n_fixes: int,
     fixes: np.ndarray,
-    nis_log: np.ndarray,
     estimate: np.ndarray,
 ) -> int:
     """A controller period of the filter in one call (method.md §13.3): append ``ticks``
@@ -350,7 +350,8 @@ def period(
     has no rows; ``forces`` with no rows: ticks without an IMU sample), then fuse the first
     ``n_fixes`` rows of ``fixes`` (``FIX_WIDTH`` columns) at their stamps, each with the
     re-propagation since, in order, writing each one's ``FIX_ROW`` and ``FIX_NIS``; the
-    fused fixes' NIS go to ``nis_log`` and the ``counters`` are updated; ``estimate``
+    fused fixes' NIS go to ``settings`` (after :data:`SETTINGS`) and the ``counters`` are
+    updated; ``estimate``
     (3, 3) gets the last row's ``[p, v, d]`` (rows) per axis (columns). ``settings``: the
     noise vector, then :data:`HORIZON` and :data:`GATE`. Returns 0, or a negative code
     (:data:`BAD_INPUT`, :data:`NON_FINITE_FIX`, :data:`FIX_FROM_THE_FUTURE`,
@@ -370,7 +371,7 @@ def period(
                 return NON_FINITE_FIX
         if fixes[i, FIX_STAMP] > last + half + 1e-9:
             return FIX_FROM_THE_FUTURE
-    if counters[NIS_COUNT] + n_fixes > nis_log.shape[0]:
+    if SETTINGS + counters[NIS_COUNT] + n_fixes > settings.shape[0]:
         return NEED_ROOM
     if ticks:
         if not _room(buffer, counters, ticks, dt, settings[HORIZON]):
@@ -392,7 +393,7 @@ def period(
         )
         fix[FIX_ROW] = j
         fix[FIX_NIS] = nis
-        _book(counters, nis_log, j, nis, settings[GATE])
+        _book(counters, settings, j, nis, settings[GATE])
     row = buffer[count - 1]
     total = 0.0
     for c in range(STATE, COMMAND):

@@ -16,7 +16,7 @@ hover in a constant force with and without the disturbance model.
   ``estimator_cpu_share`` gives each run's process CPU time over its wall time instead
   (the smallest over the runs: below 1 when other processes shared the cores, which the
   medians of the short intervals ride out).
-- ``hover_*``: a hover at (10, 10, 5) m in a constant 0.5 N force along x on 1 kg, per
+- ``hover_*``: a hover at (10, 10, 5.0001) m in a constant 0.5 N force along x on 1 kg, per
   plant, ``none`` and ``estimated``. What "steady error" means: the expected offset of
   the true position from the waypoint once settled, estimated as the mean over
   ``hover_seeds`` sensor seeds of each flight's mean offset over its last
@@ -48,6 +48,8 @@ from waypoint_mpc.scenarios.loading import load_scenario, scenario_from_dict
 SENSED = ("sensors.preset=px4-defaults", "controller.estimator=kalman")
 ESTIMATED = "controller.disturbance_model=estimated"
 HOVER_WAYPOINT = (10.0, 10.0, 5.0)
+HOVER_TARGET = (10.0, 10.0, 5.0001)
+"""The mission's last waypoint, which the hover holds (offsets are measured from it)."""
 HOVER_SETTLE_S = 20.0
 """[s] the part of each hover left out of its mean: the estimate's error from the start
 decays over ~10-20 s with ``estimated`` (40 seeds: the mean offset along the force fell
@@ -62,7 +64,7 @@ def hover_scenario(
     data: dict[str, Any] = {
         "name": "hover-in-force",
         "plant": plant,
-        "mission": {"speed": 1.0, "waypoints": [list(HOVER_WAYPOINT), [10.0, 10.0, 5.0001]]},
+        "mission": {"speed": 1.0, "waypoints": [list(HOVER_WAYPOINT), list(HOVER_TARGET)]},
         "environment": {"min": [0, 0, 0], "max": [20, 20, 20]},
         "disturbance": {"force": [0.5, 0.0, 0.0]},
         "planning": {"enabled": False},
@@ -80,12 +82,12 @@ def hover_scenario(
 def hover_offsets(
     plant: str, sensed: bool, estimated: bool, seed: int = 0, window_s: float = 30.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One hover's mean offset from the waypoint over its window, of the true position
+    """One hover's mean offset from its target over its window, of the true position
     and of the estimate the controller held, each (3,) [m]."""
     result = run_scenario(hover_scenario(plant, sensed, estimated, seed, window_s)).result
     K = result.n_steps
     tail = result.times[:K] >= HOVER_SETTLE_S - 1e-9
-    waypoint = np.array(HOVER_WAYPOINT)
+    waypoint = np.array(HOVER_TARGET)
     true = result.positions[:K][tail].mean(axis=0) - waypoint
     e = result.estimation
     held = true if e is None else e.positions[:K][tail].mean(axis=0) - waypoint
