@@ -176,21 +176,23 @@ def replay(buffer: np.ndarray, first: int, stop: int, noise: np.ndarray) -> None
 
 
 @inlined
-def _append_ticks(
+def _write_inputs(
     buffer: np.ndarray,
     first: int,
     ticks: int,
     forces: np.ndarray,
     attitudes: np.ndarray,
-    rotate: bool,
     u: np.ndarray,
     dt: float,
     noise: np.ndarray,
-) -> None:
-    """Write ``ticks`` rows after row ``first - 1`` (inputs already checked finite): with
-    ``forces`` of ``ticks`` rows (body frame; rotated by ``attitudes`` when ``rotate``;
-    gravity added) the ticks carry an IMU sample, with no rows none; then propagate them."""
+) -> bool:
+    """Write the inputs of ``ticks`` rows after row ``first - 1`` (rows the filter does not
+    read yet): with ``forces`` of ``ticks`` rows (body frame; rotated by ``attitudes``
+    unless that has no rows; gravity added) the ticks carry an IMU sample, with no rows
+    none. False when a measured acceleration is not finite (checked here, where it is
+    computed once)."""
     n = forces.shape[0]
+    rotate = attitudes.shape[0] > 0
     start = buffer[first - 1, TIME]
     for j in range(ticks):
         row = buffer[first + j]
@@ -205,20 +207,23 @@ def _append_ticks(
                     )
                 else:
                     a = forces[j, k]
+                if not math.isfinite(a):
+                    return False
             row[ACCELERATION + k] = a
             row[COMMAND + k] = u[k]
         row[ACCELERATION + 2] -= noise[GRAVITY] if n else 0.0
         row[MEASURED] = 1.0 if n else 0.0
         row[DT] = dt
         row[TIME] = start + dt * (j + 1)
-    replay(buffer, first, first + ticks, noise)
+    return True
 
 
 @inlined
 def _inputs_valid(
     ticks: int, forces: np.ndarray, attitudes: np.ndarray, u: np.ndarray, dt: float
 ) -> bool:
-    """Shapes as :func:`period` documents them, and every number finite."""
+    """Shapes as :func:`period` documents them, and the command and interval finite (the
+    measured accelerations: :func:`_write_inputs`)."""
     if ticks == 0:
         return True
     n = forces.shape[0]
@@ -232,17 +237,6 @@ def _inputs_valid(
     for value in u:
         if not math.isfinite(value):
             return False
-    for j in range(n):
-        for k in range(3):
-            a = forces[j, k]
-            if rotate:
-                a = (
-                    attitudes[j, k, 0] * forces[j, 0]
-                    + attitudes[j, k, 1] * forces[j, 1]
-                    + attitudes[j, k, 2] * forces[j, 2]
-                )
-            if not math.isfinite(a):
-                return False
     return True
 
 
@@ -376,9 +370,10 @@ def period(
     if ticks:
         if not _room(buffer, counters, ticks, dt, settings[HORIZON]):
             return NEED_ROOM
-        count = counters[COUNT]
-        rotate = attitudes.shape[0] > 0
-        _append_ticks(buffer, count, ticks, forces, attitudes, rotate, u, dt, settings)
+        count = counters[COUNT]  # (the rows kept may have moved: the same rows)
+        if not _write_inputs(buffer, count, ticks, forces, attitudes, u, dt, settings):
+            return BAD_INPUT
+        replay(buffer, count, count + ticks, settings)
     count += ticks
     counters[COUNT] = count
     for i in range(n_fixes):
