@@ -384,8 +384,10 @@ def test_the_hot_path_equals_period_and_refuses_what_is_not_an_array() -> None:
         if k % 2:
             batch.add(checked.time, rng.normal(0.0, 0.5, 3), rng.normal(0.0, 0.3, 3))
         estimate = checked.period(forces, None, 0.01, u, batch)
-        hot.period_of_arrays(forces, None, 0.01, u, batch, out)
+        hot.period_of_arrays(forces, None, 0.01, u, batch.rows[: batch.count], out)
         assert np.array_equal(out, estimate)
     assert hot.nis == checked.nis and len(hot.nis) == 15
     with pytest.raises(ConfigError, match=r"estimator\.period_of_arrays.*takes float arrays"):
-        hot.period_of_arrays(np.zeros(3), None, 0.01, np.zeros(3), batch, out)
+        hot.period_of_arrays(np.zeros(3), None, 0.01, np.zeros(3), batch.rows, out)
+    with pytest.raises(ConfigError, match=r"gnss\.fixes.*\(m, 7\)"):
+        hot.period_of_arrays(forces, None, 0.01, u, np.zeros((1, 6)), out)

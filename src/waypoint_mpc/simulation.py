@@ -719,11 +719,12 @@ class _Estimation:
             return
         started = time.perf_counter()
         if self.reads_filter and readings is not None:
-            self.batch.load(readings.delivered_fixes)
-            forces, attitudes = readings.specific_forces, readings.attitudes
-            f.period_of_arrays(
-                forces, attitudes, readings.imu_period, command, self.batch, self.current
+            forces, attitudes, fixes = (
+                readings.specific_forces,
+                readings.attitudes,
+                readings.delivered_fixes,
             )
+            f.period_of_arrays(forces, attitudes, readings.imu_period, command, fixes, self.current)
         else:  # the disturbance observer: the exact state as a fix each period
             batch = self.batch
             batch.clear()

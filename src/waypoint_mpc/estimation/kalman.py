@@ -147,7 +147,7 @@ class KalmanEstimator:
         self._identity = np.zeros((0, 3, 3))
         self._no_force = np.zeros((0, 3))
         self._buffer = np.zeros((2 * _CAPACITY_FLOOR, kernels.ROW))
-        self._counters = np.zeros(kernels.COUNTERS, dtype=np.int64)
+        self._counters = np.zeros(kernels.REPORTS + 4, dtype=np.int64)
         self._counters[kernels.KEEP] = _CAPACITY_FLOOR
         p = finite_vector("estimator.position", position, "m")
         v = finite_vector("estimator.velocity", velocity, "m/s")
@@ -172,7 +172,7 @@ class KalmanEstimator:
         self._estimate_view.setflags(write=False)
         self._no_fixes = FixBatch(1)
         self._one_fix = FixBatch(1)
-        self._last = self._no_fixes
+        self._reported = 0  # the last call's fixes (their rows: counters from REPORTS)
 
     @property
     def _count(self) -> int:
@@ -244,12 +244,13 @@ class KalmanEstimator:
         [m/s^2] (3,), then fuse ``imu`` (taken at the tick's end; ``None``: no IMU)."""
         u, step = _command(command), _interval(dt)
         if imu is None:
-            self._run(1, self._no_force, self._identity, u, step, self._no_fixes, self._estimate)
+            no_fixes = self._no_fixes
+            self._run(1, self._no_force, self._identity, u, step, 0, no_fixes.rows, self._estimate)
         else:
             # Writable copies: one compiled signature for every caller (the samples are
             # read-only).
             force, attitude = np.array(imu.specific_force[None, :]), np.array(imu.attitude[None])
-            self._run(1, force, attitude, u, step, self._no_fixes, self._estimate)
+            self._run(1, force, attitude, u, step, 0, self._no_fixes.rows, self._estimate)
 
     def predict_many(
         self, specific_forces: ArrayLike, attitudes: ArrayLike | None, dt: float, command: ArrayLike
@@ -287,7 +288,7 @@ class KalmanEstimator:
             and estimate.dtype is _FLOAT
             and len(f)
         ):
-            self.period_of_arrays(f, R, dt, command, batch, estimate)
+            self._hot(f, R, dt, command, batch.count, batch.rows, estimate)
         else:
             self._checked_period(specific_forces, attitudes, dt, command, batch, estimate)
         return self._estimate_view if out is None else out
@@ -298,15 +299,30 @@ class KalmanEstimator:
         attitudes: FloatArray | None,
         dt: float,
         command: FloatArray,
-        fixes: FixBatch,
+        fixes: FloatArray,
         out: FloatArray,
     ) -> None:
         """:meth:`period` for a hot loop that hands arrays (a simulator, a vehicle's IMU
-        driver): the same call, every argument given, the estimate written into ``out``
-        (a float (3, 3) array), with no type checks in Python (each costs as much as the
-        filter's arithmetic there, docs/method.md §13.3). The values and shapes are
-        checked by the compiled call, as in :meth:`period`; an argument that is not an
-        array of the right rank is refused by numba's typing, as ConfigError."""
+        and GNSS drivers): the same call, every argument given, the fixes as an array of
+        rows ``[stamp [s], position (3) [m], velocity (3) [m/s]]`` (m, 7) (a receiver's
+        delivered fixes, no copy into a :class:`FixBatch`), the estimate written into
+        ``out`` (a float (3, 3) array), with no type checks in Python (run cold after each
+        MPC step, each costs as much as the filter's arithmetic, docs/method.md §13.3).
+        The values and shapes are checked by the compiled call, as in :meth:`period`; an
+        argument that is not an array of the right rank is refused by numba's typing, as
+        ConfigError."""
+        self._hot(specific_forces, attitudes, dt, command, len(fixes), fixes, out)
+
+    def _hot(
+        self,
+        specific_forces: FloatArray,
+        attitudes: FloatArray | None,
+        dt: float,
+        command: FloatArray,
+        n_fixes: int,
+        fixes: FloatArray,
+        out: FloatArray,
+    ) -> None:
         R = self._identity if attitudes is None else attitudes
         # The call of _run written out, and no context manager, no checks: the hot path.
         try:
@@ -319,8 +335,8 @@ class KalmanEstimator:
                 command,
                 dt,
                 self._settings,
-                fixes.count,
-                fixes.rows,
+                n_fixes,
+                fixes,
                 out,
             )
         except NumbaError as exc:
@@ -328,11 +344,12 @@ class KalmanEstimator:
                 "estimator.period_of_arrays",
                 type(exc).__name__,
                 "takes float arrays: specific forces (n, 3), attitudes (n, 3, 3) or None, "
-                "the command (3,), out (3, 3) (use period for other inputs)",
+                "the command (3,), fixes (m, 7), out (3, 3) (use period for other inputs)",
             ) from None
         if code:
-            self._retry(code, len(specific_forces), specific_forces, R, command, dt, fixes, out)
-        self._last = fixes
+            ticks = len(specific_forces)
+            self._retry(code, ticks, specific_forces, R, command, dt, n_fixes, fixes, out)
+        self._reported = n_fixes
 
     def _checked_period(
         self,
@@ -348,7 +365,7 @@ class KalmanEstimator:
             raise ConfigError("estimator.out", estimate, "must be a float (3, 3) array")
         u, step = _command(command), _interval(dt)
         if specific_forces is None:
-            self._run(1, self._no_force, self._identity, u, step, batch, estimate)
+            self._run(1, self._no_force, self._identity, u, step, batch.count, batch.rows, estimate)
             return
         f, R = _float_array(specific_forces), self._identity
         if attitudes is not None:
@@ -359,7 +376,7 @@ class KalmanEstimator:
                 f.shape,
                 "must be (n, 3) [m/s^2], n >= 1, with attitudes (n, 3, 3) or None",
             )
-        self._run(f.shape[0], f, R, u, step, batch, estimate)
+        self._run(f.shape[0], f, R, u, step, batch.count, batch.rows, estimate)
 
     def _run(
         self,
@@ -368,7 +385,8 @@ class KalmanEstimator:
         R: FloatArray,
         u: FloatArray,
         dt: float,
-        batch: FixBatch,
+        n_fixes: int,
+        fixes: FloatArray,
         estimate: FloatArray,
     ) -> None:
         """The one compiled call behind ``predict``, ``period`` and ``update``; the estimate
@@ -382,13 +400,13 @@ class KalmanEstimator:
             u,
             dt,
             self._settings,
-            batch.count,
-            batch.rows,
+            n_fixes,
+            fixes,
             estimate,
         )
         if code:
-            self._retry(code, ticks, f, R, u, dt, batch, estimate)
-        self._last = batch
+            self._retry(code, ticks, f, R, u, dt, n_fixes, fixes, estimate)
+        self._reported = n_fixes
 
     def _retry(
         self,
@@ -398,15 +416,16 @@ class KalmanEstimator:
         R: FloatArray,
         u: FloatArray,
         dt: float,
-        batch: FixBatch,
+        n_fixes: int,
+        fixes: FloatArray,
         estimate: FloatArray,
     ) -> None:
         """After the kernel's ``code``: make room and run again, or refuse."""
         if code == kernels.NEED_ROOM:
-            self._make_room(ticks, dt, batch.count)  # room for the call: it cannot recur
-            self._run(ticks, f, R, u, dt, batch, estimate)
+            self._make_room(ticks, dt, n_fixes)  # room for the call: it cannot recur
+            self._run(ticks, f, R, u, dt, n_fixes, fixes, estimate)
             return
-        self._refuse(code, f, R, u, dt, batch, estimate)
+        self._refuse(code, f, R, u, dt, fixes[:n_fixes], estimate)
 
     def _refuse(
         self,
@@ -415,9 +434,15 @@ class KalmanEstimator:
         R: FloatArray,
         u: FloatArray,
         dt: float,
-        batch: FixBatch,
+        rows: FloatArray,
         out: FloatArray,
     ) -> None:
+        if code == kernels.BAD_FIXES:
+            raise ConfigError(
+                "gnss.fixes",
+                np.shape(rows),
+                "must be rows of stamp [s], position (3) [m], velocity (3) [m/s]: (m, 7)",
+            )
         if code == kernels.BAD_INPUT:
             if out.shape != (3, 3):
                 raise ConfigError("estimator.out", out.shape, "must be a float (3, 3) array")
@@ -438,11 +463,10 @@ class KalmanEstimator:
                 "must be finite numbers [m/s^2], with a finite attitude (a sensor fault?); "
                 "the filter was left unchanged",
             )
-        rows = batch.rows[: batch.count]
         if code == kernels.NON_FINITE_FIX:
             raise ConfigError(
                 "gnss.fix",
-                rows[:, : kernels.FIX_ROW].tolist(),
+                rows[:, : kernels.FIX_WIDTH].tolist(),
                 "must be finite numbers (stamp [s], position [m], velocity [m/s]); the filter "
                 "was left unchanged",
             )
@@ -457,19 +481,25 @@ class KalmanEstimator:
     @property
     def last_reports(self) -> list[FixReport]:
         """What the last call did with each of its fixes, in order."""
-        return [self._report(self._last, i) for i in range(self._last.count)]
-
-    def _report(self, batch: FixBatch, i: int) -> FixReport:
-        j = int(batch.rows[i, kernels.FIX_ROW])
-        if j < 0:
-            return FixReport(False, math.nan, math.nan)
-        nis = float(batch.rows[i, kernels.FIX_NIS])
-        return FixReport(True, nis, float(self._buffer[j, kernels.TIME]))
+        rows = self._counters[kernels.REPORTS : kernels.REPORTS + self._reported].tolist()
+        # The fused fixes' NIS are the last entries of the log, in order.
+        logged = kernels.SETTINGS + int(self._counters[kernels.NIS_COUNT])
+        nis = iter(self._settings[logged - sum(j >= 0 for j in rows) : logged].tolist())
+        return [
+            FixReport(True, next(nis), float(self._buffer[j, kernels.TIME]))
+            if j >= 0
+            else FixReport(False, math.nan, math.nan)
+            for j in rows
+        ]
 
     def _make_room(self, ticks: int, dt: float, fixes: int) -> None:
         """Keep the horizon's rows (``counters[KEEP]``) in a buffer large enough for
         ``ticks`` more, and make the NIS log large enough for ``fixes`` more (the kernel
         asked: :data:`kernels.NEED_ROOM`)."""
+        if kernels.REPORTS + fixes > len(self._counters):
+            grown_counters = np.zeros(kernels.REPORTS + 2 * fixes, dtype=np.int64)
+            grown_counters[: kernels.REPORTS] = self._counters[: kernels.REPORTS]
+            self._counters = grown_counters
         counters = self._counters
         logged = int(counters[kernels.NIS_COUNT])
         if kernels.SETTINGS + logged + fixes > len(self._settings):
@@ -505,8 +535,8 @@ class KalmanEstimator:
         one.clear()
         one.add(stamp, fix.position, fix.velocity)
         no_ticks = (self._no_force, self._identity, self._no_command, math.nan)
-        self._run(0, *no_ticks, one, self._estimate)
-        return self._report(one, 0)
+        self._run(0, *no_ticks, 1, one.rows, self._estimate)
+        return self.last_reports[0]
 
 
 _FLOAT = np.dtype(np.float64)
@@ -542,7 +572,7 @@ def _float_array(value: ArrayLike) -> FloatArray:
 class FixBatch:
     """Room for the GNSS fixes of a period (:meth:`KalmanEstimator.period`), allocated once:
     ``rows`` (capacity, ``kernels.FIX_WIDTH``), a fix a row (stamp [s], position [m],
-    velocity [m/s], then what fusing it did); the first ``count`` are the fixes."""
+    velocity [m/s]); the first ``count`` are the fixes."""
 
     def __init__(self, capacity: int = 4) -> None:
         self.rows = np.zeros((max(capacity, 1), kernels.FIX_WIDTH))
@@ -550,16 +580,6 @@ class FixBatch:
 
     def clear(self) -> None:
         self.count = 0
-
-    def load(self, fixes: FloatArray) -> None:
-        """Hold exactly ``fixes``, (m, 7) rows ``[stamp [s], position (3) [m], velocity (3)
-        [m/s]]`` (a receiver's delivered fixes), in one copy."""
-        m = len(fixes)
-        if m > len(self.rows):
-            self.rows = np.zeros((2 * m, kernels.FIX_WIDTH))
-        if m:
-            self.rows[:m, : kernels.FIX_ROW] = fixes
-        self.count = m
 
     def add(self, stamp: float, position: ArrayLike, velocity: ArrayLike) -> None:
         """Append a fix measured at ``stamp`` [s] (checked when fused)."""
@@ -571,5 +591,5 @@ class FixBatch:
         row = self.rows[i]
         row[kernels.FIX_STAMP] = stamp
         row[kernels.FIX_POSITION : kernels.FIX_VELOCITY] = position
-        row[kernels.FIX_VELOCITY : kernels.FIX_ROW] = velocity
+        row[kernels.FIX_VELOCITY : kernels.FIX_WIDTH] = velocity
         self.count = i + 1

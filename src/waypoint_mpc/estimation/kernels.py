@@ -234,10 +234,7 @@ def _inputs_valid(
         return False
     if not (math.isfinite(dt) and dt > 0.0):
         return False
-    for value in u:
-        if not math.isfinite(value):
-            return False
-    return True
+    return math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])
 
 
 @inlined
@@ -270,18 +267,21 @@ NON_FINITE_FIX = -2
 """... for a fix that is not finite."""
 FIX_FROM_THE_FUTURE = -3
 """... for a fix stamped after the filter's time (once the period's ticks are added)."""
+BAD_FIXES = -5
+"""... for fixes that are not rows of ``FIX_WIDTH`` columns."""
 NEED_ROOM = -4
 """... when the buffer or the NIS log must grow first (the caller grows them and calls
 again; nothing was changed)."""
 
-# A fix's row in a batch of fixes: its stamp [s], position [m], velocity [m/s], and what
-# fusing it did: the buffer row it was fused at (-1: stale) and its NIS.
-FIX_STAMP, FIX_POSITION, FIX_VELOCITY, FIX_ROW, FIX_NIS, FIX_WIDTH = 0, 1, 4, 7, 8, 9
+# A fix's row in an array of fixes: its stamp [s], position [m], velocity [m/s].
+FIX_STAMP, FIX_POSITION, FIX_VELOCITY, FIX_WIDTH = 0, 1, 4, 7
 
 # The filter's counters, one int array that the period updates in place: the buffer's row
 # count, the rows the horizon keeps (at the last interval), the NIS values logged, the
-# stale fixes, the outliers in a row, whether the last row is not finite.
-COUNT, KEEP, NIS_COUNT, STALE, OUTLIERS, NOT_FINITE, COUNTERS = range(7)
+# stale fixes, the outliers in a row, whether the last row is not finite; from REPORTS
+# on, what the last call did with each of its fixes: the buffer row it was fused at (-1:
+# stale).
+COUNT, KEEP, NIS_COUNT, STALE, OUTLIERS, NOT_FINITE, REPORTS = range(7)
 
 # The period's settings beside the noise vector (``settings[:6]``): the horizon [s] and
 # the NIS gate; after them (from SETTINGS on) the NIS of every fused fix (one array: a
@@ -342,15 +342,16 @@ def period(
     IMU ticks of ``dt`` under the command ``u`` (3,) after the buffer's last row
     (``forces`` (ticks, 3), body frame, rotated by ``attitudes`` (ticks, 3, 3) unless that
     has no rows; ``forces`` with no rows: ticks without an IMU sample), then fuse the first
-    ``n_fixes`` rows of ``fixes`` (``FIX_WIDTH`` columns) at their stamps, each with the
-    re-propagation since, in order, writing each one's ``FIX_ROW`` and ``FIX_NIS``; the
+    ``n_fixes`` rows of ``fixes`` (``FIX_WIDTH`` columns or more) at their stamps, each
+    with the re-propagation since, in order, writing each one's row in ``counters`` (from
+    :data:`REPORTS`); the
     fused fixes' NIS go to ``settings`` (after :data:`SETTINGS`) and the ``counters`` are
     updated; ``estimate``
     (3, 3) gets the last row's ``[p, v, d]`` (rows) per axis (columns). ``settings``: the
     noise vector, then :data:`HORIZON` and :data:`GATE`. Returns 0, or a negative code
     (:data:`BAD_INPUT`, :data:`NON_FINITE_FIX`, :data:`FIX_FROM_THE_FUTURE`,
-    :data:`NEED_ROOM`) having changed nothing the filter reads. The caller preallocates
-    every array: the period allocates nothing."""
+    :data:`BAD_FIXES`, :data:`NEED_ROOM`) having changed nothing the filter reads. The
+    caller preallocates every array: the period allocates nothing."""
     if not _inputs_valid(ticks, forces, attitudes, u, dt):
         return BAD_INPUT
     if estimate.shape[0] != 3 or estimate.shape[1] != 3:
@@ -359,13 +360,17 @@ def period(
     last = buffer[count - 1, TIME] + dt * ticks if ticks else buffer[count - 1, TIME]
     last_dt = dt if ticks else buffer[count - 1, DT]
     half = 0.5 * last_dt if count + ticks > 1 else 0.0
+    if n_fixes and (fixes.shape[1] < FIX_WIDTH or fixes.shape[0] < n_fixes):
+        return BAD_FIXES
     for i in range(n_fixes):
-        for c in range(FIX_ROW):
+        for c in range(FIX_WIDTH):
             if not math.isfinite(fixes[i, c]):
                 return NON_FINITE_FIX
         if fixes[i, FIX_STAMP] > last + half + 1e-9:
             return FIX_FROM_THE_FUTURE
     if SETTINGS + counters[NIS_COUNT] + n_fixes > settings.shape[0]:
+        return NEED_ROOM
+    if REPORTS + n_fixes > counters.shape[0]:
         return NEED_ROOM
     if ticks:
         if not _room(buffer, counters, ticks, dt, settings[HORIZON]):
@@ -383,11 +388,10 @@ def period(
             count,
             fix[FIX_STAMP],
             fix[FIX_POSITION:FIX_VELOCITY],
-            fix[FIX_VELOCITY:FIX_ROW],
+            fix[FIX_VELOCITY:FIX_WIDTH],
             settings,
         )
-        fix[FIX_ROW] = j
-        fix[FIX_NIS] = nis
+        counters[REPORTS + i] = j
         _book(counters, settings, j, nis, settings[GATE])
     row = buffer[count - 1]
     total = 0.0
