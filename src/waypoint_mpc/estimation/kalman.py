@@ -288,7 +288,8 @@ class KalmanEstimator:
             and estimate.dtype is _FLOAT
             and len(f)
         ):
-            self._hot(f, R, dt, command, batch.count, batch.rows, estimate)
+            R = self._identity if R is None else R
+            self._run(len(f), f, R, command, dt, batch.count, batch.rows, estimate)
         else:
             self._checked_period(specific_forces, attitudes, dt, command, batch, estimate)
         return self._estimate_view if out is None else out
@@ -311,45 +312,8 @@ class KalmanEstimator:
         The values and shapes are checked by the compiled call, as in :meth:`period`; an
         argument that is not an array of the right rank is refused by numba's typing, as
         ConfigError."""
-        self._hot(specific_forces, attitudes, dt, command, len(fixes), fixes, out)
-
-    def _hot(
-        self,
-        specific_forces: FloatArray,
-        attitudes: FloatArray | None,
-        dt: float,
-        command: FloatArray,
-        n_fixes: int,
-        fixes: FloatArray,
-        out: FloatArray,
-    ) -> None:
         R = self._identity if attitudes is None else attitudes
-        # The call of _run written out, and no context manager, no checks: the hot path.
-        try:
-            code = kernels.period(
-                self._buffer,
-                self._counters,
-                len(specific_forces),
-                specific_forces,
-                R,
-                command,
-                dt,
-                self._settings,
-                n_fixes,
-                fixes,
-                out,
-            )
-        except NumbaError as exc:
-            raise ConfigError(
-                "estimator.period_of_arrays",
-                type(exc).__name__,
-                "takes float arrays: specific forces (n, 3), attitudes (n, 3, 3) or None, "
-                "the command (3,), fixes (m, 7), out (3, 3) (use period for other inputs)",
-            ) from None
-        if code:
-            ticks = len(specific_forces)
-            self._retry(code, ticks, specific_forces, R, command, dt, n_fixes, fixes, out)
-        self._reported = n_fixes
+        self._run(len(specific_forces), specific_forces, R, command, dt, len(fixes), fixes, out)
 
     def _checked_period(
         self,
@@ -389,21 +353,30 @@ class KalmanEstimator:
         fixes: FloatArray,
         estimate: FloatArray,
     ) -> None:
-        """The one compiled call behind ``predict``, ``period`` and ``update``; the estimate
-        goes to ``estimate``."""
-        code = kernels.period(
-            self._buffer,
-            self._counters,
-            ticks,
-            f,
-            R,
-            u,
-            dt,
-            self._settings,
-            n_fixes,
-            fixes,
-            estimate,
-        )
+        """The one compiled call behind ``predict``, ``period``, ``period_of_arrays`` and
+        ``update``; the estimate goes to ``estimate``. No context manager and no checks:
+        the hot path (what numba cannot type is refused here, as ConfigError)."""
+        try:
+            code = kernels.period(
+                self._buffer,
+                self._counters,
+                ticks,
+                f,
+                R,
+                u,
+                dt,
+                self._settings,
+                n_fixes,
+                fixes,
+                estimate,
+            )
+        except NumbaError as exc:
+            raise ConfigError(
+                "estimator.period_of_arrays",
+                type(exc).__name__,
+                "takes float arrays: specific forces (n, 3), attitudes (n, 3, 3) or None, "
+                "the command (3,), fixes (m, 7), out (3, 3) (use period for other inputs)",
+            ) from None
         if code:
             self._retry(code, ticks, f, R, u, dt, n_fixes, fixes, estimate)
         self._reported = n_fixes

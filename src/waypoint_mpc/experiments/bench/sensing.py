@@ -9,7 +9,7 @@ hover in a constant force with and without the disturbance model.
   median controller step of the same run (goal: at most 0.1). Both are timed in every
   period of the same loop, one after the other, so the machine's load weighs on both
   alike; the figure is the median over ``repeats`` runs in one process, with the smallest
-  and largest (``estimator_step_ratio_min`` / ``_max``). The per-period intervals (~8 and
+  and largest (``estimator_step_ratio_min`` / ``_max``). The per-period intervals (~6 and
   ~80 us) are far shorter than a scheduler slice, so their medians are CPU time; a
   per-period CPU clock would cost more than the estimator (``clock_gettime`` of the
   thread's CPU time is a system call of ~1.2 us on the development machine), so
