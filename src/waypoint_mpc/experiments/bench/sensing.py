@@ -144,8 +144,8 @@ def sensing_benchmarks(repeats: int = 7, seeds: int = 80, window_s: float = 30.0
     ``seeds`` hovers of ``HOVER_SETTLE_S + window_s`` per sensed case. Seeds and window
     from the spread of one flight's mean along the force on the quadrotor with
     ``estimated``: ~0.085 m over 30 s and still ~0.07-0.08 m over 60 s or 300 s (the
-    estimate's error wanders slowly: the gyro bias's attitude error, method.md §13.4), so
-    more flights shrink the interval where longer ones barely do; 80 give ~0.02 m."""
+    estimate's error wanders slowly, method.md §13.4), so more flights shrink the
+    interval where longer ones barely do; 80 give ~0.02 m."""
     figures = estimator_cost(repeats)
     hover: dict[str, dict[str, float]] = {}
     exact: dict[str, float] = {}
