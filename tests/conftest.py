@@ -3,6 +3,16 @@ real local Dask cluster for the session."""
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread per process, set before numpy loads (here, then inherited by the xdist
+# workers and by every process a test starts): the suite runs one worker per core, so
+# OpenBLAS's own threads only contend for the same cores, and busy-wait doing it (a
+# 200x200 solve took 5 ms instead of 1 ms on two loaded cores; the Clarabel cross-checks'
+# KKT solves four times their single-thread CPU). Dask's workers do the same by default.
+for _blas_threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_blas_threads, "1")
+
 import signal
 import time
 from collections.abc import Iterator

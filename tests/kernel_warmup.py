@@ -29,18 +29,31 @@ def cache_is_empty() -> bool:
     return next(where.rglob("*.nbi"), None) is None
 
 
-def _fly_one_period(name: str, plant: str) -> None:
+def _fly_one_period(name: str, plant: str, overrides: tuple[str, ...] = ()) -> None:
     from waypoint_mpc.evaluation.runs import warm_up
     from waypoint_mpc.scenarios.loading import load_scenario
     from waypoint_mpc.scenarios.routes import flight_plan
 
-    scenario = load_scenario(name, [f"plant={plant}"])
+    scenario = load_scenario(name, [f"plant={plant}", *overrides])
     warm_up(scenario, flight_plan(scenario))
+
+
+WINDY = ("wind.mean=[2.0, 0.0, 0.0]", "wind.turbulence.intensity=light")
+"""A mean wind and Dryden turbulence: the plants' air loops (drag on the relative air
+velocity) and the turbulence kernels, which the wind, aerodynamics and sensing tests fly."""
+
+SENSED = (
+    "sensors.preset=px4-defaults",
+    "controller.estimator=kalman",
+    "controller.disturbance_model=estimated",
+)
+"""Simulated sensors, the Kalman filter and the estimated disturbance: the estimator's
+kernels, which the estimation, sensing and offset-free tests fly."""
 
 
 def warm_face_corridor_quadrotor() -> None:
     """The face rule's step kernel (the study's scenarios), the corridor rule's, and the
-    quadrotor's flight loop."""
+    quadrotor's flight loops in still and in moving air."""
     from waypoint_mpc.experiments.bench.avoidance import leg_corridors
     from waypoint_mpc.guidance.avoidance import AvoidanceMode
     from waypoint_mpc.guidance.controller import GuidanceController
@@ -48,6 +61,7 @@ def warm_face_corridor_quadrotor() -> None:
 
     _fly_one_period("thesis-a2", "quadrotor")
     _fly_one_period("thesis-a2", "point-mass")
+    _fly_one_period("thesis-a2", "quadrotor", WINDY)
     roof = load_scenario("roof-inspection", ["plant=point-mass"])
     mission, obstacles = roof.build_mission(), roof.build_obstacles()
     config = dataclasses.replace(roof.build_controller_config(), avoidance=AvoidanceMode.CORRIDOR)
@@ -59,12 +73,16 @@ def warm_face_corridor_quadrotor() -> None:
 
 def warm_separating_and_planner() -> None:
     """The planner's search and grid kernels, the separating rule's step kernel (the
-    default), and the path kernels of the pre-flight check and of a run's analysis."""
+    default), the path kernels of the pre-flight check and of a run's analysis, the point
+    mass's air loop and the estimator."""
     from waypoint_mpc.evaluation.preflight import check_scenario
     from waypoint_mpc.evaluation.runs import run_scenario
     from waypoint_mpc.scenarios.loading import load_scenario
 
     _fly_one_period("city-inspection", "point-mass")
+    _fly_one_period("thesis-a2", "point-mass", WINDY)
+    _fly_one_period("thesis-a2", "point-mass", SENSED)
+    _fly_one_period("thesis-a2", "quadrotor", SENSED)
     check_scenario(load_scenario("city-inspection", ["plant=point-mass"]))
     run_scenario(load_scenario("thesis-a1", ["plant=point-mass", "simulation.max_time=2"]))
 

@@ -843,8 +843,11 @@ class GuidanceController:
         """
         started = time.perf_counter()
         try:
-            p = np.ascontiguousarray(position, dtype=np.float64)
-            v = np.ascontiguousarray(velocity, dtype=np.float64)
+            # Fresh writable copies: numba compiles one specialisation of each step kernel
+            # per read-only/writable combination of p and v (~10-15 s each); a copy keeps it
+            # to one, whatever arrays the caller holds (a frozen state's, a test's).
+            p = np.array(position, dtype=np.float64, order="C")
+            v = np.array(velocity, dtype=np.float64, order="C")
         except (TypeError, ValueError) as exc:
             raise ConfigError(
                 "measured state", (position, velocity), f"must be numbers: {exc}"
