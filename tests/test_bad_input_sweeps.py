@@ -279,7 +279,8 @@ def _sigint_held(pid: int) -> bool:
     return bool(int(fields["SigBlk"], 16) & bit or int(fields["SigIgn"], 16) & bit)
 
 
-@pytest.mark.slow  # starts a Dask local cluster
+# In the fast selection although it starts a (1-worker) cluster: worker_setup runs only in
+# Dask's worker processes, and no other test of the fast selection starts one.
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
 def test_local_workers_start_with_sigint_held_and_the_parent_takes_it_again() -> None:
     import multiprocessing

@@ -295,6 +295,7 @@ def console_script() -> str:
     return found
 
 
+@pytest.mark.slow  # a whole mission in its own process; the fast selection's signal test starts one
 def test_console_script_runs_roof_inspection_on_the_point_mass(tmp_path: Path) -> None:
     out = tmp_path / "roof"
     env = dict(os.environ, MPLBACKEND="Agg")

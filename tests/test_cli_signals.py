@@ -88,6 +88,7 @@ def _all_gone(pids: set[int], grace_s: float = 10.0) -> bool:
     return True
 
 
+@pytest.mark.slow  # the fast selection keeps one real signal: SIGINT mid-flight
 def test_sigterm_while_writing_leaves_no_hidden_folder(tmp_path: Path) -> None:
     """run.html (about 5 MB) makes the write long enough to be caught in the middle."""
     pytest.importorskip("plotly")
@@ -119,6 +120,7 @@ def test_sigterm_while_writing_leaves_no_hidden_folder(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["short.yaml"]
 
 
+@pytest.mark.slow  # a campaign on 2 workers; the fast selection keeps SIGINT mid-flight
 def test_ctrl_c_on_campaign_leaves_no_worker_process(tmp_path: Path) -> None:
     """Ctrl-C signals the whole process group: workers ignore it, the parent ends them."""
     out = tmp_path / "campaign"

@@ -123,6 +123,7 @@ def _probe(root: Path) -> dict[str, list[float]]:
     return result
 
 
+@pytest.mark.slow  # compiles in fresh processes (~8 s)
 @pytest.mark.skipif(not compilation.SOURCE_KEYED_CACHE, reason="numba lacks the internals")
 def test_an_edit_to_an_inlined_or_called_module_recompiles_its_callers(tmp_path: Path) -> None:
     package = _write_package(tmp_path)

@@ -290,6 +290,7 @@ def _distinct_colours(pixels: np.ndarray) -> int:
     return len(np.unique(pixels.reshape(-1, 3), axis=0))
 
 
+@pytest.mark.slow  # starts Chromium (~10 s); the page's contents are checked in the fast ones
 def test_page_renders_in_headless_chromium_and_the_slider_moves_the_vehicle(
     browser: Any, page_file: Path, outcome: RunOutcome
 ) -> None:

@@ -362,6 +362,9 @@ def test_a_lent_cluster_works_in_the_borrowers_directory(
 
 
 @pytest.mark.slow
+# The session's cluster, as `sweep --workers 2` would start one: the SIGINT tests below run
+# the command in its own process, starting its own cluster.
+@pytest.mark.usefixtures("reused_cluster")
 def test_the_command_flies_a_sweep_on_a_local_cluster(tmp_path: Path) -> None:
     small = {**RAISES, "grid": {"controller.horizon": [20], "controller.control_horizon": [5, 20]}}
     spec = write(tmp_path, small)

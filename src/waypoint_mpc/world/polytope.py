@@ -261,9 +261,10 @@ class Polytope:
                 excess = max(float(lo[i]) - float(p[i]), float(p[i]) - float(hi[i]), 0.0)
                 total += excess * excess
             return math.sqrt(total)
+        # A writable copy: a read-only point (a vertex) would compile a second kernel.
         return float(
             polytope_kernels.point_distance(
-                self.normals, self.offsets, 0, self.n_faces, self.centre, np.ascontiguousarray(p)
+                self.normals, self.offsets, 0, self.n_faces, self.centre, np.array(p, order="C")
             )
         )
 

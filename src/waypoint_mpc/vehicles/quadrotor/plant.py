@@ -363,7 +363,7 @@ class QuadrotorPlant:
                 f"must be a positive whole number of inner periods of {self.inner_period:g} s",
             )
         x0 = np.array(state.vector)
-        D = np.array(command.attitude, dtype=float)
+        D = np.array(command.attitude, dtype=float, order="C")  # any layout: one compiled loop
         thrust = float(command.thrust)
         step = self.integration_step
         air = self._air
