@@ -4,6 +4,8 @@ session's Dask cluster compiles the same kernels at the same time on first use (
 of CPU each on a 2-core machine). Each part compiles a disjoint share of the kernels.
 
 ``python tests/kernel_warmup.py PART`` compiles one part; conftest.py starts both.
+``python tests/kernel_warmup.py`` starts both on an empty cache and waits for them: CI
+(``.ci/run``) runs it while ruff and mypy run, so the tests find the kernels compiled.
 """
 
 from __future__ import annotations
@@ -95,7 +97,18 @@ def start_all() -> list[subprocess.Popen[bytes]]:
     ]
 
 
+def warm_all() -> int:
+    """Both parts at once on an empty cache (nothing otherwise); the exit status: 0, or 1
+    if a part failed (its kernels then compile in the tests that use them)."""
+    if not cache_is_empty():
+        return 0
+    codes = [process.wait() for process in start_all()]  # both, even if one fails
+    return int(any(codes))
+
+
 if __name__ == "__main__":
+    if len(sys.argv) == 1:
+        sys.exit(warm_all())
     {
         "face-corridor-quadrotor": warm_face_corridor_quadrotor,
         "separating-and-planner": warm_separating_and_planner,

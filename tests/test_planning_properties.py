@@ -16,6 +16,10 @@ from waypoint_mpc.planning import (
 )
 from waypoint_mpc.world.random_worlds import RandomMission, random_world
 
+pytestmark = pytest.mark.xdist_group("test_planning_properties")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): the 24 routes
+(module fixture) are planned once."""
+
 SEEDS = range(24)
 CLEARANCES = (0.5, 1.0, 1.5)
 

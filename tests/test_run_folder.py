@@ -18,6 +18,10 @@ from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.reports.run_folder import check_out_dir, default_run_directory, write_outputs
 from waypoint_mpc.scenarios.loading import load_scenario, scenario_from_dict
 
+pytestmark = pytest.mark.xdist_group("test_run_folder")
+"""One pytest-xdist worker runs the whole module (``--dist loadgroup``): the results folder
+(module fixture, a figure among its files) is written once."""
+
 RESULT_FILES = {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png"}
 
 
