@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from waypoint_mpc.compilation import compiled
+from waypoint_mpc.compilation import compiled, inlined
 
 PROJECTION_ITERATIONS = 64
 """Iteration limit of :func:`project_polytope` (a few suffice in 3-D; the limit only guards
@@ -33,6 +33,73 @@ rad), and the normal equations' error grows as 1/angle^2 (24 m at a 1e-5 m wedge
 _DROP_BLAND_AFTER = 24
 """Iterations after which :func:`project_polytope` drops the lowest-index negative
 multiplier instead of the most negative one (Bland's rule: no cycling)."""
+
+
+@inlined
+def _edge_by_dual_basis(
+    normals: np.ndarray, i: int, j: int, q0: float, q1: float, q2: float, r0: float, r1: float
+) -> tuple[bool, float, float, float, float, float]:
+    """The minimiser ``s`` of ``||y - q||`` on faces ``i`` and ``j``'s planes and the
+    multipliers, when ``1 - g^2`` cancels: the dual basis u = n_j x d, v = d x n_i
+    (d = n_i x n_j) has no cancellation: s - q = -(r0 u + r1 v) / |d|^2,
+    lam = -(s - q) . (u, v) / |d|^2. ``(ok, s0, s1, s2, lam0, lam1)``, ok False when the
+    planes are exactly parallel."""
+    d0 = normals[i, 1] * normals[j, 2] - normals[i, 2] * normals[j, 1]
+    d1 = normals[i, 2] * normals[j, 0] - normals[i, 0] * normals[j, 2]
+    d2 = normals[i, 0] * normals[j, 1] - normals[i, 1] * normals[j, 0]
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    if dd == 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    u0 = normals[j, 1] * d2 - normals[j, 2] * d1
+    u1 = normals[j, 2] * d0 - normals[j, 0] * d2
+    u2 = normals[j, 0] * d1 - normals[j, 1] * d0
+    v0 = d1 * normals[i, 2] - d2 * normals[i, 1]
+    v1 = d2 * normals[i, 0] - d0 * normals[i, 2]
+    v2 = d0 * normals[i, 1] - d1 * normals[i, 0]
+    y0 = -(r0 * u0 + r1 * v0) / dd
+    y1 = -(r0 * u1 + r1 * v1) / dd
+    y2 = -(r0 * u2 + r1 * v2) / dd
+    lam0 = -(y0 * u0 + y1 * u1 + y2 * u2) / dd
+    lam1 = -(y0 * v0 + y1 * v1 + y2 * v2) / dd
+    return True, q0 + y0, q1 + y1, q2 + y2, lam0, lam1
+
+
+@inlined
+def _vertex_by_dual_basis(
+    normals: np.ndarray,
+    i: int,
+    j: int,
+    k: int,
+    q0: float,
+    q1: float,
+    q2: float,
+    r0: float,
+    r1: float,
+    r2: float,
+) -> tuple[bool, float, float, float, float, float, float]:
+    """The vertex ``s`` of faces ``i, j, k``'s planes and the multipliers, when the Gram
+    determinant cancels: by the dual basis w_i = n_j x n_k, ... (no cancellation),
+    s - q = -(r0 w_i + r1 w_j + r2 w_k) / T with T = n_i . w_i; lam_m = -(s - q) . w_m / T.
+    ``(ok, s0, s1, s2, lam0, lam1, lam2)``, ok False when the planes share a direction."""
+    a0 = normals[j, 1] * normals[k, 2] - normals[j, 2] * normals[k, 1]
+    a1 = normals[j, 2] * normals[k, 0] - normals[j, 0] * normals[k, 2]
+    a2 = normals[j, 0] * normals[k, 1] - normals[j, 1] * normals[k, 0]
+    b0 = normals[k, 1] * normals[i, 2] - normals[k, 2] * normals[i, 1]
+    b1 = normals[k, 2] * normals[i, 0] - normals[k, 0] * normals[i, 2]
+    b2 = normals[k, 0] * normals[i, 1] - normals[k, 1] * normals[i, 0]
+    e0 = normals[i, 1] * normals[j, 2] - normals[i, 2] * normals[j, 1]
+    e1 = normals[i, 2] * normals[j, 0] - normals[i, 0] * normals[j, 2]
+    e2 = normals[i, 0] * normals[j, 1] - normals[i, 1] * normals[j, 0]
+    t = normals[i, 0] * a0 + normals[i, 1] * a1 + normals[i, 2] * a2
+    if t == 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    y0 = -(r0 * a0 + r1 * b0 + r2 * e0) / t
+    y1 = -(r0 * a1 + r1 * b1 + r2 * e1) / t
+    y2 = -(r0 * a2 + r1 * b2 + r2 * e2) / t
+    lam0 = -(y0 * a0 + y1 * a1 + y2 * a2) / t
+    lam1 = -(y0 * b0 + y1 * b1 + y2 * b2) / t
+    lam2 = -(y0 * e0 + y1 * e1 + y2 * e2) / t
+    return True, q0 + y0, q1 + y1, q2 + y2, lam0, lam1, lam2
 
 
 @compiled
@@ -92,27 +159,10 @@ def project_polytope(
                 s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1]
                 s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2]
             else:
-                # Nearly parallel planes (a thin wedge's sharp edge or flat crease): 1 - g^2
-                # cancels. The dual basis u = n_j x d, v = d x n_i (d = n_i x n_j) has no
-                # cancellation: s - q = -(r0 u + r1 v) / |d|^2, lam = -(s - q) . (u, v) / |d|^2.
-                d0 = normals[i, 1] * normals[j, 2] - normals[i, 2] * normals[j, 1]
-                d1 = normals[i, 2] * normals[j, 0] - normals[i, 0] * normals[j, 2]
-                d2 = normals[i, 0] * normals[j, 1] - normals[i, 1] * normals[j, 0]
-                dd = d0 * d0 + d1 * d1 + d2 * d2
-                if dd == 0.0:  # exactly parallel active faces: no edge to project onto
+                # Nearly parallel planes (a thin wedge's sharp edge or flat crease).
+                ok, s0, s1, s2, lam0, lam1 = _edge_by_dual_basis(normals, i, j, q0, q1, q2, r0, r1)
+                if not ok:  # exactly parallel active faces: no edge to project onto
                     return -1
-                u0 = normals[j, 1] * d2 - normals[j, 2] * d1
-                u1 = normals[j, 2] * d0 - normals[j, 0] * d2
-                u2 = normals[j, 0] * d1 - normals[j, 1] * d0
-                v0 = d1 * normals[i, 2] - d2 * normals[i, 1]
-                v1 = d2 * normals[i, 0] - d0 * normals[i, 2]
-                v2 = d0 * normals[i, 1] - d1 * normals[i, 0]
-                y0 = -(r0 * u0 + r1 * v0) / dd
-                y1 = -(r0 * u1 + r1 * v1) / dd
-                y2 = -(r0 * u2 + r1 * v2) / dd
-                lam0 = -(y0 * u0 + y1 * u1 + y2 * u2) / dd
-                lam1 = -(y0 * v0 + y1 * v1 + y2 * v2) / dd
-                s0, s1, s2 = q0 + y0, q1 + y1, q2 + y2
         else:
             i, j, k = active[0], active[1], active[2]
             gij = normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1]
@@ -140,28 +190,12 @@ def project_polytope(
                 s1 = q1 - lam0 * normals[i, 1] - lam1 * normals[j, 1] - lam2 * normals[k, 1]
                 s2 = q2 - lam0 * normals[i, 2] - lam1 * normals[j, 2] - lam2 * normals[k, 2]
             else:
-                # Two of the planes nearly parallel: the Gram determinant cancels. The vertex
-                # by the dual basis w_i = n_j x n_k, ... (no cancellation): s - q =
-                # -(r0 w_i + r1 w_j + r2 w_k) / T with T = n_i . w_i; lam_m = -(s - q) . w_m / T.
-                a0 = normals[j, 1] * normals[k, 2] - normals[j, 2] * normals[k, 1]
-                a1 = normals[j, 2] * normals[k, 0] - normals[j, 0] * normals[k, 2]
-                a2 = normals[j, 0] * normals[k, 1] - normals[j, 1] * normals[k, 0]
-                b0 = normals[k, 1] * normals[i, 2] - normals[k, 2] * normals[i, 1]
-                b1 = normals[k, 2] * normals[i, 0] - normals[k, 0] * normals[i, 2]
-                b2 = normals[k, 0] * normals[i, 1] - normals[k, 1] * normals[i, 0]
-                e0 = normals[i, 1] * normals[j, 2] - normals[i, 2] * normals[j, 1]
-                e1 = normals[i, 2] * normals[j, 0] - normals[i, 0] * normals[j, 2]
-                e2 = normals[i, 0] * normals[j, 1] - normals[i, 1] * normals[j, 0]
-                t = normals[i, 0] * a0 + normals[i, 1] * a1 + normals[i, 2] * a2
-                if t == 0.0:  # the three planes share a direction: no vertex
+                # Two of the planes nearly parallel: the Gram determinant cancels.
+                ok, s0, s1, s2, lam0, lam1, lam2 = _vertex_by_dual_basis(
+                    normals, i, j, k, q0, q1, q2, r0, r1, r2
+                )
+                if not ok:  # the three planes share a direction: no vertex
                     return -1
-                y0 = -(r0 * a0 + r1 * b0 + r2 * e0) / t
-                y1 = -(r0 * a1 + r1 * b1 + r2 * e1) / t
-                y2 = -(r0 * a2 + r1 * b2 + r2 * e2) / t
-                lam0 = -(y0 * a0 + y1 * a1 + y2 * a2) / t
-                lam1 = -(y0 * b0 + y1 * b1 + y2 * b2) / t
-                lam2 = -(y0 * e0 + y1 * e1 + y2 * e2) / t
-                s0, s1, s2 = q0 + y0, q1 + y1, q2 + y2
         p0, p1, p2 = s0 - x[0], s1 - x[1], s2 - x[2]
         if n_w == 3 or max(abs(p0), abs(p1), abs(p2)) <= 1e-12:
             # x is (or, at a vertex, moves to) the minimiser on the active planes.
