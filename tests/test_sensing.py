@@ -444,3 +444,29 @@ def test_a_sensed_run_flies_in_turbulence_and_logs_and_draws_both() -> None:
     assert {"estimate (kalman)", "wind w_x"} <= set(traces)
     e = outcome.result.estimation
     assert e is not None and np.array_equal(traces["estimate (kalman)"].x, e.positions[:, 0])
+
+
+def test_the_sensing_sweep_flies_each_repeat_with_its_own_sensor_noise() -> None:
+    """The spec makes the sensors section with its overrides (``set``), after the world is
+    drawn: it must still take the world's seed, the same in every cell of a repeat (paired
+    runs compare on the same noise) and another in each repeat (a seed of 0 for all would
+    fly one noise realisation in every mission); a seed given is kept."""
+    from waypoint_mpc.experiments.sweeps.plan import load_plan
+    from waypoint_mpc.experiments.sweeps.tasks import scenario_data
+    from waypoint_mpc.experiments.sweeps.worlds import with_world_seeds
+
+    plan = load_plan("sensing", check=False)
+    flown: dict[int, set[int]] = {}
+    for run in plan.runs:
+        if run.repeat >= 2:
+            continue
+        data, mission = scenario_data(run, plan.starts[run.part])
+        assert mission is not None
+        if run.part.startswith("px4"):
+            assert data["sensors"]["seed"] == mission.seed == run.seed
+            flown.setdefault(run.repeat, set()).add(data["sensors"]["seed"])
+        else:  # ideal sensors: the exact state, no noise to seed
+            assert data["sensors"]["preset"] == "ideal"
+    assert len(flown[0]) == len(flown[1]) == 1 and flown[0] != flown[1]
+    given = with_world_seeds({"sensors": {"preset": "px4-defaults", "seed": 4}}, 31)
+    assert given["sensors"]["seed"] == 4

@@ -67,8 +67,9 @@ class SensorsSpec(StrictModel):
     """GNSS overrides (needs preset px4-defaults)."""
     imu: ImuSpec | None = None
     """IMU overrides (needs preset px4-defaults)."""
-    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
-    """Seed of every sensor's noise."""
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] | None = None
+    """Seed of every sensor's noise (``None``: 0 when flown alone; in a sweep's random world
+    the world's seed, so every run has its own noise, as with ``wind.seed``)."""
 
     @model_validator(mode="after")
     def _overrides_need_sensors(self) -> SensorsSpec:
@@ -83,11 +84,12 @@ class SensorsSpec(StrictModel):
         """The sensors (``None`` for ideal)."""
         if self.preset is SensorPreset.IDEAL:
             return None
-        base = SensorSuite.px4_defaults(self.seed)
+        seed = self.seed or 0
+        base = SensorSuite.px4_defaults(seed)
         gnss: GnssModel = base.gnss
         imu: ImuModel = base.imu
         if self.gnss is not None:
             gnss = dataclasses.replace(gnss, **self.gnss.model_dump(exclude_none=True))
         if self.imu is not None:
             imu = dataclasses.replace(imu, **self.imu.model_dump(exclude_none=True))
-        return SensorSuite(gnss=gnss, imu=imu, seed=self.seed)
+        return SensorSuite(gnss=gnss, imu=imu, seed=seed)

@@ -52,7 +52,7 @@ from waypoint_mpc.experiments.sweeps.spec import (
     WorldsSpec,
     problems_of,
 )
-from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_air, world_template
+from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_seeds, world_template
 from waypoint_mpc.scenarios.loading import apply_override, load_raw, scenario_from_dict
 from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.world.random_worlds import random_world
@@ -417,7 +417,7 @@ def _first_run_problems(part: Part, run: PlannedRun) -> list[Problem]:
         for assignment in run.overrides:
             data = apply_override(data, assignment)
         if run.worlds is not None:
-            data = with_world_air(data, run.seed)  # as the run flies it (tasks.fly)
+            data = with_world_seeds(data, run.seed)  # as the run flies it (tasks.fly)
         scenario_from_dict(data, part.start.source, build=True)
     except ScenarioError as exc:
         return [(f"{part.prefix}(first run {run.run}): {p}", v, r) for p, v, r in exc.problems]

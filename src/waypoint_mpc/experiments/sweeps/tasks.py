@@ -17,7 +17,7 @@ from typing import Any
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start
 from waypoint_mpc.experiments.sweeps.rows import error_row, identity, result_row
-from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_air
+from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_seeds
 from waypoint_mpc.reports.run_folder import write_outputs
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
 from waypoint_mpc.world.random_worlds import RandomMission, random_world
@@ -61,8 +61,8 @@ class RunResult:
 
 def scenario_data(run: PlannedRun, start: Start) -> tuple[dict[str, Any], RandomMission | None]:
     """``run``'s scenario data (its world, then its overrides) and its world, if any. A
-    ``wind`` section without a seed takes the world's after the overrides, which may be
-    what made it (docs/wind.md §4)."""
+    ``wind`` or ``sensors`` section without a seed takes the world's after the overrides,
+    which may be what made it (docs/wind.md §4, docs/sweeps.md §2)."""
     data = start.data
     mission = None
     if start.worlds and run.worlds is not None:
@@ -71,7 +71,7 @@ def scenario_data(run: PlannedRun, start: Start) -> tuple[dict[str, Any], Random
     for assignment in run.overrides:
         data = apply_override(data, assignment)
     if mission is not None:
-        data = with_world_air(data, mission.seed)
+        data = with_world_seeds(data, mission.seed)
     return data, mission
 
 

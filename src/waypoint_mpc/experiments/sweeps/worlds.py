@@ -38,7 +38,7 @@ def world_sections(mission: RandomMission) -> dict[str, Any]:
 
 def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any]:
     """``data`` with its environment, obstacles and waypoints replaced by ``mission``'s; a
-    ``wind`` section without a seed gets the world's."""
+    ``wind`` or ``sensors`` section without a seed gets the world's."""
     sections = world_sections(mission)
     out = dict(data)
     out["environment"] = sections["environment"]
@@ -46,17 +46,20 @@ def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any
     mission_data = out.get("mission")
     out["mission"] = {**(mission_data if isinstance(mission_data, dict) else {})}
     out["mission"]["waypoints"] = sections["waypoints"]
-    return with_world_air(out, mission.seed)
+    return with_world_seeds(out, mission.seed)
 
 
-def with_world_air(data: Mapping[str, Any], seed: int) -> dict[str, Any]:
-    """``data`` with the world's ``seed`` in a ``wind`` section that has none, so every
-    run's air is its own (docs/wind.md §4). A sweep applies it again after its overrides,
-    which may be what made the section (``set: [wind.turbulence.intensity=light]``)."""
+def with_world_seeds(data: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """``data`` with the world's ``seed`` in a ``wind`` or ``sensors`` section that has
+    none, so every run's air and sensor noise are its own, and paired runs share them
+    (docs/wind.md §4, docs/sweeps.md §2). A sweep applies it again after its overrides,
+    which may be what made the section (``set: [wind.turbulence.intensity=light]``,
+    ``set: [sensors.preset=px4-defaults]``)."""
     out = dict(data)
-    wind = out.get("wind")
-    if isinstance(wind, dict) and wind.get("seed") is None:
-        out["wind"] = {**wind, "seed": seed}
+    for section in ("wind", "sensors"):
+        value = out.get(section)
+        if isinstance(value, dict) and value.get("seed") is None:
+            out[section] = {**value, "seed": seed}
     return out
 
 
