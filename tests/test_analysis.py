@@ -206,6 +206,28 @@ def test_a_clean_complete_run_is_complete_and_passes() -> None:
     assert s.to_dict()["verdict"] == "complete" and s.to_dict()["passed"] is True
 
 
+def test_a_time_limit_after_every_waypoint_says_the_vehicle_never_settled() -> None:
+    """Every waypoint reached, then the time limit (a noisy estimate keeps the vehicle
+    above the settle speed): the verdict is complete, and the exit message says why the
+    run went on rather than "before the mission was complete"; short of a waypoint, the
+    time limit keeps its own message."""
+    done = _straight_run(
+        np.zeros(3), np.array([1.0, 0.0, 0.0]), 3.0, waypoint_times={0: 0.0, 1: 2.5}
+    )
+    late = dataclasses.replace(done, exit_status=ExitStatus.TIME_LIMIT)
+    s = summarize(late, _mission([[0, 0, 0], [2.5, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.verdict is Verdict.COMPLETE and s.exit_status == "time-limit"
+    assert s.exit_message.startswith(
+        "time limit reached; every waypoint was reached (the last at 2.5 s), but the "
+        "vehicle never settled there"
+    )
+    short = dataclasses.replace(late, waypoint_times={0: 0.0})
+    s = summarize(short, _mission([[0, 0, 0], [5, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.exit_message == ExitStatus.TIME_LIMIT.message
+    s = summarize(done, _mission([[0, 0, 0], [2.5, 0, 0]]), [], ENV, BOX, PERIOD)
+    assert s.exit_message == ExitStatus.COMPLETED.message
+
+
 def test_a_collision_is_the_verdict_with_its_time_inside_and_depth() -> None:
     box = Polytope.from_box([4, -1, 0], [6, 1, 1], name="shed")
     result = _straight_run(

@@ -543,6 +543,20 @@ def _stall(
     )
 
 
+def _exit_message(result: SimulationResult, reached_all: bool, last: float | None) -> str:
+    """Why the simulation stopped, in words; a time limit after every waypoint was reached
+    says so (with noisy estimates the vehicle may never settle: the verdict still counts
+    the mission complete, and the old wording, "before the mission was complete", read as
+    a contradiction of it)."""
+    if result.exit_status is ExitStatus.TIME_LIMIT and reached_all and last is not None:
+        return (
+            f"time limit reached; every waypoint was reached (the last at {last:.1f} s), but "
+            "the vehicle never settled there (inside its detection ball, slower than "
+            "simulation.settle_speed, for simulation.settle_time)"
+        )
+    return result.exit_status.message
+
+
 def _verdict(
     result: SimulationResult,
     reached: int,
@@ -631,7 +645,7 @@ def summarize(
         scenario=scenario,
         plant=result.plant,
         exit_status=result.exit_status.value,
-        exit_message=result.exit_status.message,
+        exit_message=_exit_message(result, reached == len(rows), last),
         duration_s=result.duration,
         waypoints_reached=reached,
         waypoints_total=len(rows),
