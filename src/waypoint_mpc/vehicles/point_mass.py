@@ -193,8 +193,9 @@ def _fly_drag(
     writes the states after each step and the drag [N] there. (Eleven arguments: the
     state, the step's inputs and the three outputs, all arrays the caller owns.)"""
     a = np.empty(3)
+    work = np.empty((9, 3))  # the RK4 steps' scratch, allocated once for the segment
     for i in range(wind.shape[0]):
-        _rk4_drag_step(p, v, acceleration, wind[i], drag, thrust, mass, h)
+        _rk4_drag_step(p, v, acceleration, wind[i], drag, thrust, mass, h, work)
         _drag_acceleration(v, wind[i], drag, thrust, mass, a)
         for j in range(3):
             positions[i, j] = p[j]
@@ -236,11 +237,15 @@ def _rk4_drag_step(
     thrust: FloatArray,
     mass: float,
     h: float,
+    work: FloatArray,
 ) -> None:
-    """One RK4 step of ``p' = v, v' = acceleration + drag(v) / m`` in place."""
-    k = np.empty((4, 3))
-    vs = np.empty((4, 3))
-    tmp = v.copy()
+    """One RK4 step of ``p' = v, v' = acceleration + drag(v) / m`` in place; ``work`` is
+    scratch (9, 3) (the stages' accelerations, their velocities, the stage state)."""
+    k = work[0:4]
+    vs = work[4:8]
+    tmp = work[8]
+    for i in range(3):
+        tmp[i] = v[i]
     for stage in range(4):
         _drag_acceleration(tmp, wind, drag, thrust, mass, k[stage])
         for i in range(3):
