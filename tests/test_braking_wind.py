@@ -22,6 +22,9 @@ WALL_CASE: dict[str, Any] = {
     "environment": {"min": [0, 0, 0], "max": [100, 100, 20]},
     "disturbance": {"force": [0.66, 0.0, 0.0]},
     "simulation": {"max_time": 80},
+    # The study's Table A box (1 m/s^2 sideways on 1 kg), which the hand-derived figures
+    # below assume; the default tilt pyramid is in tests/test_thrust_pyramid.py.
+    "controller": {"thrust": {"min": [-1, -1, 2], "max": [1, 1, 19.81]}},
 }
 
 

@@ -69,12 +69,18 @@ def test_the_builtins_fly_the_study_unplanned_with_the_face_rule() -> None:
         assert not flight_plan(s).planned
 
 
+TABLE_A = "controller.thrust={min: [-1, -1, 2], max: [1, 1, 19.81]}"
+"""The study's box, +-1 N sideways."""
+
+
 def test_the_default_clearance_is_the_braking_rule_with_the_wind_taken_off() -> None:
-    """Thrust box +-1 N on 1 kg: a_lat = 1 m/s^2; a 0.3 N wind leaves 0.7 m/s^2."""
-    assert scenario_clearance(scenario()) == pytest.approx(default_clearance(2.0, 1.0, 0.1))
-    windy = scenario("disturbance.force=[0.3, 0, 0]")
+    """Thrust box +-1 N on 1 kg: a_lat = 1 m/s^2; a 0.3 N wind leaves 0.7 m/s^2. The default
+    tilt pyramid (35 deg) at hover: k g = tan(35 deg) / sqrt(2) x 9.81 = 4.857 m/s^2."""
+    assert scenario_clearance(scenario(TABLE_A)) == pytest.approx(default_clearance(2.0, 1.0, 0.1))
+    windy = scenario(TABLE_A, "disturbance.force=[0.3, 0, 0]")
     assert scenario_clearance(windy) == pytest.approx(default_clearance(2.0, 0.7, 0.1))
     assert scenario_clearance(scenario("planning.clearance=0.8")) == 0.8
+    assert scenario_clearance(scenario()) == pytest.approx(default_clearance(2.0, 4.857, 0.1), 1e-3)
 
 
 def test_a_planned_scenario_flies_exactly_its_route_and_corridors() -> None:
@@ -138,9 +144,9 @@ def test_no_route_raises_before_anything_flies() -> None:
 
 
 def test_the_default_clearance_is_sized_for_the_fastest_leg() -> None:
-    fast = scenario("mission.leg_speeds=[4.0]")
+    fast = scenario(TABLE_A, "mission.leg_speeds=[4.0]")
     assert scenario_clearance(fast) == pytest.approx(default_clearance(4.0, 1.0, 0.1))
-    slow = scenario("mission.leg_speeds=[1.0]")
+    slow = scenario(TABLE_A, "mission.leg_speeds=[1.0]")
     assert scenario_clearance(slow) == pytest.approx(default_clearance(2.0, 1.0, 0.1))
 
 

@@ -295,7 +295,7 @@ def test_compiled_rays_and_corner_speeds_match_the_readable_ones() -> None:
     for _ in range(500):
         w = rng.normal(scale=5.0, size=(3, 3))
         expected = corner_speed(w, 1, box, 0.6, 0.5)
-        got = step_kernel.corner_speed(w, 1, box.lower, box.upper, 0.6, 0.5)
+        got = step_kernel.corner_speed(w, 1, box.lower, box.upper, box.apex, 0.0, 0.6, 0.5)
         assert got == pytest.approx(expected, rel=1e-12)
         d = w[0] / np.linalg.norm(w[0])
         assert step_kernel.authority(box.lower, box.upper, *d) == pytest.approx(box.authority(d))

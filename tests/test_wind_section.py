@@ -27,6 +27,10 @@ BASE: dict[str, Any] = {
 }
 
 
+TABLE_A: dict[str, Any] = {"min": [-1, -1, 2], "max": [1, 1, 19.81]}
+"""The study's thrust box (1 N sideways), for the tests of the box's authority."""
+
+
 def scenario(wind: dict[str, Any] | None, **extra: Any) -> Any:
     data = {**BASE, **extra}
     if wind is not None:
@@ -154,23 +158,28 @@ def test_bad_wind_input_is_refused_with_its_field_and_reason(
 
 def test_a_mean_wind_whose_drag_exceeds_the_greatest_thrust_is_refused() -> None:
     """40 m/s on the point mass: body drag 0.005 x 40^2 = 8 N plus rotor drag 0.045 x 9.81
-    x 40 = 17.66 N = 25.66 N, beyond the thrust box's greatest |(1, 1, 19.81)| = 19.86 N."""
-    field, reason = refused({"mean": [40.0, 0.0, 0.0]})
+    x 40 = 17.66 N = 25.66 N, beyond the thrust box's greatest |(1, 1, 19.81)| = 19.86 N
+    (the box pinned: the default tilt pyramid's greatest thrust is its F_hi, 19.81 N)."""
+    field, reason = refused({"mean": [40.0, 0.0, 0.0]}, controller={"thrust": TABLE_A})
     assert field == "wind.mean"
     assert "25.66 N at 40 m/s" in reason and "greatest thrust 19.86 N" in reason
 
 
 def test_check_warns_when_drag_plus_3_sigma_exceeds_the_lateral_authority() -> None:
     """Light turbulence (sigma_u 1.46 m/s) on 1 m/s: 1 + 4.37 m/s gives 0.045 x 9.81 x 5.37
-    + 0.005 x 5.37^2 = 2.52 N of drag against the box's 1 N."""
+    + 0.005 x 5.37^2 = 2.52 N of drag against the box's 1 N (the Table A box pinned: the
+    default tilt pyramid's 4.86 N at hover holds it; tests/test_thrust_pyramid.py)."""
     report = check_scenario(
-        scenario({"mean": [1.0, 0.0, 0.0], "turbulence": {"intensity": "light"}})
+        scenario(
+            {"mean": [1.0, 0.0, 0.0], "turbulence": {"intensity": "light"}},
+            controller={"thrust": TABLE_A},
+        )
     )
     found = [f for f in report.warnings if f.code is CheckCode.WIND_AUTHORITY]
     assert len(found) == 1 and found[0].item == "wind"
     assert "plus 3 sigma_u = 4.37 m/s" in found[0].message
     assert "2.52 N of lateral drag" in found[0].message and "x: -2.52 N needed" in found[0].message
-    calm = check_scenario(scenario({"mean": [1.0, 0.0, 0.0]}))
+    calm = check_scenario(scenario({"mean": [1.0, 0.0, 0.0]}, controller={"thrust": TABLE_A}))
     assert CheckCode.WIND_AUTHORITY not in calm.codes()
 
 
@@ -184,12 +193,13 @@ def test_a_random_world_gives_its_seed_to_a_wind_section_without_one() -> None:
 
 
 def test_the_shipped_turbulence_sweep_gives_paired_runs_their_own_seeds() -> None:
-    """640 runs; repeat r has one seed in every cell (the same world and turbulence), and
+    """960 runs; repeat r has one seed in every cell (the same world and turbulence), and
     different repeats have different seeds."""
     from waypoint_mpc.experiments.sweeps.plan import load_plan
 
     plan = load_plan("turbulence", check=False)
-    assert len(plan.runs) == 640 and [p.name for p in plan.parts] == ["table-a", "box-5n"]
+    assert len(plan.runs) == 960
+    assert [p.name for p in plan.parts] == ["default", "table-a", "box-5n"]
     seeds = {(run.repeat, run.seed) for run in plan.runs}
     assert len(seeds) == 20 == len({seed for _, seed in seeds})
     assert any("wind.turbulence.intensity=severe" in run.overrides for run in plan.runs)

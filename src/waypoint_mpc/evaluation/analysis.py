@@ -475,12 +475,18 @@ def _legs(result: SimulationResult, times: Sequence[float | None], speed: float)
 
 
 def _axes(result: SimulationResult, box: AccelerationBox, period: float) -> list[AxisReport]:
+    """Per axis: the commands' range, the limits, violations and time saturated. Under the
+    tilt pyramid a lateral command is judged against its own sample's bound ``k (u_z + g)``
+    (docs/method.md §8.2); ``limit_min``, ``limit_max`` give the bounding box."""
     out = []
     u = result.accelerations
+    lows, highs = box.sample_limits(u) if box.pyramid else (None, None)
     for i, axis in enumerate("xyz"):
         lo, hi = float(box.lower[i]), float(box.upper[i])
         col = u[:, i] if len(u) else np.zeros(1)
-        saturated = (col <= lo + SATURATION_TOLERANCE) | (col >= hi - SATURATION_TOLERANCE)
+        low = lo if lows is None or not len(u) else lows[:, i]
+        high = hi if highs is None or not len(u) else highs[:, i]
+        saturated = (col <= low + SATURATION_TOLERANCE) | (col >= high - SATURATION_TOLERANCE)
         out.append(
             AxisReport(
                 axis=axis,
@@ -489,7 +495,8 @@ def _axes(result: SimulationResult, box: AccelerationBox, period: float) -> list
                 limit_min=lo,
                 limit_max=hi,
                 violated=bool(
-                    col.min() < lo - VIOLATION_TOLERANCE or col.max() > hi + VIOLATION_TOLERANCE
+                    np.any(col < low - VIOLATION_TOLERANCE)
+                    or np.any(col > high + VIOLATION_TOLERANCE)
                 ),
                 saturated_time_s=float(np.count_nonzero(saturated[: len(u)]) * period),
             )

@@ -149,7 +149,7 @@ from waypoint_mpc.evaluation.sensing_preflight import estimator_without_sensors,
 from waypoint_mpc.evaluation.wind_preflight import wind_authority_problem
 from waypoint_mpc.guidance.avoidance import AvoidanceMode, FaceRule, choose_face
 from waypoint_mpc.guidance.commands import GRAVITY
-from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.guidance.constraints import ThrustLimits, ThrustPyramid
 from waypoint_mpc.planning import NoRouteError
 from waypoint_mpc.scenarios.budget import budget_problems
 from waypoint_mpc.scenarios.obstacle_files import FIELD as FILE_FIELD
@@ -634,13 +634,54 @@ def _check_waypoints(
                 )
 
 
+def _check_pyramid_thrust(
+    out: _Collector, thrust: ThrustPyramid, mass: float, force: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """``_check_thrust`` for the tilt pyramid (docs/method.md §8.2). Holding position
+    against ``F_d`` needs ``F = m g e3 - F_d`` inside the pyramid. The braking checks then
+    plan with the box of the pyramid's lateral authority at hover thrust, ``+-k m g`` on x
+    and y, and its whole vertical range (the authority the braking reference has in level
+    flight)."""
+    gravity = np.array([0.0, 0.0, -GRAVITY])
+    weight = mass * GRAVITY
+    if not (thrust.min_thrust <= weight <= thrust.top):
+        out.error(
+            CheckCode.HOVER_INFEASIBLE,
+            "controller.thrust",
+            f"the tilt pyramid's vertical thrust [{thrust.min_thrust:.4g}, {thrust.top:.4g}] N "
+            f"(F_lo to F_hi cos(phi_max)) excludes the hover thrust m g = {weight:.4g} N (mass "
+            f"{mass:.4g} kg): the vehicle cannot hold hover; widen controller.thrust",
+        )
+        return None
+    needed = np.array([0.0, 0.0, weight]) - force
+    k = thrust.lateral_slope
+    lateral = max(abs(float(needed[0])), abs(float(needed[1])))
+    if not (thrust.min_thrust <= needed[2] <= thrust.top and lateral <= k * needed[2]):
+        out.error(
+            CheckCode.DISTURBANCE_UNCOMPENSABLE,
+            "disturbance.force",
+            f"holding position against F_d = {_fmt(force)} N needs thrust {_fmt(needed)} N, "
+            f"outside the tilt pyramid (F_z in [{thrust.min_thrust:.4g}, {thrust.top:.4g}] N, "
+            f"|F_x|, |F_y| <= {k:.4g} F_z): the vehicle drifts with the disturbance and can "
+            "hold no waypoint; widen controller.thrust or lower the disturbance",
+        )
+        return None
+    h = thrust.lateral_authority(weight)
+    lower = np.array([-h, -h, thrust.min_thrust]) / mass + gravity
+    upper = np.array([h, h, thrust.top]) / mass + gravity
+    return lower, upper, force / mass
+
+
 def _check_thrust(
-    out: _Collector, thrust: ThrustBox | None, mass: float, force: FloatArray
+    out: _Collector, thrust: ThrustLimits | None, mass: float, force: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
     """Hover and disturbance checks; the acceleration box and disturbance acceleration
     ``(u_min, u_max, a_d)`` [m/s^2] if both hold on every axis, else None."""
     if thrust is None or not _positive(mass):
         return None
+    if isinstance(thrust, ThrustPyramid):
+        # Hover inside the pyramid is checked where it is built (controller.thrust).
+        return _check_pyramid_thrust(out, thrust, mass, force)
     # u = F/m + g (docs/method.md §3, eq. 4.19): hover is u = 0, tested exactly as the controller
     # does (ThrustBox.acceleration_box), so that check and run agree.
     gravity = np.array([0.0, 0.0, -GRAVITY])

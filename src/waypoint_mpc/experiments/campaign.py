@@ -51,6 +51,18 @@ from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.world.random_worlds import LegClass, RandomMission
 
 
+TABLE_A_THRUST: dict[str, Any] = {"min": [-1.0, -1.0, 2.0], "max": [1.0, 1.0, 19.81]}
+"""The study's thrust box (Table A), pinned in every campaign mission: campaigns compare
+guidance laws with the study's controller, whatever ``controller.thrust``'s default."""
+
+
+def _campaign_template(**fields: Any) -> dict[str, Any]:
+    """``mission_template`` with the study's thrust box pinned."""
+    data = mission_template(**fields)
+    data["controller"]["thrust"] = TABLE_A_THRUST
+    return data
+
+
 @dataclass(frozen=True, slots=True)
 class CampaignSettings:
     """What a campaign flies (see the module docstring for the distributions)."""
@@ -129,7 +141,7 @@ def mission_scenario(
 ) -> Scenario:
     """The scenario that flies ``mission`` (obstacles in H-form, exactly as drawn): what
     each worker of :func:`fly_campaign` builds, here in one piece."""
-    data = mission_template(
+    data = _campaign_template(
         name=f"random-{mission.leg_class}-{mission.seed}",
         plant=plant,
         speed=speed,
@@ -172,7 +184,7 @@ class CampaignPlan:
 
 def plan_campaign(settings: CampaignSettings, keys: Sequence[MissionKey]) -> CampaignPlan:
     """The runs that fly the missions ``keys`` of ``settings``."""
-    template = mission_template(
+    template = _campaign_template(
         name="random",
         plant="quadrotor",
         speed=3.0,

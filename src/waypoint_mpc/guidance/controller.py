@@ -71,7 +71,7 @@ from waypoint_mpc.guidance.avoidance import (
     validate_perception_radius,
 )
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
-from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustBox
+from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustLimits
 from waypoint_mpc.guidance.kernel_state import (
     FINISHED,
     HAS_PLAN,
@@ -135,7 +135,8 @@ class ControllerConfig:
 
     Attributes:
         environment: flight volume ``r_min``, ``r_max`` [m].
-        thrust: thrust box ``F_min``, ``F_max`` [N] (ground frame).
+        thrust: thrust limits [N] (ground frame): a box ``F_min``, ``F_max``, or the tilt
+            pyramid (docs/method.md §8).
         horizon: prediction horizon ``N``.
         control_horizon: control horizon ``M <= N``.
         period: sampling period ``T`` [s].
@@ -165,7 +166,7 @@ class ControllerConfig:
     """
 
     environment: EnvironmentBox
-    thrust: ThrustBox
+    thrust: ThrustLimits
     horizon: int = 20
     control_horizon: int = 20
     period: float = 0.1
@@ -237,17 +238,14 @@ class ControllerConfig:
         box = self.acceleration_box
         if not any(self.known_disturbance):
             return box
-        wind = np.asarray(self.known_disturbance) / self.mass
-        return AccelerationBox(lower=box.lower + wind, upper=box.upper + wind)
+        return box.shifted(np.asarray(self.known_disturbance) / self.mass)
 
     @property
     def face_margin(self) -> float:
         """The margin [m] actually added to imposed faces (see ``obstacle_margin``)."""
         if self.obstacle_margin is not None:
             return float(self.obstacle_margin)
-        box = self.acceleration_box
-        largest = float(np.linalg.norm(np.maximum(np.abs(box.lower), np.abs(box.upper))))
-        return self.period**2 / 8.0 * largest
+        return self.period**2 / 8.0 * self.acceleration_box.largest_norm()
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -350,6 +348,10 @@ class GuidanceController:
         self.H = cost_hessian(self.model, config.control_weight)
         self.acceleration_box = config.acceleration_box
         self.braking_box = config.braking_box
+        # The tilt pyramid's rows (docs/method.md §8.2): k g is their bound at zero input.
+        box = self.acceleration_box
+        self._pyramid_bound = box.lateral_slope * config.gravity if box.pyramid else 0.0
+        self._n_pyramid = 4 * config.control_horizon if box.pyramid else 0
         self._disturbed = False
         self._env_lower = config.environment.lower
         self._env_upper = config.environment.upper
@@ -389,15 +391,22 @@ class GuidanceController:
             braking_buffer=BRAKING_BUFFER,
             mode=float(mode),
             max_obstacles=float(cfg.max_obstacles),
+            pyramid_slope=self.acceleration_box.lateral_slope,
+            pyramid_bound=self._pyramid_bound,
         ).array()
         self._codes = StepProgress(0, 0, 0, 0, 0, -1).array()  # filled by reset
-        self._command_settings = CommandSettings(
-            period=cfg.period, mass=cfg.mass, heading=cfg.heading, gravity=cfg.gravity
-        ).array()
         box = self.acceleration_box
-        self._limits = own([self._env_lower, self._env_upper, box.lower, box.upper])
-        brake = self.braking_box  # rows 4, 5: the braking rule's box (prepare_avoiding_step)
-        self._avoid_limits = own([*self._limits, brake.lower, brake.upper])
+        self._command_settings = CommandSettings(
+            period=cfg.period,
+            mass=cfg.mass,
+            heading=cfg.heading,
+            gravity=cfg.gravity,
+            clip_slope=box.lateral_slope,
+        ).array()
+        self._limits = own([self._env_lower, self._env_upper, box.rows_lower, box.rows_upper])
+        # Rows 4-6: the braking rule's limits and their apex (prepare_avoiding_step).
+        brake = self.braking_box
+        self._avoid_limits = own([*self._limits, brake.rows_lower, brake.rows_upper, brake.apex])
         self._F = own(model.F)
         self._G = own(model.G)
         self._normals = own(obstacles.normals)
@@ -451,7 +460,7 @@ class GuidanceController:
         n_general = (
             int(np.count_nonzero(np.add.reduceat(general, self._starts[:-1]))) if n_obstacles else 0
         )
-        fixed = 3 * N + 3 * M
+        fixed = 3 * N + 3 * M + self._n_pyramid
         self._upper = np.zeros(fixed + N * n_general)
         self._lower = np.zeros_like(self._upper)
         self._bound_views = [
@@ -500,7 +509,7 @@ class GuidanceController:
             for c in corridors
         ]
         most = max([2 * N * K] + [r.shape[0] for r in self._corridor_rows])
-        fixed = 3 * N + 3 * M
+        fixed = 3 * N + 3 * M + self._n_pyramid
         self._avoid_upper = np.zeros(fixed + most)
         self._avoid_lower = np.zeros(fixed + most)
         self._avoid_views: dict[int, tuple[FloatArray, FloatArray]] = {}
@@ -542,7 +551,7 @@ class GuidanceController:
     def _views(self, n_rows: int) -> tuple[FloatArray, FloatArray]:
         views = self._avoid_views.get(n_rows)
         if views is None:
-            size = 3 * self._N + 3 * self.model.control_horizon + n_rows
+            size = 3 * self._N + 3 * self.model.control_horizon + self._n_pyramid + n_rows
             views = self._avoid_views[n_rows] = (
                 self._avoid_upper[:size],
                 self._avoid_lower[:size],
@@ -572,8 +581,10 @@ class GuidanceController:
             )
         u = np.zeros(3) if previous_input is None else np.asarray(previous_input, dtype=float)
         box = self.acceleration_box
-        if u.shape != (3,) or np.any(u < box.lower) or np.any(u > box.upper):
-            raise ConfigError("previous_input", u.tolist(), "must lie inside the acceleration box")
+        if u.shape != (3,) or not box.contains(u):
+            raise ConfigError(
+                "previous_input", u.tolist(), "must lie inside the acceleration limits"
+            )
         self._memory[:3] = p
         self._memory[3:6] = v
         self._memory[6:] = u
@@ -659,12 +670,14 @@ class GuidanceController:
             reference=reference,
             env_lower=self._env_lower,
             env_upper=self._env_upper,
-            accel_lower=self.acceleration_box.lower,
-            accel_upper=self.acceleration_box.upper,
+            accel_lower=self.acceleration_box.rows_lower,
+            accel_upper=self.acceleration_box.rows_upper,
             previous_input=self._memory[6:].copy(),
             face_normals=normals,
             face_offsets=offsets,
             face_ids=tuple((c.obstacle, c.face) for c in faces),
+            pyramid_slope=self.acceleration_box.lateral_slope,
+            pyramid_bound=self._pyramid_bound,
         )
 
     def _prepare(
@@ -780,8 +793,7 @@ class GuidanceController:
         T = self.config.period
         w = self._memory[6:] + d
         previous = np.concatenate([p - T * v + 0.5 * T * T * w, v - T * w])
-        box = self.acceleration_box
-        return previous, AccelerationBox(lower=box.lower + d, upper=box.upper + d)
+        return previous, self.acceleration_box.shifted(d)
 
     def _use_disturbance(self, p: FloatArray, v: FloatArray, disturbance: ArrayLike | None) -> None:
         """Hand the compiled step the disturbed previous state and braking box (eq. 13.7,
@@ -792,7 +804,7 @@ class GuidanceController:
         if disturbance is None:
             if self._disturbed:
                 brake = self.braking_box
-                limits[4], limits[5] = brake.lower, brake.upper
+                limits[4], limits[5], limits[6] = brake.rows_lower, brake.rows_upper, brake.apex
                 self._disturbed = False
             return
         d = _disturbance(disturbance)
@@ -802,8 +814,9 @@ class GuidanceController:
         memory[:3] = p - T * v + (0.5 * T * T) * w
         memory[3:6] = v - T * w
         box = self.acceleration_box
-        np.add(box.lower, d, out=limits[4])
-        np.add(box.upper, d, out=limits[5])
+        np.add(box.rows_lower, d, out=limits[4])
+        np.add(box.rows_upper, d, out=limits[5])
+        np.add(box.apex, d, out=limits[6])
         self._disturbed = True
 
     def _choices(self, n_perceived: int) -> tuple[FaceChoice, ...]:

@@ -63,6 +63,11 @@ class StepSettings(NamedTuple):
     """``step_kernel.MODE_SEPARATING`` or ``MODE_CORRIDOR`` (a float slot)."""
     max_obstacles: float
     """``K``, the nearest perceived obstacles that get separating rows (a float slot)."""
+    pyramid_slope: float = 0.0
+    """``k = tan(phi) / sqrt(2)`` of the tilt pyramid (docs/method.md §8.2); 0: a box, no
+    pyramid rows."""
+    pyramid_bound: float = 0.0
+    """``k g``: the pyramid rows' bound at zero input (apex ``-g e3``)."""
 
     def array(self) -> NDArray[np.float64]:
         return own(self)
@@ -99,6 +104,8 @@ class CommandSettings(NamedTuple):
     """``psi`` [rad]."""
     gravity: float
     """[m/s^2]."""
+    clip_slope: float = 0.0
+    """``k`` of the tilt pyramid (the clip of x, y; apex ``-g e3``); 0: a box."""
 
     def array(self) -> NDArray[np.float64]:
         return own(self)
@@ -108,6 +115,8 @@ SPEED, DETECTION_RADIUS, PERIOD, PERCEPTION_RADIUS, FACE_MARGIN = range(5)
 BRAKING_FRACTION, BRAKING_BUFFER, MODE, MAX_OBSTACLES = range(5, 9)
 TARGET, FINISHED, PERCEIVED_BEFORE, LEG, HAS_PLAN, ROWS_BEFORE = range(6)
 COMMAND_PERIOD, MASS, HEADING, GRAVITY = range(4)
+PYRAMID_SLOPE, PYRAMID_BOUND = range(9, 11)
+CLIP_SLOPE = 4
 """Slot indices, by the field order above (``tests/test_kernel_state.py`` checks it)."""
 
 
@@ -220,8 +229,10 @@ class ModelArrays(structref.StructRefProxy):  # type: ignore[misc]
     """The prediction matrices ``F`` (3N, 9), ``G`` (3N, 3M) (docs/method.md §2); ``Linv``
     ``L^-1`` (3M, 3M) with ``L L' = 2 H`` and ``GL`` ``G L^-T`` (3N, 3M), the QP in ``w = L'
     dU`` (``solver``; empty (0, 0) in face mode); ``limits`` rows ``r_min, r_max, u_min,
-    u_max`` (4, 3); in the per-stage modes two more rows, the braking box's lower and upper
-    bounds [m/s^2] (6, 3): the acceleration box shifted by the known steady disturbance."""
+    u_max`` (4, 3); in the per-stage modes three more rows, the braking box's lower and upper
+    bounds [m/s^2] and its pyramid's apex (7, 3): the acceleration limits shifted by the
+    known steady disturbance. Under the tilt pyramid the x, y acceleration bounds are
+    -+inf (``AccelerationBox.rows_lower``): its rows bound them."""
 
     __slots__ = ()
 
@@ -446,8 +457,8 @@ class _CommandArraysType(types.StructRef):  # type: ignore[misc]
 
 class CommandArrays(structref.StructRefProxy):  # type: ignore[misc]
     """What ``step_kernel.finish_step`` reads and writes besides the step's own outputs:
-    ``memory`` (written: ``[x_k; u_k]``), ``limits`` (4, 3), ``settings``
-    (:class:`CommandSettings`), ``free_response`` (3N,) and ``G`` (3N, 3M)."""
+    ``memory`` (written: ``[x_k; u_k]``), ``limits`` (4, 3) (as in :class:`ModelArrays`),
+    ``settings`` (:class:`CommandSettings`), ``free_response`` (3N,) and ``G`` (3N, 3M)."""
 
     __slots__ = ()
 

@@ -3,8 +3,15 @@
 ``min_dU  J = dU' H dU - 2 b' dU + c   s.t.  Xi dU <= xi`` with
 
     H  = G'G + rho I                     b  = G'(Yref - f)
-    Xi = [G; -G; -O G; T_M; -T_M]
-    xi = [[r_max]_N - f; -[r_min]_N + f; O f - [theta]_N; [u_max - u_prev]_M; [-u_min + u_prev]_M]
+    Xi = [G; -G; -O G; T_M; -T_M; P T_M]
+    xi = [[r_max]_N - f; -[r_min]_N + f; O f - [theta]_N; [u_max - u_prev]_M; [-u_min + u_prev]_M;
+          [k g - P_1 u_prev]_M]
+
+``P`` are the tilt pyramid's four rows per stage (docs/method.md §8.2), ``s u_a - k u_z <= k
+g`` for a = x, y and s = +-1 on the cumulative input ``u_j = u_prev + T_j dU``, present only
+under the pyramid (``pyramid_slope`` ``k > 0``); its x, y bounds are then -+inf in
+``accel_lower``, ``accel_upper`` (those rows of ``xi`` are inf: drop them for a solver that
+wants finite bounds).
 
 A :class:`GuidanceQP` keeps the blocks (cheap to make every step: no large stacking) and
 assembles ``Xi`` and ``xi`` exactly as above only when asked, for tests and second solvers.
@@ -25,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.guidance.constraints import PYRAMID_FACES
 from waypoint_mpc.guidance.prediction import PredictionModel
 
 FloatArray = NDArray[np.float64]
@@ -60,6 +68,8 @@ class GuidanceQP:
         stage_normals: per-stage half-spaces ``n . y_t >= c`` (N, r, 3) (separating and
             corridor modes); ``None``: none.
         stage_offsets: their offsets [m] (N, r).
+        pyramid_slope: ``k = tan(phi) / sqrt(2)`` of the tilt pyramid; 0: none (a box).
+        pyramid_bound: ``k g``, its rows' bound at zero input [m/s^2].
     """
 
     model: PredictionModel
@@ -76,6 +86,8 @@ class GuidanceQP:
     face_ids: tuple[tuple[int, int], ...] = ()
     stage_normals: FloatArray | None = None
     stage_offsets: FloatArray | None = None
+    pyramid_slope: float = 0.0
+    pyramid_bound: float = 0.0
 
     @property
     def b(self) -> FloatArray:
@@ -133,10 +145,34 @@ class GuidanceQP:
         return np.concatenate(self._stage_blocks()[1])
 
     @property
+    def n_pyramid_rows(self) -> int:
+        """``4 M`` under the tilt pyramid, else 0."""
+        return 4 * self.model.control_horizon if self.pyramid_slope > 0.0 else 0
+
+    def pyramid_matrix(self) -> FloatArray:
+        """``P T_M`` (4M, 3M): stage ``j``'s rows ``s T_(j,a) - k T_(j,z)`` in the order of
+        ``constraints.PYRAMID_FACES`` (empty without the pyramid)."""
+        M, k = self.model.control_horizon, self.pyramid_slope
+        if not self.n_pyramid_rows:
+            return np.zeros((0, 3 * M))
+        T = self.model.T_M
+        rows = [
+            sign * T[3 * j + a] - k * T[3 * j + 2] for j in range(M) for a, sign in PYRAMID_FACES
+        ]
+        return np.array(rows)
+
+    def pyramid_bounds(self) -> FloatArray:
+        """Their bounds ``k g - (s u_prev,a - k u_prev,z)`` (4M,), as ``step_kernel`` writes
+        them."""
+        u, k, bound = self.previous_input, self.pyramid_slope, self.pyramid_bound
+        face = [bound - (sign * float(u[a]) - k * float(u[2])) for a, sign in PYRAMID_FACES]
+        return np.tile(face, self.model.control_horizon) if self.n_pyramid_rows else np.zeros(0)
+
+    @property
     def Xi(self) -> FloatArray:
-        """``Xi = [G; -G; -O G; T_M; -T_M]`` (docs/method.md §3, eq. 4.39)."""
+        """``Xi = [G; -G; -O G; T_M; -T_M; P T_M]`` (docs/method.md §3, eq. 4.39; §8.2)."""
         G, T_M = self.model.G, self.model.T_M
-        return np.vstack([G, -G, -self.obstacle_matrix() @ G, T_M, -T_M])
+        return np.vstack([G, -G, -self.obstacle_matrix() @ G, T_M, -T_M, self.pyramid_matrix()])
 
     @property
     def xi(self) -> FloatArray:
@@ -150,6 +186,7 @@ class GuidanceQP:
                 self.obstacle_matrix() @ f - self.obstacle_offsets(),
                 np.tile(self.accel_upper - self.previous_input, M),
                 np.tile(-self.accel_lower + self.previous_input, M),
+                self.pyramid_bounds(),
             ]
         )
 
@@ -157,8 +194,8 @@ class GuidanceQP:
         """Row ranges of :attr:`Xi` by constraint kind."""
         N, M = self.model.horizon, self.model.control_horizon
         n_obs = self.n_obstacle_rows
-        edges = np.cumsum([0, 3 * N, 3 * N, n_obs, 3 * M, 3 * M])
-        names = ["env_upper", "env_lower", "obstacles", "accel_upper", "accel_lower"]
+        edges = np.cumsum([0, 3 * N, 3 * N, n_obs, 3 * M, 3 * M, self.n_pyramid_rows])
+        names = ["env_upper", "env_lower", "obstacles", "accel_upper", "accel_lower", "pyramid"]
         return {
             name: slice(int(a), int(b))
             for name, a, b in zip(names, edges[:-1], edges[1:], strict=True)

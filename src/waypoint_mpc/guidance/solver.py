@@ -279,7 +279,8 @@ class SoftenedQPSolver:
 
     The rows given to DAQP are those of docs/method.md §3 with each obstacle row whose face
     normal is a coordinate axis merged into the environment row of that axis (the same row of ``G``
-    with the tighter bound, see ``step_kernel``): ``[G (two-sided); T_M (two-sided); -O_g G]``
+    with the tighter bound, see ``step_kernel``): ``[G (two-sided); T_M (two-sided); P T_M
+    (the tilt pyramid's, upper bounds only, docs/method.md §8.2, or none); -O_g G]``
     where ``O_g`` keeps only the other ("general") faces, rows ordered (step, face). The
     optimum is the one of ``GuidanceQP.Xi``, ``xi``; only duplicate rows are gone.
 
@@ -299,7 +300,10 @@ class SoftenedQPSolver:
         self._minus_2Gt = np.ascontiguousarray(-2.0 * model.G.T)
         # Hard stage: variables dU.
         self._hard = _Stage(daqp, 2.0 * template.H)  # J = dU'H dU - 2b'dU -> 0.5 x'Px + q'x
-        self._hard_fixed = np.vstack([model.G, model.T_M])
+        # The tilt pyramid's rows (docs/method.md §8.2), fixed for the controller: 4M or none.
+        pyramid = template.pyramid_matrix()
+        self._n_pyramid = pyramid.shape[0]
+        self._hard_fixed = np.vstack([model.G, model.T_M, pyramid])
         # Soft stage: variables [s (N); dU]; s first so that DAQP's simple bounds give s >= 0.
         selector = np.kron(np.eye(N), np.ones((3, 1)))  # maps s_t to its three rows
         self._soft_fixed = np.vstack(
@@ -307,6 +311,7 @@ class SoftenedQPSolver:
                 np.hstack([-selector, model.G]),
                 np.hstack([-selector, -model.G]),
                 np.hstack([np.zeros((3 * M, N)), model.T_M]),
+                np.hstack([np.zeros((self._n_pyramid, N)), pyramid]),
             ]
         )
         soft_hessian = np.zeros((N + 3 * M, N + 3 * M))
@@ -346,8 +351,8 @@ class SoftenedQPSolver:
         """The softened stage's vectors, derived from the hard stage's (rare path)."""
         N, M = self._N, self._M
         env = slice(0, 3 * N)
-        thrust = slice(3 * N, 3 * N + 3 * M)
-        obstacle = upper[3 * N + 3 * M :]
+        thrust = slice(3 * N, 3 * N + 3 * M + self._n_pyramid)  # the box, then the pyramid
+        obstacle = upper[thrust.stop :]
         soft_upper = np.concatenate(
             [np.full(N, np.inf), upper[env], -lower[env], upper[thrust], obstacle]
         )
@@ -381,6 +386,7 @@ class SoftenedQPSolver:
             [
                 (up - f3).ravel(),
                 np.tile(qp.accel_upper - qp.previous_input, M),
+                qp.pyramid_bounds(),
                 (f3 @ normals.T - qp.face_offsets[general]).ravel(),
             ]
         )
@@ -388,7 +394,7 @@ class SoftenedQPSolver:
             [
                 (lo - f3).ravel(),
                 np.tile(qp.accel_lower - qp.previous_input, M),
-                np.full(N * normals.shape[0], -np.inf),
+                np.full(qp.n_pyramid_rows + N * normals.shape[0], -np.inf),
             ]
         )
         return upper, lower, normals, bool(np.any(lo > up))
@@ -425,8 +431,9 @@ class SoftenedQPSolver:
 
         Args:
             linear: ``-2 b_k`` (3M,).
-            upper, lower: bounds of the rows, (3N + 3M + N n_g,); the general faces' rows
-                have lower bound -inf. DAQP keeps references to them until the next call.
+            upper, lower: bounds of the rows, (3N + 3M + 4M' + N n_g,) (``4M' = 4M`` rows
+                of the tilt pyramid, or none); those and the general faces' rows have lower
+                bound -inf. DAQP keeps references to them until the next call.
             key: hashable name of the general faces (which rows follow the fixed ones).
             general_normals: their unit normals (n_g, 3), read only for a new ``key``.
             crossing: the hard QP is known to be infeasible (crossed bounds, which DAQP does
@@ -551,7 +558,8 @@ class PrioritySoftenedSolver:
     QP, with per-kind slacks in the softened stage (module docstring, points 1 and 2).
 
     Rows (in ``w = L' dU``): ``[G L^-T (3N, two-sided: r_min - f <= . <= r_max - f);
-    T_M L^-T (3M, two-sided); R (n, upper bounds only)]`` with ``R`` the avoidance rows,
+    T_M L^-T (3M, two-sided); P T_M L^-T (4M under the tilt pyramid, else none; upper bounds
+    only, docs/method.md §8.2); R (n, upper bounds only)]`` with ``R`` the avoidance rows,
     ``-n' G_t L^-T`` for a half-space ``n . y_t >= c`` (bound ``n . f_t - c``): the rows of
     :attr:`GuidanceQP.Xi` with the two environment blocks merged into two-sided rows.
 
@@ -583,9 +591,11 @@ class PrioritySoftenedSolver:
         """``G L^-T`` (3N, 3M): stage ``t``'s position rows are ``GL[3t:3t+3]``."""
         self._GL3 = self.GL.reshape(N, 3, n)
         TL = model.T_M @ self.LinvT
-        self._n_fixed = 3 * N + 3 * M
+        PL = template.pyramid_matrix() @ self.LinvT  # the tilt pyramid's rows, or none
+        self._n_pyramid = PL.shape[0]
+        self._n_fixed = 3 * N + 3 * M + self._n_pyramid
         self._hard = _RowWorkspaces(
-            daqp, n, np.vstack([self.GL, TL]), lambda r: np.zeros((r, n)), slice(0, n)
+            daqp, n, np.vstack([self.GL, TL, PL]), lambda r: np.zeros((r, n)), slice(0, n)
         )
         # Softened stage: [sigma_g | sigma_o | sigma_w | w].
         q = self.settings.quadratic_weight
@@ -607,6 +617,7 @@ class PrioritySoftenedSolver:
                 np.hstack([walls_lower, -self.GL[xy]]),
                 np.hstack([ground, -self.GL[self._z]]),
                 np.hstack([np.zeros((3 * M, ns)), TL]),
+                np.hstack([np.zeros((self._n_pyramid, ns)), PL]),
             ]
         )
 
@@ -652,8 +663,16 @@ class PrioritySoftenedSolver:
             raise ValueError("PrioritySoftenedSolver takes stage rows, not face rows")
         linear = self.Linv @ (-2.0 * qp.b)
         f3 = qp.free_response.reshape(N, 3)
-        upper = [(qp.env_upper - f3).ravel(), np.tile(qp.accel_upper - qp.previous_input, M)]
-        lower = [(qp.env_lower - f3).ravel(), np.tile(qp.accel_lower - qp.previous_input, M)]
+        upper = [
+            (qp.env_upper - f3).ravel(),
+            np.tile(qp.accel_upper - qp.previous_input, M),
+            qp.pyramid_bounds(),
+        ]
+        lower = [
+            (qp.env_lower - f3).ravel(),
+            np.tile(qp.accel_lower - qp.previous_input, M),
+            np.full(qp.n_pyramid_rows, -np.inf),
+        ]
         rows = self._no_rows
         if qp.stage_normals is not None and qp.stage_offsets is not None and qp.n_stage_rows:
             normals, offsets = qp.stage_normals, qp.stage_offsets
@@ -664,9 +683,9 @@ class PrioritySoftenedSolver:
 
     def _soft_bounds(self, upper: FloatArray, lower: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The softened stage's bounds from the hard stage's (rare path)."""
-        N, M = self._N, self._M
+        N = self._N
         env = slice(0, 3 * N)
-        thrust = slice(3 * N, 3 * N + 3 * M)
+        thrust = slice(3 * N, self._n_fixed)  # the box, then the tilt pyramid's rows
         avoid = upper[self._n_fixed :]
         soft_upper = np.concatenate(
             [
@@ -706,7 +725,8 @@ class PrioritySoftenedSolver:
 
         Args:
             linear: the linear term in ``w``, ``L^-1 (-2 b)`` (3M,).
-            upper, lower: bounds (3N + 3M + n,); DAQP keeps references until the next call.
+            upper, lower: bounds (3N + 3M + 4M' + n,) (``4M'``: the tilt pyramid's rows, or
+                none); DAQP keeps references until the next call.
             key: names the row count and kind (one workspace per key).
             rows: the avoidance rows in ``w`` (n, 3M).
             rows_id: names the rows' content (equal ids: the same rows; a new id makes a

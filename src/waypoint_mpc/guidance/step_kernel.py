@@ -40,6 +40,7 @@ from waypoint_mpc.compilation import compiled, inlined
 from waypoint_mpc.guidance.kernel_state import (
     BRAKING_BUFFER,
     BRAKING_FRACTION,
+    CLIP_SLOPE,
     COMMAND_PERIOD,
     DETECTION_RADIUS,
     FACE_MARGIN,
@@ -54,6 +55,8 @@ from waypoint_mpc.guidance.kernel_state import (
     PERCEIVED_BEFORE,
     PERCEPTION_RADIUS,
     PERIOD,
+    PYRAMID_BOUND,
+    PYRAMID_SLOPE,
     ROWS_BEFORE,
     SPEED,
     TARGET,
@@ -204,10 +207,14 @@ def _box_and_thrust_bounds(
     n_inputs: int,
     upper: np.ndarray,
     lower: np.ndarray,
+    slope: float,
+    bound: float,
 ) -> int:
-    """Bounds of the rows ``[G; T_M]`` (docs/method.md §3 ``xi``): the environment box
-    ``env_lower, env_upper`` (3,) less ``f``, the acceleration box less ``u_{k-1}``. Returns
-    the first row after them."""
+    """Bounds of the rows ``[G; T_M; P]`` (docs/method.md §3 ``xi``, §8.2): the environment
+    box ``env_lower, env_upper`` (3,) less ``f``, the acceleration box less ``u_{k-1}`` and,
+    with the tilt pyramid's ``slope`` ``k > 0``, its four rows per stage ``s u_a - k u_z <=
+    k g`` (``bound``) over the cumulative input ``u_j = u_{k-1} + T_j dU``, in the order of
+    ``constraints.PYRAMID_FACES``. Returns the first row after them."""
     n_positions = free_response.shape[0]
     for r in range(n_positions):
         upper[r] = env_upper[r % 3] - free_response[r]
@@ -216,7 +223,18 @@ def _box_and_thrust_bounds(
         a = j % 3
         upper[n_positions + j] = limits[3, a] - memory[6 + a]
         lower[n_positions + j] = limits[2, a] - memory[6 + a]
-    return n_positions + n_inputs
+    row = n_positions + n_inputs
+    if slope > 0.0:
+        ux, uy, uz = memory[6], memory[7], memory[8]
+        for _ in range(n_inputs // 3):
+            upper[row] = bound - (ux - slope * uz)
+            upper[row + 1] = bound - (-ux - slope * uz)
+            upper[row + 2] = bound - (uy - slope * uz)
+            upper[row + 3] = bound - (-uy - slope * uz)
+            for i in range(4):
+                lower[row + i] = -math.inf
+            row += 4
+    return row
 
 
 @inlined
@@ -469,8 +487,9 @@ def prepare_step(
         if env_lower[a] > env_upper[a]:
             crossing = True
     base = _box_and_thrust_bounds(
-        env_lower, env_upper, free_response, limits, memory, n_inputs, state.upper, state.lower
-    )
+        env_lower, env_upper, free_response, limits, memory, n_inputs, state.upper, state.lower,
+        settings[PYRAMID_SLOPE], settings[PYRAMID_BOUND],
+    )  # fmt: skip
     if n_general:
         _general_face_bounds(state, n_perceived, n_general, margin, base, N)
     return n_perceived, n_general, crossing
@@ -503,6 +522,11 @@ def finish_step(
     for a in range(3):
         u = -velocity[a] / period if fallback else memory[6 + a] + dU[a]
         acceleration[a] = min(max(u, limits[2, a]), limits[3, a])
+    slope = settings[CLIP_SLOPE]
+    if slope > 0.0:  # the tilt pyramid about -g e3 at the clipped u_z (AccelerationBox.clip)
+        h = slope * (acceleration[2] - (-gravity))
+        for a in range(2):
+            acceleration[a] = min(max(acceleration[a], 0.0 - h), 0.0 + h)
     for a in range(3):
         memory[a] = position[a]
         memory[3 + a] = velocity[a]
@@ -642,11 +666,39 @@ def authority(lower: np.ndarray, upper: np.ndarray, d0: float, d1: float, d2: fl
 
 
 @compiled
+def pyramid_authority(
+    lower: np.ndarray,
+    upper: np.ndarray,
+    apex: np.ndarray,
+    slope: float,
+    d0: float,
+    d1: float,
+    d2: float,
+) -> float:
+    """``AccelerationBox.authority``: :func:`authority` of the box ``[lower, upper]`` and,
+    with ``slope`` ``k > 0``, the tilt pyramid's rows ``t (s d_a - k d_z) <= s c_a - k c_z``
+    about its ``apex`` ``c`` (3,) (docs/method.md §8.2)."""
+    t = authority(lower, upper, d0, d1, d2)
+    if slope > 0.0:
+        cz = apex[2]
+        for face in range(4):
+            a = face // 2
+            sign = 1.0 if face % 2 == 0 else -1.0
+            da = d0 if a == 0 else d1
+            rate = sign * da - slope * d2
+            if rate > 1e-12:
+                t = min(t, (sign * apex[a] - slope * cz) / rate)
+    return max(t, 0.0)
+
+
+@compiled
 def corner_speed(
     waypoints: np.ndarray,
     target: int,
     lower: np.ndarray,
     upper: np.ndarray,
+    apex: np.ndarray,
+    slope: float,
     fraction: float,
     tolerance: float,
 ) -> float:
@@ -669,7 +721,7 @@ def corner_speed(
     lost = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     if lost < 1e-9:
         return math.inf
-    a = fraction * authority(lower, upper, -u0 / lost, -u1 / lost, -u2 / lost)
+    a = fraction * pyramid_authority(lower, upper, apex, slope, -u0 / lost, -u1 / lost, -u2 / lost)
     return math.sqrt(2.0 * a * tolerance) / lost
 
 
@@ -1030,6 +1082,8 @@ def _line_braking(
     aim: int,
     u_lower: np.ndarray,
     u_upper: np.ndarray,
+    apex: np.ndarray,
+    slope: float,
     fraction: float,
     detection: float,
     e: np.ndarray,
@@ -1043,12 +1097,14 @@ def _line_braking(
     a_line = 0.0
     if distance > 0.0:
         e[0], e[1], e[2] = ox / distance, oy / distance, oz / distance
-        a_line = fraction * authority(u_lower, u_upper, -e[0], -e[1], -e[2])
+        a_line = fraction * pyramid_authority(u_lower, u_upper, apex, slope, -e[0], -e[1], -e[2])
         if target == waypoints.shape[0] - 1 or aim != target:
             waypoint_at, waypoint_speed = distance, 0.0
         else:
             waypoint_at = distance - detection
-            waypoint_speed = corner_speed(waypoints, target, u_lower, u_upper, fraction, detection)
+            waypoint_speed = corner_speed(
+                waypoints, target, u_lower, u_upper, apex, slope, fraction, detection
+            )
     return distance, waypoint_at, waypoint_speed, a_line
 
 
@@ -1103,12 +1159,14 @@ def _speed_cap(
     fraction: float,
     u_lower: np.ndarray,
     u_upper: np.ndarray,
+    apex: np.ndarray,
+    slope: float,
     ev: np.ndarray,
 ) -> float:
     """The speed [m/s] from which the box's ``fraction`` stops the vehicle along its
     velocity ``ev`` within ``along_velocity - clearance`` [m]; inf with nothing ahead."""
     if along_velocity < math.inf:
-        a_v = fraction * authority(u_lower, u_upper, -ev[0], -ev[1], -ev[2])
+        a_v = fraction * pyramid_authority(u_lower, u_upper, apex, slope, -ev[0], -ev[1], -ev[2])
         return math.sqrt(2.0 * a_v * max(along_velocity - clearance, 0.0))
     return math.inf
 
@@ -1266,10 +1324,13 @@ def prepare_avoiding_step(
     buffer = settings[BRAKING_BUFFER]
     mode = int(settings[MODE])
     capacity = int(settings[MAX_OBSTACLES])
-    # The braking rule's box (rows 4, 5): the acceleration box shifted by the known steady
-    # disturbance (controller.ControllerConfig.braking_box); rows 2, 3 bound the QP.
+    # The braking rule's limits (rows 4, 5 and the apex, 6): the acceleration limits shifted
+    # by the known steady disturbance (controller.ControllerConfig.braking_box); rows 2, 3
+    # bound the QP.
     u_lower = limits[4]
     u_upper = limits[5]
+    apex = limits[6]  # the braking pyramid's apex (read only under the pyramid)
+    slope = settings[PYRAMID_SLOPE]
 
     target, finished = _switch(waypoints, position, detection, progress)
     leg = progress[LEG]
@@ -1311,8 +1372,9 @@ def prepare_avoiding_step(
     w = waypoints[aim]
     e = np.zeros(3)
     distance, waypoint_at, waypoint_speed, a_line = _line_braking(
-        position, w, waypoints, target, aim, u_lower, u_upper, fraction, detection, e
-    )
+        position, w, waypoints, target, aim, u_lower, u_upper, apex, slope, fraction, detection,
+        e,
+    )  # fmt: skip
     v_norm = math.sqrt(velocity[0] ** 2 + velocity[1] ** 2 + velocity[2] ** 2)
     ev = np.zeros(3)
     if v_norm > 1e-6:
@@ -1322,7 +1384,7 @@ def prepare_avoiding_step(
     )
     clearance = margin + buffer
     stop -= clearance
-    cap = _speed_cap(along_velocity, clearance, fraction, u_lower, u_upper, ev)
+    cap = _speed_cap(along_velocity, clearance, fraction, u_lower, u_upper, apex, slope, ev)
     speeds = state.speeds
     speeds[1] = cap
     _braking_reference(
@@ -1342,7 +1404,7 @@ def prepare_avoiding_step(
         env_upper[a] = limits[1, a] - margin
     base = _box_and_thrust_bounds(
         env_lower, env_upper, free_response, limits, state.memory, n_inputs, state.upper,
-        state.lower,
+        state.lower, settings[PYRAMID_SLOPE], settings[PYRAMID_BOUND],
     )  # fmt: skip
     if mode == MODE_SEPARATING:
         _separating_bounds(state, width, changed, base, n_inputs)

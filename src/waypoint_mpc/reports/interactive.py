@@ -497,17 +497,30 @@ def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) 
             row=row,
             col=2,
         )
-        for bound, label in ((box.lower[i], "lower"), (box.upper[i], "upper")):
+        moving = box.pyramid and i < 2 and len(t)  # the tilt pyramid's bound moves with u_z
+        lows, highs = box.sample_limits(u)
+        for bound, label, samples in (
+            (box.lower[i], "lower", lows),
+            (box.upper[i], "upper", highs),
+        ):
+            xs = t if moving else [float(result.times[0]), float(result.times[-1])]
+            ys = samples[:, i] if moving else [float(bound), float(bound)]
+            hover = f"{label} limit u_{axis} = " + ("%{y:.3f}" if moving else f"{bound:g}")
             fig.add_trace(
                 go.Scatter(
-                    x=[float(result.times[0]), float(result.times[-1])],
-                    y=[float(bound), float(bound)],
+                    x=xs,
+                    y=ys,
                     mode="lines",
-                    line={"color": _LIMIT_COLOUR, "width": 1, "dash": "dash"},
+                    line={
+                        "color": _LIMIT_COLOUR,
+                        "width": 1,
+                        "dash": "dash",
+                        **({"shape": "hv"} if moving else {}),
+                    },
                     name="limits",
                     legendgroup="limits",
                     showlegend=i == 0 and label == "lower",
-                    hovertemplate=f"{label} limit u_{axis} = {bound:g} m/s²<extra></extra>",
+                    hovertemplate=hover + " m/s²<extra></extra>",
                 ),
                 row=row,
                 col=2,

@@ -367,13 +367,19 @@ def _draw_commands(
 ) -> None:
     """The commanded acceleration per axis against its limits, over time."""
     t = result.times[:-1]
+    lows, highs = acceleration_box.sample_limits(result.accelerations)
     for i, axis in enumerate("xyz"):
         ax = fig.add_subplot(grid[i, 1])
         ax.step(
             t, result.accelerations[:, i], where="post", color="tab:blue", lw=1.0, label=f"u_{axis}"
         )
-        ax.axhline(acceleration_box.lower[i], color="tab:red", ls="--", lw=0.8, label="limits")
-        ax.axhline(acceleration_box.upper[i], color="tab:red", ls="--", lw=0.8)
+        if acceleration_box.pyramid and i < 2 and len(t):
+            # The tilt pyramid's bound moves with u_z (docs/method.md §8.2).
+            ax.step(t, lows[:, i], where="post", color="tab:red", ls="--", lw=0.8, label="limits")
+            ax.step(t, highs[:, i], where="post", color="tab:red", ls="--", lw=0.8)
+        else:
+            ax.axhline(acceleration_box.lower[i], color="tab:red", ls="--", lw=0.8, label="limits")
+            ax.axhline(acceleration_box.upper[i], color="tab:red", ls="--", lw=0.8)
         ax.set_ylabel(f"u_{axis} [m/s²]")
         ax.grid(alpha=0.3)
         if i == 0:

@@ -103,8 +103,7 @@ def scenario_clearance(scenario: Scenario) -> float:
             )
         return float(scenario.planning.clearance)
     config = scenario.build_controller_config()
-    box = config.acceleration_box
-    authority = float(np.min(np.abs([box.lower[:2], box.upper[:2]])))
+    authority = config.acceleration_box.hover_lateral_authority()
     wind = float(np.hypot(*scenario.disturbance.force[:2])) / config.mass
     lateral = max(authority - wind, 0.25 * authority)
     # Sized for the fastest leg: a leg flown faster than the mission speed needs more room.

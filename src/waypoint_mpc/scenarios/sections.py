@@ -17,7 +17,7 @@ from pydantic import (
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.avoidance import AvoidanceMode
-from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.guidance.constraints import ThrustBox, ThrustLimits, ThrustPyramid
 from waypoint_mpc.scenarios.field_types import (
     COORDINATE_LIMIT,
     FORCE_LIMIT,
@@ -152,9 +152,32 @@ class VehicleSpec(StrictModel):
             raise ConfigError(f"vehicle.{name}", exc.value, exc.reason) from None
 
 
+class ThrustShape(enum.Enum):
+    """What the tilt form of ``controller.thrust`` inscribes in the tilt cone and the
+    magnitude limits (docs/method.md §8)."""
+
+    PRISM = "prism"
+    """The study's right square prism, a box: ``F_lo tan(phi) / sqrt(2)`` sideways at every
+    thrust (§8.1)."""
+    PYRAMID = "pyramid"
+    """The tilt pyramid: ``F_z tan(phi) / sqrt(2)`` sideways at the vertical thrust ``F_z``
+    (§8.2)."""
+
+
+DEFAULT_MAX_TILT_DEG = 35.0
+"""[deg] The default thrust limit's tilt (docs/method.md §8.3: the measured choice)."""
+
+DEFAULT_MIN_THRUST = 2.0
+"""[N] The default least thrust (Table A's F_lo)."""
+
+DEFAULT_MAX_THRUST = 19.81
+"""[N] The default greatest thrust: Table A's largest (under the Table V quadrotor's
+4 k_f w_max^2 = 19.86 N)."""
+
+
 class ThrustSpec(StrictModel):
-    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt and magnitude
-    (docs/method.md §8)."""
+    """Thrust limits: a ground-frame box ``min``/``max`` [N], or tilt and magnitude with a
+    ``shape`` (docs/method.md §8)."""
 
     min: Force3 | None = None
     """Box form: lower thrust bound F_min [N], ground frame (docs/method.md §3)."""
@@ -166,6 +189,9 @@ class ThrustSpec(StrictModel):
     """Envelope form: least thrust magnitude [N]."""
     max_thrust: Annotated[float, number_range(gt=0.0, le=FORCE_LIMIT)] | None = None
     """Envelope form: greatest thrust magnitude [N]."""
+    shape: ThrustShape | None = None
+    """Envelope form: prism (the study's box, the default) or pyramid (the tilt pyramid,
+    lateral thrust growing with the vertical thrust; docs/method.md §8)."""
 
     @model_validator(mode="after")
     def _one_form(self) -> ThrustSpec:
@@ -177,11 +203,13 @@ class ThrustSpec(StrictModel):
             )
         if box and (self.min is None or self.max is None):
             raise ValueError("a thrust box needs both min and max")
+        if box and self.shape is not None:
+            raise ValueError("shape belongs to the tilt form (max_tilt_deg, ...), not to a box")
         if envelope and None in (self.max_tilt_deg, self.min_thrust, self.max_thrust):
             raise ValueError("the tilt form needs max_tilt_deg, min_thrust and max_thrust")
         return self
 
-    def build(self) -> ThrustBox:
+    def build(self) -> ThrustLimits:
         if self.min is not None and self.max is not None:
             return ThrustBox(np.array(self.min), np.array(self.max))
         assert (
@@ -190,6 +218,10 @@ class ThrustSpec(StrictModel):
             and self.max_thrust is not None
         )
         try:
+            if self.shape is ThrustShape.PYRAMID:
+                return ThrustPyramid(
+                    math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust
+                )
             return ThrustBox.from_envelope(
                 math.radians(self.max_tilt_deg), self.min_thrust, self.max_thrust
             )
@@ -226,8 +258,14 @@ class ControllerSpec(StrictModel):
     docs/method.md §4), separating (per predicted stage, the half-space through the obstacle's point
     closest to the previous plan; brakes for corners and obstacles; the default) or corridor
     (per stage, a convex free region given per mission leg, e.g. by a route planner)."""
-    thrust: ThrustSpec = ThrustSpec(min=(-1.0, -1.0, 2.0), max=(1.0, 1.0, 19.81))
-    """Thrust limits, as a box or as tilt + magnitude."""
+    thrust: ThrustSpec = ThrustSpec(
+        shape=ThrustShape.PYRAMID,
+        max_tilt_deg=DEFAULT_MAX_TILT_DEG,
+        min_thrust=DEFAULT_MIN_THRUST,
+        max_thrust=DEFAULT_MAX_THRUST,
+    )
+    """Thrust limits, as a box or as tilt + magnitude; by default the tilt pyramid of 35 deg,
+    2 to 19.81 N (docs/method.md §8.3; the study's files give Table A's box)."""
     estimator: EstimatorKind = EstimatorKind.EXACT
     """What the controller reads: exact (the plant's state) or kalman (the Kalman filter on
     the simulated sensors, docs/method.md §13; needs sensors)."""

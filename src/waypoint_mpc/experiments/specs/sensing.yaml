@@ -4,7 +4,9 @@
 # `-turbulent` parts, the same steady force with light Dryden turbulence added (the `wind:`
 # section: drag on, MIL-F-8785C light at low altitude; the controller is told neither), on
 # the exact state and at the goal's 100 ms GNSS delay, with 180 s to fly (drag on the 1 N
-# box slows the missions: at 90 s most ran out of time a waypoint short).
+# box slows the missions: at 90 s most ran out of time a waypoint short). The study's
+# thrust box (Table A, 1 N sideways) is pinned: the figures published from this spec
+# (docs/sweeps.md) were flown with it, when it was the default.
 name: sensing
 description: >-
   Sensors, latency and offset-free MPC on random worlds: both plants, ideal sensors
@@ -12,7 +14,10 @@ description: >-
   200 ms, disturbance model none or estimated, in a steady 0.36 N wind, and the same
   with light turbulence.
 worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
-set: [simulation.max_time=90, "disturbance.force=[0.3, 0.2, 0.0]"]
+set:
+  - simulation.max_time=90
+  - "disturbance.force=[0.3, 0.2, 0.0]"
+  - "controller.thrust={min: [-1.0, -1.0, 2.0], max: [1.0, 1.0, 19.81]}"
 repeats: 10
 run_name: "{part}-{plant}-{controller.disturbance_model}-r{repeat}"
 parts:
