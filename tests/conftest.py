@@ -64,10 +64,13 @@ simulation: {max_time: 20}
 """
 """A short point-mass mission past one post, flown with the study's method (the face rule,
 waypoints as given): flies in a fraction of a second. ``PLANNED_SCENARIO_YAML`` is the
-same mission with the defaults of a new file: a planned route and separating constraints."""
+same mission with the defaults of a new file: a planned route and separating constraints
+(with the study's thrust box, whose braking sizes the route's clearance)."""
 
 PLANNED_SCENARIO_YAML = SHORT_SCENARIO_YAML.replace("name: short", "name: planned").replace(
-    "controller: {avoidance: face}\nplanning: {enabled: false}\n", ""
+    "controller: {avoidance: face}\nplanning: {enabled: false}\n",
+    # The study's box: its 1 m/s^2 sizes a clearance that puts via-points round the post.
+    "controller: {thrust: {min: [-1, -1, 2], max: [1, 1, 19.81]}}\n",
 )
 
 

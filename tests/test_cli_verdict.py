@@ -49,7 +49,8 @@ def test_a_completed_mission_exits_0_and_says_complete(short: Path, tmp_path: Pa
 def test_a_mission_blown_out_of_the_box_exits_3_with_its_results_written(
     short: Path, tmp_path: Path
 ) -> None:
-    """A 1 N wind along x against the 1 N the thrust box allows: it cannot be resisted."""
+    """A 1 N wind along x against the 1 N the Table A thrust box (pinned) allows: it cannot
+    be resisted."""
     out = tmp_path / "o"
     result = runner.invoke(
         app,
@@ -61,6 +62,8 @@ def test_a_mission_blown_out_of_the_box_exits_3_with_its_results_written(
             "--no-figure",
             "--set",
             "disturbance.force=[1.0,0,0]",
+            "--set",
+            "controller.thrust={min: [-1, -1, 2], max: [1, 1, 19.81]}",
         ],
     )
     assert result.exit_code == EXIT_MISSION_FAILED, result.output

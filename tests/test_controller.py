@@ -299,7 +299,8 @@ def test_the_braking_reference_slows_for_an_obstacle_ahead_only() -> None:
 HEAD_ON = """\
 name: head-on
 plant: point-mass
-controller: {{perception_radius: 1.5, avoidance: {mode}}}
+controller:
+  {{perception_radius: 1.5, avoidance: {mode}, thrust: {{min: [-1, -1, 2], max: [1, 1, 19.81]}}}}
 mission: {{speed: 3.0, detection_radius: 0.5, waypoints: [[0, 0, 2], [20, 0, 2]]}}
 environment: {{min: [-5, -10, 0], max: [25, 10, 10]}}
 obstacles: [{{name: wall, box: {{min: [8, -3, 0], max: [10, 3, 6]}}}}]
@@ -307,7 +308,8 @@ disturbance: {{force: [0.0, 0.3, 0.0]}}
 simulation: {{max_time: 12}}
 """
 """Head-on at 3 m/s into a wall, beta 1.5 m (the issue's overrun): the study's face rule
-perceives the wall 1.5 m ahead, too late to stop at ~1 m/s^2."""
+perceives the wall 1.5 m ahead, too late to stop at ~1 m/s^2 (the study's Table A box,
+pinned)."""
 
 
 @pytest.mark.parametrize("mode", ["face", "separating"])
@@ -360,14 +362,15 @@ def test_a_failed_solve_in_the_new_modes_falls_back_to_braking(
 THROWN = """\
 name: thrown
 plant: point-mass
-controller: {{perception_radius: 1.5, avoidance: {mode}}}
+controller:
+  {{perception_radius: 1.5, avoidance: {mode}, thrust: {{min: [-1, -1, 2], max: [1, 1, 19.81]}}}}
 mission: {{speed: 2.0, detection_radius: 0.5, waypoints: [[0, 0, 0.6], [6, 0, 0.6], [6, 6, 0.6]]}}
 environment: {{min: [-5, -10, 0], max: [25, 10, 10]}}
 obstacles: [{{name: wall, box: {{min: [4, -3, 0], max: [5, 3, 6]}}}}]
 simulation: {{max_time: 6}}
 """
 """Thrown at 4 m/s towards a wall 1.5 m ahead, sinking at 1 m/s, 0.6 m above the ground:
-no plan can stop in time, so every mode softens."""
+no plan can stop in time with the Table A box (pinned), so every mode softens."""
 
 
 @pytest.mark.parametrize("mode", ["face", "separating"])

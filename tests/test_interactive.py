@@ -118,9 +118,18 @@ def test_figure_has_commands_with_limits_and_speed_with_reference(outcome: RunOu
     assert len(commands) == 3
     for i, trace in enumerate(commands):
         np.testing.assert_array_equal(trace.y, outcome.result.accelerations[:, i])
-    limits = sorted({float(t.y[0]) for t in fig.data if t.name == "limits"})
+    limits = [np.asarray(t.y, dtype=float) for t in fig.data if t.name == "limits"]
     box = outcome.acceleration_box
-    assert limits == sorted({*map(float, box.lower), *map(float, box.upper)})
+    assert len(limits) == 6  # lower and upper per axis
+    # The default thrust limit is the tilt pyramid: u_z's bounds are constant, those of
+    # u_x and u_y move with u_z, -+ k (u_z + g) (docs/method.md §8.2).
+    assert box.pyramid
+    u_z = outcome.result.accelerations[:, 2]
+    for i in range(2):
+        half = box.lateral_slope * (u_z + 9.81)
+        np.testing.assert_allclose(limits[2 * i], -half, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(limits[2 * i + 1], half, rtol=0, atol=1e-12)
+    assert set(limits[4]) == {box.lower[2]} and set(limits[5]) == {box.upper[2]}
     reference = next(t for t in fig.data if t.name.startswith("reference speed"))
     assert set(reference.y) == {outcome.mission.speed}
     titles = {fig.layout[name].title.text for name in fig.layout if name.startswith("yaxis")}

@@ -43,6 +43,8 @@ HOVER: dict[str, Any] = {
     "disturbance": {"force": [0.5, 0.0, 0.0]},
     "planning": {"enabled": False},
     "simulation": {"max_time": 40, "settle_time": 1000},
+    # The study's Table A box (1 m/s^2 sideways): the spiky-estimate case below saturates it.
+    "controller": {"thrust": {"min": [-1, -1, 2], "max": [1, 1, 19.81]}},
 }
 
 

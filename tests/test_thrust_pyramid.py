@@ -308,3 +308,72 @@ def test_the_face_margin_uses_the_pyramids_farthest_vertex() -> None:
     h = K * (top + G)
     assert box.largest_norm() == pytest.approx(math.sqrt(2 * h * h + top * top))
     assert config.face_margin == pytest.approx(0.1**2 / 8.0 * box.largest_norm())
+
+
+# --- what reads the limits -------------------------------------------------------------------
+
+
+def _windy(intensity: str, **controller: object) -> object:
+    from waypoint_mpc.scenarios.loading import scenario_from_dict
+
+    data = {
+        "name": "windy",
+        "plant": "point-mass",
+        "mission": {"speed": 2.0, "waypoints": [[0, 0, 10], [10, 0, 10]]},
+        "environment": {"min": [-5, -5, 0], "max": [15, 5, 20]},
+        "simulation": {"max_time": 30.0},
+        "planning": {"enabled": False},
+        "wind": {"turbulence": {"intensity": intensity}},
+        "controller": controller,
+    }
+    return scenario_from_dict(data)
+
+
+def test_check_names_the_pyramids_lateral_authority_at_hover() -> None:
+    """The default pyramid at hover: 9.81 x 0.4951 = 4.86 N a side. At 10 m, 3 sigma_u of
+    moderate turbulence (8.74 m/s) drags 0.045 x 9.81 x 8.74 + 0.005 x 8.74^2 = 4.24 N:
+    held; severe (13.11 m/s): 5.79 + 0.86 = 6.65 N: the warning, naming the pyramid."""
+    from waypoint_mpc.evaluation.preflight import CheckCode, check_scenario
+
+    def warnings(intensity: str) -> list[str]:
+        report = check_scenario(_windy(intensity))  # type: ignore[arg-type]
+        return [f.message for f in report.warnings if f.code is CheckCode.WIND_AUTHORITY]
+
+    assert warnings("moderate") == []
+    (message,) = warnings("severe")
+    assert "6.65 N of lateral drag" in message and "x: -6.65 N needed" in message
+    assert "tilt pyramid's lateral authority at hover thrust (9.81 N x tan(35 deg) / sqrt 2)" in (
+        message
+    )
+    assert "thrust range [-4.86, 4.86] N" in message and "max_tilt_deg" in message
+
+
+def test_saturation_is_judged_against_each_commands_own_lateral_bound() -> None:
+    """A command on the pyramid's face at a low u_z is saturated (and not violating),
+    though far inside the bounding box; one past it violates."""
+    from waypoint_mpc.evaluation.analysis import _axes
+
+    box = PYRAMID.acceleration_box(1.0, G)
+    u_z = -5.0  # k (u_z + g) = 0.4951 x 4.81 = 2.3816
+    on_face = K * (u_z + G)
+    result = type("R", (), {})()
+    result.accelerations = np.array([[on_face, 0.0, u_z], [0.0, 0.0, 0.0]])
+    x, y, _ = _axes(result, box, 0.1)  # type: ignore[arg-type]
+    assert x.saturated_time_s == pytest.approx(0.1) and not x.violated
+    assert y.saturated_time_s == 0.0 and x.limit_max == pytest.approx(K * PYRAMID.top)
+    result.accelerations = np.array([[on_face + 0.01, 0.0, u_z]])
+    assert _axes(result, box, 0.1)[0].violated  # type: ignore[arg-type]
+
+
+def test_the_default_thrust_is_the_pyramid_and_the_study_keeps_its_box() -> None:
+    from waypoint_mpc.experiments.study_runs import study_runs
+
+    config = _windy("none").build_controller_config()  # type: ignore[attr-defined]
+    assert isinstance(config.thrust, ThrustPyramid)
+    assert (math.degrees(config.thrust.max_tilt), config.thrust.min_thrust) == (35.0, 2.0)
+    assert config.thrust.max_thrust == 19.81
+    for run in study_runs():  # docs/method.md §8.1: the study's box, bit for bit
+        thrust = run.load().build_controller_config().thrust
+        assert isinstance(thrust, ThrustBox), run.name
+        assert thrust.lower.tolist() == [-1.0, -1.0, 2.0], run.name
+        assert thrust.upper.tolist() == [1.0, 1.0, 19.81], run.name

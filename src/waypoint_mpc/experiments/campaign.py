@@ -50,7 +50,6 @@ from waypoint_mpc.scenarios.loading import scenario_from_dict
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.world.random_worlds import LegClass, RandomMission
 
-
 TABLE_A_THRUST: dict[str, Any] = {"min": [-1.0, -1.0, 2.0], "max": [1.0, 1.0, 19.81]}
 """The study's thrust box (Table A), pinned in every campaign mission: campaigns compare
 guidance laws with the study's controller, whatever ``controller.thrust``'s default."""

@@ -331,6 +331,8 @@ class Scenario(StrictModel):
         if self.plant is PlantKind.QUADROTOR:
             most = float(self.vehicle.build_quadrotor().max_thrust)
         else:
+            # The largest corner of the box, or of the tilt pyramid's bounding box: its top
+            # corners, |F| = F_hi (docs/method.md §8.2).
             box = self.controller.thrust.build()
             most = float(np.linalg.norm(np.maximum(np.abs(box.lower), np.abs(box.upper))))
         check_drag_within_thrust(wind, force, most, height)

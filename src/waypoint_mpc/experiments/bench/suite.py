@@ -61,6 +61,9 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
     assert H is not None
     floor = _unconstrained_solve_us(np.asarray(H))
     best = int(np.argmin(walls))
+    from waypoint_mpc.experiments.bench.thrust import pyramid_step_benchmark
+
+    pyramid = pyramid_step_benchmark()  # the tilt pyramid's rows against the box's step
     return {
         "scenario": "roof-inspection",
         "plant": "point-mass",
@@ -73,6 +76,7 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         "run_wall_s": walls[best],
         "run_wall_s_all": walls,
         "point_mass_startup_s": startup,
+        **pyramid,
     }
 
 
