@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from waypoint_mpc.evaluation.preflight import CheckReport, check_scenario
     from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
     from waypoint_mpc.guidance.commands import ThrustCommand
-    from waypoint_mpc.guidance.constraints import ThrustBox
+    from waypoint_mpc.guidance.constraints import ThrustBox, ThrustPyramid
     from waypoint_mpc.guidance.controller import (
         ControllerConfig,
         ControlOutput,
@@ -77,6 +77,7 @@ _EXPORTS = {
     "plan_route": "planning.planner",
     "Mission": "guidance.mission",
     "ThrustBox": "guidance.constraints",
+    "ThrustPyramid": "guidance.constraints",
     "ThrustCommand": "guidance.commands",
     "ControllerConfig": "guidance.controller",
     "GuidanceController": "guidance.controller",
@@ -139,6 +140,7 @@ __all__ = [
     "StepDiagnostics",
     "ThrustBox",
     "ThrustCommand",
+    "ThrustPyramid",
     "WaypointMPCError",
     "builtin_names",
     "check_scenario",

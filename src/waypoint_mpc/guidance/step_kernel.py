@@ -13,6 +13,10 @@ Faces whose normal is a coordinate axis (``+-e_a``: every face of a box) are fol
 environment rows: ``e_a . y >= c`` is the row ``r_min,a <= y_a`` with a tighter bound, so the
 QP keeps the same rows whichever of those faces is chosen, and DAQP never re-factors for
 them (see ``solver``). Other faces ("general") get rows of their own, after the thrust rows.
+Under the tilt pyramid (docs/method.md §8.2) the thrust rows are the box's (z bounds only)
+followed by the pyramid's four rows per stage; both step kernels write their bounds
+(``_box_and_thrust_bounds``), :func:`finish_step` clips into it and the braking rule uses
+its authority (:func:`pyramid_authority`).
 
 The ``separating`` and ``corridor`` modes have their own :func:`prepare_avoiding_step` (and
 share :func:`finish_step`): perception in a tube about the previous plan, the exact
