@@ -21,6 +21,7 @@ LAYERS = (
     ("estimation",),
     ("vehicles",),
     ("simulation",),
+    ("fleet",),
     ("scenarios",),
     ("missions",),
     ("evaluation",),

@@ -840,3 +840,42 @@ def _simulate_sensed(
     log.add(overspeed.close())
     result = log.result(plant.name, stop or ExitStatus.TIME_LIMIT, controller.model.horizon)
     return dataclasses.replace(result, estimation=estimation.log())
+
+
+# --- the pieces a fleet reuses (waypoint_mpc.fleet; docs/fleet.md) ---------------------------
+# The single-vehicle loop's own parts under public names, so that the fleet runner steps each
+# vehicle exactly as :func:`simulate` does (the same log, exit checks and watches).
+
+FlightLog = _FlightLog
+"""What a run records as it flies (``starting_at``, ``record_step``, ``record_segment``,
+``add``, ``result``)."""
+
+SettleWatch = _SettleWatch
+"""COMPLETED once the mission is finished and the vehicle has settled at the last waypoint."""
+
+OverspeedWatch = _OverspeedWatch
+"""One overspeed event per episode above the bound."""
+
+
+def start_flight(
+    controller: GuidanceController,
+    plant: Plant[Any],
+    config: SimulationConfig,
+    initial_position: ArrayLike | None = None,
+    initial_velocity: ArrayLike | None = None,
+) -> tuple[Any, int]:
+    """The controller reset to the initial state (the first waypoint at rest by default),
+    the plant's initial state and the number of steps the time limit allows, as
+    :func:`simulate` starts."""
+    _, _, state, max_steps = _start(controller, plant, config, initial_position, initial_velocity)
+    return state, max_steps
+
+
+def flight_exit(
+    segment: FlightSegment[Any], end_time: float, log: _FlightLog, env: EnvironmentBox, margin: float
+) -> ExitStatus | None:
+    """:func:`simulate`'s exit checks before the settle check: the plant diverged (with its
+    event in ``log``), then the vehicle beyond ``margin`` [m] outside ``env``."""
+    return _plant_exit(segment, end_time, log) or _environment_exit(
+        segment.state.position, env, margin
+    )

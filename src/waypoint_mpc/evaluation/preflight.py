@@ -207,6 +207,10 @@ class CheckCode(enum.Enum):
     WIND_AUTHORITY = "wind-authority"
     ESTIMATOR_WITHOUT_SENSORS = "estimator-without-sensors"
     SENSORS_UNREAD = "sensors-unread"
+    # A fleet's own (evaluation.fleet_preflight, docs/fleet.md §7):
+    VEHICLE_NAME_REPEATED = "vehicle-name-repeated"
+    VEHICLES_TOO_CLOSE = "vehicles-too-close"
+    FLEET_INVALID = "fleet-invalid"
 
 
 @dataclass(frozen=True, slots=True)

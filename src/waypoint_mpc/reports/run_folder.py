@@ -525,3 +525,8 @@ def remove_empty_folders(folders: list[Path]) -> None:
             folder.rmdir()
         except OSError:  # not empty (someone else wrote there) or already gone
             break
+
+
+# The CSV writers under public names, for the fleet's folder (reports.fleet_folder).
+write_csv = _write_csv
+path_columns = _path_columns

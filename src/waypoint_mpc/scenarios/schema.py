@@ -25,6 +25,7 @@ from pydantic import (
     PrivateAttr,
     SerializerFunctionWrapHandler,
     model_serializer,
+    model_validator,
 )
 
 from waypoint_mpc.errors import ConfigError
@@ -36,6 +37,13 @@ from waypoint_mpc.scenarios.field_types import (
     ObstaclesPath,
     RunName,
     StrictModel,
+)
+from waypoint_mpc.scenarios.fleet_section import (
+    MAX_VEHICLES,
+    FleetSpec,
+    FleetVehicleSpec,
+    fleet_problems,
+    vehicle_scenario,
 )
 from waypoint_mpc.scenarios.obstacle_files import (
     load_obstacles_file,
@@ -142,7 +150,32 @@ class Scenario(StrictModel):
     """The air: mean wind, shear, turbulence, gusts (docs/wind.md); with it drag acts on the
     vehicle. null: still air (and no drag unless vehicle.body_drag or rotor_drag is set)."""
 
+    vehicles: Annotated[list[FleetVehicleSpec], Field(min_length=1, max_length=MAX_VEHICLES)] | None = None
+    """Many vehicles in one world on one clock (docs/fleet.md): each with its name, plant,
+    vehicle, mission and controller overrides; null: the one vehicle of the sections above.
+    With vehicles, mission may be left out (it is then the first vehicle's)."""
+    fleet: FleetSpec | None = None
+    """How the vehicles share the air: separation, communication period and delay, the
+    right-hand rule (docs/fleet.md); needs vehicles. null: the defaults."""
+
     _built: _Built = PrivateAttr(default_factory=_Built)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fleet_mission(cls, data: Any) -> Any:
+        """A fleet scenario may leave the top-level mission out: it is its first vehicle's."""
+        if isinstance(data, dict) and "mission" not in data:
+            vehicles = data.get("vehicles")
+            if isinstance(vehicles, list) and vehicles and isinstance(vehicles[0], dict):
+                if "mission" in vehicles[0]:
+                    return {**data, "mission": vehicles[0]["mission"]}
+        return data
+
+    @model_validator(mode="after")
+    def _fleet_needs_vehicles(self) -> Scenario:
+        if self.fleet is not None and self.vehicles is None:
+            raise ValueError("a fleet section needs vehicles: list the vehicles that fly")
+        return self
 
     @model_serializer(mode="wrap")
     def _without_unset_air(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
@@ -150,6 +183,9 @@ class Scenario(StrictModel):
         data: dict[str, Any] = handler(self)
         if data.get("wind", 0) is None:
             del data["wind"]
+        for section in ("vehicles", "fleet"):  # a single-vehicle scenario writes as before
+            if data.get(section, 0) is None:
+                del data[section]
         vehicle = data.get("vehicle")
         if isinstance(vehicle, dict):
             for name in ("body_drag", "rotor_drag"):
@@ -349,6 +385,30 @@ class Scenario(StrictModel):
         command_delay_steps(config.command_delay_s, self.controller.period)
         self.build_sensing()
         self.build_plant()
+        if self.vehicles is not None:
+            self._validate_fleet()
+
+    def _validate_fleet(self) -> None:
+        """Every vehicle's scenario builds, and the fleet can fly (``fleet_problems``)."""
+        from waypoint_mpc.scenarios.problems import ScenarioError
+
+        problems = fleet_problems(self)
+        if problems:
+            raise ScenarioError([problem[1:] for problem in problems])
+        for i in range(len(self.vehicles or ())):
+            try:
+                vehicle_scenario(self, i).validate_run()
+            except ConfigError as exc:
+                if isinstance(exc, ScenarioError):
+                    raise
+                raise ConfigError(f"vehicles.{i}: {exc.field}", exc.value, exc.reason) from None
+
+    def vehicle_scenarios(self) -> list[Scenario]:
+        """Each vehicle of ``vehicles`` as a single-vehicle scenario (``vehicle_scenario``);
+        ``[self]`` without vehicles."""
+        if self.vehicles is None:
+            return [self]
+        return [vehicle_scenario(self, i) for i in range(len(self.vehicles))]
 
     def to_yaml(self) -> str:
         """The scenario as YAML, every default filled in; ``obstacles_file`` stays a path

@@ -1,0 +1,249 @@
+"""Flying a fleet: every vehicle's controller and plant on one clock (docs/fleet.md §1).
+
+Each controller period ``T``, for every vehicle in turn: the others' newest received plans
+(``exchange``) become translated cubes (``split``), the controller steps with them as its
+stage obstacles, and the plant flies the command for one period; then every vehicle's plan
+is broadcast. The single-vehicle simulation's pieces do the rest, per vehicle: its log, its
+overspeed watch, its exit checks and its settle watch (``simulation``).
+
+A vehicle that has completed its mission (settled at its last waypoint) goes on hovering
+there under control, seen by the others; the fleet stops once every vehicle has completed,
+at the time limit (the longest of the vehicles' own), or as soon as one vehicle's plant
+diverges or leaves the environment (that vehicle's exit status says which; the others keep
+theirs: completed, or the time limit).
+
+A vehicle's *step time* here is its whole work of one period: building its stage obstacles
+from the received plans and the controller step (``FleetResult.agent_step_times``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.fleet.exchange import CommunicationSettings, PlanExchange
+from waypoint_mpc.fleet.separation import SeparationReport, pairwise_separation
+from waypoint_mpc.fleet.split import FairSplit
+from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.simulation import (
+    ExitStatus,
+    FlightLog,
+    OverspeedWatch,
+    SettleWatch,
+    SimulationConfig,
+    SimulationResult,
+    flight_exit,
+    speed_bound,
+    start_flight,
+)
+from waypoint_mpc.vehicles.base import Plant
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FleetVehicle:
+    """One vehicle of a fleet: its name, controller (with its mission), plant and limits
+    (``SimulationConfig``: settle time and speed, environment margin; ``max_time`` its
+    own time limit)."""
+
+    name: str
+    controller: GuidanceController
+    plant: Plant[Any]
+    config: SimulationConfig = SimulationConfig()
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FleetResult:
+    """A fleet's flight.
+
+    Attributes:
+        names: the vehicles' names.
+        results: each vehicle's flight, as a single run's (the whole fleet's duration).
+        completion_times: when each vehicle completed [s] (settled at its last waypoint),
+            ``None`` if it did not.
+        agent_step_times: ``(K, n)`` [s]: each vehicle's work per period (module docstring).
+        separation: the closest approaches on the dense paths (``separation``).
+        separation_m: the separation ``s`` [m] the fleet flew with.
+        stop_reason: why the fleet stopped, in words.
+    """
+
+    names: tuple[str, ...]
+    results: tuple[SimulationResult, ...]
+    completion_times: tuple[float | None, ...]
+    agent_step_times: FloatArray
+    separation: SeparationReport
+    separation_m: float
+    stop_reason: str
+
+    @property
+    def completed(self) -> bool:
+        """Every vehicle completed its mission."""
+        return all(t is not None for t in self.completion_times)
+
+    @property
+    def mission_time_s(self) -> float | None:
+        """When the last vehicle completed [s]; ``None`` unless all did."""
+        return max(t for t in self.completion_times if t is not None) if self.completed else None
+
+    @property
+    def collision_free(self) -> bool:
+        return not self.separation.collisions
+
+    @property
+    def agent_step_median_s(self) -> float:
+        """The median per-agent step time [s] over every vehicle and period."""
+        return float(np.median(self.agent_step_times)) if self.agent_step_times.size else 0.0
+
+
+def _check_clock(vehicles: Sequence[FleetVehicle]) -> float:
+    if not vehicles:
+        raise ConfigError("vehicles", 0, "a fleet needs at least one vehicle")
+    periods = {v.controller.config.period for v in vehicles}
+    horizons = {v.controller.model.horizon for v in vehicles}
+    if len(periods) > 1:
+        raise ConfigError(
+            "vehicles.controller.period",
+            sorted(periods),
+            "every vehicle of a fleet steps on one clock: give them one controller period",
+        )
+    if len(horizons) > 1:
+        raise ConfigError(
+            "vehicles.controller.horizon",
+            sorted(horizons),
+            "the vehicles exchange plans stage by stage: give them one prediction horizon",
+        )
+    return periods.pop()
+
+
+@dataclass(slots=True)
+class _Flying:
+    """One vehicle's state during the flight."""
+
+    vehicle: FleetVehicle
+    state: Any
+    log: FlightLog
+    overspeed: OverspeedWatch
+    settle: SettleWatch
+    own: FloatArray  # (N + 1, 3): the position, then the shifted previous plan
+    others: NDArray[np.int64]
+    status: ExitStatus | None = None
+    completed_at: float | None = None
+
+
+def _start(vehicle: FleetVehicle, index: int, n: int, horizon: int) -> tuple[_Flying, int]:
+    controller = vehicle.controller
+    state, max_steps = start_flight(controller, vehicle.plant, vehicle.config)
+    mission = controller.mission
+    own = np.repeat(state.position[None, :], horizon + 1, axis=0)
+    flying = _Flying(
+        vehicle=vehicle,
+        state=state,
+        log=FlightLog.starting_at(state.position, state.velocity),
+        overspeed=OverspeedWatch(speed_bound(mission.speed)),
+        settle=SettleWatch(
+            mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, vehicle.config
+        ),
+        own=own,
+        others=np.array([j for j in range(n) if j != index], dtype=np.int64),
+    )
+    return flying, max_steps
+
+
+def simulate_fleet(
+    vehicles: Sequence[FleetVehicle],
+    split: FairSplit,
+    communication: CommunicationSettings = CommunicationSettings(),
+    max_time: float | None = None,
+) -> FleetResult:
+    """Fly ``vehicles`` together (module docstring) until all complete, one fails, or the
+    time limit: ``max_time`` [s], by default the longest of the vehicles' own limits.
+
+    With one vehicle nothing is exchanged: it flies exactly as :func:`simulate` flies it.
+    """
+    period = _check_clock(vehicles)
+    n = len(vehicles)
+    horizon = vehicles[0].controller.model.horizon
+    fleet: list[_Flying] = []
+    most = 0
+    for i, vehicle in enumerate(vehicles):
+        flying, steps = _start(vehicle, i, n, horizon)
+        fleet.append(flying)
+        most = max(most, steps)
+    if max_time is not None:
+        most = int(np.ceil(max_time / period - 1e-9))
+    exchange = PlanExchange(communication, [f.state.position for f in fleet], horizon)
+    plans = np.zeros((n, horizon, 3))
+    step_times = np.zeros((most, n))
+    stop_reason = "time limit reached before every vehicle completed"
+    steps_flown = 0
+    for k in range(most):
+        t = round(k * period, 12)
+        received = exchange.received(k)
+        for i, f in enumerate(fleet):
+            started = time.perf_counter()
+            controller = f.vehicle.controller
+            position, velocity = f.state.position, f.state.velocity
+            if n > 1:
+                f.own[0] = position
+                obstacles, _ = split.stage_obstacles(
+                    f.own, received[f.others], controller.config.perception_radius
+                )
+                out = controller.step(position, velocity, stage_obstacles=obstacles)
+            else:
+                out = controller.step(position, velocity)
+            step_times[k, i] = time.perf_counter() - started
+            predicted = out.diagnostics.predicted
+            plans[i] = predicted
+            f.own[1:-1] = predicted[1:]
+            f.own[-1] = predicted[-1]
+            f.log.record_step(t, out)
+            start_speed = float(np.linalg.norm(f.state.velocity))
+            segment = f.vehicle.plant.fly(f.state, out.command, t, period)
+            f.state = segment.state
+            f.log.record_segment(t, period, segment)
+            f.log.add(f.overspeed.observe(t, start_speed, segment))
+            env = controller.config.environment
+            f.status = flight_exit(segment, t + period, f.log, env, f.vehicle.config.environment_margin)
+            settled = f.settle.exit(t + period, out.diagnostics.finished, f.state)
+            if settled is ExitStatus.COMPLETED and f.completed_at is None:
+                f.completed_at = round(t + period, 12)
+        exchange.broadcast(k, plans)
+        steps_flown = k + 1
+        failed = [f for f in fleet if f.status is not None]
+        if failed:
+            names = ", ".join(f"{f.vehicle.name}: {f.status.message}" for f in failed if f.status)
+            stop_reason = f"stopped: {names}"
+            break
+        if all(f.completed_at is not None for f in fleet):
+            stop_reason = "every vehicle completed its mission"
+            break
+    results = []
+    for f in fleet:
+        f.log.add(f.overspeed.close())
+        status = f.status or (ExitStatus.COMPLETED if f.completed_at is not None else ExitStatus.TIME_LIMIT)
+        results.append(f.log.result(f.vehicle.plant.name, status, horizon))
+    report = pairwise_separation(
+        [r.path_times for r in results], [r.path_positions for r in results], split.separation_m
+    )
+    return FleetResult(
+        names=tuple(f.vehicle.name for f in fleet),
+        results=tuple(results),
+        completion_times=tuple(f.completed_at for f in fleet),
+        agent_step_times=step_times[:steps_flown],
+        separation=report,
+        separation_m=split.separation_m,
+        stop_reason=stop_reason,
+    )
+
+
+def replace_limits(vehicle: FleetVehicle, **changes: Any) -> FleetVehicle:
+    """``vehicle`` with its ``SimulationConfig`` fields changed."""
+    return dataclasses.replace(vehicle, config=dataclasses.replace(vehicle.config, **changes))

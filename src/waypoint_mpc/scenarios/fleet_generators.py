@@ -1,0 +1,191 @@
+"""Fleet scenarios drawn by rule, as scenario data (``waypoint-mpc generate``; docs/fleet.md
+§6): the antipodal swap, opposite flows in a corridor, and many vehicles in a random static
+world. Each returns the data of a scenario file (a mapping), which the loader validates.
+
+The controller of every generated fleet is the study's (N = M = 20, T = 0.1 s, rho = 20,
+the thrust box of Table A) with separating avoidance; a generated swap or corridor has no
+obstacles, so each vehicle's planned route is its straight leg.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.world.random_worlds import random_world
+
+DEFAULT_SEPARATION_M = 1.0
+"""[m] the generators' ``fleet.separation_m``."""
+
+
+def _fleet_scenario(
+    name: str,
+    plant: str,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    speed: float,
+    environment: tuple[list[float], list[float]],
+    separation: float,
+    description: str,
+) -> dict[str, Any]:
+    vehicles = [
+        {
+            "name": f"agent-{i:02d}" if len(starts) <= 100 else f"agent-{i:03d}",
+            "mission": {
+                "waypoints": [[round(float(x), 9) for x in a], [round(float(x), 9) for x in b]],
+                "speed": speed,
+                "detection_radius": 0.5,
+            },
+        }
+        for i, (a, b) in enumerate(zip(starts, goals, strict=True))
+    ]
+    return {
+        "name": name,
+        "description": description,
+        "plant": plant,
+        "controller": {"avoidance": "separating", "perception_radius": 1.0},
+        "environment": {"min": environment[0], "max": environment[1]},
+        "planning": {"enabled": True},
+        "vehicles": vehicles,
+        "fleet": {"separation_m": separation},
+    }
+
+
+def swap_scenario(
+    agents: int,
+    *,
+    radius: float | None = None,
+    altitude: float = 5.0,
+    speed: float = 2.0,
+    separation: float = DEFAULT_SEPARATION_M,
+    plant: str = "point-mass",
+) -> dict[str, Any]:
+    """The antipodal swap: ``agents`` vehicles evenly on a horizontal circle of ``radius``
+    [m] at ``altitude`` [m] about the origin, each flying to the opposite point at
+    ``speed`` [m/s]. ``radius`` null: ``max(10, 2 s N / (2 pi))``, twice the circumference
+    the separation ``s`` needs. Refuses (ConfigError) fewer than 2 agents and a circle on
+    which neighbours start closer than ``s``."""
+    if agents < 2:
+        raise ConfigError("--agents", agents, "a swap needs at least 2 agents")
+    r = max(10.0, 2.0 * separation * agents / (2.0 * math.pi)) if radius is None else radius
+    spacing = 2.0 * r * math.sin(math.pi / agents)
+    if not spacing >= separation:
+        raise ConfigError(
+            "--radius",
+            r,
+            f"neighbours would start {spacing:.3g} m apart, closer than the separation "
+            f"{separation:g} m: give a radius of at least "
+            f"{separation / (2.0 * math.sin(math.pi / agents)):.3g} m",
+        )
+    angles = 2.0 * math.pi * np.arange(agents) / agents
+    ring = np.stack([r * np.cos(angles), r * np.sin(angles), np.full(agents, altitude)], axis=1)
+    goals = ring * np.array([-1.0, -1.0, 1.0])
+    room = r + 5.0
+    return _fleet_scenario(
+        f"swap-{agents}",
+        plant,
+        ring,
+        goals,
+        speed,
+        ([-room, -room, 0.0], [room, room, altitude + 10.0]),
+        separation,
+        f"antipodal swap: {agents} agents on a circle of radius {r:g} m at {altitude:g} m, "
+        f"each to the opposite point at {speed:g} m/s",
+    )
+
+
+def corridor_scenario(
+    agents: int,
+    *,
+    length: float = 30.0,
+    width: float = 6.0,
+    altitude: float = 3.0,
+    speed: float = 2.0,
+    separation: float = DEFAULT_SEPARATION_M,
+    plant: str = "point-mass",
+) -> dict[str, Any]:
+    """Opposite flows in a corridor: ``agents`` vehicles in two groups at the ends of a
+    corridor ``length`` x ``width`` [m] (its walls the environment's), staggered across
+    its width, each group flying to the other end at ``speed`` [m/s]."""
+    if agents < 2:
+        raise ConfigError("--agents", agents, "the flows need at least 2 agents")
+    per_side = (agents + 1) // 2
+    lanes = max(1, int((width - 2.0) // (1.5 * separation)) + 1)
+    rows = math.ceil(per_side / lanes)
+    starts, goals = [], []
+    for i in range(agents):
+        side, k = i % 2, i // 2
+        lane, row = k % lanes, k // lanes
+        y = -0.5 * (width - 2.0) + (lane + 0.5 * side) * (width - 2.0) / max(lanes, 1)
+        x = 0.5 * length - 1.5 * separation * row
+        start = np.array([-x if side == 0 else x, y, altitude])
+        starts.append(start)
+        goals.append(start * np.array([-1.0, 1.0, 1.0]))
+    del rows
+    half = 0.5 * length + 2.0
+    return _fleet_scenario(
+        f"corridor-{agents}",
+        plant,
+        np.array(starts),
+        np.array(goals),
+        speed,
+        ([-half, -0.5 * width, 0.0], [half, 0.5 * width, altitude + 4.0]),
+        separation,
+        f"opposite flows: {agents} agents in a corridor {length:g} m x {width:g} m",
+    )
+
+
+def random_fleet_scenario(
+    agents: int,
+    *,
+    seed: int = 0,
+    speed: float = 2.0,
+    separation: float = DEFAULT_SEPARATION_M,
+    plant: str = "point-mass",
+    max_tries: int = 10_000,
+) -> dict[str, Any]:
+    """``agents`` vehicles in a random static world (``world.random_worlds`` of ``seed``):
+    each a start and a goal drawn uniformly in the environment shrunk by 2 m, at least 1.5 m
+    from every obstacle, starts and goals each at least ``2 s`` apart, legs at least 10 m."""
+    world = random_world(seed, n_waypoints=(2, 2), leg_class="any")
+    rng = np.random.default_rng(seed + 1_000_003)
+    lower, upper = world.environment.lower + 2.0, world.environment.upper - 2.0
+    upper = np.minimum(upper, np.array([np.inf, np.inf, 0.5 * world.environment.upper[2]]))
+
+    def free(point: np.ndarray) -> bool:
+        return all(o.distance(point) >= 1.5 for o in world.obstacles)
+
+    starts: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
+    for _ in range(max_tries):
+        if len(starts) == agents:
+            break
+        a, b = rng.uniform(lower, upper), rng.uniform(lower, upper)
+        if np.linalg.norm(a - b) < 10.0 or not (free(a) and free(b)):
+            continue
+        if any(np.linalg.norm(a - s) < 2 * separation for s in starts):
+            continue
+        if any(np.linalg.norm(b - g) < 2 * separation for g in goals):
+            continue
+        starts.append(a)
+        goals.append(b)
+    if len(starts) < agents:
+        raise ConfigError("--agents", agents, f"only {len(starts)} start/goal pairs fit world {seed}")
+    data = _fleet_scenario(
+        f"random-fleet-{agents}-{seed}",
+        plant,
+        np.array(starts),
+        np.array(goals),
+        speed,
+        (world.environment.lower.tolist(), world.environment.upper.tolist()),
+        separation,
+        f"{agents} agents in random world {seed} ({len(world.obstacles)} static obstacles)",
+    )
+    data["obstacles"] = [
+        {"name": o.name, "halfspaces": {"Theta": o.normals.tolist(), "theta": o.offsets.tolist()}}
+        for o in world.obstacles
+    ]
+    return data
