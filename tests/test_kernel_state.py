@@ -39,6 +39,7 @@ def _controller(mode: str) -> GuidanceController:
         obstacle_margin=0.0625,
         braking_fraction=0.55,
         max_obstacles=7,
+        max_moving_obstacles=3,
         mass=1.3,
         heading=0.2,
         gravity=9.75,
@@ -79,6 +80,7 @@ def test_what_the_controller_fills_reads_back_by_name_as_its_setting(mode: str, 
         braking_buffer=BRAKING_BUFFER,
         mode=float(code),
         max_obstacles=7.0,
+        max_moving_obstacles=3.0,
     )
     assert ctl._settings[kernel_state.SPEED] == MISSION.speed
     assert ctl._settings[kernel_state.FACE_MARGIN] == cfg.face_margin

@@ -537,6 +537,7 @@ def braking_limits(
     obstacles: Sequence[Polytope] = (),
     corridor: HalfSpaces | None = None,
     aim: int | None = None,
+    moving_runs: tuple[float, float] = (math.inf, math.inf),
 ) -> SpeedLimits:
     """The braking rule's limits for this step (``mission.braking_reference``).
 
@@ -553,6 +554,10 @@ def braking_limits(
       clearance))``, ``d_v`` the distance along the velocity to the nearest of them;
     - ``corridor`` (with a ``corridor``): the same cap, ``d_v`` the distance along the
       velocity to the corridor's boundary.
+
+    ``moving_runs`` (separating): how far the stage obstacles' predicted paths leave along
+    the reference line and along the velocity (``moving.stage_braking_runs``); the nearer of
+    those and the static obstacles' distances counts.
     """
     p = np.asarray(position, dtype=float)
     v = np.asarray(velocity, dtype=float)
@@ -573,6 +578,7 @@ def braking_limits(
                 mission.waypoints, target, box, fraction, mission.detection_radius
             )
         stop = min((ray_entry(o, p, e) for o in obstacles), default=math.inf)
+        stop = min(stop, moving_runs[0])
         limits = SpeedLimits(
             deceleration=deceleration,
             waypoint_at=waypoint_at,
@@ -586,6 +592,7 @@ def braking_limits(
             along = ray_exit(corridor, p, ev) if corridor is not None else math.inf
         else:
             along = min((ray_entry(o, p, ev) for o in obstacles), default=math.inf)
+            along = min(along, moving_runs[1])
         if along < math.inf:
             a_v = fraction * box.authority(-ev)
             limits = dataclasses.replace(

@@ -43,7 +43,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -87,6 +87,7 @@ from waypoint_mpc.guidance.kernel_state import (
     make_face_step_arrays,
     make_grid_arrays,
     make_model_arrays,
+    make_moving_arrays,
     make_obstacle_arrays,
     own,
 )
@@ -100,6 +101,13 @@ from waypoint_mpc.guidance.mission import (
     first_hold,
     reference_horizon,
     timed_switch,
+)
+from waypoint_mpc.guidance.moving import (
+    DEFAULT_MAX_MOVING_OBSTACLES,
+    StageObstacles,
+    perceive_stage_obstacles,
+    stage_braking_runs,
+    stage_halfspaces,
 )
 from waypoint_mpc.guidance.prediction import PredictionModel
 from waypoint_mpc.guidance.qp import GuidanceQP, cost_hessian
@@ -121,6 +129,7 @@ from waypoint_mpc.guidance.step_kernel import (
 )
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.halfspaces import HalfSpaces
+from waypoint_mpc.world.obstacle_set import ObstacleSet, as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -155,6 +164,9 @@ class ControllerConfig:
             ``separating`` (default) or ``corridor`` (see ``avoidance``); a mode or its name.
         max_obstacles: ``K`` >= 1, the nearest perceived obstacles that get separating rows
             (``2 K N`` rows at most; separating mode).
+        max_moving_obstacles: ``K_m`` >= 1, the nearest perceived stage obstacles
+            (``step(..., stage_obstacles=...)``, ``guidance.moving``) that get separating
+            rows (``2 K_m N`` more rows at most).
         braking_fraction: ``f`` in (0, 1], the share of the acceleration box's authority the
             braking reference plans with (separating and corridor modes; ``mission``).
         known_disturbance: ``F_d`` [N] (3,), the steady disturbance (wind) force the braking
@@ -178,19 +190,20 @@ class ControllerConfig:
     obstacle_margin: float | None = None
     avoidance: AvoidanceMode = AvoidanceMode.SEPARATING
     max_obstacles: int = DEFAULT_MAX_OBSTACLES
+    max_moving_obstacles: int = DEFAULT_MAX_MOVING_OBSTACLES
     braking_fraction: float = 0.6
     known_disturbance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "avoidance", avoidance_mode(self.avoidance))
-        if not (
-            isinstance(self.max_obstacles, int | np.integer)
-            and not isinstance(self.max_obstacles, bool)
-            and 1 <= self.max_obstacles <= 64
-        ):
-            raise ConfigError(
-                "controller.max_obstacles", self.max_obstacles, "must be an integer in 1..64"
-            )
+        for name in ("max_obstacles", "max_moving_obstacles"):
+            count = getattr(self, name)
+            if not (
+                isinstance(count, int | np.integer)
+                and not isinstance(count, bool)
+                and 1 <= count <= 64
+            ):
+                raise ConfigError(f"controller.{name}", count, "must be an integer in 1..64")
         if not (np.isfinite(self.braking_fraction) and 0.0 < self.braking_fraction <= 1.0):
             raise ConfigError(
                 "controller.braking_fraction", self.braking_fraction, "must be in (0, 1]"
@@ -268,6 +281,8 @@ class StepDiagnostics:
         speed_limit: separating and corridor modes: the braking reference's speed on its
             first stage [m/s] (0 when hovering); face mode: inf (no braking rule).
         holding: the reference hovers at the target for its hold (``Mission.holds``).
+        moving_obstacles: separating mode: the stage obstacles given rows (indices into the
+            step's ``StageObstacles.shapes``, index order); else empty.
     """
 
     target: int
@@ -282,6 +297,7 @@ class StepDiagnostics:
     corridor: int = -1
     speed_limit: float = math.inf
     holding: bool = False
+    moving_obstacles: tuple[int, ...] = ()
 
     @property
     def softened(self) -> bool:
@@ -389,6 +405,7 @@ class GuidanceController:
             braking_buffer=BRAKING_BUFFER,
             mode=float(mode),
             max_obstacles=float(cfg.max_obstacles),
+            max_moving_obstacles=float(cfg.max_moving_obstacles),
         ).array()
         self._codes = StepProgress(0, 0, 0, 0, 0, -1).array()  # filled by reset
         self._command_settings = CommandSettings(
@@ -400,27 +417,8 @@ class GuidanceController:
         self._avoid_limits = own([*self._limits, brake.lower, brake.upper])
         self._F = own(model.F)
         self._G = own(model.G)
-        self._normals = own(obstacles.normals)
-        self._starts = own(obstacles.face_starts, np.int64)
-        self._face_axis = face_axis_codes(self._normals)
-        # A ball about each obstacle's centre holding its vertices (a quick distance bound).
-        spheres = np.zeros((len(obstacles), 4))
-        if len(obstacles):
-            spheres[:, :3] = obstacles.centres
-            owner = np.repeat(np.arange(len(obstacles)), np.diff(obstacles.vertex_starts))
-            spread = np.linalg.norm(obstacles.vertices - obstacles.centres[owner], axis=1)
-            radius = np.maximum.reduceat(spread, obstacles.vertex_starts[:-1])
-            spheres[:, 3] = radius * (1 + 1e-9) + 1e-9
-        self._obstacle_arrays = make_obstacle_arrays(
-            self._normals,
-            own(obstacles.offsets),
-            self._starts,
-            # Box corners where is_box (the closed-form distance), else the bounding box.
-            own(np.stack([obstacles.lower, obstacles.upper], axis=1).reshape(-1, 2, 3)),
-            own(obstacles.is_box, np.bool_),
-            self._face_axis,
-            own(obstacles.centres),
-            own(spheres),
+        self._obstacle_arrays, self._normals, self._starts, self._face_axis = obstacle_record(
+            obstacles
         )
         grid = obstacles.grid
         self._grid_arrays = make_grid_arrays(
@@ -484,7 +482,7 @@ class GuidanceController:
         cfg, model = self.config, self.model
         N, M = model.horizon, model.control_horizon
         n_obstacles = len(self.obstacles.obstacles)
-        K = cfg.max_obstacles
+        K = cfg.max_obstacles + cfg.max_moving_obstacles  # static slots, then moving ones
         GL = own(solver.GL)
         self._plan = np.zeros((N, 3))
         corridors = self.corridors
@@ -516,6 +514,9 @@ class GuidanceController:
         self._n_perceived = 0
         self._speeds = np.zeros(2)
         self._linear_w = np.zeros(3 * M)
+        self._n_moving_perceived = 0
+        self._no_moving = self._moving_arrays(())
+        self._moving = self._no_moving
         self._avoiding_step = make_avoiding_step_arrays(
             self._settings,
             self._codes,
@@ -538,6 +539,48 @@ class GuidanceController:
             self._obstacle_distances,
             self._speeds,
         )
+
+    def _moving_arrays(self, shapes: tuple[Polytope, ...]) -> _MovingBuffers:
+        """The ``kernel_state.MovingArrays`` record for stage obstacles of these ``shapes``
+        and the arrays it holds (the poses (n, N + 1, 3) are filled each step)."""
+        n, N = len(shapes), self._N
+        buffers = _MovingBuffers(
+            shapes,
+            None,
+            np.zeros((n, N + 1, 3)),
+            np.zeros(max(n, 1), dtype=np.int64),
+            np.zeros(max(n, 1)),
+            np.zeros(self.config.max_moving_obstacles, dtype=np.int64),
+        )
+        record = make_moving_arrays(
+            obstacle_record(as_obstacle_set(shapes))[0],
+            buffers.poses,
+            np.zeros((N + 1, 3)),
+            buffers.perceived,
+            buffers.distances,
+            buffers.selected,
+        )
+        return buffers._replace(record=record)
+
+    def _stage_record(self, stage: StageObstacles | None) -> Any:
+        """The moving record for this step's ``stage`` obstacles (rebuilt only when their
+        shapes change), its poses filled in; the empty one for none."""
+        if stage is None or not len(stage):
+            self._moving = self._no_moving
+            return self._no_moving.record
+        if stage.horizon != self._N:
+            raise ConfigError(
+                "stage_obstacles.offsets",
+                stage.offsets.shape,
+                f"must cover the horizon: N = {self._N} stages",
+            )
+        if stage.shapes is not self._moving.shapes:
+            self._moving = self._moving_arrays(stage.shapes)
+        poses = self._moving.poses
+        assert stage.current is not None
+        poses[:, 0] = stage.current
+        poses[:, 1:] = stage.offsets
+        return self._moving.record
 
     def _views(self, n_rows: int) -> tuple[FloatArray, FloatArray]:
         views = self._avoid_views.get(n_rows)
@@ -694,10 +737,11 @@ class GuidanceController:
         x: FloatArray,
         previous: FloatArray | None = None,
         braking_box: AccelerationBox | None = None,
+        stage: StageObstacles | None = None,
     ) -> AvoidingStep:
         """The readable twin of the compiled :func:`step_kernel.prepare_avoiding_step`
         (separating and corridor modes), from the position ``p`` and state ``x = [p; v]``,
-        without changing state."""
+        without changing state; ``stage`` the stage obstacles (``guidance.moving``)."""
         cfg, mission, N = self.config, self.mission, self._N
         hover = False
         if self._timed:
@@ -712,11 +756,18 @@ class GuidanceController:
         reach = 0.0 if corridor else perception_reach(cfg.perception_radius, p, points)
         perceived = perceive_along(self.obstacles, p, points, reach)
         selected = nearest_obstacles(perceived, cfg.max_obstacles)
+        moving_perceived: list[tuple[int, float]] = []
+        if stage is not None and len(stage) and not corridor:
+            moving_perceived = perceive_stage_obstacles(stage, p, points, cfg.perception_radius)
+        moving = nearest_obstacles(moving_perceived, cfg.max_moving_obstacles)
         normals: FloatArray | None = None
         offsets: FloatArray | None = None
-        if selected:
-            normals, offsets = separating_halfspaces(
-                self.obstacles, selected, points, self._face_margin, p
+        if selected or moving:
+            normals, offsets = _stage_slots(
+                separating_halfspaces(self.obstacles, selected, points, self._face_margin, p),
+                stage_halfspaces(stage, moving, points, self._face_margin, p)
+                if stage is not None
+                else (np.zeros((N, 0, 3)), np.zeros((N, 0))),
             )
         elif corridor and cfg.perception_radius > 0.0:
             normals, offsets = corridor_halfspaces(self.corridors[leg], N, self._face_margin)
@@ -724,6 +775,11 @@ class GuidanceController:
         aim = progress.target
         if not corridor and not (progress.finished or hover):
             aim = reference_aim(p, progress.target, mission, seen)
+        runs = (math.inf, math.inf)
+        if moving_perceived and stage is not None:
+            runs = stage_braking_runs(
+                stage, [i for i, _ in moving_perceived], p, mission.waypoints[aim], x[3:]
+            )
         limits = braking_limits(
             self.mode,
             p,
@@ -736,6 +792,7 @@ class GuidanceController:
             obstacles=seen,
             corridor=self.corridors[leg] if corridor and cfg.perception_radius > 0.0 else None,
             aim=aim,
+            moving_runs=runs,
         )
         reference, speed = braking_reference(
             p,
@@ -753,12 +810,29 @@ class GuidanceController:
             stage_normals=normals,
             stage_offsets=offsets,
         )
-        return AvoidingStep(progress, leg, selected, dict(perceived), reference, speed, limits, qp)
+        return AvoidingStep(
+            progress,
+            leg,
+            selected,
+            dict(perceived),
+            reference,
+            speed,
+            limits,
+            qp,
+            moving,
+            dict(moving_perceived),
+        )
 
     def build_qp(
-        self, position: ArrayLike, velocity: ArrayLike, disturbance: ArrayLike | None = None
+        self,
+        position: ArrayLike,
+        velocity: ArrayLike,
+        disturbance: ArrayLike | None = None,
+        stage_obstacles: StageObstacles | None = None,
     ) -> GuidanceQP:
         """The QP the next :meth:`step` would solve, without changing any state."""
+        if stage_obstacles is not None and len(stage_obstacles):
+            self._refuse_stage_obstacles()
         p = np.asarray(position, dtype=float)
         x = np.concatenate([p, np.asarray(velocity, dtype=float)])
         previous, brake = None, None
@@ -766,7 +840,7 @@ class GuidanceController:
             previous, brake = self.disturbed_memory(p, x[3:], _disturbance(disturbance))
         if self.mode is AvoidanceMode.FACE:
             return self._prepare(p, x, previous)[3]
-        return self._prepare_avoiding(p, x, previous, brake).qp
+        return self._prepare_avoiding(p, x, previous, brake, stage_obstacles).qp
 
     # --- offset-free MPC (docs/method.md §13.4) -------------------------------------------
 
@@ -822,7 +896,11 @@ class GuidanceController:
         return key, self._normals[self._starts[general[:, 0]] + general[:, 1]]
 
     def step(
-        self, position: ArrayLike, velocity: ArrayLike, disturbance: ArrayLike | None = None
+        self,
+        position: ArrayLike,
+        velocity: ArrayLike,
+        disturbance: ArrayLike | None = None,
+        stage_obstacles: StageObstacles | None = None,
     ) -> ControlOutput:
         """One sample of the law from the measured position [m] and velocity [m/s] (3,).
 
@@ -831,6 +909,13 @@ class GuidanceController:
         ``u_{k-1} + d`` instead of the last measured increment, and the braking reference
         plans with the acceleration box shifted by ``d`` (in place of
         ``known_disturbance``). ``None``: the law as without one.
+
+        ``stage_obstacles``: shapes whose translation is known at every predicted stage
+        (moving obstacles, other vehicles; ``guidance.moving``): in ``separating`` mode the
+        nearest ``max_moving_obstacles`` perceived get per-stage rows against their pose at
+        each stage and brake the reference at their predicted path. ``None`` or no shapes:
+        the law as without them, bit for bit. The ``face`` and ``corridor`` modes refuse
+        shapes (ConfigError), as do offsets not covering the horizon.
 
         The measured state is checked first: a position or velocity that is not a finite
         3-vector, or beyond any flight (``|position| > MAX_MEASURED_POSITION_M`` = 1e6 m or
@@ -874,9 +959,11 @@ class GuidanceController:
                 f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
                 "on every axis (a sensor fault?); the controller was left unchanged",
             )
+        if stage_obstacles is not None and len(stage_obstacles):
+            self._refuse_stage_obstacles()
         self._use_disturbance(p, v, disturbance)
         if self.mode is not AvoidanceMode.FACE:
-            return self._step_avoiding(p, v, started)
+            return self._step_avoiding(p, v, started, stage_obstacles)
         reference = np.empty((self._N, 3))
         waypoints = self._waypoints
         if self._timed:
@@ -915,6 +1002,16 @@ class GuidanceController:
         if holding:
             diagnostics = dataclasses.replace(diagnostics, holding=True)
         return ControlOutput(command, diagnostics)
+
+    def _refuse_stage_obstacles(self) -> None:
+        """Stage obstacles are a ``separating`` mode facility (``guidance.moving``)."""
+        if self.mode is not AvoidanceMode.SEPARATING:
+            raise ConfigError(
+                "stage_obstacles",
+                self.mode.value,
+                "moving (per-stage) obstacles need controller.avoidance: separating; the "
+                "face rule's single face and a corridor have no per-stage pose",
+            )
 
     def _command(
         self, p: FloatArray, v: FloatArray, dU: FloatArray, fallback: bool
@@ -962,15 +1059,18 @@ class GuidanceController:
             solution, slack_obstacles_m=obstacles, slack_ground_m=ground, slack_walls_m=walls
         )
 
-    def _step_avoiding(self, p: FloatArray, v: FloatArray, started: float) -> ControlOutput:
+    def _step_avoiding(
+        self, p: FloatArray, v: FloatArray, started: float, stage: StageObstacles | None = None
+    ) -> ControlOutput:
         """One step of the separating or corridor mode (``prepare_avoiding_step``)."""
         reference = np.empty((self._N, 3))
         waypoints = self._waypoints
+        moving = self._stage_record(stage)
         if self._timed:
             timed = self._before_kernel(p)
             waypoints = self._waypoints[: timed.stop + 1]
-        n_selected, n_rows, changed, self._n_perceived = prepare_avoiding_step(
-            p, v, waypoints, reference, self._avoiding_step
+        n_selected, n_rows, changed, self._n_perceived, n_moving, self._n_moving_perceived = (
+            prepare_avoiding_step(p, v, waypoints, reference, self._avoiding_step, moving)
         )
         holding = False
         if self._timed:
@@ -1008,6 +1108,7 @@ class GuidanceController:
         self._has_plan = True
         self._codes[HAS_PLAN] = 1
         obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
+        moving_selected = tuple(self._moving.selected[:n_moving].tolist()) if n_moving else ()
         diagnostics = StepDiagnostics(
             progress.target,
             progress.finished,
@@ -1021,9 +1122,49 @@ class GuidanceController:
             leg if self.mode is AvoidanceMode.CORRIDOR else -1,
             float(self._speeds[0]),
             holding,
+            moving_selected,
         )
         self._steps += 1
         return ControlOutput(command, diagnostics)
+
+
+class _MovingBuffers(NamedTuple):
+    """A controller's stage-obstacle record and the arrays it holds (``_moving_arrays``)."""
+
+    shapes: tuple[Polytope, ...]
+    record: Any
+    poses: FloatArray
+    perceived: NDArray[np.int64]
+    distances: FloatArray
+    selected: NDArray[np.int64]
+
+
+def obstacle_record(obstacles: ObstacleSet) -> tuple[Any, FloatArray, NDArray[np.int64], Any]:
+    """The ``kernel_state.ObstacleArrays`` record of ``obstacles`` and three of its arrays
+    (face normals, face starts, face axis codes), private contiguous copies."""
+    normals = own(obstacles.normals)
+    starts = own(obstacles.face_starts, np.int64)
+    face_axis = face_axis_codes(normals)
+    # A ball about each obstacle's centre holding its vertices (a quick distance bound).
+    spheres = np.zeros((len(obstacles), 4))
+    if len(obstacles):
+        spheres[:, :3] = obstacles.centres
+        owner = np.repeat(np.arange(len(obstacles)), np.diff(obstacles.vertex_starts))
+        spread = np.linalg.norm(obstacles.vertices - obstacles.centres[owner], axis=1)
+        radius = np.maximum.reduceat(spread, obstacles.vertex_starts[:-1])
+        spheres[:, 3] = radius * (1 + 1e-9) + 1e-9
+    record = make_obstacle_arrays(
+        normals,
+        own(obstacles.offsets),
+        starts,
+        # Box corners where is_box (the closed-form distance), else the bounding box.
+        own(np.stack([obstacles.lower, obstacles.upper], axis=1).reshape(-1, 2, 3)),
+        own(obstacles.is_box, np.bool_),
+        face_axis,
+        own(obstacles.centres),
+        own(spheres),
+    )
+    return record, normals, starts, face_axis
 
 
 def _disturbance(value: ArrayLike) -> FloatArray:
@@ -1056,6 +1197,8 @@ class AvoidingStep:
         speed_limit: its first stage's speed [m/s].
         limits: the braking rule's limits.
         qp: the QP (stage rows in ``stage_normals``, ``stage_offsets``).
+        moving: the stage obstacles given rows (index order).
+        moving_distances: every perceived stage obstacle's distance [m] by index.
     """
 
     progress: TargetState
@@ -1066,3 +1209,17 @@ class AvoidingStep:
     speed_limit: float
     limits: Any
     qp: GuidanceQP
+    moving: tuple[int, ...] = ()
+    moving_distances: dict[int, float] = field(default_factory=dict)
+
+
+def _stage_slots(
+    static: tuple[FloatArray, FloatArray], moving: tuple[FloatArray, FloatArray]
+) -> tuple[FloatArray, FloatArray]:
+    """The stage rows of static and stage obstacles in the kernel's slot order: own
+    half-spaces (static, then moving), then the previous stage's (static, then moving)."""
+    (sn, so), (mn, mo) = static, moving
+    ks, km = sn.shape[1] // 2, mn.shape[1] // 2
+    normals = np.concatenate([sn[:, :ks], mn[:, :km], sn[:, ks:], mn[:, km:]], axis=1)
+    offsets = np.concatenate([so[:, :ks], mo[:, :km], so[:, ks:], mo[:, km:]], axis=1)
+    return normals, offsets

@@ -9,12 +9,14 @@ constants below (``tests/test_kernel_state.py`` checks that both sides agree).
 Every other array the step reads or writes is allocated once per controller and grouped in
 a record (a numba ``StructRef``): :class:`ObstacleArrays`, :class:`GridArrays`,
 :class:`ModelArrays`, :class:`CorridorArrays`, and per kernel :class:`FaceStepArrays`,
-:class:`AvoidingStepArrays` and :class:`CommandArrays`. A record holds references to the
-controller's own numpy arrays (writes on either side are seen by the other), is built once
-at construction by a ``make_*`` function here, and is cheaper to pass than its arrays one by
-one (one object to unbox per record: ~1.3 us a call for the step's 30 arrays, where numba's
-``NamedTuple`` of arrays costs ~8 us more; measured with numba 0.68). The field types are
-exact (C-contiguous, writable), so a record is built from :func:`own` arrays.
+:class:`AvoidingStepArrays` and :class:`CommandArrays`, and :class:`MovingArrays` (the
+stage obstacles of ``guidance.moving``, handed to the separating step beside its record).
+A record holds references to the controller's own numpy arrays (writes on either side are
+seen by the other), is built once at construction by a ``make_*`` function here, and is
+cheaper to pass than its arrays one by one (one object to unbox per record: ~1.3 us a call
+for the step's 30 arrays, where numba's ``NamedTuple`` of arrays costs ~8 us more; measured
+with numba 0.68). The field types are exact (C-contiguous, writable), so a record is built
+from :func:`own` arrays.
 """
 
 from __future__ import annotations
@@ -63,6 +65,9 @@ class StepSettings(NamedTuple):
     """``step_kernel.MODE_SEPARATING`` or ``MODE_CORRIDOR`` (a float slot)."""
     max_obstacles: float
     """``K``, the nearest perceived obstacles that get separating rows (a float slot)."""
+    max_moving_obstacles: float
+    """``K_m``, the nearest perceived stage obstacles (``guidance.moving``) that get
+    separating rows (a float slot)."""
 
     def array(self) -> NDArray[np.float64]:
         return own(self)
@@ -105,7 +110,7 @@ class CommandSettings(NamedTuple):
 
 
 SPEED, DETECTION_RADIUS, PERIOD, PERCEPTION_RADIUS, FACE_MARGIN = range(5)
-BRAKING_FRACTION, BRAKING_BUFFER, MODE, MAX_OBSTACLES = range(5, 9)
+BRAKING_FRACTION, BRAKING_BUFFER, MODE, MAX_OBSTACLES, MAX_MOVING_OBSTACLES = range(5, 10)
 TARGET, FINISHED, PERCEIVED_BEFORE, LEG, HAS_PLAN, ROWS_BEFORE = range(6)
 COMMAND_PERIOD, MASS, HEADING, GRAVITY = range(4)
 """Slot indices, by the field order above (``tests/test_kernel_state.py`` checks it)."""
@@ -436,6 +441,49 @@ def make_avoiding_step_arrays(
     record.perceived = perceived
     record.distances = distances
     record.speeds = speeds
+    return record
+
+
+@structref.register
+class _MovingArraysType(types.StructRef):  # type: ignore[misc]
+    pass
+
+
+class MovingArrays(structref.StructRefProxy):  # type: ignore[misc]
+    """The stage obstacles (``guidance.moving.StageObstacles``) of one separating step:
+    ``shapes`` an :class:`ObstacleArrays` of the n shapes about their reference points;
+    ``poses`` their translations [m] (n, N + 1, 3), now then at every stage; ``relative``
+    scratch (N + 1, 3) (a path seen from one shape); outputs ``perceived`` (n,) the
+    perceived shapes (index order) and ``distances`` [m] (n,) theirs, ``selected`` (K_m,)
+    the shapes with rows (index order)."""
+
+    __slots__ = ()
+
+
+MOVING_ARRAYS = _MovingArraysType(
+    [
+        ("shapes", OBSTACLE_ARRAYS),
+        ("poses", _F3),
+        ("relative", _F2),
+        ("perceived", _I1),
+        ("distances", _F1),
+        ("selected", _I1),
+    ],
+)
+structref.define_boxing(_MovingArraysType, MovingArrays)
+
+
+@compiled
+def make_moving_arrays(
+    shapes: Any, poses: Any, relative: Any, perceived: Any, distances: Any, selected: Any
+) -> MovingArrays:
+    record = structref.new(MOVING_ARRAYS)
+    record.shapes = shapes
+    record.poses = poses
+    record.relative = relative
+    record.perceived = perceived
+    record.distances = distances
+    record.selected = selected
     return record
 
 

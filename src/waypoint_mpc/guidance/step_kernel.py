@@ -49,6 +49,7 @@ from waypoint_mpc.guidance.kernel_state import (
     HEADING,
     LEG,
     MASS,
+    MAX_MOVING_OBSTACLES,
     MAX_OBSTACLES,
     MODE,
     PERCEIVED_BEFORE,
@@ -992,6 +993,186 @@ def _obstacle_halfspaces(
     return changed
 
 
+# --- stage obstacles (``guidance.moving``): the separating rows in the moving frame ------
+
+
+@inlined
+def _relative_path(points: np.ndarray, poses: np.ndarray, i: int, out: np.ndarray) -> float:
+    """``out`` (N + 1, 3): ``points`` (the position, then the stage points) less shape
+    ``i``'s translation at each time, ``poses[i]``: the path seen from the shape
+    (``moving.relative_points``). Returns its longest chord [m]."""
+    longest = 0.0
+    for t in range(points.shape[0]):
+        for a in range(3):
+            out[t, a] = points[t, a] - poses[i, t, a]
+        if t > 0:
+            dx = out[t, 0] - out[t - 1, 0]
+            dy = out[t, 1] - out[t - 1, 1]
+            dz = out[t, 2] - out[t - 1, 2]
+            longest = max(longest, math.sqrt(dx * dx + dy * dy + dz * dz))
+    return longest
+
+
+@inlined
+def _perceive_moving(
+    moving: Any, points: np.ndarray, radius: float, x: np.ndarray, active: np.ndarray
+) -> int:
+    """Every stage obstacle within ``beta + l_i / 2`` of its relative path
+    (``moving.perceive_stage_obstacles``), in index order, into ``moving.perceived`` and
+    ``moving.distances``; returns how many (none when ``beta = 0``)."""
+    perceived, distances, relative = moving.perceived, moving.distances, moving.relative
+    count = 0
+    if radius > 0.0:
+        for i in range(moving.poses.shape[0]):
+            longest = _relative_path(points, moving.poses, i, relative)
+            reach = radius + 0.5 * longest
+            best = _tube_distance(moving.shapes, i, relative, reach, x, active)
+            if best <= reach:
+                perceived[count] = i
+                distances[count] = best
+                count += 1
+    return count
+
+
+@inlined
+def _select_moving(
+    moving: Any, mode: int, settings: np.ndarray, points: np.ndarray, x: np.ndarray,
+    active: np.ndarray,
+) -> tuple[int, int]:  # fmt: skip
+    """Separating mode: perceive the stage obstacles and select the ``K_m`` nearest into
+    ``moving.selected``; returns (number perceived, number selected)."""
+    if mode != MODE_SEPARATING or moving.poses.shape[0] == 0:
+        return 0, 0
+    n_perceived = _perceive_moving(moving, points, settings[PERCEPTION_RADIUS], x, active)
+    n_selected = _select_nearest(
+        moving.perceived, moving.distances, n_perceived, int(settings[MAX_MOVING_OBSTACLES]),
+        moving.selected,
+    )  # fmt: skip
+    return n_perceived, n_selected
+
+
+@inlined
+def _moving_halfspaces(
+    moving: Any,
+    i: int,
+    own_slot: int,
+    previous_slot: int,
+    points: np.ndarray,
+    margin: float,
+    x: np.ndarray,
+    active: np.ndarray,
+    halfspace: np.ndarray,
+    stage_normals: np.ndarray,
+    stage_offsets: np.ndarray,
+) -> bool:
+    """Stage obstacle ``i``'s separating half-spaces (``moving.stage_halfspaces``): in the
+    frame of the shape, as ``_obstacle_halfspaces`` does for a static one, each offset by
+    ``n . o_t`` for the stage it binds. Returns whether any normal changed."""
+    shapes, poses, relative = moving.shapes, moving.poses, moving.relative
+    normals, offsets, starts, spheres = (
+        shapes.normals,
+        shapes.offsets,
+        shapes.starts,
+        shapes.spheres,
+    )
+    N = stage_normals.shape[0]
+    _relative_path(points, poses, i, relative)
+    changed = False
+    for a in range(3):
+        x[a] = spheres[i, a]
+    through, n_w = _separating_halfspace(
+        normals, offsets, starts[i], starts[i + 1], shapes.boxes[i], shapes.is_box[i],
+        relative[0], x, active, 0, halfspace,
+    )  # fmt: skip
+    n_w = max(n_w, 0)
+    if n_w == 0:
+        for a in range(3):
+            x[a] = spheres[i, a]
+    shift = halfspace[0] * poses[i, 1, 0] + halfspace[1] * poses[i, 1, 1]
+    shift += halfspace[2] * poses[i, 1, 2]
+    if _store_halfspace(
+        stage_normals, stage_offsets, 0, previous_slot, halfspace, (through + margin) + shift
+    ):
+        changed = True
+    c_prev = through
+    n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
+    for t in range(N):
+        through, n_w = _separating_halfspace(
+            normals, offsets, starts[i], starts[i + 1], shapes.boxes[i], shapes.is_box[i],
+            relative[t + 1], x, active, n_w, halfspace,
+        )  # fmt: skip
+        if n_w == -2:  # inside or on the shape: keep the previous stage's
+            through = c_prev
+            halfspace[0], halfspace[1], halfspace[2] = n_prev0, n_prev1, n_prev2
+        if n_w <= 0:  # restart the next projection from inside
+            for a in range(3):
+                x[a] = spheres[i, a]
+            n_w = 0
+        c_prev = through
+        n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
+        shift = halfspace[0] * poses[i, t + 1, 0] + halfspace[1] * poses[i, t + 1, 1]
+        shift += halfspace[2] * poses[i, t + 1, 2]
+        if _store_halfspace(
+            stage_normals, stage_offsets, t, own_slot, halfspace, (through + margin) + shift
+        ):
+            changed = True
+        if t + 1 < N:
+            shift = halfspace[0] * poses[i, t + 2, 0] + halfspace[1] * poses[i, t + 2, 1]
+            shift += halfspace[2] * poses[i, t + 2, 2]
+            if _store_halfspace(
+                stage_normals, stage_offsets, t + 1, previous_slot, halfspace,
+                (through + margin) + shift,
+            ):  # fmt: skip
+                changed = True
+    return changed
+
+
+@inlined
+def _swept_entry(
+    shapes: Any, poses: np.ndarray, i: int, origin: np.ndarray, direction: np.ndarray,
+    shifted: np.ndarray,
+) -> float:  # fmt: skip
+    """Distance [m] along ``direction`` from ``origin`` to the first of shape ``i``'s poses
+    the ray meets; inf if none, or if one covers ``origin`` (``moving.swept_entry``)."""
+    entry = math.inf
+    for t in range(poses.shape[1]):
+        for a in range(3):
+            shifted[a] = origin[a] - poses[i, t, a]
+        d = ray_entry(
+            shapes.normals, shapes.offsets, shapes.starts[i], shapes.starts[i + 1], shifted,
+            direction,
+        )  # fmt: skip
+        if d == 0.0:
+            return math.inf
+        entry = min(entry, d)
+    return entry
+
+
+@inlined
+def _moving_runs(
+    moving: Any,
+    n_perceived: int,
+    position: np.ndarray,
+    e: np.ndarray,
+    distance: float,
+    ev: np.ndarray,
+    v_norm: float,
+    stop: float,
+    along: float,
+) -> tuple[float, float]:
+    """``_free_runs`` for the perceived stage obstacles' predicted paths
+    (``moving.stage_braking_runs``): how far along ``e`` and along ``ev`` [m], at most
+    ``stop`` and ``along`` (the static obstacles')."""
+    shifted = np.empty(3)
+    for n in range(n_perceived):
+        i = moving.perceived[n]
+        if distance > 0.0:
+            stop = min(stop, _swept_entry(moving.shapes, moving.poses, i, position, e, shifted))
+        if v_norm > 1e-6:
+            along = min(along, _swept_entry(moving.shapes, moving.poses, i, position, ev, shifted))
+    return stop, along
+
+
 @inlined
 def _reference_aim(
     obstacles: Any,
@@ -1223,7 +1404,8 @@ def prepare_avoiding_step(
     waypoints: np.ndarray,
     reference: np.ndarray,
     state: Any,
-) -> tuple[int, int, bool, int]:
+    moving: Any,
+) -> tuple[int, int, bool, int, int, int]:
     """Everything of a ``separating`` or ``corridor`` step before the solve (the readable
     twin is ``GuidanceController._prepare_avoiding``: ``mission.advance_target``,
     ``avoidance.active_corridor``, ``avoidance.shifted_plan``, ``perception_reach``,
@@ -1239,6 +1421,8 @@ def prepare_avoiding_step(
             identity, see ``solver``), the obstacles and grid (only the obstacles whose box
             meets the perception tube's bounding box are visited), the previous plan (without
             one the stage points are the free response ``f``), the corridors and the outputs.
+        moving: ``kernel_state.MovingArrays``, the stage obstacles (``guidance.moving``
+            has the rule; none: the step without them).
 
     Outputs (written): ``reference`` (N, 3); in ``state``: ``free_response`` (3N,);
     ``linear`` the QP's linear term in ``w``, ``L^-1 (-2 b)`` (3M,); ``upper``, ``lower``
@@ -1253,8 +1437,8 @@ def prepare_avoiding_step(
     ``speeds`` ``[reference speed of the first stage, speed cap]``.
 
     Returns:
-        (number of obstacles with rows, number of avoidance rows, whether the separating
-        rows' normals changed since the last step, number of obstacles perceived).
+        (obstacles with rows, avoidance rows, whether the separating rows' normals changed
+        since the last step, obstacles perceived, stage obstacles with rows, perceived).
     """
     settings, progress, model = state.settings, state.progress, state.model
     free_response, linear, limits = state.free_response, state.linear, model.limits
@@ -1289,17 +1473,26 @@ def prepare_avoiding_step(
     n_perceived = _perceive_along(state, points, reach, x, active)
     selected = state.selected
     n_selected = _select_nearest(state.perceived, state.distances, n_perceived, capacity, selected)
+    n_moving_perceived, n_moving = _select_moving(moving, mode, settings, points, x, active)
 
     # Slot j: obstacle j's half-space at stage point t; slot K' + j: the one of stage t - 1
     # (at the position for t = 0), so that each chord y_(t-1) -> y_t lies in one half-space.
-    width = 2 * n_selected
+    # The stage obstacles' slots follow the static ones' in each half (K' counts both).
+    n_slots = n_selected + n_moving
+    width = 2 * n_slots
     n_rows = N * width
     changed = n_rows != progress[ROWS_BEFORE]
     progress[ROWS_BEFORE] = n_rows
     for j in range(n_selected):
         if _obstacle_halfspaces(
-            state.obstacles, selected[j], j, n_selected, position, points, margin, x, active,
+            state.obstacles, selected[j], j, n_slots, position, points, margin, x, active,
             halfspace, state.stage_normals, state.stage_offsets,
+        ):  # fmt: skip
+            changed = True
+    for j in range(n_moving):
+        if _moving_halfspaces(
+            moving, moving.selected[j], n_selected + j, n_slots + n_selected + j, points,
+            margin, x, active, halfspace, state.stage_normals, state.stage_offsets,
         ):  # fmt: skip
             changed = True
 
@@ -1320,6 +1513,10 @@ def prepare_avoiding_step(
     stop, along_velocity = _free_runs(
         state, mode, reach, radius, leg, n_perceived, position, e, distance, ev, v_norm
     )
+    if n_moving_perceived:  # the stage obstacles' predicted paths (``guidance.moving``)
+        stop, along_velocity = _moving_runs(
+            moving, n_moving_perceived, position, e, distance, ev, v_norm, stop, along_velocity
+        )
     clearance = margin + buffer
     stop -= clearance
     cap = _speed_cap(along_velocity, clearance, fraction, u_lower, u_upper, ev)
@@ -1350,4 +1547,4 @@ def prepare_avoiding_step(
         n_rows = _corridor_bounds(state, leg, margin, base, N)
     else:
         n_rows = 0
-    return n_selected, n_rows, changed, n_perceived
+    return n_selected, n_rows, changed, n_perceived, n_moving, n_moving_perceived
