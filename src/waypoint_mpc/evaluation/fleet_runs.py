@@ -20,6 +20,7 @@ import numpy as np
 
 from waypoint_mpc.evaluation.runs import RunOutcome, summarize_flight
 from waypoint_mpc.fleet.exchange import CommunicationSettings
+from waypoint_mpc.fleet.right_hand import RightHandRule, right_hand_routes
 from waypoint_mpc.fleet.runner import FleetResult, FleetVehicle, simulate_fleet
 from waypoint_mpc.fleet.split import FairSplit, delay_margin
 from waypoint_mpc.guidance.controller import GuidanceController
@@ -39,6 +40,8 @@ class FleetOutcome:
     split: FairSplit
     communication: CommunicationSettings
     wall_time_s: float
+    planned_via_points: tuple[int, ...] = ()
+    """Each vehicle's via-points from the planner, before the right-hand rule's."""
 
     @property
     def passed(self) -> bool:
@@ -70,7 +73,9 @@ class FleetOutcome:
             "communication_period_s": self.communication.period_steps * period,
             "communication_delay_s": self.communication.delay_steps * period,
             "delay_margin_m": self.split.delay_margin_m,
-            "right_hand_shift_m": self.split.right_hand_shift_m,
+            "right_hand_via_points": sum(
+                v.plan.via_points - p for v, p in zip(self.vehicles, self.planned_via_points, strict=True)
+            ),
             "stop_reason": r.stop_reason,
         }
         return {
@@ -99,7 +104,7 @@ def _finite(value: float) -> float | None:
 def fleet_split(scenario: Scenario, controllers: list[GuidanceController]) -> tuple[FairSplit, CommunicationSettings]:
     """The fair split and the communication of ``scenario``'s fleet section (its defaults
     without one): the delay margin by default from the widest acceleration box
-    (``fleet.split.delay_margin``), the right-hand shift a quarter of the separation."""
+    (``fleet.split.delay_margin``)."""
     spec = scenario.fleet or FleetSpec()
     period = controllers[0].config.period
     communication = CommunicationSettings.from_seconds(
@@ -112,8 +117,7 @@ def fleet_split(scenario: Scenario, controllers: list[GuidanceController]) -> tu
             for c in controllers
         )
         margin = delay_margin(span, communication.extra_age_steps * period)
-    shift = 0.25 * spec.separation_m if spec.right_hand_shift_m is None else spec.right_hand_shift_m
-    return FairSplit(spec.separation_m, margin, shift), communication
+    return FairSplit(spec.separation_m, margin), communication
 
 
 def fleet_controller(scenario: Scenario, plan: FlightPlan, neighbours: int) -> GuidanceController:
@@ -130,14 +134,45 @@ def fleet_plans(scenario: Scenario) -> list[FlightPlan]:
     return [flight_plan(v) for v in scenario.vehicle_scenarios()]
 
 
+def with_right_hand(scenario: Scenario, plans: list[FlightPlan]) -> list[FlightPlan]:
+    """The planned routes with their right-hand via-points (``fleet.right_hand``), unless
+    ``fleet.right_hand_rule`` is off."""
+    flown = scenario.vehicle_scenarios()
+    spec = scenario.fleet or FleetSpec()
+    if len(plans) < 2 or not spec.right_hand_rule:
+        return plans
+    rule = RightHandRule(spec.separation_m, ring_factor=spec.right_hand_ring)
+    first = flown[0].build_controller_config()
+    obstacles = list(flown[0].build_obstacles())
+    clearance = min((p.clearance_m or 0.0) for p in plans)
+    routes = right_hand_routes(
+        [p.waypoints for p in plans],
+        [v.mission.speed for v in flown],
+        rule,
+        first.environment,
+        obstacles,
+        clearance,
+    )
+    out = []
+    for plan, (waypoints, inserted) in zip(plans, routes, strict=True):
+        if inserted is None:
+            out.append(plan)
+            continue
+        user = np.where(plan.user_index >= inserted, plan.user_index + 1, plan.user_index)
+        out.append(dataclasses.replace(plan, waypoints=waypoints, user_index=user, corridors=()))
+    return out
+
+
 def run_fleet_scenario(scenario: Scenario, plans: list[FlightPlan] | None = None) -> FleetOutcome:
-    """Plan every vehicle's route (unless ``plans`` are given), fly the fleet and judge it.
+    """Plan every vehicle's route (unless ``plans``, the planner's, are given), add the
+    right-hand via-points, fly the fleet and judge it.
 
     Raises:
         NoRouteError: a vehicle has no route (nothing has flown).
     """
     flown = scenario.vehicle_scenarios()
-    plans = fleet_plans(scenario) if plans is None else plans
+    planned = fleet_plans(scenario) if plans is None else plans
+    plans = with_right_hand(scenario, planned)
     spec = scenario.fleet or FleetSpec()
     many = len(flown) > 1
     controllers = [
@@ -166,4 +201,5 @@ def run_fleet_scenario(scenario: Scenario, plans: list[FlightPlan] | None = None
                 wall_time_s=wall,
             )
         )
-    return FleetOutcome(scenario, tuple(outcomes), result, split, communication, wall)
+    before = tuple(p.via_points for p in planned)
+    return FleetOutcome(scenario, tuple(outcomes), result, split, communication, wall, before)

@@ -194,7 +194,7 @@ def simulate_fleet(
             if n > 1:
                 f.own[0] = position
                 obstacles, _ = split.stage_obstacles(
-                    f.own, received[f.others], controller.config.perception_radius
+                    f.own, received, f.others, controller.config.perception_radius
                 )
                 out = controller.step(position, velocity, stage_obstacles=obstacles)
             else:

@@ -65,12 +65,13 @@ def swap_scenario(
 ) -> dict[str, Any]:
     """The antipodal swap: ``agents`` vehicles evenly on a horizontal circle of ``radius``
     [m] at ``altitude`` [m] about the origin, each flying to the opposite point at
-    ``speed`` [m/s]. ``radius`` null: ``max(10, 2 s N / (2 pi))``, twice the circumference
-    the separation ``s`` needs. Refuses (ConfigError) fewer than 2 agents and a circle on
+    ``speed`` [m/s]. ``radius`` null: ``max(10, 2.5 s N / pi)``: twice the ring the
+    right-hand rule's via-points make (docs/fleet.md §4), so that the vehicles start well
+    outside it. Refuses (ConfigError) fewer than 2 agents and a circle on
     which neighbours start closer than ``s``."""
     if agents < 2:
         raise ConfigError("--agents", agents, "a swap needs at least 2 agents")
-    r = max(10.0, 2.0 * separation * agents / (2.0 * math.pi)) if radius is None else radius
+    r = max(10.0, 2.5 * separation * agents / math.pi) if radius is None else radius
     spacing = 2.0 * r * math.sin(math.pi / agents)
     if not spacing >= separation:
         raise ConfigError(

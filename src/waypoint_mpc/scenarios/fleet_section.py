@@ -62,9 +62,13 @@ class FleetSpec(StrictModel):
     """Added to each vehicle's half of the separation [m] against the age of the received
     plans; null: |u_max - u_min| tau^2 / 2 with tau = period - T + delay (0 when the plans
     are exchanged every controller period without delay; docs/fleet.md §3)."""
-    right_hand_shift_m: Annotated[float, number_range(ge=0.0, le=1000.0)] | None = None
-    """The right-hand rule's shift kappa [m] of the separating planes (docs/fleet.md §4);
-    null: a quarter of the separation; 0: no rule (symmetric encounters may deadlock)."""
+    right_hand_rule: bool = True
+    """Before the flight, each vehicle adds a via-point to its right where its route first
+    meets others' (docs/fleet.md §4): encounters turn into roundabouts; false: the routes
+    as planned (symmetric encounters may deadlock)."""
+    right_hand_ring: Annotated[float, number_range(ge=1.0, le=20.0)] = 2.5
+    """The right-hand rule's ring: the via-points of m + 1 vehicles meeting at one place
+    lie this many separations apart per vehicle around it (docs/fleet.md §4)."""
     max_neighbours: Annotated[int, Field(ge=1, le=64)] = 8
     """The nearest other vehicles each controller gives separating rows (2 N rows each)."""
 
