@@ -5,6 +5,7 @@
     check      the pre-flight check: every feasibility problem of a scenario, without flying
     run        fly a scenario, print its summary and write its results folder
     plan       plan a scenario's route and corridors, written as a scenario file
+    generate   write a fleet scenario: the antipodal swap, opposite flows, a random world
     import     turn a ground-station mission (QGroundControl .plan, WPL) into a scenario
     export     write the route a run flew, or a scenario flies, for QGroundControl
     inspect    plan a roof-inspection tour over GeoJSON buildings, written as a scenario
@@ -588,20 +589,73 @@ def run(
             ) as claim,
         ):
             target = claim.path
-            # A scenario whose pre-flight check has errors never flies.
-            report = check_scenario(loaded)
-            _preflight(loaded.name, report.to_dict(), force)
-            plan = _plan_or_refuse(loaded, report.plan)
-            with _compile_notice(f"controller and {loaded.plant.value}"):
-                warm_up(loaded, plan)
-            outcome = run_scenario(loaded, plan)
-            files = write_outputs(outcome, target, overwrite=overwrite, figure=figure, html=html)
+            if loaded.vehicles is not None:  # a fleet (docs/fleet.md)
+                fleet_passed = _run_fleet(loaded, target, overwrite, figure, html, force)
+            else:
+                # A scenario whose pre-flight check has errors never flies.
+                report = check_scenario(loaded)
+                _preflight(loaded.name, report.to_dict(), force)
+                plan = _plan_or_refuse(loaded, report.plan)
+                with _compile_notice(f"controller and {loaded.plant.value}"):
+                    warm_up(loaded, plan)
+                outcome = run_scenario(loaded, plan)
+                files = write_outputs(
+                    outcome, target, overwrite=overwrite, figure=figure, html=html
+                )
     except ConfigError as exc:
         raise _fail(exc) from None
+    if loaded.vehicles is not None:
+        if not fleet_passed:
+            raise typer.Exit(EXIT_MISSION_FAILED)
+        return
     _print_summary(outcome.summary.to_dict(), outcome.wall_time_s)
     console.print(f"results in [bold]{escape(str(target))}[/]: " + ", ".join(f.name for f in files))
     if not outcome.summary.passed:
         raise typer.Exit(EXIT_MISSION_FAILED)
+
+
+def _run_fleet(
+    loaded: Any, target: Path, overwrite: bool, figure: bool, html: bool, force: bool
+) -> bool:
+    """``run`` for a scenario with ``vehicles`` (docs/fleet.md): the fleet's check, every
+    vehicle's route, the flight, the fleet's results folder; True when it passed."""
+    from waypoint_mpc.evaluation.fleet_preflight import check_fleet
+    from waypoint_mpc.evaluation.fleet_runs import fleet_plans, run_fleet_scenario
+    from waypoint_mpc.evaluation.runs import warm_up
+    from waypoint_mpc.planning import NoRouteError
+    from waypoint_mpc.reports.fleet_folder import write_fleet_outputs
+
+    _preflight(loaded.name, check_fleet(loaded).to_dict(), force)
+    try:
+        plans = fleet_plans(loaded)
+    except NoRouteError as exc:
+        errors.print(f"[bold red]no route:[/] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(EXIT_CHECK_FAILED) from None
+    first = loaded.vehicle_scenarios()[0]
+    with _compile_notice(f"controller and {first.plant.value}"):
+        warm_up(first, plans[0])
+    outcome = run_fleet_scenario(loaded, plans)
+    files = write_fleet_outputs(outcome, target, overwrite=overwrite, figure=figure, html=html)
+    s = outcome.summary()
+    f = s["fleet"]
+    colour = "green" if s["passed"] else "red"
+    least = f["min_separation_m"]
+    console.print(
+        f"[bold]{escape(loaded.name)}[/]: {f['vehicles']} vehicles, "
+        f"[{colour}]{'passed' if s['passed'] else 'FAILED'}[/]"
+    )
+    for line in (
+        f"completed           {f['vehicles_completed']}/{f['vehicles']}, mission time "
+        + ("-" if f["mission_time_s"] is None else f"{f['mission_time_s']:.1f} s"),
+        f"min separation      {'-' if least is None else f'{least:.3f} m'} "
+        f"(separation {f['separation_m']:g} m), {len(f['collisions'])} collision(s)",
+        f"per-agent step      median {f['agent_step_us_median']:.0f} us, "
+        f"p99 {f['agent_step_us_p99']:.0f} us; run {outcome.wall_time_s:.2f} s wall",
+        f"stopped             {f['stop_reason']}",
+    ):
+        console.print("  " + line, highlight=False)
+    console.print(f"results in [bold]{escape(str(target))}[/]: " + ", ".join(p.name for p in files))
+    return bool(s["passed"])
 
 
 def _plan_or_refuse(loaded: Any, planned: Any = None, background: bool = False) -> Any:
@@ -665,6 +719,71 @@ def _print_summary(s: dict[str, Any], wall: float) -> None:
         )
     for line in lines:
         console.print("  " + line, highlight=False)
+
+
+GENERATED = ("swap", "corridor", "random")
+
+
+@app.command()
+def generate(
+    kind: Annotated[str, typer.Argument(help="swap, corridor or random.")],
+    agents: Annotated[int, typer.Option("--agents", help="How many vehicles (2..256).")] = 8,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Write the scenario here (default: print it).")
+    ] = None,
+    radius: Annotated[
+        float | None, typer.Option("--radius", help="swap: the circle's radius [m] (default: sized from the agents).")
+    ] = None,
+    altitude: Annotated[float, typer.Option("--altitude", help="swap, corridor: [m].")] = 5.0,
+    speed: Annotated[float, typer.Option("--speed", help="Reference speed [m/s].")] = 2.0,
+    separation: Annotated[
+        float, typer.Option("--separation", help="fleet.separation_m [m].")
+    ] = 1.0,
+    plant: Annotated[str, typer.Option("--plant", help="point-mass or quadrotor.")] = "point-mass",
+    seed: Annotated[int, typer.Option("--seed", help="random: the world's seed.")] = 0,
+    overwrite: OverwriteOption = False,
+) -> None:
+    """Write a fleet scenario: the antipodal swap (agents on a circle, each to the opposite
+    point), opposite flows in a corridor, or agents in a random static world (docs/fleet.md
+    §6). Exit code 2 for bad options; nothing is written then."""
+    import yaml
+
+    from waypoint_mpc.scenarios import fleet_generators as gen
+    from waypoint_mpc.scenarios.loading import scenario_from_dict
+
+    try:
+        _check_options(("--speed", speed), ("--seed", seed))
+        if kind not in GENERATED:
+            raise ConfigError("KIND", kind, f"choose one of {', '.join(GENERATED)}")
+        if not 2 <= agents <= 256:
+            raise ConfigError("--agents", agents, "must be an integer in [2, 256]")
+        for option, value, low, high in (
+            ("--separation", separation, 0.01, 100.0),
+            ("--altitude", altitude, 0.5, 10_000.0),
+            ("--radius", radius, 0.5, 100_000.0),
+        ):
+            if value is not None and not (math.isfinite(value) and low <= value <= high):
+                raise ConfigError(option, value, f"must be a number in [{low:g}, {high:g}] m")
+        if plant not in ("point-mass", "quadrotor"):
+            raise ConfigError("--plant", plant, "choose point-mass or quadrotor")
+        _refuse_existing(out, overwrite)
+        if kind == "swap":
+            data = gen.swap_scenario(
+                agents, radius=radius, altitude=altitude, speed=speed, separation=separation, plant=plant
+            )
+        elif kind == "corridor":
+            data = gen.corridor_scenario(
+                agents, altitude=altitude, speed=speed, separation=separation, plant=plant
+            )
+        else:
+            data = gen.random_fleet_scenario(
+                agents, seed=seed, speed=speed, separation=separation, plant=plant
+            )
+        scenario_from_dict(data, str(data["name"]), build=False)  # what it writes loads
+    except ConfigError as exc:
+        raise _fail(exc) from None
+    text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    _write_out(out, text, f"{kind} scenario ({agents} agents)")
 
 
 @app.command()
@@ -990,7 +1109,12 @@ def check(
         loaded = load_scenario(scenario, overrides, build=False)
     except ConfigError as exc:
         raise _fail(exc) from None
-    report = check_scenario(loaded).to_dict()
+    if loaded.vehicles is not None:  # a fleet: every vehicle's check and the fleet's
+        from waypoint_mpc.evaluation.fleet_preflight import check_fleet
+
+        report = check_fleet(loaded).to_dict()
+    else:
+        report = check_scenario(loaded).to_dict()
     if as_json:
         sys.stdout.write(json.dumps({"scenario": loaded.name, **report}) + "\n")
     else:

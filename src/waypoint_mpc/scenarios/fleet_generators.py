@@ -35,7 +35,7 @@ def _fleet_scenario(
         {
             "name": f"agent-{i:02d}" if len(starts) <= 100 else f"agent-{i:03d}",
             "mission": {
-                "waypoints": [[round(float(x), 9) for x in a], [round(float(x), 9) for x in b]],
+                "waypoints": [[round(float(x), 9) + 0.0 for x in a], [round(float(x), 9) + 0.0 for x in b]],
                 "speed": speed,
                 "detection_radius": 0.5,
             },
