@@ -85,7 +85,7 @@ def swap_scenario(
     ring = np.stack([r * np.cos(angles), r * np.sin(angles), np.full(agents, altitude)], axis=1)
     goals = ring * np.array([-1.0, -1.0, 1.0])
     room = r + 5.0
-    return _fleet_scenario(
+    data = _fleet_scenario(
         f"swap-{agents}",
         plant,
         ring,
@@ -96,6 +96,10 @@ def swap_scenario(
         f"antipodal swap: {agents} agents on a circle of radius {r:g} m at {altitude:g} m, "
         f"each to the opposite point at {speed:g} m/s",
     )
+    # The crowd at the centre takes its time: 5 x the straight flight, plus 20 s (64 agents
+    # complete in about 3.8 x; docs/fleet.md §8).
+    data["simulation"] = {"max_time": round(5.0 * 2.0 * r / speed + 20.0, 1)}
+    return data
 
 
 def corridor_scenario(

@@ -1,0 +1,235 @@
+"""Fleets (docs/fleet.md): the plan exchange, the fair split's geometry, the dense-path
+separation, the right-hand rule, the swap on both plants, one vehicle flown as today, and
+the bad input a fleet scenario gets refused for."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.evaluation.fleet_preflight import check_fleet
+from waypoint_mpc.evaluation.fleet_runs import run_fleet_scenario
+from waypoint_mpc.evaluation.runs import run_scenario
+from waypoint_mpc.fleet.exchange import CommunicationSettings, PlanExchange
+from waypoint_mpc.fleet.right_hand import RightHandRule, right_hand_routes
+from waypoint_mpc.fleet.separation import pairwise_separation
+from waypoint_mpc.fleet.split import FairSplit, delay_margin, neighbour_poses
+from waypoint_mpc.guidance.moving import stage_halfspaces
+from waypoint_mpc.scenarios import ScenarioError, load_scenario, scenario_from_dict
+from waypoint_mpc.scenarios.fleet_generators import swap_scenario
+from waypoint_mpc.world.environment import EnvironmentBox
+
+# --- the exchange -----------------------------------------------------------------------
+
+
+def test_a_received_plan_is_the_newest_arrived_broadcast_time_shifted_to_the_stages() -> None:
+    # Broadcast every 2 periods, 1 period of delay: at step k the newest plan is the one of
+    # the latest even step <= k - 2 (hand-derived: k = 5 -> 2, k = 6 -> 4, k = 1 -> none).
+    settings = CommunicationSettings(period_steps=2, delay_steps=1)
+    assert [settings.source_step(k) for k in range(7)] == [-1, -1, 0, 0, 2, 2, 4]
+    N = 4
+    exchange = PlanExchange(settings, [[0.0, 0.0, 0.0], [9.0, 0.0, 0.0]], N)
+    np.testing.assert_array_equal(exchange.received(1)[1], np.tile([9.0, 0.0, 0.0], (N + 1, 1)))
+    for j in range(5):  # steps 0..4 broadcast, as the runner has done before step 5
+        # Step j's plan: stage i (time j + i) at x = 10 j + i, so a row names its instant.
+        plans = np.zeros((2, N, 3))
+        plans[:, :, 0] = 10 * j + np.arange(1, N + 1)
+        exchange.broadcast(j, plans)
+    got = exchange.received(5)[0, :, 0]  # step 2's plan, seen at step 5
+    # Stages 0..4 of step 5 are times 5..9; step 2's plan covers times 3..6 (held after).
+    np.testing.assert_array_equal(got, [20 + 3, 20 + 4, 20 + 4, 20 + 4, 20 + 4])
+
+
+def test_communication_times_must_be_whole_controller_periods() -> None:
+    with pytest.raises(ConfigError, match="whole number of controller periods") as info:
+        CommunicationSettings.from_seconds(0.15, 0.0, 0.1)
+    assert info.value.field == "fleet.communication_period_s"
+    assert CommunicationSettings.from_seconds(0.3, 0.2, 0.1).extra_age_steps == 4
+
+
+# --- the fair split -----------------------------------------------------------------------
+
+
+def _plans(rng: np.random.Generator, N: int) -> tuple[np.ndarray, np.ndarray]:
+    a = rng.uniform(-3, 3, 3) + np.cumsum(rng.normal(0, 0.2, (N + 1, 3)), axis=0)
+    b = rng.uniform(-3, 3, 3) + np.cumsum(rng.normal(0, 0.2, (N + 1, 3)), axis=0)
+    return a, b
+
+
+def test_the_two_vehicles_planes_are_parallel_and_at_least_the_separation_apart() -> None:
+    # The proof of docs/fleet.md §3, checked on the facility's own rows (its readable twin):
+    # at every stage A's half-space n . y >= c_A and B's -n . y >= c_B, so the least
+    # distance between them is c_A + c_B >= s (plus both face margins).
+    rng = np.random.default_rng(7)
+    s, margin, N = 1.0, 0.05, 8
+    split = FairSplit(s)
+    for _ in range(40):
+        a, b = _plans(rng, N)
+        if np.min(np.linalg.norm(a - b, axis=1)) <= math.sqrt(3) * split.half_width:
+            continue  # a plan point inside the other's cube: the facility's inside rule
+        received = np.stack([a, b])
+        rows = []
+        for me, other in ((0, 1), (1, 0)):
+            own = received[me]
+            stage, kept = split.stage_obstacles(own, received, np.array([other]), 1e3)
+            assert kept.tolist() == [0]
+            rows.append(stage_halfspaces(stage, [0], own[1:], margin, own[0]))
+        (na, ca), (nb, cb) = rows
+        # Slot 0: each stage's own half-space.
+        np.testing.assert_allclose(na[:, 0], -nb[:, 0], atol=1e-12)
+        assert np.all(ca[:, 0] + cb[:, 0] >= s + 2 * margin - 1e-9)
+
+
+def test_the_compiled_neighbour_selection_is_its_readable_twin_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    split = FairSplit(1.0, 0.1)
+    received = rng.uniform(-4, 4, (12, 1, 3)) + np.cumsum(rng.normal(0, 0.1, (12, 6, 3)), axis=1)
+    own = received[4]
+    others = np.array([j for j in range(12) if j != 4])
+    poses = np.zeros((12, 6, 3))
+    kept = np.zeros(12, dtype=np.int64)
+    count = neighbour_poses(own, received, others, 2.0, math.sqrt(3) * 0.6, poses, kept)
+    twin_poses, twin_kept = split.neighbour_poses_readable(own, received, others, 2.0)
+    assert 0 < count < 11  # some near, some far: the test can tell them apart
+    np.testing.assert_array_equal(kept[:count], twin_kept)
+    np.testing.assert_array_equal(poses[:count], twin_poses)
+
+
+def test_the_default_delay_margin_is_half_the_acceleration_span_times_the_age_squared() -> None:
+    assert delay_margin(2.0, 0.3) == pytest.approx(0.09)
+    assert delay_margin(2.0, 0.0) == 0.0
+
+
+# --- the separation on the dense paths ----------------------------------------------------------
+
+
+def test_the_closest_approach_between_samples_is_found_in_closed_form() -> None:
+    # Two vehicles crossing at right angles, sampled only at t = 0 and 2 s: closest at
+    # t = 1 s, 0.2 m apart (one passes 0.2 m above the other), between the two samples.
+    times = np.array([0.0, 2.0])
+    a = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    b = np.array([[0.0, -1.0, 0.2], [0.0, 1.0, 0.2]])
+    report = pairwise_separation([times, times], [a, b], 0.5)
+    assert report.min_separation_m == pytest.approx(0.2)
+    assert report.closest[0].time_s == pytest.approx(1.0)
+    assert len(report.collisions) == 1
+
+
+# --- the right-hand rule ------------------------------------------------------------------
+
+
+def test_two_vehicles_flying_at_each_other_each_get_a_via_point_to_their_right() -> None:
+    # Head on along x through the origin: both meet there at t = 5 s; each moves
+    # delta = 2.5 s max(1/2, 2 / (2 pi)) = 1.25 m to its right (f x z).
+    routes = [np.array([[-10.0, 0, 5], [10.0, 0, 5]]), np.array([[10.0, 0, 5], [-10.0, 0, 5]])]
+    env = EnvironmentBox(np.array([-20.0, -20, 0]), np.array([20.0, 20, 20]))
+    out = right_hand_routes(routes, [2.0, 2.0], RightHandRule(1.0), env)
+    np.testing.assert_allclose(out[0][0][1], [0.0, -1.25, 5.0], atol=1e-9)  # east-bound: south
+    np.testing.assert_allclose(out[1][0][1], [0.0, 1.25, 5.0], atol=1e-9)  # west-bound: north
+    assert out[0][1] == out[1][1] == 1
+
+
+# --- flights ------------------------------------------------------------------------------
+
+
+def _min_distance(outcome: object) -> float:
+    """The least distance between two vehicles, recomputed here from the dense paths: all
+    vehicles log on one clock, so sample k of each path is the same instant."""
+    paths = np.stack([v.result.path_positions for v in outcome.vehicles])  # type: ignore[attr-defined]
+    times = [v.result.path_times for v in outcome.vehicles]  # type: ignore[attr-defined]
+    assert all(np.array_equal(t, times[0]) for t in times)
+    gaps = np.linalg.norm(paths[:, None] - paths[None, :], axis=3)
+    gaps[np.arange(len(paths)), np.arange(len(paths))] = np.inf
+    return float(gaps.min())
+
+
+def _swap(n: int, **fleet: object) -> object:
+    data = swap_scenario(n)
+    data["fleet"].update(fleet)
+    return run_fleet_scenario(scenario_from_dict(data))
+
+
+def test_without_the_right_hand_rule_two_vehicles_swapping_deadlock() -> None:
+    data = swap_scenario(2)
+    data["fleet"]["right_hand_rule"] = False
+    data["simulation"] = {"max_time": 20.0}
+    outcome = run_fleet_scenario(scenario_from_dict(data))
+    assert not outcome.result.completed  # both hover face to face for good
+    assert outcome.result.collision_free
+    speeds = [np.linalg.norm(v.result.velocities[-1]) for v in outcome.vehicles]
+    assert max(speeds) < 0.01
+
+
+@pytest.mark.parametrize("n", [2, 8, pytest.param(16, marks=pytest.mark.slow)])
+def test_the_point_mass_swap_completes_and_never_comes_closer_than_the_separation(n: int) -> None:
+    outcome = _swap(n)
+    assert outcome.result.completed, outcome.result.stop_reason  # type: ignore[attr-defined]
+    assert _min_distance(outcome) >= 1.0
+    assert outcome.result.separation.min_separation_m >= 1.0  # type: ignore[attr-defined]
+    assert outcome.passed  # type: ignore[attr-defined]
+
+
+@pytest.mark.slow
+def test_the_quadrotor_swap_of_four_completes_clear_of_each_other() -> None:
+    data = swap_scenario(4, plant="quadrotor")
+    outcome = run_fleet_scenario(scenario_from_dict(data))
+    assert outcome.result.completed, outcome.result.stop_reason
+    assert _min_distance(outcome) >= 1.0
+
+
+def test_one_vehicle_in_vehicles_flies_exactly_as_the_scenario_without_them() -> None:
+    # A planned route and separating avoidance: the fleet's path, with a single vehicle.
+    data = swap_scenario(2)
+    del data["fleet"]
+    data["vehicles"] = data["vehicles"][:1]
+    plain = {k: v for k, v in data.items() if k != "vehicles"}
+    plain["mission"] = data["vehicles"][0]["mission"]
+    alone = run_fleet_scenario(scenario_from_dict(data)).vehicles[0].result
+    today = run_scenario(scenario_from_dict(plain)).result
+    for name in ("positions", "velocities", "accelerations", "path_positions", "predictions"):
+        np.testing.assert_array_equal(getattr(alone, name), getattr(today, name))
+    assert alone.exit_status is today.exit_status
+
+
+def test_a_scenario_without_vehicles_writes_no_fleet_sections() -> None:
+    text = load_scenario("thesis-a1").to_yaml()
+    assert "vehicles" not in text and "fleet" not in text
+
+
+# --- bad input ----------------------------------------------------------------------------
+
+
+def test_two_vehicles_with_one_name_are_refused_with_the_item_and_the_reason() -> None:
+    data = swap_scenario(3)
+    data["vehicles"][2]["name"] = data["vehicles"][0]["name"]
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data)
+    assert ("vehicles.2.name", "agent-00") == info.value.problems[0][:2]
+    assert "vehicles 0 and 2 have one name" in info.value.problems[0][2]
+    report = check_fleet(scenario_from_dict(data, build=False))
+    assert [(f.code.value, f.item) for f in report.errors] == [
+        ("vehicle-name-repeated", "vehicles.2.name")
+    ]
+
+
+def test_vehicles_starting_closer_than_the_separation_are_refused() -> None:
+    data = swap_scenario(3)
+    data["fleet"]["separation_m"] = 3.0
+    data["vehicles"][1]["mission"]["waypoints"][0] = [9.0, 1.0, 5.0]  # 1.41 m from agent-00
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data)
+    field, _, reason = info.value.problems[0]
+    assert field == "vehicles.1.mission.waypoints.0"
+    assert "starts 1.41 m from vehicle 0 (agent-00), closer than fleet.separation_m = 3 m" in reason
+    codes = {f.code.value for f in check_fleet(scenario_from_dict(data, build=False)).errors}
+    assert codes == {"vehicles-too-close"}
+
+
+def test_a_fleet_section_without_vehicles_is_refused() -> None:
+    data = load_scenario("thesis-a1").model_dump(mode="json")
+    data["fleet"] = {"separation_m": 1.0}
+    with pytest.raises(ScenarioError, match="a fleet section needs vehicles"):
+        scenario_from_dict(data)
