@@ -207,7 +207,7 @@ def test_two_vehicles_with_one_name_are_refused_with_the_item_and_the_reason() -
     data["vehicles"][2]["name"] = data["vehicles"][0]["name"]
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(data)
-    assert ("vehicles.2.name", "agent-00") == info.value.problems[0][:2]
+    assert info.value.problems[0][:2] == ("vehicles.2.name", "agent-00")
     assert "vehicles 0 and 2 have one name" in info.value.problems[0][2]
     report = check_fleet(scenario_from_dict(data, build=False))
     assert [(f.code.value, f.item) for f in report.errors] == [

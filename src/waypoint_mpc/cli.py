@@ -732,7 +732,10 @@ def generate(
         Path | None, typer.Option("--out", help="Write the scenario here (default: print it).")
     ] = None,
     radius: Annotated[
-        float | None, typer.Option("--radius", help="swap: the circle's radius [m] (default: sized from the agents).")
+        float | None,
+        typer.Option(
+            "--radius", help="swap: the circle's radius [m] (default: sized from the agents)."
+        ),
     ] = None,
     altitude: Annotated[float, typer.Option("--altitude", help="swap, corridor: [m].")] = 5.0,
     speed: Annotated[float, typer.Option("--speed", help="Reference speed [m/s].")] = 2.0,
@@ -769,7 +772,12 @@ def generate(
         _refuse_existing(out, overwrite)
         if kind == "swap":
             data = gen.swap_scenario(
-                agents, radius=radius, altitude=altitude, speed=speed, separation=separation, plant=plant
+                agents,
+                radius=radius,
+                altitude=altitude,
+                speed=speed,
+                separation=separation,
+                plant=plant,
             )
         elif kind == "corridor":
             data = gen.corridor_scenario(

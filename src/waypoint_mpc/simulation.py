@@ -872,7 +872,11 @@ def start_flight(
 
 
 def flight_exit(
-    segment: FlightSegment[Any], end_time: float, log: _FlightLog, env: EnvironmentBox, margin: float
+    segment: FlightSegment[Any],
+    end_time: float,
+    log: _FlightLog,
+    env: EnvironmentBox,
+    margin: float,
 ) -> ExitStatus | None:
     """:func:`simulate`'s exit checks before the settle check: the plant diverged (with its
     event in ``log``), then the vehicle beyond ``margin`` [m] outside ``env``."""

@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 
-from waypoint_mpc.evaluation.preflight import CheckCode, CheckReport, Finding, Severity, check_scenario
+from waypoint_mpc.evaluation.preflight import (
+    CheckCode,
+    CheckReport,
+    Finding,
+    Severity,
+    check_scenario,
+)
 from waypoint_mpc.scenarios.fleet_section import fleet_problems, vehicle_scenario
 from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.scenarios.schema import Scenario
@@ -22,7 +28,11 @@ def check_fleet(scenario: Scenario) -> CheckReport:
         Finding(CheckCode(kind), Severity.ERROR, field, f"{value!r}: {reason}")
         for kind, field, value, reason in fleet_problems(scenario)
     ]
-    broken = {f.item.split(".")[1] for f in fleet_findings if f.item.startswith("vehicles.") and ".controller" in f.item}
+    broken = {
+        f.item.split(".")[1]
+        for f in fleet_findings
+        if f.item.startswith("vehicles.") and ".controller" in f.item
+    }
     for i, entry in enumerate(scenario.vehicles or ()):
         if str(i) in broken:
             continue  # its controller section is refused above: nothing to check it with

@@ -62,7 +62,10 @@ class FleetOutcome:
             "vehicles": len(r.names),
             "separation_m": r.separation_m,
             "min_separation_m": _finite(r.separation.min_separation_m),
-            "collisions": [dataclasses.asdict(c) | {"a_name": r.names[c.a], "b_name": r.names[c.b]} for c in r.separation.collisions],
+            "collisions": [
+                dataclasses.asdict(c) | {"a_name": r.names[c.a], "b_name": r.names[c.b]}
+                for c in r.separation.collisions
+            ],
             "collision_free": r.collision_free,
             "completed": r.completed,
             "vehicles_completed": sum(t is not None for t in r.completion_times),
@@ -74,7 +77,8 @@ class FleetOutcome:
             "communication_delay_s": self.communication.delay_steps * period,
             "delay_margin_m": self.split.delay_margin_m,
             "right_hand_via_points": sum(
-                v.plan.via_points - p for v, p in zip(self.vehicles, self.planned_via_points, strict=True)
+                v.plan.via_points - p
+                for v, p in zip(self.vehicles, self.planned_via_points, strict=True)
             ),
             "stop_reason": r.stop_reason,
         }
@@ -101,7 +105,9 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def fleet_split(scenario: Scenario, controllers: list[GuidanceController]) -> tuple[FairSplit, CommunicationSettings]:
+def fleet_split(
+    scenario: Scenario, controllers: list[GuidanceController]
+) -> tuple[FairSplit, CommunicationSettings]:
     """The fair split and the communication of ``scenario``'s fleet section (its defaults
     without one): the delay margin by default from the widest acceleration box
     (``fleet.split.delay_margin``)."""

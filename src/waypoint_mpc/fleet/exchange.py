@@ -63,7 +63,9 @@ class CommunicationSettings:
             raise ConfigError("fleet.communication_delay_s", self.delay_steps, "must be >= 0")
 
     @classmethod
-    def from_seconds(cls, period_s: float, delay_s: float, controller_period: float) -> CommunicationSettings:
+    def from_seconds(
+        cls, period_s: float, delay_s: float, controller_period: float
+    ) -> CommunicationSettings:
         """From the scenario's seconds; each must be a whole number of controller periods
         (ConfigError naming ``fleet.communication_period_s`` / ``_delay_s``)."""
         period = whole_periods(period_s, controller_period, "fleet.communication_period_s")

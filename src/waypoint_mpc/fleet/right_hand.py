@@ -71,7 +71,8 @@ def _leg_at(waypoints: FloatArray, speed: float, t: float) -> int:
     """The leg ``j`` (``waypoints[j] -> waypoints[j + 1]``) flown at time ``t``."""
     lengths = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
     arc = np.cumsum(lengths)
-    return int(min(np.searchsorted(arc, speed * t, side="left"), len(lengths) - 1))
+    leg = int(np.searchsorted(arc, speed * t, side="left"))
+    return min(leg, len(lengths) - 1)
 
 
 def conflicts(

@@ -18,10 +18,9 @@ from the received plans and the controller step (``FleetResult.agent_step_times`
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -57,7 +56,7 @@ class FleetVehicle:
     name: str
     controller: GuidanceController
     plant: Plant[Any]
-    config: SimulationConfig = SimulationConfig()
+    config: SimulationConfig = field(default_factory=SimulationConfig)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -160,15 +159,17 @@ def _start(vehicle: FleetVehicle, index: int, n: int, horizon: int) -> tuple[_Fl
 def simulate_fleet(
     vehicles: Sequence[FleetVehicle],
     split: FairSplit,
-    communication: CommunicationSettings = CommunicationSettings(),
+    communication: CommunicationSettings | None = None,
     max_time: float | None = None,
 ) -> FleetResult:
     """Fly ``vehicles`` together (module docstring) until all complete, one fails, or the
     time limit: ``max_time`` [s], by default the longest of the vehicles' own limits.
+    ``communication``: every controller period without delay by default.
 
     With one vehicle nothing is exchanged: it flies exactly as :func:`simulate` flies it.
     """
     period = _check_clock(vehicles)
+    communication = communication or CommunicationSettings()
     n = len(vehicles)
     horizon = vehicles[0].controller.model.horizon
     fleet: list[_Flying] = []
@@ -211,7 +212,9 @@ def simulate_fleet(
             f.log.record_segment(t, period, segment)
             f.log.add(f.overspeed.observe(t, start_speed, segment))
             env = controller.config.environment
-            f.status = flight_exit(segment, t + period, f.log, env, f.vehicle.config.environment_margin)
+            f.status = flight_exit(
+                segment, t + period, f.log, env, f.vehicle.config.environment_margin
+            )
             settled = f.settle.exit(t + period, out.diagnostics.finished, f.state)
             if settled is ExitStatus.COMPLETED and f.completed_at is None:
                 f.completed_at = round(t + period, 12)
@@ -228,7 +231,9 @@ def simulate_fleet(
     results = []
     for f in fleet:
         f.log.add(f.overspeed.close())
-        status = f.status or (ExitStatus.COMPLETED if f.completed_at is not None else ExitStatus.TIME_LIMIT)
+        status = f.status or (
+            ExitStatus.COMPLETED if f.completed_at is not None else ExitStatus.TIME_LIMIT
+        )
         results.append(f.log.result(f.vehicle.plant.name, status, horizon))
     report = pairwise_separation(
         [r.path_times for r in results], [r.path_positions for r in results], split.separation_m
@@ -242,8 +247,3 @@ def simulate_fleet(
         separation_m=split.separation_m,
         stop_reason=stop_reason,
     )
-
-
-def replace_limits(vehicle: FleetVehicle, **changes: Any) -> FleetVehicle:
-    """``vehicle`` with its ``SimulationConfig`` fields changed."""
-    return dataclasses.replace(vehicle, config=dataclasses.replace(vehicle.config, **changes))

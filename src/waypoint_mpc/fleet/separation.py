@@ -45,7 +45,9 @@ class SeparationReport:
     collisions: tuple[PairApproach, ...]
 
 
-def _common_samples(times: Sequence[FloatArray], paths: Sequence[FloatArray]) -> tuple[FloatArray, FloatArray]:
+def _common_samples(
+    times: Sequence[FloatArray], paths: Sequence[FloatArray]
+) -> tuple[FloatArray, FloatArray]:
     """Every path on the union of the sample times, ``(n, L, 3)``, linear between samples
     (held before the first and after the last)."""
     first = times[0]

@@ -94,7 +94,11 @@ def animated_tracks_figure(
             )
         )  # fmt: skip
     n_static = len(fig.data)
-    where = np.stack([positions_at(t, times) for t in tracks], axis=1) if tracks else np.zeros((len(times), 0, 3))
+    where = (
+        np.stack([positions_at(t, times) for t in tracks], axis=1)
+        if tracks
+        else np.zeros((len(times), 0, 3))
+    )
     names = [t.name for t in tracks]
     sizes = [t.size for t in tracks]
 
@@ -122,7 +126,12 @@ def animated_tracks_figure(
     play = {"frame": {"duration": 80, "redraw": True}, "fromcurrent": True}
     fig.update_layout(
         title={"text": title},
-        scene={"aspectmode": "data", "xaxis_title": "x [m]", "yaxis_title": "y [m]", "zaxis_title": "z [m]"},
+        scene={
+            "aspectmode": "data",
+            "xaxis_title": "x [m]",
+            "yaxis_title": "y [m]",
+            "zaxis_title": "z [m]",
+        },
         sliders=[{"steps": steps, "currentvalue": {"prefix": "t [s] = "}, "pad": {"t": 30}}],
         updatemenus=[
             {
@@ -130,7 +139,11 @@ def animated_tracks_figure(
                 "showactive": False,
                 "buttons": [
                     {"label": "play", "method": "animate", "args": [None, play]},
-                    {"label": "pause", "method": "animate", "args": [[None], {"mode": "immediate"}]},
+                    {
+                        "label": "pause",
+                        "method": "animate",
+                        "args": [[None], {"mode": "immediate"}],
+                    },
                 ],
             }
         ],

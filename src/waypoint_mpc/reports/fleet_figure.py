@@ -18,7 +18,10 @@ def separation_over_time(outcome: FleetOutcome) -> tuple[np.ndarray, np.ndarray]
     results = outcome.result.results
     times = results[0].path_times
     stacked = np.stack(
-        [np.stack([np.interp(times, r.path_times, r.path_positions[:, a]) for a in range(3)], 1) for r in results]
+        [
+            np.stack([np.interp(times, r.path_times, r.path_positions[:, a]) for a in range(3)], 1)
+            for r in results
+        ]
     )
     least = np.full(times.shape, np.inf)
     for a in range(len(results) - 1):
@@ -33,12 +36,15 @@ def fleet_figure(outcome: FleetOutcome, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
 
     summary = outcome.summary()["fleet"]
     fig, (top, gap) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1.1, 1]})
     for o in outcome.vehicles[0].obstacles:
         lo, hi = o.vertices.min(axis=0), o.vertices.max(axis=0)
-        top.add_patch(plt.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], color="#b0bec5", alpha=0.6))
+        top.add_patch(
+            Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], color="#b0bec5", alpha=0.6)
+        )
     for i, v in enumerate(outcome.vehicles):
         colour = PALETTE[i % len(PALETTE)]
         p = v.result.path_positions

@@ -35,7 +35,10 @@ def _fleet_scenario(
         {
             "name": f"agent-{i:02d}" if len(starts) <= 100 else f"agent-{i:03d}",
             "mission": {
-                "waypoints": [[round(float(x), 9) + 0.0 for x in a], [round(float(x), 9) + 0.0 for x in b]],
+                "waypoints": [
+                    [round(float(x), 9) + 0.0 for x in a],
+                    [round(float(x), 9) + 0.0 for x in b],
+                ],
                 "speed": speed,
                 "detection_radius": 0.5,
             },
@@ -178,7 +181,9 @@ def random_fleet_scenario(
         starts.append(a)
         goals.append(b)
     if len(starts) < agents:
-        raise ConfigError("--agents", agents, f"only {len(starts)} start/goal pairs fit world {seed}")
+        raise ConfigError(
+            "--agents", agents, f"only {len(starts)} start/goal pairs fit world {seed}"
+        )
     data = _fleet_scenario(
         f"random-fleet-{agents}-{seed}",
         plant,

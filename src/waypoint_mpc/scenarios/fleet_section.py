@@ -134,7 +134,10 @@ def fleet_problems(scenario: Scenario) -> list[tuple[str, str, object, str]]:
             )
         else:
             seen[v.name] = i
-    starts = np.array([v.mission.waypoints[0] if v.mission.waypoints else (np.nan,) * 3 for v in vehicles], dtype=float)
+    starts = np.array(
+        [v.mission.waypoints[0] if v.mission.waypoints else (np.nan,) * 3 for v in vehicles],
+        dtype=float,
+    )
     s = fleet.separation_m
     for i in range(len(vehicles)):
         for j in range(i + 1, len(vehicles)):
@@ -150,7 +153,7 @@ def fleet_problems(scenario: Scenario) -> list[tuple[str, str, object, str]]:
                     )
                 )
     periods, horizons = set(), set()
-    for i, v in enumerate(vehicles):
+    for i in range(len(vehicles)):
         try:
             flown = vehicle_scenario(scenario, i)
         except ScenarioError as exc:  # the merged controller section
@@ -194,7 +197,21 @@ def fleet_problems(scenario: Scenario) -> list[tuple[str, str, object, str]]:
                 )
             )
     if len(periods) > 1:
-        out.append((FLEET_INVALID, "vehicles", sorted(periods), "every vehicle steps on one clock: give them one controller.period"))
+        out.append(
+            (
+                FLEET_INVALID,
+                "vehicles",
+                sorted(periods),
+                "every vehicle steps on one clock: give them one controller.period",
+            )
+        )
     if len(horizons) > 1:
-        out.append((FLEET_INVALID, "vehicles", sorted(horizons), "the plans are exchanged stage by stage: give every vehicle one controller.horizon"))
+        out.append(
+            (
+                FLEET_INVALID,
+                "vehicles",
+                sorted(horizons),
+                "the plans are exchanged stage by stage: give every vehicle one controller.horizon",
+            )
+        )
     return out

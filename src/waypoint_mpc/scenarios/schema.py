@@ -150,7 +150,9 @@ class Scenario(StrictModel):
     """The air: mean wind, shear, turbulence, gusts (docs/wind.md); with it drag acts on the
     vehicle. null: still air (and no drag unless vehicle.body_drag or rotor_drag is set)."""
 
-    vehicles: Annotated[list[FleetVehicleSpec], Field(min_length=1, max_length=MAX_VEHICLES)] | None = None
+    vehicles: (
+        Annotated[list[FleetVehicleSpec], Field(min_length=1, max_length=MAX_VEHICLES)] | None
+    ) = None
     """Many vehicles in one world on one clock (docs/fleet.md): each with its name, plant,
     vehicle, mission and controller overrides; null: the one vehicle of the sections above.
     With vehicles, mission may be left out (it is then the first vehicle's)."""
@@ -166,9 +168,9 @@ class Scenario(StrictModel):
         """A fleet scenario may leave the top-level mission out: it is its first vehicle's."""
         if isinstance(data, dict) and "mission" not in data:
             vehicles = data.get("vehicles")
-            if isinstance(vehicles, list) and vehicles and isinstance(vehicles[0], dict):
-                if "mission" in vehicles[0]:
-                    return {**data, "mission": vehicles[0]["mission"]}
+            first = vehicles[0] if isinstance(vehicles, list) and vehicles else None
+            if isinstance(first, dict) and "mission" in first:
+                return {**data, "mission": first["mission"]}
         return data
 
     @model_validator(mode="after")
