@@ -11,6 +11,7 @@ bottom to top, the order ``tests/test_layout.py`` enforces)::
     estimation   the embeddable state estimator: a Kalman filter on IMU and delayed GNSS
     vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
     simulation   the closed loop: the clock, the logs, the exit status
+    fleet        many vehicles on one clock: broadcast plans, the fair split, the right-hand rule
     scenarios    scenario files, their schema and the built-ins
     missions     mission interchange: QGC plans, WPL, GeoJSON, import/export, inspection
     evaluation   the pre-flight check, the analysis of a flight, run_scenario

@@ -682,6 +682,14 @@ def plan_sweep(
     )
 
 
+def _shipped_specs_folder() -> Path:
+    """The folder of the shipped specs, for their relative bases (``.`` if not on disk)."""
+    from importlib import resources
+
+    folder = Path(str(resources.files("waypoint_mpc.experiments") / "specs"))
+    return folder if folder.is_dir() else Path(".")
+
+
 def load_plan(path: Path | str, check: bool = True, max_runs: int = MAX_SWEEP_RUNS) -> SweepPlan:
     """Read, validate and expand the spec file at ``path`` (bases relative to its folder),
     or the shipped spec of that name (``study``); at most ``max_runs`` runs."""
@@ -689,5 +697,6 @@ def load_plan(path: Path | str, check: bool = True, max_runs: int = MAX_SWEEP_RU
 
     spec = load_spec(path)
     path = Path(path)
-    folder = path.resolve().parent if path.is_file() else Path(".")
+    # A shipped spec's relative bases are beside it (experiments/specs/, e.g. fleet/).
+    folder = path.resolve().parent if path.is_file() else _shipped_specs_folder()
     return plan_sweep(spec, folder, str(path), check=check, max_runs=max_runs)

@@ -86,6 +86,8 @@ def fly(run: PlannedRun, start: Start, batch: Batch) -> RunResult:
             head["world.crossing_legs"] = len(mission.crossing_legs)
         # Schema only: run_scenario builds (and so checks) every object it flies.
         scenario = scenario_from_dict(data, start.source, build=False)
+        if scenario.vehicles is not None:  # a fleet: docs/fleet.md
+            return _fly_fleet(run, head, data, start, batch)
         outcome = run_scenario(scenario)
     except Exception as exc:
         if not batch.catch:
@@ -98,6 +100,39 @@ def fly(run: PlannedRun, start: Start, batch: Batch) -> RunResult:
         write_outputs(outcome, run_dir, overwrite=True, html=batch.html)
     payload = batch.collect(outcome, run_dir) if batch.collect is not None else None
     return RunResult(run.index, row, payload)
+
+
+def fleet_row_summary(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """A fleet's ``summary.json`` as a sweep row's summary: ``passed``, ``verdict``
+    (``complete`` or ``fleet-failed``), ``collided`` (vehicles closer than the separation)
+    and the ``fleet.*`` figures; the per-vehicle list and the collision list stay out."""
+    fleet = {k: v for k, v in summary["fleet"].items() if k not in ("collisions", "completion_times_s")}
+    fleet["n_collisions"] = len(summary["fleet"]["collisions"])
+    return {
+        "passed": summary["passed"],
+        "verdict": "complete" if summary["passed"] else "fleet-failed",
+        "collided": not summary["fleet"]["collision_free"],
+        "fleet": fleet,
+    }
+
+
+def _fly_fleet(
+    run: PlannedRun, head: dict[str, Any], data: dict[str, Any], start: Start, batch: Batch
+) -> RunResult:
+    """A fleet run's row (``fleet_row_summary``); its folder with ``runs_dir``."""
+    from waypoint_mpc.evaluation.fleet_runs import run_fleet_scenario
+    from waypoint_mpc.reports.fleet_folder import write_fleet_outputs
+
+    try:
+        outcome = run_fleet_scenario(scenario_from_dict(data, start.source))
+    except Exception as exc:
+        if not batch.catch:
+            raise
+        return RunResult(run.index, error_row(head, exc))
+    row = result_row(head, fleet_row_summary(outcome.summary()), outcome.wall_time_s)
+    if batch.runs_dir is not None:
+        write_fleet_outputs(outcome, Path(batch.runs_dir) / run.run, overwrite=True, html=batch.html)
+    return RunResult(run.index, row)
 
 
 def run_batch(batch: Batch) -> list[RunResult]:
