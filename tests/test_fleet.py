@@ -172,10 +172,19 @@ def test_the_point_mass_swap_completes_and_never_comes_closer_than_the_separatio
     assert outcome.passed  # type: ignore[attr-defined]
 
 
+def test_a_swap_with_delayed_plans_completes_clear_with_the_delay_margin() -> None:
+    # Plans every 0.2 s, 0.1 s late: tau = 0.2 s, e = |u_max - u_min| tau^2 / 2 = 0.36 m.
+    outcome = _swap(4, communication_period_s=0.2, communication_delay_s=0.1)
+    assert outcome.split.delay_margin_m == pytest.approx(0.5 * np.linalg.norm([2, 2, 17.81]) * 0.04)  # type: ignore[attr-defined]
+    assert outcome.result.completed  # type: ignore[attr-defined]
+    assert _min_distance(outcome) >= 1.0
+
+
 @pytest.mark.slow
 def test_the_quadrotor_swap_of_four_completes_clear_of_each_other() -> None:
     data = swap_scenario(4, plant="quadrotor")
     outcome = run_fleet_scenario(scenario_from_dict(data))
+    assert {v.result.plant for v in outcome.vehicles} == {"quadrotor"}
     assert outcome.result.completed, outcome.result.stop_reason
     assert _min_distance(outcome) >= 1.0
 

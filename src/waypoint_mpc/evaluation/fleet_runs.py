@@ -147,7 +147,10 @@ def with_right_hand(scenario: Scenario, plans: list[FlightPlan]) -> list[FlightP
     spec = scenario.fleet or FleetSpec()
     if len(plans) < 2 or not spec.right_hand_rule:
         return plans
-    rule = RightHandRule(spec.separation_m, ring_factor=spec.right_hand_ring)
+    # The ring is sized for the distance the split keeps: s + 2 e, the cube's width.
+    controllers = [p.build_controller(v) for p, v in zip(plans, flown, strict=True)]
+    split, _ = fleet_split(scenario, controllers)
+    rule = RightHandRule(2.0 * split.half_width, ring_factor=spec.right_hand_ring)
     first = flown[0].build_controller_config()
     obstacles = list(flown[0].build_obstacles())
     clearance = min((p.clearance_m or 0.0) for p in plans)

@@ -24,7 +24,7 @@ so that the ``m + 1`` vehicles of a cluster meeting from all sides pass on a rin
 circumference ``ring_factor * s`` per vehicle, all turning the same way (a roundabout): every
 vehicle of an encounter keeps right, which is symmetric (the mirror image of a right turn is
 a right turn) and breaks the symmetry that deadlocks. A via-point is kept only where it
-lies inside the environment (less ``s``) and both new legs keep ``clearance`` from every
+lies inside the environment (``s / 2`` from its walls) and both new legs keep ``clearance`` from every
 static obstacle; otherwise that vehicle flies its route as planned. Later conflicts are
 the separating rows' alone.
 """
@@ -128,7 +128,7 @@ def right_hand_routes(
         right = np.array([travel[1], -travel[0], 0.0]) / horizontal  # f x z
         delta = rule.ring_factor * s * max(0.5, (cluster + 1) / (2.0 * math.pi))
         via = here + delta * right
-        if not _usable(route[leg], via, route[leg + 1], environment, obstacles, clearance, s):
+        if not _usable(route[leg], via, route[leg + 1], environment, obstacles, clearance, 0.5 * s):
             continue
         out[i] = (np.vstack([route[: leg + 1], via, route[leg + 1 :]]), leg + 1)
     return out
@@ -143,9 +143,10 @@ def _usable(
     clearance: float,
     margin: float,
 ) -> bool:
-    """The via-point lies in the environment (less ``margin``) and both legs through it
-    keep ``clearance`` [m] from every obstacle."""
-    if np.any(via < environment.lower + margin) or np.any(via > environment.upper - margin):
+    """The via-point lies in the environment, ``margin`` [m] from its walls (its height is
+    its route's), and both legs through it keep ``clearance`` [m] from every obstacle."""
+    lower, upper = environment.lower[:2] + margin, environment.upper[:2] - margin
+    if np.any(via[:2] < lower) or np.any(via[:2] > upper):
         return False
     return all(
         segment_polytope_distance(p, q, o).distance >= clearance
