@@ -5,7 +5,7 @@
     check      the pre-flight check: every feasibility problem of a scenario, without flying
     run        fly a scenario, print its summary and write its results folder
     plan       plan a scenario's route and corridors, written as a scenario file
-    generate   write a fleet scenario: the antipodal swap, opposite flows, a random world
+    generate   write a fleet scenario: the antipodal swap, crossing flows, a random world
     import     turn a ground-station mission (QGroundControl .plan, WPL) into a scenario
     export     write the route a run flew, or a scenario flies, for QGroundControl
     inspect    plan a roof-inspection tour over GeoJSON buildings, written as a scenario
@@ -721,12 +721,12 @@ def _print_summary(s: dict[str, Any], wall: float) -> None:
         console.print("  " + line, highlight=False)
 
 
-GENERATED = ("swap", "corridor", "random")
+GENERATED = ("swap", "crossing", "corridor", "random")
 
 
 @app.command()
 def generate(
-    kind: Annotated[str, typer.Argument(help="swap, corridor or random.")],
+    kind: Annotated[str, typer.Argument(help="swap, crossing, corridor or random.")],
     agents: Annotated[int, typer.Option("--agents", help="How many vehicles (2..256).")] = 8,
     out: Annotated[
         Path | None, typer.Option("--out", help="Write the scenario here (default: print it).")
@@ -747,8 +747,9 @@ def generate(
     overwrite: OverwriteOption = False,
 ) -> None:
     """Write a fleet scenario: the antipodal swap (agents on a circle, each to the opposite
-    point), opposite flows in a corridor, or agents in a random static world (docs/fleet.md
-    §6). Exit code 2 for bad options; nothing is written then."""
+    point), two flows crossing at right angles, opposite flows in a corridor, or agents in a
+    random static world (docs/fleet.md §6). Exit code 2 for bad options; nothing is written
+    then."""
     import yaml
 
     from waypoint_mpc.scenarios import fleet_generators as gen
@@ -778,6 +779,10 @@ def generate(
                 speed=speed,
                 separation=separation,
                 plant=plant,
+            )
+        elif kind == "crossing":
+            data = gen.crossing_scenario(
+                agents, altitude=altitude, speed=speed, separation=separation, plant=plant
             )
         elif kind == "corridor":
             data = gen.corridor_scenario(

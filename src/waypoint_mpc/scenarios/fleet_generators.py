@@ -146,6 +146,48 @@ def corridor_scenario(
     )
 
 
+def crossing_scenario(
+    agents: int,
+    *,
+    length: float = 30.0,
+    altitude: float = 5.0,
+    speed: float = 2.0,
+    separation: float = DEFAULT_SEPARATION_M,
+    plant: str = "point-mass",
+) -> dict[str, Any]:
+    """Two flows crossing at right angles: ``agents`` vehicles in two groups abreast, one
+    starting on the west edge of a square of side ``length`` [m] flying east, the other on
+    its south edge flying north, ``3 s`` apart within a group, both groups reaching the
+    centre together at ``speed`` [m/s]."""
+    if agents < 2:
+        raise ConfigError("--agents", agents, "the flows need at least 2 agents")
+    half = 0.5 * length
+    starts, goals = [], []
+    for i in range(agents):
+        group, k = i % 2, i // 2
+        size = (agents + 1 - group) // 2
+        across = (k - 0.5 * (size - 1)) * 3.0 * separation
+        if group == 0:
+            starts.append([-half, across, altitude])
+            goals.append([half, across, altitude])
+        else:
+            starts.append([across, -half, altitude])
+            goals.append([across, half, altitude])
+    reach = max(half, 1.5 * separation * agents) + 3.0
+    data = _fleet_scenario(
+        f"crossing-{agents}",
+        plant,
+        np.array(starts),
+        np.array(goals),
+        speed,
+        ([-reach, -reach, 0.0], [reach, reach, altitude + 5.0]),
+        separation,
+        f"crossing flows: {agents} agents in two groups crossing at right angles",
+    )
+    data["simulation"] = {"max_time": round(5.0 * length / speed + 20.0, 1)}
+    return data
+
+
 def random_fleet_scenario(
     agents: int,
     *,

@@ -1,6 +1,6 @@
 """Fleet benchmarks (figures, never assertions; docs/fleet.md §8): for N = 2, 8 and 32
-point-mass agents, the antipodal swap, opposite flows in a corridor and a random static
-world (seed 0), each flown once after a warm-up.
+point-mass agents, the antipodal swap, two flows crossing at right angles and a random
+static world (seed 0), each flown once after a warm-up.
 
 Keys, each a mapping from N to its figure: ``fleet_success_rate`` (the share of the three
 scenarios flown collision-free with every vehicle completed), ``fleet_min_separation_m``
@@ -16,7 +16,7 @@ from typing import Any
 
 from waypoint_mpc.evaluation.fleet_runs import FleetOutcome, run_fleet_scenario
 from waypoint_mpc.scenarios.fleet_generators import (
-    corridor_scenario,
+    crossing_scenario,
     random_fleet_scenario,
     swap_scenario,
 )
@@ -41,7 +41,7 @@ def fleet_benchmarks(sizes: tuple[int, ...] = SIZES) -> dict[str, Any]:
     for n in sizes:
         outcomes = [
             _fly(swap_scenario(n)),
-            _fly(corridor_scenario(n)),
+            _fly(crossing_scenario(n)),
             _fly(random_fleet_scenario(n, seed=0)),
         ]
         key = str(n)

@@ -151,7 +151,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             sensing_benchmarks,
         ),
         ("MAVLink serve: pacing at 1x and 20x, a 100-item MAVSDK upload", mavlink_benchmarks),
-        ("fleets: swap, corridor and random world for 2, 8 and 32 agents", fleet_benchmarks),
+        ("fleets: swap, crossing flows and random world for 2, 8 and 32 agents", fleet_benchmarks),
     ]
     figures: dict[str, Any] = {}
     for i, (what, bench) in enumerate(stages, start=1):
