@@ -242,3 +242,38 @@ def test_a_fleet_section_without_vehicles_is_refused() -> None:
     data["fleet"] = {"separation_m": 1.0}
     with pytest.raises(ScenarioError, match="a fleet section needs vehicles"):
         scenario_from_dict(data)
+
+
+# --- the command line ---------------------------------------------------------------------
+
+
+def test_generate_writes_a_swap_that_loads_and_refuses_a_circle_too_small(tmp_path: object) -> None:
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from waypoint_mpc.cli import app
+
+    out = Path(str(tmp_path)) / "swap.yaml"
+    runner = CliRunner()
+    done = runner.invoke(app, ["generate", "swap", "--agents", "6", "--out", str(out)])
+    assert done.exit_code == 0, done.output
+    scenario = load_scenario(str(out))
+    assert [v.name for v in scenario.vehicles or ()] == [f"agent-{i:02d}" for i in range(6)]
+    # 6 agents 1 m apart need a radius of 1 m; 0.8 m is refused, naming the option.
+    small = runner.invoke(app, ["generate", "swap", "--agents", "6", "--radius", "0.8"])
+    assert small.exit_code == 2
+    message = " ".join(small.output.split())  # the console wraps long lines
+    assert (
+        "--radius = 0.8: neighbours would start 0.8 m apart, closer than the separation" in message
+    )
+    # check on a fleet with one name twice: exit 1 and the finding's code and item.
+    data = swap_scenario(3)
+    data["vehicles"][1]["name"] = "agent-00"
+    bad = Path(str(tmp_path)) / "bad.yaml"
+    bad.write_text(json.dumps(data))
+    checked = runner.invoke(app, ["check", str(bad), "--json"])
+    assert checked.exit_code == 1
+    finding = json.loads(checked.output)["findings"][0]
+    assert (finding["code"], finding["item"]) == ("vehicle-name-repeated", "vehicles.1.name")

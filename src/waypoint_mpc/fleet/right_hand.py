@@ -24,9 +24,9 @@ so that the ``m + 1`` vehicles of a cluster meeting from all sides pass on a rin
 circumference ``ring_factor * s`` per vehicle, all turning the same way (a roundabout): every
 vehicle of an encounter keeps right, which is symmetric (the mirror image of a right turn is
 a right turn) and breaks the symmetry that deadlocks. A via-point is kept only where it
-lies inside the environment (``s / 2`` from its walls) and both new legs keep ``clearance`` from every
-static obstacle; otherwise that vehicle flies its route as planned. Later conflicts are
-the separating rows' alone.
+lies inside the environment (``s / 2`` from its walls) and both new legs keep
+``clearance`` from every static obstacle; otherwise that vehicle flies its route as
+planned. Later conflicts are the separating rows' alone.
 """
 
 from __future__ import annotations

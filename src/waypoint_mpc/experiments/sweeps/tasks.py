@@ -106,7 +106,9 @@ def fleet_row_summary(summary: Mapping[str, Any]) -> dict[str, Any]:
     """A fleet's ``summary.json`` as a sweep row's summary: ``passed``, ``verdict``
     (``complete`` or ``fleet-failed``), ``collided`` (vehicles closer than the separation)
     and the ``fleet.*`` figures; the per-vehicle list and the collision list stay out."""
-    fleet = {k: v for k, v in summary["fleet"].items() if k not in ("collisions", "completion_times_s")}
+    fleet = {
+        k: v for k, v in summary["fleet"].items() if k not in ("collisions", "completion_times_s")
+    }
     fleet["n_collisions"] = len(summary["fleet"]["collisions"])
     return {
         "passed": summary["passed"],
@@ -131,7 +133,9 @@ def _fly_fleet(
         return RunResult(run.index, error_row(head, exc))
     row = result_row(head, fleet_row_summary(outcome.summary()), outcome.wall_time_s)
     if batch.runs_dir is not None:
-        write_fleet_outputs(outcome, Path(batch.runs_dir) / run.run, overwrite=True, html=batch.html)
+        write_fleet_outputs(
+            outcome, Path(batch.runs_dir) / run.run, overwrite=True, html=batch.html
+        )
     return RunResult(run.index, row)
 
 
