@@ -26,7 +26,9 @@ vehicle of an encounter keeps right, which is symmetric (the mirror image of a r
 a right turn) and breaks the symmetry that deadlocks. A via-point is kept only where it
 lies inside the environment (``s / 2`` from its walls) and both new legs keep
 ``clearance`` from every static obstacle; otherwise that vehicle flies its route as
-planned. Later conflicts are the separating rows' alone.
+planned. Later conflicts are the separating rows' alone (``RightHandRule.rounds`` > 1
+repeats the rule on the new routes for each vehicle's next conflict: measured no better on
+the random-world fleets of 32, and worse on the crossing flows, so one pass is the default).
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ class RightHandRule:
     conflict_factor: float = 2.0
     window_s: float = 2.0
     sample_s: float = 0.1
+    rounds: int = 1
 
 
 def route_positions(waypoints: FloatArray, speed: float, times: FloatArray) -> FloatArray:
@@ -106,31 +109,42 @@ def right_hand_routes(
     obstacles: Sequence[Polytope] = (),
     clearance: float = 0.0,
 ) -> list[tuple[FloatArray, int | None]]:
-    """Each route with its right-hand via-point (module docstring), and the index the
-    via-point took in it (``None``: the route as given)."""
+    """Each route with its right-hand via-points (module docstring), and the index the
+    first via-point took in it (``None``: the route as given). ``rule.rounds`` passes: each
+    pass times the routes as they are, and gives every vehicle at most one via-point, for
+    its earliest conflict after the ones it already turned for."""
     out: list[tuple[FloatArray, int | None]] = [(np.asarray(r, dtype=float), None) for r in routes]
     if not rule.enabled or len(routes) < 2:
         return out
     s = rule.separation_m
-    distances, when = conflicts(routes, speeds, rule)
-    meets = distances < rule.conflict_factor * s
-    for i, (route, _) in enumerate(out):
-        if not meets[i].any():
-            continue
-        first = float(when[i][meets[i]].min())
-        cluster = int(np.count_nonzero(meets[i] & (np.abs(when[i] - first) <= rule.window_s)))
-        leg = _leg_at(route, speeds[i], first)
-        here = route_positions(route, speeds[i], np.array([first]))[0]
-        travel = route[leg + 1] - route[leg]
-        horizontal = math.hypot(travel[0], travel[1])
-        if horizontal < 1e-9:
-            continue  # a vertical leg has no right
-        right = np.array([travel[1], -travel[0], 0.0]) / horizontal  # f x z
-        delta = rule.ring_factor * s * max(0.5, (cluster + 1) / (2.0 * math.pi))
-        via = here + delta * right
-        if not _usable(route[leg], via, route[leg + 1], environment, obstacles, clearance, 0.5 * s):
-            continue
-        out[i] = (np.vstack([route[: leg + 1], via, route[leg + 1 :]]), leg + 1)
+    handled = np.full(len(routes), -np.inf)  # the time of each vehicle's last via-point
+    for _ in range(rule.rounds):
+        distances, when = conflicts([r for r, _ in out], speeds, rule)
+        meets = (distances < rule.conflict_factor * s) & (when > handled[:, None] + rule.window_s)
+        added = False
+        for i, (route, first_index) in enumerate(out):
+            if not meets[i].any():
+                continue
+            first = float(when[i][meets[i]].min())
+            handled[i] = first
+            cluster = int(np.count_nonzero(meets[i] & (np.abs(when[i] - first) <= rule.window_s)))
+            leg = _leg_at(route, speeds[i], first)
+            here = route_positions(route, speeds[i], np.array([first]))[0]
+            travel = route[leg + 1] - route[leg]
+            horizontal = math.hypot(travel[0], travel[1])
+            if horizontal < 1e-9:
+                continue  # a vertical leg has no right
+            right = np.array([travel[1], -travel[0], 0.0]) / horizontal  # f x z
+            delta = rule.ring_factor * s * max(0.5, (cluster + 1) / (2.0 * math.pi))
+            via = here + delta * right
+            a, b = route[leg], route[leg + 1]
+            if not _usable(a, via, b, environment, obstacles, clearance, 0.5 * s):
+                continue
+            grown = np.vstack([route[: leg + 1], via, route[leg + 1 :]])
+            out[i] = (grown, leg + 1 if first_index is None else first_index)
+            added = True
+        if not added:
+            break
     return out
 
 
