@@ -277,3 +277,27 @@ def test_generate_writes_a_swap_that_loads_and_refuses_a_circle_too_small(tmp_pa
     assert checked.exit_code == 1
     finding = json.loads(checked.output)["findings"][0]
     assert (finding["code"], finding["item"]) == ("vehicle-name-repeated", "vehicles.1.name")
+
+
+def test_a_generated_swap_checks_clean_and_vehicles_exactly_the_separation_apart_may_start() -> (
+    None
+):
+    # The close non-triggers of the fleet's codes: distinct names, starts exactly s apart.
+    data = swap_scenario(8)
+    assert check_fleet(scenario_from_dict(data, build=False)).findings == ()
+    data["vehicles"][1]["mission"]["waypoints"][0] = [10.0, 1.0, 5.0]  # 1 m from agent-00
+    codes = {f.code.value for f in check_fleet(scenario_from_dict(data, build=False)).findings}
+    assert "vehicles-too-close" not in codes
+
+
+def test_a_vehicle_that_cannot_separate_is_refused() -> None:
+    data = swap_scenario(2)
+    data["vehicles"][1]["controller"] = {"avoidance": "face"}
+    report = check_fleet(scenario_from_dict(data, build=False))
+    assert [(f.code.value, f.item) for f in report.errors] == [
+        ("fleet-invalid", "vehicles.1.controller.avoidance")
+    ]
+    data["vehicles"][1]["controller"] = {"horizon": 0}
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data)
+    assert info.value.problems[0][0] == "vehicles.1.controller.horizon"

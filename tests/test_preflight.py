@@ -290,8 +290,17 @@ def test_code_is_reported_for_its_item_and_not_for_a_close_scenario(case: Case) 
     assert found(check(*case.similar), case.code) == []
 
 
+FLEET_CODES = {
+    CheckCode.VEHICLE_NAME_REPEATED,
+    CheckCode.VEHICLES_TOO_CLOSE,
+    CheckCode.FLEET_INVALID,
+}
+"""A fleet's own codes (``check_fleet``): their triggers and close non-triggers are in
+tests/test_fleet.py."""
+
+
 def test_every_code_has_a_case() -> None:
-    assert {c.code for c in CASES} == set(CheckCode)
+    assert {c.code for c in CASES} == set(CheckCode) - FLEET_CODES
 
 
 def test_with_planning_a_crossing_leg_is_routed_around_not_an_error() -> None:
@@ -353,6 +362,9 @@ def test_codes_have_stable_string_values() -> None:
         "wind-authority",
         "estimator-without-sensors",
         "sensors-unread",
+        "vehicle-name-repeated",
+        "vehicles-too-close",
+        "fleet-invalid",
     }
 
 
