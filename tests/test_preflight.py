@@ -238,6 +238,20 @@ CASES = [
         ("sensors.preset=px4-defaults", "controller.estimator=kalman"),
     ),
     Case(
+        # A box on the first waypoint at t = 0 (docs/moving.md), then one that starts aside.
+        CheckCode.MOVING_OBSTACLE_AT_START,
+        Severity.ERROR,
+        "moving_obstacles.0",
+        (
+            "moving_obstacles=[{shape: {box: {min: [-1, -1, -1], max: [1, 1, 1]}}, "
+            "constant_velocity: {start: [0, 0, 1], velocity: [1, 0, 0]}}]",
+        ),
+        (
+            "moving_obstacles=[{shape: {box: {min: [-1, -1, -1], max: [1, 1, 1]}}, "
+            "constant_velocity: {start: [0, 3, 1], velocity: [1, 0, 0]}}]",
+        ),
+    ),
+    Case(
         CheckCode.AVOIDANCE_OFF,
         Severity.WARNING,
         "controller.perception_radius",
@@ -353,6 +367,7 @@ def test_codes_have_stable_string_values() -> None:
         "wind-authority",
         "estimator-without-sensors",
         "sensors-unread",
+        "moving-obstacle-at-start",
     }
 
 

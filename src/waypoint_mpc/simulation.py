@@ -21,6 +21,7 @@ import enum
 import math
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,9 +32,11 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, FixBatch, KalmanEstimator
 from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
 from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
+from waypoint_mpc.guidance.moving import StageObstacles
 from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
 from waypoint_mpc.vehicles.sensors import SensorSimulator, SensorSuite
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.motion import MovingObstacle, told_state
 
 FloatArray = NDArray[np.float64]
 
@@ -249,6 +252,7 @@ def simulate(
     initial_position: ArrayLike | None = None,
     initial_velocity: ArrayLike | None = None,
     sensing: SensingConfig | None = None,
+    moving: Sequence[MovingObstacle] = (),
 ) -> SimulationResult:
     """Fly ``controller.mission`` on ``plant`` in closed loop.
 
@@ -264,11 +268,20 @@ def simulate(
         initial_velocity: [m/s] (3,); defaults to rest.
         sensing: sensors, estimator and disturbance model (docs/method.md §13); ``None``
             (and no command delay): the controller reads the plant's exact state.
+        moving: moving obstacles (docs/moving.md): each step the controller is told each
+            one's true current pose and velocity (no sensor noise on them) and predicts it
+            over the horizon (:func:`stage_obstacles_at`); none: the loop without them.
     """
     cfg = config or SimulationConfig()
     if sensing is not None or cfg.command_delay_s > 0.0:
         return _simulate_sensed(
-            controller, plant, cfg, sensing or SensingConfig(), initial_position, initial_velocity
+            controller,
+            plant,
+            cfg,
+            sensing or SensingConfig(),
+            initial_position,
+            initial_velocity,
+            moving,
         )
     mission = controller.mission
     period = controller.config.period
@@ -278,11 +291,16 @@ def simulate(
     log = _FlightLog.starting_at(state.position, state.velocity)
     overspeed = _OverspeedWatch(speed_bound(mission.speed))
     settle = _SettleWatch(mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, cfg)
+    shapes, horizon = tuple(o.shape for o in moving), controller.model.horizon
     stop: ExitStatus | None = None
     for k in range(max_steps):
         # k T without float noise in reports (50.9, not 50.900000000000006)
         t = round(k * period, 12)
-        out = controller.step(state.position, state.velocity)
+        if moving:
+            stage = stage_obstacles_at(moving, shapes, t, period, horizon)
+            out = controller.step(state.position, state.velocity, stage_obstacles=stage)
+        else:
+            out = controller.step(state.position, state.velocity)
         log.record_step(t, out)
         start_speed = float(np.linalg.norm(state.velocity))
         segment = plant.fly(state, out.command, t, period)
@@ -298,6 +316,21 @@ def simulate(
             break
     log.add(overspeed.close())
     return log.result(plant.name, stop or ExitStatus.TIME_LIMIT, controller.model.horizon)
+
+
+def stage_obstacles_at(
+    moving: Sequence[MovingObstacle],
+    shapes: tuple[Any, ...],
+    t: float,
+    period: float,
+    horizon: int,
+) -> StageObstacles:
+    """What the controller gets at ``t``: each moving obstacle's current pose and velocity
+    (``world.motion.told_state``: 0 for a stationary prediction) extrapolated at constant
+    velocity over the ``horizon`` stages of ``period`` (``shapes``: the obstacles' shapes,
+    one tuple for the whole flight so that the controller keeps its record)."""
+    translations, velocities = told_state(moving, t)
+    return StageObstacles.constant_velocity(shapes, translations, velocities, period, horizon)
 
 
 def _start(
@@ -798,6 +831,7 @@ def _simulate_sensed(
     sensing: SensingConfig,
     initial_position: ArrayLike | None,
     initial_velocity: ArrayLike | None,
+    moving: Sequence[MovingObstacle] = (),
 ) -> SimulationResult:
     """:func:`simulate` with sensors, an estimator, a disturbance model or a command delay:
     the same loop and exit checks, with the controller fed the estimate, the plant flying
@@ -815,11 +849,16 @@ def _simulate_sensed(
     log = _FlightLog.starting_at(state.position, state.velocity)
     overspeed = _OverspeedWatch(speed_bound(mission.speed))
     settle = _SettleWatch(mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, cfg)
+    shapes, horizon = tuple(o.shape for o in moving), controller.model.horizon
     stop: ExitStatus | None = None
     for k in range(max_steps):
         t = round(k * period, 12)
         p, v, d = estimation.estimate(state)
-        out = controller.step(p, v, d)
+        if moving:  # their true current pose (no sensor noise on moving obstacles)
+            stage = stage_obstacles_at(moving, shapes, t, period, horizon)
+            out = controller.step(p, v, d, stage)
+        else:
+            out = controller.step(p, v, d)
         log.record_step(t, out)
         queue.append(out.command)
         flown = queue.popleft()

@@ -238,6 +238,9 @@ class RunSummary:
     estimator_us_median: float | None = None
     wind: WindReport | None = None
     """With a ``wind`` section only (``summary.json`` has no ``wind`` key without one)."""
+    moving_obstacles: Any = None
+    """With ``moving_obstacles`` only: ``evaluation.moving_report.MovingSummary``
+    (``summary.json`` has no such key without them)."""
 
     @property
     def passed(self) -> bool:
@@ -251,6 +254,8 @@ class RunSummary:
         out["passed"] = self.passed
         if out.get("wind", 0) is None:
             del out["wind"]
+        if out.get("moving_obstacles", 0) is None:
+            del out["moving_obstacles"]
         return out
 
 

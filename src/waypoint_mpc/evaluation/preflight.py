@@ -66,6 +66,8 @@ code                                severity  meaning
                                               sensors: nothing feeds it (method.md §13)
 ``sensors-unread``                  warning   simulated sensors with ``estimator: exact``:
                                               only logged, the controller reads the truth
+``moving-obstacle-at-start``        error     a moving obstacle holds the vehicle's start
+                                              position at t = 0 (docs/moving.md)
 ==================================  ========  ================================================
 
 Decisions:
@@ -152,6 +154,7 @@ from waypoint_mpc.guidance.commands import GRAVITY
 from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.planning import NoRouteError
 from waypoint_mpc.scenarios.budget import budget_problems
+from waypoint_mpc.scenarios.moving_section import build_moving_obstacles, start_problems
 from waypoint_mpc.scenarios.obstacle_files import FIELD as FILE_FIELD
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
 from waypoint_mpc.scenarios.schema import Scenario
@@ -207,6 +210,7 @@ class CheckCode(enum.Enum):
     WIND_AUTHORITY = "wind-authority"
     ESTIMATOR_WITHOUT_SENSORS = "estimator-without-sensors"
     SENSORS_UNREAD = "sensors-unread"
+    MOVING_OBSTACLE_AT_START = "moving-obstacle-at-start"
 
 
 @dataclass(frozen=True, slots=True)
@@ -379,6 +383,25 @@ def _positive(value: float) -> bool:
     return math.isfinite(value) and value > 0.0
 
 
+def _check_moving_obstacles(out: _Collector, scenario: Scenario, waypoints: FloatArray) -> None:
+    """``moving_obstacles`` (docs/moving.md): each must build, none may hold the start
+    position at t = 0, and they need the separating mode."""
+    if not scenario.moving_obstacles:
+        return
+    built = out.build(lambda: build_moving_obstacles(scenario.moving_obstacles))
+    if built is None:
+        return
+    if waypoints.shape[0]:
+        for item, _, reason in start_problems(built, waypoints[0]):
+            out.error(CheckCode.MOVING_OBSTACLE_AT_START, item, reason)
+    if scenario.controller.avoidance is not AvoidanceMode.SEPARATING:
+        out.error(
+            CheckCode.INVALID_VALUE,
+            "controller.avoidance",
+            f"{scenario.controller.avoidance.value}: moving_obstacles need separating",
+        )
+
+
 def check_scenario(scenario: Scenario) -> CheckReport:
     """Every feasibility problem of ``scenario`` (see the module docstring for the codes).
 
@@ -507,6 +530,7 @@ def check_scenario(scenario: Scenario) -> CheckReport:
     if planning and environment is not None and not out.has_errors():
         _check_route(out, scenario)
     _check_planned_route(out, scenario, waypoints)
+    _check_moving_obstacles(out, scenario, waypoints)
     if environment is not None and len(obstacles):
         # Every obstacle's vertex extremes at once (as each one's vertices.min/max).
         heads = obstacles.vertex_starts[:-1]

@@ -13,7 +13,10 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summarize
+from waypoint_mpc.evaluation.moving_report import moving_summary, with_moving
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
@@ -57,7 +60,7 @@ def summarize_flight(
     """The figures of ``result``, flown by ``controller`` along ``plan``: the user's
     waypoints counted, the route described."""
     cfg = controller.config
-    return summarize(
+    summary = summarize(
         result,
         controller.mission,
         controller.obstacles.obstacles,
@@ -68,6 +71,22 @@ def summarize_flight(
         user_index=plan.user_index,
         planning=planning_report(plan),
     )
+    moving = scenario.build_moving_obstacles()
+    if not moving:
+        return summary
+    box = controller.acceleration_box
+    figures = moving_summary(
+        moving,
+        result.path_times,
+        result.path_positions,
+        result.path_velocities,
+        cfg.perception_radius,
+        cfg.horizon * cfg.period,
+        controller.mission.speed,
+        float(np.linalg.norm(np.maximum(np.abs(box.lower), np.abs(box.upper)))),
+        (cfg.environment.lower, cfg.environment.upper),
+    )
+    return with_moving(summary, figures)
 
 
 def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutcome:
@@ -82,7 +101,8 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     plant = scenario.build_plant()
     started = time.perf_counter()
     config, sensing = scenario.build_simulation_config(), scenario.build_sensing()
-    result = simulate(controller, plant, config, sensing=sensing)
+    moving = scenario.build_moving_obstacles()
+    result = simulate(controller, plant, config, sensing=sensing, moving=moving)
     wall = time.perf_counter() - started
     summary = summarize_flight(scenario, plan, controller, result)
     return RunOutcome(
@@ -105,4 +125,10 @@ def warm_up(scenario: Scenario, plan: FlightPlan) -> None:
     config = dataclasses.replace(
         scenario.build_simulation_config(), max_time=controller.config.period
     )
-    simulate(controller, scenario.build_plant(), config, sensing=scenario.build_sensing())
+    simulate(
+        controller,
+        scenario.build_plant(),
+        config,
+        sensing=scenario.build_sensing(),
+        moving=scenario.build_moving_obstacles(),
+    )

@@ -37,6 +37,12 @@ from waypoint_mpc.scenarios.field_types import (
     RunName,
     StrictModel,
 )
+from waypoint_mpc.scenarios.moving_section import (
+    MAX_MOVING_OBSTACLES,
+    MovingObstacleSpec,
+    build_moving_obstacles,
+    start_problems,
+)
 from waypoint_mpc.scenarios.obstacle_files import (
     load_obstacles_file,
 )
@@ -65,6 +71,7 @@ from waypoint_mpc.simulation import (
 )
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.motion import MovingObstacle
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 
 
@@ -142,6 +149,12 @@ class Scenario(StrictModel):
     """The air: mean wind, shear, turbulence, gusts (docs/wind.md); with it drag acts on the
     vehicle. null: still air (and no drag unless vehicle.body_drag or rotor_drag is set)."""
 
+    moving_obstacles: Annotated[
+        list[MovingObstacleSpec], Field(max_length=MAX_MOVING_OBSTACLES)
+    ] = []  # noqa: RUF012 (pydantic copies defaults)
+    """Convex shapes carried by a motion (constant velocity, a timed path, an orbit),
+    avoided per predicted stage in separating mode (docs/moving.md); none by default."""
+
     _built: _Built = PrivateAttr(default_factory=_Built)
 
     @model_serializer(mode="wrap")
@@ -150,6 +163,8 @@ class Scenario(StrictModel):
         data: dict[str, Any] = handler(self)
         if data.get("wind", 0) is None:
             del data["wind"]
+        if data.get("moving_obstacles", 0) == []:
+            del data["moving_obstacles"]
         vehicle = data.get("vehicle")
         if isinstance(vehicle, dict):
             for name in ("body_drag", "rotor_drag"):
@@ -219,6 +234,21 @@ class Scenario(StrictModel):
         """How many obstacles the scenario has: ``obstacles`` and those of
         ``obstacles_file`` (which is read for it, once)."""
         return len(self.obstacles) + len(self.file_obstacles())
+
+    def build_moving_obstacles(self) -> tuple[MovingObstacle, ...]:
+        """The ``moving_obstacles``, built (ConfigError naming the entry's field); one that
+        holds the vehicle's start position at t = 0 is refused."""
+        built = build_moving_obstacles(self.moving_obstacles)
+        problems = start_problems(built, self.mission.waypoints[0]) if built else []
+        if problems:
+            raise ConfigError(*problems[0])
+        if built and self.controller.avoidance is not AvoidanceMode.SEPARATING:
+            raise ConfigError(
+                "controller.avoidance",
+                self.controller.avoidance.value,
+                "moving_obstacles need controller.avoidance: separating (the default)",
+            )
+        return built
 
     def build_controller_config(self) -> ControllerConfig:
         c = self.controller
@@ -346,6 +376,7 @@ class Scenario(StrictModel):
         else:
             self.build_controller()
         config = self.build_simulation_config()
+        self.build_moving_obstacles()
         command_delay_steps(config.command_delay_s, self.controller.period)
         self.build_sensing()
         self.build_plant()
