@@ -12,11 +12,18 @@ from typing import Any
 import numpy as np
 import pytest
 
+from waypoint_mpc.evaluation.moving_report import moving_summary
 from waypoint_mpc.evaluation.preflight import CheckCode, check_scenario
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.scenarios.loading import scenario_from_dict
 from waypoint_mpc.scenarios.problems import ScenarioError
-from waypoint_mpc.world.motion import CircularOrbit, PiecewiseLinear
+from waypoint_mpc.world.motion import (
+    CircularOrbit,
+    ConstantVelocity,
+    MovingObstacle,
+    PiecewiseLinear,
+)
+from waypoint_mpc.world.polytope import Polytope
 
 HALF = 0.5
 """[m] the moving box's half extent."""
@@ -156,3 +163,60 @@ def test_a_scenario_without_moving_obstacles_carries_no_trace_of_them() -> None:
     assert "moving_obstacles" not in scenario.to_yaml()
     outcome = run_scenario(scenario.model_copy(update={"simulation": scenario.simulation}))
     assert "moving_obstacles" not in outcome.summary.to_dict()
+
+
+def test_a_collision_a_vehicle_could_have_dodged_is_not_called_inescapable() -> None:
+    """A vehicle hovering at the origin, struck by a 1 m box at 1 m/s seen from 10 s away:
+    the report counts the collision, and any acceleration box of 1 m/s^2 leaves room."""
+    shape = Polytope.from_box([-0.5, -0.5, -0.5], [0.5, 0.5, 0.5], name="box")
+    box = MovingObstacle(shape, ConstantVelocity(np.array([10.0, 0, 0]), np.array([-1.0, 0, 0])))
+    times = np.linspace(0.0, 12.0, 1201)
+    still = np.zeros((times.shape[0], 3))
+    figures = moving_summary(
+        [box], times, still, still, 1.0, 2.0, 2.0,
+        (np.full(3, -1.0), np.full(3, 1.0)), (np.full(3, -50.0), np.full(3, 50.0)),
+    )  # fmt: skip
+    (report,) = figures.obstacles
+    assert report.collided and report.first_contact_s == pytest.approx(9.5, abs=0.011)
+    assert not report.could_not_escape and figures.escapable_collisions == 1
+    assert report.time_inside_s == pytest.approx(1.0, abs=0.02)  # 1 m at 1 m/s
+
+
+def test_random_moving_obstacles_are_seeded_cross_the_legs_and_spare_the_start() -> None:
+    from waypoint_mpc.world.random_moving import random_moving_obstacles
+    from waypoint_mpc.world.random_worlds import random_world
+
+    world = random_world(3)
+    a = random_moving_obstacles(3, world.waypoints, world.environment, top_speed=1.5)
+    b = random_moving_obstacles(3, world.waypoints, world.environment, top_speed=1.5)
+    assert len(a) == 10
+    t = np.linspace(0.0, 60.0, 61)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.motion.translation(t), y.motion.translation(t))
+        assert x.motion.top_speed <= 1.5 + 1e-9
+        assert x.distances([0.0], world.waypoints[:1])[0] >= 1.5
+
+
+def test_the_pages_draw_the_moving_obstacle_where_it_is_at_each_frame() -> None:
+    pytest.importorskip("plotly")
+    from waypoint_mpc.reports.interactive import build_interactive_figure
+    from waypoint_mpc.reports.run_figure import build_run_png
+
+    scenario = scenario_from_dict(_scenario([CROSSING], simulation={"max_time": 6.0}))
+    outcome = run_scenario(scenario)
+    fig = build_interactive_figure(outcome, max_frames=5)
+    names = [trace.name for trace in fig.data]
+    slot = names.index("moving obstacles")
+    for frame in fig.frames:
+        t = float(outcome.result.times[int(frame.name)])
+        (drawn,) = [d for d, i in zip(frame.data, frame.traces, strict=True) if i == slot]
+        xyz = np.c_[drawn.x, drawn.y, drawn.z].astype(float)
+        xyz = xyz[~np.isnan(xyz).any(axis=1)]
+        centre = START + VELOCITY * t  # the box's corners at the frame's time
+        np.testing.assert_allclose(np.abs(xyz - centre).max(axis=0), [HALF, HALF, 3.0])
+    png = build_run_png(
+        outcome.result, outcome.mission, outcome.obstacles, outcome.acceleration_box, "t",
+        outcome.summary, moving=scenario.build_moving_obstacles(),
+    )  # fmt: skip
+    labels = png.axes[0].get_legend_handles_labels()[1]
+    assert "moving obstacle (start, closest approach)" in labels

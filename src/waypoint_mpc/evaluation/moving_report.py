@@ -16,15 +16,15 @@ collision could have been escaped at all.
   the warning time ``t_w`` is the last sample before ``t_c`` at which the vehicle was
   farther than ``R_w = beta + N T (v + s)`` from the obstacle (``beta`` the perception
   radius, ``N T`` the horizon, ``v`` the reference speed: nearer than that the horizon could
-  reach it; 0 if never farther). Every trajectory from the vehicle's state ``(p_w, v_w)`` at
-  ``t_w`` with accelerations of norm at most ``A`` (the acceleration box's largest corner)
-  is at a time ``t`` in the ball of radius ``A tau^2 / 2`` about ``p_w + v_w tau`` (``tau = t
-  - t_w``), and inside the environment box ``E``. If for some sample ``t >= t_c`` that ball's
-  part in ``E`` lies inside the obstacle at ``t`` no escape existed: tested face by face,
-  ``min(n . c + r, max_E n . x) <= b + n . o(t)`` (an upper bound of ``n . x`` over the ball
-  within ``E``; so an obstacle that sweeps the whole free space, or outruns every
-  reachable point, is flagged). This is a sufficient condition: an obstacle not so flagged
-  might still have been inescapable.
+  reach it; 0 if never farther). A vehicle whose acceleration stays in the box ``[a_lo,
+  a_hi]`` (the controller's acceleration box) is, ``tau = t - t_w`` later, exactly in the box
+  ``p_w + v_w tau + (tau^2 / 2) [a_lo, a_hi]`` (the average acceleration lies in the box,
+  and a constant one reaches every point); within the environment box ``E`` that is the box
+  ``R(t)``. If for some sample ``t >= t_c`` every corner of ``R(t)`` is inside the obstacle
+  at ``t`` (so all of ``R(t)`` is: both are convex), no escape existed. Exact for the point
+  mass without wind, whose acceleration is the clipped command; for the quadrotor (attitude
+  lag) and in wind an approximation. An obstacle that sweeps the whole free space, or
+  outruns every reachable point, is flagged.
 """
 
 from __future__ import annotations
@@ -81,12 +81,13 @@ def moving_report(
     positions: FloatArray,
     velocities: FloatArray,
     warning_reach: float,
-    acceleration: float,
+    acceleration: tuple[FloatArray, FloatArray],
     environment: tuple[FloatArray, FloatArray],
 ) -> MovingObstacleReport:
     """One obstacle's report along the dense path ``times`` (L,), ``positions``,
     ``velocities`` (L, 3); ``warning_reach`` is ``R_w = beta + N T (v + s)`` [m] and
-    ``acceleration`` ``A`` [m/s^2], ``environment`` the box's corners (module docstring)."""
+    ``acceleration`` the acceleration box's corners ``a_lo, a_hi`` [m/s^2], ``environment``
+    the environment box's (module docstring)."""
     distances = obstacle.distances(times, positions)
     depth = obstacle.penetrations(times, positions)
     inside = distances <= 0.0
@@ -99,16 +100,10 @@ def moving_report(
     if first is not None:
         far = np.flatnonzero(distances[:first] > warning_reach)
         w = int(far[-1]) if far.size else 0
-        tau = times[first:] - times[w]
-        # Relative to the obstacle's translation at each time, as the shape's faces are.
-        o = obstacle.motion.translation(times[first:])
-        centre = positions[w] + velocities[w] * tau[:, None] - o
-        normals, offsets = obstacle.shape.normals, obstacle.shape.offsets
-        lo, hi = environment
-        box_reach = np.maximum(normals * lo, normals * hi).sum(axis=1)  # max_E n . x
-        ball = centre @ normals.T + (0.5 * acceleration * tau * tau)[:, None]
-        room = np.minimum(ball, box_reach[None, :] - (o @ normals.T)) - offsets
-        trapped = bool(np.any(np.all(room <= 0.0, axis=1)))
+        trapped = _no_escape(
+            obstacle, times[first:], times[w], positions[w], velocities[w], acceleration,
+            environment,
+        )  # fmt: skip
     return MovingObstacleReport(
         name=obstacle.name,
         collided=bool(inside.any()),
@@ -122,6 +117,34 @@ def moving_report(
     )
 
 
+def _no_escape(
+    obstacle: MovingObstacle,
+    times: FloatArray,
+    warned: float,
+    position: FloatArray,
+    velocity: FloatArray,
+    acceleration: tuple[FloatArray, FloatArray],
+    environment: tuple[FloatArray, FloatArray],
+) -> bool:
+    """Whether at some of ``times`` every corner of the reachable box ``R(t)`` from the
+    state at ``warned`` lies inside the obstacle at ``t`` (module docstring)."""
+    tau = (times - warned)[:, None]
+    coast = position + velocity * tau
+    lower = np.maximum(coast + 0.5 * tau * tau * acceleration[0], environment[0])
+    upper = np.minimum(coast + 0.5 * tau * tau * acceleration[1], environment[1])
+    o = obstacle.motion.translation(times)
+    for k in range(times.shape[0]):
+        if np.any(lower[k] > upper[k]):
+            continue  # nothing reachable inside the environment: not judged
+        corners = np.array(
+            [[(lower[k], upper[k])[b >> a & 1][a] for a in range(3)] for b in range(8)]
+        )
+        sd = (corners - o[k]) @ obstacle.shape.normals.T - obstacle.shape.offsets
+        if float(sd.max()) <= 0.0:
+            return True
+    return False
+
+
 def moving_summary(
     obstacles: Sequence[MovingObstacle],
     times: FloatArray,
@@ -130,7 +153,7 @@ def moving_summary(
     perception_radius: float,
     horizon_s: float,
     reference_speed: float,
-    acceleration: float,
+    acceleration: tuple[FloatArray, FloatArray],
     environment: tuple[FloatArray, FloatArray],
 ) -> MovingSummary:
     """The reports of every moving obstacle (module docstring); ``horizon_s`` is ``N T``."""

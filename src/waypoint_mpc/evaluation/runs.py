@@ -13,8 +13,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summarize
 from waypoint_mpc.evaluation.moving_report import moving_summary, with_moving
 from waypoint_mpc.guidance.constraints import AccelerationBox
@@ -83,7 +81,7 @@ def summarize_flight(
         cfg.perception_radius,
         cfg.horizon * cfg.period,
         controller.mission.speed,
-        float(np.linalg.norm(np.maximum(np.abs(box.lower), np.abs(box.upper)))),
+        (box.lower, box.upper),
         (cfg.environment.lower, cfg.environment.upper),
     )
     return with_moving(summary, figures)

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import RunOutcome
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.reports.moving_figure import moving_frame_trace
 from waypoint_mpc.reports.run_figure import (
     DrawnObstacles,
     collided_names,
@@ -565,8 +566,9 @@ def _add_animation(
     fig: Any, go: Any, outcome: RunOutcome, y_ranges: list[tuple[float, float]], steps: Any
 ) -> None:
     """The moving traces (the vehicle, its predicted horizon, a time cursor per panel) and
-    one frame per step of ``steps``."""
+    one frame per step of ``steps``; the moving obstacles at each frame's time too."""
     result = outcome.result
+    moving_obstacles = outcome.scenario.build_moving_obstacles()
 
     def moving(k: int) -> list[Any]:
         here = result.positions[k]
@@ -594,6 +596,7 @@ def _add_animation(
                 text=[f"t = {tk:.1f} s"],
             ),
             *[go.Scatter(x=[tk, tk], y=list(span), mode="lines") for span in y_ranges],
+            *([moving_frame_trace(go, moving_obstacles, tk)] if moving_obstacles else []),
         ]
 
     first = int(steps[0]) if len(steps) else 0
@@ -612,6 +615,9 @@ def _add_animation(
         }
     ] * len(y_ranges)
     cells = [(1, 1), (1, 1)] + [(row, 2) for row in range(1, len(y_ranges) + 1)]
+    if moving_obstacles:  # their pose at the slider's time (reports.moving_figure)
+        styles.append({"name": "moving obstacles", "hoverinfo": "skip"})
+        cells.append((1, 1))
     for trace, style, (row, col) in zip(initial, styles, cells, strict=True):
         trace.update(**style)
         fig.add_trace(trace, row=row, col=col)

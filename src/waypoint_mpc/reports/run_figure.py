@@ -24,8 +24,10 @@ from numpy.typing import NDArray
 from waypoint_mpc.evaluation.analysis import RunSummary
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.reports.moving_figure import draw_moving_obstacles
 from waypoint_mpc.simulation import SimulationResult
 from waypoint_mpc.world.halfspaces import HalfSpaces
+from waypoint_mpc.world.motion import MovingObstacle
 from waypoint_mpc.world.obstacle_set import as_obstacle_set
 from waypoint_mpc.world.polytope import Polytope
 
@@ -215,10 +217,19 @@ def run_figure(
     summary: RunSummary | None = None,
     corridors: Sequence[HalfSpaces] = (),
     perception_radius: float = 0.0,
+    moving: Sequence[MovingObstacle] = (),
 ) -> Path:
     """Write :func:`build_run_png` as a PNG to ``path``."""
     fig = build_run_png(
-        result, mission, obstacles, acceleration_box, title, summary, corridors, perception_radius
+        result,
+        mission,
+        obstacles,
+        acceleration_box,
+        title,
+        summary,
+        corridors,
+        perception_radius,
+        moving,
     )
     fig.savefig(path, dpi=110)
     return path
@@ -391,6 +402,7 @@ def build_run_png(
     summary: RunSummary | None = None,
     corridors: Sequence[HalfSpaces] = (),
     perception_radius: float = 0.0,
+    moving: Sequence[MovingObstacle] = (),
 ) -> Any:
     """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
     (start and end marked), and the commands per axis against their limits. The path is
@@ -401,7 +413,8 @@ def build_run_png(
     solids. A large world is drawn near the flight only (:func:`drawn_obstacles`, within
     :func:`draw_margin` of ``perception_radius`` [m]), and a legend line says how many
     obstacles it shows. Built without pyplot, so nothing global is left open.
-    A run with wind adds a panel of the wind at the vehicle."""
+    A run with wind adds a panel of the wind at the vehicle; ``moving`` obstacles are drawn
+    with their swept paths (``reports.moving_figure``)."""
     from matplotlib.figure import Figure
 
     drawn = drawn_obstacles(
@@ -419,6 +432,8 @@ def build_run_png(
     grid = fig.add_gridspec(rows, 2, width_ratios=[1.25, 1.0])
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     _draw_path(ax3d, result, obstacles)
+    if moving:
+        draw_moving_obstacles(ax3d, moving, result.path_times, result.path_positions)
     if sensed:
         _draw_estimated_path(ax3d, result)
     w = _draw_route(ax3d, mission.waypoints, summary, corridors)

@@ -503,6 +503,7 @@ def write_outputs(
                 outcome.summary,
                 outcome.plan.corridors,
                 perception_radius=outcome.scenario.controller.perception_radius,
+                moving=outcome.scenario.build_moving_obstacles(),
             )
         if html:
             from waypoint_mpc.reports.interactive import write_run_html

@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.motion import MovingObstacle
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -75,6 +76,8 @@ class RandomMission:
         crossing_legs: indices ``i`` of the legs ``w_i -> w_{i+1}`` that cross an obstacle.
         leg_class: the class the waypoints were drawn for.
         tries: how many waypoint sets were drawn until the class held.
+        moving: moving obstacles crossing its legs (``world.random_moving``; none unless
+            drawn for it, e.g. by the sweeps' ``worlds.n_moving``).
     """
 
     seed: int
@@ -84,6 +87,7 @@ class RandomMission:
     crossing_legs: tuple[int, ...]
     leg_class: LegClass
     tries: int
+    moving: tuple[MovingObstacle, ...] = ()
 
 
 def _rotation(yaw: float, pitch: float, roll: float) -> FloatArray:

@@ -52,10 +52,14 @@ from waypoint_mpc.experiments.sweeps.spec import (
     WorldsSpec,
     problems_of,
 )
-from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_seeds, world_template
+from waypoint_mpc.experiments.sweeps.worlds import (
+    draw_world,
+    with_world,
+    with_world_seeds,
+    world_template,
+)
 from waypoint_mpc.scenarios.loading import apply_override, load_raw, scenario_from_dict
 from waypoint_mpc.scenarios.problems import ScenarioError
-from waypoint_mpc.world.random_worlds import random_world
 
 MAX_SWEEP_RUNS = 100_000
 """A spec may describe at most this many runs unless the caller allows more (``sweep
@@ -319,7 +323,7 @@ def _check_part(part: Part, seed: int) -> list[Problem]:
     if part.start.worlds:
         assert part.worlds is not None
         try:
-            template = with_world(template, random_world(seed, **part.worlds.arguments()))
+            template = with_world(template, draw_world(seed, part.worlds.arguments()))
         except ConfigError as exc:
             return [(f"{part.prefix}worlds", exc.value, f"{exc.field}: {exc.reason}")]
     source = part.start.source
@@ -413,7 +417,7 @@ def _first_run_problems(part: Part, run: PlannedRun) -> list[Problem]:
     data = part.start.data
     try:
         if run.worlds is not None:
-            data = with_world(data, random_world(run.seed, **run.worlds))
+            data = with_world(data, draw_world(run.seed, run.worlds))
         for assignment in run.overrides:
             data = apply_override(data, assignment)
         if run.worlds is not None:
@@ -455,7 +459,7 @@ def _parts(spec: SweepSpec, spec_dir: Path) -> tuple[list[Part], list[Problem], 
         else:
             assert worlds is not None
             try:
-                sample = random_world(derive("template", spec.seed), **worlds.arguments())
+                sample = draw_world(derive("template", spec.seed), worlds.arguments())
             except ConfigError as exc:
                 problems.append((f"{prefix}worlds", exc.value, f"{exc.field}: {exc.reason}"))
                 continue

@@ -196,10 +196,22 @@ class WorldsSpec(_Strict):
     """Least leg length [m]; null: 0.2 min(X, Y)."""
     max_tries: Annotated[int, Field(ge=1)] = 200
     """Waypoint sets drawn at most until the leg class holds."""
+    n_moving: IntRange = (0, 0)
+    """Moving obstacles crossing the legs (``world.random_moving``; docs/moving.md §6), an
+    inclusive range (or one number); 0: none (the world as without them)."""
+    moving_speed: Annotated[Finite, Field(gt=0.0, le=100.0)] = 1.5
+    """The moving obstacles' top speed [m/s]."""
 
     @field_validator("n_obstacles")
     @classmethod
     def _obstacles(cls, value: tuple[int, int]) -> tuple[int, int]:
+        if not 0 <= value[0] <= value[1]:
+            raise ValueError("need 0 <= low <= high")
+        return value
+
+    @field_validator("n_moving")
+    @classmethod
+    def _moving(cls, value: tuple[int, int]) -> tuple[int, int]:
         if not 0 <= value[0] <= value[1]:
             raise ValueError("need 0 <= low <= high")
         return value
@@ -225,7 +237,9 @@ class WorldsSpec(_Strict):
         return self
 
     def arguments(self) -> dict[str, Any]:
-        """Keyword arguments of ``random_world`` (after the seed)."""
+        """Keyword arguments of ``random_world`` (after the seed), and ``moving`` those of
+        ``random_moving_obstacles`` when there are moving obstacles (``worlds.draw_world``
+        takes it out)."""
         return {
             "size": tuple(self.size),
             "n_obstacles": tuple(self.n_obstacles),
@@ -236,7 +250,11 @@ class WorldsSpec(_Strict):
             "clear_distance": self.clear_distance,
             "min_leg": self.min_leg,
             "max_tries": self.max_tries,
-        }
+        } | (
+            {"moving": {"n_moving": tuple(self.n_moving), "top_speed": self.moving_speed}}
+            if self.n_moving[1] > 0
+            else {}
+        )
 
 
 class _Runs(_Strict):

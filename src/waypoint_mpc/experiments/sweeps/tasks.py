@@ -17,10 +17,10 @@ from typing import Any
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start
 from waypoint_mpc.experiments.sweeps.rows import error_row, identity, result_row
-from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_seeds
+from waypoint_mpc.experiments.sweeps.worlds import draw_world, with_world, with_world_seeds
 from waypoint_mpc.reports.run_folder import write_outputs
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
-from waypoint_mpc.world.random_worlds import RandomMission, random_world
+from waypoint_mpc.world.random_worlds import RandomMission
 
 Collect = Callable[[RunOutcome, Path | None], Any]
 """``collect(outcome, run_dir)``: a payload computed in the worker from a flown run
@@ -66,7 +66,7 @@ def scenario_data(run: PlannedRun, start: Start) -> tuple[dict[str, Any], Random
     data = start.data
     mission = None
     if start.worlds and run.worlds is not None:
-        mission = random_world(run.seed, **run.worlds)
+        mission = draw_world(run.seed, run.worlds)
         data = with_world(data, mission)
     for assignment in run.overrides:
         data = apply_override(data, assignment)

@@ -10,11 +10,13 @@ wind, an avoidance mode and the planning switch.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
 from waypoint_mpc.scenarios.loading import scenario_from_dict
-from waypoint_mpc.world.random_worlds import RandomMission
+from waypoint_mpc.world.random_moving import moving_obstacle_sections, random_moving_obstacles
+from waypoint_mpc.world.random_worlds import RandomMission, random_world
 
 
 def world_sections(mission: RandomMission) -> dict[str, Any]:
@@ -36,11 +38,30 @@ def world_sections(mission: RandomMission) -> dict[str, Any]:
     }
 
 
+def draw_world(seed: int, arguments: Mapping[str, Any]) -> RandomMission:
+    """The random world of ``WorldsSpec.arguments()``: ``random_world``, with its moving
+    obstacles (``random_moving_obstacles``, own stream) in ``moving`` when asked for."""
+    plain = {k: v for k, v in arguments.items() if k != "moving"}
+    mission = random_world(seed, **plain)
+    moving = arguments.get("moving")
+    if not moving:
+        return mission
+    margin = float(plain.get("margin", 1.5))
+    drawn = random_moving_obstacles(
+        seed, mission.waypoints, mission.environment, margin=margin, **moving
+    )
+    return dataclasses.replace(mission, moving=drawn)
+
+
 def with_world(data: Mapping[str, Any], mission: RandomMission) -> dict[str, Any]:
-    """``data`` with its environment, obstacles and waypoints replaced by ``mission``'s; a
-    ``wind`` or ``sensors`` section without a seed gets the world's."""
+    """``data`` with its environment, obstacles, waypoints and moving obstacles replaced by
+    ``mission``'s (none unless it has some); a ``wind`` or ``sensors`` section without a
+    seed gets the world's."""
     sections = world_sections(mission)
     out = dict(data)
+    out.pop("moving_obstacles", None)  # they crossed another world's legs
+    if mission.moving:
+        out["moving_obstacles"] = moving_obstacle_sections(mission.moving)
     out["environment"] = sections["environment"]
     out["obstacles"] = sections["obstacles"]
     mission_data = out.get("mission")
