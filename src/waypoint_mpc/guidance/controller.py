@@ -305,8 +305,9 @@ class StepDiagnostics:
 
     @property
     def n_perceived(self) -> int:
-        """Obstacles with rows in the QP: faces chosen (face mode) or separated."""
-        return len(self.faces) + len(self.obstacles)
+        """Obstacles with rows in the QP: faces chosen (face mode) or separated, stage
+        obstacles included."""
+        return len(self.faces) + len(self.obstacles) + len(self.moving_obstacles)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -126,6 +126,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.avoidance import avoidance_benchmarks
     from waypoint_mpc.experiments.bench.city import city_benchmarks
     from waypoint_mpc.experiments.bench.mavlink import mavlink_benchmarks
+    from waypoint_mpc.experiments.bench.moving import moving_benchmarks
     from waypoint_mpc.experiments.bench.planning import planning_benchmarks
     from waypoint_mpc.experiments.bench.sensing import sensing_benchmarks
     from waypoint_mpc.experiments.bench.sweep import sweep_benchmarks
@@ -150,6 +151,11 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             sensing_benchmarks,
         ),
         ("MAVLink serve: pacing at 1x and 20x, a 100-item MAVSDK upload", mavlink_benchmarks),
+        (
+            "moving obstacles: step by stage-obstacle count; 20 random worlds with 10 moving "
+            "obstacles per plant and thrust box",
+            moving_benchmarks,
+        ),
     ]
     figures: dict[str, Any] = {}
     for i, (what, bench) in enumerate(stages, start=1):
