@@ -177,3 +177,53 @@ def test_the_braking_rule_stops_short_of_a_predicted_path_unless_it_covers_the_v
     assert swept_entry(PILLAR, poses, np.zeros(3), e) == pytest.approx(4.5)
     # A path that sweeps over the origin: stopping cannot help.
     assert swept_entry(PILLAR, poses - [5.0, 0, 0], np.zeros(3), e) == math.inf
+
+
+def test_a_stage_point_inside_leaves_by_the_face_the_box_reaches_soonest() -> None:
+    """A point 0.3 m behind the pillar's -x face and 2.5 m below its top: with the same
+    authority everywhere the -x face (0.3 m to clear); with 16 times the authority upwards
+    the top (2.5 / 16 < 0.3 / 1)."""
+    from waypoint_mpc.guidance.constraints import AccelerationBox
+    from waypoint_mpc.guidance.moving import exit_face
+
+    point = np.array([-0.2, 0.0, 0.5])
+    even = AccelerationBox(lower=np.full(3, -1.0), upper=np.full(3, 1.0))
+    strong_up = AccelerationBox(lower=np.full(3, -1.0), upper=np.array([1.0, 1.0, 16.0]))
+    faces = PILLAR.normals
+    assert faces[exit_face(PILLAR, point, 0.0, even)].tolist() == [-1.0, 0.0, 0.0]
+    assert faces[exit_face(PILLAR, point, 0.0, strong_up)].tolist() == [0.0, 0.0, 1.0]
+
+
+def test_a_previous_plan_through_a_moving_shape_gets_exit_faces_as_in_the_twin() -> None:
+    """The last plan runs straight through the pillar's predicted poses (a vehicle that
+    had not perceived it): the compiled rows equal the twin's, the inside stages take
+    faces of the shape (each row's normal a face normal), and the translated shape lies
+    behind every row."""
+    from waypoint_mpc.guidance.kernel_state import HAS_PLAN
+
+    ctl = GuidanceController(_config(), MISSION, [])
+    p, v = np.array([6.0, 0.0, 2.0]), np.array([2.0, 0.0, 0.0])
+    ctl.reset(p, v)
+    ctl._plan[:] = p + np.arange(1, 21)[:, None] * 0.1 * v  # through x = 9 at t = 1.5 s
+    ctl._has_plan = True
+    ctl._codes[HAS_PLAN] = 1
+    stage = StageObstacles.constant_velocity(
+        (PILLAR,), [[9.0, -0.6, 2.0]], [[0.0, 0.4, 0.0]], 0.1, 20
+    )
+    twin = ctl._prepare_avoiding(p, np.concatenate([p, v]), stage=stage)
+    out = ctl.step(p, v, stage_obstacles=stage)
+    assert out.diagnostics.moving_obstacles == twin.moving == (0,)
+    normals, offsets = ctl._stage_normals[:, :2], ctl._stage_offsets[:, :2]
+    np.testing.assert_allclose(normals, twin.qp.stage_normals, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(offsets, twin.qp.stage_offsets, rtol=0, atol=1e-9)
+    shifted = p + np.minimum(np.arange(2, 22), 20)[:, None] * 0.1 * v  # the shifted plan
+    poses = stage.poses()
+    inside = [t for t in range(20) if PILLAR.contains(shifted[t] - poses[0, t + 1])]
+    assert inside  # the case under test
+    for t in inside:
+        assert np.any(np.all(np.isclose(PILLAR.normals, normals[t, 0]), axis=1))
+    for t in range(20):
+        for slot in (0, 1):
+            vertices = PILLAR.vertices + poses[0, t + 1]
+            margin = ctl.config.face_margin
+            assert np.max(vertices @ normals[t, slot]) <= offsets[t, slot] - margin + 1e-9

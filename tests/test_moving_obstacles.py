@@ -144,13 +144,14 @@ def test_a_box_crossing_the_leg_is_avoided_and_its_clearance_reported() -> None:
 
 
 def test_an_obstacle_no_vehicle_could_escape_is_reported_so() -> None:
-    """A block wider and taller than the flight volume and thicker than its length, at
-    25 m/s head-on: it sweeps the whole free space, and the report says so."""
+    """A block far wider and taller than the flight volume and thicker than its length,
+    at 25 m/s head-on: it sweeps the whole free space, and the report says so."""
     block = {
-        "shape": {"box": {"min": [-30, -30, -30], "max": [30, 30, 30]}},
+        "shape": {"box": {"min": [-30, -1000, -1000], "max": [30, 1000, 1000]}},
         "constant_velocity": {"start": [120, 0, 2], "velocity": [-25, 0, 0]},
     }
-    outcome = run_scenario(scenario_from_dict(_scenario([block], simulation={"max_time": 6.0})))
+    limits = {"max_time": 8.0, "environment_margin": 1000.0}  # fly on wherever it flees
+    outcome = run_scenario(scenario_from_dict(_scenario([block], simulation=limits)))
     moving = outcome.summary.moving_obstacles
     assert moving.collisions == 1 and moving.could_not_escape == 1
     assert moving.escapable_collisions == 0

@@ -19,9 +19,15 @@ obstacles' (``avoidance``), written in the frame that moves with the shape:
   every relative chord lie in one half-space, hence the whole relative chord does, and the
   margin covers the vehicle's bend (``ControllerConfig.obstacle_margin``), as for static
   obstacles.
-- *Inside*. A relative stage point inside (or on) the shape keeps the previous stage's
-  half-space (ultimately the one at the position); only the position itself inside takes
-  the nearest face, as for static obstacles.
+- *Inside*. A relative stage point inside (or on) the shape (the previous plan runs into
+  the shape's predicted path) takes the face the vehicle can leave by soonest: the face
+  ``k`` of least ``(margin - sd_k(q)) / a(n_k)``, the depth to clear over the acceleration
+  box's authority along its normal (ties: the lower face index). A face is a separating
+  plane too, and the chord rows keep each stage also in the previous stage's half-space,
+  so consecutive stages never pass through the shape. (The static rule keeps the previous
+  stage's half-space instead: a static obstacle waits, a moving one does not, and a weak
+  lateral box with a strong vertical one escapes over or under it.) Only the position
+  itself inside takes the nearest face, as for static obstacles.
 - *Perceived*: a shape whose exact distance from some relative point ``q_k`` (``k = 0``:
   the position against the current pose) is at most ``beta + l / 2``, ``l`` the longest
   chord of that shape's relative path: the static rule in the moving frame.
@@ -53,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.avoidance import obstacle_distance, ray_entry, separating_halfspace
+from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -192,12 +199,26 @@ def perceive_stage_obstacles(
     return out
 
 
+def exit_face(shape: Polytope, point: FloatArray, margin: float, box: AccelerationBox) -> int:
+    """The face of ``shape`` a ``point`` inside it leaves by soonest (module docstring):
+    least ``(margin - sd_k) / a(n_k)``, ``a`` the box's authority; ties: the lower index."""
+    sd = shape.face_signed_distances(point)
+    best, best_face = math.inf, 0
+    for k in range(shape.n_faces):
+        a = box.authority(shape.normals[k])
+        cost = (margin - float(sd[k])) / a if a > 0.0 else math.inf
+        if cost < best:
+            best, best_face = cost, k
+    return best_face
+
+
 def stage_halfspaces(
     stage: StageObstacles,
     indices: Sequence[int],
     points: FloatArray,
     margin: float,
     position: FloatArray,
+    box: AccelerationBox,
 ) -> tuple[FloatArray, FloatArray]:
     """Stage rows ``(normals (N, 2k, 3), offsets (N, 2k))`` for the shapes ``indices``, in
     the slot layout of ``avoidance.separating_halfspaces``: slot ``j`` shape ``indices[j]``'s
@@ -214,9 +235,10 @@ def stage_halfspaces(
         n, c, _ = separating_halfspace(shape, q[0], margin)
         normals[0, k + j], offsets[0, k + j] = n, c + float(n @ o[1])
         for t in range(N):
-            n_t, c_t, inside = separating_halfspace(shape, q[t + 1], margin)
-            if not inside:
-                n, c = n_t, c_t
+            n, c, inside = separating_halfspace(shape, q[t + 1], margin)
+            if inside:
+                face = exit_face(shape, q[t + 1], margin, box)
+                n, c = np.array(shape.normals[face]), float(shape.offsets[face]) + margin
             normals[t, j], offsets[t, j] = n, c + float(n @ o[t + 1])
             if t + 1 < N:
                 normals[t + 1, k + j], offsets[t + 1, k + j] = n, c + float(n @ o[t + 2])

@@ -1064,10 +1064,13 @@ def _moving_halfspaces(
     halfspace: np.ndarray,
     stage_normals: np.ndarray,
     stage_offsets: np.ndarray,
+    box: np.ndarray,
 ) -> bool:
     """Stage obstacle ``i``'s separating half-spaces (``moving.stage_halfspaces``): in the
     frame of the shape, as ``_obstacle_halfspaces`` does for a static one, each offset by
-    ``n . o_t`` for the stage it binds. Returns whether any normal changed."""
+    ``n . o_t`` for the stage it binds; a stage point inside takes the exit face
+    (``_exit_face``, ``box`` the acceleration box's rows (2, 3) of the limits). Returns
+    whether any normal changed."""
     shapes, poses, relative = moving.shapes, moving.poses, moving.relative
     normals, offsets, starts, spheres = (
         shapes.normals,
@@ -1094,22 +1097,19 @@ def _moving_halfspaces(
         stage_normals, stage_offsets, 0, previous_slot, halfspace, (through + margin) + shift
     ):
         changed = True
-    c_prev = through
-    n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
     for t in range(N):
         through, n_w = _separating_halfspace(
             normals, offsets, starts[i], starts[i + 1], shapes.boxes[i], shapes.is_box[i],
             relative[t + 1], x, active, n_w, halfspace,
         )  # fmt: skip
-        if n_w == -2:  # inside or on the shape: keep the previous stage's
-            through = c_prev
-            halfspace[0], halfspace[1], halfspace[2] = n_prev0, n_prev1, n_prev2
+        if n_w == -2:  # inside or on the shape: the face it leaves by soonest
+            k = _exit_face(normals, offsets, starts[i], starts[i + 1], relative[t + 1], margin, box)
+            through = offsets[k]
+            halfspace[0], halfspace[1], halfspace[2] = normals[k, 0], normals[k, 1], normals[k, 2]
         if n_w <= 0:  # restart the next projection from inside
             for a in range(3):
                 x[a] = spheres[i, a]
             n_w = 0
-        c_prev = through
-        n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
         shift = halfspace[0] * poses[i, t + 1, 0] + halfspace[1] * poses[i, t + 1, 1]
         shift += halfspace[2] * poses[i, t + 1, 2]
         if _store_halfspace(
@@ -1125,6 +1125,25 @@ def _moving_halfspaces(
             ):  # fmt: skip
                 changed = True
     return changed
+
+
+@inlined
+def _exit_face(
+    normals: np.ndarray, offsets: np.ndarray, start: int, stop: int, point: np.ndarray,
+    margin: float, box: np.ndarray,
+) -> int:  # fmt: skip
+    """``moving.exit_face``: the face (stacked index) of least ``(margin - sd_k) / a(n_k)``
+    for a ``point`` inside, ``a`` the authority of the box ``box[0], box[1]`` along it."""
+    best, best_face = math.inf, start
+    for k in range(start, stop):
+        sd = (
+            normals[k, 0] * point[0] + normals[k, 1] * point[1] + normals[k, 2] * point[2]
+        ) - offsets[k]
+        a = authority(box[0], box[1], normals[k, 0], normals[k, 1], normals[k, 2])
+        cost = (margin - sd) / a if a > 0.0 else math.inf
+        if cost < best:
+            best, best_face = cost, k
+    return best_face
 
 
 @inlined
@@ -1492,7 +1511,7 @@ def prepare_avoiding_step(
     for j in range(n_moving):
         if _moving_halfspaces(
             moving, moving.selected[j], n_selected + j, n_slots + n_selected + j, points,
-            margin, x, active, halfspace, state.stage_normals, state.stage_offsets,
+            margin, x, active, halfspace, state.stage_normals, state.stage_offsets, limits[2:4],
         ):  # fmt: skip
             changed = True
 
