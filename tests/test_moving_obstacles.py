@@ -221,3 +221,27 @@ def test_the_pages_draw_the_moving_obstacle_where_it_is_at_each_frame() -> None:
     )  # fmt: skip
     labels = png.axes[0].get_legend_handles_labels()[1]
     assert "moving obstacle (start, closest approach)" in labels
+
+
+def test_sweep_worlds_carry_moving_obstacles_only_when_asked() -> None:
+    from importlib import resources
+
+    from waypoint_mpc.experiments.sweeps.plan import plan_sweep
+    from waypoint_mpc.experiments.sweeps.spec import WorldsSpec, load_spec
+    from waypoint_mpc.experiments.sweeps.worlds import draw_world, with_world, world_template
+
+    # Without moving obstacles the worlds arguments (hashed into every run's fingerprint)
+    # have exactly their keys of before, so resumed sweeps keep their runs.
+    assert "moving" not in WorldsSpec().arguments()
+    asked = WorldsSpec(n_moving=(2, 2), moving_speed=1.0).arguments()
+    assert asked["moving"] == {"n_moving": (2, 2), "top_speed": 1.0}
+    world = draw_world(4, asked)
+    assert len(world.moving) == 2 and draw_world(4, WorldsSpec().arguments()).moving == ()
+    data = with_world(world_template(world), world)
+    scenario = scenario_from_dict(data)
+    assert [o.name for o in scenario.build_moving_obstacles()] == ["moving-0", "moving-1"]
+    plain = with_world(data, draw_world(4, WorldsSpec().arguments()))
+    assert "moving_obstacles" not in plain  # a world without them drops the old ones
+    spec_file = resources.files("waypoint_mpc.experiments") / "specs" / "moving.yaml"
+    plan = plan_sweep(load_spec(str(spec_file)), check=False)
+    assert len(plan.runs) == 400 and all(run.worlds and run.worlds["moving"] for run in plan.runs)

@@ -202,16 +202,9 @@ class WorldsSpec(_Strict):
     moving_speed: Annotated[Finite, Field(gt=0.0, le=100.0)] = 1.5
     """The moving obstacles' top speed [m/s]."""
 
-    @field_validator("n_obstacles")
+    @field_validator("n_obstacles", "n_moving")
     @classmethod
     def _obstacles(cls, value: tuple[int, int]) -> tuple[int, int]:
-        if not 0 <= value[0] <= value[1]:
-            raise ValueError("need 0 <= low <= high")
-        return value
-
-    @field_validator("n_moving")
-    @classmethod
-    def _moving(cls, value: tuple[int, int]) -> tuple[int, int]:
         if not 0 <= value[0] <= value[1]:
             raise ValueError("need 0 <= low <= high")
         return value
