@@ -17,6 +17,7 @@ from waypoint_mpc.fleet.exchange import CommunicationSettings, PlanExchange
 from waypoint_mpc.fleet.right_hand import RightHandRule, right_hand_routes
 from waypoint_mpc.fleet.separation import pairwise_separation
 from waypoint_mpc.fleet.split import FairSplit, delay_margin, neighbour_poses
+from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.moving import stage_halfspaces
 from waypoint_mpc.scenarios import ScenarioError, load_scenario, scenario_from_dict
 from waypoint_mpc.scenarios.fleet_generators import swap_scenario
@@ -53,6 +54,10 @@ def test_communication_times_must_be_whole_controller_periods() -> None:
 # --- the fair split -----------------------------------------------------------------------
 
 
+BOX = ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])).acceleration_box(1.0)
+"""The study's box (Table A) on 1 kg: the facility's exit face needs an authority."""
+
+
 def _plans(rng: np.random.Generator, N: int) -> tuple[np.ndarray, np.ndarray]:
     a = rng.uniform(-3, 3, 3) + np.cumsum(rng.normal(0, 0.2, (N + 1, 3)), axis=0)
     b = rng.uniform(-3, 3, 3) + np.cumsum(rng.normal(0, 0.2, (N + 1, 3)), axis=0)
@@ -76,7 +81,7 @@ def test_the_two_vehicles_planes_are_parallel_and_at_least_the_separation_apart(
             own = received[me]
             stage, kept = split.stage_obstacles(own, received, np.array([other]), 1e3)
             assert kept.tolist() == [0]
-            rows.append(stage_halfspaces(stage, [0], own[1:], margin, own[0]))
+            rows.append(stage_halfspaces(stage, [0], own[1:], margin, own[0], BOX))
         (na, ca), (nb, cb) = rows
         # Slot 0: each stage's own half-space.
         np.testing.assert_allclose(na[:, 0], -nb[:, 0], atol=1e-12)

@@ -305,8 +305,9 @@ class StepDiagnostics:
 
     @property
     def n_perceived(self) -> int:
-        """Obstacles with rows in the QP: faces chosen (face mode) or separated."""
-        return len(self.faces) + len(self.obstacles)
+        """Obstacles with rows in the QP: faces chosen (face mode) or separated, stage
+        obstacles included."""
+        return len(self.faces) + len(self.obstacles) + len(self.moving_obstacles)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -765,7 +766,7 @@ class GuidanceController:
         if selected or moving:
             normals, offsets = _stage_slots(
                 separating_halfspaces(self.obstacles, selected, points, self._face_margin, p),
-                stage_halfspaces(stage, moving, points, self._face_margin, p)
+                stage_halfspaces(stage, moving, points, self._face_margin, p, self.acceleration_box)
                 if stage is not None
                 else (np.zeros((N, 0, 3)), np.zeros((N, 0))),
             )

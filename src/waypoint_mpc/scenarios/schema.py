@@ -45,6 +45,12 @@ from waypoint_mpc.scenarios.fleet_section import (
     fleet_problems,
     vehicle_scenario,
 )
+from waypoint_mpc.scenarios.moving_section import (
+    MAX_MOVING_OBSTACLES,
+    MovingObstacleSpec,
+    build_moving_obstacles,
+    start_problems,
+)
 from waypoint_mpc.scenarios.obstacle_files import (
     load_obstacles_file,
 )
@@ -73,6 +79,7 @@ from waypoint_mpc.simulation import (
 )
 from waypoint_mpc.vehicles.disturbances import ConstantForce
 from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.motion import MovingObstacle
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 
 
@@ -159,6 +166,11 @@ class Scenario(StrictModel):
     fleet: FleetSpec | None = None
     """How the vehicles share the air: separation, communication period and delay, the
     right-hand rule (docs/fleet.md); needs vehicles. null: the defaults."""
+    moving_obstacles: Annotated[
+        list[MovingObstacleSpec], Field(max_length=MAX_MOVING_OBSTACLES)
+    ] = []  # noqa: RUF012 (pydantic copies defaults)
+    """Convex shapes carried by a motion (constant velocity, a timed path, an orbit),
+    avoided per predicted stage in separating mode (docs/moving.md); none by default."""
 
     _built: _Built = PrivateAttr(default_factory=_Built)
 
@@ -188,6 +200,8 @@ class Scenario(StrictModel):
         for section in ("vehicles", "fleet"):  # a single-vehicle scenario writes as before
             if data.get(section, 0) is None:
                 del data[section]
+        if data.get("moving_obstacles", 0) == []:
+            del data["moving_obstacles"]
         vehicle = data.get("vehicle")
         if isinstance(vehicle, dict):
             for name in ("body_drag", "rotor_drag"):
@@ -257,6 +271,21 @@ class Scenario(StrictModel):
         """How many obstacles the scenario has: ``obstacles`` and those of
         ``obstacles_file`` (which is read for it, once)."""
         return len(self.obstacles) + len(self.file_obstacles())
+
+    def build_moving_obstacles(self) -> tuple[MovingObstacle, ...]:
+        """The ``moving_obstacles``, built (ConfigError naming the entry's field); one that
+        holds the vehicle's start position at t = 0 is refused."""
+        built = build_moving_obstacles(self.moving_obstacles)
+        problems = start_problems(built, self.mission.waypoints[0]) if built else []
+        if problems:
+            raise ConfigError(*problems[0])
+        if built and self.controller.avoidance is not AvoidanceMode.SEPARATING:
+            raise ConfigError(
+                "controller.avoidance",
+                self.controller.avoidance.value,
+                "moving_obstacles need controller.avoidance: separating (the default)",
+            )
+        return built
 
     def build_controller_config(self) -> ControllerConfig:
         c = self.controller
@@ -384,6 +413,7 @@ class Scenario(StrictModel):
         else:
             self.build_controller()
         config = self.build_simulation_config()
+        self.build_moving_obstacles()
         command_delay_steps(config.command_delay_s, self.controller.period)
         self.build_sensing()
         self.build_plant()
