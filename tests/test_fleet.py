@@ -306,3 +306,42 @@ def test_a_vehicle_that_cannot_separate_is_refused() -> None:
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(data)
     assert info.value.problems[0][0] == "vehicles.1.controller.horizon"
+
+
+# --- moving obstacles in a fleet ----------------------------------------------------------------
+
+
+MOVING_BOX = {"box": {"min": [-0.5, -0.5, -0.5], "max": [0.5, 0.5, 0.5]}}
+
+
+def test_a_moving_obstacle_starting_on_any_vehicle_is_refused() -> None:
+    data = swap_scenario(3)
+    start = data["vehicles"][2]["mission"]["waypoints"][0]
+    data["moving_obstacles"] = [
+        {"shape": MOVING_BOX, "constant_velocity": {"start": start, "velocity": [0, 0, 0.5]}}
+    ]
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict(data)
+    assert info.value.field == "vehicles.2: moving_obstacles.0"
+    report = check_fleet(scenario_from_dict(data, build=False))
+    assert [(f.code.value, f.item) for f in report.errors] == [
+        ("moving-obstacle-at-start", "vehicles.2 (agent-02): moving_obstacles.0")
+    ]
+
+
+def test_a_fleet_avoids_a_moving_obstacle_and_each_other() -> None:
+    # A box crossing both legs at 0.5 m/s, at the height the swap flies; each vehicle is
+    # told its pose and velocity every step, before the other vehicle's cube.
+    data = swap_scenario(2)
+    data["moving_obstacles"] = [
+        {
+            "shape": MOVING_BOX,
+            "constant_velocity": {"start": [4.0, -6.0, 5.0], "velocity": [0, 0.5, 0]},
+        }
+    ]
+    outcome = run_fleet_scenario(scenario_from_dict(data))
+    assert outcome.result.completed
+    assert _min_distance(outcome) >= 1.0
+    for v in outcome.vehicles:
+        moving = v.summary.to_dict()["moving_obstacles"]
+        assert moving["collisions"] == 0 and moving["min_clearance_m"] > 0.0

@@ -194,7 +194,8 @@ def run_fleet_scenario(scenario: Scenario, plans: list[FlightPlan] | None = None
         for s, c in zip(flown, controllers, strict=True)
     ]
     started = time.perf_counter()
-    result = simulate_fleet(vehicles, split, communication, scenario.simulation.max_time)
+    moving = scenario.build_moving_obstacles()
+    result = simulate_fleet(vehicles, split, communication, scenario.simulation.max_time, moving)
     wall = time.perf_counter() - started
     outcomes = []
     for s, p, c, r in zip(flown, plans, controllers, result.results, strict=True):

@@ -31,6 +31,7 @@ from waypoint_mpc.fleet.exchange import CommunicationSettings, PlanExchange
 from waypoint_mpc.fleet.separation import SeparationReport, pairwise_separation
 from waypoint_mpc.fleet.split import FairSplit
 from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.guidance.moving import StageObstacles
 from waypoint_mpc.simulation import (
     ExitStatus,
     FlightLog,
@@ -40,9 +41,11 @@ from waypoint_mpc.simulation import (
     SimulationResult,
     flight_exit,
     speed_bound,
+    stage_obstacles_at,
     start_flight,
 )
 from waypoint_mpc.vehicles.base import Plant
+from waypoint_mpc.world.motion import MovingObstacle
 
 FloatArray = NDArray[np.float64]
 
@@ -156,15 +159,39 @@ def _start(vehicle: FleetVehicle, index: int, n: int, horizon: int) -> tuple[_Fl
     return flying, max_steps
 
 
+def _stage_obstacles(
+    f: _Flying,
+    split: FairSplit,
+    received: FloatArray,
+    moving: StageObstacles | None,
+    reach: float,
+) -> StageObstacles:
+    """A vehicle's stage obstacles: the moving obstacles' (all of them, first), then the
+    other vehicles' cubes it can perceive (``split``)."""
+    if moving is None:
+        return split.stage_obstacles(f.own, received, f.others, reach)[0]
+    poses, kept = split.neighbour_poses(f.own, received, f.others, reach)
+    assert moving.current is not None
+    return StageObstacles(
+        split.shapes_after(moving.shapes, len(kept)),
+        np.concatenate([moving.offsets, poses[:, 1:]]),
+        np.concatenate([moving.current, poses[:, 0]]),
+    )
+
+
 def simulate_fleet(
     vehicles: Sequence[FleetVehicle],
     split: FairSplit,
     communication: CommunicationSettings | None = None,
     max_time: float | None = None,
+    moving: Sequence[MovingObstacle] = (),
 ) -> FleetResult:
     """Fly ``vehicles`` together (module docstring) until all complete, one fails, or the
     time limit: ``max_time`` [s], by default the longest of the vehicles' own limits.
-    ``communication``: every controller period without delay by default.
+    ``communication``: every controller period without delay by default. ``moving``: the
+    world's moving obstacles (docs/moving.md), told to every controller each step as
+    ``simulate`` tells them (their true pose and velocity, extrapolated at constant
+    velocity), before the other vehicles' cubes.
 
     With one vehicle nothing is exchanged: it flies exactly as :func:`simulate` flies it.
     """
@@ -185,19 +212,22 @@ def simulate_fleet(
     step_times = np.zeros((most, n))
     stop_reason = "time limit reached before every vehicle completed"
     steps_flown = 0
+    shapes = tuple(o.shape for o in moving)  # one tuple for the flight (the record stays)
     for k in range(most):
         t = round(k * period, 12)
         received = exchange.received(k)
+        now = stage_obstacles_at(moving, shapes, t, period, horizon) if moving else None
         for i, f in enumerate(fleet):
             started = time.perf_counter()
             controller = f.vehicle.controller
             position, velocity = f.state.position, f.state.velocity
             if n > 1:
                 f.own[0] = position
-                obstacles, _ = split.stage_obstacles(
-                    f.own, received, f.others, controller.config.perception_radius
-                )
+                reach = controller.config.perception_radius
+                obstacles = _stage_obstacles(f, split, received, now, reach)
                 out = controller.step(position, velocity, stage_obstacles=obstacles)
+            elif now is not None:  # one vehicle: exactly as simulate(moving=...) steps it
+                out = controller.step(position, velocity, stage_obstacles=now)
             else:
                 out = controller.step(position, velocity)
             step_times[k, i] = time.perf_counter() - started

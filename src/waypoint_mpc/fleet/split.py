@@ -76,6 +76,9 @@ class FairSplit:
     _buffers: dict[tuple[int, ...], tuple[FloatArray, NDArray[np.int64]]] = field(
         init=False, repr=False
     )
+    _combined: dict[tuple[int, int], tuple[tuple[Polytope, ...], tuple[Polytope, ...]]] = field(
+        init=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.separation_m) and self.separation_m > 0.0):
@@ -89,6 +92,7 @@ class FairSplit:
         object.__setattr__(self, "_reach", HALF_DIAGONAL * r)
         object.__setattr__(self, "_tuples", {})
         object.__setattr__(self, "_buffers", {})
+        object.__setattr__(self, "_combined", {})
 
     @property
     def half_width(self) -> float:
@@ -113,6 +117,15 @@ class FairSplit:
             others: the indices of the other vehicles.
             reach: the controller's perception radius ``beta`` [m].
         """
+        poses, kept = self.neighbour_poses(own, received, others, reach)
+        return StageObstacles(self._shapes(len(kept)), poses[:, 1:], poses[:, 0]), kept
+
+    def neighbour_poses(
+        self, own: FloatArray, received: FloatArray, others: NDArray[np.int64], reach: float
+    ) -> tuple[FloatArray, NDArray[np.int64]]:
+        """:meth:`stage_obstacles`' kept others as their cube poses ``(m, N + 1, 3)`` [m]
+        (row 0 now; a view of a buffer the next call overwrites) and their indices into
+        ``others`` (a copy): one compiled call (:func:`neighbour_poses`)."""
         key = received.shape
         buffers = self._buffers.get(key)
         if buffers is None:
@@ -122,8 +135,16 @@ class FairSplit:
             )
         poses, kept = buffers
         count = neighbour_poses(own, received, others, reach, self._reach, poses, kept)
-        chosen = poses[:count]
-        return StageObstacles(self._shapes(count), chosen[:, 1:], chosen[:, 0]), kept[:count].copy()
+        return poses[:count], kept[:count].copy()
+
+    def shapes_after(self, first: tuple[Polytope, ...], count: int) -> tuple[Polytope, ...]:
+        """``first`` (other stage shapes, e.g. the moving obstacles') then ``count`` cubes,
+        one tuple object per ``(first, count)``: the controller keeps its record while the
+        tuple stays the same."""
+        held = self._combined.get((id(first), count))
+        if held is None or held[0] is not first:  # a tuple of its own (ids are reused)
+            held = self._combined[(id(first), count)] = (first, (*first, *self._shapes(count)))
+        return held[1]
 
     def neighbour_poses_readable(
         self, own: FloatArray, received: FloatArray, others: NDArray[np.int64], reach: float
