@@ -744,6 +744,9 @@ def generate(
     ] = 1.0,
     plant: Annotated[str, typer.Option("--plant", help="point-mass or quadrotor.")] = "point-mass",
     seed: Annotated[int, typer.Option("--seed", help="random: the world's seed.")] = 0,
+    moving: Annotated[
+        int, typer.Option("--moving", help="random: moving obstacles across the legs (0..100).")
+    ] = 0,
     overwrite: OverwriteOption = False,
 ) -> None:
     """Write a fleet scenario: the antipodal swap (agents on a circle, each to the opposite
@@ -768,6 +771,8 @@ def generate(
         ):
             if value is not None and not (math.isfinite(value) and low <= value <= high):
                 raise ConfigError(option, value, f"must be a number in [{low:g}, {high:g}] m")
+        if not 0 <= moving <= 100:
+            raise ConfigError("--moving", moving, "must be an integer in [0, 100]")
         if plant not in ("point-mass", "quadrotor"):
             raise ConfigError("--plant", plant, "choose point-mass or quadrotor")
         _refuse_existing(out, overwrite)
@@ -790,7 +795,7 @@ def generate(
             )
         else:
             data = gen.random_fleet_scenario(
-                agents, seed=seed, speed=speed, separation=separation, plant=plant
+                agents, seed=seed, speed=speed, separation=separation, plant=plant, moving=moving
             )
         scenario_from_dict(data, str(data["name"]), build=False)  # what it writes loads
     except ConfigError as exc:

@@ -60,13 +60,18 @@ def write_fleet_outputs(
 
 
 def write_fleet_html(outcome: FleetOutcome, path: Path) -> Path:
-    """The animated page of every vehicle (``animation``)."""
+    """The animated page of every vehicle and every moving obstacle's reference point
+    (``animation``)."""
     from waypoint_mpc.reports.animation import Track, animated_tracks_figure, write_animated_html
 
     tracks = [
         Track(name, v.result.path_times, v.result.path_positions)
         for name, v in zip(outcome.result.names, outcome.vehicles, strict=True)
     ]
+    times = outcome.vehicles[0].result.path_times
+    for obstacle in outcome.scenario.build_moving_obstacles():  # their reference points
+        where = obstacle.motion.translation(times)
+        tracks.append(Track(obstacle.name, times, where, colour="#455a64", size=10.0))
     s = outcome.summary()["fleet"]
     title = (
         f"{outcome.scenario.name}: {s['vehicles']} vehicles, min separation "

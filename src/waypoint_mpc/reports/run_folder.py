@@ -62,8 +62,10 @@ def _path_columns(result: SimulationResult) -> dict[str, Any]:
 
 RESULT_FILES = frozenset(
     {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png", "run.html"}
+    | {"vehicles"}  # a fleet's folder of per-vehicle results (reports.fleet_folder)
 )
-"""The files :func:`write_outputs` writes; ``overwrite`` replaces only a folder of these."""
+"""The files :func:`write_outputs` (and a fleet's ``write_fleet_outputs``) write;
+``overwrite`` replaces only a folder of these."""
 
 LOCK_FILE = ".waypoint-mpc.lock"
 """The claim inside a results folder while a run holds it (docs/results.md, "The claim")."""

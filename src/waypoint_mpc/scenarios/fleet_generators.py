@@ -195,11 +195,15 @@ def random_fleet_scenario(
     speed: float = 2.0,
     separation: float = DEFAULT_SEPARATION_M,
     plant: str = "point-mass",
+    moving: int = 0,
     max_tries: int = 10_000,
 ) -> dict[str, Any]:
     """``agents`` vehicles in a random static world (``world.random_worlds`` of ``seed``):
     each a start and a goal drawn uniformly in the environment shrunk by 2 m, at least 1.5 m
-    from every obstacle, starts and goals each at least ``2 s`` apart, legs at least 10 m."""
+    from every obstacle, starts and goals each at least ``2 s`` apart, legs at least 10 m.
+    ``moving`` > 0 adds that many moving obstacles (``world.random_moving``, at most half
+    the vehicles' speed), obstacle ``j`` crossing agent ``j mod agents``'s leg (seed
+    ``seed + j``); one that would start within 1.5 m of any vehicle is left out."""
     world = random_world(seed, n_waypoints=(2, 2), leg_class="any")
     rng = np.random.default_rng(seed + 1_000_003)
     lower, upper = world.environment.lower + 2.0, world.environment.upper - 2.0
@@ -240,4 +244,36 @@ def random_fleet_scenario(
         {"name": o.name, "halfspaces": {"Theta": o.normals.tolist(), "theta": o.offsets.tolist()}}
         for o in world.obstacles
     ]
+    if moving > 0:
+        data["moving_obstacles"] = _moving_across(
+            starts, goals, world.environment, moving, seed, speed
+        )
     return data
+
+
+def _moving_across(
+    starts: list[np.ndarray],
+    goals: list[np.ndarray],
+    environment: Any,
+    count: int,
+    seed: int,
+    speed: float,
+) -> list[dict[str, object]]:
+    """``count`` moving obstacles, each crossing one agent's leg, clear of every start."""
+    from waypoint_mpc.world.random_moving import moving_obstacle_sections, random_moving_obstacles
+
+    kept = []
+    every_start = np.array(starts)
+    for j in range(count):
+        i = j % len(starts)
+        leg = np.array([starts[i], goals[i]])
+        drawn = random_moving_obstacles(
+            seed + j, leg, environment, n_moving=(1, 1), top_speed=0.5 * speed
+        )
+        for obstacle in drawn:
+            if float(np.min(obstacle.distances(np.zeros(len(every_start)), every_start))) >= 1.5:
+                kept.append(obstacle)
+    for j, obstacle in enumerate(kept):
+        obstacle_name = f"moving-{j}"
+        kept[j] = type(obstacle)(obstacle.shape, obstacle.motion, obstacle_name)
+    return moving_obstacle_sections(kept)
