@@ -120,9 +120,7 @@ def corridor_scenario(
     its width, each group flying to the other end at ``speed`` [m/s]."""
     if agents < 2:
         raise ConfigError("--agents", agents, "the flows need at least 2 agents")
-    per_side = (agents + 1) // 2
     lanes = max(1, int((width - 2.0) // (1.5 * separation)) + 1)
-    rows = math.ceil(per_side / lanes)
     starts, goals = [], []
     for i in range(agents):
         side, k = i % 2, i // 2
@@ -132,7 +130,6 @@ def corridor_scenario(
         start = np.array([-x if side == 0 else x, y, altitude])
         starts.append(start)
         goals.append(start * np.array([-1.0, 1.0, 1.0]))
-    del rows
     half = 0.5 * length + 2.0
     return _fleet_scenario(
         f"corridor-{agents}",
