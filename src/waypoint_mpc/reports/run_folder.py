@@ -62,8 +62,10 @@ def _path_columns(result: SimulationResult) -> dict[str, Any]:
 
 RESULT_FILES = frozenset(
     {"summary.json", "timeseries.csv", "path.csv", "scenario.yaml", "run.png", "run.html"}
+    | {"vehicles"}  # a fleet's folder of per-vehicle results (reports.fleet_folder)
 )
-"""The files :func:`write_outputs` writes; ``overwrite`` replaces only a folder of these."""
+"""The files :func:`write_outputs` (and a fleet's ``write_fleet_outputs``) write;
+``overwrite`` replaces only a folder of these."""
 
 LOCK_FILE = ".waypoint-mpc.lock"
 """The claim inside a results folder while a run holds it (docs/results.md, "The claim")."""
@@ -503,6 +505,7 @@ def write_outputs(
                 outcome.summary,
                 outcome.plan.corridors,
                 perception_radius=outcome.scenario.controller.perception_radius,
+                moving=outcome.scenario.build_moving_obstacles(),
             )
         if html:
             from waypoint_mpc.reports.interactive import write_run_html
@@ -525,3 +528,8 @@ def remove_empty_folders(folders: list[Path]) -> None:
             folder.rmdir()
         except OSError:  # not empty (someone else wrote there) or already gone
             break
+
+
+# The CSV writers under public names, for the fleet's folder (reports.fleet_folder).
+write_csv = _write_csv
+path_columns = _path_columns

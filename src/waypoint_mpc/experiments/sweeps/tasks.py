@@ -17,10 +17,10 @@ from typing import Any
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.experiments.sweeps.plan import PlannedRun, Start
 from waypoint_mpc.experiments.sweeps.rows import error_row, identity, result_row
-from waypoint_mpc.experiments.sweeps.worlds import with_world, with_world_seeds
+from waypoint_mpc.experiments.sweeps.worlds import draw_world, with_world, with_world_seeds
 from waypoint_mpc.reports.run_folder import write_outputs
 from waypoint_mpc.scenarios.loading import apply_override, scenario_from_dict
-from waypoint_mpc.world.random_worlds import RandomMission, random_world
+from waypoint_mpc.world.random_worlds import RandomMission
 
 Collect = Callable[[RunOutcome, Path | None], Any]
 """``collect(outcome, run_dir)``: a payload computed in the worker from a flown run
@@ -66,7 +66,7 @@ def scenario_data(run: PlannedRun, start: Start) -> tuple[dict[str, Any], Random
     data = start.data
     mission = None
     if start.worlds and run.worlds is not None:
-        mission = random_world(run.seed, **run.worlds)
+        mission = draw_world(run.seed, run.worlds)
         data = with_world(data, mission)
     for assignment in run.overrides:
         data = apply_override(data, assignment)
@@ -86,6 +86,8 @@ def fly(run: PlannedRun, start: Start, batch: Batch) -> RunResult:
             head["world.crossing_legs"] = len(mission.crossing_legs)
         # Schema only: run_scenario builds (and so checks) every object it flies.
         scenario = scenario_from_dict(data, start.source, build=False)
+        if scenario.vehicles is not None:  # a fleet: docs/fleet.md
+            return _fly_fleet(run, head, data, start, batch)
         outcome = run_scenario(scenario)
     except Exception as exc:
         if not batch.catch:
@@ -98,6 +100,43 @@ def fly(run: PlannedRun, start: Start, batch: Batch) -> RunResult:
         write_outputs(outcome, run_dir, overwrite=True, html=batch.html)
     payload = batch.collect(outcome, run_dir) if batch.collect is not None else None
     return RunResult(run.index, row, payload)
+
+
+def fleet_row_summary(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """A fleet's ``summary.json`` as a sweep row's summary: ``passed``, ``verdict``
+    (``complete`` or ``fleet-failed``), ``collided`` (vehicles closer than the separation)
+    and the ``fleet.*`` figures; the per-vehicle list and the collision list stay out."""
+    fleet = {
+        k: v for k, v in summary["fleet"].items() if k not in ("collisions", "completion_times_s")
+    }
+    fleet["n_collisions"] = len(summary["fleet"]["collisions"])
+    return {
+        "passed": summary["passed"],
+        "verdict": "complete" if summary["passed"] else "fleet-failed",
+        "collided": not summary["fleet"]["collision_free"],
+        "fleet": fleet,
+    }
+
+
+def _fly_fleet(
+    run: PlannedRun, head: dict[str, Any], data: dict[str, Any], start: Start, batch: Batch
+) -> RunResult:
+    """A fleet run's row (``fleet_row_summary``); its folder with ``runs_dir``."""
+    from waypoint_mpc.evaluation.fleet_runs import run_fleet_scenario
+    from waypoint_mpc.reports.fleet_folder import write_fleet_outputs
+
+    try:
+        outcome = run_fleet_scenario(scenario_from_dict(data, start.source))
+    except Exception as exc:
+        if not batch.catch:
+            raise
+        return RunResult(run.index, error_row(head, exc))
+    row = result_row(head, fleet_row_summary(outcome.summary()), outcome.wall_time_s)
+    if batch.runs_dir is not None:
+        write_fleet_outputs(
+            outcome, Path(batch.runs_dir) / run.run, overwrite=True, html=batch.html
+        )
+    return RunResult(run.index, row)
 
 
 def run_batch(batch: Batch) -> list[RunResult]:
