@@ -20,6 +20,7 @@ LAYERS = (
     ("guidance",),
     ("estimation",),
     ("vehicles",),
+    ("mapping",),
     ("simulation",),
     ("scenarios",),
     ("missions",),

@@ -31,6 +31,7 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, FixBatch, KalmanEstimator
 from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
 from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
+from waypoint_mpc.mapping.online import OnlineMapper
 from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
 from waypoint_mpc.vehicles.sensors import SensorSimulator, SensorSuite
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -174,6 +175,9 @@ class SimulationResult:
     slack_walls: FloatArray | None = None
     estimation: EstimationLog | None = None
     """Sensors and estimator: what the controller was fed (``None``: the exact state)."""
+    sensed_points: FloatArray | None = None
+    """A mapped flight (docs/unknown.md): the range sensor's returns [m] (thinned, (m, 3));
+    ``None`` otherwise."""
 
     @property
     def n_steps(self) -> int:
@@ -249,6 +253,7 @@ def simulate(
     initial_position: ArrayLike | None = None,
     initial_velocity: ArrayLike | None = None,
     sensing: SensingConfig | None = None,
+    mapper: OnlineMapper | None = None,
 ) -> SimulationResult:
     """Fly ``controller.mission`` on ``plant`` in closed loop.
 
@@ -264,11 +269,20 @@ def simulate(
         initial_velocity: [m/s] (3,); defaults to rest.
         sensing: sensors, estimator and disturbance model (docs/method.md §13); ``None``
             (and no command delay): the controller reads the plant's exact state.
+        mapper: range sensing and an online map (docs/unknown.md): called after each
+            period with the plant's state, it may hand the controller new obstacles;
+            ``None``: the controller keeps the obstacles it was built with.
     """
     cfg = config or SimulationConfig()
     if sensing is not None or cfg.command_delay_s > 0.0:
         return _simulate_sensed(
-            controller, plant, cfg, sensing or SensingConfig(), initial_position, initial_velocity
+            controller,
+            plant,
+            cfg,
+            sensing or SensingConfig(),
+            initial_position,
+            initial_velocity,
+            mapper,
         )
     mission = controller.mission
     period = controller.config.period
@@ -287,6 +301,8 @@ def simulate(
         start_speed = float(np.linalg.norm(state.velocity))
         segment = plant.fly(state, out.command, t, period)
         state = segment.state
+        if mapper is not None:
+            mapper.observe(t + period, state.position, state.velocity, controller)
         log.record_segment(t, period, segment)
         log.add(overspeed.observe(t, start_speed, segment))
         stop = (
@@ -798,6 +814,7 @@ def _simulate_sensed(
     sensing: SensingConfig,
     initial_position: ArrayLike | None,
     initial_velocity: ArrayLike | None,
+    mapper: OnlineMapper | None = None,
 ) -> SimulationResult:
     """:func:`simulate` with sensors, an estimator, a disturbance model or a command delay:
     the same loop and exit checks, with the controller fed the estimate, the plant flying
@@ -827,6 +844,8 @@ def _simulate_sensed(
         segment = plant.fly(state, flown, t, period)
         estimation.observe(t, state, segment, flown.acceleration, period)
         state = segment.state
+        if mapper is not None:
+            mapper.observe(t + period, state.position, state.velocity, controller)
         log.record_segment(t, period, segment)
         log.add(overspeed.observe(t, start_speed, segment))
         stop = (

@@ -238,6 +238,9 @@ class RunSummary:
     estimator_us_median: float | None = None
     wind: WindReport | None = None
     """With a ``wind`` section only (``summary.json`` has no ``wind`` key without one)."""
+    map: dict[str, Any] | None = None
+    """A mapped flight only (``map.mode`` unknown or partial, docs/unknown.md §5): what
+    sensing and mapping did (``summary.json`` has no ``map`` key otherwise)."""
 
     @property
     def passed(self) -> bool:
@@ -251,6 +254,8 @@ class RunSummary:
         out["passed"] = self.passed
         if out.get("wind", 0) is None:
             del out["wind"]
+        if out.get("map", 0) is None:
+            del out["map"]
         return out
 
 

@@ -77,6 +77,10 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     Raises:
         NoRouteError: planning is enabled and no route exists (nothing has flown).
     """
+    if scenario.mapped:  # the vehicle maps the world as it flies (docs/unknown.md)
+        from waypoint_mpc.evaluation.mapped_runs import run_mapped_scenario
+
+        return run_mapped_scenario(scenario, plan)
     plan = flight_plan(scenario) if plan is None else plan
     controller = plan.build_controller(scenario)
     plant = scenario.build_plant()

@@ -607,6 +607,36 @@ class GuidanceController:
         """``u_{k-1}`` [m/s^2] (3,), a copy."""
         return self._memory[6:].copy()
 
+    # --- obstacles that change in flight (an online map, docs/unknown.md §4) -------------
+
+    def replace_obstacles(self, obstacles: Sequence[Polytope]) -> None:
+        """Fly on with ``obstacles`` in place of the current ones.
+
+        Kept: the mission progress and holds, the last state and input ``[x_{k-1};
+        u_{k-1}]``, the last predicted plan (the separating planes are drawn from it) and
+        the QP solver with its warm starts. Rebuilt: the obstacle arrays, their grid and the
+        buffers sized by the obstacle count; the obstacle-indexed memories (the face mode's
+        kept faces, the rows of the last step) start afresh, and the separating rows get a
+        new identity so the solver never reuses the old obstacles' rows."""
+        from waypoint_mpc.guidance import kernel_state
+
+        memory, codes = self._memory.copy(), self._codes.copy()
+        avoiding = self.mode is not AvoidanceMode.FACE
+        plan = self._plan.copy() if avoiding else None
+        rows_id = self._rows_id if avoiding else 0
+        self.obstacles = ObstacleField(obstacles)
+        self._allocate()
+        if isinstance(self._solver, PrioritySoftenedSolver):
+            self._allocate_avoiding(self._solver)
+        self._memory[:] = memory
+        self._codes[:] = codes
+        self._codes[kernel_state.PERCEIVED_BEFORE] = 0
+        self._codes[kernel_state.ROWS_BEFORE] = -1
+        self._faces = ()
+        if plan is not None:
+            self._plan[:] = plan
+            self._rows_id = rows_id + 1
+
     def _timed_progress(
         self, p: FloatArray, state: TargetState | None = None, hold: HoldState | None = None
     ) -> TimedProgress:

@@ -32,11 +32,14 @@ from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
+from waypoint_mpc.mapping.occupancy import VoxelMap
+from waypoint_mpc.mapping.online import MapMode, OnlineMapper
 from waypoint_mpc.scenarios.field_types import (
     ObstaclesPath,
     RunName,
     StrictModel,
 )
+from waypoint_mpc.scenarios.map_section import MapSpec, build_range_model
 from waypoint_mpc.scenarios.obstacle_files import (
     load_obstacles_file,
 )
@@ -142,6 +145,10 @@ class Scenario(StrictModel):
     """The air: mean wind, shear, turbulence, gusts (docs/wind.md); with it drag acts on the
     vehicle. null: still air (and no drag unless vehicle.body_drag or rotor_drag is set)."""
 
+    map: MapSpec | None = None
+    """What the vehicle knows before take-off (docs/unknown.md): known (null: every
+    obstacle), unknown or partial, with an online map from ``sensors.range``."""
+
     _built: _Built = PrivateAttr(default_factory=_Built)
 
     @model_serializer(mode="wrap")
@@ -150,6 +157,11 @@ class Scenario(StrictModel):
         data: dict[str, Any] = handler(self)
         if data.get("wind", 0) is None:
             del data["wind"]
+        if data.get("map", 0) is None:
+            del data["map"]
+        sensors = data.get("sensors")
+        if isinstance(sensors, dict) and sensors.get("range", 0) is None:
+            del sensors["range"]
         vehicle = data.get("vehicle")
         if isinstance(vehicle, dict):
             for name in ("body_drag", "rotor_drag"):
@@ -349,6 +361,76 @@ class Scenario(StrictModel):
         command_delay_steps(config.command_delay_s, self.controller.period)
         self.build_sensing()
         self.build_plant()
+        self.build_mapping()
+
+    # --- the online map (docs/unknown.md) ---------------------------------------------
+
+    @property
+    def mapped(self) -> bool:
+        """The vehicle maps the world as it flies (``map.mode`` unknown or partial)."""
+        return self.map is not None and self.map.mode is not MapMode.KNOWN
+
+    def build_known_obstacles(self) -> ObstacleSet:
+        """What the vehicle knows before take-off: every obstacle (known), none (unknown),
+        or ``map.known_obstacles`` (partial; ``map.known_obstacles.<i>`` in errors)."""
+        if not self.mapped:
+            return self.build_obstacles()
+        assert self.map is not None
+        if self.map.mode is MapMode.UNKNOWN:
+            return ObstacleSet.empty()
+        return build_obstacle_specs(self.map.known_obstacles, "map.known_obstacles")
+
+    def known_map_scenario(self) -> Scenario:
+        """This scenario as the vehicle knows it: its obstacles the known ones (what the
+        route is planned on and the controller starts with)."""
+        assert self.map is not None
+        known = self.map.known_obstacles if self.map.mode is MapMode.PARTIAL else []
+        return self.model_copy(update={"obstacles": known, "obstacles_file": None, "map": None})
+
+    def build_mapping(self) -> OnlineMapper | None:
+        """The range sensor and the online map of a mapped flight; ``None`` when known.
+        Refuses (ConfigError naming the field) a mapped flight without a range sensor, a
+        corridor controller (its corridors would be planned on the known map only),
+        known obstacles outside ``partial``, and a sensor or known obstacle that cannot be
+        built."""
+        m = self.map
+        if m is not None and m.known_obstacles and m.mode is not MapMode.PARTIAL:
+            raise ConfigError(
+                "map.known_obstacles",
+                len(m.known_obstacles),
+                f"are the user's map of a partial flight: map.mode is {m.mode.value} "
+                "(set map.mode: partial, or remove them)",
+            )
+        rng = self.sensors.range
+        model = build_range_model(rng) if rng is not None else None
+        if not self.mapped:
+            return None
+        assert m is not None
+        if model is None or rng is None:
+            raise ConfigError(
+                "sensors.range",
+                None,
+                f"map.mode {m.mode.value} maps the world with a range sensor: set "
+                "sensors.range (e.g. preset: velodyne-vlp16)",
+            )
+        if self.controller.avoidance is AvoidanceMode.CORRIDOR:
+            raise ConfigError(
+                "controller.avoidance",
+                "corridor",
+                f"the planner's corridors know only the map before take-off (map.mode "
+                f"{m.mode.value}): use separating or face",
+            )
+        env = self.build_controller_config().environment
+        return OnlineMapper(
+            world=self.build_obstacles(),
+            known=self.build_known_obstacles(),
+            model=model,
+            voxel_map=VoxelMap(env, m.resolution_m),
+            seed=self.sensors.seed or 0,
+            mode=m.mode,
+            unknown_space=m.unknown_space,
+            sensor_name=rng.preset.value if rng.preset is not None else "custom",
+        )
 
     def to_yaml(self) -> str:
         """The scenario as YAML, every default filled in; ``obstacles_file`` stays a path

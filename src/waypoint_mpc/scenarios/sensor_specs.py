@@ -11,6 +11,7 @@ from typing import Annotated
 from pydantic import Field, model_validator
 
 from waypoint_mpc.scenarios.field_types import StrictModel, number_range
+from waypoint_mpc.scenarios.map_section import RangeSensorSpec
 from waypoint_mpc.vehicles.sensors import GnssModel, ImuModel, SensorSuite
 
 
@@ -70,6 +71,9 @@ class SensorsSpec(StrictModel):
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] | None = None
     """Seed of every sensor's noise (``None``: 0 when flown alone; in a sweep's random world
     the world's seed, so every run has its own noise, as with ``wind.seed``)."""
+    range: RangeSensorSpec | None = None
+    """A range sensor (lidar or depth camera) that maps the world as the vehicle flies
+    (docs/unknown.md); flown with ``map.mode: unknown`` or ``partial``. null: none."""
 
     @model_validator(mode="after")
     def _overrides_need_sensors(self) -> SensorsSpec:

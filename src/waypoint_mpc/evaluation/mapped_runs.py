@@ -1,0 +1,66 @@
+"""Flying a scenario whose map is unknown or partial (docs/unknown.md §4, §5).
+
+The route is planned, and the controller built, on what the vehicle knows before take-off
+(:meth:`Scenario.known_map_scenario`); the flight senses the true world with the range
+sensor and feeds the online map's boxes to the controller
+(:class:`~waypoint_mpc.mapping.online.OnlineMapper`); the verdict (collisions, clearance)
+is judged against the TRUE world, and ``summary.json`` gains ``map``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from waypoint_mpc.evaluation.analysis import summarize
+from waypoint_mpc.evaluation.runs import RunOutcome, planning_report
+from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
+from waypoint_mpc.scenarios.schema import Scenario
+from waypoint_mpc.simulation import simulate
+
+
+def run_mapped_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutcome:
+    """:func:`~waypoint_mpc.evaluation.runs.run_scenario` for a mapped scenario (module
+    docstring). ``plan``, when given, is taken as planned on the known map."""
+    mapper = scenario.build_mapping()
+    assert mapper is not None, "run_mapped_scenario needs map.mode unknown or partial"
+    known = scenario.known_map_scenario()
+    plan = flight_plan(known) if plan is None else plan
+    controller = plan.build_controller(known)
+    plant = scenario.build_plant()
+    started = time.perf_counter()
+    config, sensing = scenario.build_simulation_config(), scenario.build_sensing()
+    result = simulate(controller, plant, config, sensing=sensing, mapper=mapper)
+    wall = time.perf_counter() - started
+    world = scenario.build_obstacles()
+    cfg = controller.config
+    summary = summarize(
+        result,
+        controller.mission,
+        world,
+        cfg.environment,
+        controller.acceleration_box,
+        cfg.period,
+        scenario=scenario.name,
+        user_index=plan.user_index,
+        planning=planning_report(plan),
+    )
+    report = mapper.report().to_dict()
+    controller_s = float(np.sum(result.step_times))
+    sensing_mapping_s = mapper.sensing_s + mapper.mapping_s + mapper.rebuild_s
+    total = controller_s + sensing_mapping_s
+    report["controller_cpu_s_per_flight_s"] = controller_s / max(result.duration, 1e-9)
+    report["sensing_mapping_share"] = sensing_mapping_s / total if total > 0 else 0.0
+    summary = dataclasses.replace(summary, map=report)
+    return RunOutcome(
+        scenario=scenario,
+        plan=plan,
+        mission=controller.mission,
+        obstacles=world,
+        acceleration_box=controller.acceleration_box,
+        result=dataclasses.replace(result, sensed_points=mapper.points()),
+        summary=summary,
+        wall_time_s=wall,
+    )
