@@ -35,6 +35,9 @@ UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 DEFAULT_RESOLUTION_M = 0.5
 """[m] the default voxel edge (docs/unknown.md §3: the trade-off)."""
 
+PIECE_TOLERANCE_M = 1e-9
+"""[m] a beam's last piece shorter than this (it ends on a voxel plane) enters no voxel."""
+
 MAX_VOXELS = 1 << 25
 """The map's voxels are at most this many (32 Mi, one byte each): a larger environment box
 doubles the voxel edge until it fits (the summary reports the edge used)."""
@@ -105,7 +108,7 @@ def trace_ray(
             a = 1
         if t_next[2] < t_next[a]:
             a = 2
-        if t_next[a] >= t1:
+        if t_next[a] >= t1 - PIECE_TOLERANCE_M:  # a return on a voxel plane ends there
             break
         index[a] += step[a]
         if index[a] < 0 or index[a] >= dims[a]:
