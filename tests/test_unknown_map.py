@@ -5,6 +5,7 @@ bit-identical, and a flight in an unknown world."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -65,9 +66,7 @@ def test_ray_against_a_rotated_box_closed_form() -> None:
     corners = [(5 - SQRT2, 0), (5, SQRT2), (5 + SQRT2, 0), (5, -SQRT2)]
     rotated = [Polytope.from_vertices([(x, y, z) for x, y in corners for z in (-1.0, 1.0)])]
     assert cast_one(rotated, (0, 0, 0), unit(1, 0, 0)) == pytest.approx(5 - SQRT2, abs=1e-9)
-    assert cast_one(rotated, (0, 0.5, 0), unit(1, 0, 0)) == pytest.approx(
-        5 - SQRT2 + 0.5, abs=1e-9
-    )
+    assert cast_one(rotated, (0, 0.5, 0), unit(1, 0, 0)) == pytest.approx(5 - SQRT2 + 0.5, abs=1e-9)
     # Along the inward normal of that edge, 3 m out from its midpoint: exactly 3 m.
     midpoint = np.array([5 - SQRT2 / 2, SQRT2 / 2, 0.0])
     start = midpoint + 3.0 * unit(-1, 1, 0)
@@ -78,9 +77,7 @@ def test_ray_against_a_rotated_box_closed_form() -> None:
 def test_ray_against_a_general_hull_closed_form() -> None:
     # The octahedron |x - 3| + |y| + |z| <= 1.
     octahedron = [
-        Polytope.from_vertices(
-            [(2, 0, 0), (4, 0, 0), (3, 1, 0), (3, -1, 0), (3, 0, 1), (3, 0, -1)]
-        )
+        Polytope.from_vertices([(2, 0, 0), (4, 0, 0), (3, 1, 0), (3, -1, 0), (3, 0, 1), (3, 0, -1)])
     ]
     assert cast_one(octahedron, (0, 0, 0), unit(1, 0, 0)) == pytest.approx(2.0, abs=1e-9)
     # y = z = 0.25: |x - 3| <= 0.5, entered at x = 2.5.
@@ -165,7 +162,7 @@ def retrace(origin: np.ndarray, d: np.ndarray, length: float, vmap: VoxelMap) ->
             t = (planes - origin[a]) / d[a]
             cuts.extend(t[(t > 0) & (t < length)].tolist())
     cuts = sorted(cuts)
-    mids = [(s + e) / 2 for s, e in zip(cuts[:-1], cuts[1:], strict=True) if e - s > 1e-9]
+    mids = [(s + e) / 2 for s, e in itertools.pairwise(cuts) if e - s > 1e-9]
     voxels = vmap.voxel_of(origin + np.array(mids)[:, None] * d)
     out: list[int] = []
     for v in voxels.tolist():
@@ -355,7 +352,8 @@ def test_an_unknown_world_is_mapped_and_flown_without_collision(tmp_path: Path) 
 def test_a_partial_map_starts_from_the_users_obstacles(tmp_path: Path) -> None:
     text = MAPPED.replace(
         "map: {mode: unknown}",
-        "map:\n  mode: partial\n  known_obstacles:\n    - box: {min: [6, -3, 0], max: [7, -2, 2]}\n",
+        "map:\n  mode: partial\n  known_obstacles:\n"
+        "    - box: {min: [6, -3, 0], max: [7, -2, 2]}\n",
     )
     outcome = run_scenario(load_scenario(scenario_file(tmp_path, text)))
     assert outcome.summary.passed and not outcome.summary.collided
