@@ -20,6 +20,7 @@ from waypoint_mpc.cli import (
 )
 from waypoint_mpc.experiments.bench import avoidance as bench_avoidance
 from waypoint_mpc.experiments.bench import city as bench_city
+from waypoint_mpc.experiments.bench import mapping as bench_mapping
 from waypoint_mpc.experiments.bench import mavlink as bench_mavlink
 from waypoint_mpc.experiments.bench import planning as bench_planning
 from waypoint_mpc.experiments.bench import sensing as bench_sensing
@@ -119,13 +120,14 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
     )
     monkeypatch.setattr(bench_sensing, "sensing_benchmarks", lambda: calls.append("n") or {"h": 8})
     monkeypatch.setattr(bench_mavlink, "mavlink_benchmarks", lambda: calls.append("m") or {"g": 7})
+    monkeypatch.setattr(bench_mapping, "mapping_benchmarks", lambda: calls.append("u") or {"i": 9})
     seen: list[tuple[int, int, str]] = []
     figures = bench.run_benchmarks(lambda i, n, what: seen.append((i, n, what)))
     assert figures == {
-        "a": 1, "b": 2, "c": 3, "d": 4, "e": 5, "f": {"10 boxes": 6.0}, "h": 8, "g": 7
+        "a": 1, "b": 2, "c": 3, "d": 4, "e": 5, "f": {"10 boxes": 6.0}, "h": 8, "g": 7, "i": 9
     }  # fmt: skip
-    assert [(i, n) for i, n, _ in seen] == [(k, 8) for k in range(1, 9)]
-    assert calls == ["pm", "q", "a", "p", "s", "c", "n", "m"]
+    assert [(i, n) for i, n, _ in seen] == [(k, 9) for k in range(1, 10)]
+    assert calls == ["pm", "q", "a", "p", "s", "c", "n", "m", "u"]
 
 
 def test_bench_table_gives_a_figure_per_world_its_own_row(monkeypatch: pytest.MonkeyPatch) -> None:

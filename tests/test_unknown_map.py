@@ -347,6 +347,11 @@ def test_an_unknown_world_is_mapped_and_flown_without_collision(tmp_path: Path) 
     assert points is not None and points.shape[0] > 0
     post = outcome.obstacles[0]
     assert np.all(np.max(points @ post.normals.T - post.offsets, axis=1) < 0.2)  # 3 cm noise
+    pytest.importorskip("plotly")
+    from waypoint_mpc.reports.interactive import build_interactive_figure
+
+    (trace,) = [t for t in build_interactive_figure(outcome).data if t.name == "range returns"]
+    assert 0 < len(trace.x) <= 5000
 
 
 def test_a_partial_map_starts_from_the_users_obstacles(tmp_path: Path) -> None:
@@ -358,3 +363,18 @@ def test_a_partial_map_starts_from_the_users_obstacles(tmp_path: Path) -> None:
     outcome = run_scenario(load_scenario(scenario_file(tmp_path, text)))
     assert outcome.summary.passed and not outcome.summary.collided
     assert outcome.summary.to_dict()["map"]["mode"] == "partial"
+
+
+def test_the_route_is_planned_on_what_the_vehicle_knows(tmp_path: Path) -> None:
+    from waypoint_mpc.scenarios.routes import flight_plan
+
+    planned = MAPPED.replace("planning: {enabled: false}\n", "")
+    unknown = load_scenario(scenario_file(tmp_path, planned))
+    known = load_scenario(scenario_file(tmp_path, planned), ["map.mode=known"])
+    # The post stands across the first leg: the known world's route goes round it; the
+    # unknown world's is the user's waypoints, and its controller starts with no obstacle.
+    assert flight_plan(known).via_points >= 1
+    plan = flight_plan(unknown)
+    assert plan.via_points == 0
+    assert len(plan.build_controller(unknown).obstacles) == 0
+    assert len(plan.build_controller(known).obstacles) == 1

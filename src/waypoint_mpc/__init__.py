@@ -10,6 +10,7 @@ bottom to top, the order ``tests/test_layout.py`` enforces)::
     guidance     the embeddable controller: reference, prediction, constraints, QP, commands
     estimation   the embeddable state estimator: a Kalman filter on IMU and delayed GNSS
     vehicles     plants the simulator flies: point mass, full quadrotor, disturbances
+    mapping      range sensors (lidar, depth camera) and the online voxel map
     simulation   the closed loop: the clock, the logs, the exit status
     scenarios    scenario files, their schema and the built-ins
     missions     mission interchange: QGC plans, WPL, GeoJSON, import/export, inspection

@@ -126,11 +126,12 @@ def integrate_beams(
     lower: np.ndarray,
     resolution: float,
     dims: np.ndarray,
+    traced: np.ndarray,
     state: np.ndarray,
     scratch: np.ndarray,
 ) -> tuple[int, int]:
-    """Mark each beam's crossed voxels free and its return's voxel occupied (module
-    docstring); returns (voxels newly occupied, voxels newly free)."""
+    """Mark each beam's return's voxel occupied and, for the beams ``traced``, its crossed
+    voxels free (module docstring); returns (voxels newly occupied, voxels newly free)."""
     new_occupied = 0
     new_free = 0
     for b in range(directions.shape[0]):
@@ -147,7 +148,9 @@ def integrate_beams(
                 flat = flat * dims[a] + i
             if inside:
                 hit_voxel = flat
-        count = trace_ray(origin, d, free_to[b], lower, resolution, dims, scratch)
+        count = 0
+        if traced[b]:
+            count = trace_ray(origin, d, free_to[b], lower, resolution, dims, scratch)
         for e in range(count):
             c = scratch[e]
             if c == hit_voxel:
@@ -247,15 +250,26 @@ class VoxelMap:
     def integrate(
         self, origin: FloatArray, directions: FloatArray, ranges: FloatArray, free_to: FloatArray
     ) -> int:
-        """Add one scan's beams; returns how many voxels became occupied."""
+        """Add one scan's beams; returns how many voxels became occupied.
+
+        Every return marks its voxel occupied; free space is traced along one beam per
+        voxel where beams end (the first in beam order): beams that end in the same voxel
+        cross nearly the same voxels from the same origin, and a dense scan has many (a
+        VLP-16's 0.2 deg azimuths are 3.5 cm apart at 10 m). A voxel only the others
+        crossed stays unknown, so free space is never overstated."""
+        o = np.ascontiguousarray(origin, dtype=float)
+        ends = self.voxel_of(o + free_to[:, None] * directions)
+        traced = np.zeros(ends.shape[0], dtype=np.bool_)
+        traced[np.unique(ends, return_index=True)[1]] = True
         occupied, free = integrate_beams(
-            np.ascontiguousarray(origin, dtype=float),
+            o,
             directions,
             ranges,
             free_to,
             self.lower,
             self.resolution,
             self.dims,
+            traced,
             self.state,
             self._scratch,
         )

@@ -475,6 +475,28 @@ def _add_estimate(fig: Any, go: Any, times: FloatArray, e: EstimationLog) -> Non
     )
 
 
+MAX_SENSED_POINTS = 5000
+"""A mapped run's page draws at most this many range returns (thinned evenly)."""
+
+
+def _add_sensed_points(fig: Any, go: Any, points: FloatArray) -> None:
+    """A mapped run's range returns (docs/unknown.md §5) as small dots in the 3-D scene."""
+    shown = points[:: max(1, -(-len(points) // MAX_SENSED_POINTS))]
+    fig.add_trace(
+        go.Scatter3d(
+            x=shown[:, 0],
+            y=shown[:, 1],
+            z=shown[:, 2],
+            mode="markers",
+            marker={"size": 1.5, "color": "#d62728", "opacity": 0.6},
+            name="range returns",
+            hovertemplate="return (%{x:.2f}, %{y:.2f}, %{z:.2f}) m<extra></extra>",
+        ),
+        row=1,
+        col=1,
+    )
+
+
 def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
     """The 2-D panels: each command against its limits, the speed against the reference."""
     result, mission = outcome.result, outcome.mission
@@ -735,6 +757,8 @@ def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) 
     _add_path(fig, go, outcome, speed_path)
     if result.estimation is not None:
         _add_estimate(fig, go, result.times, result.estimation)
+    if result.sensed_points is not None and len(result.sensed_points):
+        _add_sensed_points(fig, go, result.sensed_points)
     _add_panels(fig, go, outcome, speed_path)
     ranges = _panel_ranges(fig, outcome, speed_path)
     if wind:

@@ -91,7 +91,10 @@ class FlightPlan:
                 "corridor mode flies inside the planner's corridors: enable planning "
                 "(planning.enabled: true) or fly a scenario written by `waypoint-mpc plan`",
             )
-        return GuidanceController(config, flown, scenario.build_obstacles(), corridors=corridors)
+        # What the vehicle knows before take-off: every obstacle unless the map is unknown
+        # or partial (docs/unknown.md §4).
+        known = scenario.build_known_obstacles()
+        return GuidanceController(config, flown, known, corridors=corridors)
 
 
 def scenario_clearance(scenario: Scenario) -> float:
@@ -150,7 +153,7 @@ def flight_plan(scenario: Scenario) -> FlightPlan:
     config = scenario.build_controller_config()
     route = plan_route(
         user,
-        scenario.build_obstacles(),
+        scenario.build_known_obstacles(),  # a mapped flight plans on what it knows
         config.environment,
         scenario_clearance(scenario),
     )

@@ -380,13 +380,6 @@ class Scenario(StrictModel):
             return ObstacleSet.empty()
         return build_obstacle_specs(self.map.known_obstacles, "map.known_obstacles")
 
-    def known_map_scenario(self) -> Scenario:
-        """This scenario as the vehicle knows it: its obstacles the known ones (what the
-        route is planned on and the controller starts with)."""
-        assert self.map is not None
-        known = self.map.known_obstacles if self.map.mode is MapMode.PARTIAL else []
-        return self.model_copy(update={"obstacles": known, "obstacles_file": None, "map": None})
-
     def build_mapping(self) -> OnlineMapper | None:
         """The range sensor and the online map of a mapped flight; ``None`` when known.
         Refuses (ConfigError naming the field) a mapped flight without a range sensor, a

@@ -125,6 +125,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     """Every benchmark figure as one flat JSON-ready dict."""
     from waypoint_mpc.experiments.bench.avoidance import avoidance_benchmarks
     from waypoint_mpc.experiments.bench.city import city_benchmarks
+    from waypoint_mpc.experiments.bench.mapping import mapping_benchmarks
     from waypoint_mpc.experiments.bench.mavlink import mavlink_benchmarks
     from waypoint_mpc.experiments.bench.planning import planning_benchmarks
     from waypoint_mpc.experiments.bench.sensing import sensing_benchmarks
@@ -150,6 +151,10 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             sensing_benchmarks,
         ),
         ("MAVLink serve: pacing at 1x and 20x, a 100-item MAVSDK upload", mavlink_benchmarks),
+        (
+            "range sensing and the online map: rays per second in a city, a mapped flight",
+            mapping_benchmarks,
+        ),
     ]
     figures: dict[str, Any] = {}
     for i, (what, bench) in enumerate(stages, start=1):
