@@ -15,8 +15,7 @@ import time
 
 import numpy as np
 
-from waypoint_mpc.evaluation.analysis import summarize
-from waypoint_mpc.evaluation.runs import RunOutcome, planning_report
+from waypoint_mpc.evaluation.runs import RunOutcome, summarize_flight
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import simulate
@@ -36,18 +35,7 @@ def run_mapped_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> R
     result = simulate(controller, plant, config, sensing=sensing, mapper=mapper)
     wall = time.perf_counter() - started
     world = scenario.build_obstacles()
-    cfg = controller.config
-    summary = summarize(
-        result,
-        controller.mission,
-        world,
-        cfg.environment,
-        controller.acceleration_box,
-        cfg.period,
-        scenario=scenario.name,
-        user_index=plan.user_index,
-        planning=planning_report(plan),
-    )
+    summary = summarize_flight(scenario, plan, controller, result, world)
     report = mapper.report().to_dict()
     controller_s = float(np.sum(result.step_times))
     sensing_mapping_s = mapper.sensing_s + mapper.mapping_s + mapper.rebuild_s

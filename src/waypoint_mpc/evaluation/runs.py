@@ -52,15 +52,20 @@ def planning_report(plan: FlightPlan) -> PlanningReport | None:
 
 
 def summarize_flight(
-    scenario: Scenario, plan: FlightPlan, controller: GuidanceController, result: SimulationResult
+    scenario: Scenario,
+    plan: FlightPlan,
+    controller: GuidanceController,
+    result: SimulationResult,
+    world: Sequence[Polytope] | None = None,
 ) -> RunSummary:
     """The figures of ``result``, flown by ``controller`` along ``plan``: the user's
-    waypoints counted, the route described."""
+    waypoints counted, the route described; judged against ``world`` (the true obstacles of
+    a mapped flight), by default the controller's obstacles."""
     cfg = controller.config
     return summarize(
         result,
         controller.mission,
-        controller.obstacles.obstacles,
+        controller.obstacles.obstacles if world is None else world,
         cfg.environment,
         controller.acceleration_box,
         cfg.period,

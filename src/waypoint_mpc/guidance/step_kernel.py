@@ -59,6 +59,7 @@ from waypoint_mpc.guidance.kernel_state import (
     TARGET,
 )
 from waypoint_mpc.world.polytope_kernels import point_distance, project_polytope
+from waypoint_mpc.world.raycast import polytope_ray_entry
 from waypoint_mpc.world.spatial_index import grid_query
 
 ON_FACE_TOLERANCE = 1e-9
@@ -584,21 +585,9 @@ def ray_entry(
     direction: np.ndarray,
 ) -> float:
     """Distance [m] along the unit ``direction`` from ``origin`` to the polytope of faces
-    ``start:stop`` (Cyrus-Beck): 0 if ``origin`` is inside, inf if the ray misses it."""
-    lo, hi = 0.0, math.inf
-    for k in range(start, stop):
-        room = offsets[k] - (
-            normals[k, 0] * origin[0] + normals[k, 1] * origin[1] + normals[k, 2] * origin[2]
-        )
-        rate = normals[k, 0] * direction[0] + normals[k, 1] * direction[1]
-        rate += normals[k, 2] * direction[2]
-        if rate > 0.0:
-            hi = min(hi, room / rate)
-        elif rate < 0.0:
-            lo = max(lo, room / rate)
-        elif room < 0.0:
-            return math.inf  # parallel to a face, outside it
-    return lo if lo <= hi else math.inf
+    ``start:stop`` (Cyrus-Beck): 0 if ``origin`` is inside, inf if the ray misses it (the
+    range sensors' clip, ``world.raycast``, without a range limit)."""
+    return polytope_ray_entry(normals, offsets, start, stop, origin, direction, math.inf)
 
 
 @compiled
