@@ -378,3 +378,18 @@ def test_the_route_is_planned_on_what_the_vehicle_knows(tmp_path: Path) -> None:
     assert plan.via_points == 0
     assert len(plan.build_controller(unknown).obstacles) == 0
     assert len(plan.build_controller(known).obstacles) == 1
+
+
+def test_a_depth_camera_maps_through_the_sensed_loop(tmp_path: Path) -> None:
+    # A 64 x 36 RealSense pattern, flown through the loop with a command delay (the sensed
+    # loop): the camera looks where the vehicle goes and sees the post on the first leg.
+    text = MAPPED.replace(
+        "range: {preset: velodyne-vlp16, columns: 180, max_range_m: 20}",
+        "range: {preset: realsense-d435, columns: 64, rows: 36}",
+    ).replace("simulation: {max_time: 20}", "simulation: {max_time: 20, command_delay_s: 0.1}")
+    outcome = run_scenario(load_scenario(scenario_file(tmp_path, text)))
+    s = outcome.summary
+    assert s.passed and not s.collided, (s.verdict, s.exit_status)
+    m = s.to_dict()["map"]
+    assert m["sensor"] == "realsense-d435" and m["rays_cast"] == m["scans"] * 64 * 36
+    assert m["boxes"] >= 1 and m["hits"] > 0
