@@ -33,6 +33,7 @@ from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, FixBatch
 from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
 from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
 from waypoint_mpc.guidance.moving import StageObstacles
+from waypoint_mpc.mapping.online import OnlineMapper
 from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
 from waypoint_mpc.vehicles.sensors import SensorSimulator, SensorSuite
 from waypoint_mpc.world.environment import EnvironmentBox
@@ -177,6 +178,9 @@ class SimulationResult:
     slack_walls: FloatArray | None = None
     estimation: EstimationLog | None = None
     """Sensors and estimator: what the controller was fed (``None``: the exact state)."""
+    sensed_points: FloatArray | None = None
+    """A mapped flight (docs/unknown.md): the range sensor's returns [m] (thinned, (m, 3));
+    ``None`` otherwise."""
 
     @property
     def n_steps(self) -> int:
@@ -253,6 +257,7 @@ def simulate(
     initial_velocity: ArrayLike | None = None,
     sensing: SensingConfig | None = None,
     moving: Sequence[MovingObstacle] = (),
+    mapper: OnlineMapper | None = None,
 ) -> SimulationResult:
     """Fly ``controller.mission`` on ``plant`` in closed loop.
 
@@ -271,6 +276,9 @@ def simulate(
         moving: moving obstacles (docs/moving.md): each step the controller is told each
             one's true current pose and velocity (no sensor noise on them) and predicts it
             over the horizon (:func:`stage_obstacles_at`); none: the loop without them.
+        mapper: range sensing and an online map (docs/unknown.md): called after each
+            period with the plant's state, it may hand the controller new obstacles;
+            ``None``: the controller keeps the obstacles it was built with.
     """
     cfg = config or SimulationConfig()
     if sensing is not None or cfg.command_delay_s > 0.0:
@@ -282,6 +290,7 @@ def simulate(
             initial_position,
             initial_velocity,
             moving,
+            mapper,
         )
     mission = controller.mission
     period = controller.config.period
@@ -305,6 +314,8 @@ def simulate(
         start_speed = float(np.linalg.norm(state.velocity))
         segment = plant.fly(state, out.command, t, period)
         state = segment.state
+        if mapper is not None:
+            mapper.observe(t + period, state.position, state.velocity, controller)
         log.record_segment(t, period, segment)
         log.add(overspeed.observe(t, start_speed, segment))
         stop = (
@@ -832,6 +843,7 @@ def _simulate_sensed(
     initial_position: ArrayLike | None,
     initial_velocity: ArrayLike | None,
     moving: Sequence[MovingObstacle] = (),
+    mapper: OnlineMapper | None = None,
 ) -> SimulationResult:
     """:func:`simulate` with sensors, an estimator, a disturbance model or a command delay:
     the same loop and exit checks, with the controller fed the estimate, the plant flying
@@ -866,6 +878,8 @@ def _simulate_sensed(
         segment = plant.fly(state, flown, t, period)
         estimation.observe(t, state, segment, flown.acceleration, period)
         state = segment.state
+        if mapper is not None:
+            mapper.observe(t + period, state.position, state.velocity, controller)
         log.record_segment(t, period, segment)
         log.add(overspeed.observe(t, start_speed, segment))
         stop = (

@@ -241,6 +241,9 @@ class RunSummary:
     moving_obstacles: Any = None
     """With ``moving_obstacles`` only: ``evaluation.moving_report.MovingSummary``
     (``summary.json`` has no such key without them)."""
+    map: dict[str, Any] | None = None
+    """A mapped flight only (``map.mode`` unknown or partial, docs/unknown.md §5): what
+    sensing and mapping did (``summary.json`` has no ``map`` key otherwise)."""
 
     @property
     def passed(self) -> bool:
@@ -256,6 +259,8 @@ class RunSummary:
             del out["wind"]
         if out.get("moving_obstacles", 0) is None:
             del out["moving_obstacles"]
+        if out.get("map", 0) is None:
+            del out["map"]
         return out
 
 

@@ -53,15 +53,20 @@ def planning_report(plan: FlightPlan) -> PlanningReport | None:
 
 
 def summarize_flight(
-    scenario: Scenario, plan: FlightPlan, controller: GuidanceController, result: SimulationResult
+    scenario: Scenario,
+    plan: FlightPlan,
+    controller: GuidanceController,
+    result: SimulationResult,
+    world: Sequence[Polytope] | None = None,
 ) -> RunSummary:
     """The figures of ``result``, flown by ``controller`` along ``plan``: the user's
-    waypoints counted, the route described."""
+    waypoints counted, the route described; judged against ``world`` (the true obstacles of
+    a mapped flight), by default the controller's obstacles."""
     cfg = controller.config
     summary = summarize(
         result,
         controller.mission,
-        controller.obstacles.obstacles,
+        controller.obstacles.obstacles if world is None else world,
         cfg.environment,
         controller.acceleration_box,
         cfg.period,
@@ -94,6 +99,10 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     Raises:
         NoRouteError: planning is enabled and no route exists (nothing has flown).
     """
+    if scenario.mapped:  # the vehicle maps the world as it flies (docs/unknown.md)
+        from waypoint_mpc.evaluation.mapped_runs import run_mapped_scenario
+
+        return run_mapped_scenario(scenario, plan)
     plan = flight_plan(scenario) if plan is None else plan
     controller = plan.build_controller(scenario)
     plant = scenario.build_plant()

@@ -130,6 +130,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.avoidance import avoidance_benchmarks
     from waypoint_mpc.experiments.bench.city import city_benchmarks
     from waypoint_mpc.experiments.bench.fleet import fleet_benchmarks
+    from waypoint_mpc.experiments.bench.mapping import mapping_benchmarks
     from waypoint_mpc.experiments.bench.mavlink import mavlink_benchmarks
     from waypoint_mpc.experiments.bench.moving import moving_benchmarks
     from waypoint_mpc.experiments.bench.planning import planning_benchmarks
@@ -161,6 +162,10 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             "moving obstacles: step by stage-obstacle count; 20 random worlds with 10 moving "
             "obstacles per plant and thrust box",
             moving_benchmarks,
+        ),
+        (
+            "range sensing and the online map: rays per second in a city, a mapped flight",
+            mapping_benchmarks,
         ),
     ]
     figures: dict[str, Any] = {}
