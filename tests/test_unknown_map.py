@@ -368,7 +368,12 @@ def test_a_partial_map_starts_from_the_users_obstacles(tmp_path: Path) -> None:
 def test_the_route_is_planned_on_what_the_vehicle_knows(tmp_path: Path) -> None:
     from waypoint_mpc.scenarios.routes import flight_plan
 
-    planned = MAPPED.replace("planning: {enabled: false}\n", "")
+    # The study's box, as PLANNED_SCENARIO_YAML: its braking sizes a clearance (1.13 m) that
+    # puts via-points round the post 1 m beside the leg (the default pyramid's 0.71 m would not).
+    planned = MAPPED.replace("planning: {enabled: false}\n", "").replace(
+        "controller: {avoidance: face}",
+        "controller: {avoidance: face, thrust: {min: [-1, -1, 2], max: [1, 1, 19.81]}}",
+    )
     unknown = load_scenario(scenario_file(tmp_path, planned))
     known = load_scenario(scenario_file(tmp_path, planned), ["map.mode=known"])
     # The post stands across the first leg: the known world's route goes round it; the
