@@ -32,6 +32,7 @@ def required_arguments(command: str, tmp_path: Path) -> list[str]:
         "campaign": ["--out", str(tmp_path / "campaign")],
         "serve": ["roof-inspection"],
         "offboard": ["roof-inspection"],
+        "generate": ["swap", "--out", str(tmp_path / "fleet.yaml")],
     }.get(command, [])
 
 

@@ -85,6 +85,11 @@ OPTION_RANGES: dict[str, tuple[float, float, str]] = {
     "--seed": (0, 2**32 - 1, ""),
     "--max-runs": (1, 10_000_000, "runs"),
     "--speed-up": (0.01, 1000.0, "x real time"),
+    "--agents": (2, 256, "vehicles"),
+    "--radius": (0.5, 100_000.0, "m"),
+    "--altitude": (0.5, 10_000.0, "m"),
+    "--separation": (0.01, 100.0, "m"),
+    "--moving": (0, 100, "moving obstacles"),
 }
 """Every numeric option's range (docs/cli.md §3): checked before a command does any work.
 (``--origin``'s latitude, longitude and altitude have theirs in ``GeodeticOrigin``.)"""
@@ -759,20 +764,17 @@ def generate(
     from waypoint_mpc.scenarios.loading import scenario_from_dict
 
     try:
-        _check_options(("--speed", speed), ("--seed", seed))
+        _check_options(
+            ("--speed", speed),
+            ("--seed", seed),
+            ("--agents", agents),
+            ("--radius", radius),
+            ("--altitude", altitude),
+            ("--separation", separation),
+            ("--moving", moving),
+        )
         if kind not in GENERATED:
             raise ConfigError("KIND", kind, f"choose one of {', '.join(GENERATED)}")
-        if not 2 <= agents <= 256:
-            raise ConfigError("--agents", agents, "must be an integer in [2, 256]")
-        for option, value, low, high in (
-            ("--separation", separation, 0.01, 100.0),
-            ("--altitude", altitude, 0.5, 10_000.0),
-            ("--radius", radius, 0.5, 100_000.0),
-        ):
-            if value is not None and not (math.isfinite(value) and low <= value <= high):
-                raise ConfigError(option, value, f"must be a number in [{low:g}, {high:g}] m")
-        if not 0 <= moving <= 100:
-            raise ConfigError("--moving", moving, "must be an integer in [0, 100]")
         if plant not in ("point-mass", "quadrotor"):
             raise ConfigError("--plant", plant, "choose point-mass or quadrotor")
         _refuse_existing(out, overwrite)
