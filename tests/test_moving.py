@@ -182,7 +182,7 @@ def test_the_braking_rule_stops_short_of_a_predicted_path_unless_it_covers_the_v
 def test_a_stage_point_inside_leaves_by_the_face_the_box_reaches_soonest() -> None:
     """A point 0.3 m behind the pillar's -x face and 2.5 m below its top: with the same
     authority everywhere the -x face (0.3 m to clear); with 16 times the authority upwards
-    the top (2.5 / 16 < 0.3 / 1)."""
+    the top (2.5 / 16 < 0.3 / 1); the half-space at the position first, if in time."""
     from waypoint_mpc.guidance.constraints import AccelerationBox
     from waypoint_mpc.guidance.moving import exit_face
 
@@ -192,23 +192,29 @@ def test_a_stage_point_inside_leaves_by_the_face_the_box_reaches_soonest() -> No
     faces = PILLAR.normals
     assert faces[exit_face(PILLAR, point, 0.0, even)].tolist() == [-1.0, 0.0, 0.0]
     assert faces[exit_face(PILLAR, point, 0.0, strong_up)].tolist() == [0.0, 0.0, 1.0]
+    # The half-space at the position, the -x face's plane here (0.3 m to clear at 1 m/s^2):
+    # reached in time within 1 s (the static rule then), not within 0.5 s (a face then).
+    natural = (np.array([-1.0, 0.0, 0.0]), 0.5)
+    assert exit_face(PILLAR, point, 0.0, strong_up, natural, 1.0) == -1
+    assert faces[exit_face(PILLAR, point, 0.0, strong_up, natural, 0.5)].tolist() == [0, 0, 1.0]
 
 
 def test_a_previous_plan_through_a_moving_shape_gets_exit_faces_as_in_the_twin() -> None:
-    """The last plan runs straight through the pillar's predicted poses (a vehicle that
-    had not perceived it): the compiled rows equal the twin's, the inside stages take
-    faces of the shape (each row's normal a face normal), and the translated shape lies
-    behind every row."""
+    """The last plan runs straight through the pillar's predicted poses 0.3 s ahead (a
+    vehicle that had not perceived it; 0.5 m back at 1 m/s^2 takes 1 s): the compiled
+    rows equal the twin's, every stage takes one face of the shape (the top: 3 m to climb
+    at 10 m/s^2 beats 0.5 m aside at 1 m/s^2), and the translated shape lies behind every
+    row."""
     from waypoint_mpc.guidance.kernel_state import HAS_PLAN
 
     ctl = GuidanceController(_config(), MISSION, [])
     p, v = np.array([6.0, 0.0, 2.0]), np.array([2.0, 0.0, 0.0])
     ctl.reset(p, v)
-    ctl._plan[:] = p + np.arange(1, 21)[:, None] * 0.1 * v  # through x = 9 at t = 1.5 s
+    ctl._plan[:] = p + np.arange(1, 21)[:, None] * 0.1 * v  # through x = 6.6 at t = 0.3 s
     ctl._has_plan = True
     ctl._codes[HAS_PLAN] = 1
     stage = StageObstacles.constant_velocity(
-        (PILLAR,), [[9.0, -0.6, 2.0]], [[0.0, 0.4, 0.0]], 0.1, 20
+        (PILLAR,), [[6.6, -0.1, 2.0]], [[0.0, 0.4, 0.0]], 0.1, 20
     )
     twin = ctl._prepare_avoiding(p, np.concatenate([p, v]), stage=stage)
     out = ctl.step(p, v, stage_obstacles=stage)
@@ -220,8 +226,7 @@ def test_a_previous_plan_through_a_moving_shape_gets_exit_faces_as_in_the_twin()
     poses = stage.poses()
     inside = [t for t in range(20) if PILLAR.contains(shifted[t] - poses[0, t + 1])]
     assert inside  # the case under test
-    for t in inside:
-        assert np.any(np.all(np.isclose(PILLAR.normals, normals[t, 0]), axis=1))
+    np.testing.assert_array_equal(normals[:, 0], np.tile([0.0, 0.0, 1.0], (20, 1)))
     for t in range(20):
         for slot in (0, 1):
             vertices = PILLAR.vertices + poses[0, t + 1]

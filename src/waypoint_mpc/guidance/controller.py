@@ -766,7 +766,9 @@ class GuidanceController:
         if selected or moving:
             normals, offsets = _stage_slots(
                 separating_halfspaces(self.obstacles, selected, points, self._face_margin, p),
-                stage_halfspaces(stage, moving, points, self._face_margin, p, self.acceleration_box)
+                stage_halfspaces(
+                    stage, moving, points, self._face_margin, p, self.acceleration_box, cfg.period
+                )
                 if stage is not None
                 else (np.zeros((N, 0, 3)), np.zeros((N, 0))),
             )

@@ -19,15 +19,20 @@ obstacles' (``avoidance``), written in the frame that moves with the shape:
   every relative chord lie in one half-space, hence the whole relative chord does, and the
   margin covers the vehicle's bend (``ControllerConfig.obstacle_margin``), as for static
   obstacles.
-- *Inside*. A relative stage point inside (or on) the shape (the previous plan runs into
-  the shape's predicted path) takes the face the vehicle can leave by soonest: the face
-  ``k`` of least ``(margin - sd_k(q)) / a(n_k)``, the depth to clear over the acceleration
-  box's authority along its normal (ties: the lower face index). A face is a separating
-  plane too, and the chord rows keep each stage also in the previous stage's half-space,
-  so consecutive stages never pass through the shape. (The static rule keeps the previous
-  stage's half-space instead: a static obstacle waits, a moving one does not, and a weak
-  lateral box with a strong vertical one escapes over or under it.) Only the position
-  itself inside takes the nearest face, as for static obstacles.
+- *Inside*. When some relative stage point lies inside (or on) the shape (the previous
+  plan runs into the shape's predicted path), take its deepest such point ``q`` (ties:
+  the earliest), at stage ``s``. If the half-space at the position (``n_0``, the one the
+  static rule chains: an inside stage keeps the previous stage's) can take ``q`` out in
+  time, its depth to clear at most ``a(n_0) (s T)^2 / 2`` with ``a`` the acceleration
+  box's authority along the normal, the static rule applies, stage by stage. Otherwise
+  every stage of that shape takes one face, the one ``q`` leaves by soonest: least
+  ``(margin - sd_k(q)) / a(n_k)`` (ties: the lower face index); one way out (over, under,
+  round one side) for the whole horizon. A face is a separating plane too, and the chord
+  rows keep stage 1 also in the half-space at the position. With ample sideways
+  authority the static rule stands; with a box weak sideways and strong vertically, a
+  shape met face on too late to back off (its closest-point planes horizontal) is
+  climbed over or passed under. Only the position itself inside takes the nearest face,
+  as for static obstacles.
 - *Perceived*: a shape whose exact distance from some relative point ``q_k`` (``k = 0``:
   the position against the current pose) is at most ``beta + l / 2``, ``l`` the longest
   chord of that shape's relative path: the static rule in the moving frame.
@@ -58,7 +63,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
-from waypoint_mpc.guidance.avoidance import obstacle_distance, ray_entry, separating_halfspace
+from waypoint_mpc.guidance.avoidance import (
+    INSIDE_TOLERANCE,
+    obstacle_distance,
+    ray_entry,
+    separating_halfspace,
+)
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.world.polytope import Polytope
 
@@ -199,10 +209,23 @@ def perceive_stage_obstacles(
     return out
 
 
-def exit_face(shape: Polytope, point: FloatArray, margin: float, box: AccelerationBox) -> int:
+def exit_face(
+    shape: Polytope,
+    point: FloatArray,
+    margin: float,
+    box: AccelerationBox,
+    natural: tuple[FloatArray, float] | None = None,
+    reach_time: float = 0.0,
+) -> int:
     """The face of ``shape`` a ``point`` inside it leaves by soonest (module docstring):
-    least ``(margin - sd_k) / a(n_k)``, ``a`` the box's authority; ties: the lower index."""
+    least ``(margin - sd_k) / a(n_k)``, ``a`` the box's authority; ties: the lower index.
+    -1 when the ``natural`` half-space ``(n, c)``, ``n . y >= c + margin``, can be reached
+    within ``reach_time`` [s] at the authority along ``n``: ``depth <= a t^2 / 2``."""
     sd = shape.face_signed_distances(point)
+    if natural is not None:
+        n, c = natural
+        if (c + margin) - float(n @ point) <= 0.5 * box.authority(n) * reach_time * reach_time:
+            return -1
     best, best_face = math.inf, 0
     for k in range(shape.n_faces):
         a = box.authority(shape.normals[k])
@@ -219,6 +242,7 @@ def stage_halfspaces(
     margin: float,
     position: FloatArray,
     box: AccelerationBox,
+    period: float,
 ) -> tuple[FloatArray, FloatArray]:
     """Stage rows ``(normals (N, 2k, 3), offsets (N, 2k))`` for the shapes ``indices``, in
     the slot layout of ``avoidance.separating_halfspaces``: slot ``j`` shape ``indices[j]``'s
@@ -234,11 +258,19 @@ def stage_halfspaces(
         q = relative_points(position, points, o)
         n, c, _ = separating_halfspace(shape, q[0], margin)
         normals[0, k + j], offsets[0, k + j] = n, c + float(n @ o[1])
+        depth = (q[1:] @ shape.normals.T - shape.offsets).max(axis=1)
+        face = -1
+        if float(depth.min()) <= INSIDE_TOLERANCE:  # ties: the earliest stage
+            deepest = int(np.argmin(depth))
+            natural = (n, c - margin)
+            face = exit_face(shape, q[1 + deepest], margin, box, natural, (deepest + 1) * period)
         for t in range(N):
-            n, c, inside = separating_halfspace(shape, q[t + 1], margin)
-            if inside:
-                face = exit_face(shape, q[t + 1], margin, box)
+            if face >= 0:
                 n, c = np.array(shape.normals[face]), float(shape.offsets[face]) + margin
+            else:
+                n_t, c_t, inside = separating_halfspace(shape, q[t + 1], margin)
+                if not inside:  # inside keeps the previous stage's (the static rule)
+                    n, c = n_t, c_t
             normals[t, j], offsets[t, j] = n, c + float(n @ o[t + 1])
             if t + 1 < N:
                 normals[t + 1, k + j], offsets[t + 1, k + j] = n, c + float(n @ o[t + 2])

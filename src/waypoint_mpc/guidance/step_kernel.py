@@ -1065,12 +1065,13 @@ def _moving_halfspaces(
     stage_normals: np.ndarray,
     stage_offsets: np.ndarray,
     box: np.ndarray,
+    period: float,
 ) -> bool:
     """Stage obstacle ``i``'s separating half-spaces (``moving.stage_halfspaces``): in the
     frame of the shape, as ``_obstacle_halfspaces`` does for a static one, each offset by
-    ``n . o_t`` for the stage it binds; a stage point inside takes the exit face
-    (``_exit_face``, ``box`` the acceleration box's rows (2, 3) of the limits). Returns
-    whether any normal changed."""
+    ``n . o_t`` for the stage it binds; when a stage point is inside, every stage takes the
+    exit face of the deepest (``_exit_face``, ``box`` the acceleration box's rows (2, 3) of
+    the limits). Returns whether any normal changed."""
     shapes, poses, relative = moving.shapes, moving.poses, moving.relative
     normals, offsets, starts, spheres = (
         shapes.normals,
@@ -1097,15 +1098,38 @@ def _moving_halfspaces(
         stage_normals, stage_offsets, 0, previous_slot, halfspace, (through + margin) + shift
     ):
         changed = True
+    n0 = np.empty(3)  # the half-space at the position, the one the static rule chains
+    n0[0], n0[1], n0[2], c0 = halfspace[0], halfspace[1], halfspace[2], through
+    deepest, deepest_t = 0.0, -1  # the plan's deepest point in the shape (ties: earliest)
     for t in range(N):
-        through, n_w = _separating_halfspace(
-            normals, offsets, starts[i], starts[i + 1], shapes.boxes[i], shapes.is_box[i],
-            relative[t + 1], x, active, n_w, halfspace,
+        sd = _largest_face_distance(
+            normals, offsets, starts[i], starts[i + 1], relative[t + 1, 0], relative[t + 1, 1],
+            relative[t + 1, 2],
         )  # fmt: skip
-        if n_w == -2:  # inside or on the shape: the face it leaves by soonest
-            k = _exit_face(normals, offsets, starts[i], starts[i + 1], relative[t + 1], margin, box)
-            through = offsets[k]
+        if sd <= INSIDE_TOLERANCE and (deepest_t < 0 or sd < deepest):
+            deepest, deepest_t = sd, t
+    k = -1
+    if deepest_t >= 0:  # every stage takes the face the deepest point leaves by soonest
+        k = _exit_face(
+            normals, offsets, starts[i], starts[i + 1], relative[deepest_t + 1], margin, box,
+            n0, c0, (deepest_t + 1) * period,
+        )  # fmt: skip
+    c_prev = c0
+    n_prev0, n_prev1, n_prev2 = n0[0], n0[1], n0[2]
+    for t in range(N):
+        if k >= 0:
+            through, n_w = offsets[k], 0
             halfspace[0], halfspace[1], halfspace[2] = normals[k, 0], normals[k, 1], normals[k, 2]
+        else:
+            through, n_w = _separating_halfspace(
+                normals, offsets, starts[i], starts[i + 1], shapes.boxes[i], shapes.is_box[i],
+                relative[t + 1], x, active, n_w, halfspace,
+            )  # fmt: skip
+            if n_w == -2:  # inside: keep the previous stage's (the static rule)
+                through = c_prev
+                halfspace[0], halfspace[1], halfspace[2] = n_prev0, n_prev1, n_prev2
+        c_prev = through
+        n_prev0, n_prev1, n_prev2 = halfspace[0], halfspace[1], halfspace[2]
         if n_w <= 0:  # restart the next projection from inside
             for a in range(3):
                 x[a] = spheres[i, a]
@@ -1130,10 +1154,19 @@ def _moving_halfspaces(
 @inlined
 def _exit_face(
     normals: np.ndarray, offsets: np.ndarray, start: int, stop: int, point: np.ndarray,
-    margin: float, box: np.ndarray,
+    margin: float, box: np.ndarray, natural: np.ndarray, natural_offset: float,
+    reach_time: float,
 ) -> int:  # fmt: skip
-    """``moving.exit_face``: the face (stacked index) of least ``(margin - sd_k) / a(n_k)``
-    for a ``point`` inside, ``a`` the authority of the box ``box[0], box[1]`` along it."""
+    """``moving.exit_face``: -1 when the ``natural`` half-space ``natural . y >=
+    natural_offset + margin`` can be reached within ``reach_time`` [s] at the authority of
+    the box ``box[0], box[1]`` along it, else the face (stacked index) of least ``(margin -
+    sd_k) / a(n_k)`` for a ``point`` inside."""
+    depth = (natural_offset + margin) - (
+        natural[0] * point[0] + natural[1] * point[1] + natural[2] * point[2]
+    )
+    a = authority(box[0], box[1], natural[0], natural[1], natural[2])
+    if depth <= 0.5 * a * reach_time * reach_time:
+        return -1
     best, best_face = math.inf, start
     for k in range(start, stop):
         sd = (
@@ -1440,8 +1473,7 @@ def prepare_avoiding_step(
             identity, see ``solver``), the obstacles and grid (only the obstacles whose box
             meets the perception tube's bounding box are visited), the previous plan (without
             one the stage points are the free response ``f``), the corridors and the outputs.
-        moving: ``kernel_state.MovingArrays``, the stage obstacles (``guidance.moving``
-            has the rule; none: the step without them).
+        moving: ``kernel_state.MovingArrays``, the stage obstacles (``guidance.moving``).
 
     Outputs (written): ``reference`` (N, 3); in ``state``: ``free_response`` (3N,);
     ``linear`` the QP's linear term in ``w``, ``L^-1 (-2 b)`` (3M,); ``upper``, ``lower``
@@ -1495,8 +1527,8 @@ def prepare_avoiding_step(
     n_moving_perceived, n_moving = _select_moving(moving, mode, settings, points, x, active)
 
     # Slot j: obstacle j's half-space at stage point t; slot K' + j: the one of stage t - 1
-    # (at the position for t = 0), so that each chord y_(t-1) -> y_t lies in one half-space.
-    # The stage obstacles' slots follow the static ones' in each half (K' counts both).
+    # (at the position for t = 0), so that each chord y_(t-1) -> y_t lies in one half-space;
+    # the stage obstacles' slots follow the static ones' in each half (K' counts both).
     n_slots = n_selected + n_moving
     width = 2 * n_slots
     n_rows = N * width
@@ -1511,7 +1543,8 @@ def prepare_avoiding_step(
     for j in range(n_moving):
         if _moving_halfspaces(
             moving, moving.selected[j], n_selected + j, n_slots + n_selected + j, points,
-            margin, x, active, halfspace, state.stage_normals, state.stage_offsets, limits[2:4],
+            margin, x, active, halfspace, state.stage_normals, state.stage_offsets,
+            limits[2:4], period,
         ):  # fmt: skip
             changed = True
 
