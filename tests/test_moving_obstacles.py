@@ -244,4 +244,4 @@ def test_sweep_worlds_carry_moving_obstacles_only_when_asked() -> None:
     assert "moving_obstacles" not in plain  # a world without them drops the old ones
     spec_file = resources.files("waypoint_mpc.experiments") / "specs" / "moving.yaml"
     plan = plan_sweep(load_spec(str(spec_file)), check=False)
-    assert len(plan.runs) == 400 and all(run.worlds and run.worlds["moving"] for run in plan.runs)
+    assert len(plan.runs) == 600 and all(run.worlds and run.worlds["moving"] for run in plan.runs)

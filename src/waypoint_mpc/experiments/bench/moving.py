@@ -28,6 +28,9 @@ SHAPE_COUNTS = (0, 1, 4, 10, 32)
 BOX_5N = {"min": [-5.0, -5.0, 2.0], "max": [5.0, 5.0, 19.81]}
 """The thrust box of 5 N sideways (the spec's ``box-5n`` part)."""
 
+TABLE_A = {"min": [-1.0, -1.0, 2.0], "max": [1.0, 1.0, 19.81]}
+"""The study's Table A box (the spec's ``table-a`` part)."""
+
 
 def stage_step_us(repeats: int = 300) -> dict[str, float]:
     """Median step [us] with ``n`` boxes of 0.8 m crossing 1.3 m ahead of a vehicle at 2
@@ -81,11 +84,11 @@ def clean_missions(
 
 def moving_benchmarks(missions: int = 20) -> dict[str, Any]:
     """The step cost by stage-obstacle count, and the clean rate of ``missions`` random
-    worlds per plant and thrust box (Table A, 5 N sideways)."""
+    worlds per plant and thrust limit (the default tilt pyramid, Table A, 5 N sideways)."""
     out: dict[str, Any] = dict(stage_step_us())
     out["moving_missions"] = missions
     for plant in ("point-mass", "quadrotor"):
-        for box, thrust in (("table_a", None), ("box_5n", BOX_5N)):
+        for box, thrust in (("default", None), ("table_a", TABLE_A), ("box_5n", BOX_5N)):
             key = f"moving_{plant.replace('-', '_')}_{box}"
             for name, value in clean_missions(plant, thrust, missions).items():
                 out[f"{key}_{name}"] = value

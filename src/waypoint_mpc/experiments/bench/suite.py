@@ -160,7 +160,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
         ("fleets: swap, crossing flows and random world for 2, 8 and 32 agents", fleet_benchmarks),
         (
             "moving obstacles: step by stage-obstacle count; 20 random worlds with 10 moving "
-            "obstacles per plant and thrust box",
+            "obstacles per plant and thrust limit",
             moving_benchmarks,
         ),
         (
