@@ -81,7 +81,7 @@ def test_the_two_vehicles_planes_are_parallel_and_at_least_the_separation_apart(
             own = received[me]
             stage, kept = split.stage_obstacles(own, received, np.array([other]), 1e3)
             assert kept.tolist() == [0]
-            rows.append(stage_halfspaces(stage, [0], own[1:], margin, own[0], BOX))
+            rows.append(stage_halfspaces(stage, [0], own[1:], margin, own[0], BOX, 0.1))
         (na, ca), (nb, cb) = rows
         # Slot 0: each stage's own half-space.
         np.testing.assert_allclose(na[:, 0], -nb[:, 0], atol=1e-12)
