@@ -178,12 +178,10 @@ def test_the_point_mass_swap_completes_and_never_comes_closer_than_the_separatio
 
 
 def test_a_swap_with_delayed_plans_completes_clear_with_the_delay_margin() -> None:
-    # Plans every 0.2 s, 0.1 s late: tau = 0.2 s, e = |u_max - u_min| tau^2 / 2 = 0.54 m,
-    # the span of the default tilt pyramid's bounding box (35 deg, 2 to 19.81 N, 1 kg):
-    # F_z up to 19.81 cos 35 deg, |F_x|, |F_y| up to F_z tan 35 deg / sqrt 2.
-    top = 19.81 * math.cos(math.radians(35.0))
-    lateral = 2.0 * top * math.tan(math.radians(35.0)) / math.sqrt(2.0)
-    span = float(np.linalg.norm([lateral, lateral, top - 2.0]))
+    # Plans every 0.2 s, 0.1 s late: tau = 0.2 s, e = D_u tau^2 / 2 = 0.45 m, D_u the
+    # diameter of the default tilt pyramid (35 deg, 2 to 19.81 N, 1 kg): the diagonal of
+    # its top square, 2 F_hi sin(35 deg) (F_z = F_hi cos phi, half-width F_z tan phi/sqrt 2).
+    span = 2.0 * 19.81 * math.sin(math.radians(35.0))
     outcome = _swap(4, communication_period_s=0.2, communication_delay_s=0.1)
     assert outcome.split.delay_margin_m == pytest.approx(0.5 * span * 0.04)  # type: ignore[attr-defined]
     assert outcome.result.completed  # type: ignore[attr-defined]

@@ -12,6 +12,7 @@ import pytest
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance import step_kernel
+from waypoint_mpc.guidance.commands import GRAVITY
 from waypoint_mpc.guidance.constraints import (
     AccelerationBox,
     ThrustBox,
@@ -377,3 +378,22 @@ def test_the_default_thrust_is_the_pyramid_and_the_study_keeps_its_box() -> None
         assert isinstance(thrust, ThrustBox), run.name
         assert thrust.lower.tolist() == [-1.0, -1.0, 2.0], run.name
         assert thrust.upper.tolist() == [1.0, 1.0, 19.81], run.name
+
+
+def test_the_limits_corners_and_diameter_by_hand() -> None:
+    """The box: its 8 corners, diameter its diagonal. The pyramid (35 deg, 2 to 19.81 N,
+    1 kg): squares of half-width k F_z at F_z = 2 N and 19.81 cos 35 deg N about the apex
+    -g e3; its diameter the top square's diagonal 2 F_hi sin(phi) = 22.72 m/s^2, longer
+    than its slanted one (19.1)."""
+    box = ThrustBox(np.array([-1.0, -1.0, 2.0]), np.array([1.0, 1.0, 19.81])).acceleration_box(1.0)
+    assert box.corners().shape == (8, 3)
+    assert box.diameter() == pytest.approx(math.sqrt(2.0**2 + 2.0**2 + 17.81**2))
+    phi = math.radians(35.0)
+    pyramid = ThrustPyramid(phi, 2.0, 19.81).acceleration_box(1.0)
+    corners = pyramid.corners()
+    top, k = 19.81 * math.cos(phi), math.tan(phi) / math.sqrt(2.0)
+    np.testing.assert_allclose(sorted(set(corners[:, 2].round(9))), [2.0 - GRAVITY, top - GRAVITY])
+    for z, f in ((2.0 - GRAVITY, 2.0), (top - GRAVITY, top)):
+        at = corners[np.isclose(corners[:, 2], z)]
+        np.testing.assert_allclose(np.abs(at[:, :2]), k * f, rtol=1e-12)
+    assert pyramid.diameter() == pytest.approx(2.0 * 19.81 * math.sin(phi), rel=1e-12)

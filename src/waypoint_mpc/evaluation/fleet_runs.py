@@ -109,8 +109,8 @@ def fleet_split(
     scenario: Scenario, controllers: list[GuidanceController]
 ) -> tuple[FairSplit, CommunicationSettings]:
     """The fair split and the communication of ``scenario``'s fleet section (its defaults
-    without one): the delay margin by default from the widest acceleration box
-    (``fleet.split.delay_margin``)."""
+    without one): the delay margin by default from the widest acceleration limits (their
+    diameter, ``AccelerationBox.diameter``; ``fleet.split.delay_margin``)."""
     spec = scenario.fleet or FleetSpec()
     period = controllers[0].config.period
     communication = CommunicationSettings.from_seconds(
@@ -118,10 +118,7 @@ def fleet_split(
     )
     margin = spec.delay_margin_m
     if margin is None:
-        span = max(
-            float(np.linalg.norm(c.acceleration_box.upper - c.acceleration_box.lower))
-            for c in controllers
-        )
+        span = max(c.acceleration_box.diameter() for c in controllers)
         margin = delay_margin(span, communication.extra_age_steps * period)
     return FairSplit(spec.separation_m, margin), communication
 

@@ -25,8 +25,8 @@ the split is then conservative, never unsafe.
 This is exact when ``B``'s received plan is ``B``'s own shifted plan: a broadcast every
 controller period without delay. Otherwise the two vehicles linearise at plans up to
 ``tau = P - T + D`` apart in age; the delay margin ``e`` (``fleet.delay_margin_m``, by default
-``|u_max - u_min| tau^2 / 2``, how far two plans from one state part in ``tau`` under the
-acceleration box) covers that drift.
+``D_u tau^2 / 2``, how far two plans from one state part in ``tau`` when their accelerations
+differ by at most ``D_u``, the diameter of the acceleration limits) covers that drift.
 
 Deadlock is not this module's: the right-hand rule is (``right_hand``).
 """

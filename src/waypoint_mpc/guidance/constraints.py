@@ -268,6 +268,29 @@ class AccelerationBox:
             apex=self.apex + acceleration,
         )
 
+    def corners(self) -> FloatArray:
+        """The limits' vertices (8, 3) [m/s^2]: the box's corners, or under the pyramid the
+        corners of its squares at the least and greatest vertical acceleration."""
+        if not self.pyramid:
+            lo, hi = self.lower, self.upper
+            return np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
+        cx, cy = float(self.apex[0]), float(self.apex[1])
+        out = []
+        for z in (float(self.lower[2]), float(self.upper[2])):
+            w = float(self.lateral_bound(z))
+            out += [[cx + sx * w, cy + sy * w, z] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
+        return np.array(out)
+
+    def diameter(self) -> float:
+        """The largest difference [m/s^2] of two accelerations within the limits (the
+        greatest distance between two of their :meth:`corners`: a convex polytope's
+        diameter is attained at vertices): the box's diagonal ``|u_max - u_min|``, or the
+        pyramid's top diagonal ``2 F_hi sin(phi) / m`` at the study's magnitudes."""
+        c = self.corners()
+        return float(np.max(np.linalg.norm(c[:, None, :] - c[None, :, :], axis=2)))
+
     def lateral_bound(self, vertical: FloatArray | float) -> FloatArray | float:
         """``k (u_z - c_z)`` [m/s^2]: the pyramid's half-width about the apex at the vertical
         acceleration ``u_z`` (scalar or array)."""
