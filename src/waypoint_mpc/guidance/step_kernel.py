@@ -1504,6 +1504,8 @@ def _corridor_bounds(state: Any, leg: int, margin: float, base: int, N: int) -> 
     return N * m
 
 
+# About 150 lines, most of them this docstring and the calls of its inlined stages: one
+# compiled entry point per step keeps the per-step call from Python to one.
 @compiled
 def prepare_avoiding_step(
     position: np.ndarray,
