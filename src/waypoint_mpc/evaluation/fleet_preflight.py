@@ -1,6 +1,6 @@
 """The pre-flight check of a fleet scenario (docs/fleet.md §7): every vehicle's own check
 (``preflight.check_scenario`` of its single-vehicle scenario, each finding's item prefixed
-with ``vehicles.<i> (<name>)``), then the fleet's findings (``fleet_section.fleet_problems``):
+with ``vehicles.<i> (<name>)``), then the fleet's findings (``Scenario.fleet_problems``):
 two vehicles with one name, vehicles starting closer than the separation, controllers that
 cannot separate or do not share one clock."""
 
@@ -15,7 +15,6 @@ from waypoint_mpc.evaluation.preflight import (
     Severity,
     check_scenario,
 )
-from waypoint_mpc.scenarios.fleet_section import fleet_problems, vehicle_scenario
 from waypoint_mpc.scenarios.problems import ScenarioError
 from waypoint_mpc.scenarios.schema import Scenario
 
@@ -26,7 +25,7 @@ def check_fleet(scenario: Scenario) -> CheckReport:
     findings: list[Finding] = []
     fleet_findings = [
         Finding(CheckCode(kind), Severity.ERROR, field, f"{value!r}: {reason}")
-        for kind, field, value, reason in fleet_problems(scenario)
+        for kind, field, value, reason in scenario.fleet_problems()
     ]
     broken = {
         f.item.split(".")[1]
@@ -37,7 +36,7 @@ def check_fleet(scenario: Scenario) -> CheckReport:
         if str(i) in broken:
             continue  # its controller section is refused above: nothing to check it with
         try:
-            flown = vehicle_scenario(scenario, i)
+            flown = scenario.vehicle_scenario(i)
         except ScenarioError:
             continue
         report = check_scenario(flown)

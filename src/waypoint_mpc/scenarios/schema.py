@@ -24,6 +24,7 @@ from pydantic import (
     Field,
     PrivateAttr,
     SerializerFunctionWrapHandler,
+    ValidationError,
     model_serializer,
     model_validator,
 )
@@ -41,11 +42,12 @@ from waypoint_mpc.scenarios.field_types import (
     StrictModel,
 )
 from waypoint_mpc.scenarios.fleet_section import (
+    FLEET_INVALID,
     MAX_VEHICLES,
+    VEHICLE_NAME_REPEATED,
+    VEHICLES_TOO_CLOSE,
     FleetSpec,
     FleetVehicleSpec,
-    fleet_problems,
-    vehicle_scenario,
 )
 from waypoint_mpc.scenarios.map_section import MapSpec, build_range_model
 from waypoint_mpc.scenarios.moving_section import (
@@ -435,26 +437,168 @@ class Scenario(StrictModel):
             self._validate_fleet()
 
     def _validate_fleet(self) -> None:
-        """Every vehicle's scenario builds, and the fleet can fly (``fleet_problems``)."""
+        """Every vehicle's scenario builds, and the fleet can fly (:meth:`fleet_problems`)."""
         from waypoint_mpc.scenarios.problems import ScenarioError
 
-        problems = fleet_problems(self)
+        problems = self.fleet_problems()
         if problems:
             raise ScenarioError([problem[1:] for problem in problems])
         for i in range(len(self.vehicles or ())):
             try:
-                vehicle_scenario(self, i).validate_run()
+                self.vehicle_scenario(i).validate_run()
             except ConfigError as exc:
                 if isinstance(exc, ScenarioError):
                     raise
                 raise ConfigError(f"vehicles.{i}: {exc.field}", exc.value, exc.reason) from None
 
+    def vehicle_scenario(self, index: int) -> Scenario:
+        """Vehicle ``index`` of ``self.vehicles`` as a single-vehicle scenario: its name,
+        plant, vehicle, mission and controller overrides on the scenario's other sections.
+
+        Raises:
+            ConfigError: the merged controller section is invalid (field
+                ``vehicles.<index>.controller.<field>``).
+        """
+        from waypoint_mpc.scenarios.problems import ScenarioError, validation_problems
+
+        assert self.vehicles is not None
+        entry = self.vehicles[index]
+        controller = self.controller
+        if entry.controller:
+            merged = {**self.controller.model_dump(), **entry.controller}
+            try:
+                controller = ControllerSpec.model_validate(merged)
+            except ValidationError as exc:
+                problems = [
+                    (f"vehicles.{index}.controller.{path}", value, reason)
+                    for path, value, reason in validation_problems(exc)
+                ]
+                raise ScenarioError(problems) from None
+        return self.model_copy(
+            update={
+                "name": entry.name,
+                "plant": entry.plant or self.plant,
+                "vehicle": entry.vehicle or self.vehicle,
+                "mission": entry.mission,
+                "controller": controller,
+                "vehicles": None,
+                "fleet": None,
+            }
+        )
+
+    def fleet_problems(self) -> list[tuple[str, str, object, str]]:
+        """What makes this scenario's fleet unflyable, each as ``(kind, field, value, reason)``:
+        two vehicles with one name, vehicles starting closer than the separation, a vehicle
+        whose controller cannot separate (not ``separating``, or ``perception_radius`` 0),
+        or controllers that do not share one clock (period) and horizon."""
+        from waypoint_mpc.scenarios.problems import ScenarioError
+
+        vehicles = self.vehicles or []
+        fleet = self.fleet or FleetSpec()
+        out: list[tuple[str, str, object, str]] = []
+        seen: dict[str, int] = {}
+        for i, v in enumerate(vehicles):
+            if v.name in seen:
+                out.append(
+                    (
+                        VEHICLE_NAME_REPEATED,
+                        f"vehicles.{i}.name",
+                        v.name,
+                        f"vehicles {seen[v.name]} and {i} have one name: "
+                        "give every vehicle its own",
+                    )
+                )
+            else:
+                seen[v.name] = i
+        starts = np.array(
+            [v.mission.waypoints[0] if v.mission.waypoints else (np.nan,) * 3 for v in vehicles],
+            dtype=float,
+        )
+        s = fleet.separation_m
+        for i in range(len(vehicles)):
+            for j in range(i + 1, len(vehicles)):
+                gap = float(np.linalg.norm(starts[i] - starts[j]))
+                if gap < s:
+                    out.append(
+                        (
+                            VEHICLES_TOO_CLOSE,
+                            f"vehicles.{j}.mission.waypoints.0",
+                            [float(x) for x in starts[j]],
+                            f"starts {gap:.3g} m from vehicle {i} ({vehicles[i].name}), closer "
+                            f"than fleet.separation_m = {s:g} m",
+                        )
+                    )
+        periods, horizons = set(), set()
+        for i in range(len(vehicles)):
+            try:
+                flown = self.vehicle_scenario(i)
+            except ScenarioError as exc:  # the merged controller section
+                out += [(FLEET_INVALID, *problem) for problem in exc.problems]
+                continue
+            c = flown.controller
+            periods.add(c.period)
+            horizons.add(c.horizon)
+            if len(vehicles) > 1 and c.avoidance.value != "separating":
+                out.append(
+                    (
+                        FLEET_INVALID,
+                        f"vehicles.{i}.controller.avoidance",
+                        c.avoidance.value,
+                        "a fleet's vehicles separate with per-stage half-spaces: use separating",
+                    )
+                )
+            sensed = (
+                flown.sensors.preset.value != "ideal"
+                or c.estimator.value != "exact"
+                or c.disturbance_model.value != "none"
+                or flown.simulation.command_delay_s > 0.0
+            )
+            if sensed:
+                out.append(
+                    (
+                        FLEET_INVALID,
+                        f"vehicles.{i}",
+                        flown.name,
+                        "a fleet flies the exact state: sensors, estimators, disturbance models "
+                        "and command delays are not flown in fleets (docs/fleet.md §7)",
+                    )
+                )
+            if len(vehicles) > 1 and c.perception_radius <= 0.0:
+                out.append(
+                    (
+                        FLEET_INVALID,
+                        f"vehicles.{i}.controller.perception_radius",
+                        c.perception_radius,
+                        "0 switches avoidance off, the other vehicles included: give it > 0",
+                    )
+                )
+        if len(periods) > 1:
+            out.append(
+                (
+                    FLEET_INVALID,
+                    "vehicles",
+                    sorted(periods),
+                    "every vehicle steps on one clock: give them one controller.period",
+                )
+            )
+        if len(horizons) > 1:
+            out.append(
+                (
+                    FLEET_INVALID,
+                    "vehicles",
+                    sorted(horizons),
+                    "the plans are exchanged stage by stage: "
+                    "give every vehicle one controller.horizon",
+                )
+            )
+        return out
+
     def vehicle_scenarios(self) -> list[Scenario]:
-        """Each vehicle of ``vehicles`` as a single-vehicle scenario (``vehicle_scenario``);
+        """Each vehicle of ``vehicles`` as a single-vehicle scenario (:meth:`vehicle_scenario`);
         ``[self]`` without vehicles."""
         if self.vehicles is None:
             return [self]
-        return [vehicle_scenario(self, i) for i in range(len(self.vehicles))]
+        return [self.vehicle_scenario(i) for i in range(len(self.vehicles))]
 
     # --- the online map (docs/unknown.md) ---------------------------------------------
 
