@@ -12,12 +12,16 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from waypoint_mpc.evaluation.analysis import PlanningReport, RunSummary, summarize
 from waypoint_mpc.evaluation.moving_report import moving_summary, with_moving
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.mapping.online import OnlineMapper
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import SimulationResult, simulate
@@ -99,29 +103,49 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     Raises:
         NoRouteError: planning is enabled and no route exists (nothing has flown).
     """
-    if scenario.mapped:  # the vehicle maps the world as it flies (docs/unknown.md)
-        from waypoint_mpc.evaluation.mapped_runs import run_mapped_scenario
-
-        return run_mapped_scenario(scenario, plan)
+    # A mapped flight (map.mode unknown or partial, docs/unknown.md §4, §5) plans and builds
+    # its controller on what the vehicle knows (flight_plan and build_controller use
+    # Scenario.build_known_obstacles), senses the true world with its range sensor as it
+    # flies, and is judged against the true world.
+    mapper = scenario.build_mapping()
     plan = flight_plan(scenario) if plan is None else plan
     controller = plan.build_controller(scenario)
     plant = scenario.build_plant()
     started = time.perf_counter()
     config, sensing = scenario.build_simulation_config(), scenario.build_sensing()
     moving = scenario.build_moving_obstacles()
-    result = simulate(controller, plant, config, sensing=sensing, moving=moving)
+    result = simulate(controller, plant, config, sensing=sensing, moving=moving, mapper=mapper)
     wall = time.perf_counter() - started
-    summary = summarize_flight(scenario, plan, controller, result)
+    obstacles: Sequence[Polytope] = controller.obstacles.obstacles  # stacked: no copy each
+    if mapper is None:
+        summary = summarize_flight(scenario, plan, controller, result)
+    else:
+        obstacles = scenario.build_obstacles()
+        summary = summarize_flight(scenario, plan, controller, result, obstacles)
+        summary = dataclasses.replace(summary, map=_map_report(mapper, result, wall))
+        result = dataclasses.replace(result, sensed_points=mapper.points())
     return RunOutcome(
         scenario=scenario,
         plan=plan,
         mission=controller.mission,
-        obstacles=controller.obstacles.obstacles,  # the stacked set: no copy per obstacle
+        obstacles=obstacles,
         acceleration_box=controller.acceleration_box,
         result=result,
         summary=summary,
         wall_time_s=wall,
     )
+
+
+def _map_report(mapper: OnlineMapper, result: SimulationResult, wall: float) -> dict[str, Any]:
+    """``summary.json``'s ``map``: the mapper's report, the controller's CPU per flight
+    second, and sensing and mapping's share of the closed loop's wall time (controller,
+    plant, logs, sensing, mapping) ``wall`` [s]."""
+    report = mapper.report().to_dict()
+    controller_s = float(np.sum(result.step_times))
+    sensing_mapping_s = mapper.sensing_s + mapper.mapping_s + mapper.rebuild_s
+    report["controller_cpu_s_per_flight_s"] = controller_s / max(result.duration, 1e-9)
+    report["sensing_mapping_share"] = sensing_mapping_s / wall if wall > 0 else 0.0
+    return report
 
 
 def warm_up(scenario: Scenario, plan: FlightPlan) -> None:
