@@ -332,7 +332,8 @@ def test_a_moving_obstacle_starting_on_any_vehicle_is_refused() -> None:
     ]
 
 
-def test_a_fleet_avoids_a_moving_obstacle_and_each_other() -> None:
+@pytest.fixture(scope="module")
+def moving_fleet() -> object:
     # A box crossing both legs at 0.5 m/s, at the height the swap flies; each vehicle is
     # told its pose and velocity every step, before the other vehicle's cube.
     data = swap_scenario(2)
@@ -342,9 +343,76 @@ def test_a_fleet_avoids_a_moving_obstacle_and_each_other() -> None:
             "constant_velocity": {"start": [4.0, -6.0, 5.0], "velocity": [0, 0.5, 0]},
         }
     ]
-    outcome = run_fleet_scenario(scenario_from_dict(data))
-    assert outcome.result.completed
+    return run_fleet_scenario(scenario_from_dict(data))
+
+
+def test_a_fleet_avoids_a_moving_obstacle_and_each_other(moving_fleet: object) -> None:
+    outcome = moving_fleet
+    assert outcome.result.completed  # type: ignore[attr-defined]
     assert _min_distance(outcome) >= 1.0
-    for v in outcome.vehicles:
-        moving = v.summary.to_dict()["moving_obstacles"]
+    each = [v.summary.to_dict()["moving_obstacles"] for v in outcome.vehicles]  # type: ignore[attr-defined]
+    for moving in each:
         assert moving["collisions"] == 0 and moving["min_clearance_m"] > 0.0
+    totals = outcome.summary()["fleet"]["moving_obstacles"]  # type: ignore[attr-defined]
+    assert totals == {
+        "min_clearance_m": min(m["min_clearance_m"] for m in each),
+        "collisions": 0,
+        "could_not_escape": 0,
+        "vehicles_collided": 0,
+    }
+
+
+def test_the_fleet_figure_draws_the_moving_obstacle_swept_and_at_four_times(
+    moving_fleet: object, tmp_path: object
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from waypoint_mpc.reports import fleet_figure as ff
+
+    outcome = moving_fleet
+    shown: list[object] = []
+    saved = plt.Figure.savefig
+    try:  # keep the figure to read its artists back
+        plt.Figure.savefig = lambda fig, *a, **k: shown.append(fig)  # type: ignore[method-assign]
+        ff.fleet_figure(outcome, tmp_path / "run.png")  # type: ignore[arg-type, operator]
+    finally:
+        plt.Figure.savefig = saved  # type: ignore[method-assign]
+    top = shown[0].axes[0]  # type: ignore[attr-defined]
+    lines = {line.get_label(): line for line in top.get_lines()}
+    # The swept path: the box's centre (4, -6 + 0.5 t), by hand, at the flight's samples.
+    times = outcome.vehicles[0].result.path_times  # type: ignore[attr-defined]
+    swept = lines["moving obstacles' paths"].get_xydata()
+    np.testing.assert_allclose(swept, np.column_stack([np.full_like(times, 4.0), -6 + 0.5 * times]))
+    # Four footprints: the 1 m square about the centre at 0, 1/3, 2/3 and the whole flight.
+    end = float(times[-1])
+    for k, t in enumerate(np.linspace(0.0, end, 4)):
+        ring = lines[f"moving obstacles at t = {t:.1f} s"].get_xydata()
+        assert ring.shape == (5, 2)  # a closed square
+        np.testing.assert_allclose(ring.min(axis=0), [3.5, -6.5 + 0.5 * t], atol=1e-9)
+        np.testing.assert_allclose(ring.max(axis=0), [4.5, -5.5 + 0.5 * t], atol=1e-9)
+        assert lines[f"moving obstacles at t = {t:.1f} s"].get_color() == ff.SNAPSHOT_SHADES[k]
+    plt.close("all")
+
+
+def test_the_fleet_page_outlines_the_moving_obstacle_in_every_frame(moving_fleet: object) -> None:
+    pytest.importorskip("plotly")
+    from waypoint_mpc.reports.animation import animated_tracks_figure
+    from waypoint_mpc.reports.fleet_folder import fleet_tracks
+
+    tracks = fleet_tracks(moving_fleet)  # type: ignore[arg-type]
+    fig = animated_tracks_figure(tracks, max_frames=7)  # each frame is built alike
+    box = next(t for t in tracks if t.shape is not None)
+    assert [t.name for t in tracks if t.shape is not None] == [box.name]
+    for frame in (fig.frames[0], fig.frames[len(fig.frames) // 2], fig.frames[-1]):
+        markers, outline = frame.data
+        t = float(frame.name) * box.times[-1] / (len(fig.frames) - 1)
+        centre = np.array([4.0, -6.0 + 0.5 * t, 5.0])  # by hand
+        here = np.column_stack([markers.x, markers.y, markers.z])
+        np.testing.assert_allclose(here[[t.name for t in tracks].index(box.name)], centre)
+        xyz = np.column_stack([outline.x, outline.y, outline.z]).astype(float)
+        xyz = xyz[~np.isnan(xyz).any(axis=1)]
+        np.testing.assert_allclose(xyz.min(axis=0), centre - 0.5, atol=1e-9)
+        np.testing.assert_allclose(xyz.max(axis=0), centre + 0.5, atol=1e-9)

@@ -90,6 +90,7 @@ OPTION_RANGES: dict[str, tuple[float, float, str]] = {
     "--altitude": (0.5, 10_000.0, "m"),
     "--separation": (0.01, 100.0, "m"),
     "--moving": (0, 100, "moving obstacles"),
+    "--moving-speed": (0.01, 10.0, "x the reference speed"),
 }
 """Every numeric option's range (docs/cli.md §3): checked before a command does any work.
 (``--origin``'s latitude, longitude and altitude have theirs in ``GeodeticOrigin``.)"""
@@ -752,6 +753,13 @@ def generate(
     moving: Annotated[
         int, typer.Option("--moving", help="random: moving obstacles across the legs (0..100).")
     ] = 0,
+    moving_speed: Annotated[
+        float,
+        typer.Option(
+            "--moving-speed",
+            help="random: the moving obstacles' top speed, times --speed (0.01..10).",
+        ),
+    ] = 0.5,
     overwrite: OverwriteOption = False,
 ) -> None:
     """Write a fleet scenario: the antipodal swap (agents on a circle, each to the opposite
@@ -772,6 +780,7 @@ def generate(
             ("--altitude", altitude),
             ("--separation", separation),
             ("--moving", moving),
+            ("--moving-speed", moving_speed),
         )
         if kind not in GENERATED:
             raise ConfigError("KIND", kind, f"choose one of {', '.join(GENERATED)}")
@@ -797,7 +806,13 @@ def generate(
             )
         else:
             data = gen.random_fleet_scenario(
-                agents, seed=seed, speed=speed, separation=separation, plant=plant, moving=moving
+                agents,
+                seed=seed,
+                speed=speed,
+                separation=separation,
+                plant=plant,
+                moving=moving,
+                moving_speed=moving_speed,
             )
         scenario_from_dict(data, str(data["name"]), build=False)  # what it writes loads
     except ConfigError as exc:

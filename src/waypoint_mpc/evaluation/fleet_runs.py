@@ -82,6 +82,9 @@ class FleetOutcome:
             ),
             "stop_reason": r.stop_reason,
         }
+        moving = [v.summary.moving_obstacles for v in self.vehicles]
+        if any(m is not None for m in moving):
+            fleet["moving_obstacles"] = _moving_totals([m for m in moving if m is not None])
         return {
             "scenario": self.scenario.name,
             "passed": self.passed,
@@ -99,6 +102,18 @@ class FleetOutcome:
             ],
             "wall_time_s": self.wall_time_s,
         }
+
+
+def _moving_totals(each: list[Any]) -> dict[str, Any]:
+    """The fleet's figures against the moving obstacles, from each vehicle's
+    (``evaluation.moving_report.MovingSummary``): collisions and could-not-escape counted
+    over vehicle-obstacle pairs, how many vehicles collided, the least clearance."""
+    return {
+        "min_clearance_m": _finite(min(m.min_clearance_m for m in each)),
+        "collisions": sum(m.collisions for m in each),
+        "could_not_escape": sum(m.could_not_escape for m in each),
+        "vehicles_collided": sum(m.collisions > 0 for m in each),
+    }
 
 
 def _finite(value: float) -> float | None:

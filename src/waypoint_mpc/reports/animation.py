@@ -3,8 +3,9 @@ self-contained HTML page, plotly inlined; docs/fleet.md §5).
 
 :func:`animated_tracks_figure` takes any number of :class:`Track` (a name, sample times and
 positions, a colour) and the static obstacles, and draws every track's whole path as a thin
-line, each track's marker at the slider's time, and a slider with play and pause over
-evenly spaced times (at most ``max_frames``). Positions between samples are interpolated
+line, each track's marker at the slider's time (and the outline of its shape there, for a
+track with a ``shape``: a moving obstacle), and a slider with play and pause over evenly
+spaced times (at most ``max_frames``). Positions between samples are interpolated
 linearly, and held before a track's first sample and after its last. It is the fleet's
 ``run.html`` and is meant for any other report of several moving things.
 
@@ -39,13 +40,16 @@ PALETTE = (
 @dataclass(frozen=True, slots=True, eq=False)
 class Track:
     """Something that moves: ``times`` (L,) [s] increasing, ``positions`` (L, 3) [m];
-    ``colour`` a CSS colour (``None``: the palette's next); ``size`` the marker size [px]."""
+    ``colour`` a CSS colour (``None``: the palette's next); ``size`` the marker size [px];
+    ``shape`` a convex shape about the position, outlined at the slider's time (``None``:
+    the marker alone)."""
 
     name: str
     times: FloatArray
     positions: FloatArray
     colour: str | None = None
     size: float = 6.0
+    shape: Polytope | None = None
 
 
 def positions_at(track: Track, times: FloatArray) -> FloatArray:
@@ -111,9 +115,23 @@ def animated_tracks_figure(
             name="now", showlegend=False,
         )  # fmt: skip
 
-    fig.add_trace(markers(0))
+    shaped = [(k, _obstacle_lines([t.shape])) for k, t in enumerate(tracks) if t.shape]
+
+    def outlines(i: int) -> Any:
+        lines = np.vstack([o + where[i, k] for k, o in shaped])
+        return go.Scatter3d(
+            x=lines[:, 0], y=lines[:, 1], z=lines[:, 2], mode="lines",
+            line={"color": "#37474f", "width": 3}, name="moving shapes", hoverinfo="skip",
+        )  # fmt: skip
+
+    def frame(i: int) -> list[Any]:
+        return [markers(i), outlines(i)] if shaped else [markers(i)]
+
+    for trace in frame(0):
+        fig.add_trace(trace)
+    animated = list(range(n_static, len(fig.data)))
     fig.frames = [
-        go.Frame(name=f"{i}", data=[markers(i)], traces=[n_static]) for i in range(len(times))
+        go.Frame(name=f"{i}", data=frame(i), traces=animated) for i in range(len(times))
     ]
     steps = [
         {

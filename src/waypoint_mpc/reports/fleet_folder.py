@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from waypoint_mpc.evaluation.fleet_runs import FleetOutcome
 from waypoint_mpc.reports.run_folder import (
@@ -24,6 +25,9 @@ from waypoint_mpc.reports.run_folder import (
     visible_entries,
     write_csv,
 )
+
+if TYPE_CHECKING:
+    from waypoint_mpc.reports.animation import Track
 
 
 def write_fleet_outputs(
@@ -59,23 +63,33 @@ def write_fleet_outputs(
     return visible_entries(out_dir)
 
 
-def write_fleet_html(outcome: FleetOutcome, path: Path) -> Path:
-    """The animated page of every vehicle and every moving obstacle's reference point
-    (``animation``)."""
-    from waypoint_mpc.reports.animation import Track, animated_tracks_figure, write_animated_html
+def fleet_tracks(outcome: FleetOutcome) -> list[Track]:
+    """What run.html animates: every vehicle's dense path, then every moving obstacle's
+    reference point at the same samples, with its shape (outlined at the slider's time)."""
+    from waypoint_mpc.reports.animation import Track
 
     tracks = [
         Track(name, v.result.path_times, v.result.path_positions)
         for name, v in zip(outcome.result.names, outcome.vehicles, strict=True)
     ]
     times = outcome.vehicles[0].result.path_times
-    for obstacle in outcome.scenario.build_moving_obstacles():  # their reference points
+    for obstacle in outcome.scenario.build_moving_obstacles():
         where = obstacle.motion.translation(times)
-        tracks.append(Track(obstacle.name, times, where, colour="#455a64", size=10.0))
+        tracks.append(
+            Track(obstacle.name, times, where, colour="#455a64", size=4.0, shape=obstacle.shape)
+        )
+    return tracks
+
+
+def write_fleet_html(outcome: FleetOutcome, path: Path) -> Path:
+    """The animated page of every vehicle and every moving obstacle: its reference point's
+    path, and its outline at the slider's time (``animation``)."""
+    from waypoint_mpc.reports.animation import animated_tracks_figure, write_animated_html
+
     s = outcome.summary()["fleet"]
     title = (
         f"{outcome.scenario.name}: {s['vehicles']} vehicles, min separation "
         f"{s['min_separation_m']} m, {len(s['collisions'])} collision(s)"
     )
-    fig = animated_tracks_figure(tracks, outcome.vehicles[0].obstacles, title)
+    fig = animated_tracks_figure(fleet_tracks(outcome), outcome.vehicles[0].obstacles, title)
     return write_animated_html(fig, path)

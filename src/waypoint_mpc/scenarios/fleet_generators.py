@@ -193,13 +193,14 @@ def random_fleet_scenario(
     separation: float = DEFAULT_SEPARATION_M,
     plant: str = "point-mass",
     moving: int = 0,
+    moving_speed: float = 0.5,
     max_tries: int = 10_000,
 ) -> dict[str, Any]:
     """``agents`` vehicles in a random static world (``world.random_worlds`` of ``seed``):
     each a start and a goal drawn uniformly in the environment shrunk by 2 m, at least 1.5 m
     from every obstacle, starts and goals each at least ``2 s`` apart, legs at least 10 m.
-    ``moving`` > 0 adds that many moving obstacles (``world.random_moving``, at most half
-    the vehicles' speed), obstacle ``j`` crossing agent ``j mod agents``'s leg (seed
+    ``moving`` > 0 adds that many moving obstacles (``world.random_moving``, their top speed
+    ``moving_speed`` times the vehicles' speed, half by default), obstacle ``j`` crossing agent ``j mod agents``'s leg (seed
     ``seed + j``); one that would start within 1.5 m of any vehicle is left out."""
     world = random_world(seed, n_waypoints=(2, 2), leg_class="any")
     rng = np.random.default_rng(seed + 1_000_003)
@@ -243,7 +244,7 @@ def random_fleet_scenario(
     ]
     if moving > 0:
         data["moving_obstacles"] = _moving_across(
-            starts, goals, world.environment, moving, seed, speed
+            starts, goals, world.environment, moving, seed, moving_speed * speed
         )
     return data
 
@@ -254,9 +255,10 @@ def _moving_across(
     environment: Any,
     count: int,
     seed: int,
-    speed: float,
+    top_speed: float,
 ) -> list[dict[str, object]]:
-    """``count`` moving obstacles, each crossing one agent's leg, clear of every start."""
+    """``count`` moving obstacles at up to ``top_speed``, each crossing one agent's leg, clear
+    of every start."""
     from waypoint_mpc.world.random_moving import moving_obstacle_sections, random_moving_obstacles
 
     kept = []
@@ -265,7 +267,7 @@ def _moving_across(
         i = j % len(starts)
         leg = np.array([starts[i], goals[i]])
         drawn = random_moving_obstacles(
-            seed + j, leg, environment, n_moving=(1, 1), top_speed=0.5 * speed
+            seed + j, leg, environment, n_moving=(1, 1), top_speed=top_speed
         )
         for obstacle in drawn:
             if float(np.min(obstacle.distances(np.zeros(len(every_start)), every_start))) >= 1.5:
