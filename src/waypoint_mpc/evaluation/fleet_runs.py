@@ -58,7 +58,7 @@ class FleetOutcome:
         r = self.result
         steps = r.agent_step_times * 1e6
         period = self.vehicles[0].scenario.controller.period
-        fleet = {
+        fleet: dict[str, Any] = {
             "vehicles": len(r.names),
             "separation_m": r.separation_m,
             "min_separation_m": _finite(r.separation.min_separation_m),

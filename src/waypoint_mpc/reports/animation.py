@@ -130,9 +130,7 @@ def animated_tracks_figure(
     for trace in frame(0):
         fig.add_trace(trace)
     animated = list(range(n_static, len(fig.data)))
-    fig.frames = [
-        go.Frame(name=f"{i}", data=frame(i), traces=animated) for i in range(len(times))
-    ]
+    fig.frames = [go.Frame(name=f"{i}", data=frame(i), traces=animated) for i in range(len(times))]
     steps = [
         {
             "method": "animate",

@@ -200,8 +200,9 @@ def random_fleet_scenario(
     each a start and a goal drawn uniformly in the environment shrunk by 2 m, at least 1.5 m
     from every obstacle, starts and goals each at least ``2 s`` apart, legs at least 10 m.
     ``moving`` > 0 adds that many moving obstacles (``world.random_moving``, their top speed
-    ``moving_speed`` times the vehicles' speed, half by default), obstacle ``j`` crossing agent ``j mod agents``'s leg (seed
-    ``seed + j``); one that would start within 1.5 m of any vehicle is left out."""
+    ``moving_speed`` times the vehicles' speed, half by default), obstacle ``j`` crossing
+    agent ``j mod agents``'s leg (seed ``seed + j``); one that would start within 1.5 m of
+    any vehicle is left out."""
     world = random_world(seed, n_waypoints=(2, 2), leg_class="any")
     rng = np.random.default_rng(seed + 1_000_003)
     lower, upper = world.environment.lower + 2.0, world.environment.upper - 2.0
