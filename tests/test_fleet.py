@@ -17,7 +17,9 @@ from waypoint_mpc.fleet.exchange import CommunicationSettings, PlanExchange
 from waypoint_mpc.fleet.right_hand import RightHandRule, right_hand_routes
 from waypoint_mpc.fleet.separation import pairwise_separation
 from waypoint_mpc.fleet.split import FairSplit, delay_margin, neighbour_poses
+from waypoint_mpc.fleet.stall import StallRule, detour_mission, original_target
 from waypoint_mpc.guidance.constraints import ThrustBox
+from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.moving import stage_halfspaces
 from waypoint_mpc.scenarios import ScenarioError, load_scenario, scenario_from_dict
 from waypoint_mpc.scenarios.fleet_generators import swap_scenario
@@ -160,12 +162,52 @@ def _swap(n: int, **fleet: object) -> object:
 def test_without_the_right_hand_rule_two_vehicles_swapping_deadlock() -> None:
     data = swap_scenario(2)
     data["fleet"]["right_hand_rule"] = False
+    data["fleet"]["stall_rule"] = False
     data["simulation"] = {"max_time": 20.0}
     outcome = run_fleet_scenario(scenario_from_dict(data))
     assert not outcome.result.completed  # both hover face to face for good
     assert outcome.result.collision_free
     speeds = [np.linalg.norm(v.result.velocities[-1]) for v in outcome.vehicles]
     assert max(speeds) < 0.01
+
+
+def test_the_stall_rule_turns_two_deadlocked_vehicles_right_and_both_complete() -> None:
+    # The deadlock above, with the stall rule acting after 3 s of standing: both stand face
+    # to face on the x axis, each turns to its right (f x z) and they pass.
+    data = swap_scenario(2)
+    data["fleet"].update(right_hand_rule=False, stall_after_s=3.0)
+    data["simulation"] = {"max_time": 40.0}
+    outcome = run_fleet_scenario(scenario_from_dict(data))
+    r = outcome.result
+    assert r.completed, r.stop_reason
+    assert _min_distance(outcome) >= 1.0
+    assert [i for i, _, _ in r.detours] == [0, 1] and r.detours[0][1] == r.detours[1][1]
+    for i, t, via in r.detours:
+        v = outcome.vehicles[i].result
+        k = int(np.searchsorted(v.times, t))
+        here, goal = v.positions[k], outcome.vehicles[i].mission.waypoints[-1]
+        f = (goal - here)[:2] / np.linalg.norm((goal - here)[:2])
+        right = np.array([f[1], -f[0], 0.0])  # f x z, by hand
+        np.testing.assert_allclose(via, here + 2.5 * 1.0 / 2 * right, atol=1e-12)
+    # The log counts the vehicles' own two waypoints, the detour not among them.
+    assert [v.summary.waypoints_reached for v in outcome.vehicles] == [2, 2]
+    assert outcome.summary()["fleet"]["stall_detours"] == 2
+
+
+def test_a_detour_needs_another_vehicle_near_and_room_in_the_environment() -> None:
+    env = EnvironmentBox(np.array([-20.0, -20.0, 0.0]), np.array([20.0, 20.0, 10.0]))
+    rule = StallRule(1.0, env)
+    here, goal = np.array([0.0, 0.0, 5.0]), np.array([10.0, 0.0, 5.0])
+    near, far = np.array([[1.2, 0.0, 5.0]]), np.array([[3.1, 0.0, 5.0]])
+    np.testing.assert_allclose(rule.detour(here, goal, near), [0.0, -1.25, 5.0])
+    assert rule.detour(here, goal, far) is None  # beyond 3 w
+    assert rule.detour(here, np.array([0.0, 0.0, 9.0]), near) is None  # no horizontal way
+    walled = StallRule(1.0, EnvironmentBox(np.array([-20.0, -1.0, 0.0]), np.array([20, 20, 10])))
+    assert walled.detour(here, goal, near) is None  # 1.25 m right is beyond the wall
+    mission = Mission(np.array([[0.0, 0, 5], [5, 0, 5], [10, 0, 5]]), 2.0, 0.5)
+    flown = detour_mission(mission, 1, here + np.array([1.0, 0, 0]), np.array([1.0, -1.25, 5.0]))
+    np.testing.assert_array_equal(flown.waypoints[2:], mission.waypoints[1:])
+    assert [original_target(1, k) for k in range(4)] == [1, 1, 1, 2]
 
 
 @pytest.mark.parametrize("n", [2, 8, pytest.param(16, marks=pytest.mark.slow)])

@@ -23,6 +23,7 @@ from waypoint_mpc.fleet.exchange import CommunicationSettings
 from waypoint_mpc.fleet.right_hand import RightHandRule, right_hand_routes
 from waypoint_mpc.fleet.runner import FleetResult, FleetVehicle, simulate_fleet
 from waypoint_mpc.fleet.split import FairSplit, delay_margin
+from waypoint_mpc.fleet.stall import StallRule
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.scenarios.fleet_section import FleetSpec
 from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
@@ -80,6 +81,7 @@ class FleetOutcome:
                 v.plan.via_points - p
                 for v, p in zip(self.vehicles, self.planned_via_points, strict=True)
             ),
+            "stall_detours": len(r.detours),
             "stop_reason": r.stop_reason,
         }
         moving = [v.summary.moving_obstacles for v in self.vehicles]
@@ -205,9 +207,20 @@ def run_fleet_scenario(scenario: Scenario, plans: list[FlightPlan] | None = None
         FleetVehicle(s.name, c, s.build_plant(), s.build_simulation_config())
         for s, c in zip(flown, controllers, strict=True)
     ]
+    stall = None
+    if many and spec.stall_rule:
+        stall = StallRule(
+            2.0 * split.half_width,
+            controllers[0].config.environment,
+            tuple(controllers[0].obstacles.obstacles),
+            min((p.clearance_m or 0.0) for p in plans),
+            after_s=spec.stall_after_s,
+        )
     started = time.perf_counter()
     moving = scenario.build_moving_obstacles()
-    result = simulate_fleet(vehicles, split, communication, scenario.simulation.max_time, moving)
+    result = simulate_fleet(
+        vehicles, split, communication, scenario.simulation.max_time, moving, stall
+    )
     wall = time.perf_counter() - started
     outcomes = []
     for s, p, c, r in zip(flown, plans, controllers, result.results, strict=True):

@@ -4,7 +4,8 @@
 the communication delay, time-shifted to the current stages. ``split``: the fair split of
 the separation between two vehicles' predicted plans, with the right-hand rule against
 deadlock, as per-stage translated shapes (``guidance.moving.StageObstacles``).
-``separation``: the fleet's distances measured on the dense paths, independently of the
+``stall``: the stall rule, a detour to the right for a vehicle standing next to another in
+flight. ``separation``: the fleet's distances measured on the dense paths, independently of the
 controllers. ``runner``: :func:`simulate_fleet` steps every vehicle's controller and plant on
 one clock, with the single-vehicle simulation's pieces.
 """

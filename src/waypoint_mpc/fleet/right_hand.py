@@ -138,7 +138,7 @@ def right_hand_routes(
             delta = rule.ring_factor * s * max(0.5, (cluster + 1) / (2.0 * math.pi))
             via = here + delta * right
             a, b = route[leg], route[leg + 1]
-            if not _usable(a, via, b, environment, obstacles, clearance, 0.5 * s):
+            if not usable_via_point(a, via, b, environment, obstacles, clearance, 0.5 * s):
                 continue
             grown = np.vstack([route[: leg + 1], via, route[leg + 1 :]])
             out[i] = (grown, leg + 1 if first_index is None else first_index)
@@ -148,7 +148,7 @@ def right_hand_routes(
     return out
 
 
-def _usable(
+def usable_via_point(
     a: FloatArray,
     via: FloatArray,
     b: FloatArray,

@@ -18,6 +18,7 @@ from the received plans and the controller step (``FleetResult.agent_step_times`
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -30,7 +31,8 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.fleet.exchange import CommunicationSettings, PlanExchange
 from waypoint_mpc.fleet.separation import SeparationReport, pairwise_separation
 from waypoint_mpc.fleet.split import FairSplit
-from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.fleet.stall import StallRule, detour_mission, original_target
+from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController
 from waypoint_mpc.guidance.moving import StageObstacles
 from waypoint_mpc.simulation import (
     ExitStatus,
@@ -75,6 +77,7 @@ class FleetResult:
         separation: the closest approaches on the dense paths (``separation``).
         separation_m: the separation ``s`` [m] the fleet flew with.
         stop_reason: why the fleet stopped, in words.
+        detours: each stall rule's detour taken: (vehicle index, time [s], point (3,) [m]).
     """
 
     names: tuple[str, ...]
@@ -84,6 +87,7 @@ class FleetResult:
     separation: SeparationReport
     separation_m: float
     stop_reason: str
+    detours: tuple[tuple[int, float, FloatArray], ...] = ()
 
     @property
     def completed(self) -> bool:
@@ -138,6 +142,12 @@ class _Flying:
     others: NDArray[np.int64]
     status: ExitStatus | None = None
     completed_at: float | None = None
+    controller: GuidanceController | None = None
+    """The controller flying now: the vehicle's own, or one along a stall detour."""
+    detour_base: int = -1
+    """With a detour: the vehicle's own waypoint the detour mission flies to (``stall``)."""
+    detours: int = 0
+    still_since: float | None = None
 
 
 def _start(vehicle: FleetVehicle, index: int, n: int, horizon: int) -> tuple[_Flying, int]:
@@ -155,6 +165,7 @@ def _start(vehicle: FleetVehicle, index: int, n: int, horizon: int) -> tuple[_Fl
         ),
         own=own,
         others=np.array([j for j in range(n) if j != index], dtype=np.int64),
+        controller=controller,
     )
     return flying, max_steps
 
@@ -185,13 +196,15 @@ def simulate_fleet(
     communication: CommunicationSettings | None = None,
     max_time: float | None = None,
     moving: Sequence[MovingObstacle] = (),
+    stall: StallRule | None = None,
 ) -> FleetResult:
     """Fly ``vehicles`` together (module docstring) until all complete, one fails, or the
     time limit: ``max_time`` [s], by default the longest of the vehicles' own limits.
     ``communication``: every controller period without delay by default. ``moving``: the
     world's moving obstacles (docs/moving.md), told to every controller each step as
     ``simulate`` tells them (their true pose and velocity, extrapolated at constant
-    velocity), before the other vehicles' cubes.
+    velocity), before the other vehicles' cubes. ``stall``: the stall rule (``fleet.stall``),
+    none by default.
 
     With one vehicle nothing is exchanged: it flies exactly as :func:`simulate` flies it.
     """
@@ -213,13 +226,14 @@ def simulate_fleet(
     stop_reason = "time limit reached before every vehicle completed"
     steps_flown = 0
     shapes = tuple(o.shape for o in moving)  # one tuple for the flight (the record stays)
+    detours: list[tuple[int, float, FloatArray]] = []
     for k in range(most):
         t = round(k * period, 12)
         received = exchange.received(k)
         now = stage_obstacles_at(moving, shapes, t, period, horizon) if moving else None
         for i, f in enumerate(fleet):
             started = time.perf_counter()
-            controller = f.vehicle.controller
+            controller = f.controller or f.vehicle.controller
             position, velocity = f.state.position, f.state.velocity
             if n > 1:
                 f.own[0] = position
@@ -235,7 +249,7 @@ def simulate_fleet(
             plans[i] = predicted
             f.own[1:-1] = predicted[1:]
             f.own[-1] = predicted[-1]
-            f.log.record_step(t, out)
+            f.log.record_step(t, out if f.detour_base < 0 else _as_planned(out, f.detour_base))
             start_speed = float(np.linalg.norm(f.state.velocity))
             segment = f.vehicle.plant.fly(f.state, out.command, t, period)
             f.state = segment.state
@@ -249,6 +263,8 @@ def simulate_fleet(
             if settled is ExitStatus.COMPLETED and f.completed_at is None:
                 f.completed_at = round(t + period, 12)
         exchange.broadcast(k, plans)
+        if stall is not None and n > 1:
+            detours.extend(_stall_detours(stall, fleet, round(t + period, 12)))
         steps_flown = k + 1
         failed = [f for f in fleet if f.status is not None]
         if failed:
@@ -276,4 +292,56 @@ def simulate_fleet(
         separation=report,
         separation_m=split.separation_m,
         stop_reason=stop_reason,
+        detours=tuple(detours),
     )
+
+
+def _as_planned(out: ControlOutput, base: int) -> ControlOutput:
+    """A detour mission's step seen in the vehicle's own mission's indices (the log counts
+    its own waypoints; ``stall.original_target``)."""
+    d = out.diagnostics
+    target = original_target(base, d.target)
+    return dataclasses.replace(out, diagnostics=dataclasses.replace(d, target=target))
+
+
+def _stall_detours(
+    rule: StallRule, fleet: list[_Flying], t: float
+) -> list[tuple[int, float, FloatArray]]:
+    """The stall rule at time ``t`` (``fleet.stall``): every vehicle stalled now takes its
+    detour (a controller along it, started from its state, input and plan kept as a fresh
+    flight keeps them: from the state, the last input); the detours taken."""
+    positions = np.array([f.state.position for f in fleet])
+    taken = []
+    for i, f in enumerate(fleet):
+        own = f.vehicle.controller
+        if f.completed_at is not None or f.detours >= rule.max_detours or own.mission.timed:
+            f.still_since = None
+            continue
+        if float(np.linalg.norm(f.state.velocity)) >= rule.speed_mps:
+            f.still_since = None
+            continue
+        if f.still_since is None:
+            f.still_since = t
+        if t - f.still_since < rule.after_s - 1e-9:
+            continue
+        current = f.controller or own
+        progress = current.progress
+        if progress.finished:
+            continue
+        target = (
+            progress.target
+            if f.detour_base < 0
+            else original_target(f.detour_base, progress.target)
+        )
+        goal = own.mission.waypoints[target]
+        via = rule.detour(positions[i], goal, np.delete(positions, i, axis=0))
+        if via is None:
+            continue
+        mission = detour_mission(own.mission, target, positions[i], via)
+        flying = GuidanceController(own.config, mission, own.obstacles.obstacles)
+        flying.reset(f.state.position, f.state.velocity, current.previous_input)
+        f.controller, f.detour_base = flying, target
+        f.detours += 1
+        f.still_since = None
+        taken.append((i, t, via))
+    return taken

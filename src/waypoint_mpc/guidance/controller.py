@@ -322,6 +322,10 @@ MAX_MEASURED_POSITION_M = 1e6
 MAX_MEASURED_SPEED_MPS = 1e3
 """[m/s] :meth:`GuidanceController.step` refuses a measured velocity beyond this on any axis."""
 
+MAX_STAGE_RECORDS = 32
+"""Stage-shape records a controller keeps (``_stage_record``): a fleet hands one tuple per
+neighbour count, at most ``max_moving_obstacles``-odd of them."""
+
 
 class GuidanceController:
     """The waypoint MPC with polytopic obstacle avoidance.
@@ -530,6 +534,9 @@ class GuidanceController:
         self._n_moving_perceived = 0
         self._no_moving = self._moving_arrays(())
         self._moving = self._no_moving
+        # Records of stage shapes seen before, by tuple identity (the tuple is held in
+        # its record, so the id stays its own): a fleet's neighbour count comes and goes.
+        self._moving_records: dict[int, _MovingBuffers] = {}
         self._avoiding_step = make_avoiding_step_arrays(
             self._settings,
             self._codes,
@@ -576,8 +583,10 @@ class GuidanceController:
         return buffers._replace(record=record)
 
     def _stage_record(self, stage: StageObstacles | None) -> Any:
-        """The moving record for this step's ``stage`` obstacles (rebuilt only when their
-        shapes change), its poses filled in; the empty one for none."""
+        """The moving record for this step's ``stage`` obstacles (built once per shapes
+        tuple, up to ``MAX_STAGE_RECORDS`` kept), its poses filled in; the empty one for
+        none. The kernel writes a record's perception buffers before it reads them, so a
+        kept record steps exactly as a new one."""
         if stage is None or not len(stage):
             self._moving = self._no_moving
             return self._no_moving.record
@@ -588,7 +597,12 @@ class GuidanceController:
                 f"must cover the horizon: N = {self._N} stages",
             )
         if stage.shapes is not self._moving.shapes:
-            self._moving = self._moving_arrays(stage.shapes)
+            held = self._moving_records.get(id(stage.shapes))
+            if held is None or held.shapes is not stage.shapes:
+                if len(self._moving_records) >= MAX_STAGE_RECORDS:
+                    self._moving_records.clear()  # a caller making new tuples every step
+                held = self._moving_records[id(stage.shapes)] = self._moving_arrays(stage.shapes)
+            self._moving = held
         poses = self._moving.poses
         assert stage.current is not None
         poses[:, 0] = stage.current

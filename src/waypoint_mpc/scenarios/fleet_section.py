@@ -64,6 +64,13 @@ class FleetSpec(StrictModel):
     right_hand_ring: Annotated[float, number_range(ge=1.0, le=20.0)] = 2.5
     """The right-hand rule's ring: the via-points of m + 1 vehicles meeting at one place
     lie this many separations apart per vehicle around it (docs/fleet.md §4)."""
+    stall_rule: bool = True
+    """In flight, a vehicle standing still for ``stall_after_s`` next to another takes a
+    detour to its right (docs/fleet.md §4, ``fleet.stall``); false: never."""
+    stall_after_s: Annotated[float, number_range(ge=1.0, le=3600.0)] = 20.0
+    """[s] how long a vehicle stands still (below 0.1 m/s) next to another before the stall
+    rule acts: longer than the waits of a fleet that resolves by itself (the 64-agent swap
+    stands up to 12.6 s; docs/fleet.md §4)."""
     max_neighbours: Annotated[int, Field(ge=1, le=64)] = 8
     """The nearest other vehicles each controller gives separating rows (2 N rows each)."""
 
