@@ -22,7 +22,7 @@ from waypoint_mpc.guidance.constraints import ThrustBox
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.moving import stage_halfspaces
 from waypoint_mpc.scenarios import ScenarioError, load_scenario, scenario_from_dict
-from waypoint_mpc.scenarios.fleet_generators import swap_scenario
+from waypoint_mpc.scenarios.fleet_generators import corridor_scenario, swap_scenario
 from waypoint_mpc.world.environment import EnvironmentBox
 
 # --- the exchange -----------------------------------------------------------------------
@@ -295,6 +295,20 @@ def test_a_fleet_section_without_vehicles_is_refused() -> None:
 
 
 # --- the command line ---------------------------------------------------------------------
+
+
+def test_the_corridor_flows_keep_right_in_order_and_all_complete() -> None:
+    data = corridor_scenario(8)
+    starts = np.array([v["mission"]["waypoints"][0] for v in data["vehicles"]])
+    goals = np.array([v["mission"]["waypoints"][1] for v in data["vehicles"]])
+    east = goals[:, 0] > starts[:, 0]
+    assert east.sum() == 4 and np.all(starts[east, 1] < 0) and np.all(starts[~east, 1] > 0)
+    np.testing.assert_array_equal(starts[:, 1:], goals[:, 1:])  # along its lane
+    for flow in (east, ~east):  # one shift for the whole block: its order is kept
+        assert len(set(np.round(goals[flow, 0] - starts[flow, 0], 9))) == 1
+    outcome = run_fleet_scenario(scenario_from_dict(data))
+    assert outcome.result.completed, outcome.result.stop_reason
+    assert _min_distance(outcome) >= 1.0
 
 
 def test_generate_writes_a_swap_that_loads_and_refuses_a_circle_too_small(tmp_path: object) -> None:

@@ -114,12 +114,57 @@ def corridor_scenario(
     speed: float = 2.0,
     separation: float = DEFAULT_SEPARATION_M,
     plant: str = "point-mass",
+    keep_right: bool = True,
 ) -> dict[str, Any]:
     """Opposite flows in a corridor: ``agents`` vehicles in two groups at the ends of a
-    corridor ``length`` x ``width`` [m] (its walls the environment's), staggered across
-    its width, each group flying to the other end at ``speed`` [m/s]."""
+    corridor ``length`` x ``width`` [m] (its walls the environment's), each group flying to
+    the other end at ``speed`` [m/s] (docs/fleet.md §6).
+
+    ``keep_right`` (the lane rule): each flow keeps to the half on its right, in lanes
+    ``1.4 s`` apart from ``s`` off the centre line (opposite lanes ``2 s`` apart) to ``0.6 s``
+    from the walls, in rows ``1.5 s`` apart, and the whole block moves along the corridor,
+    keeping its order: no vehicle's goal lies ahead of another of its flow on its lane.
+    ``False``: the hard case, both flows staggered across the whole width, each vehicle's
+    goal its start mirrored across the middle (the front of a flow ends behind its back).
+    With the lane rule the right-hand rule is off (the scenario's ``fleet.right_hand_rule``)."""
     if agents < 2:
         raise ConfigError("--agents", agents, "the flows need at least 2 agents")
+    if not keep_right:
+        return _mixed_corridor(agents, length, width, altitude, speed, separation, plant)
+    s = separation
+    lanes = max(1, int((0.5 * width - 0.6 * s - s) // (1.4 * s)) + 1)
+    rows = -(-((agents + 1) // 2) // lanes)  # the larger flow's rows
+    shift = length - 1.5 * s * (rows - 1)
+    if shift < 3.0 * s:
+        raise ConfigError(
+            "--agents", agents, f"{rows} rows of {lanes} lanes do not fit a {length:g} m corridor"
+        )
+    starts, goals = [], []
+    for i in range(agents):
+        side, k = i % 2, i // 2  # side 0 flies +x and keeps to y < 0 (its right), 1 the reverse
+        lane, row = k % lanes, k // lanes
+        sign = -1.0 if side == 0 else 1.0
+        start = np.array([sign * (0.5 * length - 1.5 * s * row), sign * (s + 1.4 * s * lane), 0.0])
+        start[2] = altitude
+        starts.append(start)
+        goals.append(start - np.array([sign * shift, 0.0, 0.0]))
+    data = _corridor(agents, starts, goals, length, width, altitude, speed, s, plant, "keep right")
+    # The lanes keep the flows apart; the right-hand rule would count two lanes of one flow
+    # (1.4 s apart, never meeting) as a conflict and turn vehicles into the next lane.
+    data["fleet"]["right_hand_rule"] = False
+    return data
+
+
+def _mixed_corridor(
+    agents: int,
+    length: float,
+    width: float,
+    altitude: float,
+    speed: float,
+    separation: float,
+    plant: str,
+) -> dict[str, Any]:
+    """The corridor without the lane rule (``corridor_scenario``'s ``keep_right=False``)."""
     lanes = max(1, int((width - 2.0) // (1.5 * separation)) + 1)
     starts, goals = [], []
     for i in range(agents):
@@ -130,6 +175,23 @@ def corridor_scenario(
         start = np.array([-x if side == 0 else x, y, altitude])
         starts.append(start)
         goals.append(start * np.array([-1.0, 1.0, 1.0]))
+    return _corridor(
+        agents, starts, goals, length, width, altitude, speed, separation, plant, "mixed"
+    )
+
+
+def _corridor(
+    agents: int,
+    starts: list[np.ndarray],
+    goals: list[np.ndarray],
+    length: float,
+    width: float,
+    altitude: float,
+    speed: float,
+    separation: float,
+    plant: str,
+    lanes: str,
+) -> dict[str, Any]:
     half = 0.5 * length + 2.0
     return _fleet_scenario(
         f"corridor-{agents}",
@@ -139,7 +201,7 @@ def corridor_scenario(
         speed,
         ([-half, -0.5 * width, 0.0], [half, 0.5 * width, altitude + 4.0]),
         separation,
-        f"opposite flows: {agents} agents in a corridor {length:g} m x {width:g} m",
+        f"opposite flows ({lanes}): {agents} agents in a corridor {length:g} m x {width:g} m",
     )
 
 
