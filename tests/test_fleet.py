@@ -192,6 +192,12 @@ def test_the_stall_rule_turns_two_deadlocked_vehicles_right_and_both_complete() 
     # The log counts the vehicles' own two waypoints, the detour not among them.
     assert [v.summary.waypoints_reached for v in outcome.vehicles] == [2, 2]
     assert outcome.summary()["fleet"]["stall_detours"] == 2
+    # Each step's CPU time is its own thread's: no more than the wall time around it, but
+    # for the kernel's CPU accounting (measured up to 17 us over), and most of it (a step
+    # preempted is one in twenty on a loaded machine, not half of them).
+    cpu, wall = r.agent_step_cpu_times, r.agent_step_times
+    assert cpu.shape == wall.shape and np.all(cpu > 0.0) and np.all(cpu <= wall + 1e-4)
+    assert np.median(cpu) >= 0.5 * np.median(wall)
 
 
 def test_a_detour_needs_another_vehicle_near_and_room_in_the_environment() -> None:

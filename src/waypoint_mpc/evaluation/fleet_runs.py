@@ -58,6 +58,7 @@ class FleetOutcome:
         """The fleet's ``summary.json`` (docs/fleet.md §5)."""
         r = self.result
         steps = r.agent_step_times * 1e6
+        cpu = r.agent_step_cpu_times * 1e6
         period = self.vehicles[0].scenario.controller.period
         fleet: dict[str, Any] = {
             "vehicles": len(r.names),
@@ -74,6 +75,8 @@ class FleetOutcome:
             "mission_time_s": r.mission_time_s,
             "agent_step_us_median": float(np.median(steps)) if steps.size else 0.0,
             "agent_step_us_p99": float(np.percentile(steps, 99)) if steps.size else 0.0,
+            "agent_step_cpu_us_median": float(np.median(cpu)) if cpu.size else 0.0,
+            "agent_step_cpu_us_p99": float(np.percentile(cpu, 99)) if cpu.size else 0.0,
             "communication_period_s": self.communication.period_steps * period,
             "communication_delay_s": self.communication.delay_steps * period,
             "delay_margin_m": self.split.delay_margin_m,

@@ -13,12 +13,14 @@ diverges or leaves the environment (that vehicle's exit status says which; the o
 theirs: completed, or the time limit).
 
 A vehicle's *step time* here is its whole work of one period: building its stage obstacles
-from the received plans and the controller step (``FleetResult.agent_step_times``).
+from the received plans and the controller step (``FleetResult.agent_step_times``, wall
+time; ``agent_step_cpu_times`` the thread's CPU time).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -78,6 +80,9 @@ class FleetResult:
         separation_m: the separation ``s`` [m] the fleet flew with.
         stop_reason: why the fleet stopped, in words.
         detours: each stall rule's detour taken: (vehicle index, time [s], point (3,) [m]).
+        agent_step_cpu_times: ``(K, n)`` [s]: the same work in the thread's CPU time, which
+            a shared machine's scheduler does not lengthen (its wall time does: a step
+            preempted waits out another process's time slice, a few milliseconds).
     """
 
     names: tuple[str, ...]
@@ -88,6 +93,7 @@ class FleetResult:
     separation_m: float
     stop_reason: str
     detours: tuple[tuple[int, float, FloatArray], ...] = ()
+    agent_step_cpu_times: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def completed(self) -> bool:
@@ -183,7 +189,7 @@ def _stage_obstacles(
         return split.stage_obstacles(f.own, received, f.others, reach)[0]
     poses, kept = split.neighbour_poses(f.own, received, f.others, reach)
     assert moving.current is not None
-    return StageObstacles(
+    return StageObstacles.unchecked(
         split.shapes_after(moving.shapes, len(kept)),
         np.concatenate([moving.offsets, poses[:, 1:]]),
         np.concatenate([moving.current, poses[:, 0]]),
@@ -223,6 +229,7 @@ def simulate_fleet(
     exchange = PlanExchange(communication, [f.state.position for f in fleet], horizon)
     plans = np.zeros((n, horizon, 3))
     step_times = np.zeros((most, n))
+    cpu_times = np.zeros((most, n))
     stop_reason = "time limit reached before every vehicle completed"
     steps_flown = 0
     shapes = tuple(o.shape for o in moving)  # one tuple for the flight (the record stays)
@@ -232,7 +239,7 @@ def simulate_fleet(
         received = exchange.received(k)
         now = stage_obstacles_at(moving, shapes, t, period, horizon) if moving else None
         for i, f in enumerate(fleet):
-            started = time.perf_counter()
+            started, started_cpu = time.perf_counter(), time.thread_time()
             controller = f.controller or f.vehicle.controller
             position, velocity = f.state.position, f.state.velocity
             if n > 1:
@@ -245,6 +252,7 @@ def simulate_fleet(
             else:
                 out = controller.step(position, velocity)
             step_times[k, i] = time.perf_counter() - started
+            cpu_times[k, i] = time.thread_time() - started_cpu
             predicted = out.diagnostics.predicted
             plans[i] = predicted
             f.own[1:-1] = predicted[1:]
@@ -289,6 +297,7 @@ def simulate_fleet(
         results=tuple(results),
         completion_times=tuple(f.completed_at for f in fleet),
         agent_step_times=step_times[:steps_flown],
+        agent_step_cpu_times=cpu_times[:steps_flown],
         separation=report,
         separation_m=split.separation_m,
         stop_reason=stop_reason,
@@ -317,7 +326,7 @@ def _stall_detours(
         if f.completed_at is not None or f.detours >= rule.max_detours or own.mission.timed:
             f.still_since = None
             continue
-        if float(np.linalg.norm(f.state.velocity)) >= rule.speed_mps:
+        if math.hypot(*f.state.velocity) >= rule.speed_mps:
             f.still_since = None
             continue
         if f.still_since is None:

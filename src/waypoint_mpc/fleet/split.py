@@ -118,7 +118,8 @@ class FairSplit:
             reach: the controller's perception radius ``beta`` [m].
         """
         poses, kept = self.neighbour_poses(own, received, others, reach)
-        return StageObstacles(self._shapes(len(kept)), poses[:, 1:], poses[:, 0]), kept
+        shapes = self._shapes(len(kept))
+        return StageObstacles.unchecked(shapes, poses[:, 1:], poses[:, 0]), kept
 
     def neighbour_poses(
         self, own: FloatArray, received: FloatArray, others: NDArray[np.int64], reach: float

@@ -147,6 +147,21 @@ class StageObstacles:
         object.__setattr__(self, "offsets", _read_only(offsets))
         object.__setattr__(self, "current", _read_only(current))
 
+    @classmethod
+    def unchecked(
+        cls, shapes: tuple[Polytope, ...], offsets: FloatArray, current: FloatArray
+    ) -> StageObstacles:
+        """Stage obstacles from arrays their caller computed itself, as they are: ``offsets``
+        ``(n, N, 3)`` and ``current`` ``(n, 3)`` float64, finite, one row per shape; no
+        checks and no copies (a fleet builds them for every vehicle every period: the
+        checks cost about a quarter of its step). The arrays must stay as they are while a
+        controller steps with them."""
+        out = object.__new__(cls)
+        object.__setattr__(out, "shapes", shapes)
+        object.__setattr__(out, "offsets", offsets)
+        object.__setattr__(out, "current", current)
+        return out
+
     def __len__(self) -> int:
         return len(self.shapes)
 
