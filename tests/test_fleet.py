@@ -293,6 +293,19 @@ def test_vehicles_starting_closer_than_the_separation_are_refused() -> None:
     assert codes == {"vehicles-too-close"}
 
 
+@pytest.mark.parametrize(
+    ("after", "reason"),
+    [(0.5, "greater than or equal to 1"), (7200.0, "less than or equal to 3600")],
+)
+def test_a_stall_time_out_of_range_is_refused_naming_the_field(after: float, reason: str) -> None:
+    data = swap_scenario(2)
+    data["fleet"]["stall_after_s"] = after
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data)
+    assert info.value.problems[0][:2] == ("fleet.stall_after_s", after)
+    assert reason in info.value.problems[0][2]
+
+
 def test_a_fleet_section_without_vehicles_is_refused() -> None:
     data = load_scenario("thesis-a1").model_dump(mode="json")
     data["fleet"] = {"separation_m": 1.0}
@@ -478,3 +491,28 @@ def test_the_fleet_page_outlines_the_moving_obstacle_in_every_frame(moving_fleet
         xyz = xyz[~np.isnan(xyz).any(axis=1)]
         np.testing.assert_allclose(xyz.min(axis=0), centre - 0.5, atol=1e-9)
         np.testing.assert_allclose(xyz.max(axis=0), centre + 0.5, atol=1e-9)
+
+
+def test_the_shipped_obstacle_speed_sweep_pairs_its_speeds_on_generated_fleets() -> None:
+    from importlib import resources
+
+    import yaml
+
+    from waypoint_mpc.experiments.sweeps.plan import load_plan
+    from waypoint_mpc.scenarios.fleet_generators import random_fleet_scenario
+
+    plan = load_plan("moving-speed", check=False)
+    assert len(plan.runs) == 4 * 25 + 12  # the single part's grid x repeats, 12 fleets
+    single = [r for r in plan.runs if r.part == "single"]
+    assert len({r.seed for r in single}) == 25  # paired: one world per repeat at every speed
+    # Each fleet base is what `generate random --agents 8 --moving 8 --seed S
+    # --moving-speed F` writes, and the speeds differ only along the same paths.
+    folder = resources.files("waypoint_mpc.experiments") / "specs" / "fleet"
+    shipped = yaml.safe_load((folder / "random-8-seed1-v1.5.yaml").read_text())
+    assert shipped == yaml.safe_load(
+        yaml.safe_dump(random_fleet_scenario(8, seed=1, moving=8, moving_speed=1.5))
+    )
+    slow = yaml.safe_load((folder / "random-8-seed1-v0.25.yaml").read_text())
+    assert [o.get("orbit", {}).get("radius") for o in slow["moving_obstacles"]] == [
+        o.get("orbit", {}).get("radius") for o in shipped["moving_obstacles"]
+    ]
