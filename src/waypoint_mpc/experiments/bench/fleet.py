@@ -6,8 +6,9 @@ Keys, each a mapping from N to its figure: ``fleet_success_rate`` (the share of 
 scenarios flown collision-free with every vehicle completed), ``fleet_min_separation_m``
 (the least separation over the three, on the dense paths), ``fleet_agent_step_us_median``
 (the per-agent step median of the swap: building the stage obstacles from the received
-plans and the controller step), ``fleet_swap_mission_time_s``, ``fleet_swap_completed``,
-``fleet_swap_collision_free``.
+plans and the controller step), ``fleet_agent_step_cpu_us_median`` and ``_p99`` (the same
+in the thread's CPU time, which a shared machine's preemption does not lengthen),
+``fleet_swap_mission_time_s``, ``fleet_swap_completed``, ``fleet_swap_collision_free``.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ def fleet_benchmarks(sizes: tuple[int, ...] = SIZES) -> dict[str, Any]:
     success: dict[str, float] = {}
     separation: dict[str, float | None] = {}
     step: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    cpu_p99: dict[str, float] = {}
     swap_time: dict[str, float | None] = {}
     swap_completed: dict[str, bool] = {}
     swap_clean: dict[str, bool] = {}
@@ -49,6 +52,8 @@ def fleet_benchmarks(sizes: tuple[int, ...] = SIZES) -> dict[str, Any]:
         separation[key] = min(o.result.separation.min_separation_m for o in outcomes)
         swap = outcomes[0].summary()["fleet"]
         step[key] = swap["agent_step_us_median"]
+        cpu[key] = swap["agent_step_cpu_us_median"]
+        cpu_p99[key] = swap["agent_step_cpu_us_p99"]
         swap_time[key] = swap["mission_time_s"]
         swap_completed[key] = swap["completed"]
         swap_clean[key] = swap["collision_free"]
@@ -56,6 +61,8 @@ def fleet_benchmarks(sizes: tuple[int, ...] = SIZES) -> dict[str, Any]:
         "fleet_success_rate": success,
         "fleet_min_separation_m": separation,
         "fleet_agent_step_us_median": step,
+        "fleet_agent_step_cpu_us_median": cpu,
+        "fleet_agent_step_cpu_us_p99": cpu_p99,
         "fleet_swap_mission_time_s": swap_time,
         "fleet_swap_completed": swap_completed,
         "fleet_swap_collision_free": swap_clean,
