@@ -328,6 +328,11 @@ def test_the_corridor_flows_keep_right_in_order_and_all_complete() -> None:
     outcome = run_fleet_scenario(scenario_from_dict(data))
     assert outcome.result.completed, outcome.result.stop_reason
     assert _min_distance(outcome) >= 1.0
+    # 100 a flow in 2 lanes: 50 rows 1.5 m apart leave no room to move along 30 m.
+    with pytest.raises(ConfigError) as info:
+        corridor_scenario(200)
+    assert (info.value.field, info.value.value) == ("--agents", 200)
+    assert "50 rows of 2 lanes do not fit a 30 m corridor" in str(info.value)
 
 
 def test_generate_writes_a_swap_that_loads_and_refuses_a_circle_too_small(tmp_path: object) -> None:

@@ -129,9 +129,31 @@ def corridor_scenario(
     With the lane rule the right-hand rule is off (the scenario's ``fleet.right_hand_rule``)."""
     if agents < 2:
         raise ConfigError("--agents", agents, "the flows need at least 2 agents")
-    if not keep_right:
-        return _mixed_corridor(agents, length, width, altitude, speed, separation, plant)
-    s = separation
+    ends = _kept_right if keep_right else _mixed
+    starts, goals = ends(agents, length, width, altitude, separation)
+    half = 0.5 * length + 2.0
+    data = _fleet_scenario(
+        f"corridor-{agents}",
+        plant,
+        starts,
+        goals,
+        speed,
+        ([-half, -0.5 * width, 0.0], [half, 0.5 * width, altitude + 4.0]),
+        separation,
+        f"opposite flows ({'keep right' if keep_right else 'mixed'}): {agents} agents in a "
+        f"corridor {length:g} m x {width:g} m",
+    )
+    if keep_right:
+        # The lanes keep the flows apart; the right-hand rule would count two lanes of one
+        # flow (1.4 s apart, never meeting) as a conflict and turn vehicles into the next.
+        data["fleet"]["right_hand_rule"] = False
+    return data
+
+
+def _kept_right(
+    agents: int, length: float, width: float, altitude: float, s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The corridor's starts and goals (agents, 3) under the lane rule (``corridor_scenario``)."""
     lanes = max(1, int((0.5 * width - 0.6 * s - s) // (1.4 * s)) + 1)
     rows = -(-((agents + 1) // 2) // lanes)  # the larger flow's rows
     shift = length - 1.5 * s * (rows - 1)
@@ -139,32 +161,26 @@ def corridor_scenario(
         raise ConfigError(
             "--agents", agents, f"{rows} rows of {lanes} lanes do not fit a {length:g} m corridor"
         )
-    starts, goals = [], []
-    for i in range(agents):
-        side, k = i % 2, i // 2  # side 0 flies +x and keeps to y < 0 (its right), 1 the reverse
-        lane, row = k % lanes, k // lanes
-        sign = -1.0 if side == 0 else 1.0
-        start = np.array([sign * (0.5 * length - 1.5 * s * row), sign * (s + 1.4 * s * lane), 0.0])
-        start[2] = altitude
-        starts.append(start)
-        goals.append(start - np.array([sign * shift, 0.0, 0.0]))
-    data = _corridor(agents, starts, goals, length, width, altitude, speed, s, plant, "keep right")
-    # The lanes keep the flows apart; the right-hand rule would count two lanes of one flow
-    # (1.4 s apart, never meeting) as a conflict and turn vehicles into the next lane.
-    data["fleet"]["right_hand_rule"] = False
-    return data
+    i = np.arange(agents)
+    k = i // 2
+    sign = np.where(i % 2 == 0, -1.0, 1.0)  # even: flies +x, keeps to y < 0 (its right)
+    lane, row = k % lanes, k // lanes
+    starts = np.stack(
+        [
+            sign * (0.5 * length - 1.5 * s * row),
+            sign * (s + 1.4 * s * lane),
+            np.full(agents, altitude),
+        ],
+        axis=1,
+    )
+    goals = starts - np.stack([sign * shift, np.zeros(agents), np.zeros(agents)], axis=1)
+    return starts, goals
 
 
-def _mixed_corridor(
-    agents: int,
-    length: float,
-    width: float,
-    altitude: float,
-    speed: float,
-    separation: float,
-    plant: str,
-) -> dict[str, Any]:
-    """The corridor without the lane rule (``corridor_scenario``'s ``keep_right=False``)."""
+def _mixed(
+    agents: int, length: float, width: float, altitude: float, separation: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The corridor's starts and goals without the lane rule (``keep_right=False``)."""
     lanes = max(1, int((width - 2.0) // (1.5 * separation)) + 1)
     starts, goals = [], []
     for i in range(agents):
@@ -175,34 +191,7 @@ def _mixed_corridor(
         start = np.array([-x if side == 0 else x, y, altitude])
         starts.append(start)
         goals.append(start * np.array([-1.0, 1.0, 1.0]))
-    return _corridor(
-        agents, starts, goals, length, width, altitude, speed, separation, plant, "mixed"
-    )
-
-
-def _corridor(
-    agents: int,
-    starts: list[np.ndarray],
-    goals: list[np.ndarray],
-    length: float,
-    width: float,
-    altitude: float,
-    speed: float,
-    separation: float,
-    plant: str,
-    lanes: str,
-) -> dict[str, Any]:
-    half = 0.5 * length + 2.0
-    return _fleet_scenario(
-        f"corridor-{agents}",
-        plant,
-        np.array(starts),
-        np.array(goals),
-        speed,
-        ([-half, -0.5 * width, 0.0], [half, 0.5 * width, altitude + 4.0]),
-        separation,
-        f"opposite flows ({lanes}): {agents} agents in a corridor {length:g} m x {width:g} m",
-    )
+    return np.array(starts), np.array(goals)
 
 
 def crossing_scenario(
