@@ -317,9 +317,10 @@ def _stall_detours(
     rule: StallRule, fleet: list[_Flying], t: float
 ) -> list[tuple[int, float, FloatArray]]:
     """The stall rule at time ``t`` (``fleet.stall``): every vehicle stalled now takes its
-    detour (a controller along it, started from its state, input and plan kept as a fresh
-    flight keeps them: from the state, the last input); the detours taken."""
-    positions = np.array([f.state.position for f in fleet])
+    detour, a new controller along the detour mission reset to the vehicle's state and last
+    input (its first step plans afresh, as a flight's first step does); the detours taken.
+    A stalled vehicle whose detour is refused tries again after another ``after_s``."""
+    positions: FloatArray | None = None
     taken = []
     for i, f in enumerate(fleet):
         own = f.vehicle.controller
@@ -343,8 +344,11 @@ def _stall_detours(
             else original_target(f.detour_base, progress.target)
         )
         goal = own.mission.waypoints[target]
+        if positions is None:  # only once someone has stood long enough
+            positions = np.array([g.state.position for g in fleet])
         via = rule.detour(positions[i], goal, np.delete(positions, i, axis=0))
         if via is None:
+            f.still_since = t
             continue
         mission = detour_mission(own.mission, target, positions[i], via)
         flying = GuidanceController(own.config, mission, own.obstacles.obstacles)

@@ -19,7 +19,8 @@ symmetric (the mirror image of a right turn is a right turn), so they pass each 
 stalled behind a vehicle that has completed goes round it alone. A detour is taken only
 where it lies inside the environment (``s / 2`` from its walls) and both new legs keep
 ``clearance_m`` from every static obstacle (as the right-hand rule's via-points); a vehicle
-takes at most ``max_detours``, and the count of standing time starts afresh after each.
+takes at most ``max_detours``, and the count of standing time starts afresh after each
+(and after a detour refused).
 Missions with holds or leg speeds (timed missions) are left alone.
 """
 
