@@ -140,6 +140,7 @@ def _map_report(mapper: OnlineMapper, result: SimulationResult, wall: float) -> 
     """``summary.json``'s ``map``: the mapper's report, the controller's CPU per flight
     second, and sensing and mapping's share of the closed loop's wall time (controller,
     plant, logs, sensing, mapping) ``wall`` [s]."""
+    mapper.finish(result.duration)
     report = mapper.report().to_dict()
     controller_s = float(np.sum(result.step_times))
     sensing_mapping_s = mapper.sensing_s + mapper.mapping_s + mapper.rebuild_s

@@ -38,6 +38,10 @@ DEFAULT_RESOLUTION_M = 0.5
 PIECE_TOLERANCE_M = 1e-9
 """[m] a beam's last piece shorter than this (it ends on a voxel plane) enters no voxel."""
 
+BLOCK_VOXELS = 32
+"""The box merge works block by block, this many voxels a side (16 m at 0.5 m): an update
+re-merges the blocks it touched; a wall longer than a block is one box a block."""
+
 MAX_VOXELS = 1 << 25
 """The map's voxels are at most this many (32 Mi, one byte each): a larger environment box
 doubles the voxel edge until it fits (the summary reports the edge used)."""
@@ -118,6 +122,31 @@ def trace_ray(
 
 
 @compiled
+def _end_voxel(
+    origin: np.ndarray,
+    d: np.ndarray,
+    length: float,
+    lower: np.ndarray,
+    resolution: float,
+    dims: np.ndarray,
+) -> int:
+    """The voxel where the segment ``origin + t d``, ``0 <= t < length``, ends inside the
+    grid (its last voxel, the grid's edge for one that leaves it), -1 if it misses the grid."""
+    upper = np.empty(3)
+    for a in range(3):
+        upper[a] = lower[a] + dims[a] * resolution
+    t0, t1 = _enter_box(origin, d, lower, upper, length)
+    if t0 >= t1:
+        return -1
+    t = max(t0, t1 - 0.5 * PIECE_TOLERANCE_M)
+    flat = 0
+    for a in range(3):
+        i = math.floor((origin[a] + t * d[a] - lower[a]) / resolution)
+        flat = flat * dims[a] + min(max(i, 0), dims[a] - 1)
+    return flat
+
+
+@compiled
 def integrate_beams(
     origin: np.ndarray,
     directions: np.ndarray,
@@ -126,14 +155,19 @@ def integrate_beams(
     lower: np.ndarray,
     resolution: float,
     dims: np.ndarray,
-    traced: np.ndarray,
     state: np.ndarray,
+    marks: np.ndarray,
     scratch: np.ndarray,
+    ends: np.ndarray,
+    occupied_out: np.ndarray,
 ) -> tuple[int, int]:
-    """Mark each beam's return's voxel occupied and, for the beams ``traced``, its crossed
-    voxels free (module docstring); returns (voxels newly occupied, voxels newly free)."""
+    """Mark each beam's return's voxel occupied and trace free space along one beam per
+    voxel where beams end, the first in beam order (``marks``: one byte a voxel, zero on
+    entry and on exit; ``ends`` scratch of one slot a beam). The voxels newly occupied go
+    to ``occupied_out`` (one slot a beam); returns (voxels newly occupied, newly free)."""
     new_occupied = 0
     new_free = 0
+    n_ends = 0
     for b in range(directions.shape[0]):
         d = directions[b]
         hit_voxel = -1
@@ -149,8 +183,13 @@ def integrate_beams(
             if inside:
                 hit_voxel = flat
         count = 0
-        if traced[b]:
-            count = trace_ray(origin, d, free_to[b], lower, resolution, dims, scratch)
+        if free_to[b] > 0.0:
+            end = _end_voxel(origin, d, free_to[b], lower, resolution, dims)
+            if end >= 0 and marks[end] == 0:
+                marks[end] = 1
+                ends[n_ends] = end
+                n_ends += 1
+                count = trace_ray(origin, d, free_to[b], lower, resolution, dims, scratch)
         for e in range(count):
             c = scratch[e]
             if c == hit_voxel:
@@ -162,58 +201,78 @@ def integrate_beams(
             if state[hit_voxel] == FREE:
                 new_free -= 1
             state[hit_voxel] = OCCUPIED
+            occupied_out[new_occupied] = hit_voxel
             new_occupied += 1
+    for e in range(n_ends):
+        marks[ends[e]] = 0
     return new_occupied, new_free
 
 
 @compiled
 def merge_occupied(state: np.ndarray, dims: np.ndarray) -> np.ndarray:
-    """Greedy boxes covering exactly the occupied voxels: from each uncovered occupied voxel
-    (in index order) grow along z, then y, then x while the whole face stays occupied and
-    uncovered. Returns (m, 6) ``[i0, j0, k0, i1, j1, k1]`` (inclusive voxel ranges)."""
+    """Greedy boxes covering exactly the occupied voxels of the whole grid
+    (:func:`merge_region`)."""
+    return merge_region(state, dims, 0, dims[0], 0, dims[1], 0, dims[2])
+
+
+@compiled
+def merge_region(
+    state: np.ndarray, dims: np.ndarray, i0: int, i1: int, j0: int, j1: int, k0: int, k1: int
+) -> np.ndarray:
+    """Greedy boxes covering exactly the occupied voxels of the region ``[i0, i1) x [j0, j1)
+    x [k0, k1)``: from each uncovered occupied voxel (in index order) grow along z, then y,
+    then x while the whole face stays occupied, uncovered and in the region. Returns (m, 6)
+    ``[i, j, k, i_last, j_last, k_last]`` (inclusive voxel ranges, grid indices)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     grid = state.reshape((nx, ny, nz))
-    used = np.zeros((nx, ny, nz), dtype=np.bool_)
+    used = np.zeros((i1 - i0, j1 - j0, k1 - k0), dtype=np.bool_)
     boxes = np.empty((16, 6), dtype=np.int64)
     m = 0
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if grid[i, j, k] != OCCUPIED or used[i, j, k]:
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            for k in range(k0, k1):
+                if grid[i, j, k] != OCCUPIED or used[i - i0, j - j0, k - k0]:
                     continue
-                k1 = k
-                while k1 + 1 < nz and grid[i, j, k1 + 1] == OCCUPIED and not used[i, j, k1 + 1]:
-                    k1 += 1
-                j1 = j
-                while j1 + 1 < ny:
+                ke = k
+                while (
+                    ke + 1 < k1
+                    and grid[i, j, ke + 1] == OCCUPIED
+                    and not used[i - i0, j - j0, ke + 1 - k0]
+                ):
+                    ke += 1
+                je = j
+                while je + 1 < j1:
                     ok = True
-                    for kk in range(k, k1 + 1):
-                        if grid[i, j1 + 1, kk] != OCCUPIED or used[i, j1 + 1, kk]:
+                    for kk in range(k, ke + 1):
+                        if grid[i, je + 1, kk] != OCCUPIED or used[i - i0, je + 1 - j0, kk - k0]:
                             ok = False
                             break
                     if not ok:
                         break
-                    j1 += 1
-                i1 = i
-                while i1 + 1 < nx:
+                    je += 1
+                ie = i
+                while ie + 1 < i1:
                     ok = True
-                    for jj in range(j, j1 + 1):
-                        for kk in range(k, k1 + 1):
-                            if grid[i1 + 1, jj, kk] != OCCUPIED or used[i1 + 1, jj, kk]:
+                    for jj in range(j, je + 1):
+                        for kk in range(k, ke + 1):
+                            if (
+                                grid[ie + 1, jj, kk] != OCCUPIED
+                                or used[ie + 1 - i0, jj - j0, kk - k0]
+                            ):
                                 ok = False
                                 break
                         if not ok:
                             break
                     if not ok:
                         break
-                    i1 += 1
-                used[i : i1 + 1, j : j1 + 1, k : k1 + 1] = True
+                    ie += 1
+                used[i - i0 : ie + 1 - i0, j - j0 : je + 1 - j0, k - k0 : ke + 1 - k0] = True
                 if m == boxes.shape[0]:
                     grown = np.empty((2 * m, 6), dtype=np.int64)
                     grown[:m] = boxes
                     boxes = grown
                 boxes[m, 0], boxes[m, 1], boxes[m, 2] = i, j, k
-                boxes[m, 3], boxes[m, 4], boxes[m, 5] = i1, j1, k1
+                boxes[m, 3], boxes[m, 4], boxes[m, 5] = ie, je, ke
                 m += 1
     return boxes[:m].copy()
 
@@ -229,7 +288,11 @@ class MapCounts:
 
 class VoxelMap:
     """The voxel map over ``environment`` at ``resolution`` [m] (coarsened to fit
-    :data:`MAX_VOXELS`); see the module docstring."""
+    :data:`MAX_VOXELS`); see the module docstring.
+
+    The boxes are merged block by block (:data:`BLOCK_VOXELS` voxels a side): a scan
+    re-merges only the blocks where voxels became occupied, so an update costs the region
+    it touched, not the grid (a box never crosses a block's side)."""
 
     def __init__(self, environment: EnvironmentBox, resolution: float = DEFAULT_RESOLUTION_M):
         self.lower = np.ascontiguousarray(environment.lower, dtype=float)
@@ -243,9 +306,17 @@ class VoxelMap:
         self.resolution = res
         self.dims = np.ascontiguousarray(dims)
         self.state = np.zeros(int(np.prod(dims)), dtype=np.int8)
-        self._scratch = np.empty(int(dims.sum()) + 8, dtype=np.int64)
+        self._marks = np.zeros(self.state.size, dtype=np.int8)
+        self.scratch = np.empty(int(dims.sum()) + 8, dtype=np.int64)
+        self._beam_buffers = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
+        self._blocks = -(-self.dims // BLOCK_VOXELS)
+        self._block_boxes: dict[int, IntArray] = {}
+        self._dirty: set[int] = set()
+        self._merged: tuple[FloatArray, FloatArray] | None = (np.zeros((0, 3)), np.zeros((0, 3)))
         self.n_occupied = 0
         self.n_free = 0
+        self.last_changed: FloatArray = np.zeros((0, 3))
+        """The centres [m] of the voxels the last scan made occupied."""
 
     def integrate(
         self, origin: FloatArray, directions: FloatArray, ranges: FloatArray, free_to: FloatArray
@@ -253,29 +324,54 @@ class VoxelMap:
         """Add one scan's beams; returns how many voxels became occupied.
 
         Every return marks its voxel occupied; free space is traced along one beam per
-        voxel where beams end (the first in beam order): beams that end in the same voxel
-        cross nearly the same voxels from the same origin, and a dense scan has many (a
-        VLP-16's 0.2 deg azimuths are 3.5 cm apart at 10 m). A voxel only the others
-        crossed stays unknown, so free space is never overstated."""
+        voxel where beams end (the first in beam order; a beam that leaves the grid ends
+        where it leaves): beams that end in the same voxel cross nearly the same voxels
+        from the same origin, and a dense scan has many (a VLP-16's 0.2 deg azimuths are
+        3.5 cm apart at 10 m). A voxel only the others crossed stays unknown, so free space
+        is never overstated."""
         o = np.ascontiguousarray(origin, dtype=float)
-        ends = self.voxel_of(o + free_to[:, None] * directions)
-        traced = np.zeros(ends.shape[0], dtype=np.bool_)
-        traced[np.unique(ends, return_index=True)[1]] = True
+        n = directions.shape[0]
+        if self._beam_buffers[0].shape[0] < n:
+            self._beam_buffers = (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+        ends, occupied_out = self._beam_buffers
         occupied, free = integrate_beams(
             o,
-            directions,
-            ranges,
-            free_to,
+            np.ascontiguousarray(directions, dtype=float),
+            np.ascontiguousarray(ranges, dtype=float),
+            np.ascontiguousarray(free_to, dtype=float),
             self.lower,
             self.resolution,
             self.dims,
-            traced,
             self.state,
-            self._scratch,
+            self._marks,
+            self.scratch,
+            ends,
+            occupied_out,
         )
         self.n_occupied += int(occupied)
         self.n_free += int(free)
+        self.last_changed = np.zeros((0, 3))
+        if occupied:
+            self._touch(occupied_out[:occupied])
+            self.last_changed = self.centres(occupied_out[:occupied])
         return int(occupied)
+
+    def centres(self, voxels: IntArray) -> FloatArray:
+        """The centres [m] (m, 3) of the voxels ``voxels`` (flat indices)."""
+        ny, nz = int(self.dims[1]), int(self.dims[2])
+        i, rest = np.divmod(np.asarray(voxels, dtype=np.int64), ny * nz)
+        j, k = np.divmod(rest, nz)
+        return self.lower + (np.stack([i, j, k], axis=1) + 0.5) * self.resolution
+
+    def _touch(self, voxels: IntArray) -> None:
+        """The blocks holding ``voxels`` (flat) need merging again."""
+        ny, nz = int(self.dims[1]), int(self.dims[2])
+        i, rest = np.divmod(voxels, ny * nz)
+        j, k = np.divmod(rest, nz)
+        _, by, bz = (int(b) for b in self._blocks)
+        block = ((i // BLOCK_VOXELS) * by + j // BLOCK_VOXELS) * bz + k // BLOCK_VOXELS
+        self._dirty.update(np.unique(block).tolist())
+        self._merged = None
 
     @property
     def counts(self) -> MapCounts:
@@ -291,11 +387,27 @@ class VoxelMap:
         return np.where(inside, flat, -1)
 
     def boxes(self) -> tuple[FloatArray, FloatArray]:
-        """The occupied voxels merged into boxes: corners [m] (m, 3) each."""
-        ranges = merge_occupied(self.state, self.dims)
-        lo = self.lower + ranges[:, :3] * self.resolution
-        hi = self.lower + (ranges[:, 3:] + 1) * self.resolution
-        return lo, hi
+        """The occupied voxels merged into boxes: corners [m] (m, 3) each, block by block
+        in block order."""
+        if self._merged is None:
+            _, by, bz = (int(b) for b in self._blocks)
+            for block in sorted(self._dirty):
+                bi, rest = divmod(block, by * bz)
+                bj, bk = divmod(rest, bz)
+                lo = np.array([bi, bj, bk]) * BLOCK_VOXELS
+                hi = np.minimum(lo + BLOCK_VOXELS, self.dims)
+                ranges = merge_region(
+                    self.state, self.dims, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+                )
+                if ranges.shape[0]:
+                    self._block_boxes[block] = ranges
+            self._dirty.clear()
+            parts = [self._block_boxes[b] for b in sorted(self._block_boxes)]
+            ranges = np.vstack(parts) if parts else np.zeros((0, 6), dtype=np.int64)
+            lo_m = self.lower + ranges[:, :3] * self.resolution
+            hi_m = self.lower + (ranges[:, 3:] + 1) * self.resolution
+            self._merged = (lo_m, hi_m)
+        return self._merged
 
     def obstacle_set(self, name_prefix: str = "map") -> ObstacleSet:
         lo, hi = self.boxes()

@@ -15,12 +15,13 @@ import enum
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.mapping.frontier import Frontier, measure_frontier, stopping_distance
 from waypoint_mpc.mapping.occupancy import VoxelMap
 from waypoint_mpc.mapping.range_sensors import RangeSensor, RangeSensorModel, Scan
 from waypoint_mpc.world.obstacle_set import ObstacleSet
@@ -42,9 +43,28 @@ class MapMode(enum.Enum):
 
 class UnknownSpace(enum.Enum):
     """How the controller treats space no beam has crossed: ``free`` (optimistic: only what
-    was seen, and the user's known obstacles, are avoided)."""
+    was seen, and the user's known obstacles, are avoided) or ``occupied_beyond_range``
+    (the braking rule, :mod:`waypoint_mpc.mapping.frontier`: never farther into unknown
+    space than the vehicle can stop inside known-free space)."""
 
     FREE = "free"
+    OCCUPIED_BEYOND_RANGE = "occupied_beyond_range"
+
+
+DEFAULT_MAP_RATE_HZ = 5.0
+"""[Hz] the map's scans per second by default (at most the sensor's; docs/unknown.md §5)."""
+
+DEFAULT_ANGULAR_STEP_DEG = 1.0
+"""[deg] the map's scan has at most one beam per this angle on each axis by default: at
+the default 0.5 m voxel, beams 1 deg apart are one voxel apart at 29 m (docs/unknown.md §5)."""
+
+FREE_TRACE_RANGE_M = 30.0
+"""[m] free space is traced along a beam this far at most (a return farther still marks its
+voxel occupied): the braking rule looks ahead twice the stopping distance, 30 m is that
+from 10 m/s at 4 m/s^2, and a voxel walk costs its length (docs/unknown.md §5)."""
+
+LOGGED_POINTS_PER_SCAN = 500
+"""The returns kept for the report's picture from each scan (evenly thinned)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +86,12 @@ class MapReport:
     mapping_s: float
     rebuild_s: float
     flight_s: float
+    scan_rate_hz: float = 0.0
+    beams_per_scan: int = 0
+    braking_for_unknown_s: float = 0.0
+    frontier_updates: int = 0
+    replans: tuple[dict[str, Any], ...] = ()
+    replanning_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         per = 1.0 / self.flight_s if self.flight_s > 0 else math.nan
@@ -74,6 +100,8 @@ class MapReport:
             "unknown_space": self.unknown_space,
             "sensor": self.sensor,
             "resolution_m": self.resolution_m,
+            "scan_rate_hz": self.scan_rate_hz,
+            "beams_per_scan": self.beams_per_scan,
             "scans": self.scans,
             "rays_cast": self.rays_cast,
             "hits": self.hits,
@@ -81,9 +109,34 @@ class MapReport:
             "free_voxels": self.free_voxels,
             "boxes": self.boxes,
             "map_updates": self.map_updates,
+            "braking_for_unknown_s": self.braking_for_unknown_s,
+            "frontier_updates": self.frontier_updates,
+            "replans": [dict(r) for r in self.replans],
             "sensing_cpu_s_per_flight_s": self.sensing_s * per,
             "mapping_cpu_s_per_flight_s": (self.mapping_s + self.rebuild_s) * per,
+            "replanning_cpu_s_per_flight_s": self.replanning_s * per,
         }
+
+
+class Replanner(Protocol):
+    """Replans the route when the map changed near it (``mapping.replanning``)."""
+
+    replanning_s: float
+
+    def consider(
+        self,
+        t: float,
+        position: FloatArray,
+        obstacles: ObstacleSet,
+        changed: FloatArray,
+        controller: GuidanceController,
+    ) -> bool:
+        """At ``t`` with the controller flying ``obstacles``: replan if the voxels that
+        became occupied (their centres ``changed``, (m, 3)) lie near the route; True when
+        the route changed."""
+        ...
+
+    def records(self) -> tuple[dict[str, Any], ...]: ...
 
 
 class OnlineMapper:
@@ -95,7 +148,12 @@ class OnlineMapper:
         model: the range sensor.
         voxel_map: the map to fill.
         seed: the range noise's seed.
-        mode, unknown_space, sensor_name: for the report.
+        mode, unknown_space, sensor_name: for the report (``unknown_space`` also switches
+            the braking rule on).
+        scan_rate_hz: the map's scans per second (at most the sensor's rate).
+        angular_step_deg: the map's scan has at most one beam per this angle on each axis
+            (:meth:`RangeSensorModel.thinned`); 0: every beam of the sensor.
+        replanner: replans the route when the map changes near it; None: never.
     """
 
     def __init__(
@@ -108,14 +166,20 @@ class OnlineMapper:
         mode: MapMode,
         unknown_space: UnknownSpace = UnknownSpace.FREE,
         sensor_name: str = "custom",
+        scan_rate_hz: float | None = None,
+        angular_step_deg: float = 0.0,
+        replanner: Replanner | None = None,
     ) -> None:
         self.known = known
-        self.sensor = RangeSensor(model, RayCaster(world), seed)
+        scanned = model.thinned(angular_step_deg) if angular_step_deg > 0 else model
+        self.sensor = RangeSensor(scanned, RayCaster(world), seed)
         self.map = voxel_map
         self.mode = mode
         self.unknown_space = unknown_space
         self.sensor_name = sensor_name
-        self.period = 1.0 / model.rate_hz
+        self.rate_hz = min(model.rate_hz, scan_rate_hz or model.rate_hz)
+        self.period = 1.0 / self.rate_hz
+        self.replanner = replanner
         self._next_scan = 0.0
         self._yaw = 0.0
         self.scans = 0
@@ -127,14 +191,23 @@ class OnlineMapper:
         self.mapping_s = 0.0
         self.rebuild_s = 0.0
         self.flight_s = 0.0
+        self.braking_for_unknown_s = 0.0
+        self.frontier_updates = 0
+        self._frontiers: list[Frontier] = []
+        self._limited_since: float | None = None
         self._points: list[FloatArray] = []
+        self._boxes = ObstacleSet.empty()
+        self._pending: list[FloatArray] = []
         self.last_obstacles: ObstacleSet = known
+        self.history: list[tuple[float, int]] = []
+        """(time [s], boxes in the map) at each map update: the map over time."""
 
     def observe(
         self, t: float, position: FloatArray, velocity: FloatArray, controller: GuidanceController
     ) -> None:
         """At time ``t`` [s] with the vehicle at ``position`` moving at ``velocity``: scan if a
-        scan is due, map it, and give the controller the new obstacles if the map grew."""
+        scan is due, map it, and give the controller the new obstacles if the map grew (and,
+        under the braking rule, the frontier wall where it moved)."""
         self.flight_s = t
         if t + 1e-9 < self._next_scan:
             return
@@ -142,21 +215,114 @@ class OnlineMapper:
         if float(np.hypot(velocity[0], velocity[1])) > 0.1:  # look where it goes
             self._yaw = math.atan2(float(velocity[1]), float(velocity[0]))
         started = time.perf_counter()
-        scan = self.sensor.scan(np.asarray(position, dtype=float), self._yaw)
+        p = np.asarray(position, dtype=float)
+        scan = self.sensor.scan(p, self._yaw)
         sensed = time.perf_counter()
-        grew = self.map.integrate(scan.origin, scan.directions, scan.ranges, scan.free_to)
+        grew = self.map.integrate(
+            scan.origin,
+            scan.directions,
+            scan.ranges,
+            np.minimum(scan.free_to, FREE_TRACE_RANGE_M),
+        )
+        frontier_moved = False
+        if self.unknown_space is UnknownSpace.OCCUPIED_BEYOND_RANGE:
+            frontier_moved = self._update_frontier(t, p, velocity, controller)
         mapped = time.perf_counter()
         self.sensing_s += sensed - started
         self.mapping_s += mapped - sensed
         self._log(scan)
+        changed = self.map.last_changed if grew else np.zeros((0, 3))
         if grew:
-            boxes = self.map.obstacle_set()
-            self.n_boxes = len(boxes)
-            obstacles = ObstacleSet.concatenate([self.known, boxes]) if len(self.known) else boxes
-            controller.replace_obstacles(obstacles)
-            self.last_obstacles = obstacles
+            self._pending.append(changed)
+        near = bool(self._pending) and self._pending_near(p, velocity, controller)
+        if near:
+            self._boxes = self.map.obstacle_set()
+            self.n_boxes = len(self._boxes)
+            self._pending.clear()
+            self.history.append((t, self.n_boxes))
+        if near or frontier_moved:
+            self._hand_over(controller)
             self.updates += 1
             self.rebuild_s += time.perf_counter() - mapped
+        if self.replanner is not None:
+            self.replanner.consider(t, p, self.last_obstacles, changed, controller)
+
+    def _pending_near(
+        self, p: FloatArray, velocity: FloatArray, controller: GuidanceController
+    ) -> bool:
+        """Whether a voxel that became occupied since the last hand-over lies within the
+        controller's reach: its perception radius beyond twice the distance its horizon
+        spans at the faster of the mission's speed and the vehicle's. Farther changes wait
+        (the controller's obstacles are rebuilt whole, about a millisecond)."""
+        cfg = controller.config
+        speed = max(controller.mission.speed, float(np.linalg.norm(velocity)))
+        reach = cfg.perception_radius + 2.0 * cfg.horizon * cfg.period * speed
+        reach += 2.0 * self.map.resolution
+        return any(
+            float(np.min(np.sum((c - p) ** 2, axis=1))) <= reach * reach for c in self._pending
+        )
+
+    def _hand_over(self, controller: GuidanceController) -> None:
+        """The controller flies the known obstacles, the map's boxes and the frontier wall."""
+        parts = [part for part in (self.known, self._boxes) if len(part)]
+        if self._frontiers:
+            h = self.map.resolution
+            parts.append(
+                ObstacleSet.from_polytopes(
+                    [f.wall(h, max(4.0, 2.0 * f.distance)) for f in self._frontiers]
+                )
+            )
+        obstacles = ObstacleSet.concatenate(parts) if parts else ObstacleSet.empty()
+        controller.replace_obstacles(obstacles)
+        self.last_obstacles = obstacles
+
+    def _update_frontier(
+        self, t: float, p: FloatArray, velocity: FloatArray, controller: GuidanceController
+    ) -> bool:
+        """Measure the free run ahead (:mod:`~waypoint_mpc.mapping.frontier`) along the
+        direction to the waypoint flown to and, when it differs, the direction of travel;
+        True when a frontier wall appeared, went, or moved by more than a voxel."""
+        mission = controller.mission
+        target = mission.waypoints[min(controller.progress.target, len(mission.waypoints) - 1)]
+        directions = []
+        gap = np.asarray(target, dtype=float) - p
+        if float(np.linalg.norm(gap)) > 1e-6:
+            directions.append(gap / float(np.linalg.norm(gap)))
+        speed = float(np.linalg.norm(velocity))
+        if speed > 0.5:
+            along = np.asarray(velocity, dtype=float) / speed
+            if not directions or float(along @ directions[0]) < 0.985:  # 10 deg apart
+                directions.append(along)
+        latency = self.period + controller.config.period
+        cruise = max(mission.speed, speed)
+        walls: list[Frontier] = []
+        limited = False
+        for direction in directions:
+            deceleration = controller.braking_box.authority(-direction)
+            needed = stopping_distance(cruise, deceleration, latency) + 2 * self.map.resolution
+            frontier = measure_frontier(self.map, p, direction, 2.0 * needed)
+            limited = limited or frontier.distance < needed
+            if frontier.distance < 2.0 * needed:
+                walls.append(frontier)
+        if limited and self._limited_since is None:
+            self._limited_since = t
+        if not limited and self._limited_since is not None:
+            self.braking_for_unknown_s += t - self._limited_since
+            self._limited_since = None
+        if len(walls) == len(self._frontiers) and all(
+            _same_wall(new, old, self.map.resolution)
+            for new, old in zip(walls, self._frontiers, strict=True)
+        ):
+            return False
+        self._frontiers = walls
+        self.frontier_updates += 1
+        return True
+
+    def finish(self, t: float) -> None:
+        """Close the braking-for-the-unknown interval still open at the end of the flight."""
+        if self._limited_since is not None:
+            self.braking_for_unknown_s += t - self._limited_since
+            self._limited_since = None
 
     def _log(self, scan: Scan) -> None:
         self.scans += 1
@@ -164,7 +330,8 @@ class OnlineMapper:
         points = scan.points
         self.hits += points.shape[0]
         if points.shape[0]:
-            self._points.append(points)
+            stride = max(1, math.ceil(points.shape[0] / LOGGED_POINTS_PER_SCAN))
+            self._points.append(points[::stride])
 
     def points(self) -> FloatArray:
         """Every return of the flight [m], thinned evenly to :data:`MAX_LOGGED_POINTS`."""
@@ -192,4 +359,16 @@ class OnlineMapper:
             mapping_s=self.mapping_s,
             rebuild_s=self.rebuild_s,
             flight_s=self.flight_s,
+            scan_rate_hz=self.rate_hz,
+            beams_per_scan=self.sensor.model.n_beams,
+            braking_for_unknown_s=self.braking_for_unknown_s,
+            frontier_updates=self.frontier_updates,
+            replans=self.replanner.records() if self.replanner is not None else (),
+            replanning_s=self.replanner.replanning_s if self.replanner is not None else 0.0,
         )
+
+
+def _same_wall(new: Frontier, old: Frontier, tolerance: float) -> bool:
+    """Two frontier walls within ``tolerance`` [m] of each other, facing the same way."""
+    gap = (new.origin + new.distance * new.direction) - (old.origin + old.distance * old.direction)
+    return float(np.linalg.norm(gap)) <= tolerance and float(new.direction @ old.direction) > 0.98

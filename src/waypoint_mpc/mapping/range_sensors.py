@@ -15,6 +15,7 @@ datasheet): ``velodyne-vlp16`` and ``realsense-d435``.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from waypoint_mpc.compilation import compiled
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.world.raycast import RayCaster
 
@@ -132,6 +134,18 @@ class RangeSensorModel:
         rays = rays @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
         return np.ascontiguousarray(rays / np.linalg.norm(rays, axis=1)[:, None])
 
+    def thinned(self, angular_step_deg: float) -> RangeSensorModel:
+        """The same sensor with its pattern resampled to at most one beam per
+        ``angular_step_deg`` on each axis (the same fields of view, fewer columns and rows;
+        the map's scan, docs/unknown.md §5)."""
+        full = self.kind is RangeSensorKind.LIDAR and self.horizontal_fov_deg >= 360.0
+        edges = 0 if full else 1  # a sector's beams include both edges
+        columns = math.ceil(self.horizontal_fov_deg / angular_step_deg - 1e-9) + edges
+        rows = math.ceil(self.vertical_fov_deg / angular_step_deg - 1e-9) + 1
+        return dataclasses.replace(
+            self, columns=max(1, min(self.columns, columns)), rows=max(1, min(self.rows, rows))
+        )
+
     @staticmethod
     def _spread(fov_deg: float, count: int) -> FloatArray:
         half = math.radians(fov_deg) / 2
@@ -176,6 +190,50 @@ def preset_model(preset: RangePreset) -> RangeSensorModel:
     )
 
 
+@compiled
+def noisy_scan(
+    exact: np.ndarray,
+    normals: np.ndarray,
+    noise_m: float,
+    noise_fraction: float,
+    min_range: float,
+    max_range: float,
+    ranges: np.ndarray,
+    free_to: np.ndarray,
+) -> int:
+    """The scan's ranges from the exact contacts ``exact`` (inf: none) and standard normal
+    draws ``normals`` (one a beam): a return ``exact + sigma n`` (sigma = ``noise_m +
+    noise_fraction exact``, clipped at 0), none nearer than ``min_range`` (and nothing
+    seen: ``free_to`` 0), none without a contact (free up to ``max_range``); returns the
+    number of returns."""
+    hits = 0
+    for b in range(exact.shape[0]):
+        t = exact[b]
+        if math.isfinite(t):
+            noisy = max(t + (noise_m + noise_fraction * t) * normals[b], 0.0)
+            if noisy < min_range:
+                ranges[b] = math.inf
+                free_to[b] = 0.0
+            else:
+                ranges[b] = noisy
+                free_to[b] = noisy
+                hits += 1
+        else:
+            ranges[b] = math.inf
+            free_to[b] = max_range
+    return hits
+
+
+@compiled
+def yaw_beams(local: np.ndarray, yaw: float, world: np.ndarray) -> None:
+    """``world`` = the sensor-frame beams ``local`` turned by ``yaw`` [rad] about z."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    for b in range(local.shape[0]):
+        world[b, 0] = c * local[b, 0] - s * local[b, 1]
+        world[b, 1] = s * local[b, 0] + c * local[b, 1]
+        world[b, 2] = local[b, 2]
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Scan:
     """One scan: the sensor's origin [m] (3,), its beams' world directions (m, 3), their
@@ -211,19 +269,21 @@ class RangeSensor:
     def scan(self, origin: FloatArray, yaw: float) -> Scan:
         """Cast every beam from ``origin`` (3,) with the sensor yawed by ``yaw`` [rad]."""
         m = self.model
-        c, s = math.cos(yaw), math.sin(yaw)
         local = self._local
         world = np.empty_like(local)
-        world[:, 0] = c * local[:, 0] - s * local[:, 1]
-        world[:, 1] = s * local[:, 0] + c * local[:, 1]
-        world[:, 2] = local[:, 2]
+        yaw_beams(local, yaw, world)
         exact, _ = self.caster.cast(origin, world, m.max_range_m)
-        hit = np.isfinite(exact)
-        sigma = m.range_noise_m + m.range_noise_fraction * np.where(hit, exact, 0.0)
-        noisy = np.where(hit, exact + sigma * self._rng.standard_normal(exact.shape), np.inf)
-        noisy = np.where(hit, np.maximum(noisy, 0.0), np.inf)
-        near = hit & (noisy < m.min_range_m)
-        ranges = np.where(near, np.inf, noisy)
-        free_to = np.where(hit, noisy, m.max_range_m)
-        free_to[near] = 0.0
+        ranges = np.empty_like(exact)
+        free_to = np.empty_like(exact)
+        normals = self._rng.standard_normal(exact.shape)
+        noisy_scan(
+            exact,
+            normals,
+            m.range_noise_m,
+            m.range_noise_fraction,
+            m.min_range_m,
+            m.max_range_m,
+            ranges,
+            free_to,
+        )
         return Scan(np.asarray(origin, dtype=float).copy(), world, ranges, free_to)

@@ -17,7 +17,12 @@ from pydantic import Field
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.mapping.occupancy import DEFAULT_RESOLUTION_M
-from waypoint_mpc.mapping.online import MapMode, UnknownSpace
+from waypoint_mpc.mapping.online import (
+    DEFAULT_ANGULAR_STEP_DEG,
+    DEFAULT_MAP_RATE_HZ,
+    MapMode,
+    UnknownSpace,
+)
 from waypoint_mpc.mapping.range_sensors import (
     RangePreset,
     RangeSensorKind,
@@ -92,7 +97,15 @@ class MapSpec(StrictModel):
     known_obstacles: list[ObstacleSpec] = []  # noqa: RUF012 (pydantic copies defaults)
     """partial: the obstacles the user's map shows (same forms as obstacles)."""
     unknown_space: UnknownSpace = UnknownSpace.FREE
-    """How space no beam has crossed is treated: free (optimistic)."""
+    """How space no beam has crossed is treated: free (optimistic) or occupied_beyond_range
+    (the braking rule: never farther into unknown space than the vehicle can stop inside
+    known-free space)."""
     resolution_m: Annotated[float, number_range(ge=0.05, le=20.0)] = DEFAULT_RESOLUTION_M
     """Voxel edge [m] of the online map (coarsened if the environment box needs more than
     32 Mi voxels)."""
+    scan_rate_hz: Annotated[float, number_range(gt=0.0, le=1000.0)] = DEFAULT_MAP_RATE_HZ
+    """The map's scans per second [Hz] (at most the sensor's rate and one a controller
+    period)."""
+    angular_step_deg: Annotated[float, number_range(ge=0.0, le=90.0)] = DEFAULT_ANGULAR_STEP_DEG
+    """The map's scan has at most one beam per this angle on each axis [deg] (the sensor's
+    pattern resampled over the same fields of view); 0: every beam of the sensor."""

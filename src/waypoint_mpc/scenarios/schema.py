@@ -660,6 +660,8 @@ class Scenario(StrictModel):
             mode=m.mode,
             unknown_space=m.unknown_space,
             sensor_name=rng.preset.value if rng.preset is not None else "custom",
+            scan_rate_hz=m.scan_rate_hz,
+            angular_step_deg=m.angular_step_deg,
         )
 
     def to_yaml(self) -> str:
