@@ -1,6 +1,7 @@
 """The braking rule for unknown space (``map.unknown_space: occupied_beyond_range``,
 docs/method.md §14, docs/unknown.md §4): a corridor that ends in a wall the sensor cannot
-see from the start (a depth camera with a 5 m range), flown at several speeds; the vehicle
+see from the start (a depth camera with a 5 m range), flown at several speeds with the braking
+rule alone (no replanning: the planner would lead the vehicle back out); the vehicle
 halts before the wall every time, judged against the true world."""
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ obstacles:
     box: {min: [20, -2, 0], max: [21, 2, 4]}
 sensors:
   range: {preset: realsense-d435, columns: 48, rows: 32, max_range_m: 5}
-map: {mode: unknown, unknown_space: occupied_beyond_range}
+map: {mode: unknown, unknown_space: occupied_beyond_range, replan: false}
 simulation: {max_time: 12}
 """
 
@@ -71,6 +72,7 @@ def test_without_the_rule_the_fast_flight_goes_through(tmp_path: Path) -> None:
     # stopping distance with the scan's latency (8 m/s for 0.3 s, then 64 / (2 a)), and
     # flies into it: the corridor test above can fail.
     path = tmp_path / "dead-end.yaml"
-    path.write_text((DEAD_END_YAML % 8.0).replace("occupied_beyond_range", "free"))
+    text = (DEAD_END_YAML % 8.0).replace("occupied_beyond_range", "free")
+    path.write_text(text.replace("max_time: 12", "max_time: 5"))
     outcome = run_scenario(load_scenario(str(path)))
     assert outcome.summary.collided

@@ -396,5 +396,8 @@ def test_a_depth_camera_maps_through_the_sensed_loop(tmp_path: Path) -> None:
     s = outcome.summary
     assert s.passed and not s.collided, (s.verdict, s.exit_status)
     m = s.to_dict()["map"]
-    assert m["sensor"] == "realsense-d435" and m["rays_cast"] == m["scans"] * 64 * 36
+    # The map's scan: the 64 x 36 pattern resampled to one beam per 2 deg (the default
+    # map.angular_step_deg) over 87 x 58 deg: ceil(87 / 2) + 1 = 45 by ceil(58 / 2) + 1 = 30.
+    assert m["sensor"] == "realsense-d435" and m["beams_per_scan"] == 45 * 30
+    assert m["rays_cast"] == m["scans"] * 45 * 30
     assert m["boxes"] >= 1 and m["hits"] > 0

@@ -22,7 +22,8 @@ from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.mapping.online import OnlineMapper
-from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
+from waypoint_mpc.mapping.replanning import RouteReplanner
+from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan, scenario_clearance
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import SimulationResult, simulate
 from waypoint_mpc.world.polytope import Polytope
@@ -110,6 +111,7 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     mapper = scenario.build_mapping()
     plan = flight_plan(scenario) if plan is None else plan
     controller = plan.build_controller(scenario)
+    replanner = _replanner(scenario, plan, controller, mapper)
     plant = scenario.build_plant()
     started = time.perf_counter()
     config, sensing = scenario.build_simulation_config(), scenario.build_sensing()
@@ -121,7 +123,12 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
         summary = summarize_flight(scenario, plan, controller, result)
     else:
         obstacles = scenario.build_obstacles()
-        summary = summarize_flight(scenario, plan, controller, result, obstacles)
+        flown = plan
+        if replanner is not None and replanner.records():  # the route as finally flown
+            flown = dataclasses.replace(
+                plan, waypoints=controller.mission.waypoints, user_index=replanner.user_index
+            )
+        summary = summarize_flight(scenario, flown, controller, result, obstacles)
         summary = dataclasses.replace(summary, map=_map_report(mapper, result, wall))
         result = dataclasses.replace(result, sensed_points=mapper.points())
     return RunOutcome(
@@ -134,6 +141,30 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
         summary=summary,
         wall_time_s=wall,
     )
+
+
+def _replanner(
+    scenario: Scenario,
+    plan: FlightPlan,
+    controller: GuidanceController,
+    mapper: OnlineMapper | None,
+) -> RouteReplanner | None:
+    """The route replanner of a mapped flight with ``map.replan`` (docs/unknown.md §4),
+    handed to ``mapper``; none for a timed mission (leg speeds or holds)."""
+    if mapper is None or scenario.map is None or not scenario.map.replan:
+        return None
+    if controller.mission.timed:
+        return None
+    replanner = RouteReplanner(
+        np.array(scenario.mission.waypoints, dtype=float),
+        plan.user_index,
+        controller.config.environment,
+        scenario_clearance(scenario),
+        mapper.map.resolution,
+        scenario.map.replan_interval_s,
+    )
+    mapper.replanner = replanner
+    return replanner
 
 
 def _map_report(mapper: OnlineMapper, result: SimulationResult, wall: float) -> dict[str, Any]:

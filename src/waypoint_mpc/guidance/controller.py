@@ -695,6 +695,23 @@ class GuidanceController:
             self._plan[:] = plan
             self._rows_id = rows_id + 1
 
+    def replace_mission(self, mission: Mission) -> None:
+        """Fly on along ``mission``, a route replanned in flight (docs/unknown.md §4): its
+        rows before the current target are the ones flown, the target keeps its row.
+        Everything else is kept as :meth:`replace_obstacles` keeps it. Timed missions (leg
+        speeds, holds) are not replanned."""
+        if self._timed or mission.timed:
+            raise ConfigError("mission", "timed", "a timed mission is not replanned in flight")
+        if mission.n_waypoints <= self._progress.target:
+            raise ConfigError(
+                "mission.waypoints",
+                mission.n_waypoints,
+                f"a replanned route keeps the rows flown: needs more than "
+                f"{self._progress.target} waypoints",
+            )
+        self.mission = mission
+        self.replace_obstacles(self.obstacles.obstacles)
+
     def _timed_progress(
         self, p: FloatArray, state: TargetState | None = None, hold: HoldState | None = None
     ) -> TimedProgress:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import enum
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -51,17 +52,16 @@ class UnknownSpace(enum.Enum):
     OCCUPIED_BEYOND_RANGE = "occupied_beyond_range"
 
 
-DEFAULT_MAP_RATE_HZ = 5.0
+DEFAULT_MAP_RATE_HZ = 2.0
 """[Hz] the map's scans per second by default (at most the sensor's; docs/unknown.md §5)."""
 
-DEFAULT_ANGULAR_STEP_DEG = 1.0
+DEFAULT_ANGULAR_STEP_DEG = 2.0
 """[deg] the map's scan has at most one beam per this angle on each axis by default: at
-the default 0.5 m voxel, beams 1 deg apart are one voxel apart at 29 m (docs/unknown.md §5)."""
+the default 0.5 m voxel, beams 2 deg apart are one voxel apart at 14 m, and a VLP-16's
+channels are 2 deg apart anyway (docs/unknown.md §5)."""
 
-FREE_TRACE_RANGE_M = 30.0
-"""[m] free space is traced along a beam this far at most (a return farther still marks its
-voxel occupied): the braking rule looks ahead twice the stopping distance, 30 m is that
-from 10 m/s at 4 m/s^2, and a voxel walk costs its length (docs/unknown.md §5)."""
+MIN_FREE_TRACE_M = 4.0
+"""[m] the shortest free-space trace (:meth:`OnlineMapper.free_trace_range`)."""
 
 LOGGED_POINTS_PER_SCAN = 500
 """The returns kept for the report's picture from each scan (evenly thinned)."""
@@ -127,13 +127,13 @@ class Replanner(Protocol):
         self,
         t: float,
         position: FloatArray,
-        obstacles: ObstacleSet,
+        obstacles: Callable[[], ObstacleSet],
         changed: FloatArray,
         controller: GuidanceController,
     ) -> bool:
-        """At ``t`` with the controller flying ``obstacles``: replan if the voxels that
-        became occupied (their centres ``changed``, (m, 3)) lie near the route; True when
-        the route changed."""
+        """At ``t`` (``obstacles()``: what to plan on): replan if the voxels that became
+        occupied (their centres ``changed``, (m, 3)) lie near the route; True when the
+        route changed."""
         ...
 
     def records(self) -> tuple[dict[str, Any], ...]: ...
@@ -198,6 +198,7 @@ class OnlineMapper:
         self._points: list[FloatArray] = []
         self._boxes = ObstacleSet.empty()
         self._pending: list[FloatArray] = []
+        self._free_range: float | None = None
         self.last_obstacles: ObstacleSet = known
         self.history: list[tuple[float, int]] = []
         """(time [s], boxes in the map) at each map update: the map over time."""
@@ -222,7 +223,7 @@ class OnlineMapper:
             scan.origin,
             scan.directions,
             scan.ranges,
-            np.minimum(scan.free_to, FREE_TRACE_RANGE_M),
+            np.minimum(scan.free_to, self.free_trace_range(controller)),
         )
         frontier_moved = False
         if self.unknown_space is UnknownSpace.OCCUPIED_BEYOND_RANGE:
@@ -245,22 +246,47 @@ class OnlineMapper:
             self.updates += 1
             self.rebuild_s += time.perf_counter() - mapped
         if self.replanner is not None:
-            self.replanner.consider(t, p, self.last_obstacles, changed, controller)
+            self.replanner.consider(t, p, self.planning_obstacles, changed, controller)
+
+    def planning_obstacles(self) -> ObstacleSet:
+        """What a replan plans on: the known obstacles and the map's boxes (every change
+        merged; not the frontier walls, which move with every scan)."""
+        parts = [part for part in (self.known, self.map.obstacle_set()) if len(part)]
+        return ObstacleSet.concatenate(parts) if parts else ObstacleSet.empty()
 
     def _pending_near(
         self, p: FloatArray, velocity: FloatArray, controller: GuidanceController
     ) -> bool:
         """Whether a voxel that became occupied since the last hand-over lies within the
-        controller's reach: its perception radius beyond twice the distance its horizon
-        spans at the faster of the mission's speed and the vehicle's. Farther changes wait
-        (the controller's obstacles are rebuilt whole, about a millisecond)."""
+        controller's reach: its perception radius beyond the distance its horizon spans at
+        the faster of the mission's speed and the vehicle's (and two voxels). Farther
+        changes wait (the controller's obstacles are rebuilt whole, about a millisecond)."""
         cfg = controller.config
         speed = max(controller.mission.speed, float(np.linalg.norm(velocity)))
-        reach = cfg.perception_radius + 2.0 * cfg.horizon * cfg.period * speed
+        reach = cfg.perception_radius + cfg.horizon * cfg.period * speed
         reach += 2.0 * self.map.resolution
         return any(
             float(np.min(np.sum((c - p) ** 2, axis=1))) <= reach * reach for c in self._pending
         )
+
+    def free_trace_range(self, controller: GuidanceController) -> float:
+        """[m] how far free space is traced along a beam (a return farther still marks its
+        voxel occupied): as far as the braking rule looks, twice the stop from the fastest
+        speed of the mission (method.md §14), at least :data:`MIN_FREE_TRACE_M`. A voxel
+        walk costs its length, and the controller uses free space only there."""
+        if self._free_range is None:
+            mission = controller.mission
+            legs = mission.leg_speeds if mission.leg_speeds is not None else ()
+            fastest = max([mission.speed, *(float(v) for v in legs)])
+            latency = self.period + controller.config.period
+            box = controller.braking_box
+            weakest = min(
+                box.authority(np.array(d, dtype=float))
+                for d in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0))
+            )
+            stop = stopping_distance(fastest, weakest, latency) + 2 * self.map.resolution
+            self._free_range = max(2.0 * stop, MIN_FREE_TRACE_M)
+        return self._free_range
 
     def _hand_over(self, controller: GuidanceController) -> None:
         """The controller flies the known obstacles, the map's boxes and the frontier wall."""
@@ -280,8 +306,8 @@ class OnlineMapper:
         self, t: float, p: FloatArray, velocity: FloatArray, controller: GuidanceController
     ) -> bool:
         """Measure the free run ahead (:mod:`~waypoint_mpc.mapping.frontier`) along the
-        direction to the waypoint flown to and, when it differs, the direction of travel;
-        True when a frontier wall appeared, went, or moved by more than a voxel."""
+        direction to the waypoint flown to; True when the frontier wall appeared, went, or
+        moved by more than a voxel."""
         mission = controller.mission
         target = mission.waypoints[min(controller.progress.target, len(mission.waypoints) - 1)]
         directions = []
@@ -289,10 +315,6 @@ class OnlineMapper:
         if float(np.linalg.norm(gap)) > 1e-6:
             directions.append(gap / float(np.linalg.norm(gap)))
         speed = float(np.linalg.norm(velocity))
-        if speed > 0.5:
-            along = np.asarray(velocity, dtype=float) / speed
-            if not directions or float(along @ directions[0]) < 0.985:  # 10 deg apart
-                directions.append(along)
         latency = self.period + controller.config.period
         cruise = max(mission.speed, speed)
         walls: list[Frontier] = []

@@ -29,6 +29,7 @@ from waypoint_mpc.mapping.range_sensors import (
     RangeSensorModel,
     preset_model,
 )
+from waypoint_mpc.mapping.replanning import DEFAULT_REPLAN_INTERVAL_S
 from waypoint_mpc.scenarios.field_types import StrictModel, number_range
 from waypoint_mpc.scenarios.obstacle_specs import ObstacleSpec
 
@@ -106,6 +107,10 @@ class MapSpec(StrictModel):
     scan_rate_hz: Annotated[float, number_range(gt=0.0, le=1000.0)] = DEFAULT_MAP_RATE_HZ
     """The map's scans per second [Hz] (at most the sensor's rate and one a controller
     period)."""
+    replan: bool = True
+    """Replan the route with the planner when the map changes near it (docs/unknown.md §4)."""
+    replan_interval_s: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_REPLAN_INTERVAL_S
+    """At most one replan this often [s]."""
     angular_step_deg: Annotated[float, number_range(ge=0.0, le=90.0)] = DEFAULT_ANGULAR_STEP_DEG
     """The map's scan has at most one beam per this angle on each axis [deg] (the sensor's
     pattern resampled over the same fields of view); 0: every beam of the sensor."""

@@ -1,0 +1,155 @@
+"""Replanning the route on the map as it grows (``map.replan``, docs/unknown.md §4).
+
+A mapped flight's route is planned before take-off on what the vehicle knew. When the map
+changes **near the route** — a voxel that became occupied lies within the planner's
+clearance plus one voxel of the route still to fly (the vehicle's position, then the
+waypoints from the one it flies to) — the route is no longer known to keep its clearance,
+and it is replanned with the existing planner (:func:`waypoint_mpc.planning.plan_route`)
+from the vehicle's position through the user's waypoints not yet reached, on the obstacles
+the controller flies (the known ones and the map's boxes; not the frontier walls of the
+braking rule, which move with every scan). Replans are **rate-limited**: at most one per
+``map.replan_interval_s`` (changes that arrive in between wait, and are judged together at
+the next chance). The controller flies on along the new route
+(``GuidanceController.replace_mission``): the rows already flown stay, the route from its
+target on is the new one. A replan that finds no route (the vehicle boxed in by what the
+map shows so far) is recorded and the route kept.
+
+Each replan is recorded (time, planner's wall time, via-points, outcome) for
+``summary.json``'s ``map.replans``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.planning import plan_route
+from waypoint_mpc.planning.errors import NoRouteError
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+DEFAULT_REPLAN_INTERVAL_S = 1.0
+"""[s] at most one replan this often by default."""
+
+
+def polyline_distances(points: FloatArray, polyline: FloatArray) -> FloatArray:
+    """The distance [m] of each point (m, 3) to the polyline (k, 3), k >= 1."""
+    if polyline.shape[0] == 1:
+        return np.asarray(np.linalg.norm(points - polyline[0], axis=1))
+    best = np.full(points.shape[0], np.inf)
+    for a, b in itertools.pairwise(polyline):
+        ab = b - a
+        length2 = float(ab @ ab)
+        t = np.zeros(points.shape[0]) if length2 == 0 else (points - a) @ ab / length2
+        foot = a + np.clip(t, 0.0, 1.0)[:, None] * ab
+        best = np.minimum(best, np.linalg.norm(points - foot, axis=1))
+    return best
+
+
+class RouteReplanner:
+    """Replan the route when the map changes near it (module docstring).
+
+    Args:
+        user_waypoints: the user's waypoints [m] (q, 3).
+        user_index: the row of each in the mission flown (q,).
+        environment: the flight volume.
+        clearance: the planner's clearance [m].
+        resolution: the map's voxel edge [m] ("near" is within clearance plus one voxel).
+        interval_s: at most one replan this often [s].
+    """
+
+    def __init__(
+        self,
+        user_waypoints: FloatArray,
+        user_index: IntArray,
+        environment: EnvironmentBox,
+        clearance: float,
+        resolution: float,
+        interval_s: float = DEFAULT_REPLAN_INTERVAL_S,
+    ) -> None:
+        self.user_waypoints = np.asarray(user_waypoints, dtype=float)
+        self.user_index = np.asarray(user_index, dtype=np.int64).copy()
+        self.environment = environment
+        self.clearance = float(clearance)
+        self.near_m = self.clearance + float(resolution)
+        self.interval_s = float(interval_s)
+        self.replanning_s = 0.0
+        self._pending: list[FloatArray] = []
+        self._last = -np.inf
+        self._records: list[dict[str, Any]] = []
+
+    def consider(
+        self,
+        t: float,
+        position: FloatArray,
+        obstacles: Callable[[], ObstacleSet],
+        changed: FloatArray,
+        controller: GuidanceController,
+    ) -> bool:
+        """At ``t`` [s] at ``position``: replan if the voxels that became occupied since the
+        last look (their centres ``changed`` (m, 3) now, and those waiting) lie near the
+        route and the last replan is ``interval_s`` old; ``obstacles()`` gives what to plan
+        on. True when the route changed."""
+        if changed.shape[0]:
+            self._pending.append(changed)
+        if not self._pending or t - self._last < self.interval_s:
+            return False
+        progress, mission = controller.progress, controller.mission
+        if progress.finished:
+            self._pending.clear()
+            return False
+        p = np.asarray(position, dtype=float)
+        route_left = np.vstack([p[None, :], mission.waypoints[progress.target :]])
+        nearest = float(polyline_distances(np.vstack(self._pending), route_left).min())
+        self._pending.clear()
+        if nearest > self.near_m:
+            return False
+        self._last = t
+        return self._replan(t, p, obstacles, controller, nearest)
+
+    def _replan(
+        self,
+        t: float,
+        p: FloatArray,
+        obstacles: Callable[[], ObstacleSet],
+        controller: GuidanceController,
+        nearest: float,
+    ) -> bool:
+        started = time.perf_counter()
+        mission, target = controller.mission, controller.progress.target
+        remaining = np.flatnonzero(self.user_index >= target)
+        record: dict[str, Any] = {"t_s": t, "nearest_change_m": nearest}
+        try:
+            route = plan_route(
+                np.vstack([p[None, :], self.user_waypoints[remaining]]),
+                obstacles(),
+                self.environment,
+                self.clearance,
+                corridors=False,
+            )
+        except NoRouteError as exc:
+            record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
+        else:
+            waypoints = np.vstack([mission.waypoints[:target], np.asarray(route.waypoints)[1:]])
+            rows = target - 1 + np.asarray(route.user_index[1:], dtype=np.int64)
+            self.user_index = np.concatenate([self.user_index[: remaining[0]], rows])
+            controller.replace_mission(Mission(waypoints, mission.speed, mission.detection_radius))
+            record.update(outcome="replanned", via_points=int(route.via_points.shape[0]))
+        elapsed = time.perf_counter() - started
+        self.replanning_s += elapsed
+        record["planning_time_s"] = elapsed
+        self._records.append(record)
+        return record["outcome"] == "replanned"
+
+    def records(self) -> tuple[dict[str, Any], ...]:
+        return tuple(self._records)
