@@ -350,8 +350,16 @@ def test_an_unknown_world_is_mapped_and_flown_without_collision(tmp_path: Path) 
     pytest.importorskip("plotly")
     from waypoint_mpc.reports.interactive import build_interactive_figure
 
-    (trace,) = [t for t in build_interactive_figure(outcome).data if t.name == "range returns"]
+    figure = build_interactive_figure(outcome)
+    (trace,) = [t for t in figure.data if t.name == "range returns"]
     assert 0 < len(trace.x) <= 5000
+    # The map over time: every occupied voxel once (few here), each with the time it was
+    # mapped, within the flight and not before the first scan.
+    voxels = outcome.result.mapped_voxels
+    assert voxels is not None and voxels.shape == (m["occupied_voxels"], 4)
+    assert np.all((voxels[:, 3] > 0) & (voxels[:, 3] <= outcome.result.duration + 1e-9))
+    (grown,) = [t for t in figure.data if t.name.startswith("map (occupied voxels")]
+    assert len(grown.x) == m["occupied_voxels"]
 
 
 def test_a_partial_map_starts_from_the_users_obstacles(tmp_path: Path) -> None:
@@ -401,3 +409,32 @@ def test_a_depth_camera_maps_through_the_sensed_loop(tmp_path: Path) -> None:
     assert m["sensor"] == "realsense-d435" and m["beams_per_scan"] == 45 * 30
     assert m["rays_cast"] == m["scans"] * 45 * 30
     assert m["boxes"] >= 1 and m["hits"] > 0
+
+
+def test_a_degraded_map_drops_and_moves_the_drawn_shares() -> None:
+    from waypoint_mpc.mapping.degraded import degraded_map
+
+    lo = np.array([[4.0 * k, 0.0, 0.0] for k in range(20)])
+    world = ObstacleSet.from_boxes(lo, lo + 1.0)
+    shown = degraded_map(world, 0.1, 0.1, 2.0, seed=3)
+    assert len(shown) == 18  # 10 % of 20 left out
+    by_name = {world.names[k]: world[k] for k in range(len(world))}
+    moves = []
+    for k in range(len(shown)):
+        p = shown[k]
+        shift = p.vertices.mean(axis=0) - by_name[p.name].vertices.mean(axis=0)
+        moves.append(shift)
+    norms = np.linalg.norm(moves, axis=1)
+    moved = norms > 1e-9
+    assert int(moved.sum()) == 2  # 10 % of 20 moved
+    np.testing.assert_allclose(norms[moved], 2.0, rtol=1e-9)  # by 2 m, horizontally
+    assert np.all(np.abs(np.asarray(moves)[:, 2]) < 1e-9)
+
+
+def test_a_degraded_map_outside_partial_refused(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(scenario_file(tmp_path, MAPPED), ["map.missing_fraction=0.1"])
+    assert any(
+        path == "map.missing_fraction" and "partial map without known_obstacles" in why
+        for path, _, why in caught.value.problems
+    ), caught.value.problems

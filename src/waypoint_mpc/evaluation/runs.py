@@ -130,7 +130,9 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
             )
         summary = summarize_flight(scenario, flown, controller, result, obstacles)
         summary = dataclasses.replace(summary, map=_map_report(mapper, result, wall))
-        result = dataclasses.replace(result, sensed_points=mapper.points())
+        result = dataclasses.replace(
+            result, sensed_points=mapper.points(), mapped_voxels=mapper.voxels_over_time()
+        )
     return RunOutcome(
         scenario=scenario,
         plan=plan,

@@ -60,6 +60,9 @@ DEFAULT_ANGULAR_STEP_DEG = 2.0
 the default 0.5 m voxel, beams 2 deg apart are one voxel apart at 14 m, and a VLP-16's
 channels are 2 deg apart anyway (docs/unknown.md §5)."""
 
+MAX_LOGGED_VOXELS = 20_000
+"""The occupied voxels kept for the report's map over time (thinned evenly)."""
+
 MIN_FREE_TRACE_M = 4.0
 """[m] the shortest free-space trace (:meth:`OnlineMapper.free_trace_range`)."""
 
@@ -198,6 +201,7 @@ class OnlineMapper:
         self._points: list[FloatArray] = []
         self._boxes = ObstacleSet.empty()
         self._pending: list[FloatArray] = []
+        self._grown: list[FloatArray] = []
         self._free_range: float | None = None
         self.last_obstacles: ObstacleSet = known
         self.history: list[tuple[float, int]] = []
@@ -235,6 +239,7 @@ class OnlineMapper:
         changed = self.map.last_changed if grew else np.zeros((0, 3))
         if grew:
             self._pending.append(changed)
+            self._grown.append(np.hstack([changed, np.full((changed.shape[0], 1), t)]))
         near = bool(self._pending) and self._pending_near(p, velocity, controller)
         if near:
             self._boxes = self.map.obstacle_set()
@@ -361,6 +366,15 @@ class OnlineMapper:
             return np.zeros((0, 3))
         every = np.vstack(self._points)
         stride = max(1, math.ceil(every.shape[0] / MAX_LOGGED_POINTS))
+        return np.asarray(every[::stride])
+
+    def voxels_over_time(self) -> FloatArray:
+        """The occupied voxels as they grew, ``[x, y, z, t]`` (m, 4): centre [m] and the time
+        [s] it became occupied, in that order, thinned evenly to :data:`MAX_LOGGED_VOXELS`."""
+        if not self._grown:
+            return np.zeros((0, 4))
+        every = np.vstack(self._grown)
+        stride = max(1, math.ceil(every.shape[0] / MAX_LOGGED_VOXELS))
         return np.asarray(every[::stride])
 
     def report(self) -> MapReport:

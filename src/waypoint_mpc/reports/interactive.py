@@ -498,6 +498,40 @@ def _add_sensed_points(fig: Any, go: Any, points: FloatArray) -> None:
     )
 
 
+MAX_MAP_VOXELS = 5000
+"""A mapped run's page draws at most this many of the map's voxels (thinned evenly)."""
+
+
+def _add_map_over_time(fig: Any, go: Any, voxels: FloatArray) -> None:
+    """A mapped run's map as it grew (docs/unknown.md §5): each occupied voxel's centre,
+    coloured by the time it became occupied (a colour bar in seconds)."""
+    shown = voxels[:: max(1, -(-len(voxels) // MAX_MAP_VOXELS))]
+    fig.add_trace(
+        go.Scatter3d(
+            x=shown[:, 0],
+            y=shown[:, 1],
+            z=shown[:, 2],
+            mode="markers",
+            marker={
+                "size": 2.5,
+                "symbol": "square",
+                "color": shown[:, 3],
+                "colorscale": "Viridis",
+                "opacity": 0.5,
+                "colorbar": {"title": {"text": "mapped at t [s]"}, "len": 0.5, "x": 1.02},
+            },
+            name="map (occupied voxels, by time mapped)",
+            customdata=shown[:, 3],
+            hovertemplate=(
+                "voxel (%{x:.2f}, %{y:.2f}, %{z:.2f}) m<br>mapped at t = %{customdata:.1f} s"
+                "<extra></extra>"
+            ),
+        ),
+        row=1,
+        col=1,
+    )
+
+
 def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
     """The 2-D panels: each command against its limits, the speed against the reference."""
     result, mission = outcome.result, outcome.mission
@@ -778,6 +812,8 @@ def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) 
         _add_estimate(fig, go, result.times, result.estimation)
     if result.sensed_points is not None and len(result.sensed_points):
         _add_sensed_points(fig, go, result.sensed_points)
+    if result.mapped_voxels is not None and len(result.mapped_voxels):
+        _add_map_over_time(fig, go, result.mapped_voxels)
     _add_panels(fig, go, outcome, speed_path)
     ranges = _panel_ranges(fig, outcome, speed_path)
     if wind:

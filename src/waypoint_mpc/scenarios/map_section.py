@@ -107,6 +107,15 @@ class MapSpec(StrictModel):
     scan_rate_hz: Annotated[float, number_range(gt=0.0, le=1000.0)] = DEFAULT_MAP_RATE_HZ
     """The map's scans per second [Hz] (at most the sensor's rate and one a controller
     period)."""
+    missing_fraction: Annotated[float, number_range(ge=0.0, le=1.0)] = 0.0
+    """partial without known_obstacles: the map shows the true obstacles less this share
+    (a seeded draw, docs/unknown.md §4)."""
+    displaced_fraction: Annotated[float, number_range(ge=0.0, le=1.0)] = 0.0
+    """partial without known_obstacles: and this share moved by displacement_m."""
+    displacement_m: Annotated[float, number_range(ge=0.0, le=1e4)] = 2.0
+    """How far a displaced obstacle is moved, horizontally, in a random direction [m]."""
+    degrade_seed: Annotated[int, Field(ge=0, le=2**31)] = 0
+    """The seed of that draw."""
     replan: bool = True
     """Replan the route with the planner when the map changes near it (docs/unknown.md §4)."""
     replan_interval_s: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_REPLAN_INTERVAL_S

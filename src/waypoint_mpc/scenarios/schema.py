@@ -34,6 +34,7 @@ from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
+from waypoint_mpc.mapping.degraded import degraded_map
 from waypoint_mpc.mapping.occupancy import VoxelMap
 from waypoint_mpc.mapping.online import MapMode, OnlineMapper
 from waypoint_mpc.scenarios.field_types import (
@@ -615,6 +616,15 @@ class Scenario(StrictModel):
         assert self.map is not None
         if self.map.mode is MapMode.UNKNOWN:
             return ObstacleSet.empty()
+        m = self.map
+        if m.missing_fraction > 0 or m.displaced_fraction > 0:
+            return degraded_map(
+                self.build_obstacles(),
+                m.missing_fraction,
+                m.displaced_fraction,
+                m.displacement_m,
+                m.degrade_seed,
+            )
         return build_obstacle_specs(self.map.known_obstacles, "map.known_obstacles")
 
     def build_mapping(self) -> OnlineMapper | None:
@@ -631,6 +641,15 @@ class Scenario(StrictModel):
                 f"are the user's map of a partial flight: map.mode is {m.mode.value} "
                 "(set map.mode: partial, or remove them)",
             )
+        if m is not None and (m.missing_fraction > 0 or m.displaced_fraction > 0):
+            if m.mode is not MapMode.PARTIAL or m.known_obstacles:
+                raise ConfigError(
+                    "map.missing_fraction",
+                    m.missing_fraction,
+                    "a map made from the true obstacles is a partial map without "
+                    "known_obstacles (set map.mode: partial and remove map.known_obstacles, "
+                    "or set both fractions to 0)",
+                )
         rng = self.sensors.range
         model = build_range_model(rng) if rng is not None else None
         if not self.mapped:
