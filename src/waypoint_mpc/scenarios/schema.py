@@ -641,15 +641,15 @@ class Scenario(StrictModel):
                 f"are the user's map of a partial flight: map.mode is {m.mode.value} "
                 "(set map.mode: partial, or remove them)",
             )
-        if m is not None and (m.missing_fraction > 0 or m.displaced_fraction > 0):
-            if m.mode is not MapMode.PARTIAL or m.known_obstacles:
-                raise ConfigError(
-                    "map.missing_fraction",
-                    m.missing_fraction,
-                    "a map made from the true obstacles is a partial map without "
-                    "known_obstacles (set map.mode: partial and remove map.known_obstacles, "
-                    "or set both fractions to 0)",
-                )
+        degraded = m is not None and (m.missing_fraction > 0 or m.displaced_fraction > 0)
+        if degraded and m is not None and (m.mode is not MapMode.PARTIAL or m.known_obstacles):
+            raise ConfigError(
+                "map.missing_fraction",
+                m.missing_fraction,
+                "a map made from the true obstacles is a partial map without "
+                "known_obstacles (set map.mode: partial and remove map.known_obstacles, "
+                "or set both fractions to 0)",
+            )
         rng = self.sensors.range
         model = build_range_model(rng) if rng is not None else None
         if not self.mapped:
