@@ -1,24 +1,22 @@
 """Replanning the route on the map as it grows (``map.replan``, docs/unknown.md §4).
 
 A mapped flight's route is planned before take-off on what the vehicle knew. When the map
-changes **near the route** — a voxel that became occupied reaches within the planner's
-clearance of the route of the current leg (from the vehicle's position through the via-points
-to the next user waypoint: its centre nearer than the clearance less half a voxel) — that
-leg no longer keeps its clearance, and it is replanned with the existing planner
-(:func:`waypoint_mpc.planning.plan_route`) from the vehicle's position to that user
-waypoint, on the obstacles the controller flies (the known ones and the map's boxes; not
-the frontier walls of the braking rule, which move with every scan; nor a box that holds
-the vehicle, which over-covers its obstacle by up to a voxel). A leg whose user waypoint
-lies within the clearance of the map (an inspection point above a roof) is not replanned:
-no route keeps the clearance there, and the controller flies it as before. Changes near
-a later leg wait until it is the current one. Replans are **rate-limited**: at most one per
-``map.replan_interval_s`` (changes that arrive in between wait, and are judged together at
-the next chance), and after a replan that found no route (the vehicle boxed in by what the
-map shows so far) the interval doubles, up to 16 times, until one succeeds; the route is
-kept meanwhile. The controller flies on along the new route
-(``GuidanceController.replace_mission``): the rows already flown stay, the leg's via-points
-are the new ones, the rows from its user waypoint on are as before. Only the current leg
-is replanned because a replan's cost grows with the obstacles between its waypoints.
+changes **near the route** — a voxel that became occupied has its centre within the
+planner's clearance plus one voxel of the route still to fly (the polyline from the
+vehicle's position through the waypoints from the one it flies to) — the route is no
+longer known to keep its clearance, and it is replanned with the existing planner
+(:func:`waypoint_mpc.planning.plan_route`) from the vehicle's position through the user's
+waypoints not yet reached, on the obstacles the controller flies (the known ones and the
+map's boxes; not the frontier walls of the braking rule, which move with every scan).
+Replans are **rate-limited**: at most one per ``map.replan_interval_s`` (changes that
+arrive in between wait, and are judged together at the next chance), and after a replan
+that found no route (the vehicle boxed in by what the map shows so far) the interval
+doubles, up to 16 times, until one succeeds; the route is kept meanwhile. While a user
+waypoint still to reach lies within the clearance of the map (an inspection point above a
+roof, which the map's voxels over-cover) no replan is tried: no route keeps the clearance
+there, and the planner's search round it is slow. The controller flies on along the new
+route (``GuidanceController.replace_mission``): the rows already flown stay, the route from
+its target on is the new one.
 
 Each replan is recorded (time, planner's wall time, via-points, outcome) for
 ``summary.json``'s ``map.replans``.
@@ -90,8 +88,7 @@ class RouteReplanner:
         self.user_index = np.asarray(user_index, dtype=np.int64).copy()
         self.environment = environment
         self.clearance = float(clearance)
-        # A voxel centre nearer than this to the route: its voxel reaches into the clearance.
-        self.near_m = max(self.clearance - 0.5 * float(resolution), 0.0)
+        self.near_m = self.clearance + float(resolution)
         self.interval_s = float(interval_s)
         self.replanning_s = 0.0
         self._pending: list[FloatArray] = []
@@ -108,10 +105,10 @@ class RouteReplanner:
         changed: FloatArray,
         controller: GuidanceController,
     ) -> bool:
-        """At ``t`` [s] at ``position``: replan the leg to the next user waypoint if the
-        voxels that became occupied since the last look (their centres ``changed`` (m, 3)
-        now, and those waiting) come within the clearance of its route and the rate limit
-        allows; ``obstacles()`` gives what to plan on. True when the route changed."""
+        """At ``t`` [s] at ``position``: replan the route left if the voxels that became
+        occupied since the last look (their centres ``changed`` (m, 3) now, and those
+        waiting) come near it and the rate limit allows; ``obstacles()`` gives what to plan
+        on. True when the route changed."""
         if changed.shape[0]:
             self._pending.append(changed)
         if not self._pending or t - self._last < self.interval_s * 2.0**self._failures:
@@ -120,25 +117,14 @@ class RouteReplanner:
         if progress.finished:
             self._pending.clear()
             return False
-        target = progress.target
-        following = self.user_index[self.user_index >= target]
-        if following.shape[0] == 0:
-            self._pending.clear()
-            return False
         p = np.asarray(position, dtype=float)
-        leg_end = int(following[0])
-        leg = np.vstack([p[None, :], mission.waypoints[target : leg_end + 1]])
-        rest = mission.waypoints[leg_end:]
-        pending = np.vstack(self._pending)
-        nearest = polyline_distances(pending, leg)
-        # Changes near the legs after this one wait for their leg; the others are dropped.
-        later = polyline_distances(pending, rest) <= self.near_m if rest.shape[0] else None
-        keep = ~(nearest <= self.near_m) & (later if later is not None else False)
-        self._pending = [pending[keep]] if bool(np.any(keep)) else []
-        if not bool(np.any(nearest <= self.near_m)):
+        route_left = np.vstack([p[None, :], mission.waypoints[progress.target :]])
+        nearest = float(polyline_distances(np.vstack(self._pending), route_left).min())
+        self._pending.clear()
+        if nearest > self.near_m:
             return False
         self._last = t
-        return self._replan(t, p, obstacles, controller, float(nearest.min()), leg_end)
+        return self._replan(t, p, obstacles, controller, nearest)
 
     def _replan(
         self,
@@ -147,23 +133,27 @@ class RouteReplanner:
         obstacles: Callable[[], ObstacleSet],
         controller: GuidanceController,
         nearest: float,
-        leg_end: int,
     ) -> bool:
         started = time.perf_counter()
         mission, target = controller.mission, controller.progress.target
-        goal = mission.waypoints[leg_end]
-        # A map box over-covers its obstacle by up to a voxel: one that holds the vehicle or
-        # the user's waypoint (an inspection point just above a roof) is left out of the
-        # plan (the controller still flies it), or the planner would refuse the leg.
+        remaining = np.flatnonzero(self.user_index >= target)
+        goals = self.user_waypoints[remaining]
         known = obstacles()
-        keep = [
-            k for k in range(len(known)) if not (known[k].contains(p) or known[k].contains(goal))
-        ]
         record: dict[str, Any] = {"t_s": t, "nearest_change_m": nearest}
+        if _within(known, goals, self.clearance):
+            # A user waypoint within the clearance of the map (an inspection point above a
+            # roof the map over-covers): no route keeps the clearance there, and the
+            # planner's search round it is slow; the controller flies on as it is.
+            if target not in self._skipped:
+                self._skipped.add(target)
+                record.update(outcome="kept", reason="a user waypoint within the clearance")
+                record["planning_time_s"] = time.perf_counter() - started
+                self._records.append(record)
+            return False
         try:
             route = plan_route(
-                np.vstack([p[None, :], goal[None, :]]),
-                ObstacleSet.from_polytopes([known[k] for k in keep]),
+                np.vstack([p[None, :], goals]),
+                known,
                 self.environment,
                 self.clearance,
                 corridors=False,
@@ -172,13 +162,11 @@ class RouteReplanner:
             record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
             self._failures = min(self._failures + 1, MAX_BACKOFF_DOUBLINGS)
         else:
-            via = np.asarray(route.waypoints)[1:-1]
-            waypoints = np.vstack([mission.waypoints[:target], via, mission.waypoints[leg_end:]])
-            shift = target + via.shape[0] - leg_end
-            later = self.user_index >= leg_end
-            self.user_index = np.where(later, self.user_index + shift, self.user_index)
+            waypoints = np.vstack([mission.waypoints[:target], np.asarray(route.waypoints)[1:]])
+            rows = target - 1 + np.asarray(route.user_index[1:], dtype=np.int64)
+            self.user_index = np.concatenate([self.user_index[: remaining[0]], rows])
             controller.replace_mission(Mission(waypoints, mission.speed, mission.detection_radius))
-            record.update(outcome="replanned", via_points=int(via.shape[0]))
+            record.update(outcome="replanned", via_points=int(route.via_points.shape[0]))
             self._failures = 0
         elapsed = time.perf_counter() - started
         self.replanning_s += elapsed
@@ -188,3 +176,16 @@ class RouteReplanner:
 
     def records(self) -> tuple[dict[str, Any], ...]:
         return tuple(self._records)
+
+
+def _within(obstacles: ObstacleSet, points: FloatArray, distance: float) -> bool:
+    """Whether some obstacle lies within ``distance`` [m] of some point (boxes first
+    screened by their bounds grown by ``distance``)."""
+    if not len(obstacles) or not points.shape[0]:
+        return False
+    lo, hi = obstacles.lower - distance, obstacles.upper + distance
+    for q in points:
+        near = np.flatnonzero(np.all((q >= lo) & (q <= hi), axis=1))
+        if any(obstacles[int(k)].distance(q) < distance for k in near):
+            return True
+    return False

@@ -116,9 +116,8 @@ class MapSpec(StrictModel):
     """How far a displaced obstacle is moved, horizontally, in a random direction [m]."""
     degrade_seed: Annotated[int, Field(ge=0, le=2**31)] = 0
     """The seed of that draw."""
-    replan: bool = False
-    """Replan the current leg with the planner when the map changes near it (docs/unknown.md
-    §4); off by default (see there why)."""
+    replan: bool = True
+    """Replan the route with the planner when the map changes near it (docs/unknown.md §4)."""
     replan_interval_s: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_REPLAN_INTERVAL_S
     """At most one replan this often [s]."""
     angular_step_deg: Annotated[float, number_range(ge=0.0, le=90.0)] = DEFAULT_ANGULAR_STEP_DEG

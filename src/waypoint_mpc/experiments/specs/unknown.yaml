@@ -4,7 +4,7 @@
 # maze, a facade with a scaffold) the same way; and the 1,000-building city (unknown/city,
 # seed 1) on the point mass. Every flight carries the VLP-16 (the map's scan at its defaults:
 # 2 Hz, one beam per 2 deg) and the default map settings (0.5 m voxels, unknown space free,
-# no replanning); the random part also flies the unknown map with replanning on. The verdict is judged against the true world.
+# replanning on). The verdict is judged against the true world.
 name: unknown
 description: >-
   Known, partial and unknown maps: random worlds on both plants, four structured worlds
@@ -21,13 +21,6 @@ parts:
     repeats: 20
     run_name: "{part}-{plant}-{map.mode}-r{repeat}"
     grid: {plant: [point-mass, quadrotor], map.mode: [known, unknown]}
-  - name: random-replan
-    description: random worlds, the map unknown, replanning on
-    worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
-    repeats: 20
-    run_name: "{part}-{plant}-r{repeat}"
-    set: [map.mode=unknown, map.replan=true]
-    grid: {plant: [point-mass, quadrotor]}
   - name: random-partial
     description: random worlds, a map missing 10 % of the obstacles and 10 % moved 2 m
     worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
