@@ -171,12 +171,14 @@ def _replanner(
 
 def _map_report(mapper: OnlineMapper, result: SimulationResult, wall: float) -> dict[str, Any]:
     """``summary.json``'s ``map``: the mapper's report, the controller's CPU per flight
-    second, and sensing and mapping's share of the closed loop's wall time (controller,
-    plant, logs, sensing, mapping) ``wall`` [s]."""
+    second, and the share of sensing, mapping and replanning in the closed loop's wall time
+    (controller, plant, logs, sensing, mapping, replanning) ``wall`` [s]."""
     mapper.finish(result.duration)
     report = mapper.report().to_dict()
     controller_s = float(np.sum(result.step_times))
     sensing_mapping_s = mapper.sensing_s + mapper.mapping_s + mapper.rebuild_s
+    if mapper.replanner is not None:
+        sensing_mapping_s += mapper.replanner.replanning_s
     report["controller_cpu_s_per_flight_s"] = controller_s / max(result.duration, 1e-9)
     report["sensing_mapping_share"] = sensing_mapping_s / wall if wall > 0 else 0.0
     return report
