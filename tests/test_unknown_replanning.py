@@ -62,3 +62,22 @@ def test_an_unseen_wall_across_the_leg_is_flown_round(tmp_path: Path, replan: bo
     p = outcome.result.path_positions
     crossing = np.abs(p[:, 0] - 10.5) < 0.5
     assert crossing.any() and float(np.abs(p[crossing, 1]).min()) > 7.0
+
+
+def test_a_replanned_route_that_drops_the_rows_flown_refused(tmp_path: Path) -> None:
+    from waypoint_mpc.errors import ConfigError
+    from waypoint_mpc.guidance.mission import Mission
+
+    path = tmp_path / "wall.yaml"
+    path.write_text(UNSEEN_WALL_YAML % "true")
+    controller = load_scenario(str(path)).build_controller()
+    # Past the first waypoint the target is row 2: a route of two rows would drop it.
+    controller._progress = type(controller.progress)(target=2)
+    short = Mission(np.array([[0.0, 0.0, 1.5], [20.0, 0.0, 1.5]]), 3.0, 0.5)
+    with pytest.raises(ConfigError, match=r"mission\.waypoints.*keeps the rows flown"):
+        controller.replace_mission(short)
+    timed = Mission(
+        np.array([[0.0, 0.0, 1.5], [20.0, 0.0, 1.5]]), 3.0, 0.5, holds=np.array([0.0, 2.0])
+    )
+    with pytest.raises(ConfigError, match=r"mission.*timed mission is not replanned"):
+        controller.replace_mission(timed)
