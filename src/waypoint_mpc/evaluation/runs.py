@@ -22,7 +22,8 @@ from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.mapping.online import OnlineMapper
-from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan
+from waypoint_mpc.mapping.replanning import RouteReplanner
+from waypoint_mpc.scenarios.routes import FlightPlan, flight_plan, scenario_clearance
 from waypoint_mpc.scenarios.schema import Scenario
 from waypoint_mpc.simulation import SimulationResult, simulate
 from waypoint_mpc.world.polytope import Polytope
@@ -110,6 +111,7 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     mapper = scenario.build_mapping()
     plan = flight_plan(scenario) if plan is None else plan
     controller = plan.build_controller(scenario)
+    replanner = _replanner(scenario, plan, controller, mapper)
     plant = scenario.build_plant()
     started = time.perf_counter()
     config, sensing = scenario.build_simulation_config(), scenario.build_sensing()
@@ -121,9 +123,16 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
         summary = summarize_flight(scenario, plan, controller, result)
     else:
         obstacles = scenario.build_obstacles()
-        summary = summarize_flight(scenario, plan, controller, result, obstacles)
+        flown = plan
+        if replanner is not None and replanner.records():  # the route as finally flown
+            flown = dataclasses.replace(
+                plan, waypoints=controller.mission.waypoints, user_index=replanner.user_index
+            )
+        summary = summarize_flight(scenario, flown, controller, result, obstacles)
         summary = dataclasses.replace(summary, map=_map_report(mapper, result, wall))
-        result = dataclasses.replace(result, sensed_points=mapper.points())
+        result = dataclasses.replace(
+            result, sensed_points=mapper.points(), mapped_voxels=mapper.voxels_over_time()
+        )
     return RunOutcome(
         scenario=scenario,
         plan=plan,
@@ -136,13 +145,40 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
     )
 
 
+def _replanner(
+    scenario: Scenario,
+    plan: FlightPlan,
+    controller: GuidanceController,
+    mapper: OnlineMapper | None,
+) -> RouteReplanner | None:
+    """The route replanner of a mapped flight with ``map.replan`` (docs/unknown.md §4),
+    handed to ``mapper``; none for a timed mission (leg speeds or holds)."""
+    if mapper is None or scenario.map is None or not scenario.map.replan:
+        return None
+    if controller.mission.timed:
+        return None
+    replanner = RouteReplanner(
+        np.array(scenario.mission.waypoints, dtype=float),
+        plan.user_index,
+        controller.config.environment,
+        scenario_clearance(scenario),
+        mapper.map.resolution,
+        scenario.map.replan_interval_s,
+    )
+    mapper.replanner = replanner
+    return replanner
+
+
 def _map_report(mapper: OnlineMapper, result: SimulationResult, wall: float) -> dict[str, Any]:
     """``summary.json``'s ``map``: the mapper's report, the controller's CPU per flight
-    second, and sensing and mapping's share of the closed loop's wall time (controller,
-    plant, logs, sensing, mapping) ``wall`` [s]."""
+    second, and the share of sensing, mapping and replanning in the closed loop's wall time
+    (controller, plant, logs, sensing, mapping, replanning) ``wall`` [s]."""
+    mapper.finish(result.duration)
     report = mapper.report().to_dict()
     controller_s = float(np.sum(result.step_times))
     sensing_mapping_s = mapper.sensing_s + mapper.mapping_s + mapper.rebuild_s
+    if mapper.replanner is not None:
+        sensing_mapping_s += mapper.replanner.replanning_s
     report["controller_cpu_s_per_flight_s"] = controller_s / max(result.duration, 1e-9)
     report["sensing_mapping_share"] = sensing_mapping_s / wall if wall > 0 else 0.0
     return report

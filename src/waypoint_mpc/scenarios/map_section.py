@@ -17,13 +17,19 @@ from pydantic import Field
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.mapping.occupancy import DEFAULT_RESOLUTION_M
-from waypoint_mpc.mapping.online import MapMode, UnknownSpace
+from waypoint_mpc.mapping.online import (
+    DEFAULT_ANGULAR_STEP_DEG,
+    DEFAULT_MAP_RATE_HZ,
+    MapMode,
+    UnknownSpace,
+)
 from waypoint_mpc.mapping.range_sensors import (
     RangePreset,
     RangeSensorKind,
     RangeSensorModel,
     preset_model,
 )
+from waypoint_mpc.mapping.replanning import DEFAULT_REPLAN_INTERVAL_S
 from waypoint_mpc.scenarios.field_types import StrictModel, number_range
 from waypoint_mpc.scenarios.obstacle_specs import ObstacleSpec
 
@@ -92,7 +98,28 @@ class MapSpec(StrictModel):
     known_obstacles: list[ObstacleSpec] = []  # noqa: RUF012 (pydantic copies defaults)
     """partial: the obstacles the user's map shows (same forms as obstacles)."""
     unknown_space: UnknownSpace = UnknownSpace.FREE
-    """How space no beam has crossed is treated: free (optimistic)."""
+    """How space no beam has crossed is treated: free (optimistic) or occupied_beyond_range
+    (the braking rule: never farther into unknown space than the vehicle can stop inside
+    known-free space)."""
     resolution_m: Annotated[float, number_range(ge=0.05, le=20.0)] = DEFAULT_RESOLUTION_M
     """Voxel edge [m] of the online map (coarsened if the environment box needs more than
     32 Mi voxels)."""
+    scan_rate_hz: Annotated[float, number_range(gt=0.0, le=1000.0)] = DEFAULT_MAP_RATE_HZ
+    """The map's scans per second [Hz] (at most the sensor's rate and one a controller
+    period)."""
+    missing_fraction: Annotated[float, number_range(ge=0.0, le=1.0)] = 0.0
+    """partial without known_obstacles: the map shows the true obstacles less this share
+    (a seeded draw, docs/unknown.md §4)."""
+    displaced_fraction: Annotated[float, number_range(ge=0.0, le=1.0)] = 0.0
+    """partial without known_obstacles: and this share moved by displacement_m."""
+    displacement_m: Annotated[float, number_range(ge=0.0, le=1e4)] = 2.0
+    """How far a displaced obstacle is moved, horizontally, in a random direction [m]."""
+    degrade_seed: Annotated[int, Field(ge=0, le=2**31)] = 0
+    """The seed of that draw."""
+    replan: bool = True
+    """Replan the route with the planner when the map changes near it (docs/unknown.md §4)."""
+    replan_interval_s: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_REPLAN_INTERVAL_S
+    """At most one replan this often [s]."""
+    angular_step_deg: Annotated[float, number_range(ge=0.0, le=90.0)] = DEFAULT_ANGULAR_STEP_DEG
+    """The map's scan has at most one beam per this angle on each axis [deg] (the sensor's
+    pattern resampled over the same fields of view); 0: every beam of the sensor."""

@@ -34,6 +34,7 @@ from waypoint_mpc.guidance.avoidance import AvoidanceMode
 from waypoint_mpc.guidance.controller import ControllerConfig, GuidanceController
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.guidance.solver import SofteningSettings
+from waypoint_mpc.mapping.degraded import degraded_map
 from waypoint_mpc.mapping.occupancy import VoxelMap
 from waypoint_mpc.mapping.online import MapMode, OnlineMapper
 from waypoint_mpc.scenarios.field_types import (
@@ -615,6 +616,15 @@ class Scenario(StrictModel):
         assert self.map is not None
         if self.map.mode is MapMode.UNKNOWN:
             return ObstacleSet.empty()
+        m = self.map
+        if m.missing_fraction > 0 or m.displaced_fraction > 0:
+            return degraded_map(
+                self.build_obstacles(),
+                m.missing_fraction,
+                m.displaced_fraction,
+                m.displacement_m,
+                m.degrade_seed,
+            )
         return build_obstacle_specs(self.map.known_obstacles, "map.known_obstacles")
 
     def build_mapping(self) -> OnlineMapper | None:
@@ -630,6 +640,15 @@ class Scenario(StrictModel):
                 len(m.known_obstacles),
                 f"are the user's map of a partial flight: map.mode is {m.mode.value} "
                 "(set map.mode: partial, or remove them)",
+            )
+        degraded = m is not None and (m.missing_fraction > 0 or m.displaced_fraction > 0)
+        if degraded and m is not None and (m.mode is not MapMode.PARTIAL or m.known_obstacles):
+            raise ConfigError(
+                "map.missing_fraction",
+                m.missing_fraction,
+                "a map made from the true obstacles is a partial map without "
+                "known_obstacles (set map.mode: partial and remove map.known_obstacles, "
+                "or set both fractions to 0)",
             )
         rng = self.sensors.range
         model = build_range_model(rng) if rng is not None else None
@@ -660,6 +679,8 @@ class Scenario(StrictModel):
             mode=m.mode,
             unknown_space=m.unknown_space,
             sensor_name=rng.preset.value if rng.preset is not None else "custom",
+            scan_rate_hz=m.scan_rate_hz,
+            angular_step_deg=m.angular_step_deg,
         )
 
     def to_yaml(self) -> str:

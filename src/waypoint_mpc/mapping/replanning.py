@@ -1,0 +1,191 @@
+"""Replanning the route on the map as it grows (``map.replan``, docs/unknown.md §4).
+
+A mapped flight's route is planned before take-off on what the vehicle knew. When the map
+changes **near the route** — a voxel that became occupied has its centre within the
+planner's clearance plus one voxel of the route still to fly (the polyline from the
+vehicle's position through the waypoints from the one it flies to) — the route is no
+longer known to keep its clearance, and it is replanned with the existing planner
+(:func:`waypoint_mpc.planning.plan_route`) from the vehicle's position through the user's
+waypoints not yet reached, on the obstacles the controller flies (the known ones and the
+map's boxes; not the frontier walls of the braking rule, which move with every scan).
+Replans are **rate-limited**: at most one per ``map.replan_interval_s`` (changes that
+arrive in between wait, and are judged together at the next chance), and after a replan
+that found no route (the vehicle boxed in by what the map shows so far) the interval
+doubles, up to 16 times, until one succeeds; the route is kept meanwhile. While a user
+waypoint still to reach lies within the clearance of the map (an inspection point above a
+roof, which the map's voxels over-cover) no replan is tried: no route keeps the clearance
+there, and the planner's search round it is slow. The controller flies on along the new
+route (``GuidanceController.replace_mission``): the rows already flown stay, the route from
+its target on is the new one.
+
+Each replan is recorded (time, planner's wall time, via-points, outcome) for
+``summary.json``'s ``map.replans``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from waypoint_mpc.guidance.controller import GuidanceController
+from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.planning import plan_route
+from waypoint_mpc.planning.errors import NoRouteError
+from waypoint_mpc.world.environment import EnvironmentBox
+from waypoint_mpc.world.obstacle_set import ObstacleSet
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+DEFAULT_REPLAN_INTERVAL_S = 1.0
+"""[s] at most one replan this often by default."""
+
+MAX_BACKOFF_DOUBLINGS = 4
+"""After a replan that found no route the interval doubles, up to 16 times the interval."""
+
+
+def polyline_distances(points: FloatArray, polyline: FloatArray) -> FloatArray:
+    """The distance [m] of each point (m, 3) to the polyline (k, 3), k >= 1."""
+    if polyline.shape[0] == 1:
+        return np.asarray(np.linalg.norm(points - polyline[0], axis=1))
+    best = np.full(points.shape[0], np.inf)
+    for a, b in itertools.pairwise(polyline):
+        ab = b - a
+        length2 = float(ab @ ab)
+        t = np.zeros(points.shape[0]) if length2 == 0 else (points - a) @ ab / length2
+        foot = a + np.clip(t, 0.0, 1.0)[:, None] * ab
+        best = np.minimum(best, np.linalg.norm(points - foot, axis=1))
+    return best
+
+
+class RouteReplanner:
+    """Replan the route when the map changes near it (module docstring).
+
+    Args:
+        user_waypoints: the user's waypoints [m] (q, 3).
+        user_index: the row of each in the mission flown (q,).
+        environment: the flight volume.
+        clearance: the planner's clearance [m].
+        resolution: the map's voxel edge [m] ("near" is within clearance plus one voxel).
+        interval_s: at most one replan this often [s].
+    """
+
+    def __init__(
+        self,
+        user_waypoints: FloatArray,
+        user_index: IntArray,
+        environment: EnvironmentBox,
+        clearance: float,
+        resolution: float,
+        interval_s: float = DEFAULT_REPLAN_INTERVAL_S,
+    ) -> None:
+        self.user_waypoints = np.asarray(user_waypoints, dtype=float)
+        self.user_index = np.asarray(user_index, dtype=np.int64).copy()
+        self.environment = environment
+        self.clearance = float(clearance)
+        self.near_m = self.clearance + float(resolution)
+        self.interval_s = float(interval_s)
+        self.replanning_s = 0.0
+        self._pending: list[FloatArray] = []
+        self._last = -np.inf
+        self._failures = 0
+        self._skipped: set[int] = set()
+        self._records: list[dict[str, Any]] = []
+
+    def consider(
+        self,
+        t: float,
+        position: FloatArray,
+        obstacles: Callable[[], ObstacleSet],
+        changed: FloatArray,
+        controller: GuidanceController,
+    ) -> bool:
+        """At ``t`` [s] at ``position``: replan the route left if the voxels that became
+        occupied since the last look (their centres ``changed`` (m, 3) now, and those
+        waiting) come near it and the rate limit allows; ``obstacles()`` gives what to plan
+        on. True when the route changed."""
+        if changed.shape[0]:
+            self._pending.append(changed)
+        if not self._pending or t - self._last < self.interval_s * 2.0**self._failures:
+            return False
+        progress, mission = controller.progress, controller.mission
+        if progress.finished:
+            self._pending.clear()
+            return False
+        p = np.asarray(position, dtype=float)
+        route_left = np.vstack([p[None, :], mission.waypoints[progress.target :]])
+        nearest = float(polyline_distances(np.vstack(self._pending), route_left).min())
+        self._pending.clear()
+        if nearest > self.near_m:
+            return False
+        self._last = t
+        return self._replan(t, p, obstacles, controller, nearest)
+
+    def _replan(
+        self,
+        t: float,
+        p: FloatArray,
+        obstacles: Callable[[], ObstacleSet],
+        controller: GuidanceController,
+        nearest: float,
+    ) -> bool:
+        started = time.perf_counter()
+        mission, target = controller.mission, controller.progress.target
+        remaining = np.flatnonzero(self.user_index >= target)
+        goals = self.user_waypoints[remaining]
+        known = obstacles()
+        record: dict[str, Any] = {"t_s": t, "nearest_change_m": nearest}
+        if _within(known, goals, self.clearance):
+            # A user waypoint within the clearance of the map (an inspection point above a
+            # roof the map over-covers): no route keeps the clearance there, and the
+            # planner's search round it is slow; the controller flies on as it is.
+            if target not in self._skipped:
+                self._skipped.add(target)
+                record.update(outcome="kept", reason="a user waypoint within the clearance")
+                record["planning_time_s"] = time.perf_counter() - started
+                self._records.append(record)
+            return False
+        try:
+            route = plan_route(
+                np.vstack([p[None, :], goals]),
+                known,
+                self.environment,
+                self.clearance,
+                corridors=False,
+            )
+        except NoRouteError as exc:
+            record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
+            self._failures = min(self._failures + 1, MAX_BACKOFF_DOUBLINGS)
+        else:
+            waypoints = np.vstack([mission.waypoints[:target], np.asarray(route.waypoints)[1:]])
+            rows = target - 1 + np.asarray(route.user_index[1:], dtype=np.int64)
+            self.user_index = np.concatenate([self.user_index[: remaining[0]], rows])
+            controller.replace_mission(Mission(waypoints, mission.speed, mission.detection_radius))
+            record.update(outcome="replanned", via_points=int(route.via_points.shape[0]))
+            self._failures = 0
+        elapsed = time.perf_counter() - started
+        self.replanning_s += elapsed
+        record["planning_time_s"] = elapsed
+        self._records.append(record)
+        return record["outcome"] == "replanned"
+
+    def records(self) -> tuple[dict[str, Any], ...]:
+        return tuple(self._records)
+
+
+def _within(obstacles: ObstacleSet, points: FloatArray, distance: float) -> bool:
+    """Whether some obstacle lies within ``distance`` [m] of some point (boxes first
+    screened by their bounds grown by ``distance``)."""
+    if not len(obstacles) or not points.shape[0]:
+        return False
+    lo, hi = obstacles.lower - distance, obstacles.upper + distance
+    for q in points:
+        near = np.flatnonzero(np.all((q >= lo) & (q <= hi), axis=1))
+        if any(obstacles[int(k)].distance(q) < distance for k in near):
+            return True
+    return False
