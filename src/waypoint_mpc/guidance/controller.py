@@ -70,7 +70,9 @@ from waypoint_mpc.guidance.avoidance import (
     validate_corridors,
     validate_perception_radius,
 )
+from waypoint_mpc.guidance import compiled_step, daqp_calls
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
+from waypoint_mpc.guidance.compiled_solver import CompiledSolve
 from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustLimits
 from waypoint_mpc.guidance.kernel_state import (
     FINISHED,
@@ -337,6 +339,10 @@ class GuidanceController:
             b (m,))`` whose rows are scaled to unit normals here
             (``avoidance.validate_corridors``); kept as :attr:`corridors`, one HalfSpaces
             per leg. Required in that mode, ignored in the others.
+        compiled_solve: solve in the compiled step (``compiled_step``: DAQP's C solver
+            called from numba, one compiled call per step) or, ``False``, through the
+            readable solver (``solver``, DAQP's Python binding; the reference, with the same
+            answers). ``None``: compiled where ``daqp_calls.AVAILABLE``.
     """
 
     def __init__(
@@ -345,6 +351,7 @@ class GuidanceController:
         mission: Mission,
         obstacles: Sequence[Polytope] = (),
         corridors: Sequence[CorridorLike] | None = None,
+        compiled_solve: bool | None = None,
     ) -> None:
         self.config = config
         self.mission = mission
@@ -382,6 +389,9 @@ class GuidanceController:
         else:
             self._solver = PrioritySoftenedSolver(template, config.softening)
             self._allocate_avoiding(self._solver)
+        self._compiled: CompiledSolve | None = None
+        if daqp_calls.AVAILABLE if compiled_solve is None else compiled_solve:
+            self._compiled = self._compiled_solve(template)
         self.reset(mission.waypoints[0], np.zeros(3))
 
     def _allocate(self) -> None:
@@ -551,6 +561,21 @@ class GuidanceController:
             self._perceived_obstacles,
             self._obstacle_distances,
             self._speeds,
+        )
+
+    def _compiled_solve(self, template: GuidanceQP) -> CompiledSolve:
+        """The compiled solve's workspaces, sized for this controller's largest step."""
+        N, fixed = self._N, 3 * self._N + 3 * self.model.control_horizon + self._n_pyramid
+        if self.mode is AvoidanceMode.FACE:
+            return CompiledSolve(
+                self._solver, template, max_general=(self._upper.shape[0] - fixed) // N
+            )
+        corridor_rows = tuple(self._corridor_rows) if self.mode is AvoidanceMode.CORRIDOR else ()
+        return CompiledSolve(
+            self._solver,
+            template,
+            max_rows=self._avoid_upper.shape[0] - fixed,
+            corridor_rows=corridor_rows,
         )
 
     def _moving_arrays(self, shapes: tuple[Polytope, ...]) -> _MovingBuffers:
@@ -1011,6 +1036,8 @@ class GuidanceController:
         if stage_obstacles is not None and len(stage_obstacles):
             self._refuse_stage_obstacles()
         self._use_disturbance(p, v, disturbance)
+        if self._compiled is not None:
+            return self._step_compiled(p, v, started, stage_obstacles)
         if self.mode is not AvoidanceMode.FACE:
             return self._step_avoiding(p, v, started, stage_obstacles)
         reference = np.empty((self._N, 3))
@@ -1051,6 +1078,123 @@ class GuidanceController:
         if holding:
             diagnostics = dataclasses.replace(diagnostics, holding=True)
         return ControlOutput(command, diagnostics)
+
+    def _step_compiled(
+        self, p: FloatArray, v: FloatArray, started: float, stage: StageObstacles | None
+    ) -> ControlOutput:
+        """One step in one compiled call (``compiled_step``), any mode; the readable
+        ``step`` / ``_step_avoiding`` give the same outputs."""
+        compiled = self._compiled
+        assert compiled is not None
+        N = self._N
+        reference = np.empty((N, 3))
+        outputs = (np.empty((N, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3)))
+        waypoints = self._waypoints
+        face = self.mode is AvoidanceMode.FACE
+        moving = None if face else self._stage_record(stage)
+        if self._timed:
+            timed = self._before_kernel(p)
+            waypoints = self._waypoints[: timed.stop + 1]
+        arrays, command_arrays = compiled.arrays, self._command_arrays
+        if face:
+            code = compiled_step.face_step(
+                p, v, waypoints, reference, self._face_step, arrays, command_arrays, outputs
+            )
+        else:
+            code = compiled_step.avoiding_step(
+                p, v, waypoints, reference, self._avoiding_step, moving, arrays, command_arrays,
+                outputs,
+            )  # fmt: skip
+        while code != compiled_step.DONE:  # a new key: set its workspace up (rare)
+            self._set_up_compiled(code)
+            resume = compiled_step.face_resume if face else compiled_step.avoiding_resume
+            record = self._face_step if face else self._avoiding_step
+            code = resume(code, p, v, record, arrays, command_arrays, outputs)
+        counts = compiled.counts.tolist()
+        holding = False
+        if self._timed:
+            self._after_kernel(timed)
+            progress, holding = self._progress, timed.holding
+        else:
+            codes = self._codes.tolist()
+            target, finished = codes[TARGET], codes[FINISHED]
+            progress = self._progress
+            if target != progress.target or bool(finished) != progress.finished:
+                self._progress = progress = TargetState(target=target, finished=bool(finished))
+        solution = compiled.solution()
+        fallback = solution.status is SolveStatus.FAILED
+        out = compiled.outputs
+        predicted, acceleration, thrust_vector, tilt_axis, attitude = outputs
+        command = ThrustCommand(
+            acceleration,
+            thrust_vector,
+            float(out[compiled_step.THRUST]),
+            float(out[compiled_step.TILT]),
+            tilt_axis,
+            self._heading,
+            attitude,
+        )
+        self._steps += 1
+        if face:
+            n_perceived = counts[compiled_step.N_PERCEIVED]
+            self._faces = faces = self._choices(n_perceived) if n_perceived else ()
+            if solution.status is SolveStatus.SOFTENED:
+                solution = self._face_slacks(solution, predicted, faces)
+            diagnostics = StepDiagnostics(
+                progress.target, progress.finished, faces, solution, fallback, reference,
+                predicted, time.perf_counter() - started,
+            )  # fmt: skip
+            if holding:
+                diagnostics = dataclasses.replace(diagnostics, holding=True)
+            return ControlOutput(command, diagnostics)
+        self._leg = leg = int(self._codes[LEG])
+        self._n_perceived = counts[compiled_step.N_PERCEIVED]
+        self._n_moving_perceived = counts[compiled_step.N_MOVING_PERCEIVED]
+        self._has_plan = True
+        n_selected, n_moving = counts[compiled_step.N_SELECTED], counts[compiled_step.N_MOVING]
+        obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
+        moving_selected = tuple(self._moving.selected[:n_moving].tolist()) if n_moving else ()
+        diagnostics = StepDiagnostics(
+            progress.target,
+            progress.finished,
+            (),  # faces
+            solution,
+            fallback,
+            reference,
+            predicted,
+            time.perf_counter() - started,  # step_time_s
+            obstacles,
+            leg if self.mode is AvoidanceMode.CORRIDOR else -1,
+            float(self._speeds[0]),
+            holding,
+            moving_selected,
+        )
+        return ControlOutput(command, diagnostics)
+
+    def _set_up_compiled(self, code: int) -> None:
+        """The workspace a compiled step asked for, from this step's rows."""
+        compiled = self._compiled
+        assert compiled is not None
+        counts = compiled.counts
+        if self.mode is AvoidanceMode.FACE:
+            n_general = int(counts[compiled_step.N_GENERAL])
+            normals = (
+                self._general_faces(int(counts[compiled_step.N_PERCEIVED]))[1]
+                if n_general
+                else self._no_faces[0]
+            )
+            upper, lower = self._bound_views[n_general]
+            compiled.set_up(code, self._linear, upper, lower, normals)
+            return
+        n_rows = int(counts[compiled_step.N_ROWS])
+        if self.mode is AvoidanceMode.SEPARATING:
+            rows = self._rows[:n_rows]
+        elif n_rows:
+            rows = self._corridor_rows[int(self._codes[LEG])]
+        else:
+            rows = self._no_rows
+        upper, lower = self._views(n_rows)
+        compiled.set_up(code, self._linear_w, upper, lower, rows)
 
     def _refuse_stage_obstacles(self) -> None:
         """Stage obstacles are a ``separating`` mode facility (``guidance.moving``)."""

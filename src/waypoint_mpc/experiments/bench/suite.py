@@ -64,6 +64,10 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.thrust import pyramid_step_benchmark
 
     pyramid = pyramid_step_benchmark()  # the tilt pyramid's rows against the box's step
+    from waypoint_mpc.experiments.bench.compiled_loop import compiled_loop_step_us
+
+    # The same flight's steps called from a compiled loop (no Python between steps).
+    loop_us = compiled_loop_step_us(scenario, result.positions[:-1], result.velocities[:-1])
     return {
         "scenario": "roof-inspection",
         "plant": "point-mass",
@@ -73,6 +77,8 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         "unconstrained_us_median": floor,
         "step_ratio_median": medians[best] / floor,
         "step_ratio_p99": p99s[best] / floor,
+        "step_us_compiled_loop": loop_us,
+        "step_ratio_compiled_loop": loop_us / floor,
         "run_wall_s": walls[best],
         "run_wall_s_all": walls,
         "point_mass_startup_s": startup,

@@ -1,0 +1,88 @@
+"""The controller step called from a compiled loop, as a vehicle's own stack would call it
+(bench key ``step_us_compiled_loop``): no Python between steps.
+
+A flight's measured states (point mass, roof-inspection, face mode) are replayed through a
+fresh controller's compiled step (``guidance.compiled_step.face_step``) in a numba loop
+that times each call with the monotonic clock; started from the same reset, the replay
+makes the flight's own calls, so its steps are the flight's steps. A step that needs a new
+workspace returns to Python for the set-up (``daqp_calls``) and is left out of the timing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from waypoint_mpc.compilation import compiled
+from waypoint_mpc.guidance import compiled_step
+from waypoint_mpc.guidance.daqp_calls import FUNCTIONS, monotonic_s
+
+
+@compiled
+def _replay_face(
+    start: int,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    waypoints: np.ndarray,
+    state: Any,
+    solve: Any,
+    command: Any,
+    times: np.ndarray,
+    functions: np.ndarray,
+) -> tuple[int, int]:
+    """Steps ``start..`` of the replay, each timed into ``times`` [s]; returns (the step that
+    stopped, its code) or (the count, DONE)."""
+    N = state.free_response.shape[0] // 3
+    reference = np.empty((N, 3))
+    outputs = (np.empty((N, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3)))
+    timespec = np.zeros(2, dtype=np.int64)
+    for k in range(start, positions.shape[0]):
+        p = positions[k].copy()
+        v = velocities[k].copy()
+        t0 = monotonic_s(functions, timespec)
+        code = compiled_step.face_step(p, v, waypoints, reference, state, solve, command, outputs)
+        if code != compiled_step.DONE:
+            return k, code
+        times[k] = monotonic_s(functions, timespec) - t0
+    return positions.shape[0], compiled_step.DONE
+
+
+def compiled_loop_step_us(scenario: Any, positions: np.ndarray, velocities: np.ndarray) -> float:
+    """Median step [us] of ``scenario``'s controller replaying these measured states (the
+    first replay compiles and is discarded)."""
+    median = float("nan")
+    for _ in range(2):
+        controller = scenario.build_controller()
+        if controller._compiled is None or controller._timed:
+            return median
+        times = np.full(positions.shape[0], np.nan)
+        k = 0
+        while k < positions.shape[0]:
+            k, code = _replay_face(
+                k,
+                positions,
+                velocities,
+                controller._waypoints,
+                controller._face_step,
+                controller._compiled.arrays,
+                controller._command_arrays,
+                times,
+                FUNCTIONS,
+            )
+            if code != compiled_step.DONE:
+                controller._set_up_compiled(code)
+                p, v = positions[k].copy(), velocities[k].copy()
+                record = controller._face_step
+                outputs = (np.empty((controller._N, 3)), *(np.empty(3) for _ in range(3)))
+                outputs = (*outputs, np.empty((3, 3)))
+                while code != compiled_step.DONE:
+                    code = compiled_step.face_resume(
+                        code, p, v, record, controller._compiled.arrays,
+                        controller._command_arrays, outputs,
+                    )  # fmt: skip
+                    if code != compiled_step.DONE:
+                        controller._set_up_compiled(code)
+                k += 1
+        median = float(np.nanmedian(times) * 1e6)
+    return median

@@ -1,0 +1,107 @@
+"""The compiled step (DAQP's C solver called from numba, ``guidance.compiled_step``) against
+the readable one (DAQP's Python binding, ``guidance.solver``): the same answers bit for bit,
+on warm-started QP sequences and on real runs' steps, softened ones included."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import daqp
+from waypoint_mpc import load_scenario, simulate
+from waypoint_mpc.guidance import daqp_calls
+from waypoint_mpc.guidance.compiled_step import solve_slot
+from waypoint_mpc.guidance.solver import PRIMAL_TOLERANCE, SolveStatus
+
+pytestmark = pytest.mark.skipif(not daqp_calls.AVAILABLE, reason="daqp layouts not readable")
+
+
+def test_the_binding_layouts_are_the_ones_read() -> None:
+    assert daqp_calls.check_layout()
+
+
+def test_compiled_solves_are_the_bindings_on_warm_started_sequences() -> None:
+    """20 random QPs, 15 warm-started updates each (bounds moved, some made infeasible,
+    rows changed), solved by ``daqp.Model`` and by a compiled workspace: same x, flag and
+    iteration count, exactly. (Equality, not a tolerance: any difference fails.)"""
+    rng = np.random.default_rng(7)
+    n, rows = 6, 12
+    for trial in range(20):
+        H = np.eye(n) if trial % 2 else (lambda a: a @ a.T + np.eye(n))(rng.standard_normal((n, n)))
+        f = rng.standard_normal(n)
+        A = rng.standard_normal((rows, n))
+        upper, lower = rng.random(rows), -rng.random(rows)
+        lower[::3] = -np.inf
+        model = daqp.Model()
+        model.setup(H, f, A.copy(), upper, lower)
+        model.settings = {"primal_tol": PRIMAL_TOLERANCE}
+        stage = daqp_calls.DaqpStage(H, rows, rows, 1, rows - 3, (0, n))
+        slot = stage.set_up(np.zeros(1, dtype=np.int64), f, A.copy(), upper, lower, 0)
+        A_moved = A.copy()
+        for k in range(15):
+            f = f + 0.3 * rng.standard_normal(n)
+            bu = upper + 0.5 * rng.standard_normal(rows)
+            bl = np.minimum(lower, bu - 0.1)
+            if k % 5 == 3:
+                bl[1] = bu[1] + 1.0  # infeasible: the working set is forgotten after it
+            new_rows = trial % 2 == 1 and k % 3 == 0
+            if new_rows:
+                A_moved[-3:] = rng.standard_normal((3, n))
+                model.update(A=A_moved, f=f, bupper=bu, blower=bl)
+            else:
+                model.update(f=f, bupper=bu, blower=bl)
+            x, _, flag, info = model.solve()
+            if flag != 1:
+                model.update(sense=np.zeros(rows, dtype=np.intc))
+            got_flag, got_iterations = solve_slot(
+                stage.arrays, slot, f, bu, bl, np.ascontiguousarray(A_moved[-3:]), k + 1
+                if new_rows else 0,
+            )  # fmt: skip
+            assert (got_flag, got_iterations) == (flag, info["iterations"])
+            assert np.array_equal(stage.x[slot], x)
+
+
+def _states(scenario_name: str, overrides: list[str]) -> tuple[object, np.ndarray, np.ndarray]:
+    scenario = load_scenario(scenario_name, overrides)
+    result = simulate(
+        scenario.build_controller(), scenario.build_plant(), scenario.build_simulation_config()
+    )
+    return scenario, result.positions[:-1], result.velocities[:-1]
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["plant=point-mass", "controller.perception_radius=1.5"],
+        ["plant=point-mass", "controller.avoidance=separating"],
+    ],
+    ids=["face", "separating"],
+)
+def test_the_compiled_step_is_the_readable_one_on_a_real_run(overrides: list[str]) -> None:
+    """roof-inspection's measured states, fed to a compiled and a readable controller, with
+    every 25th state moved into an obstacle at speed (softened steps, crossed bounds): the
+    same commands, increments, slacks and statuses, exactly."""
+    scenario, positions, velocities = _states("roof-inspection", overrides)
+    compiled = scenario.build_controller()
+    assert compiled._compiled is not None
+    readable = scenario.build_controller()
+    readable._compiled = None
+    centre = readable.obstacles.obstacles[0].centre
+    statuses = set()
+    for k, (p, v) in enumerate(zip(positions, velocities, strict=True)):
+        if k % 25 == 24:
+            p, v = centre + 0.1, v + 3.0
+        a, b = compiled.step(p, v), readable.step(p, v)
+        sa, sb = a.diagnostics.solution, b.diagnostics.solution
+        statuses.add(sb.status)
+        assert sa.status is sb.status and sa.message == sb.message
+        assert (sa.exitflag, sa.iterations) == (sb.exitflag, sb.iterations)
+        assert np.array_equal(sa.dU, sb.dU) and np.array_equal(sa.slack, sb.slack)
+        assert (sa.slack_obstacles_m, sa.slack_ground_m, sa.slack_walls_m) == (
+            sb.slack_obstacles_m, sb.slack_ground_m, sb.slack_walls_m,
+        )  # fmt: skip
+        assert np.array_equal(a.command.attitude, b.command.attitude)
+        assert np.array_equal(a.command.acceleration, b.command.acceleration)
+        assert a.command.thrust == b.command.thrust
+        assert np.array_equal(a.diagnostics.predicted, b.diagnostics.predicted)
+    assert SolveStatus.SOFTENED in statuses and SolveStatus.OPTIMAL in statuses
