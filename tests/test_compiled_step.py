@@ -37,7 +37,11 @@ def test_compiled_solves_are_the_bindings_on_warm_started_sequences() -> None:
         model.settings = {"primal_tol": PRIMAL_TOLERANCE}
         stage = daqp_calls.DaqpStage(H, rows, rows, 1, rows - 3, (0, n))
         slot = stage.set_up(np.zeros(1, dtype=np.int64), f, A.copy(), upper, lower, 0)
+        x, _, flag, info = model.solve()  # the set-up's own QP first (solved as set up)
+        got = solve_slot(stage.arrays, slot, f, upper, lower, np.zeros((0, n)), 0)
+        assert got == (flag, info["iterations"]) and np.array_equal(stage.x[slot], x)
         A_moved = A.copy()
+        rows_id = 0  # names the rows' content: a new id makes the workspace take them
         for k in range(15):
             f = f + 0.3 * rng.standard_normal(n)
             bu = upper + 0.5 * rng.standard_normal(rows)
@@ -46,6 +50,7 @@ def test_compiled_solves_are_the_bindings_on_warm_started_sequences() -> None:
                 bl[1] = bu[1] + 1.0  # infeasible: the working set is forgotten after it
             new_rows = trial % 2 == 1 and k % 3 == 0
             if new_rows:
+                rows_id += 1
                 A_moved[-3:] = rng.standard_normal((3, n))
                 model.update(A=A_moved, f=f, bupper=bu, blower=bl)
             else:
@@ -54,9 +59,8 @@ def test_compiled_solves_are_the_bindings_on_warm_started_sequences() -> None:
             if flag != 1:
                 model.update(sense=np.zeros(rows, dtype=np.intc))
             got_flag, got_iterations = solve_slot(
-                stage.arrays, slot, f, bu, bl, np.ascontiguousarray(A_moved[-3:]), k + 1
-                if new_rows else 0,
-            )  # fmt: skip
+                stage.arrays, slot, f, bu, bl, np.ascontiguousarray(A_moved[-3:]), rows_id
+            )
             assert (got_flag, got_iterations) == (flag, info["iterations"])
             assert np.array_equal(stage.x[slot], x)
 

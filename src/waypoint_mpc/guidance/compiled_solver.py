@@ -129,12 +129,12 @@ class CompiledSolve:
         if isinstance(solver, SoftenedQPSolver):
             upper, lower, normals, _ = solver.rows_of(template)
             linear = solver._minus_2Gt @ (template.reference - template.free_response)
-            self.hard.set_up(empty, linear, solver._hard_matrix(normals), upper, lower)
+            matrix = solver._hard_matrix(normals)
+            self.hard.set_up(empty, linear, matrix, upper, lower, fresh=False)
             self.soft_linear[N:] = linear
-            self.soft.set_up(
-                empty, self.soft_linear, solver._soft_matrix(normals),
-                *solver._soft_bounds(upper, lower),
-            )  # fmt: skip
+            soft_upper, soft_lower = solver._soft_bounds(upper, lower)
+            matrix = solver._soft_matrix(normals)
+            self.soft.set_up(empty, self.soft_linear, matrix, soft_upper, soft_lower, fresh=False)
             return
         linear, upper, lower, rows = solver.rows_of(template)
         zero = np.zeros(1, dtype=np.int64)

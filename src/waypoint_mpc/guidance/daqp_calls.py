@@ -364,10 +364,12 @@ class DaqpStage:
         upper: FloatArray,
         lower: FloatArray,
         rows_id: int = NO_ROWS_ID,
+        fresh: bool = True,
     ) -> int:
         """Set a workspace up for ``key`` (the least recently used replaced) as the readable
-        path does (``Model.setup``, then ``settings``), on this stage's buffers; its next
-        :func:`solve_in` solves without updating. Returns its slot."""
+        path does (``Model.setup``, then ``settings``), on this stage's buffers. ``fresh``:
+        its next :func:`solve_in` solves what was set up, without updating (a set-up inside
+        a step); else it updates first (a set-up ahead of the steps). Returns its slot."""
         from waypoint_mpc.guidance.solver import PRIMAL_TOLERANCE
 
         a = self
@@ -397,7 +399,7 @@ class DaqpStage:
         self.result[slot, 0] = self.x[slot].ctypes.data
         self.result[slot, 1] = self.lam[slot].ctypes.data
         a.layout[0] += 1
-        sizes[slot] = (m, 1, rows_id, a.layout[0])
+        sizes[slot] = (m, 1 if fresh else 0, rows_id, a.layout[0])
         keys[slot, 0] = key.shape[0]
         keys[slot, 1 : 1 + key.shape[0]] = key
         return slot
