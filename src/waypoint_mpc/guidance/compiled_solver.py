@@ -66,17 +66,13 @@ class CompiledSolve:
             hard_rows = fixed + N * max_general
             self.hard = DaqpStage(solver._hard.hessian, hard_rows, hard_rows, key_length)
             soft_bounds = N + 6 * N + (fixed - 3 * N) + N * max_general
-            self.soft = DaqpStage(
-                solver._soft.hessian, soft_bounds, soft_bounds - N, key_length
-            )
+            self.soft = DaqpStage(solver._soft.hessian, soft_bounds, soft_bounds - N, key_length)
             soft_linear = solver._soft_linear.copy()
             LinvT = np.zeros((0, 0))
         else:
             fixed = solver._n_fixed
             hard_rows = fixed + max_rows
-            self.hard = DaqpStage(
-                solver._hard._identity, hard_rows, hard_rows, 1, fixed, (0, n)
-            )
+            self.hard = DaqpStage(solver._hard._identity, hard_rows, hard_rows, 1, fixed, (0, n))
             ns = 3 * N
             soft_fixed = solver._soft._fixed.shape[0]
             self.soft = DaqpStage(

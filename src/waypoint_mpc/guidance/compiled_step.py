@@ -495,8 +495,8 @@ def avoiding_step(
     """One ``separating`` or ``corridor`` step: ``step_kernel.prepare_avoiding_step``, the
     solve, ``finish_step`` (and the plan kept for the next step); as :func:`face_step`,
     with ``state`` the ``AvoidingStepArrays`` and ``moving`` the ``MovingArrays``."""
-    n_selected, n_rows, changed, n_perceived, n_moving, n_moving_perceived = (
-        prepare_avoiding_step(position, velocity, waypoints, reference, state, moving)
+    n_selected, n_rows, changed, n_perceived, n_moving, n_moving_perceived = prepare_avoiding_step(
+        position, velocity, waypoints, reference, state, moving
     )
     counts, key = solve.counts, solve.key
     counts[N_SELECTED] = n_selected

@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance import compiled_step, daqp_calls
 from waypoint_mpc.guidance.avoidance import (
     BRAKING_BUFFER,
     DEFAULT_MAX_OBSTACLES,
@@ -70,7 +71,6 @@ from waypoint_mpc.guidance.avoidance import (
     validate_corridors,
     validate_perception_radius,
 )
-from waypoint_mpc.guidance import compiled_step, daqp_calls
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
 from waypoint_mpc.guidance.compiled_solver import CompiledSolve
 from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustLimits

@@ -34,7 +34,7 @@ from typing import Any
 import numba.core.types
 import numba.experimental.structref
 import numpy as np
-from llvmlite import ir
+from llvmlite import ir  # type: ignore[import-untyped]
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -97,8 +97,7 @@ _I32 = ir.IntType(32)
 _PTR = ir.IntType(8).as_pointer()
 
 
-@intrinsic  # type: ignore[misc]
-def _call_update(typingctx: Any, address: Any, mask: Any, work: Any, problem: Any) -> Any:
+def _update_call(typingctx: Any, address: Any, mask: Any, work: Any, problem: Any) -> Any:
     """``int daqp_update_ldp(int mask, DAQPWorkspace*, DAQPProblem*)`` at ``address``."""
     sig = types.int32(types.int64, types.int64, types.int64, types.int64)
 
@@ -117,8 +116,10 @@ def _call_update(typingctx: Any, address: Any, mask: Any, work: Any, problem: An
     return sig, codegen
 
 
-@intrinsic  # type: ignore[misc]
-def _call_two(typingctx: Any, address: Any, first: Any, second: Any) -> Any:
+_call_update: Any = intrinsic(_update_call)
+
+
+def _two_call(typingctx: Any, address: Any, first: Any, second: Any) -> Any:
     """``int f(T1*, T2*)`` at ``address`` (``daqp_solve(result, work)``)."""
     sig = types.int32(types.int64, types.int64, types.int64)
 
@@ -130,8 +131,10 @@ def _call_two(typingctx: Any, address: Any, first: Any, second: Any) -> Any:
     return sig, codegen
 
 
-@intrinsic  # type: ignore[misc]
-def _call_clock(typingctx: Any, address: Any, clock: Any, timespec: Any) -> Any:
+_call_two: Any = intrinsic(_two_call)
+
+
+def _clock_call(typingctx: Any, address: Any, clock: Any, timespec: Any) -> Any:
     """``int clock_gettime(clockid_t, struct timespec*)`` at ``address``."""
     sig = types.int32(types.int64, types.int64, types.int64)
 
@@ -141,6 +144,9 @@ def _call_clock(typingctx: Any, address: Any, clock: Any, timespec: Any) -> Any:
         return builder.call(fn, [builder.trunc(args[1], _I32), builder.inttoptr(args[2], _PTR)])
 
     return sig, codegen
+
+
+_call_clock: Any = intrinsic(_clock_call)
 
 
 @inlined
@@ -430,7 +436,7 @@ def check_layout() -> bool:
         flag, _ = _solve_checked(stage.arrays, slot, f, upper, lower)
         x, _, expected_flag, _ = stage._daqp.solve(H, f, A, upper, lower)
         return flag == int(expected_flag) and bool(np.allclose(stage.x[slot], x, atol=1e-9))
-    except Exception:  # noqa: BLE001 - any surprise means the layouts are not these
+    except Exception:
         return False
 
 

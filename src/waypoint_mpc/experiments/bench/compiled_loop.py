@@ -1,5 +1,6 @@
 """The controller step called from a compiled loop, as a vehicle's own stack would call it
-(bench key ``step_us_compiled_loop``): no Python between steps.
+(bench key ``step_us_compiled_loop``), and the quadrotor's closed loop with the step inside
+the compiled flight loop (``rtf_quadrotor``): no Python between steps.
 
 A flight's measured states (point mass, roof-inspection, face mode) are replayed through a
 fresh controller's compiled step (``guidance.compiled_step.face_step``) in a numba loop
@@ -74,8 +75,8 @@ def compiled_loop_step_us(scenario: Any, positions: np.ndarray, velocities: np.n
                 controller._set_up_compiled(code)
                 p, v = positions[k].copy(), velocities[k].copy()
                 record = controller._face_step
-                outputs = (np.empty((controller._N, 3)), *(np.empty(3) for _ in range(3)))
-                outputs = (*outputs, np.empty((3, 3)))
+                N = controller._N
+                outputs = (np.empty((N, 3)), np.empty(3), np.empty(3), np.empty(3), np.eye(3))
                 while code != compiled_step.DONE:
                     code = compiled_step.face_resume(
                         code, p, v, record, controller._compiled.arrays,
@@ -86,3 +87,31 @@ def compiled_loop_step_us(scenario: Any, positions: np.ndarray, velocities: np.n
                 k += 1
         median = float(np.nanmedian(times) * 1e6)
     return median
+
+
+def compiled_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float | None:
+    """The best real-time factor of ``repeats`` compiled closed-loop flights of ``scenario``
+    on ``plant`` (``vehicles.quadrotor.closed_loop``) after one warm-up flight, or ``None``
+    where the scenario is not in the compiled loop's plain configuration."""
+    import time
+
+    from waypoint_mpc.simulation import default_time_limit
+    from waypoint_mpc.vehicles.quadrotor.closed_loop import fly_compiled, plain_closed_loop
+
+    config = scenario.build_simulation_config()
+    if not plain_closed_loop(scenario.build_controller(), plant):
+        return None
+    best = 0.0
+    for i in range(repeats + 1):
+        controller = scenario.build_controller()
+        limit = config.max_time if config.max_time is not None else default_time_limit(controller)
+        max_steps = int(np.ceil(limit / controller.config.period - 1e-9))
+        t0 = time.perf_counter()
+        flight = fly_compiled(
+            controller, plant, max_steps, config.environment_margin, config.settle_speed,
+            config.settle_time,
+        )  # fmt: skip
+        wall = time.perf_counter() - t0
+        if i:  # the first flight loads (or compiles) the loop
+            best = max(best, flight.duration / wall)
+    return best

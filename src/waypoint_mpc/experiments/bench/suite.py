@@ -113,10 +113,18 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     plant = scenario.build_plant()
     warm = simulate(scenario.build_controller(), plant, scenario.build_simulation_config())
     startup = time.perf_counter() - t0
+    from waypoint_mpc.experiments.bench.compiled_loop import compiled_closed_loop_rtf
+
+    simulated = _best_closed_loop_rtf(scenario, plant, repeats)
+    # The same flight with the step inside the compiled flight loop (plain configuration:
+    # vehicles.quadrotor.closed_loop); simulate's loop where the scenario is not plain.
+    compiled = compiled_closed_loop_rtf(scenario, plant, repeats)
     out: dict[str, Any] = {
         "quadrotor_sim_s": warm.duration,
         "quadrotor_startup_s": startup,
-        "rtf_quadrotor": _best_closed_loop_rtf(scenario, plant, repeats),
+        "rtf_quadrotor": simulated if compiled is None else compiled,
+        "rtf_quadrotor_simulate": simulated,
+        "rtf_quadrotor_loop": "simulate" if compiled is None else "compiled",
     }
     out.update(quadrotor_wind_benchmark())
     rotorpy = rtf_rotorpy(min(warm.duration, 10.0), rate_hz=scenario.simulation.inner_rate)
