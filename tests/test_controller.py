@@ -126,7 +126,7 @@ def test_a_failed_solve_falls_back_to_braking_and_is_recorded(
     from waypoint_mpc.guidance.solver import QPSolution
 
     mission = Mission(np.array([[0, 0, 0], [10, 0, 0]], float), 3.0, 0.5)
-    ctl = GuidanceController(_config(), mission)
+    ctl = GuidanceController(_config(), mission, compiled_solve=False)  # the readable solve
 
     def failing(*_: object) -> QPSolution:
         return QPSolution(
@@ -342,7 +342,9 @@ def test_a_failed_solve_in_the_new_modes_falls_back_to_braking(
 
     mission = Mission(np.array([[0, 0, 0], [10, 0, 0]], float), 3.0, 0.5)
     corridors = [(np.array([[0.0, 1.0, 0.0]]), np.array([5.0]))]
-    ctl = GuidanceController(_config(avoidance=mode), mission, corridors=corridors)
+    ctl = GuidanceController(
+        _config(avoidance=mode), mission, corridors=corridors, compiled_solve=False
+    )
 
     def failing(*_: object) -> QPSolution:
         return QPSolution(
@@ -353,6 +355,29 @@ def test_a_failed_solve_in_the_new_modes_falls_back_to_braking(
     v = np.array([0.05, -2.0, 0.5])
     out = ctl.step(np.zeros(3), v)
     assert out.diagnostics.fallback
+    np.testing.assert_allclose(
+        out.command.acceleration,
+        np.clip(-v / 0.1, ctl.acceleration_box.lower, ctl.acceleration_box.upper),
+    )
+
+
+@pytest.mark.parametrize("mode", ["face", "separating"])
+def test_a_failed_compiled_solve_falls_back_to_braking(mode: str) -> None:
+    """DAQP itself fails in the compiled step (no iterations allowed, both stages): the
+    braking fallback, with both exit flags in the message."""
+    mission = Mission(np.array([[0, 0, 0], [10, 0, 0]], float), 3.0, 0.5)
+    ctl = GuidanceController(_config(avoidance=mode), mission)
+    assert ctl._compiled is not None
+    for stage in (ctl._compiled.hard, ctl._compiled.soft):
+        for model in stage.models:
+            if model is not None:
+                model.settings = {"iter_limit": 0}
+    v = np.array([0.05, -2.0, 0.5])
+    out = ctl.step(np.zeros(3), v)
+    assert out.diagnostics.fallback
+    assert out.diagnostics.solution.message == (
+        "hard QP: iteration limit reached; softened QP: iteration limit reached"
+    )
     np.testing.assert_allclose(
         out.command.acceleration,
         np.clip(-v / 0.1, ctl.acceleration_box.lower, ctl.acceleration_box.upper),

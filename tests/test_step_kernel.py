@@ -190,19 +190,25 @@ def test_a_mission_among_boxes_keeps_one_workspace_per_stage() -> None:
         perception_radius=1.5,
         avoidance="face",  # type: ignore[arg-type]
     )
-    ctl = GuidanceController(cfg, mission, boxes)
+    ctl = GuidanceController(cfg, mission, boxes, compiled_solve=False)
+    compiled = GuidanceController(cfg, mission, boxes)
+    assert compiled._compiled is not None
     hard, soft = ctl._solver._hard._workspaces, ctl._solver._soft._workspaces
     models = (next(iter(hard.values())), next(iter(soft.values())))  # set up at construction
     x = np.zeros(6)
     face_sets = set()
     for _ in range(250):
         out = ctl.step(x[:3], x[3:])
+        compiled.step(x[:3], x[3:])
         face_sets.add(tuple((c.obstacle, c.face) for c in out.diagnostics.faces))
         a = out.command.acceleration
         x = np.concatenate([x[:3] + x[3:] * 0.1 + 0.005 * a, x[3:] + 0.1 * a])
     assert len(face_sets) >= 3
     assert (next(iter(hard.values())), next(iter(soft.values()))) == models
     assert len(hard) == len(soft) == 1
+    # The compiled step's workspaces: the template's alone, in slot 0 (keys of length 0).
+    for stage in (compiled._compiled.hard, compiled._compiled.soft):
+        assert stage.keys[:, 0].tolist() == [0] + [-1] * (stage.keys.shape[0] - 1)
 
 
 # --- the separating and corridor modes ---------------------------------------------------
