@@ -54,8 +54,8 @@ kernels, which the estimation, sensing and offset-free tests fly."""
 
 
 def warm_face_corridor_quadrotor() -> None:
-    """The face rule's step kernel (the study's scenarios), the corridor rule's, and the
-    quadrotor's flight loops in still and in moving air."""
+    """The face rule's step kernel (the study's scenarios), the corridor rule's, the
+    quadrotor's flight loops in still and in moving air, and its compiled closed loop."""
     from waypoint_mpc.experiments.bench.avoidance import leg_corridors
     from waypoint_mpc.guidance.avoidance import AvoidanceMode
     from waypoint_mpc.guidance.controller import GuidanceController
@@ -71,6 +71,10 @@ def warm_face_corridor_quadrotor() -> None:
         config, mission, obstacles, corridors=leg_corridors(mission, obstacles)
     )
     controller.step(mission.waypoints[0], np.zeros(3))
+    from waypoint_mpc.vehicles.quadrotor.closed_loop import fly_compiled
+
+    quadrotor = load_scenario("roof-inspection", ["plant=quadrotor"])  # the compiled closed loop
+    fly_compiled(quadrotor.build_controller(), quadrotor.build_plant(), 3, 1.0, 0.1, 1.0)
 
 
 def warm_separating_and_planner() -> None:
