@@ -755,6 +755,19 @@ class GuidanceController:
         self._codes[TARGET] = timed.state.target
         self._codes[FINISHED] = int(timed.state.finished)
 
+    def _progress_after_kernel(self, timed: TimedProgress | None) -> tuple[TargetState, bool]:
+        """The progress after a compiled step (a timed mission's switching, done before it,
+        or the kernel's codes) and whether the step holds at a waypoint."""
+        if timed is not None:
+            self._after_kernel(timed)
+            return self._progress, timed.holding
+        codes = self._codes.tolist()
+        target, finished = codes[TARGET], codes[FINISHED]
+        progress = self._progress
+        if target != progress.target or bool(finished) != progress.finished:
+            self._progress = progress = TargetState(target=target, finished=bool(finished))
+        return progress, False
+
     # --- the law ------------------------------------------------------------------------
 
     def _qp(
@@ -1046,16 +1059,7 @@ class GuidanceController:
             timed = self._before_kernel(p)
             waypoints = self._waypoints[: timed.stop + 1]
         n_perceived, n_general, crossing = prepare_step(p, v, waypoints, reference, self._face_step)
-        holding = False
-        if self._timed:
-            self._after_kernel(timed)
-            progress, holding = self._progress, timed.holding
-        else:
-            codes = self._codes.tolist()
-            target, finished = codes[TARGET], codes[FINISHED]
-            progress = self._progress
-            if target != progress.target or bool(finished) != progress.finished:
-                self._progress = progress = TargetState(target=target, finished=bool(finished))
+        progress, holding = self._progress_after_kernel(timed if self._timed else None)
         self._faces = faces = self._choices(n_perceived) if n_perceived else ()
         key, normals = self._general_faces(n_perceived) if n_general else ((), self._no_faces[0])
         upper, lower = self._bound_views[n_general]
@@ -1111,16 +1115,7 @@ class GuidanceController:
             record = self._face_step if face else self._avoiding_step
             code = resume(code, p, v, record, arrays, command_arrays, outputs)
         counts = compiled.counts.tolist()
-        holding = False
-        if self._timed:
-            self._after_kernel(timed)
-            progress, holding = self._progress, timed.holding
-        else:
-            codes = self._codes.tolist()
-            target, finished = codes[TARGET], codes[FINISHED]
-            progress = self._progress
-            if target != progress.target or bool(finished) != progress.finished:
-                self._progress = progress = TargetState(target=target, finished=bool(finished))
+        progress, holding = self._progress_after_kernel(timed if self._timed else None)
         solution = compiled.solution()
         fallback = solution.status is SolveStatus.FAILED
         out = compiled.outputs
@@ -1152,22 +1147,8 @@ class GuidanceController:
         self._n_moving_perceived = counts[compiled_step.N_MOVING_PERCEIVED]
         self._has_plan = True
         n_selected, n_moving = counts[compiled_step.N_SELECTED], counts[compiled_step.N_MOVING]
-        obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
-        moving_selected = tuple(self._moving.selected[:n_moving].tolist()) if n_moving else ()
-        diagnostics = StepDiagnostics(
-            progress.target,
-            progress.finished,
-            (),  # faces
-            solution,
-            fallback,
-            reference,
-            predicted,
-            time.perf_counter() - started,  # step_time_s
-            obstacles,
-            leg if self.mode is AvoidanceMode.CORRIDOR else -1,
-            float(self._speeds[0]),
-            holding,
-            moving_selected,
+        diagnostics = self._avoiding_diagnostics(
+            progress, solution, reference, predicted, started, (n_selected, n_moving, leg), holding
         )
         return ControlOutput(command, diagnostics)
 
@@ -1265,17 +1246,8 @@ class GuidanceController:
         n_selected, n_rows, changed, self._n_perceived, n_moving, self._n_moving_perceived = (
             prepare_avoiding_step(p, v, waypoints, reference, self._avoiding_step, moving)
         )
-        holding = False
-        if self._timed:
-            self._after_kernel(timed)
-            progress, holding = self._progress, timed.holding
-            leg = int(self._codes[LEG])
-        else:
-            codes = self._codes.tolist()
-            target, finished, leg = codes[TARGET], codes[FINISHED], codes[LEG]
-            progress = self._progress
-            if target != progress.target or bool(finished) != progress.finished:
-                self._progress = progress = TargetState(target=target, finished=bool(finished))
+        progress, holding = self._progress_after_kernel(timed if self._timed else None)
+        leg = int(self._codes[LEG])
         self._leg = leg
         rows: FloatArray
         if self.mode is AvoidanceMode.SEPARATING:
@@ -1300,14 +1272,33 @@ class GuidanceController:
         self._plan[:] = predicted
         self._has_plan = True
         self._codes[HAS_PLAN] = 1
+        diagnostics = self._avoiding_diagnostics(
+            progress, solution, reference, predicted, started, (n_selected, n_moving, leg), holding
+        )
+        self._steps += 1
+        return ControlOutput(command, diagnostics)
+
+    def _avoiding_diagnostics(
+        self,
+        progress: TargetState,
+        solution: QPSolution,
+        reference: FloatArray,
+        predicted: FloatArray,
+        started: float,
+        counts: tuple[int, int, int],
+        holding: bool,
+    ) -> StepDiagnostics:
+        """A separating or corridor step's diagnostics (``counts``: the obstacles and stage
+        obstacles with rows, the leg)."""
+        n_selected, n_moving, leg = counts
         obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
         moving_selected = tuple(self._moving.selected[:n_moving].tolist()) if n_moving else ()
-        diagnostics = StepDiagnostics(
+        return StepDiagnostics(
             progress.target,
             progress.finished,
             (),  # faces
             solution,
-            fallback,
+            solution.status is SolveStatus.FAILED,  # fallback
             reference,
             predicted,
             time.perf_counter() - started,  # step_time_s
@@ -1317,8 +1308,6 @@ class GuidanceController:
             holding,
             moving_selected,
         )
-        self._steps += 1
-        return ControlOutput(command, diagnostics)
 
 
 class _MovingBuffers(NamedTuple):
