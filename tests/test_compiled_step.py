@@ -144,3 +144,36 @@ def test_the_compiled_closed_loop_refuses_what_it_does_not_fly() -> None:
     scenario = load_scenario("roof-inspection", ["controller.avoidance=separating"])
     with pytest.raises(ValueError, match="plain configuration"):
         fly_compiled(scenario.build_controller(), scenario.build_plant(), 10, 1.0, 0.1, 1.0)
+
+
+def test_new_obstacles_with_more_general_faces_get_new_compiled_workspaces() -> None:
+    """A face-mode flight among boxes is handed a turned obstacle mid-flight (faces off the
+    axes: rows the compiled buffers were not sized for): the compiled step sets up new
+    workspaces and flies as the readable one (warm starts restart, so to rounding)."""
+    from waypoint_mpc.guidance.controller import GuidanceController
+    from waypoint_mpc.world.polytope import Polytope
+
+    scenario = load_scenario("roof-inspection", ["plant=point-mass"])
+    boxes = list(scenario.build_obstacles())
+    turned = Polytope.from_vertices(
+        np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+        + np.array([0.0, 2.0, 6.0])
+    )
+    config, mission = scenario.build_controller_config(), scenario.build_mission()
+
+    def fly(compiled: bool) -> np.ndarray:
+        controller = GuidanceController(config, mission, boxes, compiled_solve=compiled)
+        p, v = np.array(mission.waypoints[0], dtype=float), np.zeros(3)
+        controller.reset(p, v)
+        before = controller._compiled
+        out = []
+        for k in range(40):
+            if k == 5:
+                controller.replace_obstacles([*boxes, turned])
+                assert not compiled or controller._compiled is not before
+            u = controller.step(p, v).command.acceleration
+            p, v = p + 0.1 * v + 0.005 * u, v + 0.1 * u
+            out.append(u)
+        return np.array(out)
+
+    np.testing.assert_allclose(fly(True), fly(False), rtol=0, atol=1e-9)

@@ -60,6 +60,8 @@ class CompiledSolve:
         n = 3 * M
         self.N, self.M = N, M
         self.face = isinstance(solver, SoftenedQPSolver)
+        self.max_general = max_general
+        """The most general faces a face-mode step may have here."""
         key_length = max(2 * max_general, 1)
         if isinstance(solver, SoftenedQPSolver):
             fixed = solver._hard_fixed.shape[0]

@@ -719,6 +719,16 @@ class GuidanceController:
         if plan is not None:
             self._plan[:] = plan
             self._rows_id = rows_id + 1
+        compiled = self._compiled
+        if compiled is not None:
+            compiled.constants[compiled_step.ROWS_COUNTER] += 1  # as _rows_id
+            fixed = 3 * self._N + 3 * self.model.control_horizon + self._n_pyramid
+            if not avoiding and self._upper.shape[0] > fixed + self._N * compiled.max_general:
+                # More general faces than its buffers hold: new workspaces (warm starts
+                # restart here, where the readable path keeps its own).
+                self._compiled = self._compiled_solve(
+                    self._qp(np.zeros(9), np.zeros(3 * self._N), ())
+                )
 
     def _timed_progress(
         self, p: FloatArray, state: TargetState | None = None, hold: HoldState | None = None
