@@ -308,9 +308,11 @@ class DaqpStage:
     Args:
         hessian: the stage's Hessian (n, n).
         max_rows: the most bounds a workspace has (simple bounds included).
-        max_matrix_rows: the most rows of its matrix.
+        max_matrix_rows: the most rows of its matrix (kept here only where ``row_columns``
+            is not empty).
         max_key: the longest key.
-        fixed_rows, row_columns: where :func:`solve_in` writes avoidance rows (rows stage).
+        fixed_rows, row_columns: where :func:`solve_in` writes avoidance rows (a stage whose
+            rows change; none by default).
         capacity: workspaces kept (as the readable path's).
     """
 
@@ -341,7 +343,10 @@ class DaqpStage:
         self.upper = np.zeros((capacity, rows))
         self.lower = np.zeros((capacity, rows))
         self.sense = np.zeros((capacity, rows), dtype=np.int32)
-        self.matrices = np.zeros((capacity, max(max_matrix_rows, 1), n))
+        # Only a stage whose rows change in a step (separating rows) keeps its workspaces'
+        # matrices here, where the compiled solve writes them.
+        self.writes_rows = row_columns[1] > row_columns[0]
+        self.matrices = np.zeros((capacity, max_matrix_rows if self.writes_rows else 1, n))
         self.sizes = np.zeros((capacity, 4), dtype=np.int64)
         self.keys = keys
         self.layout = np.array([0, fixed_rows, *row_columns], dtype=np.int64)
@@ -387,12 +392,16 @@ class DaqpStage:
         a.upper[slot, :m] = upper
         a.lower[slot, :m] = lower
         a.sense[slot] = 0
-        a.matrices[slot, :rows] = matrix
+        if self.writes_rows:
+            a.matrices[slot, :rows] = matrix
+            matrix = a.matrices[slot, :rows]
+        else:  # rows fixed per key: the model keeps its own copy alive
+            matrix = np.array(matrix, dtype=np.float64, order="C")
         model = self._daqp.Model()
         model.setup(
             self.hessian,
             a.linear[slot],
-            a.matrices[slot, :rows],
+            matrix,
             a.upper[slot, :m],
             a.lower[slot, :m],
             a.sense[slot, :m],
