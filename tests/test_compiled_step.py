@@ -4,13 +4,16 @@ on warm-started QP sequences and on real runs' steps, softened ones included."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import daqp
 import numpy as np
 import pytest
 
 from waypoint_mpc import load_scenario, simulate
+from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance import daqp_calls
-from waypoint_mpc.guidance.compiled_step import solve_slot
+from waypoint_mpc.guidance.compiled_step import COMMAND_SIZE, solve_slot
 from waypoint_mpc.guidance.solver import PRIMAL_TOLERANCE, SolveStatus
 
 pytestmark = pytest.mark.skipif(not daqp_calls.AVAILABLE, reason="daqp layouts not readable")
@@ -177,3 +180,81 @@ def test_new_obstacles_with_more_general_faces_get_new_compiled_workspaces() -> 
         return np.array(out)
 
     np.testing.assert_allclose(fly(True), fly(False), rtol=0, atol=1e-9)
+
+
+def _packed(command: object) -> np.ndarray:
+    """A ThrustCommand in ``step_into``'s layout, written out field by field."""
+    c: Any = command
+    return np.array(
+        [*c.acceleration, *c.thrust_vector, c.thrust, c.tilt, *c.tilt_axis, c.heading,
+         *c.attitude.reshape(-1)]
+    )  # fmt: skip
+
+
+def test_the_lean_step_is_the_rich_one() -> None:
+    """roof-inspection's measured states (every 25th moved into an obstacle at speed, as
+    above) through ``step`` and ``step_into``: the same commands, and on demand the same
+    diagnostics, exactly; a face the lean controller chose is the rich one's kept face
+    (the readable QP of the next step is the same). The face mode's step is one compiled
+    call; a separating controller's (its first 40 states) goes through ``step``."""
+    scenario, positions, velocities = _states(
+        "roof-inspection", ["plant=point-mass", "controller.perception_radius=1.5"]
+    )
+    _lean_is_rich(scenario, positions, velocities, check_statuses=True)
+    separating = load_scenario(
+        "roof-inspection", ["plant=point-mass", "controller.avoidance=separating"]
+    )
+    _lean_is_rich(separating, positions[:40], velocities[:40], check_statuses=False)
+
+
+def _lean_is_rich(
+    scenario: Any, positions: np.ndarray, velocities: np.ndarray, check_statuses: bool
+) -> None:
+    rich, lean = scenario.build_controller(), scenario.build_controller()
+    centre = rich.obstacles.obstacles[0].centre
+    command = np.full(COMMAND_SIZE, np.nan)
+    statuses = set()
+    for k, (p, v) in enumerate(zip(positions, velocities, strict=True)):
+        if k % 25 == 24:
+            p, v = centre + 0.1, v + 3.0
+        out = rich.step(p, v)
+        lean.step_into(p, v, command)
+        assert np.array_equal(command, _packed(out.command))
+        if k % 5:
+            continue
+        a, b = out.diagnostics, lean.last_diagnostics()
+        statuses.add(b.solution.status)
+        assert (a.target, a.finished, a.faces, a.fallback) == (
+            b.target,
+            b.finished,
+            b.faces,
+            b.fallback,
+        )
+        assert np.array_equal(a.reference, b.reference) and np.array_equal(a.predicted, b.predicted)
+        sa, sb = a.solution, b.solution
+        assert (sa.status, sa.message, sa.iterations) == (sb.status, sb.message, sb.iterations)
+        assert np.array_equal(sa.dU, sb.dU) and np.array_equal(sa.slack, sb.slack)
+        assert sa.slack_obstacles_m == sb.slack_obstacles_m
+        qa, qb = rich.build_qp(p, v), lean.build_qp(p, v)
+        assert qa.face_ids == qb.face_ids and np.array_equal(qa.free_response, qb.free_response)
+    if check_statuses:
+        assert SolveStatus.SOFTENED in statuses and SolveStatus.OPTIMAL in statuses
+
+
+def test_the_lean_step_refuses_what_step_refuses() -> None:
+    scenario = load_scenario("roof-inspection", ["plant=point-mass"])
+    controller = scenario.build_controller()
+    with pytest.raises(ConfigError, match=r"last_diagnostics.*no step_into"):
+        controller.last_diagnostics()
+    with pytest.raises(ConfigError, match=r"command.*float64 array of 21 values"):
+        controller.step_into(np.zeros(3), np.zeros(3), np.zeros(3))
+    command = np.zeros(COMMAND_SIZE)
+    p = np.array(scenario.mission.waypoints[0], dtype=float)
+    before = controller._memory.copy()
+    for position, velocity in [(p, [0.0, np.nan, 0.0]), ([0.0, 0.0, 2e6], np.zeros(3))]:
+        with pytest.raises(ConfigError, match=r"measured state.*the controller was left unchanged"):
+            controller.step_into(np.asarray(position), np.asarray(velocity), command)
+    with pytest.raises(ConfigError, match=r"measured state.*3-vectors"):
+        controller.step_into(np.zeros(2), np.zeros(3), command)
+    assert np.array_equal(controller._memory, before)
+    assert not command.any()

@@ -190,10 +190,10 @@ class CompiledSolve:
 
     def solution(self) -> QPSolution:
         """The step's answer as the readable solver gives it."""
-        out = self.outputs
+        out = self.outputs.tolist()  # Python floats at once: ~0.2 us a slot otherwise
         status = _STATUS[int(out[cs.STATUS])]
         hard_flag, iterations = int(out[cs.HARD_FLAG]), int(out[cs.ITERATIONS])
-        elapsed = float(out[cs.SOLVE_TIME])
+        elapsed = out[cs.SOLVE_TIME]
         if status is SolveStatus.FAILED:
             soft_flag = int(out[cs.SOFT_FLAG])
             soft_message = _message(soft_flag) if soft_flag != 1 else "non-finite solution"
@@ -218,7 +218,7 @@ class CompiledSolve:
             f"hard QP: {_message(hard_flag)}; softened QP: optimal",
             iterations,
             elapsed,
-            0.0 if self.face else float(out[cs.SLACK_OBSTACLES]),
-            0.0 if self.face else float(out[cs.SLACK_GROUND]),
-            0.0 if self.face else float(out[cs.SLACK_WALLS]),
+            0.0 if self.face else out[cs.SLACK_OBSTACLES],
+            0.0 if self.face else out[cs.SLACK_GROUND],
+            0.0 if self.face else out[cs.SLACK_WALLS],
         )

@@ -32,7 +32,12 @@ from waypoint_mpc.guidance.daqp_calls import (
     monotonic_s,
     solve_in,
 )
-from waypoint_mpc.guidance.kernel_state import HAS_PLAN, LEG
+from waypoint_mpc.guidance.kernel_state import (
+    COMMAND_ARRAYS,
+    FACE_STEP_ARRAYS,
+    HAS_PLAN,
+    LEG,
+)
 from waypoint_mpc.guidance.step_kernel import (
     all_finite,
     finish_step,
@@ -43,8 +48,9 @@ from waypoint_mpc.guidance.step_kernel import (
 types: Any = numba.core.types
 structref: Any = numba.experimental.structref
 
-DONE, NEED_HARD, NEED_SOFT = range(3)
-"""What a compiled step returns: finished, or a workspace of that stage must be set up."""
+DONE, NEED_HARD, NEED_SOFT, REFUSED = range(4)
+"""What a compiled step returns: finished, or a workspace of that stage must be set up;
+:func:`face_call` also: the measured state was refused (nothing changed)."""
 
 OPTIMAL, SOFTENED, FAILED = range(3)
 """``outputs[STATUS]`` (``solver.SolveStatus`` in order)."""
@@ -551,4 +557,128 @@ def avoiding_resume(
     code = _avoiding_solve(phase, state, solve)
     if code == DONE:
         _avoiding_finish(position, velocity, state, solve, command, outputs)
+    return code
+
+
+@structref.register
+class _FaceCallType(types.StructRef):  # type: ignore[misc]
+    pass
+
+
+class FaceCall(structref.StructRefProxy):  # type: ignore[misc]
+    """Everything one :func:`face_step` takes, in one record, so that a call from Python
+    unboxes one object instead of three records, a tuple and four arrays (~4 us a step):
+    ``state``, ``solve``, ``command`` the step's records; ``position``, ``velocity`` (3,)
+    the measured state (written by the caller); ``waypoints`` the mission's; ``reference``,
+    ``predicted`` (N, 3), ``acceleration``, ``thrust_vector``, ``tilt_axis`` (3,),
+    ``attitude`` (3, 3) the step's outputs (overwritten each step); ``bounds`` ``[largest
+    |position| m, largest |velocity| m/s]`` on any axis."""
+
+    __slots__ = ()
+
+
+FACE_CALL = _FaceCallType(
+    [
+        ("state", FACE_STEP_ARRAYS),
+        ("solve", SOLVE_ARRAYS),
+        ("command", COMMAND_ARRAYS),
+        ("position", _F1),
+        ("velocity", _F1),
+        ("waypoints", _F2),
+        ("reference", _F2),
+        ("predicted", _F2),
+        ("acceleration", _F1),
+        ("thrust_vector", _F1),
+        ("tilt_axis", _F1),
+        ("attitude", _F2),
+        ("bounds", _F1),
+    ],
+)
+structref.define_boxing(_FaceCallType, FaceCall)
+
+
+# 13 positional parameters: a record's constructor takes each of its fields once, in order.
+@compiled
+def make_face_call(
+    state: Any,
+    solve: Any,
+    command: Any,
+    position: Any,
+    velocity: Any,
+    waypoints: Any,
+    reference: Any,
+    predicted: Any,
+    acceleration: Any,
+    thrust_vector: Any,
+    tilt_axis: Any,
+    attitude: Any,
+    bounds: Any,
+) -> FaceCall:
+    record = structref.new(FACE_CALL)
+    record.state = state
+    record.solve = solve
+    record.command = command
+    record.position = position
+    record.velocity = velocity
+    record.waypoints = waypoints
+    record.reference = reference
+    record.predicted = predicted
+    record.acceleration = acceleration
+    record.thrust_vector = thrust_vector
+    record.tilt_axis = tilt_axis
+    record.attitude = attitude
+    record.bounds = bounds
+    return record
+
+
+@compiled
+def face_call(call: Any) -> int:
+    """:func:`face_step` on the record's measured state, after checking it: a component
+    beyond ``bounds`` (or NaN) returns :data:`REFUSED` before anything changes."""
+    p, v, bounds = call.position, call.velocity, call.bounds
+    for i in range(3):
+        # `not (... <= ...)` is also true for NaN, unlike `... > ...`.
+        if not (abs(p[i]) <= bounds[0] and abs(v[i]) <= bounds[1]):
+            return REFUSED
+    outputs = (call.predicted, call.acceleration, call.thrust_vector, call.tilt_axis, call.attitude)
+    return face_step(
+        p, v, call.waypoints, call.reference, call.state, call.solve, call.command, outputs
+    )
+
+
+# Slots of a lean step's command (``GuidanceController.step_into``): ThrustCommand's fields
+# in order, the attitude row by row.
+ACCELERATION, THRUST_VECTOR, COMMAND_THRUST, COMMAND_TILT, TILT_AXIS, HEADING, ATTITUDE = (
+    0,
+    3,
+    6,
+    7,
+    8,
+    11,
+    12,
+)
+COMMAND_SIZE = 21
+
+
+@compiled
+def pack_command(call: Any, heading: float, command: np.ndarray) -> None:
+    """The step's command into ``command`` (:data:`COMMAND_SIZE`,)."""
+    out = call.solve.outputs
+    for i in range(3):
+        command[ACCELERATION + i] = call.acceleration[i]
+        command[THRUST_VECTOR + i] = call.thrust_vector[i]
+        command[TILT_AXIS + i] = call.tilt_axis[i]
+        for j in range(3):
+            command[ATTITUDE + 3 * i + j] = call.attitude[i, j]
+    command[COMMAND_THRUST] = out[THRUST]
+    command[COMMAND_TILT] = out[TILT]
+    command[HEADING] = heading
+
+
+@compiled
+def face_call_into(call: Any, heading: float, command: np.ndarray) -> int:
+    """:func:`face_call`, and its command packed into ``command`` when it is done."""
+    code = face_call(call)
+    if code == DONE:
+        pack_command(call, heading, command)
     return code

@@ -462,6 +462,7 @@ class GuidanceController:
         )
         if self.mode is AvoidanceMode.FACE:
             self._allocate_face()
+        self._call: _FaceCall | None = None  # built at the first plain face step
 
     def _allocate_face(self) -> None:
         """Buffers and record of ``prepare_step`` (face mode)."""
@@ -677,6 +678,10 @@ class GuidanceController:
             rows_before=-1,
         )
         self._faces: tuple[FaceChoice, ...] = ()
+        # step_into's last: the step's time [s] (its diagnostics built on demand), or the
+        # diagnostics of a step it handed to step(); None after a step().
+        self._lean: float | StepDiagnostics | None = None
+        self._pending_faces = -1  # step_into: the kernel's perceived count, faces unbuilt
         self._kept[:] = -1
         self._leg = 0
         self._has_plan = False
@@ -716,6 +721,7 @@ class GuidanceController:
         self._codes[kernel_state.PERCEIVED_BEFORE] = 0
         self._codes[kernel_state.ROWS_BEFORE] = -1
         self._faces = ()
+        self._lean, self._pending_faces = None, -1
         if plan is not None:
             self._plan[:] = plan
             self._rows_id = rows_id + 1
@@ -729,6 +735,7 @@ class GuidanceController:
                 self._compiled = self._compiled_solve(
                     self._qp(np.zeros(9), np.zeros(3 * self._N), ())
                 )
+            self._call = None
 
     def _timed_progress(
         self, p: FloatArray, state: TargetState | None = None, hold: HoldState | None = None
@@ -822,7 +829,7 @@ class GuidanceController:
         reference = reference_horizon(
             p, target, speed, cfg.period, cfg.horizon, progress.finished or hover
         )
-        faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
+        faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._kept_faces())
         z = np.concatenate([x - (self._memory[:6] if previous is None else previous), p])
         return progress, faces, reference, self._qp(z, reference.reshape(-1), faces)
 
@@ -981,8 +988,10 @@ class GuidanceController:
         rows = self._perceived[:n_perceived].tolist()
         distances = self._distances[:n_perceived].tolist()
         return tuple(
-            FaceChoice(row[0], row[1], _RULES[row[2]], d)  # obstacle, face, rule, distance
-            for row, d in zip(rows, distances, strict=True)
+            [
+                FaceChoice(row[0], row[1], _RULES[row[2]], d)  # obstacle, face, rule, distance
+                for row, d in zip(rows, distances, strict=True)
+            ]
         )
 
     def _general_faces(self, n_perceived: int) -> tuple[object, FloatArray]:
@@ -1024,20 +1033,17 @@ class GuidanceController:
         command (method.md §10.3).
         """
         started = time.perf_counter()
-        try:
-            # Fresh writable copies: numba compiles one specialisation of each step kernel
-            # per read-only/writable combination of p and v (~10-15 s each); a copy keeps it
-            # to one, whatever arrays the caller holds (a frozen state's, a test's).
-            p = np.array(position, dtype=np.float64, order="C")
-            v = np.array(velocity, dtype=np.float64, order="C")
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(
-                "measured state", (position, velocity), f"must be numbers: {exc}"
-            ) from None
-        if p.shape != (3,) or v.shape != (3,):
-            raise ConfigError(
-                "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
-            )
+        self._lean = None
+        p, v = _measured_state(position, velocity)
+        if (
+            disturbance is None
+            and stage_obstacles is None
+            and self._compiled is not None
+            and self.mode is AvoidanceMode.FACE
+            and not self._timed
+            and not self._disturbed
+        ):
+            return self._step_face_call(p, v, started)  # the state is checked inside
         px, py, pz = p.tolist()
         vx, vy, vz = v.tolist()
         lp, lv = MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS
@@ -1050,12 +1056,7 @@ class GuidanceController:
             and abs(vy) <= lv
             and abs(vz) <= lv
         ):
-            raise ConfigError(
-                "measured state",
-                {"position": [px, py, pz], "velocity": [vx, vy, vz]},
-                f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
-                "on every axis (a sensor fault?); the controller was left unchanged",
-            )
+            _refuse_measured_state(p, v)
         if stage_obstacles is not None and len(stage_obstacles):
             self._refuse_stage_obstacles()
         self._use_disturbance(p, v, disturbance)
@@ -1071,6 +1072,7 @@ class GuidanceController:
         n_perceived, n_general, crossing = prepare_step(p, v, waypoints, reference, self._face_step)
         progress, holding = self._progress_after_kernel(timed if self._timed else None)
         self._faces = faces = self._choices(n_perceived) if n_perceived else ()
+        self._pending_faces = -1
         key, normals = self._general_faces(n_perceived) if n_general else ((), self._no_faces[0])
         upper, lower = self._bound_views[n_general]
         solution = self._solver.solve_rows(self._linear, upper, lower, key, normals, crossing)
@@ -1127,7 +1129,6 @@ class GuidanceController:
         counts = compiled.counts.tolist()
         progress, holding = self._progress_after_kernel(timed if self._timed else None)
         solution = compiled.solution()
-        fallback = solution.status is SolveStatus.FAILED
         out = compiled.outputs
         predicted, acceleration, thrust_vector, tilt_axis, attitude = outputs
         command = ThrustCommand(
@@ -1142,16 +1143,9 @@ class GuidanceController:
         self._steps += 1
         if face:
             n_perceived = counts[compiled_step.N_PERCEIVED]
-            self._faces = faces = self._choices(n_perceived) if n_perceived else ()
-            if solution.status is SolveStatus.SOFTENED:
-                solution = self._face_slacks(solution, predicted, faces)
-            diagnostics = StepDiagnostics(
-                progress.target, progress.finished, faces, solution, fallback, reference,
-                predicted, time.perf_counter() - started,
-            )  # fmt: skip
-            if holding:
-                diagnostics = dataclasses.replace(diagnostics, holding=True)
-            return ControlOutput(command, diagnostics)
+            return self._face_output(
+                command, solution, reference, predicted, n_perceived, holding, started
+            )
         self._leg = leg = int(self._codes[LEG])
         self._n_perceived = counts[compiled_step.N_PERCEIVED]
         self._n_moving_perceived = counts[compiled_step.N_MOVING_PERCEIVED]
@@ -1160,6 +1154,198 @@ class GuidanceController:
         diagnostics = self._avoiding_diagnostics(
             progress, solution, reference, predicted, started, (n_selected, n_moving, leg), holding
         )
+        return ControlOutput(command, diagnostics)
+
+    def step_into(self, position: FloatArray, velocity: FloatArray, command: FloatArray) -> None:
+        """The lean step: :meth:`step` ``(position, velocity)`` writing the command into
+        ``command`` (``compiled_step.COMMAND_SIZE`` = 21 floats: ``ThrustCommand``'s fields
+        in order, acceleration (3), thrust vector (3), thrust, tilt, tilt axis (3), heading,
+        attitude row by row (9); slots ``compiled_step.ACCELERATION`` etc.), with no
+        diagnostics built: :meth:`last_diagnostics` builds them on demand. The same
+        commands and controller state as :meth:`step`, bit for bit, and the same
+        ConfigError for a refused measured state.
+
+        A plain face-mode step (compiled solve, untimed mission, no disturbance estimate)
+        is one compiled call and a few hundred nanoseconds of Python, the step a vehicle's
+        own loop would make (``waypoint-mpc bench``: ``lean_step_ratio_median``); any
+        other step goes through :meth:`step` and packs its command.
+        """
+        started = time.perf_counter()
+        if command.shape != (compiled_step.COMMAND_SIZE,) or command.dtype != np.float64:
+            raise ConfigError(
+                "command",
+                (command.shape, str(command.dtype)),
+                f"must be a float64 array of {compiled_step.COMMAND_SIZE} values",
+            )
+        if not (
+            self._compiled is not None
+            and self.mode is AvoidanceMode.FACE
+            and not self._timed
+            and not self._disturbed
+        ):
+            out = self.step(position, velocity)
+            c = out.command
+            command[:] = np.concatenate(
+                [c.acceleration, c.thrust_vector, [c.thrust, c.tilt], c.tilt_axis, [c.heading],
+                 c.attitude.reshape(-1)]
+            )  # fmt: skip
+            self._lean = out.diagnostics
+            return
+        p, v = _measured_state(position, velocity)
+        call = self._call
+        if call is None:
+            call = self._call = self._face_call()
+        buffers = call.buffers
+        buffers[0][:] = p
+        buffers[1][:] = v
+        code = compiled_step.face_call_into(call.record, self._heading, command)
+        if code != compiled_step.DONE:
+            self._finish_face_call(code, p, v, buffers)
+            compiled_step.pack_command(call.record, self._heading, command)
+        self._progress_after_kernel(None)
+        self._steps += 1
+        self._pending_faces = int(self._compiled.counts[compiled_step.N_PERCEIVED])
+        self._lean = time.perf_counter() - started
+
+    def last_diagnostics(self) -> StepDiagnostics:
+        """The diagnostics of the last :meth:`step_into` (as :meth:`step` would have given
+        them; built now, from buffers the next step overwrites), or ConfigError before
+        one."""
+        lean = self._lean
+        if lean is None:
+            raise ConfigError(
+                "last_diagnostics", None, "no step_into since the controller was reset"
+            )
+        if isinstance(lean, StepDiagnostics):
+            return lean
+        compiled, call = self._compiled, self._call
+        assert compiled is not None and call is not None
+        buffers = call.buffers
+        faces = self._kept_faces()
+        solution = compiled.solution()
+        predicted = buffers[3].copy()
+        if solution.status is SolveStatus.SOFTENED:
+            solution = self._face_slacks(solution, predicted, faces)
+        return StepDiagnostics(
+            self._progress.target, self._progress.finished, faces, solution,
+            solution.status is SolveStatus.FAILED, buffers[2].copy(), predicted, lean,
+        )  # fmt: skip
+
+    def _kept_faces(self) -> tuple[FaceChoice, ...]:
+        """The faces of the last step (after a :meth:`step_into`, built now)."""
+        n_perceived = self._pending_faces
+        if n_perceived >= 0:
+            self._faces = self._choices(n_perceived) if n_perceived else ()
+            self._pending_faces = -1
+        return self._faces
+
+    def _finish_face_call(
+        self, code: int, p: FloatArray, v: FloatArray, buffers: tuple[FloatArray, ...]
+    ) -> None:
+        """A face call that stopped: refused (ConfigError), or set up its workspaces and
+        resume until done."""
+        if code == compiled_step.REFUSED:
+            _refuse_measured_state(p, v)
+        compiled = self._compiled
+        assert compiled is not None
+        while code != compiled_step.DONE:  # a new key: set its workspace up (rare)
+            self._set_up_compiled(code)
+            code = compiled_step.face_resume(
+                code, buffers[0], buffers[1], self._face_step, compiled.arrays,
+                self._command_arrays, (buffers[3], buffers[4], buffers[5], buffers[6], buffers[7]),
+            )  # fmt: skip
+
+    def _step_face_call(self, p: FloatArray, v: FloatArray, started: float) -> ControlOutput:
+        """A plain face-mode step (untimed mission, no disturbance estimate, no stage
+        obstacles) in one compiled call on one record (``compiled_step.face_call``), the
+        measured state checked inside: the same outputs as :meth:`_step_compiled`, ~10 us
+        less Python a step."""
+        call = self._call
+        if call is None:
+            call = self._call = self._face_call()
+        buffers = call.buffers
+        buffers[0][:] = p
+        buffers[1][:] = v
+        code = compiled_step.face_call(call.record)
+        if code != compiled_step.DONE:
+            self._finish_face_call(code, p, v, buffers)
+        compiled = self._compiled
+        assert compiled is not None
+        self._progress_after_kernel(None)
+        # Fresh copies: the record's buffers are overwritten by the next step.
+        reference, predicted, acceleration, thrust_vector, tilt_axis, attitude = (
+            buffers[2].copy(),
+            buffers[3].copy(),
+            buffers[4].copy(),
+            buffers[5].copy(),
+            buffers[6].copy(),
+            buffers[7].copy(),
+        )
+        out = compiled.outputs.tolist()
+        command = ThrustCommand(
+            acceleration,
+            thrust_vector,
+            out[compiled_step.THRUST],
+            out[compiled_step.TILT],
+            tilt_axis,
+            self._heading,
+            attitude,
+        )
+        self._steps += 1
+        n_perceived = int(compiled.counts[compiled_step.N_PERCEIVED])
+        return self._face_output(
+            command, compiled.solution(), reference, predicted, n_perceived, False, started
+        )
+
+    def _face_call(self) -> _FaceCall:
+        """The record of :meth:`_step_face_call` on this controller's records and buffers."""
+        compiled = self._compiled
+        assert compiled is not None
+        N = self._N
+        buffers = (
+            np.zeros(3),  # position
+            np.zeros(3),  # velocity
+            np.zeros((N, 3)),  # reference
+            np.zeros((N, 3)),  # predicted
+            np.zeros(3),  # acceleration
+            np.zeros(3),  # thrust vector
+            np.zeros(3),  # tilt axis
+            np.zeros((3, 3)),  # attitude
+        )
+        record = compiled_step.make_face_call(
+            self._face_step,
+            compiled.arrays,
+            self._command_arrays,
+            buffers[0],
+            buffers[1],
+            self._waypoints,
+            *buffers[2:],
+            np.array([MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS]),
+        )
+        return _FaceCall(record, buffers)
+
+    def _face_output(
+        self,
+        command: ThrustCommand,
+        solution: QPSolution,
+        reference: FloatArray,
+        predicted: FloatArray,
+        n_perceived: int,
+        holding: bool,
+        started: float,
+    ) -> ControlOutput:
+        """A compiled face-mode step's faces, diagnostics and output."""
+        self._faces = faces = self._choices(n_perceived) if n_perceived else ()
+        self._pending_faces = -1
+        if solution.status is SolveStatus.SOFTENED:
+            solution = self._face_slacks(solution, predicted, faces)
+        diagnostics = StepDiagnostics(
+            self._progress.target, self._progress.finished, faces, solution,
+            solution.status is SolveStatus.FAILED, reference, predicted,
+            time.perf_counter() - started,
+        )  # fmt: skip
+        if holding:
+            diagnostics = dataclasses.replace(diagnostics, holding=True)
         return ControlOutput(command, diagnostics)
 
     def _set_up_compiled(self, code: int) -> None:
@@ -1318,6 +1504,44 @@ class GuidanceController:
             holding,
             moving_selected,
         )
+
+
+class _FaceCall(NamedTuple):
+    """A controller's ``compiled_step.FaceCall`` record and the buffers it holds: position,
+    velocity, reference, predicted, acceleration, thrust vector, tilt axis, attitude."""
+
+    record: Any
+    buffers: tuple[FloatArray, ...]
+
+
+def _measured_state(position: ArrayLike, velocity: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The measured state as fresh writable float64 3-vectors, or ConfigError."""
+    try:
+        # Fresh writable copies: numba compiles one specialisation of each step kernel
+        # per read-only/writable combination of p and v (~10-15 s each); a copy keeps it
+        # to one, whatever arrays the caller holds (a frozen state's, a test's).
+        p = np.array(position, dtype=np.float64, order="C")
+        v = np.array(velocity, dtype=np.float64, order="C")
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            "measured state", (position, velocity), f"must be numbers: {exc}"
+        ) from None
+    if p.shape != (3,) or v.shape != (3,):
+        raise ConfigError(
+            "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
+        )
+    return p, v
+
+
+def _refuse_measured_state(p: FloatArray, v: FloatArray) -> None:
+    """The ConfigError of a measured state beyond any flight (``GuidanceController.step``)."""
+    lp, lv = MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS
+    raise ConfigError(
+        "measured state",
+        {"position": p.tolist(), "velocity": v.tolist()},
+        f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
+        "on every axis (a sensor fault?); the controller was left unchanged",
+    )
 
 
 class _MovingBuffers(NamedTuple):
