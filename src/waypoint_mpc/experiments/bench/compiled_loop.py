@@ -89,6 +89,28 @@ def compiled_loop_step_us(scenario: Any, positions: np.ndarray, velocities: np.n
     return median
 
 
+def lean_step_us(scenario: Any, positions: np.ndarray, velocities: np.ndarray) -> float:
+    """Median of ``GuidanceController.step_into`` [us] from Python (each call timed, the
+    command into an array, no diagnostics built) replaying these measured states on a
+    fresh controller (the first replay loads its code and is discarded): bench key
+    ``lean_step_us_median``."""
+    import time
+
+    median = float("nan")
+    command = np.zeros(compiled_step.COMMAND_SIZE)
+    for _ in range(2):
+        controller = scenario.build_controller()
+        step_into = controller.step_into
+        times = np.empty(positions.shape[0])
+        for k in range(positions.shape[0]):
+            p, v = positions[k], velocities[k]
+            t0 = time.perf_counter()
+            step_into(p, v, command)
+            times[k] = time.perf_counter() - t0
+        median = float(np.median(times) * 1e6)
+    return median
+
+
 def compiled_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float | None:
     """The best real-time factor of ``repeats`` compiled closed-loop flights of ``scenario``
     on ``plant`` (``vehicles.quadrotor.closed_loop``) after one warm-up flight, or ``None``

@@ -64,10 +64,12 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.thrust import pyramid_step_benchmark
 
     pyramid = pyramid_step_benchmark()  # the tilt pyramid's rows against the box's step
-    from waypoint_mpc.experiments.bench.compiled_loop import compiled_loop_step_us
+    from waypoint_mpc.experiments.bench.compiled_loop import compiled_loop_step_us, lean_step_us
 
     # The same flight's steps called from a compiled loop (no Python between steps).
     loop_us = compiled_loop_step_us(scenario, result.positions[:-1], result.velocities[:-1])
+    # ... and through the lean entry point from Python (GuidanceController.step_into).
+    lean_us = lean_step_us(scenario, result.positions[:-1], result.velocities[:-1])
     return {
         "scenario": "roof-inspection",
         "plant": "point-mass",
@@ -79,6 +81,11 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         "step_ratio_p99": p99s[best] / floor,
         "step_us_compiled_loop": loop_us,
         "step_ratio_compiled_loop": loop_us / floor,
+        # Issue 23's goal (median <= 2x the unconstrained solve) is judged on the lean step,
+        # the call a vehicle's loop makes; step_ratio_median is the rich step's, with its
+        # diagnostics objects (docs/method.md §10.8).
+        "lean_step_us_median": lean_us,
+        "lean_step_ratio_median": lean_us / floor,
         "run_wall_s": walls[best],
         "run_wall_s_all": walls,
         "point_mass_startup_s": startup,
