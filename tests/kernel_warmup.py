@@ -55,7 +55,8 @@ kernels, which the estimation, sensing and offset-free tests fly."""
 
 def warm_face_corridor_quadrotor() -> None:
     """The face rule's step kernel (the study's scenarios), the corridor rule's, the
-    quadrotor's flight loops in still and in moving air, and its compiled closed loop."""
+    quadrotor's flight loops in still and in moving air, its compiled closed loop, and the
+    lean step."""
     from waypoint_mpc.experiments.bench.avoidance import leg_corridors
     from waypoint_mpc.guidance.avoidance import AvoidanceMode
     from waypoint_mpc.guidance.controller import GuidanceController
@@ -75,6 +76,8 @@ def warm_face_corridor_quadrotor() -> None:
 
     quadrotor = load_scenario("roof-inspection", ["plant=quadrotor"])  # the compiled closed loop
     fly_compiled(quadrotor.build_controller(), quadrotor.build_plant(), 3, 1.0, 0.1, 1.0)
+    lean = quadrotor.build_controller()  # the lean step (step_into's packing)
+    lean.step_into(np.array(mission.waypoints[0], dtype=float), np.zeros(3), np.zeros(21))
 
 
 def warm_separating_and_planner() -> None:

@@ -1192,12 +1192,8 @@ class GuidanceController:
             self._lean = out.diagnostics
             return
         p, v = _measured_state(position, velocity)
-        call = self._call
-        if call is None:
-            call = self._call = self._face_call()
+        call = self._loaded_face_call(p, v)
         buffers = call.buffers
-        buffers[0][:] = p
-        buffers[1][:] = v
         code = compiled_step.face_call_into(call.record, self._heading, command)
         if code != compiled_step.DONE:
             self._finish_face_call(code, p, v, buffers)
@@ -1260,12 +1256,8 @@ class GuidanceController:
         obstacles) in one compiled call on one record (``compiled_step.face_call``), the
         measured state checked inside: the same outputs as :meth:`_step_compiled`, ~10 us
         less Python a step."""
-        call = self._call
-        if call is None:
-            call = self._call = self._face_call()
+        call = self._loaded_face_call(p, v)
         buffers = call.buffers
-        buffers[0][:] = p
-        buffers[1][:] = v
         code = compiled_step.face_call(call.record)
         if code != compiled_step.DONE:
             self._finish_face_call(code, p, v, buffers)
@@ -1296,6 +1288,15 @@ class GuidanceController:
         return self._face_output(
             command, compiled.solution(), reference, predicted, n_perceived, False, started
         )
+
+    def _loaded_face_call(self, p: FloatArray, v: FloatArray) -> _FaceCall:
+        """The face call's record (built at the first plain step) with this measured state."""
+        call = self._call
+        if call is None:
+            call = self._call = self._face_call()
+        call.buffers[0][:] = p
+        call.buffers[1][:] = v
+        return call
 
     def _face_call(self) -> _FaceCall:
         """The record of :meth:`_step_face_call` on this controller's records and buffers."""
