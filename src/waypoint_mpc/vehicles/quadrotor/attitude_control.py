@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from waypoint_mpc.compilation import compiled
+from waypoint_mpc.compilation import compiled, inlined
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.guidance.commands import ThrustCommand
 from waypoint_mpc.vehicles.quadrotor.dynamics import pack_model
@@ -133,7 +133,8 @@ class AttitudeGains:
         return np.concatenate([self.attitude, self.rate])
 
 
-@compiled
+# Inlined into the flight loops (every inner period), as dynamics.state_derivative_into.
+@inlined
 def attitude_torque_into(
     x: FloatArray,
     attitude_command: FloatArray,

@@ -101,7 +101,9 @@ def rotation_matrix(q: FloatArray) -> FloatArray:
     return R
 
 
-@compiled
+# Inlined into its callers (the RK4 step, the flight loops): a call a derivative, 400 a
+# control period, cost ~a quarter of the period; the arithmetic is the same, bit for bit.
+@inlined
 def state_derivative_into(
     x: FloatArray, rotor_command: FloatArray, model: FloatArray, force: FloatArray, dx: FloatArray
 ) -> None:
@@ -252,7 +254,8 @@ def clip_rotor_command(rotor_command: FloatArray, model: FloatArray, out: FloatA
         out[i] = min(max(rotor_command[i], 0.0), w_max)
 
 
-@compiled
+# Inlined, as state_derivative_into.
+@inlined
 def rk4_step_into(
     x: FloatArray,
     command: FloatArray,

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.atmosphere.field import wind_into
-from waypoint_mpc.compilation import compiled
+from waypoint_mpc.compilation import compiled, inlined
 from waypoint_mpc.vehicles.quadrotor.attitude_control import attitude_torque_into
 from waypoint_mpc.vehicles.quadrotor.dynamics import air_log, held_force_into, rk4_step_into
 from waypoint_mpc.vehicles.quadrotor.mixer import mix_into
@@ -42,7 +42,8 @@ STATUS_OVER_SPEED = 2
 STATUS_OVER_SPIN = 3
 
 
-@compiled
+# Inlined into the flight loops (after every RK4 step), as dynamics.state_derivative_into.
+@inlined
 def check_guards(x: FloatArray, speed_guard: float, rate_guard: float) -> int:
     """Status code of state ``x`` (17,): non-finite first, then speed [m/s], then body rate."""
     for i in range(17):
