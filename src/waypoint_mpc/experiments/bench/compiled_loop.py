@@ -89,26 +89,38 @@ def compiled_loop_step_us(scenario: Any, positions: np.ndarray, velocities: np.n
     return median
 
 
-def lean_step_us(scenario: Any, positions: np.ndarray, velocities: np.ndarray) -> float:
-    """Median of ``GuidanceController.step_into`` [us] from Python (each call timed, the
-    command into an array, no diagnostics built) replaying these measured states on a
-    fresh controller (the first replay loads its code and is discarded): bench key
-    ``lean_step_us_median``."""
+def lean_step_us(
+    scenario: Any, positions: np.ndarray, velocities: np.ndarray
+) -> tuple[float, float]:
+    """Medians [us] of ``GuidanceController.step_into`` (the command into an array, no
+    diagnostics built; bench key ``lean_step_us_median``) and of ``step`` (with its
+    diagnostics; ``step_us_replayed``), each call timed from Python, replaying these
+    measured states on a fresh controller each, one replay after the other (the first
+    round loads their code and is discarded). Both replay hot, one step after another;
+    ``simulate``'s own step times (``step_us_median``) carry its plant and log between
+    steps."""
     import time
 
-    median = float("nan")
     command = np.zeros(compiled_step.COMMAND_SIZE)
-    for _ in range(2):
+
+    def replay(lean: bool) -> float:
         controller = scenario.build_controller()
-        step_into = controller.step_into
+        step_into, step = controller.step_into, controller.step
         times = np.empty(positions.shape[0])
         for k in range(positions.shape[0]):
             p, v = positions[k], velocities[k]
             t0 = time.perf_counter()
-            step_into(p, v, command)
+            if lean:
+                step_into(p, v, command)
+            else:
+                step(p, v)
             times[k] = time.perf_counter() - t0
-        median = float(np.median(times) * 1e6)
-    return median
+        return float(np.median(times) * 1e6)
+
+    medians = (float("nan"), float("nan"))
+    for _ in range(2):
+        medians = (replay(True), replay(False))
+    return medians
 
 
 def compiled_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float | None:
