@@ -246,8 +246,9 @@ def test_the_lean_step_refuses_what_step_refuses() -> None:
     controller = scenario.build_controller()
     with pytest.raises(ConfigError, match=r"last_diagnostics.*no step_into"):
         controller.last_diagnostics()
-    with pytest.raises(ConfigError, match=r"command.*float64 array of 21 values"):
-        controller.step_into(np.zeros(3), np.zeros(3), np.zeros(3))
+    for wrong in (np.zeros(3), [0.0] * 21, np.zeros(21, dtype=np.float32)):
+        with pytest.raises(ConfigError, match=r"command.*writable float64 array of 21 values"):
+            controller.step_into(np.zeros(3), np.zeros(3), wrong)  # type: ignore[arg-type]
     command = np.zeros(COMMAND_SIZE)
     p = np.array(scenario.mission.waypoints[0], dtype=float)
     before = controller._memory.copy()

@@ -1171,11 +1171,16 @@ class GuidanceController:
         other step goes through :meth:`step` and packs its command.
         """
         started = time.perf_counter()
-        if command.shape != (compiled_step.COMMAND_SIZE,) or command.dtype != np.float64:
+        if not (
+            isinstance(command, np.ndarray)
+            and command.shape == (compiled_step.COMMAND_SIZE,)
+            and command.dtype == np.float64
+            and command.flags.writeable
+        ):
             raise ConfigError(
                 "command",
-                (command.shape, str(command.dtype)),
-                f"must be a float64 array of {compiled_step.COMMAND_SIZE} values",
+                (np.shape(command), str(getattr(command, "dtype", type(command).__name__))),
+                f"must be a writable float64 array of {compiled_step.COMMAND_SIZE} values",
             )
         if not (
             self._compiled is not None
