@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.guidance import compiled_step, daqp_calls
 from waypoint_mpc.guidance.avoidance import (
     BRAKING_BUFFER,
     DEFAULT_MAX_OBSTACLES,
@@ -71,6 +72,7 @@ from waypoint_mpc.guidance.avoidance import (
     validate_perception_radius,
 )
 from waypoint_mpc.guidance.commands import GRAVITY, ThrustCommand
+from waypoint_mpc.guidance.compiled_solver import CompiledSolve
 from waypoint_mpc.guidance.constraints import AccelerationBox, ThrustLimits
 from waypoint_mpc.guidance.kernel_state import (
     FINISHED,
@@ -341,6 +343,10 @@ class GuidanceController:
             b (m,))`` whose rows are scaled to unit normals here
             (``avoidance.validate_corridors``); kept as :attr:`corridors`, one HalfSpaces
             per leg. Required in that mode, ignored in the others.
+        compiled_solve: solve in the compiled step (``compiled_step``: DAQP's C solver
+            called from numba, one compiled call per step) or, ``False``, through the
+            readable solver (``solver``, DAQP's Python binding; the reference, with the same
+            answers). ``None``: compiled where ``daqp_calls.AVAILABLE``.
     """
 
     def __init__(
@@ -349,6 +355,7 @@ class GuidanceController:
         mission: Mission,
         obstacles: Sequence[Polytope] = (),
         corridors: Sequence[CorridorLike] | None = None,
+        compiled_solve: bool | None = None,
     ) -> None:
         self.config = config
         self.mission = mission
@@ -386,6 +393,9 @@ class GuidanceController:
         else:
             self._solver = PrioritySoftenedSolver(template, config.softening)
             self._allocate_avoiding(self._solver)
+        self._compiled: CompiledSolve | None = None
+        if daqp_calls.AVAILABLE if compiled_solve is None else compiled_solve:
+            self._compiled = self._compiled_solve(template)
         self.reset(mission.waypoints[0], np.zeros(3))
 
     def _allocate(self) -> None:
@@ -456,6 +466,7 @@ class GuidanceController:
         )
         if self.mode is AvoidanceMode.FACE:
             self._allocate_face()
+        self._call: _FaceCall | None = None  # built at the first plain face step
 
     def _allocate_face(self) -> None:
         """Buffers and record of ``prepare_step`` (face mode)."""
@@ -558,6 +569,21 @@ class GuidanceController:
             self._perceived_obstacles,
             self._obstacle_distances,
             self._speeds,
+        )
+
+    def _compiled_solve(self, template: GuidanceQP) -> CompiledSolve:
+        """The compiled solve's workspaces, sized for this controller's largest step."""
+        N, fixed = self._N, 3 * self._N + 3 * self.model.control_horizon + self._n_pyramid
+        if self.mode is AvoidanceMode.FACE:
+            return CompiledSolve(
+                self._solver, template, max_general=(self._upper.shape[0] - fixed) // N
+            )
+        corridor_rows = tuple(self._corridor_rows) if self.mode is AvoidanceMode.CORRIDOR else ()
+        return CompiledSolve(
+            self._solver,
+            template,
+            max_rows=self._avoid_upper.shape[0] - fixed,
+            corridor_rows=corridor_rows,
         )
 
     def _moving_arrays(self, shapes: tuple[Polytope, ...]) -> _MovingBuffers:
@@ -666,6 +692,10 @@ class GuidanceController:
             rows_before=-1,
         )
         self._faces: tuple[FaceChoice, ...] = ()
+        # step_into's last: the step's time [s] (its diagnostics built on demand), or the
+        # diagnostics of a step it handed to step(); None after a step().
+        self._lean: float | StepDiagnostics | None = None
+        self._pending_faces = -1  # step_into: the kernel's perceived count, faces unbuilt
         self._kept[:] = -1
         self._leg = 0
         self._has_plan = False
@@ -705,9 +735,21 @@ class GuidanceController:
         self._codes[kernel_state.PERCEIVED_BEFORE] = 0
         self._codes[kernel_state.ROWS_BEFORE] = -1
         self._faces = ()
+        self._lean, self._pending_faces = None, -1
         if plan is not None:
             self._plan[:] = plan
             self._rows_id = rows_id + 1
+        compiled = self._compiled
+        if compiled is not None:
+            compiled.constants[compiled_step.ROWS_COUNTER] += 1  # as _rows_id
+            fixed = 3 * self._N + 3 * self.model.control_horizon + self._n_pyramid
+            if not avoiding and self._upper.shape[0] > fixed + self._N * compiled.max_general:
+                # More general faces than its buffers hold: new workspaces (warm starts
+                # restart here, where the readable path keeps its own).
+                self._compiled = self._compiled_solve(
+                    self._qp(np.zeros(9), np.zeros(3 * self._N), ())
+                )
+            self._call = None
 
     def replace_mission(self, mission: Mission) -> None:
         """Fly on along ``mission``, a route replanned in flight (docs/unknown.md §4): its
@@ -761,6 +803,19 @@ class GuidanceController:
         self._codes[TARGET] = timed.state.target
         self._codes[FINISHED] = int(timed.state.finished)
 
+    def _progress_after_kernel(self, timed: TimedProgress | None) -> tuple[TargetState, bool]:
+        """The progress after a compiled step (a timed mission's switching, done before it,
+        or the kernel's codes) and whether the step holds at a waypoint."""
+        if timed is not None:
+            self._after_kernel(timed)
+            return self._progress, timed.holding
+        codes = self._codes.tolist()
+        target, finished = codes[TARGET], codes[FINISHED]
+        progress = self._progress
+        if target != progress.target or bool(finished) != progress.finished:
+            self._progress = progress = TargetState(target=target, finished=bool(finished))
+        return progress, False
+
     # --- the law ------------------------------------------------------------------------
 
     def _qp(
@@ -805,7 +860,7 @@ class GuidanceController:
         reference = reference_horizon(
             p, target, speed, cfg.period, cfg.horizon, progress.finished or hover
         )
-        faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._faces)
+        faces = self.obstacles.choose_faces(p, target, cfg.perception_radius, self._kept_faces())
         z = np.concatenate([x - (self._memory[:6] if previous is None else previous), p])
         return progress, faces, reference, self._qp(z, reference.reshape(-1), faces)
 
@@ -964,8 +1019,10 @@ class GuidanceController:
         rows = self._perceived[:n_perceived].tolist()
         distances = self._distances[:n_perceived].tolist()
         return tuple(
-            FaceChoice(row[0], row[1], _RULES[row[2]], d)  # obstacle, face, rule, distance
-            for row, d in zip(rows, distances, strict=True)
+            [
+                FaceChoice(row[0], row[1], _RULES[row[2]], d)  # obstacle, face, rule, distance
+                for row, d in zip(rows, distances, strict=True)
+            ]
         )
 
     def _general_faces(self, n_perceived: int) -> tuple[object, FloatArray]:
@@ -1007,20 +1064,17 @@ class GuidanceController:
         command (method.md §10.3).
         """
         started = time.perf_counter()
-        try:
-            # Fresh writable copies: numba compiles one specialisation of each step kernel
-            # per read-only/writable combination of p and v (~10-15 s each); a copy keeps it
-            # to one, whatever arrays the caller holds (a frozen state's, a test's).
-            p = np.array(position, dtype=np.float64, order="C")
-            v = np.array(velocity, dtype=np.float64, order="C")
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(
-                "measured state", (position, velocity), f"must be numbers: {exc}"
-            ) from None
-        if p.shape != (3,) or v.shape != (3,):
-            raise ConfigError(
-                "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
-            )
+        self._lean = None
+        p, v = _measured_state(position, velocity)
+        if (
+            disturbance is None
+            and stage_obstacles is None
+            and self._compiled is not None
+            and self.mode is AvoidanceMode.FACE
+            and not self._timed
+            and not self._disturbed
+        ):
+            return self._step_face_call(p, v, started)  # the state is checked inside
         px, py, pz = p.tolist()
         vx, vy, vz = v.tolist()
         lp, lv = MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS
@@ -1033,15 +1087,12 @@ class GuidanceController:
             and abs(vy) <= lv
             and abs(vz) <= lv
         ):
-            raise ConfigError(
-                "measured state",
-                {"position": [px, py, pz], "velocity": [vx, vy, vz]},
-                f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
-                "on every axis (a sensor fault?); the controller was left unchanged",
-            )
+            _refuse_measured_state(p, v)
         if stage_obstacles is not None and len(stage_obstacles):
             self._refuse_stage_obstacles()
         self._use_disturbance(p, v, disturbance)
+        if self._compiled is not None:
+            return self._step_compiled(p, v, started, stage_obstacles)
         if self.mode is not AvoidanceMode.FACE:
             return self._step_avoiding(p, v, started, stage_obstacles)
         reference = np.empty((self._N, 3))
@@ -1050,17 +1101,9 @@ class GuidanceController:
             timed = self._before_kernel(p)
             waypoints = self._waypoints[: timed.stop + 1]
         n_perceived, n_general, crossing = prepare_step(p, v, waypoints, reference, self._face_step)
-        holding = False
-        if self._timed:
-            self._after_kernel(timed)
-            progress, holding = self._progress, timed.holding
-        else:
-            codes = self._codes.tolist()
-            target, finished = codes[TARGET], codes[FINISHED]
-            progress = self._progress
-            if target != progress.target or bool(finished) != progress.finished:
-                self._progress = progress = TargetState(target=target, finished=bool(finished))
+        progress, holding = self._progress_after_kernel(timed if self._timed else None)
         self._faces = faces = self._choices(n_perceived) if n_perceived else ()
+        self._pending_faces = -1
         key, normals = self._general_faces(n_perceived) if n_general else ((), self._no_faces[0])
         upper, lower = self._bound_views[n_general]
         solution = self._solver.solve_rows(self._linear, upper, lower, key, normals, crossing)
@@ -1082,6 +1125,290 @@ class GuidanceController:
         if holding:
             diagnostics = dataclasses.replace(diagnostics, holding=True)
         return ControlOutput(command, diagnostics)
+
+    def _step_compiled(
+        self, p: FloatArray, v: FloatArray, started: float, stage: StageObstacles | None
+    ) -> ControlOutput:
+        """One step in one compiled call (``compiled_step``), any mode; the readable
+        ``step`` / ``_step_avoiding`` give the same outputs."""
+        compiled = self._compiled
+        assert compiled is not None
+        N = self._N
+        reference = np.empty((N, 3))
+        outputs = (np.empty((N, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3)))
+        waypoints = self._waypoints
+        face = self.mode is AvoidanceMode.FACE
+        moving = None if face else self._stage_record(stage)
+        if self._timed:
+            timed = self._before_kernel(p)
+            waypoints = self._waypoints[: timed.stop + 1]
+        arrays, command_arrays = compiled.arrays, self._command_arrays
+        if face:
+            code = compiled_step.face_step(
+                p, v, waypoints, reference, self._face_step, arrays, command_arrays, outputs
+            )
+        else:
+            code = compiled_step.avoiding_step(
+                p, v, waypoints, reference, self._avoiding_step, moving, arrays, command_arrays,
+                outputs,
+            )  # fmt: skip
+        while code != compiled_step.DONE:  # a new key: set its workspace up (rare)
+            self._set_up_compiled(code)
+            resume = compiled_step.face_resume if face else compiled_step.avoiding_resume
+            record = self._face_step if face else self._avoiding_step
+            code = resume(code, p, v, record, arrays, command_arrays, outputs)
+        counts = compiled.counts.tolist()
+        progress, holding = self._progress_after_kernel(timed if self._timed else None)
+        solution = compiled.solution()
+        out = compiled.outputs
+        predicted, acceleration, thrust_vector, tilt_axis, attitude = outputs
+        command = ThrustCommand(
+            acceleration,
+            thrust_vector,
+            float(out[compiled_step.THRUST]),
+            float(out[compiled_step.TILT]),
+            tilt_axis,
+            self._heading,
+            attitude,
+        )
+        self._steps += 1
+        if face:
+            n_perceived = counts[compiled_step.N_PERCEIVED]
+            return self._face_output(
+                command, solution, reference, predicted, n_perceived, holding, started
+            )
+        self._leg = leg = int(self._codes[LEG])
+        self._n_perceived = counts[compiled_step.N_PERCEIVED]
+        self._n_moving_perceived = counts[compiled_step.N_MOVING_PERCEIVED]
+        self._has_plan = True
+        n_selected, n_moving = counts[compiled_step.N_SELECTED], counts[compiled_step.N_MOVING]
+        diagnostics = self._avoiding_diagnostics(
+            progress, solution, reference, predicted, started, (n_selected, n_moving, leg), holding
+        )
+        return ControlOutput(command, diagnostics)
+
+    def step_into(self, position: FloatArray, velocity: FloatArray, command: FloatArray) -> None:
+        """The lean step: :meth:`step` ``(position, velocity)`` writing the command into
+        ``command`` (``compiled_step.COMMAND_SIZE`` = 21 floats: ``ThrustCommand``'s fields
+        in order, acceleration (3), thrust vector (3), thrust, tilt, tilt axis (3), heading,
+        attitude row by row (9); slots ``compiled_step.ACCELERATION`` etc.), with no
+        diagnostics built: :meth:`last_diagnostics` builds them on demand. The same
+        commands and controller state as :meth:`step`, bit for bit, and the same
+        ConfigError for a refused measured state.
+
+        A plain face-mode step (compiled solve, untimed mission, no disturbance estimate)
+        is one compiled call and a few hundred nanoseconds of Python, the step a vehicle's
+        own loop would make (``waypoint-mpc bench``: ``lean_step_ratio_median``); any
+        other step goes through :meth:`step` and packs its command.
+        """
+        started = time.perf_counter()
+        if not (
+            isinstance(command, np.ndarray)
+            and command.shape == (compiled_step.COMMAND_SIZE,)
+            and command.dtype == np.float64
+            and command.flags.writeable
+        ):
+            raise ConfigError(
+                "command",
+                (np.shape(command), str(getattr(command, "dtype", type(command).__name__))),
+                f"must be a writable float64 array of {compiled_step.COMMAND_SIZE} values",
+            )
+        if not (
+            self._compiled is not None
+            and self.mode is AvoidanceMode.FACE
+            and not self._timed
+            and not self._disturbed
+        ):
+            out = self.step(position, velocity)
+            c = out.command
+            command[:] = np.concatenate(
+                [c.acceleration, c.thrust_vector, [c.thrust, c.tilt], c.tilt_axis, [c.heading],
+                 c.attitude.reshape(-1)]
+            )  # fmt: skip
+            self._lean = out.diagnostics
+            return
+        p, v = _measured_state(position, velocity)
+        call = self._loaded_face_call(p, v)
+        buffers = call.buffers
+        code = compiled_step.face_call_into(call.record, self._heading, command)
+        if code != compiled_step.DONE:
+            self._finish_face_call(code, p, v, buffers)
+            compiled_step.pack_command(call.record, self._heading, command)
+        self._progress_after_kernel(None)
+        self._steps += 1
+        self._pending_faces = int(self._compiled.counts[compiled_step.N_PERCEIVED])
+        self._lean = time.perf_counter() - started
+
+    def last_diagnostics(self) -> StepDiagnostics:
+        """The diagnostics of the last :meth:`step_into` (as :meth:`step` would have given
+        them; built now, from buffers the next step overwrites), or ConfigError before
+        one."""
+        lean = self._lean
+        if lean is None:
+            raise ConfigError(
+                "last_diagnostics", None, "no step_into since the controller was reset"
+            )
+        if isinstance(lean, StepDiagnostics):
+            return lean
+        compiled, call = self._compiled, self._call
+        assert compiled is not None and call is not None
+        buffers = call.buffers
+        faces = self._kept_faces()
+        solution = compiled.solution()
+        predicted = buffers[3].copy()
+        if solution.status is SolveStatus.SOFTENED:
+            solution = self._face_slacks(solution, predicted, faces)
+        return StepDiagnostics(
+            self._progress.target, self._progress.finished, faces, solution,
+            solution.status is SolveStatus.FAILED, buffers[2].copy(), predicted, lean,
+        )  # fmt: skip
+
+    def _kept_faces(self) -> tuple[FaceChoice, ...]:
+        """The faces of the last step (after a :meth:`step_into`, built now)."""
+        n_perceived = self._pending_faces
+        if n_perceived >= 0:
+            self._faces = self._choices(n_perceived) if n_perceived else ()
+            self._pending_faces = -1
+        return self._faces
+
+    def _finish_face_call(
+        self, code: int, p: FloatArray, v: FloatArray, buffers: tuple[FloatArray, ...]
+    ) -> None:
+        """A face call that stopped: refused (ConfigError), or set up its workspaces and
+        resume until done."""
+        if code == compiled_step.REFUSED:
+            _refuse_measured_state(p, v)
+        compiled = self._compiled
+        assert compiled is not None
+        while code != compiled_step.DONE:  # a new key: set its workspace up (rare)
+            self._set_up_compiled(code)
+            code = compiled_step.face_resume(
+                code, buffers[0], buffers[1], self._face_step, compiled.arrays,
+                self._command_arrays, (buffers[3], buffers[4], buffers[5], buffers[6], buffers[7]),
+            )  # fmt: skip
+
+    def _step_face_call(self, p: FloatArray, v: FloatArray, started: float) -> ControlOutput:
+        """A plain face-mode step (untimed mission, no disturbance estimate, no stage
+        obstacles) in one compiled call on one record (``compiled_step.face_call``), the
+        measured state checked inside: the same outputs as :meth:`_step_compiled`, ~10 us
+        less Python a step."""
+        call = self._loaded_face_call(p, v)
+        buffers = call.buffers
+        code = compiled_step.face_call(call.record)
+        if code != compiled_step.DONE:
+            self._finish_face_call(code, p, v, buffers)
+        compiled = self._compiled
+        assert compiled is not None
+        self._progress_after_kernel(None)
+        # Fresh copies: the record's buffers are overwritten by the next step.
+        reference, predicted, acceleration, thrust_vector, tilt_axis, attitude = (
+            buffers[2].copy(),
+            buffers[3].copy(),
+            buffers[4].copy(),
+            buffers[5].copy(),
+            buffers[6].copy(),
+            buffers[7].copy(),
+        )
+        out = compiled.outputs.tolist()
+        command = ThrustCommand(
+            acceleration,
+            thrust_vector,
+            out[compiled_step.THRUST],
+            out[compiled_step.TILT],
+            tilt_axis,
+            self._heading,
+            attitude,
+        )
+        self._steps += 1
+        n_perceived = int(compiled.counts[compiled_step.N_PERCEIVED])
+        return self._face_output(
+            command, compiled.solution(), reference, predicted, n_perceived, False, started
+        )
+
+    def _loaded_face_call(self, p: FloatArray, v: FloatArray) -> _FaceCall:
+        """The face call's record (built at the first plain step) with this measured state."""
+        call = self._call
+        if call is None:
+            call = self._call = self._face_call()
+        call.buffers[0][:] = p
+        call.buffers[1][:] = v
+        return call
+
+    def _face_call(self) -> _FaceCall:
+        """The record of :meth:`_step_face_call` on this controller's records and buffers."""
+        compiled = self._compiled
+        assert compiled is not None
+        N = self._N
+        buffers = (
+            np.zeros(3),  # position
+            np.zeros(3),  # velocity
+            np.zeros((N, 3)),  # reference
+            np.zeros((N, 3)),  # predicted
+            np.zeros(3),  # acceleration
+            np.zeros(3),  # thrust vector
+            np.zeros(3),  # tilt axis
+            np.zeros((3, 3)),  # attitude
+        )
+        record = compiled_step.make_face_call(
+            self._face_step,
+            compiled.arrays,
+            self._command_arrays,
+            buffers[0],
+            buffers[1],
+            self._waypoints,
+            *buffers[2:],
+            np.array([MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS]),
+        )
+        return _FaceCall(record, buffers)
+
+    def _face_output(
+        self,
+        command: ThrustCommand,
+        solution: QPSolution,
+        reference: FloatArray,
+        predicted: FloatArray,
+        n_perceived: int,
+        holding: bool,
+        started: float,
+    ) -> ControlOutput:
+        """A compiled face-mode step's faces, diagnostics and output."""
+        self._faces = faces = self._choices(n_perceived) if n_perceived else ()
+        self._pending_faces = -1
+        if solution.status is SolveStatus.SOFTENED:
+            solution = self._face_slacks(solution, predicted, faces)
+        diagnostics = StepDiagnostics(
+            self._progress.target, self._progress.finished, faces, solution,
+            solution.status is SolveStatus.FAILED, reference, predicted,
+            time.perf_counter() - started,
+        )  # fmt: skip
+        if holding:
+            diagnostics = dataclasses.replace(diagnostics, holding=True)
+        return ControlOutput(command, diagnostics)
+
+    def _set_up_compiled(self, code: int) -> None:
+        """The workspace a compiled step asked for, from this step's rows."""
+        compiled = self._compiled
+        assert compiled is not None
+        counts = compiled.counts
+        if self.mode is AvoidanceMode.FACE:
+            n_general = int(counts[compiled_step.N_GENERAL])
+            normals = (
+                self._general_faces(int(counts[compiled_step.N_PERCEIVED]))[1]
+                if n_general
+                else self._no_faces[0]
+            )
+            upper, lower = self._bound_views[n_general]
+            compiled.set_up(code, self._linear, upper, lower, normals)
+            return
+        n_rows = int(counts[compiled_step.N_ROWS])
+        if self.mode is AvoidanceMode.SEPARATING:
+            rows = self._rows[:n_rows]
+        elif n_rows:
+            rows = self._corridor_rows[int(self._codes[LEG])]
+        else:
+            rows = self._no_rows
+        upper, lower = self._views(n_rows)
+        compiled.set_up(code, self._linear_w, upper, lower, rows)
 
     def _refuse_stage_obstacles(self) -> None:
         """Stage obstacles are a ``separating`` mode facility (``guidance.moving``)."""
@@ -1152,17 +1479,8 @@ class GuidanceController:
         n_selected, n_rows, changed, self._n_perceived, n_moving, self._n_moving_perceived = (
             prepare_avoiding_step(p, v, waypoints, reference, self._avoiding_step, moving)
         )
-        holding = False
-        if self._timed:
-            self._after_kernel(timed)
-            progress, holding = self._progress, timed.holding
-            leg = int(self._codes[LEG])
-        else:
-            codes = self._codes.tolist()
-            target, finished, leg = codes[TARGET], codes[FINISHED], codes[LEG]
-            progress = self._progress
-            if target != progress.target or bool(finished) != progress.finished:
-                self._progress = progress = TargetState(target=target, finished=bool(finished))
+        progress, holding = self._progress_after_kernel(timed if self._timed else None)
+        leg = int(self._codes[LEG])
         self._leg = leg
         rows: FloatArray
         if self.mode is AvoidanceMode.SEPARATING:
@@ -1187,14 +1505,33 @@ class GuidanceController:
         self._plan[:] = predicted
         self._has_plan = True
         self._codes[HAS_PLAN] = 1
+        diagnostics = self._avoiding_diagnostics(
+            progress, solution, reference, predicted, started, (n_selected, n_moving, leg), holding
+        )
+        self._steps += 1
+        return ControlOutput(command, diagnostics)
+
+    def _avoiding_diagnostics(
+        self,
+        progress: TargetState,
+        solution: QPSolution,
+        reference: FloatArray,
+        predicted: FloatArray,
+        started: float,
+        counts: tuple[int, int, int],
+        holding: bool,
+    ) -> StepDiagnostics:
+        """A separating or corridor step's diagnostics (``counts``: the obstacles and stage
+        obstacles with rows, the leg)."""
+        n_selected, n_moving, leg = counts
         obstacles = tuple(self._selected[:n_selected].tolist()) if n_selected else ()
         moving_selected = tuple(self._moving.selected[:n_moving].tolist()) if n_moving else ()
-        diagnostics = StepDiagnostics(
+        return StepDiagnostics(
             progress.target,
             progress.finished,
             (),  # faces
             solution,
-            fallback,
+            solution.status is SolveStatus.FAILED,  # fallback
             reference,
             predicted,
             time.perf_counter() - started,  # step_time_s
@@ -1204,8 +1541,44 @@ class GuidanceController:
             holding,
             moving_selected,
         )
-        self._steps += 1
-        return ControlOutput(command, diagnostics)
+
+
+class _FaceCall(NamedTuple):
+    """A controller's ``compiled_step.FaceCall`` record and the buffers it holds: position,
+    velocity, reference, predicted, acceleration, thrust vector, tilt axis, attitude."""
+
+    record: Any
+    buffers: tuple[FloatArray, ...]
+
+
+def _measured_state(position: ArrayLike, velocity: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The measured state as fresh writable float64 3-vectors, or ConfigError."""
+    try:
+        # Fresh writable copies: numba compiles one specialisation of each step kernel
+        # per read-only/writable combination of p and v (~10-15 s each); a copy keeps it
+        # to one, whatever arrays the caller holds (a frozen state's, a test's).
+        p = np.array(position, dtype=np.float64, order="C")
+        v = np.array(velocity, dtype=np.float64, order="C")
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(
+            "measured state", (position, velocity), f"must be numbers: {exc}"
+        ) from None
+    if p.shape != (3,) or v.shape != (3,):
+        raise ConfigError(
+            "measured state", (p.shape, v.shape), "position and velocity must be 3-vectors"
+        )
+    return p, v
+
+
+def _refuse_measured_state(p: FloatArray, v: FloatArray) -> None:
+    """The ConfigError of a measured state beyond any flight (``GuidanceController.step``)."""
+    lp, lv = MAX_MEASURED_POSITION_M, MAX_MEASURED_SPEED_MPS
+    raise ConfigError(
+        "measured state",
+        {"position": p.tolist(), "velocity": v.tolist()},
+        f"must be finite, with |position| <= {lp:g} m and |velocity| <= {lv:g} m/s "
+        "on every axis (a sensor fault?); the controller was left unchanged",
+    )
 
 
 class _MovingBuffers(NamedTuple):

@@ -64,6 +64,12 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.thrust import pyramid_step_benchmark
 
     pyramid = pyramid_step_benchmark()  # the tilt pyramid's rows against the box's step
+    from waypoint_mpc.experiments.bench.compiled_loop import compiled_loop_step_us, lean_step_us
+
+    # The same flight's steps called from a compiled loop (no Python between steps).
+    loop_us = compiled_loop_step_us(scenario, result.positions[:-1], result.velocities[:-1])
+    # ... and through the lean entry point from Python (GuidanceController.step_into).
+    lean_us, replayed_us = lean_step_us(scenario, result.positions[:-1], result.velocities[:-1])
     return {
         "scenario": "roof-inspection",
         "plant": "point-mass",
@@ -73,6 +79,15 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         "unconstrained_us_median": floor,
         "step_ratio_median": medians[best] / floor,
         "step_ratio_p99": p99s[best] / floor,
+        "step_us_compiled_loop": loop_us,
+        "step_ratio_compiled_loop": loop_us / floor,
+        # Issue 23's goal (median <= 2x the unconstrained solve) is judged on the lean step,
+        # the call a vehicle's loop makes; step_ratio_median is the rich step's, with its
+        # diagnostics objects (docs/method.md §10.8).
+        "lean_step_us_median": lean_us,
+        "lean_step_ratio_median": lean_us / floor,
+        "step_us_replayed": replayed_us,
+        "step_ratio_replayed": replayed_us / floor,
         "run_wall_s": walls[best],
         "run_wall_s_all": walls,
         "point_mass_startup_s": startup,
@@ -107,10 +122,18 @@ def quadrotor_benchmark(repeats: int = 3) -> dict[str, Any]:
     plant = scenario.build_plant()
     warm = simulate(scenario.build_controller(), plant, scenario.build_simulation_config())
     startup = time.perf_counter() - t0
+    from waypoint_mpc.experiments.bench.compiled_loop import compiled_closed_loop_rtf
+
+    simulated = _best_closed_loop_rtf(scenario, plant, repeats)
+    # The same flight with the step inside the compiled flight loop (plain configuration:
+    # vehicles.quadrotor.closed_loop); simulate's loop where the scenario is not plain.
+    compiled = compiled_closed_loop_rtf(scenario, plant, repeats)
     out: dict[str, Any] = {
         "quadrotor_sim_s": warm.duration,
         "quadrotor_startup_s": startup,
-        "rtf_quadrotor": _best_closed_loop_rtf(scenario, plant, repeats),
+        "rtf_quadrotor": simulated if compiled is None else compiled,
+        "rtf_quadrotor_simulate": simulated,
+        "rtf_quadrotor_loop": "simulate" if compiled is None else "compiled",
     }
     out.update(quadrotor_wind_benchmark())
     rotorpy = rtf_rotorpy(min(warm.duration, 10.0), rate_hz=scenario.simulation.inner_rate)
