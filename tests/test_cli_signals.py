@@ -197,3 +197,30 @@ def test_ctrl_c_on_reproduce_leaves_no_worker_process(tmp_path: Path) -> None:
     assert "Traceback" not in stderr
     assert _all_gone(workers)
     assert not out.exists()
+
+
+def test_a_signal_while_numba_holds_its_compiler_lock_waits_until_it_is_released() -> None:
+    """The race behind a SIGTERM test that once hung under load: the signal arrived while
+    the warm-up loaded kernels from numba's cache, and the exception its handler raised in
+    the middle of llvmlite was lost (the run flew on) or left the exit hanging. Inside a
+    command, a signal that arrives while numba holds its compiler lock (as it does for
+    every kernel it compiles or loads) is handled the moment the lock is released."""
+    import typer
+    from numba.core.compiler_lock import global_compiler_lock
+
+    from waypoint_mpc import cli
+
+    before = signal.getsignal(signal.SIGTERM)
+    reached: list[str] = []
+    with pytest.raises(typer.Exit) as stopped, cli._interruptible():
+        with global_compiler_lock:
+            with global_compiler_lock:  # re-entered, as numba does: held until the outer
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)  # the handler has run by now: nothing was raised here
+                reached.append("inside")
+            reached.append("still held")
+        reached.append("released")  # never: raised as the lock was let go
+    assert reached == ["inside", "still held"]
+    assert stopped.value.exit_code == 143
+    # Outside a command the handlers are as they were.
+    assert signal.getsignal(signal.SIGTERM) == before

@@ -186,17 +186,94 @@ def _signal_behind(exc: BaseException) -> type[BaseException] | None:
     return None
 
 
+class _SignalsHeldWhileCompiling:
+    """SIGINT and SIGTERM that arrive while numba holds its compiler lock in the main
+    thread (compiling a kernel, or loading one from its cache) are caught, and raised again
+    as soon as it lets go of it (numba's ``numba:compiler_lock`` events call
+    :meth:`start` and :meth:`end`).
+
+    The exception a signal handler raises would otherwise surface at an arbitrary point
+    inside numba and llvmlite (LLVM's object finalisation, say), which are not safe against
+    it: seen under load, the exception was lost and the run flew on, or the command
+    printed its message and then never exited (tests/test_cli_signals.py; tests/test_cli.py
+    checks this hold). The lock is held for milliseconds per kernel loaded from the cache,
+    for seconds when one is compiled on first use."""
+
+    def __init__(self) -> None:
+        self._depth = 0
+        self._previous: dict[int, Any] = {}
+        self._caught: list[int] = []
+
+    def start(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return  # signals are handled in the main thread only
+        self._depth += 1
+        if self._depth == 1:
+            self._previous = {
+                int(sig): signal.signal(sig, self._catch) for sig in (signal.SIGINT, signal.SIGTERM)
+            }
+
+    def end(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        self._depth -= 1
+        if self._depth == 0:
+            for sig, handler in self._previous.items():
+                signal.signal(sig, handler)
+            if self._caught:
+                signum, self._caught = self._caught[0], []
+                signal.raise_signal(signum)  # handled now, by the handler just put back
+
+    def _catch(self, signum: int, frame: FrameType | None) -> None:
+        self._caught.append(signum)
+
+
+_HOLDING: list[bool] = []
+"""Set while :func:`_signals_held_while_compiling` is in force (nested commands share it)."""
+
+
+@contextlib.contextmanager
+def _signals_held_while_compiling() -> Iterator[None]:
+    """:class:`_SignalsHeldWhileCompiling` for the block (main thread only, installed once)."""
+    if _HOLDING or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    import importlib
+
+    numba_events: Any = importlib.import_module("numba.core.event")  # untyped
+    holder = _SignalsHeldWhileCompiling()
+
+    class Listener(numba_events.Listener):  # type: ignore[misc]
+        def on_start(self, event: object) -> None:
+            holder.start()
+
+        def on_end(self, event: object) -> None:
+            holder.end()
+
+    listener = Listener()
+    numba_events.register("numba:compiler_lock", listener)
+    _HOLDING.append(True)
+    try:
+        yield
+    finally:
+        _HOLDING.clear()
+        numba_events.unregister("numba:compiler_lock", listener)
+
+
 @contextlib.contextmanager
 def _interruptible(exit_at_once: bool = False) -> Iterator[None]:
     """SIGINT exits 130 and SIGTERM 143 with one line, no traceback; the staged writes
     have removed their partial results by the time the exception arrives here. With
     ``exit_at_once`` (commands with no clean-up of their own above this) the process then
-    exits without interpreter shutdown (:func:`_exit_now`)."""
+    exits without interpreter shutdown (:func:`_exit_now`). A signal that arrives while
+    numba compiles or loads a kernel is handled once it is done
+    (:class:`_SignalsHeldWhileCompiling`)."""
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        yield
+        with _signals_held_while_compiling():
+            yield
     except (KeyboardInterrupt, Terminated, SystemError) as exc:
         behind = _signal_behind(exc)
         if behind is None:
@@ -832,6 +909,12 @@ def reproduce(
     ] = False,
 ) -> None:
     """Fly every run of the study (docs/scenarios.md) and write figures, table and REPORT.md."""
+    if workers != 1 and (not only or len(only) > 1):
+        # The fork server the local workers come from imports while this process does
+        # (docs/sweeps.md §6).
+        from waypoint_mpc.experiments.sweeps.executors import start_worker_server
+
+        start_worker_server()
     from waypoint_mpc.experiments.study import RichProgress
     from waypoint_mpc.experiments.study import reproduce as reproduce_study
     from waypoint_mpc.experiments.study_runs import select_runs

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.evaluation.analysis import RunSummary
 from waypoint_mpc.guidance.constraints import AccelerationBox
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.reports.figure_files import save_png
 from waypoint_mpc.reports.moving_figure import draw_moving_obstacles
 from waypoint_mpc.simulation import SimulationResult
 from waypoint_mpc.world.halfspaces import HalfSpaces
@@ -231,8 +232,7 @@ def run_figure(
         perception_radius,
         moving,
     )
-    fig.savefig(path, dpi=110)
-    return path
+    return save_png(fig, path, dpi=110)
 
 
 def _draw_path(ax3d: Any, result: SimulationResult, obstacles: Sequence[Polytope]) -> None:

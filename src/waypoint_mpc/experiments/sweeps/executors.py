@@ -2,18 +2,24 @@
 (:class:`SerialExecutor`, for one worker).
 
 :func:`open_executor` starts a ``LocalCluster`` of worker processes (one thread each, on
-localhost, started with Dask's default method, spawn: a script that starts one needs the
-``if __name__ == "__main__":`` guard) or connects to a running scheduler, and closes what
-it opened on the way out, whatever happened (an error, Ctrl-C, SIGTERM), so that no worker
-outlives it:
+localhost) or connects to a running scheduler, and closes what it opened on the way out,
+whatever happened (an error, Ctrl-C, SIGTERM), so that no worker outlives it. The local
+workers are forked from a fork server (multiprocessing's ``forkserver``, one per process,
+:func:`start_worker_server`) that has imported the run's modules and loaded the compiled
+kernels and matplotlib's fonts once (worker_server.py): a worker starts in a fraction of a
+second instead of importing everything itself (about 2.5 s of CPU each, docs/sweeps.md
+§6). A caller that knows it will need workers starts the server early, so its imports
+overlap its own (``waypoint-mpc reproduce`` does). The workers then move to the working
+directory of the process that opened the cluster, as spawned ones would start in it.
 
 - every task is submitted with ``pure=False`` and a unique key (``LABEL-<uuid4>``): two
   tasks with equal arguments are two tasks, never one result shared;
 - leaving the iteration of :meth:`DaskExecutor.submit` early cancels the tasks not done;
-- the local cluster's workers ignore SIGINT (blocked while they start, a mask they
-  inherit; then ignored by worker_setup.py), so a Ctrl-C at the terminal, which reaches
-  the whole process group, is handled by the parent alone, which then closes the cluster;
-  one that arrives while they start stays pending and is handled when they exist;
+- the local cluster's workers ignore SIGINT (blocked while the fork server and they
+  start, a mask they inherit; then ignored by worker_setup.py), so a Ctrl-C at the
+  terminal, which reaches the whole process group, is handled by the parent alone, which
+  then closes the cluster; one that arrives while they start stays pending and is handled
+  when they exist (the fork server ignores it too, and exits with this process);
 - an unreachable scheduler is refused within ``connect_timeout`` seconds, with its
   address, as is one without workers, and a listener that accepts the connection but never
   answers as a scheduler (the client's start-up runs under that deadline, in a thread).
@@ -43,6 +49,10 @@ Task = tuple[str, Callable[..., Any], tuple[Any, ...]]
 """``(label, function, args)``: one task."""
 
 WORKER_PRELOAD = "waypoint_mpc.experiments.sweeps.worker_setup"
+SERVER_PRELOAD = "waypoint_mpc.experiments.sweeps.worker_server"
+"""What the fork server imports before it forks the first worker (the warm-up)."""
+START_METHOD = "forkserver"
+"""How local worker processes are started (``distributed.worker.multiprocessing-method``)."""
 WORKER_START_TIMEOUT_S = 120.0
 """How long the local workers may take to start and join [s]."""
 CONNECT_TIMEOUT_S = 5.0
@@ -97,10 +107,11 @@ class SerialExecutor:
 class DaskExecutor:
     """A Dask ``Client``'s cluster."""
 
-    def __init__(self, client: Any, where: str, expected: int = 0) -> None:
+    def __init__(self, client: Any, where: str, expected: int = 0, cwd: str | None = None) -> None:
         self.client = client
         self._where = where
         self._expected = expected
+        self._cwd = cwd
 
     @property
     def where(self) -> str:
@@ -117,6 +128,10 @@ class DaskExecutor:
                     f"{WORKER_START_TIMEOUT_S:g} s"
                 ) from None
             self._expected = 0
+            if self._cwd is not None:
+                # Forked from the fork server, they started in its directory: relative
+                # paths resolve as in the process that opened the cluster.
+                self.client.run(os.chdir, self._cwd)
 
     @property
     def workers(self) -> int:
@@ -275,6 +290,23 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     return client
 
 
+def start_worker_server() -> None:
+    """Start the fork server the local workers are forked from, if it is not running: it
+    imports and warms up (:data:`SERVER_PRELOAD`) in the background, while this process
+    goes on. Idempotent; a later :func:`open_executor` starts it if nobody did.
+
+    Started with SIGINT blocked (a mask it and the workers it forks inherit), so that a
+    Ctrl-C at the terminal never interrupts its imports (it ignores SIGINT itself once they
+    are done); it exits when this process does.
+    """
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    multiprocessing.get_context(START_METHOD).set_forkserver_preload([SERVER_PRELOAD])
+    with _sigint_blocked():
+        forkserver.ensure_running()
+
+
 def _local_cluster(dd: Any, count: int) -> Any:
     """A LocalCluster whose ``count`` worker processes are being started (not yet joined).
 
@@ -284,8 +316,18 @@ def _local_cluster(dd: Any, count: int) -> Any:
     import multiprocessing
     import time
 
+    import dask
+
+    # Our preload, not Dask's: its list imports pandas and lz4 here and in the server, which
+    # no run needs (``distributed.utils.get_mp_context`` leaves the preload alone once set).
+    setattr(importlib.import_module("distributed.utils"), "_forkserver_preload_set", True)  # noqa: B010
+    start_worker_server()
     before = {p.pid for p in multiprocessing.active_children()}
-    with _sigint_blocked():
+    # Read by each nanny as it starts its worker process, so held until they exist.
+    with (
+        dask.config.set({"distributed.worker.multiprocessing-method": START_METHOD}),
+        _sigint_blocked(),
+    ):
         cluster = dd.LocalCluster(
             n_workers=0,
             threads_per_worker=1,
@@ -419,7 +461,7 @@ def open_executor(
                 )
                 # The workers start (and warm up) while the caller goes on; the first
                 # use of the executor waits for them.
-                executor = DaskExecutor(client, where, expected=count)
+                executor = DaskExecutor(client, where, expected=count, cwd=os.getcwd())
             else:
                 client = connect(scheduler, connect_timeout)
                 executor = DaskExecutor(client, f"the Dask scheduler at {scheduler}")
