@@ -224,3 +224,26 @@ def test_a_signal_while_numba_holds_its_compiler_lock_waits_until_it_is_released
     assert stopped.value.exit_code == 143
     # Outside a command the handlers are as they were.
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+def test_a_signal_that_native_code_turned_into_another_error_still_exits_as_the_signal() -> None:
+    """A SIGTERM that interrupts an extension module's import comes out as ``ImportError:
+    initialization failed`` (pybind11), with no trace of the signal (seen under load in the
+    pre-flight check's first import of scipy.optimize): still exit 143, one line."""
+    import typer
+
+    from waypoint_mpc import cli
+
+    interrupted = False
+    with pytest.raises(typer.Exit) as stopped, cli._interruptible():
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+        except cli.Terminated:
+            interrupted = True
+        if interrupted:  # outside the except block: no __context__, as from native code
+            raise ImportError("initialization failed")
+    assert interrupted and stopped.value.exit_code == 143
+    # A plain error, with no signal behind it, is the command's own.
+    with pytest.raises(ImportError), cli._interruptible():
+        raise ImportError("no module named nothing")

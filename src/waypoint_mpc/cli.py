@@ -171,8 +171,21 @@ class Terminated(BaseException):
     every ``finally`` and staging-folder clean-up runs before the process exits."""
 
 
+_SIGNALLED: list[type[BaseException]] = []
+"""What this module's signal handlers raised since the outermost :func:`_interruptible`
+began: a signal's exception that native code turned into another one (an extension
+module whose import it interrupted raises ``ImportError: initialization failed``, with
+no trace of it) is still known for what it was."""
+
+
 def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    _SIGNALLED.append(Terminated)
     raise Terminated
+
+
+def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
+    _SIGNALLED.append(KeyboardInterrupt)
+    raise KeyboardInterrupt
 
 
 def _signal_behind(exc: BaseException) -> type[BaseException] | None:
@@ -268,14 +281,20 @@ def _interruptible(exit_at_once: bool = False) -> Iterator[None]:
     exits without interpreter shutdown (:func:`_exit_now`). A signal that arrives while
     numba compiles or loads a kernel is handled once it is done
     (:class:`_SignalsHeldWhileCompiling`)."""
-    previous = None
+    previous = previous_sigint = None
     if threading.current_thread() is threading.main_thread():
+        if signal.getsignal(signal.SIGTERM) is not _raise_terminated:
+            _SIGNALLED.clear()  # the outermost
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            previous_sigint = signal.signal(signal.SIGINT, _raise_interrupted)
     try:
         with _signals_held_while_compiling():
             yield
-    except (KeyboardInterrupt, Terminated, SystemError) as exc:
-        behind = _signal_behind(exc)
+    except BaseException as exc:
+        if isinstance(exc, typer.Exit):  # an inner command's, signal or not
+            raise
+        behind = _signal_behind(exc) or (_SIGNALLED[-1] if _SIGNALLED else None)
         if behind is None:
             raise
         if behind is Terminated:
@@ -289,6 +308,8 @@ def _interruptible(exit_at_once: bool = False) -> Iterator[None]:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if previous_sigint is not None:
+            signal.signal(signal.SIGINT, previous_sigint)
 
 
 @contextlib.contextmanager

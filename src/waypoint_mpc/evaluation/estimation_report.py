@@ -8,7 +8,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from waypoint_mpc.guidance.mission import Mission
 from waypoint_mpc.simulation import SimulationResult
@@ -41,6 +40,10 @@ def _rms(values: np.ndarray) -> float:
 
 def nis_bounds(n_fixes: int) -> tuple[float, float]:
     """The two-sided :data:`NIS_CONFIDENCE` bounds of the sum of ``n_fixes`` NIS values."""
+    # Imported here: scipy.stats costs most of a second to import, and only sensed runs
+    # need it (every process that flies, or writes the study's report, imports this).
+    from scipy import stats
+
     tail = 0.5 * (1.0 - NIS_CONFIDENCE)
     lo, hi = stats.chi2.ppf([tail, 1.0 - tail], NIS_DEGREES * n_fixes)
     return float(lo), float(hi)

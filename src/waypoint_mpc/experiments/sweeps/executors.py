@@ -302,7 +302,9 @@ def start_worker_server() -> None:
     import multiprocessing
     from multiprocessing import forkserver
 
-    multiprocessing.get_context(START_METHOD).set_forkserver_preload([SERVER_PRELOAD])
+    # "__main__" too: each worker would otherwise import this program's main module again
+    # (as spawned ones do: the ``if __name__ == "__main__":`` guard is needed either way).
+    multiprocessing.get_context(START_METHOD).set_forkserver_preload(["__main__", SERVER_PRELOAD])
     with _sigint_blocked():
         forkserver.ensure_running()
 
