@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.experiments.study_runs import Family, RunRecord
-from waypoint_mpc.reports.figure_files import save_png
+from waypoint_mpc.reports.figure_files import save_png, save_svg
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -166,7 +166,7 @@ def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
     save_png(fig, png, DPI)
     # No date and fixed element ids in the SVG, so the same results give the same file.
     with matplotlib.rc_context({"svg.hashsalt": "waypoint-mpc"}):
-        fig.savefig(svg, metadata={"Date": None})
+        save_svg(fig, svg, metadata={"Date": None})
     return [png, svg]
 
 

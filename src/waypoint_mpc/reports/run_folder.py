@@ -37,17 +37,14 @@ def package_version() -> str:
 
 def _write_csv(path: Path, columns: dict[str, Any]) -> None:
     names = list(columns)
-    rows = zip(*(columns[n] for n in names), strict=True)
+    # Whole columns to Python values at once (``tolist``: the values ``item`` gives one
+    # by one, at a fraction of the cost); floats to 9 significant digits.
+    values = [c.tolist() if hasattr(c, "tolist") else c for c in (columns[n] for n in names)]
+    rows = zip(*values, strict=True)
     with path.open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(names)
-        for row in rows:
-            writer.writerow(
-                [
-                    f"{v:.9g}" if isinstance(v, float) else v
-                    for v in (x.item() if hasattr(x, "item") else x for x in row)
-                ]
-            )
+        writer.writerows([f"{v:.9g}" if isinstance(v, float) else v for v in row] for row in rows)
 
 
 def _path_columns(result: SimulationResult) -> dict[str, Any]:

@@ -134,6 +134,7 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
     from waypoint_mpc.experiments.bench.mavlink import mavlink_benchmarks
     from waypoint_mpc.experiments.bench.moving import moving_benchmarks
     from waypoint_mpc.experiments.bench.planning import planning_benchmarks
+    from waypoint_mpc.experiments.bench.reproduce import reproduce_benchmarks
     from waypoint_mpc.experiments.bench.sensing import sensing_benchmarks
     from waypoint_mpc.experiments.bench.sweep import sweep_benchmarks
 
@@ -147,6 +148,10 @@ def run_benchmarks(progress: BenchProgress | None = None) -> dict[str, Any]:
             planning_benchmarks,
         ),
         ("sweep engine: 200 point-mass missions, serial and on 2 Dask workers", sweep_benchmarks),
+        (
+            "reproduce: the whole command, and a local cluster's start, in fresh processes",
+            reproduce_benchmarks,
+        ),
         (
             "city scale: step by obstacle count; 5,000 boxes + 500 polytopes loaded, checked, "
             "flown and summarized",

@@ -12,6 +12,7 @@
     progress      progress reporting (a rich bar)
     runner        run_sweep: all of the above, resumable
     worker_setup  preloaded by the local workers (they leave SIGINT to the parent)
+    worker_server imported by the fork server the local workers come from (the warm-up)
 
 ``waypoint-mpc sweep`` runs :func:`runner.run_sweep` on :func:`plan.load_plan`'s plan;
 ``waypoint-mpc reproduce`` flies the study's spec (``specs/study.yaml``) on the same engine.
