@@ -278,6 +278,12 @@ def dask_cluster(folder: Path) -> Iterator[str]:
                 stderr=subprocess.DEVNULL,
             )
         )
+        # Both joined before the sweep connects: its own wait (5 s, for one) is the
+        # command's, and a loaded machine can take longer to start two spawned workers.
+        from distributed import Client
+
+        with Client(address, timeout="60s") as probe:
+            probe.wait_for_workers(2, timeout=60)
         yield address
     finally:
         for process in reversed(started):

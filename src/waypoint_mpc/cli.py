@@ -932,7 +932,7 @@ def reproduce(
     """Fly every run of the study (docs/scenarios.md) and write figures, table and REPORT.md."""
     if workers != 1 and (not only or len(only) > 1):
         # The fork server the local workers come from imports while this process does
-        # (docs/sweeps.md §6).
+        # (docs/sweeps.md §5).
         from waypoint_mpc.experiments.sweeps.executors import start_worker_server
 
         start_worker_server()

@@ -7,7 +7,7 @@ process, as a user meets them:
   2-core development machine (docs/results.md, "How long a reproduction takes").
 - ``cluster_start_s``: from asking for a local cluster of 2 workers
   (``executors.open_executor``) to both workers joined and warmed up: the fork server
-  started, its imports and warm-up, the two forks, the join (docs/sweeps.md §6).
+  started, its imports and warm-up, the two forks, the join (docs/sweeps.md §5).
 
 On a machine whose cores are busy with other work both read high: they measure this
 machine, now.

@@ -8,7 +8,7 @@ workers are forked from a fork server (multiprocessing's ``forkserver``, one per
 :func:`start_worker_server`) that has imported the run's modules and loaded the compiled
 kernels and matplotlib's fonts once (worker_server.py): a worker starts in a fraction of a
 second instead of importing everything itself (about 2.5 s of CPU each, docs/sweeps.md
-§6). A caller that knows it will need workers starts the server early, so its imports
+§5). A caller that knows it will need workers starts the server early, so its imports
 overlap its own (``waypoint-mpc reproduce`` does). The workers then move to the working
 directory of the process that opened the cluster, as spawned ones would start in it.
 
