@@ -367,6 +367,30 @@ def test_a_lent_cluster_works_in_the_borrowers_directory(
     assert where == [str(tmp_path)] * 4
 
 
+def _worker_facts(opener_pid: int) -> dict[str, Any]:
+    """Run on a worker: where it is, and whether it holds the fork server's warm-up."""
+    return {
+        "cwd": os.getcwd(),
+        "forked_warm": executors.SERVER_PRELOAD in sys.modules,
+        "spawned_by_the_opener": os.getppid() == opener_pid,
+    }
+
+
+@pytest.mark.slow
+def test_a_local_clusters_workers_are_forked_warm_into_the_openers_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The workers come from the fork server, which imported the warm-up module (nothing
+    else imports it: a spawned worker never holds it), and work in the directory of the
+    process that opened the cluster, as spawned ones would start in it (docs/sweeps.md §5)."""
+    monkeypatch.chdir(tmp_path)
+    with open_executor(workers=1) as executor:
+        assert executor.workers == 1
+        client = executor.client  # type: ignore[attr-defined]
+        facts = list(client.run(_worker_facts, os.getpid()).values())
+    assert facts == [{"cwd": str(tmp_path), "forked_warm": True, "spawned_by_the_opener": False}]
+
+
 @pytest.mark.slow
 # The session's cluster, as `sweep --workers 2` would start one: the SIGINT tests below run
 # the command in its own process, starting its own cluster.
