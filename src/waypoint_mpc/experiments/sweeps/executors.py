@@ -133,6 +133,12 @@ class DaskExecutor:
                 # paths resolve as in the process that opened the cluster.
                 self.client.run(os.chdir, self._cwd)
 
+    def work_in(self, cwd: str) -> None:
+        """Move the workers to the directory ``cwd``, once they have all joined (a move
+        made earlier would miss those still starting, and be undone by :meth:`_ready`)."""
+        self._ready()
+        self.client.run(os.chdir, cwd)
+
     @property
     def workers(self) -> int:
         """Worker threads in the cluster (tasks it runs at once)."""
@@ -442,8 +448,8 @@ def open_executor(
     if scheduler is None and lent:
         if isinstance(lent[-1], DaskExecutor):
             # Its workers then resolve relative paths as a cluster started here would (its
-            # worker processes start in this directory).
-            lent[-1].client.run(os.chdir, os.getcwd())
+            # workers work in this directory).
+            lent[-1].work_in(os.getcwd())
         yield lent[-1]
         return
     dd = _distributed()
