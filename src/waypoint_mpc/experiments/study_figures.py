@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from waypoint_mpc.experiments.study_runs import Family, RunRecord
-from waypoint_mpc.reports.figure_files import save_png, save_svg
+from waypoint_mpc.reports.figure_files import save_png_and_svg
 from waypoint_mpc.world.polytope import Polytope
 
 FloatArray = NDArray[np.float64]
@@ -163,10 +163,10 @@ def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
     import matplotlib
 
     png, svg = folder / f"{stem}.png", folder / f"{stem}.svg"
-    save_png(fig, png, DPI)
-    # No date and fixed element ids in the SVG, so the same results give the same file.
+    # No date and fixed element ids in the SVG, so the same results give the same file;
+    # one layout for both files (a layout costs about as much as a drawing).
     with matplotlib.rc_context({"svg.hashsalt": "waypoint-mpc"}):
-        save_svg(fig, svg, metadata={"Date": None})
+        save_png_and_svg(fig, png, svg, DPI, metadata={"Date": None})
     return [png, svg]
 
 

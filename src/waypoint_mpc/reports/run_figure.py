@@ -373,14 +373,45 @@ def _add_legend(ax3d: Any, caption: str | None) -> None:
     ax3d.legend(handles, labels, loc="upper left", fontsize=8)
 
 
+# The figure's fixed layout [in] (a layout engine costs more than the drawing, and these
+# panels never change shape): the scene on the left, the time panels stacked on the right,
+# each panel the height the constrained layout used to give the three command panels.
+_WIDTH_IN = 14.0
+_MARGIN_IN = 0.46  # below the lowest panel (its time axis' label) and the figure's edge
+_TOP_IN = 0.52  # above the highest panel: its title and the verdict
+_PANEL_IN = 1.96
+_GAP_IN = 0.32  # between two command panels (tick labels only)
+_TITLED_GAP_IN = 0.78  # above a panel with a title, under one with a time axis label
+
+
+def _layout(rows: int) -> tuple[float, tuple[float, float, float, float], list[Any]]:
+    """The figure's height [in], the scene's rectangle and those of the ``rows`` time
+    panels, as fractions of the figure (``Figure.add_axes``), top panel first."""
+    gaps = [_GAP_IN, _GAP_IN] + [_TITLED_GAP_IN] * (rows - 3)
+    height = _MARGIN_IN + _TOP_IN + rows * _PANEL_IN + sum(gaps[: rows - 1])
+    panels = []
+    top = height - _TOP_IN
+    for i in range(rows):
+        bottom = top - _PANEL_IN
+        panels.append((8.12 / _WIDTH_IN, bottom / height, 5.84 / _WIDTH_IN, _PANEL_IN / height))
+        top = bottom - (gaps[i] if i < rows - 1 else 0.0)
+    scene = (
+        0.43 / _WIDTH_IN,
+        _MARGIN_IN / height,
+        6.51 / _WIDTH_IN,
+        1 - (_MARGIN_IN + _TOP_IN) / height,
+    )
+    return height, scene, panels
+
+
 def _draw_commands(
-    fig: Any, grid: Any, result: SimulationResult, acceleration_box: AccelerationBox
+    fig: Any, rects: Sequence[Any], result: SimulationResult, acceleration_box: AccelerationBox
 ) -> None:
     """The commanded acceleration per axis against its limits, over time."""
     t = result.times[:-1]
     lows, highs = acceleration_box.sample_limits(result.accelerations)
     for i, axis in enumerate("xyz"):
-        ax = fig.add_subplot(grid[i, 1])
+        ax = fig.add_axes(rects[i])
         ax.step(
             t, result.accelerations[:, i], where="post", color="tab:blue", lw=1.0, label=f"u_{axis}"
         )
@@ -434,9 +465,9 @@ def build_run_png(
     sensed = result.estimation is not None  # a panel: the estimate against the truth
     wind = "wind" in result.channels  # a panel: the wind at the vehicle
     rows = 3 + int(sensed) + int(wind)
-    fig = Figure(figsize=(14, 7.5 + 2.0 * (rows - 3)), constrained_layout=True)
-    grid = fig.add_gridspec(rows, 2, width_ratios=[1.25, 1.0])
-    ax3d = fig.add_subplot(grid[:, 0], projection="3d")
+    height, scene, panels = _layout(rows)
+    fig = Figure(figsize=(_WIDTH_IN, height))
+    ax3d = fig.add_axes(scene, projection="3d")
     _draw_path(ax3d, result, obstacles)
     if moving:
         draw_moving_obstacles(ax3d, moving, result.path_times, result.path_positions)
@@ -453,13 +484,14 @@ def build_run_png(
             color="tab:green" if summary.passed else "tab:red",
             fontsize=13,
             fontweight="bold",
+            y=1.0 - 0.08 / height,  # [in] from the top, whatever the height
         )
 
-    _draw_commands(fig, grid, result, acceleration_box)
+    _draw_commands(fig, panels, result, acceleration_box)
     if sensed:
-        _draw_estimation_error(fig.add_subplot(grid[3, 1]), result)
+        _draw_estimation_error(fig.add_axes(panels[3]), result)
     if wind:
-        _draw_wind(fig.add_subplot(grid[3 + int(sensed), 1]), result)
+        _draw_wind(fig.add_axes(panels[3 + int(sensed)]), result)
     return fig
 
 
