@@ -22,8 +22,8 @@ from typing import Any
 
 PNG_COMPRESS_LEVEL = 3
 """zlib's level for every PNG the package writes: the same pixels as matplotlib's default
-(6) in about half the encoding time (a tenth of a ``run.png``), and no larger for these
-figures (flat colours, lines)."""
+(6) in about half the encoding time; a ``run.png`` a few per cent smaller, a plain 2-D
+figure 5-15 % larger."""
 
 SVG_DPI = 72.0
 """The resolution every vector backend lays out and draws at (``print_svg`` sets it)."""
