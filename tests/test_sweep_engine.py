@@ -278,6 +278,12 @@ def dask_cluster(folder: Path) -> Iterator[str]:
                 stderr=subprocess.DEVNULL,
             )
         )
+        # Both joined before the sweep connects: its own wait (5 s, for one) is the
+        # command's, and a loaded machine can take longer to start two spawned workers.
+        from distributed import Client
+
+        with Client(address, timeout="60s") as probe:
+            probe.wait_for_workers(2, timeout=60)
         yield address
     finally:
         for process in reversed(started):
@@ -359,6 +365,30 @@ def test_a_lent_cluster_works_in_the_borrowers_directory(
         assert executor is local
         where = [found for _, found in executor.submit([("cwd", os.getcwd, ())] * 4)]
     assert where == [str(tmp_path)] * 4
+
+
+def _worker_facts(opener_pid: int) -> dict[str, Any]:
+    """Run on a worker: where it is, and whether it holds the fork server's warm-up."""
+    return {
+        "cwd": os.getcwd(),
+        "forked_warm": executors.SERVER_PRELOAD in sys.modules,
+        "spawned_by_the_opener": os.getppid() == opener_pid,
+    }
+
+
+@pytest.mark.slow
+def test_a_local_clusters_workers_are_forked_warm_into_the_openers_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The workers come from the fork server, which imported the warm-up module (nothing
+    else imports it: a spawned worker never holds it), and work in the directory of the
+    process that opened the cluster, as spawned ones would start in it (docs/sweeps.md §5)."""
+    monkeypatch.chdir(tmp_path)
+    with open_executor(workers=1) as executor:
+        assert executor.workers == 1
+        client = executor.client  # type: ignore[attr-defined]
+        facts = list(client.run(_worker_facts, os.getpid()).values())
+    assert facts == [{"cwd": str(tmp_path), "forked_warm": True, "spawned_by_the_opener": False}]
 
 
 @pytest.mark.slow
