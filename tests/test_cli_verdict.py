@@ -25,6 +25,7 @@ from waypoint_mpc.experiments.bench import mapping as bench_mapping
 from waypoint_mpc.experiments.bench import mavlink as bench_mavlink
 from waypoint_mpc.experiments.bench import moving as bench_moving
 from waypoint_mpc.experiments.bench import planning as bench_planning
+from waypoint_mpc.experiments.bench import reproduce as bench_reproduce
 from waypoint_mpc.experiments.bench import sensing as bench_sensing
 from waypoint_mpc.experiments.bench import suite as bench
 from waypoint_mpc.experiments.bench import sweep as bench_sweep
@@ -121,6 +122,9 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
     )
     monkeypatch.setattr(bench_sweep, "sweep_benchmarks", lambda: calls.append("s") or {"e": 5})
     monkeypatch.setattr(
+        bench_reproduce, "reproduce_benchmarks", lambda: calls.append("r") or {"l": 12}
+    )
+    monkeypatch.setattr(
         bench_city, "city_benchmarks", lambda: calls.append("c") or {"f": {"10 boxes": 6.0}}
     )
     monkeypatch.setattr(bench_sensing, "sensing_benchmarks", lambda: calls.append("n") or {"h": 8})
@@ -132,10 +136,10 @@ def test_bench_reports_progress_before_each_stage(monkeypatch: pytest.MonkeyPatc
     figures = bench.run_benchmarks(lambda i, n, what: seen.append((i, n, what)))
     assert figures == {
         "a": 1, "b": 2, "c": 3, "d": 4, "e": 5, "f": {"10 boxes": 6.0}, "h": 8, "g": 7, "i": 9,
-        "j": 10, "k": 11,
+        "j": 10, "k": 11, "l": 12,
     }  # fmt: skip
-    assert [(i, n) for i, n, _ in seen] == [(k, 11) for k in range(1, 12)]
-    assert calls == ["pm", "q", "a", "p", "s", "c", "n", "m", "fl", "mo", "u"]
+    assert [(i, n) for i, n, _ in seen] == [(k, 12) for k in range(1, 13)]
+    assert calls == ["pm", "q", "a", "p", "s", "r", "c", "n", "m", "fl", "mo", "u"]
 
 
 def test_bench_table_gives_a_figure_per_world_its_own_row(monkeypatch: pytest.MonkeyPatch) -> None:
