@@ -3,12 +3,12 @@ docs/method.md §14, docs/unknown.md §4).
 
 FASTER's guarantee, in the form this controller can honour: the vehicle never flies into
 unknown space farther than it can stop inside known-free space. After each scan the free
-run ahead is measured: along the direction to the waypoint flown to (and along the
-direction of travel when it differs by more than 10 deg), the distance ``D`` from the
-vehicle to the first voxel that is not known free. When ``D`` is shorter than the reach that matters
+run ahead is measured along the direction to the waypoint flown to (only that line: the
+direction of travel is not measured), the distance ``D`` from the vehicle to the first
+voxel that is not known free. When ``D`` is shorter than the reach that matters
 (the stopping distance from the mission's speed, twice, plus the scan's latency), a
 *frontier wall* is handed to the controller with the map's obstacles: a slab one voxel
-thick across the direction of travel at ``D``, wide and tall enough that going round it
+thick across that line at ``D``, wide and tall enough that going round it
 is no shorter than stopping. The controller treats it as any obstacle, so its own braking
 reference (docs/method.md §8) keeps it able to stop before it; the next scan moves the wall
 on as the known-free space grows. A voxel that holds a return is an obstacle already (a map
