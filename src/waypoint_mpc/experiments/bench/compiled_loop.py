@@ -91,10 +91,11 @@ def compiled_loop_step_us(scenario: Any, positions: np.ndarray, velocities: np.n
 
 def lean_step_us(
     scenario: Any, positions: np.ndarray, velocities: np.ndarray
-) -> tuple[float, float]:
-    """Medians [us] of ``GuidanceController.step_into`` (the command into an array, no
-    diagnostics built; bench key ``lean_step_us_median``) and of ``step`` (with its
-    diagnostics; ``step_us_replayed``), each call timed from Python, replaying these
+) -> tuple[float, float, float]:
+    """Median and 99th percentile [us] of ``GuidanceController.step_into`` (the command
+    into an array, no diagnostics built; bench keys ``lean_step_us_median`` and
+    ``lean_step_us_p99``) and the median of ``step`` (with its diagnostics;
+    ``step_us_replayed``), each call timed from Python, replaying these
     measured states on a fresh controller each, one replay after the other (the first
     round loads their code and is discarded). Both replay hot, one step after another;
     ``simulate``'s own step times (``step_us_median``) carry its plant and log between
@@ -103,7 +104,7 @@ def lean_step_us(
 
     command = np.zeros(compiled_step.COMMAND_SIZE)
 
-    def replay(lean: bool) -> float:
+    def replay(lean: bool) -> tuple[float, float]:
         controller = scenario.build_controller()
         step_into, step = controller.step_into, controller.step
         times = np.empty(positions.shape[0])
@@ -115,12 +116,12 @@ def lean_step_us(
             else:
                 step(p, v)
             times[k] = time.perf_counter() - t0
-        return float(np.median(times) * 1e6)
+        return float(np.median(times) * 1e6), float(np.percentile(times, 99) * 1e6)
 
-    medians = (float("nan"), float("nan"))
+    lean = rich = (float("nan"), float("nan"))
     for _ in range(2):
-        medians = (replay(True), replay(False))
-    return medians
+        lean, rich = replay(True), replay(False)
+    return lean[0], lean[1], rich[0]
 
 
 def compiled_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float | None:

@@ -69,7 +69,9 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
     # The same flight's steps called from a compiled loop (no Python between steps).
     loop_us = compiled_loop_step_us(scenario, result.positions[:-1], result.velocities[:-1])
     # ... and through the lean entry point from Python (GuidanceController.step_into).
-    lean_us, replayed_us = lean_step_us(scenario, result.positions[:-1], result.velocities[:-1])
+    lean_us, lean_p99_us, replayed_us = lean_step_us(
+        scenario, result.positions[:-1], result.velocities[:-1]
+    )
     return {
         "scenario": "roof-inspection",
         "plant": "point-mass",
@@ -86,6 +88,8 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         # diagnostics objects (docs/method.md §10.8).
         "lean_step_us_median": lean_us,
         "lean_step_ratio_median": lean_us / floor,
+        "lean_step_us_p99": lean_p99_us,
+        "lean_step_ratio_p99": lean_p99_us / floor,
         "step_us_replayed": replayed_us,
         "step_ratio_replayed": replayed_us / floor,
         "run_wall_s": walls[best],
