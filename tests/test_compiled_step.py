@@ -23,6 +23,41 @@ def test_the_binding_layouts_are_the_ones_read() -> None:
     assert daqp_calls.check_layout()
 
 
+class _SignalLike(BaseException):
+    """What a signal handler raises (KeyboardInterrupt, the command's Terminated)."""
+
+
+def _wrapped_signal() -> None:
+    try:
+        raise _SignalLike
+    except _SignalLike as signal_exc:
+        raise SystemError("returned a result with an exception set") from signal_exc
+
+
+@pytest.mark.parametrize(
+    ("failure", "falls_back"),
+    [(_wrapped_signal, False), (_SignalLike, False), (ValueError("bad layout"), True)],
+    ids=["signal-wrapped-by-numba", "signal", "layout-error"],
+)
+def test_a_signal_during_the_layout_check_is_not_taken_for_a_bad_layout(
+    monkeypatch: pytest.MonkeyPatch, failure: Any, falls_back: bool
+) -> None:
+    # The check loads a kernel at import; a SIGTERM landing there surfaces inside numba,
+    # wrapped. Swallowed as "layout differs", the command would fly on and never exit.
+    def fail(*_: object) -> None:
+        if callable(failure) and not isinstance(failure, BaseException):
+            failure()
+        raise failure
+
+    monkeypatch.setattr(daqp_calls, "_solve_checked", fail)
+    if falls_back:
+        assert daqp_calls.check_layout() is False
+    else:
+        with pytest.raises((_SignalLike, SystemError)) as raised:
+            daqp_calls.check_layout()
+        assert daqp_calls.raised_by_a_signal(raised.value)
+
+
 def test_compiled_solves_are_the_bindings_on_warm_started_sequences() -> None:
     """20 random QPs, 15 warm-started updates each (bounds moved, some made infeasible,
     rows changed), solved by ``daqp.Model`` and by a compiled workspace: same x, flag and

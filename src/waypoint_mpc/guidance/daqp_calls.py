@@ -445,8 +445,23 @@ def check_layout() -> bool:
         flag, _ = _solve_checked(stage.arrays, slot, f, upper, lower)
         x, _, expected_flag, _ = stage._daqp.solve(H, f, A, upper, lower)
         return flag == int(expected_flag) and bool(np.allclose(stage.x[slot], x, atol=1e-9))
-    except Exception:
+    except Exception as exc:
+        if raised_by_a_signal(exc):
+            raise  # a SIGINT/SIGTERM during the check (it loads a kernel) is not a bad layout
         return False
+
+
+def raised_by_a_signal(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was caused by, an exception that is not an ``Exception``: a
+    signal handler's KeyboardInterrupt or the command's Terminated, which numba and
+    C extensions wrap (a SystemError whose cause it is) when it surfaces inside them.
+    Swallowing one would lose the signal: the command would fly on and never exit."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if not isinstance(seen, Exception):
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
 
 
 @compiled
