@@ -46,7 +46,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.errors import ConfigError, exception_chain
 from waypoint_mpc.missions.interchange_limits import (
     MAX_BUFFER_M,
     MAX_HOLD_S,
@@ -192,11 +192,9 @@ def _raise_interrupted(signum: int, frame: FrameType | None) -> None:
 def _signal_behind(exc: BaseException) -> type[BaseException] | None:
     """KeyboardInterrupt or Terminated, raised directly or wrapped in the SystemError a
     compiled (numba) call turns an exception raised by a signal handler into."""
-    seen: BaseException | None = exc
-    while seen is not None:
+    for seen in exception_chain(exc):
         if isinstance(seen, KeyboardInterrupt | Terminated):
             return type(seen)
-        seen = seen.__cause__ or seen.__context__
     return None
 
 

@@ -116,3 +116,13 @@ class GeometryError(ConfigError):
 
 class SolverError(WaypointMPCError, RuntimeError):
     """A QP backend failed in a way the controller cannot recover from by itself."""
+
+
+def exception_chain(exc: BaseException) -> Iterator[BaseException]:
+    """``exc`` and what caused it, outermost first (``__cause__``, else ``__context__``):
+    how a signal handler's exception is found inside the SystemError numba and C
+    extensions wrap it in (``cli``'s signal handling, ``guidance.daqp_calls``)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        yield seen
+        seen = seen.__cause__ or seen.__context__

@@ -39,6 +39,7 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from waypoint_mpc.compilation import compiled, inlined
+from waypoint_mpc.errors import exception_chain
 
 types: Any = numba.core.types
 structref: Any = numba.experimental.structref
@@ -456,12 +457,7 @@ def raised_by_a_signal(exc: BaseException) -> bool:
     signal handler's KeyboardInterrupt or the command's Terminated, which numba and
     C extensions wrap (a SystemError whose cause it is) when it surfaces inside them.
     Swallowing one would lose the signal: the command would fly on and never exit."""
-    seen: BaseException | None = exc
-    while seen is not None:
-        if not isinstance(seen, Exception):
-            return True
-        seen = seen.__cause__ or seen.__context__
-    return False
+    return any(not isinstance(seen, Exception) for seen in exception_chain(exc))
 
 
 @compiled
