@@ -11,8 +11,10 @@ import numpy as np
 
 from waypoint_mpc.evaluation.analysis import ObstacleReport, summarize
 from waypoint_mpc.evaluation.runs import RunOutcome
+from waypoint_mpc.reports.figure_files import save_png
 from waypoint_mpc.reports.run_figure import (
     DRAW_ALL_AT_MOST,
+    _reused_figure,
     build_run_png,
     drawn_obstacles,
     run_figure,
@@ -56,7 +58,7 @@ def test_waypoints_are_numbered_with_start_and_end_marked(outcome: RunOutcome) -
     assert {"start", "end", "waypoints"} <= set(_legend(fig))
 
 
-def test_a_collision_is_marked_and_failed_in_red(outcome: RunOutcome) -> None:
+def _collided(outcome: RunOutcome) -> RunOutcome:
     """The same path judged against a box laid across it: it now collides."""
     pts = outcome.result.path_positions
     middle = pts[len(pts) // 2]
@@ -70,8 +72,11 @@ def test_a_collision_is_marked_and_failed_in_red(outcome: RunOutcome) -> None:
         outcome.acceleration_box,
         outcome.scenario.controller.period,
     )
-    changed = dataclasses.replace(outcome, obstacles=[post, across], summary=summary)
-    fig = _figure(changed)
+    return dataclasses.replace(outcome, obstacles=[post, across], summary=summary)
+
+
+def test_a_collision_is_marked_and_failed_in_red(outcome: RunOutcome) -> None:
+    fig = _figure(_collided(outcome))
     title = fig._suptitle  # type: ignore[attr-defined]
     assert title.get_text().startswith("FAILED: collided with crate")
     assert title.get_color() == "tab:red"
@@ -118,6 +123,32 @@ def test_run_figure_writes_a_png(outcome: RunOutcome, tmp_path: Path) -> None:
         outcome.summary,
     )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_reused_figure_writes_the_file_a_new_figure_writes(
+    outcome: RunOutcome, planned_outcome: RunOutcome, tmp_path: Path
+) -> None:
+    """run_figure draws each run on its thread's figure, emptied of the run before: after a
+    planned route (corridors, via-points, a longer legend), a collision (red, other
+    obstacles), a run without summary (no verdict) and the plain run again, each file is
+    byte for byte the one a figure of its own writes."""
+    sequence = [
+        (planned_outcome, planned_outcome.summary),
+        (_collided(outcome), None),
+        (outcome, None),
+        (_collided(outcome), _collided(outcome).summary),
+        (outcome, outcome.summary),
+    ]
+    for k, (run, summary) in enumerate(sequence):
+        args = (run.result, run.mission, run.obstacles, run.acceleration_box, f"run {k}")
+        corridors = run.plan.corridors
+        reused = run_figure(*args, tmp_path / f"reused-{k}.png", summary, corridors)
+        fresh = save_png(build_run_png(*args, summary, corridors), tmp_path / f"new-{k}.png", 110)
+        assert reused.read_bytes() == fresh.read_bytes(), k
+    # The comparison is between two figures: the one run_figure drew on is kept, reused.
+    assert _reused_figure(3) is _reused_figure(3)
+    assert len(_reused_figure(3).axes) == 4
+    assert not _reused_figure(3).axes[0].lines  # emptied
 
 
 def test_a_planned_route_is_drawn_with_its_via_points(planned_outcome: RunOutcome) -> None:

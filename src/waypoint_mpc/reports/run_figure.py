@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -220,8 +221,12 @@ def run_figure(
     perception_radius: float = 0.0,
     moving: Sequence[MovingObstacle] = (),
 ) -> Path:
-    """Write :func:`build_run_png` as a PNG to ``path``."""
-    fig = build_run_png(
+    """Write :func:`build_run_png`'s figure as a PNG to ``path``: the same file, drawn on
+    this thread's figure of that height, reused (:func:`_reused_figure`)."""
+    rows = _panel_rows(result)
+    fig = _reused_figure(rows)
+    _draw_run(
+        fig,
         result,
         mission,
         obstacles,
@@ -405,13 +410,13 @@ def _layout(rows: int) -> tuple[float, tuple[float, float, float, float], list[A
 
 
 def _draw_commands(
-    fig: Any, rects: Sequence[Any], result: SimulationResult, acceleration_box: AccelerationBox
+    axes: Sequence[Any], result: SimulationResult, acceleration_box: AccelerationBox
 ) -> None:
     """The commanded acceleration per axis against its limits, over time."""
     t = result.times[:-1]
     lows, highs = acceleration_box.sample_limits(result.accelerations)
     for i, axis in enumerate("xyz"):
-        ax = fig.add_axes(rects[i])
+        ax = axes[i]
         ax.step(
             t, result.accelerations[:, i], where="post", color="tab:blue", lw=1.0, label=f"u_{axis}"
         )
@@ -428,6 +433,64 @@ def _draw_commands(
             ax.legend(loc="upper right", fontsize=8)
             ax.set_title("commanded acceleration (gravity included)")
     ax.set_xlabel("time [s]")
+
+
+def _panel_rows(result: SimulationResult) -> int:
+    """Time panels: the three commands, then the estimate's and the wind's when there are."""
+    return 3 + int(result.estimation is not None) + int("wind" in result.channels)
+
+
+def _new_figure(rows: int) -> Any:
+    """An empty ``run.png`` figure of ``rows`` time panels: the scene's 3-D axes first,
+    then the panels top to bottom (``fig.axes`` in that order, the order they are drawn)."""
+    from matplotlib.figure import Figure
+
+    height, scene, panels = _layout(rows)
+    fig = Figure(figsize=(_WIDTH_IN, height))
+    fig.add_axes(scene, projection="3d")
+    for rect in panels:
+        fig.add_axes(rect)
+    return fig
+
+
+_FIGURES = threading.local()
+"""This thread's ``run.png`` figures by panel count (:func:`_reused_figure`)."""
+
+
+def _reused_figure(rows: int) -> Any:
+    """This thread's figure of ``rows`` panels, emptied of what the last run drew in it.
+
+    Making a figure's axes and their ticks costs about as much as drawing it, and every
+    ``run.png`` of one height has the same axes at the same places: so each thread keeps
+    one figure per height and takes out every artist a run added (lines, collections,
+    texts, legends, titles), keeping the axes and their ticks. The axes are put back as a
+    new one starts: data limits empty, autoscaling on, so the 2-D panels' limits come from
+    the new run's data as on a new figure (the scene's limits are always set explicitly).
+    tests/test_run_figure.py checks that a figure drawn after another run writes the
+    pixels a new figure writes."""
+    figures: dict[int, Any] = _FIGURES.__dict__.setdefault("by_rows", {})
+    fig = figures.get(rows)
+    if fig is None:
+        fig = figures[rows] = _new_figure(rows)
+        return fig
+    from matplotlib.transforms import Bbox
+
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.collections, *ax.patches, *ax.texts, *ax.images]:
+            artist.remove()
+        if ax.legend_ is not None:
+            ax.legend_.remove()
+        for title in (ax.title, ax._left_title, ax._right_title):
+            title.set_text("")
+        for axis in ax._axis_map.values():
+            axis.label.set_text("")
+        ax.dataLim.set_points(Bbox.null().get_points())
+        ax.ignore_existing_data_limits = True
+        ax.set_autoscale_on(True)
+    if fig._suptitle is not None:
+        fig._suptitle.remove()
+        fig._suptitle = None
+    return fig
 
 
 def build_run_png(
@@ -452,8 +515,35 @@ def build_run_png(
     obstacles it shows. Built without pyplot, so nothing global is left open.
     A run with wind adds a panel of the wind at the vehicle; ``moving`` obstacles are drawn
     with their swept paths (``reports.moving_figure``)."""
-    from matplotlib.figure import Figure
+    fig = _new_figure(_panel_rows(result))
+    _draw_run(
+        fig,
+        result,
+        mission,
+        obstacles,
+        acceleration_box,
+        title,
+        summary,
+        corridors,
+        perception_radius,
+        moving,
+    )
+    return fig
 
+
+def _draw_run(
+    fig: Any,
+    result: SimulationResult,
+    mission: Mission,
+    obstacles: Sequence[Polytope],
+    acceleration_box: AccelerationBox,
+    title: str,
+    summary: RunSummary | None,
+    corridors: Sequence[HalfSpaces],
+    perception_radius: float,
+    moving: Sequence[MovingObstacle],
+) -> None:
+    """Draw :func:`build_run_png`'s content on ``fig`` (:func:`_new_figure`'s axes, empty)."""
     drawn = drawn_obstacles(
         obstacles,
         (result.path_positions, mission.waypoints),
@@ -464,10 +554,8 @@ def build_run_png(
         obstacles = drawn.pick(obstacles)
     sensed = result.estimation is not None  # a panel: the estimate against the truth
     wind = "wind" in result.channels  # a panel: the wind at the vehicle
-    rows = 3 + int(sensed) + int(wind)
-    height, scene, panels = _layout(rows)
-    fig = Figure(figsize=(_WIDTH_IN, height))
-    ax3d = fig.add_axes(scene, projection="3d")
+    height = fig.get_figheight()
+    ax3d, *panels = fig.axes
     _draw_path(ax3d, result, obstacles)
     if moving:
         draw_moving_obstacles(ax3d, moving, result.path_times, result.path_positions)
@@ -487,12 +575,11 @@ def build_run_png(
             y=1.0 - 0.08 / height,  # [in] from the top, whatever the height
         )
 
-    _draw_commands(fig, panels, result, acceleration_box)
+    _draw_commands(panels, result, acceleration_box)
     if sensed:
-        _draw_estimation_error(fig.add_axes(panels[3]), result)
+        _draw_estimation_error(panels[3], result)
     if wind:
-        _draw_wind(fig.add_axes(panels[3 + int(sensed)]), result)
-    return fig
+        _draw_wind(panels[3 + int(sensed)], result)
 
 
 # --- the estimate against the truth (sensed runs, docs/method.md §13) -----------------------
