@@ -221,12 +221,9 @@ def run_figure(
     perception_radius: float = 0.0,
     moving: Sequence[MovingObstacle] = (),
 ) -> Path:
-    """Write :func:`build_run_png`'s figure as a PNG to ``path``: the same file, drawn on
-    this thread's figure of that height, reused (:func:`_reused_figure`)."""
-    rows = _panel_rows(result)
-    fig = _reused_figure(rows)
-    _draw_run(
-        fig,
+    """Write :func:`build_run_png` as a PNG to ``path``, drawn on this thread's reused
+    figure of that height (the file a new figure writes)."""
+    fig = build_run_png(
         result,
         mission,
         obstacles,
@@ -236,6 +233,7 @@ def run_figure(
         corridors,
         perception_radius,
         moving,
+        reuse=True,
     )
     return save_png(fig, path, dpi=110)
 
@@ -503,6 +501,8 @@ def build_run_png(
     corridors: Sequence[HalfSpaces] = (),
     perception_radius: float = 0.0,
     moving: Sequence[MovingObstacle] = (),
+    *,
+    reuse: bool = False,
 ) -> Any:
     """The run's matplotlib ``Figure``: the 3-D path with obstacles and numbered waypoints
     (start and end marked), and the commands per axis against their limits. The path is
@@ -514,36 +514,12 @@ def build_run_png(
     :func:`draw_margin` of ``perception_radius`` [m]), and a legend line says how many
     obstacles it shows. Built without pyplot, so nothing global is left open.
     A run with wind adds a panel of the wind at the vehicle; ``moving`` obstacles are drawn
-    with their swept paths (``reports.moving_figure``)."""
-    fig = _new_figure(_panel_rows(result))
-    _draw_run(
-        fig,
-        result,
-        mission,
-        obstacles,
-        acceleration_box,
-        title,
-        summary,
-        corridors,
-        perception_radius,
-        moving,
-    )
-    return fig
-
-
-def _draw_run(
-    fig: Any,
-    result: SimulationResult,
-    mission: Mission,
-    obstacles: Sequence[Polytope],
-    acceleration_box: AccelerationBox,
-    title: str,
-    summary: RunSummary | None,
-    corridors: Sequence[HalfSpaces],
-    perception_radius: float,
-    moving: Sequence[MovingObstacle],
-) -> None:
-    """Draw :func:`build_run_png`'s content on ``fig`` (:func:`_new_figure`'s axes, empty)."""
+    with their swept paths (``reports.moving_figure``). With ``reuse``, drawn on this
+    thread's figure of that height (:func:`_reused_figure`), which the next such call
+    empties: write it before then.
+    """
+    rows = _panel_rows(result)
+    fig = _reused_figure(rows) if reuse else _new_figure(rows)
     drawn = drawn_obstacles(
         obstacles,
         (result.path_positions, mission.waypoints),
@@ -580,6 +556,7 @@ def _draw_run(
         _draw_estimation_error(panels[3], result)
     if wind:
         _draw_wind(panels[3 + int(sensed)], result)
+    return fig
 
 
 # --- the estimate against the truth (sensed runs, docs/method.md §13) -----------------------
