@@ -72,10 +72,13 @@ def warm_face_corridor_quadrotor() -> None:
         config, mission, obstacles, corridors=leg_corridors(mission, obstacles)
     )
     controller.step(mission.waypoints[0], np.zeros(3))
-    from waypoint_mpc.vehicles.quadrotor.closed_loop import fly_compiled
+    # The compiled closed loop: _fly_one_period's quadrotor flights above (simulate); the
+    # general loop's plant.fly (one compiled call a period) here.
+    from waypoint_mpc.simulation import SimulationConfig, simulate
 
-    quadrotor = load_scenario("roof-inspection", ["plant=quadrotor"])  # the compiled closed loop
-    fly_compiled(quadrotor.build_controller(), quadrotor.build_plant(), 3, 1.0, 0.1, 1.0)
+    quadrotor = load_scenario("roof-inspection", ["plant=quadrotor"])
+    general = SimulationConfig(max_time=0.1, compiled_loop=False)
+    simulate(quadrotor.build_controller(), quadrotor.build_plant(), general)
     lean = quadrotor.build_controller()  # the lean step (step_into's packing)
     lean.step_into(np.array(mission.waypoints[0], dtype=float), np.zeros(3), np.zeros(21))
 

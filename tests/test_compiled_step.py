@@ -149,41 +149,6 @@ def test_the_compiled_step_is_the_readable_one_on_a_real_run(overrides: list[str
     assert SolveStatus.SOFTENED in statuses and SolveStatus.OPTIMAL in statuses
 
 
-def test_the_compiled_closed_loop_flies_simulates_states() -> None:
-    """roof-inspection on the quadrotor (constant 0.3 N force): the compiled closed loop
-    (step and flight in one compiled loop) flies simulate's states exactly, to the same
-    completion."""
-    from waypoint_mpc.simulation import ExitStatus, default_time_limit
-    from waypoint_mpc.vehicles.quadrotor.closed_loop import (
-        COMPLETED,
-        fly_compiled,
-        plain_closed_loop,
-    )
-
-    scenario = load_scenario("roof-inspection", ["plant=quadrotor"])
-    plant, config = scenario.build_plant(), scenario.build_simulation_config()
-    result = simulate(scenario.build_controller(), plant, config)
-    controller = scenario.build_controller()
-    assert plain_closed_loop(controller, plant)
-    limit = config.max_time if config.max_time is not None else default_time_limit(controller)
-    flight = fly_compiled(
-        controller, plant, int(np.ceil(limit / controller.config.period - 1e-9)),
-        config.environment_margin, config.settle_speed, config.settle_time,
-    )  # fmt: skip
-    assert result.exit_status is ExitStatus.COMPLETED and flight.exit == COMPLETED
-    assert np.array_equal(flight.states[:, :3], result.positions)
-    assert np.array_equal(flight.states[:, 3:], result.velocities)
-    assert np.array_equal(flight.targets, result.targets)
-
-
-def test_the_compiled_closed_loop_refuses_what_it_does_not_fly() -> None:
-    from waypoint_mpc.vehicles.quadrotor.closed_loop import fly_compiled
-
-    scenario = load_scenario("roof-inspection", ["controller.avoidance=separating"])
-    with pytest.raises(ValueError, match="plain configuration"):
-        fly_compiled(scenario.build_controller(), scenario.build_plant(), 10, 1.0, 0.1, 1.0)
-
-
 def test_new_obstacles_with_more_general_faces_get_new_compiled_workspaces() -> None:
     """A face-mode flight among boxes is handed a turned obstacle mid-flight (faces off the
     axes: rows the compiled buffers were not sized for): the compiled step sets up new

@@ -30,11 +30,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.estimation.kalman import NIS_GATE, EstimatorSettings, FixBatch, KalmanEstimator
+from waypoint_mpc.guidance import compiled_step
 from waypoint_mpc.guidance.commands import ThrustCommand, command_from_acceleration
+from waypoint_mpc.guidance.compiled_solver import failure_message
 from waypoint_mpc.guidance.controller import ControlOutput, GuidanceController, StepDiagnostics
 from waypoint_mpc.guidance.moving import StageObstacles
 from waypoint_mpc.mapping.online import OnlineMapper
 from waypoint_mpc.vehicles.base import FlightSegment, Plant, PlantStatus, VehicleState
+from waypoint_mpc.vehicles.quadrotor import closed_loop
+from waypoint_mpc.vehicles.quadrotor.closed_loop import plain_closed_loop
+from waypoint_mpc.vehicles.quadrotor.flight_loop import LOG_POSITION, LOG_TIME, LOG_VELOCITY
+from waypoint_mpc.vehicles.quadrotor.plant import log_channels
 from waypoint_mpc.vehicles.sensors import SensorSimulator, SensorSuite
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.motion import MovingObstacle, told_state
@@ -112,6 +118,11 @@ class SimulationConfig:
         command_delay_s: the plant flies each command this long [s] after the controller
             issued it: a FIFO of whole controller periods (a delay that is not a whole
             number of periods is refused by :func:`simulate`); 0: none.
+        compiled_loop: fly the quadrotor's plain configuration (``vehicles.quadrotor.
+            closed_loop.plain_closed_loop``, with no sensing, command delay, moving
+            obstacles or mapper) in the compiled closed loop, with the same result as the
+            general loop's (docs/method.md §3); ``False``: the general loop always (the
+            reference the compiled loop is tested against).
     """
 
     max_time: float | None = None
@@ -119,6 +130,7 @@ class SimulationConfig:
     settle_speed: float = 0.1
     environment_margin: float = 5.0
     command_delay_s: float = 0.0
+    compiled_loop: bool = True
 
     def __post_init__(self) -> None:
         if self.max_time is not None and not (np.isfinite(self.max_time) and self.max_time > 0.0):
@@ -296,6 +308,8 @@ def simulate(
             moving,
             mapper,
         )
+    if cfg.compiled_loop and not moving and mapper is None and plain_closed_loop(controller, plant):
+        return _simulate_compiled(controller, plant, cfg, initial_position, initial_velocity)
     mission = controller.mission
     period = controller.config.period
     _, _, state, max_steps = _start(controller, plant, cfg, initial_position, initial_velocity)
@@ -357,6 +371,19 @@ def _start(
 ) -> tuple[FloatArray, FloatArray, Any, int]:
     """The initial position and velocity (the first waypoint, at rest, by default), the
     controller reset to them, the plant's initial state, and the number of steps allowed."""
+    p0, v0, max_steps = _initial(controller, cfg, initial_position, initial_velocity)
+    controller.reset(p0, v0)
+    state = plant.initial_state(p0, v0)
+    return p0, v0, state, max_steps
+
+
+def _initial(
+    controller: GuidanceController,
+    cfg: SimulationConfig,
+    initial_position: ArrayLike | None,
+    initial_velocity: ArrayLike | None,
+) -> tuple[FloatArray, FloatArray, int]:
+    """The initial position and velocity and the number of steps allowed (:func:`_start`)."""
     mission = controller.mission
     p0 = (
         mission.waypoints[0]
@@ -364,10 +391,8 @@ def _start(
         else np.asarray(initial_position, dtype=float)
     )
     v0 = np.zeros(3) if initial_velocity is None else np.asarray(initial_velocity, dtype=float)
-    controller.reset(p0, v0)
-    state = plant.initial_state(p0, v0)
     max_time = cfg.max_time if cfg.max_time is not None else default_time_limit(controller)
-    return p0, v0, state, int(np.ceil(max_time / controller.config.period - 1e-9))
+    return p0, v0, int(np.ceil(max_time / controller.config.period - 1e-9))
 
 
 def _plant_exit(segment: FlightSegment[Any], end_time: float, log: _FlightLog) -> ExitStatus | None:
@@ -397,8 +422,7 @@ class _SettleWatch:
     since: float | None = None
 
     def exit(self, end_time: float, finished: bool, state: VehicleState) -> ExitStatus | None:
-        near = np.linalg.norm(state.position - self.waypoint) <= self.radius
-        slow = np.linalg.norm(state.velocity) <= self.config.settle_speed
+        near, slow = self.near_and_slow(state.position, state.velocity)
         if not (finished and near and slow):
             self.since = None
             return None
@@ -406,6 +430,12 @@ class _SettleWatch:
         if end_time - self.since >= self.config.settle_time - 1e-9:
             return ExitStatus.COMPLETED
         return None
+
+    def near_and_slow(self, position: FloatArray, velocity: FloatArray) -> tuple[bool, bool]:
+        """Within the last waypoint's detection ball; slower than ``settle_speed``."""
+        near = np.linalg.norm(position - self.waypoint) <= self.radius
+        slow = np.linalg.norm(velocity) <= self.config.settle_speed
+        return bool(near), bool(slow)
 
 
 @dataclass(slots=True)
@@ -417,12 +447,18 @@ class _OverspeedWatch:
     episode: list[float] | None = None  # [start time, peak speed] of an ongoing episode
 
     def observe(self, t: float, start_speed: float, segment: FlightSegment[Any]) -> Event | None:
-        speeds = np.linalg.norm(segment.velocities, axis=1)
+        return self.observe_path(t, start_speed, segment.times, segment.velocities)
+
+    def observe_path(
+        self, t: float, start_speed: float, times: FloatArray, velocities: FloatArray
+    ) -> Event | None:
+        """:meth:`observe` on a segment's ``times`` [s] (n,) and ``velocities`` (n, 3)."""
+        speeds = np.linalg.norm(velocities, axis=1)
         fastest = max(start_speed, float(speeds.max()) if speeds.size else 0.0)
         if fastest > self.bound:
             if self.episode is None:
                 above = speeds > self.bound
-                first = 0.0 if start_speed > self.bound else float(segment.times[above][0])
+                first = 0.0 if start_speed > self.bound else float(times[above][0])
                 self.episode = [round(t + first, 12), fastest]
             self.episode[1] = max(self.episode[1], fastest)
             return None
@@ -445,20 +481,36 @@ class _OverspeedWatch:
 def _step_events(t: float, d: StepDiagnostics, passed: int) -> list[Event]:
     """A step's events at ``t`` [s]: waypoints reached since ``passed`` (the count passed
     before it), a softened step with each kind's slack, a braking fallback."""
-    reached_now = range(passed, d.target + (1 if d.finished else 0))
+    q = d.solution
+    slacks = (q.slack_obstacles_m, q.slack_ground_m, q.slack_walls_m)
+    softened = (q.max_slack, slacks) if d.softened else None
+    return _events_of_step(t, passed, d.target + (1 if d.finished else 0), softened,
+                           q.message if d.fallback else None)  # fmt: skip
+
+
+def _events_of_step(
+    t: float,
+    passed: int,
+    passed_now: int,
+    softened: tuple[float, tuple[float, float, float]] | None,
+    failure: str | None,
+) -> list[Event]:
+    """:func:`_step_events` from the waypoints passed before and after the step, a
+    softened step's largest slack and each kind's (obstacles, ground, walls) [m], and a
+    failed step's solver message."""
     events = [
-        Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {i + 1} reached", i) for i in reached_now
+        Event(t, EventKind.WAYPOINT_REACHED, f"waypoint {i + 1} reached", i)
+        for i in range(passed, passed_now)
     ]
-    if d.softened:
-        q = d.solution
+    if softened is not None:
+        largest, (obstacles, ground, walls) = softened
         message = (
-            f"position constraints softened, max slack {q.max_slack:.3g} m "
-            f"(obstacles {q.slack_obstacles_m:.3g} m, ground {q.slack_ground_m:.3g} m, "
-            f"walls {q.slack_walls_m:.3g} m)"
+            f"position constraints softened, max slack {largest:.3g} m "
+            f"(obstacles {obstacles:.3g} m, ground {ground:.3g} m, walls {walls:.3g} m)"
         )
-        events.append(Event(t, EventKind.SOFTENED, message, q.max_slack))
-    if d.fallback:
-        message = f"QP failed ({d.solution.message}): braking fallback applied"
+        events.append(Event(t, EventKind.SOFTENED, message, largest))
+    if failure is not None:
+        message = f"QP failed ({failure}): braking fallback applied"
         events.append(Event(t, EventKind.FALLBACK, message))
     return events
 
@@ -561,6 +613,159 @@ class _FlightLog:
             slack_ground=_frozen([d.solution.slack_ground_m for d in ds]),
             slack_walls=_frozen([d.solution.slack_walls_m for d in ds]),
         )
+
+
+# --- the plain quadrotor in the compiled closed loop (docs/method.md §3) --------------------
+# simulate's result from what vehicles.quadrotor.closed_loop writes: the same arrays, events
+# and exit as the general loop's, built from whole arrays after the flight.
+
+_EXITS = {
+    closed_loop.COMPLETED: ExitStatus.COMPLETED,
+    closed_loop.TIME_LIMIT: ExitStatus.TIME_LIMIT,
+    closed_loop.LEFT_ENVIRONMENT: ExitStatus.LEFT_ENVIRONMENT,
+    closed_loop.PLANT_STOPPED: ExitStatus.PLANT_DIVERGED,
+}
+
+
+def exact_exit_checks(
+    controller: GuidanceController, cfg: SimulationConfig
+) -> closed_loop.ExitDecision:
+    """:func:`simulate`'s own exit checks (left the environment; near the last waypoint;
+    slow), for the compiled loop to take where its written-out norms lie within a hair of a
+    threshold."""
+    mission, env = controller.mission, controller.config.environment
+    settle = _SettleWatch(mission.waypoints[mission.n_waypoints - 1], mission.detection_radius, cfg)
+
+    def decide(position: FloatArray, velocity: FloatArray) -> tuple[bool, bool, bool]:
+        left = _environment_exit(position, env, cfg.environment_margin) is not None
+        return (left, *settle.near_and_slow(position, velocity))
+
+    return decide
+
+
+def _simulate_compiled(
+    controller: GuidanceController,
+    plant: Plant[Any],
+    cfg: SimulationConfig,
+    initial_position: ArrayLike | None,
+    initial_velocity: ArrayLike | None,
+) -> SimulationResult:
+    """:func:`simulate` in the compiled closed loop (``plain_closed_loop`` holds)."""
+    p0, v0, max_steps = _initial(controller, cfg, initial_position, initial_velocity)
+    flight = closed_loop.fly_compiled(
+        controller, plant, max_steps, cfg.environment_margin, cfg.settle_speed, cfg.settle_time,
+        exact_exit_checks(controller, cfg), p0, v0,
+    )  # fmt: skip
+    return _compiled_result(flight, plant.name, controller)
+
+
+def _compiled_result(
+    flight: closed_loop.CompiledFlight, plant: str, controller: GuidanceController
+) -> SimulationResult:
+    """The :class:`SimulationResult` the general loop builds, from the flight's arrays."""
+    cl = closed_loop
+    ints, floats, path = flight.step_ints, flight.step_floats, flight.path
+    period = controller.config.period
+    starts = flight.step_starts
+    status = ints[:, cl.I_STATUS]
+    rows = ints[:, cl.I_ROWS]
+    path_times = np.repeat(starts, rows) + path[:, LOG_TIME]
+    events, waypoint_times = _compiled_events(flight, controller, np.cumsum(rows))
+    failed = status == compiled_step.FAILED
+    return SimulationResult(
+        plant=plant,
+        times=_frozen([0.0, *[round(t + period, 12) for t in starts.tolist()]]),
+        positions=_frozen(flight.states[:, :3]),
+        velocities=_frozen(flight.states[:, 3:]),
+        accelerations=_frozen(floats[:, cl.F_ACCELERATION]),
+        thrust_vectors=_frozen(floats[:, cl.F_THRUST_VECTOR]),
+        tilt_commands=_frozen(floats[:, cl.F_TILT]),
+        targets=_frozen(ints[:, cl.I_TARGET], np.int64),
+        softened=_frozen(status == compiled_step.SOFTENED, bool),
+        max_slack=_frozen(floats[:, cl.F_MAX_SLACK]),
+        fallback=_frozen(failed, bool),
+        exitflags=_frozen(np.where(failed, ints[:, cl.I_SOFT_FLAG], 1), np.int64),
+        iterations=_frozen(ints[:, cl.I_ITERATIONS], np.int64),
+        solve_times=_frozen(floats[:, cl.F_SOLVE_TIME]),
+        step_times=_frozen(floats[:, cl.F_STEP_TIME]),
+        n_perceived=_frozen(ints[:, cl.I_PERCEIVED], np.int64),
+        predictions=_frozen(flight.predictions),
+        path_times=_frozen(np.concatenate([np.zeros(1), path_times])),
+        path_positions=_frozen(np.concatenate([flight.states[:1, :3], path[:, LOG_POSITION]])),
+        path_velocities=_frozen(np.concatenate([flight.states[:1, 3:], path[:, LOG_VELOCITY]])),
+        channels={name: _frozen(series) for name, series in log_channels(path).items()},
+        events=events,
+        exit_status=_EXITS[flight.exit],
+        waypoint_times=waypoint_times,
+        slack_obstacles=_frozen(floats[:, cl.F_SLACKS][:, 0]),
+        slack_ground=_frozen(floats[:, cl.F_SLACKS][:, 1]),
+        slack_walls=_frozen(floats[:, cl.F_SLACKS][:, 2]),
+    )
+
+
+def _compiled_events(
+    flight: closed_loop.CompiledFlight, controller: GuidanceController, ends: NDArray[np.int64]
+) -> tuple[tuple[Event, ...], dict[int, float]]:
+    """The general loop's events and waypoint times, in its order, from the flight's
+    arrays (``ends``: each segment's end row in ``flight.path``): the steps with a waypoint
+    reached, a softened or failed solve, or a speed near the overspeed bound are walked
+    through the general loop's own code; the others have none."""
+    cl = closed_loop
+    ints, floats, path, starts = (
+        flight.step_ints,
+        flight.step_floats,
+        flight.path,
+        flight.step_starts,
+    )
+    K = ints.shape[0]
+    passed_now = ints[:, cl.I_TARGET] + ints[:, cl.I_FINISHED]
+    passed = np.concatenate([[1], passed_now[:-1]])
+    status = ints[:, cl.I_STATUS]
+    eventful = (passed_now > passed) | (status != compiled_step.OPTIMAL)
+    watch = _OverspeedWatch(speed_bound(controller.mission.speed))
+    # Overspeed candidates: a segment's fastest (or its start) near or above the bound, and
+    # the step after each (where an episode may end); their speeds are then taken exactly.
+    speeds = np.linalg.norm(path[:, LOG_VELOCITY], axis=1)
+    begins = np.concatenate([[0], ends[:-1]])
+    fastest = np.maximum(
+        np.maximum.reduceat(speeds, begins), np.linalg.norm(flight.states[:-1, 3:], axis=1)
+    )
+    fast = fastest > watch.bound * (1.0 - 1e-9)
+    fast[1:] |= fast[:-1].copy()
+    events: list[Event] = []
+    waypoint_times: dict[int, float] = {0: 0.0}
+    for k in np.flatnonzero(eventful | fast).tolist():
+        t = float(starts[k])
+        if eventful[k]:
+            softened = None
+            if status[k] == compiled_step.SOFTENED:
+                slacks = floats[k, cl.F_SLACKS].tolist()
+                softened = (float(floats[k, cl.F_MAX_SLACK]), (slacks[0], slacks[1], slacks[2]))
+            failure = None
+            if status[k] == compiled_step.FAILED:
+                failure = failure_message(
+                    int(ints[k, cl.I_HARD_FLAG]), int(ints[k, cl.I_SOFT_FLAG])
+                )
+            for event in _events_of_step(t, int(passed[k]), int(passed_now[k]), softened, failure):
+                if event.kind is EventKind.WAYPOINT_REACHED:
+                    waypoint_times[int(event.value)] = t
+                events.append(event)
+        if fast[k]:
+            start_speed = float(np.linalg.norm(flight.states[k, 3:]))
+            rows = slice(int(begins[k]), int(ends[k]))
+            observed = watch.observe_path(
+                t, start_speed, path[rows, LOG_TIME], path[rows, LOG_VELOCITY]
+            )
+            if observed is not None:
+                events.append(observed)
+    if flight.plant_status is not PlantStatus.OK:
+        end = float(starts[K - 1]) + controller.config.period
+        events.append(Event(end, EventKind.PLANT, flight.plant_status.message))
+    closing = watch.close()
+    if closing is not None:
+        events.append(closing)
+    events.sort(key=lambda e: e.time)  # stable, as the general loop's
+    return tuple(events), waypoint_times
 
 
 # --- sensors, estimator and latency (docs/method.md §13) ----------------------------------

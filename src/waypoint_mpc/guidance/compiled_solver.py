@@ -35,6 +35,13 @@ def _message(flag: int) -> str:
     return _DAQP_EXIT_MESSAGES.get(flag, f"exit flag {flag}")
 
 
+def failure_message(hard_flag: int, soft_flag: int) -> str:
+    """A failed step's ``QPSolution.message`` from the two stages' DAQP flags (a softened
+    flag of 1: its answer was not finite)."""
+    soft_message = _message(soft_flag) if soft_flag != 1 else "non-finite solution"
+    return f"hard QP: {_message(hard_flag)}; softened QP: {soft_message}"
+
+
 class CompiledSolve:
     """The compiled solve of one controller (face, or separating / corridor).
 
@@ -196,13 +203,12 @@ class CompiledSolve:
         elapsed = out[cs.SOLVE_TIME]
         if status is SolveStatus.FAILED:
             soft_flag = int(out[cs.SOFT_FLAG])
-            soft_message = _message(soft_flag) if soft_flag != 1 else "non-finite solution"
             return QPSolution(
                 self.dU.copy(),
                 self._zero_slack,
                 status,
                 soft_flag,
-                f"hard QP: {_message(hard_flag)}; softened QP: {soft_message}",
+                failure_message(hard_flag, soft_flag),
                 iterations,
                 elapsed,
             )

@@ -130,7 +130,7 @@ def compiled_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float |
     where the scenario is not in the compiled loop's plain configuration."""
     import time
 
-    from waypoint_mpc.simulation import default_time_limit
+    from waypoint_mpc.simulation import default_time_limit, exact_exit_checks
     from waypoint_mpc.vehicles.quadrotor.closed_loop import fly_compiled, plain_closed_loop
 
     config = scenario.build_simulation_config()
@@ -144,7 +144,7 @@ def compiled_closed_loop_rtf(scenario: Any, plant: Any, repeats: int) -> float |
         t0 = time.perf_counter()
         flight = fly_compiled(
             controller, plant, max_steps, config.environment_margin, config.settle_speed,
-            config.settle_time,
+            config.settle_time, exact_exit_checks(controller, config),
         )  # fmt: skip
         wall = time.perf_counter() - t0
         if i:  # the first flight loads (or compiles) the loop

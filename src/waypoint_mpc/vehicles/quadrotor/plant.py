@@ -64,15 +64,29 @@ from waypoint_mpc.vehicles.quadrotor.params import QuadrotorParams
 
 FloatArray = NDArray[np.float64]
 
-_STATUS = (
+PLANT_STATUSES = (
     PlantStatus.OK,
     PlantStatus.NON_FINITE,
     PlantStatus.OVER_SPEED,
     PlantStatus.OVER_SPIN,
 )
+"""The plant's health for each of ``flight_loop``'s status codes."""
 _QUATERNION_TOLERANCE = 1e-6
 _STILL_AIR = np.zeros((0, 3))
 _NO_DRAG = np.zeros(4)
+
+
+def log_channels(log: FloatArray) -> dict[str, FloatArray]:
+    """The plant's channels (views) of log rows (n, ``LOG_WIDTH``): ``tilt`` (n,) [rad],
+    ``rotor_speeds`` (n, 4) [rad/s], ``rotor_saturated`` (n,), ``body_rates`` (n, 3)
+    [rad/s], ``attitude`` (n, 4) ``[x, y, z, w]``, in this order."""
+    return {
+        "tilt": log[:, LOG_TILT],
+        "rotor_speeds": log[:, LOG_ROTOR_SPEEDS],
+        "rotor_saturated": log[:, LOG_SATURATED],
+        "body_rates": log[:, LOG_BODY_RATES],
+        "attitude": log[:, LOG_QUATERNION],
+    }
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -416,13 +430,7 @@ class QuadrotorPlant:
         if code == 0:
             log[-1, LOG_TIME] = duration  # exact, not a sum of steps
         log.setflags(write=False)
-        channels = {
-            "tilt": log[:, LOG_TILT],
-            "rotor_speeds": log[:, LOG_ROTOR_SPEEDS],
-            "rotor_saturated": log[:, LOG_SATURATED],
-            "body_rates": log[:, LOG_BODY_RATES],
-            "attitude": log[:, LOG_QUATERNION],
-        }
+        channels = log_channels(log)
         channels.update(air_channels)  # after the others: the log's column order
         return FlightSegment(
             state=QuadrotorState._trusted(x),
@@ -430,7 +438,7 @@ class QuadrotorPlant:
             positions=log[:, LOG_POSITION],
             velocities=log[:, LOG_VELOCITY],
             channels=channels,
-            status=_STATUS[code],
+            status=PLANT_STATUSES[code],
         )
 
     def _air_channels(
