@@ -711,12 +711,8 @@ def _compiled_events(
     reached, a softened or failed solve, or a speed near the overspeed bound are walked
     through the general loop's own code; the others have none."""
     cl = closed_loop
-    ints, floats, path, starts = (
-        flight.step_ints,
-        flight.step_floats,
-        flight.path,
-        flight.step_starts,
-    )
+    ints, floats = flight.step_ints, flight.step_floats
+    path, starts = flight.path, flight.step_starts
     K = ints.shape[0]
     passed_now = ints[:, cl.I_TARGET] + ints[:, cl.I_FINISHED]
     passed = np.concatenate([[1], passed_now[:-1]])
