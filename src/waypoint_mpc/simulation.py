@@ -121,7 +121,7 @@ class SimulationConfig:
         compiled_loop: fly the quadrotor's plain configuration (``vehicles.quadrotor.
             closed_loop.plain_closed_loop``, with no sensing, command delay, moving
             obstacles or mapper) in the compiled closed loop, with the same result as the
-            general loop's (docs/method.md §3); ``False``: the general loop always (the
+            general loop's (docs/method.md §10.8); ``False``: the general loop always (the
             reference the compiled loop is tested against).
     """
 
@@ -615,7 +615,7 @@ class _FlightLog:
         )
 
 
-# --- the plain quadrotor in the compiled closed loop (docs/method.md §3) --------------------
+# --- the plain quadrotor in the compiled closed loop (docs/method.md §10.8) -----------------
 # simulate's result from what vehicles.quadrotor.closed_loop writes: the same arrays, events
 # and exit as the general loop's, built from whole arrays after the flight.
 

@@ -1,6 +1,6 @@
 """The controller's side of the compiled step (``compiled_step``): its DAQP workspaces,
 built from the readable solver's rows, the set-ups a step hands back, and the answer as a
-:class:`~waypoint_mpc.guidance.solver.QPSolution` (docs/method.md §3, "One compiled call
+:class:`~waypoint_mpc.guidance.solver.QPSolution` (docs/method.md §10.8, "One compiled call
 per step").
 
 Every workspace is set up with the data the readable solver would give it, in the same

@@ -1,6 +1,6 @@
 """The whole controller step in one compiled call: the step kernel's preparation, the two
 DAQP stages (hard, then softened when the hard QP is infeasible or fails) in C through
-``daqp_calls``, and the command (docs/method.md §3, "One compiled call per step").
+``daqp_calls``, and the command (docs/method.md §10.8, "One compiled call per step").
 
 This is the readable solvers' logic (``solver.SoftenedQPSolver.solve_rows`` for the
 ``face`` mode, ``solver.PrioritySoftenedSolver.solve_rows`` for ``separating`` and

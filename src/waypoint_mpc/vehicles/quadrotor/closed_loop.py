@@ -1,8 +1,8 @@
 """The quadrotor's whole closed loop in one compiled loop: each control period the
 controller's compiled step (``guidance.compiled_step.face_step``) and the flight of its
 command (``flight_loop.fly_segment``: attitude loop, mixer, RK4), with no Python between
-periods (docs/method.md §3, "One compiled call per step"; bench keys ``rtf_quadrotor`` and
-``rtf_quadrotor_simulate``).
+periods (docs/method.md §10.8, "One compiled call per step"; bench keys ``rtf_quadrotor``
+and ``rtf_quadrotor_simulate``).
 
 Scope: the plain configuration: the ``face`` mode with an untimed mission, the exact state
 fed back (no sensors, estimator or command delay), no moving obstacles, no mapper, still
