@@ -1,5 +1,5 @@
-"""``simulate`` flying the quadrotor's plain configuration in the compiled closed loop
-(``vehicles.quadrotor.closed_loop``) against its general loop (``SimulationConfig(
+"""``simulate`` flying the plain configuration (quadrotor or point mass) in the compiled
+closed loop (``vehicles.quadrotor.closed_loop``) against its general loop (``SimulationConfig(
 compiled_loop=False)``, the second implementation): the same SimulationResult, every array,
 event and exit, on real scenarios that finish, hit the time limit, leave the environment and
 diverge, with and without a constant force, with workspace set-ups, softened steps and
@@ -89,15 +89,16 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("plant", ["quadrotor", "point-mass"])
 @pytest.mark.parametrize(
     ("name", "overrides", "exit_status", "kinds"),
     CASES,
     ids=["roof-completes", "a2-completes", "time-limit", "force-leaves", "diverges"],
 )
-def test_simulate_flies_the_plain_quadrotor_compiled_with_the_general_loops_result(
-    name: str, overrides: list[str], exit_status: ExitStatus, kinds: set[str]
+def test_simulate_flies_the_plain_configuration_compiled_with_the_general_loops_result(
+    name: str, overrides: list[str], exit_status: ExitStatus, kinds: set[str], plant: str
 ) -> None:
-    scenario = load_scenario(name, ["plant=quadrotor", *overrides])
+    scenario = load_scenario(name, [f"plant={plant}", *overrides])
     compiled, general = _both(
         scenario.build_controller, scenario.build_plant(), scenario.build_simulation_config()
     )
@@ -154,17 +155,17 @@ def test_exit_checks_decided_in_python_decide_alike(monkeypatch: pytest.MonkeyPa
     assert compiled.events[-1].kind is EventKind.WAYPOINT_REACHED
 
 
-def test_only_the_plain_configuration_flies_compiled() -> None:
-    roof = load_scenario("roof-inspection", ["plant=quadrotor"])
+@pytest.mark.parametrize("plant", ["quadrotor", "point-mass"])
+def test_only_the_plain_configuration_flies_compiled(plant: str) -> None:
+    roof = load_scenario("roof-inspection", [f"plant={plant}"])
     assert plain_closed_loop(roof.build_controller(), roof.build_plant())
     holds = [0.0] * (len(roof.mission.waypoints) - 1) + [1.0]  # a timed mission
     for overrides in (
-        ["plant=point-mass"],
         ["controller.avoidance=separating"],
         ["wind.mean=[1.0, 0.0, 0.0]"],
         [f"mission.holds_s={holds}"],
     ):
-        other = load_scenario("roof-inspection", ["plant=quadrotor", *overrides])
+        other = load_scenario("roof-inspection", [f"plant={plant}", *overrides])
         assert not plain_closed_loop(other.build_controller(), other.build_plant()), overrides
 
 

@@ -118,11 +118,11 @@ class SimulationConfig:
         command_delay_s: the plant flies each command this long [s] after the controller
             issued it: a FIFO of whole controller periods (a delay that is not a whole
             number of periods is refused by :func:`simulate`); 0: none.
-        compiled_loop: fly the quadrotor's plain configuration (``vehicles.quadrotor.
-            closed_loop.plain_closed_loop``, with no sensing, command delay, moving
-            obstacles or mapper) in the compiled closed loop, with the same result as the
-            general loop's (docs/method.md §10.8); ``False``: the general loop always (the
-            reference the compiled loop is tested against).
+        compiled_loop: fly the plain configuration, quadrotor or point mass
+            (``vehicles.quadrotor.closed_loop.plain_closed_loop``, with no sensing, command
+            delay, moving obstacles or mapper) in the compiled closed loop, with the same
+            result as the general loop's (docs/method.md §10.8); ``False``: the general
+            loop always (the reference the compiled loop is tested against).
     """
 
     max_time: float | None = None
@@ -615,7 +615,7 @@ class _FlightLog:
         )
 
 
-# --- the plain quadrotor in the compiled closed loop (docs/method.md §10.8) -----------------
+# --- the plain configuration in the compiled closed loop (docs/method.md §10.8) -----------------
 # simulate's result from what vehicles.quadrotor.closed_loop writes: the same arrays, events
 # and exit as the general loop's, built from whole arrays after the flight.
 
@@ -693,7 +693,10 @@ def _compiled_result(
         path_times=_frozen(np.concatenate([np.zeros(1), path_times])),
         path_positions=_frozen(np.concatenate([flight.states[:1, :3], path[:, LOG_POSITION]])),
         path_velocities=_frozen(np.concatenate([flight.states[:1, 3:], path[:, LOG_VELOCITY]])),
-        channels={name: _frozen(series) for name, series in log_channels(path).items()},
+        channels={
+            name: _frozen(series)
+            for name, series in (log_channels(path) if plant == "quadrotor" else {}).items()
+        },
         events=events,
         exit_status=_EXITS[flight.exit],
         waypoint_times=waypoint_times,

@@ -7,6 +7,7 @@ pays; the step is measured against it in the same process, so machine drift canc
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -53,7 +54,10 @@ def point_mass_benchmark(repeats: int = 3) -> dict[str, Any]:
         t0 = time.perf_counter()
         result = simulate(controller, plant, scenario.build_simulation_config())
         walls.append(time.perf_counter() - t0)
-        us = result.step_times * 1e6
+        # The rich step as simulate's general loop takes it (the compiled loop's own step
+        # times leave its Python out): step_us_median keeps its meaning.
+        general = dataclasses.replace(scenario.build_simulation_config(), compiled_loop=False)
+        us = simulate(scenario.build_controller(), plant, general).step_times * 1e6
         medians.append(float(np.median(us)))
         p99s.append(float(np.percentile(us, 99)))
         steps = result.n_steps

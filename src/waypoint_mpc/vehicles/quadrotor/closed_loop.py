@@ -1,28 +1,31 @@
-"""The quadrotor's whole closed loop in one compiled loop: each control period the
-controller's compiled step (``guidance.compiled_step.face_step``) and the flight of its
-command (``flight_loop.fly_segment``: attitude loop, mixer, RK4), with no Python between
-periods (docs/method.md §10.8, "One compiled call per step"; bench keys ``rtf_quadrotor``
-and ``rtf_quadrotor_simulate``).
+"""The whole closed loop in one compiled loop: each control period the controller's
+compiled step (``guidance.compiled_step.face_step``) and the flight of its command (the
+quadrotor's ``flight_loop.fly_segment``: attitude loop, mixer, RK4; or the point mass's
+closed form, :func:`_point_mass_segment`, ``PointMassPlant.fly``'s arithmetic in its
+order), with no Python between periods (docs/method.md §10.8, "One compiled call per
+step"; bench keys ``rtf_quadrotor`` and ``rtf_quadrotor_simulate``).
 
 Scope: the plain configuration: the ``face`` mode with an untimed mission, the exact state
 fed back (no sensors, estimator or command delay), no moving obstacles, no mapper, still
-air with a constant (or no) disturbance force. :func:`plain_closed_loop` says whether a
-controller and plant are in it; ``simulation.simulate`` flies every such run here (unless
-``SimulationConfig.compiled_loop`` is off) and builds its ``SimulationResult`` from what
-this loop writes.
+air with a constant (or no) disturbance force, on the quadrotor or the point mass (the
+module lives beside the quadrotor's flight loop, its first plant). :func:`plain_closed_loop`
+says whether a controller and plant are in it; ``simulation.simulate`` flies every such
+run here (unless ``SimulationConfig.compiled_loop`` is off) and builds its
+``SimulationResult`` from what this loop writes.
 
 What the loop writes, per control step: the state at its end, the step's progress, faces
 perceived, solve status, DAQP flags, iterations, command (acceleration, thrust vector,
 tilt), largest slack, solve and step times, predicted positions; per segment the plant's
 log rows (``flight_loop`` layout, the last one's time the exact period, as
-``QuadrotorPlant.fly`` sets it). It hands back to Python, and then resumes, only where
-Python must act: a new DAQP workspace (a set-up, as the controller's step does), a softened
-step (the face mode's per-kind slacks are the controller's numpy code), an exit check within
-a hair of its threshold (the decision is taken by ``simulate``'s own numpy checks, so that
-the exits decide alike bit for bit), a refused measured state (the controller's
-ConfigError) and a full buffer (every :data:`CHUNK_STEPS` steps, which also lets a signal
-in). So the states, commands and logs are ``simulate``'s general loop's bit for bit
-(``tests/test_closed_loop.py``); the solve and step times are clock readings.
+``QuadrotorPlant.fly`` sets it; the point mass fills time, position and velocity). It hands
+back to Python, and then resumes, only where Python must act: a new DAQP workspace (a
+set-up, as the controller's step does), a softened step (the face mode's per-kind slacks
+are the controller's numpy code), an exit check within a hair of its threshold (the
+decision is taken by ``simulate``'s own numpy checks, so that the exits decide alike bit
+for bit), a refused measured state (the controller's ConfigError) and a full buffer (every
+:data:`CHUNK_STEPS` steps, which also lets a signal in). So the states, commands and logs
+are ``simulate``'s general loop's bit for bit (``tests/test_closed_loop.py``); the solve
+and step times are clock readings.
 """
 
 from __future__ import annotations
@@ -45,7 +48,15 @@ from waypoint_mpc.guidance.controller import (
 from waypoint_mpc.guidance.daqp_calls import monotonic_s
 from waypoint_mpc.guidance.kernel_state import FINISHED, TARGET
 from waypoint_mpc.vehicles.base import PlantStatus
-from waypoint_mpc.vehicles.quadrotor.flight_loop import LOG_TIME, LOG_WIDTH, STATUS_OK, fly_segment
+from waypoint_mpc.vehicles.point_mass import PointMassPlant
+from waypoint_mpc.vehicles.quadrotor.flight_loop import (
+    LOG_TIME,
+    LOG_WIDTH,
+    STATUS_NON_FINITE,
+    STATUS_OK,
+    STATUS_OVER_SPEED,
+    fly_segment,
+)
 from waypoint_mpc.vehicles.quadrotor.plant import PLANT_STATUSES, QuadrotorPlant
 
 FloatArray = NDArray[np.float64]
@@ -82,8 +93,49 @@ N_FLOATS = 13
 # Slots of the loop's scratch.
 S_SINCE, S_STARTED, S_LEFT, S_NEAR, S_SLOW, S_PLANT = range(6)
 
+QUADROTOR, POINT_MASS = range(2)
+"""The plant a flight flies (``plant_sizes[3]``)."""
+
 _STILL_AIR = np.zeros((0, 3))
 _NO_DRAG = np.zeros(4)
+
+
+@compiled
+def _point_mass_segment(
+    x0: np.ndarray,
+    thrust_vector: np.ndarray,
+    plant: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``PointMassPlant.fly``'s closed form under a constant force, operation for operation
+    (so its numbers): ``plant`` = (force / mass (3,), the log times (n,) (``np.linspace``),
+    unused (0, 0), [mass, gravity, speed guard], the times' squares (n,); typed as the
+    quadrotor's, so one kernel flies both); returns (state (17,), log
+    rows (n, LOG_WIDTH) with time, position, velocity, status)."""
+    force_over_mass, times, constants, squares = plant[0], plant[1], plant[3], plant[4]
+    mass, gravity, guard = constants[0], constants[1], constants[2]
+    n = times.shape[0]
+    log = np.zeros((n, LOG_WIDTH))
+    a = np.empty(3)
+    for j in range(3):
+        down = -gravity if j == 2 else 0.0
+        a[j] = (thrust_vector[j] / mass + down) + force_over_mass[j]
+    finite, fastest = True, 0.0
+    for i in range(n):
+        log[i, LOG_TIME] = times[i]
+        for j in range(3):
+            p = (x0[j] + times[i] * x0[3 + j]) + 0.5 * (squares[i] * a[j])
+            v = x0[3 + j] + times[i] * a[j]
+            log[i, 1 + j], log[i, 4 + j] = p, v
+            finite = finite and math.isfinite(p) and math.isfinite(v)
+        # numpy's norm along rows: sqrt((x^2 + y^2) + z^2)
+        speed = math.sqrt((log[i, 4] * log[i, 4] + log[i, 5] * log[i, 5]) + log[i, 6] * log[i, 6])
+        fastest = max(fastest, speed)
+    x = x0.copy()
+    for j in range(6):
+        x[j] = log[n - 1, 1 + j]
+    if not finite:
+        return x, log, STATUS_NON_FINITE
+    return x, log, STATUS_OVER_SPEED if fastest > guard else STATUS_OK
 
 
 @compiled
@@ -148,10 +200,12 @@ def _fly(
     """Periods ``start..`` of a flight from state ``x`` (17,) (updated), the first entered
     at ``phase``.
 
-    ``plant``: (force (3,), packed model, mixer inverse, attitude gains, [step, speed guard,
-    rate guard]); ``plant_sizes``: [inner periods a control period, RK4 substeps, log
-    stride]; ``exits``: [max steps, period, environment lower (3), upper (3), margin, last
-    waypoint (3), detection radius, settle speed, settle time, exit band]; ``chunk``: the buffers of
+    ``plant``: the quadrotor's (force (3,), packed model, mixer inverse, attitude gains,
+    [step, speed guard, rate guard]) or the point mass's (``_point_mass_segment``);
+    ``plant_sizes``: [inner periods a control period, RK4 substeps, log stride, the plant
+    (:data:`QUADROTOR`, :data:`POINT_MASS`)]; ``exits``: [max steps, period, environment
+    lower (3), upper (3), margin, last waypoint (3), detection radius, settle speed, settle
+    time, exit band]; ``chunk``: the buffers of
     steps ``chunk_start..`` (states at each step's end (C, 6), step integers (C, N_INTS),
     step floats (C, N_FLOATS), predictions (C, N, 3), plant log rows (C R, LOG_WIDTH), each
     step's start time [s] (C,) (``round(k T, 12)``, Python's), [rows written]);
@@ -187,14 +241,17 @@ def _fly(
             if status == compiled_step.SOFTENED:
                 return k, SOFTENED_STEP, RUNNING
         if entry != DECIDED:
-            flown, log, status = fly_segment(
-                x, solve.outputs[compiled_step.THRUST], outputs[4], force, model, inverse,
-                gains, n_inner, substeps, floats[0], log_every, floats[1], floats[2],
-                _STILL_AIR, _NO_DRAG,
-            )  # fmt: skip
+            if plant_sizes[3] == POINT_MASS:
+                flown, log, status = _point_mass_segment(x, outputs[2], plant)
+            else:
+                flown, log, status = fly_segment(
+                    x, solve.outputs[compiled_step.THRUST], outputs[4], force, model, inverse,
+                    gains, n_inner, substeps, floats[0], log_every, floats[1], floats[2],
+                    _STILL_AIR, _NO_DRAG,
+                )  # fmt: skip
             x[:] = flown
             rows = log.shape[0]
-            if status == STATUS_OK:
+            if status == STATUS_OK and plant_sizes[3] == QUADROTOR:
                 log[rows - 1, LOG_TIME] = period  # exact, as QuadrotorPlant.fly sets it
             path[cursor[0] : cursor[0] + rows] = log
             cursor[0] += rows
@@ -280,14 +337,19 @@ def plain_closed_loop(controller: Any, plant: Any) -> bool:
     ``QuadrotorPlant.fly``'s ConfigError)."""
     from waypoint_mpc.guidance.avoidance import AvoidanceMode
 
+    if not (
+        controller._compiled is not None
+        and controller.mode is AvoidanceMode.FACE
+        and not controller._timed
+    ):
+        return False
+    if isinstance(plant, PointMassPlant):
+        return plant._air is None and plant.disturbance.is_constant
     if not isinstance(plant, QuadrotorPlant):
         return False
     inner = controller.config.period * plant.inner_rate
     return (
-        controller._compiled is not None
-        and controller.mode is AvoidanceMode.FACE
-        and not controller._timed
-        and plant._air is None
+        plant._air is None
         and plant._force is not None
         and round(inner) >= 1
         and abs(inner - round(inner)) <= 1e-6
@@ -326,7 +388,7 @@ def fly_compiled(
     initial_velocity: FloatArray | None = None,
     chunk_steps: int | None = None,
 ) -> CompiledFlight:
-    """Fly ``controller.mission`` on the quadrotor ``plant`` in the compiled loop
+    """Fly ``controller.mission`` on ``plant`` (quadrotor or point mass) in the compiled loop
     (``plain_closed_loop`` must hold) from ``initial_position`` [m] and
     ``initial_velocity`` [m/s] (the first waypoint at rest by default), for at most
     ``max_steps``; ``decide`` takes the exit checks near their thresholds; ``chunk_steps``:
@@ -338,7 +400,11 @@ def fly_compiled(
     v0 = np.zeros(3) if initial_velocity is None else np.array(initial_velocity, float)
     controller.reset(p0, v0)
     controller._use_disturbance(p0, v0, None)  # as a first plain step does
-    x = np.array(plant.initial_state(p0, v0).vector)
+    start = plant.initial_state(p0, v0)
+    x = np.zeros(17)
+    x[:3], x[3:6] = start.position, start.velocity
+    if isinstance(plant, QuadrotorPlant):
+        x = np.array(start.vector)
     x0 = x[:6].copy()
     env = controller.config.environment
     last = mission.waypoints[mission.n_waypoints - 1]
@@ -347,11 +413,7 @@ def fly_compiled(
          mission.detection_radius, settle_speed, settle_time, EXIT_BAND],
         dtype=float,
     )  # fmt: skip
-    n_inner = round(period * plant.inner_rate)
-    sizes = np.array([n_inner, plant._substeps, plant._log_every], dtype=np.int64)
-    floats = np.array([plant.integration_step, plant.speed_guard, plant.body_rate_guard])
-    plant_arrays = (plant._force, plant._model, plant._inverse, plant._gains, floats)
-    rows = n_inner // plant._log_every + (1 if n_inner % plant._log_every else 0)
+    sizes, plant_arrays, rows = _plant_inputs(plant, period, p0)
     compiled = controller._compiled
     N = controller._N
     outputs = (np.empty((N, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3)))
@@ -391,6 +453,29 @@ def fly_compiled(
             phase = RECORD
     done.append(chunk)
     return _flight(controller, done, k, x0, exit_code, PLANT_STATUSES[int(scratch[S_PLANT])])
+
+
+PlantArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+"""``_fly``'s ``plant``: five arrays typed alike for both plants (one kernel flies both)."""
+
+
+def _plant_inputs(
+    plant: Any, period: float, p0: FloatArray
+) -> tuple[NDArray[np.int64], PlantArrays, int]:
+    """``_fly``'s ``plant_sizes`` and ``plant`` for this plant, and its log rows a period."""
+    if isinstance(plant, PointMassPlant):
+        # PointMassPlant.fly's own log instants and force, computed as it computes them.
+        n = max(1, int(np.ceil(period * plant.log_rate - 1e-9)))
+        times = np.linspace(period / n, period, n)
+        force = np.array(plant.disturbance.force(0.0, p0), dtype=float) / plant.mass
+        constants = np.array([plant.mass, plant.gravity, plant.speed_guard])
+        sizes = np.array([n, 1, 1, POINT_MASS], dtype=np.int64)
+        return sizes, (force, times, np.zeros((0, 0)), constants, times**2), n
+    n_inner = round(period * plant.inner_rate)
+    sizes = np.array([n_inner, plant._substeps, plant._log_every, QUADROTOR], dtype=np.int64)
+    floats = np.array([plant.integration_step, plant.speed_guard, plant.body_rate_guard])
+    rows = n_inner // plant._log_every + (1 if n_inner % plant._log_every else 0)
+    return sizes, (plant._force, plant._model, plant._inverse, plant._gains, floats), rows
 
 
 def _face_slacks(controller: Any, predicted: FloatArray) -> tuple[float, float, float]:
