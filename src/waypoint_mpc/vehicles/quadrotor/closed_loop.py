@@ -343,9 +343,10 @@ def plain_closed_loop(controller: Any, plant: Any) -> bool:
         and not controller._timed
     ):
         return False
-    if isinstance(plant, PointMassPlant):
+    # The exact types: a subclass may fly otherwise.
+    if type(plant) is PointMassPlant:
         return plant._air is None and plant.disturbance.is_constant
-    if not isinstance(plant, QuadrotorPlant):
+    if type(plant) is not QuadrotorPlant:
         return False
     inner = controller.config.period * plant.inner_rate
     return (
