@@ -1,6 +1,6 @@
 """The controller's side of the compiled step (``compiled_step``): its DAQP workspaces,
 built from the readable solver's rows, the set-ups a step hands back, and the answer as a
-:class:`~waypoint_mpc.guidance.solver.QPSolution` (docs/method.md §3, "One compiled call
+:class:`~waypoint_mpc.guidance.solver.QPSolution` (docs/method.md §10.8, "One compiled call
 per step").
 
 Every workspace is set up with the data the readable solver would give it, in the same
@@ -33,6 +33,13 @@ _STATUS = (SolveStatus.OPTIMAL, SolveStatus.SOFTENED, SolveStatus.FAILED)
 
 def _message(flag: int) -> str:
     return _DAQP_EXIT_MESSAGES.get(flag, f"exit flag {flag}")
+
+
+def failure_message(hard_flag: int, soft_flag: int) -> str:
+    """A failed step's ``QPSolution.message`` from the two stages' DAQP flags (a softened
+    flag of 1: its answer was not finite)."""
+    soft_message = _message(soft_flag) if soft_flag != 1 else "non-finite solution"
+    return f"hard QP: {_message(hard_flag)}; softened QP: {soft_message}"
 
 
 class CompiledSolve:
@@ -196,13 +203,12 @@ class CompiledSolve:
         elapsed = out[cs.SOLVE_TIME]
         if status is SolveStatus.FAILED:
             soft_flag = int(out[cs.SOFT_FLAG])
-            soft_message = _message(soft_flag) if soft_flag != 1 else "non-finite solution"
             return QPSolution(
                 self.dU.copy(),
                 self._zero_slack,
                 status,
                 soft_flag,
-                f"hard QP: {_message(hard_flag)}; softened QP: {soft_message}",
+                failure_message(hard_flag, soft_flag),
                 iterations,
                 elapsed,
             )
