@@ -358,8 +358,9 @@ def test_an_unknown_world_is_mapped_and_flown_without_collision(tmp_path: Path) 
     voxels = outcome.result.mapped_voxels
     assert voxels is not None and voxels.shape == (m["occupied_voxels"], 4)
     assert np.all((voxels[:, 3] > 0) & (voxels[:, 3] <= outcome.result.duration + 1e-9))
-    (grown,) = [t for t in figure.data if t.name.startswith("map (occupied voxels")]
-    assert len(grown.x) == m["occupied_voxels"]
+    # Drawn in time buckets and the slider frame's own (tests/test_map_on_slider.py).
+    grown = [t for t in figure.data if t.legendgroup == "map"]
+    assert sum(len(t.x) for t in grown) == m["occupied_voxels"]
 
 
 def test_a_partial_map_starts_from_the_users_obstacles(tmp_path: Path) -> None:

@@ -15,7 +15,8 @@ only when a page is written.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,9 @@ PLOT_DIV_ID = "waypoint-mpc-run"
 CAMERA_EYE = (-1.05, -1.5, 0.85)
 """The preferred initial view: from the south-west (-x, -y), above, in units of the scene
 box; :func:`camera_eye` turns it about the vertical when obstacles would hide the path."""
+
+MapFrames = tuple[list[int], Callable[[int], list[Any]]]
+"""A mapped run's map traces and, for each frame (by its index), their data."""
 
 _OBSTACLE_COLOUR = "#9aa5b1"
 _EDGE_COLOUR = "#37474f"
@@ -501,35 +505,132 @@ def _add_sensed_points(fig: Any, go: Any, points: FloatArray) -> None:
 MAX_MAP_VOXELS = 5000
 """A mapped run's page draws at most this many of the map's voxels (thinned evenly)."""
 
+MAP_BUCKETS = 24
+"""The map's voxels are drawn as at most this many traces of about equal size (time
+buckets), shown or hidden by the slider's frames; the voxels of the frame's own bucket that
+are mapped by its time travel in the frame (one trace): each frame carries a flag per
+bucket and at most one bucket's voxels, not the whole map."""
 
-def _add_map_over_time(fig: Any, go: Any, voxels: FloatArray) -> None:
-    """A mapped run's map as it grew (docs/unknown.md §5): each occupied voxel's centre,
-    coloured by the time it became occupied (a colour bar in seconds)."""
-    shown = voxels[:: max(1, -(-len(voxels) // MAX_MAP_VOXELS))]
-    fig.add_trace(
-        go.Scatter3d(
-            x=shown[:, 0],
-            y=shown[:, 1],
-            z=shown[:, 2],
-            mode="markers",
-            marker={
-                "size": 2.5,
-                "symbol": "square",
-                "color": shown[:, 3],
-                "colorscale": "Viridis",
-                "opacity": 0.5,
-                "colorbar": {"title": {"text": "mapped at t [s]"}, "len": 0.5, "x": 1.02},
-            },
-            name="map (occupied voxels, by time mapped)",
-            customdata=shown[:, 3],
-            hovertemplate=(
-                "voxel (%{x:.2f}, %{y:.2f}, %{z:.2f}) m<br>mapped at t = %{customdata:.1f} s"
-                "<extra></extra>"
-            ),
+_MAP_NAME = "map (occupied voxels, by time mapped)"
+
+
+@dataclass(frozen=True, slots=True)
+class MapOnSlider:
+    """The map over time on the slider (docs/unknown.md §5).
+
+    Attributes:
+        shown: the voxels drawn, ``[x, y, z, t]`` (m, 4), in time order.
+        first_frame: for each voxel of ``shown``, the first frame whose time is not before
+            the time it was mapped (``len(frame_times)`` for one mapped after the last).
+        bucket_ends: the last frame of each bucket (increasing); bucket ``b`` holds the
+            voxels whose first frame lies in ``(bucket_ends[b-1], bucket_ends[b]]``.
+        last_frame: the index of the last frame.
+    """
+
+    shown: FloatArray
+    first_frame: NDArray[np.int64]
+    bucket_ends: NDArray[np.int64]
+    last_frame: int
+
+    def bucket_of_frame(self, frame: int) -> int:
+        """The bucket ``frame`` shows in part: the first that ends after it (the number of
+        buckets when every one ends by it)."""
+        return int(np.searchsorted(self.bucket_ends, frame, side="right"))
+
+    def bucket_voxels(self, bucket: int) -> NDArray[np.bool_]:
+        """Which voxels of ``shown`` lie in ``bucket``."""
+        lo = self.bucket_ends[bucket - 1] if bucket > 0 else -1
+        return (self.first_frame > lo) & (self.first_frame <= self.bucket_ends[bucket])
+
+    def known_at(self, frame: int) -> NDArray[np.bool_]:
+        """Which voxels of ``shown`` are mapped by ``frame``'s time."""
+        return self.first_frame <= frame
+
+
+def map_on_slider(
+    voxels: FloatArray, frame_times: FloatArray, buckets: int = MAP_BUCKETS
+) -> MapOnSlider:
+    """Split the (thinned) voxels into time buckets of about equal size whose ends are
+    frames, so that a frame shows exactly the voxels mapped by its time: the buckets ending
+    before it whole, and of its own bucket those mapped by then."""
+    order = np.argsort(voxels[:, 3], kind="stable")
+    by_time = voxels[order]
+    shown = by_time[:: max(1, -(-len(by_time) // MAX_MAP_VOXELS))]
+    # 1 us of slack: a voxel is logged at the time of the step that mapped it.
+    first = np.searchsorted(frame_times, shown[:, 3] - 1e-6, side="left").astype(np.int64)
+    drawn = first[first < len(frame_times)]
+    if not drawn.size:
+        return MapOnSlider(shown, first, np.zeros(0, dtype=np.int64), len(frame_times) - 1)
+    # Cut at the frames where the running count crosses each equal share.
+    cuts = np.quantile(drawn, np.linspace(0.0, 1.0, buckets + 1)[1:], method="higher")
+    ends = np.unique(np.concatenate([cuts.astype(np.int64), [int(drawn.max())]]))
+    return MapOnSlider(shown, first, ends, len(frame_times) - 1)
+
+
+def _map_trace(go: Any, voxels: FloatArray, t_range: tuple[float, float], **style: Any) -> Any:
+    """The voxels as squares coloured by the time mapped, on one shared colour scale."""
+    return go.Scatter3d(
+        x=voxels[:, 0],
+        y=voxels[:, 1],
+        z=voxels[:, 2],
+        mode="markers",
+        marker={
+            "size": 2.5,
+            "symbol": "square",
+            "color": voxels[:, 3],
+            "colorscale": "Viridis",
+            "cmin": t_range[0],
+            "cmax": t_range[1],
+            "opacity": 0.5,
+        },
+        customdata=voxels[:, 3],
+        hovertemplate=(
+            "voxel (%{x:.2f}, %{y:.2f}, %{z:.2f}) m<br>mapped at t = %{customdata:.1f} s"
+            "<extra></extra>"
         ),
-        row=1,
-        col=1,
+        legendgroup="map",
+        **style,
     )
+
+
+def _add_map_over_time(fig: Any, go: Any, slider: MapOnSlider) -> list[int]:
+    """A mapped run's map as it grew (docs/unknown.md §5): each occupied voxel's centre,
+    coloured by the time it became occupied (a colour bar in seconds), one trace per time
+    bucket and one for the frame's own bucket (:data:`MAP_BUCKETS`). Returns the traces'
+    indices, the buckets' in order and the frame's own last."""
+    shown = slider.shown
+    t_range = (float(shown[:, 3].min()), float(max(shown[:, 3].max(), shown[:, 3].min() + 1e-9)))
+    first = len(fig.data)
+    for b in range(len(slider.bucket_ends)):
+        bucket = _map_trace(go, shown[slider.bucket_voxels(b)], t_range, showlegend=b == 0)
+        if b == 0:  # the first bucket stays from its end on: it carries the legend's entry
+            bucket.name = _MAP_NAME
+            bucket.marker.colorbar = {"title": {"text": "mapped at t [s]"}, "len": 0.5, "x": 1.02}
+        fig.add_trace(bucket, row=1, col=1)
+    # The frame's own bucket. Until the slider moves the page shows the whole map: every
+    # bucket, and here the voxels mapped after the last frame (if any).
+    late = shown[slider.first_frame > slider.last_frame]
+    fig.add_trace(_map_trace(go, late, t_range, showlegend=False), row=1, col=1)
+    return list(range(first, len(fig.data)))
+
+
+def _map_frame(go: Any, slider: MapOnSlider, frame: int) -> list[Any]:
+    """A frame's map: each bucket shown when it ends by the frame, and the frame's own
+    bucket's voxels mapped by its time."""
+    n = len(slider.bucket_ends)
+    flags = [go.Scatter3d(visible=bool(slider.bucket_ends[b] <= frame)) for b in range(n)]
+    own = slider.bucket_of_frame(frame)
+    part = slider.shown[:0]
+    if own < n:
+        part = slider.shown[slider.known_at(frame) & slider.bucket_voxels(own)]
+    own_voxels = go.Scatter3d(
+        x=part[:, 0],
+        y=part[:, 1],
+        z=part[:, 2],
+        marker={"color": part[:, 3]},
+        customdata=part[:, 3],
+    )
+    return [*flags, own_voxels]
 
 
 def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
@@ -632,10 +733,16 @@ def _panel_ranges(
 
 
 def _add_animation(
-    fig: Any, go: Any, outcome: RunOutcome, y_ranges: list[tuple[float, float]], steps: Any
+    fig: Any,
+    go: Any,
+    outcome: RunOutcome,
+    y_ranges: list[tuple[float, float]],
+    steps: Any,
+    map_frames: MapFrames | None = None,
 ) -> None:
     """The moving traces (the vehicle, its predicted horizon, a time cursor per panel) and
-    one frame per step of ``steps``; the moving obstacles at each frame's time too."""
+    one frame per step of ``steps``; the moving obstacles at each frame's time too, and a
+    mapped run's map as known then (``map_frames``: its traces and each frame's data)."""
     result = outcome.result
     moving_obstacles = outcome.scenario.build_moving_obstacles()
 
@@ -692,7 +799,16 @@ def _add_animation(
         fig.add_trace(trace, row=row, col=col)
     animated = list(range(n_static, n_static + len(initial)))
     # Frames carry data only for the moving traces; every other trace stays as drawn.
-    fig.frames = [go.Frame(name=f"{int(k)}", data=moving(int(k)), traces=animated) for k in steps]
+    if map_frames is not None:  # and the map's traces (the map known at the frame's time)
+        animated = [*animated, *map_frames[0]]
+    fig.frames = [
+        go.Frame(
+            name=f"{int(k)}",
+            data=[*moving(int(k)), *(map_frames[1](j) if map_frames is not None else [])],
+            traces=animated,
+        )
+        for j, k in enumerate(steps)
+    ]
 
 
 def _title(outcome: RunOutcome, caption: str | None) -> dict[str, Any]:
@@ -812,14 +928,17 @@ def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) 
         _add_estimate(fig, go, result.times, result.estimation)
     if result.sensed_points is not None and len(result.sensed_points):
         _add_sensed_points(fig, go, result.sensed_points)
+    steps = frame_steps(result.n_steps, max_frames)
+    map_frames: MapFrames | None = None
     if result.mapped_voxels is not None and len(result.mapped_voxels):
-        _add_map_over_time(fig, go, result.mapped_voxels)
+        slider = map_on_slider(result.mapped_voxels, result.times[steps])
+        traces = _add_map_over_time(fig, go, slider)
+        map_frames = (traces, lambda j: _map_frame(go, slider, j))
     _add_panels(fig, go, outcome, speed_path)
     ranges = _panel_ranges(fig, outcome, speed_path)
     if wind:
         ranges.append(_add_wind_panel(fig, go, outcome))
-    steps = frame_steps(result.n_steps, max_frames)
-    _add_animation(fig, go, outcome, ranges, steps)
+    _add_animation(fig, go, outcome, ranges, steps, map_frames)
     menus, sliders = _controls(outcome, steps)
     fig.update_layout(
         title=_title(outcome, caption),
