@@ -147,6 +147,80 @@ def _end_voxel(
 
 
 @compiled
+def _free_walk(
+    origin: np.ndarray,
+    d: np.ndarray,
+    t0: float,
+    t1: float,
+    lower: np.ndarray,
+    resolution: float,
+    dims: np.ndarray,
+    cap: int,
+    hit_voxel: int,
+    state: np.ndarray,
+) -> int:
+    """Mark free the unknown voxels the segment ``origin + t d``, ``t0 <= t < t1`` (the
+    grid's part of it, :func:`_enter_box`), passes through, in order, up to the voxel
+    ``hit_voxel`` (excluded) and at most ``cap`` voxels; returns how many became free.
+
+    The walk of :func:`trace_ray` with the same arithmetic in the same order (so the same
+    voxels, bit for bit), on scalars: no array is allocated per beam."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    ix = min(max(math.floor((origin[0] + t0 * d[0] - lower[0]) / resolution), 0), nx - 1)
+    iy = min(max(math.floor((origin[1] + t0 * d[1] - lower[1]) / resolution), 0), ny - 1)
+    iz = min(max(math.floor((origin[2] + t0 * d[2] - lower[2]) / resolution), 0), nz - 1)
+    sx, dtx, tx = _walk_axis(origin[0], d[0], lower[0], resolution, ix)
+    sy, dty, ty = _walk_axis(origin[1], d[1], lower[1], resolution, iy)
+    sz, dtz, tz = _walk_axis(origin[2], d[2], lower[2], resolution, iz)
+    new_free = 0
+    count = 0
+    while count < cap:
+        c = (ix * ny + iy) * nz + iz
+        count += 1
+        if c == hit_voxel:
+            break
+        if state[c] == UNKNOWN:
+            state[c] = FREE
+            new_free += 1
+        a, t_min = 0, tx
+        if ty < t_min:
+            a, t_min = 1, ty
+        if tz < t_min:
+            a, t_min = 2, tz
+        if t_min >= t1 - PIECE_TOLERANCE_M:  # a return on a voxel plane ends there
+            break
+        if a == 0:
+            ix += sx
+            if ix < 0 or ix >= nx:
+                break
+            tx += dtx
+        elif a == 1:
+            iy += sy
+            if iy < 0 or iy >= ny:
+                break
+            ty += dty
+        else:
+            iz += sz
+            if iz < 0 or iz >= nz:
+                break
+            tz += dtz
+    return new_free
+
+
+@compiled
+def _walk_axis(
+    origin: float, d: float, lower: float, resolution: float, index: int
+) -> tuple[int, float, float]:
+    """One axis of the voxel walk from voxel ``index``: its step, the parameter per voxel
+    and the parameter of the next voxel plane (as :func:`trace_ray`)."""
+    if d > 0.0:
+        return 1, resolution / d, (lower + (index + 1) * resolution - origin) / d
+    if d < 0.0:
+        return -1, -resolution / d, (lower + index * resolution - origin) / d
+    return 0, np.inf, np.inf
+
+
+@compiled
 def integrate_beams(
     origin: np.ndarray,
     directions: np.ndarray,
@@ -163,11 +237,15 @@ def integrate_beams(
 ) -> tuple[int, int]:
     """Mark each beam's return's voxel occupied and trace free space along one beam per
     voxel where beams end, the first in beam order (``marks``: one byte a voxel, zero on
-    entry and on exit; ``ends`` scratch of one slot a beam). The voxels newly occupied go
-    to ``occupied_out`` (one slot a beam); returns (voxels newly occupied, newly free)."""
+    entry and on exit; ``ends`` scratch of one slot a beam; a walk is at most ``scratch``'s
+    size long). The voxels newly occupied go to ``occupied_out`` (one slot a beam); returns
+    (voxels newly occupied, newly free)."""
     new_occupied = 0
     new_free = 0
     n_ends = 0
+    upper = np.empty(3)
+    for a in range(3):
+        upper[a] = lower[a] + dims[a] * resolution
     for b in range(directions.shape[0]):
         d = directions[b]
         hit_voxel = -1
@@ -182,21 +260,30 @@ def integrate_beams(
                 flat = flat * dims[a] + i
             if inside:
                 hit_voxel = flat
-        count = 0
         if free_to[b] > 0.0:
-            end = _end_voxel(origin, d, free_to[b], lower, resolution, dims)
-            if end >= 0 and marks[end] == 0:
-                marks[end] = 1
-                ends[n_ends] = end
-                n_ends += 1
-                count = trace_ray(origin, d, free_to[b], lower, resolution, dims, scratch)
-        for e in range(count):
-            c = scratch[e]
-            if c == hit_voxel:
-                break
-            if state[c] == UNKNOWN:
-                state[c] = FREE
-                new_free += 1
+            t0, t1 = _enter_box(origin, d, lower, upper, free_to[b])
+            if t0 < t1:  # the end voxel (as _end_voxel), then the walk (as trace_ray)
+                t = max(t0, t1 - 0.5 * PIECE_TOLERANCE_M)
+                end = 0
+                for a in range(3):
+                    i = math.floor((origin[a] + t * d[a] - lower[a]) / resolution)
+                    end = end * dims[a] + min(max(i, 0), dims[a] - 1)
+                if marks[end] == 0:
+                    marks[end] = 1
+                    ends[n_ends] = end
+                    n_ends += 1
+                    new_free += _free_walk(
+                        origin,
+                        d,
+                        t0,
+                        t1,
+                        lower,
+                        resolution,
+                        dims,
+                        scratch.shape[0],
+                        hit_voxel,
+                        state,
+                    )
         if hit_voxel >= 0 and state[hit_voxel] != OCCUPIED:
             if state[hit_voxel] == FREE:
                 new_free -= 1
@@ -313,6 +400,8 @@ class VoxelMap:
         self._block_boxes: dict[int, IntArray] = {}
         self._dirty: set[int] = set()
         self._merged: tuple[FloatArray, FloatArray] | None = (np.zeros((0, 3)), np.zeros((0, 3)))
+        self._obstacle_sets: dict[str, tuple[FloatArray, ObstacleSet]] = {}
+        self._names: dict[str, list[str]] = {}  # "map.0", "map.1", ... made once each
         self.n_occupied = 0
         self.n_free = 0
         self.last_changed: FloatArray = np.zeros((0, 3))
@@ -410,5 +499,14 @@ class VoxelMap:
         return self._merged
 
     def obstacle_set(self, name_prefix: str = "map") -> ObstacleSet:
+        """The boxes (:meth:`boxes`) as obstacles named ``name_prefix.k``: built once per
+        change of the map (a hand-over and the replans that follow it share it)."""
         lo, hi = self.boxes()
-        return ObstacleSet.from_boxes(lo, hi, name_prefix=name_prefix)
+        cached = self._obstacle_sets.get(name_prefix)
+        if cached is None or cached[0] is not lo:
+            names = self._names.setdefault(name_prefix, [])
+            names.extend(f"{name_prefix}.{k}" for k in range(len(names), lo.shape[0]))
+            boxes = ObstacleSet.from_boxes(lo, hi, names=names[: lo.shape[0]])
+            cached = (lo, boxes)
+            self._obstacle_sets[name_prefix] = cached
+        return cached[1]

@@ -204,6 +204,7 @@ class OnlineMapper:
         self._grown: list[FloatArray] = []
         self._free_range: float | None = None
         self.last_obstacles: ObstacleSet = known
+        self._planning: tuple[ObstacleSet, ObstacleSet] | None = None  # (map's, joined)
         self.history: list[tuple[float, int]] = []
         """(time [s], boxes in the map) at each map update: the map over time."""
 
@@ -256,8 +257,12 @@ class OnlineMapper:
     def planning_obstacles(self) -> ObstacleSet:
         """What a replan plans on: the known obstacles and the map's boxes (every change
         merged; not the frontier walls, which move with every scan)."""
-        parts = [part for part in (self.known, self.map.obstacle_set()) if len(part)]
-        return ObstacleSet.concatenate(parts) if parts else ObstacleSet.empty()
+        boxes = self.map.obstacle_set()  # the same object until the map changes
+        if self._planning is None or self._planning[0] is not boxes:
+            parts = [part for part in (self.known, boxes) if len(part)]
+            joined = ObstacleSet.concatenate(parts) if parts else ObstacleSet.empty()
+            self._planning = (boxes, joined)
+        return self._planning[1]
 
     def _pending_near(
         self, p: FloatArray, velocity: FloatArray, controller: GuidanceController

@@ -9,7 +9,7 @@ and their samples (spacing ``max(2c, 2 m)``) miss a core narrower than that.
 
 **The rule.** For every pair of obstacles ``j < k`` whose node polytopes meet, the pair
 polytope ``Q_j ∩ Q_k`` contributes its vertices and the points where its edges enter or
-leave a third inflation (with the samples of ``Scene.edge_nodes_reference``), keeping only
+leave a third inflation (with the samples of ``Scene.edge_nodes``, compiled), keeping only
 the points outside the interior of every inflation ``I_c``. A corner of a free passage's
 cross-section lies where two inflated boundaries meet (two obstacles, or one obstacle and
 the shrunk environment box, which ``Q`` already includes): on an edge of a pair polytope
@@ -110,7 +110,8 @@ def opening_nodes(scene: Scene, candidates: IntArray) -> FloatArray:
                 continue
             vertices, edge_ends = pair
             neighbours = scene.near_box(vertices.min(axis=0), vertices.max(axis=0))
-            along, _ = scene.edge_nodes_reference(vertices, edge_ends, neighbours)
+            boxes = bool(scene.obstacles.is_box[j] and scene.obstacles.is_box[k])
+            along, _ = scene.edge_nodes(vertices, edge_ends, neighbours, axis_aligned=boxes)
             points = np.vstack([vertices, along]) if along.shape[0] else vertices
             inside = scene.blocked_points(points, neighbours)
             env_ok = np.all(points >= scene.env_lower + scene.clearance, axis=1) & np.all(

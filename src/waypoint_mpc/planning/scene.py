@@ -486,6 +486,41 @@ class Scene:
             edge_ends=edge_ends,
         )
 
+    def edge_nodes(
+        self,
+        vertices: FloatArray,
+        edge_ends: IntArray,
+        neighbours: IntArray,
+        axis_aligned: bool = False,
+    ) -> tuple[FloatArray, IntArray]:
+        """:meth:`edge_nodes_reference` compiled (:func:`kernels.edge_nodes`), bit for bit:
+        the edges' lengths as the reference takes them (``np.linalg.norm``; for the
+        ``axis_aligned`` edges of a box, whose other coordinates are equal, the one
+        coordinate's difference, as :meth:`node_polytope` takes them)."""
+        if axis_aligned:
+            d = vertices[edge_ends[:, 1]] - vertices[edge_ends[:, 0]]
+            lengths = np.sqrt(np.max(d * d, axis=1))
+        else:
+            lengths = np.array(
+                [float(np.linalg.norm(vertices[j] - vertices[i])) for i, j in edge_ends.tolist()]
+            )
+        capacity = edge_ends.shape[0] * (neighbours.shape[0] + 1) * (self.max_edge_samples + 2)
+        along = np.empty((capacity, 3))
+        along_edge = np.empty(capacity, dtype=np.int64)
+        count = kernels.edge_nodes(
+            np.ascontiguousarray(vertices, dtype=float),
+            np.ascontiguousarray(edge_ends, dtype=np.int64),
+            np.ascontiguousarray(lengths, dtype=float),
+            self.planes(self.clearance),
+            np.ascontiguousarray(neighbours, dtype=np.int64),
+            NODE_OFFSET,
+            self.edge_spacing,
+            self.max_edge_samples,
+            along,
+            along_edge,
+        )
+        return along[:count], along_edge[:count]
+
     def edge_nodes_reference(
         self, vertices: FloatArray, edge_ends: IntArray, neighbours: IntArray
     ) -> tuple[FloatArray, IntArray]:

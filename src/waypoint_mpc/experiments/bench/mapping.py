@@ -10,9 +10,9 @@ docs/unknown.md §5).
   defaults (``mapped_default_*``: 2 Hz, one beam per 2 deg), with every beam of every scan
   (``mapped_every_beam_*``: 10 Hz, 28,800 beams) and with the braking rule
   (``mapped_braking_*``: the defaults and ``unknown_space: occupied_beyond_range``):
-  sensing and mapping seconds per second of flight, their share of the closed loop's wall
-  time, the controller's seconds per flight second, the time braking for the unknown and
-  the verdict.
+  sensing, mapping and replanning seconds per second of flight, their share of the closed
+  loop's wall time, the controller's seconds per flight second, the time braking for the
+  unknown and the verdict.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ def mapped_flight_benchmark() -> dict[str, Any]:
         m = outcome.summary.map or {}
         out[f"mapped_{label}_sensing_s_per_flight_s"] = m.get("sensing_cpu_s_per_flight_s")
         out[f"mapped_{label}_mapping_s_per_flight_s"] = m.get("mapping_cpu_s_per_flight_s")
+        out[f"mapped_{label}_replanning_s_per_flight_s"] = m.get("replanning_cpu_s_per_flight_s")
         out[f"mapped_{label}_controller_s_per_flight_s"] = m.get("controller_cpu_s_per_flight_s")
         out[f"mapped_{label}_share"] = m.get("sensing_mapping_share")
         out[f"mapped_{label}_braking_for_unknown_s"] = m.get("braking_for_unknown_s")
