@@ -57,6 +57,17 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 VIEWPORT = {"width": 1600, "height": 950}
+ANIMATE_TO_FRAME = """async ([id, name]) => {
+    const options = {frame: {duration: 0, redraw: true}, transition: {duration: 0},
+                     mode: 'immediate'};
+    for (let attempt = 1; ; attempt++) {
+        try { return await Plotly.animate(id, [name], options); }
+        catch (reason) { if (attempt === 3) throw new Error('animate: ' + reason); }
+    }
+}"""
+"""Jump the slider to frame ``name`` of the figure ``id``. Plotly.animate rejects (with no
+reason) when another redraw interrupts it, which headless Chromium's first resize sometimes
+does: try again, a failure is a real one."""
 
 
 @pytest.fixture(scope="module")
@@ -366,19 +377,7 @@ def test_page_renders_in_headless_chromium_and_the_slider_moves_the_vehicle(
     )
     assert len(frames) == len(frame_steps(outcome.result.n_steps))
     target = frames[(3 * len(frames)) // 4]
-    # Plotly.animate rejects (with no reason) when another redraw interrupts it, which
-    # headless Chromium's first resize sometimes does: try again, a failure is a real one.
-    page.evaluate(
-        """async ([id, name]) => {
-            const options = {frame: {duration: 0, redraw: true}, transition: {duration: 0},
-                             mode: 'immediate'};
-            for (let attempt = 1; ; attempt++) {
-                try { return await Plotly.animate(id, [name], options); }
-                catch (reason) { if (attempt === 3) throw new Error('animate: ' + reason); }
-            }
-        }""",
-        [PLOT_DIV_ID, target],
-    )
+    page.evaluate(ANIMATE_TO_FRAME, [PLOT_DIV_ID, target])
     page.wait_for_timeout(300)
     vehicle = page.evaluate(
         """(id) => { const t = document.getElementById(id).data.find(d => d.name === 'vehicle');

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from test_interactive import browser  # noqa: F401  (the module's Chromium, reused)
+from test_interactive import ANIMATE_TO_FRAME, browser  # noqa: F401  (its Chromium, reused)
 from test_unknown_map import MAPPED, scenario_file
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.reports.interactive import (
@@ -117,17 +117,7 @@ def test_the_slider_moves_the_map_in_headless_chromium(
         timeout=30_000,
     )
     for frame in (fig.frames[len(fig.frames) // 3], fig.frames[-1]):
-        page.evaluate(
-            """async ([id, name]) => {
-                const options = {frame: {duration: 0, redraw: true}, transition: {duration: 0},
-                                 mode: 'immediate'};
-                for (let attempt = 1; ; attempt++) {
-                    try { return await Plotly.animate(id, [name], options); }
-                    catch (reason) { if (attempt === 3) throw new Error('animate: ' + reason); }
-                }
-            }""",
-            [PLOT_DIV_ID, frame.name],
-        )
+        page.evaluate(ANIMATE_TO_FRAME, [PLOT_DIV_ID, frame.name])
         # What plotly draws: each map trace's visibility and its points' count.
         drawn = page.evaluate(
             "([id, idx]) => idx.map(i => { const d = document.getElementById(id)._fullData[i];"

@@ -45,7 +45,7 @@ def test_a_maps_touching_boxes_sample_alike() -> None:
     # A wall of 0.5 m voxels merged block by block: boxes that touch, as the map hands them.
     h = 0.5
     lows = [np.array([6.0, -15.0 + 8 * h * i, 0.0]) for i in range(6)]
-    boxes = [Polytope.from_box(lo, lo + [3 * h, 8 * h, 16 * h]) for lo in lows]
+    boxes = [Polytope.from_box(lo, lo + np.array([3 * h, 8 * h, 16 * h])) for lo in lows]
     boxes.append(Polytope.from_box([12.0, -9.0, 0.0], [13.5, 15.0, 8.0]))
     environment = EnvironmentBox(np.array([-3.0, -15.0, 0.0]), np.array([39.0, 15.0, 8.0]))
     scene = Scene(boxes, environment, 1.2, 2.4, 3)
