@@ -30,7 +30,9 @@ Compiled, ``argmin`` over every node per pop would cost more than the rest, so t
 is a binary heap of (key, node) entries, stale ones skipped, whose least valid entry is
 ``argmin``'s choice (ties by node); the scan's stable sort is numba's merge sort (a stable
 sort's order is unique). A special node's edge goes back to the oracle: the loop returns
-before it changes anything of that pop, the answer is kept, and the pop starts over. Tests
+before it changes anything of that pop, the answer is kept, and the pop starts over (a
+scan for a cheaper parent goes on from the entry that asked: its pool is the same, and the
+entries before it would answer the same). Tests
 compare the two on the planner's graphs (with and without a relaxed waypoint, and without a
 path): the same path, cost and closing order.
 """
@@ -207,7 +209,9 @@ def lazy_astar_grid(
     # The open set: a heap of (key, node) entries, rebuilt from ``key`` when full.
     capacity = _heap_capacity(n)
     heap = OpenHeap(
-        np.empty(capacity), np.empty(capacity, dtype=np.int64), np.array([0, 1], dtype=np.int64)
+        np.empty(capacity),
+        np.empty(capacity, dtype=np.int64),
+        np.array([0, 1, -1, 0, -1], dtype=np.int64),
     )
     heap.keys[0], heap.nodes[0] = state.key[source], source
     special_nodes = np.asarray(oracle.special_nodes(), dtype=np.int64)
@@ -259,7 +263,9 @@ class SearchState(NamedTuple):
 
 class OpenHeap(NamedTuple):
     """The compiled loop's open set: a binary heap of (``keys``, ``nodes``) entries (stale
-    ones skipped), and ``counters = [nodes closed, heap entries]`` kept between calls."""
+    ones skipped), and ``counters = [nodes closed, heap entries, resume node, resume
+    position, resume blocker]`` kept between calls (the last three: where a scan for a
+    cheaper parent paused to ask the oracle, -1 for none; :func:`lazy_astar_run`)."""
 
     keys: FloatArray
     nodes: IntArray
@@ -449,28 +455,35 @@ def _cheaper_closed(
 
 @inlined
 def _first_free_parent(
-    points: np.ndarray, v: int, pool: np.ndarray, special: SpecialEdges, arrays: SegmentArrays
-) -> tuple[int, int]:
-    """``(r, -1)``: the position ``r`` in ``pool`` of the first node whose edge to ``v`` is
-    free (-1 if none); or ``(-1, w)`` when the oracle must answer edge ``v -> w`` first. As
-    ``kernels.grid_first_free``: the obstacle that blocked the last edge is tried first."""
+    points: np.ndarray,
+    v: int,
+    pool: np.ndarray,
+    special: SpecialEdges,
+    arrays: SegmentArrays,
+    begin: int,
+    last: int,
+) -> tuple[int, int, int, int]:
+    """``(r, -1, ., .)``: the position ``r`` in ``pool`` of the first node from ``begin`` on
+    whose edge to ``v`` is free (-1 if none); or ``(-1, w, r, last)`` when the oracle must
+    answer edge ``v -> w`` (at position ``r``) first, ``last`` the blocker then. As
+    ``kernels.grid_first_free``: the obstacle that blocked the last edge (``last`` on entry,
+    -1 at the pool's start) is tried first."""
     slot, planes = special.slot, arrays.planes
-    last = -1
-    for r in range(pool.shape[0]):
+    for r in range(begin, pool.shape[0]):
         w = pool[r]
         if slot[v] >= 0 or slot[w] >= 0:
             free = _asked(v, w, special)
             if free < 0:
-                return -1, w
+                return -1, w, r, last
             if free == 1:
-                return r, -1
+                return r, -1, -1, -1
             continue
         if last >= 0 and segment_enters(points[v], points[w], last, planes):
             continue
         last = grid_segment_blocker(points[v], points[w], arrays)
         if last < 0:
-            return r, -1
-    return -1, -1
+            return r, -1, -1, -1
+    return -1, -1, -1, -1
 
 
 @inlined
@@ -558,7 +571,8 @@ def lazy_astar_run(
     ``argmin(key)`` (ties by node). Returns ``(SEARCH_DONE, -1, -1)``,
     ``(SEARCH_UNREACHABLE, -1, -1)``, or ``(SEARCH_ASK, i, j)`` when edge ``i -> j`` of a
     special node is not yet in ``special``: nothing of that pop has been changed, so the
-    caller writes the oracle's answer there and calls again, and the pop starts over.
+    caller writes the oracle's answer there and calls again, and the pop starts over (a
+    scan of cheaper parents from the entry that asked, ``heap.counters[2:5]``).
     """
     keys, nodes, counters = heap
     # The fields once, outside the loop (each read of a field costs a refcount pair).
@@ -584,10 +598,17 @@ def lazy_astar_run(
                 # The closed nodes not yet scanned for v, cheaper than its best so far,
                 # tested cheapest first until one is free.
                 pool, costs = _cheaper_closed(points, state, v, u, n_closed)
-                hit, ask = _first_free_parent(points, v, pool, special, arrays)
+                # A scan that paused to ask goes on where it stopped: nothing it read has
+                # changed since (the same pool; the entries before gave the same answers).
+                begin, last = (counters[3], counters[4]) if counters[2] == v else (0, -1)
+                hit, ask, at, last = _first_free_parent(
+                    points, v, pool, special, arrays, begin, last
+                )
                 if ask >= 0:
+                    counters[2], counters[3], counters[4] = v, at, last
                     _pause(counters, n_closed, size)
                     return SEARCH_ASK, v, ask
+                counters[2] = -1
                 size = _heap_pop(keys, nodes, size)
                 scanned[v] = n_closed
                 if _reparent(state, v, pool, costs, hit):
