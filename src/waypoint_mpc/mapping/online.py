@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.mapping.frontier import Frontier, measure_frontier, stopping_distance
 from waypoint_mpc.mapping.occupancy import VoxelMap
+from waypoint_mpc.mapping.pointing import Gimbal, SensorMount, SensorPointing
 from waypoint_mpc.mapping.range_sensors import RangeSensor, RangeSensorModel, Scan
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 from waypoint_mpc.world.raycast import RayCaster
@@ -157,6 +158,8 @@ class OnlineMapper:
         angular_step_deg: the map's scan has at most one beam per this angle on each axis
             (:meth:`RangeSensorModel.thinned`); 0: every beam of the sensor.
         replanner: replans the route when the map changes near it; None: never.
+        mount: how the sensor is pointed (:mod:`~waypoint_mpc.mapping.pointing`); None:
+            level, yawed to the horizontal velocity.
     """
 
     def __init__(
@@ -172,6 +175,7 @@ class OnlineMapper:
         scan_rate_hz: float | None = None,
         angular_step_deg: float = 0.0,
         replanner: Replanner | None = None,
+        mount: SensorMount | None = None,
     ) -> None:
         self.known = known
         scanned = model.thinned(angular_step_deg) if angular_step_deg > 0 else model
@@ -184,7 +188,7 @@ class OnlineMapper:
         self.period = 1.0 / self.rate_hz
         self.replanner = replanner
         self._next_scan = 0.0
-        self._yaw = 0.0
+        self.gimbal = Gimbal(mount if mount is not None else SensorMount(SensorPointing.LEVEL))
         self.scans = 0
         self.rays = 0
         self.hits = 0
@@ -217,11 +221,13 @@ class OnlineMapper:
         if t + 1e-9 < self._next_scan:
             return
         self._next_scan += self.period * max(1, math.floor((t - self._next_scan) / self.period) + 1)
-        if float(np.hypot(velocity[0], velocity[1])) > 0.1:  # look where it goes
-            self._yaw = math.atan2(float(velocity[1]), float(velocity[0]))
-        started = time.perf_counter()
         p = np.asarray(position, dtype=float)
-        scan = self.sensor.scan(p, self._yaw)
+        self.gimbal.steer(t, velocity, self._target(controller) - p)  # look where it goes
+        started = time.perf_counter()
+        if self.gimbal.level:
+            scan = self.sensor.scan(p, self.gimbal.yaw)
+        else:
+            scan = self.sensor.scan_pointed(p, self.gimbal.rotation())
         sensed = time.perf_counter()
         grew = self.map.integrate(
             scan.origin,
@@ -314,9 +320,8 @@ class OnlineMapper:
         direction to the waypoint flown to; True when the frontier wall appeared, went, or
         moved by more than a voxel."""
         mission = controller.mission
-        target = mission.waypoints[min(controller.progress.target, len(mission.waypoints) - 1)]
         directions = []
-        gap = np.asarray(target, dtype=float) - p
+        gap = self._target(controller) - p
         if float(np.linalg.norm(gap)) > 1e-6:
             directions.append(gap / float(np.linalg.norm(gap)))
         speed = float(np.linalg.norm(velocity))
@@ -344,6 +349,12 @@ class OnlineMapper:
         self._frontiers = walls
         self.frontier_updates += 1
         return True
+
+    @staticmethod
+    def _target(controller: GuidanceController) -> FloatArray:
+        """[m] (3,) the waypoint flown to (the last once every one is reached)."""
+        waypoints = controller.mission.waypoints
+        return np.asarray(waypoints[min(controller.progress.target, len(waypoints) - 1)], float)
 
     def finish(self, t: float) -> None:
         """Close the braking-for-the-unknown interval still open at the end of the flight."""

@@ -2,12 +2,12 @@
 world (docs/unknown.md §1).
 
 A sensor is a set of unit beam directions in its own frame (x forward, y left, z up), a
-range window ``[min_range_m, max_range_m]``, a scan rate and a range noise. It is mounted
-level on the vehicle (a stabilised mount: roll and pitch do not tilt it), yawed to the
-direction of horizontal flight (the vehicle looks where it goes; at rest, along +x). A
+range window ``[min_range_m, max_range_m]``, a scan rate and a range noise. A
 beam's return is the exact first contact with a true obstacle
 (:mod:`waypoint_mpc.world.raycast`) plus seeded Gaussian noise; a contact nearer than
-``min_range_m`` or farther than ``max_range_m`` gives no return.
+``min_range_m`` or farther than ``max_range_m`` gives no return. How it is mounted (level
+and yawed to the horizontal velocity, or on a gimbal pointed along the path) is
+:mod:`waypoint_mpc.mapping.pointing`.
 
 The presets carry the manufacturers' published figures (docs/unknown.md §1 names each
 datasheet): ``velodyne-vlp16`` and ``realsense-d435``.
@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.compilation import compiled
 from waypoint_mpc.errors import ConfigError
+from waypoint_mpc.mapping.pointing import point_beams
 from waypoint_mpc.world.raycast import RayCaster
 
 FloatArray = NDArray[np.float64]
@@ -267,11 +268,22 @@ class RangeSensor:
         self._rng = np.random.default_rng(seed)
 
     def scan(self, origin: FloatArray, yaw: float) -> Scan:
-        """Cast every beam from ``origin`` (3,) with the sensor yawed by ``yaw`` [rad]."""
+        """Cast every beam from ``origin`` (3,) with the sensor level, yawed by ``yaw`` [rad]
+        (the ``level`` mount)."""
+        world = np.empty_like(self._local)
+        yaw_beams(self._local, yaw, world)
+        return self._cast(origin, world)
+
+    def scan_pointed(self, origin: FloatArray, rotation: FloatArray) -> Scan:
+        """Cast every beam from ``origin`` (3,) with the sensor turned by ``rotation`` (3, 3),
+        sensor frame to ground (a gimbal, :mod:`waypoint_mpc.mapping.pointing`)."""
+        world = np.empty_like(self._local)
+        point_beams(self._local, np.ascontiguousarray(rotation, dtype=float), world)
+        return self._cast(origin, world)
+
+    def _cast(self, origin: FloatArray, world: FloatArray) -> Scan:
+        """The scan along the ground-frame beams ``world``: exact contacts, then noise."""
         m = self.model
-        local = self._local
-        world = np.empty_like(local)
-        yaw_beams(local, yaw, world)
         exact, _ = self.caster.cast(origin, world, m.max_range_m)
         ranges = np.empty_like(exact)
         free_to = np.empty_like(exact)

@@ -23,6 +23,12 @@ from waypoint_mpc.mapping.online import (
     MapMode,
     UnknownSpace,
 )
+from waypoint_mpc.mapping.pointing import (
+    DEFAULT_PITCH_LIMIT_DEG,
+    DEFAULT_SLEW_RATE_DEG_S,
+    SensorMount,
+    SensorPointing,
+)
 from waypoint_mpc.mapping.range_sensors import (
     RangePreset,
     RangeSensorKind,
@@ -66,14 +72,25 @@ class RangeSensorSpec(StrictModel):
     """Range noise, standard deviation [m]."""
     range_noise_fraction: _Range | None = None
     """Range noise proportional to the range (a stereo camera's), standard deviation."""
+    pointing: SensorPointing = SensorPointing.ALONG_PATH
+    """How the sensor is mounted: along_path (a yaw-and-pitch gimbal turns the pattern's
+    centre toward the direction of flight) or level (level, yawed to the horizontal
+    velocity; legs steeper than the vertical field of view fly into unseen space)."""
+    gimbal_pitch_limit_deg: _Angle = DEFAULT_PITCH_LIMIT_DEG
+    """along_path: the gimbal's pitch range, +- this [deg], in (0, 90]."""
+    gimbal_slew_rate_deg_s: _Range = DEFAULT_SLEW_RATE_DEG_S
+    """along_path: each gimbal axis's fastest turn [deg/s], > 0."""
 
+
+_MOUNT = ("pointing", "gimbal_pitch_limit_deg", "gimbal_slew_rate_deg_s")
+"""The mount's fields: :func:`build_sensor_mount`, not the beam pattern."""
 
 _FULL = ("columns", "rows", "horizontal_fov_deg", "vertical_fov_deg", "max_range_m", "rate_hz")
 
 
 def build_range_model(spec: RangeSensorSpec) -> RangeSensorModel:
     """The sensor ``spec`` describes, or ConfigError naming the field (``sensors.range.*``)."""
-    given = spec.model_dump(exclude_none=True, exclude={"preset"})
+    given = spec.model_dump(exclude_none=True, exclude={"preset", *_MOUNT})
     if spec.preset is not None:
         return dataclasses.replace(preset_model(spec.preset), **given)
     missing = [name for name in ("kind", *_FULL) if name not in given]
@@ -87,6 +104,11 @@ def build_range_model(spec: RangeSensorSpec) -> RangeSensorModel:
         )
     given.setdefault("min_range_m", 0.0)
     return RangeSensorModel(**given)
+
+
+def build_sensor_mount(spec: RangeSensorSpec) -> SensorMount:
+    """How the sensor ``spec`` describes is mounted, or ConfigError naming the field."""
+    return SensorMount(spec.pointing, spec.gimbal_pitch_limit_deg, spec.gimbal_slew_rate_deg_s)
 
 
 class MapSpec(StrictModel):

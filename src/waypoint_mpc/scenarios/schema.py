@@ -50,7 +50,7 @@ from waypoint_mpc.scenarios.fleet_section import (
     FleetSpec,
     FleetVehicleSpec,
 )
-from waypoint_mpc.scenarios.map_section import MapSpec, build_range_model
+from waypoint_mpc.scenarios.map_section import MapSpec, build_range_model, build_sensor_mount
 from waypoint_mpc.scenarios.moving_section import (
     MAX_MOVING_OBSTACLES,
     MovingObstacleSpec,
@@ -652,6 +652,7 @@ class Scenario(StrictModel):
             )
         rng = self.sensors.range
         model = build_range_model(rng) if rng is not None else None
+        mount = build_sensor_mount(rng) if rng is not None else None
         if not self.mapped:
             return None
         assert m is not None
@@ -681,6 +682,7 @@ class Scenario(StrictModel):
             sensor_name=rng.preset.value if rng.preset is not None else "custom",
             scan_rate_hz=m.scan_rate_hz,
             angular_step_deg=m.angular_step_deg,
+            mount=mount,
         )
 
     def to_yaml(self) -> str:

@@ -16,11 +16,20 @@ repeats: 1
 run_name: "{part}-{plant}-{map.mode}"
 parts:
   - name: random
-    description: random worlds, the map known or unknown
+    description: random worlds, the map known
     worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
     repeats: 20
     run_name: "{part}-{plant}-{map.mode}-r{repeat}"
-    grid: {plant: [point-mass, quadrotor], map.mode: [known, unknown]}
+    grid: {plant: [point-mass, quadrotor], map.mode: [known]}
+  # The unknown map's cells, 50 repeats (issue 22's 98 % goal: one failure in 50 is 98 %).
+  # The seeds are paired by repeat, so repeat r is the same world as in the known cells,
+  # and the run names are those of the earlier 20-repeat cells.
+  - name: random-unknown
+    description: random worlds, the map unknown
+    worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
+    repeats: 50
+    run_name: "random-{plant}-{map.mode}-r{repeat}"
+    grid: {plant: [point-mass, quadrotor], map.mode: [unknown]}
   - name: random-partial
     description: random worlds, a map missing 10 % of the obstacles and 10 % moved 2 m
     worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
