@@ -2,8 +2,9 @@
 # plants with the map known, partial (10 % of the obstacles missing, 10 % moved 2 m) and
 # unknown; the structured worlds of unknown/ (a forest, walls with a door and a window, a
 # maze, a facade with a scaffold) the same way; and the 1,000-building city (unknown/city,
-# seed 1) on the point mass. Every flight carries the VLP-16 (the map's scan at its defaults:
-# 2 Hz, one beam per 2 deg) and the default map settings (0.5 m voxels, unknown space free,
+# seed 1) on the point mass. Every flight carries the VLP-16 on its default mount (pointed
+# along the path, docs/unknown.md §1; the map's scan at its defaults: 2 Hz, one beam per
+# 2 deg) and the default map settings (0.5 m voxels, unknown space free,
 # replanning on). The verdict is judged against the true world.
 name: unknown
 description: >-
