@@ -2,8 +2,9 @@
 # plants with the map known, partial (10 % of the obstacles missing, 10 % moved 2 m) and
 # unknown; the structured worlds of unknown/ (a forest, walls with a door and a window, a
 # maze, a facade with a scaffold) the same way; and the 1,000-building city (unknown/city,
-# seed 1) on the point mass. Every flight carries the VLP-16 (the map's scan at its defaults:
-# 2 Hz, one beam per 2 deg) and the default map settings (0.5 m voxels, unknown space free,
+# seed 1) on the point mass. Every flight carries the VLP-16 on its default mount (pointed
+# along the path, docs/unknown.md §1; the map's scan at its defaults: 2 Hz, one beam per
+# 2 deg) and the default map settings (0.5 m voxels, unknown space free,
 # replanning on). The verdict is judged against the true world.
 name: unknown
 description: >-
@@ -16,11 +17,20 @@ repeats: 1
 run_name: "{part}-{plant}-{map.mode}"
 parts:
   - name: random
-    description: random worlds, the map known or unknown
+    description: random worlds, the map known
     worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
     repeats: 20
     run_name: "{part}-{plant}-{map.mode}-r{repeat}"
-    grid: {plant: [point-mass, quadrotor], map.mode: [known, unknown]}
+    grid: {plant: [point-mass, quadrotor], map.mode: [known]}
+  # The unknown map's cells, 50 repeats (issue 22's 98 % goal: one failure in 50 is 98 %).
+  # The seeds are paired by repeat, so repeat r is the same world as in the known cells,
+  # and the run names are those of the earlier 20-repeat cells.
+  - name: random-unknown
+    description: random worlds, the map unknown
+    worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
+    repeats: 50
+    run_name: "random-{plant}-{map.mode}-r{repeat}"
+    grid: {plant: [point-mass, quadrotor], map.mode: [unknown]}
   - name: random-partial
     description: random worlds, a map missing 10 % of the obstacles and 10 % moved 2 m
     worlds: {n_obstacles: [3, 8], size: [40, 40, 20], leg_class: crossing}
