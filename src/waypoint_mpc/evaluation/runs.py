@@ -164,6 +164,7 @@ def _replanner(
         scenario_clearance(scenario),
         mapper.map.resolution,
         scenario.map.replan_interval_s,
+        scenario.map.stall_trigger(),
     )
     mapper.replanner = replanner
     return replanner

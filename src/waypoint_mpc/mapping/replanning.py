@@ -18,8 +18,19 @@ there, and the planner's search round it is slow. The controller flies on along 
 route (``GuidanceController.replace_mission``): the rows already flown stay, the route from
 its target on is the new one.
 
-Each replan is recorded (time, planner's wall time, via-points, outcome) for
-``summary.json``'s ``map.replans``.
+**The stall trigger** (``map.stall_replan``, :mod:`~waypoint_mpc.mapping.stall_trigger`):
+when the vehicle has got no nearer the waypoint it flies to for a while, the route left is
+replanned on the current map although no change came near it. If the planner returns the
+route already flown (its straight legs keep the clearance: the controller, not the route,
+is stuck), it is replanned once more with the clearance grown by the vehicle's stop from the
+mission's speed (braking at its authority towards the target after one controller period)
+and one voxel: the route then stands off the obstacle that holds the vehicle by more than
+the controller needs to turn round it (docs/method.md §14.1). A route that is still the same,
+or no route, keeps the route flown, and the watch starts afresh.
+
+Each replan is recorded (time, trigger ``map-change`` or ``stall``, planner's wall time,
+via-points, outcome, and for a stall the clearance planned with) for ``summary.json``'s
+``map.replans``.
 """
 
 from __future__ import annotations
@@ -34,8 +45,11 @@ from numpy.typing import NDArray
 
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.guidance.mission import Mission
+from waypoint_mpc.mapping.frontier import stopping_distance
+from waypoint_mpc.mapping.stall_trigger import ProgressWatch, StallTrigger
 from waypoint_mpc.planning import plan_route
 from waypoint_mpc.planning.errors import NoRouteError
+from waypoint_mpc.planning.planner import Route
 from waypoint_mpc.world.environment import EnvironmentBox
 from waypoint_mpc.world.obstacle_set import ObstacleSet
 
@@ -73,6 +87,7 @@ class RouteReplanner:
         clearance: the planner's clearance [m].
         resolution: the map's voxel edge [m] ("near" is within clearance plus one voxel).
         interval_s: at most one replan this often [s].
+        stall: the stall trigger's settings; None: replan on map changes only.
     """
 
     def __init__(
@@ -83,6 +98,7 @@ class RouteReplanner:
         clearance: float,
         resolution: float,
         interval_s: float = DEFAULT_REPLAN_INTERVAL_S,
+        stall: StallTrigger | None = None,
     ) -> None:
         self.user_waypoints = np.asarray(user_waypoints, dtype=float)
         self.user_index = np.asarray(user_index, dtype=np.int64).copy()
@@ -90,6 +106,8 @@ class RouteReplanner:
         self.clearance = float(clearance)
         self.near_m = self.clearance + float(resolution)
         self.interval_s = float(interval_s)
+        self.resolution = float(resolution)
+        self._watch = ProgressWatch(stall) if stall is not None else None
         self.replanning_s = 0.0
         self._pending: list[FloatArray] = []
         self._last = -np.inf
@@ -111,13 +129,20 @@ class RouteReplanner:
         on. True when the route changed."""
         if changed.shape[0]:
             self._pending.append(changed)
+        progress, mission = controller.progress, controller.mission
+        p = np.asarray(position, dtype=float)
+        if self._watch is not None and not progress.finished:
+            row = progress.target
+            stalled_s = self._watch.stalled_for(t, row, mission.waypoints[row], p)
+            if stalled_s > 0.0:
+                self._watch.restart(t)
+                self._last = t
+                return self._replan_stalled(t, p, obstacles, controller, stalled_s)
         if not self._pending or t - self._last < self.interval_s * 2.0**self._failures:
             return False
-        progress, mission = controller.progress, controller.mission
         if progress.finished:
             self._pending.clear()
             return False
-        p = np.asarray(position, dtype=float)
         route_left = np.vstack([p[None, :], mission.waypoints[progress.target :]])
         nearest = float(polyline_distances(np.vstack(self._pending), route_left).min())
         self._pending.clear()
@@ -135,20 +160,12 @@ class RouteReplanner:
         nearest: float,
     ) -> bool:
         started = time.perf_counter()
-        mission, target = controller.mission, controller.progress.target
+        target = controller.progress.target
         remaining = np.flatnonzero(self.user_index >= target)
         goals = self.user_waypoints[remaining]
         known = obstacles()
-        record: dict[str, Any] = {"t_s": t, "nearest_change_m": nearest}
-        if _within(known, goals, self.clearance):
-            # A user waypoint within the clearance of the map (an inspection point above a
-            # roof the map over-covers): no route keeps the clearance there, and the
-            # planner's search round it is slow; the controller flies on as it is.
-            if target not in self._skipped:
-                self._skipped.add(target)
-                record.update(outcome="kept", reason="a user waypoint within the clearance")
-                record["planning_time_s"] = time.perf_counter() - started
-                self._records.append(record)
+        record: dict[str, Any] = {"t_s": t, "trigger": "map-change", "nearest_change_m": nearest}
+        if self._waypoint_within_clearance(known, goals, target, record, started):
             return False
         try:
             route = plan_route(
@@ -162,12 +179,101 @@ class RouteReplanner:
             record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
             self._failures = min(self._failures + 1, MAX_BACKOFF_DOUBLINGS)
         else:
-            waypoints = np.vstack([mission.waypoints[:target], np.asarray(route.waypoints)[1:]])
-            rows = target - 1 + np.asarray(route.user_index[1:], dtype=np.int64)
-            self.user_index = np.concatenate([self.user_index[: remaining[0]], rows])
-            controller.replace_mission(Mission(waypoints, mission.speed, mission.detection_radius))
-            record.update(outcome="replanned", via_points=int(route.via_points.shape[0]))
-            self._failures = 0
+            self._fly(route, controller, remaining, record)
+        return self._close(record, started)
+
+    def _waypoint_within_clearance(
+        self,
+        known: ObstacleSet,
+        goals: FloatArray,
+        target: int,
+        record: dict[str, Any],
+        started: float,
+    ) -> bool:
+        """Whether a user waypoint still to reach lies within the clearance of the map (the
+        first time for a target, recorded as ``kept``)."""
+        if _within(known, goals, self.clearance):
+            # A user waypoint within the clearance of the map (an inspection point above a
+            # roof the map over-covers): no route keeps the clearance there, and the
+            # planner's search round it is slow; the controller flies on as it is.
+            if target not in self._skipped:
+                self._skipped.add(target)
+                record.update(outcome="kept", reason="a user waypoint within the clearance")
+                record["planning_time_s"] = time.perf_counter() - started
+                self._records.append(record)
+            return True
+        return False
+
+    def _replan_stalled(
+        self,
+        t: float,
+        p: FloatArray,
+        obstacles: Callable[[], ObstacleSet],
+        controller: GuidanceController,
+        stalled_s: float,
+    ) -> bool:
+        """The stall trigger's replan (module docstring): the route left at the planner's
+        clearance, and where that is the route flown, at the clearance grown by the stop."""
+        started = time.perf_counter()
+        mission, target = controller.mission, controller.progress.target
+        remaining = np.flatnonzero(self.user_index >= target)
+        goals = self.user_waypoints[remaining]
+        known = obstacles()
+        record: dict[str, Any] = {"t_s": t, "trigger": "stall", "stalled_s": stalled_s}
+        if self._waypoint_within_clearance(known, goals, target, record, started):
+            return False
+        route_left = mission.waypoints[target:]
+        record.update(outcome="kept", reason="the planner returned the route flown")
+        for clearance in (self.clearance, self.clearance + self._stall_margin(p, controller)):
+            try:
+                route = plan_route(
+                    np.vstack([p[None, :], goals]),
+                    known,
+                    self.environment,
+                    clearance,
+                    corridors=False,
+                )
+            except NoRouteError as exc:
+                record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
+                break
+            planned = np.asarray(route.waypoints)[1:]
+            if planned.shape != route_left.shape or not np.allclose(planned, route_left):
+                record.pop("reason")
+                record["clearance_m"] = clearance
+                self._fly(route, controller, remaining, record)
+                break
+        return self._close(record, started)
+
+    def _stall_margin(self, p: FloatArray, controller: GuidanceController) -> float:
+        """[m] what a stall adds to the clearance: the stop from the mission's speed at the
+        braking authority against the direction to the target, after one controller period,
+        and one voxel (docs/method.md §14.1)."""
+        mission = controller.mission
+        gap = mission.waypoints[controller.progress.target] - p
+        norm = float(np.linalg.norm(gap))
+        direction = gap / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
+        deceleration = controller.braking_box.authority(-direction)
+        stop = stopping_distance(mission.speed, deceleration, controller.config.period)
+        return stop + self.resolution
+
+    def _fly(
+        self,
+        route: Route,
+        controller: GuidanceController,
+        remaining: IntArray,
+        record: dict[str, Any],
+    ) -> None:
+        """Hand the controller ``route`` (from the vehicle's position) as the route left."""
+        mission, target = controller.mission, controller.progress.target
+        waypoints = np.vstack([mission.waypoints[:target], np.asarray(route.waypoints)[1:]])
+        rows = target - 1 + np.asarray(route.user_index[1:], dtype=np.int64)
+        self.user_index = np.concatenate([self.user_index[: remaining[0]], rows])
+        controller.replace_mission(Mission(waypoints, mission.speed, mission.detection_radius))
+        record.update(outcome="replanned", via_points=int(route.via_points.shape[0]))
+        self._failures = 0
+
+    def _close(self, record: dict[str, Any], started: float) -> bool:
+        """Record a replan tried; True when the route changed."""
         elapsed = time.perf_counter() - started
         self.replanning_s += elapsed
         record["planning_time_s"] = elapsed

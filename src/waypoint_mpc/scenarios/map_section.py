@@ -36,6 +36,11 @@ from waypoint_mpc.mapping.range_sensors import (
     preset_model,
 )
 from waypoint_mpc.mapping.replanning import DEFAULT_REPLAN_INTERVAL_S
+from waypoint_mpc.mapping.stall_trigger import (
+    DEFAULT_STALL_AFTER_S,
+    DEFAULT_STALL_PROGRESS_M,
+    StallTrigger,
+)
 from waypoint_mpc.scenarios.field_types import StrictModel, number_range
 from waypoint_mpc.scenarios.obstacle_specs import ObstacleSpec
 
@@ -142,6 +147,19 @@ class MapSpec(StrictModel):
     """Replan the route with the planner when the map changes near it (docs/unknown.md §4)."""
     replan_interval_s: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_REPLAN_INTERVAL_S
     """At most one replan this often [s]."""
+    stall_replan: bool = True
+    """With replan: also replan when the vehicle has got no nearer the waypoint it flies to
+    for stall_after_s (docs/unknown.md §4, the stall trigger)."""
+    stall_after_s: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_STALL_AFTER_S
+    """The time without progress that makes a stall [s]."""
+    stall_progress_m: Annotated[float, number_range(gt=0.0, le=1e4)] = DEFAULT_STALL_PROGRESS_M
+    """Less than this nearer the target in stall_after_s is no progress [m]."""
     angular_step_deg: Annotated[float, number_range(ge=0.0, le=90.0)] = DEFAULT_ANGULAR_STEP_DEG
     """The map's scan has at most one beam per this angle on each axis [deg] (the sensor's
     pattern resampled over the same fields of view); 0: every beam of the sensor."""
+
+    def stall_trigger(self) -> StallTrigger | None:
+        """The stall trigger's settings, or None with ``stall_replan: false``."""
+        if not self.stall_replan:
+            return None
+        return StallTrigger(self.stall_after_s, self.stall_progress_m)
