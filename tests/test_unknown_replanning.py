@@ -58,6 +58,8 @@ def test_an_unseen_wall_across_the_leg_is_flown_round(tmp_path: Path, replan: bo
     times = [r["t_s"] for r in replans]
     assert all(b - a >= 1.0 - 1e-9 for a, b in itertools.pairwise(times))  # the rate limit
     assert all(r["planning_time_s"] > 0 for r in replans)
+    # A flight that goes its way never stalls: every replan is the map's (docs/unknown.md §4).
+    assert all(r["trigger"] == "map-change" for r in replans)
     # The route flown went round the wall's end (|y| beyond 7 m) while crossing x = 10.5.
     p = outcome.result.path_positions
     crossing = np.abs(p[:, 0] - 10.5) < 0.5
