@@ -168,19 +168,20 @@ class RouteReplanner:
         if self._waypoint_within_clearance(known, goals, target, record, started):
             return False
         try:
-            route = plan_route(
-                np.vstack([p[None, :], goals]),
-                known,
-                self.environment,
-                self.clearance,
-                corridors=False,
-            )
+            route = self._plan(p, goals, known, self.clearance)
         except NoRouteError as exc:
             record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
             self._failures = min(self._failures + 1, MAX_BACKOFF_DOUBLINGS)
         else:
             self._fly(route, controller, remaining, record)
         return self._close(record, started)
+
+    def _plan(
+        self, p: FloatArray, goals: FloatArray, known: ObstacleSet, clearance: float
+    ) -> Route:
+        """The route from ``p`` through ``goals`` on ``known`` keeping ``clearance`` [m]."""
+        start_and_goals = np.vstack([p[None, :], goals])
+        return plan_route(start_and_goals, known, self.environment, clearance, corridors=False)
 
     def _waypoint_within_clearance(
         self,
@@ -226,13 +227,7 @@ class RouteReplanner:
         record.update(outcome="kept", reason="the planner returned the route flown")
         for clearance in (self.clearance, self.clearance + self._stall_margin(p, controller)):
             try:
-                route = plan_route(
-                    np.vstack([p[None, :], goals]),
-                    known,
-                    self.environment,
-                    clearance,
-                    corridors=False,
-                )
+                route = self._plan(p, goals, known, clearance)
             except NoRouteError as exc:
                 record.update(outcome="no-route", reason=f"{exc.item}: {exc.reason}")
                 break
