@@ -193,6 +193,9 @@ class SimulationResult:
     sensed_points: FloatArray | None = None
     """A mapped flight (docs/unknown.md): the range sensor's returns [m] (thinned, (m, 3));
     ``None`` otherwise."""
+    sensed_times: FloatArray | None = None
+    """A mapped flight: the time [s] of the scan that sensed each of ``sensed_points`` (m,)
+    (row for row); ``None`` otherwise."""
     mapped_voxels: FloatArray | None = None
     """A mapped flight: the map's occupied voxels as they grew, ``[x, y, z, t]`` (m, 4):
     each voxel's centre [m] and the time it became occupied [s] (thinned); ``None``

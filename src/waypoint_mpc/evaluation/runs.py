@@ -130,8 +130,12 @@ def run_scenario(scenario: Scenario, plan: FlightPlan | None = None) -> RunOutco
             )
         summary = summarize_flight(scenario, flown, controller, result, obstacles)
         summary = dataclasses.replace(summary, map=_map_report(mapper, result, wall))
+        returns = mapper.returns_over_time()  # [x, y, z, t]: one thinning for both
         result = dataclasses.replace(
-            result, sensed_points=mapper.points(), mapped_voxels=mapper.voxels_over_time()
+            result,
+            sensed_points=returns[:, :3],
+            sensed_times=returns[:, 3],
+            mapped_voxels=mapper.voxels_over_time(),
         )
     return RunOutcome(
         scenario=scenario,

@@ -34,6 +34,32 @@ FloatArray = NDArray[np.float64]
 MAX_LOGGED_POINTS = 20_000
 """The returns kept for the report's picture: every scan's, thinned evenly to this many."""
 
+LOGGED_POINTS_PER_SCAN = 500
+"""The returns kept for the report's picture from each scan (evenly thinned)."""
+
+
+class ReturnsLog:
+    """The range returns kept for the report (docs/unknown.md §5): each scan's thinned
+    evenly to :data:`LOGGED_POINTS_PER_SCAN`, each with its scan's time, and the flight's
+    thinned evenly to :data:`MAX_LOGGED_POINTS`; a return's time is a column of its row, so
+    both thinnings keep the times with their points."""
+
+    def __init__(self) -> None:
+        self._scans: list[FloatArray] = []
+
+    def add(self, t: float, points: FloatArray) -> None:
+        """A scan at time ``t`` [s] and its returns [m] (n, 3)."""
+        if points.shape[0]:
+            kept = points[:: max(1, math.ceil(points.shape[0] / LOGGED_POINTS_PER_SCAN))]
+            self._scans.append(np.hstack([kept, np.full((kept.shape[0], 1), t)]))
+
+    def rows(self) -> FloatArray:
+        """The kept returns as ``[x, y, z, t]`` (m, 4), in the order sensed."""
+        if not self._scans:
+            return np.zeros((0, 4))
+        every = np.vstack(self._scans)
+        return np.asarray(every[:: max(1, math.ceil(every.shape[0] / MAX_LOGGED_POINTS))])
+
 
 class MapMode(enum.Enum):
     """What the vehicle knows before take-off (docs/unknown.md §4)."""
@@ -66,9 +92,6 @@ MAX_LOGGED_VOXELS = 20_000
 
 MIN_FREE_TRACE_M = 4.0
 """[m] the shortest free-space trace (:meth:`OnlineMapper.free_trace_range`)."""
-
-LOGGED_POINTS_PER_SCAN = 500
-"""The returns kept for the report's picture from each scan (evenly thinned)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -202,7 +225,7 @@ class OnlineMapper:
         self.frontier_updates = 0
         self._frontiers: list[Frontier] = []
         self._limited_since: float | None = None
-        self._points: list[FloatArray] = []
+        self._returns = ReturnsLog()
         self._boxes = ObstacleSet.empty()
         self._pending: list[FloatArray] = []
         self._grown: list[FloatArray] = []
@@ -242,7 +265,7 @@ class OnlineMapper:
         mapped = time.perf_counter()
         self.sensing_s += sensed - started
         self.mapping_s += mapped - sensed
-        self._log(scan)
+        self._log(t, scan)
         changed = self.map.last_changed if grew else np.zeros((0, 3))
         if grew:
             self._pending.append(changed)
@@ -367,22 +390,17 @@ class OnlineMapper:
             self.braking_for_unknown_s += t - self._limited_since
             self._limited_since = None
 
-    def _log(self, scan: Scan) -> None:
+    def _log(self, t: float, scan: Scan) -> None:
         self.scans += 1
         self.rays += scan.ranges.shape[0]
         points = scan.points
         self.hits += points.shape[0]
-        if points.shape[0]:
-            stride = max(1, math.ceil(points.shape[0] / LOGGED_POINTS_PER_SCAN))
-            self._points.append(points[::stride])
+        self._returns.add(t, points)
 
-    def points(self) -> FloatArray:
-        """Every return of the flight [m], thinned evenly to :data:`MAX_LOGGED_POINTS`."""
-        if not self._points:
-            return np.zeros((0, 3))
-        every = np.vstack(self._points)
-        stride = max(1, math.ceil(every.shape[0] / MAX_LOGGED_POINTS))
-        return np.asarray(every[::stride])
+    def returns_over_time(self) -> FloatArray:
+        """The flight's returns as sensed, ``[x, y, z, t]`` (m, 4): the point [m] and its
+        scan's time [s], thinned (:class:`ReturnsLog`)."""
+        return self._returns.rows()
 
     def voxels_over_time(self) -> FloatArray:
         """The occupied voxels as they grew, ``[x, y, z, t]`` (m, 4): centre [m] and the time

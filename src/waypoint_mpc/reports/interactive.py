@@ -49,7 +49,8 @@ CAMERA_EYE = (-1.05, -1.5, 0.85)
 box; :func:`camera_eye` turns it about the vertical when obstacles would hide the path."""
 
 MapFrames = tuple[list[int], Callable[[int], list[Any]]]
-"""A mapped run's map traces and, for each frame (by its index), their data."""
+"""A mapped run's traces on the slider (map, range returns) and, for each frame (by its
+index), their data."""
 
 _OBSTACLE_COLOUR = "#9aa5b1"
 _EDGE_COLOUR = "#37474f"
@@ -483,47 +484,31 @@ def _add_estimate(fig: Any, go: Any, times: FloatArray, e: EstimationLog) -> Non
 MAX_SENSED_POINTS = 5000
 """A mapped run's page draws at most this many range returns (thinned evenly)."""
 
-
-def _add_sensed_points(fig: Any, go: Any, points: FloatArray) -> None:
-    """A mapped run's range returns (docs/unknown.md §5) as small dots in the 3-D scene."""
-    shown = points[:: max(1, -(-len(points) // MAX_SENSED_POINTS))]
-    fig.add_trace(
-        go.Scatter3d(
-            x=shown[:, 0],
-            y=shown[:, 1],
-            z=shown[:, 2],
-            mode="markers",
-            marker={"size": 1.5, "color": "#d62728", "opacity": 0.6},
-            name="range returns",
-            hovertemplate="return (%{x:.2f}, %{y:.2f}, %{z:.2f}) m<extra></extra>",
-        ),
-        row=1,
-        col=1,
-    )
-
-
 MAX_MAP_VOXELS = 5000
 """A mapped run's page draws at most this many of the map's voxels (thinned evenly)."""
 
 MAP_BUCKETS = 24
-"""The map's voxels are drawn as at most this many traces of about equal size (time
-buckets), shown or hidden by the slider's frames; the voxels of the frame's own bucket that
-are mapped by its time travel in the frame (one trace): each frame carries a flag per
-bucket and at most one bucket's voxels, not the whole map."""
+"""A mapped run's map voxels, and apart from them its range returns, are each drawn as at
+most this many traces of about equal size (time buckets), shown or hidden by the slider's
+frames; the rows of the frame's own bucket sensed or mapped by its time travel in the frame
+(one trace): each frame carries a flag per bucket and at most one bucket's rows, not the
+whole map or every return per frame."""
 
 _MAP_NAME = "map (occupied voxels, by time mapped)"
+_RETURNS_NAME = "range returns"
 
 
 @dataclass(frozen=True, slots=True)
 class MapOnSlider:
-    """The map over time on the slider (docs/unknown.md §5).
+    """Rows drawn over time on the slider (docs/unknown.md §5): the map's voxels, or the
+    range returns.
 
     Attributes:
-        shown: the voxels drawn, ``[x, y, z, t]`` (m, 4), in time order.
-        first_frame: for each voxel of ``shown``, the first frame whose time is not before
-            the time it was mapped (``len(frame_times)`` for one mapped after the last).
+        shown: the rows drawn, ``[x, y, z, t]`` (m, 4), in time order.
+        first_frame: for each row of ``shown``, the first frame whose time is not before
+            the row's time (``len(frame_times)`` for one after the last).
         bucket_ends: the last frame of each bucket (increasing); bucket ``b`` holds the
-            voxels whose first frame lies in ``(bucket_ends[b-1], bucket_ends[b]]``.
+            rows whose first frame lies in ``(bucket_ends[b-1], bucket_ends[b]]``.
         last_frame: the index of the last frame.
     """
 
@@ -538,25 +523,29 @@ class MapOnSlider:
         return int(np.searchsorted(self.bucket_ends, frame, side="right"))
 
     def bucket_voxels(self, bucket: int) -> NDArray[np.bool_]:
-        """Which voxels of ``shown`` lie in ``bucket``."""
+        """Which rows of ``shown`` lie in ``bucket``."""
         lo = self.bucket_ends[bucket - 1] if bucket > 0 else -1
         return (self.first_frame > lo) & (self.first_frame <= self.bucket_ends[bucket])
 
     def known_at(self, frame: int) -> NDArray[np.bool_]:
-        """Which voxels of ``shown`` are mapped by ``frame``'s time."""
+        """Which rows of ``shown`` are sensed or mapped by ``frame``'s time."""
         return self.first_frame <= frame
 
 
 def map_on_slider(
-    voxels: FloatArray, frame_times: FloatArray, buckets: int = MAP_BUCKETS
+    rows: FloatArray,
+    frame_times: FloatArray,
+    buckets: int = MAP_BUCKETS,
+    max_shown: int = MAX_MAP_VOXELS,
 ) -> MapOnSlider:
-    """Split the (thinned) voxels into time buckets of about equal size whose ends are
-    frames, so that a frame shows exactly the voxels mapped by its time: the buckets ending
-    before it whole, and of its own bucket those mapped by then."""
-    order = np.argsort(voxels[:, 3], kind="stable")
-    by_time = voxels[order]
-    shown = by_time[:: max(1, -(-len(by_time) // MAX_MAP_VOXELS))]
-    # 1 us of slack: a voxel is logged at the time of the step that mapped it.
+    """Split ``[x, y, z, t]`` rows (the map's voxels, or the range returns), thinned evenly
+    to ``max_shown``, into time buckets of about equal size whose ends are frames, so that
+    a frame shows exactly the rows of time not after its own: the buckets ending before it
+    whole, and of its own bucket those by then."""
+    order = np.argsort(rows[:, 3], kind="stable")
+    by_time = rows[order]
+    shown = by_time[:: max(1, -(-len(by_time) // max_shown))]
+    # 1 us of slack: a voxel or return is logged at the time of the step that sensed it.
     first = np.searchsorted(frame_times, shown[:, 3] - 1e-6, side="left").astype(np.int64)
     drawn = first[first < len(frame_times)]
     if not drawn.size:
@@ -593,44 +582,114 @@ def _map_trace(go: Any, voxels: FloatArray, t_range: tuple[float, float], **styl
     )
 
 
-def _add_map_over_time(fig: Any, go: Any, slider: MapOnSlider) -> list[int]:
-    """A mapped run's map as it grew (docs/unknown.md §5): each occupied voxel's centre,
-    coloured by the time it became occupied (a colour bar in seconds), one trace per time
-    bucket and one for the frame's own bucket (:data:`MAP_BUCKETS`). Returns the traces'
-    indices, the buckets' in order and the frame's own last."""
+def _returns_trace(go: Any, returns: FloatArray, **style: Any) -> Any:
+    """Range returns (docs/unknown.md §5) as small dots, each with its scan's time."""
+    return go.Scatter3d(
+        x=returns[:, 0],
+        y=returns[:, 1],
+        z=returns[:, 2],
+        mode="markers",
+        marker={"size": 1.5, "color": "#d62728", "opacity": 0.6},
+        customdata=returns[:, 3],
+        hovertemplate=(
+            "return (%{x:.2f}, %{y:.2f}, %{z:.2f}) m<br>sensed at t = %{customdata:.1f} s"
+            "<extra></extra>"
+        ),
+        legendgroup="returns",
+        **style,
+    )
+
+
+def _add_over_time(
+    fig: Any, slider: MapOnSlider, trace_of: Callable[[FloatArray, bool], Any]
+) -> list[int]:
+    """``slider``'s rows in the 3-D scene, one trace per time bucket (``trace_of(rows,
+    first)``, ``first`` for the first bucket's, which carries the legend's entry) and one
+    for the frame's own bucket. Returns the traces' indices, the buckets' in order and the
+    frame's own last."""
     shown = slider.shown
-    t_range = (float(shown[:, 3].min()), float(max(shown[:, 3].max(), shown[:, 3].min() + 1e-9)))
     first = len(fig.data)
     for b in range(len(slider.bucket_ends)):
-        bucket = _map_trace(go, shown[slider.bucket_voxels(b)], t_range, showlegend=b == 0)
-        if b == 0:  # the first bucket stays from its end on: it carries the legend's entry
-            bucket.name = _MAP_NAME
-            bucket.marker.colorbar = {"title": {"text": "mapped at t [s]"}, "len": 0.5, "x": 1.02}
-        fig.add_trace(bucket, row=1, col=1)
-    # The frame's own bucket. Until the slider moves the page shows the whole map: every
-    # bucket, and here the voxels mapped after the last frame (if any).
+        fig.add_trace(trace_of(shown[slider.bucket_voxels(b)], b == 0), row=1, col=1)
+    # The frame's own bucket. Until the slider moves the page shows every row: every
+    # bucket, and here the rows after the last frame (if any).
     late = shown[slider.first_frame > slider.last_frame]
-    fig.add_trace(_map_trace(go, late, t_range, showlegend=False), row=1, col=1)
+    fig.add_trace(trace_of(late, False), row=1, col=1)
     return list(range(first, len(fig.data)))
 
 
-def _map_frame(go: Any, slider: MapOnSlider, frame: int) -> list[Any]:
-    """A frame's map: each bucket shown when it ends by the frame, and the frame's own
-    bucket's voxels mapped by its time."""
+def _frame_over_time(go: Any, slider: MapOnSlider, frame: int, coloured: bool) -> list[Any]:
+    """A frame's data for ``slider``'s traces: each bucket shown when it ends by the frame,
+    and the frame's own bucket's rows by its time (``coloured``: the marker's colour is
+    the row's time, as the map's)."""
     n = len(slider.bucket_ends)
     flags = [go.Scatter3d(visible=bool(slider.bucket_ends[b] <= frame)) for b in range(n)]
     own = slider.bucket_of_frame(frame)
     part = slider.shown[:0]
     if own < n:
         part = slider.shown[slider.known_at(frame) & slider.bucket_voxels(own)]
-    own_voxels = go.Scatter3d(
+    own_rows = go.Scatter3d(
         x=part[:, 0],
         y=part[:, 1],
         z=part[:, 2],
-        marker={"color": part[:, 3]},
         customdata=part[:, 3],
+        **({"marker": {"color": part[:, 3]}} if coloured else {}),
     )
-    return [*flags, own_voxels]
+    return [*flags, own_rows]
+
+
+def _add_map_over_time(fig: Any, go: Any, voxels: FloatArray, frame_times: FloatArray) -> MapFrames:
+    """A mapped run's map as it grew (docs/unknown.md §5): each occupied voxel's centre,
+    coloured by the time it became occupied (a colour bar in seconds), on the slider."""
+    slider = map_on_slider(voxels, frame_times)
+    shown = slider.shown
+    t_range = (float(shown[:, 3].min()), float(max(shown[:, 3].max(), shown[:, 3].min() + 1e-9)))
+
+    def trace_of(rows: FloatArray, first: bool) -> Any:
+        trace = _map_trace(go, rows, t_range, showlegend=first)
+        if first:  # the first bucket stays from its end on: it carries the legend's entry
+            trace.name = _MAP_NAME
+            trace.marker.colorbar = {"title": {"text": "mapped at t [s]"}, "len": 0.5, "x": 1.02}
+        return trace
+
+    traces = _add_over_time(fig, slider, trace_of)
+    return traces, lambda j: _frame_over_time(go, slider, j, coloured=True)
+
+
+def _add_returns_over_time(
+    fig: Any, go: Any, returns: FloatArray, frame_times: FloatArray
+) -> MapFrames:
+    """A mapped run's range returns (``[x, y, z, t]``, docs/unknown.md §5) on the slider:
+    each frame shows those sensed by its time (at most :data:`MAX_SENSED_POINTS`)."""
+    slider = map_on_slider(returns, frame_times, max_shown=MAX_SENSED_POINTS)
+
+    def trace_of(rows: FloatArray, first: bool) -> Any:
+        return _returns_trace(go, rows, name=_RETURNS_NAME, showlegend=first)
+
+    traces = _add_over_time(fig, slider, trace_of)
+    return traces, lambda j: _frame_over_time(go, slider, j, coloured=False)
+
+
+def _add_sensing_over_time(
+    fig: Any, go: Any, outcome: RunOutcome, frame_times: FloatArray
+) -> MapFrames | None:
+    """A mapped run's range returns and map on the slider (``None`` for a run without)."""
+    result = outcome.result
+    layers: list[MapFrames] = []
+    points = result.sensed_points
+    if points is not None and len(points):
+        # A result without the returns' times (built by hand) shows them all from the start.
+        times = result.sensed_times if result.sensed_times is not None else np.zeros(len(points))
+        returns = np.column_stack([points, times])
+        layers.append(_add_returns_over_time(fig, go, returns, frame_times))
+    if result.mapped_voxels is not None and len(result.mapped_voxels):
+        layers.append(_add_map_over_time(fig, go, result.mapped_voxels, frame_times))
+    if not layers:
+        return None
+    return (
+        [i for traces, _ in layers for i in traces],
+        lambda j: [trace for _, frame_of in layers for trace in frame_of(j)],
+    )
 
 
 def _add_panels(fig: Any, go: Any, outcome: RunOutcome, speed_path: FloatArray) -> None:
@@ -742,7 +801,8 @@ def _add_animation(
 ) -> None:
     """The moving traces (the vehicle, its predicted horizon, a time cursor per panel) and
     one frame per step of ``steps``; the moving obstacles at each frame's time too, and a
-    mapped run's map as known then (``map_frames``: its traces and each frame's data)."""
+    mapped run's returns and map as known then (``map_frames``: their traces and each frame's
+    data)."""
     result = outcome.result
     moving_obstacles = outcome.scenario.build_moving_obstacles()
 
@@ -799,7 +859,7 @@ def _add_animation(
         fig.add_trace(trace, row=row, col=col)
     animated = list(range(n_static, n_static + len(initial)))
     # Frames carry data only for the moving traces; every other trace stays as drawn.
-    if map_frames is not None:  # and the map's traces (the map known at the frame's time)
+    if map_frames is not None:  # and the returns and map known at the frame's time
         animated = [*animated, *map_frames[0]]
     fig.frames = [
         go.Frame(
@@ -926,14 +986,8 @@ def build_interactive_figure(outcome: RunOutcome, max_frames: int = MAX_FRAMES) 
     _add_path(fig, go, outcome, speed_path)
     if result.estimation is not None:
         _add_estimate(fig, go, result.times, result.estimation)
-    if result.sensed_points is not None and len(result.sensed_points):
-        _add_sensed_points(fig, go, result.sensed_points)
     steps = frame_steps(result.n_steps, max_frames)
-    map_frames: MapFrames | None = None
-    if result.mapped_voxels is not None and len(result.mapped_voxels):
-        slider = map_on_slider(result.mapped_voxels, result.times[steps])
-        traces = _add_map_over_time(fig, go, slider)
-        map_frames = (traces, lambda j: _map_frame(go, slider, j))
+    map_frames = _add_sensing_over_time(fig, go, outcome, result.times[steps])
     _add_panels(fig, go, outcome, speed_path)
     ranges = _panel_ranges(fig, outcome, speed_path)
     if wind:
