@@ -1,8 +1,8 @@
-"""A mapped run's map on run.html's time slider (docs/unknown.md §5): each frame shows
-exactly the voxels mapped by its time, from time buckets shown or hidden and the frame's own
-bucket's voxels carried in the frame; the page's frames carry flags and one bucket each,
-not the whole map per frame; and the page in a real headless Chromium moves the map with
-the slider."""
+"""A mapped run's map and range returns on run.html's time slider (docs/unknown.md §5):
+each frame shows exactly the voxels mapped, and the returns sensed, by its time, from time
+buckets shown or hidden and the frame's own bucket's rows carried in the frame; the page's
+frames carry flags and one bucket each, not the whole map per frame; and the page in a real
+headless Chromium moves the map and the returns with the slider."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from test_unknown_map import MAPPED, scenario_file
 from waypoint_mpc.evaluation.runs import RunOutcome, run_scenario
 from waypoint_mpc.reports.interactive import (
     MAX_MAP_VOXELS,
+    MAX_SENSED_POINTS,
     PLOT_DIV_ID,
     build_interactive_figure,
     frame_steps,
@@ -56,7 +57,8 @@ def test_a_long_flights_map_is_thinned_and_its_frames_carry_one_bucket_each() ->
 
 
 def _frame_voxels(fig: Any, frame: Any, map_traces: list[int]) -> Counter[tuple[float, ...]]:
-    """The voxels a frame shows: the buckets it makes visible and its own bucket's data."""
+    """The points a frame shows of ``map_traces`` (the map's, or the returns'): the buckets
+    it makes visible and its own bucket's data."""
     shown: Counter[tuple[float, ...]] = Counter()
     by_trace = dict(zip(frame.traces, frame.data, strict=True))
     for index in map_traces[:-1]:
@@ -73,8 +75,8 @@ def mapped(tmp_path_factory: pytest.TempPathFactory) -> RunOutcome:
     return run_scenario(load_scenario(scenario_file(tmp_path_factory.mktemp("map"), MAPPED)))
 
 
-def _map_traces(fig: Any) -> list[int]:
-    return [i for i, t in enumerate(fig.data) if t.legendgroup == "map"]
+def _map_traces(fig: Any, group: str = "map") -> list[int]:
+    return [i for i, t in enumerate(fig.data) if t.legendgroup == group]
 
 
 def test_each_frame_shows_exactly_the_map_known_at_its_time(mapped: RunOutcome) -> None:
@@ -100,15 +102,38 @@ def test_each_frame_shows_exactly_the_map_known_at_its_time(mapped: RunOutcome) 
     assert 0 < grew < len(steps)  # the map grows during the flight
 
 
+def test_each_frame_shows_exactly_the_returns_sensed_by_its_time(mapped: RunOutcome) -> None:
+    result = mapped.result
+    assert result.sensed_points is not None and result.sensed_times is not None
+    returns = np.column_stack([result.sensed_points, result.sensed_times])
+    # By hand: the page thins the returns (in the order sensed, so in time order) evenly to
+    # 5000 and each frame shows those of them sensed by its time (1 us of slack).
+    assert len(returns) > MAX_SENSED_POINTS  # thinned here (about 5700 returns)
+    drawn_rows = returns[:: -(-len(returns) // MAX_SENSED_POINTS)]
+    fig = build_interactive_figure(mapped, max_frames=40)
+    steps = frame_steps(result.n_steps, 40)
+    traces = _map_traces(fig, "returns")
+    assert len(traces) >= 3  # some buckets and the frame's own
+    drawn: Counter[tuple[float, ...]] = Counter()
+    for index in traces:
+        drawn.update(zip(fig.data[index].x, fig.data[index].y, fig.data[index].z, strict=True))
+    assert drawn == Counter(tuple(r[:3]) for r in drawn_rows)  # before the slider moves
+    counts = []
+    for frame, step in zip(fig.frames, steps, strict=True):
+        by_then = drawn_rows[drawn_rows[:, 3] <= result.times[step] + 1e-6]
+        assert _frame_voxels(fig, frame, traces) == Counter(tuple(r[:3]) for r in by_then)
+        counts.append(len(by_then))
+    assert counts == sorted(counts) and counts[0] < counts[len(counts) // 2] < counts[-1]
+
+
 @pytest.mark.slow  # starts Chromium (~10 s)
-def test_the_slider_moves_the_map_in_headless_chromium(
+def test_the_slider_moves_the_map_and_returns_in_headless_chromium(
     browser: Any,  # noqa: F811
     mapped: RunOutcome,
     tmp_path: Path,
 ) -> None:
     page_file = write_run_html(mapped, tmp_path / "run.html")
     fig = build_interactive_figure(mapped)
-    map_traces = _map_traces(fig)
     page = browser.new_page(viewport={"width": 1600, "height": 950})
     page.goto(page_file.as_uri())
     page.wait_for_function(
@@ -118,11 +143,12 @@ def test_the_slider_moves_the_map_in_headless_chromium(
     )
     for frame in (fig.frames[len(fig.frames) // 3], fig.frames[-1]):
         page.evaluate(ANIMATE_TO_FRAME, [PLOT_DIV_ID, frame.name])
-        # What plotly draws: each map trace's visibility and its points' count.
-        drawn = page.evaluate(
-            "([id, idx]) => idx.map(i => { const d = document.getElementById(id)._fullData[i];"
-            " return d.visible === true ? d._length : 0; })",
-            [PLOT_DIV_ID, map_traces],
-        )
-        assert sum(drawn) == sum(_frame_voxels(fig, frame, map_traces).values())
+        for traces in (_map_traces(fig), _map_traces(fig, "returns")):
+            # What plotly draws: each trace's visibility and its points' count.
+            drawn = page.evaluate(
+                "([id, idx]) => idx.map(i => { const d = document.getElementById(id)._fullData[i];"
+                " return d.visible === true ? d._length : 0; })",
+                [PLOT_DIV_ID, traces],
+            )
+            assert sum(drawn) == sum(_frame_voxels(fig, frame, traces).values())
     page.close()

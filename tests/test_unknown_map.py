@@ -17,6 +17,7 @@ from waypoint_mpc.errors import ConfigError
 from waypoint_mpc.evaluation.runs import run_scenario
 from waypoint_mpc.guidance.controller import GuidanceController
 from waypoint_mpc.mapping.occupancy import FREE, OCCUPIED, VoxelMap, trace_ray
+from waypoint_mpc.mapping.online import LOGGED_POINTS_PER_SCAN, MAX_LOGGED_POINTS, ReturnsLog
 from waypoint_mpc.mapping.range_sensors import (
     RangePreset,
     RangeSensorKind,
@@ -347,12 +348,28 @@ def test_an_unknown_world_is_mapped_and_flown_without_collision(tmp_path: Path) 
     assert points is not None and points.shape[0] > 0
     post = outcome.obstacles[0]
     assert np.all(np.max(points @ post.normals.T - post.offsets, axis=1) < 0.2)  # 3 cm noise
+    # Each return carries its scan's time, in the order sensed: a step of the flight at most
+    # a step after a tick of the map's 2 Hz clock from t = 0 (one scan a tick), the return
+    # within the sensor's 20 m of the vehicle then.
+    times = outcome.result.sensed_times
+    assert times is not None and times.shape == (points.shape[0],)
+    assert np.all(np.diff(times) >= 0)
+    scans = np.unique(times)
+    ticks = np.floor(scans * 2.0 + 1e-9) / 2.0  # the tick each scan answers
+    step = outcome.result.times[1] - outcome.result.times[0]
+    assert np.all(scans - ticks <= step + 1e-9) and len(np.unique(ticks)) == len(scans)
+    at_scan = np.searchsorted(outcome.result.times, times - 1e-9)
+    np.testing.assert_allclose(outcome.result.times[at_scan], times, rtol=0, atol=1e-9)
+    seen_from = outcome.result.positions[at_scan]
+    assert np.all(np.linalg.norm(points - seen_from, axis=1) <= 20.0 + 0.2)
     pytest.importorskip("plotly")
     from waypoint_mpc.reports.interactive import build_interactive_figure
 
     figure = build_interactive_figure(outcome)
-    (trace,) = [t for t in figure.data if t.name == "range returns"]
-    assert 0 < len(trace.x) <= 5000
+    # The returns on the slider (tests/test_map_on_slider.py): in time buckets, 5000 at most.
+    returns = [t for t in figure.data if t.legendgroup == "returns"]
+    assert [t.name for t in returns if t.showlegend] == ["range returns"]
+    assert 0 < sum(len(t.x) for t in returns) <= 5000
     # The map over time: every occupied voxel once (few here), each with the time it was
     # mapped, within the flight and not before the first scan.
     voxels = outcome.result.mapped_voxels
@@ -439,3 +456,19 @@ def test_a_degraded_map_outside_partial_refused(tmp_path: Path) -> None:
         path == "map.missing_fraction" and "partial map without known_obstacles" in why
         for path, _, why in caught.value.problems
     ), caught.value.problems
+
+
+def test_the_returns_log_keeps_each_return_with_its_scans_time() -> None:
+    # 60 scans at t = 0.5 k s of 1200 returns each, return j of scan k at (k, j, 0): each
+    # scan is thinned to every 3rd (1200 / 500 rounded up), the 24,000 kept to every 2nd
+    # (24,000 / 20,000 rounded up), so the log holds scan k's returns j = 0, 6, ..., 1194
+    # (400 a scan: 3 x 400 is even, each scan starts on an even row), each at 0.5 k s.
+    assert (LOGGED_POINTS_PER_SCAN, MAX_LOGGED_POINTS) == (500, 20_000)  # the hand case's
+    log = ReturnsLog()
+    for k in range(60):
+        log.add(0.5 * k, np.column_stack([np.full(1200, k), np.arange(1200), np.zeros(1200)]))
+    log.add(30.0, np.zeros((0, 3)))  # a scan without a return logs nothing
+    rows = log.rows()
+    expected = [(k, j, 0.0, 0.5 * k) for k in range(60) for j in range(0, 1200, 6)]
+    np.testing.assert_array_equal(rows, np.array(expected, dtype=float))
+    assert ReturnsLog().rows().shape == (0, 4)
