@@ -161,8 +161,7 @@ class RouteReplanner:
     ) -> bool:
         started = time.perf_counter()
         target = controller.progress.target
-        remaining = np.flatnonzero(self.user_index >= target)
-        goals = self.user_waypoints[remaining]
+        remaining, goals = self._goals_left(target)
         known = obstacles()
         record: dict[str, Any] = {"t_s": t, "trigger": "map-change", "nearest_change_m": nearest}
         if self._waypoint_within_clearance(known, goals, target, record, started):
@@ -175,6 +174,12 @@ class RouteReplanner:
         else:
             self._fly(route, controller, remaining, record)
         return self._close(record, started)
+
+    def _goals_left(self, target: int) -> tuple[IntArray, FloatArray]:
+        """The user waypoints still to reach with the mission flying to ``target``: their
+        indices in the original mission and their positions (m, 3) [m]."""
+        remaining = np.flatnonzero(self.user_index >= target)
+        return remaining, self.user_waypoints[remaining]
 
     def _plan(
         self, p: FloatArray, goals: FloatArray, known: ObstacleSet, clearance: float
@@ -217,8 +222,7 @@ class RouteReplanner:
         clearance, and where that is the route flown, at the clearance grown by the stop."""
         started = time.perf_counter()
         mission, target = controller.mission, controller.progress.target
-        remaining = np.flatnonzero(self.user_index >= target)
-        goals = self.user_waypoints[remaining]
+        remaining, goals = self._goals_left(target)
         known = obstacles()
         record: dict[str, Any] = {"t_s": t, "trigger": "stall", "stalled_s": stalled_s}
         if self._waypoint_within_clearance(known, goals, target, record, started):
